@@ -1,0 +1,114 @@
+"""Contact laws in CasADi and their linearization at the desired force.
+
+method.md sec. 1-2. Each law is written once, symbolically; the equilibrium is found
+by a CasADi rootfinder and the linear coefficients are CasADi Jacobians. The closed
+forms of the paper (eq. 9-11) serve only as test oracles.
+
+Every law is split as  ``lag * dF/dt + F = static(x) + damping(x, xd)``; the
+algebraic laws have ``lag = 0``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .errors import DesignError
+from .spec import Contact
+
+
+@dataclass(frozen=True)
+class Law:
+    """A contact law as CasADi functions.
+
+    ``rhs(x, xd)`` is the right-hand side ``static + damping`` and ``lag`` the time
+    constant multiplying dF/dt (0 for the algebraic laws, gamma for
+    Kelvin-Boltzmann, alpha for Maxwell).
+    """
+
+    contact: Contact
+    rhs: ca.Function
+    lag: float
+
+    @property
+    def algebraic(self) -> bool:
+        return self.lag == 0.0
+
+
+def law(contact: Contact) -> Law:
+    """Build the CasADi law of ``contact`` (method.md sec. 1, Table 1)."""
+    x = ca.SX.sym("x")
+    xd = ca.SX.sym("xd")
+    p = contact.params
+    m = contact.model
+    lag = 0.0
+    if m == "elastic":
+        f = p["K"] * x
+    elif m == "kelvin_voigt":
+        f = p["K"] * x + p["b"] * xd
+    elif m == "kelvin_boltzmann":
+        f = p["K"] * x + p["eta"] * xd  # eq. 5; eq. 40's F-double-dot is dF/dt
+        lag = p["gamma"]
+    elif m == "maxwell":
+        f = p["b"] * xd
+        lag = p["alpha"]
+    elif m == "hunt_crossley":
+        beta = p["beta"]
+        # x^beta damping (Table 1, eq. 39); eq. 6's x^(beta-1) only on request
+        damping_power = beta if contact.damping_exponent == "beta" else beta - 1.0
+        f = p["K"] * x**beta + p["lambda"] * x**damping_power * xd
+    else:  # pragma: no cover - the spec loader admits only the five models
+        raise ValueError(m)
+    return Law(contact=contact, rhs=ca.Function(f"{m}_rhs", [x, xd], [f], ["x", "xd"], ["F"]), lag=lag)
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """First-order model ``F ~ K_tilde x + lambda_tilde xd + offset`` at (x_s, 0), eq. 11."""
+
+    force: float  # F_d [N]
+    x_s: float  # equilibrium indentation [m], eq. 9
+    K_tilde: float  # dF/dx at (x_s, 0) [N/m]
+    lambda_tilde: float  # dF/dxd at (x_s, 0) [N s/m]
+    offset: float  # F_d - K_tilde x_s [N]; (1 - beta) F_d for HC
+    lag: float  # gamma for Kelvin-Boltzmann, else 0
+
+
+def equilibrium(lw: Law, force: float, field: str = "operating_point.force", source: str = "<spec>") -> float:
+    """Indentation x_s > 0 with static force ``force``: solves rhs(x_s, 0) = force.
+
+    Newton's method from x = force / K: for the laws here rhs(x, 0) is increasing
+    and convex or concave in x, so the iterates stay positive and ``x^beta`` is
+    never evaluated at x < 0.
+    """
+    if lw.contact.model == "maxwell":
+        raise DesignError(source, field.replace("operating_point.force", "contact.model"),
+                          "maxwell has no static stiffness (F -> 0 at constant x): a constant force set-point "
+                          "cannot be held, so no controller can be designed on it; use kelvin_voigt, "
+                          "kelvin_boltzmann, hunt_crossley or elastic")
+    x = ca.SX.sym("x")
+    fd = ca.SX.sym("fd")
+    g = lw.rhs(x, 0) - fd
+    solver = ca.rootfinder("equilibrium", "newton", {"x": x, "p": fd, "g": g},
+                           {"abstol": 1e-15, "max_iter": 200, "error_on_fail": False})
+    x0 = force / lw.contact.params["K"]
+    x_s = float(solver(x0, force))
+    residual = float(ca.Function("res", [x, fd], [g])(x_s, force))
+    if not (x_s > 0 and abs(residual) <= 1e-9 * max(1.0, force)):
+        raise DesignError(source, field, f"no equilibrium indentation found for {force!r} N "
+                                         f"(residual {residual:.3g} N)")
+    return x_s
+
+
+def linearize(contact: Contact, force: float, source: str = "<spec>") -> Linearization:
+    """Linearize the law at the equilibrium for ``force`` (method.md sec. 2, eq. 7-11)."""
+    lw = law(contact)
+    x_s = equilibrium(lw, force, source=source)
+    x = ca.SX.sym("x")
+    xd = ca.SX.sym("xd")
+    f = lw.rhs(x, xd)
+    jac = ca.Function("linear_coefficients", [x, xd], [ca.jacobian(f, x), ca.jacobian(f, xd)])
+    k_t, l_t = (float(v) for v in jac(x_s, 0.0))
+    return Linearization(force=force, x_s=x_s, K_tilde=k_t, lambda_tilde=l_t,
+                         offset=force - k_t * x_s, lag=lw.lag)

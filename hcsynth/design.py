@@ -1,0 +1,197 @@
+"""State feedback, reference gain and the active observer: one immutable :class:`Design`.
+
+method.md sec. 4-6. The gains are computed with CasADi matrices; scipy and
+python-control serve as the independent oracles of the tests.
+"""
+
+from __future__ import annotations
+
+import cmath
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from . import margins as margins_mod
+from .contact import Linearization, linearize
+from .plant import DiscretePlant, Plant, _frozen, continuous_plant, discretize
+from .spec import Spec
+
+
+def ackermann(Phi, Gamma, poles_z) -> np.ndarray:
+    """State-feedback gain L (1 x n) placing eig(Phi - Gamma L) at ``poles_z``.
+
+    Ackermann's formula L = e_n' Wc^-1 alpha(Phi), with Wc the controllability
+    matrix and alpha the desired characteristic polynomial. alpha(Phi) is formed
+    as a product of factors (Phi - z I), conjugate pairs combined into real
+    quadratics, which keeps the cancellation of poles near z = 1 small.
+    Repeated poles are fine (``control.place`` refuses them).
+    """
+    Phi = ca.DM(Phi)
+    Gamma = ca.DM(Gamma)
+    n = Phi.shape[0]
+    if len(poles_z) != n:
+        raise ValueError(f"{len(poles_z)} poles for a plant of order {n}")
+    cols = [Gamma]
+    for _ in range(n - 1):
+        cols.append(ca.mtimes(Phi, cols[-1]))
+    Wc = ca.horzcat(*cols)
+    I = ca.DM.eye(n)
+    alpha = ca.DM.eye(n)
+    pending = sorted(poles_z, key=lambda z: (z.imag != 0, z.real, z.imag))
+    while pending:
+        z = pending.pop(0)
+        if z.imag == 0:
+            alpha = ca.mtimes(alpha, Phi - z.real * I)
+        else:
+            conj = min(pending, key=lambda w: abs(w - z.conjugate()))
+            pending.remove(conj)
+            alpha = ca.mtimes(alpha, ca.mtimes(Phi, Phi) - 2 * z.real * Phi + abs(z) ** 2 * I)
+    e_n = ca.DM.zeros(n, 1)
+    e_n[n - 1] = 1.0
+    v = ca.solve(Wc.T, e_n)
+    return np.array(ca.mtimes(v.T, alpha)).reshape(1, n)
+
+
+def reference_gain(Phi, Gamma, C, L) -> float:
+    """Lr = 1 / (C (I - Phi + Gamma L)^-1 Gamma): unit nominal static gain (method.md sec. 4)."""
+    Phi, Gamma, C, L = (ca.DM(np.asarray(m, dtype=float)) for m in (Phi, Gamma, C, L))
+    n = Phi.shape[0]
+    dc = ca.mtimes(C, ca.solve(ca.DM.eye(n) - Phi + ca.mtimes(Gamma, L), Gamma))
+    return 1.0 / float(dc)
+
+
+def augment(dp: DiscretePlant) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Phi_a = [[Phi, Gamma], [0, 1]], Gamma_a = [Gamma; 0], C_a = [C, 0]   (eq. 32)."""
+    n = dp.Phi.shape[0]
+    Phi_a = np.zeros((n + 1, n + 1))
+    Phi_a[:n, :n] = dp.Phi
+    Phi_a[:n, n:] = dp.Gamma
+    Phi_a[n, n] = 1.0
+    Gamma_a = np.vstack([dp.Gamma, [[0.0]]])
+    C_a = np.hstack([dp.C, [[0.0]]])
+    return Phi_a, Gamma_a, C_a
+
+
+def filter_dare(Phi_a, C_a, Q, R: float, tol: float = 1e-14, max_iter: int = 200) -> np.ndarray:
+    """A-priori covariance P of the steady-state Kalman filter (the filter DARE).
+
+    Solves P = Phi P Phi' - Phi P C' (C P C' + R)^-1 C P Phi' + Q by the structure
+    preserving doubling algorithm (quadratic convergence), in CasADi. The same P is
+    returned by ``scipy.linalg.solve_discrete_are(Phi_a.T, C_a.T, Q, R)``.
+    """
+    A = ca.DM(np.asarray(Phi_a, dtype=float).T)
+    Bm = ca.DM(np.asarray(C_a, dtype=float).T)
+    n = A.shape[0]
+    I = ca.DM.eye(n)
+    G = ca.mtimes(Bm, Bm.T) / R
+    H = ca.DM(np.asarray(Q, dtype=float))
+    for _ in range(max_iter):
+        W = I + ca.mtimes(G, H)
+        WA = ca.solve(W, A)  # W^-1 A
+        WG = ca.solve(W, G)  # W^-1 G
+        H_next = H + ca.mtimes(A.T, ca.mtimes(H, WA))
+        G = G + ca.mtimes(A, ca.mtimes(WG, A.T))
+        A = ca.mtimes(A, WA)
+        delta = float(ca.norm_inf(H_next - H))
+        H = H_next
+        if delta <= tol * max(1.0, float(ca.norm_inf(H))):
+            break
+    else:  # pragma: no cover - Q > 0, R > 0 and a detectable pair always converge
+        raise RuntimeError("doubling algorithm for the filter DARE did not converge")
+    P = np.array(H)
+    return 0.5 * (P + P.T)
+
+
+def filter_gain(P_prior, C_a, R: float) -> np.ndarray:
+    """Filter-form Kalman gain K = P C' (C P C' + R)^-1 (method.md sec. 5)."""
+    P_prior = np.asarray(P_prior)
+    S = float((C_a @ P_prior @ C_a.T)[0, 0]) + R
+    return (P_prior @ C_a.T) / S
+
+
+def kalman_recursion(Phi_a, C_a, Q, R: float, P0: float, steps: int) -> np.ndarray:
+    """Gains K(1..steps) of the time-varying filter, eq. 35, from P(0) = P0 I.
+
+    Returns an array (steps, n+1, 1). The a-posteriori covariance is
+    P(k) = P1(k) - K(k) C P1(k) with P1(k) = Phi_a P(k-1) Phi_a' + Q.
+    """
+    m = Phi_a.shape[0]
+    P = P0 * np.eye(m)
+    gains = np.empty((steps, m, 1))
+    for k in range(steps):
+        P1 = Phi_a @ P @ Phi_a.T + Q
+        K = filter_gain(P1, C_a, R)
+        P = P1 - K @ (C_a @ P1)
+        gains[k] = K
+    return gains
+
+
+@dataclass(frozen=True)
+class Design:
+    """Every number the templates, the Python reference and the JSON output need."""
+
+    spec: Spec
+    linearization: Linearization
+    plant: Plant
+    discrete: DiscretePlant
+    poles_s: tuple[complex, ...]  # requested continuous poles [rad/s]
+    poles_z: tuple[complex, ...]  # exp(s Ts)
+    L: np.ndarray  # 1 x n state feedback, eq. 27
+    Lr: float  # reference gain
+    Phi_a: np.ndarray
+    Gamma_a: np.ndarray
+    C_a: np.ndarray
+    Q: np.ndarray
+    R: float
+    P_prior: np.ndarray  # a-priori steady-state covariance (DARE)
+    kalman_gain: np.ndarray  # (n+1) x 1, filter form
+    margins: margins_mod.Margins
+    closed_loop_poles: tuple[complex, ...]  # continuous equivalents [rad/s]
+
+    @property
+    def order(self) -> int:
+        return self.plant.order
+
+    @property
+    def sample_time(self) -> float:
+        return self.spec.sample_time
+
+    @property
+    def L_aug(self) -> np.ndarray:
+        """[L 1]: the control law on the augmented state (eq. 32)."""
+        return np.hstack([self.L, [[1.0]]])
+
+
+def closed_loop_matrix(dp: DiscretePlant, Phi_a, Gamma_a, C_a, L_aug, K) -> np.ndarray:
+    """Nominal closed loop (plant and AOB) on the state [x(k); xa(k-1)], r = 0."""
+    M = margins_mod.compensator_matrix(Phi_a, Gamma_a, C_a, L_aug, K)
+    top = np.hstack([dp.Phi - dp.Gamma @ L_aug @ K @ dp.C, -dp.Gamma @ L_aug @ M])
+    bottom = np.hstack([K @ dp.C, M])
+    return np.vstack([top, bottom])
+
+
+def design(spec: Spec) -> Design:
+    """Run the pipeline of method.md sec. 2-6 on a validated spec."""
+    lin = linearize(spec.contact, spec.force, source=spec.source)
+    plant = continuous_plant(lin, spec.velocity_damping)
+    dp = discretize(plant, spec.sample_time)
+    ts = spec.sample_time
+    poles_z = tuple(cmath.exp(p * ts) for p in spec.poles)
+    L = ackermann(dp.Phi, dp.Gamma, poles_z)
+    Lr = reference_gain(dp.Phi, dp.Gamma, dp.C, L)
+    Phi_a, Gamma_a, C_a = augment(dp)
+    n = plant.order
+    ob = spec.observer
+    Q = np.diag([ob.Qx] * n + [ob.Qp])
+    P = filter_dare(Phi_a, C_a, Q, ob.R)
+    K = filter_gain(P, C_a, ob.R)
+    L_aug = np.hstack([L, [[1.0]]])
+    mg = margins_mod.loop_margins(dp, Phi_a, Gamma_a, C_a, L_aug, K)
+    Acl = closed_loop_matrix(dp, Phi_a, Gamma_a, C_a, L_aug, K)
+    zs = np.linalg.eigvals(Acl)
+    cl = tuple(sorted((complex(np.log(complex(z)) / ts) for z in zs), key=lambda s: (s.real, s.imag)))
+    return Design(spec=spec, linearization=lin, plant=plant, discrete=dp, poles_s=tuple(spec.poles),
+                  poles_z=poles_z, L=_frozen(L), Lr=Lr, Phi_a=_frozen(Phi_a), Gamma_a=_frozen(Gamma_a),
+                  C_a=_frozen(C_a), Q=_frozen(Q), R=ob.R, P_prior=_frozen(P), kalman_gain=_frozen(K),
+                  margins=mg, closed_loop_poles=cl)

@@ -1,0 +1,344 @@
+"""Spec loading: YAML in, a validated, immutable :class:`Spec` out.
+
+Every value is typed and range-checked here, so that no later stage sees a value
+the user did not mean. The keys are those of ``shared/contract.md``; unknown keys
+are errors, because a typo must never be silently ignored.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Mapping
+
+import yaml
+
+from .errors import SpecError
+
+NAME_PATTERN = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
+
+#: parameter names of each contact law (method.md sec. 1)
+MODEL_PARAMETERS: Mapping[str, tuple[str, ...]] = MappingProxyType({
+    "elastic": ("K",),
+    "maxwell": ("b", "alpha"),
+    "kelvin_voigt": ("K", "b"),
+    "kelvin_boltzmann": ("K", "eta", "gamma"),
+    "hunt_crossley": ("K", "lambda", "beta"),
+})
+#: plant order of each model that can be designed on (Maxwell cannot)
+MODEL_ORDER: Mapping[str, int] = MappingProxyType({
+    "elastic": 2, "kelvin_voigt": 2, "hunt_crossley": 2, "kelvin_boltzmann": 3,
+})
+DAMPING_EXPONENTS = ("beta", "beta_minus_1")
+GAINS = ("steady_state", "time_varying")
+PRECISIONS = ("double", "float")
+
+_COMPLEX = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*[-+]\s*(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?j\s*$")
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A contact law and its parameters (method.md sec. 1)."""
+
+    model: str
+    params: Mapping[str, float]
+    damping_exponent: str = "beta"  # Hunt-Crossley only: x^beta (default) or x^(beta-1), eq. 6
+
+    def __getitem__(self, key: str) -> float:
+        return self.params[key]
+
+    def as_dict(self) -> dict:
+        d = {"model": self.model, **self.params}
+        if self.model == "hunt_crossley" and self.damping_exponent != "beta":
+            d["damping_exponent"] = self.damping_exponent
+        return d
+
+
+@dataclass(frozen=True)
+class Observer:
+    Qx: float
+    Qp: float
+    R: float
+    gain: str = "steady_state"
+    P0: float = 1.0
+
+
+@dataclass(frozen=True)
+class Limits:
+    u_max: float | None = None  # |U| bound [m/s^2]
+    force_max: float | None = None  # fault threshold on measured force [N]
+
+
+@dataclass(frozen=True)
+class Reference:
+    initial: float
+    final: float
+    step_time: float
+
+    def at(self, t: float) -> float:
+        return self.final if t >= self.step_time else self.initial
+
+
+@dataclass(frozen=True)
+class Simulation:
+    tissue: Contact
+    duration: float
+    reference: Reference
+    noise_std: float = 0.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A validated spec. ``source`` is the file it came from (for messages only)."""
+
+    name: str
+    sample_time: float
+    velocity_damping: float
+    contact: Contact
+    force: float
+    poles: tuple[complex, ...]
+    observer: Observer
+    limits: Limits
+    simulation: Simulation
+    precision: str
+    source: str = field(default="<spec>", compare=False)
+    limits_given: bool = field(default=False, compare=False)
+
+    @property
+    def order(self) -> int:
+        return MODEL_ORDER[self.contact.model]
+
+    def canonical(self) -> dict:
+        """The parsed spec with defaults filled in, as plain JSON-able data."""
+        return {
+            "name": self.name,
+            "sample_time": self.sample_time,
+            "robot": {"velocity_damping": self.velocity_damping},
+            "contact": self.contact.as_dict(),
+            "operating_point": {"force": self.force},
+            "design": {"poles": [_pole_text(p) for p in self.poles]},
+            "observer": {"Qx": self.observer.Qx, "Qp": self.observer.Qp, "R": self.observer.R,
+                         "gain": self.observer.gain, "P0": self.observer.P0},
+            "limits": {"u_max": self.limits.u_max, "force_max": self.limits.force_max},
+            "simulation": {
+                "tissue": self.simulation.tissue.as_dict(),
+                "duration": self.simulation.duration,
+                "reference": {"initial": self.simulation.reference.initial,
+                              "final": self.simulation.reference.final,
+                              "step_time": self.simulation.reference.step_time},
+                "noise_std": self.simulation.noise_std,
+                "seed": self.simulation.seed,
+            },
+            "codegen": {"precision": self.precision},
+        }
+
+    def sha256(self) -> str:
+        """SHA-256 of the canonical parsed spec (independent of YAML formatting)."""
+        text = json.dumps(self.canonical(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _pole_text(p: complex) -> float | str:
+    if p.imag == 0:
+        return p.real
+    return f"{p.real!r}{p.imag:+}j"
+
+
+# ---------------------------------------------------------------------------------
+# loading
+
+
+def load_spec(path: str | os.PathLike) -> Spec:
+    """Read and validate a spec file.
+
+    Raises
+    ------
+    SpecError
+        For anything from an unreadable file to a value out of range; the message
+        names the file, the field, what was found and what is allowed.
+    """
+    src = str(path)
+    if os.path.isdir(src):
+        raise SpecError(src, "<file>", "a directory", "a YAML spec file")
+    try:
+        with open(src, encoding="utf-8") as f:
+            text = f.read()
+    except FileNotFoundError:
+        raise SpecError(src, "<file>", "no such file", "an existing YAML spec file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise SpecError(src, "<file>", f"unreadable ({e.__class__.__name__})", "a UTF-8 YAML file") from None
+    return parse_spec(text, source=src)
+
+
+def parse_spec(text: str, source: str = "<spec>") -> Spec:
+    """Validate spec text (YAML, loaded with ``safe_load``)."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else "?"
+        problem = getattr(e, "problem", None) or e.__class__.__name__
+        raise SpecError(source, "<yaml>", f"invalid YAML at {where} ({problem})", "a YAML mapping") from None
+    if data is None:
+        raise SpecError(source, "<file>", "an empty file", "a YAML mapping with the spec keys")
+    return _Parser(source).spec(data)
+
+
+class _Parser:
+    def __init__(self, source: str):
+        self.src = source
+
+    def fail(self, fld: str, found: Any, allowed: str) -> SpecError:
+        return SpecError(self.src, fld, found if isinstance(found, str) and found.startswith("<") else _show(found), allowed)
+
+    def mapping(self, value: Any, fld: str, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(fld or "<top>", value, "a mapping")
+        for k in value:
+            if not isinstance(k, str) or k not in required + optional:
+                keys = ", ".join(required + optional)
+                raise SpecError(self.src, _join(fld, str(k)), "an unknown key", f"the keys {keys}")
+        for k in required:
+            if k not in value:
+                raise SpecError(self.src, _join(fld, k), "nothing (missing)", "a value: this key is required")
+        return value
+
+    def number(self, value: Any, fld: str, *, positive: bool = False, nonneg: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(fld, value, "a number")
+        v = float(value)
+        if not math.isfinite(v):
+            raise self.fail(fld, value, "a finite number")
+        if positive and not v > 0:
+            raise self.fail(fld, value, "a number > 0")
+        if nonneg and not v >= 0:
+            raise self.fail(fld, value, "a number >= 0")
+        return v
+
+    def choice(self, value: Any, fld: str, allowed: tuple[str, ...]) -> str:
+        if not isinstance(value, str) or value not in allowed:
+            raise self.fail(fld, value, " | ".join(allowed))
+        return value
+
+    def spec(self, data: Any) -> Spec:
+        d = self.mapping(data, "", ("name", "sample_time", "robot", "contact", "operating_point", "design", "observer"),
+                         ("limits", "simulation", "codegen"))
+        name = d["name"]
+        if not isinstance(name, str) or not NAME_PATTERN.match(name):
+            raise self.fail("name", name, "a C identifier prefix matching ^[a-z][a-z0-9_]{0,30}$")
+        ts = self.number(d["sample_time"], "sample_time", positive=True)
+        if ts > 1.0:
+            raise self.fail("sample_time", d["sample_time"], "a sample time in seconds, 0 < Ts <= 1")
+        robot = self.mapping(d["robot"], "robot", ("velocity_damping",))
+        kv = self.number(robot["velocity_damping"], "robot.velocity_damping", nonneg=True)
+        contact = self.contact(d["contact"], "contact")
+        op = self.mapping(d["operating_point"], "operating_point", ("force",))
+        force = self.number(op["force"], "operating_point.force", positive=True)
+        design = self.mapping(d["design"], "design", ("poles",))
+        poles = self.poles(design["poles"], "design.poles", contact.model)
+        observer = self.observer(d["observer"])
+        limits = self.limits(d.get("limits"))
+        simulation = self.simulation(d.get("simulation"), contact, force)
+        cg = self.mapping(d.get("codegen", {}) or {}, "codegen", (), ("precision",))
+        precision = self.choice(cg.get("precision", "double"), "codegen.precision", PRECISIONS)
+        return Spec(name=name, sample_time=ts, velocity_damping=kv, contact=contact, force=force,
+                    poles=poles, observer=observer, limits=limits, simulation=simulation,
+                    precision=precision, source=self.src, limits_given="limits" in d)
+
+    def contact(self, value: Any, fld: str) -> Contact:
+        if not isinstance(value, dict) or "model" not in value:
+            if isinstance(value, dict):
+                raise SpecError(self.src, _join(fld, "model"), "nothing (missing)", " | ".join(MODEL_PARAMETERS))
+            raise self.fail(fld, value, "a mapping with model and its parameters")
+        model = self.choice(value["model"], _join(fld, "model"), tuple(MODEL_PARAMETERS))
+        names = MODEL_PARAMETERS[model]
+        optional = ("damping_exponent",) if model == "hunt_crossley" else ()
+        self.mapping(value, fld, ("model",) + names, optional)
+        params = {k: self.number(value[k], _join(fld, k), positive=True) for k in names}
+        de = self.choice(value.get("damping_exponent", "beta"), _join(fld, "damping_exponent"), DAMPING_EXPONENTS)
+        return Contact(model=model, params=MappingProxyType(params), damping_exponent=de)
+
+    def poles(self, value: Any, fld: str, model: str) -> tuple[complex, ...]:
+        if not isinstance(value, list):
+            raise self.fail(fld, value, "a list of continuous-time poles [rad/s]")
+        poles = []
+        for i, p in enumerate(value):
+            f = f"{fld}[{i}]"
+            if isinstance(p, str) and _COMPLEX.match(p):
+                c = complex(p.replace(" ", ""))
+            elif isinstance(p, str):
+                raise self.fail(f, p, "a real number or a complex one written like -5+2j")
+            else:
+                c = complex(self.number(p, f))
+            if not (math.isfinite(c.real) and math.isfinite(c.imag)):
+                raise self.fail(f, p, "a finite pole")
+            if not c.real < 0:
+                raise self.fail(f, p, "a stable pole: real part < 0")
+            poles.append(c)
+        n = MODEL_ORDER.get(model)
+        if n is not None and len(poles) != n:
+            raise SpecError(self.src, fld, f"{len(poles)} poles", f"exactly {n}, one per state of the {model} plant")
+        rest = sorted((p for p in poles if p.imag != 0), key=lambda c: (c.real, abs(c.imag), c.imag))
+        for a, b in zip(rest[::2], rest[1::2]):
+            if a != b.conjugate():
+                break
+        else:
+            if len(rest) % 2 == 0:
+                return tuple(poles)
+        raise SpecError(self.src, fld, "complex poles without their conjugates", "complex poles in conjugate pairs")
+
+    def observer(self, value: Any) -> Observer:
+        o = self.mapping(value, "observer", ("Qx", "Qp", "R"), ("gain", "P0"))
+        gain = self.choice(o.get("gain", "steady_state"), "observer.gain", GAINS)
+        if "P0" in o and gain != "time_varying":
+            raise SpecError(self.src, "observer.P0", "P0 with gain: steady_state", "P0 only with gain: time_varying")
+        return Observer(Qx=self.number(o["Qx"], "observer.Qx", positive=True),
+                        Qp=self.number(o["Qp"], "observer.Qp", positive=True),
+                        R=self.number(o["R"], "observer.R", positive=True),
+                        gain=gain, P0=self.number(o.get("P0", 1.0), "observer.P0", positive=True))
+
+    def limits(self, value: Any) -> Limits:
+        if value is None:
+            return Limits()
+        lim = self.mapping(value, "limits", (), ("u_max", "force_max"))
+        return Limits(
+            u_max=self.number(lim["u_max"], "limits.u_max", positive=True) if "u_max" in lim else None,
+            force_max=self.number(lim["force_max"], "limits.force_max", positive=True) if "force_max" in lim else None)
+
+    def simulation(self, value: Any, contact: Contact, force: float) -> Simulation:
+        s = self.mapping({} if value is None else value, "simulation", (),
+                         ("tissue", "duration", "reference", "noise_std", "seed"))
+        tissue = self.contact(s["tissue"], "simulation.tissue") if "tissue" in s else contact
+        if tissue.model == "maxwell":
+            raise SpecError(self.src, "simulation.tissue.model", "maxwell",
+                            "a law with a static equilibrium (Maxwell cannot hold the initial force)")
+        duration = self.number(s.get("duration", 6.0), "simulation.duration", positive=True)
+        ref = self.mapping(s.get("reference", {}) or {}, "simulation.reference", (), ("initial", "final", "step_time"))
+        reference = Reference(
+            initial=self.number(ref.get("initial", 0.1 * force), "simulation.reference.initial", positive=True),
+            final=self.number(ref.get("final", force), "simulation.reference.final", positive=True),
+            step_time=self.number(ref.get("step_time", 0.5), "simulation.reference.step_time", nonneg=True))
+        if reference.step_time >= duration:
+            raise self.fail("simulation.reference.step_time", ref.get("step_time", 0.5),
+                            f"a time before the end of the run (duration {duration:g} s)")
+        noise = self.number(s.get("noise_std", 0.0), "simulation.noise_std", nonneg=True)
+        seed = s.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise self.fail("simulation.seed", seed, "an integer >= 0")
+        return Simulation(tissue=tissue, duration=duration, reference=reference, noise_std=noise, seed=seed)
+
+
+def _join(prefix: str, key: str) -> str:
+    return f"{prefix}.{key}" if prefix else key
+
+
+def _show(value: Any) -> str:
+    text = repr(value) if not isinstance(value, (dict, list)) else type(value).__name__
+    text = text.replace("\n", " ")
+    return text if len(text) <= 60 else text[:57] + "..."

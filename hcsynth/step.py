@@ -1,0 +1,269 @@
+"""The AOB sample (method.md sec. 5) as straight-line arithmetic, and the Python reference.
+
+One sample k, in this order:
+
+1. predict  xa_pred = Phi_a xa(k-1) + Gamma_a u(k-1)       (u: the command applied)
+2. correct  xa(k)   = xa_pred + K (y(k) - C_a xa_pred)        (filter form)
+3. control  u(k)    = Lr r(k) - [L 1] xa(k)
+
+:func:`program` turns a :class:`~hcsynth.design.Design` into a list of assignments
+whose right-hand sides are sums of products, with every exactly-zero term dropped
+and every unit factor folded away. The generated C prints exactly these
+assignments, and :class:`ReferenceController` evaluates exactly these assignments
+in the same order, in IEEE double or (emulated with numpy.float32) single
+precision, so the Python reference and the compiled controller agree bit for bit.
+
+Safety rules, shared with the generated code (issue #3):
+
+- a non-finite y or r never reaches the state: the step returns the last command
+  and sets ``FAULT_NONFINITE_INPUT``;
+- y above ``limits.force_max`` sets ``FAULT_FORCE_LIMIT`` (the step still runs);
+- with ``limits.u_max`` the command is saturated and ``FAULT_SATURATED`` set; the
+  observer predicts with the command actually applied, so the active state does
+  not wind up;
+- a non-finite result (overflow from huge inputs) is discarded: the state is kept,
+  the last command returned and ``FAULT_NUMERIC`` set.
+
+Fault bits are sticky from ``init`` on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+FAULT_NONFINITE_INPUT = 1
+FAULT_FORCE_LIMIT = 2
+FAULT_SATURATED = 4
+FAULT_NUMERIC = 8
+FAULT_BITS = (
+    ("NONFINITE_INPUT", FAULT_NONFINITE_INPUT, "y or r was NaN or infinite: sample ignored, last command returned"),
+    ("FORCE_LIMIT", FAULT_FORCE_LIMIT, "measured force above limits.force_max"),
+    ("SATURATED", FAULT_SATURATED, "command clamped to +-limits.u_max"),
+    ("NUMERIC", FAULT_NUMERIC, "non-finite result discarded: state kept, last command returned"),
+)
+
+
+@dataclass(frozen=True)
+class Term:
+    """coef * a * b; ``a`` and ``b`` are variable names or None (a constant term)."""
+
+    coef: float
+    a: str | None = None
+    b: str | None = None
+
+
+@dataclass(frozen=True)
+class Assign:
+    """target = sum of terms (left to right), or target = 1 / terms[0].a when ``recip``."""
+
+    target: str
+    terms: tuple[Term, ...]
+    recip: bool = False
+
+
+@dataclass(frozen=True)
+class Program:
+    """Straight-line arithmetic of one sample.
+
+    ``state`` lists the state variable names (augmented estimate ``xa{i}``,
+    packed covariance ``P{i}_{j}`` for the time-varying gain) and ``next_state``
+    the variables holding their values after the sample; ``command`` is the
+    unsaturated command. Inputs are ``y`` and ``r``; ``u`` is the last applied
+    command.
+    """
+
+    assigns: tuple[Assign, ...]
+    state: tuple[str, ...]
+    next_state: tuple[str, ...]
+    command: str
+
+    def operation_count(self) -> dict:
+        """Multiplies, adds (and subtracts) and divides of one sample."""
+        mul = add = div = 0
+        for a in self.assigns:
+            if a.recip:
+                div += 1
+                continue
+            for t in a.terms:
+                mul += (t.coef not in (1.0, -1.0)) + (t.a is not None and t.b is not None)
+            add += len(a.terms) - 1
+            add += a.terms[0].coef == -1.0 and len(a.terms) == 1  # a lone negation counts as one
+        return {"mul": mul, "add": add, "div": div}
+
+
+def _lin(pairs) -> tuple[Term, ...]:
+    """Terms from (coef, a[, b]) tuples, dropping exact zeros."""
+    out = []
+    for p in pairs:
+        coef, a, b = (tuple(p) + (None, None))[:3]
+        if coef != 0.0:
+            out.append(Term(float(coef), a, b))
+    return tuple(out)
+
+
+def _tri(i: int, j: int) -> str:
+    return f"P{min(i, j)}_{max(i, j)}"
+
+
+def program(d) -> Program:
+    """The straight-line sample of design ``d`` (steady-state or time-varying gain)."""
+    n = d.order
+    m = n + 1
+    Phi, Gamma = d.discrete.Phi, d.discrete.Gamma[:, 0]
+    out: list[Assign] = []
+    state = [f"xa{i}" for i in range(m)]
+    next_state = [f"xn{i}" for i in range(m)]
+    time_varying = d.spec.observer.gain == "time_varying"
+
+    if time_varying:  # eq. 35 on the packed upper triangle of P, before the correction
+        Pa = d.Phi_a
+        for i in range(m):  # T = Phi_a P
+            for k in range(m):
+                out.append(Assign(f"T{i}_{k}", _lin((Pa[i, l], _tri(l, k)) for l in range(m))))
+        for i in range(m):  # P1 = T Phi_a' + Q  (upper triangle)
+            for j in range(i, m):
+                terms = [(Pa[j, l], f"T{i}_{l}") for l in range(m)] + [(d.Q[i, j], None)]
+                out.append(Assign(f"S{i}_{j}", _lin(terms)))
+        out.append(Assign("den", _lin([(1.0, "S0_0"), (d.R, None)])))
+        out.append(Assign("den_inv", (Term(1.0, "den"),), recip=True))
+        for i in range(m):
+            out.append(Assign(f"K{i}", _lin([(1.0, f"S0_{i}", "den_inv")])))
+        for i in range(m):  # P = P1 - K C_a P1
+            for j in range(i, m):
+                out.append(Assign(f"Pn{i}_{j}", _lin([(1.0, f"S{i}_{j}"), (-1.0, f"K{i}", f"S0_{j}")])))
+        state += [_tri(i, j) for i in range(m) for j in range(i, m)]
+        next_state += [f"Pn{i}_{j}" for i in range(m) for j in range(i, m)]
+
+    # 1. predict: Phi_a xa + Gamma_a u = Phi x + Gamma (p + u); the active state is kept
+    out.append(Assign("w", _lin([(1.0, f"xa{n}"), (1.0, "u")])))
+    pred = []
+    for i in range(n):
+        out.append(Assign(f"xp{i}", _lin([(Phi[i, j], f"xa{j}") for j in range(n)] + [(Gamma[i], "w")])))
+        pred.append(f"xp{i}")
+    pred.append(f"xa{n}")
+    # 2. correct with the innovation y - C_a xa_pred (C_a = [1 0 ... 0]: the first state is F)
+    out.append(Assign("e", _lin([(1.0, "y"), (-1.0, pred[0])])))
+    for i in range(m):
+        gain = (1.0, f"K{i}", "e") if time_varying else (d.kalman_gain[i, 0], "e")
+        out.append(Assign(f"xn{i}", _lin([(1.0, pred[i]), gain])))
+    # 3. control: Lr r - [L 1] xa
+    L = d.L_aug[0]
+    out.append(Assign("v", _lin([(d.Lr, "r")] + [(-L[i], f"xn{i}") for i in range(m)])))
+    return Program(assigns=tuple(out), state=tuple(state), next_state=tuple(next_state), command="v")
+
+
+def initial_state(d, y0: float) -> dict:
+    """xa(0) = [y0, 0, ..., 0], P(0) = P0 I (method.md sec. 5)."""
+    m = d.order + 1
+    s = {f"xa{i}": 0.0 for i in range(m)}
+    s["xa0"] = y0
+    if d.spec.observer.gain == "time_varying":
+        for i in range(m):
+            for j in range(i, m):
+                s[_tri(i, j)] = d.spec.observer.P0 if i == j else 0.0
+    return s
+
+
+class ReferenceController:
+    """The Python reference of the generated controller: same arithmetic, same order.
+
+    Parameters
+    ----------
+    d : Design
+    precision : "double" or "float" (default: the spec's ``codegen.precision``).
+    """
+
+    def __init__(self, d, precision: str | None = None):
+        self.design = d
+        self.precision = precision or d.spec.precision
+        self.prog = program(d)
+        self._real = np.float32 if self.precision == "float" else float
+        real = self._real
+        self._code = [(a.target, a.recip, [_term_code(t, i > 0, real) for i, t in enumerate(a.terms)])
+                      for a in self.prog.assigns]
+        lim = d.spec.limits
+        self.u_max = None if lim.u_max is None else real(lim.u_max)
+        self.force_max = None if lim.force_max is None else real(lim.force_max)
+        self.state: dict = {}
+        self.u = real(0.0)
+        self.faults = 0
+
+    def init(self, y0: float) -> None:
+        real = self._real
+        if not math.isfinite(float(y0)):
+            y0 = 0.0
+        self.state = {k: real(v) for k, v in initial_state(self.design, float(y0)).items()}
+        self.u = real(0.0)
+        self.faults = 0
+
+    def _evaluate(self, env: dict) -> None:
+        real = self._real
+        for target, recip, terms in self._code:
+            if recip:
+                env[target] = real(1.0) / env[terms[0][3]]
+                continue
+            acc = None
+            for sub, c, unit, a, b in terms:
+                if a is None:
+                    val = c
+                else:
+                    val = env[a] if unit else c * env[a]
+                    if unit and c < 0:
+                        val = -val
+                    if b is not None:
+                        val = val * env[b]
+                acc = val if acc is None else (acc - val if sub else acc + val)
+            env[target] = acc
+
+    def step(self, y: float, r: float) -> float:
+        """One sample: returns the command u(k) (never NaN or Inf)."""
+        real = self._real
+        y, r = real(y), real(r)
+        if not (_finite(y) and _finite(r)):
+            self.faults |= FAULT_NONFINITE_INPUT
+            return self.u
+        if self.force_max is not None and y > self.force_max:
+            self.faults |= FAULT_FORCE_LIMIT
+        env = dict(self.state)
+        env["y"], env["r"], env["u"] = y, r, self.u
+        with np.errstate(all="ignore"):
+            self._evaluate(env)
+        v = env[self.prog.command]
+        if self.u_max is not None:
+            if v > self.u_max:
+                v = self.u_max
+                self.faults |= FAULT_SATURATED
+            elif v < -self.u_max:
+                v = -self.u_max
+                self.faults |= FAULT_SATURATED
+        nxt = [env[k] for k in self.prog.next_state]
+        if not (_finite(v) and all(_finite(x) for x in nxt)):
+            self.faults |= FAULT_NUMERIC
+            return self.u
+        for k, x in zip(self.prog.state, nxt):
+            self.state[k] = x
+        self.u = v
+        return v
+
+    @property
+    def active_state(self) -> float:
+        """The active state p (last component of the augmented estimate)."""
+        return float(self.state[f"xa{self.design.order}"])
+
+    def estimate(self) -> np.ndarray:
+        return np.array([float(self.state[f"xa{i}"]) for i in range(self.design.order + 1)])
+
+
+def _term_code(t: Term, later: bool, real) -> tuple:
+    """(subtract, coefficient, unit, a, b): a later negative term is subtracted by magnitude,
+    exactly as the C printer writes ``acc - c*a``; a unit coefficient is no multiply."""
+    sub = later and t.coef < 0
+    c = -t.coef if sub else t.coef
+    return sub, real(c), abs(c) == 1.0, t.a, t.b
+
+
+def _finite(v) -> bool:
+    return math.isfinite(float(v))
