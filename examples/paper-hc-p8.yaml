@@ -1,0 +1,29 @@
+# Paper Sec. 5.2: Hunt-Crossley of eq. 39, linearized at 5 N controller, pole p = 8 rad/s,
+# simulated against the paper's Hunt-Crossley tissue (eq. 39).
+name: paper_hc_p8
+sample_time: 0.001
+robot:
+  velocity_damping: 0.05
+contact:
+  model: hunt_crossley
+  K: 2000.0
+  lambda: 40000.0
+  beta: 1.23
+operating_point:
+  force: 5.0
+design:
+  poles: [-8.0, -8.0]
+observer:
+  Qx: 1.0e-6
+  Qp: 1.0e-2
+  R: 0.005
+limits:
+  u_max: 50.0
+  force_max: 15.0
+simulation:
+  tissue: {model: hunt_crossley, K: 2000.0, lambda: 40000.0, beta: 1.23}
+  duration: 6.0
+  reference: {initial: 0.5, final: 5.0, step_time: 0.5}
+  noise_std: 0.0
+codegen:
+  precision: double

@@ -1,0 +1,121 @@
+"""The command line: parses arguments, calls the pipeline, prints. No numerics here."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import sys
+
+from . import __version__
+from .errors import HcsynthError, SpecError, VerificationError
+
+EXAMPLE = "examples/paper-hc-p5.yaml"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad argument on one line, exit code 2."""
+
+    def error(self, message):  # noqa: D401 - argparse API
+        raise SpecError("<arguments>", self.prog, message, f"see '{self.prog} --help'")
+
+
+def _load(path):
+    from .design import design
+    from .spec import load_spec
+
+    return design(load_spec(path))
+
+
+def cmd_design(a) -> int:
+    from . import report
+
+    d = _load(a.spec)
+    for w in report.warnings_for(d):
+        print(w, file=sys.stderr)
+    if a.plot:
+        from .plots import design_plot
+
+        design_plot(a.plot, d)
+    if a.json:
+        print(json.dumps(report.design_json(d), indent=2))
+    else:
+        print(report.design_text(d))
+    return 0
+
+
+def cmd_simulate(a) -> int:
+    from . import report
+    from .simulate import metrics, simulate
+
+    d = _load(a.spec)
+    for w in report.warnings_for(d):
+        print(w, file=sys.stderr)
+    tr = simulate(d)
+    m = metrics(tr, d.spec.simulation.reference)
+    if a.csv:
+        from .files import write_text
+
+        buf = io.StringIO()
+        buf.write("t,r,F,u\n")
+        for row in zip(tr.t, tr.r, tr.F, tr.u):
+            buf.write(",".join(repr(float(v)) for v in row) + "\n")
+        write_text(a.csv, buf.getvalue())
+    if a.plot:
+        from .plots import simulation_plot
+
+        simulation_plot(a.plot, d, tr, d.spec.simulation.tissue)
+    if a.json:
+        print(json.dumps(m, indent=2))
+    else:
+        print(report.simulate_text(d, m, d.spec.simulation.tissue))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="hcsynth", description="Hunt-Crossley force-controller synthesis: YAML spec in, "
+                                            "verified embeddable C out.",
+                epilog=f"example: hcsynth design {EXAMPLE}")
+    p.add_argument("--version", action="version", version=f"hcsynth {__version__}")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
+    sub.required = True
+
+    d = sub.add_parser("design", help="linearization, plant, gains, margins",
+                       description="Linearize the contact at the operating force, place the poles, "
+                                   "compute the active observer and the stability margins.",
+                       epilog=f"example: hcsynth design {EXAMPLE} --json")
+    d.add_argument("spec", help="YAML spec file")
+    d.add_argument("--json", action="store_true", help="print the contract's JSON keys")
+    d.add_argument("--plot", metavar="FILE.png", help="Bode plot of the loop with the margins, and the pole map")
+    d.set_defaults(func=cmd_design)
+
+    s = sub.add_parser("simulate", help="closed loop against the spec's (nonlinear) tissue",
+                       description="Simulate the controller against simulation.tissue and report "
+                                   "rise time, overshoot, MFE and STD.",
+                       epilog=f"example: hcsynth simulate {EXAMPLE} --plot step.png")
+    s.add_argument("spec", help="YAML spec file")
+    s.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    s.add_argument("--csv", metavar="FILE", help="write the trajectory (columns t,r,F,u)")
+    s.add_argument("--plot", metavar="FILE.png", help="force, command and active state against time")
+    s.set_defaults(func=cmd_simulate)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return args.func(args)
+    except VerificationError as e:
+        print(f"hcsynth: verification failed: {e}", file=sys.stderr)
+        return 1
+    except HcsynthError as e:
+        print(f"hcsynth: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hcsynth: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0

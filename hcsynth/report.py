@@ -1,0 +1,111 @@
+"""What the commands print: the contract's JSON keys and the human summaries."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def _rows(a) -> list:
+    return np.asarray(a, dtype=float).tolist()
+
+
+def _num(v):
+    """JSON has no inf or NaN: an infinite margin is reported as null."""
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def design_json(d) -> dict:
+    """``hcsynth design --json`` (contract: order, linearization, A..Gamma, L, Lr, ...)."""
+    lin = d.linearization
+    mg = d.margins
+    return {
+        "name": d.spec.name,
+        "model": d.spec.contact.model,
+        "order": d.order,
+        "sample_time": d.sample_time,
+        "linearization": ({"x_s": lin.x_s, "K_tilde": lin.K_tilde, "lambda_tilde": lin.lambda_tilde,
+                           "offset": lin.offset} if d.spec.contact.model == "hunt_crossley" else None),
+        "A": _rows(d.plant.A), "B": _rows(d.plant.B), "C": _rows(d.plant.C),
+        "Phi": _rows(d.discrete.Phi), "Gamma": _rows(d.discrete.Gamma),
+        "L": _rows(d.L), "Lr": d.Lr,
+        "kalman_gain": _rows(d.kalman_gain),
+        "margins": {"gain_margin_db": _num(mg.gain_margin_db), "phase_margin_deg": _num(mg.phase_margin_deg),
+                    "gain_crossover_rad_s": _num(mg.gain_crossover_rad_s),
+                    "phase_crossover_rad_s": _num(mg.phase_crossover_rad_s)},
+        "closed_loop_poles": [[p.real, p.imag] for p in d.closed_loop_poles],
+        "requested_poles": [[p.real, p.imag] for p in d.poles_s],
+    }
+
+
+def _vec(a, fmt: str = "{:.6g}") -> str:
+    return "[" + ", ".join(fmt.format(v) for v in np.ravel(a)) + "]"
+
+
+def _complex(p: complex) -> str:
+    if abs(p.imag) < 1e-9 * max(1.0, abs(p.real)):
+        return f"{p.real:.4g}"
+    return f"{p.real:.4g}{p.imag:+.4g}j"
+
+
+def _margin(v, unit: str) -> str:
+    return "inf" if not math.isfinite(v) else f"{v:.2f} {unit}"
+
+
+def design_text(d) -> str:
+    s = d.spec
+    lin = d.linearization
+    mg = d.margins
+    lines = [f"{s.name}: {s.contact.model} design at F_d = {s.force:g} N, Ts = {s.sample_time * 1e3:g} ms, "
+             f"Kv = {s.velocity_damping:g} 1/s ({s.source})"]
+    lines.append(f"  linearization   x_s = {lin.x_s * 1e3:.6g} mm, K_tilde = {lin.K_tilde:.6g} N/m, "
+                 f"lambda_tilde = {lin.lambda_tilde:.6g} N s/m, offset = {lin.offset:.6g} N")
+    num = " ".join(f"{c:+.6g}" for c in d.plant.num)
+    den = " ".join(f"{c:+.6g}" for c in d.plant.den)
+    lines.append(f"  plant G(s)      num [{num}] / den [{den}]  (order {d.order})")
+    lines.append(f"  poles           s = {', '.join(_complex(p) for p in d.poles_s)} rad/s")
+    lines.append(f"  feedback        L = {_vec(d.L)}, Lr = {d.Lr:.6g}")
+    lines.append(f"  observer        Qx = {s.observer.Qx:g}, Qp = {s.observer.Qp:g}, R = {s.observer.R:g}, "
+                 f"gain = {s.observer.gain}; steady-state K = {_vec(d.kalman_gain)}")
+    wgc = "-" if mg.gain_crossover_rad_s is None else f"{mg.gain_crossover_rad_s:.4g} rad/s"
+    wpc = "-" if mg.phase_crossover_rad_s is None else f"{mg.phase_crossover_rad_s:.4g} rad/s"
+    lines.append(f"  margins         GM = {_margin(mg.gain_margin_db, 'dB')} (at {wpc}), "
+                 f"PM = {_margin(mg.phase_margin_deg, 'deg')} (at {wgc})")
+    lines.append(f"  closed loop     {', '.join(_complex(p) for p in d.closed_loop_poles)} rad/s")
+    return "\n".join(lines)
+
+
+def simulate_text(d, m: dict, tissue) -> str:
+    s = d.spec
+    ref = s.simulation.reference
+    rise = "not reached" if m["rise_time_s"] is None else f"{m['rise_time_s']:.4f} s"
+    return "\n".join([
+        f"{s.name}: {s.contact.model} controller against a {tissue.model} tissue, "
+        f"r = {ref.initial:g} -> {ref.final:g} N at {ref.step_time:g} s, {s.simulation.duration:g} s",
+        f"  rise time (10-90 %)  {rise}",
+        f"  overshoot            {m['overshoot_n']:.4f} N",
+        f"  MFE / STD            {m['mfe_n']:.4f} N / {m['std_n']:.4f} N",
+        f"  peak                 {m['peak_n']:.4f} N",
+        f"  final error          {m['final_error_n']:+.2e} N",
+    ])
+
+
+def warnings_for(d, generating: bool = False) -> list[str]:
+    """Designs that are legal but unwise: they pass, with a clear warning."""
+    s = d.spec
+    out = []
+    mg = d.margins
+    if mg.gain_margin_db < 10:
+        out.append(f"gain margin {mg.gain_margin_db:.2f} dB is under 10 dB")
+    if mg.phase_margin_deg < 30:
+        out.append(f"phase margin {mg.phase_margin_deg:.2f} deg is under 30 deg")
+    fast = [p for p in d.poles_s if abs(p) > 0.1 * 2 * math.pi / s.sample_time]
+    if fast:
+        out.append(f"poles {', '.join(_complex(p) for p in fast)} rad/s are faster than a tenth of the sample rate")
+    if generating and s.limits.u_max is None:
+        out.append("no limits.u_max: the generated controller will not saturate its command")
+    return [f"{s.source}: warning: {w}" for w in out]
