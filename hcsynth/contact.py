@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from .errors import DesignError
-from .spec import Contact
+from .spec import MAXWELL_REASON, Contact
 
 
 @dataclass(frozen=True)
@@ -83,18 +83,16 @@ def equilibrium(lw: Law, force: float, field: str = "operating_point.force", sou
     never evaluated at x < 0.
     """
     if lw.contact.model == "maxwell":
-        raise DesignError(source, field.replace("operating_point.force", "contact.model"),
-                          "maxwell has no static stiffness (F -> 0 at constant x): a constant force set-point "
-                          "cannot be held, so no controller can be designed on it; use kelvin_voigt, "
-                          "kelvin_boltzmann, hunt_crossley or elastic")
-    x = ca.SX.sym("x")
+        raise DesignError(source, field.replace("operating_point.force", "contact.model"), MAXWELL_REASON)
+    # dimensionless: x = x0 * xi with x0 = force / K, residual relative to the force
+    xi = ca.SX.sym("xi")
     fd = ca.SX.sym("fd")
-    g = lw.rhs(x, 0) - fd
-    solver = ca.rootfinder("equilibrium", "newton", {"x": x, "p": fd, "g": g},
-                           {"abstol": 1e-15, "max_iter": 200, "error_on_fail": False})
     x0 = force / lw.contact.params["K"]
-    x_s = float(solver(x0, force))
-    residual = float(ca.Function("res", [x, fd], [g])(x_s, force))
+    g = lw.rhs(x0 * xi, 0) / fd - 1.0
+    solver = ca.rootfinder("equilibrium", "newton", {"x": xi, "p": fd, "g": g},
+                           {"abstol": 1e-15, "abstolStep": 1e-16, "max_iter": 200, "error_on_fail": False})
+    x_s = x0 * float(solver(1.0, force))
+    residual = force * float(ca.Function("residual", [xi, fd], [g])(x_s / x0, force))
     if not (x_s > 0 and abs(residual) <= 1e-9 * max(1.0, force)):
         raise DesignError(source, field, f"no equilibrium indentation found for {force!r} N "
                                          f"(residual {residual:.3g} N)")

@@ -18,7 +18,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from .errors import SpecError
+from .errors import DesignError, SpecError
 
 NAME_PATTERN = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
 
@@ -36,6 +36,9 @@ MODEL_ORDER: Mapping[str, int] = MappingProxyType({
 })
 DAMPING_EXPONENTS = ("beta", "beta_minus_1")
 GAINS = ("steady_state", "time_varying")
+MAXWELL_REASON = ("maxwell has no static stiffness (F -> 0 at constant x): a constant force set-point cannot be "
+                  "held, so no controller can be designed on it; design on kelvin_voigt, kelvin_boltzmann, "
+                  "hunt_crossley or elastic (maxwell stays available as a law to identify)")
 PRECISIONS = ("double", "float")
 
 _COMPLEX = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*[-+]\s*(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?j\s*$")
@@ -238,6 +241,8 @@ class _Parser:
         robot = self.mapping(d["robot"], "robot", ("velocity_damping",))
         kv = self.number(robot["velocity_damping"], "robot.velocity_damping", nonneg=True)
         contact = self.contact(d["contact"], "contact")
+        if contact.model == "maxwell":
+            raise DesignError(self.src, "contact.model", MAXWELL_REASON)
         op = self.mapping(d["operating_point"], "operating_point", ("force",))
         force = self.number(op["force"], "operating_point.force", positive=True)
         design = self.mapping(d["design"], "design", ("poles",))

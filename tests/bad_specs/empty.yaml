@@ -1,0 +1,2 @@
+# bad spec: an empty file (comments only)
+# expect-field: <file>

@@ -1,0 +1,3 @@
+# bad spec: Latin-1 bytes
+# expect-field: <file>
+name: café

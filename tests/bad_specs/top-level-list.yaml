@@ -1,0 +1,4 @@
+# bad spec: a list instead of a mapping
+# expect-field: <top>
+- name
+- sample_time

@@ -1,0 +1,3 @@
+# bad spec: a bare string
+# expect-field: <top>
+just some text

@@ -1,0 +1,4 @@
+# bad spec: unclosed flow sequence
+# expect-field: <yaml>
+name: [unclosed
+sample_time: 0.001

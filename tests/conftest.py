@@ -1,0 +1,74 @@
+"""Shared helpers: the example specs, and specs built from small overrides."""
+
+from __future__ import annotations
+
+import copy
+import os
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+sys.path.insert(0, str(ROOT))
+
+from hcsynth.design import design  # noqa: E402
+from hcsynth.spec import load_spec, parse_spec  # noqa: E402
+
+HC_TISSUE = {"model": "hunt_crossley", "K": 2000.0, "lambda": 40000.0, "beta": 1.23}
+BASE = {
+    "name": "t_hc",
+    "sample_time": 0.001,
+    "robot": {"velocity_damping": 0.05},
+    "contact": dict(HC_TISSUE),
+    "operating_point": {"force": 5.0},
+    "design": {"poles": [-5.0, -5.0]},
+    "observer": {"Qx": 1.0e-6, "Qp": 1.0e-2, "R": 0.005},
+}
+CONTACTS = {
+    "hunt_crossley": dict(HC_TISSUE),
+    "kelvin_boltzmann": {"model": "kelvin_boltzmann", "K": 636.05, "eta": 156.92, "gamma": 0.052},
+    "kelvin_voigt": {"model": "kelvin_voigt", "K": 629.11, "b": 112.72},
+    "elastic": {"model": "elastic", "K": 628.92},
+}
+
+
+def spec_dict(**over) -> dict:
+    d = copy.deepcopy(BASE)
+    for k, v in over.items():
+        d[k] = v
+    return d
+
+
+def make_spec(model: str = "hunt_crossley", poles=None, **over):
+    d = spec_dict(**over)
+    d["contact"] = dict(CONTACTS[model]) if "contact" not in over else over["contact"]
+    if poles is None:
+        poles = [-5.0, -5.0, -25.0] if d["contact"]["model"] == "kelvin_boltzmann" else [-5.0, -5.0]
+    d["design"] = {"poles": poles}
+    return parse_spec(yaml.safe_dump(d), source="<test>")
+
+
+def make_design(model: str = "hunt_crossley", poles=None, **over):
+    return design(make_spec(model, poles, **over))
+
+
+def example_paths():
+    return sorted(EXAMPLES.glob("*.yaml"))
+
+
+@pytest.fixture(scope="session")
+def example_designs():
+    return {p.stem: design(load_spec(p)) for p in example_paths()}
+
+
+def run_cli(*args, cwd=None):
+    """Run the CLI in a subprocess, as a user would: (returncode, stdout, stderr)."""
+    import subprocess
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.run([sys.executable, str(ROOT / "cli.py"), *map(str, args)], capture_output=True, text=True,
+                       cwd=cwd or ROOT, env=env, timeout=600)
+    return p.returncode, p.stdout, p.stderr

@@ -1,0 +1,115 @@
+"""The command line as a user meets it: JSON keys, exit codes, one-line errors."""
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from conftest import EXAMPLES, ROOT, run_cli
+
+BAD = Path(__file__).parent / "bad_specs"
+BAD_SPECS = sorted(p for p in BAD.iterdir() if p.suffix == ".yaml")
+DESIGN_KEYS = {"order", "linearization", "A", "B", "C", "Phi", "Gamma", "L", "Lr", "kalman_gain", "margins",
+               "closed_loop_poles"}
+SIM_KEYS = {"rise_time_s", "overshoot_n", "mfe_n", "std_n", "peak_n", "final_error_n"}
+
+
+def expected_field(path: Path) -> str:
+    if path.is_dir():
+        return "<file>"
+    for line in path.read_bytes().decode("latin-1").splitlines():
+        if line.startswith("# expect-field:"):
+            return line.split(":", 1)[1].strip()
+    raise AssertionError(f"{path} names no expected field")
+
+
+def test_the_corpus_has_at_least_30_bad_specs():
+    assert len(BAD_SPECS) >= 30
+
+
+@pytest.mark.parametrize("path", BAD_SPECS, ids=lambda p: p.stem)
+def test_bad_spec_exits_2_with_one_line_naming_file_and_field(path, tmp_path):
+    out_csv, out_png = tmp_path / "t.csv", tmp_path / "t.png"
+    code, out, err = run_cli("simulate", path, "--csv", out_csv, "--plot", out_png)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    assert str(path) in lines[0] or path.name in lines[0]
+    assert expected_field(path) in lines[0]
+    assert out == ""
+    assert list(tmp_path.iterdir()) == []  # nothing written, not even a temporary file
+    assert not Path("/tmp/hcsynth-pwned").exists()
+
+
+def test_design_json_carries_the_contract_keys():
+    code, out, err = run_cli("design", EXAMPLES / "paper-hc-p5.yaml", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert DESIGN_KEYS <= set(d)
+    assert d["order"] == 2
+    assert set(d["linearization"]) == {"x_s", "K_tilde", "lambda_tilde", "offset"}
+    assert set(d["margins"]) == {"gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
+                                 "phase_crossover_rad_s"}
+    assert len(d["kalman_gain"]) == 3 and len(d["L"]) == 1 and len(d["L"][0]) == 2
+    assert all(len(p) == 2 for p in d["closed_loop_poles"])
+
+
+def test_design_json_of_a_linear_model_has_no_linearization():
+    code, out, _ = run_cli("design", EXAMPLES / "paper-kb-p5.yaml", "--json")
+    d = json.loads(out)
+    assert code == 0 and d["linearization"] is None and d["order"] == 3
+
+
+def test_simulate_json_csv_and_plot(tmp_path):
+    csv, png = tmp_path / "run.csv", tmp_path / "run.png"
+    code, out, err = run_cli("simulate", EXAMPLES / "paper-hc-p5.yaml", "--json", "--csv", csv, "--plot", png)
+    assert code == 0, err
+    m = json.loads(out)
+    assert SIM_KEYS == set(m)
+    rows = csv.read_text().splitlines()
+    assert rows[0] == "t,r,F,u" and len(rows) == 6001
+    assert abs(float(rows[-1].split(",")[2]) - 5.0) < 0.05
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10000
+
+
+def test_design_plot_is_a_png(tmp_path):
+    png = tmp_path / "bode.png"
+    code, out, err = run_cli("design", EXAMPLES / "paper-kb-p5.yaml", "--plot", png)
+    assert code == 0, err
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10000
+    assert "margins" in out
+
+
+def test_human_output_is_a_readable_summary():
+    code, out, _ = run_cli("simulate", EXAMPLES / "paper-hc-p5.yaml")
+    assert code == 0
+    for word in ("rise time", "overshoot", "MFE", "STD"):
+        assert word in out
+
+
+def test_bad_arguments_are_one_line_and_exit_2():
+    code, out, err = run_cli("design")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    code, out, err = run_cli("frobnicate", "x.yaml")
+    assert code == 2 and len(err.strip().splitlines()) == 1
+
+
+def test_missing_spec_file():
+    code, _, err = run_cli("design", "no/such/spec.yaml")
+    assert code == 2 and "no/such/spec.yaml" in err and len(err.strip().splitlines()) == 1
+
+
+def test_unwritable_output_is_one_line(tmp_path):
+    code, _, err = run_cli("simulate", EXAMPLES / "paper-hc-p5.yaml", "--csv", tmp_path / "nope" / "x.csv")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_version_and_module_entry_point():
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.run([sys.executable, "-m", "hcsynth", "--version"], capture_output=True, text=True, env=env)
+    assert p.returncode == 0 and p.stdout.startswith("hcsynth ")

@@ -1,0 +1,60 @@
+"""Linearization equals the closed forms of method.md sec. 2 (eq. 9-11)."""
+
+import math
+
+import pytest
+
+from hcsynth.contact import equilibrium, law, linearize
+from hcsynth.errors import DesignError
+from hcsynth.spec import Contact
+
+FORCES = [0.5, 2.0, 5.0, 10.0, 15.0, 20.0]
+
+
+def rel(a, b):
+    return abs(a - b) / abs(b)
+
+
+@pytest.mark.parametrize("force", FORCES)
+@pytest.mark.parametrize("K,lam,beta", [(2000.0, 40000.0, 1.23), (1732.23, 41891.57, 1.3), (500.0, 100.0, 0.9)])
+def test_hunt_crossley_linearization_matches_eq_9_to_11(force, K, lam, beta):
+    lin = linearize(Contact("hunt_crossley", {"K": K, "lambda": lam, "beta": beta}), force)
+    x_s = (force / K) ** (1 / beta)  # eq. 9
+    assert rel(lin.x_s, x_s) < 1e-10
+    assert rel(lin.K_tilde, K * beta * x_s ** (beta - 1)) < 1e-10  # eq. 10
+    assert rel(lin.lambda_tilde, lam * x_s**beta) < 1e-10  # damping x^beta (method.md sec. 1)
+    assert rel(lin.offset, (1 - beta) * force) < 1e-9  # eq. 11
+    assert lin.lag == 0.0
+
+
+@pytest.mark.parametrize("force", FORCES)
+def test_hunt_crossley_eq6_damping_exponent_is_an_explicit_option(force):
+    K, lam, beta = 2000.0, 40000.0, 1.23
+    lin = linearize(Contact("hunt_crossley", {"K": K, "lambda": lam, "beta": beta}, "beta_minus_1"), force)
+    x_s = (force / K) ** (1 / beta)
+    assert rel(lin.lambda_tilde, lam * x_s ** (beta - 1)) < 1e-10
+    assert rel(lin.K_tilde, K * beta * x_s ** (beta - 1)) < 1e-10
+
+
+@pytest.mark.parametrize("force", FORCES)
+def test_linear_laws_linearize_to_their_own_coefficients(force):
+    kv = linearize(Contact("kelvin_voigt", {"K": 629.11, "b": 112.72}), force)
+    assert rel(kv.x_s, force / 629.11) < 1e-12 and kv.K_tilde == pytest.approx(629.11, rel=1e-14)
+    assert kv.lambda_tilde == pytest.approx(112.72, rel=1e-14) and abs(kv.offset) < 1e-12
+    kb = linearize(Contact("kelvin_boltzmann", {"K": 636.05, "eta": 156.92, "gamma": 0.052}), force)
+    assert rel(kb.x_s, force / 636.05) < 1e-12 and kb.lag == 0.052
+    assert kb.K_tilde == pytest.approx(636.05, rel=1e-14) and kb.lambda_tilde == pytest.approx(156.92, rel=1e-14)
+    el = linearize(Contact("elastic", {"K": 628.92}), force)
+    assert el.lambda_tilde == 0.0 and rel(el.x_s, force / 628.92) < 1e-12
+
+
+def test_maxwell_design_is_refused_with_the_reason():
+    with pytest.raises(DesignError, match="no static stiffness"):
+        linearize(Contact("maxwell", {"b": 349.58, "alpha": 0.27}), 5.0)
+
+
+def test_hunt_crossley_law_is_table_1():
+    lw = law(Contact("hunt_crossley", {"K": 2000.0, "lambda": 40000.0, "beta": 1.23}))
+    x, xd = 0.006, 0.01
+    assert float(lw.rhs(x, xd)) == pytest.approx(2000 * x**1.23 + 40000 * x**1.23 * xd, rel=1e-14)
+    assert equilibrium(lw, 5.0) == pytest.approx(math.pow(5 / 2000, 1 / 1.23), rel=1e-12)

@@ -1,0 +1,101 @@
+"""Closed-loop simulation against nonlinear tissue (method.md sec. 7)."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from hcsynth.simulate import Tissue, metrics, simulate
+from hcsynth.spec import Contact, Reference
+
+from conftest import HC_TISSUE, example_paths, make_design
+
+EXAMPLES = [p.stem for p in example_paths()]
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
+def test_each_example_tracks_its_step_to_under_one_percent(name, example_designs):
+    d = example_designs[name]
+    tr = simulate(d)
+    ref = d.spec.simulation.reference
+    m = metrics(tr, ref)
+    assert abs(m["final_error_n"]) < 0.01 * ref.final
+    # the initial level too, just before the step. Not for Kelvin-Boltzmann: its observer
+    # starts at xa = [y0, 0, 0, 0] (method.md sec. 5) while the rest state has x2 = (Kv + 1/gamma) y0,
+    # and the slow p = 2 design loses contact for most of the first second recovering from it.
+    if d.spec.contact.model != "kelvin_boltzmann":
+        k = int(ref.step_time / d.sample_time) - 1
+        assert abs(tr.F[k] - ref.initial) < 0.01 * ref.initial + 0.01
+    assert m["rise_time_s"] is not None and m["rise_time_s"] > 0
+
+
+@pytest.mark.parametrize("name", ["paper-hc-p2", "paper-hc-p5", "paper-hc-p8"])
+def test_hc_design_still_tracks_a_tissue_30_percent_stiffer(name, example_designs):
+    d = example_designs[name]
+    stiff = Contact("hunt_crossley", {"K": 1.3 * HC_TISSUE["K"], "lambda": HC_TISSUE["lambda"],
+                                      "beta": HC_TISSUE["beta"]})
+    tr = simulate(d, tissue=stiff)
+    m = metrics(tr, d.spec.simulation.reference)
+    assert abs(m["final_error_n"]) < 0.05  # 1 % of 5 N
+    nominal = simulate(d)
+    assert np.max(np.abs(tr.F - nominal.F)) > 1e-3  # the tissue really is another one
+    assert m["overshoot_n"] < 0.05
+
+
+def test_noise_with_a_fixed_seed_is_reproducible_and_changes_with_the_seed():
+    d = make_design()
+    a = simulate(d, noise_std=0.01, seed=7)
+    b = simulate(d, noise_std=0.01, seed=7)
+    c = simulate(d, noise_std=0.01, seed=8)
+    assert np.array_equal(a.F, b.F) and np.array_equal(a.u, b.u)
+    assert not np.array_equal(a.F, c.F)
+    assert np.std(a.y - a.F) == pytest.approx(0.01, rel=0.1)
+
+
+@pytest.mark.parametrize("contact", [Contact("hunt_crossley", {"K": 2000.0, "lambda": 40000.0, "beta": 1.23}),
+                                     Contact("kelvin_boltzmann", {"K": 636.05, "eta": 156.92, "gamma": 0.052})])
+def test_one_sample_is_integrated_exactly(contact):
+    """The exact ZOH transition equals a tight numerical integration of xdd = U - Kv xd (+ KB)."""
+    kv, ts, U = 0.05, 1e-3, 0.7
+    tis = Tissue(contact, kv, ts)
+    s0 = tis.rest_state(0.5) + (np.array([0.0, 0.01, 0.0]) if tis.law.lag else np.array([0.0, 0.01]))
+    p = contact.params
+
+    def f(t, s):
+        ds = [s[1], U - kv * s[1]]
+        if tis.law.lag:
+            ds.append((p["K"] * s[0] + p["eta"] * s[1] - s[2]) / p["gamma"])
+        return ds
+
+    sol = solve_ivp(f, (0, ts), s0, rtol=1e-13, atol=1e-16, method="DOP853")
+    assert np.allclose(tis.advance(s0, U), sol.y[:, -1], rtol=1e-10, atol=1e-15)
+
+
+def test_tissue_never_pulls_and_is_zero_out_of_contact():
+    tis = Tissue(Contact("hunt_crossley", {"K": 2000.0, "lambda": 40000.0, "beta": 1.23}), 0.05, 1e-3)
+    assert tis.force(np.array([-0.001, -1.0])) == 0.0
+    assert tis.force(np.array([0.001, -10.0])) == 0.0  # damping would pull: clipped at 0
+    assert tis.force(np.array([0.001, 0.0])) == pytest.approx(2000 * 0.001**1.23)
+
+
+def test_metrics_on_a_known_trajectory():
+    """A first-order response F = 1 + 4 (1 - e^{-t/tau}) after the step: rise time tau ln 9."""
+    from hcsynth.simulate import Trajectory
+
+    ts, tau = 1e-4, 0.2
+    t = np.arange(0, 3, ts)
+    r = np.where(t >= 0.5, 5.0, 1.0)
+    F = np.where(t >= 0.5, 1.0 + 4.0 * (1 - np.exp(-(t - 0.5) / tau)), 1.0)
+    z = np.zeros_like(t)
+    m = metrics(Trajectory(t, r, F, F, z, z, z, 0), Reference(1.0, 5.0, 0.5))
+    assert m["rise_time_s"] == pytest.approx(tau * math.log(9), abs=2 * ts)
+    assert m["overshoot_n"] == 0.0
+    assert m["mfe_n"] == pytest.approx(np.mean(np.abs(F - r)))
+    assert m["peak_n"] == pytest.approx(F.max())
+
+
+def test_kelvin_boltzmann_tissue_is_supported():
+    d = make_design("kelvin_boltzmann")
+    tr = simulate(d, tissue=Contact("kelvin_boltzmann", {"K": 636.05, "eta": 156.92, "gamma": 0.052}))
+    assert abs(tr.F[-1] - 5.0) < 0.05

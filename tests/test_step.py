@@ -1,0 +1,138 @@
+"""The reference step (straight-line program) against the matrix form of method.md sec. 5."""
+
+import math
+
+import numpy as np
+import pytest
+
+from hcsynth.step import (FAULT_FORCE_LIMIT, FAULT_NONFINITE_INPUT, FAULT_NUMERIC, FAULT_SATURATED,
+                          ReferenceController, program)
+
+from conftest import make_design
+
+
+class MatrixAOB:
+    """method.md sec. 5 written with matrices: the oracle of the straight-line program."""
+
+    def __init__(self, d, time_varying=False):
+        self.d = d
+        self.tv = time_varying
+
+    def init(self, y0):
+        m = self.d.order + 1
+        self.xa = np.zeros((m, 1))
+        self.xa[0, 0] = y0
+        self.u = 0.0
+        self.P = self.d.spec.observer.P0 * np.eye(m)
+
+    def step(self, y, r):
+        d = self.d
+        xp = d.Phi_a @ self.xa + d.Gamma_a * self.u
+        if self.tv:
+            P1 = d.Phi_a @ self.P @ d.Phi_a.T + d.Q
+            K = P1 @ d.C_a.T / (float((d.C_a @ P1 @ d.C_a.T)[0, 0]) + d.R)
+            self.P = P1 - K @ d.C_a @ P1
+        else:
+            K = d.kalman_gain
+        self.xa = xp + K * (y - float((d.C_a @ xp)[0, 0]))
+        self.u = d.Lr * r - float((d.L_aug @ self.xa)[0, 0])
+        return self.u
+
+
+@pytest.mark.parametrize("model", ["hunt_crossley", "kelvin_boltzmann", "elastic"])
+@pytest.mark.parametrize("gain", ["steady_state", "time_varying"])
+def test_program_equals_the_matrix_form(model, gain):
+    obs = {"Qx": 1e-6, "Qp": 1e-2, "R": 0.005, "gain": gain}
+    if gain == "time_varying":
+        obs["P0"] = 0.5
+    d = make_design(model, observer=obs)
+    ref, oracle = ReferenceController(d), MatrixAOB(d, gain == "time_varying")
+    rng = np.random.default_rng(1)
+    ref.init(0.5)
+    oracle.init(0.5)
+    for k in range(3000):
+        y = 0.5 + 4.5 * (k > 200) + 0.05 * rng.standard_normal()
+        r = 0.5 + 4.5 * (k > 100)
+        a, b = ref.step(y, r), oracle.step(y, r)
+        assert a == pytest.approx(b, rel=1e-10, abs=1e-12)
+
+
+def test_zero_and_unit_terms_are_folded_away():
+    d = make_design("hunt_crossley")
+    prog = program(d)
+    for a in prog.assigns:
+        for t in a.terms:
+            assert t.coef != 0.0
+    # HC: Phi = [[e^-KvTs, .], [0, 1]]: xp1 = xa1 + Gamma1 w, one multiply
+    xp1 = next(a for a in prog.assigns if a.target == "xp1")
+    assert [(t.coef, t.a) for t in xp1.terms][0] == (1.0, "xa1") and len(xp1.terms) == 2
+    ops = prog.operation_count()
+    n, m = 2, 3
+    dense = (n * (n + 1) + m + (m + 1)) * 2  # a dense predict, correct, control (mul + add)
+    assert ops["mul"] + ops["add"] < dense
+
+
+def test_non_finite_input_never_reaches_the_state():
+    d = make_design()
+    c = ReferenceController(d)
+    c.init(0.5)
+    u1 = c.step(0.6, 5.0)
+    before = dict(c.state)
+    for bad in (math.nan, math.inf, -math.inf):
+        assert c.step(bad, 5.0) == u1
+        assert c.step(0.6, bad) == u1
+    assert c.state == before
+    assert c.faults == FAULT_NONFINITE_INPUT
+
+
+def test_saturation_and_no_windup_of_the_active_state():
+    lim = {"u_max": 0.05}
+    d = make_design(limits=lim)
+    free = make_design()
+    c, f = ReferenceController(d), ReferenceController(free)
+    c.init(0.5)
+    f.init(0.5)
+    for _ in range(2000):  # blocked: the force never follows (e.g. the tool against a stop)
+        u = c.step(0.5, 5.0)
+        f.step(0.5, 5.0)
+        assert abs(u) <= 0.05
+    assert c.faults & FAULT_SATURATED
+    # the observer predicted with the applied command: its estimate of the command's effect
+    # stays bounded, while the unsaturated one keeps integrating
+    assert abs(c.active_state) < abs(f.active_state)
+
+
+def test_force_limit_sets_its_bit_and_the_step_still_runs():
+    d = make_design(limits={"force_max": 15.0})
+    c = ReferenceController(d)
+    c.init(0.5)
+    c.step(14.9, 5.0)
+    assert c.faults == 0
+    c.step(15.1, 5.0)
+    assert c.faults == FAULT_FORCE_LIMIT
+
+
+def test_overflow_is_discarded():
+    d = make_design()
+    c = ReferenceController(d)
+    c.init(0.5)
+    c.step(0.5, 0.5)
+    before = dict(c.state)
+    u = c.step(1e308, 1e308)
+    assert math.isfinite(u)
+    assert c.faults & FAULT_NUMERIC
+    assert c.state == before
+
+
+def test_float_reference_is_single_precision_and_close_to_double():
+    d = make_design()
+    c32, c64 = ReferenceController(d, "float"), ReferenceController(d, "double")
+    c32.init(0.5)
+    c64.init(0.5)
+    worst = 0.0
+    for k in range(2000):
+        y = 0.5 + 0.001 * k
+        a, b = c32.step(y, 5.0), c64.step(y, 5.0)
+        assert isinstance(a, np.float32)
+        worst = max(worst, abs(float(a) - b))
+    assert worst < 1e-4
