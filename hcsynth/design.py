@@ -140,6 +140,7 @@ class Design:
     L: np.ndarray  # 1 x n state feedback, eq. 27
     Lr: float  # reference gain
     Phi_a: np.ndarray
+    Phi_a_minus_I: np.ndarray  # Phi_a - I, accurate: the step's delta form
     Gamma_a: np.ndarray
     C_a: np.ndarray
     Q: np.ndarray
@@ -182,6 +183,9 @@ def design(spec: Spec) -> Design:
     Lr = reference_gain(dp.Phi, dp.Gamma, dp.C, L)
     Phi_a, Gamma_a, C_a = augment(dp)
     n = plant.order
+    Da = np.zeros_like(Phi_a)
+    Da[:n, :n] = dp.Phi_minus_I
+    Da[:n, n:] = dp.Gamma
     ob = spec.observer
     Q = np.diag([ob.Qx] * n + [ob.Qp])
     P = filter_dare(Phi_a, C_a, Q, ob.R)
@@ -192,6 +196,7 @@ def design(spec: Spec) -> Design:
     zs = np.linalg.eigvals(Acl)
     cl = tuple(sorted((complex(np.log(complex(z)) / ts) for z in zs), key=lambda s: (s.real, s.imag)))
     return Design(spec=spec, linearization=lin, plant=plant, discrete=dp, poles_s=tuple(spec.poles),
-                  poles_z=poles_z, L=_frozen(L), Lr=Lr, Phi_a=_frozen(Phi_a), Gamma_a=_frozen(Gamma_a),
+                  poles_z=poles_z, L=_frozen(L), Lr=Lr, Phi_a=_frozen(Phi_a),
+                  Phi_a_minus_I=_frozen(Da), Gamma_a=_frozen(Gamma_a),
                   C_a=_frozen(C_a), Q=_frozen(Q), R=ob.R, P_prior=_frozen(P), kalman_gain=_frozen(K),
                   margins=mg, closed_loop_poles=cl)

@@ -43,6 +43,7 @@ class DiscretePlant:
     Gamma: np.ndarray  # n x 1
     C: np.ndarray
     sample_time: float
+    Phi_minus_I: np.ndarray  # Phi - I, accurate where Phi is close to I (the step's delta form)
 
 
 def _frozen(a) -> np.ndarray:
@@ -80,41 +81,53 @@ def continuous_plant(lin: Linearization, velocity_damping: float) -> Plant:
     return observable_canonical(num, den)
 
 
-def expm(M) -> ca.DM:
-    """Matrix exponential in CasADi: scaling and squaring of the Taylor series (eq. 26).
+def expm_minus_identity(M) -> ca.DM:
+    """expm(M) - I, accurate even where expm(M) is close to I (fast sampling).
 
-    ``casadi.expm`` needs a plugin the PyPI wheel lacks. The argument is scaled by
-    2^-s so that its infinity norm is at most 1/2, the series is summed to order 20
-    (truncation below 1e-25 relative), then squared s times.
+    Matrix exponential in CasADi by scaling and squaring of the Taylor series
+    (eq. 26): ``casadi.expm`` needs a plugin the PyPI wheel lacks. M is scaled by 2^-s
+    so that its infinity norm is at most 1/2; D = sum_{k>=1} X^k / k! is summed to
+    order 20 (truncation below 1e-25 relative) and squared s times as
+    (I + D)^2 - I = 2 D + D^2, never forming I + D, so entries like
+    exp(-Kv Ts) - 1 keep their relative accuracy.
     """
     M = ca.DM(M)
     n = M.shape[0]
     norm = float(ca.norm_inf(M))
     s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0 else 0
     X = M / 2.0**s
-    E = ca.DM.eye(n)
+    D = ca.DM.zeros(n, n)
     term = ca.DM.eye(n)
     for k in range(1, 21):
         term = ca.mtimes(term, X) / k
-        E = E + term
+        D = D + term
     for _ in range(s):
-        E = ca.mtimes(E, E)
-    return E
+        D = 2 * D + ca.mtimes(D, D)
+    return D
 
 
-def zoh_augmented(A, B, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH discretization: expm([[A, B], [0, 0]] Ts) = [[Phi, Gamma], [0, I]]."""
+def expm(M) -> ca.DM:
+    """Matrix exponential (see :func:`expm_minus_identity`)."""
+    return ca.DM.eye(ca.DM(M).shape[0]) + expm_minus_identity(M)
+
+
+def zoh_augmented(A, B, sample_time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ZOH discretization: expm([[A, B], [0, 0]] Ts) = [[Phi, Gamma], [0, I]].
+
+    Returns Phi, Gamma and Phi - I (the latter accurate to its own relative precision).
+    """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A
     M[:n, n:] = B
-    E = np.array(expm(M * sample_time))
-    return E[:n, :n], E[:n, n:]
+    D = np.array(expm_minus_identity(M * sample_time))
+    return np.eye(n) + D[:n, :n], D[:n, n:], D[:n, :n]
 
 
 def discretize(plant: Plant, sample_time: float) -> DiscretePlant:
     """Zero-order-hold discretization of ``plant`` at ``sample_time`` (eq. 25-26)."""
-    Phi, Gamma = zoh_augmented(plant.A, plant.B, sample_time)
-    return DiscretePlant(Phi=_frozen(Phi), Gamma=_frozen(Gamma), C=plant.C, sample_time=sample_time)
+    Phi, Gamma, D = zoh_augmented(plant.A, plant.B, sample_time)
+    return DiscretePlant(Phi=_frozen(Phi), Gamma=_frozen(Gamma), C=plant.C, sample_time=sample_time,
+                         Phi_minus_I=_frozen(D))

@@ -72,11 +72,14 @@ class Trajectory:
 
 
 def simulate(d, tissue: Contact | None = None, reference: Reference | None = None, duration: float | None = None,
-             noise_std: float | None = None, seed: int | None = None, precision: str | None = None) -> Trajectory:
-    """Run the design's controller (the Python reference step) against a tissue.
+             noise_std: float | None = None, seed: int | None = None, precision: str | None = None,
+             controller=None) -> Trajectory:
+    """Run the design's controller against a tissue.
 
     Every argument defaults to the spec's ``simulation`` block. The tissue starts at
-    rest at its equilibrium for the initial reference.
+    rest at its equilibrium for the initial reference. ``controller`` (default: the
+    Python reference step in ``precision``) is anything with ``init(y0)``,
+    ``step(y, r)``, ``active_state`` and ``faults``, e.g. a compiled controller.
     """
     sim = d.spec.simulation
     tissue = tissue or sim.tissue
@@ -89,7 +92,7 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
     plant = Tissue(tissue, d.spec.velocity_damping, ts)
     rng = np.random.default_rng(seed)
     noise = noise_std * rng.standard_normal(n) if noise_std > 0 else np.zeros(n)
-    ctrl = ReferenceController(d, precision)
+    ctrl = controller if controller is not None else ReferenceController(d, precision)
     t = np.arange(n) * ts
     r = np.where(t >= reference.step_time, reference.final, reference.initial)
     F = np.empty(n)

@@ -183,6 +183,11 @@ def parse_spec(text: str, source: str = "<spec>") -> Spec:
     """Validate spec text (YAML, loaded with ``safe_load``)."""
     try:
         data = yaml.safe_load(text)
+    except yaml.constructor.ConstructorError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else "?"
+        raise SpecError(source, "<yaml>", f"a YAML tag that would construct an object at {where}",
+                        "plain YAML: mappings, lists, numbers and strings") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "?"

@@ -109,24 +109,36 @@ def _tri(i: int, j: int) -> str:
 
 
 def program(d) -> Program:
-    """The straight-line sample of design ``d`` (steady-state or time-varying gain)."""
+    """The straight-line sample of design ``d`` (steady-state or time-varying gain).
+
+    Products with Phi_a are written in delta form, xa + ((Phi_a - I) xa + ...): at
+    1 kHz Phi_a is within 1e-4 of I, and rounding Phi_a itself to float would move
+    exp(-Kv Ts) - 1 by about 0.1 %; its delta keeps full relative precision.
+    """
     n = d.order
     m = n + 1
-    Phi, Gamma = d.discrete.Phi, d.discrete.Gamma[:, 0]
+    D, Gamma = d.Phi_a_minus_I, d.discrete.Gamma[:, 0]
     out: list[Assign] = []
     state = [f"xa{i}" for i in range(m)]
     next_state = [f"xn{i}" for i in range(m)]
     time_varying = d.spec.observer.gain == "time_varying"
 
+    def plus(target: str, base: str, pairs) -> None:
+        """target = base + (sum of pairs), the sum formed first."""
+        terms = _lin(pairs)
+        if len(terms) <= 1:
+            out.append(Assign(target, (Term(1.0, base),) + terms))
+        else:
+            out.append(Assign(f"d{target}", terms))
+            out.append(Assign(target, (Term(1.0, base), Term(1.0, f"d{target}"))))
+
     if time_varying:  # eq. 35 on the packed upper triangle of P, before the correction
-        Pa = d.Phi_a
-        for i in range(m):  # T = Phi_a P
+        for i in range(m):  # T = Phi_a P = P + D P
             for k in range(m):
-                out.append(Assign(f"T{i}_{k}", _lin((Pa[i, l], _tri(l, k)) for l in range(m))))
-        for i in range(m):  # P1 = T Phi_a' + Q  (upper triangle)
+                plus(f"T{i}_{k}", _tri(i, k), ((D[i, l], _tri(l, k)) for l in range(m)))
+        for i in range(m):  # P1 = T Phi_a' + Q = T + T D' + Q  (upper triangle)
             for j in range(i, m):
-                terms = [(Pa[j, l], f"T{i}_{l}") for l in range(m)] + [(d.Q[i, j], None)]
-                out.append(Assign(f"S{i}_{j}", _lin(terms)))
+                plus(f"S{i}_{j}", f"T{i}_{j}", [(D[j, l], f"T{i}_{l}") for l in range(m)] + [(d.Q[i, j], None)])
         out.append(Assign("den", _lin([(1.0, "S0_0"), (d.R, None)])))
         out.append(Assign("den_inv", (Term(1.0, "den"),), recip=True))
         for i in range(m):
@@ -137,11 +149,11 @@ def program(d) -> Program:
         state += [_tri(i, j) for i in range(m) for j in range(i, m)]
         next_state += [f"Pn{i}_{j}" for i in range(m) for j in range(i, m)]
 
-    # 1. predict: Phi_a xa + Gamma_a u = Phi x + Gamma (p + u); the active state is kept
+    # 1. predict: Phi_a xa + Gamma_a u = x + ((Phi - I) x + Gamma (p + u)); the active state is kept
     out.append(Assign("w", _lin([(1.0, f"xa{n}"), (1.0, "u")])))
     pred = []
     for i in range(n):
-        out.append(Assign(f"xp{i}", _lin([(Phi[i, j], f"xa{j}") for j in range(n)] + [(Gamma[i], "w")])))
+        plus(f"xp{i}", f"xa{i}", [(D[i, j], f"xa{j}") for j in range(n)] + [(Gamma[i], "w")])
         pred.append(f"xp{i}")
     pred.append(f"xa{n}")
     # 2. correct with the innovation y - C_a xa_pred (C_a = [1 0 ... 0]: the first state is F)
@@ -193,11 +205,13 @@ class ReferenceController:
 
     def init(self, y0: float) -> None:
         real = self._real
-        if not math.isfinite(float(y0)):
-            y0 = 0.0
+        y0 = real(y0)
+        self.faults = 0
+        if not _finite(y0):
+            y0 = real(0.0)
+            self.faults = FAULT_NONFINITE_INPUT
         self.state = {k: real(v) for k, v in initial_state(self.design, float(y0)).items()}
         self.u = real(0.0)
-        self.faults = 0
 
     def _evaluate(self, env: dict) -> None:
         real = self._real
