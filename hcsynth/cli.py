@@ -73,6 +73,41 @@ def cmd_simulate(a) -> int:
     return 0
 
 
+def cmd_generate(a) -> int:
+    from . import codegen, report
+    from .spec import load_spec
+    from .design import design
+
+    d = design(load_spec(a.spec))
+    for w in report.warnings_for(d, generating=True):
+        print(w, file=sys.stderr)
+    files = codegen.render(d, a.target, a.precision)
+    for path in codegen.write(files, a.output, force=a.force):
+        print(path)
+    return 0
+
+
+def cmd_verify(a) -> int:
+    from .progress import Progress
+    from .verify import verify
+
+    d = _load(a.spec)
+    targets = ("c", "eigen") if a.target == "all" else (a.target,)
+    results = verify(d, targets, a.precision, progress=Progress(a.quiet))
+    print(f"{d.spec.name}: compiled controller against the Python reference")
+    print(f"  {'target':<7} {'precision':<9} {'case':<26} {'steps':>6} {'max |du|':>10} {'rel. range':>10} "
+          f"{'tolerance':>9}  faults  verdict")
+    for c in results:
+        print(f"  {c.target:<7} {c.precision:<9} {c.case:<26} {c.steps:>6} {c.max_abs_diff:>10.3g} "
+              f"{c.max_rel_diff:>10.3g} {c.tolerance:>9.0e}  {'equal' if c.faults_equal else 'DIFFER':<6}  "
+              f"{'ok' if c.ok else 'FAIL'}")
+    bad = [c for c in results if not c.ok]
+    if bad:
+        raise VerificationError(f"{a.spec}: {len(bad)} of {len(results)} comparisons over tolerance "
+                                f"(worst {max(c.max_rel_diff for c in bad):.3g} relative)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="hcsynth", description="Hunt-Crossley force-controller synthesis: YAML spec in, "
                                             "verified embeddable C out.",
@@ -99,6 +134,29 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--csv", metavar="FILE", help="write the trajectory (columns t,r,F,u)")
     s.add_argument("--plot", metavar="FILE.png", help="force, command and active state against time")
     s.set_defaults(func=cmd_simulate)
+
+    g = sub.add_parser("generate", help="write the controller's C (or C++/Eigen) sources",
+                       description="Generate the embeddable controller. Writes into a temporary folder first; "
+                                   "refuses a folder holding files hcsynth did not write or edited since, "
+                                   "unless --force.",
+                       epilog=f"example: hcsynth generate {EXAMPLE} -o build/hc_p5")
+    g.add_argument("spec", help="YAML spec file")
+    g.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write into")
+    g.add_argument("--target", choices=("c", "eigen"), default="c", help="c (C99, default) or eigen (C++17)")
+    g.add_argument("--precision", choices=("double", "float"), help="override codegen.precision")
+    g.add_argument("--force", action="store_true", help="overwrite foreign or hand-edited files")
+    g.set_defaults(func=cmd_generate)
+
+    v = sub.add_parser("verify", help="compile the generated controller and compare it with the Python reference",
+                       description="Generate, compile with the system compiler (strict warnings), and run the "
+                                   "compiled controller in the spec's closed loop and on a replay of faults and "
+                                   "random inputs. Exit 1 if any difference is over tolerance.",
+                       epilog=f"example: hcsynth verify {EXAMPLE} --target all")
+    v.add_argument("spec", help="YAML spec file")
+    v.add_argument("--target", choices=("c", "eigen", "all"), default="c")
+    v.add_argument("--precision", choices=("double", "float"), help="override codegen.precision")
+    v.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    v.set_defaults(func=cmd_verify)
     return p
 
 

@@ -13,6 +13,7 @@ byte-identical files.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import re
@@ -35,23 +36,25 @@ _CONTENT_RE = re.compile(r"^ \* content sha256: ([0-9a-f]{64})$", re.M)
 
 
 def template_dir() -> Path:
-    """``templates/`` of a checkout, else the copy installed as ``hcsynth.templates``."""
+    """$HCSYNTH_TEMPLATES, else ``templates/`` of a checkout, else the installed copy."""
+    env = os.environ.get("HCSYNTH_TEMPLATES")
+    if env:
+        return Path(env)
     here = Path(__file__).resolve().parent.parent / "templates"
     if (here / "c").is_dir():
         return here
     return Path(str(resources.files("hcsynth.templates")))
 
 
-_ENV: jinja2.Environment | None = None
+@functools.lru_cache(maxsize=4)
+def _environment(folder: str) -> jinja2.Environment:
+    return jinja2.Environment(loader=jinja2.FileSystemLoader(folder), undefined=jinja2.StrictUndefined,
+                              trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True, autoescape=False)
 
 
 def environment() -> jinja2.Environment:
-    global _ENV
-    if _ENV is None:
-        _ENV = jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir())),
-                                  undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
-                                  keep_trailing_newline=True, autoescape=False)
-    return _ENV
+    """The one template environment (per template folder)."""
+    return _environment(str(template_dir()))
 
 
 # ---------------------------------------------------------------------------------

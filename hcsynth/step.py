@@ -164,7 +164,19 @@ def program(d) -> Program:
     # 3. control: Lr r - [L 1] xa
     L = d.L_aug[0]
     out.append(Assign("v", _lin([(d.Lr, "r")] + [(-L[i], f"xn{i}") for i in range(m)])))
-    return Program(assigns=tuple(out), state=tuple(state), next_state=tuple(next_state), command="v")
+    return Program(assigns=_prune(out, set(next_state) | {"v"}), state=tuple(state),
+                   next_state=tuple(next_state), command="v")
+
+
+def _prune(assigns: list[Assign], outputs: set[str]) -> tuple[Assign, ...]:
+    """Drop assignments nothing reads (e.g. T entries met only by zero entries of Phi_a - I)."""
+    live = set(outputs)
+    kept = []
+    for a in reversed(assigns):
+        if a.target in live:
+            kept.append(a)
+            live.update(v for t in a.terms for v in (t.a, t.b) if v is not None)
+    return tuple(reversed(kept))
 
 
 def initial_state(d, y0: float) -> dict:
