@@ -270,8 +270,11 @@ def write(files: dict[str, str], out_dir: str, force: bool = False, _fail_after:
                 f"generated files edited by hand: {', '.join(changed)}" if changed else "") if x)
             raise SpecError(str(out), "-o", what, "a folder holding only unedited hcsynth output (or --force)")
     parent = out.resolve().parent
-    if not parent.is_dir():
-        raise SpecError(str(out), "-o", "a folder whose parent does not exist", "a path in an existing folder")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise SpecError(str(out), "-o", f"a folder that cannot be created ({e.strerror})",
+                        "a writable path") from None
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.hcsynth-", dir=str(parent)))
     try:
         for k, (fname, text) in enumerate(sorted(files.items())):
