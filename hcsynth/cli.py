@@ -108,6 +108,26 @@ def cmd_verify(a) -> int:
     return 0
 
 
+def cmd_compare(a) -> int:
+    from . import compare as cmp
+    from .progress import Progress
+
+    rows = cmp.compare(a.specs, progress=Progress(a.quiet))
+    if a.csv:
+        from .files import write_text
+
+        write_text(a.csv, cmp.csv_text(rows))
+    if a.plot:
+        from .plots import compare_plot
+
+        compare_plot(a.plot, rows)
+    if a.json:
+        print(json.dumps([r.as_dict() for r in rows], indent=2))
+    else:
+        print(cmp.table(rows))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="hcsynth", description="Hunt-Crossley force-controller synthesis: YAML spec in, "
                                             "verified embeddable C out.",
@@ -157,6 +177,18 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--precision", choices=("double", "float"), help="override codegen.precision")
     v.add_argument("--quiet", action="store_true", help="no progress on stderr")
     v.set_defaults(func=cmd_verify)
+
+    c = sub.add_parser("compare", help="one table of metrics and margins for several specs",
+                       description="Design and simulate each spec; print rise time, overshoot, MFE, STD and "
+                                   "the margins side by side. The paper's comparison of HC, Kelvin-Boltzmann "
+                                   "and elastic controllers: hcsynth compare examples/paper-*.yaml",
+                       epilog="example: hcsynth compare examples/paper-*.yaml --plot fig11.png")
+    c.add_argument("specs", nargs="+", metavar="SPEC", help="YAML spec files")
+    c.add_argument("--json", action="store_true", help="print the rows as JSON")
+    c.add_argument("--csv", metavar="FILE", help="write the table as CSV")
+    c.add_argument("--plot", metavar="FILE.png", help="one panel per pole: force against time per spec")
+    c.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    c.set_defaults(func=cmd_compare)
     return p
 
 

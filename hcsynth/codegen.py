@@ -43,7 +43,7 @@ def template_dir() -> Path:
     here = Path(__file__).resolve().parent.parent / "templates"
     if (here / "c").is_dir():
         return here
-    return Path(str(resources.files("hcsynth.templates")))
+    return Path(str(resources.files("hcsynth"))) / "templates"
 
 
 @functools.lru_cache(maxsize=4)

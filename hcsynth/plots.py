@@ -106,3 +106,34 @@ def design_plot(path: str, d) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=100)
     plt.close(fig)
+
+
+def compare_plot(path: str, rows) -> None:
+    """One panel per pole p: each spec's force against time over the reference (the paper's Fig. 11)."""
+    plt = _pyplot()
+    groups: dict[float, list] = {}
+    for r in rows:
+        groups.setdefault(round(r.pole_group, 9), []).append(r)
+    keys = sorted(groups)
+    fig, axes = plt.subplots(len(keys), 1, figsize=(9, 3.2 * len(keys)), squeeze=False, constrained_layout=True)
+    for ax, key in zip(axes[:, 0], keys):
+        first = groups[key][0].trajectory
+        refs = {}
+        for k, r in enumerate(groups[key]):
+            tr = r.trajectory
+            ref_key = (tuple(tr.r[:1]), tuple(tr.r[-1:]))
+            if ref_key not in refs:
+                refs[ref_key] = ax.plot(tr.t, tr.r, "k--", lw=1, label="reference" if not refs else None)
+            ax.plot(tr.t, tr.F, color=f"C{k}", lw=1.4,
+                    label=f"{r.design.spec.contact.model} ({r.design.spec.name})")
+        ax.set_title(f"p = {key:g} rad/s")
+        ax.set_ylabel("force [N]")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+        ax.set_xlim(first.t[0], first.t[-1])
+    axes[-1, 0].set_xlabel("time [s]")
+    tissues = sorted({r.design.spec.simulation.tissue.model for r in rows})
+    fig.suptitle(f"force control on a {', '.join(tissues)} tissue: controllers compared")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)

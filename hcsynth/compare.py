@@ -1,0 +1,84 @@
+"""Several designs side by side: metrics and margins per spec (the paper's Sec. 5.2)."""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+from .design import Design, design
+from .simulate import Trajectory, metrics, simulate
+from .spec import load_spec
+
+COLUMNS = ("name", "model", "poles", "rise_time_s", "overshoot_n", "mfe_n", "std_n",
+           "gain_margin_db", "phase_margin_deg")
+
+
+@dataclass(frozen=True)
+class Row:
+    file: str
+    design: Design
+    trajectory: Trajectory
+    metrics: dict
+
+    @property
+    def pole_group(self) -> float:
+        """The slowest pole's magnitude [rad/s]: the paper's "p"."""
+        return min(abs(p) for p in self.design.poles_s)
+
+    def as_dict(self) -> dict:
+        d, mg = self.design, self.design.margins
+        fin = lambda v: v if v is not None and math.isfinite(v) else None  # noqa: E731
+        return {
+            "file": self.file, "name": d.spec.name, "model": d.spec.contact.model,
+            "tissue": d.spec.simulation.tissue.model,
+            "poles": [[p.real, p.imag] for p in d.poles_s],
+            **self.metrics,
+            "gain_margin_db": fin(mg.gain_margin_db), "phase_margin_deg": fin(mg.phase_margin_deg),
+        }
+
+
+def compare(paths, progress=None) -> list[Row]:
+    """Design and simulate every spec (each against its own ``simulation`` block)."""
+    rows = []
+    for k, path in enumerate(paths, 1):
+        if progress:
+            progress(f"[{k}/{len(paths)}] {os.path.basename(str(path))}")
+        d = design(load_spec(path))
+        tr = simulate(d)
+        rows.append(Row(file=str(path), design=d, trajectory=tr, metrics=metrics(tr, d.spec.simulation.reference)))
+    return rows
+
+
+def table(rows: list[Row]) -> str:
+    """An aligned terminal table."""
+    head = ["spec", "model", "poles [rad/s]", "rise [s]", "overshoot [N]", "MFE [N]", "STD [N]", "GM [dB]",
+            "PM [deg]"]
+
+    def num(v, fmt):
+        return "-" if v is None or not math.isfinite(v) else format(v, fmt)
+
+    body = []
+    for r in rows:
+        d, m, mg = r.design, r.metrics, r.design.margins
+        poles = ", ".join(f"{p.real:g}" if p.imag == 0 else f"{p.real:g}{p.imag:+g}j" for p in d.poles_s)
+        body.append([d.spec.name, d.spec.contact.model, poles, num(m["rise_time_s"], ".4f"),
+                     num(m["overshoot_n"], ".4f"), num(m["mfe_n"], ".4f"), num(m["std_n"], ".4f"),
+                     num(mg.gain_margin_db, ".2f"), num(mg.phase_margin_deg, ".2f")])
+    widths = [max(len(x[i]) for x in [head] + body) for i in range(len(head))]
+    left = {0, 1, 2}
+
+    def line(cells):
+        return "  ".join(c.ljust(w) if i in left else c.rjust(w) for i, (c, w) in enumerate(zip(cells, widths)))
+
+    return "\n".join([line(head), line(["-" * w for w in widths])] + [line(b) for b in body])
+
+
+def csv_text(rows: list[Row]) -> str:
+    out = [",".join(COLUMNS)]
+    for r in rows:
+        d = r.as_dict()
+        poles = " ".join(f"{re:g}{im:+g}j" if im else f"{re:g}" for re, im in d["poles"])
+        vals = [d["name"], d["model"], poles] + ["" if d[c] is None else repr(d[c]) for c in COLUMNS[3:]]
+        out.append(",".join(vals))
+    return "\n".join(out) + "\n"
