@@ -128,6 +128,63 @@ def cmd_compare(a) -> int:
     return 0
 
 
+def cmd_identify(a) -> int:
+    from . import identify as idf
+    from .progress import Progress
+
+    data, fits = idf.identify(a.data, a.model, progress=Progress(a.quiet))
+    if a.emit_spec:
+        import yaml
+
+        from .files import write_text
+
+        candidates = [f for f in fits if f.model != "maxwell"] or fits
+        chosen = fits[0] if len(fits) == 1 else idf.selected(candidates)
+        write_text(a.emit_spec, "# identified by hcsynth from " + os.path.basename(a.data) + "\n"
+                   + yaml.safe_dump(idf.spec_for(chosen), sort_keys=False))
+    if a.plot:
+        from .plots import identify_plot
+
+        identify_plot(a.plot, data, fits)
+    if a.json:
+        print(json.dumps(idf.report(data, fits), indent=2))
+    else:
+        print(idf.text(data, fits))
+    return 0
+
+
+def cmd_relaxation_test(a) -> int:
+    from . import identify as idf
+    from .files import write_text
+
+    contact = _tissue_argument(a.tissue)
+    t, x, F = idf.synthetic_test(contact, noise_std=a.noise, seed=a.seed, sample_time=a.sample_time)
+    write_text(a.output, idf.csv_text(t, x, F))
+    print(f"{a.output}: {len(t)} samples of the relaxation protocol on {contact.model} "
+          f"({', '.join(f'{k} = {v:g}' for k, v in contact.params.items())}), noise {a.noise:g} N")
+    return 0
+
+
+def _tissue_argument(words):
+    """--tissue SPEC.yaml (its simulation.tissue) or --tissue MODEL NAME=VALUE ..."""
+    from .spec import MODEL_PARAMETERS, _Parser, load_spec
+
+    if len(words) == 1 and words[0].endswith((".yaml", ".yml")):
+        return load_spec(words[0]).simulation.tissue
+    model, params = words[0], {}
+    for w in words[1:]:
+        key, sep, value = w.partition("=")
+        if not sep:
+            raise SpecError("<arguments>", "--tissue", repr(w), "NAME=VALUE pairs after the model")
+        try:
+            params[key] = float(value)
+        except ValueError:
+            raise SpecError("<arguments>", f"--tissue {key}", repr(value), "a number") from None
+    if model not in MODEL_PARAMETERS:
+        raise SpecError("<arguments>", "--tissue", repr(model), "a spec file or one of " + ", ".join(MODEL_PARAMETERS))
+    return _Parser("<arguments>").contact({"model": model, **params}, "--tissue")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="hcsynth", description="Hunt-Crossley force-controller synthesis: YAML spec in, "
                                             "verified embeddable C out.",
@@ -189,6 +246,32 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--plot", metavar="FILE.png", help="one panel per pole: force against time per spec")
     c.add_argument("--quiet", action="store_true", help="no progress on stderr")
     c.set_defaults(func=cmd_compare)
+
+    i = sub.add_parser("identify", help="fit contact models to a relaxation test",
+                       description="Fit one contact law (or all) to a relaxation test with columns t,x,F "
+                                   "[s, m, N]: parameters, reconstruction MFE/STD, Kruskal-Wallis tests.",
+                       epilog="example: hcsynth identify test.csv --model all --plot fit.png --emit-spec tissue.yaml")
+    i.add_argument("data", metavar="DATA.csv", help="relaxation test, columns t,x,F with a header row")
+    i.add_argument("--model", required=True, choices=("elastic", "maxwell", "kelvin_voigt", "kelvin_boltzmann",
+                                                      "hunt_crossley", "all"))
+    i.add_argument("--json", action="store_true", help="print the fits as JSON")
+    i.add_argument("--plot", metavar="FILE.png", help="measured and reconstructed force, and the hysteresis")
+    i.add_argument("--emit-spec", metavar="FILE", help="write a spec designing on the fitted (selected) law")
+    i.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    i.set_defaults(func=cmd_identify)
+
+    r = sub.add_parser("relaxation-test", help="write a synthetic relaxation test",
+                       description="The paper's protocol (from 0.5 N contact, ramp 15 mm in 0.5 s, hold 20 s, "
+                                   "ramp back in 1 s) on a contact law, with optional sensor noise.",
+                       epilog="example: hcsynth relaxation-test --tissue hunt_crossley K=2000 lambda=40000 "
+                              "beta=1.23 --noise 0.01 -o hc.csv")
+    r.add_argument("--tissue", nargs="+", required=True, metavar="SPEC_OR_MODEL",
+                   help="a spec file (its simulation.tissue), or a model and NAME=VALUE parameters")
+    r.add_argument("-o", "--output", required=True, metavar="DATA.csv")
+    r.add_argument("--noise", type=float, default=0.0, help="Gaussian force noise [N] (default 0)")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--sample-time", type=float, default=1e-3, help="[s] (default 0.001)")
+    r.set_defaults(func=cmd_relaxation_test)
     return p
 
 

@@ -137,3 +137,38 @@ def compare_plot(path: str, rows) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=100)
     plt.close(fig)
+
+
+def identify_plot(path: str, data, fits) -> None:
+    """Measured and reconstructed forces (whole test and its transient) and the hysteresis (Fig. 5)."""
+    from .identify import TRANSIENT_S
+
+    plt = _pyplot()
+    fig, (ax_t, ax_z, ax_h) = plt.subplots(1, 3, figsize=(15, 4.8), constrained_layout=True)
+    s = data.start
+    t0 = data.t[s]
+    zoom = (data.t >= t0) & (data.t <= t0 + TRANSIENT_S)
+    for ax, sel in ((ax_t, slice(None)), (ax_z, zoom)):
+        ax.plot(data.t[sel], data.F[sel], color="0.55", lw=2.5, label="measured (offset removed)")
+    ax_h.plot(data.x[s:] * 1e3, data.F[s:], color="0.55", lw=2.5, label="measured")
+    for k, f in enumerate(fits):
+        ax_t.plot(data.t, f.reconstruction, color=f"C{k}", lw=1.2, label=f"{f.model} (MFE {f.mfe_n:.3f} N)")
+        ax_z.plot(data.t[zoom], f.reconstruction[zoom], color=f"C{k}", lw=1.2,
+                  label=f"{f.model} (MFE {f.transient_mfe_n:.3f} N)")
+        ax_h.plot(data.x[s:] * 1e3, f.reconstruction[s:], color=f"C{k}", lw=1.2, label=f.model)
+    for ax, title in ((ax_t, "measured and reconstructed force"),
+                      (ax_z, f"transient: first {TRANSIENT_S:g} s of contact")):
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("force [N]")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    ax_h.set_xlabel("indentation x [mm]")
+    ax_h.set_ylabel("force [N]")
+    ax_h.set_title("force-indentation hysteresis")
+    ax_h.grid(alpha=0.3)
+    ax_h.legend(fontsize=8)
+    fig.suptitle(f"identification: {data.source.rsplit('/', 1)[-1]}")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)
