@@ -75,18 +75,33 @@ def literal(v: float, precision: str) -> str:
 
 
 def c_expr(terms, var, lit) -> str:
-    """Print a sum of terms left to right, exactly as :class:`ReferenceController` evaluates it."""
-    out = ""
-    for i, t in enumerate(terms):
-        sub = i > 0 and t.coef < 0
-        c = -t.coef if sub else t.coef
+    """Print a sum in the order of :func:`hcsynth.step.tree`, parenthesized, exactly as the
+    Python reference evaluates it. ``a + (-c)*x`` is printed ``a - c*x``: the same number
+    in IEEE arithmetic (x - y is x + (-y), and (-c)*x is -(c*x))."""
+    from .step import Term, tree
+
+    def leaf(t, positive: bool = False) -> str:
+        c = abs(t.coef) if positive else t.coef
         if t.a is None:
-            body = lit(c)
+            return lit(c)
+        factors = "*".join([var(t.a)] + ([var(t.b)] if t.b else []))
+        if c == 1.0:
+            return factors
+        if c == -1.0:
+            return "-" + factors
+        return f"{lit(c)}*{factors}"
+
+    def node(n, top: bool = False) -> str:
+        if isinstance(n, Term):
+            return leaf(n)
+        left, right = n
+        if isinstance(right, Term) and right.coef < 0:
+            text = f"{node(left)} - {leaf(right, positive=True)}"
         else:
-            factors = "*".join([var(t.a)] + ([var(t.b)] if t.b else []))
-            body = factors if c == 1.0 else ("-" + factors if c == -1.0 else f"{lit(c)}*{factors}")
-        out = body if i == 0 else f"{out} {'-' if sub else '+'} {body}"
-    return out
+            text = f"{node(left)} + {node(right)}"
+        return text if top else f"({text})"
+
+    return node(tree(tuple(terms)), top=True)
 
 
 @dataclass(frozen=True)
@@ -180,6 +195,7 @@ def context(d, precision: str, spec_file: str) -> dict:
         "R": lit(d.R),
         "Lr": lit(d.Lr),
         "ops": prog.operation_count(),
+        **_one_step_context(d, time_varying, lit),
         "banner": {
             "version": __version__,
             "spec_file": spec_file,
@@ -195,6 +211,17 @@ def context(d, precision: str, spec_file: str) -> dict:
                        f"force_max = {'none' if lim.force_max is None else _fmt(lim.force_max)}"),
         },
     }
+
+
+def _one_step_context(d, time_varying: bool, lit) -> dict:
+    """The steady-state one-step matrices for the Eigen target (column-major literals)."""
+    if time_varying:
+        return {}
+    from .step import one_step
+
+    Mv, ga, c_x, c_u, c_e = one_step(d)
+    return {"Mv": [lit(v) for v in np.ravel(Mv, order="F")], "ga": [lit(v) for v in ga],
+            "c_x": [lit(v) for v in c_x], "c_u": lit(c_u), "c_e": lit(c_e)}
 
 
 def files_for(target: str, name: str) -> list[tuple[str, str]]:

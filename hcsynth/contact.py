@@ -36,30 +36,33 @@ class Law:
         return self.lag == 0.0
 
 
+def _hc_damping_power(p, damping_exponent: str):
+    return p["beta"] if damping_exponent == "beta" else p["beta"] - 1.0
+
+
+#: The right-hand sides static + damping of the laws, F(x, xd) for the algebraic ones
+#: (method.md sec. 1). Written with +, * and ** only, so the same function builds the
+#: CasADi expression and evaluates a numpy batch (hcsynth.batch).
+RHS = {
+    "elastic": lambda p, x, xd, de="beta": p["K"] * x,
+    "kelvin_voigt": lambda p, x, xd, de="beta": p["K"] * x + p["b"] * xd,
+    # eq. 5; eq. 40's F-double-dot is dF/dt
+    "kelvin_boltzmann": lambda p, x, xd, de="beta": p["K"] * x + p["eta"] * xd,
+    "maxwell": lambda p, x, xd, de="beta": p["b"] * xd,
+    # x^beta damping (Table 1, eq. 39); eq. 6's x^(beta-1) only on request
+    "hunt_crossley": lambda p, x, xd, de="beta": p["K"] * x ** p["beta"]
+    + p["lambda"] * x ** _hc_damping_power(p, de) * xd,
+}
+LAG = {"kelvin_boltzmann": "gamma", "maxwell": "alpha"}  # the time constant of dF/dt
+
+
 def law(contact: Contact) -> Law:
     """Build the CasADi law of ``contact`` (method.md sec. 1, Table 1)."""
     x = ca.SX.sym("x")
     xd = ca.SX.sym("xd")
-    p = contact.params
     m = contact.model
-    lag = 0.0
-    if m == "elastic":
-        f = p["K"] * x
-    elif m == "kelvin_voigt":
-        f = p["K"] * x + p["b"] * xd
-    elif m == "kelvin_boltzmann":
-        f = p["K"] * x + p["eta"] * xd  # eq. 5; eq. 40's F-double-dot is dF/dt
-        lag = p["gamma"]
-    elif m == "maxwell":
-        f = p["b"] * xd
-        lag = p["alpha"]
-    elif m == "hunt_crossley":
-        beta = p["beta"]
-        # x^beta damping (Table 1, eq. 39); eq. 6's x^(beta-1) only on request
-        damping_power = beta if contact.damping_exponent == "beta" else beta - 1.0
-        f = p["K"] * x**beta + p["lambda"] * x**damping_power * xd
-    else:  # pragma: no cover - the spec loader admits only the five models
-        raise ValueError(m)
+    f = RHS[m](contact.params, x, xd, contact.damping_exponent)
+    lag = float(contact.params[LAG[m]]) if m in LAG else 0.0
     return Law(contact=contact, rhs=ca.Function(f"{m}_rhs", [x, xd], [f], ["x", "xd"], ["F"]), lag=lag)
 
 

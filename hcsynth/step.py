@@ -24,6 +24,10 @@ Safety rules, shared with the generated code (issue #3):
 - a non-finite result (overflow from huge inputs) is discarded: the state is kept,
   the last command returned and ``FAULT_NUMERIC`` set.
 
+The sample is computed first and checked once (inputs, command and new state
+together); only when that check fails is the cause sorted out, so the common path
+has a single branch for all of it.
+
 Fault bits are sticky from ``init`` on.
 """
 
@@ -117,7 +121,7 @@ def program(d) -> Program:
     """
     n = d.order
     m = n + 1
-    D, Gamma = d.Phi_a_minus_I, d.discrete.Gamma[:, 0]
+    D, Gamma = d.Phi_a_minus_I, d.discrete.Gamma[:, 0]  # D = Phi_a - I
     out: list[Assign] = []
     state = [f"xa{i}" for i in range(m)]
     next_state = [f"xn{i}" for i in range(m)]
@@ -149,7 +153,28 @@ def program(d) -> Program:
         state += [_tri(i, j) for i in range(m) for j in range(i, m)]
         next_state += [f"Pn{i}_{j}" for i in range(m) for j in range(i, m)]
 
-    # 1. predict: Phi_a xa + Gamma_a u = x + ((Phi - I) x + Gamma (p + u)); the active state is kept
+    if not time_varying:
+        # Steady-state gain: predict, correct and control folded into one step from the old
+        # state (one_step), so that xa(k) and u(k) are each one short sum of (xa(k-1),
+        # u(k-1), y, r): the same numbers as predict -> innovation -> correction -> control,
+        # with a loop-carried chain of one multiply and a tree of adds instead of four
+        # dependent stages.
+        # The measurement enters as e0 = y - xa0, the innovation before the prediction: y and
+        # xa0 are close, so their difference is exact, and no large terms cancel in float.
+        # The active state's column of Mv equals ga, so p and u enter as w = p + u; and
+        # [L 1] (I + Mv) has 1 + [L 1] ga there: -c p - c_u u = -p - c_u w.
+        K = d.kalman_gain
+        Mv, ga, c_x, c_u, c_e = one_step(d)
+        out.append(Assign("w", _lin([(1.0, f"xa{n}"), (1.0, "u")])))
+        out.append(Assign("e0", _lin([(1.0, "y"), (-1.0, "xa0")])))
+        for i in range(m):
+            plus(f"xn{i}", f"xa{i}", [(Mv[i, j], f"xa{j}") for j in range(n)] + [(ga[i], "w"), (K[i, 0], "e0")])
+        out.append(Assign("v", _lin([(d.Lr, "r")] + [(-c_x[j], f"xa{j}") for j in range(n)]
+                                    + [(-1.0, f"xa{n}"), (-c_e, "e0"), (-c_u, "w")])))
+        return Program(assigns=_prune(out, set(next_state) | {"v"}), state=tuple(state),
+                       next_state=tuple(next_state), command="v")
+
+    # Time-varying gain: 1. predict, x + ((Phi - I) x + Gamma (p + u)), the active state kept
     out.append(Assign("w", _lin([(1.0, f"xa{n}"), (1.0, "u")])))
     pred = []
     for i in range(n):
@@ -159,13 +184,28 @@ def program(d) -> Program:
     # 2. correct with the innovation y - C_a xa_pred (C_a = [1 0 ... 0]: the first state is F)
     out.append(Assign("e", _lin([(1.0, "y"), (-1.0, pred[0])])))
     for i in range(m):
-        gain = (1.0, f"K{i}", "e") if time_varying else (d.kalman_gain[i, 0], "e")
-        out.append(Assign(f"xn{i}", _lin([(1.0, pred[i]), gain])))
+        out.append(Assign(f"xn{i}", _lin([(1.0, pred[i]), (1.0, f"K{i}", "e")])))
     # 3. control: Lr r - [L 1] xa
     L = d.L_aug[0]
     out.append(Assign("v", _lin([(d.Lr, "r")] + [(-L[i], f"xn{i}") for i in range(m)])))
     return Program(assigns=_prune(out, set(next_state) | {"v"}), state=tuple(state),
                    next_state=tuple(next_state), command="v")
+
+
+def one_step(d):
+    """The steady-state step from the old state (see :func:`program`).
+
+    With e0 = y - xa0:  xa(k) = xa + (Mv xa + ga u + K e0),  u(k) = Lr r - c_x xa - c_u u - c_e e0,
+    Mv = (Phi_a - I) - K C_a (Phi_a - I), ga = (I - K C_a) Gamma_a, c_x = [L 1] (I + Mv),
+    c_u = [L 1] ga, c_e = [L 1] K. Returns (Mv, ga, c_x, c_u, c_e).
+    """
+    K = d.kalman_gain
+    D = d.Phi_a_minus_I
+    Mv = D - K @ (d.C_a @ D)
+    ga = (d.Gamma_a - K * d.Gamma_a[0, 0])[:, 0]
+    La = d.L_aug
+    c_x = (La + La @ Mv)[0]
+    return Mv, ga, c_x, float((La @ ga[:, None])[0, 0]), float((La @ K)[0, 0])
 
 
 def _prune(assigns: list[Assign], outputs: set[str]) -> tuple[Assign, ...]:
@@ -206,8 +246,7 @@ class ReferenceController:
         self.prog = program(d)
         self._real = np.float32 if self.precision == "float" else float
         real = self._real
-        self._code = [(a.target, a.recip, [_term_code(t, i > 0, real) for i, t in enumerate(a.terms)])
-                      for a in self.prog.assigns]
+        self._code = compile_program(self.prog, real)
         lim = d.spec.limits
         self.u_max = None if lim.u_max is None else real(lim.u_max)
         self.force_max = None if lim.force_max is None else real(lim.force_max)
@@ -226,38 +265,29 @@ class ReferenceController:
         self.u = real(0.0)
 
     def _evaluate(self, env: dict) -> None:
-        real = self._real
-        for target, recip, terms in self._code:
-            if recip:
-                env[target] = real(1.0) / env[terms[0][3]]
-                continue
-            acc = None
-            for sub, c, unit, a, b in terms:
-                if a is None:
-                    val = c
-                else:
-                    val = env[a] if unit else c * env[a]
-                    if unit and c < 0:
-                        val = -val
-                    if b is not None:
-                        val = val * env[b]
-                acc = val if acc is None else (acc - val if sub else acc + val)
-            env[target] = acc
+        evaluate(self._code, env, self._real)
 
     def step(self, y: float, r: float) -> float:
         """One sample: returns the command u(k) (never NaN or Inf)."""
         real = self._real
         y, r = real(y), real(r)
-        if not (_finite(y) and _finite(r)):
-            self.faults |= FAULT_NONFINITE_INPUT
-            return self.u
-        if self.force_max is not None and y > self.force_max:
-            self.faults |= FAULT_FORCE_LIMIT
         env = dict(self.state)
         env["y"], env["r"], env["u"] = y, r, self.u
         with np.errstate(all="ignore"):
             self._evaluate(env)
         v = env[self.prog.command]
+        nxt = [env[k] for k in self.prog.next_state]
+        inputs_ok = _finite(y) and _finite(r)
+        if not (inputs_ok and _finite(v) and all(_finite(x) for x in nxt)):  # one check, then sort out
+            if not inputs_ok:
+                self.faults |= FAULT_NONFINITE_INPUT
+            else:
+                if self.force_max is not None and y > self.force_max:
+                    self.faults |= FAULT_FORCE_LIMIT
+                self.faults |= FAULT_NUMERIC
+            return self.u
+        if self.force_max is not None and y > self.force_max:
+            self.faults |= FAULT_FORCE_LIMIT
         if self.u_max is not None:
             if v > self.u_max:
                 v = self.u_max
@@ -265,10 +295,6 @@ class ReferenceController:
             elif v < -self.u_max:
                 v = -self.u_max
                 self.faults |= FAULT_SATURATED
-        nxt = [env[k] for k in self.prog.next_state]
-        if not (_finite(v) and all(_finite(x) for x in nxt)):
-            self.faults |= FAULT_NUMERIC
-            return self.u
         for k, x in zip(self.prog.state, nxt):
             self.state[k] = x
         self.u = v
@@ -283,12 +309,57 @@ class ReferenceController:
         return np.array([float(self.state[f"xa{i}"]) for i in range(self.design.order + 1)])
 
 
-def _term_code(t: Term, later: bool, real) -> tuple:
-    """(subtract, coefficient, unit, a, b): a later negative term is subtracted by magnitude,
-    exactly as the C printer writes ``acc - c*a``; a unit coefficient is no multiply."""
-    sub = later and t.coef < 0
-    c = -t.coef if sub else t.coef
-    return sub, real(c), abs(c) == 1.0, t.a, t.b
+def tree(terms: tuple) -> tuple:
+    """The order in which a sum is formed: a balanced binary tree, left half first.
+
+    ((t0 + t1) + t2) + (t3 + t4) for five terms: the depth, and with it the latency of
+    the sum, grows as log2 of its length. The C printer parenthesizes exactly this tree.
+    """
+    if len(terms) == 1:
+        return terms[0]
+    mid = (len(terms) + 1) // 2
+    return (tree(terms[:mid]), tree(terms[mid:]))
+
+
+def compile_program(prog: Program, real) -> list:
+    """The assignments as (target, recip, tree of leaves) for :func:`evaluate`.
+
+    A leaf is (coefficient, unit, a, b): its value is coefficient * a * b, with the
+    multiply by a unit coefficient (+-1) folded into a sign.
+    """
+    def leaf(t: Term):
+        return ("L", real(t.coef), abs(t.coef) == 1.0, t.a, t.b)
+
+    def build(node):
+        if isinstance(node, Term):
+            return leaf(node)
+        return ("+", build(node[0]), build(node[1]))
+
+    return [(a.target, a.recip, a.terms[0].a if a.recip else build(tree(a.terms))) for a in prog.assigns]
+
+
+def _value(node, env):
+    if node[0] == "+":
+        return _value(node[1], env) + _value(node[2], env)
+    _, c, unit, a, b = node
+    if a is None:
+        return c
+    val = env[a] if unit else c * env[a]
+    if unit and c < 0:
+        val = -val
+    return val if b is None else val * env[b]
+
+
+def evaluate(code: list, env: dict, real=float) -> None:
+    """Run the straight-line program on ``env`` (scalars, or numpy arrays for a batch).
+
+    Every sum is formed in the order of :func:`tree`, exactly as the C printer
+    parenthesizes it, so scalar evaluation agrees with the compiled C bit for bit, and
+    so does each element of a batch.
+    """
+    one = real(1.0)
+    for target, recip, node in code:
+        env[target] = one / env[node] if recip else _value(node, env)
 
 
 def _finite(v) -> bool:

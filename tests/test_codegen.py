@@ -315,7 +315,7 @@ def test_float_controller_stays_near_the_double_design(designs):
     for name in ("paper-hc-p5", "paper-kb-p5", "paper-el-p2"):
         d = designs[name]
         a, b = simulate(d, precision="double"), simulate(d, precision="float")
-        assert np.max(np.abs(a.F - b.F)) < 1e-3
+        assert np.max(np.abs(a.F - b.F)) < 1e-4
 
 
 def test_verify_command_exits_1_when_the_code_disagrees(tmp_path):

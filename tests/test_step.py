@@ -58,18 +58,32 @@ def test_program_equals_the_matrix_form(model, gain):
 
 
 def test_zero_and_unit_terms_are_folded_away():
-    d = make_design("hunt_crossley")
-    prog = program(d)
-    for a in prog.assigns:
-        for t in a.terms:
-            assert t.coef != 0.0
-    # HC: Phi = [[e^-KvTs, .], [0, 1]]: xp1 = xa1 + Gamma1 w, one multiply
-    xp1 = next(a for a in prog.assigns if a.target == "xp1")
+    ss = program(make_design("hunt_crossley"))
+    tv = program(make_design("hunt_crossley", observer={"Qx": 1e-6, "Qp": 1e-2, "R": 0.005,
+                                                        "gain": "time_varying"}))
+    for prog in (ss, tv):
+        for a in prog.assigns:
+            for t in a.terms:
+                assert t.coef != 0.0
+    # HC: Phi = [[e^-KvTs, .], [0, 1]]: the predicted second state is xa1 + Gamma1 w, one multiply
+    xp1 = next(a for a in tv.assigns if a.target == "xp1")
     assert [(t.coef, t.a) for t in xp1.terms][0] == (1.0, "xa1") and len(xp1.terms) == 2
-    ops = prog.operation_count()
+    # the steady-state step: per state one sum over (xa, u, y) plus the base, and one for u
+    ops = ss.operation_count()
     n, m = 2, 3
-    dense = (n * (n + 1) + m + (m + 1)) * 2  # a dense predict, correct, control (mul + add)
+    dense = (m * (m + 1) + m + m + 1) * 2  # dense predict, correct, control: multiplies and adds
     assert ops["mul"] + ops["add"] < dense
+    # at most: per state n + 2 products and their adds plus the base; the command n + 3 products
+    assert ops["mul"] <= m * (n + 2) + (n + 3) and ops["div"] == 0
+    assert ops["add"] <= 2 + m * (n + 2) + (n + 3)  # w = p + u and e0 = y - xa0 once each
+
+
+def test_sums_are_balanced_trees():
+    from hcsynth.step import Term, tree
+
+    t = tuple(Term(float(i + 1), f"v{i}") for i in range(5))
+    assert tree(t) == (((t[0], t[1]), t[2]), (t[3], t[4]))
+    assert tree(t[:1]) == t[0]
 
 
 def test_non_finite_input_never_reaches_the_state():
@@ -125,14 +139,13 @@ def test_overflow_is_discarded():
 
 
 def test_float_reference_is_single_precision_and_close_to_double():
+    """In the closed loop (the observer's integrators make an open-loop replay drift)."""
+    from hcsynth.simulate import simulate
+
     d = make_design()
-    c32, c64 = ReferenceController(d, "float"), ReferenceController(d, "double")
+    c32 = ReferenceController(d, "float")
     c32.init(0.5)
-    c64.init(0.5)
-    worst = 0.0
-    for k in range(2000):
-        y = 0.5 + 0.001 * k
-        a, b = c32.step(y, 5.0), c64.step(y, 5.0)
-        assert isinstance(a, np.float32)
-        worst = max(worst, abs(float(a) - b))
-    assert worst < 1e-4
+    assert isinstance(c32.step(0.5, 5.0), np.float32)
+    a, b = simulate(d, precision="double"), simulate(d, precision="float")
+    assert np.max(np.abs(a.u - b.u)) < 1e-4 * np.max(np.abs(a.u))
+    assert np.max(np.abs(a.F - b.F)) < 1e-4

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 190b2b42093706339a7c0ab5e7e571d44197ba8d5737c1f9d85fef9a7c1bc89c
+ * content sha256: ec92668a79369bcdf36711241f8ca5c2f1b7bcfd224bffcf55b6b48cf003461b
  * end of banner
  */
 #ifndef HC_P5_TV_HPP
@@ -67,15 +67,7 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
-        if (!finite(y) || !finite(r)) {
-            faults_ |= FAULT_NONFINITE_INPUT;
-            return u_;
-        }
-        if (y > 15.0) {
-            faults_ |= FAULT_FORCE_LIMIT;
-        }
-        // The C target's arithmetic, in its order: delta form xa + ((Phi_a - I) xa + Gamma_a u)
-        // with Gamma (p + u) folded, so that float rounding matches the reference.
+        // predict in delta form x + ((Phi - I) x + Gamma (p + u)), eq. 35, correct, control
         const Eigen::Map<const PlantMatrix> D(kD);
         const Eigen::Map<const PlantVector> Gamma(kGamma);
         const Eigen::Map<const Vector> L_aug(kL_aug);
@@ -85,7 +77,7 @@ public:
         xp(NX) = xa_(NX);
         const Eigen::Map<const Matrix> Da(kDa);
         const Eigen::Map<const Vector> Q(kQ);
-        const Matrix T = P_ + Da * P_;  // eq. 35: P1 = Phi_a P Phi_a' + Q
+        const Matrix T = P_ + Da * P_;  // P1 = Phi_a P Phi_a' + Q
         Matrix P1 = T + T * Da.transpose();
         P1.diagonal() += Q;
         const Real den_inv = 1.0 / (P1(0, 0) + 0.005);
@@ -94,9 +86,21 @@ public:
         Pn.template triangularView<Eigen::StrictlyLower>() = Pn.transpose();  // keep P symmetric
         const Real e = y - xp(0);
         const Vector xn = xp + K * e;  // correct (filter form)
-        Real u = 0.031003395085266883 * r;  // control: Lr r - [L 1] xa, summed left to right
-        for (int i = 0; i < NXA; ++i) {
-            u -= L_aug(i) * xn(i);
+        Real u = 0.031003395085266883 * r - L_aug.dot(xn);  // control
+        // one check for inputs, command and new state, then sort out the cause
+        if (!(finite(y) && finite(r) && finite(u) && finite_all(xn))) {
+            if (!finite(y) || !finite(r)) {
+                faults_ |= FAULT_NONFINITE_INPUT;  // the sample never reaches the state
+            } else {
+                if (y > 15.0) {
+                    faults_ |= FAULT_FORCE_LIMIT;
+                }
+                faults_ |= FAULT_NUMERIC;  // overflow: the result is discarded
+            }
+            return u_;
+        }
+        if (y > 15.0) {
+            faults_ |= FAULT_FORCE_LIMIT;
         }
         if (u > 50.0) {
             u = 50.0;
@@ -105,17 +109,9 @@ public:
             u = -50.0;
             faults_ |= FAULT_SATURATED;
         }
-        bool ok = finite(u);
-        for (int i = 0; i < NXA; ++i) {
-            ok = ok && finite(xn(i));
-        }
-        if (!ok) {
-            faults_ |= FAULT_NUMERIC;
-            return u_;
-        }
         xa_ = xn;
         P_ = Pn;
-        u_ = u;
+        u_ = u;  // the observer predicts with the command actually applied
         return u;
     }
 
@@ -126,12 +122,20 @@ public:
 
 private:
     static bool finite(Real v) { return (v - v) == 0.0; }  // no libm: NaN for NaN and +-Inf
+    static bool finite_all(const Vector &v)
+    {
+        bool ok = true;
+        for (int i = 0; i < NXA; ++i) {
+            ok = ok && finite(v(i));
+        }
+        return ok;
+    }
 
     // column-major, as Eigen's default storage
     static constexpr Real kD[NX * NX] = { -4.999875002083307e-05, 0.0, 0.0009999750004166617, 0.0 };  // Phi - I
     static constexpr Real kGamma[NX] = { 0.10039867499411428, 0.802363277450393 };
-    static constexpr Real kDa[NXA * NXA] = { -4.999875002083307e-05, 0.0, 0.0, 0.0009999750004166617, 0.0, 0.0, 0.10039867499411428, 0.802363277450393, 0.0 };  // Phi_a - I
     static constexpr Real kL_aug[NXA] = { 0.03057620502144054, 0.00854380127651999, 1.0 };
+    static constexpr Real kDa[NXA * NXA] = { -4.999875002083307e-05, 0.0, 0.0, 0.0009999750004166617, 0.0, 0.0, 0.10039867499411428, 0.802363277450393, 0.0 };  // Phi_a - I
     static constexpr Real kQ[NXA] = { 1e-06, 1e-06, 0.01 };
 
     Vector xa_ = Vector::Zero();

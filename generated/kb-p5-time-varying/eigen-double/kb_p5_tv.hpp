@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 8f3958e9ea87d5e85b3f417043497e1303009dd463452e2e7d5e22bb5586423f
+ * content sha256: 2b4beb6ad885f8568e31d1f5f86152c227b6fb8c7c6885d425f0493b4935b519
  * end of banner
  */
 #ifndef KB_P5_TV_HPP
@@ -67,15 +67,7 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
-        if (!finite(y) || !finite(r)) {
-            faults_ |= FAULT_NONFINITE_INPUT;
-            return u_;
-        }
-        if (y > 15.0) {
-            faults_ |= FAULT_FORCE_LIMIT;
-        }
-        // The C target's arithmetic, in its order: delta form xa + ((Phi_a - I) xa + Gamma_a u)
-        // with Gamma (p + u) folded, so that float rounding matches the reference.
+        // predict in delta form x + ((Phi - I) x + Gamma (p + u)), eq. 35, correct, control
         const Eigen::Map<const PlantMatrix> D(kD);
         const Eigen::Map<const PlantVector> Gamma(kGamma);
         const Eigen::Map<const Vector> L_aug(kL_aug);
@@ -85,7 +77,7 @@ public:
         xp(NX) = xa_(NX);
         const Eigen::Map<const Matrix> Da(kDa);
         const Eigen::Map<const Vector> Q(kQ);
-        const Matrix T = P_ + Da * P_;  // eq. 35: P1 = Phi_a P Phi_a' + Q
+        const Matrix T = P_ + Da * P_;  // P1 = Phi_a P Phi_a' + Q
         Matrix P1 = T + T * Da.transpose();
         P1.diagonal() += Q;
         const Real den_inv = 1.0 / (P1(0, 0) + 0.005);
@@ -94,9 +86,21 @@ public:
         Pn.template triangularView<Eigen::StrictlyLower>() = Pn.transpose();  // keep P symmetric
         const Real e = y - xp(0);
         const Vector xn = xp + K * e;  // correct (filter form)
-        Real u = 0.05069723090627268 * r;  // control: Lr r - [L 1] xa, summed left to right
-        for (int i = 0; i < NXA; ++i) {
-            u -= L_aug(i) * xn(i);
+        Real u = 0.05069723090627268 * r - L_aug.dot(xn);  // control
+        // one check for inputs, command and new state, then sort out the cause
+        if (!(finite(y) && finite(r) && finite(u) && finite_all(xn))) {
+            if (!finite(y) || !finite(r)) {
+                faults_ |= FAULT_NONFINITE_INPUT;  // the sample never reaches the state
+            } else {
+                if (y > 15.0) {
+                    faults_ |= FAULT_FORCE_LIMIT;
+                }
+                faults_ |= FAULT_NUMERIC;  // overflow: the result is discarded
+            }
+            return u_;
+        }
+        if (y > 15.0) {
+            faults_ |= FAULT_FORCE_LIMIT;
         }
         if (u > 50.0) {
             u = 50.0;
@@ -105,17 +109,9 @@ public:
             u = -50.0;
             faults_ |= FAULT_SATURATED;
         }
-        bool ok = finite(u);
-        for (int i = 0; i < NXA; ++i) {
-            ok = ok && finite(xn(i));
-        }
-        if (!ok) {
-            faults_ |= FAULT_NUMERIC;
-            return u_;
-        }
         xa_ = xn;
         P_ = Pn;
-        u_ = u;
+        u_ = u;  // the observer predicts with the command actually applied
         return u;
     }
 
@@ -126,12 +122,20 @@ public:
 
 private:
     static bool finite(Real v) { return (v - v) == 0.0; }  // no libm: NaN for NaN and +-Inf
+    static bool finite_all(const Vector &v)
+    {
+        bool ok = true;
+        for (int i = 0; i < NXA; ++i) {
+            ok = ok && finite(v(i));
+        }
+        return ok;
+    }
 
     // column-major, as Eigen's default storage
     static constexpr Real kD[NX * NX] = { -0.01909655869565595, -0.0009523279972817562, 0.0, 0.0009904211171730263, -4.776941621817656e-07, 0.0, 4.968019286690361e-07, 0.000999999840513095, 0.0 };  // Phi - I
     static constexpr Real kGamma[NX] = { 0.0015012241915109007, 3.0238076913063474, 12.23173076923077 };
-    static constexpr Real kDa[NXA * NXA] = { -0.01909655869565595, -0.0009523279972817562, 0.0, 0.0, 0.0009904211171730263, -4.776941621817656e-07, 0.0, 0.0, 4.968019286690361e-07, 0.000999999840513095, 0.0, 0.0, 0.0015012241915109007, 3.0238076913063474, 12.23173076923077, 0.0 };  // Phi_a - I
     static constexpr Real kL_aug[NXA] = { -0.025263089833038217, 0.0039244481039675755, 0.0003057001881251991, 1.0 };
+    static constexpr Real kDa[NXA * NXA] = { -0.01909655869565595, -0.0009523279972817562, 0.0, 0.0, 0.0009904211171730263, -4.776941621817656e-07, 0.0, 0.0, 4.968019286690361e-07, 0.000999999840513095, 0.0, 0.0, 0.0015012241915109007, 3.0238076913063474, 12.23173076923077, 0.0 };  // Phi_a - I
     static constexpr Real kQ[NXA] = { 1e-06, 1e-06, 1e-06, 0.01 };
 
     Vector xa_ = Vector::Zero();

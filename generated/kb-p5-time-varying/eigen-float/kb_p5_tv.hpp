@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 6186a58b67306b5366d8aabaf9ddd5c38a4ce5638a80f6ee50a446b945fadc1a
+ * content sha256: 2e4ee0402977f43b1f4245221f13626b9a6bec1e1bb9acc6b3f3ca3a66c4a244
  * end of banner
  */
 #ifndef KB_P5_TV_HPP
@@ -67,15 +67,7 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
-        if (!finite(y) || !finite(r)) {
-            faults_ |= FAULT_NONFINITE_INPUT;
-            return u_;
-        }
-        if (y > 15.0f) {
-            faults_ |= FAULT_FORCE_LIMIT;
-        }
-        // The C target's arithmetic, in its order: delta form xa + ((Phi_a - I) xa + Gamma_a u)
-        // with Gamma (p + u) folded, so that float rounding matches the reference.
+        // predict in delta form x + ((Phi - I) x + Gamma (p + u)), eq. 35, correct, control
         const Eigen::Map<const PlantMatrix> D(kD);
         const Eigen::Map<const PlantVector> Gamma(kGamma);
         const Eigen::Map<const Vector> L_aug(kL_aug);
@@ -85,7 +77,7 @@ public:
         xp(NX) = xa_(NX);
         const Eigen::Map<const Matrix> Da(kDa);
         const Eigen::Map<const Vector> Q(kQ);
-        const Matrix T = P_ + Da * P_;  // eq. 35: P1 = Phi_a P Phi_a' + Q
+        const Matrix T = P_ + Da * P_;  // P1 = Phi_a P Phi_a' + Q
         Matrix P1 = T + T * Da.transpose();
         P1.diagonal() += Q;
         const Real den_inv = 1.0f / (P1(0, 0) + 0.005f);
@@ -94,9 +86,21 @@ public:
         Pn.template triangularView<Eigen::StrictlyLower>() = Pn.transpose();  // keep P symmetric
         const Real e = y - xp(0);
         const Vector xn = xp + K * e;  // correct (filter form)
-        Real u = 0.05069723f * r;  // control: Lr r - [L 1] xa, summed left to right
-        for (int i = 0; i < NXA; ++i) {
-            u -= L_aug(i) * xn(i);
+        Real u = 0.05069723f * r - L_aug.dot(xn);  // control
+        // one check for inputs, command and new state, then sort out the cause
+        if (!(finite(y) && finite(r) && finite(u) && finite_all(xn))) {
+            if (!finite(y) || !finite(r)) {
+                faults_ |= FAULT_NONFINITE_INPUT;  // the sample never reaches the state
+            } else {
+                if (y > 15.0f) {
+                    faults_ |= FAULT_FORCE_LIMIT;
+                }
+                faults_ |= FAULT_NUMERIC;  // overflow: the result is discarded
+            }
+            return u_;
+        }
+        if (y > 15.0f) {
+            faults_ |= FAULT_FORCE_LIMIT;
         }
         if (u > 50.0f) {
             u = 50.0f;
@@ -105,17 +109,9 @@ public:
             u = -50.0f;
             faults_ |= FAULT_SATURATED;
         }
-        bool ok = finite(u);
-        for (int i = 0; i < NXA; ++i) {
-            ok = ok && finite(xn(i));
-        }
-        if (!ok) {
-            faults_ |= FAULT_NUMERIC;
-            return u_;
-        }
         xa_ = xn;
         P_ = Pn;
-        u_ = u;
+        u_ = u;  // the observer predicts with the command actually applied
         return u;
     }
 
@@ -126,12 +122,20 @@ public:
 
 private:
     static bool finite(Real v) { return (v - v) == 0.0f; }  // no libm: NaN for NaN and +-Inf
+    static bool finite_all(const Vector &v)
+    {
+        bool ok = true;
+        for (int i = 0; i < NXA; ++i) {
+            ok = ok && finite(v(i));
+        }
+        return ok;
+    }
 
     // column-major, as Eigen's default storage
     static constexpr Real kD[NX * NX] = { -0.019096559f, -0.000952328f, 0.0f, 0.0009904212f, -4.776942e-07f, 0.0f, 4.9680193e-07f, 0.0009999998f, 0.0f };  // Phi - I
     static constexpr Real kGamma[NX] = { 0.0015012242f, 3.0238078f, 12.23173f };
-    static constexpr Real kDa[NXA * NXA] = { -0.019096559f, -0.000952328f, 0.0f, 0.0f, 0.0009904212f, -4.776942e-07f, 0.0f, 0.0f, 4.9680193e-07f, 0.0009999998f, 0.0f, 0.0f, 0.0015012242f, 3.0238078f, 12.23173f, 0.0f };  // Phi_a - I
     static constexpr Real kL_aug[NXA] = { -0.02526309f, 0.003924448f, 0.00030570017f, 1.0f };
+    static constexpr Real kDa[NXA * NXA] = { -0.019096559f, -0.000952328f, 0.0f, 0.0f, 0.0009904212f, -4.776942e-07f, 0.0f, 0.0f, 4.9680193e-07f, 0.0009999998f, 0.0f, 0.0f, 0.0015012242f, 3.0238078f, 12.23173f, 0.0f };  // Phi_a - I
     static constexpr Real kQ[NXA] = { 1e-06f, 1e-06f, 1e-06f, 0.01f };
 
     Vector xa_ = Vector::Zero();

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 86f65112f95d096dd942931e69d63e26f6dd6f5b167f3d0d0c3042a59aade711
+ * content sha256: 3e9961e195b19bddc50a97b8ef064dd93935df717459e9cdfeb62f19df80ee88
  * end of banner
  */
 #include "paper_el_p2.h"
@@ -37,42 +37,47 @@ void paper_el_p2_init(paper_el_p2_state *s, paper_el_p2_real y0)
 
 paper_el_p2_real paper_el_p2_step(paper_el_p2_state *s, paper_el_p2_real y, paper_el_p2_real r)
 {
-    if (!paper_el_p2_finite(y) || !paper_el_p2_finite(r)) {
-        s->faults |= PAPER_EL_P2_FAULT_NONFINITE_INPUT;
+    /* predict, correct and control folded into one step from the old state, in delta form
+     * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
+     * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
+    const paper_el_p2_real w = s->xa[2] + s->u;
+    const paper_el_p2_real e0 = y - s->xa[0];
+    const paper_el_p2_real dxn0 = (-4.1223908049795765e-05*s->xa[0] + 0.0008244781609959155*s->xa[1]) + (0.0002592675630517963*w + 0.17550122687829348*e0);
+    const paper_el_p2_real xn0 = s->xa[0] + dxn0;
+    const paper_el_p2_real dxn1 = (0.0008419249831575377*s->xa[0] - 0.01683849966315076*s->xa[1]) + (0.6236249212706372*w + 16.838920629150355*e0);
+    const paper_el_p2_real xn1 = s->xa[1] + dxn1;
+    const paper_el_p2_real dxn2 = (6.420504455980927e-05*s->xa[0] - 0.0012841008911961857*s->xa[1]) + (-0.00040380173123193765*w + 1.2841329939859862*e0);
+    const paper_el_p2_real xn2 = s->xa[2] + dxn2;
+    const paper_el_p2_real v = ((0.006347562689059965*r - 0.006103237040172385*s->xa[0]) - 0.004886512977746435*s->xa[1]) + ((-s->xa[2] - 1.3907928338637157*e0) - 0.003508662489830312*w);
+    paper_el_p2_real u = v;
+    /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+    const paper_el_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (!(check == 0.0)) {
+        if (!paper_el_p2_finite(y) || !paper_el_p2_finite(r)) {
+            s->faults |= PAPER_EL_P2_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
+        } else {
+            if (y > 15.0) {
+                s->faults |= PAPER_EL_P2_FAULT_FORCE_LIMIT;
+            }
+            s->faults |= PAPER_EL_P2_FAULT_NUMERIC;  /* overflow: the result is discarded */
+        }
         return s->u;
     }
     if (y > 15.0) {
         s->faults |= PAPER_EL_P2_FAULT_FORCE_LIMIT;
     }
-    {
-        /* predict in delta form, xa + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
-        const paper_el_p2_real w = s->xa[2] + s->u;
-        const paper_el_p2_real dxp0 = -4.999875002083307e-05*s->xa[0] + 0.0009999750004166617*s->xa[1] + 0.0003144547590655118*w;
-        const paper_el_p2_real xp0 = s->xa[0] + dxp0;
-        const paper_el_p2_real xp1 = s->xa[1] + 0.6289199999999999*w;
-        const paper_el_p2_real e = y - xp0;
-        const paper_el_p2_real xn0 = xp0 + 0.17550122687829348*e;
-        const paper_el_p2_real xn1 = xp1 + 16.838920629150355*e;
-        const paper_el_p2_real xn2 = s->xa[2] + 1.2841329939859862*e;
-        const paper_el_p2_real v = 0.006347562689059965*r - 0.006034000829440363*xn0 - 0.006271237192386861*xn1 - xn2;
-        paper_el_p2_real u = v;
-        if (u > 50.0) {
-            u = 50.0;
-            s->faults |= PAPER_EL_P2_FAULT_SATURATED;
-        } else if (u < -50.0) {
-            u = -50.0;
-            s->faults |= PAPER_EL_P2_FAULT_SATURATED;
-        }
-        if (!(paper_el_p2_finite(u) && paper_el_p2_finite(xn0) && paper_el_p2_finite(xn1) && paper_el_p2_finite(xn2))) {
-            s->faults |= PAPER_EL_P2_FAULT_NUMERIC;
-            return s->u;
-        }
-        s->xa[0] = xn0;
-        s->xa[1] = xn1;
-        s->xa[2] = xn2;
-        s->u = u;  /* the observer predicts with the command actually applied */
-        return u;
+    if (u > 50.0) {
+        u = 50.0;
+        s->faults |= PAPER_EL_P2_FAULT_SATURATED;
+    } else if (u < -50.0) {
+        u = -50.0;
+        s->faults |= PAPER_EL_P2_FAULT_SATURATED;
     }
+    s->xa[0] = xn0;
+    s->xa[1] = xn1;
+    s->xa[2] = xn2;
+    s->u = u;  /* the observer predicts with the command actually applied */
+    return u;
 }
 
 unsigned paper_el_p2_faults(const paper_el_p2_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 4387dc944b480ec26d2d3af1bc9c1a13444c40b6a09a7c7a35e8393c595f15a9
+ * content sha256: 4f0bcc353c3e02a1084f9f9906cc5263878baf76966b30264e3a0389e4cf18a1
  * end of banner
  */
 #include "paper_el_p2.h"
@@ -37,42 +37,47 @@ void paper_el_p2_init(paper_el_p2_state *s, paper_el_p2_real y0)
 
 paper_el_p2_real paper_el_p2_step(paper_el_p2_state *s, paper_el_p2_real y, paper_el_p2_real r)
 {
-    if (!paper_el_p2_finite(y) || !paper_el_p2_finite(r)) {
-        s->faults |= PAPER_EL_P2_FAULT_NONFINITE_INPUT;
+    /* predict, correct and control folded into one step from the old state, in delta form
+     * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
+     * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
+    const paper_el_p2_real w = s->xa[2] + s->u;
+    const paper_el_p2_real e0 = y - s->xa[0];
+    const paper_el_p2_real dxn0 = (-4.122391e-05f*s->xa[0] + 0.00082447816f*s->xa[1]) + (0.00025926757f*w + 0.17550123f*e0);
+    const paper_el_p2_real xn0 = s->xa[0] + dxn0;
+    const paper_el_p2_real dxn1 = (0.000841925f*s->xa[0] - 0.0168385f*s->xa[1]) + (0.6236249f*w + 16.83892f*e0);
+    const paper_el_p2_real xn1 = s->xa[1] + dxn1;
+    const paper_el_p2_real dxn2 = (6.420504e-05f*s->xa[0] - 0.0012841009f*s->xa[1]) + (-0.00040380174f*w + 1.284133f*e0);
+    const paper_el_p2_real xn2 = s->xa[2] + dxn2;
+    const paper_el_p2_real v = ((0.0063475627f*r - 0.006103237f*s->xa[0]) - 0.004886513f*s->xa[1]) + ((-s->xa[2] - 1.3907928f*e0) - 0.0035086626f*w);
+    paper_el_p2_real u = v;
+    /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+    const paper_el_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (!(check == 0.0f)) {
+        if (!paper_el_p2_finite(y) || !paper_el_p2_finite(r)) {
+            s->faults |= PAPER_EL_P2_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
+        } else {
+            if (y > 15.0f) {
+                s->faults |= PAPER_EL_P2_FAULT_FORCE_LIMIT;
+            }
+            s->faults |= PAPER_EL_P2_FAULT_NUMERIC;  /* overflow: the result is discarded */
+        }
         return s->u;
     }
     if (y > 15.0f) {
         s->faults |= PAPER_EL_P2_FAULT_FORCE_LIMIT;
     }
-    {
-        /* predict in delta form, xa + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
-        const paper_el_p2_real w = s->xa[2] + s->u;
-        const paper_el_p2_real dxp0 = -4.999875e-05f*s->xa[0] + 0.000999975f*s->xa[1] + 0.00031445475f*w;
-        const paper_el_p2_real xp0 = s->xa[0] + dxp0;
-        const paper_el_p2_real xp1 = s->xa[1] + 0.62892f*w;
-        const paper_el_p2_real e = y - xp0;
-        const paper_el_p2_real xn0 = xp0 + 0.17550123f*e;
-        const paper_el_p2_real xn1 = xp1 + 16.83892f*e;
-        const paper_el_p2_real xn2 = s->xa[2] + 1.284133f*e;
-        const paper_el_p2_real v = 0.0063475627f*r - 0.006034001f*xn0 - 0.006271237f*xn1 - xn2;
-        paper_el_p2_real u = v;
-        if (u > 50.0f) {
-            u = 50.0f;
-            s->faults |= PAPER_EL_P2_FAULT_SATURATED;
-        } else if (u < -50.0f) {
-            u = -50.0f;
-            s->faults |= PAPER_EL_P2_FAULT_SATURATED;
-        }
-        if (!(paper_el_p2_finite(u) && paper_el_p2_finite(xn0) && paper_el_p2_finite(xn1) && paper_el_p2_finite(xn2))) {
-            s->faults |= PAPER_EL_P2_FAULT_NUMERIC;
-            return s->u;
-        }
-        s->xa[0] = xn0;
-        s->xa[1] = xn1;
-        s->xa[2] = xn2;
-        s->u = u;  /* the observer predicts with the command actually applied */
-        return u;
+    if (u > 50.0f) {
+        u = 50.0f;
+        s->faults |= PAPER_EL_P2_FAULT_SATURATED;
+    } else if (u < -50.0f) {
+        u = -50.0f;
+        s->faults |= PAPER_EL_P2_FAULT_SATURATED;
     }
+    s->xa[0] = xn0;
+    s->xa[1] = xn1;
+    s->xa[2] = xn2;
+    s->u = u;  /* the observer predicts with the command actually applied */
+    return u;
 }
 
 unsigned paper_el_p2_faults(const paper_el_p2_state *s)

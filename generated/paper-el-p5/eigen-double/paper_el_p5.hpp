@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 3d91b5d5f7f299be2cf5e8aacc3fa76aac608fdbdfa8326af2f8bcc23e12ddc4
+ * content sha256: d0fc84cfb7ec410f51c2851161da294428f91b2beb4a3d8aae353226c38ddaaa
  * end of banner
  */
 #ifndef PAPER_EL_P5_HPP
@@ -66,28 +66,29 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
-        if (!finite(y) || !finite(r)) {
-            faults_ |= FAULT_NONFINITE_INPUT;
+        // predict, correct and control folded into one step from the old state (delta form),
+        // with e0 = y - xa0: xa' = xa + (Mv xa + ga u + K e0), u' = Lr r - c_x xa - c_u u - c_e e0
+        const Eigen::Map<const Matrix> Mv(kMv);
+        const Eigen::Map<const Vector> ga(kga);
+        const Eigen::Map<const Vector> K(kK);
+        const Eigen::Map<const Vector> c_x(kc_x);
+        const Real e0 = y - xa_(0);
+        const Vector xn = xa_ + (Mv * xa_ + ga * u_ + K * e0);
+        Real u = 0.039553497571557995 * r - c_x.dot(xa_) - 1.5563465080182037 * e0 - 0.009435642298413167 * u_;
+        // one check for inputs, command and new state, then sort out the cause
+        if (!(finite(y) && finite(r) && finite(u) && finite_all(xn))) {
+            if (!finite(y) || !finite(r)) {
+                faults_ |= FAULT_NONFINITE_INPUT;  // the sample never reaches the state
+            } else {
+                if (y > 15.0) {
+                    faults_ |= FAULT_FORCE_LIMIT;
+                }
+                faults_ |= FAULT_NUMERIC;  // overflow: the result is discarded
+            }
             return u_;
         }
         if (y > 15.0) {
             faults_ |= FAULT_FORCE_LIMIT;
-        }
-        // The C target's arithmetic, in its order: delta form xa + ((Phi_a - I) xa + Gamma_a u)
-        // with Gamma (p + u) folded, so that float rounding matches the reference.
-        const Eigen::Map<const PlantMatrix> D(kD);
-        const Eigen::Map<const PlantVector> Gamma(kGamma);
-        const Eigen::Map<const Vector> L_aug(kL_aug);
-        const Real w = xa_(NX) + u_;
-        Vector xp;
-        xp.template head<NX>() = xa_.template head<NX>() + (D * xa_.template head<NX>() + Gamma * w);
-        xp(NX) = xa_(NX);
-        const Eigen::Map<const Vector> K(kK);
-        const Real e = y - xp(0);
-        const Vector xn = xp + K * e;  // correct (filter form)
-        Real u = 0.039553497571557995 * r;  // control: Lr r - [L 1] xa, summed left to right
-        for (int i = 0; i < NXA; ++i) {
-            u -= L_aug(i) * xn(i);
         }
         if (u > 50.0) {
             u = 50.0;
@@ -96,16 +97,8 @@ public:
             u = -50.0;
             faults_ |= FAULT_SATURATED;
         }
-        bool ok = finite(u);
-        for (int i = 0; i < NXA; ++i) {
-            ok = ok && finite(xn(i));
-        }
-        if (!ok) {
-            faults_ |= FAULT_NUMERIC;
-            return u_;
-        }
         xa_ = xn;
-        u_ = u;
+        u_ = u;  // the observer predicts with the command actually applied
         return u;
     }
 
@@ -116,12 +109,20 @@ public:
 
 private:
     static bool finite(Real v) { return (v - v) == 0.0; }  // no libm: NaN for NaN and +-Inf
+    static bool finite_all(const Vector &v)
+    {
+        bool ok = true;
+        for (int i = 0; i < NXA; ++i) {
+            ok = ok && finite(v(i));
+        }
+        return ok;
+    }
 
     // column-major, as Eigen's default storage
-    static constexpr Real kD[NX * NX] = { -4.999875002083307e-05, 0.0, 0.0009999750004166617, 0.0 };  // Phi - I
-    static constexpr Real kGamma[NX] = { 0.0003144547590655118, 0.6289199999999999 };
-    static constexpr Real kL_aug[NXA] = { 0.038765412211236666, 0.015761707206413414, 1.0 };
+    static constexpr Real kMv[NXA * NXA] = { -4.1223908049795765e-05, 0.0008419249831575377, 6.420504455980927e-05, 0.0008244781609959155, -0.01683849966315076, -0.0012841008911961857, 0.0002592675630517963, 0.6236249212706372, -0.00040380173123193765 };  // (I - K C_a)(Phi_a - I)
+    static constexpr Real kga[NXA] = { 0.0002592675630517963, 0.6236249212706372, -0.00040380173123193765 };  // (I - K C_a) Gamma_a
     static constexpr Real kK[NXA] = { 0.17550122687829348, 16.838920629150355, 1.2841329939859862 };
+    static constexpr Real kc_x[NXA] = { 0.03884128936908226, 0.014244164049501525, 1.0094356422984132 };  // [L 1] Ma
 
     Vector xa_ = Vector::Zero();
     Real u_ = 0.0;

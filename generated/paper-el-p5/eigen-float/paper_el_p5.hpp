@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 011e9e7659afdba8ca3de3b824df176e792800e83f19e058d23847b233b1226a
+ * content sha256: bf1fd773b8a31302a285177d3553be48d9aaa728c22b50e5c4785f071c61d3ab
  * end of banner
  */
 #ifndef PAPER_EL_P5_HPP
@@ -66,28 +66,29 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
-        if (!finite(y) || !finite(r)) {
-            faults_ |= FAULT_NONFINITE_INPUT;
+        // predict, correct and control folded into one step from the old state (delta form),
+        // with e0 = y - xa0: xa' = xa + (Mv xa + ga u + K e0), u' = Lr r - c_x xa - c_u u - c_e e0
+        const Eigen::Map<const Matrix> Mv(kMv);
+        const Eigen::Map<const Vector> ga(kga);
+        const Eigen::Map<const Vector> K(kK);
+        const Eigen::Map<const Vector> c_x(kc_x);
+        const Real e0 = y - xa_(0);
+        const Vector xn = xa_ + (Mv * xa_ + ga * u_ + K * e0);
+        Real u = 0.039553497f * r - c_x.dot(xa_) - 1.5563465f * e0 - 0.0094356425f * u_;
+        // one check for inputs, command and new state, then sort out the cause
+        if (!(finite(y) && finite(r) && finite(u) && finite_all(xn))) {
+            if (!finite(y) || !finite(r)) {
+                faults_ |= FAULT_NONFINITE_INPUT;  // the sample never reaches the state
+            } else {
+                if (y > 15.0f) {
+                    faults_ |= FAULT_FORCE_LIMIT;
+                }
+                faults_ |= FAULT_NUMERIC;  // overflow: the result is discarded
+            }
             return u_;
         }
         if (y > 15.0f) {
             faults_ |= FAULT_FORCE_LIMIT;
-        }
-        // The C target's arithmetic, in its order: delta form xa + ((Phi_a - I) xa + Gamma_a u)
-        // with Gamma (p + u) folded, so that float rounding matches the reference.
-        const Eigen::Map<const PlantMatrix> D(kD);
-        const Eigen::Map<const PlantVector> Gamma(kGamma);
-        const Eigen::Map<const Vector> L_aug(kL_aug);
-        const Real w = xa_(NX) + u_;
-        Vector xp;
-        xp.template head<NX>() = xa_.template head<NX>() + (D * xa_.template head<NX>() + Gamma * w);
-        xp(NX) = xa_(NX);
-        const Eigen::Map<const Vector> K(kK);
-        const Real e = y - xp(0);
-        const Vector xn = xp + K * e;  // correct (filter form)
-        Real u = 0.039553497f * r;  // control: Lr r - [L 1] xa, summed left to right
-        for (int i = 0; i < NXA; ++i) {
-            u -= L_aug(i) * xn(i);
         }
         if (u > 50.0f) {
             u = 50.0f;
@@ -96,16 +97,8 @@ public:
             u = -50.0f;
             faults_ |= FAULT_SATURATED;
         }
-        bool ok = finite(u);
-        for (int i = 0; i < NXA; ++i) {
-            ok = ok && finite(xn(i));
-        }
-        if (!ok) {
-            faults_ |= FAULT_NUMERIC;
-            return u_;
-        }
         xa_ = xn;
-        u_ = u;
+        u_ = u;  // the observer predicts with the command actually applied
         return u;
     }
 
@@ -116,12 +109,20 @@ public:
 
 private:
     static bool finite(Real v) { return (v - v) == 0.0f; }  // no libm: NaN for NaN and +-Inf
+    static bool finite_all(const Vector &v)
+    {
+        bool ok = true;
+        for (int i = 0; i < NXA; ++i) {
+            ok = ok && finite(v(i));
+        }
+        return ok;
+    }
 
     // column-major, as Eigen's default storage
-    static constexpr Real kD[NX * NX] = { -4.999875e-05f, 0.0f, 0.000999975f, 0.0f };  // Phi - I
-    static constexpr Real kGamma[NX] = { 0.00031445475f, 0.62892f };
-    static constexpr Real kL_aug[NXA] = { 0.03876541f, 0.015761707f, 1.0f };
+    static constexpr Real kMv[NXA * NXA] = { -4.122391e-05f, 0.000841925f, 6.420504e-05f, 0.00082447816f, -0.0168385f, -0.0012841009f, 0.00025926757f, 0.6236249f, -0.00040380174f };  // (I - K C_a)(Phi_a - I)
+    static constexpr Real kga[NXA] = { 0.00025926757f, 0.6236249f, -0.00040380174f };  // (I - K C_a) Gamma_a
     static constexpr Real kK[NXA] = { 0.17550123f, 16.83892f, 1.284133f };
+    static constexpr Real kc_x[NXA] = { 0.03884129f, 0.014244164f, 1.0094357f };  // [L 1] Ma
 
     Vector xa_ = Vector::Zero();
     Real u_ = 0.0f;

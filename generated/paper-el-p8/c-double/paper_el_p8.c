@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 069d0ddb4693d94b028a9e0a0f815ccf26d399ed084df77f954afbcd87c69986
+ * content sha256: 1af92fbf10aec565ad5ffaad6bb6a2e1ac8d3a634003cf16b02b200b67bb69bf
  * end of banner
  */
 #include "paper_el_p8.h"
@@ -37,42 +37,47 @@ void paper_el_p8_init(paper_el_p8_state *s, paper_el_p8_real y0)
 
 paper_el_p8_real paper_el_p8_step(paper_el_p8_state *s, paper_el_p8_real y, paper_el_p8_real r)
 {
-    if (!paper_el_p8_finite(y) || !paper_el_p8_finite(r)) {
-        s->faults |= PAPER_EL_P8_FAULT_NONFINITE_INPUT;
+    /* predict, correct and control folded into one step from the old state, in delta form
+     * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
+     * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
+    const paper_el_p8_real w = s->xa[2] + s->u;
+    const paper_el_p8_real e0 = y - s->xa[0];
+    const paper_el_p8_real dxn0 = (-4.1223908049795765e-05*s->xa[0] + 0.0008244781609959155*s->xa[1]) + (0.0002592675630517963*w + 0.17550122687829348*e0);
+    const paper_el_p8_real xn0 = s->xa[0] + dxn0;
+    const paper_el_p8_real dxn1 = (0.0008419249831575377*s->xa[0] - 0.01683849966315076*s->xa[1]) + (0.6236249212706372*w + 16.838920629150355*e0);
+    const paper_el_p8_real xn1 = s->xa[1] + dxn1;
+    const paper_el_p8_real dxn2 = (6.420504455980927e-05*s->xa[0] - 0.0012841008911961857*s->xa[1]) + (-0.00040380173123193765*w + 1.2841329939859862*e0);
+    const paper_el_p8_real xn2 = s->xa[2] + dxn2;
+    const paper_el_p8_real v = ((0.10095396622242941*r - 0.09977480603728878*s->xa[0]) - 0.023583203702792363*s->xa[1]) + ((-s->xa[2] - 1.7261317994407077*e0) - 0.015343381216749361*w);
+    paper_el_p8_real u = v;
+    /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+    const paper_el_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (!(check == 0.0)) {
+        if (!paper_el_p8_finite(y) || !paper_el_p8_finite(r)) {
+            s->faults |= PAPER_EL_P8_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
+        } else {
+            if (y > 15.0) {
+                s->faults |= PAPER_EL_P8_FAULT_FORCE_LIMIT;
+            }
+            s->faults |= PAPER_EL_P8_FAULT_NUMERIC;  /* overflow: the result is discarded */
+        }
         return s->u;
     }
     if (y > 15.0) {
         s->faults |= PAPER_EL_P8_FAULT_FORCE_LIMIT;
     }
-    {
-        /* predict in delta form, xa + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
-        const paper_el_p8_real w = s->xa[2] + s->u;
-        const paper_el_p8_real dxp0 = -4.999875002083307e-05*s->xa[0] + 0.0009999750004166617*s->xa[1] + 0.0003144547590655118*w;
-        const paper_el_p8_real xp0 = s->xa[0] + dxp0;
-        const paper_el_p8_real xp1 = s->xa[1] + 0.6289199999999999*w;
-        const paper_el_p8_real e = y - xp0;
-        const paper_el_p8_real xn0 = xp0 + 0.17550122687829348*e;
-        const paper_el_p8_real xn1 = xp1 + 16.838920629150355*e;
-        const paper_el_p8_real xn2 = s->xa[2] + 1.2841329939859862*e;
-        const paper_el_p8_real v = 0.10095396622242941*r - 0.09969348615463848*xn0 - 0.025209601355798274*xn1 - xn2;
-        paper_el_p8_real u = v;
-        if (u > 50.0) {
-            u = 50.0;
-            s->faults |= PAPER_EL_P8_FAULT_SATURATED;
-        } else if (u < -50.0) {
-            u = -50.0;
-            s->faults |= PAPER_EL_P8_FAULT_SATURATED;
-        }
-        if (!(paper_el_p8_finite(u) && paper_el_p8_finite(xn0) && paper_el_p8_finite(xn1) && paper_el_p8_finite(xn2))) {
-            s->faults |= PAPER_EL_P8_FAULT_NUMERIC;
-            return s->u;
-        }
-        s->xa[0] = xn0;
-        s->xa[1] = xn1;
-        s->xa[2] = xn2;
-        s->u = u;  /* the observer predicts with the command actually applied */
-        return u;
+    if (u > 50.0) {
+        u = 50.0;
+        s->faults |= PAPER_EL_P8_FAULT_SATURATED;
+    } else if (u < -50.0) {
+        u = -50.0;
+        s->faults |= PAPER_EL_P8_FAULT_SATURATED;
     }
+    s->xa[0] = xn0;
+    s->xa[1] = xn1;
+    s->xa[2] = xn2;
+    s->u = u;  /* the observer predicts with the command actually applied */
+    return u;
 }
 
 unsigned paper_el_p8_faults(const paper_el_p8_state *s)

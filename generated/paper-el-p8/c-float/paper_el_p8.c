@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: b49f87e72e511979aef0f0f3f8775735f742bea4d26921ac79dbd413ac383f96
+ * content sha256: 473d4fab716ab78704f65265fe6977c90f33f194c7cd86c62807556d2f237eb9
  * end of banner
  */
 #include "paper_el_p8.h"
@@ -37,42 +37,47 @@ void paper_el_p8_init(paper_el_p8_state *s, paper_el_p8_real y0)
 
 paper_el_p8_real paper_el_p8_step(paper_el_p8_state *s, paper_el_p8_real y, paper_el_p8_real r)
 {
-    if (!paper_el_p8_finite(y) || !paper_el_p8_finite(r)) {
-        s->faults |= PAPER_EL_P8_FAULT_NONFINITE_INPUT;
+    /* predict, correct and control folded into one step from the old state, in delta form
+     * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
+     * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
+    const paper_el_p8_real w = s->xa[2] + s->u;
+    const paper_el_p8_real e0 = y - s->xa[0];
+    const paper_el_p8_real dxn0 = (-4.122391e-05f*s->xa[0] + 0.00082447816f*s->xa[1]) + (0.00025926757f*w + 0.17550123f*e0);
+    const paper_el_p8_real xn0 = s->xa[0] + dxn0;
+    const paper_el_p8_real dxn1 = (0.000841925f*s->xa[0] - 0.0168385f*s->xa[1]) + (0.6236249f*w + 16.83892f*e0);
+    const paper_el_p8_real xn1 = s->xa[1] + dxn1;
+    const paper_el_p8_real dxn2 = (6.420504e-05f*s->xa[0] - 0.0012841009f*s->xa[1]) + (-0.00040380174f*w + 1.284133f*e0);
+    const paper_el_p8_real xn2 = s->xa[2] + dxn2;
+    const paper_el_p8_real v = ((0.10095397f*r - 0.09977481f*s->xa[0]) - 0.023583204f*s->xa[1]) + ((-s->xa[2] - 1.7261318f*e0) - 0.015343381f*w);
+    paper_el_p8_real u = v;
+    /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+    const paper_el_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (!(check == 0.0f)) {
+        if (!paper_el_p8_finite(y) || !paper_el_p8_finite(r)) {
+            s->faults |= PAPER_EL_P8_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
+        } else {
+            if (y > 15.0f) {
+                s->faults |= PAPER_EL_P8_FAULT_FORCE_LIMIT;
+            }
+            s->faults |= PAPER_EL_P8_FAULT_NUMERIC;  /* overflow: the result is discarded */
+        }
         return s->u;
     }
     if (y > 15.0f) {
         s->faults |= PAPER_EL_P8_FAULT_FORCE_LIMIT;
     }
-    {
-        /* predict in delta form, xa + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
-        const paper_el_p8_real w = s->xa[2] + s->u;
-        const paper_el_p8_real dxp0 = -4.999875e-05f*s->xa[0] + 0.000999975f*s->xa[1] + 0.00031445475f*w;
-        const paper_el_p8_real xp0 = s->xa[0] + dxp0;
-        const paper_el_p8_real xp1 = s->xa[1] + 0.62892f*w;
-        const paper_el_p8_real e = y - xp0;
-        const paper_el_p8_real xn0 = xp0 + 0.17550123f*e;
-        const paper_el_p8_real xn1 = xp1 + 16.83892f*e;
-        const paper_el_p8_real xn2 = s->xa[2] + 1.284133f*e;
-        const paper_el_p8_real v = 0.10095397f*r - 0.099693485f*xn0 - 0.025209602f*xn1 - xn2;
-        paper_el_p8_real u = v;
-        if (u > 50.0f) {
-            u = 50.0f;
-            s->faults |= PAPER_EL_P8_FAULT_SATURATED;
-        } else if (u < -50.0f) {
-            u = -50.0f;
-            s->faults |= PAPER_EL_P8_FAULT_SATURATED;
-        }
-        if (!(paper_el_p8_finite(u) && paper_el_p8_finite(xn0) && paper_el_p8_finite(xn1) && paper_el_p8_finite(xn2))) {
-            s->faults |= PAPER_EL_P8_FAULT_NUMERIC;
-            return s->u;
-        }
-        s->xa[0] = xn0;
-        s->xa[1] = xn1;
-        s->xa[2] = xn2;
-        s->u = u;  /* the observer predicts with the command actually applied */
-        return u;
+    if (u > 50.0f) {
+        u = 50.0f;
+        s->faults |= PAPER_EL_P8_FAULT_SATURATED;
+    } else if (u < -50.0f) {
+        u = -50.0f;
+        s->faults |= PAPER_EL_P8_FAULT_SATURATED;
     }
+    s->xa[0] = xn0;
+    s->xa[1] = xn1;
+    s->xa[2] = xn2;
+    s->u = u;  /* the observer predicts with the command actually applied */
+    return u;
 }
 
 unsigned paper_el_p8_faults(const paper_el_p8_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 524de4440f2531cf8fd02dfe2920b873af61a6a7fb647c17cfa30aa6bc600ea2
+ * content sha256: 913c23c834d4c191076994a812cbe7815d842201bcfdad0393ee214fc81cba35
  * end of banner
  */
 #include "paper_hc_p2.h"
@@ -37,42 +37,47 @@ void paper_hc_p2_init(paper_hc_p2_state *s, paper_hc_p2_real y0)
 
 paper_hc_p2_real paper_hc_p2_step(paper_hc_p2_state *s, paper_hc_p2_real y, paper_hc_p2_real r)
 {
-    if (!paper_hc_p2_finite(y) || !paper_hc_p2_finite(r)) {
-        s->faults |= PAPER_HC_P2_FAULT_NONFINITE_INPUT;
+    /* predict, correct and control folded into one step from the old state, in delta form
+     * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
+     * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
+    const paper_hc_p2_real w = s->xa[2] + s->u;
+    const paper_hc_p2_real e0 = y - s->xa[0];
+    const paper_hc_p2_real dxn0 = (-2.9049139e-05f*s->xa[0] + 0.00058098277f*s->xa[1]) + (0.05833136f*w + 0.4190027f*e0);
+    const paper_hc_p2_real xn0 = s->xa[0] + dxn0;
+    const paper_hc_p2_real dxn1 = (0.00016556488f*s->xa[0] - 0.0033112974f*s->xa[1]) + (0.46990508f*w + 3.3113804f*e0);
+    const paper_hc_p2_real xn1 = s->xa[1] + dxn1;
+    const paper_hc_p2_real dxn2 = (5.389658e-05f*s->xa[0] - 0.0010779316f*s->xa[1]) + (-0.10822561f*w + 1.0779586f*e0);
+    const paper_hc_p2_real xn2 = s->xa[2] + dxn2;
+    const paper_hc_p2_real v = ((0.0049754386f*r - 0.00481379f*s->xa[0]) - 0.0032329704f*s->xa[1]) + ((-s->xa[2] - 1.0942659f*e0) + 0.10591685f*w);
+    paper_hc_p2_real u = v;
+    /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+    const paper_hc_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (!(check == 0.0f)) {
+        if (!paper_hc_p2_finite(y) || !paper_hc_p2_finite(r)) {
+            s->faults |= PAPER_HC_P2_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
+        } else {
+            if (y > 15.0f) {
+                s->faults |= PAPER_HC_P2_FAULT_FORCE_LIMIT;
+            }
+            s->faults |= PAPER_HC_P2_FAULT_NUMERIC;  /* overflow: the result is discarded */
+        }
         return s->u;
     }
     if (y > 15.0f) {
         s->faults |= PAPER_HC_P2_FAULT_FORCE_LIMIT;
     }
-    {
-        /* predict in delta form, xa + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
-        const paper_hc_p2_real w = s->xa[2] + s->u;
-        const paper_hc_p2_real dxp0 = -4.999875e-05f*s->xa[0] + 0.000999975f*s->xa[1] + 0.100398675f*w;
-        const paper_hc_p2_real xp0 = s->xa[0] + dxp0;
-        const paper_hc_p2_real xp1 = s->xa[1] + 0.8023633f*w;
-        const paper_hc_p2_real e = y - xp0;
-        const paper_hc_p2_real xn0 = xp0 + 0.4190027f*e;
-        const paper_hc_p2_real xn1 = xp1 + 3.3113804f*e;
-        const paper_hc_p2_real xn2 = s->xa[2] + 1.0779586f*e;
-        const paper_hc_p2_real v = 0.0049754386f*r - 0.004759316f*xn0 - 0.0043224497f*xn1 - xn2;
-        paper_hc_p2_real u = v;
-        if (u > 50.0f) {
-            u = 50.0f;
-            s->faults |= PAPER_HC_P2_FAULT_SATURATED;
-        } else if (u < -50.0f) {
-            u = -50.0f;
-            s->faults |= PAPER_HC_P2_FAULT_SATURATED;
-        }
-        if (!(paper_hc_p2_finite(u) && paper_hc_p2_finite(xn0) && paper_hc_p2_finite(xn1) && paper_hc_p2_finite(xn2))) {
-            s->faults |= PAPER_HC_P2_FAULT_NUMERIC;
-            return s->u;
-        }
-        s->xa[0] = xn0;
-        s->xa[1] = xn1;
-        s->xa[2] = xn2;
-        s->u = u;  /* the observer predicts with the command actually applied */
-        return u;
+    if (u > 50.0f) {
+        u = 50.0f;
+        s->faults |= PAPER_HC_P2_FAULT_SATURATED;
+    } else if (u < -50.0f) {
+        u = -50.0f;
+        s->faults |= PAPER_HC_P2_FAULT_SATURATED;
     }
+    s->xa[0] = xn0;
+    s->xa[1] = xn1;
+    s->xa[2] = xn2;
+    s->u = u;  /* the observer predicts with the command actually applied */
+    return u;
 }
 
 unsigned paper_hc_p2_faults(const paper_hc_p2_state *s)

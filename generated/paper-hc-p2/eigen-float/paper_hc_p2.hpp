@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: a5a306e1aec13c99aaa2bc63341b813173bc4658b48bd736c017f9acde752aa0
+ * content sha256: 60fb99b85686c65fc74c124dc69d5cbb1f4f74c3362de5ac128b49e5c65d1421
  * end of banner
  */
 #ifndef PAPER_HC_P2_HPP
@@ -66,28 +66,29 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
-        if (!finite(y) || !finite(r)) {
-            faults_ |= FAULT_NONFINITE_INPUT;
+        // predict, correct and control folded into one step from the old state (delta form),
+        // with e0 = y - xa0: xa' = xa + (Mv xa + ga u + K e0), u' = Lr r - c_x xa - c_u u - c_e e0
+        const Eigen::Map<const Matrix> Mv(kMv);
+        const Eigen::Map<const Vector> ga(kga);
+        const Eigen::Map<const Vector> K(kK);
+        const Eigen::Map<const Vector> c_x(kc_x);
+        const Real e0 = y - xa_(0);
+        const Vector xn = xa_ + (Mv * xa_ + ga * u_ + K * e0);
+        Real u = 0.0049754386f * r - c_x.dot(xa_) - 1.0942659f * e0 - -0.10591685f * u_;
+        // one check for inputs, command and new state, then sort out the cause
+        if (!(finite(y) && finite(r) && finite(u) && finite_all(xn))) {
+            if (!finite(y) || !finite(r)) {
+                faults_ |= FAULT_NONFINITE_INPUT;  // the sample never reaches the state
+            } else {
+                if (y > 15.0f) {
+                    faults_ |= FAULT_FORCE_LIMIT;
+                }
+                faults_ |= FAULT_NUMERIC;  // overflow: the result is discarded
+            }
             return u_;
         }
         if (y > 15.0f) {
             faults_ |= FAULT_FORCE_LIMIT;
-        }
-        // The C target's arithmetic, in its order: delta form xa + ((Phi_a - I) xa + Gamma_a u)
-        // with Gamma (p + u) folded, so that float rounding matches the reference.
-        const Eigen::Map<const PlantMatrix> D(kD);
-        const Eigen::Map<const PlantVector> Gamma(kGamma);
-        const Eigen::Map<const Vector> L_aug(kL_aug);
-        const Real w = xa_(NX) + u_;
-        Vector xp;
-        xp.template head<NX>() = xa_.template head<NX>() + (D * xa_.template head<NX>() + Gamma * w);
-        xp(NX) = xa_(NX);
-        const Eigen::Map<const Vector> K(kK);
-        const Real e = y - xp(0);
-        const Vector xn = xp + K * e;  // correct (filter form)
-        Real u = 0.0049754386f * r;  // control: Lr r - [L 1] xa, summed left to right
-        for (int i = 0; i < NXA; ++i) {
-            u -= L_aug(i) * xn(i);
         }
         if (u > 50.0f) {
             u = 50.0f;
@@ -96,16 +97,8 @@ public:
             u = -50.0f;
             faults_ |= FAULT_SATURATED;
         }
-        bool ok = finite(u);
-        for (int i = 0; i < NXA; ++i) {
-            ok = ok && finite(xn(i));
-        }
-        if (!ok) {
-            faults_ |= FAULT_NUMERIC;
-            return u_;
-        }
         xa_ = xn;
-        u_ = u;
+        u_ = u;  // the observer predicts with the command actually applied
         return u;
     }
 
@@ -116,12 +109,20 @@ public:
 
 private:
     static bool finite(Real v) { return (v - v) == 0.0f; }  // no libm: NaN for NaN and +-Inf
+    static bool finite_all(const Vector &v)
+    {
+        bool ok = true;
+        for (int i = 0; i < NXA; ++i) {
+            ok = ok && finite(v(i));
+        }
+        return ok;
+    }
 
     // column-major, as Eigen's default storage
-    static constexpr Real kD[NX * NX] = { -4.999875e-05f, 0.0f, 0.000999975f, 0.0f };  // Phi - I
-    static constexpr Real kGamma[NX] = { 0.100398675f, 0.8023633f };
-    static constexpr Real kL_aug[NXA] = { 0.004759316f, 0.0043224497f, 1.0f };
+    static constexpr Real kMv[NXA * NXA] = { -2.9049139e-05f, 0.00016556488f, 5.389658e-05f, 0.00058098277f, -0.0033112974f, -0.0010779316f, 0.05833136f, 0.46990508f, -0.10822561f };  // (I - K C_a)(Phi_a - I)
+    static constexpr Real kga[NXA] = { 0.05833136f, 0.46990508f, -0.10822561f };  // (I - K C_a) Gamma_a
     static constexpr Real kK[NXA] = { 0.4190027f, 3.3113804f, 1.0779586f };
+    static constexpr Real kc_x[NXA] = { 0.00481379f, 0.0032329704f, 0.89408314f };  // [L 1] Ma
 
     Vector xa_ = Vector::Zero();
     Real u_ = 0.0f;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: d193a8f43c886880444708988a1e501c20cd4b1bfaa9e64faae5c8c301438a9c
+ * content sha256: 7e72269f7c597e1de4b3a6bacfc86cca56695a7fde9f8118550fc017b03df458
  * end of banner
  */
 #include "paper_kb_p2.h"
@@ -37,46 +37,50 @@ void paper_kb_p2_init(paper_kb_p2_state *s, paper_kb_p2_real y0)
 
 paper_kb_p2_real paper_kb_p2_step(paper_kb_p2_state *s, paper_kb_p2_real y, paper_kb_p2_real r)
 {
-    if (!paper_kb_p2_finite(y) || !paper_kb_p2_finite(r)) {
-        s->faults |= PAPER_KB_P2_FAULT_NONFINITE_INPUT;
+    /* predict, correct and control folded into one step from the old state, in delta form
+     * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
+     * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
+    const paper_kb_p2_real w = s->xa[3] + s->u;
+    const paper_kb_p2_real e0 = y - s->xa[0];
+    const paper_kb_p2_real dxn0 = ((-0.014001796531609467*s->xa[0] + 0.0007261871201129366*s->xa[1]) + 3.642603692422012e-07*s->xa[2]) + (0.001100713275771886*w + 0.26678954283032313*e0);
+    const paper_kb_p2_real xn0 = s->xa[0] + dxn0;
+    const paper_kb_p2_real dxn1 = ((0.8844694237656271*s->xa[0] - 0.045921861464202546*s->xa[1]) + 0.0009769653639368839*s->xa[2]) + (2.9542026606502843*w + 46.365513591950105*e0);
+    const paper_kb_p2_real xn1 = s->xa[1] + dxn1;
+    const paper_kb_p2_real dxn2 = ((3.5011511445477224*s->xa[0] - 0.1815831890571667*s->xa[1]) - 9.108335532562641e-05*s->xa[2]) + (11.956497263545437*w + 183.3393754521938*e0);
+    const paper_kb_p2_real xn2 = s->xa[2] + dxn2;
+    const paper_kb_p2_real dxn3 = ((0.02312514342912405*s->xa[0] - 0.0011993590444685505*s->xa[1]) - 6.016066056420063e-07*s->xa[2]) + (-0.0018179204589284198*w + 1.2109586757316917*e0);
+    const paper_kb_p2_real xn3 = s->xa[3] + dxn3;
+    const paper_kb_p2_real v = ((0.003278793342684177*r - 0.0803028534355941*s->xa[0]) + (0.0040095003208894696*s->xa[1] - 0.0002934779378490709*s->xa[2])) + ((-s->xa[3] - 1.1452468188664904*e0) + 0.006870139703407678*w);
+    paper_kb_p2_real u = v;
+    /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+    const paper_kb_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+    if (!(check == 0.0)) {
+        if (!paper_kb_p2_finite(y) || !paper_kb_p2_finite(r)) {
+            s->faults |= PAPER_KB_P2_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
+        } else {
+            if (y > 15.0) {
+                s->faults |= PAPER_KB_P2_FAULT_FORCE_LIMIT;
+            }
+            s->faults |= PAPER_KB_P2_FAULT_NUMERIC;  /* overflow: the result is discarded */
+        }
         return s->u;
     }
     if (y > 15.0) {
         s->faults |= PAPER_KB_P2_FAULT_FORCE_LIMIT;
     }
-    {
-        /* predict in delta form, xa + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
-        const paper_kb_p2_real w = s->xa[3] + s->u;
-        const paper_kb_p2_real dxp0 = -0.01909655869565595*s->xa[0] + 0.0009904211171730263*s->xa[1] + 4.968019286690361e-07*s->xa[2] + 0.0015012241915109007*w;
-        const paper_kb_p2_real xp0 = s->xa[0] + dxp0;
-        const paper_kb_p2_real dxp1 = -0.0009523279972817562*s->xa[0] - 4.776941621817656e-07*s->xa[1] + 0.000999999840513095*s->xa[2] + 3.0238076913063474*w;
-        const paper_kb_p2_real xp1 = s->xa[1] + dxp1;
-        const paper_kb_p2_real xp2 = s->xa[2] + 12.23173076923077*w;
-        const paper_kb_p2_real e = y - xp0;
-        const paper_kb_p2_real xn0 = xp0 + 0.26678954283032313*e;
-        const paper_kb_p2_real xn1 = xp1 + 46.365513591950105*e;
-        const paper_kb_p2_real xn2 = xp2 + 183.3393754521938*e;
-        const paper_kb_p2_real xn3 = s->xa[3] + 1.2109586757316917*e;
-        const paper_kb_p2_real v = 0.003278793342684177*r - 0.05956731675730886*xn0 + 0.0029342218171792716*xn1 - 0.0002969515268688445*xn2 - xn3;
-        paper_kb_p2_real u = v;
-        if (u > 50.0) {
-            u = 50.0;
-            s->faults |= PAPER_KB_P2_FAULT_SATURATED;
-        } else if (u < -50.0) {
-            u = -50.0;
-            s->faults |= PAPER_KB_P2_FAULT_SATURATED;
-        }
-        if (!(paper_kb_p2_finite(u) && paper_kb_p2_finite(xn0) && paper_kb_p2_finite(xn1) && paper_kb_p2_finite(xn2) && paper_kb_p2_finite(xn3))) {
-            s->faults |= PAPER_KB_P2_FAULT_NUMERIC;
-            return s->u;
-        }
-        s->xa[0] = xn0;
-        s->xa[1] = xn1;
-        s->xa[2] = xn2;
-        s->xa[3] = xn3;
-        s->u = u;  /* the observer predicts with the command actually applied */
-        return u;
+    if (u > 50.0) {
+        u = 50.0;
+        s->faults |= PAPER_KB_P2_FAULT_SATURATED;
+    } else if (u < -50.0) {
+        u = -50.0;
+        s->faults |= PAPER_KB_P2_FAULT_SATURATED;
     }
+    s->xa[0] = xn0;
+    s->xa[1] = xn1;
+    s->xa[2] = xn2;
+    s->xa[3] = xn3;
+    s->u = u;  /* the observer predicts with the command actually applied */
+    return u;
 }
 
 unsigned paper_kb_p2_faults(const paper_kb_p2_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 80d98d9d54ebe29ecf78b5d7e3297c5ab0073845787a3642409d2d503a4842bc
+ * content sha256: a54075de5bb2fcb487e58f4695388ab116d90c242c5f57281f2fa6d6a431c27a
  * end of banner
  */
 #include "paper_kb_p2.h"
@@ -37,46 +37,50 @@ void paper_kb_p2_init(paper_kb_p2_state *s, paper_kb_p2_real y0)
 
 paper_kb_p2_real paper_kb_p2_step(paper_kb_p2_state *s, paper_kb_p2_real y, paper_kb_p2_real r)
 {
-    if (!paper_kb_p2_finite(y) || !paper_kb_p2_finite(r)) {
-        s->faults |= PAPER_KB_P2_FAULT_NONFINITE_INPUT;
+    /* predict, correct and control folded into one step from the old state, in delta form
+     * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
+     * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
+    const paper_kb_p2_real w = s->xa[3] + s->u;
+    const paper_kb_p2_real e0 = y - s->xa[0];
+    const paper_kb_p2_real dxn0 = ((-0.014001797f*s->xa[0] + 0.00072618714f*s->xa[1]) + 3.6426036e-07f*s->xa[2]) + (0.0011007133f*w + 0.26678956f*e0);
+    const paper_kb_p2_real xn0 = s->xa[0] + dxn0;
+    const paper_kb_p2_real dxn1 = ((0.88446945f*s->xa[0] - 0.045921862f*s->xa[1]) + 0.0009769654f*s->xa[2]) + (2.9542027f*w + 46.365513f*e0);
+    const paper_kb_p2_real xn1 = s->xa[1] + dxn1;
+    const paper_kb_p2_real dxn2 = ((3.501151f*s->xa[0] - 0.1815832f*s->xa[1]) - 9.1083355e-05f*s->xa[2]) + (11.956497f*w + 183.33937f*e0);
+    const paper_kb_p2_real xn2 = s->xa[2] + dxn2;
+    const paper_kb_p2_real dxn3 = ((0.023125144f*s->xa[0] - 0.0011993591f*s->xa[1]) - 6.016066e-07f*s->xa[2]) + (-0.0018179205f*w + 1.2109587f*e0);
+    const paper_kb_p2_real xn3 = s->xa[3] + dxn3;
+    const paper_kb_p2_real v = ((0.0032787933f*r - 0.08030286f*s->xa[0]) + (0.0040095f*s->xa[1] - 0.00029347793f*s->xa[2])) + ((-s->xa[3] - 1.1452469f*e0) + 0.00687014f*w);
+    paper_kb_p2_real u = v;
+    /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+    const paper_kb_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+    if (!(check == 0.0f)) {
+        if (!paper_kb_p2_finite(y) || !paper_kb_p2_finite(r)) {
+            s->faults |= PAPER_KB_P2_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
+        } else {
+            if (y > 15.0f) {
+                s->faults |= PAPER_KB_P2_FAULT_FORCE_LIMIT;
+            }
+            s->faults |= PAPER_KB_P2_FAULT_NUMERIC;  /* overflow: the result is discarded */
+        }
         return s->u;
     }
     if (y > 15.0f) {
         s->faults |= PAPER_KB_P2_FAULT_FORCE_LIMIT;
     }
-    {
-        /* predict in delta form, xa + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
-        const paper_kb_p2_real w = s->xa[3] + s->u;
-        const paper_kb_p2_real dxp0 = -0.019096559f*s->xa[0] + 0.0009904212f*s->xa[1] + 4.9680193e-07f*s->xa[2] + 0.0015012242f*w;
-        const paper_kb_p2_real xp0 = s->xa[0] + dxp0;
-        const paper_kb_p2_real dxp1 = -0.000952328f*s->xa[0] - 4.776942e-07f*s->xa[1] + 0.0009999998f*s->xa[2] + 3.0238078f*w;
-        const paper_kb_p2_real xp1 = s->xa[1] + dxp1;
-        const paper_kb_p2_real xp2 = s->xa[2] + 12.23173f*w;
-        const paper_kb_p2_real e = y - xp0;
-        const paper_kb_p2_real xn0 = xp0 + 0.26678956f*e;
-        const paper_kb_p2_real xn1 = xp1 + 46.365513f*e;
-        const paper_kb_p2_real xn2 = xp2 + 183.33937f*e;
-        const paper_kb_p2_real xn3 = s->xa[3] + 1.2109587f*e;
-        const paper_kb_p2_real v = 0.0032787933f*r - 0.059567317f*xn0 + 0.0029342219f*xn1 - 0.00029695153f*xn2 - xn3;
-        paper_kb_p2_real u = v;
-        if (u > 50.0f) {
-            u = 50.0f;
-            s->faults |= PAPER_KB_P2_FAULT_SATURATED;
-        } else if (u < -50.0f) {
-            u = -50.0f;
-            s->faults |= PAPER_KB_P2_FAULT_SATURATED;
-        }
-        if (!(paper_kb_p2_finite(u) && paper_kb_p2_finite(xn0) && paper_kb_p2_finite(xn1) && paper_kb_p2_finite(xn2) && paper_kb_p2_finite(xn3))) {
-            s->faults |= PAPER_KB_P2_FAULT_NUMERIC;
-            return s->u;
-        }
-        s->xa[0] = xn0;
-        s->xa[1] = xn1;
-        s->xa[2] = xn2;
-        s->xa[3] = xn3;
-        s->u = u;  /* the observer predicts with the command actually applied */
-        return u;
+    if (u > 50.0f) {
+        u = 50.0f;
+        s->faults |= PAPER_KB_P2_FAULT_SATURATED;
+    } else if (u < -50.0f) {
+        u = -50.0f;
+        s->faults |= PAPER_KB_P2_FAULT_SATURATED;
     }
+    s->xa[0] = xn0;
+    s->xa[1] = xn1;
+    s->xa[2] = xn2;
+    s->xa[3] = xn3;
+    s->u = u;  /* the observer predicts with the command actually applied */
+    return u;
 }
 
 unsigned paper_kb_p2_faults(const paper_kb_p2_state *s)

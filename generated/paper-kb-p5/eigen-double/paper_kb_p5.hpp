@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: d1607bc3a0ffbdab965ac9bdcc68f88e5cdbd24c1902cd72a0f0ee995c65500d
+ * content sha256: 9130e45a30a32ff2a6e431b74362c43b73a8effa556b2e9ba0b73e0ae0236031
  * end of banner
  */
 #ifndef PAPER_KB_P5_HPP
@@ -66,28 +66,29 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
-        if (!finite(y) || !finite(r)) {
-            faults_ |= FAULT_NONFINITE_INPUT;
+        // predict, correct and control folded into one step from the old state (delta form),
+        // with e0 = y - xa0: xa' = xa + (Mv xa + ga u + K e0), u' = Lr r - c_x xa - c_u u - c_e e0
+        const Eigen::Map<const Matrix> Mv(kMv);
+        const Eigen::Map<const Vector> ga(kga);
+        const Eigen::Map<const Vector> K(kK);
+        const Eigen::Map<const Vector> c_x(kc_x);
+        const Real e0 = y - xa_(0);
+        const Vector xn = xa_ + (Mv * xa_ + ga * u_ + K * e0);
+        Real u = 0.05069723090627268 * r - c_x.dot(xa_) - 1.4422246810165575 * e0 - 0.013402990615814582 * u_;
+        // one check for inputs, command and new state, then sort out the cause
+        if (!(finite(y) && finite(r) && finite(u) && finite_all(xn))) {
+            if (!finite(y) || !finite(r)) {
+                faults_ |= FAULT_NONFINITE_INPUT;  // the sample never reaches the state
+            } else {
+                if (y > 15.0) {
+                    faults_ |= FAULT_FORCE_LIMIT;
+                }
+                faults_ |= FAULT_NUMERIC;  // overflow: the result is discarded
+            }
             return u_;
         }
         if (y > 15.0) {
             faults_ |= FAULT_FORCE_LIMIT;
-        }
-        // The C target's arithmetic, in its order: delta form xa + ((Phi_a - I) xa + Gamma_a u)
-        // with Gamma (p + u) folded, so that float rounding matches the reference.
-        const Eigen::Map<const PlantMatrix> D(kD);
-        const Eigen::Map<const PlantVector> Gamma(kGamma);
-        const Eigen::Map<const Vector> L_aug(kL_aug);
-        const Real w = xa_(NX) + u_;
-        Vector xp;
-        xp.template head<NX>() = xa_.template head<NX>() + (D * xa_.template head<NX>() + Gamma * w);
-        xp(NX) = xa_(NX);
-        const Eigen::Map<const Vector> K(kK);
-        const Real e = y - xp(0);
-        const Vector xn = xp + K * e;  // correct (filter form)
-        Real u = 0.05069723090627268 * r;  // control: Lr r - [L 1] xa, summed left to right
-        for (int i = 0; i < NXA; ++i) {
-            u -= L_aug(i) * xn(i);
         }
         if (u > 50.0) {
             u = 50.0;
@@ -96,16 +97,8 @@ public:
             u = -50.0;
             faults_ |= FAULT_SATURATED;
         }
-        bool ok = finite(u);
-        for (int i = 0; i < NXA; ++i) {
-            ok = ok && finite(xn(i));
-        }
-        if (!ok) {
-            faults_ |= FAULT_NUMERIC;
-            return u_;
-        }
         xa_ = xn;
-        u_ = u;
+        u_ = u;  // the observer predicts with the command actually applied
         return u;
     }
 
@@ -116,12 +109,20 @@ public:
 
 private:
     static bool finite(Real v) { return (v - v) == 0.0; }  // no libm: NaN for NaN and +-Inf
+    static bool finite_all(const Vector &v)
+    {
+        bool ok = true;
+        for (int i = 0; i < NXA; ++i) {
+            ok = ok && finite(v(i));
+        }
+        return ok;
+    }
 
     // column-major, as Eigen's default storage
-    static constexpr Real kD[NX * NX] = { -0.01909655869565595, -0.0009523279972817562, 0.0, 0.0009904211171730263, -4.776941621817656e-07, 0.0, 4.968019286690361e-07, 0.000999999840513095, 0.0 };  // Phi - I
-    static constexpr Real kGamma[NX] = { 0.0015012241915109007, 3.0238076913063474, 12.23173076923077 };
-    static constexpr Real kL_aug[NXA] = { -0.025263089833038217, 0.0039244481039675755, 0.0003057001881251991, 1.0 };
+    static constexpr Real kMv[NXA * NXA] = { -0.014001796531609467, 0.8844694237656271, 3.5011511445477224, 0.02312514342912405, 0.0007261871201129366, -0.045921861464202546, -0.1815831890571667, -0.0011993590444685505, 3.642603692422012e-07, 0.0009769653639368839, -9.108335532562641e-05, -6.016066056420063e-07, 0.001100713275771886, 2.9542026606502843, 11.956497263545437, -0.0018179204589284198 };  // (I - K C_a)(Phi_a - I)
+    static constexpr Real kga[NXA] = { 0.001100713275771886, 2.9542026606502843, 11.956497263545437, -0.0018179204589284198 };  // (I - K C_a) Gamma_a
     static constexpr Real kK[NXA] = { 0.26678954283032313, 46.365513591950105, 183.3393754521938, 1.2109586757316917 };
+    static constexpr Real kc_x[NXA] = { 0.002757139156345109, 0.002471015351839016, 0.0003088955848484123, 1.0134029906158146 };  // [L 1] Ma
 
     Vector xa_ = Vector::Zero();
     Real u_ = 0.0;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: f5e1934a741f95f0eba5d349e79d6a2f36722cc46fe9c4762592e6d9f5b38667
+ * content sha256: e97770a9d4c239a5d6bbd250654b7ede8a4c3777785ff8d18aed4f2ce5eadcb1
  * end of banner
  */
 #ifndef PAPER_KB_P8_HPP
@@ -66,28 +66,29 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
-        if (!finite(y) || !finite(r)) {
-            faults_ |= FAULT_NONFINITE_INPUT;
+        // predict, correct and control folded into one step from the old state (delta form),
+        // with e0 = y - xa0: xa' = xa + (Mv xa + ga u + K e0), u' = Lr r - c_x xa - c_u u - c_e e0
+        const Eigen::Map<const Matrix> Mv(kMv);
+        const Eigen::Map<const Vector> ga(kga);
+        const Eigen::Map<const Vector> K(kK);
+        const Eigen::Map<const Vector> c_x(kc_x);
+        const Real e0 = y - xa_(0);
+        const Vector xn = xa_ + (Mv * xa_ + ga * u_ + K * e0);
+        Real u = 0.2054959f * r - c_x.dot(xa_) - 1.7517204f * e0 - 0.03341997f * u_;
+        // one check for inputs, command and new state, then sort out the cause
+        if (!(finite(y) && finite(r) && finite(u) && finite_all(xn))) {
+            if (!finite(y) || !finite(r)) {
+                faults_ |= FAULT_NONFINITE_INPUT;  // the sample never reaches the state
+            } else {
+                if (y > 15.0f) {
+                    faults_ |= FAULT_FORCE_LIMIT;
+                }
+                faults_ |= FAULT_NUMERIC;  // overflow: the result is discarded
+            }
             return u_;
         }
         if (y > 15.0f) {
             faults_ |= FAULT_FORCE_LIMIT;
-        }
-        // The C target's arithmetic, in its order: delta form xa + ((Phi_a - I) xa + Gamma_a u)
-        // with Gamma (p + u) folded, so that float rounding matches the reference.
-        const Eigen::Map<const PlantMatrix> D(kD);
-        const Eigen::Map<const PlantVector> Gamma(kGamma);
-        const Eigen::Map<const Vector> L_aug(kL_aug);
-        const Real w = xa_(NX) + u_;
-        Vector xp;
-        xp.template head<NX>() = xa_.template head<NX>() + (D * xa_.template head<NX>() + Gamma * w);
-        xp(NX) = xa_(NX);
-        const Eigen::Map<const Vector> K(kK);
-        const Real e = y - xp(0);
-        const Vector xn = xp + K * e;  // correct (filter form)
-        Real u = 0.2054959f * r;  // control: Lr r - [L 1] xa, summed left to right
-        for (int i = 0; i < NXA; ++i) {
-            u -= L_aug(i) * xn(i);
         }
         if (u > 50.0f) {
             u = 50.0f;
@@ -96,16 +97,8 @@ public:
             u = -50.0f;
             faults_ |= FAULT_SATURATED;
         }
-        bool ok = finite(u);
-        for (int i = 0; i < NXA; ++i) {
-            ok = ok && finite(xn(i));
-        }
-        if (!ok) {
-            faults_ |= FAULT_NUMERIC;
-            return u_;
-        }
         xa_ = xn;
-        u_ = u;
+        u_ = u;  // the observer predicts with the command actually applied
         return u;
     }
 
@@ -116,12 +109,20 @@ public:
 
 private:
     static bool finite(Real v) { return (v - v) == 0.0f; }  // no libm: NaN for NaN and +-Inf
+    static bool finite_all(const Vector &v)
+    {
+        bool ok = true;
+        for (int i = 0; i < NXA; ++i) {
+            ok = ok && finite(v(i));
+        }
+        return ok;
+    }
 
     // column-major, as Eigen's default storage
-    static constexpr Real kD[NX * NX] = { -0.019096559f, -0.000952328f, 0.0f, 0.0009904212f, -4.776942e-07f, 0.0f, 4.9680193e-07f, 0.0009999998f, 0.0f };  // Phi - I
-    static constexpr Real kGamma[NX] = { 0.0015012242f, 3.0238078f, 12.23173f };
-    static constexpr Real kL_aug[NXA] = { -0.05629712f, 0.013598256f, -0.0004074894f, 1.0f };
+    static constexpr Real kMv[NXA * NXA] = { -0.014001797f, 0.88446945f, 3.501151f, 0.023125144f, 0.00072618714f, -0.045921862f, -0.1815832f, -0.0011993591f, 3.6426036e-07f, 0.0009769654f, -9.1083355e-05f, -6.016066e-07f, 0.0011007133f, 2.9542027f, 11.956497f, -0.0018179205f };  // (I - K C_a)(Phi_a - I)
+    static constexpr Real kga[NXA] = { 0.0011007133f, 2.9542027f, 11.956497f, -0.0018179205f };  // (I - K C_a) Gamma_a
     static constexpr Real kK[NXA] = { 0.26678956f, 46.365513f, 183.33937f, 1.2109587f };
+    static constexpr Real kc_x[NXA] = { -0.021783154f, 0.011807551f, -0.0003947894f, 1.03342f };  // [L 1] Ma
 
     Vector xa_ = Vector::Zero();
     Real u_ = 0.0f;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 0a5d82cc4cf0b928c12e1f2ee767ffd91a91c2cba25535c23200ad8695d1ce42
+ * content sha256: 87351ef2442b0eeb9a1def48c6e4525e1ed518c7601f2f47321a7471e8cba1ba
  * end of banner
  */
 #include "sweep_hc_p5_20n.h"
@@ -37,42 +37,47 @@ void sweep_hc_p5_20n_init(sweep_hc_p5_20n_state *s, sweep_hc_p5_20n_real y0)
 
 sweep_hc_p5_20n_real sweep_hc_p5_20n_step(sweep_hc_p5_20n_state *s, sweep_hc_p5_20n_real y, sweep_hc_p5_20n_real r)
 {
-    if (!sweep_hc_p5_20n_finite(y) || !sweep_hc_p5_20n_finite(r)) {
-        s->faults |= SWEEP_HC_P5_20N_FAULT_NONFINITE_INPUT;
+    /* predict, correct and control folded into one step from the old state, in delta form
+     * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
+     * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
+    const sweep_hc_p5_20n_real w = s->xa[2] + s->u;
+    const sweep_hc_p5_20n_real e0 = y - s->xa[0];
+    const sweep_hc_p5_20n_real dxn0 = (-2.9049139e-05f*s->xa[0] + 0.00058098277f*s->xa[1]) + (0.05833136f*w + 0.4190027f*e0);
+    const sweep_hc_p5_20n_real xn0 = s->xa[0] + dxn0;
+    const sweep_hc_p5_20n_real dxn1 = (0.00016556488f*s->xa[0] - 0.0033112974f*s->xa[1]) + (0.46990508f*w + 3.3113804f*e0);
+    const sweep_hc_p5_20n_real xn1 = s->xa[1] + dxn1;
+    const sweep_hc_p5_20n_real dxn2 = (5.389658e-05f*s->xa[0] - 0.0010779316f*s->xa[1]) + (-0.10822561f*w + 1.0779586f*e0);
+    const sweep_hc_p5_20n_real xn2 = s->xa[2] + dxn2;
+    const sweep_hc_p5_20n_real v = ((0.031003395f*r - 0.030630628f*s->xa[0]) - 0.007455343f*s->xa[1]) + ((-s->xa[2] - 1.1190618f*e0) + 0.10242728f*w);
+    sweep_hc_p5_20n_real u = v;
+    /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+    const sweep_hc_p5_20n_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (!(check == 0.0f)) {
+        if (!sweep_hc_p5_20n_finite(y) || !sweep_hc_p5_20n_finite(r)) {
+            s->faults |= SWEEP_HC_P5_20N_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
+        } else {
+            if (y > 25.0f) {
+                s->faults |= SWEEP_HC_P5_20N_FAULT_FORCE_LIMIT;
+            }
+            s->faults |= SWEEP_HC_P5_20N_FAULT_NUMERIC;  /* overflow: the result is discarded */
+        }
         return s->u;
     }
     if (y > 25.0f) {
         s->faults |= SWEEP_HC_P5_20N_FAULT_FORCE_LIMIT;
     }
-    {
-        /* predict in delta form, xa + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
-        const sweep_hc_p5_20n_real w = s->xa[2] + s->u;
-        const sweep_hc_p5_20n_real dxp0 = -4.999875e-05f*s->xa[0] + 0.000999975f*s->xa[1] + 0.100398675f*w;
-        const sweep_hc_p5_20n_real xp0 = s->xa[0] + dxp0;
-        const sweep_hc_p5_20n_real xp1 = s->xa[1] + 0.8023633f*w;
-        const sweep_hc_p5_20n_real e = y - xp0;
-        const sweep_hc_p5_20n_real xn0 = xp0 + 0.4190027f*e;
-        const sweep_hc_p5_20n_real xn1 = xp1 + 3.3113804f*e;
-        const sweep_hc_p5_20n_real xn2 = s->xa[2] + 1.0779586f*e;
-        const sweep_hc_p5_20n_real v = 0.031003395f*r - 0.030576205f*xn0 - 0.0085438015f*xn1 - xn2;
-        sweep_hc_p5_20n_real u = v;
-        if (u > 50.0f) {
-            u = 50.0f;
-            s->faults |= SWEEP_HC_P5_20N_FAULT_SATURATED;
-        } else if (u < -50.0f) {
-            u = -50.0f;
-            s->faults |= SWEEP_HC_P5_20N_FAULT_SATURATED;
-        }
-        if (!(sweep_hc_p5_20n_finite(u) && sweep_hc_p5_20n_finite(xn0) && sweep_hc_p5_20n_finite(xn1) && sweep_hc_p5_20n_finite(xn2))) {
-            s->faults |= SWEEP_HC_P5_20N_FAULT_NUMERIC;
-            return s->u;
-        }
-        s->xa[0] = xn0;
-        s->xa[1] = xn1;
-        s->xa[2] = xn2;
-        s->u = u;  /* the observer predicts with the command actually applied */
-        return u;
+    if (u > 50.0f) {
+        u = 50.0f;
+        s->faults |= SWEEP_HC_P5_20N_FAULT_SATURATED;
+    } else if (u < -50.0f) {
+        u = -50.0f;
+        s->faults |= SWEEP_HC_P5_20N_FAULT_SATURATED;
     }
+    s->xa[0] = xn0;
+    s->xa[1] = xn1;
+    s->xa[2] = xn2;
+    s->u = u;  /* the observer predicts with the command actually applied */
+    return u;
 }
 
 unsigned sweep_hc_p5_20n_faults(const sweep_hc_p5_20n_state *s)

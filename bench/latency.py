@@ -1,0 +1,271 @@
+"""Step latency of the generated C against CasADi's generated code and a dense C loop,
+all compiled at -O2 into one program and run side by side on a recorded closed-loop
+force sequence; plus the footprint of each generated controller."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from hcsynth import codegen
+from hcsynth.design import design
+from hcsynth.simulate import simulate
+from hcsynth.spec import load_spec
+from hcsynth.step import _tri, program
+from hcsynth.verify import STRICT_C
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = [(ex, prec, gain) for ex in ("paper-hc-p5", "paper-kb-p5") for gain in ("steady_state", "time_varying")
+           for prec in ("double", "float")]
+
+
+def config_design(example: str, precision: str, gain: str):
+    spec = load_spec(ROOT / "examples" / f"{example}.yaml")
+    tag = f"b_{example.split('-')[1]}_{'ss' if gain == 'steady_state' else 'tv'}_{precision[0]}"
+    obs = dataclasses.replace(spec.observer, gain=gain)
+    spec = dataclasses.replace(spec, name=tag, observer=obs, precision=precision)
+    return design(spec)
+
+
+# ---------------------------------------------------------------------------------
+# the two baselines, built from the same Design matrices
+
+
+def casadi_step(d, precision: str, folder: Path) -> str:
+    """CasADi's own generated C for the identical step (predict, correct, control)."""
+    n, m = d.order, d.order + 1
+    tv = d.spec.observer.gain == "time_varying"
+    xa = ca.SX.sym("xa", m)
+    u = ca.SX.sym("u")
+    y = ca.SX.sym("y")
+    r = ca.SX.sym("r")
+    Phi_a, Gamma_a, C_a = (ca.sparsify(ca.DM(a)) for a in (d.Phi_a, d.Gamma_a, d.C_a))
+    L_aug = ca.sparsify(ca.DM(d.L_aug))
+    xp = ca.mtimes(Phi_a, xa) + Gamma_a * u
+    inputs, outputs = [xa, u, y, r], []
+    if tv:
+        Pv = ca.SX.sym("P", m * (m + 1) // 2)
+        idx = {(i, j): k for k, (i, j) in enumerate((i, j) for i in range(m) for j in range(i, m))}
+        P = ca.SX(m, m)
+        for (i, j), k in idx.items():
+            P[i, j] = Pv[k]
+            P[j, i] = Pv[k]
+        P1 = ca.mtimes([Phi_a, P, Phi_a.T]) + ca.sparsify(ca.DM(d.Q))
+        K = P1[:, 0] / (P1[0, 0] + d.R)
+        Pn = P1 - ca.mtimes(K, P1[0, :])
+        inputs.append(Pv)
+        Pn_v = ca.vertcat(*[Pn[i, j] for (i, j) in idx])
+    else:
+        K = ca.sparsify(ca.DM(d.kalman_gain))
+    xn = xp + K * (y - ca.mtimes(C_a, xp))
+    un = d.Lr * r - ca.mtimes(L_aug, xn)
+    outputs = [xn, un] + ([Pn_v] if tv else [])
+    name = f"{d.spec.name}_casadi"
+    f = ca.Function(name, inputs, outputs)
+    cg = ca.CodeGenerator(f"{name}.c", {"with_header": True, "casadi_real": precision, "casadi_int": "long long int"})
+    cg.add(f)
+    cg.generate(str(folder) + "/")
+    return name
+
+
+def dense_step(d, precision: str, folder: Path) -> str:
+    """A plain hand-written C loop over the dense matrices (what one writes without a generator)."""
+    n, m = d.order, d.order + 1
+    tv = d.spec.observer.gain == "time_varying"
+    real = precision
+    lit = lambda v: codegen.literal(v, precision)  # noqa: E731
+    name = f"{d.spec.name}_dense"
+
+    def arr(a):
+        return "{" + ", ".join(lit(v) for v in np.ravel(a)) + "}"
+
+    tv_decl = f"static const {real} Q[{m}] = {arr(np.diag(d.Q))};\n" if tv else \
+        f"static const {real} K[{m}] = {arr(d.kalman_gain)};\n"
+    tv_code = f"""
+    {real} T[{m}][{m}], P1[{m}][{m}], Kk[{m}], den;
+    for (i = 0; i < {m}; ++i) for (j = 0; j < {m}; ++j) {{
+        T[i][j] = 0; for (k = 0; k < {m}; ++k) T[i][j] += Phi_a[i][k] * s->P[k][j]; }}
+    for (i = 0; i < {m}; ++i) for (j = 0; j < {m}; ++j) {{
+        P1[i][j] = (i == j) ? Q[i] : 0; for (k = 0; k < {m}; ++k) P1[i][j] += T[i][k] * Phi_a[j][k]; }}
+    den = P1[0][0] + {lit(d.R)};
+    for (i = 0; i < {m}; ++i) Kk[i] = P1[i][0] / den;
+    for (i = 0; i < {m}; ++i) for (j = 0; j < {m}; ++j) s->P[i][j] = P1[i][j] - Kk[i] * P1[0][j];
+""" if tv else ""
+    gain = "Kk" if tv else "K"
+    src = f"""#include "{name}.h"
+static const {real} Phi_a[{m}][{m}] = {{{", ".join(arr(row) for row in d.Phi_a)}}};
+static const {real} Gamma_a[{m}] = {arr(d.Gamma_a)};
+static const {real} Lbar[{m}] = {arr(d.L_aug)};
+{tv_decl}
+void {name}_init({name}_state *s, {real} y0)
+{{
+    int i, j;
+    for (i = 0; i < {m}; ++i) {{ s->xa[i] = 0; for (j = 0; j < {m}; ++j) s->P[i][j] = (i == j) ? {lit(d.spec.observer.P0)} : 0; }}
+    s->xa[0] = y0;
+    s->u = 0;
+}}
+{real} {name}_step({name}_state *s, {real} y, {real} r)
+{{
+    {real} xp[{m}], e, u;
+    int i, j, k;
+    (void)k;
+    for (i = 0; i < {m}; ++i) {{
+        xp[i] = Gamma_a[i] * s->u;
+        for (j = 0; j < {m}; ++j) xp[i] += Phi_a[i][j] * s->xa[j];
+    }}{tv_code}
+    e = y - xp[0];
+    u = {lit(d.Lr)} * r;
+    for (i = 0; i < {m}; ++i) {{ s->xa[i] = xp[i] + {gain}[i] * e; u -= Lbar[i] * s->xa[i]; }}
+    s->u = u;
+    return u;
+}}
+"""
+    hdr = f"""typedef struct {{ {real} xa[{m}]; {real} P[{m}][{m}]; {real} u; }} {name}_state;
+void {name}_init({name}_state *s, {real} y0);
+{real} {name}_step({name}_state *s, {real} y, {real} r);
+"""
+    (folder / f"{name}.c").write_text(src)
+    (folder / f"{name}.h").write_text(hdr)
+    return name
+
+
+# ---------------------------------------------------------------------------------
+# the driver
+
+
+def driver_source(entries, steps: int, repeats: int) -> str:
+    """One C program timing every variant of every config, interleaved, on recorded inputs."""
+    inc, body = ["#define _POSIX_C_SOURCE 199309L", "#include <stdio.h>", "#include <stdlib.h>",
+                 "#include <time.h>"], []
+    for e in entries:
+        inc += [f'#include "{e["hc"]}.h"', f'#include "{e["dense"]}.h"', f'#include "{e["casadi"]}.h"']
+    body.append("""
+static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec * 1e9 + t.tv_nsec; }
+static int cmp(const void *a, const void *b) { double x = *(const double *)a, y = *(const double *)b; return (x > y) - (x < y); }
+static double median(double *v, int n) { qsort(v, (size_t)n, sizeof *v, cmp); return v[n / 2]; }
+volatile double sink;
+""")
+    body.append(f"int main(int argc, char **argv)\n{{\n    static double Y[{steps}], R[{steps}];\n"
+                f"    double t0, best[3][{repeats}];\n    int k, rep;\n    FILE *f;\n    (void)argc;\n")
+    for idx, e in enumerate(entries):
+        real, m, tv = e["real"], e["m"], e["tv"]
+        np_ = m * (m + 1) // 2
+        body.append(f"""    f = fopen(argv[{idx + 1}], "rb");
+    if (!f || fread(Y, sizeof Y[0], {steps}, f) != {steps} || fread(R, sizeof R[0], {steps}, f) != {steps}) return 2;
+    fclose(f);
+    for (rep = 0; rep < {repeats}; ++rep) {{
+        {{ static {e["hc"]}_state s; {real} acc = 0; {e["hc"]}_init(&s, ({real})Y[0]); t0 = now();
+          for (k = 0; k < {steps}; ++k) acc += {e["hc"]}_step(&s, ({real})Y[k], ({real})R[k]);
+          best[0][rep] = (now() - t0) / {steps}; sink = acc; }}
+        {{ static {e["dense"]}_state s; {real} acc = 0; {e["dense"]}_init(&s, ({real})Y[0]); t0 = now();
+          for (k = 0; k < {steps}; ++k) acc += {e["dense"]}_step(&s, ({real})Y[k], ({real})R[k]);
+          best[1][rep] = (now() - t0) / {steps}; sink = acc; }}
+        {{ static casadi_real xa[{m}], xn[{m}], u, un, y, r, P[{np_}], Pn[{np_}]; static casadi_real w[4096];
+          static long long int iw[64]; const casadi_real *arg[5]; casadi_real *res[3]; double acc = 0; int i;
+          for (i = 0; i < {m}; ++i) xa[i] = 0; xa[0] = (casadi_real)Y[0]; u = 0;
+          for (i = 0; i < {np_}; ++i) P[i] = 0;
+          arg[0] = xa; arg[1] = &u; arg[2] = &y; arg[3] = &r; arg[4] = P; res[0] = xn; res[1] = &un; res[2] = Pn;
+          t0 = now();
+          for (k = 0; k < {steps}; ++k) {{
+              y = (casadi_real)Y[k]; r = (casadi_real)R[k];
+              {e["casadi"]}(arg, res, iw, w, 0);
+              for (i = 0; i < {m}; ++i) xa[i] = xn[i];
+              {"for (i = 0; i < " + str(np_) + "; ++i) P[i] = Pn[i];" if tv else ""}
+              u = un; acc += un;
+          }}
+          best[2][rep] = (now() - t0) / {steps}; sink = acc; }}
+    }}
+    printf("{e["hc"]} %.3f %.3f %.3f\\n", median(best[0], {repeats}), median(best[1], {repeats}), median(best[2], {repeats}));
+""")
+    body.append("    return 0;\n}\n")
+    return "\n".join(inc) + "\n" + "".join(body)
+
+
+def size_of(obj: Path, tool: str = "size") -> dict:
+    out = subprocess.run([tool, "-A", str(obj)], capture_output=True, text=True, check=True).stdout
+    sec = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) >= 2 and parts[0].startswith("."):
+            sec[parts[0]] = int(parts[1])
+    pick = lambda prefix: sum(v for k, v in sec.items() if k == prefix or k.startswith(prefix + "."))  # noqa: E731
+    return {"text": pick(".text"), "rodata": pick(".rodata"), "data": pick(".data"), "bss": pick(".bss")}
+
+
+def stack_of(su: Path, name: str) -> int:
+    """Stack bytes of NAME_step from gcc's -fstack-usage output."""
+    for line in su.read_text().splitlines():
+        if f":{name}_step\t" in line or line.split("\t")[0].endswith(f"{name}_step"):
+            return int(line.split("\t")[1])
+    return -1
+
+
+def run(work: Path, steps: int = 6000, repeats: int = 15, progress=print) -> dict:
+    """Build everything, run the driver, measure footprints. Returns the results dict."""
+    work.mkdir(parents=True, exist_ok=True)
+    cc = shutil.which("gcc") or "cc"
+    entries, results = [], {}
+    for example, precision, gain in CONFIGS:
+        d = config_design(example, precision, gain)
+        name = d.spec.name
+        files = codegen.render(d, "c", precision, spec_file=f"{example}.yaml")
+        for fname, text in files.items():
+            (work / fname).write_text(text)
+        cas = casadi_step(d, precision, work)
+        den = dense_step(d, precision, work)
+        tr = simulate(d, precision="double")
+        n = min(steps, len(tr.y))
+        reps = int(np.ceil(steps / n))
+        inputs = np.concatenate([np.tile(tr.y[:n], reps)[:steps], np.tile(tr.r[:n], reps)[:steps]])
+        inputs.astype("<f8").tofile(work / f"{name}.in")
+        prog = program(d)
+        entries.append({"hc": name, "dense": den, "casadi": cas, "real": precision, "m": d.order + 1,
+                        "tv": gain == "time_varying", "ops": prog.operation_count(), "config": (example, precision, gain)})
+        progress(f"latency: built {name} ({example}, {precision}, {gain})")
+    objs = []
+    for e in entries:
+        for src in (e["hc"], e["dense"], e["casadi"]):
+            flags = STRICT_C if src == e["hc"] else ["-std=c99", "-w"]
+            subprocess.run([cc, *flags, "-O2", "-fstack-usage", "-c", f"{src}.c", "-o", f"{src}.o"], cwd=work,
+                           check=True, capture_output=True, text=True)
+            objs.append(f"{src}.o")
+    (work / "driver.c").write_text(driver_source(entries, steps, repeats))
+    subprocess.run([cc, "-std=c99", "-O2", "driver.c", *objs, "-o", "driver", "-lm"], cwd=work, check=True,
+                   capture_output=True, text=True)
+    progress("latency: running the driver")
+    out = subprocess.run(["./driver", *[f"{e['hc']}.in" for e in entries]], cwd=work, check=True,
+                         capture_output=True, text=True).stdout
+    times = {p[0]: tuple(map(float, p[1:])) for p in (line.split() for line in out.splitlines())}
+    arm = shutil.which("arm-none-eabi-gcc")
+    for e in entries:
+        hc_ns, dense_ns, cas_ns = times[e["hc"]]
+        m = e["m"]
+        realsize = 4 if e["real"] == "float" else 8
+        np_ = m * (m + 1) // 2
+        state = (m + (np_ if e["tv"] else 0) + 1) * realsize + 4
+        state = -(-state // realsize) * realsize  # padded to the alignment of the real type
+        foot = {"host": size_of(work / f"{e['hc']}.o"), "state_bytes": state,
+                "stack_bytes_step": stack_of(work / f"{e['hc']}.su", e["hc"])}
+        if arm:
+            flags = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os", "-fstack-usage"]
+            subprocess.run([arm, *STRICT_C, *flags, "-c", f"{e['hc']}.c", "-o", f"{e['hc']}.m4.o"], cwd=work,
+                           check=True, capture_output=True, text=True)
+            foot["cortex_m4_Os"] = size_of(work / f"{e['hc']}.m4.o", "arm-none-eabi-size")
+            foot["cortex_m4_stack_bytes_step"] = stack_of(work / f"{e['hc']}.m4.su", e["hc"])
+        example, precision, gain = e["config"]
+        results[e["hc"]] = {"example": example, "precision": precision, "gain": gain,
+                            "hcsynth_ns": hc_ns, "dense_loop_ns": dense_ns, "casadi_ns": cas_ns,
+                            "ratio_hcsynth_to_casadi": hc_ns / cas_ns, "ratio_hcsynth_to_dense": hc_ns / dense_ns,
+                            "operations": e["ops"], "footprint": foot}
+    return results
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(json.dumps(run(ROOT / "bench" / "build"), indent=2))
