@@ -7,6 +7,7 @@ python-control serve as the independent oracles of the tests.
 from __future__ import annotations
 
 import cmath
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -147,8 +148,6 @@ class Design:
     R: float
     P_prior: np.ndarray  # a-priori steady-state covariance (DARE)
     kalman_gain: np.ndarray  # (n+1) x 1, filter form
-    margins: margins_mod.Margins
-    closed_loop_poles: tuple[complex, ...]  # continuous equivalents [rad/s]
 
     @property
     def order(self) -> int:
@@ -162,6 +161,21 @@ class Design:
     def L_aug(self) -> np.ndarray:
         """[L 1]: the control law on the augmented state (eq. 32)."""
         return np.hstack([self.L, [[1.0]]])
+
+    # Analysis, computed on first use (code generation needs neither).
+    @functools.cached_property
+    def margins(self) -> margins_mod.Margins:
+        """Gain and phase margins of the loop broken at the plant input (sec. 6)."""
+        return margins_mod.loop_margins(self.discrete, self.Phi_a, self.Gamma_a, self.C_a, self.L_aug,
+                                        self.kalman_gain)
+
+    @functools.cached_property
+    def closed_loop_poles(self) -> tuple[complex, ...]:
+        """The nominal closed loop's poles (plant and AOB) as continuous equivalents [rad/s]."""
+        Acl = closed_loop_matrix(self.discrete, self.Phi_a, self.Gamma_a, self.C_a, self.L_aug, self.kalman_gain)
+        ts = self.sample_time
+        return tuple(sorted((complex(np.log(complex(z)) / ts) for z in np.linalg.eigvals(Acl)),
+                            key=lambda s: (s.real, s.imag)))
 
 
 def closed_loop_matrix(dp: DiscretePlant, Phi_a, Gamma_a, C_a, L_aug, K) -> np.ndarray:
@@ -190,13 +204,7 @@ def design(spec: Spec) -> Design:
     Q = np.diag([ob.Qx] * n + [ob.Qp])
     P = filter_dare(Phi_a, C_a, Q, ob.R)
     K = filter_gain(P, C_a, ob.R)
-    L_aug = np.hstack([L, [[1.0]]])
-    mg = margins_mod.loop_margins(dp, Phi_a, Gamma_a, C_a, L_aug, K)
-    Acl = closed_loop_matrix(dp, Phi_a, Gamma_a, C_a, L_aug, K)
-    zs = np.linalg.eigvals(Acl)
-    cl = tuple(sorted((complex(np.log(complex(z)) / ts) for z in zs), key=lambda s: (s.real, s.imag)))
     return Design(spec=spec, linearization=lin, plant=plant, discrete=dp, poles_s=tuple(spec.poles),
                   poles_z=poles_z, L=_frozen(L), Lr=Lr, Phi_a=_frozen(Phi_a),
                   Phi_a_minus_I=_frozen(Da), Gamma_a=_frozen(Gamma_a),
-                  C_a=_frozen(C_a), Q=_frozen(Q), R=ob.R, P_prior=_frozen(P), kalman_gain=_frozen(K),
-                  margins=mg, closed_loop_poles=cl)
+                  C_a=_frozen(C_a), Q=_frozen(Q), R=ob.R, P_prior=_frozen(P), kalman_gain=_frozen(K))

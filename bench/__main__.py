@@ -1,0 +1,161 @@
+"""hcsynth's benchmarks, in one go:  python -m bench [--tiny] [--out DIR]
+
+Writes bench/RESULTS.md (tables, with the machine and compiler named) and
+bench/results.json. Timing lives here, never in the test suite; the tests run this with
+--tiny and check that it runs and that its fast paths give the reference results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bench import latency, throughput  # noqa: E402
+from hcsynth.design import design  # noqa: E402
+from hcsynth.spec import load_spec  # noqa: E402
+
+EXAMPLE = ROOT / "examples" / "paper-hc-p5.yaml"
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    arm = subprocess.run(["arm-none-eabi-gcc", "--version"], capture_output=True, text=True).stdout.splitlines()
+    import casadi
+    import numpy
+
+    return {"cpu": cpu, "cores": __import__("os").cpu_count(), "system": platform.platform(),
+            "python": platform.python_version(), "numpy": numpy.__version__, "casadi": casadi.__version__,
+            "gcc": gcc, "arm_gcc": arm[0] if arm else None}
+
+
+def synthesis(runs: int, work: Path, progress=print) -> dict:
+    """Wall time of `hcsynth generate` against a bare import of what it needs, interleaved."""
+    gen = [sys.executable, str(ROOT / "cli.py"), "generate", str(EXAMPLE), "-o", str(work / "gen"), "--force"]
+    base = [sys.executable, "-c", "import casadi, numpy, jinja2, yaml"]
+    tg, tb = [], []
+    for k in range(runs):
+        progress(f"synthesis: run {k + 1}/{runs}")
+        for cmd, store in ((gen, tg), (base, tb)):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True)
+            store.append(time.perf_counter() - t0)
+    probe = ("import sys, runpy; sys.argv = ['hcsynth', 'generate', %r, '-o', %r, '--force'];"
+             "from hcsynth.cli import main; main(sys.argv[1:]);"
+             "print(' '.join(m for m in ('control', 'matplotlib', 'scipy') if m in sys.modules))"
+             % (str(EXAMPLE), str(work / "gen")))
+    loaded = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT,
+                            env={**__import__("os").environ, "PYTHONPATH": str(ROOT)}).stdout.split()
+    g, b = statistics.median(tg), statistics.median(tb)
+    return {"generate_s": g, "baseline_import_s": b, "ratio": g / b, "runs": runs,
+            "heavy_modules_loaded_by_generate": [m for m in loaded if m in ("control", "matplotlib", "scipy")]}
+
+
+def markdown(res: dict) -> str:
+    m = res["machine"]
+    lines = ["# hcsynth benchmarks", "",
+             f"Machine: {m['cpu']}, {m['cores']} cores, {m['system']}; Python {m['python']}, numpy {m['numpy']}, "
+             f"CasADi {m['casadi']}; host compiler `{m['gcc']}`" + (f"; cross compiler `{m['arm_gcc']}`" if m['arm_gcc']
+                                                                  else "") + ".",
+             "", "Regenerate with `python -m bench` (about a minute). Medians of repeated runs; the machine is "
+                 "shared, so read ratios, not absolute times.", ""]
+    lat = res["latency"]
+    lines += ["## 1. Step latency (ns per sample, -O2, one program, recorded closed-loop inputs)", "",
+              "Each command feeds the next sample's prediction (the loop dependency is real). CasADi: "
+              "`casadi.CodeGenerator` of the identical step built from the same `Design` matrices "
+              "(sparsified, so its zeros are folded too); dense: a hand-written C loop over the dense matrices. "
+              "hcsynth's step also checks its inputs and result and saturates; the baselines do neither.", "",
+              "| controller | precision | gain | hcsynth | CasADi | dense loop | hcsynth / CasADi | hcsynth / dense "
+              "| mul + add (+ div) |",
+              "|---|---|---|---:|---:|---:|---:|---:|---:|"]
+    for v in lat.values():
+        ops = v["operations"]
+        lines.append(f"| {v['example']} | {v['precision']} | {v['gain']} | {v['hcsynth_ns']:.2f} | "
+                     f"{v['casadi_ns']:.2f} | {v['dense_loop_ns']:.2f} | **{v['ratio_hcsynth_to_casadi']:.2f}** | "
+                     f"{v['ratio_hcsynth_to_dense']:.2f} | {ops['mul']} + {ops['add']}"
+                     + (f" + {ops['div']}" if ops["div"] else "") + " |")
+    lines += ["", "Goal: hcsynth's step at most 0.7 x CasADi's.", "",
+              "## 2. Footprint of each generated controller (bytes)", "",
+              "| controller | precision | gain | host .text | host .rodata | .data | .bss | Cortex-M4 -Os .text "
+              "| Cortex-M4 .rodata | state struct | stack (step, host / M4) |",
+              "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for v in lat.values():
+        f = v["footprint"]
+        h = f["host"]
+        m4 = f.get("cortex_m4_Os", {})
+        lines.append(f"| {v['example']} | {v['precision']} | {v['gain']} | {h['text']} | {h['rodata']} | "
+                     f"{h['data']} | {h['bss']} | {m4.get('text', '-')} | {m4.get('rodata', '-')} | "
+                     f"{f['state_bytes']} | {f['stack_bytes_step']} / {f.get('cortex_m4_stack_bytes_step', '-')} |")
+    s = res["synthesis"]
+    lines += ["", "No mutable data: .data and .bss are 0 (the constants are literals, in .rodata or the "
+                  "instruction stream); RAM is the caller's state struct and the stack. Cortex-M4: "
+                  "`-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os`; double controllers there use "
+                  "software double arithmetic (the FPU is single precision): choose float for an M4.", "",
+              "## 3. Synthesis time", "",
+              "| `hcsynth generate` (paper-hc-p5) | `python -c \"import casadi, numpy, jinja2, yaml\"` | ratio |",
+              "|---:|---:|---:|",
+              f"| {s['generate_s']:.3f} s | {s['baseline_import_s']:.3f} s | **{s['ratio']:.2f}** |", "",
+              f"Goal: at most 2 x. Heavy modules loaded by `generate`: "
+              f"{', '.join(s['heavy_modules_loaded_by_generate']) or 'none (no python-control, matplotlib or scipy)'}.",
+              ""]
+    t = res["throughput"]
+    lines += ["## 4. Simulation throughput (closed loops of the paper case per second)", "",
+              f"{t['batch']} Hunt-Crossley tissues drawn around Table 2's means with its spreads, the paper's "
+              f"HC p = 5 controller, {t['duration_s']:g} s ({t['steps']} samples) each.", "",
+              "| pure-Python reference loop | naive numpy batch (baseline) | hcsynth batch | hcsynth / naive "
+              "| hcsynth / reference |",
+              "|---:|---:|---:|---:|---:|",
+              f"| {t['reference_loop_sims_per_s']:.2f} | {t['naive_numpy_batch_sims_per_s']:.0f} | "
+              f"{t['hcsynth_batch_sims_per_s']:.0f} | **{t['ratio_hcsynth_to_naive']:.2f}** | "
+              f"{t['ratio_hcsynth_to_reference']:.0f} |", "",
+              f"hcsynth batch: {t['batch']} simulations in **{t['hcsynth_batch_wall_s']:.2f} s** (goal: 10,000 in "
+              f"under 2 s). Against the reference loop on tissues {t['checked_tissues']}: max |dF| = "
+              f"{t['max_abs_force_diff_vs_reference_n']:.1e} N, max relative metric difference "
+              f"{t['max_rel_metric_diff_vs_reference']:.1e} (goal: 1e-9).", ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench", description=__doc__.splitlines()[0])
+    p.add_argument("--tiny", action="store_true", help="a few seconds: small batch, few repeats (for the tests)")
+    p.add_argument("--out", default=str(ROOT / "bench"), help="folder for RESULTS.md and results.json")
+    p.add_argument("--quiet", action="store_true")
+    a = p.parse_args(argv)
+    say = (lambda _m: None) if a.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="hcsynth-bench-") as tmp:
+        work = Path(tmp)
+        res = {"machine": machine(), "tiny": a.tiny}
+        res["latency"] = latency.run(work / "latency", steps=600 if a.tiny else 60000,
+                                     repeats=3 if a.tiny else 21, progress=say)
+        res["synthesis"] = synthesis(1 if a.tiny else 7, work, progress=say)
+        d = design(load_spec(EXAMPLE))
+        res["throughput"] = throughput.run(d, batch=40 if a.tiny else 10000, duration=1.0 if a.tiny else None,
+                                           reference_runs=2 if a.tiny else 3, check=4 if a.tiny else 5,
+                                           progress=say)
+    (out / "results.json").write_text(json.dumps(res, indent=2) + "\n")
+    (out / "RESULTS.md").write_text(markdown(res) + "\n")
+    say(f"wrote {out / 'RESULTS.md'} and {out / 'results.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,66 @@
+"""The benchmarks run (on a tiny setting) and their fast paths give the reference results.
+No timing is asserted here: the machine is shared and noisy."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hcsynth.batch import equilibrium_batch, simulate_batch, table2_tissues
+from hcsynth.simulate import metrics, simulate
+from hcsynth.spec import Contact
+
+from conftest import ROOT, make_design
+
+
+def test_bench_runs_on_a_tiny_setting_and_writes_its_results(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "bench", "--tiny", "--quiet", "--out", str(tmp_path)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert len(res["latency"]) == 8
+    for v in res["latency"].values():
+        assert v["hcsynth_ns"] > 0 and v["casadi_ns"] > 0 and v["dense_loop_ns"] > 0
+        assert v["footprint"]["host"]["data"] == 0 and v["footprint"]["host"]["bss"] == 0
+        assert v["operations"]["mul"] > 0
+    assert res["synthesis"]["heavy_modules_loaded_by_generate"] == []
+    t = res["throughput"]
+    assert t["max_abs_force_diff_vs_reference_n"] < 1e-9
+    assert t["max_rel_metric_diff_vs_reference"] < 1e-9
+    assert t["naive_max_abs_mfe_diff_vs_reference_n"] < 1e-9
+    text = (tmp_path / "RESULTS.md").read_text()
+    for heading in ("Step latency", "Footprint", "Synthesis time", "Simulation throughput"):
+        assert heading in text
+
+
+@pytest.mark.parametrize("limits", [None, {"u_max": 0.2, "force_max": 4.0}])
+def test_batch_equals_the_reference_loop_tissue_by_tissue(limits):
+    over = {} if limits is None else {"limits": limits}
+    d = make_design(**over)
+    P = table2_tissues(6, seed=5)
+    res = simulate_batch(d, "hunt_crossley", P, duration=1.5, keep=range(6))
+    for i in range(6):
+        tr = simulate(d, tissue=Contact("hunt_crossley", {k: float(P[k][i]) for k in P}), duration=1.5)
+        assert np.max(np.abs(res.kept[i]["F"] - tr.F)) < 1e-9
+        assert np.max(np.abs(res.kept[i]["u"] - tr.u)) < 1e-9
+        assert int(res.faults[i]) == tr.faults
+        for key, val in metrics(tr, d.spec.simulation.reference).items():
+            if val is None:
+                assert np.isnan(res.metrics[key][i])
+            else:
+                assert res.metrics[key][i] == pytest.approx(val, rel=1e-9, abs=1e-12)
+    if limits:
+        assert np.all(res.faults & 4)  # saturated: the small u_max binds on the 5 N step
+
+
+def test_batch_equilibrium_equals_the_closed_form():
+    P = table2_tissues(100, seed=1)
+    x = equilibrium_batch("hunt_crossley", P, 0.5)
+    assert np.allclose(x, (0.5 / P["K"]) ** (1 / P["beta"]), rtol=1e-12)
+
+
+def test_batch_refuses_lag_tissues():
+    with pytest.raises(ValueError, match="algebraic"):
+        simulate_batch(make_design(), "kelvin_boltzmann", {"K": [600.0], "eta": [150.0], "gamma": [0.05]})
