@@ -115,6 +115,10 @@ def markdown(res: dict) -> str:
               f"Goal: at most 2 x. Heavy modules loaded by `generate`: "
               f"{', '.join(s['heavy_modules_loaded_by_generate']) or 'none (no python-control, matplotlib or scipy)'}.",
               ""]
+    if "cortex_m4_footprint_markdown" in res:
+        lines += ["### Every example controller on the Cortex-M4 (float, bytes)", "",
+                  "Flash = .text + .rodata + .data; RAM = the state struct + .data + .bss + the step's stack "
+                  "(`-fstack-usage`).", "", res["cortex_m4_footprint_markdown"], ""]
     t = res["throughput"]
     lines += ["## 4. Simulation throughput (closed loops of the paper case per second)", "",
               f"{t['batch']} Hunt-Crossley tissues drawn around Table 2's means with its spreads, the paper's "
@@ -151,6 +155,14 @@ def main(argv=None) -> int:
         res["throughput"] = throughput.run(d, batch=40 if a.tiny else 10000, duration=1.0 if a.tiny else None,
                                            reference_runs=2 if a.tiny else 3, check=4 if a.tiny else 5,
                                            progress=say)
+        if not a.tiny and not __import__("shutil").which("arm-none-eabi-gcc") is None:
+            sys.path.insert(0, str(ROOT / "firmware"))
+            import run as firmware
+
+            say("footprint: every example on the Cortex-M4")
+            paths = sorted((ROOT / "examples").glob("*.yaml"))
+            res["cortex_m4_footprint"] = [firmware.footprint(str(p)) for p in paths]
+            res["cortex_m4_footprint_markdown"] = firmware.footprint_markdown(paths)
     (out / "results.json").write_text(json.dumps(res, indent=2) + "\n")
     (out / "RESULTS.md").write_text(markdown(res) + "\n")
     say(f"wrote {out / 'RESULTS.md'} and {out / 'results.json'}")

@@ -32,7 +32,6 @@ from .step import FAULT_BITS, Program, _tri, program
 
 TARGETS = ("c", "eigen")
 BANNER_END = " * end of banner\n */\n"
-_CONTENT_RE = re.compile(r"^ \* content sha256: ([0-9a-f]{64})$", re.M)
 
 
 def template_dir() -> Path:
@@ -227,9 +226,10 @@ def _one_step_context(d, time_varying: bool, lit) -> dict:
 def files_for(target: str, name: str) -> list[tuple[str, str]]:
     """(output file, template) pairs of a target."""
     if target == "c":
-        return [(f"{name}.h", "c/controller.h.j2"), (f"{name}.c", "c/controller.c.j2")]
+        return [(f"{name}.h", "c/controller.h.j2"), (f"{name}.c", "c/controller.c.j2"),
+                ("CMakeLists.txt", "c/CMakeLists.txt.j2")]
     if target == "eigen":
-        return [(f"{name}.hpp", "eigen/controller.hpp.j2")]
+        return [(f"{name}.hpp", "eigen/controller.hpp.j2"), ("CMakeLists.txt", "eigen/CMakeLists.txt.j2")]
     raise ValueError(target)
 
 
@@ -242,7 +242,8 @@ def render(d, target: str = "c", precision: str | None = None, spec_file: str | 
     out = {}
     for fname, tmpl in files_for(target, d.spec.name):
         body = env.get_template(tmpl).render(**ctx)
-        out[fname] = banner(env, ctx, tmpl, body) + body
+        head = banner(env, ctx, tmpl, body)
+        out[fname] = (_hash_comments(head) if fname == "CMakeLists.txt" else head) + body
     return out
 
 
@@ -252,12 +253,25 @@ def banner(env, ctx: dict, template: str, body: str) -> str:
                                                  precision=ctx["precision"], sha256=ctx["sha256"])
 
 
+def _hash_comments(c_banner: str) -> str:
+    """The C banner as '#' comments (CMake)."""
+    lines = c_banner.splitlines()[1:-1]  # drop "/*" and " */"
+    return "".join("#" + line[2:].rstrip() + "\n" if line.startswith(" *") else "#\n" for line in lines)
+
+
+_ENDS = (BANNER_END, "# end of banner\n")
+_CONTENT_ANY = re.compile(r"^(?: \*|#) content sha256: ([0-9a-f]{64})$", re.M)
+
+
 def edited(text: str) -> bool | None:
     """True if a generated file's body no longer matches its banner hash; None if no banner."""
-    m = _CONTENT_RE.search(text.split(BANNER_END, 1)[0]) if BANNER_END in text else None
+    end = next((e for e in _ENDS if e in text), None)
+    if end is None:
+        return None
+    head, body = text.split(end, 1)
+    m = _CONTENT_ANY.search(head)
     if m is None:
         return None
-    body = text.split(BANNER_END, 1)[1]
     return hashlib.sha256(body.encode()).hexdigest() != m.group(1)
 
 

@@ -1,0 +1,188 @@
+#!/usr/bin/env python3
+"""Build a generated float controller for a Cortex-M4F and run the paper's closed loop on
+QEMU's emulated mps2-an386 board; compare with the Python reference.
+
+    python firmware/run.py examples/paper-hc-p5.yaml [-O2]
+    python firmware/run.py --footprint      # flash and RAM of every example, markdown
+
+Needs Debian's gcc-arm-none-eabi, libnewlib-arm-none-eabi and qemu-system-arm.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(ROOT))
+
+from hcsynth import codegen  # noqa: E402
+from hcsynth.design import design  # noqa: E402
+from hcsynth.plant import expm  # noqa: E402
+from hcsynth.simulate import Tissue, simulate  # noqa: E402
+from hcsynth.spec import load_spec  # noqa: E402
+from hcsynth.verify import STRICT_C  # noqa: E402
+
+CPU = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
+ARM_GCC = "arm-none-eabi-gcc"
+QEMU = "qemu-system-arm"
+TIMING_STEPS = 1000
+INSTRUCTIONS_PER_TICK = 40  # 25 MHz SysTick, 1 ns per instruction under -icount shift=0
+
+
+def float_design(spec_path: str):
+    spec = load_spec(spec_path)
+    return design(dataclasses.replace(spec, precision="float"))
+
+
+def plant_header(d) -> str:
+    sim = d.spec.simulation
+    tis = sim.tissue
+    if tis.model != "hunt_crossley" or tis.damping_exponent != "beta":
+        raise ValueError("the firmware closed loop simulates a Hunt-Crossley tissue (x^beta damping)")
+    ts = d.sample_time
+    kv = d.spec.velocity_damping
+    E = np.array(expm(np.array([[0, 1, 0], [0, -kv, 1], [0, 0, 0]], float) * ts))
+    x0 = Tissue(tis, kv, ts).rest_state(sim.reference.initial)[0]
+    p = tis.params
+    vals = {"STEPS": int(round(sim.duration / ts)), "TIMING_STEPS": TIMING_STEPS, "TS": ts,
+            "STEP_TIME": sim.reference.step_time, "R_INITIAL": sim.reference.initial,
+            "R_FINAL": sim.reference.final, "X0": x0, "TISSUE_K": p["K"], "TISSUE_LAMBDA": p["lambda"],
+            "TISSUE_BETA": p["beta"], "E00": E[0, 0], "E01": E[0, 1], "E02": E[0, 2], "E10": E[1, 0],
+            "E11": E[1, 1], "E12": E[1, 2]}
+    lines = ["/* written by firmware/run.py: the plant of the spec's simulation block */"]
+    for k, v in vals.items():
+        lines.append(f"#define {k} {v!r}" if isinstance(v, int) else f"#define {k} {float(v)!r}")
+    return "\n".join(lines) + "\n"
+
+
+def build(d, work: Path, opt: str = "-Os") -> Path:
+    """Cross-compile the controller (strict flags) and the test program; return the ELF."""
+    name = d.spec.name
+    for fname, text in codegen.render(d, "c", "float").items():
+        (work / fname).write_text(text)
+    (work / "plant.h").write_text(plant_header(d))
+    run([ARM_GCC, *STRICT_C, *CPU, opt, "-c", f"{name}.c", "-o", f"{name}.o"], work)
+    common = [*CPU, "-O2", "-std=c99", "-ffunction-sections", f"-I{work}", f"-I{HERE}"]
+    run([ARM_GCC, *common, "-c", str(HERE / "startup.c"), "-o", "startup.o"], work)
+    run([ARM_GCC, *common, f"-DCONTROLLER={name}", f'-DCONTROLLER_HEADER="{name}.h"', "-c",
+         str(HERE / "closed_loop.c"), "-o", "closed_loop.o"], work)
+    elf = work / "closed_loop.elf"
+    run([ARM_GCC, *CPU, "-nostartfiles", "--specs=nano.specs", "--specs=nosys.specs", "-T", str(HERE / "mps2_an386.ld"),
+         "startup.o", "closed_loop.o", f"{name}.o", "-lm", "-o", str(elf)], work)
+    return elf
+
+
+def run(cmd, cwd) -> str:
+    p = subprocess.run([str(c) for c in cmd], cwd=cwd, capture_output=True, text=True, timeout=600)
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(map(str, cmd))}\n{p.stdout}\n{p.stderr}")
+    return p.stdout + p.stderr
+
+
+def emulate(elf: Path) -> str:
+    """Run the ELF on QEMU's mps2-an386; the semihosting output (a file chardev) is returned."""
+    out = elf.with_suffix(".out")
+    cmd = [QEMU, "-machine", "mps2-an386", "-cpu", "cortex-m4", "-nographic", "-monitor", "none", "-serial", "none",
+           "-chardev", f"file,id=semihost,path={out}", "-semihosting-config",
+           "enable=on,target=native,chardev=semihost", "-icount", "shift=0,align=off,sleep=off", "-kernel", str(elf)]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
+    if p.returncode != 0:
+        raise RuntimeError(f"qemu exited {p.returncode}: {p.stderr.strip()[:300]} {out.read_text()[-200:]}")
+    return out.read_text()
+
+
+def parse(out: str):
+    F, u, ticks = [], [], None
+    for line in out.splitlines():
+        if line.startswith("ticks "):
+            empty, loop, steps = (int(v, 16) for v in line.split()[1:])
+            ticks = (empty, loop, steps)
+            continue
+        fb, ub = line.split()
+        F.append(np.frombuffer(bytes.fromhex(fb), dtype=">f8")[0])
+        u.append(np.frombuffer(bytes.fromhex(ub), dtype=">f4")[0])
+    return np.array(F, dtype=float), np.array(u, dtype=float), ticks
+
+
+def compare(spec_path: str, opt: str = "-Os") -> dict:
+    """Build, emulate and compare one example; the numbers of the report."""
+    d = float_design(spec_path)
+    ref = simulate(d, precision="float")
+    with tempfile.TemporaryDirectory(prefix="hcsynth-m4-") as tmp:
+        work = Path(tmp)
+        elf = build(d, work, opt)
+        F, u, ticks = parse(emulate(elf))
+        size = run(["arm-none-eabi-size", "-A", f"{d.spec.name}.o"], work)
+    n = min(len(F), len(ref.F))
+    empty, loop, steps = ticks
+    return {
+        "name": d.spec.name, "samples": len(F), "expected_samples": len(ref.F),
+        "max_abs_force_diff_n": float(np.max(np.abs(F[:n] - ref.F[:n]))),
+        "max_rel_command_diff": float(np.max(np.abs(u[:n] - ref.u[:n])) / np.max(np.abs(ref.u))),
+        "identical_commands": int(np.sum(u[:n] == ref.u[:n].astype(np.float32))),
+        "emulated_instructions_per_step": (loop - empty) * INSTRUCTIONS_PER_TICK / steps,
+        "object_size": size,
+    }
+
+
+def footprint(spec_path: str) -> dict:
+    """Flash (.text + .rodata + .data) and RAM (state struct + .data + .bss + stack of the step)
+    of a float controller on the Cortex-M4, at -Os and -O2."""
+    d = float_design(spec_path)
+    name = d.spec.name
+    m = d.order + 1
+    tv = d.spec.observer.gain == "time_varying"
+    state = 4 * (m + (m * (m + 1) // 2 if tv else 0) + 1) + 4  # reals, last command, fault bits
+    out = {"name": name, "state_bytes": state}
+    with tempfile.TemporaryDirectory(prefix="hcsynth-m4-") as tmp:
+        work = Path(tmp)
+        for fname, text in codegen.render(d, "c", "float").items():
+            (work / fname).write_text(text)
+        for opt in ("-Os", "-O2"):
+            run([ARM_GCC, *STRICT_C, *CPU, opt, "-fstack-usage", "-c", f"{name}.c", "-o", f"{name}.o"], work)
+            sec = {}
+            for line in run(["arm-none-eabi-size", "-A", f"{name}.o"], work).splitlines():
+                parts = line.split()
+                if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
+                    sec[parts[0].split(".")[1]] = sec.get(parts[0].split(".")[1], 0) + int(parts[1])
+            stack = max((int(ln.split("\t")[1]) for ln in (work / f"{name}.su").read_text().splitlines()), default=0)
+            flash = sec.get("text", 0) + sec.get("rodata", 0) + sec.get("data", 0)
+            out[opt] = {"flash": flash, "ram": state + sec.get("data", 0) + sec.get("bss", 0) + stack,
+                        "stack": stack, "text": sec.get("text", 0), "rodata": sec.get("rodata", 0)}
+    return out
+
+
+def footprint_markdown(paths) -> str:
+    rows = ["| controller (float) | flash -Os | RAM -Os | flash -O2 | RAM -O2 | of which: state struct, stack -Os |",
+            "|---|---:|---:|---:|---:|---:|"]
+    for path in paths:
+        f = footprint(str(path))
+        rows.append(f"| {f['name']} | {f['-Os']['flash']} | {f['-Os']['ram']} | {f['-O2']['flash']} | "
+                    f"{f['-O2']['ram']} | {f['state_bytes']}, {f['-Os']['stack']} |")
+    return "\n".join(rows)
+
+
+def toolchain_missing() -> list[str]:
+    return [t for t in (ARM_GCC, QEMU, "arm-none-eabi-size", "arm-none-eabi-nm") if shutil.which(t) is None]
+
+
+if __name__ == "__main__":
+    if "--footprint" in sys.argv:
+        print(footprint_markdown(sorted((ROOT / "examples").glob("*.yaml"))))
+        sys.exit(0)
+    opt = "-O2" if "-O2" in sys.argv else "-Os"
+    for path in [a for a in sys.argv[1:] if not a.startswith("-")]:
+        r = compare(path, opt)
+        print(f"{path}: {r['samples']} samples on the emulated Cortex-M4; max |F - F_ref| = "
+              f"{r['max_abs_force_diff_n']:.2e} N, max |u - u_ref| = {r['max_rel_command_diff']:.2e} of the "
+              f"command range, {r['identical_commands']} commands bit-identical; "
+              f"{r['emulated_instructions_per_step']:.1f} emulated instructions per step ({opt}, QEMU -icount, "
+              f"not cycles of a real chip)")

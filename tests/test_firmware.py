@@ -1,0 +1,112 @@
+"""Firmware proof: Cortex-M4F cross builds, the closed loop on an emulated Cortex-M4
+(QEMU mps2-an386), and CMake integration for the host and the M4."""
+
+import dataclasses
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hcsynth import codegen
+from hcsynth.design import design
+from hcsynth.spec import load_spec
+from hcsynth.verify import STRICT_C
+
+from conftest import EXAMPLES, ROOT, example_paths
+
+sys.path.insert(0, str(ROOT / "firmware"))
+import run as firmware  # noqa: E402
+
+CPU = firmware.CPU
+NAMES = [p.stem for p in example_paths()]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def toolchain():
+    missing = firmware.toolchain_missing() + [t for t in ("cmake",) if shutil.which(t) is None]
+    if missing:
+        pytest.fail(f"missing {', '.join(missing)}: .ci/setup installs gcc-arm-none-eabi, "
+                    "libnewlib-arm-none-eabi, qemu-system-arm and cmake")
+
+
+def float_design(name):
+    return design(dataclasses.replace(load_spec(EXAMPLES / f"{name}.yaml"), precision="float"))
+
+
+def sh(cmd, cwd):
+    p = subprocess.run([str(c) for c in cmd], cwd=cwd, capture_output=True, text=True)
+    assert p.returncode == 0, f"{' '.join(map(str, cmd))}\n{p.stdout}\n{p.stderr}"
+    return p.stdout + p.stderr
+
+
+@pytest.mark.parametrize("opt", ["-Os", "-O2"])
+def test_every_float_controller_cross_builds_warning_free_and_needs_no_library(opt, tmp_path):
+    for name in NAMES:
+        d = float_design(name)
+        n = d.spec.name
+        for fname, text in codegen.render(d, "c", "float").items():
+            (tmp_path / fname).write_text(text)
+        out = sh(["arm-none-eabi-gcc", *STRICT_C, *CPU, opt, "-c", f"{n}.c", "-o", f"{n}.o"], tmp_path)
+        assert "warning" not in out
+        assert sh(["arm-none-eabi-nm", "-u", f"{n}.o"], tmp_path).strip() == "", name  # no libc, no libm
+        # single-precision FPU instructions only: no double arithmetic helpers, no vcvt to double
+        dis = sh(["arm-none-eabi-objdump", "-d", f"{n}.o"], tmp_path)
+        assert ".f64" not in dis and "__aeabi_d" not in dis, name
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_closed_loop_on_an_emulated_cortex_m4_matches_the_reference(name):
+    r = firmware.compare(str(EXAMPLES / f"{name}.yaml"))
+    assert r["samples"] == r["expected_samples"]
+    assert r["max_rel_command_diff"] <= 1e-4  # float tolerance; observed: bit-identical
+    assert r["max_abs_force_diff_n"] <= 1e-4
+    assert 20 < r["emulated_instructions_per_step"] < 2000
+
+
+def cmake_project(tmp_path, d, target="c"):
+    ctl = tmp_path / "controller"
+    codegen.write(codegen.render(d, target), str(ctl))
+    app = tmp_path / "app"
+    app.mkdir()
+    if target == "c":
+        (app / "main.c").write_text(f'#include "{d.spec.name}.h"\nint main(void)\n{{\n    {d.spec.name}_state s;\n'
+                                    f"    {d.spec.name}_init(&s, 0.5f);\n    return {d.spec.name}_step(&s, 0.5f, 5.0f) "
+                                    "> 1e30f;\n}\n")
+        lang, src = "C", "main.c"
+    else:
+        (app / "main.cpp").write_text(f'#include "{d.spec.name}.hpp"\nint main()\n{{\n    hcsynth::{d.spec.name}_controller c;\n'
+                                      f"    c.init(0.5);\n    return c.step(0.5, 5.0) > 1e30;\n}}\n")
+        lang, src = "CXX", "main.cpp"
+    (app / "CMakeLists.txt").write_text(f"cmake_minimum_required(VERSION 3.13)\nproject(app LANGUAGES {lang})\n"
+                                        f"add_subdirectory(../controller controller)\nadd_executable(app {src})\n"
+                                        f"target_link_libraries(app PRIVATE {d.spec.name})\n")
+    return app
+
+
+def test_generated_cmake_library_builds_and_runs_on_the_host(tmp_path):
+    d = design(load_spec(EXAMPLES / "paper-hc-p5.yaml"))
+    app = cmake_project(tmp_path, d)
+    sh(["cmake", "-S", app, "-B", tmp_path / "build"], tmp_path)
+    sh(["cmake", "--build", tmp_path / "build"], tmp_path)
+    assert subprocess.run([tmp_path / "build" / "app"]).returncode == 0
+
+
+def test_generated_cmake_library_cross_builds_for_the_cortex_m4(tmp_path):
+    d = float_design("paper-hc-p5")
+    app = cmake_project(tmp_path, d)
+    sh(["cmake", "-S", app, "-B", tmp_path / "build", f"-DCMAKE_TOOLCHAIN_FILE={ROOT / 'firmware' / 'arm-none-eabi.cmake'}"],
+       tmp_path)
+    sh(["cmake", "--build", tmp_path / "build"], tmp_path)
+    lib = next((tmp_path / "build" / "controller").glob("lib*.a"))
+    assert "ARM" in sh(["arm-none-eabi-readelf", "-h", lib], tmp_path)
+    assert (tmp_path / "build" / "app").exists()
+
+
+def test_generated_eigen_cmake_library_builds_on_the_host(tmp_path):
+    d = design(load_spec(EXAMPLES / "paper-kb-p5.yaml"))
+    app = cmake_project(tmp_path, d, "eigen")
+    sh(["cmake", "-S", app, "-B", tmp_path / "build"], tmp_path)
+    sh(["cmake", "--build", tmp_path / "build"], tmp_path)
+    assert subprocess.run([tmp_path / "build" / "app"]).returncode == 0
