@@ -91,7 +91,20 @@ def markdown(res: dict) -> str:
                      f"{v['casadi_ns']:.2f} | {v['dense_loop_ns']:.2f} | **{v['ratio_hcsynth_to_casadi']:.2f}** | "
                      f"{v['ratio_hcsynth_to_dense']:.2f} | {ops['mul']} + {ops['add']}"
                      + (f" + {ops['div']}" if ops["div"] else "") + " |")
+    first = next(iter(lat.values()))["first_samples"]
     lines += ["", "Goal: hcsynth's step at most 0.7 x CasADi's.", "",
+              "Time-varying gain: eq. 35 does not depend on the measurements and reaches an exact "
+              "floating-point fixed point after 800-3500 samples (1-3.5 s); from then on the generated step "
+              "reuses the gain instead of recomputing it, with the same numbers (tested bit for bit). The "
+              f"table above is the median over the whole run; over the first {first} samples, before the fixed "
+              "point, the step costs:", "",
+              "| controller | precision | hcsynth | CasADi | hcsynth / CasADi |", "|---|---|---:|---:|---:|"]
+    for v in lat.values():
+        if v["gain"] == "time_varying":
+            lines.append(f"| {v['example']} | {v['precision']} | {v['hcsynth_ns_first_samples']:.2f} | "
+                         f"{v['casadi_ns_first_samples']:.2f} | "
+                         f"{v['hcsynth_ns_first_samples'] / v['casadi_ns_first_samples']:.2f} |")
+    lines += ["",
               "## 2. Footprint of each generated controller (bytes)", "",
               "| controller | precision | gain | host .text | host .rodata | .data | .bss | Cortex-M4 -Os .text "
               "| Cortex-M4 .rodata | state struct | stack (step, host / M4) |",

@@ -22,6 +22,7 @@ from hcsynth.step import _tri, program
 from hcsynth.verify import STRICT_C
 
 ROOT = Path(__file__).resolve().parents[1]
+START_STEPS = 500  # the first samples: the time-varying gain is still converging there
 CONFIGS = [(ex, prec, gain) for ex in ("paper-hc-p5", "paper-kb-p5") for gain in ("steady_state", "time_varying")
            for prec in ("double", "float")]
 
@@ -151,6 +152,7 @@ static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t);
 static int cmp(const void *a, const void *b) { double x = *(const double *)a, y = *(const double *)b; return (x > y) - (x < y); }
 static double median(double *v, int n) { qsort(v, (size_t)n, sizeof *v, cmp); return v[n / 2]; }
 volatile double sink;
+#define ALIGNED __attribute__((aligned(64)))  /* every variant's state on its own cache line */
 """)
     body.append(f"int main(int argc, char **argv)\n{{\n    static double Y[{steps}], R[{steps}];\n"
                 f"    double t0, best[3][{repeats}];\n    int k, rep;\n    FILE *f;\n    (void)argc;\n")
@@ -161,13 +163,14 @@ volatile double sink;
     if (!f || fread(Y, sizeof Y[0], {steps}, f) != {steps} || fread(R, sizeof R[0], {steps}, f) != {steps}) return 2;
     fclose(f);
     for (rep = 0; rep < {repeats}; ++rep) {{
-        {{ static {e["hc"]}_state s; {real} acc = 0; {e["hc"]}_init(&s, ({real})Y[0]); t0 = now();
+        {{ static {e["hc"]}_state s ALIGNED; {real} acc = 0; {e["hc"]}_init(&s, ({real})Y[0]); t0 = now();
           for (k = 0; k < {steps}; ++k) acc += {e["hc"]}_step(&s, ({real})Y[k], ({real})R[k]);
           best[0][rep] = (now() - t0) / {steps}; sink = acc; }}
-        {{ static {e["dense"]}_state s; {real} acc = 0; {e["dense"]}_init(&s, ({real})Y[0]); t0 = now();
+        {{ static {e["dense"]}_state s ALIGNED; {real} acc = 0; {e["dense"]}_init(&s, ({real})Y[0]); t0 = now();
           for (k = 0; k < {steps}; ++k) acc += {e["dense"]}_step(&s, ({real})Y[k], ({real})R[k]);
           best[1][rep] = (now() - t0) / {steps}; sink = acc; }}
-        {{ static casadi_real xa[{m}], xn[{m}], u, un, y, r, P[{np_}], Pn[{np_}]; static casadi_real w[4096];
+        {{ static casadi_real xa[{m}] ALIGNED, xn[{m}] ALIGNED, u, un, y, r, P[{np_}] ALIGNED, Pn[{np_}] ALIGNED;
+          static casadi_real w[4096] ALIGNED;
           static long long int iw[64]; const casadi_real *arg[5]; casadi_real *res[3]; double acc = 0; int i;
           for (i = 0; i < {m}; ++i) xa[i] = 0; xa[0] = (casadi_real)Y[0]; u = 0;
           for (i = 0; i < {np_}; ++i) P[i] = 0;
@@ -236,13 +239,16 @@ def run(work: Path, steps: int = 6000, repeats: int = 15, progress=print) -> dic
             subprocess.run([cc, *flags, "-O2", "-fstack-usage", "-c", f"{src}.c", "-o", f"{src}.o"], cwd=work,
                            check=True, capture_output=True, text=True)
             objs.append(f"{src}.o")
-    (work / "driver.c").write_text(driver_source(entries, steps, repeats))
-    subprocess.run([cc, "-std=c99", "-O2", "driver.c", *objs, "-o", "driver", "-lm"], cwd=work, check=True,
-                   capture_output=True, text=True)
-    progress("latency: running the driver")
-    out = subprocess.run(["./driver", *[f"{e['hc']}.in" for e in entries]], cwd=work, check=True,
-                         capture_output=True, text=True).stdout
-    times = {p[0]: tuple(map(float, p[1:])) for p in (line.split() for line in out.splitlines())}
+    times = {}
+    for label, count in (("", steps), ("_start", min(steps, START_STEPS))):
+        (work / f"driver{label}.c").write_text(driver_source(entries, count, repeats))
+        subprocess.run([cc, "-std=c99", "-O2", f"driver{label}.c", *objs, "-o", f"driver{label}", "-lm"], cwd=work,
+                       check=True, capture_output=True, text=True)
+        progress(f"latency: running the driver ({count} samples a run)")
+        out = subprocess.run([f"./driver{label}", *[f"{e['hc']}.in" for e in entries]], cwd=work, check=True,
+                             capture_output=True, text=True).stdout
+        for p in (line.split() for line in out.splitlines()):
+            times[p[0] + label] = tuple(map(float, p[1:]))
     arm = shutil.which("arm-none-eabi-gcc")
     for e in entries:
         hc_ns, dense_ns, cas_ns = times[e["hc"]]
@@ -260,8 +266,11 @@ def run(work: Path, steps: int = 6000, repeats: int = 15, progress=print) -> dic
             foot["cortex_m4_Os"] = size_of(work / f"{e['hc']}.m4.o", "arm-none-eabi-size")
             foot["cortex_m4_stack_bytes_step"] = stack_of(work / f"{e['hc']}.m4.su", e["hc"])
         example, precision, gain = e["config"]
+        start_hc, _, start_cas = times[e["hc"] + "_start"]
         results[e["hc"]] = {"example": example, "precision": precision, "gain": gain,
                             "hcsynth_ns": hc_ns, "dense_loop_ns": dense_ns, "casadi_ns": cas_ns,
+                            "hcsynth_ns_first_samples": start_hc, "casadi_ns_first_samples": start_cas,
+                            "first_samples": min(steps, START_STEPS),
                             "ratio_hcsynth_to_casadi": hc_ns / cas_ns, "ratio_hcsynth_to_dense": hc_ns / dense_ns,
                             "operations": e["ops"], "footprint": foot}
     return results

@@ -10,6 +10,7 @@ stays O(batch) whatever the duration.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +19,7 @@ from .contact import LAG, RHS
 from .plant import expm
 from .spec import MODEL_PARAMETERS, Reference
 from .step import (FAULT_FORCE_LIMIT, FAULT_NONFINITE_INPUT, FAULT_NUMERIC, FAULT_SATURATED, compile_program,
-                   evaluate, initial_state, program)
+                   evaluate, initial_covariance, initial_state, program)
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,10 @@ def simulate_batch(d, model: str, params: dict, reference: Reference | None = No
     v = np.zeros(batch)
     prog = program(d)
     code = compile_program(prog, float)
+    cov_code = compile_program(dataclasses.replace(prog, assigns=prog.covariance), float)
+    P = {k: np.full(batch, v) for k, v in initial_covariance(d).items()}
+    K_stored = {k: np.zeros(batch) for k in prog.gains}
+    frozen = np.zeros(batch, dtype=bool)
     lim = d.spec.limits
     faults = np.zeros(batch, dtype=np.int64)
     u = np.zeros(batch)
@@ -99,6 +104,15 @@ def simulate_batch(d, model: str, params: dict, reference: Reference | None = No
             state = {name: np.full(batch, val) for name, val in s0.items()}
             state["xa0"] = y.copy()
         env = dict(state)
+        if prog.covariance:  # eq. 35, per tissue (a rejected sample keeps its P); frozen at a fixed point
+            if frozen.all():
+                gains, P_next = K_stored, P
+            else:
+                cenv = dict(P)
+                evaluate(cov_code, cenv, float)
+                gains = {g: np.where(frozen, K_stored[g], cenv[g]) for g in prog.gains}
+                P_next = {c: np.where(frozen, P[c], cenv[n]) for c, n in zip(prog.cov_state, prog.cov_next)}
+            env.update(gains)
         env["y"], env["r"], env["u"] = y, r, u  # r is the same for every tissue
         with np.errstate(all="ignore"):
             evaluate(code, env, float)
@@ -119,6 +133,13 @@ def simulate_batch(d, model: str, params: dict, reference: Reference | None = No
             if sat.any():
                 faults |= np.where(sat, FAULT_SATURATED, 0)
                 cmd = np.clip(cmd, -lim.u_max, lim.u_max)
+        if prog.covariance and not frozen.all():
+            fixed = np.ones(batch, dtype=bool)
+            for c in P:
+                fixed &= P_next[c] == P[c]
+            frozen |= ok & fixed
+            P = {c: np.where(ok, P_next[c], P[c]) for c in P}
+            K_stored = {g: np.where(ok, gains[g], K_stored[g]) for g in gains}
         if ok.all():  # the common case: commit everything
             for name, a in zip(prog.state, nxt):
                 state[name] = a

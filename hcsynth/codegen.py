@@ -13,6 +13,7 @@ byte-identical files.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import os
@@ -145,7 +146,9 @@ def context(d, precision: str, spec_file: str) -> dict:
     def lit(v):
         return literal(v, precision)
 
-    def var_c(name: str) -> str:
+    gains = set(prog.gains)
+
+    def var_c(name: str) -> str:  # the gains K{i} are locals of the covariance block
         if name.startswith("xa"):
             return f"s->xa[{name[2:]}]"
         if name in pidx:
@@ -154,9 +157,10 @@ def context(d, precision: str, spec_file: str) -> dict:
             return "s->u"
         return name
 
+    def var_frozen(name: str) -> str:  # once frozen, the gains are the stored ones
+        return f"s->K[{name[1:]}]" if name in gains else var_c(name)
+
     commits = [(f"xa[{i}]", f"xn{i}") for i in range(m)]
-    if time_varying:
-        commits += [(f"P[{k}]", f"Pn{i}_{j}") for k, (i, j) in enumerate(packed)]
     lim = spec.limits
     real = "float" if precision == "float" else "double"
     c = spec.contact
@@ -173,6 +177,9 @@ def context(d, precision: str, spec_file: str) -> dict:
         "np": len(packed),
         "diag": [k for k, (i, j) in enumerate(packed) if i == j],
         "statements": _statements(prog, var_c, lit, lit(1.0)),
+        "statements_frozen": _statements(prog, var_frozen, lit, lit(1.0)),
+        "cov_statements": _statements(dataclasses.replace(prog, assigns=prog.covariance), var_c, lit, lit(1.0)),
+        "cov_next": [f"Pn{i}_{j}" for i, j in packed],
         "commits": commits,
         "checks": [f"xn{i}" for i in range(m)],
         "command": prog.command,

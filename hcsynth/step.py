@@ -33,6 +33,7 @@ Fault bits are sticky from ``init`` on.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -72,22 +73,31 @@ class Assign:
 class Program:
     """Straight-line arithmetic of one sample.
 
-    ``state`` lists the state variable names (augmented estimate ``xa{i}``,
-    packed covariance ``P{i}_{j}`` for the time-varying gain) and ``next_state``
-    the variables holding their values after the sample; ``command`` is the
-    unsaturated command. Inputs are ``y`` and ``r``; ``u`` is the last applied
-    command.
+    ``state`` lists the augmented estimate ``xa{i}`` and ``next_state`` the
+    variables holding it after the sample; ``command`` is the unsaturated command.
+    Inputs are ``y`` and ``r``; ``u`` is the last applied command.
+
+    With the time-varying gain, ``covariance`` is eq. 35 on its own: from the packed
+    covariance ``cov_state`` (``P{i}_{j}``) it computes the gain ``gains``
+    (``K{i}``, read by ``assigns``) and the next covariance ``cov_next``. It does not
+    depend on the measurements, and reaches an exact floating-point fixed point after a
+    few thousand samples; from then on the step uses the stored gain and skips it,
+    with the same numbers as before (see ReferenceController.step).
     """
 
     assigns: tuple[Assign, ...]
     state: tuple[str, ...]
     next_state: tuple[str, ...]
     command: str
+    covariance: tuple[Assign, ...] = ()
+    cov_state: tuple[str, ...] = ()
+    cov_next: tuple[str, ...] = ()
+    gains: tuple[str, ...] = ()
 
-    def operation_count(self) -> dict:
+    def operation_count(self, include_covariance: bool = True) -> dict:
         """Multiplies, adds (and subtracts) and divides of one sample."""
         mul = add = div = 0
-        for a in self.assigns:
+        for a in self.assigns + (self.covariance if include_covariance else ()):
             if a.recip:
                 div += 1
                 continue
@@ -136,7 +146,10 @@ def program(d) -> Program:
             out.append(Assign(f"d{target}", terms))
             out.append(Assign(target, (Term(1.0, base), Term(1.0, f"d{target}"))))
 
+    main = out
+    cov: list[Assign] = []
     if time_varying:  # eq. 35 on the packed upper triangle of P, before the correction
+        out = cov
         for i in range(m):  # T = Phi_a P = P + D P
             for k in range(m):
                 plus(f"T{i}_{k}", _tri(i, k), ((D[i, l], _tri(l, k)) for l in range(m)))
@@ -150,8 +163,7 @@ def program(d) -> Program:
         for i in range(m):  # P = P1 - K C_a P1
             for j in range(i, m):
                 out.append(Assign(f"Pn{i}_{j}", _lin([(1.0, f"S{i}_{j}"), (-1.0, f"K{i}", f"S0_{j}")])))
-        state += [_tri(i, j) for i in range(m) for j in range(i, m)]
-        next_state += [f"Pn{i}_{j}" for i in range(m) for j in range(i, m)]
+        out = main
 
     if not time_varying:
         # Steady-state gain: predict, correct and control folded into one step from the old
@@ -188,8 +200,13 @@ def program(d) -> Program:
     # 3. control: Lr r - [L 1] xa
     L = d.L_aug[0]
     out.append(Assign("v", _lin([(d.Lr, "r")] + [(-L[i], f"xn{i}") for i in range(m)])))
+    packed = [(i, j) for i in range(m) for j in range(i, m)]
+    cov_next = tuple(f"Pn{i}_{j}" for i, j in packed)
+    gains = tuple(f"K{i}" for i in range(m))
     return Program(assigns=_prune(out, set(next_state) | {"v"}), state=tuple(state),
-                   next_state=tuple(next_state), command="v")
+                   next_state=tuple(next_state), command="v",
+                   covariance=_prune(cov, set(cov_next) | set(gains)),
+                   cov_state=tuple(_tri(i, j) for i, j in packed), cov_next=cov_next, gains=gains)
 
 
 def one_step(d):
@@ -220,15 +237,19 @@ def _prune(assigns: list[Assign], outputs: set[str]) -> tuple[Assign, ...]:
 
 
 def initial_state(d, y0: float) -> dict:
-    """xa(0) = [y0, 0, ..., 0], P(0) = P0 I (method.md sec. 5)."""
+    """xa(0) = [y0, 0, ..., 0] (method.md sec. 5)."""
     m = d.order + 1
     s = {f"xa{i}": 0.0 for i in range(m)}
     s["xa0"] = y0
-    if d.spec.observer.gain == "time_varying":
-        for i in range(m):
-            for j in range(i, m):
-                s[_tri(i, j)] = d.spec.observer.P0 if i == j else 0.0
     return s
+
+
+def initial_covariance(d) -> dict:
+    """P(0) = P0 I, packed (time-varying gain; empty otherwise)."""
+    if d.spec.observer.gain != "time_varying":
+        return {}
+    m = d.order + 1
+    return {_tri(i, j): d.spec.observer.P0 if i == j else 0.0 for i in range(m) for j in range(i, m)}
 
 
 class ReferenceController:
@@ -247,10 +268,14 @@ class ReferenceController:
         self._real = np.float32 if self.precision == "float" else float
         real = self._real
         self._code = compile_program(self.prog, real)
+        self._cov_code = compile_program(dataclasses.replace(self.prog, assigns=self.prog.covariance), real)
         lim = d.spec.limits
         self.u_max = None if lim.u_max is None else real(lim.u_max)
         self.force_max = None if lim.force_max is None else real(lim.force_max)
         self.state: dict = {}
+        self.P: dict = {}
+        self.K: dict = {}
+        self.gain_frozen = False
         self.u = real(0.0)
         self.faults = 0
 
@@ -262,16 +287,31 @@ class ReferenceController:
             y0 = real(0.0)
             self.faults = FAULT_NONFINITE_INPUT
         self.state = {k: real(v) for k, v in initial_state(self.design, float(y0)).items()}
+        self.P = {k: real(v) for k, v in initial_covariance(self.design).items()}
+        self.K = {k: real(0.0) for k in self.prog.gains}
+        self.gain_frozen = False
         self.u = real(0.0)
 
     def _evaluate(self, env: dict) -> None:
         evaluate(self._code, env, self._real)
 
+    def _covariance(self) -> tuple[dict, dict]:
+        """(gain, next covariance) of eq. 35; the stored ones once P is at its fixed point."""
+        if self.gain_frozen or not self.prog.covariance:
+            return dict(self.K), dict(self.P)
+        env = dict(self.P)
+        with np.errstate(all="ignore"):
+            evaluate(self._cov_code, env, self._real)
+        return ({k: env[k] for k in self.prog.gains},
+                {k: env[n] for k, n in zip(self.prog.cov_state, self.prog.cov_next)})
+
     def step(self, y: float, r: float) -> float:
         """One sample: returns the command u(k) (never NaN or Inf)."""
         real = self._real
         y, r = real(y), real(r)
+        gain, P_next = self._covariance()
         env = dict(self.state)
+        env.update(gain)
         env["y"], env["r"], env["u"] = y, r, self.u
         with np.errstate(all="ignore"):
             self._evaluate(env)
@@ -297,6 +337,9 @@ class ReferenceController:
                 self.faults |= FAULT_SATURATED
         for k, x in zip(self.prog.state, nxt):
             self.state[k] = x
+        if self.prog.covariance:  # an exact fixed point of eq. 35 freezes the gain
+            self.gain_frozen = self.gain_frozen or all(P_next[k] == self.P[k] for k in self.P)
+            self.P, self.K = P_next, gain
         self.u = v
         return v
 

@@ -64,3 +64,12 @@ def test_batch_equilibrium_equals_the_closed_form():
 def test_batch_refuses_lag_tissues():
     with pytest.raises(ValueError, match="algebraic"):
         simulate_batch(make_design(), "kelvin_boltzmann", {"K": [600.0], "eta": [150.0], "gamma": [0.05]})
+
+
+def test_batch_with_the_time_varying_gain_equals_the_reference():
+    d = make_design(observer={"Qx": 1e-6, "Qp": 1e-2, "R": 0.005, "gain": "time_varying", "P0": 0.5})
+    P = table2_tissues(3, seed=7)
+    res = simulate_batch(d, "hunt_crossley", P, duration=4.0, keep=range(3))
+    for i in range(3):
+        tr = simulate(d, tissue=Contact("hunt_crossley", {k: float(P[k][i]) for k in P}), duration=4.0)
+        assert np.max(np.abs(res.kept[i]["u"] - tr.u)) < 1e-9

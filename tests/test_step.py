@@ -149,3 +149,20 @@ def test_float_reference_is_single_precision_and_close_to_double():
     a, b = simulate(d, precision="double"), simulate(d, precision="float")
     assert np.max(np.abs(a.u - b.u)) < 1e-4 * np.max(np.abs(a.u))
     assert np.max(np.abs(a.F - b.F)) < 1e-4
+
+
+@pytest.mark.parametrize("model,precision", [("hunt_crossley", "double"), ("kelvin_boltzmann", "float")])
+def test_freezing_the_gain_at_the_fixed_point_changes_no_number(model, precision):
+    """eq. 35 reaches an exact fixed point; skipping it from then on gives the same commands."""
+    obs = {"Qx": 1e-6, "Qp": 1e-2, "R": 0.005, "gain": "time_varying", "P0": 1.0}
+    d = make_design(model, observer=obs)
+    frozen, always = ReferenceController(d, precision), ReferenceController(d, precision)
+    frozen.init(0.5)
+    always.init(0.5)
+    rng = np.random.default_rng(4)
+    for k in range(8000):
+        y, r = 0.5 + 4.5 * (k > 300) + 0.01 * rng.standard_normal(), 0.5 + 4.5 * (k > 250)
+        always.gain_frozen = False  # recompute eq. 35 every sample
+        assert frozen.step(y, r) == always.step(y, r)
+    assert frozen.gain_frozen
+    assert frozen.P == always.P and frozen.K == always.K

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 1a1421cf178de6b1e3efbb379392843d08d99ad2bf042956b0d52053302964bb
+ * content sha256: 998d9f3f0cc5785d1e6ef629688e0f81f1db9ef84a1dead1ac278ba821659c85
  * end of banner
  */
 #ifndef HC_P5_TV_H
@@ -48,6 +48,8 @@ typedef double hc_p5_tv_real;
 typedef struct {
     hc_p5_tv_real xa[HC_P5_TV_NXA];    /* augmented estimate [x; p] */
     hc_p5_tv_real P[6];             /* covariance, packed upper triangle (eq. 35) */
+    hc_p5_tv_real K[HC_P5_TV_NXA];     /* the gain of the last sample */
+    unsigned gain_frozen;                 /* 1 once P is at an exact fixed point of eq. 35 */
     hc_p5_tv_real u;                  /* last applied command */
     unsigned faults;
 } hc_p5_tv_state;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: c679a5050247d652416e44441b1a1514355f454e68ffe8c860db304559ea0322
+ * content sha256: cc1d9f5c48b62d941c33e7b1b5f330ac33f28bd373cae347e5d7df2a675d3d41
  * end of banner
  */
 #ifndef HC_P5_TV_H
@@ -48,6 +48,8 @@ typedef float hc_p5_tv_real;
 typedef struct {
     hc_p5_tv_real xa[HC_P5_TV_NXA];    /* augmented estimate [x; p] */
     hc_p5_tv_real P[6];             /* covariance, packed upper triangle (eq. 35) */
+    hc_p5_tv_real K[HC_P5_TV_NXA];     /* the gain of the last sample */
+    unsigned gain_frozen;                 /* 1 once P is at an exact fixed point of eq. 35 */
     hc_p5_tv_real u;                  /* last applied command */
     unsigned faults;
 } hc_p5_tv_state;

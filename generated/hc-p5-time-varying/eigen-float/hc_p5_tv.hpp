@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: a1103ffd3687b956545667e2482c76181f8a16aaf4f7786bf719d0741e63d884
+ * content sha256: 9a496f1111c1af3cd484a3aa03f99053c7821271ea93cb9ba1305f7c539d79d8
  * end of banner
  */
 #ifndef HC_P5_TV_HPP
@@ -61,6 +61,8 @@ public:
         xa_.setZero();
         xa_(0) = y0;
         P_ = Matrix::Identity() * 1.0f;
+        K_.setZero();
+        gain_frozen_ = false;
         u_ = 0.0f;
     }
 
@@ -75,15 +77,22 @@ public:
         Vector xp;
         xp.template head<NX>() = xa_.template head<NX>() + (D * xa_.template head<NX>() + Gamma * w);
         xp(NX) = xa_(NX);
-        const Eigen::Map<const Matrix> Da(kDa);
-        const Eigen::Map<const Vector> Q(kQ);
-        const Matrix T = P_ + Da * P_;  // P1 = Phi_a P Phi_a' + Q
-        Matrix P1 = T + T * Da.transpose();
-        P1.diagonal() += Q;
-        const Real den_inv = 1.0f / (P1(0, 0) + 0.005f);
-        const Vector K = P1.col(0) * den_inv;
-        Matrix Pn = P1 - K * P1.row(0);
-        Pn.template triangularView<Eigen::StrictlyLower>() = Pn.transpose();  // keep P symmetric
+        Vector K;
+        Matrix Pn;
+        if (gain_frozen_) {  // P reached an exact fixed point of eq. 35: the same gain
+            K = K_;
+            Pn = P_;
+        } else {
+            const Eigen::Map<const Matrix> Da(kDa);
+            const Eigen::Map<const Vector> Q(kQ);
+            const Matrix T = P_ + Da * P_;  // P1 = Phi_a P Phi_a' + Q
+            Matrix P1 = T + T * Da.transpose();
+            P1.diagonal() += Q;
+            const Real den_inv = 1.0f / (P1(0, 0) + 0.005f);
+            K = P1.col(0) * den_inv;
+            Pn = P1 - K * P1.row(0);
+            Pn.template triangularView<Eigen::StrictlyLower>() = Pn.transpose();  // keep P symmetric
+        }
         const Real e = y - xp(0);
         const Vector xn = xp + K * e;  // correct (filter form)
         Real u = 0.031003395f * r - L_aug.dot(xn);  // control
@@ -110,7 +119,9 @@ public:
             faults_ |= FAULT_SATURATED;
         }
         xa_ = xn;
+        gain_frozen_ = gain_frozen_ || Pn == P_;
         P_ = Pn;
+        K_ = K;
         u_ = u;  // the observer predicts with the command actually applied
         return u;
     }
@@ -140,6 +151,8 @@ private:
 
     Vector xa_ = Vector::Zero();
     Matrix P_ = Matrix::Identity();
+    Vector K_ = Vector::Zero();
+    bool gain_frozen_ = false;  // P at an exact fixed point of eq. 35
     Real u_ = 0.0f;
     unsigned faults_ = 0u;
 };

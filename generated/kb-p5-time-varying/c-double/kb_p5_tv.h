@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 5d4cf167274cac08baa4848fed9bcec7b8e6415abf562f3fc0ea51f9d94fcc2f
+ * content sha256: 9174e2ece5313c52f0659f615a82d213ab0a7b59b83e2980651ff8cd894f67a3
  * end of banner
  */
 #ifndef KB_P5_TV_H
@@ -48,6 +48,8 @@ typedef double kb_p5_tv_real;
 typedef struct {
     kb_p5_tv_real xa[KB_P5_TV_NXA];    /* augmented estimate [x; p] */
     kb_p5_tv_real P[10];             /* covariance, packed upper triangle (eq. 35) */
+    kb_p5_tv_real K[KB_P5_TV_NXA];     /* the gain of the last sample */
+    unsigned gain_frozen;                 /* 1 once P is at an exact fixed point of eq. 35 */
     kb_p5_tv_real u;                  /* last applied command */
     unsigned faults;
 } kb_p5_tv_state;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 0f66d0e565dbcc01b0f318cd76290246ef79837236f887f0b36bf636d850d5e5
+ * content sha256: 40a80080ce7c0e91e0d8ff4fa64587b2cc0ab1d772c2d2fbce7e27c24c7fcde9
  * end of banner
  */
 #ifndef KB_P5_TV_H
@@ -48,6 +48,8 @@ typedef float kb_p5_tv_real;
 typedef struct {
     kb_p5_tv_real xa[KB_P5_TV_NXA];    /* augmented estimate [x; p] */
     kb_p5_tv_real P[10];             /* covariance, packed upper triangle (eq. 35) */
+    kb_p5_tv_real K[KB_P5_TV_NXA];     /* the gain of the last sample */
+    unsigned gain_frozen;                 /* 1 once P is at an exact fixed point of eq. 35 */
     kb_p5_tv_real u;                  /* last applied command */
     unsigned faults;
 } kb_p5_tv_state;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 2b4beb6ad885f8568e31d1f5f86152c227b6fb8c7c6885d425f0493b4935b519
+ * content sha256: 2f69c2c4ad513877e2a4c397450441589eb30feeb8984df85e6210f07118028d
  * end of banner
  */
 #ifndef KB_P5_TV_HPP
@@ -61,6 +61,8 @@ public:
         xa_.setZero();
         xa_(0) = y0;
         P_ = Matrix::Identity() * 1.0;
+        K_.setZero();
+        gain_frozen_ = false;
         u_ = 0.0;
     }
 
@@ -75,15 +77,22 @@ public:
         Vector xp;
         xp.template head<NX>() = xa_.template head<NX>() + (D * xa_.template head<NX>() + Gamma * w);
         xp(NX) = xa_(NX);
-        const Eigen::Map<const Matrix> Da(kDa);
-        const Eigen::Map<const Vector> Q(kQ);
-        const Matrix T = P_ + Da * P_;  // P1 = Phi_a P Phi_a' + Q
-        Matrix P1 = T + T * Da.transpose();
-        P1.diagonal() += Q;
-        const Real den_inv = 1.0 / (P1(0, 0) + 0.005);
-        const Vector K = P1.col(0) * den_inv;
-        Matrix Pn = P1 - K * P1.row(0);
-        Pn.template triangularView<Eigen::StrictlyLower>() = Pn.transpose();  // keep P symmetric
+        Vector K;
+        Matrix Pn;
+        if (gain_frozen_) {  // P reached an exact fixed point of eq. 35: the same gain
+            K = K_;
+            Pn = P_;
+        } else {
+            const Eigen::Map<const Matrix> Da(kDa);
+            const Eigen::Map<const Vector> Q(kQ);
+            const Matrix T = P_ + Da * P_;  // P1 = Phi_a P Phi_a' + Q
+            Matrix P1 = T + T * Da.transpose();
+            P1.diagonal() += Q;
+            const Real den_inv = 1.0 / (P1(0, 0) + 0.005);
+            K = P1.col(0) * den_inv;
+            Pn = P1 - K * P1.row(0);
+            Pn.template triangularView<Eigen::StrictlyLower>() = Pn.transpose();  // keep P symmetric
+        }
         const Real e = y - xp(0);
         const Vector xn = xp + K * e;  // correct (filter form)
         Real u = 0.05069723090627268 * r - L_aug.dot(xn);  // control
@@ -110,7 +119,9 @@ public:
             faults_ |= FAULT_SATURATED;
         }
         xa_ = xn;
+        gain_frozen_ = gain_frozen_ || Pn == P_;
         P_ = Pn;
+        K_ = K;
         u_ = u;  // the observer predicts with the command actually applied
         return u;
     }
@@ -140,6 +151,8 @@ private:
 
     Vector xa_ = Vector::Zero();
     Matrix P_ = Matrix::Identity();
+    Vector K_ = Vector::Zero();
+    bool gain_frozen_ = false;  // P at an exact fixed point of eq. 35
     Real u_ = 0.0;
     unsigned faults_ = 0u;
 };
