@@ -78,7 +78,9 @@ def markdown(res: dict) -> str:
                  "shared, so read ratios, not absolute times.", ""]
     lat = res["latency"]
     lines += ["## 1. Step latency (ns per sample, -O2, one program, recorded closed-loop inputs)", "",
-              "Each command feeds the next sample's prediction (the loop dependency is real). CasADi: "
+              "Each command feeds the next sample's prediction (the loop dependency is real). Each "
+              "variant's state sits in turn at the 8 double-aligned offsets of a cache line (the timing "
+              "of a few-nanosecond step depends on it by up to ~3 ns); the median is over all of them. CasADi: "
               "`casadi.CodeGenerator` of the identical step built from the same `Design` matrices "
               "(sparsified, so its zeros are folded too); dense: a hand-written C loop over the dense matrices. "
               "hcsynth's step also checks its inputs and result and saturates; the baselines do neither.", "",
@@ -162,7 +164,7 @@ def main(argv=None) -> int:
         work = Path(tmp)
         res = {"machine": machine(), "tiny": a.tiny}
         res["latency"] = latency.run(work / "latency", steps=600 if a.tiny else 60000,
-                                     repeats=3 if a.tiny else 21, progress=say)
+                                     repeats=3 if a.tiny else 24, progress=say)
         res["synthesis"] = synthesis(1 if a.tiny else 7, work, progress=say)
         d = design(load_spec(EXAMPLE))
         res["throughput"] = throughput.run(d, batch=40 if a.tiny else 10000, duration=1.0 if a.tiny else None,

@@ -152,7 +152,8 @@ static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t);
 static int cmp(const void *a, const void *b) { double x = *(const double *)a, y = *(const double *)b; return (x > y) - (x < y); }
 static double median(double *v, int n) { qsort(v, (size_t)n, sizeof *v, cmp); return v[n / 2]; }
 volatile double sink;
-#define ALIGNED __attribute__((aligned(64)))  /* every variant's state on its own cache line */
+#define ALIGNED __attribute__((aligned(64)))
+static unsigned char pool[1024] ALIGNED;  /* every variant's state lives here, at the same offsets */
 """)
     body.append(f"int main(int argc, char **argv)\n{{\n    static double Y[{steps}], R[{steps}];\n"
                 f"    double t0, best[3][{repeats}];\n    int k, rep;\n    FILE *f;\n    (void)argc;\n")
@@ -163,25 +164,29 @@ volatile double sink;
     if (!f || fread(Y, sizeof Y[0], {steps}, f) != {steps} || fread(R, sizeof R[0], {steps}, f) != {steps}) return 2;
     fclose(f);
     for (rep = 0; rep < {repeats}; ++rep) {{
-        {{ static {e["hc"]}_state s ALIGNED; {real} acc = 0; {e["hc"]}_init(&s, ({real})Y[0]); t0 = now();
-          for (k = 0; k < {steps}; ++k) acc += {e["hc"]}_step(&s, ({real})Y[k], ({real})R[k]);
+        const int off = 8 * (rep % 8);  /* the state at each of the 8 offsets in a cache line, in turn */
+        {{ {e["hc"]}_state *s = ({e["hc"]}_state *)(void *)(pool + off); {real} acc = 0;
+          {e["hc"]}_init(s, ({real})Y[0]); t0 = now();
+          for (k = 0; k < {steps}; ++k) acc += {e["hc"]}_step(s, ({real})Y[k], ({real})R[k]);
           best[0][rep] = (now() - t0) / {steps}; sink = acc; }}
-        {{ static {e["dense"]}_state s ALIGNED; {real} acc = 0; {e["dense"]}_init(&s, ({real})Y[0]); t0 = now();
-          for (k = 0; k < {steps}; ++k) acc += {e["dense"]}_step(&s, ({real})Y[k], ({real})R[k]);
+        {{ {e["dense"]}_state *s = ({e["dense"]}_state *)(void *)(pool + off); {real} acc = 0;
+          {e["dense"]}_init(s, ({real})Y[0]); t0 = now();
+          for (k = 0; k < {steps}; ++k) acc += {e["dense"]}_step(s, ({real})Y[k], ({real})R[k]);
           best[1][rep] = (now() - t0) / {steps}; sink = acc; }}
-        {{ static casadi_real xa[{m}] ALIGNED, xn[{m}] ALIGNED, u, un, y, r, P[{np_}] ALIGNED, Pn[{np_}] ALIGNED;
+        {{ casadi_real *xa = (casadi_real *)(void *)(pool + off), *xn = xa + 8, *P = xa + 16, *Pn = xa + 40;
+          casadi_real *u = xa + 64, *un = xa + 65, *y = xa + 66, *r = xa + 67;
           static casadi_real w[4096] ALIGNED;
           static long long int iw[64]; const casadi_real *arg[5]; casadi_real *res[3]; double acc = 0; int i;
-          for (i = 0; i < {m}; ++i) xa[i] = 0; xa[0] = (casadi_real)Y[0]; u = 0;
+          for (i = 0; i < {m}; ++i) xa[i] = 0; xa[0] = (casadi_real)Y[0]; *u = 0;
           for (i = 0; i < {np_}; ++i) P[i] = 0;
-          arg[0] = xa; arg[1] = &u; arg[2] = &y; arg[3] = &r; arg[4] = P; res[0] = xn; res[1] = &un; res[2] = Pn;
+          arg[0] = xa; arg[1] = u; arg[2] = y; arg[3] = r; arg[4] = P; res[0] = xn; res[1] = un; res[2] = Pn;
           t0 = now();
           for (k = 0; k < {steps}; ++k) {{
-              y = (casadi_real)Y[k]; r = (casadi_real)R[k];
+              *y = (casadi_real)Y[k]; *r = (casadi_real)R[k];
               {e["casadi"]}(arg, res, iw, w, 0);
               for (i = 0; i < {m}; ++i) xa[i] = xn[i];
               {"for (i = 0; i < " + str(np_) + "; ++i) P[i] = Pn[i];" if tv else ""}
-              u = un; acc += un;
+              *u = *un; acc += *un;
           }}
           best[2][rep] = (now() - t0) / {steps}; sink = acc; }}
     }}
@@ -210,7 +215,7 @@ def stack_of(su: Path, name: str) -> int:
     return -1
 
 
-def run(work: Path, steps: int = 6000, repeats: int = 15, progress=print) -> dict:
+def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dict:
     """Build everything, run the driver, measure footprints. Returns the results dict."""
     work.mkdir(parents=True, exist_ok=True)
     cc = shutil.which("gcc") or "cc"
@@ -242,7 +247,8 @@ def run(work: Path, steps: int = 6000, repeats: int = 15, progress=print) -> dic
     times = {}
     for label, count in (("", steps), ("_start", min(steps, START_STEPS))):
         (work / f"driver{label}.c").write_text(driver_source(entries, count, repeats))
-        subprocess.run([cc, "-std=c99", "-O2", f"driver{label}.c", *objs, "-o", f"driver{label}", "-lm"], cwd=work,
+        subprocess.run([cc, "-std=c99", "-O2", "-fno-strict-aliasing", f"driver{label}.c", *objs, "-o",
+                        f"driver{label}", "-lm"], cwd=work,
                        check=True, capture_output=True, text=True)
         progress(f"latency: running the driver ({count} samples a run)")
         out = subprocess.run([f"./driver{label}", *[f"{e['hc']}.in" for e in entries]], cwd=work, check=True,
