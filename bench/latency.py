@@ -258,11 +258,10 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
     arm = shutil.which("arm-none-eabi-gcc")
     for e in entries:
         hc_ns, dense_ns, cas_ns = times[e["hc"]]
-        m = e["m"]
-        realsize = 4 if e["real"] == "float" else 8
-        np_ = m * (m + 1) // 2
-        state = (m + (np_ if e["tv"] else 0) + 1) * realsize + 4
-        state = -(-state // realsize) * realsize  # padded to the alignment of the real type
+        (work / "probe.c").write_text(f'#include "{e["hc"]}.h"\nunsigned char probe[sizeof({e["hc"]}_state)];\n')
+        subprocess.run([cc, "-c", "probe.c", "-o", "probe.o"], cwd=work, check=True)
+        nm = subprocess.run(["nm", "-S", "probe.o"], cwd=work, capture_output=True, text=True, check=True).stdout
+        state = next(int(ln.split()[1], 16) for ln in nm.splitlines() if ln.endswith(" probe"))
         foot = {"host": size_of(work / f"{e['hc']}.o"), "state_bytes": state,
                 "stack_bytes_step": stack_of(work / f"{e['hc']}.su", e["hc"])}
         if arm:

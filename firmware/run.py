@@ -138,14 +138,12 @@ def footprint(spec_path: str) -> dict:
     of a float controller on the Cortex-M4, at -Os and -O2."""
     d = float_design(spec_path)
     name = d.spec.name
-    m = d.order + 1
-    tv = d.spec.observer.gain == "time_varying"
-    state = 4 * (m + (m * (m + 1) // 2 if tv else 0) + 1) + 4  # reals, last command, fault bits
-    out = {"name": name, "state_bytes": state}
     with tempfile.TemporaryDirectory(prefix="hcsynth-m4-") as tmp:
         work = Path(tmp)
         for fname, text in codegen.render(d, "c", "float").items():
             (work / fname).write_text(text)
+        state = state_size(work, name, ARM_GCC, CPU)
+        out = {"name": name, "state_bytes": state}
         for opt in ("-Os", "-O2"):
             run([ARM_GCC, *STRICT_C, *CPU, opt, "-fstack-usage", "-c", f"{name}.c", "-o", f"{name}.o"], work)
             sec = {}
@@ -158,6 +156,17 @@ def footprint(spec_path: str) -> dict:
             out[opt] = {"flash": flash, "ram": state + sec.get("data", 0) + sec.get("bss", 0) + stack,
                         "stack": stack, "text": sec.get("text", 0), "rodata": sec.get("rodata", 0)}
     return out
+
+
+def state_size(work: Path, name: str, cc: str, flags=()) -> int:
+    """sizeof(NAME_state) for that compiler: the size of a probe object, read with nm -S."""
+    (work / "probe.c").write_text(f'#include "{name}.h"\nunsigned char {name}_probe[sizeof({name}_state)];\n')
+    run([cc, *flags, "-c", "probe.c", "-o", "probe.o"], work)
+    nm = cc.replace("gcc", "nm") if cc.endswith("gcc") else "nm"
+    for line in run([nm, "-S", "probe.o"], work).splitlines():
+        if line.endswith(f"{name}_probe"):
+            return int(line.split()[1], 16)
+    raise RuntimeError("no probe symbol")
 
 
 def footprint_markdown(paths) -> str:
