@@ -19,7 +19,7 @@ from .contact import LAG, RHS
 from .plant import expm
 from .spec import MODEL_PARAMETERS, Reference
 from .step import (FAULT_FORCE_LIMIT, FAULT_NONFINITE_INPUT, FAULT_NUMERIC, FAULT_SATURATED, compile_program,
-                   evaluate, initial_covariance, initial_state, program)
+                   evaluate, initial_covariance, initial_weights, program)
 
 
 @dataclass(frozen=True)
@@ -100,9 +100,7 @@ def simulate_batch(d, model: str, params: dict, reference: Reference | None = No
         np.maximum(F, 0.0, out=F)
         y = F
         if k == 0:
-            s0 = initial_state(d, 0.0)
-            state = {name: np.full(batch, val) for name, val in s0.items()}
-            state["xa0"] = y.copy()
+            state = {f"xa{i}": (y.copy() if w == 1.0 else w * y) for i, w in enumerate(initial_weights(d))}
         env = dict(state)
         if prog.covariance:  # eq. 35, per tissue (a rejected sample keeps its P); frozen at a fixed point
             if frozen.all():

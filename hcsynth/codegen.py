@@ -29,7 +29,7 @@ import numpy as np
 
 from . import __version__
 from .errors import SpecError
-from .step import FAULT_BITS, Program, _tri, program
+from .step import FAULT_BITS, Program, _tri, initial_weights, program
 
 TARGETS = ("c", "eigen")
 BANNER_END = " * end of banner\n */\n"
@@ -201,6 +201,7 @@ def context(d, precision: str, spec_file: str) -> dict:
         "R": lit(d.R),
         "Lr": lit(d.Lr),
         "ops": prog.operation_count(),
+        "initial_weights": [(i, lit(w)) for i, w in enumerate(initial_weights(d)) if i > 0 and w != 0.0],
         **_one_step_context(d, time_varying, lit),
         "banner": {
             "version": __version__,

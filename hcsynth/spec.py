@@ -36,6 +36,7 @@ MODEL_ORDER: Mapping[str, int] = MappingProxyType({
 })
 DAMPING_EXPONENTS = ("beta", "beta_minus_1")
 GAINS = ("steady_state", "time_varying")
+INITIAL_STATES = ("zero", "rest")
 MAXWELL_REASON = ("maxwell has no static stiffness (F -> 0 at constant x): a constant force set-point cannot be "
                   "held, so no controller can be designed on it; design on kelvin_voigt, kelvin_boltzmann, "
                   "hunt_crossley or elastic (maxwell stays available as a law to identify)")
@@ -69,6 +70,7 @@ class Observer:
     R: float
     gain: str = "steady_state"
     P0: float = 1.0
+    initial_state: str = "zero"  # zero: xa(0) = [y0, 0, ..., 0] (method.md sec. 5) | rest: at rest at y0
 
 
 @dataclass(frozen=True)
@@ -127,7 +129,10 @@ class Spec:
             "operating_point": {"force": self.force},
             "design": {"poles": [_pole_text(p) for p in self.poles]},
             "observer": {"Qx": self.observer.Qx, "Qp": self.observer.Qp, "R": self.observer.R,
-                         "gain": self.observer.gain, "P0": self.observer.P0},
+                         "gain": self.observer.gain, "P0": self.observer.P0,
+                         # the default is left out, so that existing specs keep their hash
+                         **({"initial_state": self.observer.initial_state}
+                            if self.observer.initial_state != "zero" else {})},
             "limits": {"u_max": self.limits.u_max, "force_max": self.limits.force_max},
             "simulation": {
                 "tissue": self.simulation.tissue.as_dict(),
@@ -304,14 +309,16 @@ class _Parser:
         raise SpecError(self.src, fld, "complex poles without their conjugates", "complex poles in conjugate pairs")
 
     def observer(self, value: Any) -> Observer:
-        o = self.mapping(value, "observer", ("Qx", "Qp", "R"), ("gain", "P0"))
+        o = self.mapping(value, "observer", ("Qx", "Qp", "R"), ("gain", "P0", "initial_state"))
         gain = self.choice(o.get("gain", "steady_state"), "observer.gain", GAINS)
         if "P0" in o and gain != "time_varying":
             raise SpecError(self.src, "observer.P0", "P0 with gain: steady_state", "P0 only with gain: time_varying")
         return Observer(Qx=self.number(o["Qx"], "observer.Qx", positive=True),
                         Qp=self.number(o["Qp"], "observer.Qp", positive=True),
                         R=self.number(o["R"], "observer.R", positive=True),
-                        gain=gain, P0=self.number(o.get("P0", 1.0), "observer.P0", positive=True))
+                        gain=gain, P0=self.number(o.get("P0", 1.0), "observer.P0", positive=True),
+                        initial_state=self.choice(o.get("initial_state", "zero"), "observer.initial_state",
+                                                  INITIAL_STATES))
 
     def limits(self, value: Any) -> Limits:
         if value is None:

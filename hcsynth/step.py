@@ -236,12 +236,27 @@ def _prune(assigns: list[Assign], outputs: set[str]) -> tuple[Assign, ...]:
     return tuple(reversed(kept))
 
 
-def initial_state(d, y0: float) -> dict:
-    """xa(0) = [y0, 0, ..., 0] (method.md sec. 5)."""
+def initial_weights(d) -> tuple[float, ...]:
+    """xa(0) = weights * y0.
+
+    ``observer.initial_state: zero`` (the default, method.md sec. 5): [1, 0, ..., 0].
+    ``rest``: the plant at rest at force y0 with U = 0: in observable canonical form
+    A x = 0 with x1 = y0 gives x(i+1) = a_i y0 (den = s^n + a1 s^(n-1) + ...), p = 0. For
+    Kelvin-Boltzmann x2 = (Kv + 1/gamma) y0, far from the zero start's 0.
+    """
     m = d.order + 1
-    s = {f"xa{i}": 0.0 for i in range(m)}
-    s["xa0"] = y0
-    return s
+    w = [0.0] * m
+    w[0] = 1.0
+    if d.spec.observer.initial_state == "rest":
+        a = d.plant.den[1:]
+        for i in range(1, d.order):
+            w[i] = float(a[i - 1])
+    return tuple(w)
+
+
+def initial_state(d, y0: float) -> dict:
+    """xa(0) = initial_weights(d) * y0 (method.md sec. 5; [y0, 0, ..., 0] by default)."""
+    return {f"xa{i}": w * y0 for i, w in enumerate(initial_weights(d))}
 
 
 def initial_covariance(d) -> dict:
@@ -286,7 +301,9 @@ class ReferenceController:
         if not _finite(y0):
             y0 = real(0.0)
             self.faults = FAULT_NONFINITE_INPUT
-        self.state = {k: real(v) for k, v in initial_state(self.design, float(y0)).items()}
+        # xa(0) = w y0 in the controller's precision, as the generated init computes it
+        self.state = {f"xa{i}": (y0 if w == 1.0 else real(w) * y0)
+                      for i, w in enumerate(initial_weights(self.design))}
         self.P = {k: real(v) for k, v in initial_covariance(self.design).items()}
         self.K = {k: real(0.0) for k in self.prog.gains}
         self.gain_frozen = False

@@ -99,3 +99,23 @@ def test_kelvin_boltzmann_tissue_is_supported():
     d = make_design("kelvin_boltzmann")
     tr = simulate(d, tissue=Contact("kelvin_boltzmann", {"K": 636.05, "eta": 156.92, "gamma": 0.052}))
     assert abs(tr.F[-1] - 5.0) < 0.05
+
+
+def test_rest_initial_state_is_the_plant_at_rest_and_keeps_contact():
+    """observer.initial_state: rest starts the observer where A x = 0 with x1 = y0; the KB p = 2
+    design then holds the initial force instead of pulling off the tissue (zero start)."""
+    from hcsynth.step import initial_weights
+
+    obs = {"Qx": 1e-6, "Qp": 1e-2, "R": 0.005, "initial_state": "rest"}
+    rest = make_design("kelvin_boltzmann", [-2.0, -2.0, -10.0], observer=obs)
+    zero = make_design("kelvin_boltzmann", [-2.0, -2.0, -10.0])
+    w = np.array(initial_weights(rest))
+    assert w[0] == 1.0 and w[-1] == 0.0
+    assert np.allclose(rest.plant.A @ w[:-1], 0.0, atol=1e-12)  # at rest: x' = A x + B 0 = 0
+    assert initial_weights(zero) == (1.0, 0.0, 0.0, 0.0)
+    tissue = Contact("hunt_crossley", dict(HC_TISSUE))
+    a, b = simulate(rest, tissue=tissue), simulate(zero, tissue=tissue)
+    k = int(0.5 / rest.sample_time) - 1
+    assert np.min(a.F[:k]) > 0.45 and abs(a.F[k] - 0.5) < 0.01
+    assert np.min(b.F[:k]) == 0.0  # the method's zero start loses contact on this design
+    assert rest.spec.sha256() != zero.spec.sha256()

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 998d9f3f0cc5785d1e6ef629688e0f81f1db9ef84a1dead1ac278ba821659c85
+ * content sha256: 64b0dd45d39e3e9b74e84449e16776ffb00feb41cc57f6ca2c03024d42fa444e
  * end of banner
  */
 #ifndef HC_P5_TV_H
@@ -54,7 +54,8 @@ typedef struct {
     unsigned faults;
 } hc_p5_tv_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void hc_p5_tv_init(hc_p5_tv_state *s, hc_p5_tv_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

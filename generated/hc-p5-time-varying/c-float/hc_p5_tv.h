@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: cc1d9f5c48b62d941c33e7b1b5f330ac33f28bd373cae347e5d7df2a675d3d41
+ * content sha256: ec7532b1623eb406b62e5e9ca6a1336d1fe66989d4c0dd8ded84e61650f8fd42
  * end of banner
  */
 #ifndef HC_P5_TV_H
@@ -54,7 +54,8 @@ typedef struct {
     unsigned faults;
 } hc_p5_tv_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void hc_p5_tv_init(hc_p5_tv_state *s, hc_p5_tv_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

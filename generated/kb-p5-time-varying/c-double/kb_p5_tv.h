@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 9174e2ece5313c52f0659f615a82d213ab0a7b59b83e2980651ff8cd894f67a3
+ * content sha256: 98b2e8d24e2ad2c5be6cd94a0a8442d052dd2d5d90a003530e2141f2346590bb
  * end of banner
  */
 #ifndef KB_P5_TV_H
@@ -54,7 +54,8 @@ typedef struct {
     unsigned faults;
 } kb_p5_tv_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void kb_p5_tv_init(kb_p5_tv_state *s, kb_p5_tv_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 40a80080ce7c0e91e0d8ff4fa64587b2cc0ab1d772c2d2fbce7e27c24c7fcde9
+ * content sha256: 3e732e71754d65534def95803efc33104601c6daa621baa65265f4e34827e196
  * end of banner
  */
 #ifndef KB_P5_TV_H
@@ -54,7 +54,8 @@ typedef struct {
     unsigned faults;
 } kb_p5_tv_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void kb_p5_tv_init(kb_p5_tv_state *s, kb_p5_tv_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

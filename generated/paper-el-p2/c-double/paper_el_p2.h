@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: cb367db0d6593288c77be9c8d9e2984d04780c2fd886dca5961cf137ee0bbb1e
+ * content sha256: 21f0e606c60c7e17aab077784332de28c492f4544a9a2f74df9c84d6d48a8cc9
  * end of banner
  */
 #ifndef PAPER_EL_P2_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_el_p2_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_el_p2_init(paper_el_p2_state *s, paper_el_p2_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

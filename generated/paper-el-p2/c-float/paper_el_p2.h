@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 80cac1a23acafae0373b05e6aa290d0f77600334acdfa4952dfeb5c138d8e7c3
+ * content sha256: c258dbb1ddcf08115c03f8bb2ecdb1010731a507857cdcb8b5aeb2790e68fd55
  * end of banner
  */
 #ifndef PAPER_EL_P2_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_el_p2_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_el_p2_init(paper_el_p2_state *s, paper_el_p2_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 223163bfe35cdb0e9d220648b0997c4e9f9d2bd02d1118e4d8fb3909bfb0cf72
+ * content sha256: 9b1e9a97d07765e6330c6cb782348bb51f0cf04fa6b12fb65d407a839aa806fb
  * end of banner
  */
 #ifndef PAPER_EL_P5_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_el_p5_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_el_p5_init(paper_el_p5_state *s, paper_el_p5_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

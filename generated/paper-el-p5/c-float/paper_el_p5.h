@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: b94a45efb8dccc1d04a77d11d0fdbe6d4640d9bcbbf47a2d20811010fce30d42
+ * content sha256: e52ae3b80cd62743c25b709769474d6f3e28a5d0858b8ea1cf820ad37b4efa6c
  * end of banner
  */
 #ifndef PAPER_EL_P5_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_el_p5_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_el_p5_init(paper_el_p5_state *s, paper_el_p5_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

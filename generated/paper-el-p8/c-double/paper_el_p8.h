@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 4748a0082f3c74d9a5b2b78f77723404b5139f70f9dfda3617c9710e431a3ca9
+ * content sha256: e1c6d6ccc3592450b0f3b1536f39b5126aa126e0317913ce4be6741782b936f9
  * end of banner
  */
 #ifndef PAPER_EL_P8_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_el_p8_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_el_p8_init(paper_el_p8_state *s, paper_el_p8_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

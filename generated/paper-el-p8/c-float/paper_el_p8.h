@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 5e0519044313d1597bc00deab8f8518d2dd8820c462362bc13ca128c20e2f160
+ * content sha256: 19e6b1e767b36c1f9eeb6d51b1b157c0f35d4adce4f713640ae134106180901c
  * end of banner
  */
 #ifndef PAPER_EL_P8_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_el_p8_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_el_p8_init(paper_el_p8_state *s, paper_el_p8_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

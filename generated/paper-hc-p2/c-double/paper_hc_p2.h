@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 0ba2c187e1f9977956e483b9f6839af355cf76ef5fba66dff31ca51759301e7a
+ * content sha256: 71c59aad692213879b99b4cc599d1d84e64eceb4b0d880d9936c7929f838b253
  * end of banner
  */
 #ifndef PAPER_HC_P2_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_hc_p2_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_hc_p2_init(paper_hc_p2_state *s, paper_hc_p2_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

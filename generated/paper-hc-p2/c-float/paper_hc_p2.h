@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: d9dae4ec90d36724502cbf78f0d3df4dccc71287ea1bd84246b5a9b2c651eefd
+ * content sha256: c2859d17d6eb027e7bdd7837286d1d2582e2f0bca62796aba8d018b9eaa8bee7
  * end of banner
  */
 #ifndef PAPER_HC_P2_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_hc_p2_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_hc_p2_init(paper_hc_p2_state *s, paper_hc_p2_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

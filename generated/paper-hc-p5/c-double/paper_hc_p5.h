@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 53b37299a87996a572a361822fdf85d0e64841e8775514758d0098a16377c587
+ * content sha256: e1112452bd0f5a61ebb0e0aa134bc0ad056ea1939a3344b818e2369120237dda
  * end of banner
  */
 #ifndef PAPER_HC_P5_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_hc_p5_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_hc_p5_init(paper_hc_p5_state *s, paper_hc_p5_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: b1f7501812a8ffa8af81e15605241872e813d57865fbfa364ab0ba04df599894
+ * content sha256: 9e322219ac1f0b9d5c808c0e6a5e156407999e973ab904fc3790c6e0ab0209a4
  * end of banner
  */
 #ifndef PAPER_HC_P5_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_hc_p5_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_hc_p5_init(paper_hc_p5_state *s, paper_hc_p5_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 367fd054229a2af8ffa1158c539fe9c25c45c43bd93b5e89f5f39f6b89fb2a59
+ * content sha256: af8b874b45cb7ee28e151c8f30fd021538788a512de55ff16bb3c6c242f6cf0f
  * end of banner
  */
 #ifndef PAPER_HC_P8_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_hc_p8_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_hc_p8_init(paper_hc_p8_state *s, paper_hc_p8_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

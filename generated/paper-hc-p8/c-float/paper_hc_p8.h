@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 5ef9689249fcddafe42c619119ef8a4b35726880847411e56e7e1c46697fb316
+ * content sha256: 6aa210043f3b6880a56f37ac02596148f70ac8eebb02504a053011fa44553527
  * end of banner
  */
 #ifndef PAPER_HC_P8_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_hc_p8_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_hc_p8_init(paper_hc_p8_state *s, paper_hc_p8_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 356f9a397fc4d6714ccf72c5ffb7dff0eb3bc465110b57718d0ba47085a41db9
+ * content sha256: 46b979866896374f31c8e29b82709e1a4143456c3ece18a110cbdcb76759c598
  * end of banner
  */
 #ifndef PAPER_KB_P2_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_kb_p2_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_kb_p2_init(paper_kb_p2_state *s, paper_kb_p2_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 120f4e2ae5b2c0fbf1f7156b1611e8130bba9ed0ee3062e4943763fa27bd8692
+ * content sha256: f11454de7888a31b65cbbdd6a9365d574b059fd710527468c4d0511490c17e4f
  * end of banner
  */
 #ifndef PAPER_KB_P2_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_kb_p2_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_kb_p2_init(paper_kb_p2_state *s, paper_kb_p2_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

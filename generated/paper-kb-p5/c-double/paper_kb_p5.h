@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: ce73151470b32de4594155a8dfa2a7106725cb1cfb42d255542a76d259cbb08d
+ * content sha256: 77827150e079671edcdd5018087d06dffe80bd7185cdad7e09d4b3e3723cad3f
  * end of banner
  */
 #ifndef PAPER_KB_P5_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_kb_p5_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_kb_p5_init(paper_kb_p5_state *s, paper_kb_p5_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

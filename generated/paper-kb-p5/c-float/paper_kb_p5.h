@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 0a320a900fc98e45ee2a05ce5449108dd9dc68f8282abec1303b405d198b236f
+ * content sha256: 9e7c9a07e8ee589a5994ecdecd154de204382858b5027d660ceaa21aff3b3c2e
  * end of banner
  */
 #ifndef PAPER_KB_P5_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_kb_p5_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_kb_p5_init(paper_kb_p5_state *s, paper_kb_p5_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 4d77460e214066b37f558e6e728b64c63e00321ffbb9cc3dec81be3204eb74a7
+ * content sha256: 5548722c395e2f99d6062dc00f6cdc4a81b42c90272be2dcb0032628215383aa
  * end of banner
  */
 #ifndef PAPER_KB_P8_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_kb_p8_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_kb_p8_init(paper_kb_p8_state *s, paper_kb_p8_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: dd25e2c4a9afab74ab83bbefd76983262b69931a6a502b9cbba0fa621d3f24ae
+ * content sha256: 4b3cdcd5bd04e7e250da6ee770a5efe13948733ca269c828eb035e28ceb83583
  * end of banner
  */
 #ifndef PAPER_KB_P8_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } paper_kb_p8_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void paper_kb_p8_init(paper_kb_p8_state *s, paper_kb_p8_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

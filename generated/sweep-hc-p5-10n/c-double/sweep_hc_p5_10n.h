@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 2c6703bde6a65c056d4692cf263bb8ec44b08c1222c9367f2aaa1783dffbe7f9
+ * content sha256: cd985e866e964b7edbf268dcc4e1ced4794be5554b344aee28381e26d606091f
  * end of banner
  */
 #ifndef SWEEP_HC_P5_10N_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } sweep_hc_p5_10n_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void sweep_hc_p5_10n_init(sweep_hc_p5_10n_state *s, sweep_hc_p5_10n_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: a6fe768f5daf39537283d7e3bd75a1b4dd28d8610ef5c6f922e8b37f68220a97
+ * content sha256: f8c5776530e1a08c671647ef56616a025420e5b5032f68bda95000dde8bbf9ba
  * end of banner
  */
 #ifndef SWEEP_HC_P5_10N_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } sweep_hc_p5_10n_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void sweep_hc_p5_10n_init(sweep_hc_p5_10n_state *s, sweep_hc_p5_10n_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 97f099a9dcb508e755bf0929693ce13618b036f4c7ab90b13b21fab18b36b6c7
+ * content sha256: 70a174d00e5d3d9b2c19db5e231c83dc9efc780c08bb3dd9fac8f008cfa9da1b
  * end of banner
  */
 #ifndef SWEEP_HC_P5_15N_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } sweep_hc_p5_15n_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void sweep_hc_p5_15n_init(sweep_hc_p5_15n_state *s, sweep_hc_p5_15n_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: a0af9bac406f865dffec302dd5458684d5a179fda046cbc782a9da08147b1752
+ * content sha256: 7899487908cb4ba9c4ead0737d0cf626531be348228011856f58c69f2a1478f2
  * end of banner
  */
 #ifndef SWEEP_HC_P5_15N_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } sweep_hc_p5_15n_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void sweep_hc_p5_15n_init(sweep_hc_p5_15n_state *s, sweep_hc_p5_15n_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: ba0804d8740d89fb55c44a187fc69460abaa5649790232541e22d5cab3649365
+ * content sha256: 2841aa68847edd1aeb7e057503c2859995f59b81f890763054d1d95285e720dc
  * end of banner
  */
 #ifndef SWEEP_HC_P5_20N_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } sweep_hc_p5_20n_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void sweep_hc_p5_20n_init(sweep_hc_p5_20n_state *s, sweep_hc_p5_20n_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: d845cea77b08b06119eb5df21da76ef1015a8accb9c213de13bf45c5c0f0b11c
+ * content sha256: 524f17839608b0ab024ad8368c638309d0e7ce57b04e4d185167d554f6fda5b8
  * end of banner
  */
 #ifndef SWEEP_HC_P5_20N_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } sweep_hc_p5_20n_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void sweep_hc_p5_20n_init(sweep_hc_p5_20n_state *s, sweep_hc_p5_20n_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

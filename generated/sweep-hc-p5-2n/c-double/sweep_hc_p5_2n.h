@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 26ae9cfd23246e9d483cd080540edf5a7165264326c1f430ac91ab40374bd586
+ * content sha256: 71e878c92f430dd794d940b2561840fcf9ac198068e82f84b4d220286106a84e
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } sweep_hc_p5_2n_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void sweep_hc_p5_2n_init(sweep_hc_p5_2n_state *s, sweep_hc_p5_2n_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */

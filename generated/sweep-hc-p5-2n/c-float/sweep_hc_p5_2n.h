@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: b3d3f02e6ce3f895a09f78c012c9045308566cd0f1e3601aaab8fd3849c3e118
+ * content sha256: b7003496cf2016001ea001896110afdb89e2dacbc9feaa4d5d31564de02bb71b
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_H
@@ -51,7 +51,8 @@ typedef struct {
     unsigned faults;
 } sweep_hc_p5_2n_state;
 
-/* xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0). */
+/* xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+ * last command 0, faults cleared (a non-finite y0 counts as 0). */
 void sweep_hc_p5_2n_init(sweep_hc_p5_2n_state *s, sweep_hc_p5_2n_real y0);
 
 /* One sample: predict, correct with y, control toward r. Returns the applied command. */
