@@ -200,7 +200,6 @@ def context(d, precision: str, spec_file: str) -> dict:
         "Q": [lit(v) for v in np.diag(d.Q)],
         "R": lit(d.R),
         "Lr": lit(d.Lr),
-        "ops": prog.operation_count(),
         "initial_weights": [(i, lit(w)) for i, w in enumerate(initial_weights(d)) if i > 0 and w != 0.0],
         **_one_step_context(d, time_varying, lit),
         "banner": {

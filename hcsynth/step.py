@@ -94,10 +94,10 @@ class Program:
     cov_next: tuple[str, ...] = ()
     gains: tuple[str, ...] = ()
 
-    def operation_count(self, include_covariance: bool = True) -> dict:
-        """Multiplies, adds (and subtracts) and divides of one sample."""
+    def operation_count(self) -> dict:
+        """Multiplies, adds (and subtracts) and divides of one sample (eq. 35 included)."""
         mul = add = div = 0
-        for a in self.assigns + (self.covariance if include_covariance else ()):
+        for a in self.assigns + self.covariance:
             if a.recip:
                 div += 1
                 continue

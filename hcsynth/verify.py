@@ -114,7 +114,7 @@ def build_shared(d, target: str, precision: str, workdir: str, compiler: str | N
 class CompiledController:
     """A compiled controller driven through ctypes, with the ReferenceController interface."""
 
-    def __init__(self, lib_path: str, prefix: str, precision: str, target: str = "c"):
+    def __init__(self, lib_path: str, prefix: str, precision: str):
         self._lib = ctypes.CDLL(lib_path)
         real = ctypes.c_float if precision == "float" else ctypes.c_double
         self._np = np.float32 if precision == "float" else float
@@ -225,7 +225,7 @@ def verify(d, targets=("c",), precision: str | None = None, progress=None) -> li
         for target in targets:
             say(f"compiling the {target} target ({precision})")
             lib = build_shared(d, target, precision, work)
-            ctrl = CompiledController(lib, d.spec.name, precision, target)
+            ctrl = CompiledController(lib, d.spec.name, precision)
             say(f"{target}: {len(ref_loop.t)} closed-loop samples")
             loop = simulate(d, precision=precision, controller=ctrl)
             results.append(compare("closed loop", target, precision, (ref_loop.u, ref_loop.p, ref_loop.faults),
