@@ -21,8 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench import latency, throughput  # noqa: E402
-from hcsynth.design import design  # noqa: E402
-from hcsynth.spec import load_spec  # noqa: E402
+from hcsynth import design, load_spec  # noqa: E402
 
 EXAMPLE = ROOT / "examples" / "paper-hc-p5.yaml"
 

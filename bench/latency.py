@@ -4,7 +4,6 @@ force sequence; plus the footprint of each generated controller."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import re
 import shutil
@@ -14,12 +13,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from hcsynth import codegen
-from hcsynth.design import design
-from hcsynth.simulate import simulate
-from hcsynth.spec import load_spec
-from hcsynth.step import _tri, program
-from hcsynth.verify import STRICT_C
+from hcsynth import backends, design, load_spec, lower, simulate
+from hcsynth.backends.build import STRICT_C
+from hcsynth.lower.numeric import numeric
 
 ROOT = Path(__file__).resolve().parents[1]
 START_STEPS = 500  # the first samples: the time-varying gain is still converging there
@@ -30,8 +26,7 @@ CONFIGS = [(ex, prec, gain) for ex in ("paper-hc-p5", "paper-kb-p5") for gain in
 def config_design(example: str, precision: str, gain: str):
     spec = load_spec(ROOT / "examples" / f"{example}.yaml")
     tag = f"b_{example.split('-')[1]}_{'ss' if gain == 'steady_state' else 'tv'}_{precision[0]}"
-    obs = dataclasses.replace(spec.observer, gain=gain)
-    spec = dataclasses.replace(spec, name=tag, observer=obs, precision=precision)
+    spec = spec.replace(name=tag, observer={"gain": gain}, precision=precision)
     return design(spec)
 
 
@@ -42,7 +37,7 @@ def config_design(example: str, precision: str, gain: str):
 def casadi_step(d, precision: str, folder: Path) -> str:
     """CasADi's own generated C for the identical step (predict, correct, control)."""
     n, m = d.order, d.order + 1
-    tv = d.spec.observer.gain == "time_varying"
+    tv = d.time_varying
     xa = ca.SX.sym("xa", m)
     u = ca.SX.sym("u")
     y = ca.SX.sym("y")
@@ -79,9 +74,9 @@ def casadi_step(d, precision: str, folder: Path) -> str:
 def dense_step(d, precision: str, folder: Path) -> str:
     """A plain hand-written C loop over the dense matrices (what one writes without a generator)."""
     n, m = d.order, d.order + 1
-    tv = d.spec.observer.gain == "time_varying"
+    tv = d.time_varying
     real = precision
-    lit = lambda v: codegen.literal(v, precision)  # noqa: E731
+    lit = numeric(precision).literal
     name = f"{d.spec.name}_dense"
 
     def arr(a):
@@ -223,7 +218,8 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
     for example, precision, gain in CONFIGS:
         d = config_design(example, precision, gain)
         name = d.spec.name
-        files = codegen.render(d, "c", precision, spec_file=f"{example}.yaml")
+        model = lower(d, precision)
+        files = backends.render(model, "c", spec_file=f"{example}.yaml")
         for fname, text in files.items():
             (work / fname).write_text(text)
         cas = casadi_step(d, precision, work)
@@ -233,9 +229,9 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
         reps = int(np.ceil(steps / n))
         inputs = np.concatenate([np.tile(tr.y[:n], reps)[:steps], np.tile(tr.r[:n], reps)[:steps]])
         inputs.astype("<f8").tofile(work / f"{name}.in")
-        prog = program(d)
+        prog = model.program
         entries.append({"hc": name, "dense": den, "casadi": cas, "real": precision, "m": d.order + 1,
-                        "tv": gain == "time_varying", "ops": prog.operation_count(), "config": (example, precision, gain)})
+                        "tv": d.time_varying, "ops": prog.operation_count(), "config": (example, precision, gain)})
         progress(f"latency: built {name} ({example}, {precision}, {gain})")
     objs = []
     for e in entries:

@@ -1,6 +1,6 @@
 """Closed-loop simulation throughput: the pure-Python reference loop, a straightforward
 vectorized-numpy batch (the baseline, written here for the benchmark), and hcsynth's batch
-(hcsynth.batch: the generated step's program evaluated on arrays)."""
+(hcsynth.sim.batch: the generated step's program evaluated on arrays)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,12 @@ import time
 
 import numpy as np
 
-from hcsynth.batch import simulate_batch, table2_tissues
-from hcsynth.plant import expm
-from hcsynth.simulate import metrics, simulate
-from hcsynth.spec import Contact, Reference
+from hcsynth import metrics, simulate
+from hcsynth.physics.axis import advance, transition
+from hcsynth.physics.equilibrium import equilibria
+from hcsynth.physics.laws import Contact, tissue_force
+from hcsynth.sim.batch import simulate_batch, table2_tissues
+from hcsynth.spec import Reference
 
 
 def naive_batch(d, params: dict, reference: Reference, duration: float):
@@ -19,10 +21,10 @@ def naive_batch(d, params: dict, reference: Reference, duration: float):
     ts = d.sample_time
     n = int(round(duration / ts))
     kv = d.spec.velocity_damping
-    E = np.array(expm(np.array([[0, 1, 0], [0, -kv, 1], [0, 0, 0]], float) * ts))
-    K, lam, beta = params["K"], params["lambda"], params["beta"]
-    batch = len(K)
-    x = (reference.initial / K) ** (1.0 / beta)
+    tissue = Contact("hunt_crossley", params)
+    E, eu = transition(tissue, kv, ts)
+    batch = len(params["K"])
+    x = equilibria("hunt_crossley", params, reference.initial)
     v = np.zeros(batch)
     xa = np.zeros((batch, d.order + 1))
     u = np.zeros(batch)
@@ -30,8 +32,7 @@ def naive_batch(d, params: dict, reference: Reference, duration: float):
     acc_abs = np.zeros(batch)
     for k in range(n):
         r = reference.final if k * ts >= reference.step_time else reference.initial
-        xb = np.power(np.maximum(x, 0.0), beta)
-        F = np.maximum(0.0, K * xb + lam * xb * v)
+        F = tissue_force(tissue, x, v)
         if k == 0:
             xa[:, 0] = F
         xp = xa @ d.Phi_a.T + u[:, None] * d.Gamma_a.T
@@ -41,7 +42,7 @@ def naive_batch(d, params: dict, reference: Reference, duration: float):
         if umax is not None:
             u = np.clip(u, -umax, umax)
         acc_abs += np.abs(F - r)
-        x, v = E[0, 0] * x + E[0, 1] * v + E[0, 2] * u, E[1, 0] * x + E[1, 1] * v + E[1, 2] * u
+        x, v = advance(E, eu, (x, v), u)
     return acc_abs / n
 
 

@@ -12,7 +12,7 @@ contact:
 operating_point:
   force: 5.0
 design:
-  poles: [-5.0, -5.0, -25.0]  # third pole at -5p (method.md sec. 4)
+  poles: [-5.0, -5.0, -25.0]  # third pole at -5p (docs/method.md, "State feedback")
 observer:
   Qx: 1.0e-6
   Qp: 1.0e-2

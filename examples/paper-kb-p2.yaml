@@ -12,7 +12,7 @@ contact:
 operating_point:
   force: 5.0
 design:
-  poles: [-2.0, -2.0, -10.0]  # third pole at -5p (method.md sec. 4)
+  poles: [-2.0, -2.0, -10.0]  # third pole at -5p (docs/method.md, "State feedback")
 observer:
   Qx: 1.0e-6
   Qp: 1.0e-2

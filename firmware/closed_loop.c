@@ -1,8 +1,10 @@
-/* The paper's closed loop on a Cortex-M4F: the generated float controller against a
- * Hunt-Crossley tissue on the unit-mass axis, integrated exactly (ZOH) in double.
- * CONTROLLER names the generated controller; plant.h (written by the test) holds the
- * tissue, the ZOH matrix and the reference. Prints every sample as hex bit patterns
- * (exact), then instructions per controller step measured with SysTick under -icount. */
+/* The spec's closed loop on a Cortex-M4F: the generated float controller against the
+ * spec's simulated tissue on the unit-mass axis, integrated exactly (ZOH) in double.
+ * CONTROLLER names the generated controller; plant.h (written by firmware/run.py) holds
+ * the axis transition, the start and the reference, and tissue.c the tissue's force,
+ * printed by CasADi from the law's one definition. Prints every sample as hex bit
+ * patterns (exact), then instructions per controller step measured with SysTick under
+ * -icount. */
 #include <math.h>
 #include <stdint.h>
 #include "plant.h"
@@ -23,14 +25,19 @@ static void put_hex(char *out, uint64_t v, int digits)
     }
 }
 
-static double force(double x, double xd)
+/* the tissue's force at the plant state s = [x, xd(, lag force)] */
+static double force(const double *s)
 {
-    double f;
-    if (x <= 0.0) {
-        return 0.0;
-    }
-    f = TISSUE_K * pow(x, TISSUE_BETA) + TISSUE_LAMBDA * pow(x, TISSUE_BETA) * xd;
-    return f > 0.0 ? f : 0.0;
+    const double zero = 0.0;
+    const double *arg[3];
+    double f = 0.0;
+    double *res[1];
+    arg[0] = &s[0];
+    arg[1] = &s[1];
+    arg[2] = LAG ? &s[2] : &zero;
+    res[0] = &f;
+    (void)tissue_force(arg, res, 0, 0, 0);
+    return f;
 }
 
 #define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
@@ -42,14 +49,17 @@ static float ys[TIMING_STEPS], rs[TIMING_STEPS];
 int main(void)
 {
     CTL(_state) s;
-    double x = X0, xd = 0.0;
+    double ps[NS];
     char line[40];
-    int k;
+    int k, i, j;
     uint32_t t0, t1, t2;
+    for (i = 0; i < NS; ++i) {
+        ps[i] = plant_s0[i];
+    }
     for (k = 0; k < STEPS; ++k) {
         const double t = k * TS;
         const double r = t >= STEP_TIME ? R_FINAL : R_INITIAL;
-        const double f = force(x, xd);
+        const double f = force(ps);
         float u;
         uint32_t ub;
         uint64_t fb;
@@ -62,10 +72,19 @@ int main(void)
             rs[k] = (float)r;
         }
         {
-            const double x1 = E00 * x + E01 * xd + E02 * (double)u;
-            const double v1 = E10 * x + E11 * xd + E12 * (double)u;
-            x = x1;
-            xd = v1;
+            /* exact ZOH over the sample, U held: s = E s + e U, summed in the order of
+             * hcsynth.physics.axis.advance */
+            double next[NS];
+            for (i = 0; i < NS; ++i) {
+                double acc = plant_E[i][0] * ps[0];
+                for (j = 1; j < NS; ++j) {
+                    acc += plant_E[i][j] * ps[j];
+                }
+                next[i] = acc + plant_e[i] * (double)u;
+            }
+            for (i = 0; i < NS; ++i) {
+                ps[i] = next[i];
+            }
         }
         __builtin_memcpy(&ub, &u, sizeof ub);
         __builtin_memcpy(&fb, &f, sizeof fb);

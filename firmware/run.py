@@ -5,30 +5,32 @@ QEMU's emulated mps2-an386 board; compare with the Python reference.
     python firmware/run.py examples/paper-hc-p5.yaml [-O2]
     python firmware/run.py --footprint      # flash and RAM of every example, markdown
 
-Needs Debian's gcc-arm-none-eabi, libnewlib-arm-none-eabi and qemu-system-arm.
+Every contact law runs: the tissue's force is printed as C by CasADi from the one
+definition of the law. Needs Debian's gcc-arm-none-eabi, libnewlib-arm-none-eabi and
+qemu-system-arm.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import shutil
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
-from hcsynth import codegen  # noqa: E402
-from hcsynth.design import design  # noqa: E402
-from hcsynth.plant import expm  # noqa: E402
-from hcsynth.simulate import Tissue, simulate  # noqa: E402
-from hcsynth.spec import load_spec  # noqa: E402
-from hcsynth.verify import STRICT_C  # noqa: E402
+from hcsynth import backends, design, load_spec, lower, simulate  # noqa: E402
+from hcsynth.backends.build import STRICT_C  # noqa: E402
+from hcsynth.backends.python import PythonController  # noqa: E402
+from hcsynth.physics.axis import transition  # noqa: E402
+from hcsynth.physics.laws import tissue_force_function  # noqa: E402
+from hcsynth.sim.simulate import Tissue  # noqa: E402
 
 CPU = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
 ARM_GCC = "arm-none-eabi-gcc"
@@ -37,46 +39,56 @@ TIMING_STEPS = 1000
 INSTRUCTIONS_PER_TICK = 40  # 25 MHz SysTick, 1 ns per instruction under -icount shift=0
 
 
-def float_design(spec_path: str):
-    spec = load_spec(spec_path)
-    return design(dataclasses.replace(spec, precision="float"))
+def float_model(spec_path: str):
+    """The spec's controller lowered to float (the spec itself, and its hash, unchanged)."""
+    return lower(design(load_spec(spec_path)), "float")
 
 
-def plant_header(d) -> str:
+def plant_sources(d) -> dict[str, str]:
+    """The spec's simulation block for the test program: plant.h (the axis transition, the
+    reference, the start) and tissue.c, the tissue's force printed by CasADi from the one
+    definition of the law (hcsynth.physics.laws.tissue_force)."""
     sim = d.spec.simulation
     tis = sim.tissue
-    if tis.model != "hunt_crossley" or tis.damping_exponent != "beta":
-        raise ValueError("the firmware closed loop simulates a Hunt-Crossley tissue (x^beta damping)")
     ts = d.sample_time
-    kv = d.spec.velocity_damping
-    E = np.array(expm(np.array([[0, 1, 0], [0, -kv, 1], [0, 0, 0]], float) * ts))
-    x0 = Tissue(tis, kv, ts).rest_state(sim.reference.initial)[0]
-    p = tis.params
-    vals = {"STEPS": int(round(sim.duration / ts)), "TIMING_STEPS": TIMING_STEPS, "TS": ts,
+    E, e = transition(tis, d.spec.velocity_damping, ts)
+    s0 = Tissue(tis, d.spec.velocity_damping, ts).rest_state(sim.reference.initial)
+    ns = len(s0)
+    vals = {"STEPS": int(round(sim.duration / ts)), "TIMING_STEPS": TIMING_STEPS, "NS": ns, "TS": ts,
             "STEP_TIME": sim.reference.step_time, "R_INITIAL": sim.reference.initial,
-            "R_FINAL": sim.reference.final, "X0": x0, "TISSUE_K": p["K"], "TISSUE_LAMBDA": p["lambda"],
-            "TISSUE_BETA": p["beta"], "E00": E[0, 0], "E01": E[0, 1], "E02": E[0, 2], "E10": E[1, 0],
-            "E11": E[1, 1], "E12": E[1, 2]}
+            "R_FINAL": sim.reference.final, "LAG": int(bool(tis.lag))}
     lines = ["/* written by firmware/run.py: the plant of the spec's simulation block */"]
     for k, v in vals.items():
         lines.append(f"#define {k} {v!r}" if isinstance(v, int) else f"#define {k} {float(v)!r}")
-    return "\n".join(lines) + "\n"
+    row = lambda a: "{" + ", ".join(repr(float(v)) for v in a) + "}"  # noqa: E731
+    lines.append(f"static const double plant_E[NS][NS] = {{{', '.join(row(r) for r in E)}}};")
+    lines.append(f"static const double plant_e[NS] = {row(e)};")
+    lines.append(f"static const double plant_s0[NS] = {row(s0)};")
+    lines.append("int tissue_force(const double **arg, double **res, long int *iw, double *w, int mem);")
+    with tempfile.TemporaryDirectory(prefix="hcsynth-tissue-") as tmp:
+        cg = ca.CodeGenerator("tissue.c", {"casadi_real": "double", "casadi_int": "long int"})
+        cg.add(tissue_force_function(tis))
+        cg.generate(tmp + "/")
+        tissue = Path(tmp, "tissue.c").read_text()
+    return {"plant.h": "\n".join(lines) + "\n", "tissue.c": tissue}
 
 
-def build(d, work: Path, opt: str = "-Os") -> Path:
+def build(model, work: Path, opt: str = "-Os") -> Path:
     """Cross-compile the controller (strict flags) and the test program; return the ELF."""
-    name = d.spec.name
-    for fname, text in codegen.render(d, "c", "float").items():
+    name = model.name
+    for fname, text in backends.render(model, "c").items():
         (work / fname).write_text(text)
-    (work / "plant.h").write_text(plant_header(d))
+    for fname, text in plant_sources(model.design).items():
+        (work / fname).write_text(text)
     run([ARM_GCC, *STRICT_C, *CPU, opt, "-c", f"{name}.c", "-o", f"{name}.o"], work)
     common = [*CPU, "-O2", "-std=c99", "-ffunction-sections", f"-I{work}", f"-I{HERE}"]
     run([ARM_GCC, *common, "-c", str(HERE / "startup.c"), "-o", "startup.o"], work)
+    run([ARM_GCC, *common, "-c", "tissue.c", "-o", "tissue.o"], work)
     run([ARM_GCC, *common, f"-DCONTROLLER={name}", f'-DCONTROLLER_HEADER="{name}.h"', "-c",
          str(HERE / "closed_loop.c"), "-o", "closed_loop.o"], work)
     elf = work / "closed_loop.elf"
     run([ARM_GCC, *CPU, "-nostartfiles", "--specs=nano.specs", "--specs=nosys.specs", "-T", str(HERE / "mps2_an386.ld"),
-         "startup.o", "closed_loop.o", f"{name}.o", "-lm", "-o", str(elf)], work)
+         "startup.o", "closed_loop.o", "tissue.o", f"{name}.o", "-lm", "-o", str(elf)], work)
     return elf
 
 
@@ -114,17 +126,17 @@ def parse(out: str):
 
 def compare(spec_path: str, opt: str = "-Os") -> dict:
     """Build, emulate and compare one example; the numbers of the report."""
-    d = float_design(spec_path)
-    ref = simulate(d, precision="float")
+    model = float_model(spec_path)
+    ref = simulate(model.design, controller=PythonController(model))
     with tempfile.TemporaryDirectory(prefix="hcsynth-m4-") as tmp:
         work = Path(tmp)
-        elf = build(d, work, opt)
+        elf = build(model, work, opt)
         F, u, ticks = parse(emulate(elf))
-        size = run(["arm-none-eabi-size", "-A", f"{d.spec.name}.o"], work)
+        size = run(["arm-none-eabi-size", "-A", f"{model.name}.o"], work)
     n = min(len(F), len(ref.F))
     empty, loop, steps = ticks
     return {
-        "name": d.spec.name, "samples": len(F), "expected_samples": len(ref.F),
+        "name": model.name, "samples": len(F), "expected_samples": len(ref.F), "spec_sha256": model.spec_sha256,
         "max_abs_force_diff_n": float(np.max(np.abs(F[:n] - ref.F[:n]))),
         "max_rel_command_diff": float(np.max(np.abs(u[:n] - ref.u[:n])) / np.max(np.abs(ref.u))),
         "identical_commands": int(np.sum(u[:n] == ref.u[:n].astype(np.float32))),
@@ -136,11 +148,11 @@ def compare(spec_path: str, opt: str = "-Os") -> dict:
 def footprint(spec_path: str) -> dict:
     """Flash (.text + .rodata + .data) and RAM (state struct + .data + .bss + stack of the step)
     of a float controller on the Cortex-M4, at -Os and -O2."""
-    d = float_design(spec_path)
-    name = d.spec.name
+    model = float_model(spec_path)
+    name = model.name
     with tempfile.TemporaryDirectory(prefix="hcsynth-m4-") as tmp:
         work = Path(tmp)
-        for fname, text in codegen.render(d, "c", "float").items():
+        for fname, text in backends.render(model, "c").items():
             (work / fname).write_text(text)
         state = state_size(work, name, ARM_GCC, CPU)
         out = {"name": name, "state_bytes": state}
@@ -192,6 +204,6 @@ if __name__ == "__main__":
         r = compare(path, opt)
         print(f"{path}: {r['samples']} samples on the emulated Cortex-M4; max |F - F_ref| = "
               f"{r['max_abs_force_diff_n']:.2e} N, max |u - u_ref| = {r['max_rel_command_diff']:.2e} of the "
-              f"command range, {r['identical_commands']} commands bit-identical; "
+              f"command range, {r['identical_commands']} of {r['samples']} commands bit-identical; "
               f"{r['emulated_instructions_per_step']:.1f} emulated instructions per step ({opt}, QEMU -icount, "
               f"not cycles of a real chip)")

@@ -1,12 +1,23 @@
-"""Writing files so that nothing is ever half-written: a temporary file, then a rename."""
+"""Writing files so that nothing is ever half-written: a temporary, then a rename.
+
+One file (:func:`atomic_path`, :func:`write_text`) or a whole folder of them
+(:func:`write_folder`) goes through the same steps.
+"""
 
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 from contextlib import contextmanager
+from pathlib import Path
 
 from .errors import SpecError
+
+
+def _write(path, text: str) -> None:
+    with open(path, "w", encoding="utf-8", newline="\n") as f:
+        f.write(text)
 
 
 @contextmanager
@@ -33,6 +44,37 @@ def atomic_path(path: str):
 
 
 def write_text(path: str, text: str) -> None:
+    """Write ``text`` to ``path`` atomically."""
     with atomic_path(path) as tmp:
-        with open(tmp, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
+        _write(tmp, text)
+
+
+def write_folder(out_dir: str, files: dict[str, str], _fail_after: int | None = None) -> list[str]:
+    """Write ``files`` ({name: text}) into ``out_dir`` without ever leaving it half-written.
+
+    The files go into a temporary folder beside ``out_dir`` first. A new ``out_dir`` is
+    then that folder, renamed; an existing one gets each file moved in by ``os.replace``.
+    ``_fail_after`` simulates a failure after that many files (tests only).
+    """
+    out = Path(out_dir)
+    parent = out.resolve().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise SpecError(str(out), "-o", f"a folder that cannot be created ({e.strerror})",
+                        "a writable path") from None
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.hcsynth-", dir=str(parent)))
+    try:
+        for k, (fname, text) in enumerate(sorted(files.items())):
+            if _fail_after is not None and k >= _fail_after:
+                raise OSError("simulated failure half-way through generation")
+            _write(tmp / fname, text)
+        if not out.exists():
+            os.replace(tmp, out)
+        else:
+            for fname in sorted(files):
+                os.replace(tmp / fname, out / fname)
+        return [str(out / f) for f in sorted(files)]
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)

@@ -1,12 +1,16 @@
 """Spec loading: YAML in, a validated, immutable :class:`Spec` out.
 
 Every value is typed and range-checked here, so that no later stage sees a value
-the user did not mean. The keys are those of ``shared/contract.md``; unknown keys
-are errors, because a typo must never be silently ignored.
+the user did not mean. The keys are those of docs/spec.md; unknown keys are errors,
+because a typo must never be silently ignored. A spec comes from a file
+(:func:`load_spec`), from text (:func:`parse_spec`) or from a mapping
+(:func:`spec_from_dict`); all three validate the same way, and so does
+:meth:`Spec.replace`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -19,48 +23,16 @@ from typing import Any, Mapping
 import yaml
 
 from .errors import DesignError, SpecError
+from .physics.laws import DAMPING_EXPONENTS, LAWS, MAXWELL_REASON, MODEL_PARAMETERS, Contact
 
 NAME_PATTERN = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
-
-#: parameter names of each contact law (method.md sec. 1)
-MODEL_PARAMETERS: Mapping[str, tuple[str, ...]] = MappingProxyType({
-    "elastic": ("K",),
-    "maxwell": ("b", "alpha"),
-    "kelvin_voigt": ("K", "b"),
-    "kelvin_boltzmann": ("K", "eta", "gamma"),
-    "hunt_crossley": ("K", "lambda", "beta"),
-})
-#: plant order of each model that can be designed on (Maxwell cannot)
-MODEL_ORDER: Mapping[str, int] = MappingProxyType({
-    "elastic": 2, "kelvin_voigt": 2, "hunt_crossley": 2, "kelvin_boltzmann": 3,
-})
-DAMPING_EXPONENTS = ("beta", "beta_minus_1")
+#: plant order of each law that can be designed on (Maxwell cannot)
+MODEL_ORDER: Mapping[str, int] = MappingProxyType({k: v.plant_order for k, v in LAWS.items() if v.designable})
 GAINS = ("steady_state", "time_varying")
 INITIAL_STATES = ("zero", "rest")
-MAXWELL_REASON = ("maxwell has no static stiffness (F -> 0 at constant x): a constant force set-point cannot be "
-                  "held, so no controller can be designed on it; design on kelvin_voigt, kelvin_boltzmann, "
-                  "hunt_crossley or elastic (maxwell stays available as a law to identify)")
 PRECISIONS = ("double", "float")
 
 _COMPLEX = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*[-+]\s*(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?j\s*$")
-
-
-@dataclass(frozen=True)
-class Contact:
-    """A contact law and its parameters (method.md sec. 1)."""
-
-    model: str
-    params: Mapping[str, float]
-    damping_exponent: str = "beta"  # Hunt-Crossley only: x^beta (default) or x^(beta-1), eq. 6
-
-    def __getitem__(self, key: str) -> float:
-        return self.params[key]
-
-    def as_dict(self) -> dict:
-        d = {"model": self.model, **self.params}
-        if self.model == "hunt_crossley" and self.damping_exponent != "beta":
-            d["damping_exponent"] = self.damping_exponent
-        return d
 
 
 @dataclass(frozen=True)
@@ -70,7 +42,7 @@ class Observer:
     R: float
     gain: str = "steady_state"
     P0: float = 1.0
-    initial_state: str = "zero"  # zero: xa(0) = [y0, 0, ..., 0] (method.md sec. 5) | rest: at rest at y0
+    initial_state: str = "zero"  # zero: xa(0) = [y0, 0, ..., 0] (docs/method.md) | rest: at rest at y0
 
 
 @dataclass(frozen=True)
@@ -84,9 +56,6 @@ class Reference:
     initial: float
     final: float
     step_time: float
-
-    def at(self, t: float) -> float:
-        return self.final if t >= self.step_time else self.initial
 
 
 @dataclass(frozen=True)
@@ -113,43 +82,108 @@ class Spec:
     simulation: Simulation
     precision: str
     source: str = field(default="<spec>", compare=False)
-    limits_given: bool = field(default=False, compare=False)
 
-    @property
-    def order(self) -> int:
-        return MODEL_ORDER[self.contact.model]
-
-    def canonical(self) -> dict:
-        """The parsed spec with defaults filled in, as plain JSON-able data."""
-        return {
+    def as_mapping(self) -> dict:
+        """The spec as a file would hold it: :func:`spec_from_dict` reads it back equal."""
+        ob = self.observer
+        out = {
             "name": self.name,
             "sample_time": self.sample_time,
             "robot": {"velocity_damping": self.velocity_damping},
             "contact": self.contact.as_dict(),
             "operating_point": {"force": self.force},
             "design": {"poles": [_pole_text(p) for p in self.poles]},
-            "observer": {"Qx": self.observer.Qx, "Qp": self.observer.Qp, "R": self.observer.R,
-                         "gain": self.observer.gain, "P0": self.observer.P0,
-                         # the default is left out, so that existing specs keep their hash
-                         **({"initial_state": self.observer.initial_state}
-                            if self.observer.initial_state != "zero" else {})},
-            "limits": {"u_max": self.limits.u_max, "force_max": self.limits.force_max},
-            "simulation": {
-                "tissue": self.simulation.tissue.as_dict(),
-                "duration": self.simulation.duration,
-                "reference": {"initial": self.simulation.reference.initial,
-                              "final": self.simulation.reference.final,
-                              "step_time": self.simulation.reference.step_time},
-                "noise_std": self.simulation.noise_std,
-                "seed": self.simulation.seed,
-            },
-            "codegen": {"precision": self.precision},
+            "observer": {"Qx": ob.Qx, "Qp": ob.Qp, "R": ob.R, "gain": ob.gain,
+                         **({"P0": ob.P0} if ob.gain == "time_varying" else {}),
+                         "initial_state": ob.initial_state},
         }
+        lim = {k: v for k, v in (("u_max", self.limits.u_max), ("force_max", self.limits.force_max))
+               if v is not None}
+        if lim:
+            out["limits"] = lim
+        sim = self.simulation
+        out["simulation"] = {"tissue": sim.tissue.as_dict(), "duration": sim.duration,
+                             "reference": {"initial": sim.reference.initial, "final": sim.reference.final,
+                                           "step_time": sim.reference.step_time},
+                             "noise_std": sim.noise_std, "seed": sim.seed}
+        out["codegen"] = {"precision": self.precision}
+        return out
+
+    def replace(self, **changes) -> "Spec":
+        """A new spec with ``changes``, validated as a file would be.
+
+        Keys are the fields of :class:`Spec` (``name``, ``sample_time``,
+        ``velocity_damping``, ``contact``, ``force``, ``poles``, ``observer``, ``limits``,
+        ``simulation``, ``precision``); nested values may be dataclasses or mappings
+        (a mapping for ``observer``, ``limits`` or ``simulation`` updates only the keys it
+        names).
+
+        Examples
+        --------
+        >>> from hcsynth import load_spec
+        >>> spec = load_spec("examples/paper-hc-p5.yaml")
+        >>> spec.replace(poles=[-8, -8]).poles
+        ((-8+0j), (-8+0j))
+        >>> spec.replace(sample_time=-1.0)  # doctest: +IGNORE_EXCEPTION_DETAIL
+        Traceback (most recent call last):
+        hcsynth.errors.SpecError: examples/paper-hc-p5.yaml: sample_time: found -1.0; allowed: a number > 0
+        """
+        data = self.as_mapping()
+        where = {"name": ("name",), "sample_time": ("sample_time",), "velocity_damping": ("robot", "velocity_damping"),
+                 "force": ("operating_point", "force"), "poles": ("design", "poles"),
+                 "precision": ("codegen", "precision"), "contact": ("contact",), "observer": ("observer",),
+                 "limits": ("limits",), "simulation": ("simulation",)}
+        for key, value in changes.items():
+            if key not in where:
+                raise SpecError(self.source, key, "an unknown field of Spec", ", ".join(where))
+            path = where[key]
+            value = _plain(value)
+            if key == "poles":
+                value = [_pole_text(complex(p)) for p in value]
+            if key in ("observer", "limits", "simulation") and isinstance(value, dict):
+                base = dict(data.get(key, {}))
+                if key == "observer" and value.get("gain") == "steady_state":
+                    base.pop("P0", None)
+                base.update(value)
+                value = base
+            node = data
+            for part in path[:-1]:
+                node = node.setdefault(part, {})
+            node[path[-1]] = value
+        return _Parser(self.source).spec(data)
+
+    def canonical(self) -> dict:
+        """The parsed spec with defaults filled in, as plain JSON-able data (what the hash
+        covers). ``observer.initial_state`` is left out at its default, so that specs older
+        than it keep their hash."""
+        d = self.as_mapping()
+        ob = d["observer"]
+        ob["P0"] = self.observer.P0
+        if ob["initial_state"] == "zero":
+            del ob["initial_state"]
+        d["limits"] = {"u_max": self.limits.u_max, "force_max": self.limits.force_max}
+        return d
 
     def sha256(self) -> str:
         """SHA-256 of the canonical parsed spec (independent of YAML formatting)."""
         text = json.dumps(self.canonical(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _plain(value):
+    """Dataclasses and mappings as plain dicts (for Spec.replace)."""
+    if isinstance(value, Contact):
+        return value.as_dict()
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        out = {}
+        for f in dataclasses.fields(value):
+            v = getattr(value, f.name)
+            if v is not None:
+                out[f.name] = _plain(v)
+        return out
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
 
 
 def _pole_text(p: complex) -> float | str:
@@ -165,11 +199,27 @@ def _pole_text(p: complex) -> float | str:
 def load_spec(path: str | os.PathLike) -> Spec:
     """Read and validate a spec file.
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A YAML spec (docs/spec.md).
+
+    Returns
+    -------
+    Spec
+
     Raises
     ------
     SpecError
         For anything from an unreadable file to a value out of range; the message
         names the file, the field, what was found and what is allowed.
+
+    Examples
+    --------
+    >>> from hcsynth import load_spec
+    >>> spec = load_spec("examples/paper-hc-p5.yaml")
+    >>> spec.name, spec.contact.model, spec.poles
+    ('paper_hc_p5', 'hunt_crossley', ((-5+0j), (-5+0j)))
     """
     src = str(path)
     if os.path.isdir(src):
@@ -185,7 +235,15 @@ def load_spec(path: str | os.PathLike) -> Spec:
 
 
 def parse_spec(text: str, source: str = "<spec>") -> Spec:
-    """Validate spec text (YAML, loaded with ``safe_load``)."""
+    """Validate spec text (YAML, loaded with ``safe_load``); ``source`` names it in errors.
+
+    Examples
+    --------
+    >>> from hcsynth import parse_spec
+    >>> parse_spec("name: x")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    hcsynth.errors.SpecError: <spec>: sample_time: found nothing (missing); allowed: a value: ...
+    """
     try:
         data = yaml.safe_load(text)
     except yaml.constructor.ConstructorError as e:
@@ -201,6 +259,28 @@ def parse_spec(text: str, source: str = "<spec>") -> Spec:
     if data is None:
         raise SpecError(source, "<file>", "an empty file", "a YAML mapping with the spec keys")
     return _Parser(source).spec(data)
+
+
+def spec_from_dict(mapping: Mapping, source: str = "<dict>") -> Spec:
+    """Validate a spec given as a mapping (the same keys and messages as a file).
+
+    Examples
+    --------
+    >>> from hcsynth import spec_from_dict
+    >>> spec = spec_from_dict({"name": "hc_p5", "sample_time": 0.001,
+    ...     "robot": {"velocity_damping": 0.05},
+    ...     "contact": {"model": "hunt_crossley", "K": 2000.0, "lambda": 40000.0, "beta": 1.23},
+    ...     "operating_point": {"force": 5.0}, "design": {"poles": [-5.0, -5.0]},
+    ...     "observer": {"Qx": 1e-6, "Qp": 1e-2, "R": 0.005}})
+    >>> spec.force
+    5.0
+    """
+    return _Parser(source).spec(_plain(dict(mapping)) if isinstance(mapping, Mapping) else mapping)
+
+
+def parse_contact(mapping: Any, field: str = "contact", source: str = "<arguments>") -> Contact:
+    """Validate a ``contact:``-style mapping (model and its parameters)."""
+    return _Parser(source).contact(mapping, field)
 
 
 class _Parser:
@@ -264,7 +344,7 @@ class _Parser:
         precision = self.choice(cg.get("precision", "double"), "codegen.precision", PRECISIONS)
         return Spec(name=name, sample_time=ts, velocity_damping=kv, contact=contact, force=force,
                     poles=poles, observer=observer, limits=limits, simulation=simulation,
-                    precision=precision, source=self.src, limits_given="limits" in d)
+                    precision=precision, source=self.src)
 
     def contact(self, value: Any, fld: str) -> Contact:
         if not isinstance(value, dict) or "model" not in value:

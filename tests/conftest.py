@@ -14,8 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
 sys.path.insert(0, str(ROOT))
 
-from hcsynth.design import design  # noqa: E402
-from hcsynth.spec import load_spec, parse_spec  # noqa: E402
+from hcsynth import backends, design, load_spec, lower, parse_spec  # noqa: E402
+from hcsynth.backends.python import PythonController  # noqa: E402
 
 HC_TISSUE = {"model": "hunt_crossley", "K": 2000.0, "lambda": 40000.0, "beta": 1.23}
 BASE = {
@@ -72,3 +72,13 @@ def run_cli(*args, cwd=None):
     p = subprocess.run([sys.executable, str(ROOT / "cli.py"), *map(str, args)], capture_output=True, text=True,
                        cwd=cwd or ROOT, env=env, timeout=600)
     return p.returncode, p.stdout, p.stderr
+
+
+def reference(d, precision=None, batch=None):
+    """The Python reference controller of design ``d``."""
+    return PythonController(lower(d, precision), batch=batch)
+
+
+def render(d, target="c", precision=None):
+    """The generated files of design ``d``: {name: text}."""
+    return backends.render(lower(d, precision), target)

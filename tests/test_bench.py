@@ -8,9 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-from hcsynth.batch import equilibrium_batch, simulate_batch, table2_tissues
-from hcsynth.simulate import metrics, simulate
-from hcsynth.spec import Contact
+from hcsynth import metrics, simulate
+from hcsynth.physics.equilibrium import equilibria
+from hcsynth.physics.laws import Contact
+from hcsynth.sim.batch import simulate_batch, table2_tissues
 
 from conftest import ROOT, make_design
 
@@ -57,7 +58,7 @@ def test_batch_equals_the_reference_loop_tissue_by_tissue(limits):
 
 def test_batch_equilibrium_equals_the_closed_form():
     P = table2_tissues(100, seed=1)
-    x = equilibrium_batch("hunt_crossley", P, 0.5)
+    x = equilibria("hunt_crossley", P, 0.5)
     assert np.allclose(x, (0.5 / P["K"]) ** (1 / P["beta"]), rtol=1e-12)
 
 

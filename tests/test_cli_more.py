@@ -6,10 +6,10 @@ import zlib
 
 import pytest
 
-from hcsynth import codegen
+from hcsynth import backends
 from hcsynth.errors import SpecError
 
-from conftest import EXAMPLES, make_design, run_cli, spec_dict
+from conftest import EXAMPLES, make_design, render, run_cli, spec_dict
 
 PAPER = sorted(EXAMPLES.glob("paper-*.yaml"))
 
@@ -105,10 +105,10 @@ def test_interrupted_generation_leaves_the_target_unchanged(tmp_path, existing):
     d = make_design()
     out = tmp_path / "ctl"
     if existing:
-        codegen.write(codegen.render(make_design(poles=[-2.0, -2.0]), "c"), str(out))
+        backends.write(render(make_design(poles=[-2.0, -2.0]), "c"), str(out))
     before = {p.name: p.read_bytes() for p in out.iterdir()} if existing else None
     with pytest.raises(OSError, match="simulated failure"):
-        codegen.write(codegen.render(d, "c"), str(out), _fail_after=1)
+        backends.write(render(d, "c"), str(out), _fail_after=1)
     if existing:
         assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     else:
@@ -120,7 +120,7 @@ def test_generate_into_a_file_is_refused(tmp_path):
     f = tmp_path / "x"
     f.write_text("hello")
     with pytest.raises(SpecError, match="a file, not a folder"):
-        codegen.write({"a.c": ""}, str(f))
+        backends.write({"a.c": ""}, str(f))
 
 
 def test_unwise_designs_pass_with_a_clear_warning(tmp_path):
@@ -140,7 +140,7 @@ def test_unwise_designs_pass_with_a_clear_warning(tmp_path):
 
 
 def test_low_margins_warn():
-    from hcsynth.report import warnings_for
+    from hcsynth.cli.report import warnings_for
 
     d = make_design("kelvin_boltzmann", [-20.0, -20.0, -100.0])
     texts = warnings_for(d)
@@ -153,7 +153,7 @@ def test_low_margins_warn():
 def test_progress_shows_on_a_terminal_only():
     import io
 
-    from hcsynth.progress import Progress
+    from hcsynth.cli.progress import Progress
 
     class Tty(io.StringIO):
         def isatty(self):

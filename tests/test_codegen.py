@@ -1,8 +1,10 @@
 """The generated controllers: goldens, strict compilation, symbols, sanitizers, equality
 with the Python reference."""
 
+import importlib.metadata
 import math
 import os
+import time
 import shutil
 import subprocess
 from pathlib import Path
@@ -11,13 +13,13 @@ import numpy as np
 import pytest
 
 import update_goldens
-from hcsynth import codegen
-from hcsynth.design import design
-from hcsynth.spec import load_spec
-from hcsynth.step import FAULT_NONFINITE_INPUT, FAULT_SATURATED, ReferenceController
-from hcsynth.verify import STRICT_C, STRICT_CXX, build_shared, eigen_include, fault_inputs, verify
+import hcsynth
+from hcsynth import backends, design, load_spec, lower
+from hcsynth.backends.build import STRICT_C, STRICT_CXX, CompiledController, build_shared, eigen_include
+from hcsynth.lower.model import FAULT
+from hcsynth.verify import drive, fault_inputs, verify
 
-from conftest import EXAMPLES, ROOT, example_paths, run_cli
+from conftest import EXAMPLES, ROOT, example_paths, reference, render, run_cli
 
 GCC = shutil.which("gcc")
 CLANG = shutil.which("clang")
@@ -37,7 +39,7 @@ def designs():
 
 
 def write(tmp_path, d, target="c", precision="double"):
-    files = codegen.render(d, target, precision)
+    files = render(d, target, precision)
     for name, text in files.items():
         (tmp_path / name).write_text(text)
     return files
@@ -89,32 +91,39 @@ def test_a_changed_template_changes_the_golden_diff(tmp_path, monkeypatch, desig
     assert all("return s->faults | 0u;" in p for p in problems)
 
 
-def test_regeneration_is_byte_identical(tmp_path):
+def test_regeneration_is_byte_identical_so_the_banner_has_no_timestamp(tmp_path):
+    """Two generations more than a second apart write the same bytes: nothing in the files
+    depends on the time."""
     spec = EXAMPLES / "paper-kb-p5.yaml"
     for k in (1, 2):
+        if k == 2:
+            time.sleep(1.1)
         code, _, err = run_cli("generate", spec, "-o", tmp_path / f"g{k}", "--precision", "float")
         assert code == 0, err
-    for f in (tmp_path / "g1").iterdir():
-        assert f.read_bytes() == (tmp_path / "g2" / f.name).read_bytes()
+    names = sorted(f.name for f in (tmp_path / "g1").iterdir())
+    assert names == ["CMakeLists.txt", "paper_kb_p5.c", "paper_kb_p5.h"]
+    for name in names:
+        assert (tmp_path / "g1" / name).read_bytes() == (tmp_path / "g2" / name).read_bytes()
     text = (tmp_path / "g1" / "paper_kb_p5.c").read_text()
     assert "do not edit" in text and load_spec(spec).sha256() in text
-    assert "20" not in text.split("end of banner")[0].split("sha256")[0]  # no date in the banner
 
 
 def test_banner_carries_the_traceability_fields(designs):
-    text = codegen.render(designs["paper-hc-p5"], "c")["paper_hc_p5.h"]
+    text = render(designs["paper-hc-p5"], "c")["paper_hc_p5.h"]
     head = text.split("end of banner")[0]
-    for needle in ("hcsynth 0.1.0", "c/controller.h.j2", "paper-hc-p5.yaml", designs["paper-hc-p5"].spec.sha256(),
+    installed = importlib.metadata.version("hcsynth")
+    assert installed == hcsynth.__version__
+    for needle in (f"hcsynth {installed} from", "c/controller.h.j2", "paper-hc-p5.yaml", designs["paper-hc-p5"].spec.sha256(),
                    "F_d = 5 N", "-5, -5 rad/s", "Qx = 1e-06, Qp = 0.01, R = 0.005", "Ts = 0.001 s",
                    "content sha256"):
         assert needle in head, needle
 
 
 def test_edited_file_is_detected(designs):
-    text = codegen.render(designs["paper-hc-p5"], "c")["paper_hc_p5.c"]
-    assert codegen.edited(text) is False
-    assert codegen.edited(text.replace("return s->faults;", "return 0u;")) is True
-    assert codegen.edited("int main(void) { return 0; }\n") is None
+    text = render(designs["paper-hc-p5"], "c")["paper_hc_p5.c"]
+    assert backends.edited(text) is False
+    assert backends.edited(text.replace("return s->faults;", "return 0u;")) is True
+    assert backends.edited("int main(void) { return 0; }\n") is None
 
 
 # ---------------------------------------------------------------------------------
@@ -192,7 +201,7 @@ int main(void)
 """)
     sh([cc, *STRICT_C, "-O2", "main.c", "paper_hc_p5.c", "paper_kb_p5.c", "-o", "two"], tmp_path)
     rows = np.array([list(map(float, r.split())) for r in sh(["./two"], tmp_path).splitlines()])
-    ra, rb = ReferenceController(a), ReferenceController(b)
+    ra, rb = reference(a), reference(b)
     ra.init(0.5)
     rb.init(0.5)
     want = np.array([[ra.step(0.5 + 0.01 * i, 5.0), rb.step(0.5 + 0.01 * i, 5.0)] for i in range(100)])
@@ -267,11 +276,11 @@ def test_fuzz_under_address_and_undefined_behaviour_sanitizers(example, precisio
     out = dict(line.split(" ", 1) for line in p.stdout.splitlines())
     assert out["bad"] == "0"
     # the saturated stretch: same bits and the same bounded active state as the Python reference
-    ref = ReferenceController(d, precision)
+    ref = reference(d, precision)
     ref.init(0.5)
     for _ in range(20000):
         ref.step(0.5, 15.0)
-    assert int(out["faults"]) == ref.faults and ref.faults & FAULT_SATURATED
+    assert int(out["faults"]) == ref.faults and ref.faults & FAULT["SATURATED"]
     assert float(out["active"]) == pytest.approx(ref.active_state, rel=1e-5, abs=1e-6)
     assert abs(ref.active_state) < 10 * umax  # no windup: bounded by the saturated command
 
@@ -280,37 +289,57 @@ def test_fuzz_under_address_and_undefined_behaviour_sanitizers(example, precisio
 # equality with the Python reference
 
 
-@pytest.mark.parametrize("name", EXAMPLE_NAMES)
-def test_compiled_controllers_equal_the_reference(name, designs):
-    """C to the last bit, Eigen to rounding: 1e-12 (double) and 1e-4 (float) of the command range."""
-    d = designs[name]
-    for precision in ("double", "float"):
-        results = verify(d, ("c", "eigen"), precision)
-        for c in results:
-            assert c.ok, c
-            assert c.steps >= 6000
-            if c.target == "c":
-                assert c.max_abs_diff == 0.0, c  # same arithmetic, same order
+# Each case proves something of its own: every target, precision and gain kind once, the
+# Kelvin-Boltzmann (third-order) plant and the rest start; the fault replay then runs on
+# every example below.
+CLOSED_LOOP_CASES = [("paper-hc-p5", "c", "double"), ("paper-hc-p5", "eigen", "float"),
+                     ("hc-p5-time-varying", "c", "float"), ("hc-p5-time-varying", "eigen", "double"),
+                     ("kb-p5-time-varying", "c", "double"), ("kb-p5-time-varying", "eigen", "float"),
+                     ("kb-p2-rest-init", "c", "float"), ("paper-el-p2", "eigen", "double")]
+
+
+@pytest.mark.parametrize("name,target,precision", CLOSED_LOOP_CASES)
+def test_compiled_controllers_equal_the_reference_to_the_last_bit(name, target, precision, designs):
+    """Both printed targets evaluate the model's program in its order: max |du| = 0."""
+    for c in verify(designs[name], (target,), precision):
+        assert c.ok and c.faults_equal and c.all_finite, c
+        assert c.steps >= 6000
+        assert c.max_abs_diff == 0.0, c
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_fault_replay_is_bit_identical_on_every_example(precision, designs, tmp_path):
+    """Random, huge, NaN and Inf inputs and re-inits: the same commands, active states and
+    fault bits, sample by sample, as the Python reference, for every example's C."""
+    for name, d in designs.items():
+        model = lower(d, precision)
+        work = tmp_path / name
+        work.mkdir()
+        ctl = CompiledController(build_shared(model, "c", str(work)), model)
+        y0, pairs = fault_inputs(d, steps=4000, seed=5)
+        (u0, p0, f0), (u1, p1, f1) = drive(reference(d, precision), y0, pairs), drive(ctl, y0, pairs)
+        assert np.array_equal(u0, u1) and np.array_equal(f0, f1), name
+        assert np.array_equal(p0, p1, equal_nan=True), name
+        assert np.all(np.isfinite(u1)), name
 
 
 def test_c_and_eigen_agree_with_each_other(designs, tmp_path):
-    from hcsynth.verify import CompiledController, drive
-
     d = designs["kb-p5-time-varying"]
     y0, pairs = fault_inputs(d, steps=5000, seed=3)
     out = {}
     for target in ("c", "eigen"):
         work = tmp_path / target
         work.mkdir()
-        lib = build_shared(d, target, "double", str(work))
-        out[target] = drive(CompiledController(lib, d.spec.name, "double"), y0, pairs)
-    assert np.allclose(out["c"][0], out["eigen"][0], rtol=0, atol=1e-12 * np.max(np.abs(out["c"][0])))
+        model = lower(d, "double")
+        lib = build_shared(model, target, str(work))
+        out[target] = drive(CompiledController(lib, model), y0, pairs)
+    assert np.array_equal(out["c"][0], out["eigen"][0])
     assert np.array_equal(out["c"][2], out["eigen"][2])
 
 
 def test_float_controller_stays_near_the_double_design(designs):
     """Float rounding (delta form) moves the closed-loop force by far less than a sensor's noise."""
-    from hcsynth.simulate import simulate
+    from hcsynth import simulate
 
     for name in ("paper-hc-p5", "paper-kb-p5", "paper-el-p2"):
         d = designs[name]
@@ -320,8 +349,8 @@ def test_float_controller_stays_near_the_double_design(designs):
 
 def test_verify_command_exits_1_when_the_code_disagrees(tmp_path):
     shutil.copytree(ROOT / "templates", tmp_path / "templates")
-    t = tmp_path / "templates" / "c" / "controller.c.j2"
-    t.write_text(t.read_text().replace("s->u = u;  /*", "s->u = u * {{ one }}0001;  /*"))
+    t = tmp_path / "templates" / "common" / "step.j2"
+    t.write_text(t.read_text().replace("{{ lv.u }} = u;  /*", "{{ lv.u }} = u * 1.0001;  /*"))
     env = dict(HCSYNTH_TEMPLATES=str(tmp_path / "templates"))
     import sys
 

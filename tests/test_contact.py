@@ -1,12 +1,15 @@
-"""Linearization equals the closed forms of method.md sec. 2 (eq. 9-11)."""
+"""Linearization equals the closed forms of docs/method.md (eq. 9-11)."""
 
 import math
 
 import pytest
 
-from hcsynth.contact import equilibrium, law, linearize
 from hcsynth.errors import DesignError
-from hcsynth.spec import Contact
+from hcsynth.physics.equilibrium import EquilibriumError, equilibrium
+from hcsynth.physics.laws import Contact
+from hcsynth.physics.linearize import linearize
+
+from conftest import make_spec
 
 FORCES = [0.5, 2.0, 5.0, 10.0, 15.0, 20.0]
 
@@ -22,7 +25,7 @@ def test_hunt_crossley_linearization_matches_eq_9_to_11(force, K, lam, beta):
     x_s = (force / K) ** (1 / beta)  # eq. 9
     assert rel(lin.x_s, x_s) < 1e-10
     assert rel(lin.K_tilde, K * beta * x_s ** (beta - 1)) < 1e-10  # eq. 10
-    assert rel(lin.lambda_tilde, lam * x_s**beta) < 1e-10  # damping x^beta (method.md sec. 1)
+    assert rel(lin.lambda_tilde, lam * x_s**beta) < 1e-10  # damping x^beta (docs/method.md)
     assert rel(lin.offset, (1 - beta) * force) < 1e-9  # eq. 11
     assert lin.lag == 0.0
 
@@ -49,12 +52,15 @@ def test_linear_laws_linearize_to_their_own_coefficients(force):
 
 
 def test_maxwell_design_is_refused_with_the_reason():
-    with pytest.raises(DesignError, match="no static stiffness"):
+    """The physics says why (no YAML path there); the spec names the field."""
+    with pytest.raises(EquilibriumError, match="no static stiffness"):
         linearize(Contact("maxwell", {"b": 349.58, "alpha": 0.27}), 5.0)
+    with pytest.raises(DesignError, match="contact.model: maxwell has no static stiffness"):
+        make_spec(contact={"model": "maxwell", "b": 349.58, "alpha": 0.27}, poles=[-5.0, -5.0])
 
 
 def test_hunt_crossley_law_is_table_1():
-    lw = law(Contact("hunt_crossley", {"K": 2000.0, "lambda": 40000.0, "beta": 1.23}))
+    lw = Contact("hunt_crossley", {"K": 2000.0, "lambda": 40000.0, "beta": 1.23})
     x, xd = 0.006, 0.01
     assert float(lw.rhs(x, xd)) == pytest.approx(2000 * x**1.23 + 40000 * x**1.23 * xd, rel=1e-14)
     assert equilibrium(lw, 5.0) == pytest.approx(math.pow(5 / 2000, 1 / 1.23), rel=1e-12)

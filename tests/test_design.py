@@ -9,10 +9,9 @@ import numpy as np
 import pytest
 import scipy.linalg as sl
 
-from hcsynth.design import ackermann, kalman_recursion
-from hcsynth.step import ReferenceController
+from hcsynth.control.design import ackermann
 
-from conftest import make_design
+from conftest import make_design, reference
 
 POLE_SETS = {
     "hunt_crossley": [[-5.0, -5.0], [-2.0, -8.0], ["-4+3j", "-4-3j"], [-30.0, -30.0]],
@@ -69,7 +68,7 @@ def test_on_the_nominal_plant_the_active_state_stays_idle(model):
     """With Lr right, the AOB on its own linear model needs no compensation: y -> r, p -> 0."""
     d = make_design(model)
     dp = d.discrete
-    ctrl = ReferenceController(d)
+    ctrl = reference(d)
     x = np.zeros((d.order, 1))
     ctrl.init(0.0)
     for _ in range(8000):
@@ -96,17 +95,24 @@ def test_steady_state_gain_solves_the_dare_like_scipy(model):
 def test_filter_gain_is_not_the_predictor_gain_of_dlqe():
     d = make_design("hunt_crossley")
     L_pred, _, _ = control.dlqe(d.Phi_a, np.eye(d.order + 1), d.C_a, d.Q, d.R)
-    # dlqe returns Phi_a times the filter gain (method.md sec. 5)
+    # dlqe returns Phi_a times the filter gain (docs/method.md)
     assert np.allclose(np.asarray(L_pred), d.Phi_a @ d.kalman_gain, rtol=1e-6)
     assert not np.allclose(np.asarray(L_pred), d.kalman_gain, rtol=1e-3)
 
 
 @pytest.mark.parametrize("model", ["hunt_crossley", "kelvin_boltzmann"])
 def test_eq_35_recursion_converges_to_the_steady_state_gain(model):
-    d = make_design(model)
-    gains = kalman_recursion(d.Phi_a, d.C_a, d.Q, d.R, P0=1.0, steps=20000)
-    assert np.allclose(gains[-1], d.kalman_gain, rtol=1e-8, atol=1e-12)
-    assert not np.allclose(gains[0], d.kalman_gain, rtol=1e-2)
+    """The controller's own eq. 35 (time-varying gain) ends at the DARE's filter gain."""
+    d = make_design(model, observer={"Qx": 1e-6, "Qp": 1e-2, "R": 0.005, "gain": "time_varying", "P0": 1.0})
+    ctrl = reference(d)
+    ctrl.init(0.5)
+    ctrl.step(0.5, 0.5)
+    first = np.array([ctrl.K[f"K{i}"] for i in range(d.order + 1)])
+    for _ in range(20000):
+        ctrl.step(0.5, 0.5)
+    last = np.array([ctrl.K[f"K{i}"] for i in range(d.order + 1)])
+    assert np.allclose(last, d.kalman_gain[:, 0], rtol=1e-8, atol=1e-12)
+    assert not np.allclose(first, d.kalman_gain[:, 0], rtol=1e-2)
 
 
 def independent_loop(d, w):
@@ -155,7 +161,7 @@ def test_margins_agree_with_an_independent_frequency_sweep(model, poles):
 
 
 def test_compensator_state_space_matches_the_independent_loop():
-    from hcsynth.margins import loop_response
+    from hcsynth.control.margins import loop_response
 
     d = make_design("kelvin_boltzmann")
     w = np.array([0.01, 0.7, 5.0, 88.0, 1234.0, math.pi / d.sample_time])

@@ -1,7 +1,6 @@
 """Firmware proof: Cortex-M4F cross builds, the closed loop on an emulated Cortex-M4
 (QEMU mps2-an386), and CMake integration for the host and the M4."""
 
-import dataclasses
 import shutil
 import subprocess
 import sys
@@ -9,12 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from hcsynth import codegen
-from hcsynth.design import design
-from hcsynth.spec import load_spec
-from hcsynth.verify import STRICT_C
+from hcsynth import backends, design, load_spec, lower
+from hcsynth.backends.build import STRICT_C
 
-from conftest import EXAMPLES, ROOT, example_paths
+from conftest import EXAMPLES, ROOT, example_paths, render
 
 sys.path.insert(0, str(ROOT / "firmware"))
 import run as firmware  # noqa: E402
@@ -31,8 +28,8 @@ def toolchain():
                     "libnewlib-arm-none-eabi, qemu-system-arm and cmake")
 
 
-def float_design(name):
-    return design(dataclasses.replace(load_spec(EXAMPLES / f"{name}.yaml"), precision="float"))
+def float_model(name):
+    return lower(design(load_spec(EXAMPLES / f"{name}.yaml")), "float")
 
 
 def sh(cmd, cwd):
@@ -44,9 +41,9 @@ def sh(cmd, cwd):
 @pytest.mark.parametrize("opt", ["-Os", "-O2"])
 def test_every_float_controller_cross_builds_warning_free_and_needs_no_library(opt, tmp_path):
     for name in NAMES:
-        d = float_design(name)
-        n = d.spec.name
-        for fname, text in codegen.render(d, "c", "float").items():
+        model = float_model(name)
+        n = model.name
+        for fname, text in backends.render(model, "c").items():
             (tmp_path / fname).write_text(text)
         out = sh(["arm-none-eabi-gcc", *STRICT_C, *CPU, opt, "-c", f"{n}.c", "-o", f"{n}.o"], tmp_path)
         assert "warning" not in out
@@ -57,17 +54,21 @@ def test_every_float_controller_cross_builds_warning_free_and_needs_no_library(o
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_closed_loop_on_an_emulated_cortex_m4_matches_the_reference(name):
+def test_closed_loop_on_an_emulated_cortex_m4_is_bit_identical_to_the_reference(name):
+    """Every command of the emulated Cortex-M4 equals the Python float reference's to the bit.
+    The simulated tissue (printed from the same law) agrees to the last bits of newlib's pow
+    against glibc's."""
     r = firmware.compare(str(EXAMPLES / f"{name}.yaml"))
     assert r["samples"] == r["expected_samples"]
-    assert r["max_rel_command_diff"] <= 1e-4  # float tolerance; observed: bit-identical
-    assert r["max_abs_force_diff_n"] <= 1e-4
+    assert r["identical_commands"] == r["samples"], r
+    assert r["max_abs_force_diff_n"] <= 1e-13, r
+    assert r["spec_sha256"] == load_spec(EXAMPLES / f"{name}.yaml").sha256()
     assert 20 < r["emulated_instructions_per_step"] < 2000
 
 
-def cmake_project(tmp_path, d, target="c"):
+def cmake_project(tmp_path, d, target="c", precision=None):
     ctl = tmp_path / "controller"
-    codegen.write(codegen.render(d, target), str(ctl))
+    backends.write(render(d, target, precision), str(ctl))
     app = tmp_path / "app"
     app.mkdir()
     if target == "c":
@@ -94,8 +95,8 @@ def test_generated_cmake_library_builds_and_runs_on_the_host(tmp_path):
 
 
 def test_generated_cmake_library_cross_builds_for_the_cortex_m4(tmp_path):
-    d = float_design("paper-hc-p5")
-    app = cmake_project(tmp_path, d)
+    d = design(load_spec(EXAMPLES / "paper-hc-p5.yaml"))
+    app = cmake_project(tmp_path, d, precision="float")
     sh(["cmake", "-S", app, "-B", tmp_path / "build", f"-DCMAKE_TOOLCHAIN_FILE={ROOT / 'firmware' / 'arm-none-eabi.cmake'}"],
        tmp_path)
     sh(["cmake", "--build", tmp_path / "build"], tmp_path)

@@ -7,7 +7,7 @@ import pytest
 
 from hcsynth import identify as idf
 from hcsynth.errors import SpecError
-from hcsynth.spec import Contact
+from hcsynth.physics.laws import Contact
 
 from conftest import run_cli
 

@@ -1,12 +1,13 @@
-"""The plant of method.md sec. 3 and its ZOH discretization against scipy."""
+"""The plant of docs/method.md and its ZOH discretization against scipy."""
 
 import numpy as np
 import pytest
 import scipy.linalg as sl
 
-from hcsynth.contact import linearize
-from hcsynth.plant import continuous_plant, discretize, expm
-from hcsynth.spec import Contact
+from hcsynth.control.plant import continuous_plant, discretize
+from hcsynth.numerics import expm_minus_identity
+from hcsynth.physics.laws import Contact
+from hcsynth.physics.linearize import linearize
 
 from conftest import CONTACTS
 
@@ -33,7 +34,7 @@ def test_zoh_equals_scipy_expm_of_the_augmented_matrix(model, ts):
 
 def test_expm_handles_large_norms_by_scaling():
     A = np.array([[-30.0, 12.0, 1.0], [-4.0, 0.0, 7.0], [2.0, 0.5, -9.0]])
-    assert np.allclose(np.array(expm(A)), sl.expm(A), rtol=1e-12, atol=1e-14)
+    assert np.allclose(np.eye(len(A)) + np.array(expm_minus_identity(A)), sl.expm(A), rtol=1e-12, atol=1e-14)
 
 
 @pytest.mark.parametrize("model", list(CONTACTS))

@@ -1,4 +1,4 @@
-"""Closed-loop simulation against nonlinear tissue (method.md sec. 7)."""
+"""Closed-loop simulation against nonlinear tissue (docs/method.md)."""
 
 import math
 
@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from hcsynth.simulate import Tissue, metrics, simulate
-from hcsynth.spec import Contact, Reference
+from hcsynth import metrics, simulate
+from hcsynth.physics.laws import Contact
+from hcsynth.sim.simulate import Tissue
+from hcsynth.spec import Reference
 
 from conftest import HC_TISSUE, example_paths, make_design
 
@@ -21,10 +23,11 @@ def test_each_example_tracks_its_step_to_under_one_percent(name, example_designs
     ref = d.spec.simulation.reference
     m = metrics(tr, ref)
     assert abs(m["final_error_n"]) < 0.01 * ref.final
-    # the initial level too, just before the step. Not for Kelvin-Boltzmann: its observer
-    # starts at xa = [y0, 0, 0, 0] (method.md sec. 5) while the rest state has x2 = (Kv + 1/gamma) y0,
+    # the initial level too, just before the step. Not for a Kelvin-Boltzmann observer started
+    # at xa = [y0, 0, 0, 0] (the default, docs/method.md): the rest state has x2 = (Kv + 1/gamma) y0,
     # and the slow p = 2 design loses contact for most of the first second recovering from it.
-    if d.spec.contact.model != "kelvin_boltzmann":
+    # With observer.initial_state: rest (kb-p2-rest-init) it holds the level like the others.
+    if not (d.spec.contact.model == "kelvin_boltzmann" and d.spec.observer.initial_state == "zero"):
         k = int(ref.step_time / d.sample_time) - 1
         assert abs(tr.F[k] - ref.initial) < 0.01 * ref.initial + 0.01
     assert m["rise_time_s"] is not None and m["rise_time_s"] > 0
@@ -59,12 +62,12 @@ def test_one_sample_is_integrated_exactly(contact):
     """The exact ZOH transition equals a tight numerical integration of xdd = U - Kv xd (+ KB)."""
     kv, ts, U = 0.05, 1e-3, 0.7
     tis = Tissue(contact, kv, ts)
-    s0 = tis.rest_state(0.5) + (np.array([0.0, 0.01, 0.0]) if tis.law.lag else np.array([0.0, 0.01]))
+    s0 = tis.rest_state(0.5) + (np.array([0.0, 0.01, 0.0]) if tis.contact.lag else np.array([0.0, 0.01]))
     p = contact.params
 
     def f(t, s):
         ds = [s[1], U - kv * s[1]]
-        if tis.law.lag:
+        if tis.contact.lag:
             ds.append((p["K"] * s[0] + p["eta"] * s[1] - s[2]) / p["gamma"])
         return ds
 
@@ -81,7 +84,7 @@ def test_tissue_never_pulls_and_is_zero_out_of_contact():
 
 def test_metrics_on_a_known_trajectory():
     """A first-order response F = 1 + 4 (1 - e^{-t/tau}) after the step: rise time tau ln 9."""
-    from hcsynth.simulate import Trajectory
+    from hcsynth.sim.simulate import Trajectory
 
     ts, tau = 1e-4, 0.2
     t = np.arange(0, 3, ts)
@@ -104,7 +107,7 @@ def test_kelvin_boltzmann_tissue_is_supported():
 def test_rest_initial_state_is_the_plant_at_rest_and_keeps_contact():
     """observer.initial_state: rest starts the observer where A x = 0 with x1 = y0; the KB p = 2
     design then holds the initial force instead of pulling off the tissue (zero start)."""
-    from hcsynth.step import initial_weights
+    from hcsynth.lower.model import initial_weights
 
     obs = {"Qx": 1e-6, "Qp": 1e-2, "R": 0.005, "initial_state": "rest"}
     rest = make_design("kelvin_boltzmann", [-2.0, -2.0, -10.0], observer=obs)

@@ -1,18 +1,21 @@
-"""The reference step (straight-line program) against the matrix form of method.md sec. 5."""
+"""The reference step (straight-line program) against the matrix form of docs/method.md."""
 
 import math
 
 import numpy as np
 import pytest
 
-from hcsynth.step import (FAULT_FORCE_LIMIT, FAULT_NONFINITE_INPUT, FAULT_NUMERIC, FAULT_SATURATED,
-                          ReferenceController, program)
+from hcsynth.lower.model import FAULT
+from hcsynth.lower.program import program
 
-from conftest import make_design
+FAULT_NONFINITE_INPUT, FAULT_FORCE_LIMIT = FAULT["NONFINITE_INPUT"], FAULT["FORCE_LIMIT"]
+FAULT_SATURATED, FAULT_NUMERIC = FAULT["SATURATED"], FAULT["NUMERIC"]
+
+from conftest import make_design, reference
 
 
 class MatrixAOB:
-    """method.md sec. 5 written with matrices: the oracle of the straight-line program."""
+    """docs/method.md written with matrices: the oracle of the straight-line program."""
 
     def __init__(self, d, time_varying=False):
         self.d = d
@@ -46,7 +49,7 @@ def test_program_equals_the_matrix_form(model, gain):
     if gain == "time_varying":
         obs["P0"] = 0.5
     d = make_design(model, observer=obs)
-    ref, oracle = ReferenceController(d), MatrixAOB(d, gain == "time_varying")
+    ref, oracle = reference(d), MatrixAOB(d, gain == "time_varying")
     rng = np.random.default_rng(1)
     ref.init(0.5)
     oracle.init(0.5)
@@ -79,7 +82,7 @@ def test_zero_and_unit_terms_are_folded_away():
 
 
 def test_sums_are_balanced_trees():
-    from hcsynth.step import Term, tree
+    from hcsynth.lower.program import Term, tree
 
     t = tuple(Term(float(i + 1), f"v{i}") for i in range(5))
     assert tree(t) == (((t[0], t[1]), t[2]), (t[3], t[4]))
@@ -88,7 +91,7 @@ def test_sums_are_balanced_trees():
 
 def test_non_finite_input_never_reaches_the_state():
     d = make_design()
-    c = ReferenceController(d)
+    c = reference(d)
     c.init(0.5)
     u1 = c.step(0.6, 5.0)
     before = dict(c.state)
@@ -103,7 +106,7 @@ def test_saturation_and_no_windup_of_the_active_state():
     lim = {"u_max": 0.05}
     d = make_design(limits=lim)
     free = make_design()
-    c, f = ReferenceController(d), ReferenceController(free)
+    c, f = reference(d), reference(free)
     c.init(0.5)
     f.init(0.5)
     for _ in range(2000):  # blocked: the force never follows (e.g. the tool against a stop)
@@ -118,7 +121,7 @@ def test_saturation_and_no_windup_of_the_active_state():
 
 def test_force_limit_sets_its_bit_and_the_step_still_runs():
     d = make_design(limits={"force_max": 15.0})
-    c = ReferenceController(d)
+    c = reference(d)
     c.init(0.5)
     c.step(14.9, 5.0)
     assert c.faults == 0
@@ -128,7 +131,7 @@ def test_force_limit_sets_its_bit_and_the_step_still_runs():
 
 def test_overflow_is_discarded():
     d = make_design()
-    c = ReferenceController(d)
+    c = reference(d)
     c.init(0.5)
     c.step(0.5, 0.5)
     before = dict(c.state)
@@ -140,10 +143,10 @@ def test_overflow_is_discarded():
 
 def test_float_reference_is_single_precision_and_close_to_double():
     """In the closed loop (the observer's integrators make an open-loop replay drift)."""
-    from hcsynth.simulate import simulate
+    from hcsynth import simulate
 
     d = make_design()
-    c32 = ReferenceController(d, "float")
+    c32 = reference(d, "float")
     c32.init(0.5)
     assert isinstance(c32.step(0.5, 5.0), np.float32)
     a, b = simulate(d, precision="double"), simulate(d, precision="float")
@@ -156,7 +159,7 @@ def test_freezing_the_gain_at_the_fixed_point_changes_no_number(model, precision
     """eq. 35 reaches an exact fixed point; skipping it from then on gives the same commands."""
     obs = {"Qx": 1e-6, "Qp": 1e-2, "R": 0.005, "gain": "time_varying", "P0": 1.0}
     d = make_design(model, observer=obs)
-    frozen, always = ReferenceController(d, precision), ReferenceController(d, precision)
+    frozen, always = reference(d, precision), reference(d, precision)
     frozen.init(0.5)
     always.init(0.5)
     rng = np.random.default_rng(4)

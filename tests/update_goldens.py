@@ -20,10 +20,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from hcsynth import codegen  # noqa: E402
-from hcsynth.design import design  # noqa: E402
-from hcsynth.simulate import simulate  # noqa: E402
-from hcsynth.spec import load_spec  # noqa: E402
+from hcsynth import backends, design, load_spec, lower, simulate  # noqa: E402
 
 GOLDEN = ROOT / "generated"
 VARIANTS = (("c", "double"), ("c", "float"), ("eigen", "double"), ("eigen", "float"))
@@ -47,7 +44,7 @@ def expected(examples=None) -> dict[str, str]:
             continue
         d = design(load_spec(path))
         for target, precision in VARIANTS:
-            for fname, text in codegen.render(d, target, precision, spec_file=path.name).items():
+            for fname, text in backends.render(lower(d, precision), target, spec_file=path.name).items():
                 out[f"{path.stem}/{target}-{precision}/{fname}"] = text
         out[f"{path.stem}/trajectory.csv"] = trajectory_csv(d)
     return out

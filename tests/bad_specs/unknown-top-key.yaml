@@ -1,4 +1,4 @@
-# bad spec: a top-level key the contract does not have
+# bad spec: a top-level key the spec does not have (docs/spec.md)
 # expect-field: colour
 name: bad_case
 sample_time: 0.001

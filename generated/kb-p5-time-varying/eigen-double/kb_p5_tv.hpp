@@ -9,14 +9,15 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 2f69c2c4ad513877e2a4c397450441589eb30feeb8984df85e6210f07118028d
+ * content sha256: 93af2d88e39ab0f45d31cf5e2730b81e02c19d150b3096fffdcd9d4a477d6581
  * end of banner
  */
 #ifndef KB_P5_TV_HPP
 #define KB_P5_TV_HPP
 
 // Active-observer force controller (hcsynth), C++17 header-only over fixed-size Eigen
-// types: no dynamic allocation. Same behaviour as the C target:
+// types: no dynamic allocation. The step is the same straight-line program as the C
+// target's, sum for sum, so both equal the Python reference to the last bit:
 //
 //     hcsynth::kb_p5_tv_controller ctl;
 //     ctl.init(y0);                      // y0: the first measured force [N]
@@ -37,10 +38,6 @@ public:
     static constexpr Real TS = 0.001;  // sample time [s]
     static constexpr const char *SPEC_SHA256 = "5e245f2ebdae5753101eaa287d06c9da1be0b16f9e93fa53d23571e5d504744f";
     using Vector = Eigen::Matrix<Real, NXA, 1>;
-    using RowVector = Eigen::Matrix<Real, 1, NXA>;
-    using Matrix = Eigen::Matrix<Real, NXA, NXA>;
-    using PlantVector = Eigen::Matrix<Real, NX, 1>;
-    using PlantMatrix = Eigen::Matrix<Real, NX, NX>;
 
     // Fault bits of faults(); sticky from init() on.
     enum Fault : unsigned {
@@ -50,80 +47,204 @@ public:
         FAULT_NUMERIC = 8u,  // non-finite result discarded: state kept, last command returned
     };
 
-    // xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0).
+    // xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+    // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
+        int i;
         faults_ = 0u;
         if (!finite(y0)) {
             y0 = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        xa_.setZero();
+        for (i = 0; i < NXA; ++i) {
+            xa_(i) = 0.0;
+        }
         xa_(0) = y0;
-        P_ = Matrix::Identity() * 1.0;
-        K_.setZero();
-        gain_frozen_ = false;
+        P_(0) = 1.0;
+        P_(1) = 0.0;
+        P_(2) = 0.0;
+        P_(3) = 0.0;
+        P_(4) = 1.0;
+        P_(5) = 0.0;
+        P_(6) = 0.0;
+        P_(7) = 1.0;
+        P_(8) = 0.0;
+        P_(9) = 1.0;
+        for (i = 0; i < NXA; ++i) {
+            K_(i) = 0.0;
+        }
+        gain_frozen_ = 0u;
         u_ = 0.0;
     }
 
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
-        // predict in delta form x + ((Phi - I) x + Gamma (p + u)), eq. 35, correct, control
-        const Eigen::Map<const PlantMatrix> D(kD);
-        const Eigen::Map<const PlantVector> Gamma(kGamma);
-        const Eigen::Map<const Vector> L_aug(kL_aug);
-        const Real w = xa_(NX) + u_;
-        Vector xp;
-        xp.template head<NX>() = xa_.template head<NX>() + (D * xa_.template head<NX>() + Gamma * w);
-        xp(NX) = xa_(NX);
-        Vector K;
-        Matrix Pn;
-        if (gain_frozen_) {  // P reached an exact fixed point of eq. 35: the same gain
-            K = K_;
-            Pn = P_;
-        } else {
-            const Eigen::Map<const Matrix> Da(kDa);
-            const Eigen::Map<const Vector> Q(kQ);
-            const Matrix T = P_ + Da * P_;  // P1 = Phi_a P Phi_a' + Q
-            Matrix P1 = T + T * Da.transpose();
-            P1.diagonal() += Q;
-            const Real den_inv = 1.0 / (P1(0, 0) + 0.005);
-            K = P1.col(0) * den_inv;
-            Pn = P1 - K * P1.row(0);
-            Pn.template triangularView<Eigen::StrictlyLower>() = Pn.transpose();  // keep P symmetric
-        }
-        const Real e = y - xp(0);
-        const Vector xn = xp + K * e;  // correct (filter form)
-        Real u = 0.05069723090627268 * r - L_aug.dot(xn);  // control
-        // one check for inputs, command and new state, then sort out the cause
-        if (!(finite(y) && finite(r) && finite(u) && finite_all(xn))) {
-            if (!finite(y) || !finite(r)) {
-                faults_ |= FAULT_NONFINITE_INPUT;  // the sample never reaches the state
-            } else {
-                if (y > 15.0) {
-                    faults_ |= FAULT_FORCE_LIMIT;
+        /* predict in delta form, x + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
+        if (gain_frozen_) {
+            /* P reached an exact fixed point of eq. 35: its gain, without recomputing it */
+            const Real w = xa_(3) + u_;
+            const Real dxp0 = (-0.01909655869565595*xa_(0) + 0.0009904211171730263*xa_(1)) + (4.968019286690361e-07*xa_(2) + 0.0015012241915109007*w);
+            const Real xp0 = xa_(0) + dxp0;
+            const Real dxp1 = (-0.0009523279972817562*xa_(0) - 4.776941621817656e-07*xa_(1)) + (0.000999999840513095*xa_(2) + 3.0238076913063474*w);
+            const Real xp1 = xa_(1) + dxp1;
+            const Real xp2 = xa_(2) + 12.23173076923077*w;
+            const Real e = y - xp0;
+            const Real xn0 = xp0 + K_(0)*e;
+            const Real xn1 = xp1 + K_(1)*e;
+            const Real xn2 = xp2 + K_(2)*e;
+            const Real xn3 = xa_(3) + K_(3)*e;
+            const Real v = ((0.05069723090627268*r + 0.025263089833038217*xn0) - 0.0039244481039675755*xn1) + (-0.0003057001881251991*xn2 - xn3);
+            Real u = v;
+            /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+            const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+            if (!(check == 0.0)) {
+                if (!finite(y) || !finite(r)) {
+                    faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
+                } else {
+                    if (y > 15.0) {
+                        faults_ |= FAULT_FORCE_LIMIT;
+                    }
+                    faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
                 }
-                faults_ |= FAULT_NUMERIC;  // overflow: the result is discarded
+                return u_;
             }
-            return u_;
+            if (y > 15.0) {
+                faults_ |= FAULT_FORCE_LIMIT;
+            }
+            if (u > 50.0) {
+                u = 50.0;
+                faults_ |= FAULT_SATURATED;
+            } else if (u < -50.0) {
+                u = -50.0;
+                faults_ |= FAULT_SATURATED;
+            }
+            xa_(0) = xn0;
+            xa_(1) = xn1;
+            xa_(2) = xn2;
+            xa_(3) = xn3;
+            u_ = u;  /* the observer predicts with the command actually applied */
+            return u;
+        } else {
+            /* eq. 35: P1 = Phi_a P Phi_a' + Q, K = P1 C_a' / (C_a P1 C_a' + R), P = P1 - K C_a P1 */
+            const Real dT0_0 = (-0.01909655869565595*P_(0) + 0.0009904211171730263*P_(1)) + (4.968019286690361e-07*P_(2) + 0.0015012241915109007*P_(3));
+            const Real T0_0 = P_(0) + dT0_0;
+            const Real dT0_1 = (-0.01909655869565595*P_(1) + 0.0009904211171730263*P_(4)) + (4.968019286690361e-07*P_(5) + 0.0015012241915109007*P_(6));
+            const Real T0_1 = P_(1) + dT0_1;
+            const Real dT0_2 = (-0.01909655869565595*P_(2) + 0.0009904211171730263*P_(5)) + (4.968019286690361e-07*P_(7) + 0.0015012241915109007*P_(8));
+            const Real T0_2 = P_(2) + dT0_2;
+            const Real dT0_3 = (-0.01909655869565595*P_(3) + 0.0009904211171730263*P_(6)) + (4.968019286690361e-07*P_(8) + 0.0015012241915109007*P_(9));
+            const Real T0_3 = P_(3) + dT0_3;
+            const Real dT1_0 = (-0.0009523279972817562*P_(0) - 4.776941621817656e-07*P_(1)) + (0.000999999840513095*P_(2) + 3.0238076913063474*P_(3));
+            const Real T1_0 = P_(1) + dT1_0;
+            const Real dT1_1 = (-0.0009523279972817562*P_(1) - 4.776941621817656e-07*P_(4)) + (0.000999999840513095*P_(5) + 3.0238076913063474*P_(6));
+            const Real T1_1 = P_(4) + dT1_1;
+            const Real dT1_2 = (-0.0009523279972817562*P_(2) - 4.776941621817656e-07*P_(5)) + (0.000999999840513095*P_(7) + 3.0238076913063474*P_(8));
+            const Real T1_2 = P_(5) + dT1_2;
+            const Real dT1_3 = (-0.0009523279972817562*P_(3) - 4.776941621817656e-07*P_(6)) + (0.000999999840513095*P_(8) + 3.0238076913063474*P_(9));
+            const Real T1_3 = P_(6) + dT1_3;
+            const Real T2_2 = P_(7) + 12.23173076923077*P_(8);
+            const Real T2_3 = P_(8) + 12.23173076923077*P_(9);
+            const Real T3_3 = P_(9);
+            const Real dS0_0 = ((-0.01909655869565595*T0_0 + 0.0009904211171730263*T0_1) + 4.968019286690361e-07*T0_2) + (0.0015012241915109007*T0_3 + 1e-06);
+            const Real S0_0 = T0_0 + dS0_0;
+            const Real dS0_1 = (-0.0009523279972817562*T0_0 - 4.776941621817656e-07*T0_1) + (0.000999999840513095*T0_2 + 3.0238076913063474*T0_3);
+            const Real S0_1 = T0_1 + dS0_1;
+            const Real S0_2 = T0_2 + 12.23173076923077*T0_3;
+            const Real S0_3 = T0_3;
+            const Real dS1_1 = ((-0.0009523279972817562*T1_0 - 4.776941621817656e-07*T1_1) + 0.000999999840513095*T1_2) + (3.0238076913063474*T1_3 + 1e-06);
+            const Real S1_1 = T1_1 + dS1_1;
+            const Real S1_2 = T1_2 + 12.23173076923077*T1_3;
+            const Real S1_3 = T1_3;
+            const Real dS2_2 = 12.23173076923077*T2_3 + 1e-06;
+            const Real S2_2 = T2_2 + dS2_2;
+            const Real S2_3 = T2_3;
+            const Real S3_3 = T3_3 + 0.01;
+            const Real den = S0_0 + 0.005;
+            const Real den_inv = 1.0 / den;
+            const Real K0 = S0_0*den_inv;
+            const Real K1 = S0_1*den_inv;
+            const Real K2 = S0_2*den_inv;
+            const Real K3 = S0_3*den_inv;
+            const Real Pn0_0 = S0_0 - K0*S0_0;
+            const Real Pn0_1 = S0_1 - K0*S0_1;
+            const Real Pn0_2 = S0_2 - K0*S0_2;
+            const Real Pn0_3 = S0_3 - K0*S0_3;
+            const Real Pn1_1 = S1_1 - K1*S0_1;
+            const Real Pn1_2 = S1_2 - K1*S0_2;
+            const Real Pn1_3 = S1_3 - K1*S0_3;
+            const Real Pn2_2 = S2_2 - K2*S0_2;
+            const Real Pn2_3 = S2_3 - K2*S0_3;
+            const Real Pn3_3 = S3_3 - K3*S0_3;
+            const Real w = xa_(3) + u_;
+            const Real dxp0 = (-0.01909655869565595*xa_(0) + 0.0009904211171730263*xa_(1)) + (4.968019286690361e-07*xa_(2) + 0.0015012241915109007*w);
+            const Real xp0 = xa_(0) + dxp0;
+            const Real dxp1 = (-0.0009523279972817562*xa_(0) - 4.776941621817656e-07*xa_(1)) + (0.000999999840513095*xa_(2) + 3.0238076913063474*w);
+            const Real xp1 = xa_(1) + dxp1;
+            const Real xp2 = xa_(2) + 12.23173076923077*w;
+            const Real e = y - xp0;
+            const Real xn0 = xp0 + K0*e;
+            const Real xn1 = xp1 + K1*e;
+            const Real xn2 = xp2 + K2*e;
+            const Real xn3 = xa_(3) + K3*e;
+            const Real v = ((0.05069723090627268*r + 0.025263089833038217*xn0) - 0.0039244481039675755*xn1) + (-0.0003057001881251991*xn2 - xn3);
+            Real u = v;
+            /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+            const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+            if (!(check == 0.0)) {
+                if (!finite(y) || !finite(r)) {
+                    faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
+                } else {
+                    if (y > 15.0) {
+                        faults_ |= FAULT_FORCE_LIMIT;
+                    }
+                    faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
+                }
+                return u_;
+            }
+            if (y > 15.0) {
+                faults_ |= FAULT_FORCE_LIMIT;
+            }
+            if (u > 50.0) {
+                u = 50.0;
+                faults_ |= FAULT_SATURATED;
+            } else if (u < -50.0) {
+                u = -50.0;
+                faults_ |= FAULT_SATURATED;
+            }
+            xa_(0) = xn0;
+            xa_(1) = xn1;
+            xa_(2) = xn2;
+            xa_(3) = xn3;
+            /* an exact fixed point of eq. 35 freezes the gain from the next sample on */
+            gain_frozen_ = (unsigned)((P_(0) == Pn0_0) &&
+                (P_(1) == Pn0_1) &&
+                (P_(2) == Pn0_2) &&
+                (P_(3) == Pn0_3) &&
+                (P_(4) == Pn1_1) &&
+                (P_(5) == Pn1_2) &&
+                (P_(6) == Pn1_3) &&
+                (P_(7) == Pn2_2) &&
+                (P_(8) == Pn2_3) &&
+                (P_(9) == Pn3_3));
+            P_(0) = Pn0_0;
+            P_(1) = Pn0_1;
+            P_(2) = Pn0_2;
+            P_(3) = Pn0_3;
+            P_(4) = Pn1_1;
+            P_(5) = Pn1_2;
+            P_(6) = Pn1_3;
+            P_(7) = Pn2_2;
+            P_(8) = Pn2_3;
+            P_(9) = Pn3_3;
+            K_(0) = K0;
+            K_(1) = K1;
+            K_(2) = K2;
+            K_(3) = K3;
+            u_ = u;  /* the observer predicts with the command actually applied */
+            return u;
         }
-        if (y > 15.0) {
-            faults_ |= FAULT_FORCE_LIMIT;
-        }
-        if (u > 50.0) {
-            u = 50.0;
-            faults_ |= FAULT_SATURATED;
-        } else if (u < -50.0) {
-            u = -50.0;
-            faults_ |= FAULT_SATURATED;
-        }
-        xa_ = xn;
-        gain_frozen_ = gain_frozen_ || Pn == P_;
-        P_ = Pn;
-        K_ = K;
-        u_ = u;  // the observer predicts with the command actually applied
-        return u;
     }
 
     unsigned faults() const { return faults_; }
@@ -133,27 +254,12 @@ public:
 
 private:
     static bool finite(Real v) { return (v - v) == 0.0; }  // no libm: NaN for NaN and +-Inf
-    static bool finite_all(const Vector &v)
-    {
-        bool ok = true;
-        for (int i = 0; i < NXA; ++i) {
-            ok = ok && finite(v(i));
-        }
-        return ok;
-    }
 
-    // column-major, as Eigen's default storage
-    static constexpr Real kD[NX * NX] = { -0.01909655869565595, -0.0009523279972817562, 0.0, 0.0009904211171730263, -4.776941621817656e-07, 0.0, 4.968019286690361e-07, 0.000999999840513095, 0.0 };  // Phi - I
-    static constexpr Real kGamma[NX] = { 0.0015012241915109007, 3.0238076913063474, 12.23173076923077 };
-    static constexpr Real kL_aug[NXA] = { -0.025263089833038217, 0.0039244481039675755, 0.0003057001881251991, 1.0 };
-    static constexpr Real kDa[NXA * NXA] = { -0.01909655869565595, -0.0009523279972817562, 0.0, 0.0, 0.0009904211171730263, -4.776941621817656e-07, 0.0, 0.0, 4.968019286690361e-07, 0.000999999840513095, 0.0, 0.0, 0.0015012241915109007, 3.0238076913063474, 12.23173076923077, 0.0 };  // Phi_a - I
-    static constexpr Real kQ[NXA] = { 1e-06, 1e-06, 1e-06, 0.01 };
-
-    Vector xa_ = Vector::Zero();
-    Matrix P_ = Matrix::Identity();
-    Vector K_ = Vector::Zero();
-    bool gain_frozen_ = false;  // P at an exact fixed point of eq. 35
-    Real u_ = 0.0;
+    Vector xa_ = Vector::Zero();  // augmented estimate [x; p]
+    Eigen::Matrix<Real, 10, 1> P_ = Eigen::Matrix<Real, 10, 1>::Zero();  // covariance, packed upper triangle
+    Vector K_ = Vector::Zero();  // the gain of the last sample
+    unsigned gain_frozen_ = 0u;  // 1 once P is at an exact fixed point of eq. 35
+    Real u_ = 0.0;  // last applied command
     unsigned faults_ = 0u;
 };
 

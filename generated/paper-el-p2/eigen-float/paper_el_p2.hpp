@@ -9,14 +9,15 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: e3d954ff171e2400e15fddbf6b6df6b5150c21a82fde97d660c906a71383087f
+ * content sha256: 6e74914f9f6cc1be3344a0819b93fe5bc1b953721e51867bedd2819a366295fd
  * end of banner
  */
 #ifndef PAPER_EL_P2_HPP
 #define PAPER_EL_P2_HPP
 
 // Active-observer force controller (hcsynth), C++17 header-only over fixed-size Eigen
-// types: no dynamic allocation. Same behaviour as the C target:
+// types: no dynamic allocation. The step is the same straight-line program as the C
+// target's, sum for sum, so both equal the Python reference to the last bit:
 //
 //     hcsynth::paper_el_p2_controller ctl;
 //     ctl.init(y0);                      // y0: the first measured force [N]
@@ -37,10 +38,6 @@ public:
     static constexpr Real TS = 0.001f;  // sample time [s]
     static constexpr const char *SPEC_SHA256 = "18499fb4efc964314e4aa2b9e4093eea361b86cd2014d327cf76c8c5a113d83a";
     using Vector = Eigen::Matrix<Real, NXA, 1>;
-    using RowVector = Eigen::Matrix<Real, 1, NXA>;
-    using Matrix = Eigen::Matrix<Real, NXA, NXA>;
-    using PlantVector = Eigen::Matrix<Real, NX, 1>;
-    using PlantMatrix = Eigen::Matrix<Real, NX, NX>;
 
     // Fault bits of faults(); sticky from init() on.
     enum Fault : unsigned {
@@ -50,15 +47,19 @@ public:
         FAULT_NUMERIC = 8u,  // non-finite result discarded: state kept, last command returned
     };
 
-    // xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0).
+    // xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+    // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
+        int i;
         faults_ = 0u;
         if (!finite(y0)) {
             y0 = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        xa_.setZero();
+        for (i = 0; i < NXA; ++i) {
+            xa_(i) = 0.0f;
+        }
         xa_(0) = y0;
         u_ = 0.0f;
     }
@@ -66,24 +67,29 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
-        // predict, correct and control folded into one step from the old state (delta form),
-        // with e0 = y - xa0: xa' = xa + (Mv xa + ga u + K e0), u' = Lr r - c_x xa - c_u u - c_e e0
-        const Eigen::Map<const Matrix> Mv(kMv);
-        const Eigen::Map<const Vector> ga(kga);
-        const Eigen::Map<const Vector> K(kK);
-        const Eigen::Map<const Vector> c_x(kc_x);
+        /* predict, correct and control folded into one step from the old state, in delta form
+         * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
+         * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
+        const Real w = xa_(2) + u_;
         const Real e0 = y - xa_(0);
-        const Vector xn = xa_ + (Mv * xa_ + ga * u_ + K * e0);
-        Real u = 0.0063475627f * r - c_x.dot(xa_) - 1.3907928f * e0 - 0.0035086626f * u_;
-        // one check for inputs, command and new state, then sort out the cause
-        if (!(finite(y) && finite(r) && finite(u) && finite_all(xn))) {
+        const Real dxn0 = (-4.122391e-05f*xa_(0) + 0.00082447816f*xa_(1)) + (0.00025926757f*w + 0.17550123f*e0);
+        const Real xn0 = xa_(0) + dxn0;
+        const Real dxn1 = (0.000841925f*xa_(0) - 0.0168385f*xa_(1)) + (0.6236249f*w + 16.83892f*e0);
+        const Real xn1 = xa_(1) + dxn1;
+        const Real dxn2 = (6.420504e-05f*xa_(0) - 0.0012841009f*xa_(1)) + (-0.00040380174f*w + 1.284133f*e0);
+        const Real xn2 = xa_(2) + dxn2;
+        const Real v = ((0.0063475627f*r - 0.006103237f*xa_(0)) - 0.004886513f*xa_(1)) + ((-xa_(2) - 1.3907928f*e0) - 0.0035086626f*w);
+        Real u = v;
+        /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+        const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+        if (!(check == 0.0f)) {
             if (!finite(y) || !finite(r)) {
-                faults_ |= FAULT_NONFINITE_INPUT;  // the sample never reaches the state
+                faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 if (y > 15.0f) {
                     faults_ |= FAULT_FORCE_LIMIT;
                 }
-                faults_ |= FAULT_NUMERIC;  // overflow: the result is discarded
+                faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return u_;
         }
@@ -97,8 +103,10 @@ public:
             u = -50.0f;
             faults_ |= FAULT_SATURATED;
         }
-        xa_ = xn;
-        u_ = u;  // the observer predicts with the command actually applied
+        xa_(0) = xn0;
+        xa_(1) = xn1;
+        xa_(2) = xn2;
+        u_ = u;  /* the observer predicts with the command actually applied */
         return u;
     }
 
@@ -109,23 +117,9 @@ public:
 
 private:
     static bool finite(Real v) { return (v - v) == 0.0f; }  // no libm: NaN for NaN and +-Inf
-    static bool finite_all(const Vector &v)
-    {
-        bool ok = true;
-        for (int i = 0; i < NXA; ++i) {
-            ok = ok && finite(v(i));
-        }
-        return ok;
-    }
 
-    // column-major, as Eigen's default storage
-    static constexpr Real kMv[NXA * NXA] = { -4.122391e-05f, 0.000841925f, 6.420504e-05f, 0.00082447816f, -0.0168385f, -0.0012841009f, 0.00025926757f, 0.6236249f, -0.00040380174f };  // (I - K C_a)(Phi_a - I)
-    static constexpr Real kga[NXA] = { 0.00025926757f, 0.6236249f, -0.00040380174f };  // (I - K C_a) Gamma_a
-    static constexpr Real kK[NXA] = { 0.17550123f, 16.83892f, 1.284133f };
-    static constexpr Real kc_x[NXA] = { 0.006103237f, 0.004886513f, 1.0035087f };  // [L 1] Ma
-
-    Vector xa_ = Vector::Zero();
-    Real u_ = 0.0f;
+    Vector xa_ = Vector::Zero();  // augmented estimate [x; p]
+    Real u_ = 0.0f;  // last applied command
     unsigned faults_ = 0u;
 };
 

@@ -9,14 +9,15 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 732ab84fdf27f9a1aa8e38d7c6fd5dea0ee43625324e398ff873d402d1558a94
+ * content sha256: c1009c5232e7e363659b674ff765d26f3a72b73dd3381192133843331aee62c5
  * end of banner
  */
 #ifndef PAPER_HC_P5_HPP
 #define PAPER_HC_P5_HPP
 
 // Active-observer force controller (hcsynth), C++17 header-only over fixed-size Eigen
-// types: no dynamic allocation. Same behaviour as the C target:
+// types: no dynamic allocation. The step is the same straight-line program as the C
+// target's, sum for sum, so both equal the Python reference to the last bit:
 //
 //     hcsynth::paper_hc_p5_controller ctl;
 //     ctl.init(y0);                      // y0: the first measured force [N]
@@ -37,10 +38,6 @@ public:
     static constexpr Real TS = 0.001f;  // sample time [s]
     static constexpr const char *SPEC_SHA256 = "6141ca742e39dad462f2178ab4ff369740072f93acc1264d4df13ebb87d3ec28";
     using Vector = Eigen::Matrix<Real, NXA, 1>;
-    using RowVector = Eigen::Matrix<Real, 1, NXA>;
-    using Matrix = Eigen::Matrix<Real, NXA, NXA>;
-    using PlantVector = Eigen::Matrix<Real, NX, 1>;
-    using PlantMatrix = Eigen::Matrix<Real, NX, NX>;
 
     // Fault bits of faults(); sticky from init() on.
     enum Fault : unsigned {
@@ -50,15 +47,19 @@ public:
         FAULT_NUMERIC = 8u,  // non-finite result discarded: state kept, last command returned
     };
 
-    // xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0).
+    // xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+    // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
+        int i;
         faults_ = 0u;
         if (!finite(y0)) {
             y0 = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        xa_.setZero();
+        for (i = 0; i < NXA; ++i) {
+            xa_(i) = 0.0f;
+        }
         xa_(0) = y0;
         u_ = 0.0f;
     }
@@ -66,24 +67,29 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
-        // predict, correct and control folded into one step from the old state (delta form),
-        // with e0 = y - xa0: xa' = xa + (Mv xa + ga u + K e0), u' = Lr r - c_x xa - c_u u - c_e e0
-        const Eigen::Map<const Matrix> Mv(kMv);
-        const Eigen::Map<const Vector> ga(kga);
-        const Eigen::Map<const Vector> K(kK);
-        const Eigen::Map<const Vector> c_x(kc_x);
+        /* predict, correct and control folded into one step from the old state, in delta form
+         * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
+         * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
+        const Real w = xa_(2) + u_;
         const Real e0 = y - xa_(0);
-        const Vector xn = xa_ + (Mv * xa_ + ga * u_ + K * e0);
-        Real u = 0.031003395f * r - c_x.dot(xa_) - 1.1190618f * e0 - -0.10242728f * u_;
-        // one check for inputs, command and new state, then sort out the cause
-        if (!(finite(y) && finite(r) && finite(u) && finite_all(xn))) {
+        const Real dxn0 = (-2.9049139e-05f*xa_(0) + 0.00058098277f*xa_(1)) + (0.05833136f*w + 0.4190027f*e0);
+        const Real xn0 = xa_(0) + dxn0;
+        const Real dxn1 = (0.00016556488f*xa_(0) - 0.0033112974f*xa_(1)) + (0.46990508f*w + 3.3113804f*e0);
+        const Real xn1 = xa_(1) + dxn1;
+        const Real dxn2 = (5.389658e-05f*xa_(0) - 0.0010779316f*xa_(1)) + (-0.10822561f*w + 1.0779586f*e0);
+        const Real xn2 = xa_(2) + dxn2;
+        const Real v = ((0.031003395f*r - 0.030630628f*xa_(0)) - 0.007455343f*xa_(1)) + ((-xa_(2) - 1.1190618f*e0) + 0.10242728f*w);
+        Real u = v;
+        /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+        const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+        if (!(check == 0.0f)) {
             if (!finite(y) || !finite(r)) {
-                faults_ |= FAULT_NONFINITE_INPUT;  // the sample never reaches the state
+                faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 if (y > 15.0f) {
                     faults_ |= FAULT_FORCE_LIMIT;
                 }
-                faults_ |= FAULT_NUMERIC;  // overflow: the result is discarded
+                faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return u_;
         }
@@ -97,8 +103,10 @@ public:
             u = -50.0f;
             faults_ |= FAULT_SATURATED;
         }
-        xa_ = xn;
-        u_ = u;  // the observer predicts with the command actually applied
+        xa_(0) = xn0;
+        xa_(1) = xn1;
+        xa_(2) = xn2;
+        u_ = u;  /* the observer predicts with the command actually applied */
         return u;
     }
 
@@ -109,23 +117,9 @@ public:
 
 private:
     static bool finite(Real v) { return (v - v) == 0.0f; }  // no libm: NaN for NaN and +-Inf
-    static bool finite_all(const Vector &v)
-    {
-        bool ok = true;
-        for (int i = 0; i < NXA; ++i) {
-            ok = ok && finite(v(i));
-        }
-        return ok;
-    }
 
-    // column-major, as Eigen's default storage
-    static constexpr Real kMv[NXA * NXA] = { -2.9049139e-05f, 0.00016556488f, 5.389658e-05f, 0.00058098277f, -0.0033112974f, -0.0010779316f, 0.05833136f, 0.46990508f, -0.10822561f };  // (I - K C_a)(Phi_a - I)
-    static constexpr Real kga[NXA] = { 0.05833136f, 0.46990508f, -0.10822561f };  // (I - K C_a) Gamma_a
-    static constexpr Real kK[NXA] = { 0.4190027f, 3.3113804f, 1.0779586f };
-    static constexpr Real kc_x[NXA] = { 0.030630628f, 0.007455343f, 0.8975727f };  // [L 1] Ma
-
-    Vector xa_ = Vector::Zero();
-    Real u_ = 0.0f;
+    Vector xa_ = Vector::Zero();  // augmented estimate [x; p]
+    Real u_ = 0.0f;  // last applied command
     unsigned faults_ = 0u;
 };
 

@@ -9,14 +9,15 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 9130e45a30a32ff2a6e431b74362c43b73a8effa556b2e9ba0b73e0ae0236031
+ * content sha256: ef2b371d1724b4271bb6d781f0138bf136dc186cbd8aa540ff7d3073451adf37
  * end of banner
  */
 #ifndef PAPER_KB_P5_HPP
 #define PAPER_KB_P5_HPP
 
 // Active-observer force controller (hcsynth), C++17 header-only over fixed-size Eigen
-// types: no dynamic allocation. Same behaviour as the C target:
+// types: no dynamic allocation. The step is the same straight-line program as the C
+// target's, sum for sum, so both equal the Python reference to the last bit:
 //
 //     hcsynth::paper_kb_p5_controller ctl;
 //     ctl.init(y0);                      // y0: the first measured force [N]
@@ -37,10 +38,6 @@ public:
     static constexpr Real TS = 0.001;  // sample time [s]
     static constexpr const char *SPEC_SHA256 = "d4615124025f58efee2da928bc7b3d0ad300755827515e346f8befd4497c5cfc";
     using Vector = Eigen::Matrix<Real, NXA, 1>;
-    using RowVector = Eigen::Matrix<Real, 1, NXA>;
-    using Matrix = Eigen::Matrix<Real, NXA, NXA>;
-    using PlantVector = Eigen::Matrix<Real, NX, 1>;
-    using PlantMatrix = Eigen::Matrix<Real, NX, NX>;
 
     // Fault bits of faults(); sticky from init() on.
     enum Fault : unsigned {
@@ -50,15 +47,19 @@ public:
         FAULT_NUMERIC = 8u,  // non-finite result discarded: state kept, last command returned
     };
 
-    // xa = [y0, 0, ..., 0], last command 0, faults cleared (a non-finite y0 counts as 0).
+    // xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),
+    // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
+        int i;
         faults_ = 0u;
         if (!finite(y0)) {
             y0 = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        xa_.setZero();
+        for (i = 0; i < NXA; ++i) {
+            xa_(i) = 0.0;
+        }
         xa_(0) = y0;
         u_ = 0.0;
     }
@@ -66,24 +67,31 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
-        // predict, correct and control folded into one step from the old state (delta form),
-        // with e0 = y - xa0: xa' = xa + (Mv xa + ga u + K e0), u' = Lr r - c_x xa - c_u u - c_e e0
-        const Eigen::Map<const Matrix> Mv(kMv);
-        const Eigen::Map<const Vector> ga(kga);
-        const Eigen::Map<const Vector> K(kK);
-        const Eigen::Map<const Vector> c_x(kc_x);
+        /* predict, correct and control folded into one step from the old state, in delta form
+         * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
+         * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
+        const Real w = xa_(3) + u_;
         const Real e0 = y - xa_(0);
-        const Vector xn = xa_ + (Mv * xa_ + ga * u_ + K * e0);
-        Real u = 0.05069723090627268 * r - c_x.dot(xa_) - 1.4422246810165575 * e0 - 0.013402990615814582 * u_;
-        // one check for inputs, command and new state, then sort out the cause
-        if (!(finite(y) && finite(r) && finite(u) && finite_all(xn))) {
+        const Real dxn0 = ((-0.014001796531609467*xa_(0) + 0.0007261871201129366*xa_(1)) + 3.642603692422012e-07*xa_(2)) + (0.001100713275771886*w + 0.26678954283032313*e0);
+        const Real xn0 = xa_(0) + dxn0;
+        const Real dxn1 = ((0.8844694237656271*xa_(0) - 0.045921861464202546*xa_(1)) + 0.0009769653639368839*xa_(2)) + (2.9542026606502843*w + 46.365513591950105*e0);
+        const Real xn1 = xa_(1) + dxn1;
+        const Real dxn2 = ((3.5011511445477224*xa_(0) - 0.1815831890571667*xa_(1)) - 9.108335532562641e-05*xa_(2)) + (11.956497263545437*w + 183.3393754521938*e0);
+        const Real xn2 = xa_(2) + dxn2;
+        const Real dxn3 = ((0.02312514342912405*xa_(0) - 0.0011993590444685505*xa_(1)) - 6.016066056420063e-07*xa_(2)) + (-0.0018179204589284198*w + 1.2109586757316917*e0);
+        const Real xn3 = xa_(3) + dxn3;
+        const Real v = ((0.05069723090627268*r - 0.002757139156345109*xa_(0)) + (-0.002471015351839016*xa_(1) - 0.0003088955848484123*xa_(2))) + ((-xa_(3) - 1.4422246810165575*e0) - 0.013402990615814582*w);
+        Real u = v;
+        /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
+        const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+        if (!(check == 0.0)) {
             if (!finite(y) || !finite(r)) {
-                faults_ |= FAULT_NONFINITE_INPUT;  // the sample never reaches the state
+                faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 if (y > 15.0) {
                     faults_ |= FAULT_FORCE_LIMIT;
                 }
-                faults_ |= FAULT_NUMERIC;  // overflow: the result is discarded
+                faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return u_;
         }
@@ -97,8 +105,11 @@ public:
             u = -50.0;
             faults_ |= FAULT_SATURATED;
         }
-        xa_ = xn;
-        u_ = u;  // the observer predicts with the command actually applied
+        xa_(0) = xn0;
+        xa_(1) = xn1;
+        xa_(2) = xn2;
+        xa_(3) = xn3;
+        u_ = u;  /* the observer predicts with the command actually applied */
         return u;
     }
 
@@ -109,23 +120,9 @@ public:
 
 private:
     static bool finite(Real v) { return (v - v) == 0.0; }  // no libm: NaN for NaN and +-Inf
-    static bool finite_all(const Vector &v)
-    {
-        bool ok = true;
-        for (int i = 0; i < NXA; ++i) {
-            ok = ok && finite(v(i));
-        }
-        return ok;
-    }
 
-    // column-major, as Eigen's default storage
-    static constexpr Real kMv[NXA * NXA] = { -0.014001796531609467, 0.8844694237656271, 3.5011511445477224, 0.02312514342912405, 0.0007261871201129366, -0.045921861464202546, -0.1815831890571667, -0.0011993590444685505, 3.642603692422012e-07, 0.0009769653639368839, -9.108335532562641e-05, -6.016066056420063e-07, 0.001100713275771886, 2.9542026606502843, 11.956497263545437, -0.0018179204589284198 };  // (I - K C_a)(Phi_a - I)
-    static constexpr Real kga[NXA] = { 0.001100713275771886, 2.9542026606502843, 11.956497263545437, -0.0018179204589284198 };  // (I - K C_a) Gamma_a
-    static constexpr Real kK[NXA] = { 0.26678954283032313, 46.365513591950105, 183.3393754521938, 1.2109586757316917 };
-    static constexpr Real kc_x[NXA] = { 0.002757139156345109, 0.002471015351839016, 0.0003088955848484123, 1.0134029906158146 };  // [L 1] Ma
-
-    Vector xa_ = Vector::Zero();
-    Real u_ = 0.0;
+    Vector xa_ = Vector::Zero();  // augmented estimate [x; p]
+    Real u_ = 0.0;  // last applied command
     unsigned faults_ = 0u;
 };
 

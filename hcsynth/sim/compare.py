@@ -6,9 +6,10 @@ import math
 import os
 from dataclasses import dataclass
 
-from .design import Design, design
-from .simulate import Trajectory, metrics, simulate
-from .spec import load_spec
+from ..control.design import Design, design
+from .metrics import metrics
+from .simulate import Trajectory, simulate
+from ..spec import load_spec
 
 COLUMNS = ("name", "model", "poles", "rise_time_s", "overshoot_n", "mfe_n", "std_n",
            "gain_margin_db", "phase_margin_deg")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .files import atomic_path
+from ..files import atomic_path
 
 
 def _pyplot():
@@ -45,7 +45,7 @@ def design_plot(path: str, d) -> None:
 
     import numpy as np
 
-    from .margins import loop_response
+    from ..control.margins import loop_response
 
     plt = _pyplot()
     ts = d.sample_time
@@ -141,7 +141,7 @@ def compare_plot(path: str, rows) -> None:
 
 def identify_plot(path: str, data, fits) -> None:
     """Measured and reconstructed forces (whole test and its transient) and the hysteresis (Fig. 5)."""
-    from .identify import TRANSIENT_S
+    from ..identify import TRANSIENT_S
 
     plt = _pyplot()
     fig, (ax_t, ax_z, ax_h) = plt.subplots(1, 3, figsize=(15, 4.8), constrained_layout=True)

@@ -1,4 +1,4 @@
-"""The command line: parses arguments, calls the pipeline, prints. No numerics here."""
+"""The commands of `hcsynth` and their argument parser."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import json
 import os
 import sys
 
-from . import __version__
-from .errors import HcsynthError, SpecError, VerificationError
+from .. import __version__
+from ..errors import HcsynthError, SpecError, VerificationError
 
 EXAMPLE = "examples/paper-hc-p5.yaml"
 
@@ -22,8 +22,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _load(path):
-    from .design import design
-    from .spec import load_spec
+    from ..control.design import design
+    from ..spec import load_spec
 
     return design(load_spec(path))
 
@@ -47,7 +47,8 @@ def cmd_design(a) -> int:
 
 def cmd_simulate(a) -> int:
     from . import report
-    from .simulate import metrics, simulate
+    from ..sim.metrics import metrics
+    from ..sim.simulate import simulate
 
     d = _load(a.spec)
     for w in report.warnings_for(d):
@@ -55,7 +56,7 @@ def cmd_simulate(a) -> int:
     tr = simulate(d)
     m = metrics(tr, d.spec.simulation.reference)
     if a.csv:
-        from .files import write_text
+        from ..files import write_text
 
         buf = io.StringIO()
         buf.write("t,r,F,u\n")
@@ -74,25 +75,27 @@ def cmd_simulate(a) -> int:
 
 
 def cmd_generate(a) -> int:
-    from . import codegen, report
-    from .spec import load_spec
-    from .design import design
+    from .. import backends
+    from ..lower.model import lower
+    from . import report
 
-    d = design(load_spec(a.spec))
+    d = _load(a.spec)
     for w in report.warnings_for(d, generating=True):
         print(w, file=sys.stderr)
-    files = codegen.render(d, a.target, a.precision)
-    for path in codegen.write(files, a.output, force=a.force):
+    files = backends.render(lower(d, a.precision), a.target)
+    for path in backends.write(files, a.output, force=a.force):
         print(path)
     return 0
 
 
 def cmd_verify(a) -> int:
     from .progress import Progress
-    from .verify import verify
+    from ..verify import verify
 
     d = _load(a.spec)
-    targets = ("c", "eigen") if a.target == "all" else (a.target,)
+    from ..backends import TARGETS
+
+    targets = tuple(TARGETS) if a.target == "all" else (a.target,)
     results = verify(d, targets, a.precision, progress=Progress(a.quiet))
     print(f"{d.spec.name}: compiled controller against the Python reference")
     print(f"  {'target':<7} {'precision':<9} {'case':<26} {'steps':>6} {'max |du|':>10} {'rel. range':>10} "
@@ -109,12 +112,12 @@ def cmd_verify(a) -> int:
 
 
 def cmd_compare(a) -> int:
-    from . import compare as cmp
+    from ..sim import compare as cmp
     from .progress import Progress
 
     rows = cmp.compare(a.specs, progress=Progress(a.quiet))
     if a.csv:
-        from .files import write_text
+        from ..files import write_text
 
         write_text(a.csv, cmp.csv_text(rows))
     if a.plot:
@@ -129,14 +132,14 @@ def cmd_compare(a) -> int:
 
 
 def cmd_identify(a) -> int:
-    from . import identify as idf
+    from .. import identify as idf
     from .progress import Progress
 
     data, fits = idf.identify(a.data, a.model, progress=Progress(a.quiet))
     if a.emit_spec:
         import yaml
 
-        from .files import write_text
+        from ..files import write_text
 
         candidates = [f for f in fits if f.model != "maxwell"] or fits
         chosen = fits[0] if len(fits) == 1 else idf.selected(candidates)
@@ -154,8 +157,8 @@ def cmd_identify(a) -> int:
 
 
 def cmd_relaxation_test(a) -> int:
-    from . import identify as idf
-    from .files import write_text
+    from .. import identify as idf
+    from ..files import write_text
 
     contact = _tissue_argument(a.tissue)
     t, x, F = idf.synthetic_test(contact, noise_std=a.noise, seed=a.seed, sample_time=a.sample_time)
@@ -167,7 +170,7 @@ def cmd_relaxation_test(a) -> int:
 
 def _tissue_argument(words):
     """--tissue SPEC.yaml (its simulation.tissue) or --tissue MODEL NAME=VALUE ..."""
-    from .spec import MODEL_PARAMETERS, _Parser, load_spec
+    from ..spec import MODEL_PARAMETERS, load_spec, parse_contact
 
     if len(words) == 1 and words[0].endswith((".yaml", ".yml")):
         return load_spec(words[0]).simulation.tissue
@@ -182,10 +185,14 @@ def _tissue_argument(words):
             raise SpecError("<arguments>", f"--tissue {key}", repr(value), "a number") from None
     if model not in MODEL_PARAMETERS:
         raise SpecError("<arguments>", "--tissue", repr(model), "a spec file or one of " + ", ".join(MODEL_PARAMETERS))
-    return _Parser("<arguments>").contact({"model": model, **params}, "--tissue")
+    return parse_contact({"model": model, **params}, "--tissue", "<arguments>")
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from ..backends import TARGETS
+    from ..lower.numeric import NUMERICS
+    from ..physics.laws import MODEL_PARAMETERS
+
     p = _Parser(prog="hcsynth", description="Hunt-Crossley force-controller synthesis: YAML spec in, "
                                             "verified embeddable C out.",
                 epilog=f"example: hcsynth design {EXAMPLE}")
@@ -198,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "compute the active observer and the stability margins.",
                        epilog=f"example: hcsynth design {EXAMPLE} --json")
     d.add_argument("spec", help="YAML spec file")
-    d.add_argument("--json", action="store_true", help="print the contract's JSON keys")
+    d.add_argument("--json", action="store_true", help="print the design as JSON (keys: docs/api.md)")
     d.add_argument("--plot", metavar="FILE.png", help="Bode plot of the loop with the margins, and the pole map")
     d.set_defaults(func=cmd_design)
 
@@ -219,8 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog=f"example: hcsynth generate {EXAMPLE} -o build/hc_p5")
     g.add_argument("spec", help="YAML spec file")
     g.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write into")
-    g.add_argument("--target", choices=("c", "eigen"), default="c", help="c (C99, default) or eigen (C++17)")
-    g.add_argument("--precision", choices=("double", "float"), help="override codegen.precision")
+    g.add_argument("--target", choices=tuple(TARGETS), default="c", help="c (C99, default) or eigen (C++17)")
+    g.add_argument("--precision", choices=tuple(NUMERICS), help="override codegen.precision")
     g.add_argument("--force", action="store_true", help="overwrite foreign or hand-edited files")
     g.set_defaults(func=cmd_generate)
 
@@ -230,8 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "random inputs. Exit 1 if any difference is over tolerance.",
                        epilog=f"example: hcsynth verify {EXAMPLE} --target all")
     v.add_argument("spec", help="YAML spec file")
-    v.add_argument("--target", choices=("c", "eigen", "all"), default="c")
-    v.add_argument("--precision", choices=("double", "float"), help="override codegen.precision")
+    v.add_argument("--target", choices=tuple(TARGETS) + ("all",), default="c")
+    v.add_argument("--precision", choices=tuple(NUMERICS), help="override codegen.precision")
     v.add_argument("--quiet", action="store_true", help="no progress on stderr")
     v.set_defaults(func=cmd_verify)
 
@@ -252,8 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "[s, m, N]: parameters, reconstruction MFE/STD, Kruskal-Wallis tests.",
                        epilog="example: hcsynth identify test.csv --model all --plot fit.png --emit-spec tissue.yaml")
     i.add_argument("data", metavar="DATA.csv", help="relaxation test, columns t,x,F with a header row")
-    i.add_argument("--model", required=True, choices=("elastic", "maxwell", "kelvin_voigt", "kelvin_boltzmann",
-                                                      "hunt_crossley", "all"))
+    i.add_argument("--model", required=True, choices=tuple(MODEL_PARAMETERS) + ("all",))
     i.add_argument("--json", action="store_true", help="print the fits as JSON")
     i.add_argument("--plot", metavar="FILE.png", help="measured and reconstructed force, and the hysteresis")
     i.add_argument("--emit-spec", metavar="FILE", help="write a spec designing on the fitted (selected) law")

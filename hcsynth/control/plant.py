@@ -1,6 +1,6 @@
 """The plant from the auxiliary input U to the contact force F, and its ZOH discretization.
 
-method.md sec. 3. One unit-mass axis with velocity damping Kv (eq. 18) against the
+docs/method.md, "Plant and ZOH". One unit-mass axis with velocity damping Kv (eq. 18) against the
 linearized contact:
 
 - algebraic laws: G(s) = (lambda_tilde s + K_tilde) / (s^2 + Kv s)            (eq. 23)
@@ -11,13 +11,12 @@ realized in observable canonical form (eq. 24), so the first state is F.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
-from .contact import Linearization
+from ..numerics import frozen, zoh
+from ..physics.linearize import Linearization
 
 
 @dataclass(frozen=True)
@@ -46,12 +45,6 @@ class DiscretePlant:
     Phi_minus_I: np.ndarray  # Phi - I, accurate where Phi is close to I (the step's delta form)
 
 
-def _frozen(a) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
-
-
 def observable_canonical(num: list[float], den: list[float]) -> Plant:
     """Observable canonical realization of num(s)/den(s), den monic of degree n.
 
@@ -67,7 +60,7 @@ def observable_canonical(num: list[float], den: list[float]) -> Plant:
     A[np.arange(n - 1), np.arange(1, n)] = 1.0
     C = np.zeros((1, n))
     C[0, 0] = 1.0
-    return Plant(A=_frozen(A), B=_frozen(b.reshape(n, 1)), C=_frozen(C),
+    return Plant(A=frozen(A), B=frozen(b.reshape(n, 1)), C=frozen(C),
                  num=tuple(float(v) for v in b), den=(1.0,) + tuple(float(v) for v in a))
 
 
@@ -81,53 +74,8 @@ def continuous_plant(lin: Linearization, velocity_damping: float) -> Plant:
     return observable_canonical(num, den)
 
 
-def expm_minus_identity(M) -> ca.DM:
-    """expm(M) - I, accurate even where expm(M) is close to I (fast sampling).
-
-    Matrix exponential in CasADi by scaling and squaring of the Taylor series
-    (eq. 26): ``casadi.expm`` needs a plugin the PyPI wheel lacks. M is scaled by 2^-s
-    so that its infinity norm is at most 1/2; D = sum_{k>=1} X^k / k! is summed to
-    order 20 (truncation below 1e-25 relative) and squared s times as
-    (I + D)^2 - I = 2 D + D^2, never forming I + D, so entries like
-    exp(-Kv Ts) - 1 keep their relative accuracy.
-    """
-    M = ca.DM(M)
-    n = M.shape[0]
-    norm = float(ca.norm_inf(M))
-    s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0 else 0
-    X = M / 2.0**s
-    D = ca.DM.zeros(n, n)
-    term = ca.DM.eye(n)
-    for k in range(1, 21):
-        term = ca.mtimes(term, X) / k
-        D = D + term
-    for _ in range(s):
-        D = 2 * D + ca.mtimes(D, D)
-    return D
-
-
-def expm(M) -> ca.DM:
-    """Matrix exponential (see :func:`expm_minus_identity`)."""
-    return ca.DM.eye(ca.DM(M).shape[0]) + expm_minus_identity(M)
-
-
-def zoh_augmented(A, B, sample_time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """ZOH discretization: expm([[A, B], [0, 0]] Ts) = [[Phi, Gamma], [0, I]].
-
-    Returns Phi, Gamma and Phi - I (the latter accurate to its own relative precision).
-    """
-    A = np.asarray(A, dtype=float)
-    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A
-    M[:n, n:] = B
-    D = np.array(expm_minus_identity(M * sample_time))
-    return np.eye(n) + D[:n, :n], D[:n, n:], D[:n, :n]
-
-
 def discretize(plant: Plant, sample_time: float) -> DiscretePlant:
     """Zero-order-hold discretization of ``plant`` at ``sample_time`` (eq. 25-26)."""
-    Phi, Gamma, D = zoh_augmented(plant.A, plant.B, sample_time)
-    return DiscretePlant(Phi=_frozen(Phi), Gamma=_frozen(Gamma), C=plant.C, sample_time=sample_time,
-                         Phi_minus_I=_frozen(D))
+    Phi, Gamma, D = zoh(plant.A, plant.B, sample_time)
+    return DiscretePlant(Phi=frozen(Phi), Gamma=frozen(Gamma), C=plant.C, sample_time=sample_time,
+                         Phi_minus_I=frozen(D))

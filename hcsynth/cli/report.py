@@ -1,4 +1,4 @@
-"""What the commands print: the contract's JSON keys and the human summaries."""
+"""What the commands print: the JSON of docs/api.md and the human summaries."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ def _num(v):
 
 
 def design_json(d) -> dict:
-    """``hcsynth design --json`` (contract: order, linearization, A..Gamma, L, Lr, ...)."""
+    """``hcsynth design --json`` (docs/api.md: order, linearization, A..Gamma, L, Lr, ...)."""
     lin = d.linearization
     mg = d.margins
     return {

@@ -1,7 +1,8 @@
 """State feedback, reference gain and the active observer: one immutable :class:`Design`.
 
-method.md sec. 4-6. The gains are computed with CasADi matrices; scipy and
-python-control serve as the independent oracles of the tests.
+docs/method.md, "State feedback", "Active observer" and "Margins". The gains are
+computed with CasADi matrices; scipy and python-control serve as the independent
+oracles of the tests.
 """
 
 from __future__ import annotations
@@ -13,10 +14,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..errors import DesignError
+from ..numerics import frozen
+from ..physics.equilibrium import EquilibriumError
+from ..physics.linearize import Linearization, linearize
+from ..spec import Spec
 from . import margins as margins_mod
-from .contact import Linearization, linearize
-from .plant import DiscretePlant, Plant, _frozen, continuous_plant, discretize
-from .spec import Spec
+from .plant import DiscretePlant, Plant, continuous_plant, discretize
 
 
 def ackermann(Phi, Gamma, poles_z) -> np.ndarray:
@@ -55,7 +59,7 @@ def ackermann(Phi, Gamma, poles_z) -> np.ndarray:
 
 
 def reference_gain(Phi, Gamma, C, L) -> float:
-    """Lr = 1 / (C (I - Phi + Gamma L)^-1 Gamma): unit nominal static gain (method.md sec. 4)."""
+    """Lr = 1 / (C (I - Phi + Gamma L)^-1 Gamma): unit nominal static gain (docs/method.md)."""
     Phi, Gamma, C, L = (ca.DM(np.asarray(m, dtype=float)) for m in (Phi, Gamma, C, L))
     n = Phi.shape[0]
     dc = ca.mtimes(C, ca.solve(ca.DM.eye(n) - Phi + ca.mtimes(Gamma, L), Gamma))
@@ -105,27 +109,10 @@ def filter_dare(Phi_a, C_a, Q, R: float, tol: float = 1e-14, max_iter: int = 200
 
 
 def filter_gain(P_prior, C_a, R: float) -> np.ndarray:
-    """Filter-form Kalman gain K = P C' (C P C' + R)^-1 (method.md sec. 5)."""
+    """Filter-form Kalman gain K = P C' (C P C' + R)^-1 (docs/method.md, "Active observer")."""
     P_prior = np.asarray(P_prior)
     S = float((C_a @ P_prior @ C_a.T)[0, 0]) + R
     return (P_prior @ C_a.T) / S
-
-
-def kalman_recursion(Phi_a, C_a, Q, R: float, P0: float, steps: int) -> np.ndarray:
-    """Gains K(1..steps) of the time-varying filter, eq. 35, from P(0) = P0 I.
-
-    Returns an array (steps, n+1, 1). The a-posteriori covariance is
-    P(k) = P1(k) - K(k) C P1(k) with P1(k) = Phi_a P(k-1) Phi_a' + Q.
-    """
-    m = Phi_a.shape[0]
-    P = P0 * np.eye(m)
-    gains = np.empty((steps, m, 1))
-    for k in range(steps):
-        P1 = Phi_a @ P @ Phi_a.T + Q
-        K = filter_gain(P1, C_a, R)
-        P = P1 - K @ (C_a @ P1)
-        gains[k] = K
-    return gains
 
 
 @dataclass(frozen=True)
@@ -158,6 +145,11 @@ class Design:
         return self.spec.sample_time
 
     @property
+    def time_varying(self) -> bool:
+        """True with ``observer.gain: time_varying`` (eq. 35 runs in the controller)."""
+        return self.spec.observer.gain == "time_varying"
+
+    @property
     def L_aug(self) -> np.ndarray:
         """[L 1]: the control law on the augmented state (eq. 32)."""
         return np.hstack([self.L, [[1.0]]])
@@ -165,7 +157,7 @@ class Design:
     # Analysis, computed on first use (code generation needs neither).
     @functools.cached_property
     def margins(self) -> margins_mod.Margins:
-        """Gain and phase margins of the loop broken at the plant input (sec. 6)."""
+        """Gain and phase margins of the loop broken at the plant input (docs/method.md)."""
         return margins_mod.loop_margins(self.discrete, self.Phi_a, self.Gamma_a, self.C_a, self.L_aug,
                                         self.kalman_gain)
 
@@ -177,6 +169,27 @@ class Design:
         return tuple(sorted((complex(np.log(complex(z)) / ts) for z in np.linalg.eigvals(Acl)),
                             key=lambda s: (s.real, s.imag)))
 
+    def to_control(self):
+        """The design as python-control objects (python-control is imported here only).
+
+        Returns a :class:`hcsynth.control.python_control.ControlSystems` with ``plant``
+        (continuous G(s) from U to F), ``plant_d`` (its ZOH G(z)), ``controller`` (D(z)
+        from y to u, negative feedback: u = -D(z) y with r = 0), ``loop``
+        (L(z) = D(z) G(z), broken at the plant input) and ``closed_loop`` (from r to F).
+
+        Examples
+        --------
+        >>> import control
+        >>> from hcsynth import design, load_spec
+        >>> sys = design(load_spec("examples/paper-hc-p5.yaml")).to_control()
+        >>> gm, pm, wcg, wcp = control.margin(sys.loop)
+        >>> round(float(control.dcgain(sys.closed_loop)), 9)
+        1.0
+        """
+        from .python_control import control_systems
+
+        return control_systems(self)
+
 
 def closed_loop_matrix(dp: DiscretePlant, Phi_a, Gamma_a, C_a, L_aug, K) -> np.ndarray:
     """Nominal closed loop (plant and AOB) on the state [x(k); xa(k-1)], r = 0."""
@@ -187,8 +200,29 @@ def closed_loop_matrix(dp: DiscretePlant, Phi_a, Gamma_a, C_a, L_aug, K) -> np.n
 
 
 def design(spec: Spec) -> Design:
-    """Run the pipeline of method.md sec. 2-6 on a validated spec."""
-    lin = linearize(spec.contact, spec.force, source=spec.source)
+    """Linearize, discretize, place the poles and compute the active observer of ``spec``.
+
+    Parameters
+    ----------
+    spec : Spec
+        A validated spec (:func:`hcsynth.load_spec`, :func:`hcsynth.spec_from_dict`).
+
+    Returns
+    -------
+    Design
+        Every number the backends, the simulation and the reports need.
+
+    Examples
+    --------
+    >>> from hcsynth import design, load_spec
+    >>> d = design(load_spec("examples/paper-hc-p5.yaml"))
+    >>> round(d.linearization.K_tilde, 3), round(d.margins.phase_margin_deg, 2)
+    (802.363, 62.98)
+    """
+    try:
+        lin = linearize(spec.contact, spec.force)
+    except EquilibriumError as e:
+        raise DesignError(spec.source, "operating_point.force", str(e)) from None
     plant = continuous_plant(lin, spec.velocity_damping)
     dp = discretize(plant, spec.sample_time)
     ts = spec.sample_time
@@ -205,6 +239,6 @@ def design(spec: Spec) -> Design:
     P = filter_dare(Phi_a, C_a, Q, ob.R)
     K = filter_gain(P, C_a, ob.R)
     return Design(spec=spec, linearization=lin, plant=plant, discrete=dp, poles_s=tuple(spec.poles),
-                  poles_z=poles_z, L=_frozen(L), Lr=Lr, Phi_a=_frozen(Phi_a),
-                  Phi_a_minus_I=_frozen(Da), Gamma_a=_frozen(Gamma_a),
-                  C_a=_frozen(C_a), Q=_frozen(Q), R=ob.R, P_prior=_frozen(P), kalman_gain=_frozen(K))
+                  poles_z=poles_z, L=frozen(L), Lr=Lr, Phi_a=frozen(Phi_a),
+                  Phi_a_minus_I=frozen(Da), Gamma_a=frozen(Gamma_a),
+                  C_a=frozen(C_a), Q=frozen(Q), R=ob.R, P_prior=frozen(P), kalman_gain=frozen(K))

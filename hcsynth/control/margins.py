@@ -1,6 +1,6 @@
-"""Stability margins of the loop broken at the plant input (method.md sec. 6).
+"""Stability margins of the loop broken at the plant input (docs/method.md, "Margins").
 
-The compensator D(z) from y to u is the AOB of sec. 5 with the steady-state gain
+The compensator D(z) from y to u is the AOB with the steady-state gain
 K and the feedback u = -[L 1] xa (r = 0). With w(k) = xa(k-1):
 
     w(k+1) = M w(k) + K y(k),      M = (I - K C_a)(Phi_a - Gamma_a [L 1])

@@ -1,0 +1,41 @@
+"""The C99 backend: ``<name>.h``, ``<name>.c`` and a CMakeLists.txt (templates/c/)."""
+
+from __future__ import annotations
+
+from ..cfamily import step_context
+
+
+class CTarget:
+    name = "c"
+
+    def files(self, name: str) -> list[tuple[str, str]]:
+        """(output file, template) pairs."""
+        return [(f"{name}.h", "c/controller.h.j2"), (f"{name}.c", "c/controller.c.j2"),
+                ("CMakeLists.txt", "c/CMakeLists.txt.j2")]
+
+    def context(self, model) -> dict:
+        prefix = model.name
+        lv = {"real": f"{prefix}_real", "finite": f"{prefix}_finite", "faults": "s->faults", "u": "s->u",
+              "xa": "s->xa[{}]", "K": "s->K[{}]", "gain_frozen": "s->gain_frozen", "nxa": f"{prefix.upper()}_NXA",
+              "bit": {f.name: f"{prefix.upper()}_FAULT_{f.name}" for f in model.faults}}
+        return common_context(model) | {"lv": lv} | step_context(
+            model, state=lambda i: f"s->xa[{i}]", cov=lambda k: f"s->P[{k}]", gain=lambda i: f"s->K[{i}]", u="s->u")
+
+
+def common_context(model) -> dict:
+    """What every C-family template needs besides the step: names, sizes, constants."""
+    lit = model.numeric.literal
+    return {
+        "prefix": model.name,
+        "PREFIX": model.name.upper(),
+        "real": model.numeric.c_type,
+        "precision": model.numeric.name,
+        "n": model.order,
+        "time_varying": model.time_varying,
+        "u_max": None if model.u_max is None else lit(model.u_max),
+        "force_max": None if model.force_max is None else lit(model.force_max),
+        "zero": lit(0.0),
+        "ts": lit(model.sample_time),
+        "sha256": model.spec_sha256,
+        "faults": [(f.name, f.bit, f.text) for f in model.faults],
+    }

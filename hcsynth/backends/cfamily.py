@@ -1,0 +1,168 @@
+"""What every printed backend shares: the template environment, the banner, and the
+printing of the model's straight-line program as C-family expressions.
+
+One jinja2 environment (StrictUndefined, trim_blocks, lstrip_blocks,
+keep_trailing_newline) renders ``templates/<backend>/`` and the macros of
+``templates/common/``. Every generated file opens with a banner: hcsynth's version, the
+template, the spec's file name and SHA-256, the design's key numbers, and the SHA-256
+of the file's body, so edits can be detected. No timestamp: the same spec regenerates
+byte-identical files.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import re
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import jinja2
+
+from ..lower.program import Program, Term, tree
+
+BANNER_END = " * end of banner\n */\n"
+
+
+def template_dir() -> Path:
+    """$HCSYNTH_TEMPLATES, else ``templates/`` of a checkout, else the installed copy."""
+    env = os.environ.get("HCSYNTH_TEMPLATES")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve().parents[2] / "templates"
+    if (here / "c").is_dir():
+        return here
+    return Path(str(resources.files("hcsynth"))) / "templates"
+
+
+@functools.lru_cache(maxsize=4)
+def _environment(folder: str) -> jinja2.Environment:
+    return jinja2.Environment(loader=jinja2.FileSystemLoader(folder), undefined=jinja2.StrictUndefined,
+                              trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True, autoescape=False)
+
+
+def environment() -> jinja2.Environment:
+    """The one template environment (per template folder)."""
+    return _environment(str(template_dir()))
+
+
+def c_expr(terms, var, lit) -> str:
+    """Print a sum in the order of :func:`hcsynth.lower.program.tree`, parenthesized, exactly
+    as the Python reference evaluates it. ``a + (-c)*x`` is printed ``a - c*x``: the same
+    number in IEEE arithmetic (x - y is x + (-y), and (-c)*x is -(c*x))."""
+
+    def leaf(t, positive: bool = False) -> str:
+        c = abs(t.coef) if positive else t.coef
+        if t.a is None:
+            return lit(c)
+        factors = "*".join([var(t.a)] + ([var(t.b)] if t.b else []))
+        if c == 1.0:
+            return factors
+        if c == -1.0:
+            return "-" + factors
+        return f"{lit(c)}*{factors}"
+
+    def node(n, top: bool = False) -> str:
+        if isinstance(n, Term):
+            return leaf(n)
+        left, right = n
+        if isinstance(right, Term) and right.coef < 0:
+            text = f"{node(left)} - {leaf(right, positive=True)}"
+        else:
+            text = f"{node(left)} + {node(right)}"
+        return text if top else f"({text})"
+
+    return node(tree(tuple(terms)), top=True)
+
+
+@dataclass(frozen=True)
+class Statement:
+    name: str
+    expr: str
+
+
+def statements(assigns, var, lit) -> list[Statement]:
+    """The assignments as C-family statements (``var`` maps a program name to an lvalue)."""
+    one = lit(1.0)
+    return [Statement(a.target, f"{one} / {var(a.terms[0].a)}" if a.recip else c_expr(a.terms, var, lit))
+            for a in assigns]
+
+
+def step_context(model, state, cov, gain, u: str) -> dict:
+    """The program and its commits as a C-family backend prints them.
+
+    ``state(i)``, ``cov(k)`` and ``gain(i)`` give the lvalues of xa[i], packed P[k] and the
+    stored gain K[i]; ``u`` that of the last applied command.
+    """
+    prog: Program = model.program
+    lit = model.numeric.literal
+    m = model.augmented
+    pidx = {name: k for k, name in enumerate(prog.cov_state)}
+    gains = set(prog.gains)
+
+    def var(name: str) -> str:  # the gains K{i} are locals of the covariance block
+        if name.startswith("xa"):
+            return state(int(name[2:]))
+        if name in pidx:
+            return cov(pidx[name])
+        return u if name == "u" else name
+
+    def var_frozen(name: str) -> str:  # once frozen, the gains are the stored ones
+        return gain(int(name[1:])) if name in gains else var(name)
+
+    return {
+        "statements": statements(prog.assigns, var, lit),
+        "statements_frozen": statements(prog.assigns, var_frozen, lit),
+        "cov_statements": statements(prog.covariance, var, lit),
+        "commits": [(state(i), name) for i, name in enumerate(prog.next_state)],
+        "cov_commits": [(cov(k), name) for k, name in enumerate(prog.cov_next)],
+        "gain_commits": [(gain(i), name) for i, name in enumerate(prog.gains)],
+        "checks": list(prog.next_state),
+        "command": prog.command,
+        "np": len(prog.cov_state),
+        "cov_init": [(cov(k), lit(v)) for k, (_, v) in enumerate(model.initial_covariance)],
+        "initial_weights": [(i, lit(w)) for i, w in enumerate(model.initial_weights) if i > 0 and w != 0.0],
+        "m": m,
+    }
+
+
+def render(target, model, spec_file: str) -> dict[str, str]:
+    """Render ``target``'s files for ``model``: {file name: text}. Pure: nothing is written."""
+    env = environment()
+    ctx = target.context(model)
+    out = {}
+    for fname, tmpl in target.files(model.name):
+        body = env.get_template(tmpl).render(**ctx)
+        head = banner(env, model, tmpl, body, spec_file)
+        out[fname] = (_hash_comments(head) if fname == "CMakeLists.txt" else head) + body
+    return out
+
+
+def banner(env, model, template: str, body: str, spec_file: str) -> str:
+    digest = hashlib.sha256(body.encode()).hexdigest()
+    return env.get_template("banner.j2").render(template=template, content_sha256=digest, spec_file=spec_file,
+                                                **model.banner)
+
+
+def _hash_comments(c_banner: str) -> str:
+    """The C banner as '#' comments (CMake)."""
+    lines = c_banner.splitlines()[1:-1]  # drop "/*" and " */"
+    return "".join("#" + line[2:].rstrip() + "\n" if line.startswith(" *") else "#\n" for line in lines)
+
+
+_ENDS = (BANNER_END, "# end of banner\n")
+_CONTENT_ANY = re.compile(r"^(?: \*|#) content sha256: ([0-9a-f]{64})$", re.M)
+
+
+def edited(text: str) -> bool | None:
+    """True if a generated file's body no longer matches its banner hash; None if no banner."""
+    end = next((e for e in _ENDS if e in text), None)
+    if end is None:
+        return None
+    head, body = text.split(end, 1)
+    m = _CONTENT_ANY.search(head)
+    if m is None:
+        return None
+    return hashlib.sha256(body.encode()).hexdigest() != m.group(1)

@@ -1,0 +1,21 @@
+"""The C++17/Eigen backend: a header-only class over fixed-size Eigen types
+(templates/eigen/). Its step prints the same program as the C target, so it too equals
+the Python reference to the last bit."""
+
+from __future__ import annotations
+
+from ..c import common_context
+from ..cfamily import step_context
+
+
+class EigenTarget:
+    name = "eigen"
+
+    def files(self, name: str) -> list[tuple[str, str]]:
+        return [(f"{name}.hpp", "eigen/controller.hpp.j2"), ("CMakeLists.txt", "eigen/CMakeLists.txt.j2")]
+
+    def context(self, model) -> dict:
+        lv = {"real": "Real", "finite": "finite", "faults": "faults_", "u": "u_", "xa": "xa_({})", "K": "K_({})",
+              "gain_frozen": "gain_frozen_", "nxa": "NXA", "bit": {f.name: f"FAULT_{f.name}" for f in model.faults}}
+        return common_context(model) | {"lv": lv} | step_context(
+            model, state=lambda i: f"xa_({i})", cov=lambda k: f"P_({k})", gain=lambda i: f"K_({i})", u="u_")

@@ -1,0 +1,158 @@
+"""The Python backend: the controller model evaluated, one sample at a time or on a batch.
+
+One interpreter (:func:`evaluate`) runs the straight-line program on Python/numpy
+scalars or on numpy arrays (one element per closed loop), forming every sum in the
+order of :func:`hcsynth.lower.program.tree`, exactly as the printed C parenthesizes
+it: the scalar reference agrees with the compiled C bit for bit, and so does every
+element of a batch. One routine (:meth:`PythonController.step`) applies the model's
+safety rules (see :mod:`hcsynth.lower.model`) to scalars and arrays alike.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...lower.model import FAULT, ControllerModel
+from ...lower.program import Assign, Term, tree
+
+
+def compile_program(assigns: tuple[Assign, ...], real) -> list:
+    """The assignments as (target, recip, tree of leaves) for :func:`evaluate`.
+
+    A leaf is ("L", coefficient, unit, a, b): its value is coefficient * a * b, with the
+    multiply by a unit coefficient (+-1) folded into a sign.
+    """
+    def build(node):
+        if isinstance(node, Term):
+            return ("L", real(node.coef), abs(node.coef) == 1.0, node.a, node.b)
+        return ("+", build(node[0]), build(node[1]))
+
+    return [(a.target, a.recip, a.terms[0].a if a.recip else build(tree(a.terms))) for a in assigns]
+
+
+def _value(node, env):
+    if node[0] == "+":
+        return _value(node[1], env) + _value(node[2], env)
+    _, c, unit, a, b = node
+    if a is None:
+        return c
+    val = env[a] if unit else c * env[a]
+    if unit and c < 0:
+        val = -val
+    return val if b is None else val * env[b]
+
+
+def evaluate(code: list, env: dict, one=1.0) -> None:
+    """Run a compiled straight-line program on ``env`` (scalars, or arrays for a batch)."""
+    for target, recip, node in code:
+        env[target] = one / env[node] if recip else _value(node, env)
+
+
+def _pick(cond, a, b):
+    """np.where for one closed loop: the chosen value itself, its type kept."""
+    return a if cond else b
+
+
+class PythonController:
+    """The model's controller in Python: the reference of every compiled backend.
+
+    Parameters
+    ----------
+    model : ControllerModel
+    batch : int, optional
+        Run ``batch`` closed loops at once (numpy arrays of the model's dtype); by
+        default one, on scalars.
+
+    The interface is the generated C's: ``init(y0)``, ``step(y, r) -> u``, ``faults``,
+    ``active_state``.
+    """
+
+    def __init__(self, model: ControllerModel, batch: int | None = None):
+        self.model = model
+        num = model.numeric
+        self.batch = batch
+        prog = model.program
+        self._code = compile_program(prog.assigns, num.scalar)
+        self._cov_code = compile_program(prog.covariance, num.scalar)
+        self._one = num.scalar(1.0)
+        self._pick = _pick if batch is None else np.where
+        self._all = bool if batch is None else np.all
+        if batch is None:
+            self._cast = num.scalar
+        else:
+            self._cast = lambda v: np.broadcast_to(num.array(v), (batch,)).copy()
+        self.u_max = None if model.u_max is None else num.scalar(model.u_max)
+        self.force_max = None if model.force_max is None else num.scalar(model.force_max)
+        self.state: dict = {}
+        self.P: dict = {}
+        self.K: dict = {}
+        self.gain_frozen = False
+        self.u = self._cast(0.0)
+        self.faults = 0
+
+    def init(self, y0) -> None:
+        """xa(0) = w y0 in the controller's precision; u = 0; faults cleared (a non-finite
+        y0 counts as 0 and sets NONFINITE_INPUT)."""
+        y0 = self._cast(y0)
+        fin = np.isfinite(y0)
+        y0 = self._pick(fin, y0, self._cast(0.0))
+        self.faults = self._pick(fin, 0, FAULT["NONFINITE_INPUT"])
+        real = self.model.numeric.scalar
+        self.state = {f"xa{i}": (y0 if w == 1.0 else real(w) * y0) for i, w in enumerate(self.model.initial_weights)}
+        self.P = {k: self._cast(v) for k, v in self.model.initial_covariance}
+        self.K = {k: self._cast(0.0) for k in self.model.program.gains}
+        self.gain_frozen = False if self.batch is None else np.zeros(self.batch, bool)
+        self.u = self._cast(0.0)
+
+    def _covariance(self):
+        """(gain, next covariance) of eq. 35; the stored ones where P is at its fixed point."""
+        prog = self.model.program
+        if not prog.covariance or self._all(self.gain_frozen):
+            return dict(self.K), dict(self.P)
+        env = dict(self.P)
+        evaluate(self._cov_code, env, self._one)
+        pick, frozen = self._pick, self.gain_frozen
+        return ({g: pick(frozen, self.K[g], env[g]) for g in prog.gains},
+                {c: pick(frozen, self.P[c], env[n]) for c, n in zip(prog.cov_state, prog.cov_next)})
+
+    def step(self, y, r):
+        """One sample: the applied command u(k), never NaN or Inf."""
+        prog = self.model.program
+        pick = self._pick
+        y, r = self._cast(y), self._cast(r)
+        with np.errstate(all="ignore"):
+            gain, P_next = self._covariance()
+            env = dict(self.state)
+            env.update(gain)
+            env["y"], env["r"], env["u"] = y, r, self.u
+            evaluate(self._code, env, self._one)
+            v = env[prog.command]
+            nxt = [env[k] for k in prog.next_state]
+            # the safety rules of hcsynth.lower.model, in their order
+            inputs_ok = np.isfinite(y) & np.isfinite(r)
+            ok = inputs_ok & np.isfinite(v)
+            for a in nxt:
+                ok = ok & np.isfinite(a)
+            bits = pick(inputs_ok, 0, FAULT["NONFINITE_INPUT"]) | pick(inputs_ok & ~ok, FAULT["NUMERIC"], 0)
+            if self.force_max is not None:
+                bits = bits | pick(inputs_ok & (y > self.force_max), FAULT["FORCE_LIMIT"], 0)
+            if self.u_max is not None:
+                high, low = ok & (v > self.u_max), ok & (v < -self.u_max)
+                bits = bits | pick(high | low, FAULT["SATURATED"], 0)
+                v = pick(high, self.u_max, pick(low, -self.u_max, v))
+        self.faults = self.faults | bits
+        if prog.covariance:  # an exact fixed point of eq. 35 freezes the gain
+            fixed = ok
+            for c in self.P:
+                fixed = fixed & (P_next[c] == self.P[c])
+            self.gain_frozen = self.gain_frozen | fixed
+            self.P = {c: pick(ok, P_next[c], self.P[c]) for c in self.P}
+            self.K = {g: pick(ok, gain[g], self.K[g]) for g in gain}
+        self.state = {k: pick(ok, x, self.state[k]) for k, x in zip(prog.state, nxt)}
+        self.u = pick(ok, v, self.u)
+        return self.u
+
+    @property
+    def active_state(self):
+        """The active state p (the last component of the augmented estimate)."""
+        return self.state[f"xa{self.model.order}"]

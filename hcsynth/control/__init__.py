@@ -1,0 +1,1 @@
+"""Control: the plant and its ZOH, pole placement, the active observer, margins."""

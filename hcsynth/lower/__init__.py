@@ -1,0 +1,1 @@
+"""Lowering: a Design becomes one ControllerModel (program, start, safety rules, constants)."""

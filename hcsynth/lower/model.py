@@ -1,0 +1,157 @@
+"""The controller model: a Design lowered once, for every backend to print or run.
+
+:func:`lower` turns a :class:`~hcsynth.control.design.Design` and a numeric type into a
+:class:`ControllerModel`: the straight-line program of one sample, the initial state and
+covariance, the safety rules as data, the constants and the facts of the banner.
+Every consumer (the Python reference and batch, the C and Eigen printers, verify, the
+firmware harness, the benchmarks) reads this one object and re-derives nothing.
+
+The safety rules (docs/method.md, "Safety rules"), in the order every backend applies
+them to a sample whose program has been evaluated:
+
+1. a non-finite y or r: ``NONFINITE_INPUT``; the sample is discarded (state kept, the
+   last command returned);
+2. otherwise a non-finite command or new state (overflow): ``NUMERIC``, discarded the
+   same way; ``FORCE_LIMIT`` is still checked on the finite y;
+3. y above ``force_max``: ``FORCE_LIMIT`` (the sample is used);
+4. the command beyond +-``u_max``: clamped, ``SATURATED``; the clamped command is the
+   one the observer predicts with next sample.
+
+Fault bits are sticky from ``init`` on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .. import __version__
+from .numeric import Numeric, numeric
+from .program import Program, packed, program
+
+
+@dataclass(frozen=True)
+class FaultBit:
+    name: str
+    bit: int
+    text: str
+
+
+FAULTS = (
+    FaultBit("NONFINITE_INPUT", 1, "y or r was NaN or infinite: sample ignored, last command returned"),
+    FaultBit("FORCE_LIMIT", 2, "measured force above limits.force_max"),
+    FaultBit("SATURATED", 4, "command clamped to +-limits.u_max"),
+    FaultBit("NUMERIC", 8, "non-finite result discarded: state kept, last command returned"),
+)
+FAULT = {f.name: f.bit for f in FAULTS}
+
+
+@dataclass(frozen=True)
+class ControllerModel:
+    """One controller, lowered: what every backend prints or evaluates.
+
+    ``initial_weights`` give xa(0) = w y0; ``initial_covariance`` the packed P(0) of the
+    time-varying gain (empty otherwise). ``u_max`` and ``force_max`` are None when the
+    spec sets no limit. ``design`` is kept for the consumers that simulate the plant.
+    """
+
+    name: str
+    numeric: Numeric
+    order: int  # n: plant states (the augmented state has n + 1)
+    program: Program
+    time_varying: bool
+    initial_weights: tuple[float, ...]
+    initial_covariance: tuple[tuple[str, float], ...]
+    u_max: float | None
+    force_max: float | None
+    faults: tuple[FaultBit, ...]
+    sample_time: float
+    spec_sha256: str
+    banner: dict
+    design: object
+
+    @property
+    def augmented(self) -> int:
+        return self.order + 1
+
+
+def initial_weights(d) -> tuple[float, ...]:
+    """xa(0) = weights * y0.
+
+    ``observer.initial_state: zero`` (the default): [1, 0, ..., 0]. ``rest``: the plant
+    at rest at force y0 with U = 0: in observable canonical form A x = 0 with x1 = y0
+    gives x(i+1) = a_i y0 (den = s^n + a1 s^(n-1) + ...), p = 0. For Kelvin-Boltzmann
+    x2 = (Kv + 1/gamma) y0, far from the zero start's 0.
+    """
+    m = d.order + 1
+    w = [0.0] * m
+    w[0] = 1.0
+    if d.spec.observer.initial_state == "rest":
+        a = d.plant.den[1:]
+        for i in range(1, d.order):
+            w[i] = float(a[i - 1])
+    return tuple(w)
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.6g}"
+
+
+def _pole(p: complex) -> str:
+    return _fmt(p.real) if p.imag == 0 else f"{_fmt(p.real)}{p.imag:+.6g}j"
+
+
+def banner_facts(d, num: Numeric) -> dict:
+    """The design's facts every generated file's banner shows."""
+    spec = d.spec
+    c, ob, lim = spec.contact, spec.observer, spec.limits
+    params = ", ".join(f"{k} = {_fmt(v)}" for k, v in c.params.items())
+    return {
+        "version": __version__,
+        "model": f"{c.model} ({params})" + (", damping x^(beta-1)" if c.damping_exponent != "beta" else ""),
+        "force": _fmt(spec.force),
+        "poles": ", ".join(_pole(p) for p in spec.poles),
+        "observer": f"Qx = {_fmt(ob.Qx)}, Qp = {_fmt(ob.Qp)}, R = {_fmt(ob.R)}, gain = {ob.gain}"
+                    + (f", P0 = {_fmt(ob.P0)}" if d.time_varying else ""),
+        "ts": _fmt(spec.sample_time),
+        "kv": _fmt(spec.velocity_damping),
+        "limits": ("none (no saturation, no force fault)" if lim.u_max is None and lim.force_max is None else
+                   f"u_max = {'none' if lim.u_max is None else _fmt(lim.u_max)}, "
+                   f"force_max = {'none' if lim.force_max is None else _fmt(lim.force_max)}"),
+        "precision": num.name,
+        "sha256": spec.sha256(),
+    }
+
+
+def lower(d, precision: "str | Numeric | None" = None) -> ControllerModel:
+    """Lower design ``d`` to a controller in ``precision`` (default: ``codegen.precision``).
+
+    The precision is a property of the lowered controller, not of the spec: a float
+    controller of a double spec carries the spec's own SHA-256.
+
+    Parameters
+    ----------
+    d : Design
+    precision : "double", "float" or a Numeric, optional
+
+    Returns
+    -------
+    ControllerModel
+
+    Examples
+    --------
+    >>> from hcsynth import design, load_spec, lower
+    >>> model = lower(design(load_spec("examples/paper-hc-p5.yaml")), "float")
+    >>> model.numeric.c_type, model.order, model.u_max, model.time_varying
+    ('float', 2, 50.0, False)
+    """
+    num = numeric(precision or d.spec.precision)
+    prog = program(d)
+    m = d.order + 1
+    cov = ()
+    if d.time_varying:
+        cov = tuple((packed(i, j), d.spec.observer.P0 if i == j else 0.0) for i in range(m) for j in range(i, m))
+    lim = d.spec.limits
+    return ControllerModel(name=d.spec.name, numeric=num, order=d.order, program=prog, time_varying=d.time_varying,
+                           initial_weights=initial_weights(d), initial_covariance=cov, u_max=lim.u_max,
+                           force_max=lim.force_max, faults=FAULTS, sample_time=d.sample_time,
+                           spec_sha256=d.spec.sha256(), banner=banner_facts(d, num), design=d)

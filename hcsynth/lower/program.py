@@ -1,0 +1,215 @@
+"""The AOB sample as straight-line arithmetic (docs/method.md, "The straight-line step").
+
+One sample k, in this order:
+
+1. predict  xa_pred = Phi_a xa(k-1) + Gamma_a u(k-1)       (u: the command applied)
+2. correct  xa(k)   = xa_pred + K (y(k) - C_a xa_pred)        (filter form)
+3. control  u(k)    = Lr r(k) - [L 1] xa(k)
+
+:func:`program` turns a :class:`~hcsynth.control.design.Design` into a list of
+assignments whose right-hand sides are sums of products, with every exactly-zero term
+dropped and every unit factor folded away. Every backend evaluates or prints exactly
+these assignments, each sum in the order of :func:`tree`, so the Python reference and
+the compiled controllers agree bit for bit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+@dataclass(frozen=True)
+class Term:
+    """coef * a * b; ``a`` and ``b`` are variable names or None (a constant term)."""
+
+    coef: float
+    a: str | None = None
+    b: str | None = None
+
+
+@dataclass(frozen=True)
+class Assign:
+    """target = sum of terms (left to right), or target = 1 / terms[0].a when ``recip``."""
+
+    target: str
+    terms: tuple[Term, ...]
+    recip: bool = False
+
+
+@dataclass(frozen=True)
+class Program:
+    """Straight-line arithmetic of one sample.
+
+    ``state`` lists the augmented estimate ``xa{i}`` and ``next_state`` the
+    variables holding it after the sample; ``command`` is the unsaturated command.
+    Inputs are ``y`` and ``r``; ``u`` is the last applied command.
+
+    With the time-varying gain, ``covariance`` is eq. 35 on its own: from the packed
+    covariance ``cov_state`` (``P{i}_{j}``) it computes the gain ``gains``
+    (``K{i}``, read by ``assigns``) and the next covariance ``cov_next``. It does not
+    depend on the measurements, and reaches an exact floating-point fixed point after a
+    few thousand samples; from then on the step uses the stored gain and skips it,
+    with the same numbers as before (see ReferenceController.step).
+    """
+
+    assigns: tuple[Assign, ...]
+    state: tuple[str, ...]
+    next_state: tuple[str, ...]
+    command: str
+    covariance: tuple[Assign, ...] = ()
+    cov_state: tuple[str, ...] = ()
+    cov_next: tuple[str, ...] = ()
+    gains: tuple[str, ...] = ()
+
+    def operation_count(self) -> dict:
+        """Multiplies, adds (and subtracts) and divides of one sample (eq. 35 included)."""
+        mul = add = div = 0
+        for a in self.assigns + self.covariance:
+            if a.recip:
+                div += 1
+                continue
+            for t in a.terms:
+                mul += (t.coef not in (1.0, -1.0)) + (t.a is not None and t.b is not None)
+            add += len(a.terms) - 1
+            add += a.terms[0].coef == -1.0 and len(a.terms) == 1  # a lone negation counts as one
+        return {"mul": mul, "add": add, "div": div}
+
+
+def _lin(pairs) -> tuple[Term, ...]:
+    """Terms from (coef, a[, b]) tuples, dropping exact zeros."""
+    out = []
+    for p in pairs:
+        coef, a, b = (tuple(p) + (None, None))[:3]
+        if coef != 0.0:
+            out.append(Term(float(coef), a, b))
+    return tuple(out)
+
+
+def packed(i: int, j: int) -> str:
+    """The name of entry (i, j) of the packed upper triangle of P."""
+    return f"P{min(i, j)}_{max(i, j)}"
+
+
+def program(d) -> Program:
+    """The straight-line sample of design ``d`` (steady-state or time-varying gain).
+
+    Products with Phi_a are written in delta form, xa + ((Phi_a - I) xa + ...): at
+    1 kHz Phi_a is within 1e-4 of I, and rounding Phi_a itself to float would move
+    exp(-Kv Ts) - 1 by about 0.1 %; its delta keeps full relative precision.
+    """
+    n = d.order
+    m = n + 1
+    D, Gamma = d.Phi_a_minus_I, d.discrete.Gamma[:, 0]  # D = Phi_a - I
+    out: list[Assign] = []
+    state = [f"xa{i}" for i in range(m)]
+    next_state = [f"xn{i}" for i in range(m)]
+    time_varying = d.time_varying
+
+    def plus(target: str, base: str, pairs) -> None:
+        """target = base + (sum of pairs), the sum formed first."""
+        terms = _lin(pairs)
+        if len(terms) <= 1:
+            out.append(Assign(target, (Term(1.0, base),) + terms))
+        else:
+            out.append(Assign(f"d{target}", terms))
+            out.append(Assign(target, (Term(1.0, base), Term(1.0, f"d{target}"))))
+
+    main = out
+    cov: list[Assign] = []
+    if time_varying:  # eq. 35 on the packed upper triangle of P, before the correction
+        out = cov
+        for i in range(m):  # T = Phi_a P = P + D P
+            for k in range(m):
+                plus(f"T{i}_{k}", packed(i, k), ((D[i, l], packed(l, k)) for l in range(m)))
+        for i in range(m):  # P1 = T Phi_a' + Q = T + T D' + Q  (upper triangle)
+            for j in range(i, m):
+                plus(f"S{i}_{j}", f"T{i}_{j}", [(D[j, l], f"T{i}_{l}") for l in range(m)] + [(d.Q[i, j], None)])
+        out.append(Assign("den", _lin([(1.0, "S0_0"), (d.R, None)])))
+        out.append(Assign("den_inv", (Term(1.0, "den"),), recip=True))
+        for i in range(m):
+            out.append(Assign(f"K{i}", _lin([(1.0, f"S0_{i}", "den_inv")])))
+        for i in range(m):  # P = P1 - K C_a P1
+            for j in range(i, m):
+                out.append(Assign(f"Pn{i}_{j}", _lin([(1.0, f"S{i}_{j}"), (-1.0, f"K{i}", f"S0_{j}")])))
+        out = main
+
+    if not time_varying:
+        # Steady-state gain: predict, correct and control folded into one step from the old
+        # state (one_step), so that xa(k) and u(k) are each one short sum of (xa(k-1),
+        # u(k-1), y, r): the same numbers as predict -> innovation -> correction -> control,
+        # with a loop-carried chain of one multiply and a tree of adds instead of four
+        # dependent stages.
+        # The measurement enters as e0 = y - xa0, the innovation before the prediction: y and
+        # xa0 are close, so their difference is exact, and no large terms cancel in float.
+        # The active state's column of Mv equals ga, so p and u enter as w = p + u; and
+        # [L 1] (I + Mv) has 1 + [L 1] ga there: -c p - c_u u = -p - c_u w.
+        K = d.kalman_gain
+        Mv, ga, c_x, c_u, c_e = one_step(d)
+        out.append(Assign("w", _lin([(1.0, f"xa{n}"), (1.0, "u")])))
+        out.append(Assign("e0", _lin([(1.0, "y"), (-1.0, "xa0")])))
+        for i in range(m):
+            plus(f"xn{i}", f"xa{i}", [(Mv[i, j], f"xa{j}") for j in range(n)] + [(ga[i], "w"), (K[i, 0], "e0")])
+        out.append(Assign("v", _lin([(d.Lr, "r")] + [(-c_x[j], f"xa{j}") for j in range(n)]
+                                    + [(-1.0, f"xa{n}"), (-c_e, "e0"), (-c_u, "w")])))
+        return Program(assigns=_prune(out, set(next_state) | {"v"}), state=tuple(state),
+                       next_state=tuple(next_state), command="v")
+
+    # Time-varying gain: 1. predict, x + ((Phi - I) x + Gamma (p + u)), the active state kept
+    out.append(Assign("w", _lin([(1.0, f"xa{n}"), (1.0, "u")])))
+    pred = []
+    for i in range(n):
+        plus(f"xp{i}", f"xa{i}", [(D[i, j], f"xa{j}") for j in range(n)] + [(Gamma[i], "w")])
+        pred.append(f"xp{i}")
+    pred.append(f"xa{n}")
+    # 2. correct with the innovation y - C_a xa_pred (C_a = [1 0 ... 0]: the first state is F)
+    out.append(Assign("e", _lin([(1.0, "y"), (-1.0, pred[0])])))
+    for i in range(m):
+        out.append(Assign(f"xn{i}", _lin([(1.0, pred[i]), (1.0, f"K{i}", "e")])))
+    # 3. control: Lr r - [L 1] xa
+    L = d.L_aug[0]
+    out.append(Assign("v", _lin([(d.Lr, "r")] + [(-L[i], f"xn{i}") for i in range(m)])))
+    pairs = [(i, j) for i in range(m) for j in range(i, m)]
+    cov_next = tuple(f"Pn{i}_{j}" for i, j in pairs)
+    gains = tuple(f"K{i}" for i in range(m))
+    return Program(assigns=_prune(out, set(next_state) | {"v"}), state=tuple(state),
+                   next_state=tuple(next_state), command="v",
+                   covariance=_prune(cov, set(cov_next) | set(gains)),
+                   cov_state=tuple(packed(i, j) for i, j in pairs), cov_next=cov_next, gains=gains)
+
+
+def one_step(d):
+    """The steady-state step from the old state (see :func:`program`).
+
+    With e0 = y - xa0:  xa(k) = xa + (Mv xa + ga u + K e0),  u(k) = Lr r - c_x xa - c_u u - c_e e0,
+    Mv = (Phi_a - I) - K C_a (Phi_a - I), ga = (I - K C_a) Gamma_a, c_x = [L 1] (I + Mv),
+    c_u = [L 1] ga, c_e = [L 1] K. Returns (Mv, ga, c_x, c_u, c_e).
+    """
+    K = d.kalman_gain
+    D = d.Phi_a_minus_I
+    Mv = D - K @ (d.C_a @ D)
+    ga = (d.Gamma_a - K * d.Gamma_a[0, 0])[:, 0]
+    La = d.L_aug
+    c_x = (La + La @ Mv)[0]
+    return Mv, ga, c_x, float((La @ ga[:, None])[0, 0]), float((La @ K)[0, 0])
+
+
+def _prune(assigns: list[Assign], outputs: set[str]) -> tuple[Assign, ...]:
+    """Drop assignments nothing reads (e.g. T entries met only by zero entries of Phi_a - I)."""
+    live = set(outputs)
+    kept = []
+    for a in reversed(assigns):
+        if a.target in live:
+            kept.append(a)
+            live.update(v for t in a.terms for v in (t.a, t.b) if v is not None)
+    return tuple(reversed(kept))
+
+
+def tree(terms: tuple) -> tuple:
+    """The order in which a sum is formed: a balanced binary tree, left half first.
+
+    ((t0 + t1) + t2) + (t3 + t4) for five terms: the depth, and with it the latency of
+    the sum, grows as log2 of its length. The C printer parenthesizes exactly this tree.
+    """
+    if len(terms) == 1:
+        return terms[0]
+    mid = (len(terms) + 1) // 2
+    return (tree(terms[:mid]), tree(terms[mid:]))

@@ -1,0 +1,58 @@
+"""Small numerical building blocks shared by the stages: read-only arrays, the matrix
+exponential in delta form (docs/method.md, "Plant and ZOH")."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+
+def frozen(a) -> np.ndarray:
+    """A float copy of ``a`` that cannot be written (designs are immutable)."""
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def expm_minus_identity(M) -> ca.DM:
+    """expm(M) - I, accurate even where expm(M) is close to I (fast sampling).
+
+    Matrix exponential in CasADi by scaling and squaring of the Taylor series
+    (eq. 26): ``casadi.expm`` needs a plugin the PyPI wheel lacks. M is scaled by 2^-s
+    so that its infinity norm is at most 1/2; D = sum_{k>=1} X^k / k! is summed to
+    order 20 (truncation below 1e-25 relative) and squared s times as
+    (I + D)^2 - I = 2 D + D^2, never forming I + D, so entries like
+    exp(-Kv Ts) - 1 keep their relative accuracy.
+    """
+    M = ca.DM(M)
+    n = M.shape[0]
+    norm = float(ca.norm_inf(M))
+    s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0 else 0
+    X = M / 2.0**s
+    D = ca.DM.zeros(n, n)
+    term = ca.DM.eye(n)
+    for k in range(1, 21):
+        term = ca.mtimes(term, X) / k
+        D = D + term
+    for _ in range(s):
+        D = 2 * D + ca.mtimes(D, D)
+    return D
+
+
+def zoh(A, B, sample_time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Zero-order hold: expm([[A, B], [0, 0]] Ts) = [[Phi, Gamma], [0, I]].
+
+    The one discretization of hcsynth: the design plant and the simulated robot axis
+    both use it. Returns Phi, Gamma and Phi - I (the latter accurate to its own
+    relative precision).
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    D = np.array(expm_minus_identity(M * sample_time))
+    return np.eye(n) + D[:n, :n], D[:n, n:], D[:n, :n]

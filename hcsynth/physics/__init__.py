@@ -1,0 +1,1 @@
+"""Physics: the contact laws, their equilibrium and linearization, the robot axis."""

@@ -1,0 +1,132 @@
+"""The contact laws: one definition each (docs/method.md, "Contact laws").
+
+Every law is split as ``lag * dF/dt + F = rhs(x, xd)``; the algebraic laws have no lag.
+``rhs`` is written with ``+``, ``*`` and ``**`` only, so the one expression builds the
+CasADi law (linearization, printed C) and evaluates numpy arrays or Python floats
+(simulation, batch, identification) alike.
+
+As a simulated tissue a law never pulls: :func:`tissue_force` is
+``F = max(0, law)`` for ``x > 0`` and ``F = 0`` otherwise, and ``x^beta`` is never
+evaluated at ``x < 0``. It is written once over an operations table, so numpy and
+CasADi (hence the firmware's C) compute the same thing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Callable, Mapping
+
+import casadi as ca
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Law:
+    """One contact law: its parameters, its right-hand side and its time constant.
+
+    ``rhs(p, x, xd, damping_exponent)`` is ``static + damping``; ``lag`` names the
+    parameter multiplying dF/dt (None for the algebraic laws). ``designable`` is False
+    for Maxwell, which has no static stiffness.
+    """
+
+    name: str
+    parameters: tuple[str, ...]
+    rhs: Callable
+    lag: str | None = None
+    designable: bool = True
+
+    @property
+    def plant_order(self) -> int:
+        """Order of the plant U -> F designed on this law (2, or 3 with a lag)."""
+        return 3 if self.lag else 2
+
+
+def _hc_power(p, damping_exponent: str):
+    return p["beta"] if damping_exponent == "beta" else p["beta"] - 1.0
+
+
+LAWS: Mapping[str, Law] = MappingProxyType({
+    "elastic": Law("elastic", ("K",), lambda p, x, xd, de="beta": p["K"] * x),
+    "maxwell": Law("maxwell", ("b", "alpha"), lambda p, x, xd, de="beta": p["b"] * xd, lag="alpha",
+                   designable=False),
+    "kelvin_voigt": Law("kelvin_voigt", ("K", "b"), lambda p, x, xd, de="beta": p["K"] * x + p["b"] * xd),
+    # eq. 5; eq. 40's F-double-dot is dF/dt
+    "kelvin_boltzmann": Law("kelvin_boltzmann", ("K", "eta", "gamma"),
+                            lambda p, x, xd, de="beta": p["K"] * x + p["eta"] * xd, lag="gamma"),
+    # x^beta damping (Table 1, eq. 39); eq. 6's x^(beta-1) only on request
+    "hunt_crossley": Law("hunt_crossley", ("K", "lambda", "beta"),
+                         lambda p, x, xd, de="beta": p["K"] * x ** p["beta"]
+                         + p["lambda"] * x ** _hc_power(p, de) * xd),
+})
+
+#: parameter names of each law
+MODEL_PARAMETERS: Mapping[str, tuple[str, ...]] = MappingProxyType({k: v.parameters for k, v in LAWS.items()})
+MAXWELL_REASON = ("maxwell has no static stiffness (F -> 0 at constant x): a constant force set-point cannot be "
+                  "held, so no controller can be designed on it; design on kelvin_voigt, kelvin_boltzmann, "
+                  "hunt_crossley or elastic (maxwell stays available as a law to identify)")
+DAMPING_EXPONENTS = ("beta", "beta_minus_1")
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A contact law and its parameters."""
+
+    model: str
+    params: Mapping[str, float]
+    damping_exponent: str = "beta"  # Hunt-Crossley only: x^beta (default) or x^(beta-1), eq. 6
+
+    def __getitem__(self, key: str) -> float:
+        return self.params[key]
+
+    @property
+    def law(self) -> Law:
+        return LAWS[self.model]
+
+    @property
+    def lag(self) -> float:
+        """The time constant of dF/dt [s] (0 for the algebraic laws)."""
+        name = self.law.lag
+        return float(self.params[name]) if name else 0.0
+
+    def as_dict(self) -> dict:
+        d = {"model": self.model, **self.params}
+        if self.model == "hunt_crossley" and self.damping_exponent != "beta":
+            d["damping_exponent"] = self.damping_exponent
+        return d
+
+    def rhs(self, x, xd):
+        """static + damping at (x, xd): floats, numpy arrays or CasADi symbols."""
+        return self.law.rhs(self.params, x, xd, self.damping_exponent)
+
+    def linear_rhs(self) -> tuple[float, float]:
+        """(stiffness, damping) of a law whose right-hand side is linear (the lag laws)."""
+        return float(self.rhs(1.0, 0.0)), float(self.rhs(0.0, 1.0))
+
+
+class _Ops:
+    """The two operations tissue_force needs, for numpy and for CasADi."""
+
+    def __init__(self, where, fmax):
+        self.where, self.fmax = where, fmax
+
+
+NUMPY = _Ops(np.where, np.maximum)
+CASADI = _Ops(ca.if_else, ca.fmax)
+
+
+def tissue_force(contact: Contact, x, xd, lag_force=None, ops: _Ops = NUMPY):
+    """The force a simulated tissue pushes with: max(0, law) inside, 0 for x <= 0.
+
+    For the lag laws the law's force is a state of its own (``lag_force``); the
+    algebraic laws evaluate ``rhs`` at max(x, 0), so x^beta never sees x < 0.
+    """
+    raw = lag_force if contact.law.lag else contact.rhs(ops.fmax(x, 0.0), xd)
+    return ops.where(x > 0.0, ops.fmax(raw, 0.0), 0.0)
+
+
+def tissue_force_function(contact: Contact, name: str = "tissue_force") -> ca.Function:
+    """:func:`tissue_force` as a CasADi function F(x, xd, lag_force), e.g. to print as C."""
+    x, xd, fs = ca.SX.sym("x"), ca.SX.sym("xd"), ca.SX.sym("lag_force")
+    return ca.Function(name, [x, xd, fs], [tissue_force(contact, x, xd, fs, CASADI)],
+                       ["x", "xd", "lag_force"], ["F"])

@@ -1,0 +1,88 @@
+"""The closed-loop metrics (docs/method.md, "Simulation and metrics"), defined once.
+
+:class:`Metrics` accumulates them over blocks of samples for any number of closed loops
+at once: a whole trajectory is one block of one loop, a batch adds one sample of every
+loop at a time (memory O(batch) whatever the duration). Mean and standard deviation
+are merged blockwise (Chan et al.), so one block gives the two-pass values.
+
+- rise time: from the first sample at or past 10 % of the step to the first at or past
+  90 % (both after the step time; NaN / None when not reached);
+- overshoot [N]: how far the force goes past the final reference after the step (>= 0);
+- MFE [N]: mean |F - r|; STD [N]: standard deviation of F - r; peak [N]: max F;
+- final error [N]: F - r at the last sample.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+class Metrics:
+    """Accumulate the metrics of ``batch`` closed loops stepping from ``initial`` to
+    ``final`` at ``step_time``."""
+
+    def __init__(self, reference, batch: int = 1):
+        self.ref = reference
+        lo, hi = reference.initial, reference.final
+        self.up = hi >= lo
+        self.l10, self.l90 = lo + 0.1 * (hi - lo), lo + 0.9 * (hi - lo)
+        self.count = 0
+        self.mean = np.zeros(batch)
+        self.m2 = np.zeros(batch)
+        self.abs_sum = np.zeros(batch)
+        self.peak = np.full(batch, -np.inf)
+        self.extreme = np.full(batch, -np.inf)  # max F (step up) or -min F (step down) after the step
+        self.t10 = np.full(batch, np.nan)
+        self.t90 = np.full(batch, np.nan)
+        self.last = np.zeros(batch)
+
+    def add(self, t, F, r) -> None:
+        """Samples at times ``t`` (T,): forces ``F`` (T, batch) against references ``r`` (T,)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        F = np.asarray(F, dtype=float).reshape(len(t), -1)
+        r = np.atleast_1d(np.asarray(r, dtype=float))[:, None]
+        err = F - r
+        nb = len(t)
+        mean_b = err.mean(axis=0)
+        m2_b = ((err - mean_b) ** 2).sum(axis=0)
+        n = self.count + nb
+        delta = mean_b - self.mean
+        self.m2 = self.m2 + m2_b + delta * delta * (self.count * nb / n)
+        self.mean = self.mean + delta * (nb / n)
+        self.count = n
+        self.abs_sum = self.abs_sum + np.abs(err).sum(axis=0)
+        np.maximum(self.peak, F.max(axis=0), out=self.peak)
+        after = t >= self.ref.step_time
+        if after.any():
+            Fa, ta = F[after], t[after]
+            np.maximum(self.extreme, (Fa if self.up else -Fa).max(axis=0), out=self.extreme)
+            for level, first in ((self.l10, self.t10), (self.l90, self.t90)):
+                pending = np.isnan(first)
+                if pending.any():
+                    hit = (Fa >= level) if self.up else (Fa <= level)
+                    found = pending & hit.any(axis=0)
+                    first[found] = ta[np.argmax(hit[:, found], axis=0)]
+        self.last = err[-1]
+
+    def result(self) -> dict:
+        """{key: array (batch,)}: rise_time_s, overshoot_n, mfe_n, std_n, peak_n, final_error_n."""
+        hi = self.ref.final
+        over = (self.extreme - hi) if self.up else (self.extreme + hi)
+        return {
+            "rise_time_s": self.t90 - self.t10,
+            "overshoot_n": np.maximum(0.0, over),
+            "mfe_n": self.abs_sum / self.count,
+            "std_n": np.sqrt(self.m2 / self.count),
+            "peak_n": self.peak.copy(),
+            "final_error_n": self.last.copy(),
+        }
+
+
+def metrics(tr, reference) -> dict:
+    """The metrics of one trajectory (``tr.t``, ``tr.F``, ``tr.r``) as plain floats; a rise
+    time not reached is None."""
+    acc = Metrics(reference)
+    acc.add(tr.t, tr.F[:, None], tr.r)
+    out = {k: float(v[0]) for k, v in acc.result().items()}
+    if not np.isfinite(out["rise_time_s"]):
+        out["rise_time_s"] = None
+    return out

@@ -1,0 +1,113 @@
+"""One closed loop against a nonlinear tissue (docs/method.md, "Simulation and metrics").
+
+The robot axis xdd = U - Kv xd (and a lag law's force state) advances exactly over
+each sample with U held (:func:`hcsynth.physics.axis.transition`); the tissue pushes
+with :func:`hcsynth.physics.laws.tissue_force`; the controller runs at the sample
+instants on y = F (+ optional Gaussian noise).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..backends.python import PythonController
+from ..errors import DesignError
+from ..lower.model import lower
+from ..physics.axis import advance, transition
+from ..physics.equilibrium import EquilibriumError, equilibrium
+from ..physics.laws import Contact, tissue_force
+from ..spec import Reference
+from .metrics import metrics  # noqa: F401  (re-exported: hcsynth.sim.simulate.metrics)
+
+
+class Tissue:
+    """A simulated tissue on the robot axis: state [x, xd] (plus the lag law's force)."""
+
+    def __init__(self, contact: Contact, velocity_damping: float, sample_time: float):
+        self.contact = contact
+        self._E, self._e = transition(contact, velocity_damping, sample_time)
+
+    def rest_state(self, force: float, source: str = "<spec>") -> np.ndarray:
+        """At rest, at the indentation where the tissue pushes with ``force``."""
+        try:
+            x0 = equilibrium(self.contact, force)
+        except EquilibriumError as e:
+            raise DesignError(source, "simulation.reference.initial", str(e)) from None
+        return np.array([x0, 0.0, force]) if self.contact.lag else np.array([x0, 0.0])
+
+    def force(self, s: np.ndarray) -> float:
+        return float(tissue_force(self.contact, s[0], s[1], s[2] if self.contact.lag else None))
+
+    def advance(self, s: np.ndarray, U: float) -> np.ndarray:
+        return np.array(advance(self._E, self._e, s, U))
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    t: np.ndarray  # [s]
+    r: np.ndarray  # reference [N]
+    F: np.ndarray  # true contact force [N]
+    y: np.ndarray  # measured force (F + noise) [N]
+    u: np.ndarray  # applied command U [m/s^2]
+    p: np.ndarray  # active state estimate [m/s^2]
+    x: np.ndarray  # indentation [m]
+    faults: int
+
+
+def simulate(d, tissue: Contact | None = None, reference: Reference | None = None, duration: float | None = None,
+             noise_std: float | None = None, seed: int | None = None, precision: str | None = None,
+             controller=None) -> Trajectory:
+    """Run the design's controller against a tissue.
+
+    Parameters
+    ----------
+    d : Design
+    tissue, reference, duration, noise_std, seed
+        Default to the spec's ``simulation`` block. The tissue starts at rest at its
+        equilibrium for the initial reference.
+    precision : "double" or "float", optional
+        Of the Python reference controller (default: ``codegen.precision``).
+    controller : optional
+        Anything with ``init(y0)``, ``step(y, r)``, ``active_state`` and ``faults``,
+        e.g. a compiled controller (:class:`hcsynth.backends.build.CompiledController`).
+
+    Returns
+    -------
+    Trajectory
+
+    Examples
+    --------
+    >>> from hcsynth import design, load_spec, simulate, metrics
+    >>> d = design(load_spec("examples/paper-hc-p5.yaml"))
+    >>> tr = simulate(d)
+    >>> round(metrics(tr, d.spec.simulation.reference)["mfe_n"], 4)
+    0.2069
+    """
+    sim = d.spec.simulation
+    tissue = tissue or sim.tissue
+    reference = reference or sim.reference
+    duration = sim.duration if duration is None else duration
+    noise_std = sim.noise_std if noise_std is None else noise_std
+    seed = sim.seed if seed is None else seed
+    ts = d.sample_time
+    n = int(round(duration / ts))
+    plant = Tissue(tissue, d.spec.velocity_damping, ts)
+    rng = np.random.default_rng(seed)
+    noise = noise_std * rng.standard_normal(n) if noise_std > 0 else np.zeros(n)
+    ctrl = controller if controller is not None else PythonController(lower(d, precision))
+    t = np.arange(n) * ts
+    r = np.where(t >= reference.step_time, reference.final, reference.initial)
+    F, y, u, p, x = (np.empty(n) for _ in range(5))
+    s = plant.rest_state(reference.initial, d.spec.source)
+    for k in range(n):
+        F[k] = plant.force(s)
+        y[k] = F[k] + noise[k]
+        x[k] = s[0]
+        if k == 0:
+            ctrl.init(y[0])
+        u[k] = ctrl.step(y[k], r[k])
+        p[k] = ctrl.active_state
+        s = plant.advance(s, float(u[k]))
+    return Trajectory(t=t, r=r, F=F, y=y, u=u, p=p, x=x, faults=int(ctrl.faults))
