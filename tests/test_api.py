@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 import hcsynth
-from hcsynth.control.margins import loop_response
 
 from conftest import BASE, EXAMPLES, ROOT, spec_dict
 
@@ -60,8 +59,7 @@ def test_to_control_objects_are_the_design(model):
                        rtol=1e-8)
     # L(z) = D(z) G(z): the loop of the margins
     z = np.exp(1j * w * d.sample_time)
-    assert np.allclose(sys.loop(z), loop_response(d.discrete, d.Phi_a, d.Gamma_a, d.C_a, d.L_aug,
-                                                  d.kalman_gain, w), rtol=1e-8)
+    assert np.allclose(sys.loop(z), d.loop().response(w), rtol=1e-8)
     # the closed loop from r to F has unit static gain and the design's closed-loop poles
     assert float(control.dcgain(sys.closed_loop)) == pytest.approx(1.0, rel=1e-9)
     poles = sorted(np.log(control.poles(sys.closed_loop).astype(complex)) / d.sample_time,

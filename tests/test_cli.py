@@ -51,7 +51,14 @@ def test_design_json_carries_the_documented_keys():
     assert d["order"] == 2
     assert set(d["linearization"]) == {"x_s", "K_tilde", "lambda_tilde", "offset"}
     assert set(d["margins"]) == {"gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
-                                 "phase_crossover_rad_s"}
+                                 "phase_crossover_rad_s", "gain_margin_low_db", "gain_margin_low_rad_s",
+                                 "gain_interval", "delay_margin_s", "delay_margin_samples", "delay_margin_rad_s",
+                                 "modulus_margin", "modulus_margin_rad_s", "gain_crossovers_rad_s",
+                                 "phase_crossovers_rad_s"}
+    m = d["margins"]
+    assert m["gain_interval"][0] < 1 < m["gain_interval"][1]
+    assert m["delay_margin_samples"] == pytest.approx(m["delay_margin_s"] / 0.001)
+    assert m["gain_crossover_rad_s"] in m["gain_crossovers_rad_s"]
     assert len(d["kalman_gain"]) == 3 and len(d["L"]) == 1 and len(d["L"][0]) == 2
     assert all(len(p) == 2 for p in d["closed_loop_poles"])
 

@@ -161,11 +161,10 @@ def test_margins_agree_with_an_independent_frequency_sweep(model, poles):
 
 
 def test_compensator_state_space_matches_the_independent_loop():
-    from hcsynth.control.margins import loop_response
 
     d = make_design("kelvin_boltzmann")
     w = np.array([0.01, 0.7, 5.0, 88.0, 1234.0, math.pi / d.sample_time])
-    got = loop_response(d.discrete, d.Phi_a, d.Gamma_a, d.C_a, d.L_aug, d.kalman_gain, w)
+    got = d.loop().response(w)
     assert np.allclose(got, independent_loop(d, w), rtol=1e-9)
 
 
@@ -185,3 +184,81 @@ def test_design_is_immutable():
         d.Lr = 2.0
     with pytest.raises(ValueError):
         d.L[0, 0] = 1.0
+
+
+def _closed_loop_stable(sys_loop, k=1.0, delay=0, ts=None):
+    """python-control: the unity feedback of k z^-d L(z) is stable (its poles inside |z| = 1)."""
+    L = k * sys_loop
+    if delay:
+        L = L * control.tf([1.0], [1.0] + [0.0] * delay, ts)
+    return bool(np.all(np.abs(control.poles(control.feedback(L, 1))) < 1.0))
+
+
+@pytest.mark.parametrize("example", ["paper-hc-p5", "paper-kb-p5", "paper-el-p2", "hc-p5-time-varying"])
+def test_gain_interval_and_delay_margin_are_the_stability_boundaries(example, example_designs):
+    """Checked on python-control's closed loops, not on hcsynth's closed-loop matrix."""
+    d = example_designs[example]
+    mg = d.margins
+    loop = d.to_control().loop
+    k_low, k_high = mg.gain_interval
+    assert 0 < k_low < 1 < k_high
+    assert _closed_loop_stable(loop, 1.0)
+    assert _closed_loop_stable(loop, k_low * 1.02) and not _closed_loop_stable(loop, k_low * 0.98)
+    assert _closed_loop_stable(loop, k_high * 0.98) and not _closed_loop_stable(loop, k_high * 1.02)
+    assert mg.gain_margin_low_db == pytest.approx(-20 * np.log10(k_low))
+    assert mg.gain_margin_db == pytest.approx(20 * np.log10(k_high), abs=1e-6)  # the classical GM is k_high
+    # whole samples of delay: stable up to the margin, unstable past it
+    d_ok = int(np.floor(mg.delay_margin_samples))
+    assert _closed_loop_stable(loop, delay=d_ok, ts=d.sample_time)
+    assert not _closed_loop_stable(loop, delay=d_ok + 1, ts=d.sample_time)
+    assert mg.delay_margin_s == pytest.approx(mg.delay_margin_samples * d.sample_time)
+    # modulus margin: min |1 + L| on a dense independent grid (python-control's frequency response)
+    w = np.linspace(1.0, np.pi / d.sample_time, 200000)
+    resp = loop(np.exp(1j * w * d.sample_time))
+    assert mg.modulus_margin == pytest.approx(float(np.min(np.abs(1 + resp))), rel=2e-3)
+    assert mg.modulus_margin <= 1.0
+
+
+def test_the_papers_design_loses_14_degrees_a_sample_and_is_unstable_with_5(example_designs):
+    d = example_designs["paper-hc-p5"]
+    mg = d.margins
+    per_sample = np.degrees(mg.gain_crossover_rad_s * d.sample_time)
+    assert 13.5 < per_sample < 14.5
+    assert 4 < mg.delay_margin_samples < 5
+
+
+def test_a_conditionally_stable_loop_reports_its_lower_gain_margin():
+    """The Kelvin-Voigt design of the robustness issue: GM 57.7 dB upward, but a phase crossover
+    at 17.8 rad/s where a ~10x softer tissue is unstable; simulation confirms it."""
+    from hcsynth import metrics, simulate
+    from hcsynth.physics.laws import Contact
+
+    d = make_design("kelvin_voigt", [-20.0, -20.0], contact={"model": "kelvin_voigt", "K": 500.0, "b": 5.0},
+                    operating_point={"force": 2.0}, sample_time=0.0005)
+    mg = d.margins
+    assert mg.gain_margin_db > 50
+    assert mg.gain_margin_low_rad_s == pytest.approx(17.8, rel=0.01)
+    assert 18 < mg.gain_margin_low_db < 22
+    k_low = mg.gain_interval[0]
+    soft, softer = (Contact("kelvin_voigt", {"K": 500.0 * f, "b": 5.0 * f}) for f in (2 * k_low, 0.8 * k_low))
+    ref = d.spec.simulation.reference
+    assert metrics(simulate(d, tissue=soft, duration=4.0), ref)["peak_n"] < 3 * ref.final
+    assert metrics(simulate(d, tissue=softer, duration=4.0), ref)["peak_n"] > 5 * ref.final
+    from hcsynth.cli.report import warnings_for
+
+    assert not any("tissue half as stiff" in w for w in warnings_for(d))
+
+
+def test_warnings_name_a_loop_that_a_softer_tissue_or_two_samples_of_delay_break():
+    from hcsynth.cli.report import warnings_for
+
+    fast = make_design("hunt_crossley", [-150.0, -150.0])
+    assert fast.margins.delay_margin_samples < 2
+    assert any("delay margin 1.86 samples is under 2 samples" in t for t in warnings_for(fast))
+    assert not any("delay margin" in t for t in warnings_for(make_design("hunt_crossley")))
+    # a loop whose gain may not halve (the rule, on margins set by hand)
+    import dataclasses
+
+    d = make_design("hunt_crossley")
+    d.__dict__["margins"] = dataclasses.replace(d.margins, gain_interval=(0.6, 28.0), gain_margin_low_db=4.44)
+    assert any("may fall only to 0.6x" in t and "tissue half as stiff" in t for t in warnings_for(d))

@@ -14,6 +14,13 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, path: str, dpi: int) -> None:
+    """Write the figure as PNG, atomically, and free it."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi)
+    plt.close(fig)
+
+
 def simulation_plot(path: str, d, tr, tissue) -> None:
     """Force and reference, the command, and the active state's estimate against time."""
     plt = _pyplot()
@@ -34,78 +41,93 @@ def simulation_plot(path: str, d, tr, tissue) -> None:
     axes[2].set_xlabel("time [s]")
     axes[2].grid(alpha=0.3)
     fig.suptitle(f"{d.spec.name}: {d.spec.contact.model} controller on a {tissue.model} tissue")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
+    _save(plt, fig, path, dpi=110)
 
 
 def design_plot(path: str, d) -> None:
-    """Bode plot of the loop D(z)G(z) with both margins marked, and the closed-loop pole map."""
+    """Bode plot of the loop D(z)G(z) with every crossover and margin marked, and the
+    closed-loop poles as continuous equivalents s = ln(z)/Ts (readable at 1-2 kHz)."""
     import math
 
     import numpy as np
 
-    from ..control.margins import loop_response
-
     plt = _pyplot()
     ts = d.sample_time
     w = np.logspace(-2, math.log10(math.pi / ts), 2000)
-    Lw = loop_response(d.discrete, d.Phi_a, d.Gamma_a, d.C_a, d.L_aug, d.kalman_gain, w)
+    Lw = d.loop().response(w)
     mag_db = 20 * np.log10(np.abs(Lw))
     phase = np.degrees(np.unwrap(np.angle(Lw)))
-    # show the phase in the branch where the high-frequency crossover reads as -180 +- 180
     mg = d.margins
-    fig = plt.figure(figsize=(11, 7), constrained_layout=True)
+    fig = plt.figure(figsize=(12, 7.5), constrained_layout=True)
     gs = fig.add_gridspec(2, 2, width_ratios=[1.6, 1])
     ax_m = fig.add_subplot(gs[0, 0])
     ax_p = fig.add_subplot(gs[1, 0], sharex=ax_m)
-    ax_z = fig.add_subplot(gs[:, 1])
+    ax_s = fig.add_subplot(gs[:, 1])
     ax_m.semilogx(w, mag_db, "C0")
     ax_m.axhline(0, color="k", lw=0.8)
     ax_m.set_ylabel("|L| [dB]")
     ax_m.grid(alpha=0.3, which="both")
-    if mg.gain_crossover_rad_s:
+    if mg.gain_crossover_rad_s:  # the branch where the classical crossover reads -180 + PM
         k = int(np.argmin(np.abs(w - mg.gain_crossover_rad_s)))
         shift = 360.0 * round((phase[k] + 180.0 - mg.phase_margin_deg) / 360.0)
         phase = phase - shift
     ax_p.semilogx(w, phase, "C0")
-    ax_p.axhline(-180, color="k", lw=0.8)
+    for level in (-180, -540, 180):
+        if phase.min() - 20 < level < phase.max() + 20:
+            ax_p.axhline(level, color="k", lw=0.8)
     ax_p.set_ylabel("phase [deg]")
     ax_p.set_xlabel("frequency [rad/s]")
     ax_p.grid(alpha=0.3, which="both")
+    for x in mg.gain_crossovers_rad_s:  # every gain crossover
+        ax_m.axvline(x, color="C3", ls=":", lw=1)
+        ax_p.axvline(x, color="C3", ls=":", lw=1)
+    for x in mg.phase_crossovers_rad_s:  # every phase crossover
+        ax_m.axvline(x, color="C2", ls=":", lw=1)
+        ax_p.axvline(x, color="C2", ls=":", lw=1)
     if mg.gain_crossover_rad_s:
         wgc = mg.gain_crossover_rad_s
-        ax_m.axvline(wgc, color="C3", ls=":", lw=1)
-        ax_p.axvline(wgc, color="C3", ls=":", lw=1)
-        ax_p.annotate("", xy=(wgc, -180 + mg.phase_margin_deg), xytext=(wgc, -180),
+        k = int(np.argmin(np.abs(w - wgc)))
+        ax_p.annotate("", xy=(wgc, phase[k]), xytext=(wgc, phase[k] - mg.phase_margin_deg),
                       arrowprops=dict(arrowstyle="<->", color="C3"))
-        ax_p.plot([], [], color="C3", label=f"PM = {mg.phase_margin_deg:.1f} deg at {wgc:.3g} rad/s")
+        ax_p.plot([], [], color="C3", ls=":", label=f"gain crossovers; PM = {mg.phase_margin_deg:.1f} deg at "
+                                                    f"{wgc:.3g} rad/s")
+        ax_p.plot([], [], color="none", label=f"delay margin {mg.delay_margin_s * 1e3:.3g} ms = "
+                                               f"{mg.delay_margin_samples:.2f} samples")
+    ax_p.plot([], [], color="C2", ls=":", label="phase crossovers")
     if mg.phase_crossover_rad_s:
         wpc = mg.phase_crossover_rad_s
-        ax_m.axvline(wpc, color="C2", ls=":", lw=1)
         ax_m.annotate("", xy=(wpc, 0), xytext=(wpc, -mg.gain_margin_db),
                       arrowprops=dict(arrowstyle="<->", color="C2"))
         ax_m.plot([], [], color="C2", label=f"GM = {mg.gain_margin_db:.1f} dB at {wpc:.3g} rad/s")
-    ax_m.legend(loc="upper right")
-    if mg.gain_crossover_rad_s:
-        ax_p.legend(loc="lower left")
+    if mg.gain_margin_low_db is not None:
+        wl = mg.gain_margin_low_rad_s
+        ax_m.annotate("", xy=(wl, 0), xytext=(wl, mg.gain_margin_low_db),
+                      arrowprops=dict(arrowstyle="<->", color="C4"))
+        ax_m.plot([], [], color="C4", label=f"lower GM = {mg.gain_margin_low_db:.1f} dB at {wl:.3g} rad/s")
+    k_low, k_high = mg.gain_interval
+    ax_m.plot([], [], color="none", label=f"stable for loop gain x [{k_low:.3g}, {k_high:.3g}]; "
+                                           f"modulus margin {mg.modulus_margin:.3f}")
+    ax_m.legend(loc="upper right", fontsize=8)
+    ax_p.legend(loc="lower right", fontsize=8)
     ax_m.set_title("loop L(z) = D(z) G(z), broken at the plant input")
-    theta = np.linspace(0, 2 * np.pi, 400)
-    ax_z.plot(np.cos(theta), np.sin(theta), "k", lw=0.8)
-    zc = np.exp(np.array(d.closed_loop_poles) * ts)
-    ax_z.plot(zc.real, zc.imag, "x", color="C3", ms=8, label="closed-loop poles")
-    zr = np.array(d.poles_z)
-    ax_z.plot(zr.real, zr.imag, "o", mfc="none", color="C0", ms=10, label="requested feedback poles")
-    ax_z.set_aspect("equal")
-    ax_z.set_xlabel("Re z")
-    ax_z.set_ylabel("Im z")
-    ax_z.set_title("pole map (z-plane)")
-    ax_z.grid(alpha=0.3)
-    ax_z.legend(loc="lower left", fontsize=8)
+    s_cl = np.array(d.closed_loop_poles)
+    s_req = np.array(d.poles_s)
+    ax_s.plot(s_cl.real, s_cl.imag, "x", color="C3", ms=8, label="closed-loop poles (plant and AOB)")
+    ax_s.plot(s_req.real, s_req.imag, "o", mfc="none", color="C0", ms=11, label="requested feedback poles")
+    ax_s.axvline(0, color="k", lw=0.8)
+    ax_s.set_xscale("symlog", linthresh=1.0)
+    left = min(float(np.min(s_cl.real)), float(np.min(s_req.real)))
+    right = max(float(np.max(s_cl.real)), 0.0)
+    ax_s.set_xlim(3.0 * left, 3.0 * right + 10.0)
+    span = max(float(np.max(np.abs(s_cl.imag))), 1.0)
+    ax_s.set_ylim(-1.3 * span, 1.3 * span)
+    ax_s.set_xlabel("Re s [rad/s] (symlog)")
+    ax_s.set_ylabel("Im s [rad/s]")
+    ax_s.set_title("closed-loop poles, s = ln(z) / Ts")
+    ax_s.grid(alpha=0.3, which="both")
+    ax_s.legend(loc="upper left", fontsize=8)
     fig.suptitle(f"{d.spec.name}: {d.spec.contact.model} design, Ts = {ts * 1e3:g} ms")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
-    plt.close(fig)
+    _save(plt, fig, path, dpi=100)
 
 
 def compare_plot(path: str, rows) -> None:
@@ -134,9 +156,7 @@ def compare_plot(path: str, rows) -> None:
     axes[-1, 0].set_xlabel("time [s]")
     tissues = sorted({r.design.spec.simulation.tissue.model for r in rows})
     fig.suptitle(f"force control on a {', '.join(tissues)} tissue: controllers compared")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
-    plt.close(fig)
+    _save(plt, fig, path, dpi=100)
 
 
 def identify_plot(path: str, data, fits) -> None:
@@ -169,6 +189,4 @@ def identify_plot(path: str, data, fits) -> None:
     ax_h.grid(alpha=0.3)
     ax_h.legend(fontsize=8)
     fig.suptitle(f"identification: {data.source.rsplit('/', 1)[-1]}")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
-    plt.close(fig)
+    _save(plt, fig, path, dpi=100)

@@ -34,12 +34,40 @@ def design_json(d) -> dict:
         "Phi": _rows(d.discrete.Phi), "Gamma": _rows(d.discrete.Gamma),
         "L": _rows(d.L), "Lr": d.Lr,
         "kalman_gain": _rows(d.kalman_gain),
-        "margins": {"gain_margin_db": _num(mg.gain_margin_db), "phase_margin_deg": _num(mg.phase_margin_deg),
-                    "gain_crossover_rad_s": _num(mg.gain_crossover_rad_s),
-                    "phase_crossover_rad_s": _num(mg.phase_crossover_rad_s)},
+        "margins": margins_json(mg),
         "closed_loop_poles": [[p.real, p.imag] for p in d.closed_loop_poles],
         "requested_poles": [[p.real, p.imag] for p in d.poles_s],
     }
+
+
+def margins_json(mg) -> dict:
+    """Every margin (docs/api.md); infinite or absent values are null."""
+    return {"gain_margin_db": _num(mg.gain_margin_db), "phase_margin_deg": _num(mg.phase_margin_deg),
+            "gain_crossover_rad_s": _num(mg.gain_crossover_rad_s),
+            "phase_crossover_rad_s": _num(mg.phase_crossover_rad_s),
+            "gain_margin_low_db": _num(mg.gain_margin_low_db), "gain_margin_low_rad_s": _num(mg.gain_margin_low_rad_s),
+            "gain_interval": [_num(mg.gain_interval[0]), _num(mg.gain_interval[1])],
+            "delay_margin_s": _num(mg.delay_margin_s), "delay_margin_samples": _num(mg.delay_margin_samples),
+            "delay_margin_rad_s": _num(mg.delay_margin_rad_s),
+            "modulus_margin": _num(mg.modulus_margin), "modulus_margin_rad_s": _num(mg.modulus_margin_rad_s),
+            "gain_crossovers_rad_s": [_num(x) for x in mg.gain_crossovers_rad_s],
+            "phase_crossovers_rad_s": [_num(x) for x in mg.phase_crossovers_rad_s]}
+
+
+def margins_text(mg) -> list[str]:
+    """The margins as the design summary prints them (two lines)."""
+    wgc = "-" if mg.gain_crossover_rad_s is None else f"{mg.gain_crossover_rad_s:.4g} rad/s"
+    wpc = "-" if mg.phase_crossover_rad_s is None else f"{mg.phase_crossover_rad_s:.4g} rad/s"
+    low = ("none" if mg.gain_margin_low_db is None else
+           f"{mg.gain_margin_low_db:.2f} dB (at {mg.gain_margin_low_rad_s:.4g} rad/s)")
+    k_low, k_high = mg.gain_interval
+    delay = ("inf" if not math.isfinite(mg.delay_margin_s) else
+             f"{mg.delay_margin_s * 1e3:.4g} ms = {mg.delay_margin_samples:.2f} samples")
+    return [f"  margins         GM = {_margin(mg.gain_margin_db, 'dB')} (at {wpc}), "
+            f"PM = {_margin(mg.phase_margin_deg, 'deg')} (at {wgc})",
+            f"                  lower GM = {low}; stable for loop gain x [{k_low:.4g}, {k_high:.4g}]",
+            f"                  delay margin {delay}; modulus margin {mg.modulus_margin:.3f} "
+            f"(at {mg.modulus_margin_rad_s:.4g} rad/s)"]
 
 
 def _vec(a, fmt: str = "{:.6g}") -> str:
@@ -71,10 +99,7 @@ def design_text(d) -> str:
     lines.append(f"  feedback        L = {_vec(d.L)}, Lr = {d.Lr:.6g}")
     lines.append(f"  observer        Qx = {s.observer.Qx:g}, Qp = {s.observer.Qp:g}, R = {s.observer.R:g}, "
                  f"gain = {s.observer.gain}; steady-state K = {_vec(d.kalman_gain)}")
-    wgc = "-" if mg.gain_crossover_rad_s is None else f"{mg.gain_crossover_rad_s:.4g} rad/s"
-    wpc = "-" if mg.phase_crossover_rad_s is None else f"{mg.phase_crossover_rad_s:.4g} rad/s"
-    lines.append(f"  margins         GM = {_margin(mg.gain_margin_db, 'dB')} (at {wpc}), "
-                 f"PM = {_margin(mg.phase_margin_deg, 'deg')} (at {wgc})")
+    lines.extend(margins_text(mg))
     lines.append(f"  closed loop     {', '.join(_complex(p) for p in d.closed_loop_poles)} rad/s")
     return "\n".join(lines)
 
@@ -103,6 +128,12 @@ def warnings_for(d, generating: bool = False) -> list[str]:
         out.append(f"gain margin {mg.gain_margin_db:.2f} dB is under 10 dB")
     if mg.phase_margin_deg < 30:
         out.append(f"phase margin {mg.phase_margin_deg:.2f} deg is under 30 deg")
+    if mg.gain_interval[0] > 0.5:
+        out.append(f"the loop gain may fall only to {mg.gain_interval[0]:.3g}x before the loop is unstable "
+                   f"(lower GM {mg.gain_margin_low_db:.2f} dB): a tissue half as stiff destabilizes it")
+    if mg.delay_margin_samples < 2:
+        out.append(f"delay margin {mg.delay_margin_samples:.2f} samples is under 2 samples "
+                   f"({mg.delay_margin_s * 1e3:.3g} ms of loop delay destabilizes it)")
     fast = [p for p in d.poles_s if abs(p) > 0.1 * 2 * math.pi / s.sample_time]
     if fast:
         out.append(f"poles {', '.join(_complex(p) for p in fast)} rad/s are faster than a tenth of the sample rate")

@@ -155,16 +155,23 @@ class Design:
         return np.hstack([self.L, [[1.0]]])
 
     # Analysis, computed on first use (code generation needs neither).
+    def loop(self, plant: DiscretePlant | None = None, gain: float = 1.0, delay: int = 0) -> margins_mod.Loop:
+        """The loop broken at the plant input: this controller on ``plant`` (default: the
+        design plant) with ``gain`` on its input and ``delay`` samples of loop delay."""
+        dp = plant or self.discrete
+        M = margins_mod.compensator_matrix(self.Phi_a, self.Gamma_a, self.C_a, self.L_aug, self.kalman_gain)
+        return margins_mod.Loop(M=M, K=self.kalman_gain, La=self.L_aug, Phi=dp.Phi, Gamma=dp.Gamma, C=dp.C,
+                                ts=self.sample_time, gain=gain, delay=delay)
+
     @functools.cached_property
     def margins(self) -> margins_mod.Margins:
-        """Gain and phase margins of the loop broken at the plant input (docs/method.md)."""
-        return margins_mod.loop_margins(self.discrete, self.Phi_a, self.Gamma_a, self.C_a, self.L_aug,
-                                        self.kalman_gain)
+        """Every margin of the nominal loop broken at the plant input (docs/method.md)."""
+        return margins_mod.loop_margins(self.loop())
 
     @functools.cached_property
     def closed_loop_poles(self) -> tuple[complex, ...]:
         """The nominal closed loop's poles (plant and AOB) as continuous equivalents [rad/s]."""
-        Acl = closed_loop_matrix(self.discrete, self.Phi_a, self.Gamma_a, self.C_a, self.L_aug, self.kalman_gain)
+        Acl = self.loop().closed_loop_matrix()
         ts = self.sample_time
         return tuple(sorted((complex(np.log(complex(z)) / ts) for z in np.linalg.eigvals(Acl)),
                             key=lambda s: (s.real, s.imag)))
@@ -189,14 +196,6 @@ class Design:
         from .python_control import control_systems
 
         return control_systems(self)
-
-
-def closed_loop_matrix(dp: DiscretePlant, Phi_a, Gamma_a, C_a, L_aug, K) -> np.ndarray:
-    """Nominal closed loop (plant and AOB) on the state [x(k); xa(k-1)], r = 0."""
-    M = margins_mod.compensator_matrix(Phi_a, Gamma_a, C_a, L_aug, K)
-    top = np.hstack([dp.Phi - dp.Gamma @ L_aug @ K @ dp.C, -dp.Gamma @ L_aug @ M])
-    bottom = np.hstack([K @ dp.C, M])
-    return np.vstack([top, bottom])
 
 
 def design(spec: Spec) -> Design:

@@ -1,0 +1,66 @@
+"""The README's examples, run as a newcomer would: every shown command prints what the
+README shows, and the Python example runs."""
+
+import re
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT, run_cli
+
+README = (ROOT / "README.md").read_text()
+
+
+def console_blocks():
+    """(command words, expected output) for every `$ hcsynth ...` in a console block."""
+    out = []
+    for block in re.findall(r"```console\n(.*?)```", README, re.S):
+        cmd, lines = None, []
+        for line in block.splitlines() + ["$ end"]:
+            if line.startswith("$ "):
+                if cmd:
+                    out.append((cmd, "\n".join(lines).strip("\n")))
+                cmd, lines = line[2:].split(), []
+            else:
+                lines.append(line)
+    return [(c, o) for c, o in out if c[0] == "hcsynth"]
+
+
+BLOCKS = console_blocks()
+
+
+def test_the_readme_shows_the_main_commands():
+    shown = {c[1] for c, _ in BLOCKS}
+    assert {"design", "simulate", "generate", "verify", "compare"} <= shown
+
+
+@pytest.mark.parametrize("words,expected", BLOCKS, ids=[" ".join(c[1:3]) for c, _ in BLOCKS])
+def test_each_readme_command_prints_what_the_readme_shows(words, expected, tmp_path):
+    args = [w.replace("out/", f"{tmp_path}/out/") if w.startswith("out/") else w for w in words[1:]]
+    args = [str(tmp_path / a) if a.endswith(".png") else a for a in args]
+    if args[0] == "compare":  # the shell expands the glob
+        i = args.index("examples/paper-*.yaml")
+        args[i:i + 1] = sorted(str(p.relative_to(ROOT)) for p in ROOT.glob("examples/paper-*.yaml"))
+    code, out, err = run_cli(*args)
+    assert code == 0, err
+    assert out.strip("\n").replace(f"{tmp_path}/", "") == expected
+
+
+def test_the_python_api_example_runs(tmp_path):
+    code = re.search(r"## Python API\n\n```python\n(.*?)```", README, re.S).group(1)
+    code = code.replace('"out/', f'"{tmp_path}/out/')
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    assert p.returncode == 0, p.stderr
+    pm, mfe = (float(v) for v in p.stdout.split())
+    assert 0 < pm < 90 and 0 < mfe < 1
+    assert sorted(f.name for f in (tmp_path / "out" / "hc_p8").iterdir()) == \
+        ["CMakeLists.txt", "paper_hc_p5.c", "paper_hc_p5.h"]
+
+
+def test_the_first_command_is_setup_generate_verify():
+    first = README.split("```sh\n", 1)[1].splitlines()[0]
+    assert first.startswith("bash .ci/setup && .venv/bin/hcsynth generate examples/paper-hc-p5.yaml -o ")
+    assert first.endswith("&& .venv/bin/hcsynth verify examples/paper-hc-p5.yaml")
+    assert README.split("```sh\n", 1)[1].splitlines()[1] == "bash .ci/run"
