@@ -16,7 +16,12 @@ def frozen(a) -> np.ndarray:
     return a
 
 
-def expm_minus_identity(M) -> ca.DM:
+def squarings(norm: float) -> int:
+    """The scaling 2^-s of the series: the smallest s >= 0 with norm / 2^s <= 1/2."""
+    return max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0 else 0
+
+
+def expm_minus_identity(M, s: int | None = None):
     """expm(M) - I, accurate even where expm(M) is close to I (fast sampling).
 
     Matrix exponential in CasADi by scaling and squaring of the Taylor series
@@ -25,14 +30,19 @@ def expm_minus_identity(M) -> ca.DM:
     order 20 (truncation below 1e-25 relative) and squared s times as
     (I + D)^2 - I = 2 D + D^2, never forming I + D, so entries like
     exp(-Kv Ts) - 1 keep their relative accuracy.
+
+    ``M`` is numeric (DM or array) or symbolic (SX, then ``s`` must be given): the same
+    arithmetic serves one matrix and, as a mapped CasADi function, a batch of them.
     """
-    M = ca.DM(M)
+    symbolic = isinstance(M, ca.SX)
+    M = M if symbolic else ca.DM(M)
     n = M.shape[0]
-    norm = float(ca.norm_inf(M))
-    s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0 else 0
+    if s is None:
+        s = squarings(float(ca.norm_inf(M)))
     X = M / 2.0**s
-    D = ca.DM.zeros(n, n)
-    term = ca.DM.eye(n)
+    zero, eye = (ca.SX.zeros, ca.SX.eye) if symbolic else (ca.DM.zeros, ca.DM.eye)
+    D = zero(n, n)
+    term = eye(n)
     for k in range(1, 21):
         term = ca.mtimes(term, X) / k
         D = D + term

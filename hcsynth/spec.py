@@ -31,6 +31,9 @@ MODEL_ORDER: Mapping[str, int] = MappingProxyType({k: v.plant_order for k, v in 
 GAINS = ("steady_state", "time_varying")
 INITIAL_STATES = ("zero", "rest")
 PRECISIONS = ("double", "float")
+DISTRIBUTIONS = ("normal", "lognormal", "uniform", "choice")
+MAX_DELAY_SAMPLES = 1000
+MAX_SAMPLES = 10**8
 
 _COMPLEX = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*[-+]\s*(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?j\s*$")
 
@@ -65,6 +68,68 @@ class Simulation:
     reference: Reference
     noise_std: float = 0.0
     seed: int = 0
+    robot_gain: float = 1.0  # the true U-to-acceleration gain of the axis (1: ideal)
+    velocity_damping: float | None = None  # the true Kv [1/s]; None: robot.velocity_damping
+    delay_samples: int = 0  # the true loop delay [samples]
+    sensor_bias: float = 0.0  # added to the measured force [N]
+
+    def true_velocity_damping(self, designed: float) -> float:
+        return designed if self.velocity_damping is None else self.velocity_damping
+
+
+@dataclass(frozen=True)
+class Dist:
+    """An uncertain number: ``fixed`` (``a``), ``normal`` / ``lognormal`` (mean ``a``, standard
+    deviation ``b`` of the quantity itself), ``uniform`` (``a`` to ``b``) or ``choice`` (one
+    of ``values``, equally likely)."""
+
+    kind: str
+    a: float = 0.0
+    b: float = 0.0
+    values: tuple = ()
+
+    def as_data(self):
+        if self.kind == "fixed":
+            return self.a
+        if self.kind == "choice":
+            return {"dist": "choice", "values": list(self.values)}
+        keys = ("low", "high") if self.kind == "uniform" else ("mean", "std")
+        return {"dist": self.kind, keys[0]: self.a, keys[1]: self.b}
+
+    @property
+    def uncertain(self) -> bool:
+        return self.kind != "fixed"
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """What the robustness analysis draws per sample (docs/spec.md, ``uncertainty``)."""
+
+    tissue_model: str
+    tissue: Mapping[str, Dist]  # every parameter of tissue_model (empty with a population)
+    population: tuple[Contact, ...]  # tissues drawn uniformly (empty: the parametric tissue)
+    population_file: str | None
+    gain: Dist
+    velocity_damping: Dist
+    delay_samples: Dist
+    noise_std: Dist
+    bias: Dist
+    final: Dist
+    overshoot_n: float | None  # None: 10 % of each sample's step
+    samples: int
+    seed: int
+
+    def as_data(self) -> dict:
+        tissue = ({"population": self.population_file} if self.population_file else
+                  {"model": self.tissue_model, **{k: v.as_data() for k, v in self.tissue.items()}})
+        out = {"tissue": tissue,
+               "robot": {"gain": self.gain.as_data(), "velocity_damping": self.velocity_damping.as_data(),
+                         "delay_samples": self.delay_samples.as_data()},
+               "sensor": {"noise_std": self.noise_std.as_data(), "bias": self.bias.as_data()},
+               "reference": {"final": self.final.as_data()}, "samples": self.samples, "seed": self.seed}
+        if self.overshoot_n is not None:
+            out["overshoot_n"] = self.overshoot_n
+        return out
 
 
 @dataclass(frozen=True)
@@ -82,6 +147,7 @@ class Spec:
     simulation: Simulation
     precision: str
     source: str = field(default="<spec>", compare=False)
+    uncertainty: Uncertainty | None = None
 
     def as_mapping(self) -> dict:
         """The spec as a file would hold it: :func:`spec_from_dict` reads it back equal."""
@@ -105,8 +171,16 @@ class Spec:
         out["simulation"] = {"tissue": sim.tissue.as_dict(), "duration": sim.duration,
                              "reference": {"initial": sim.reference.initial, "final": sim.reference.final,
                                            "step_time": sim.reference.step_time},
-                             "noise_std": sim.noise_std, "seed": sim.seed}
+                             "noise_std": sim.noise_std, "seed": sim.seed,
+                             # the true robot and sensor, written only when they differ from the design's
+                             **({"robot_gain": sim.robot_gain} if sim.robot_gain != 1.0 else {}),
+                             **({"velocity_damping": sim.velocity_damping} if sim.velocity_damping is not None
+                                else {}),
+                             **({"delay_samples": sim.delay_samples} if sim.delay_samples else {}),
+                             **({"sensor_bias": sim.sensor_bias} if sim.sensor_bias else {})}
         out["codegen"] = {"precision": self.precision}
+        if self.uncertainty is not None:
+            out["uncertainty"] = self.uncertainty.as_data()
         return out
 
     def replace(self, **changes) -> "Spec":
@@ -132,7 +206,7 @@ class Spec:
         where = {"name": ("name",), "sample_time": ("sample_time",), "velocity_damping": ("robot", "velocity_damping"),
                  "force": ("operating_point", "force"), "poles": ("design", "poles"),
                  "precision": ("codegen", "precision"), "contact": ("contact",), "observer": ("observer",),
-                 "limits": ("limits",), "simulation": ("simulation",)}
+                 "limits": ("limits",), "simulation": ("simulation",), "uncertainty": ("uncertainty",)}
         for key, value in changes.items():
             if key not in where:
                 raise SpecError(self.source, key, "an unknown field of Spec", ", ".join(where))
@@ -140,6 +214,9 @@ class Spec:
             value = _plain(value)
             if key == "poles":
                 value = [_pole_text(complex(p)) for p in value]
+            if key == "uncertainty" and value is None:
+                data.pop("uncertainty", None)
+                continue
             if key in ("observer", "limits", "simulation") and isinstance(value, dict):
                 base = dict(data.get(key, {}))
                 if key == "observer" and value.get("gain") == "steady_state":
@@ -321,7 +398,7 @@ class _Parser:
 
     def spec(self, data: Any) -> Spec:
         d = self.mapping(data, "", ("name", "sample_time", "robot", "contact", "operating_point", "design", "observer"),
-                         ("limits", "simulation", "codegen"))
+                         ("limits", "simulation", "codegen", "uncertainty"))
         name = d["name"]
         if not isinstance(name, str) or not NAME_PATTERN.match(name):
             raise self.fail("name", name, "a C identifier prefix matching ^[a-z][a-z0-9_]{0,30}$")
@@ -342,9 +419,10 @@ class _Parser:
         simulation = self.simulation(d.get("simulation"), contact, force)
         cg = self.mapping(d.get("codegen", {}) or {}, "codegen", (), ("precision",))
         precision = self.choice(cg.get("precision", "double"), "codegen.precision", PRECISIONS)
+        uncertainty = self.uncertainty(d["uncertainty"], simulation, kv, ts) if "uncertainty" in d else None
         return Spec(name=name, sample_time=ts, velocity_damping=kv, contact=contact, force=force,
                     poles=poles, observer=observer, limits=limits, simulation=simulation,
-                    precision=precision, source=self.src)
+                    precision=precision, source=self.src, uncertainty=uncertainty)
 
     def contact(self, value: Any, fld: str) -> Contact:
         if not isinstance(value, dict) or "model" not in value:
@@ -410,7 +488,8 @@ class _Parser:
 
     def simulation(self, value: Any, contact: Contact, force: float) -> Simulation:
         s = self.mapping({} if value is None else value, "simulation", (),
-                         ("tissue", "duration", "reference", "noise_std", "seed"))
+                         ("tissue", "duration", "reference", "noise_std", "seed", "robot_gain", "velocity_damping",
+                          "delay_samples", "sensor_bias"))
         tissue = self.contact(s["tissue"], "simulation.tissue") if "tissue" in s else contact
         if tissue.model == "maxwell":
             raise SpecError(self.src, "simulation.tissue.model", "maxwell",
@@ -428,7 +507,137 @@ class _Parser:
         seed = s.get("seed", 0)
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise self.fail("simulation.seed", seed, "an integer >= 0")
-        return Simulation(tissue=tissue, duration=duration, reference=reference, noise_std=noise, seed=seed)
+        gain = self.number(s.get("robot_gain", 1.0), "simulation.robot_gain", positive=True)
+        kv = (self.number(s["velocity_damping"], "simulation.velocity_damping", nonneg=True)
+              if "velocity_damping" in s else None)
+        delay = self.delay(s.get("delay_samples", 0), "simulation.delay_samples")
+        bias = self.number(s.get("sensor_bias", 0.0), "simulation.sensor_bias")
+        return Simulation(tissue=tissue, duration=duration, reference=reference, noise_std=noise, seed=seed,
+                          robot_gain=gain, velocity_damping=kv, delay_samples=delay, sensor_bias=bias)
+
+    def delay(self, value: Any, fld: str, ts: float | None = None) -> int:
+        """A delay in samples: an integer >= 0, at most MAX_DELAY_SAMPLES (and 1 s of samples)."""
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise self.fail(fld, value, "an integer number of samples >= 0")
+        if value > MAX_DELAY_SAMPLES:
+            raise self.fail(fld, value, f"at most {MAX_DELAY_SAMPLES} samples")
+        return value
+
+    def dist(self, value: Any, fld: str, *, positive: bool = False, nonneg: bool = False,
+             integer: bool = False) -> Dist:
+        """A number or a distribution {dist: normal|lognormal|uniform|choice, ...}."""
+        if not isinstance(value, dict):
+            if integer:
+                return Dist("fixed", float(self.delay(value, fld)))
+            return Dist("fixed", self.number(value, fld, positive=positive, nonneg=nonneg))
+        kind = self.choice(value.get("dist"), _join(fld, "dist"), DISTRIBUTIONS)
+        if integer and kind != "choice":
+            raise SpecError(self.src, _join(fld, "dist"), repr(kind), "choice (a delay is a whole number of samples)")
+        if kind == "choice":
+            self.mapping(value, fld, ("dist", "values"))
+            vals = value["values"]
+            if not isinstance(vals, list) or not vals or len(vals) > 10000:
+                raise self.fail(_join(fld, "values"), vals, "a list of 1 to 10000 values")
+            conv = (lambda v, i: self.delay(v, f"{fld}.values[{i}]")) if integer else \
+                (lambda v, i: self.number(v, f"{fld}.values[{i}]", positive=positive, nonneg=nonneg))
+            return Dist("choice", values=tuple(float(conv(v, i)) for i, v in enumerate(vals)))
+        a_key, b_key = ("low", "high") if kind == "uniform" else ("mean", "std")
+        self.mapping(value, fld, ("dist", a_key, b_key))
+        a = self.number(value[a_key], _join(fld, a_key))
+        b = self.number(value[b_key], _join(fld, b_key))
+        if kind == "uniform":
+            if not a <= b:
+                raise self.fail(_join(fld, "high"), value[b_key], f"a number >= low ({a!r})")
+            if (positive and not a > 0) or (nonneg and not a >= 0):
+                raise self.fail(_join(fld, "low"), value[a_key], "a number > 0" if positive else "a number >= 0")
+            return Dist(kind, a, b)
+        if not b >= 0:
+            raise self.fail(_join(fld, "std"), value[b_key], "a standard deviation >= 0")
+        if kind == "lognormal" and not a > 0:
+            raise self.fail(_join(fld, "mean"), value[a_key], "a mean > 0 (lognormal)")
+        if kind == "normal" and (positive or nonneg) and not a - 6.0 * b > 0:
+            raise SpecError(self.src, fld, f"normal with mean {a!r} and std {b!r}",
+                            "a normal distribution that stays > 0 (mean > 6 std), or lognormal")
+        return Dist(kind, a, b)
+
+    def uncertainty(self, value: Any, sim: Simulation, kv: float, ts: float) -> Uncertainty:
+        u = self.mapping(value, "uncertainty", (), ("tissue", "robot", "sensor", "reference", "samples", "seed",
+                                                     "overshoot_n"))
+        t = u.get("tissue") or {}
+        if not isinstance(t, dict):
+            raise self.fail("uncertainty.tissue", t, "a mapping: model and parameters, or population: FILE")
+        population, pfile = (), None
+        if "population" in t:
+            self.mapping(t, "uncertainty.tissue", ("population",))
+            pfile = t["population"]
+            population = self.population(pfile, "uncertainty.tissue.population")
+            model, tissue = population[0].model, {}
+        else:
+            model = self.choice(t.get("model", sim.tissue.model), "uncertainty.tissue.model",
+                                tuple(k for k, v in LAWS.items() if v.designable))
+            names = MODEL_PARAMETERS[model]
+            optional = () if model == sim.tissue.model else ()
+            self.mapping(t, "uncertainty.tissue", () if model == sim.tissue.model else names, ("model",) + names
+                         + optional)
+            tissue = {k: (self.dist(t[k], f"uncertainty.tissue.{k}", positive=True) if k in t
+                          else Dist("fixed", float(sim.tissue.params[k]))) for k in names}
+        r = self.mapping(u.get("robot") or {}, "uncertainty.robot", (), ("gain", "velocity_damping", "delay_samples"))
+        sn = self.mapping(u.get("sensor") or {}, "uncertainty.sensor", (), ("noise_std", "bias"))
+        ref = self.mapping(u.get("reference") or {}, "uncertainty.reference", (), ("final",))
+        samples = u.get("samples", 1000)
+        if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_SAMPLES:
+            raise self.fail("uncertainty.samples", samples, f"an integer from 1 to {MAX_SAMPLES}")
+        seed = u.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+            raise self.fail("uncertainty.seed", seed, "an integer from 0 to 2^63 - 1")
+        over = self.number(u["overshoot_n"], "uncertainty.overshoot_n", positive=True) if "overshoot_n" in u \
+            else None
+        return Uncertainty(
+            tissue_model=model, tissue=MappingProxyType(tissue), population=population, population_file=pfile,
+            gain=self.dist(r.get("gain", sim.robot_gain), "uncertainty.robot.gain", positive=True),
+            velocity_damping=self.dist(r.get("velocity_damping", sim.true_velocity_damping(kv)),
+                                       "uncertainty.robot.velocity_damping", nonneg=True),
+            delay_samples=self.dist(r.get("delay_samples", sim.delay_samples), "uncertainty.robot.delay_samples",
+                                    integer=True),
+            noise_std=self.dist(sn.get("noise_std", sim.noise_std), "uncertainty.sensor.noise_std", nonneg=True),
+            bias=self.dist(sn.get("bias", sim.sensor_bias), "uncertainty.sensor.bias"),
+            final=self.dist(ref.get("final", sim.reference.final), "uncertainty.reference.final", positive=True),
+            overshoot_n=over, samples=samples, seed=seed)
+
+    def population(self, value: Any, fld: str) -> tuple[Contact, ...]:
+        """A YAML list of contact-style blocks (a file beside the spec, or an absolute path)."""
+        if not isinstance(value, str) or not value:
+            raise self.fail(fld, value, "the path of a YAML file listing contact blocks")
+        base = os.path.dirname(self.src) if not self.src.startswith("<") else "."
+        path = value if os.path.isabs(value) else os.path.join(base, value)
+        try:
+            if not os.path.isfile(path):
+                raise FileNotFoundError
+            if os.path.getsize(path) > 64 * 2**20:
+                raise SpecError(self.src, fld, f"{value!r}, larger than 64 MiB", "a population file up to 64 MiB")
+            with open(path, encoding="utf-8") as f:
+                data = yaml.safe_load(f)
+        except FileNotFoundError:
+            raise SpecError(self.src, fld, f"{value!r}: no such file", "an existing YAML file of contact blocks") \
+                from None
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+            raise SpecError(self.src, fld, f"{value!r}: unreadable ({e.__class__.__name__})",
+                            "a YAML list of contact blocks") from None
+        if not isinstance(data, list) or not data:
+            raise SpecError(self.src, fld, f"{value!r} holding {type(data).__name__}",
+                            "a non-empty YAML list of contact blocks")
+        out = []
+        for i, entry in enumerate(data):
+            where = f"{fld}[{i}]"
+            if isinstance(entry, dict) and "contact" in entry:
+                entry = entry["contact"]
+            c = _Parser(path).contact(entry, where) if isinstance(entry, dict) else None
+            if c is None:
+                raise SpecError(self.src, where, _show(entry), "a contact block (model and parameters)")
+            if not c.law.designable:
+                raise SpecError(self.src, f"{where}.model", "maxwell", "a law with a static equilibrium")
+            out.append(c)
+        return tuple(out)
 
 
 def _join(prefix: str, key: str) -> str:

@@ -62,9 +62,29 @@ def test_batch_equilibrium_equals_the_closed_form():
     assert np.allclose(x, (0.5 / P["K"]) ** (1 / P["beta"]), rtol=1e-12)
 
 
-def test_batch_refuses_lag_tissues():
-    with pytest.raises(ValueError, match="algebraic"):
-        simulate_batch(make_design(), "kelvin_boltzmann", {"K": [600.0], "eta": [150.0], "gamma": [0.05]})
+def test_batch_of_robots_sensors_and_lag_tissues_equals_the_reference_loop_by_loop():
+    """Per-loop Kelvin-Boltzmann tissues, robot gains, dampings, delays and biases: each loop
+    of the batch is the scalar simulation with that loop's truth, bit for bit."""
+    from hcsynth.sim.batch import Lanes, run_lanes
+
+    d = make_design("kelvin_boltzmann")
+    P = {"K": np.array([600.0, 700.0, 636.05, 500.0]), "eta": np.array([150.0, 120.0, 156.92, 200.0]),
+         "gamma": np.array([0.05, 0.03, 0.052, 0.08])}
+    lanes = Lanes(model="kelvin_boltzmann", params=P, final=np.array([5.0, 3.0, 8.0, 5.0]),
+                  gain=np.array([1.0, 0.7, 1.3, 1.1]), velocity_damping=np.array([0.05, 0.5, 0.0, 2.0]),
+                  delay=np.array([0, 1, 3, 2]), bias=np.array([0.0, 0.05, -0.02, 0.1]))
+    res = run_lanes(d, lanes, duration=1.5, keep=range(4))
+    ref = d.spec.simulation.reference
+    for i in range(4):
+        r = type(ref)(initial=ref.initial, final=float(lanes.final[i]), step_time=ref.step_time)
+        tr = simulate(d, tissue=Contact("kelvin_boltzmann", {k: float(v[i]) for k, v in P.items()}), reference=r,
+                      duration=1.5, robot_gain=float(lanes.gain[i]), velocity_damping=float(lanes.velocity_damping[i]),
+                      delay_samples=int(lanes.delay[i]), sensor_bias=float(lanes.bias[i]))
+        assert np.array_equal(res.kept[i]["F"], tr.F), i
+        assert np.array_equal(res.kept[i]["u"], tr.u), i
+        m = metrics(tr, r)
+        assert res.metrics["mfe_n"][i] == pytest.approx(m["mfe_n"], rel=1e-12)
+        assert res.metrics["rise_time_s"][i] == pytest.approx(m["rise_time_s"], rel=1e-12)
 
 
 def test_batch_with_the_time_varying_gain_equals_the_reference():

@@ -1,74 +1,157 @@
-"""Many closed loops at once: one controller against a batch of tissues (Monte Carlo).
+"""Many closed loops at once on numpy arrays: one controller against a batch of tissues,
+robots and sensors (Monte Carlo; the robustness engine's fallback).
 
-The controller is the model's program evaluated on numpy arrays, one element per
-tissue (:class:`hcsynth.backends.python.PythonController` with ``batch``), with the same
-safety rules; the tissues are the same law (:func:`hcsynth.physics.laws.tissue_force`)
-on per-tissue parameter arrays, the axis the same exact ZOH, the metrics the same
-accumulator (:class:`hcsynth.sim.metrics.Metrics`). Memory stays O(batch) whatever the
-duration.
+The controller is the model's program evaluated on arrays, one element per loop
+(:class:`hcsynth.backends.python.PythonController` with ``batch``), with the same safety
+rules; the tissues are the same law (:func:`hcsynth.physics.laws.tissue_force`) on
+per-loop parameter arrays; the axis the same exact ZOH (per loop when its damping
+differs); the metrics the same accumulator (:class:`hcsynth.sim.metrics.Metrics`).
+Memory stays O(batch) whatever the duration. Each loop equals
+:func:`hcsynth.sim.simulate.simulate` with that loop's tissue, robot and sensor.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..backends.python import PythonController
-from ..lower.model import lower
-from ..physics.axis import advance, transition
+from ..lower.model import FAULT, lower
+from ..physics.axis import advance, transitions
 from ..physics.equilibrium import equilibria
 from ..physics.laws import LAWS, Contact, tissue_force
 from ..spec import Reference
 from .metrics import Metrics
 
+DIVERGED_FORCE_N = 1e6  # a loop whose force passes this (or is not finite) has diverged
+
+
+@dataclass(frozen=True)
+class Lanes:
+    """The per-loop truth of a batch: every array has one element per loop.
+
+    ``noise(k)`` gives the standard-normal sensor noise of every loop at step k (None:
+    no noise); the measured force is F + bias + noise_std * noise(k).
+    """
+
+    model: str
+    params: dict
+    final: np.ndarray  # the set-point after the step [N]
+    gain: np.ndarray | None = None  # true U-to-acceleration gain (default 1)
+    velocity_damping: np.ndarray | None = None  # true Kv (default the design's)
+    delay: np.ndarray | None = None  # true loop delay [samples] (default 0)
+    bias: np.ndarray | None = None  # sensor bias [N] (default 0)
+    noise_std: np.ndarray | None = None  # [N] (default 0)
+    noise: object = None
+    damping_exponent: str = "beta"
+
+    @property
+    def size(self) -> int:
+        return len(self.final)
+
 
 @dataclass(frozen=True)
 class BatchResult:
     metrics: dict  # name -> array (batch,), the keys of hcsynth.sim.metrics.Metrics.result
-    faults: np.ndarray  # (batch,)
-    kept: dict  # tissue index -> {"F": array, "u": array} for the indices asked to keep
+    faults: np.ndarray  # (batch,) fault bits seen
+    kept: dict  # loop index -> {"F": array, "u": array} for the indices asked to keep
+    flags: dict = field(default_factory=dict)  # diverged, contact_loss, force_limit, saturated: bool arrays
+
+
+def run_lanes(d, lanes: Lanes, reference: Reference | None = None, duration: float | None = None, keep=(),
+              precision: str | None = None, force_max: float | None = None) -> BatchResult:
+    """Simulate design ``d`` against every loop of ``lanes`` (see :class:`Lanes`).
+
+    Flags per loop: ``diverged`` (the force left [0, 1e6 N] or became non-finite: its
+    integration stops there), ``contact_loss`` (F = 0 after first reaching 90 % of the
+    set-point), ``force_limit`` (F above ``force_max``, default ``limits.force_max``),
+    ``saturated`` (the command was clamped).
+    """
+    law = LAWS[lanes.model]
+    batch = lanes.size
+    sim = d.spec.simulation
+    reference = reference or sim.reference
+    duration = sim.duration if duration is None else duration
+    force_max = d.spec.limits.force_max if force_max is None else force_max
+    ts = d.sample_time
+    n = int(round(duration / ts))
+    p = {k: np.broadcast_to(np.asarray(lanes.params[k], dtype=float), (batch,)) for k in law.parameters}
+    contact = Contact(lanes.model, p, lanes.damping_exponent)  # parameter arrays: the law broadcasts
+    ones = np.ones(batch)
+    kv = ones * d.spec.velocity_damping if lanes.velocity_damping is None else lanes.velocity_damping
+    if law.lag or np.any(kv != kv[0]):
+        E, e = transitions(lanes.model, p, kv, ts)
+    else:  # one transition for all
+        E, e = transitions(lanes.model, {k: v[:1] for k, v in p.items()}, kv[:1], ts)
+        E, e = E[0], e[0]
+    gain = ones if lanes.gain is None else lanes.gain
+    delay = np.zeros(batch, dtype=np.int64) if lanes.delay is None else np.asarray(lanes.delay, dtype=np.int64)
+    bias = 0.0 if lanes.bias is None else lanes.bias
+    history = np.zeros((int(delay.max()) + 1, batch))  # the commands applied, newest in row k % rows
+    x0 = equilibria(lanes.model, p, reference.initial, lanes.damping_exponent)
+    state = [x0, np.zeros(batch)] + ([reference.initial * ones] if law.lag else [])
+    ctrl = PythonController(lower(d, precision), batch=batch)
+    final = np.asarray(lanes.final, dtype=float)
+    acc = Metrics(reference, batch, final=final)
+    kept = {int(i): {"F": np.empty(n), "u": np.empty(n)} for i in keep}
+    alive = np.ones(batch, dtype=bool)
+    reached = np.zeros(batch, dtype=bool)
+    lost = np.zeros(batch, dtype=bool)
+    over = np.zeros(batch, dtype=bool)
+    lanes_idx = np.arange(batch)
+    rows = history.shape[0]
+    for k in range(n):
+        t = k * ts
+        r = final if t >= reference.step_time else reference.initial * ones
+        F = tissue_force(contact, state[0], state[1], state[2] if law.lag else None)
+        bad = ~np.isfinite(F) | (F > DIVERGED_FORCE_N)
+        if bad.any():  # a diverged loop stops where it left the physical range
+            alive &= ~bad
+            F = np.where(alive, F, 0.0)
+            state = [np.where(alive, s, s0) for s, s0 in zip(state, [x0, 0.0 * ones] + ([0.0 * ones] if law.lag
+                                                                                         else []))]
+        y = F + bias
+        if lanes.noise is not None:
+            y = y + lanes.noise_std * lanes.noise(k)
+        if k == 0:
+            ctrl.init(y)
+        u = np.asarray(ctrl.step(y, r), dtype=float)
+        acc.add(t, F[None, :], r)
+        hit = t >= reference.step_time
+        if hit:
+            reached |= F >= 0.9 * final
+            lost |= reached & alive & (F == 0.0)
+        if force_max is not None:
+            over |= alive & (F > force_max)
+        for i, rec in kept.items():
+            rec["F"][k] = F[i]
+            rec["u"][k] = u[i]
+        history[k % rows] = u
+        applied = history[(k - delay) % rows, lanes_idx] if rows > 1 else u
+        state = advance(E, e, state, gain * applied)
+    faults = np.asarray(ctrl.faults) * ones.astype(np.int64)
+    flags = {"diverged": ~alive, "contact_loss": lost, "force_limit": over,
+             "saturated": (faults & FAULT["SATURATED"]) != 0}
+    return BatchResult(metrics=acc.result(), faults=faults, kept=kept, flags=flags)
 
 
 def simulate_batch(d, model: str, params: dict, reference: Reference | None = None, duration: float | None = None,
                    keep=(), precision: str | None = None) -> BatchResult:
-    """Simulate design ``d`` against tissues ``model`` with parameter arrays ``params``.
+    """Simulate design ``d`` against tissues ``model`` with parameter arrays ``params`` (the
+    robot and sensor of the spec's simulation block).
 
-    Equal, tissue by tissue, to :func:`hcsynth.sim.simulate.simulate` with that tissue
-    (the controller's arithmetic is the same; the tissue's law too).
+    Equal, tissue by tissue, to :func:`hcsynth.sim.simulate.simulate` with that tissue.
     """
     law = LAWS[model]
-    if law.lag:
-        raise ValueError(f"batch simulation supports the algebraic laws, not {model}: use simulate()")
-    p = {k: np.asarray(params[k], dtype=float) for k in law.parameters}
-    batch = np.broadcast(*p.values()).shape[0]
-    p = {k: np.broadcast_to(v, (batch,)) for k, v in p.items()}
+    batch = np.broadcast(*[np.asarray(params[k], dtype=float) for k in law.parameters]).shape[0]
     sim = d.spec.simulation
     reference = reference or sim.reference
-    duration = sim.duration if duration is None else duration
-    ts = d.sample_time
-    n = int(round(duration / ts))
-    contact = Contact(model, p)  # parameter arrays: the law broadcasts over them
-    E, e = transition(Contact(model, {k: 1.0 for k in law.parameters}), d.spec.velocity_damping, ts)
-    x = equilibria(model, p, reference.initial)
-    v = np.zeros(batch)
-    ctrl = PythonController(lower(d, precision), batch=batch)
-    acc = Metrics(reference, batch)
-    kept = {int(i): {"F": np.empty(n), "u": np.empty(n)} for i in keep}
-    for k in range(n):
-        t = k * ts
-        r = reference.final if t >= reference.step_time else reference.initial
-        F = tissue_force(contact, x, v)
-        if k == 0:
-            ctrl.init(F)
-        u = ctrl.step(F, r).astype(float)
-        acc.add(t, F[None, :], r)
-        for i, rec in kept.items():
-            rec["F"][k] = F[i]
-            rec["u"][k] = u[i]
-        # exact ZOH of the axis over the sample, U held
-        x, v = advance(E, e, (x, v), u)
-    return BatchResult(metrics=acc.result(), faults=np.asarray(ctrl.faults), kept=kept)
+    ones = np.ones(batch)
+    lanes = Lanes(model=model, params=params, final=reference.final * ones, gain=sim.robot_gain * ones,
+                  velocity_damping=sim.true_velocity_damping(d.spec.velocity_damping) * ones,
+                  delay=np.full(batch, sim.delay_samples), bias=sim.sensor_bias * ones)
+    return run_lanes(d, lanes, reference, duration, keep, precision)
 
 
 def table2_tissues(count: int, seed: int = 0) -> dict:

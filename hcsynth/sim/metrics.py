@@ -17,12 +17,15 @@ from __future__ import annotations
 import numpy as np
 
 class Metrics:
-    """Accumulate the metrics of ``batch`` closed loops stepping from ``initial`` to
-    ``final`` at ``step_time``."""
+    """Accumulate the metrics of ``batch`` closed loops stepping from ``reference.initial`` to
+    ``final`` (default ``reference.final``; an array gives each loop its own) at
+    ``reference.step_time``."""
 
-    def __init__(self, reference, batch: int = 1):
+    def __init__(self, reference, batch: int = 1, final=None):
         self.ref = reference
-        lo, hi = reference.initial, reference.final
+        lo = reference.initial
+        hi = np.broadcast_to(np.asarray(reference.final if final is None else final, dtype=float), (batch,))
+        self.hi = hi
         self.up = hi >= lo
         self.l10, self.l90 = lo + 0.1 * (hi - lo), lo + 0.9 * (hi - lo)
         self.count = 0
@@ -39,7 +42,7 @@ class Metrics:
         """Samples at times ``t`` (T,): forces ``F`` (T, batch) against references ``r`` (T,)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         F = np.asarray(F, dtype=float).reshape(len(t), -1)
-        r = np.atleast_1d(np.asarray(r, dtype=float))[:, None]
+        r = np.asarray(r, dtype=float).reshape(len(t), -1)
         err = F - r
         nb = len(t)
         mean_b = err.mean(axis=0)
@@ -54,19 +57,19 @@ class Metrics:
         after = t >= self.ref.step_time
         if after.any():
             Fa, ta = F[after], t[after]
-            np.maximum(self.extreme, (Fa if self.up else -Fa).max(axis=0), out=self.extreme)
+            np.maximum(self.extreme, np.where(self.up, Fa, -Fa).max(axis=0), out=self.extreme)
             for level, first in ((self.l10, self.t10), (self.l90, self.t90)):
                 pending = np.isnan(first)
                 if pending.any():
-                    hit = (Fa >= level) if self.up else (Fa <= level)
+                    hit = np.where(self.up, Fa >= level, Fa <= level)
                     found = pending & hit.any(axis=0)
                     first[found] = ta[np.argmax(hit[:, found], axis=0)]
         self.last = err[-1]
 
     def result(self) -> dict:
         """{key: array (batch,)}: rise_time_s, overshoot_n, mfe_n, std_n, peak_n, final_error_n."""
-        hi = self.ref.final
-        over = (self.extreme - hi) if self.up else (self.extreme + hi)
+        hi = self.hi
+        over = np.where(self.up, self.extreme - hi, self.extreme + hi)
         return {
             "rise_time_s": self.t90 - self.t10,
             "overshoot_n": np.maximum(0.0, over),

@@ -18,6 +18,7 @@ from ..lower.model import lower
 from ..physics.axis import advance, transition
 from ..physics.equilibrium import EquilibriumError, equilibrium
 from ..physics.laws import Contact, tissue_force
+from ..robust.sampling import sensor_noise
 from ..spec import Reference
 from .metrics import metrics  # noqa: F401  (re-exported: hcsynth.sim.simulate.metrics)
 
@@ -58,15 +59,18 @@ class Trajectory:
 
 def simulate(d, tissue: Contact | None = None, reference: Reference | None = None, duration: float | None = None,
              noise_std: float | None = None, seed: int | None = None, precision: str | None = None,
-             controller=None) -> Trajectory:
+             controller=None, delay_samples: int | None = None, robot_gain: float | None = None,
+             velocity_damping: float | None = None, sensor_bias: float | None = None) -> Trajectory:
     """Run the design's controller against a tissue.
 
     Parameters
     ----------
     d : Design
-    tissue, reference, duration, noise_std, seed
-        Default to the spec's ``simulation`` block. The tissue starts at rest at its
-        equilibrium for the initial reference.
+    tissue, reference, duration, noise_std, seed, delay_samples, robot_gain, velocity_damping, sensor_bias
+        Default to the spec's ``simulation`` block (the true tissue, robot and sensor).
+        The tissue starts at rest at its equilibrium for the initial reference; the
+        plant receives ``robot_gain`` times the command applied ``delay_samples`` samples
+        earlier; the controller measures F + sensor_bias + noise.
     precision : "double" or "float", optional
         Of the Python reference controller (default: ``codegen.precision``).
     controller : optional
@@ -91,23 +95,29 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
     duration = sim.duration if duration is None else duration
     noise_std = sim.noise_std if noise_std is None else noise_std
     seed = sim.seed if seed is None else seed
+    delay = sim.delay_samples if delay_samples is None else delay_samples
+    gain = sim.robot_gain if robot_gain is None else robot_gain
+    kv = sim.true_velocity_damping(d.spec.velocity_damping) if velocity_damping is None else velocity_damping
+    bias = sim.sensor_bias if sensor_bias is None else sensor_bias
     ts = d.sample_time
     n = int(round(duration / ts))
-    plant = Tissue(tissue, d.spec.velocity_damping, ts)
-    rng = np.random.default_rng(seed)
-    noise = noise_std * rng.standard_normal(n) if noise_std > 0 else np.zeros(n)
+    plant = Tissue(tissue, kv, ts)
+    noise = noise_std * sensor_noise(seed, np.arange(n)) if noise_std > 0 else np.zeros(n)
     ctrl = controller if controller is not None else PythonController(lower(d, precision))
     t = np.arange(n) * ts
     r = np.where(t >= reference.step_time, reference.final, reference.initial)
     F, y, u, p, x = (np.empty(n) for _ in range(5))
     s = plant.rest_state(reference.initial, d.spec.source)
+    rows = delay + 1
+    history = [0.0] * rows  # the commands applied, newest at k % rows
     for k in range(n):
         F[k] = plant.force(s)
-        y[k] = F[k] + noise[k]
+        y[k] = F[k] + bias + noise[k]
         x[k] = s[0]
         if k == 0:
             ctrl.init(y[0])
         u[k] = ctrl.step(y[k], r[k])
         p[k] = ctrl.active_state
-        s = plant.advance(s, float(u[k]))
+        history[k % rows] = float(u[k])
+        s = plant.advance(s, gain * history[(k - delay) % rows])
     return Trajectory(t=t, r=r, F=F, y=y, u=u, p=p, x=x, faults=int(ctrl.faults))

@@ -1,0 +1,1 @@
+"""Robustness: the controller over uncertain tissues, robots, sensors and set-points."""
