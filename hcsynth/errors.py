@@ -37,3 +37,7 @@ class DesignError(HcsynthError):
 
 class VerificationError(HcsynthError):
     """The compiled controller disagrees with the Python reference (exit code 1)."""
+
+
+class RequirementError(HcsynthError):
+    """A requirement of a robustness run does not hold (exit code 1)."""

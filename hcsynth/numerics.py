@@ -3,6 +3,7 @@ exponential in delta form (docs/method.md, "Plant and ZOH")."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import casadi as ca
@@ -66,3 +67,30 @@ def zoh(A, B, sample_time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     M[:n, n:] = B
     D = np.array(expm_minus_identity(M * sample_time))
     return np.eye(n) + D[:n, :n], D[:n, n:], D[:n, :n]
+
+
+@functools.lru_cache(maxsize=64)
+def _zoh_function(n: int, m: int, s: int) -> ca.Function:
+    A, B, ts = ca.SX.sym("A", n, n), ca.SX.sym("B", n, m), ca.SX.sym("ts")
+    M = ca.vertcat(ca.horzcat(A, B), ca.SX.zeros(m, n + m)) * ts
+    D = expm_minus_identity(M, s)
+    return ca.Function("zoh", [A, B, ts], [D[:n, :n], D[:n, n:]])
+
+
+def zoh_batch(A: np.ndarray, B: np.ndarray, sample_time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`zoh` of a stack of systems A (N, n, n), B (N, n, m): Phi, Gamma, Phi - I, the
+    same numbers as one by one (each system keeps the scaling it would choose alone)."""
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    N, n, m = B.shape
+    rows = np.abs(np.concatenate([A, B], axis=2)).sum(axis=2).max(axis=1) * sample_time
+    svals = np.array([squarings(float(v)) for v in rows])
+    D, G = np.empty((N, n, n)), np.empty((N, n, m))
+    for s in np.unique(svals):
+        sel = np.nonzero(svals == s)[0]
+        f = _zoh_function(n, m, int(s)).map(len(sel))
+        # CasADi maps over horizontally stacked columns: A_i as (n, n) blocks side by side
+        Ds, Gs = f(np.hstack(list(A[sel])), np.hstack(list(B[sel])), sample_time)
+        D[sel] = np.array(Ds).reshape(n, len(sel), n).transpose(1, 0, 2)
+        G[sel] = np.array(Gs).reshape(n, len(sel), m).transpose(1, 0, 2)
+    return np.eye(n) + D, G, D

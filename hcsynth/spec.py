@@ -119,6 +119,11 @@ class Uncertainty:
     samples: int
     seed: int
 
+    def __reduce__(self):  # picklable (Dask): the read-only mapping travels as a dict
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        fields["tissue"] = dict(self.tissue)
+        return (_uncertainty, (fields,))
+
     def as_data(self) -> dict:
         tissue = ({"population": self.population_file} if self.population_file else
                   {"model": self.tissue_model, **{k: v.as_data() for k, v in self.tissue.items()}})
@@ -130,6 +135,10 @@ class Uncertainty:
         if self.overshoot_n is not None:
             out["overshoot_n"] = self.overshoot_n
         return out
+
+
+def _uncertainty(fields: dict) -> Uncertainty:
+    return Uncertainty(**{**fields, "tissue": MappingProxyType(fields["tissue"])})
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from hcsynth.errors import DesignError
@@ -64,3 +65,16 @@ def test_hunt_crossley_law_is_table_1():
     x, xd = 0.006, 0.01
     assert float(lw.rhs(x, xd)) == pytest.approx(2000 * x**1.23 + 40000 * x**1.23 * xd, rel=1e-14)
     assert equilibrium(lw, 5.0) == pytest.approx(math.pow(5 / 2000, 1 / 1.23), rel=1e-12)
+
+
+def test_batch_linearization_equals_the_single_one():
+    from hcsynth.physics.linearize import linearize_batch
+
+    P = {"K": np.array([1500.0, 2000.0, 2500.0]), "lambda": np.array([40000.0, 42000.0, 38000.0]),
+         "beta": np.array([1.2, 1.23, 1.3])}
+    F = np.array([2.0, 5.0, 20.0])
+    lin = linearize_batch("hunt_crossley", P, F)
+    for i in range(3):
+        one = linearize(Contact("hunt_crossley", {k: float(v[i]) for k, v in P.items()}), float(F[i]))
+        for key in ("x_s", "K_tilde", "lambda_tilde", "offset"):
+            assert lin[key][i] == pytest.approx(getattr(one, key), rel=1e-13), key

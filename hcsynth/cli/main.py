@@ -9,7 +9,7 @@ import os
 import sys
 
 from .. import __version__
-from ..errors import HcsynthError, SpecError, VerificationError
+from ..errors import HcsynthError, RequirementError, SpecError, VerificationError
 
 EXAMPLE = "examples/paper-hc-p5.yaml"
 
@@ -128,6 +128,51 @@ def cmd_compare(a) -> int:
         print(json.dumps([r.as_dict() for r in rows], indent=2))
     else:
         print(cmp.table(rows))
+    return 0
+
+
+def cmd_robustness(a) -> int:
+    from ..robust import report as rep
+    from ..robust.run import robustness
+    from ..spec import load_spec
+    from .progress import Progress
+
+    requirements = [rep.Requirement(r) for r in a.require or ()]
+    if a.workers is not None and a.workers < 1:
+        raise SpecError("<arguments>", "--workers", repr(a.workers), "an integer >= 1")
+    if a.samples is not None and not 1 <= a.samples <= 10**8:
+        raise SpecError("<arguments>", "--samples", repr(a.samples), "an integer from 1 to 100000000")
+    if a.seed is not None and not 0 <= a.seed < 2**63:
+        raise SpecError("<arguments>", "--seed", repr(a.seed), "an integer from 0 to 2^63 - 1")
+    spec = load_spec(a.spec)
+    res = robustness(spec, samples=a.samples, seed=a.seed, workers=a.workers or 0, scheduler=a.scheduler,
+                     engine=a.engine, progress=Progress(a.quiet))
+    summary = res.summary
+    if a.csv:
+        from ..files import write_text
+
+        write_text(a.csv, rep.csv_text(res.per_sample))
+    if a.emit_worst:
+        import yaml
+
+        from ..files import write_text
+
+        write_text(a.emit_worst, f"# the worst sample ({summary['worst']['index']}, largest MFE) of "
+                   f"hcsynth robustness {os.path.basename(a.spec)}\n"
+                   + yaml.safe_dump(rep.worst_spec(spec, summary), sort_keys=False))
+    if a.plot:
+        from .plots import robustness_plot
+
+        robustness_plot(a.plot, spec, res, requirements)
+    if a.json:
+        print(json.dumps({"hcsynth_version": __version__, **summary,
+                          "requirements": [{"requirement": r.text, "measured": r.measured(summary),
+                                            "holds": r.holds(summary)} for r in requirements]}, indent=2))
+    else:
+        print(rep.text(summary, requirements))
+    failed = [r.text for r in requirements if not r.holds(summary)]
+    if failed:
+        raise RequirementError(f"{a.spec}: {', '.join(failed)}")
     return 0
 
 
@@ -254,6 +299,33 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--quiet", action="store_true", help="no progress on stderr")
     c.set_defaults(func=cmd_compare)
 
+    rb = sub.add_parser("robustness", help="the controller over uncertain tissues, robots, delays and set-points",
+                        description="Draw the spec's uncertainty: block, run every sample's closed loop (the "
+                                    "generated controller compiled for the host, or the numpy batch) and the "
+                                    "linear analysis of its true loop; report probabilities of instability, "
+                                    "contact loss, force limit, saturation and overshoot, and percentiles of the "
+                                    "metrics and margins.",
+                        epilog="example: hcsynth robustness examples/robust-hc-p5.yaml --workers 2 "
+                               "--plot robust.png --require 'p_unstable<=0.5'")
+    rb.add_argument("spec", help="YAML spec file with an uncertainty: block")
+    rb.add_argument("--samples", type=int, help="override uncertainty.samples")
+    rb.add_argument("--seed", type=int, help="override uncertainty.seed")
+    where = rb.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="K", help="a local Dask cluster of K single-threaded workers")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    rb.add_argument("--engine", choices=("auto", "c", "numpy"), default="auto",
+                    help="c: the generated controller compiled for the host; numpy: the Python batch; "
+                         "auto (default): c when a C compiler exists")
+    rb.add_argument("--json", action="store_true", help="print the summary as JSON")
+    rb.add_argument("--csv", metavar="FILE", help="write one row per sample (parameters, metrics, flags)")
+    rb.add_argument("--plot", metavar="FILE.png", help="histograms and each metric against each uncertain parameter")
+    rb.add_argument("--emit-worst", metavar="FILE.yaml", help="write the worst sample as a plain spec")
+    rb.add_argument("--require", action="append", metavar="EXPR",
+                    help="a requirement, e.g. 'p_unstable<=0' or 'overshoot_n.p95<0.2' (repeatable): exit 1 "
+                         "when one fails")
+    rb.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    rb.set_defaults(func=cmd_robustness)
+
     i = sub.add_parser("identify", help="fit contact models to a relaxation test",
                        description="Fit one contact law (or all) to a relaxation test with columns t,x,F "
                                    "[s, m, N]: parameters, reconstruction MFE/STD, Kruskal-Wallis tests.",
@@ -288,6 +360,9 @@ def main(argv=None) -> int:
         return args.func(args)
     except VerificationError as e:
         print(f"hcsynth: verification failed: {e}", file=sys.stderr)
+        return 1
+    except RequirementError as e:
+        print(f"hcsynth: requirement failed: {e}", file=sys.stderr)
         return 1
     except HcsynthError as e:
         print(f"hcsynth: {e}", file=sys.stderr)

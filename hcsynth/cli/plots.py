@@ -190,3 +190,61 @@ def identify_plot(path: str, data, fits) -> None:
     ax_h.legend(fontsize=8)
     fig.suptitle(f"identification: {data.source.rsplit('/', 1)[-1]}")
     _save(plt, fig, path, dpi=100)
+
+
+def robustness_plot(path: str, spec, res, requirements=()) -> None:
+    """Per metric (rows): its histogram over the stable samples with the requirement lines,
+    then the metric against each uncertain parameter, failing samples marked."""
+    import numpy as np
+
+    plt = _pyplot()
+    per = res.per_sample
+    metrics = [("mfe_n", "MFE [N]"), ("overshoot_n", "overshoot [N]"), ("phase_margin_deg", "PM [deg]"),
+               ("delay_margin_samples", "delay margin [samples]")]
+    unc = spec.uncertainty
+    params = [(f"tissue.{k}", f"tissue {k}") for k, v in unc.tissue.items() if v.uncertain]
+    if unc.population:
+        params.append(("tissue.K", "tissue K (population)"))
+    params += [(key, label) for key, label, dist in
+               (("robot_gain", "robot gain", unc.gain), ("velocity_damping", "Kv [1/s]", unc.velocity_damping),
+                ("delay_samples", "delay [samples]", unc.delay_samples), ("noise_std", "noise std [N]", unc.noise_std),
+                ("sensor_bias", "bias [N]", unc.bias), ("final_n", "set-point [N]", unc.final)) if dist.uncertain]
+    failing = per["unstable"] | per["contact_loss"] | per["force_limit"] | per["overshoot"]
+    stable = ~per["unstable"]
+    cols = 1 + max(1, len(params))
+    fig, axes = plt.subplots(len(metrics), cols, figsize=(3.1 * cols, 2.6 * len(metrics)), squeeze=False,
+                             constrained_layout=True)
+    for r, (key, label) in enumerate(metrics):
+        v = per[key]
+        ax = axes[r, 0]
+        good = v[stable & np.isfinite(v)]
+        if len(good):
+            ax.hist(good, bins=40, color="C0", alpha=0.8)
+        for req in requirements:
+            if req.name.split(".")[0] == key:
+                ax.axvline(req.value, color="C3", ls="--", lw=1.2, label=f"require {req.op} {req.value:g}")
+                ax.legend(fontsize=7, loc="upper right")
+        ax.set_xlabel(label + " (stable samples)")
+        ax.set_ylabel("samples")
+        ax.grid(alpha=0.3)
+        for c, (pkey, plabel) in enumerate(params, 1):
+            ax = axes[r, c]
+            x = per[pkey]
+            ok = ~failing & np.isfinite(v)
+            bad = failing & np.isfinite(v)
+            ax.plot(x[ok], v[ok], ".", ms=3, color="C0", alpha=0.6, label="passing")
+            ax.plot(x[bad], v[bad], "x", ms=3.5, color="C3", alpha=0.7, label="failing")
+            if key in ("mfe_n", "overshoot_n") and np.any(v[ok] > 0):
+                ax.set_yscale("symlog", linthresh=max(1e-3, float(np.nanmin(v[ok][v[ok] > 0]))))
+            ax.set_xlabel(plabel)
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+            if r == 0 and c == 1:
+                ax.legend(fontsize=7, loc="upper left")
+        if not params:
+            axes[r, 1].set_axis_off()
+    s = res.summary
+    fig.suptitle(f"{spec.name}: {s['samples']} samples; P(unstable) = {s['p_unstable']:.3f}, "
+                 f"P(contact loss) = {s['p_contact_loss']:.3f}, P(force limit) = {s['p_force_limit']:.3f}, "
+                 f"P(overshoot) = {s['p_overshoot']:.3f} (failing: any of these)")
+    _save(plt, fig, path, dpi=90)

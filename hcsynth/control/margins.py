@@ -116,91 +116,225 @@ class Loop:
         return bool(np.max(np.abs(np.linalg.eigvals(self.closed_loop_matrix(k)))) < 1.0)
 
 
-def _bisect(f, lo: float, hi: float, iters: int = 80) -> float:
-    """Root of the scalar function f on [lo, hi] (sign change), bisection in log w."""
+def charpoly(A: np.ndarray) -> np.ndarray:
+    """Coefficients (highest power first) of det(zI - A) for a stack of matrices (..., n, n),
+    by the Faddeev-LeVerrier recursion."""
+    n = A.shape[-1]
+    eye = np.broadcast_to(np.eye(n), A.shape)
+    c = np.zeros(A.shape[:-2] + (n + 1,))
+    c[..., 0] = 1.0
+    Mk = np.zeros_like(A)
+    for k in range(1, n + 1):
+        Mk = A @ Mk + c[..., k - 1, None, None] * eye
+        c[..., k] = -np.trace(A @ Mk, axis1=-2, axis2=-1) / k
+    return c
+
+
+def _horner(coef: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Polynomials ``coef`` (N, n+1) at points ``z`` (N, W)."""
+    out = np.broadcast_to(coef[:, :1], z.shape).astype(complex)
+    for j in range(1, coef.shape[1]):
+        out = out * z + coef[:, j:j + 1]
+    return out
+
+
+@dataclass(frozen=True)
+class Loops:
+    """N loops sharing one compensator (M, K, [L 1]): loop i has the plant (Phi[i], Gamma[i], C),
+    the gain ``gain[i]`` on its input and ``delay[i]`` samples of delay. G(z) is evaluated as
+    num/den with den = det(zI - Phi) and num = det(zI - Phi + Gamma C) - den."""
+
+    M: np.ndarray
+    K: np.ndarray
+    La: np.ndarray
+    Phi: np.ndarray  # (N, n, n)
+    Gamma: np.ndarray  # (N, n)
+    C: np.ndarray  # (n,)
+    ts: float
+    gain: np.ndarray  # (N,)
+    delay: np.ndarray  # (N,) int
+
+    @classmethod
+    def of(cls, loop: Loop) -> "Loops":
+        return cls(M=loop.M, K=loop.K, La=loop.La, Phi=loop.Phi[None], Gamma=loop.Gamma[None, :, 0],
+                   C=loop.C[0], ts=loop.ts, gain=np.array([float(loop.gain)]), delay=np.array([int(loop.delay)]))
+
+    def __len__(self) -> int:
+        return self.Phi.shape[0]
+
+    def _polys(self):
+        den = charpoly(self.Phi)
+        num = charpoly(self.Phi - self.Gamma[:, :, None] * self.C[None, None, :]) - den
+        return num, den
+
+    def response(self, w, rows=None) -> np.ndarray:
+        """L at frequencies ``w``: a grid (W,) for every loop, or (N, W) per loop; ``rows``
+        picks loops (then ``w`` is (len(rows), W))."""
+        num, den = self._polys_cached
+        rows = np.arange(len(self)) if rows is None else np.asarray(rows)
+        shared = np.ndim(w) == 1  # one grid for every loop: the compensator once
+        w = np.asarray(w, dtype=float)
+        zc = np.exp(1j * w * self.ts)
+        D = _tf(self.M, self.K, self.La @ self.M, float((self.La @ self.K)[0, 0]), zc.ravel()).reshape(zc.shape)
+        z = np.broadcast_to(zc, (len(rows),) + zc.shape[-1:]) if shared else zc
+        G = _horner(num[rows], z) / _horner(den[rows], z)
+        return self.gain[rows, None] * D * G * z ** (-self.delay[rows, None])
+
+    @property
+    def _polys_cached(self):
+        cache = self.__dict__.get("_polys_value")
+        if cache is None:
+            cache = self._polys()
+            object.__setattr__(self, "_polys_value", cache)
+        return cache
+
+    def spectral_radius(self, k: np.ndarray, rows=None) -> np.ndarray:
+        """max |eig| of each loop's closed loop with its loop gain scaled by ``k``."""
+        rows = np.arange(len(self)) if rows is None else np.asarray(rows)
+        k = np.broadcast_to(np.asarray(k, dtype=float), rows.shape)
+        out = np.empty(len(rows))
+        for d in np.unique(self.delay[rows]):
+            sel = np.nonzero(self.delay[rows] == d)[0]
+            mats = np.stack([Loop(M=self.M, K=self.K, La=self.La, Phi=self.Phi[i], Gamma=self.Gamma[i][:, None],
+                                  C=self.C[None, :], ts=self.ts, gain=self.gain[i] * kk, delay=int(d))
+                             .closed_loop_matrix() for i, kk in zip(rows[sel], k[sel])])
+            out[sel] = np.max(np.abs(np.linalg.eigvals(mats)), axis=-1)
+        return out
+
+
+def _bisect_batch(f, lo: np.ndarray, hi: np.ndarray, iters: int = 80) -> np.ndarray:
+    """Roots of f (vectorized, a sign change on each [lo, hi]), bisection in log w."""
+    a, b = np.log(lo), np.log(hi)
     flo = f(lo)
-    a, b = math.log(lo), math.log(hi)
     for _ in range(iters):
         mid = 0.5 * (a + b)
-        fm = f(math.exp(mid))
-        if (fm > 0) == (flo > 0):
-            a, flo = mid, fm
-        else:
-            b = mid
-    return math.exp(0.5 * (a + b))
+        fm = f(np.exp(mid))
+        same = (fm > 0) == (flo > 0)
+        a = np.where(same, mid, a)
+        flo = np.where(same, fm, flo)
+        b = np.where(same, b, mid)
+    return np.exp(0.5 * (a + b))
 
 
-def _wrap(deg: float) -> float:
+def _wrap(deg):
     return (deg + 180.0) % 360.0 - 180.0
 
 
-def _gain_interval(loop: Loop, critical: list[tuple[float, float]]) -> tuple[float, float, float | None]:
-    """(k_low, k_high, frequency of k_low) from the critical gains (k, w) of the phase
-    crossovers, each boundary confirmed by the closed loop's eigenvalues."""
-    if not loop.stable(1.0):
-        return 0.0, 0.0, None
-    ks = sorted({k for k, _ in critical if k > 0})
-    where = {k: w for k, w in critical}
-    below = [k for k in ks if k < 1.0][::-1]
-    above = [k for k in ks if k > 1.0]
-    k_low, w_low = 0.0, None
-    for i, k in enumerate(below):
-        nxt = below[i + 1] if i + 1 < len(below) else 0.0
-        if not loop.stable(0.5 * (k + nxt) if nxt else 0.5 * k):
-            k_low, w_low = k, where[k]
-            break
-    k_high = math.inf
-    for i, k in enumerate(above):
-        nxt = above[i + 1] if i + 1 < len(above) else 2.0 * k
-        if not loop.stable(0.5 * (k + nxt)):
-            k_high = k
-            break
-    return k_low, k_high, w_low
-
-
-def loop_margins(loop: Loop, points: int = 8000) -> Margins:
-    """Every margin of ``loop`` (see the module docstring), crossovers refined by bisection."""
-    ts = loop.ts
+def margins_batch(loops: Loops, points: int = 8000) -> list[Margins]:
+    """Every margin of every loop of ``loops`` (see the module docstring)."""
+    ts = loops.ts
+    N = len(loops)
     w_nyq = math.pi / ts
     w = np.logspace(-4, math.log10(w_nyq), points)
     w[-1] = w_nyq
+    Lw = loops.response(w)  # (N, W)
 
-    def resp(x: float) -> complex:
-        return complex(loop.response(np.array([x]))[0])
+    def crossings(values):
+        i, j = np.nonzero(np.sign(values[:, :-1]) != np.sign(values[:, 1:]))
+        return i, j
 
-    Lw = loop.response(w)
-    mag = np.abs(Lw) - 1.0
-    gc = [_bisect(lambda x: abs(resp(x)) - 1.0, w[i], w[i + 1])
-          for i in np.nonzero(np.sign(mag[:-1]) != np.sign(mag[1:]))[0]]
-    if gc:
-        wgc = max(gc)
-        pm = _wrap(180.0 + math.degrees(np.angle(resp(wgc))))
-        lags = [((math.degrees(np.angle(resp(x))) + 180.0) % 360.0, x) for x in gc]
-        delay_s, w_delay = min((math.radians(deg) / x, x) for deg, x in lags)
-    else:
-        wgc, pm, delay_s, w_delay = None, math.inf, math.inf, None
+    def at(rows, x):
+        return loops.response(x[:, None], rows=rows)[:, 0]
+
+    # gain crossovers |L| = 1
+    gi, gj = crossings(np.abs(Lw) - 1.0)
+    gw = _bisect_batch(lambda x: np.abs(at(gi, x)) - 1.0, w[gj], w[gj + 1]) if len(gi) else np.array([])
+    g_phase = np.degrees(np.angle(at(gi, gw))) if len(gi) else np.array([])
+    # phase crossovers: Im L = 0 with Re L < 0 (the Nyquist point, where L is real, apart)
     im = Lw.imag
-    pc = []
-    for i in np.nonzero(np.sign(im[:-1]) != np.sign(im[1:]))[0]:
-        if i + 1 == len(w) - 1 and abs(im[-1]) < 1e-12 * max(1.0, abs(Lw[-1])):
-            continue  # the Nyquist point itself, handled below
-        x = _bisect(lambda x: resp(x).imag, w[i], w[i + 1])
-        if resp(x).real < 0:
-            pc.append(x)
-    if Lw[-1].real < 0:  # L(-1) is real: a phase crossover at pi/Ts
-        pc.append(w_nyq)
-    above = [x for x in pc if wgc is None or x > wgc]
-    if above:
-        wpc = min(above)
-        gm = -20.0 * math.log10(abs(resp(wpc)))
-    else:
-        wpc, gm = None, math.inf
-    k_low, k_high, w_low = _gain_interval(loop, [(1.0 / abs(resp(x)), x) for x in pc])
-    dist = np.abs(1.0 + Lw)
-    i = int(np.argmin(dist))
-    return Margins(gain_margin_db=gm, phase_margin_deg=pm, gain_crossover_rad_s=wgc, phase_crossover_rad_s=wpc,
-                   gain_margin_low_db=(-20.0 * math.log10(k_low) if k_low > 0 else None),
-                   gain_margin_low_rad_s=w_low, gain_interval=(k_low, k_high),
-                   delay_margin_s=delay_s, delay_margin_samples=delay_s / ts, delay_margin_rad_s=w_delay,
-                   modulus_margin=float(dist[i]), modulus_margin_rad_s=float(w[i]),
-                   gain_crossovers_rad_s=tuple(sorted(gc)), phase_crossovers_rad_s=tuple(sorted(pc)))
+    pi_, pj = crossings(im)
+    keep = ~((pj + 1 == len(w) - 1) & (np.abs(im[pi_, -1]) < 1e-12 * np.maximum(1.0, np.abs(Lw[pi_, -1]))))
+    pi_, pj = pi_[keep], pj[keep]
+    pw = _bisect_batch(lambda x: at(pi_, x).imag, w[pj], w[pj + 1]) if len(pi_) else np.array([])
+    pL = at(pi_, pw) if len(pi_) else np.array([], dtype=complex)
+    neg = pL.real < 0
+    pi_, pw, pL = pi_[neg], pw[neg], pL[neg]
+    nyq = np.nonzero(Lw[:, -1].real < 0)[0]
+    pi_ = np.concatenate([pi_, nyq])
+    pw = np.concatenate([pw, np.full(len(nyq), w_nyq)])
+    pL = np.concatenate([pL, Lw[nyq, -1]])
+    # per loop
+    radius1 = loops.spectral_radius(np.ones(N))
+    out = []
+    crit_all = []
+    for i in range(N):
+        gsel = gi == i
+        gc, gph = gw[gsel], g_phase[gsel]
+        if len(gc):
+            top = int(np.argmax(gc))
+            wgc = float(gc[top])
+            pm = float(_wrap(180.0 + gph[top]))
+            lags = np.radians((gph + 180.0) % 360.0) / gc
+            t = int(np.argmin(lags))
+            delay_s, w_delay = float(lags[t]), float(gc[t])
+        else:
+            wgc, pm, delay_s, w_delay = None, math.inf, math.inf, None
+        psel = pi_ == i
+        pc, pLc = pw[psel], pL[psel]
+        order = np.argsort(pc)
+        pc, pLc = pc[order], pLc[order]
+        above = pc > wgc if wgc is not None else np.ones(len(pc), bool)
+        if above.any():
+            j = int(np.nonzero(above)[0][0])
+            wpc, gm = float(pc[j]), float(-20.0 * math.log10(abs(pLc[j])))
+        else:
+            wpc, gm = None, math.inf
+        crit_all.append(sorted({(float(1.0 / abs(v)), float(x)) for v, x in zip(pLc, pc)}))
+        dist = np.abs(1.0 + Lw[i])
+        m = int(np.argmin(dist))
+        out.append(dict(gain_margin_db=gm, phase_margin_deg=pm, gain_crossover_rad_s=wgc, phase_crossover_rad_s=wpc,
+                        delay_margin_s=delay_s, delay_margin_samples=delay_s / ts, delay_margin_rad_s=w_delay,
+                        modulus_margin=float(dist[m]), modulus_margin_rad_s=float(w[m]),
+                        gain_crossovers_rad_s=tuple(float(x) for x in np.sort(gc)),
+                        phase_crossovers_rad_s=tuple(float(x) for x in pc)))
+    lows, highs = _gain_intervals(loops, crit_all, radius1 < 1.0)
+    result = []
+    for i in range(N):
+        (k_low, w_low), k_high = lows[i], highs[i]
+        result.append(Margins(gain_margin_low_db=(-20.0 * math.log10(k_low) if k_low > 0 else None),
+                              gain_margin_low_rad_s=w_low, gain_interval=(k_low, k_high), **out[i]))
+    return result
+
+
+def _gain_intervals(loops: Loops, critical: list, stable: np.ndarray):
+    """Per loop, (k_low, its frequency) and k_high: walk the critical gains 1/|L| of the
+    phase crossovers away from 1 until the closed loop (eigenvalues) loses stability."""
+    N = len(loops)
+    lows = [(0.0, None) if stable[i] else (0.0, None) for i in range(N)]
+    highs = [math.inf if stable[i] else 0.0 for i in range(N)]
+    below = [[c for c in critical[i] if c[0] < 1.0][::-1] if stable[i] else [] for i in range(N)]
+    above = [[c for c in critical[i] if c[0] > 1.0] if stable[i] else [] for i in range(N)]
+    for side, lists in (("low", below), ("high", above)):
+        pos = [0] * N
+        pending = [i for i in range(N) if lists[i]]
+        while pending:
+            tests = []
+            for i in pending:
+                ks = lists[i]
+                k = ks[pos[i]][0]
+                if side == "low":
+                    nxt = ks[pos[i] + 1][0] if pos[i] + 1 < len(ks) else 0.0
+                    tests.append(0.5 * (k + nxt) if nxt else 0.5 * k)
+                else:
+                    nxt = ks[pos[i] + 1][0] if pos[i] + 1 < len(ks) else 2.0 * k
+                    tests.append(0.5 * (k + nxt))
+            radius = loops.spectral_radius(np.array(tests), rows=np.array(pending))
+            still = []
+            for i, r in zip(pending, radius):
+                if r >= 1.0:  # unstable past this critical gain: it bounds the interval
+                    k, x = lists[i][pos[i]]
+                    if side == "low":
+                        lows[i] = (k, x)
+                    else:
+                        highs[i] = k
+                else:
+                    pos[i] += 1
+                    if pos[i] < len(lists[i]):
+                        still.append(i)
+            pending = still
+    return lows, highs
+
+
+def loop_margins(loop: Loop, points: int = 8000) -> Margins:
+    """Every margin of one loop (see the module docstring), crossovers refined by bisection."""
+    return margins_batch(Loops.of(loop), points)[0]

@@ -79,6 +79,9 @@ class Contact:
     def __getitem__(self, key: str) -> float:
         return self.params[key]
 
+    def __reduce__(self):  # picklable (Dask): the read-only mapping travels as a dict
+        return (_contact, (self.model, dict(self.params), self.damping_exponent))
+
     @property
     def law(self) -> Law:
         return LAWS[self.model]
@@ -104,6 +107,12 @@ class Contact:
         return float(self.rhs(1.0, 0.0)), float(self.rhs(0.0, 1.0))
 
 
+def _contact(model, params, damping_exponent):
+    from types import MappingProxyType
+
+    return Contact(model, MappingProxyType(params), damping_exponent)
+
+
 class _Ops:
     """The two operations tissue_force needs, for numpy and for CasADi."""
 
@@ -123,6 +132,18 @@ def tissue_force(contact: Contact, x, xd, lag_force=None, ops: _Ops = NUMPY):
     """
     raw = lag_force if contact.law.lag else contact.rhs(ops.fmax(x, 0.0), xd)
     return ops.where(x > 0.0, ops.fmax(raw, 0.0), 0.0)
+
+
+def tissue_force_law(model: str, damping_exponent: str = "beta", name: str = "tissue_force_p") -> ca.Function:
+    """:func:`tissue_force` of a law with its parameters as an input:
+    F(x, xd, lag_force, p) with p the parameters in the law's order."""
+    law = LAWS[model]
+    x, xd, fs = ca.SX.sym("x"), ca.SX.sym("xd"), ca.SX.sym("lag_force")
+    P = ca.SX.sym("p", len(law.parameters))
+    contact = Contact(model, {k: P[i] for i, k in enumerate(law.parameters)}, damping_exponent)
+    # common subexpressions once (x^beta appears in both terms of Hunt-Crossley): the same values
+    return ca.Function(name, [x, xd, fs, P], [ca.cse(tissue_force(contact, x, xd, fs, CASADI))],
+                       ["x", "xd", "lag_force", "p"], ["F"])
 
 
 def tissue_force_function(contact: Contact, name: str = "tissue_force") -> ca.Function:

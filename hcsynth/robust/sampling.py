@@ -103,8 +103,9 @@ class Samples:
                 "sensor_bias": float(self.bias[i]), "final_n": float(self.final[i])}
 
 
-def draw_samples(unc, index) -> Samples:
-    """The parameters of samples ``index`` under ``unc`` (a :class:`hcsynth.spec.Uncertainty`)."""
+def draw_samples(unc, index, damping_exponent: str = "beta") -> Samples:
+    """The parameters of samples ``index`` under ``unc`` (a :class:`hcsynth.spec.Uncertainty`);
+    ``damping_exponent`` of a parametric Hunt-Crossley tissue."""
     from ..physics.laws import MODEL_PARAMETERS
 
     idx = np.asarray(index, dtype=np.int64)
@@ -123,7 +124,7 @@ def draw_samples(unc, index) -> Samples:
         models = np.full(len(idx), unc.tissue_model)
         tissue = {k: draw(unc.tissue[k], uniforms(seed, STREAMS["tissue"] + j, idx))
                   for j, k in enumerate(MODEL_PARAMETERS[unc.tissue_model])}
-        de = "beta"
+        de = damping_exponent
     return Samples(index=idx, tissue_model=models, tissue=tissue, damping_exponent=de,
                    gain=draw(unc.gain, u("gain")), velocity_damping=draw(unc.velocity_damping, u("velocity_damping")),
                    delay_samples=draw(unc.delay_samples, u("delay_samples")).astype(np.int64),

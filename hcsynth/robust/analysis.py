@@ -1,0 +1,43 @@
+"""The linear analysis of each sample's true loop: the true tissue linearized at the
+sample's set-point, on the true axis, with the true robot gain and loop delay, closed by
+the designed controller (docs/method.md, "Robustness")."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..control.margins import Loops, margins_batch
+from ..control.plant import discrete_plants
+from ..physics.laws import MODEL_PARAMETERS
+from ..physics.linearize import linearize_batch
+
+KEYS = ("gain_margin_db", "gain_margin_low_db", "phase_margin_deg", "delay_margin_samples")
+POINTS = 2000  # frequency grid of the per-sample margins (crossovers refined by bisection)
+
+
+def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
+    """Per sample: ``linear_stable`` (every closed-loop pole inside |z| < 1) and the margins
+    of :data:`KEYS` (NaN where undefined: no lower gain limit, no crossover)."""
+    rows = np.arange(len(samples)) if rows is None else rows
+    out = {"linear_stable": np.zeros(len(rows), dtype=bool), **{k: np.full(len(rows), np.nan) for k in KEYS}}
+    ref = d.loop()
+    for model in np.unique(samples.tissue_model[rows]):
+        sel = np.nonzero(samples.tissue_model[rows] == model)[0]
+        idx = rows[sel]
+        params = {k: samples.tissue[k][idx] for k in MODEL_PARAMETERS[str(model)]}
+        lin = linearize_batch(str(model), params, samples.final[idx], samples.damping_exponent)
+        Phi, Gamma = discrete_plants(lin, samples.velocity_damping[idx], d.sample_time)
+        C = np.zeros(Phi.shape[1])
+        C[0] = 1.0
+        loops = Loops(M=ref.M, K=ref.K, La=ref.La, Phi=Phi, Gamma=Gamma, C=C, ts=d.sample_time,
+                      gain=samples.gain[idx], delay=samples.delay_samples[idx])
+        out["linear_stable"][sel] = loops.spectral_radius(np.ones(len(idx))) < 1.0
+        for j, m in enumerate(margins_batch(loops, points=POINTS)):
+            i = sel[j]
+            out["gain_margin_db"][i] = m.gain_margin_db
+            out["gain_margin_low_db"][i] = np.nan if m.gain_margin_low_db is None else m.gain_margin_low_db
+            out["phase_margin_deg"][i] = m.phase_margin_deg
+            out["delay_margin_samples"][i] = m.delay_margin_samples
+    for k in KEYS:  # an infinite margin (no crossover) is reported as undefined
+        out[k][~np.isfinite(out[k])] = np.nan
+    return out

@@ -1,0 +1,151 @@
+"""The robustness engine in C: the controller model printed lane-wise (the same program and
+safety rules as the generated controller, from the same templates) over a chunk of
+closed loops, with the tissue force printed by CasADi from the law's one definition,
+compiled for the host and driven through ctypes. Each lane equals the numpy batch's
+(:func:`hcsynth.sim.batch.run_lanes`) to the last bit."""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..backends.build import run
+from ..backends.c import common_context
+from ..backends.cfamily import environment, step_context
+from ..lower.model import lower
+from ..physics.axis import transitions
+from ..physics.equilibrium import equilibria
+from ..physics.laws import LAWS, tissue_force_law
+from ..sim.batch import DIVERGED_FORCE_N, BatchResult
+
+BLOCK = 64  # lanes per call of the mapped tissue function
+FLAGS = ["-std=c99", "-O3", "-fPIC", "-march=native"]
+TISSUE_FLAGS = ["-ffast-math"]
+
+
+def c_engine_available() -> bool:
+    return bool(os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang"))
+
+
+def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
+    """The kernel (templates/engine/kernel.c.j2) for ``model`` against tissues of ``law_model``."""
+    law = LAWS[law_model]
+    ns = 3 if law.lag else 2
+    tissue = _tissue_function(law_model, damping_exponent)
+    m = model.augmented
+    npk = len(model.program.cov_state)
+    offk = m + 1 + npk
+
+    def state(i):
+        return f"mem[{i} * n + l]"
+
+    lv = {"real": f"{model.name}_real", "finite": f"{model.name}_finite", "faults": "faults[l]",
+          "u": f"mem[{m} * n + l]", "xa": "mem[({}) * n + l]", "K": "mem[({} + " + str(offk) + ") * n + l]",
+          "gain_frozen": "frozen[l]", "nxa": str(m), "reject": "continue;", "finish": None,
+          "bit": {f.name: f"FAULT_{f.name}" for f in model.faults}}
+    ctx = common_context(model) | {"lv": lv} | step_context(
+        model, state=state, cov=lambda k: f"mem[{m + 1 + k} * n + l]", gain=lambda i: f"mem[{offk + i} * n + l]",
+        u=f"mem[{m} * n + l]")
+    ctx |= {"ns": ns, "block": BLOCK, "tissue": "tissue_force_map", "lanes_vars": offk + m,
+            "nparams": len(law.parameters), "tissue_iw": tissue.sz_iw(), "tissue_w": tissue.sz_w(),
+            "tissue_arg": max(4, tissue.sz_arg()), "tissue_res": max(1, tissue.sz_res())}
+    return environment().get_template("engine/kernel.c.j2").render(**ctx)
+
+
+def _tissue_function(law_model: str, damping_exponent: str) -> ca.Function:
+    return tissue_force_law(law_model, damping_exponent).map("tissue_force_map", "serial", BLOCK, [], [])
+
+
+def tissue_source(law_model: str, damping_exponent: str) -> str:
+    f = _tissue_function(law_model, damping_exponent)
+    with tempfile.TemporaryDirectory(prefix="hcsynth-tissue-") as tmp:
+        cg = ca.CodeGenerator("tissue.c", {"casadi_real": "double", "casadi_int": "long long int"})
+        cg.add(f)
+        cg.generate(tmp + "/")
+        return Path(tmp, "tissue.c").read_text()
+
+
+@functools.lru_cache(maxsize=16)
+def _library(kernel: str, tissue: str) -> str:
+    """Compile (once per process and source) the engine into a shared library; its path."""
+    digest = hashlib.sha256((kernel + tissue).encode()).hexdigest()[:16]
+    work = Path(tempfile.gettempdir()) / f"hcsynth-engine-{os.getuid()}-{digest}"
+    lib = work / "engine.so"
+    if not lib.exists():
+        work.mkdir(parents=True, exist_ok=True)
+        tmpdir = Path(tempfile.mkdtemp(prefix="build-", dir=str(work)))
+        (tmpdir / "kernel.c").write_text(kernel)
+        (tmpdir / "tissue.c").write_text(tissue)
+        cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or "clang"
+        run([cc, *FLAGS, "-c", "kernel.c", "-o", "kernel.o"], cwd=str(tmpdir))
+        run([cc, *FLAGS, *TISSUE_FLAGS, "-c", "tissue.c", "-o", "tissue.o"], cwd=str(tmpdir))
+        run([cc, "-shared", "kernel.o", "tissue.o", "-o", "engine.so", "-lm"], cwd=str(tmpdir))
+        os.replace(tmpdir / "engine.so", lib)  # atomic: concurrent workers never load half a library
+        shutil.rmtree(tmpdir, ignore_errors=True)
+    return str(lib)
+
+
+def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResult:
+    """:func:`hcsynth.sim.batch.run_lanes` on the compiled engine (the spec's reference,
+    duration and limits)."""
+    model = lower(d, precision)
+    law = LAWS[lanes.model]
+    ns = 3 if law.lag else 2
+    lib = ctypes.CDLL(_library(kernel_source(model, lanes.model, lanes.damping_exponent),
+                               tissue_source(lanes.model, lanes.damping_exponent)))
+    fn = getattr(lib, f"{model.name}_engine")
+    n = lanes.size
+    nb = -(-n // BLOCK) * BLOCK
+    sim = d.spec.simulation
+    ref = sim.reference
+    ones = np.ones(n)
+    p = {k: np.broadcast_to(np.asarray(lanes.params[k], dtype=float), (n,)) for k in law.parameters}
+    params = np.zeros((nb, len(law.parameters)))
+    params[:n] = np.stack([p[k] for k in law.parameters], -1)
+    params[n:] = params[0]  # padding lanes: a copy of the first (their results are not read)
+    kv = ones * d.spec.velocity_damping if lanes.velocity_damping is None else np.asarray(lanes.velocity_damping)
+    E, e = transitions(lanes.model, p, kv, d.sample_time)
+    x0 = equilibria(lanes.model, p, ref.initial, lanes.damping_exponent)
+    s0 = np.zeros((n, ns))
+    s0[:, 0] = x0
+    if law.lag:
+        s0[:, 2] = ref.initial
+    delay = np.zeros(n, dtype=np.int64) if lanes.delay is None else np.asarray(lanes.delay, dtype=np.int64)
+    rows = int(delay.max()) + 1
+    noise = None
+    if lanes.noise is not None:
+        noise = np.stack([lanes.noise(k) for k in range(steps)])  # (steps, n)
+    dbl = ctypes.POINTER(ctypes.c_double)
+    args = [np.ascontiguousarray(a, dtype=float) for a in
+            (params, E, e, s0, ones if lanes.gain is None else lanes.gain, ones * 0.0 if lanes.bias is None
+             else lanes.bias, ones * 0.0 if lanes.noise_std is None else lanes.noise_std, lanes.final)]
+    out = np.zeros((n, 10))
+    fm = d.spec.limits.force_max
+    ptr = lambda a: a.ctypes.data_as(dbl)  # noqa: E731
+    delay_c = np.ascontiguousarray(delay, dtype=np.int64)
+    noise_c = None if noise is None else np.ascontiguousarray(noise, dtype=float)
+    fn.restype = ctypes.c_int
+    rc = fn(ctypes.c_long(n), ctypes.c_long(steps), ctypes.c_double(d.sample_time), ctypes.c_double(ref.step_time),
+            ctypes.c_double(ref.initial), ctypes.c_double(0.0 if fm is None else fm), ctypes.c_int(fm is not None),
+            ctypes.c_double(DIVERGED_FORCE_N), ptr(args[0]), ptr(args[1]), ptr(args[2]), ptr(args[3]), ptr(args[4]),
+            delay_c.ctypes.data_as(ctypes.POINTER(ctypes.c_long)), ctypes.c_long(rows), ptr(args[5]),
+            None if noise_c is None else ptr(noise_c), ptr(args[6]), ptr(args[7]), ptr(out))
+    if rc != 0:
+        raise MemoryError("the robustness engine could not allocate its work arrays")
+    rise = np.where(out[:, 0] >= 0, out[:, 0], np.nan)
+    metrics = {"rise_time_s": rise, "overshoot_n": out[:, 1], "mfe_n": out[:, 2], "std_n": np.sqrt(out[:, 3]),
+               "peak_n": out[:, 4], "final_error_n": out[:, 5]}
+    faults = out[:, 9].astype(np.int64)
+    from ..lower.model import FAULT
+
+    flags = {"diverged": out[:, 6] > 0, "contact_loss": out[:, 7] > 0, "force_limit": out[:, 8] > 0,
+             "saturated": (faults & FAULT["SATURATED"]) != 0}
+    return BatchResult(metrics=metrics, faults=faults, kept={}, flags=flags)

@@ -1,0 +1,119 @@
+"""What ``hcsynth robustness`` prints and writes: the summary, requirements, per-sample CSV,
+and the worst sample as a plain spec."""
+
+from __future__ import annotations
+
+import math
+import operator
+import re
+
+import numpy as np
+
+from ..errors import SpecError
+from .run import SUMMARY_METRICS
+
+PROBABILITIES = ("p_unstable", "p_contact_loss", "p_force_limit", "p_saturated", "p_overshoot")
+STATS = ("p5", "p50", "p95", "min", "max")
+_OPS = {"<=": operator.le, ">=": operator.ge, "<": operator.lt, ">": operator.gt, "==": operator.eq}
+_REQ = re.compile(r"^\s*([a-z_][a-z0-9_]*(?:\.[a-z0-9]+)?)\s*(<=|>=|==|<|>)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)"
+                  r"\s*$")
+
+
+class Requirement:
+    """``name OP number``: a probability (``p_unstable<=0``) or a statistic of a metric
+    (``overshoot_n.p95<0.2``). Parsed, never evaluated as code."""
+
+    def __init__(self, text: str):
+        m = _REQ.match(text)
+        if not m:
+            raise SpecError("<arguments>", "--require", repr(text),
+                            "NAME OP NUMBER, e.g. 'p_unstable<=0' or 'overshoot_n.p95<0.2' (OP one of < <= > >= ==)")
+        self.text, self.name, self.op, self.value = text.strip(), m.group(1), m.group(2), float(m.group(3))
+        if self.name in PROBABILITIES:
+            return
+        metric, _, stat = self.name.partition(".")
+        if metric not in SUMMARY_METRICS or stat not in STATS:
+            raise SpecError("<arguments>", "--require", repr(text),
+                            f"a probability ({', '.join(PROBABILITIES)}) or METRIC.STAT with METRIC one of "
+                            f"{', '.join(SUMMARY_METRICS)} and STAT one of {', '.join(STATS)}")
+
+    def measured(self, summary: dict):
+        if self.name in PROBABILITIES:
+            return summary[self.name]
+        metric, _, stat = self.name.partition(".")
+        return summary["metrics"][metric][stat]
+
+    def holds(self, summary: dict) -> bool:
+        v = self.measured(summary)
+        return v is not None and _OPS[self.op](v, self.value)
+
+
+def text(summary: dict, requirements=()) -> str:
+    s = summary
+    lines = [f"{s['spec']}: {s['samples']} samples (seed {s['seed']}), engine {s['engine']}, "
+             f"{s['workers'] or 'no'} workers, {s['seconds']:.1f} s"]
+    for k in PROBABILITIES:
+        lines.append(f"  {k:<16} {s[k]:.4f}")
+    lines.append(f"  {'metric (stable samples)':<26} {'p5':>10} {'p50':>10} {'p95':>10} {'min':>10} {'max':>10}")
+    for k in SUMMARY_METRICS:
+        st = s["metrics"][k]
+        row = " ".join(f"{_fmt(st[x]):>10}" for x in STATS)
+        lines.append(f"  {k:<26} {row}")
+    w = s["worst"]
+    p = w["parameters"]
+    tis = ", ".join(f"{k} = {v:.5g}" for k, v in p["tissue"].items() if k != "model")
+    lines.append(f"  worst (largest MFE): sample {w['index']}: {p['tissue']['model']} ({tis}), gain "
+                 f"{p['robot_gain']:.3f}, Kv {p['velocity_damping']:.3g}, delay {p['delay_samples']}, set-point "
+                 f"{p['final_n']:.3f} N; MFE {_fmt(w['metrics']['mfe_n'])} N")
+    for r in requirements:
+        lines.append(f"  require {r.text:<28} measured {_fmt(r.measured(s))}: {'ok' if r.holds(s) else 'FAILED'}")
+    return "\n".join(lines)
+
+
+def _fmt(v) -> str:
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.4g}"
+
+
+def csv_text(per: dict) -> str:
+    """One row per sample: the drawn parameters, the metrics, the margins and the flags."""
+    keys = list(per)
+    out = [",".join(keys)]
+    cols = []
+    for k in keys:
+        v = per[k]
+        if v.dtype == bool:
+            cols.append(["1" if x else "0" for x in v])
+        elif v.dtype.kind in "iu":
+            cols.append([str(int(x)) for x in v])
+        elif v.dtype.kind in "US":
+            cols.append([str(x) for x in v])
+        else:
+            cols.append(["" if not math.isfinite(x) else repr(float(x)) for x in v])
+    for row in zip(*cols):
+        out.append(",".join(row))
+    return "\n".join(out) + "\n"
+
+
+def worst_spec(spec, summary: dict) -> dict:
+    """A plain spec (no uncertainty block) whose simulation is the worst sample: ``hcsynth
+    simulate`` on it reproduces that sample's closed loop."""
+    from .sampling import noise_seeds
+
+    w = summary["worst"]
+    p = w["parameters"]
+    data = spec.as_mapping()
+    data.pop("uncertainty", None)
+    data["name"] = spec.name
+    sim = data["simulation"]
+    sim["tissue"] = dict(p["tissue"])
+    if spec.uncertainty.population == () and spec.simulation.tissue.damping_exponent != "beta" \
+            and p["tissue"]["model"] == "hunt_crossley":
+        sim["tissue"]["damping_exponent"] = spec.simulation.tissue.damping_exponent
+    sim["reference"]["final"] = p["final_n"]
+    sim["robot_gain"] = p["robot_gain"]
+    sim["velocity_damping"] = p["velocity_damping"]
+    sim["delay_samples"] = p["delay_samples"]
+    sim["sensor_bias"] = p["sensor_bias"]
+    sim["noise_std"] = p["noise_std"]
+    sim["seed"] = int(noise_seeds(spec.uncertainty.seed, np.array([w["index"]]))[0])
+    return data

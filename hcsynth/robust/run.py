@@ -1,0 +1,213 @@
+"""The robustness analysis: every sample's closed loop and linear analysis, in chunks, in
+this process or on a Dask cluster, summarized (docs/method.md, "Robustness").
+
+Chunks are ranges of sample indices; every sample's numbers depend on (seed, index)
+alone, so the result is the same whatever the chunking, the workers or their order.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SpecError
+from ..physics.laws import MODEL_PARAMETERS
+from .analysis import KEYS as LINEAR_KEYS
+from .analysis import linear_analysis
+from .sampling import draw_samples, noise_seeds, sensor_noise
+
+METRIC_KEYS = ("rise_time_s", "overshoot_n", "mfe_n", "std_n", "peak_n", "final_error_n")
+SUMMARY_METRICS = ("rise_time_s", "overshoot_n", "mfe_n", "std_n", "gain_margin_db", "gain_margin_low_db",
+                   "phase_margin_deg", "delay_margin_samples")
+FLAGS = ("unstable", "contact_loss", "force_limit", "saturated", "overshoot")
+ENGINES = ("auto", "c", "numpy")
+
+
+@dataclass(frozen=True)
+class RobustnessResult:
+    """Per-sample arrays (``per_sample``: the drawn parameters, metrics, margins and flags, in
+    sample order) and the ``summary`` (probabilities, percentiles, the worst sample)."""
+
+    per_sample: dict
+    summary: dict
+
+
+def _damping_exponent(spec) -> str:
+    unc = spec.uncertainty
+    tis = spec.simulation.tissue
+    if unc.population:
+        return unc.population[0].damping_exponent
+    return tis.damping_exponent if unc.tissue_model == tis.model else "beta"
+
+
+def run_chunk(spec, start: int, stop: int, engine: str = "numpy") -> dict:
+    """The per-sample results of samples start..stop-1 (arrays in index order)."""
+    from ..control.design import design
+    from ..sim.batch import Lanes, run_lanes
+
+    d = _design_cache(spec, design)
+    unc = spec.uncertainty
+    samples = draw_samples(unc, np.arange(start, stop), _damping_exponent(spec))
+    n = len(samples)
+    steps = int(round(spec.simulation.duration / spec.sample_time))
+    out = {k: np.full(n, np.nan) for k in METRIC_KEYS}
+    flags = {k: np.zeros(n, dtype=bool) for k in ("diverged", "contact_loss", "force_limit", "saturated")}
+    faults = np.zeros(n, dtype=np.int64)
+    seeds = noise_seeds(unc.seed, samples.index)
+    for model in np.unique(samples.tissue_model):
+        sel = np.nonzero(samples.tissue_model == model)[0]
+        params = {k: samples.tissue[k][sel] for k in MODEL_PARAMETERS[str(model)]}
+        noisy = bool(np.any(samples.noise_std[sel] > 0))
+        lanes = Lanes(model=str(model), params=params, final=samples.final[sel], gain=samples.gain[sel],
+                      velocity_damping=samples.velocity_damping[sel], delay=samples.delay_samples[sel],
+                      bias=samples.bias[sel], noise_std=samples.noise_std[sel],
+                      noise=(lambda k, s=seeds[sel]: sensor_noise(s, k)) if noisy else None,
+                      damping_exponent=samples.damping_exponent)
+        if engine == "c":
+            from .engine import run_lanes_c
+
+            res = run_lanes_c(d, lanes, steps)
+        else:
+            res = run_lanes(d, lanes)
+        for k in METRIC_KEYS:
+            out[k][sel] = res.metrics[k]
+        for k in flags:
+            flags[k][sel] = res.flags[k]
+        faults[sel] = res.faults
+    lin = linear_analysis(d, samples)
+    threshold = (np.full(n, unc.overshoot_n) if unc.overshoot_n is not None
+                 else 0.1 * np.abs(samples.final - spec.simulation.reference.initial))
+    result = {"index": samples.index, **{f"tissue.{k}": v for k, v in samples.tissue.items()},
+              "tissue_model": samples.tissue_model, "robot_gain": samples.gain,
+              "velocity_damping": samples.velocity_damping, "delay_samples": samples.delay_samples,
+              "noise_std": samples.noise_std, "sensor_bias": samples.bias, "final_n": samples.final,
+              **out, **{k: lin[k] for k in LINEAR_KEYS}, "linear_stable": lin["linear_stable"],
+              "diverged": flags["diverged"], "contact_loss": flags["contact_loss"],
+              "force_limit": flags["force_limit"], "saturated": flags["saturated"],
+              "overshoot": out["overshoot_n"] > threshold, "faults": faults}
+    result["unstable"] = ~lin["linear_stable"] | flags["diverged"]
+    return result
+
+
+_DESIGNS: dict = {}
+
+
+def _design_cache(spec, design):
+    key = spec.sha256()
+    if key not in _DESIGNS:
+        _DESIGNS.clear()
+        _DESIGNS[key] = design(spec)
+    return _DESIGNS[key]
+
+
+def chunks(samples: int, workers: int) -> list[tuple[int, int]]:
+    """Ranges of sample indices: enough chunks to balance the workers, each at most 2048."""
+    size = max(1, min(2048, math.ceil(samples / max(1, 4 * workers))))
+    return [(a, min(a + size, samples)) for a in range(0, samples, size)]
+
+
+def _concat(parts: list[dict]) -> dict:
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _stats(values: np.ndarray) -> dict:
+    v = values[np.isfinite(values)]
+    if len(v) == 0:
+        return {"p5": None, "p50": None, "p95": None, "min": None, "max": None, "count": 0}
+    p5, p50, p95 = (float(x) for x in np.percentile(v, [5, 50, 95]))
+    return {"p5": p5, "p50": p50, "p95": p95, "min": float(v.min()), "max": float(v.max()), "count": int(len(v))}
+
+
+def summarize(spec, per: dict, engine: str, workers: int, seconds: float) -> dict:
+    n = len(per["index"])
+    stable = ~per["unstable"]
+    metrics = {k: _stats(np.where(stable, per[k], np.nan)) for k in SUMMARY_METRICS}
+    mfe = np.where(np.isfinite(per["mfe_n"]), per["mfe_n"], np.inf)
+    w = int(np.argmax(mfe))
+    worst_params = {"tissue": {"model": str(per["tissue_model"][w]),
+                               **{k: float(per[f"tissue.{k}"][w])
+                                  for k in MODEL_PARAMETERS[str(per["tissue_model"][w])]}},
+                    "robot_gain": float(per["robot_gain"][w]), "velocity_damping": float(per["velocity_damping"][w]),
+                    "delay_samples": int(per["delay_samples"][w]), "noise_std": float(per["noise_std"][w]),
+                    "sensor_bias": float(per["sensor_bias"][w]), "final_n": float(per["final_n"][w])}
+    worst_metrics = {k: _num(per[k][w]) for k in METRIC_KEYS + LINEAR_KEYS}
+    worst_metrics.update({k: bool(per[k][w]) for k in FLAGS})
+    return {
+        "spec": spec.name,
+        "p_unstable": float(np.mean(per["unstable"])),
+        "p_contact_loss": float(np.mean(per["contact_loss"])),
+        "p_force_limit": float(np.mean(per["force_limit"])),
+        "p_saturated": float(np.mean(per["saturated"])),
+        "p_overshoot": float(np.mean(per["overshoot"])),
+        "overshoot_threshold_n": spec.uncertainty.overshoot_n,
+        "metrics": metrics,
+        "worst": {"index": int(per["index"][w]), "parameters": worst_params, "metrics": worst_metrics},
+        "samples": n, "seed": spec.uncertainty.seed, "engine": engine, "workers": workers,
+        "seconds": seconds,
+    }
+
+
+def _num(v):
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def robustness(spec, samples: int | None = None, seed: int | None = None, workers: int = 0,
+               scheduler: str | None = None, engine: str = "auto", progress=None) -> RobustnessResult:
+    """Run the spec's robustness analysis (its ``uncertainty:`` block).
+
+    Parameters
+    ----------
+    spec : Spec
+        With an ``uncertainty`` block.
+    samples, seed : optional
+        Override ``uncertainty.samples`` and ``uncertainty.seed``.
+    workers : int
+        0: in this process; K > 0: a local Dask cluster of K single-threaded workers.
+    scheduler : str, optional
+        The address of an existing Dask scheduler (``tcp://host:8786``).
+    engine : "auto", "c" or "numpy"
+        ``c`` runs the closed loops on the generated controller compiled for the host;
+        ``numpy`` on the Python batch; ``auto`` picks ``c`` when a C compiler exists.
+
+    Returns
+    -------
+    RobustnessResult
+
+    Examples
+    --------
+    >>> from hcsynth import load_spec, robustness
+    >>> res = robustness(load_spec("examples/robust-hc-p5.yaml"), samples=4, engine="numpy")
+    >>> sorted(res.summary)[:3], res.summary["samples"]
+    (['engine', 'metrics', 'overshoot_threshold_n'], 4)
+    """
+    import dataclasses
+
+    if spec.uncertainty is None:
+        raise SpecError(spec.source, "uncertainty", "nothing (missing)",
+                        "an uncertainty: block (docs/spec.md) to run the robustness analysis")
+    unc = dataclasses.replace(spec.uncertainty, **({"samples": samples} if samples is not None else {}),
+                              **({"seed": seed} if seed is not None else {}))
+    spec = dataclasses.replace(spec, uncertainty=unc)
+    if engine == "auto":
+        from .engine import c_engine_available
+
+        engine = "c" if c_engine_available() else "numpy"
+    say = progress or (lambda _msg: None)
+    t0 = time.perf_counter()
+    if workers or scheduler:
+        from .cluster import run_on_cluster
+
+        parts, workers = run_on_cluster(spec, unc.samples, workers, scheduler, engine, say)
+    else:
+        parts = []
+        ranges = chunks(unc.samples, 1)
+        for k, (a, b) in enumerate(ranges, 1):
+            parts.append(run_chunk(spec, a, b, engine))
+            say(f"robustness: {b}/{unc.samples} samples ({k}/{len(ranges)} chunks)")
+    per = _concat(parts)
+    return RobustnessResult(per_sample=per, summary=summarize(spec, per, engine, workers,
+                                                              time.perf_counter() - t0))
