@@ -20,7 +20,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench import latency, throughput  # noqa: E402
+from bench import latency, robust, throughput  # noqa: E402
 from hcsynth import design, load_spec  # noqa: E402
 
 EXAMPLE = ROOT / "examples" / "paper-hc-p5.yaml"
@@ -147,6 +147,21 @@ def markdown(res: dict) -> str:
               f"under 2 s). Against the reference loop on tissues {t['checked_tissues']}: max |dF| = "
               f"{t['max_abs_force_diff_vs_reference_n']:.1e} N, max relative metric difference "
               f"{t['max_rel_metric_diff_vs_reference']:.1e} (goal: 1e-9).", ""]
+    r = res.get("robustness")
+    if r:
+        lines += ["## 5. Robustness engine (closed loops of the paper case, Table 2 tissues)", "",
+                  "| engine | samples | samples/s | ns per loop-step |", "|---|---:|---:|---:|",
+                  f"| C (lane-wise printed controller, CasADi tissue) | {r['samples']} | {r['c_samples_per_s']:.0f} | "
+                  f"{r['c_ns_per_loop_step']:.1f} |",
+                  f"| numpy batch | {r['samples']} | {r['numpy_samples_per_s']:.0f} | "
+                  f"{r['c_ns_per_loop_step'] * r['ratio_c_to_numpy']:.1f} |", "",
+                  f"C / numpy: **{r['ratio_c_to_numpy']:.2f} x** (goal 4 x); max |dMFE| = "
+                  f"{r['max_abs_mfe_diff_c_numpy_n']:.1e} N (goal 1e-9). Dask: {r['scaling_samples']} loops in "
+                  f"{r['one_worker_s']:.1f} s on 1 worker, {r['two_workers_s']:.1f} s on 2 (efficiency "
+                  f"**{r['scaling_efficiency']:.2f}**, goal 0.8); 1,000,000 loops on 2 workers: projected "
+                  f"{r['projected_million_two_workers_s']:.0f} s"
+                  + (f", measured **{r['million_two_workers_s']:.0f} s**" if "million_two_workers_s" in r else "")
+                  + " (goal 60 s).", ""]
     return "\n".join(lines)
 
 
@@ -155,6 +170,7 @@ def main(argv=None) -> int:
     p.add_argument("--tiny", action="store_true", help="a few seconds: small batch, few repeats (for the tests)")
     p.add_argument("--out", default=str(ROOT / "bench"), help="folder for RESULTS.md and results.json")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--million", action="store_true", help="also run 1,000,000 closed loops on 2 workers (~2 min)")
     a = p.parse_args(argv)
     say = (lambda _m: None) if a.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     out = Path(a.out)
@@ -169,6 +185,8 @@ def main(argv=None) -> int:
         res["throughput"] = throughput.run(d, batch=40 if a.tiny else 10000, duration=1.0 if a.tiny else None,
                                            reference_runs=2 if a.tiny else 3, check=4 if a.tiny else 5,
                                            progress=say)
+        res["robustness"] = robust.run(ROOT, samples=64 if a.tiny else 8192, scaling_samples=256 if a.tiny else 65536,
+                                       million=a.million, progress=say)
         if not a.tiny and not __import__("shutil").which("arm-none-eabi-gcc") is None:
             sys.path.insert(0, str(ROOT / "firmware"))
             import run as firmware

@@ -21,7 +21,7 @@ The Python API (docs/api.md):
 
 Functions: :func:`load_spec`, :func:`spec_from_dict`, :func:`parse_spec`,
 :meth:`Spec.replace`, :func:`design`, :meth:`Design.to_control`, :func:`lower`,
-:func:`simulate`, :func:`metrics`, :func:`generate`, :func:`verify`. Errors derive
+:func:`simulate`, :func:`metrics`, :func:`generate`, :func:`verify`, :func:`robustness`. Errors derive
 from :class:`HcsynthError`; bad input raises :class:`SpecError` (the CLI's exit 2).
 """
 
@@ -30,6 +30,7 @@ __version__ = "0.1.0"
 from .control.design import Design, design  # noqa: E402
 from .errors import DesignError, HcsynthError, SpecError, VerificationError  # noqa: E402
 from .lower.model import ControllerModel, lower  # noqa: E402
+from .robust.run import RobustnessResult, robustness  # noqa: E402
 from .sim.metrics import metrics  # noqa: E402
 from .sim.simulate import Trajectory, simulate  # noqa: E402
 from .spec import Spec, load_spec, parse_spec, spec_from_dict  # noqa: E402
@@ -68,6 +69,6 @@ def generate(spec, out_dir: str, target: str = "c", precision: str | None = None
     return backends.write(backends.render(lower(d, precision), target), out_dir, force=force)
 
 
-__all__ = ["ControllerModel", "Design", "DesignError", "HcsynthError", "Spec", "SpecError", "Trajectory",
-           "VerificationError", "__version__", "design", "generate", "load_spec", "lower", "metrics",
-           "parse_spec", "simulate", "spec_from_dict", "verify"]
+__all__ = ["ControllerModel", "Design", "DesignError", "HcsynthError", "RobustnessResult", "Spec", "SpecError",
+           "Trajectory", "VerificationError", "__version__", "design", "generate", "load_spec", "lower", "metrics",
+           "parse_spec", "robustness", "simulate", "spec_from_dict", "verify"]

@@ -537,7 +537,7 @@ class _Parser:
         """A number or a distribution {dist: normal|lognormal|uniform|choice, ...}."""
         if not isinstance(value, dict):
             if integer:
-                return Dist("fixed", float(self.delay(value, fld)))
+                return Dist("fixed", self.delay(value, fld))
             return Dist("fixed", self.number(value, fld, positive=positive, nonneg=nonneg))
         kind = self.choice(value.get("dist"), _join(fld, "dist"), DISTRIBUTIONS)
         if integer and kind != "choice":
@@ -549,7 +549,7 @@ class _Parser:
                 raise self.fail(_join(fld, "values"), vals, "a list of 1 to 10000 values")
             conv = (lambda v, i: self.delay(v, f"{fld}.values[{i}]")) if integer else \
                 (lambda v, i: self.number(v, f"{fld}.values[{i}]", positive=positive, nonneg=nonneg))
-            return Dist("choice", values=tuple(float(conv(v, i)) for i, v in enumerate(vals)))
+            return Dist("choice", values=tuple(conv(v, i) for i, v in enumerate(vals)))
         a_key, b_key = ("low", "high") if kind == "uniform" else ("mean", "std")
         self.mapping(value, fld, ("dist", a_key, b_key))
         a = self.number(value[a_key], _join(fld, a_key))

@@ -217,7 +217,7 @@ def robustness_plot(path: str, spec, res, requirements=()) -> None:
     for r, (key, label) in enumerate(metrics):
         v = per[key]
         ax = axes[r, 0]
-        good = v[stable & np.isfinite(v)]
+        good = np.round(v[stable & np.isfinite(v)], 9)  # rounding residue (1e-13 N) shown as 0
         if len(good):
             ax.hist(good, bins=40, color="C0", alpha=0.8)
         for req in requirements:
@@ -230,8 +230,9 @@ def robustness_plot(path: str, spec, res, requirements=()) -> None:
         for c, (pkey, plabel) in enumerate(params, 1):
             ax = axes[r, c]
             x = per[pkey]
-            ok = ~failing & np.isfinite(v)
-            bad = failing & np.isfinite(v)
+            shown = np.isfinite(v) & (per["linear_stable"] if "margin" in key else True)  # no margins of unstable loops
+            ok = ~failing & shown
+            bad = failing & shown
             ax.plot(x[ok], v[ok], ".", ms=3, color="C0", alpha=0.6, label="passing")
             ax.plot(x[bad], v[bad], "x", ms=3.5, color="C3", alpha=0.7, label="failing")
             if key in ("mfe_n", "overshoot_n") and np.any(v[ok] > 0):
@@ -246,5 +247,6 @@ def robustness_plot(path: str, spec, res, requirements=()) -> None:
     s = res.summary
     fig.suptitle(f"{spec.name}: {s['samples']} samples; P(unstable) = {s['p_unstable']:.3f}, "
                  f"P(contact loss) = {s['p_contact_loss']:.3f}, P(force limit) = {s['p_force_limit']:.3f}, "
-                 f"P(overshoot) = {s['p_overshoot']:.3f} (failing: any of these)")
+                 f"P(overshoot) = {s['p_overshoot']:.3f} (failing: any of these; margins of linearly stable "
+                 f"loops only)")
     _save(plt, fig, path, dpi=90)

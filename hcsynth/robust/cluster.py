@@ -26,7 +26,8 @@ def _dask():
     return Client, LocalCluster, as_completed
 
 
-def run_on_cluster(spec, samples: int, workers: int, scheduler: str | None, engine: str, say) -> tuple[list, int]:
+def run_on_cluster(spec, samples: int, workers: int, scheduler: str | None, engine: str, say,
+                   linear: bool = True) -> tuple[list, int]:
     """The chunks' results in index order, and the number of workers that ran them."""
     Client, LocalCluster, as_completed = _dask()
     cluster = None
@@ -47,8 +48,9 @@ def run_on_cluster(spec, samples: int, workers: int, scheduler: str | None, engi
         ranges = chunks(samples, n_workers)
         say(f"robustness: {len(ranges)} chunks on {n_workers} Dask workers")
         remote = client.scatter(spec, broadcast=True)
-        futures = [client.submit(run_chunk, remote, a, b, engine, key=f"hcsynth-robustness-{spec.sha256()[:16]}-{a}-{b}",
-                                 retries=3) for a, b in ranges]
+        tag = f"hcsynth-robustness-{spec.sha256()[:16]}-{engine}-{int(linear)}"
+        futures = [client.submit(run_chunk, remote, a, b, engine, linear, key=f"{tag}-{a}-{b}", retries=3)
+                   for a, b in ranges]
         done = 0
         for _ in as_completed(futures):
             done += 1

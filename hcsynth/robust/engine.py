@@ -26,9 +26,11 @@ from ..physics.equilibrium import equilibria
 from ..physics.laws import LAWS, tissue_force_law
 from ..sim.batch import DIVERGED_FORCE_N, BatchResult
 
-BLOCK = 64  # lanes per call of the mapped tissue function
 FLAGS = ["-std=c99", "-O3", "-fPIC", "-march=native"]
-TISSUE_FLAGS = ["-ffast-math"]
+# The tissue's own unit: the law inlined into the lane loop. Not -ffast-math: its vectorized
+# pow would give a lane in the vector body other bits than one in the remainder, and the
+# result must not depend on where a sample falls in a chunk.
+TISSUE_FLAGS = ["-fno-semantic-interposition"]
 
 
 def c_engine_available() -> bool:
@@ -39,7 +41,6 @@ def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
     """The kernel (templates/engine/kernel.c.j2) for ``model`` against tissues of ``law_model``."""
     law = LAWS[law_model]
     ns = 3 if law.lag else 2
-    tissue = _tissue_function(law_model, damping_exponent)
     m = model.augmented
     npk = len(model.program.cov_state)
     offk = m + 1 + npk
@@ -54,14 +55,40 @@ def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
     ctx = common_context(model) | {"lv": lv} | step_context(
         model, state=state, cov=lambda k: f"mem[{m + 1 + k} * n + l]", gain=lambda i: f"mem[{offk + i} * n + l]",
         u=f"mem[{m} * n + l]")
-    ctx |= {"ns": ns, "block": BLOCK, "tissue": "tissue_force_map", "lanes_vars": offk + m,
-            "nparams": len(law.parameters), "tissue_iw": tissue.sz_iw(), "tissue_w": tissue.sz_w(),
-            "tissue_arg": max(4, tissue.sz_arg()), "tissue_res": max(1, tissue.sz_res())}
+    ctx |= {"ns": ns, "lanes_vars": offk + m, "nparams": len(law.parameters)}
     return environment().get_template("engine/kernel.c.j2").render(**ctx)
 
 
 def _tissue_function(law_model: str, damping_exponent: str) -> ca.Function:
-    return tissue_force_law(law_model, damping_exponent).map("tissue_force_map", "serial", BLOCK, [], [])
+    return tissue_force_law(law_model, damping_exponent, name="tissue_force_one")
+
+
+# Appended to CasADi's printed law: the loop over the lanes, in the tissue's own translation
+# unit. The arguments point at locals, so the inlined law's null checks fold away.
+_LANE_LOOP = """
+void tissue_lanes(long n, const double *restrict x, const double *restrict xd, const double *restrict fs,
+                  const double *restrict P, long ldp, double *restrict F)
+{
+    long l;
+    for (l = 0; l < n; ++l) {
+        casadi_real xi = x[l], xdi = xd[l], fi = fs[l], out = 0.0;
+        casadi_real p[%(np)d];
+        const casadi_real *a[4];
+        casadi_real *r[1];
+        int j;
+        for (j = 0; j < %(np)d; ++j) {
+            p[j] = P[j * ldp + l];
+        }
+        a[0] = &xi;
+        a[1] = &xdi;
+        a[2] = &fi;
+        a[3] = p;
+        r[0] = &out;
+        casadi_f0(a, r, 0, 0, 0);
+        F[l] = out;
+    }
+}
+"""
 
 
 def tissue_source(law_model: str, damping_exponent: str) -> str:
@@ -70,13 +97,14 @@ def tissue_source(law_model: str, damping_exponent: str) -> str:
         cg = ca.CodeGenerator("tissue.c", {"casadi_real": "double", "casadi_int": "long long int"})
         cg.add(f)
         cg.generate(tmp + "/")
-        return Path(tmp, "tissue.c").read_text()
+        text = Path(tmp, "tissue.c").read_text()
+    return text + _LANE_LOOP % {"np": len(LAWS[law_model].parameters)}
 
 
 @functools.lru_cache(maxsize=16)
 def _library(kernel: str, tissue: str) -> str:
     """Compile (once per process and source) the engine into a shared library; its path."""
-    digest = hashlib.sha256((kernel + tissue).encode()).hexdigest()[:16]
+    digest = hashlib.sha256("\0".join([kernel, tissue, *FLAGS, *TISSUE_FLAGS]).encode()).hexdigest()[:16]
     work = Path(tempfile.gettempdir()) / f"hcsynth-engine-{os.getuid()}-{digest}"
     lib = work / "engine.so"
     if not lib.exists():
@@ -103,14 +131,11 @@ def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResu
                                tissue_source(lanes.model, lanes.damping_exponent)))
     fn = getattr(lib, f"{model.name}_engine")
     n = lanes.size
-    nb = -(-n // BLOCK) * BLOCK
     sim = d.spec.simulation
     ref = sim.reference
     ones = np.ones(n)
     p = {k: np.broadcast_to(np.asarray(lanes.params[k], dtype=float), (n,)) for k in law.parameters}
-    params = np.zeros((nb, len(law.parameters)))
-    params[:n] = np.stack([p[k] for k in law.parameters], -1)
-    params[n:] = params[0]  # padding lanes: a copy of the first (their results are not read)
+    params = np.stack([p[k] for k in law.parameters])  # (parameters, lanes)
     kv = ones * d.spec.velocity_damping if lanes.velocity_damping is None else np.asarray(lanes.velocity_damping)
     E, e = transitions(lanes.model, p, kv, d.sample_time)
     x0 = equilibria(lanes.model, p, ref.initial, lanes.damping_exponent)

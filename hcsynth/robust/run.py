@@ -43,8 +43,10 @@ def _damping_exponent(spec) -> str:
     return tis.damping_exponent if unc.tissue_model == tis.model else "beta"
 
 
-def run_chunk(spec, start: int, stop: int, engine: str = "numpy") -> dict:
-    """The per-sample results of samples start..stop-1 (arrays in index order)."""
+def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool = True) -> dict:
+    """The per-sample results of samples start..stop-1 (arrays in index order); without
+    ``linear`` the closed loops only (benchmarks), the margins NaN and every loop counted
+    linearly stable."""
     from ..control.design import design
     from ..sim.batch import Lanes, run_lanes
 
@@ -77,7 +79,8 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy") -> dict:
         for k in flags:
             flags[k][sel] = res.flags[k]
         faults[sel] = res.faults
-    lin = linear_analysis(d, samples)
+    lin = linear_analysis(d, samples) if linear else {"linear_stable": np.ones(n, dtype=bool),
+                                                       **{k: np.full(n, np.nan) for k in LINEAR_KEYS}}
     threshold = (np.full(n, unc.overshoot_n) if unc.overshoot_n is not None
                  else 0.1 * np.abs(samples.final - spec.simulation.reference.initial))
     result = {"index": samples.index, **{f"tissue.{k}": v for k, v in samples.tissue.items()},
@@ -209,5 +212,21 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
             parts.append(run_chunk(spec, a, b, engine))
             say(f"robustness: {b}/{unc.samples} samples ({k}/{len(ranges)} chunks)")
     per = _concat(parts)
-    return RobustnessResult(per_sample=per, summary=summarize(spec, per, engine, workers,
-                                                              time.perf_counter() - t0))
+    summary = summarize(spec, per, engine, workers, time.perf_counter() - t0)
+    summary["worst"]["metrics"].update(_reference_metrics(spec, summary))
+    summary["seconds"] = time.perf_counter() - t0
+    return RobustnessResult(per_sample=per, summary=summary)
+
+
+def _reference_metrics(spec, summary: dict) -> dict:
+    """The worst sample's metrics from the Python reference loop on its plain spec (the one
+    --emit-worst writes), so that ``hcsynth simulate`` on that spec prints these numbers."""
+    from ..control.design import design
+    from ..sim.metrics import metrics
+    from ..sim.simulate import simulate
+    from ..spec import spec_from_dict
+    from .report import worst_spec
+
+    w = spec_from_dict(worst_spec(spec, summary), source=spec.source)
+    return {k: _num(v) if v is not None else None
+            for k, v in metrics(simulate(design(w)), w.simulation.reference).items()}

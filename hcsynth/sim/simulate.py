@@ -39,7 +39,10 @@ class Tissue:
         return np.array([x0, 0.0, force]) if self.contact.lag else np.array([x0, 0.0])
 
     def force(self, s: np.ndarray) -> float:
-        return float(tissue_force(self.contact, s[0], s[1], s[2] if self.contact.lag else None))
+        # evaluated on one-element arrays: numpy's array arithmetic (its vectorized pow), as
+        # the batch evaluates every loop, so a batch lane and this loop agree to the bit
+        one = s[:, None]
+        return float(tissue_force(self.contact, one[0], one[1], one[2] if self.contact.lag else None)[0])
 
     def advance(self, s: np.ndarray, U: float) -> np.ndarray:
         return np.array(advance(self._E, self._e, s, U))

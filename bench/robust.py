@@ -1,0 +1,62 @@
+"""Robustness engine throughput: samples per second of the C engine against the numpy batch
+on the same samples (one process), and the closed loops on 1 and 2 Dask workers (the paper's
+HC p = 5 design, 6 s at 1 kHz, Table 2 spreads, no linear analysis)."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from hcsynth import load_spec
+from hcsynth.robust.run import chunks, run_chunk
+
+
+def paper_spec(root, samples: int):
+    """examples/robust-hc-p5.yaml reduced to the paper's case: Table 2 tissues, the ideal robot,
+    5 N (the benchmark's closed loops)."""
+    spec = load_spec(root / "examples" / "robust-hc-p5.yaml")
+    from hcsynth.spec import Dist
+
+    unc = dataclasses.replace(spec.uncertainty, gain=Dist("fixed", 1.0), delay_samples=Dist("fixed", 0.0),
+                              final=Dist("fixed", 5.0), samples=samples)
+    return dataclasses.replace(spec, uncertainty=unc)
+
+
+def _loops(spec, samples, engine, workers):
+    from hcsynth.robust.cluster import run_on_cluster
+
+    t0 = time.perf_counter()
+    if workers:
+        run_on_cluster(spec, samples, workers, None, engine, lambda _m: None, linear=False)
+    else:
+        for a, b in chunks(samples, 1):
+            run_chunk(spec, a, b, engine, linear=False)
+    return time.perf_counter() - t0
+
+
+def run(root, samples: int = 8192, scaling_samples: int = 65536, million: bool = False, progress=print) -> dict:
+    spec = paper_spec(root, samples)
+    run_chunk(spec, 0, 8, "c", linear=False)  # compile the engine once
+    progress(f"robust: {samples} closed loops on the C engine and on the numpy batch")
+    t_c = _loops(spec, samples, "c", 0)
+    t_np = _loops(spec, samples, "numpy", 0)
+    a = run_chunk(spec, 0, 256, "c", linear=False)
+    b = run_chunk(spec, 0, 256, "numpy", linear=False)
+    agree = float(np.nanmax(np.abs(a["mfe_n"] - b["mfe_n"])))
+    out = {"samples": samples, "c_samples_per_s": samples / t_c, "numpy_samples_per_s": samples / t_np,
+           "ratio_c_to_numpy": t_np / t_c, "c_ns_per_loop_step": t_c / samples / 6000 * 1e9,
+           "max_abs_mfe_diff_c_numpy_n": agree}
+    spec = paper_spec(root, scaling_samples)
+    progress(f"robust: {scaling_samples} closed loops on 1 and 2 Dask workers")
+    t1 = _loops(spec, scaling_samples, "c", 1)
+    t2 = _loops(spec, scaling_samples, "c", 2)
+    out.update({"scaling_samples": scaling_samples, "one_worker_s": t1, "two_workers_s": t2,
+                "scaling_efficiency": t1 / (2 * t2),
+                "projected_million_two_workers_s": t2 * 1e6 / scaling_samples})
+    if million:
+        progress("robust: 1,000,000 closed loops on 2 Dask workers")
+        spec = paper_spec(root, 1_000_000)
+        out["million_two_workers_s"] = _loops(spec, 1_000_000, "c", 2)
+    return out
