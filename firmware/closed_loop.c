@@ -50,11 +50,15 @@ int main(void)
 {
     CTL(_state) s;
     double ps[NS];
+    double hist[DELAY + 1];  /* the commands applied, newest at k % (DELAY + 1) */
     char line[40];
     int k, i, j;
     uint32_t t0, t1, t2;
     for (i = 0; i < NS; ++i) {
         ps[i] = plant_s0[i];
+    }
+    for (i = 0; i <= DELAY; ++i) {
+        hist[i] = 0.0;
     }
     for (k = 0; k < STEPS; ++k) {
         const double t = k * TS;
@@ -63,24 +67,27 @@ int main(void)
         float u;
         uint32_t ub;
         uint64_t fb;
+        const double y = f + SENSOR_BIAS;
         if (k == 0) {
-            CTL(_init)(&s, (float)f);
+            CTL(_init)(&s, (float)y);
         }
-        u = CTL(_step)(&s, (float)f, (float)r);
+        u = CTL(_step)(&s, (float)y, (float)r);
         if (k < TIMING_STEPS) {
-            ys[k] = (float)f;
+            ys[k] = (float)y;
             rs[k] = (float)r;
         }
+        hist[k % (DELAY + 1)] = (double)u;
         {
             /* exact ZOH over the sample, U held: s = E s + e U, summed in the order of
-             * hcsynth.physics.axis.advance */
+             * hcsynth.physics.axis.advance; the plant receives the command of DELAY samples ago */
+            const double U = ROBOT_GAIN * hist[(k + 1) % (DELAY + 1)];
             double next[NS];
             for (i = 0; i < NS; ++i) {
                 double acc = plant_E[i][0] * ps[0];
                 for (j = 1; j < NS; ++j) {
                     acc += plant_E[i][j] * ps[j];
                 }
-                next[i] = acc + plant_e[i] * (double)u;
+                next[i] = acc + plant_e[i] * U;
             }
             for (i = 0; i < NS; ++i) {
                 ps[i] = next[i];

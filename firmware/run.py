@@ -51,12 +51,16 @@ def plant_sources(d) -> dict[str, str]:
     sim = d.spec.simulation
     tis = sim.tissue
     ts = d.sample_time
-    E, e = transition(tis, d.spec.velocity_damping, ts)
-    s0 = Tissue(tis, d.spec.velocity_damping, ts).rest_state(sim.reference.initial)
+    kv = sim.true_velocity_damping(d.spec.velocity_damping)
+    E, e = transition(tis, kv, ts)
+    s0 = Tissue(tis, kv, ts).rest_state(sim.reference.initial)
     ns = len(s0)
     vals = {"STEPS": int(round(sim.duration / ts)), "TIMING_STEPS": TIMING_STEPS, "NS": ns, "TS": ts,
             "STEP_TIME": sim.reference.step_time, "R_INITIAL": sim.reference.initial,
-            "R_FINAL": sim.reference.final, "LAG": int(bool(tis.lag))}
+            "R_FINAL": sim.reference.final, "LAG": int(bool(tis.lag)), "DELAY": sim.delay_samples,
+            "ROBOT_GAIN": sim.robot_gain, "SENSOR_BIAS": sim.sensor_bias}
+    if sim.noise_std > 0:
+        raise ValueError("the firmware closed loop runs without sensor noise (simulation.noise_std: 0)")
     lines = ["/* written by firmware/run.py: the plant of the spec's simulation block */"]
     for k, v in vals.items():
         lines.append(f"#define {k} {v!r}" if isinstance(v, int) else f"#define {k} {float(v)!r}")

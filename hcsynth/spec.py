@@ -157,6 +157,8 @@ class Spec:
     precision: str
     source: str = field(default="<spec>", compare=False)
     uncertainty: Uncertainty | None = None
+    delay_samples: int = 0  # robot.delay_samples: the known loop delay the design is made for
+    delay_poles: tuple[complex, ...] = ()  # design.delay_poles: of the delay buffer (default z = 0)
 
     def as_mapping(self) -> dict:
         """The spec as a file would hold it: :func:`spec_from_dict` reads it back equal."""
@@ -164,10 +166,12 @@ class Spec:
         out = {
             "name": self.name,
             "sample_time": self.sample_time,
-            "robot": {"velocity_damping": self.velocity_damping},
+            "robot": {"velocity_damping": self.velocity_damping,
+                      **({"delay_samples": self.delay_samples} if self.delay_samples else {})},
             "contact": self.contact.as_dict(),
             "operating_point": {"force": self.force},
-            "design": {"poles": [_pole_text(p) for p in self.poles]},
+            "design": {"poles": [_pole_text(p) for p in self.poles],
+                       **({"delay_poles": [_pole_text(p) for p in self.delay_poles]} if self.delay_poles else {})},
             "observer": {"Qx": ob.Qx, "Qp": ob.Qp, "R": ob.R, "gain": ob.gain,
                          **({"P0": ob.P0} if ob.gain == "time_varying" else {}),
                          "initial_state": ob.initial_state},
@@ -213,6 +217,7 @@ class Spec:
         """
         data = self.as_mapping()
         where = {"name": ("name",), "sample_time": ("sample_time",), "velocity_damping": ("robot", "velocity_damping"),
+                 "delay_samples": ("robot", "delay_samples"), "delay_poles": ("design", "delay_poles"),
                  "force": ("operating_point", "force"), "poles": ("design", "poles"),
                  "precision": ("codegen", "precision"), "contact": ("contact",), "observer": ("observer",),
                  "limits": ("limits",), "simulation": ("simulation",), "uncertainty": ("uncertainty",)}
@@ -221,7 +226,7 @@ class Spec:
                 raise SpecError(self.source, key, "an unknown field of Spec", ", ".join(where))
             path = where[key]
             value = _plain(value)
-            if key == "poles":
+            if key in ("poles", "delay_poles"):
                 value = [_pole_text(complex(p)) for p in value]
             if key == "uncertainty" and value is None:
                 data.pop("uncertainty", None)
@@ -414,24 +419,32 @@ class _Parser:
         ts = self.number(d["sample_time"], "sample_time", positive=True)
         if ts > 1.0:
             raise self.fail("sample_time", d["sample_time"], "a sample time in seconds, 0 < Ts <= 1")
-        robot = self.mapping(d["robot"], "robot", ("velocity_damping",))
+        robot = self.mapping(d["robot"], "robot", ("velocity_damping",), ("delay_samples",))
         kv = self.number(robot["velocity_damping"], "robot.velocity_damping", nonneg=True)
+        delay = self.delay(robot.get("delay_samples", 0), "robot.delay_samples", ts)
         contact = self.contact(d["contact"], "contact")
         if contact.model == "maxwell":
             raise DesignError(self.src, "contact.model", MAXWELL_REASON)
         op = self.mapping(d["operating_point"], "operating_point", ("force",))
         force = self.number(op["force"], "operating_point.force", positive=True)
-        design = self.mapping(d["design"], "design", ("poles",))
+        design = self.mapping(d["design"], "design", ("poles",), ("delay_poles",))
         poles = self.poles(design["poles"], "design.poles", contact.model)
+        delay_poles = ()
+        if "delay_poles" in design:
+            delay_poles = self.poles(design["delay_poles"], "design.delay_poles", None)
+            if len(delay_poles) != delay:
+                raise SpecError(self.src, "design.delay_poles", f"{len(delay_poles)} poles",
+                                f"exactly robot.delay_samples = {delay}, one per buffer state")
         observer = self.observer(d["observer"])
         limits = self.limits(d.get("limits"))
-        simulation = self.simulation(d.get("simulation"), contact, force)
+        simulation = self.simulation(d.get("simulation"), contact, force, delay, ts)
         cg = self.mapping(d.get("codegen", {}) or {}, "codegen", (), ("precision",))
         precision = self.choice(cg.get("precision", "double"), "codegen.precision", PRECISIONS)
         uncertainty = self.uncertainty(d["uncertainty"], simulation, kv, ts) if "uncertainty" in d else None
         return Spec(name=name, sample_time=ts, velocity_damping=kv, contact=contact, force=force,
                     poles=poles, observer=observer, limits=limits, simulation=simulation,
-                    precision=precision, source=self.src, uncertainty=uncertainty)
+                    precision=precision, source=self.src, uncertainty=uncertainty, delay_samples=delay,
+                    delay_poles=delay_poles)
 
     def contact(self, value: Any, fld: str) -> Contact:
         if not isinstance(value, dict) or "model" not in value:
@@ -495,7 +508,8 @@ class _Parser:
             u_max=self.number(lim["u_max"], "limits.u_max", positive=True) if "u_max" in lim else None,
             force_max=self.number(lim["force_max"], "limits.force_max", positive=True) if "force_max" in lim else None)
 
-    def simulation(self, value: Any, contact: Contact, force: float) -> Simulation:
+    def simulation(self, value: Any, contact: Contact, force: float, robot_delay: int = 0,
+                   ts: float | None = None) -> Simulation:
         s = self.mapping({} if value is None else value, "simulation", (),
                          ("tissue", "duration", "reference", "noise_std", "seed", "robot_gain", "velocity_damping",
                           "delay_samples", "sensor_bias"))
@@ -519,17 +533,18 @@ class _Parser:
         gain = self.number(s.get("robot_gain", 1.0), "simulation.robot_gain", positive=True)
         kv = (self.number(s["velocity_damping"], "simulation.velocity_damping", nonneg=True)
               if "velocity_damping" in s else None)
-        delay = self.delay(s.get("delay_samples", 0), "simulation.delay_samples")
+        delay = self.delay(s.get("delay_samples", robot_delay), "simulation.delay_samples", ts)
         bias = self.number(s.get("sensor_bias", 0.0), "simulation.sensor_bias")
         return Simulation(tissue=tissue, duration=duration, reference=reference, noise_std=noise, seed=seed,
                           robot_gain=gain, velocity_damping=kv, delay_samples=delay, sensor_bias=bias)
 
     def delay(self, value: Any, fld: str, ts: float | None = None) -> int:
-        """A delay in samples: an integer >= 0, at most MAX_DELAY_SAMPLES (and 1 s of samples)."""
+        """A delay in samples: an integer >= 0, at most MAX_DELAY_SAMPLES and 1 s of samples."""
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise self.fail(fld, value, "an integer number of samples >= 0")
-        if value > MAX_DELAY_SAMPLES:
-            raise self.fail(fld, value, f"at most {MAX_DELAY_SAMPLES} samples")
+        limit = MAX_DELAY_SAMPLES if ts is None else min(MAX_DELAY_SAMPLES, int(1.0 / ts))
+        if value > limit:
+            raise self.fail(fld, value, f"at most {limit} samples (1 s of samples, and at most {MAX_DELAY_SAMPLES})")
         return value
 
     def dist(self, value: Any, fld: str, *, positive: bool = False, nonneg: bool = False,

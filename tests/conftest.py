@@ -47,7 +47,7 @@ def make_spec(model: str = "hunt_crossley", poles=None, **over):
     d["contact"] = dict(CONTACTS[model]) if "contact" not in over else over["contact"]
     if poles is None:
         poles = [-5.0, -5.0, -25.0] if d["contact"]["model"] == "kelvin_boltzmann" else [-5.0, -5.0]
-    d["design"] = {"poles": poles}
+    d["design"] = {**over.get("design", {}), "poles": over.get("design", {}).get("poles", poles)}
     return parse_spec(yaml.safe_dump(d), source="<test>")
 
 

@@ -39,7 +39,7 @@ def test_the_readme_shows_the_main_commands():
 def test_each_readme_command_prints_what_the_readme_shows(words, expected, tmp_path):
     args = [w.replace("out/", f"{tmp_path}/out/") if w.startswith("out/") else w for w in words[1:]]
     args = [str(tmp_path / a) if a.endswith(".png") else a for a in args]
-    if args[0] == "compare":  # the shell expands the glob
+    if "examples/paper-*.yaml" in args:  # the shell expands the glob
         i = args.index("examples/paper-*.yaml")
         args[i:i + 1] = sorted(str(p.relative_to(ROOT)) for p in ROOT.glob("examples/paper-*.yaml"))
     code, out, err = run_cli(*args)

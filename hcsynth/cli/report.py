@@ -37,7 +37,16 @@ def design_json(d) -> dict:
         "margins": margins_json(mg),
         "closed_loop_poles": [[p.real, p.imag] for p in d.closed_loop_poles],
         "requested_poles": [[p.real, p.imag] for p in d.poles_s],
+        "delay_samples": d.delay,
+        "true_delay_samples": d.true_delay,
+        "true_loop_margins": margins_json(d.margins_with_delay(d.true_delay)) if d.true_delay != d.delay else None,
+        "delay_mismatch_margins": {str(k): margins_json(d.margins_with_delay(k)) for k in _mismatch(d)},
     }
+
+
+def _mismatch(d) -> list[int]:
+    """The true delays one sample off the designed one (a delay-aware design only)."""
+    return [k for k in (d.delay - 1, d.delay + 1) if k >= 0] if d.delay else []
 
 
 def margins_json(mg) -> dict:
@@ -94,13 +103,25 @@ def design_text(d) -> str:
                  f"lambda_tilde = {lin.lambda_tilde:.6g} N s/m, offset = {lin.offset:.6g} N")
     num = " ".join(f"{c:+.6g}" for c in d.plant.num)
     den = " ".join(f"{c:+.6g}" for c in d.plant.den)
-    lines.append(f"  plant G(s)      num [{num}] / den [{den}]  (order {d.order})")
+    lines.append(f"  plant G(s)      num [{num}] / den [{den}]  (order {d.plant.order}"
+                 + (f", and {d.delay} delay-buffer states)" if d.delay else ")"))
     lines.append(f"  poles           s = {', '.join(_complex(p) for p in d.poles_s)} rad/s")
     lines.append(f"  feedback        L = {_vec(d.L)}, Lr = {d.Lr:.6g}")
     lines.append(f"  observer        Qx = {s.observer.Qx:g}, Qp = {s.observer.Qp:g}, R = {s.observer.R:g}, "
                  f"gain = {s.observer.gain}; steady-state K = {_vec(d.kalman_gain)}")
     lines.extend(margins_text(mg))
     lines.append(f"  closed loop     {', '.join(_complex(p) for p in d.closed_loop_poles)} rad/s")
+    if d.delay or d.true_delay:
+        lines.append(f"  delay           designed for {d.delay} samples of loop delay; the simulation's true delay: "
+                     f"{d.true_delay} samples")
+    if d.true_delay != d.delay:
+        lines.append(f"  with the true delay of {d.true_delay} samples:")
+        lines.extend(margins_text(d.margins_with_delay(d.true_delay)))
+    for k in _mismatch(d):
+        mg_k = d.margins_with_delay(k)
+        lines.append(f"  true delay {k} (designed for {d.delay}): GM = {_margin(mg_k.gain_margin_db, 'dB')}, "
+                     f"PM = {_margin(mg_k.phase_margin_deg, 'deg')}, delay margin "
+                     f"{mg_k.delay_margin_samples:.2f} samples")
     return "\n".join(lines)
 
 
@@ -131,9 +152,21 @@ def warnings_for(d, generating: bool = False) -> list[str]:
     if mg.gain_interval[0] > 0.5:
         out.append(f"the loop gain may fall only to {mg.gain_interval[0]:.3g}x before the loop is unstable "
                    f"(lower GM {mg.gain_margin_low_db:.2f} dB): a tissue half as stiff destabilizes it")
-    if mg.delay_margin_samples < 2:
+    if mg.delay_margin_samples < 1:
+        out.append(f"delay margin {mg.delay_margin_samples:.2f} samples is under one sample: one more sample of "
+                   f"loop delay than designed for ({d.delay}) destabilizes it")
+    elif mg.delay_margin_samples < 2:
         out.append(f"delay margin {mg.delay_margin_samples:.2f} samples is under 2 samples "
                    f"({mg.delay_margin_s * 1e3:.3g} ms of loop delay destabilizes it)")
+    if d.true_delay != d.delay:
+        true = d.margins_with_delay(d.true_delay)
+        if not (true.phase_margin_deg > 0 and true.gain_margin_db > 0):
+            out.append(f"with the simulation's true delay of {d.true_delay} samples the loop is unstable "
+                       f"(PM {true.phase_margin_deg:.1f} deg, GM {true.gain_margin_db:.1f} dB)")
+        elif true.phase_margin_deg < 30 or true.gain_margin_db < 10:
+            out.append(f"with the simulation's true delay of {d.true_delay} samples (designed for {d.delay}): "
+                       f"PM {true.phase_margin_deg:.2f} deg, GM {true.gain_margin_db:.2f} dB "
+                       f"(under 30 deg / 10 dB): design for the delay (robot.delay_samples)")
     fast = [p for p in d.poles_s if abs(p) > 0.1 * 2 * math.pi / s.sample_time]
     if fast:
         out.append(f"poles {', '.join(_complex(p) for p in fast)} rad/s are faster than a tenth of the sample rate")

@@ -66,12 +66,40 @@ def reference_gain(Phi, Gamma, C, L) -> float:
     return 1.0 / float(dc)
 
 
-def augment(dp: DiscretePlant) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Phi_a = [[Phi, Gamma], [0, 1]], Gamma_a = [Gamma; 0], C_a = [C, 0]   (eq. 32)."""
+def delay_augment(dp: DiscretePlant, delay: int) -> DiscretePlant:
+    """The plant with ``delay`` command-buffer states: x_d = [x; u(k-d), ..., u(k-1)].
+
+    The oldest command drives the plant, the new command enters the last slot:
+    x(k+1) = Phi x + Gamma b1, b_i(k+1) = b_(i+1)(k), b_d(k+1) = u(k); y = C x.
+    """
+    if delay == 0:
+        return dp
     n = dp.Phi.shape[0]
+    N = n + delay
+    Phi, D = np.zeros((N, N)), np.zeros((N, N))
+    Phi[:n, :n], D[:n, :n] = dp.Phi, dp.Phi_minus_I
+    Phi[:n, n], D[:n, n] = dp.Gamma[:, 0], dp.Gamma[:, 0]
+    for i in range(n, N):
+        D[i, i] = -1.0
+        if i + 1 < N:
+            Phi[i, i + 1] = D[i, i + 1] = 1.0
+    Gamma = np.zeros((N, 1))
+    Gamma[N - 1, 0] = 1.0
+    C = np.hstack([dp.C, np.zeros((1, delay))])
+    return DiscretePlant(Phi=frozen(Phi), Gamma=frozen(Gamma), C=frozen(C), sample_time=dp.sample_time,
+                         Phi_minus_I=frozen(D))
+
+
+def augment(dp: DiscretePlant, Gamma_p=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Phi_a = [[Phi, Gamma_p], [0, 1]], Gamma_a = [Gamma; 0], C_a = [C, 0]   (eq. 32).
+
+    ``Gamma_p`` is where the active state enters: the plant input, Gamma by default; with a
+    delay buffer, [Gamma; 0] (the model error acts on the plant, not on the buffer)."""
+    n = dp.Phi.shape[0]
+    Gp = dp.Gamma if Gamma_p is None else np.asarray(Gamma_p, dtype=float).reshape(n, 1)
     Phi_a = np.zeros((n + 1, n + 1))
     Phi_a[:n, :n] = dp.Phi
-    Phi_a[:n, n:] = dp.Gamma
+    Phi_a[:n, n:] = Gp
     Phi_a[n, n] = 1.0
     Gamma_a = np.vstack([dp.Gamma, [[0.0]]])
     C_a = np.hstack([dp.C, [[0.0]]])
@@ -122,7 +150,7 @@ class Design:
     spec: Spec
     linearization: Linearization
     plant: Plant
-    discrete: DiscretePlant
+    discrete: DiscretePlant  # the design model: the ZOH plant with its delay buffer (robot.delay_samples)
     poles_s: tuple[complex, ...]  # requested continuous poles [rad/s]
     poles_z: tuple[complex, ...]  # exp(s Ts)
     L: np.ndarray  # 1 x n state feedback, eq. 27
@@ -135,10 +163,14 @@ class Design:
     R: float
     P_prior: np.ndarray  # a-priori steady-state covariance (DARE)
     kalman_gain: np.ndarray  # (n+1) x 1, filter form
+    undelayed: DiscretePlant  # the ZOH plant alone
+    delay: int = 0  # robot.delay_samples: buffer states of the design model
+    P0_diag: tuple = ()  # time-varying gain: the diagonal of P(0) (P0, and 0 on the known buffer)
 
     @property
     def order(self) -> int:
-        return self.plant.order
+        """States of the design model: the plant's and the delay buffer's."""
+        return self.discrete.Phi.shape[0]
 
     @property
     def sample_time(self) -> float:
@@ -165,8 +197,19 @@ class Design:
 
     @functools.cached_property
     def margins(self) -> margins_mod.Margins:
-        """Every margin of the nominal loop broken at the plant input (docs/method.md)."""
+        """Every margin of the nominal loop broken at the plant input (docs/method.md): the
+        design model's, its delay buffer included."""
         return margins_mod.loop_margins(self.loop())
+
+    def margins_with_delay(self, delay: int) -> margins_mod.Margins:
+        """Every margin of this controller on the plant with ``delay`` samples of true loop
+        delay (whatever delay it was designed for)."""
+        return margins_mod.loop_margins(self.loop(plant=self.undelayed, delay=delay))
+
+    @property
+    def true_delay(self) -> int:
+        """The loop delay the simulation assumes (simulation.delay_samples)."""
+        return self.spec.simulation.delay_samples
 
     @functools.cached_property
     def closed_loop_poles(self) -> tuple[complex, ...]:
@@ -223,21 +266,32 @@ def design(spec: Spec) -> Design:
     except EquilibriumError as e:
         raise DesignError(spec.source, "operating_point.force", str(e)) from None
     plant = continuous_plant(lin, spec.velocity_damping)
-    dp = discretize(plant, spec.sample_time)
+    undelayed = discretize(plant, spec.sample_time)
+    delay = spec.delay_samples
+    dp = delay_augment(undelayed, delay)
     ts = spec.sample_time
-    poles_z = tuple(cmath.exp(p * ts) for p in spec.poles)
+    # the buffer's poles: z = 0 (deadbeat) unless design.delay_poles gives them
+    poles_z = tuple(cmath.exp(p * ts) for p in spec.poles) + (
+        tuple(cmath.exp(p * ts) for p in spec.delay_poles) if spec.delay_poles else (0j,) * delay)
     L = ackermann(dp.Phi, dp.Gamma, poles_z)
     Lr = reference_gain(dp.Phi, dp.Gamma, dp.C, L)
-    Phi_a, Gamma_a, C_a = augment(dp)
     n = plant.order
+    N = n + delay
+    Gp = np.vstack([undelayed.Gamma, np.zeros((delay, 1))])  # the active state acts at the plant input
+    Phi_a, Gamma_a, C_a = augment(dp, Gp)
     Da = np.zeros_like(Phi_a)
-    Da[:n, :n] = dp.Phi_minus_I
-    Da[:n, n:] = dp.Gamma
+    Da[:N, :N] = dp.Phi_minus_I
+    Da[:N, N:] = Gp
     ob = spec.observer
-    Q = np.diag([ob.Qx] * n + [ob.Qp])
+    Q = np.diag([ob.Qx] * n + [0.0] * delay + [ob.Qp])  # the buffer holds known commands: no noise
     P = filter_dare(Phi_a, C_a, Q, ob.R)
+    if delay:  # the buffer is known exactly: its rows and columns of P are zero (set so, not rounded)
+        P[n:N, :] = 0.0
+        P[:, n:N] = 0.0
     K = filter_gain(P, C_a, ob.R)
+    P0_diag = tuple([ob.P0] * n + [0.0] * delay + [ob.P0])
     return Design(spec=spec, linearization=lin, plant=plant, discrete=dp, poles_s=tuple(spec.poles),
                   poles_z=poles_z, L=frozen(L), Lr=Lr, Phi_a=frozen(Phi_a),
                   Phi_a_minus_I=frozen(Da), Gamma_a=frozen(Gamma_a),
-                  C_a=frozen(C_a), Q=frozen(Q), R=ob.R, P_prior=frozen(P), kalman_gain=frozen(K))
+                  C_a=frozen(C_a), Q=frozen(Q), R=ob.R, P_prior=frozen(P), kalman_gain=frozen(K),
+                  undelayed=undelayed, delay=delay, P0_diag=P0_diag)

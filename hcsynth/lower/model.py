@@ -85,9 +85,9 @@ def initial_weights(d) -> tuple[float, ...]:
     m = d.order + 1
     w = [0.0] * m
     w[0] = 1.0
-    if d.spec.observer.initial_state == "rest":
+    if d.spec.observer.initial_state == "rest":  # the delay buffer starts empty: u = 0 before the start
         a = d.plant.den[1:]
-        for i in range(1, d.order):
+        for i in range(1, d.plant.order):
             w[i] = float(a[i - 1])
     return tuple(w)
 
@@ -148,8 +148,8 @@ def lower(d, precision: "str | Numeric | None" = None) -> ControllerModel:
     prog = program(d)
     m = d.order + 1
     cov = ()
-    if d.time_varying:
-        cov = tuple((packed(i, j), d.spec.observer.P0 if i == j else 0.0) for i in range(m) for j in range(i, m))
+    if d.time_varying:  # P(0): P0 on the plant and the active state, 0 on the known delay buffer
+        cov = tuple((packed(i, j), d.P0_diag[i] if i == j else 0.0) for i in range(m) for j in range(i, m))
     lim = d.spec.limits
     return ControllerModel(name=d.spec.name, numeric=num, order=d.order, program=prog, time_varying=d.time_varying,
                            initial_weights=initial_weights(d), initial_covariance=cov, u_max=lim.u_max,

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 @dataclass(frozen=True)
 class Term:
     """coef * a * b; ``a`` and ``b`` are variable names or None (a constant term)."""
@@ -99,10 +101,25 @@ def program(d) -> Program:
     n = d.order
     m = n + 1
     D, Gamma = d.Phi_a_minus_I, d.discrete.Gamma[:, 0]  # D = Phi_a - I
+    # Without a delay buffer the active state enters where the command does (Phi_a's last
+    # column is Gamma_a), so the two enter as one: w = p + u. With a buffer, p acts at the
+    # plant input and u enters the buffer: they stay apart.
+    folded = bool(np.array_equal(D[:n, n], Gamma))
     out: list[Assign] = []
     state = [f"xa{i}" for i in range(m)]
     next_state = [f"xn{i}" for i in range(m)]
     time_varying = d.time_varying
+
+    def copy(target: str, i: int, delta_row, extra) -> bool:
+        """A row that only moves a value (the delay buffer: b_i' = b_(i+1), b_d' = u) is written
+        as the copy it is, never in delta form: b + (b' - b) need not round to b'."""
+        full = np.array(delta_row, dtype=float)
+        full[i] += 1.0
+        entries = [(c, f"xa{j}") for j, c in enumerate(full) if c != 0.0] + [(c, v) for c, v in extra if c != 0.0]
+        if len(entries) == 1 and entries[0][0] == 1.0:
+            out.append(Assign(target, (Term(1.0, entries[0][1]),)))
+            return True
+        return False
 
     def plus(target: str, base: str, pairs) -> None:
         """target = base + (sum of pairs), the sum formed first."""
@@ -144,20 +161,27 @@ def program(d) -> Program:
         # [L 1] (I + Mv) has 1 + [L 1] ga there: -c p - c_u u = -p - c_u w.
         K = d.kalman_gain
         Mv, ga, c_x, c_u, c_e = one_step(d)
-        out.append(Assign("w", _lin([(1.0, f"xa{n}"), (1.0, "u")])))
+        if folded:
+            out.append(Assign("w", _lin([(1.0, f"xa{n}"), (1.0, "u")])))
         out.append(Assign("e0", _lin([(1.0, "y"), (-1.0, "xa0")])))
+        cols, cmd = (n, "w") if folded else (m, "u")
         for i in range(m):
-            plus(f"xn{i}", f"xa{i}", [(Mv[i, j], f"xa{j}") for j in range(n)] + [(ga[i], "w"), (K[i, 0], "e0")])
-        out.append(Assign("v", _lin([(d.Lr, "r")] + [(-c_x[j], f"xa{j}") for j in range(n)]
-                                    + [(-1.0, f"xa{n}"), (-c_e, "e0"), (-c_u, "w")])))
+            if folded or not copy(f"xn{i}", i, Mv[i], [(ga[i], "u"), (K[i, 0], "e0")]):
+                plus(f"xn{i}", f"xa{i}", [(Mv[i, j], f"xa{j}") for j in range(cols)] + [(ga[i], cmd),
+                                                                                        (K[i, 0], "e0")])
+        out.append(Assign("v", _lin([(d.Lr, "r")] + [(-c_x[j], f"xa{j}") for j in range(cols)]
+                                    + ([(-1.0, f"xa{n}")] if folded else []) + [(-c_e, "e0"), (-c_u, cmd)])))
         return Program(assigns=_prune(out, set(next_state) | {"v"}), state=tuple(state),
                        next_state=tuple(next_state), command="v")
 
     # Time-varying gain: 1. predict, x + ((Phi - I) x + Gamma (p + u)), the active state kept
-    out.append(Assign("w", _lin([(1.0, f"xa{n}"), (1.0, "u")])))
+    if folded:
+        out.append(Assign("w", _lin([(1.0, f"xa{n}"), (1.0, "u")])))
+    cols, cmd = (n, "w") if folded else (m, "u")
     pred = []
     for i in range(n):
-        plus(f"xp{i}", f"xa{i}", [(D[i, j], f"xa{j}") for j in range(n)] + [(Gamma[i], "w")])
+        if folded or not copy(f"xp{i}", i, D[i], [(Gamma[i], "u")]):
+            plus(f"xp{i}", f"xa{i}", [(D[i, j], f"xa{j}") for j in range(cols)] + [(Gamma[i], cmd)])
         pred.append(f"xp{i}")
     pred.append(f"xa{n}")
     # 2. correct with the innovation y - C_a xa_pred (C_a = [1 0 ... 0]: the first state is F)

@@ -11,8 +11,8 @@ from .metrics import metrics
 from .simulate import Trajectory, simulate
 from ..spec import load_spec
 
-COLUMNS = ("name", "model", "poles", "rise_time_s", "overshoot_n", "mfe_n", "std_n",
-           "gain_margin_db", "phase_margin_deg")
+COLUMNS = ("name", "model", "poles", "delay_samples", "true_delay_samples", "rise_time_s", "overshoot_n", "mfe_n",
+           "std_n", "gain_margin_db", "phase_margin_deg")
 
 
 @dataclass(frozen=True)
@@ -23,17 +23,24 @@ class Row:
     metrics: dict
 
     @property
+    def margins(self):
+        """The margins of the loop the simulation runs: with the true delay."""
+        d = self.design
+        return d.margins if d.true_delay == d.delay else d.margins_with_delay(d.true_delay)
+
+    @property
     def pole_group(self) -> float:
         """The slowest pole's magnitude [rad/s]: the paper's "p"."""
         return min(abs(p) for p in self.design.poles_s)
 
     def as_dict(self) -> dict:
-        d, mg = self.design, self.design.margins
+        d, mg = self.design, self.margins
         fin = lambda v: v if v is not None and math.isfinite(v) else None  # noqa: E731
         return {
             "file": self.file, "name": d.spec.name, "model": d.spec.contact.model,
             "tissue": d.spec.simulation.tissue.model,
             "poles": [[p.real, p.imag] for p in d.poles_s],
+            "delay_samples": d.delay, "true_delay_samples": d.true_delay,
             **self.metrics,
             "gain_margin_db": fin(mg.gain_margin_db), "phase_margin_deg": fin(mg.phase_margin_deg),
         }
@@ -53,7 +60,7 @@ def compare(paths, progress=None) -> list[Row]:
 
 def table(rows: list[Row]) -> str:
     """An aligned terminal table."""
-    head = ["spec", "model", "poles [rad/s]", "rise [s]", "overshoot [N]", "MFE [N]", "STD [N]", "GM [dB]",
+    head = ["spec", "model", "poles [rad/s]", "delay", "rise [s]", "overshoot [N]", "MFE [N]", "STD [N]", "GM [dB]",
             "PM [deg]"]
 
     def num(v, fmt):
@@ -61,13 +68,13 @@ def table(rows: list[Row]) -> str:
 
     body = []
     for r in rows:
-        d, m, mg = r.design, r.metrics, r.design.margins
+        d, m, mg = r.design, r.metrics, r.margins
         poles = ", ".join(f"{p.real:g}" if p.imag == 0 else f"{p.real:g}{p.imag:+g}j" for p in d.poles_s)
-        body.append([d.spec.name, d.spec.contact.model, poles, num(m["rise_time_s"], ".4f"),
+        body.append([d.spec.name, d.spec.contact.model, poles, f"{d.delay}/{d.true_delay}", num(m["rise_time_s"], ".4f"),
                      num(m["overshoot_n"], ".4f"), num(m["mfe_n"], ".4f"), num(m["std_n"], ".4f"),
                      num(mg.gain_margin_db, ".2f"), num(mg.phase_margin_deg, ".2f")])
     widths = [max(len(x[i]) for x in [head] + body) for i in range(len(head))]
-    left = {0, 1, 2}
+    left = {0, 1, 2, 3}
 
     def line(cells):
         return "  ".join(c.ljust(w) if i in left else c.rjust(w) for i, (c, w) in enumerate(zip(cells, widths)))
