@@ -22,10 +22,14 @@ from typing import Any, Mapping
 
 import yaml
 
+from . import yamlio
 from .errors import DesignError, SpecError
 from .physics.laws import DAMPING_EXPONENTS, LAWS, MAXWELL_REASON, MODEL_PARAMETERS, Contact
 
 NAME_PATTERN = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
+#: name endings that would make two controllers' symbols collide (x_active_state is both x's
+#: function and x_active's type)
+RESERVED_SUFFIXES = ("_active",)
 #: plant order of each law that can be designed on (Maxwell cannot)
 MODEL_ORDER: Mapping[str, int] = MappingProxyType({k: v.plant_order for k, v in LAWS.items() if v.designable})
 GAINS = ("steady_state", "time_varying")
@@ -34,6 +38,7 @@ PRECISIONS = ("double", "float")
 DISTRIBUTIONS = ("normal", "lognormal", "uniform", "choice")
 MAX_DELAY_SAMPLES = 1000
 MAX_SAMPLES = 10**8
+MAX_SIMULATION_SAMPLES = 2 * 10**6  # a simulation's arrays stay under ~120 MB
 
 _COMPLEX = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*[-+]\s*(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?j\s*$")
 
@@ -326,7 +331,8 @@ def load_spec(path: str | os.PathLike) -> Spec:
 
 
 def parse_spec(text: str, source: str = "<spec>") -> Spec:
-    """Validate spec text (YAML, loaded with ``safe_load``); ``source`` names it in errors.
+    """Validate spec text (YAML with YAML 1.2 numbers, no duplicate keys, no object tags:
+    :mod:`hcsynth.yamlio`); ``source`` names it in errors.
 
     Examples
     --------
@@ -336,7 +342,12 @@ def parse_spec(text: str, source: str = "<spec>") -> Spec:
     hcsynth.errors.SpecError: <spec>: sample_time: found nothing (missing); allowed: a value: ...
     """
     try:
-        data = yaml.safe_load(text)
+        data = yamlio.load(text)
+    except yamlio.DuplicateKeyError as e:
+        raise SpecError(source, str(e.key), f"the key twice (lines {e.first} and {e.second})",
+                        "each key once") from None
+    except RecursionError:
+        raise SpecError(source, "<yaml>", "nesting too deep", "a spec of plain mappings and lists") from None
     except yaml.constructor.ConstructorError as e:
         mark = getattr(e, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "?"
@@ -416,6 +427,9 @@ class _Parser:
         name = d["name"]
         if not isinstance(name, str) or not NAME_PATTERN.match(name):
             raise self.fail("name", name, "a C identifier prefix matching ^[a-z][a-z0-9_]{0,30}$")
+        if name.endswith(RESERVED_SUFFIXES):
+            raise self.fail("name", name, "a prefix not ending in " + ", ".join(RESERVED_SUFFIXES)
+                            + " (its symbols would collide with another controller's: x_active_state)")
         ts = self.number(d["sample_time"], "sample_time", positive=True)
         if ts > 1.0:
             raise self.fail("sample_time", d["sample_time"], "a sample time in seconds, 0 < Ts <= 1")
@@ -523,6 +537,10 @@ class _Parser:
             initial=self.number(ref.get("initial", 0.1 * force), "simulation.reference.initial", positive=True),
             final=self.number(ref.get("final", force), "simulation.reference.final", positive=True),
             step_time=self.number(ref.get("step_time", 0.5), "simulation.reference.step_time", nonneg=True))
+        if ts is not None and not 2 <= round(duration / ts) <= MAX_SIMULATION_SAMPLES:
+            raise self.fail("simulation.duration", s.get("duration", 6.0),
+                            f"a duration of 2 to {MAX_SIMULATION_SAMPLES} samples of sample_time {ts:g} s "
+                            f"(found {duration / ts:.3g} samples)")
         if reference.step_time >= duration:
             raise self.fail("simulation.reference.step_time", ref.get("step_time", 0.5),
                             f"a time before the end of the run (duration {duration:g} s)")
@@ -640,11 +658,11 @@ class _Parser:
             if os.path.getsize(path) > 64 * 2**20:
                 raise SpecError(self.src, fld, f"{value!r}, larger than 64 MiB", "a population file up to 64 MiB")
             with open(path, encoding="utf-8") as f:
-                data = yaml.safe_load(f)
+                data = yamlio.load(f)
         except FileNotFoundError:
             raise SpecError(self.src, fld, f"{value!r}: no such file", "an existing YAML file of contact blocks") \
                 from None
-        except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+        except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError) as e:
             raise SpecError(self.src, fld, f"{value!r}: unreadable ({e.__class__.__name__})",
                             "a YAML list of contact blocks") from None
         if not isinstance(data, list) or not data:

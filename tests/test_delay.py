@@ -163,3 +163,14 @@ def test_the_readme_delay_claims_hold():
     per_sample = [free.margins_with_delay(k).phase_margin_deg for k in range(6)]
     assert all(13.5 < a - b < 14.5 for a, b in zip(per_sample, per_sample[1:5]))
     assert not free.loop(plant=free.undelayed, delay=5).stable()
+
+
+def test_a_designed_loop_with_under_one_sample_of_delay_margin_warns():
+    from hcsynth.cli.report import warnings_for
+
+    d = make_design(robot={"velocity_damping": 0.05, "delay_samples": 2},
+                    observer={"Qx": 1e-6, "Qp": 100.0, "R": 0.005})
+    assert d.margins.delay_margin_samples < 1
+    assert any("is under one sample: one more sample of loop delay than designed for (2)" in w
+               for w in warnings_for(d))
+    assert not d.margins_with_delay(3).phase_margin_deg > 0 or not d.loop(plant=d.undelayed, delay=3).stable()

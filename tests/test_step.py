@@ -169,3 +169,24 @@ def test_freezing_the_gain_at_the_fixed_point_changes_no_number(model, precision
         assert frozen.step(y, r) == always.step(y, r)
     assert frozen.gain_frozen
     assert frozen.P == always.P and frozen.K == always.K
+
+
+def test_force_limit_does_not_depend_on_the_order_of_the_checks():
+    """y finite and above force_max sets FORCE_LIMIT even when r is not finite (fuzzing found
+    the opposite: seed 2, step 855002); +Inf is above the limit, NaN is not."""
+    d = make_design(limits={"u_max": 50.0, "force_max": 10.0})
+    for y, r, want in ((12.0, float("nan"), FAULT_FORCE_LIMIT | FAULT_NONFINITE_INPUT),
+                       (12.0, float("inf"), FAULT_FORCE_LIMIT | FAULT_NONFINITE_INPUT),
+                       (float("inf"), 5.0, FAULT_FORCE_LIMIT | FAULT_NONFINITE_INPUT),
+                       (float("nan"), 5.0, FAULT_NONFINITE_INPUT), (1.5e308, 5.0, FAULT_FORCE_LIMIT | FAULT_NUMERIC)):
+        c = reference(d)
+        c.init(0.5)
+        c.step(y, r)
+        assert c.faults == want, (y, r)
+
+
+def test_names_whose_symbols_would_collide_are_refused():
+    import hcsynth
+
+    with pytest.raises(hcsynth.SpecError, match="name: found 'x_active'"):
+        make_design(name="x_active")

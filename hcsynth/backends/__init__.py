@@ -15,6 +15,7 @@ from .eigen import EigenTarget
 from .cfamily import edited, render as _render
 
 TARGETS = {t.name: t for t in (CTarget(), EigenTarget())}
+MAX_GENERATED_BYTES = 16 * 2**20  # larger files in an output folder are not hcsynth's
 
 
 def render(model, target: str = "c", spec_file: str | None = None) -> dict[str, str]:
@@ -42,12 +43,21 @@ def write(files: dict[str, str], out_dir: str, force: bool = False, _fail_after:
         raise SpecError(str(out), "-o", "a file, not a folder", "a folder to generate into")
     if out.is_dir() and not force:
         foreign, changed = [], []
+        import stat
+
         for p in sorted(out.iterdir()):
-            if p.is_dir():
+            st = os.lstat(p)
+            if stat.S_ISDIR(st.st_mode):
                 foreign.append(p.name + "/")
                 continue
+            # only regular files, never followed through a link, read up to a size limit: a FIFO
+            # or a link to /dev/zero in the folder must not block or exhaust memory
+            if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_GENERATED_BYTES:
+                foreign.append(p.name)
+                continue
             try:
-                state = edited(p.read_text(encoding="utf-8"))
+                with open(p, "rb") as f:
+                    state = edited(f.read(MAX_GENERATED_BYTES).decode("utf-8"))
             except (OSError, UnicodeDecodeError):
                 state = None
             if state is None:

@@ -21,6 +21,23 @@ class _Parser(argparse.ArgumentParser):
         raise SpecError("<arguments>", self.prog, message, f"see '{self.prog} --help'")
 
 
+def _finite_json(obj):
+    """JSON has no Infinity or NaN: a non-finite number is written as null."""
+    import math
+
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_json(v) for v in obj]
+    return obj
+
+
+def _json(obj, indent: int = 2) -> str:
+    return json.dumps(_finite_json(obj), indent=indent, allow_nan=False)
+
+
 def _load(path):
     from ..control.design import design
     from ..spec import load_spec
@@ -39,7 +56,7 @@ def cmd_design(a) -> int:
 
         design_plot(a.plot, d)
     if a.json:
-        print(json.dumps(report.design_json(d), indent=2))
+        print(_json(report.design_json(d), indent=2))
     else:
         print(report.design_text(d))
     return 0
@@ -68,7 +85,7 @@ def cmd_simulate(a) -> int:
 
         simulation_plot(a.plot, d, tr, d.spec.simulation.tissue)
     if a.json:
-        print(json.dumps(m, indent=2))
+        print(_json(m, indent=2))
     else:
         print(report.simulate_text(d, m, d.spec.simulation.tissue))
     return 0
@@ -125,7 +142,7 @@ def cmd_compare(a) -> int:
 
         compare_plot(a.plot, rows)
     if a.json:
-        print(json.dumps([r.as_dict() for r in rows], indent=2))
+        print(_json([r.as_dict() for r in rows], indent=2))
     else:
         print(cmp.table(rows))
     return 0
@@ -165,7 +182,7 @@ def cmd_robustness(a) -> int:
 
         robustness_plot(a.plot, spec, res, requirements)
     if a.json:
-        print(json.dumps({"hcsynth_version": __version__, **summary,
+        print(_json({"hcsynth_version": __version__, **summary,
                           "requirements": [{"requirement": r.text, "measured": r.measured(summary),
                                             "holds": r.holds(summary)} for r in requirements]}, indent=2))
     else:
@@ -195,7 +212,7 @@ def cmd_identify(a) -> int:
 
         identify_plot(a.plot, data, fits)
     if a.json:
-        print(json.dumps(idf.report(data, fits), indent=2))
+        print(_json(idf.report(data, fits), indent=2))
     else:
         print(idf.text(data, fits))
     return 0
@@ -205,6 +222,14 @@ def cmd_relaxation_test(a) -> int:
     from .. import identify as idf
     from ..files import write_text
 
+    import math
+
+    if not (math.isfinite(a.noise) and a.noise >= 0):
+        raise SpecError("<arguments>", "--noise", repr(a.noise), "a noise standard deviation [N], finite and >= 0")
+    if not (math.isfinite(a.sample_time) and 1e-6 <= a.sample_time <= 1.0):
+        raise SpecError("<arguments>", "--sample-time", repr(a.sample_time), "a sample time [s] from 1e-6 to 1")
+    if a.seed < 0:
+        raise SpecError("<arguments>", "--seed", repr(a.seed), "an integer >= 0")
     contact = _tissue_argument(a.tissue)
     t, x, F = idf.synthetic_test(contact, noise_std=a.noise, seed=a.seed, sample_time=a.sample_time)
     write_text(a.output, idf.csv_text(t, x, F))

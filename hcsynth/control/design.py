@@ -8,6 +8,7 @@ oracles of the tests.
 from __future__ import annotations
 
 import cmath
+import math
 import functools
 from dataclasses import dataclass
 
@@ -128,10 +129,12 @@ def filter_dare(Phi_a, C_a, Q, R: float, tol: float = 1e-14, max_iter: int = 200
         A = ca.mtimes(A, WA)
         delta = float(ca.norm_inf(H_next - H))
         H = H_next
+        if not math.isfinite(delta):
+            raise ArithmeticError("the doubling algorithm for the filter DARE overflowed")
         if delta <= tol * max(1.0, float(ca.norm_inf(H))):
             break
-    else:  # pragma: no cover - Q > 0, R > 0 and a detectable pair always converge
-        raise RuntimeError("doubling algorithm for the filter DARE did not converge")
+    else:
+        raise ArithmeticError(f"the doubling algorithm for the filter DARE did not converge in {max_iter} steps")
     P = np.array(H)
     return 0.5 * (P + P.T)
 
@@ -284,14 +287,52 @@ def design(spec: Spec) -> Design:
     Da[:N, N:] = Gp
     ob = spec.observer
     Q = np.diag([ob.Qx] * n + [0.0] * delay + [ob.Qp])  # the buffer holds known commands: no noise
-    P = filter_dare(Phi_a, C_a, Q, ob.R)
+    try:
+        P = filter_dare(Phi_a, C_a, Q, ob.R)
+    except (ArithmeticError, RuntimeError) as e:  # numpy's LinAlgError is a ValueError: caught below too
+        raise DesignError(spec.source, "observer", f"no steady-state active observer for these weights and this "
+                                                   f"plant ({e}); allowed: Qx, Qp, R and a plant in a computable "
+                                                   f"range") from None
     if delay:  # the buffer is known exactly: its rows and columns of P are zero (set so, not rounded)
         P[n:N, :] = 0.0
         P[:, n:N] = 0.0
     K = filter_gain(P, C_a, ob.R)
     P0_diag = tuple([ob.P0] * n + [0.0] * delay + [ob.P0])
-    return Design(spec=spec, linearization=lin, plant=plant, discrete=dp, poles_s=tuple(spec.poles),
-                  poles_z=poles_z, L=frozen(L), Lr=Lr, Phi_a=frozen(Phi_a),
-                  Phi_a_minus_I=frozen(Da), Gamma_a=frozen(Gamma_a),
-                  C_a=frozen(C_a), Q=frozen(Q), R=ob.R, P_prior=frozen(P), kalman_gain=frozen(K),
-                  undelayed=undelayed, delay=delay, P0_diag=P0_diag)
+    d = Design(spec=spec, linearization=lin, plant=plant, discrete=dp, poles_s=tuple(spec.poles),
+               poles_z=poles_z, L=frozen(L), Lr=Lr, Phi_a=frozen(Phi_a),
+               Phi_a_minus_I=frozen(Da), Gamma_a=frozen(Gamma_a),
+               C_a=frozen(C_a), Q=frozen(Q), R=ob.R, P_prior=frozen(P), kalman_gain=frozen(K),
+               undelayed=undelayed, delay=delay, P0_diag=P0_diag)
+    check(d)
+    return d
+
+
+PLACEMENT_TOLERANCE = 1e-6  # relative, on the characteristic polynomial of Phi - Gamma L
+
+
+def check(d: Design) -> None:
+    """Refuse a design that is not what was asked (DesignError naming the cause): gains that
+    are not finite, placed poles that differ from the requested ones (an ill-conditioned
+    plant: Ackermann's formula cancels), an unstable nominal closed loop."""
+    src = d.spec.source
+    for name, value in (("L", d.L), ("Lr", d.Lr), ("kalman_gain", d.kalman_gain), ("Phi", d.discrete.Phi)):
+        if not np.all(np.isfinite(value)):
+            raise DesignError(src, "design.poles" if name in ("L", "Lr") else "observer",
+                              f"the {name} of this design is not finite: the plant or the weights are out of the "
+                              f"range a design can be computed in")
+    want = np.real(np.poly(np.array(d.poles_z)))
+    got = np.real(np.poly(d.discrete.Phi - d.discrete.Gamma @ d.L))
+    err = float(np.max(np.abs(got - want)) / max(1.0, float(np.max(np.abs(want)))))
+    if not err <= PLACEMENT_TOLERANCE:
+        Wc = np.hstack([np.linalg.matrix_power(d.discrete.Phi, k) @ d.discrete.Gamma for k in range(d.order)])
+        placed = ", ".join(f"{complex(np.log(complex(z)) / d.sample_time):.4g}"
+                           for z in np.linalg.eigvals(d.discrete.Phi - d.discrete.Gamma @ d.L) if z != 0)
+        raise DesignError(src, "design.poles", f"pole placement is numerically unreliable for this plant: the "
+                                               f"placed poles ({placed} rad/s) are not the requested ones "
+                                               f"(controllability matrix condition number {np.linalg.cond(Wc):.2g}); "
+                                               f"check the contact parameters and the sample time")
+    radius = float(np.max(np.abs(np.linalg.eigvals(d.loop().closed_loop_matrix()))))
+    if not radius < 1.0:
+        raise DesignError(src, "observer", f"the nominal closed loop (plant and observer) is unstable (a pole at "
+                                           f"|z| = {radius:.6g}): the observer weights Qx, Qp, R do not give a "
+                                           f"stabilizing active observer for this plant")

@@ -9,11 +9,12 @@ firmware harness, the benchmarks) reads this one object and re-derives nothing.
 The safety rules (docs/method.md, "Safety rules"), in the order every backend applies
 them to a sample whose program has been evaluated:
 
-1. a non-finite y or r: ``NONFINITE_INPUT``; the sample is discarded (state kept, the
+1. y above ``force_max``: ``FORCE_LIMIT``, on every sample whatever else is wrong with it
+   (a NaN is never above; +Inf is);
+2. a non-finite y or r: ``NONFINITE_INPUT``; the sample is discarded (state kept, the
    last command returned);
-2. otherwise a non-finite command or new state (overflow): ``NUMERIC``, discarded the
-   same way; ``FORCE_LIMIT`` is still checked on the finite y;
-3. y above ``force_max``: ``FORCE_LIMIT`` (the sample is used);
+3. otherwise a non-finite command or new state (overflow): ``NUMERIC``, discarded the
+   same way;
 4. the command beyond +-``u_max``: clamped, ``SATURATED``; the clamped command is the
    one the observer predicts with next sample.
 
@@ -122,6 +123,29 @@ def banner_facts(d, num: Numeric) -> dict:
     }
 
 
+def _check_range(d, num: Numeric, prog: Program) -> None:
+    """Every constant the controller carries must be a normal number of its type (SpecError or
+    DesignError naming the field): a float controller cannot hold u_max = 1e39 or 1e-320."""
+    from ..errors import DesignError, SpecError
+
+    spec = d.spec
+    named = [("limits.u_max", spec.limits.u_max), ("limits.force_max", spec.limits.force_max),
+             ("sample_time", spec.sample_time)]
+    if d.time_varying:
+        named.append(("observer.P0", spec.observer.P0))
+    for fld, v in named:
+        why = None if v is None else num.problem(v)
+        if why:
+            raise SpecError(spec.source, fld, why, f"a value a {num.name} controller can hold (codegen.precision)")
+    for a in prog.assigns + prog.covariance:
+        for t in a.terms:
+            why = num.problem(t.coef)
+            if why:
+                raise DesignError(spec.source, "codegen.precision",
+                                  f"the design's coefficient {t.coef!r} (in {a.target}) cannot be a {num.name} "
+                                  f"constant: {why}")
+
+
 def lower(d, precision: "str | Numeric | None" = None) -> ControllerModel:
     """Lower design ``d`` to a controller in ``precision`` (default: ``codegen.precision``).
 
@@ -151,6 +175,7 @@ def lower(d, precision: "str | Numeric | None" = None) -> ControllerModel:
     if d.time_varying:  # P(0): P0 on the plant and the active state, 0 on the known delay buffer
         cov = tuple((packed(i, j), d.P0_diag[i] if i == j else 0.0) for i in range(m) for j in range(i, m))
     lim = d.spec.limits
+    _check_range(d, num, prog)
     return ControllerModel(name=d.spec.name, numeric=num, order=d.order, program=prog, time_varying=d.time_varying,
                            initial_weights=initial_weights(d), initial_covariance=cov, u_max=lim.u_max,
                            force_max=lim.force_max, faults=FAULTS, sample_time=d.sample_time,

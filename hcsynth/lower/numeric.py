@@ -30,10 +30,22 @@ class Numeric:
     def array(self, v) -> np.ndarray:
         return np.asarray(v, dtype=self.dtype)
 
+    def problem(self, v: float) -> str | None:
+        """Why ``v`` cannot be a constant of this type (None when it can): it overflows to
+        infinity, underflows to zero, or is subnormal."""
+        with np.errstate(over="ignore", under="ignore"):
+            x = self.dtype(v)
+        if not np.isfinite(x):
+            return f"{float(v)!r} overflows {self.name} (largest {float(np.finfo(self.dtype).max):.4g})"
+        if v != 0 and (x == 0 or abs(x) < np.finfo(self.dtype).tiny):
+            return (f"{float(v)!r} underflows {self.name} (smallest normal {float(np.finfo(self.dtype).tiny):.4g})")
+        return None
+
     def literal(self, v: float) -> str:
         """A C literal that round-trips ``v`` in this type (float: ``f`` suffix)."""
-        if not np.isfinite(float(v)):
-            raise ValueError(f"non-finite constant {v!r}")
+        why = self.problem(v)
+        if why is not None:
+            raise ValueError(why)
         s = str(np.float32(v)) if self.dtype is np.float32 else repr(float(v))
         if "e" not in s and "." not in s:
             s += ".0"

@@ -30,7 +30,8 @@ def _solver(model: str, damping_exponent: str, batch: int):
     # dimensionless: x = x0 xi with x0 = force / K, residual relative to the force
     g = law.rhs(p, force / p["K"] * xi, 0.0, damping_exponent) / force - 1.0
     solver = ca.rootfinder("equilibrium", "newton", {"x": xi, "p": P, "g": g},
-                           {"abstol": 1e-15, "abstolStep": 1e-16, "max_iter": 200, "error_on_fail": False})
+                           {"abstol": 1e-15, "abstolStep": 1e-16, "max_iter": 200, "error_on_fail": False,
+                            "show_eval_warnings": False})
     residual = ca.Function("residual", [xi, P], [g])
     if batch > 1:
         solver, residual = solver.map(batch), residual.map(batch)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: c2bf42e0bcd28abbd987d3ffe3a1f1b6f077ab211a0ea205d4349f171d3c7837
+ * content sha256: c06021e654f2f1560988784d63b159d001e4eefea83b8e3d8cb283c1968a5cf8
  * end of banner
  */
 #include "hc_p5_delay3.h"
@@ -54,19 +54,16 @@ hc_p5_delay3_real hc_p5_delay3_step(hc_p5_delay3_state *s, hc_p5_delay3_real y, 
     hc_p5_delay3_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const hc_p5_delay3_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (xn4 - xn4) + (xn5 - xn5);
+    if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= HC_P5_DELAY3_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0)) {
         if (!hc_p5_delay3_finite(y) || !hc_p5_delay3_finite(r)) {
             s->faults |= HC_P5_DELAY3_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0) {
-                s->faults |= HC_P5_DELAY3_FAULT_FORCE_LIMIT;
-            }
             s->faults |= HC_P5_DELAY3_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0) {
-        s->faults |= HC_P5_DELAY3_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0) {
         u = 50.0;

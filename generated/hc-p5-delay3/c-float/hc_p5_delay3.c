@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 2d9908f9f672f40e81c442e5cde188458026d47f3e1361142bd067a2a9c5ca60
+ * content sha256: aba11602cce80d82748e44c5eb8ae8fb8c006d8e659d6212661928edbda6d018
  * end of banner
  */
 #include "hc_p5_delay3.h"
@@ -54,19 +54,16 @@ hc_p5_delay3_real hc_p5_delay3_step(hc_p5_delay3_state *s, hc_p5_delay3_real y, 
     hc_p5_delay3_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const hc_p5_delay3_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (xn4 - xn4) + (xn5 - xn5);
+    if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= HC_P5_DELAY3_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0f)) {
         if (!hc_p5_delay3_finite(y) || !hc_p5_delay3_finite(r)) {
             s->faults |= HC_P5_DELAY3_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0f) {
-                s->faults |= HC_P5_DELAY3_FAULT_FORCE_LIMIT;
-            }
             s->faults |= HC_P5_DELAY3_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0f) {
-        s->faults |= HC_P5_DELAY3_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0f) {
         u = 50.0f;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 660f0a8a7ef0d53f8ce467c13a7f7cee1dcbcf63b6868e4eef94aea3d080b202
+ * content sha256: 0f9d65e57302437906b575c036d2a63495ec00814a97a371bf76a1bc030ae1da
  * end of banner
  */
 #include "hc_p5_plain_delay3.h"
@@ -52,19 +52,16 @@ hc_p5_plain_delay3_real hc_p5_plain_delay3_step(hc_p5_plain_delay3_state *s, hc_
     hc_p5_plain_delay3_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const hc_p5_plain_delay3_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= HC_P5_PLAIN_DELAY3_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0f)) {
         if (!hc_p5_plain_delay3_finite(y) || !hc_p5_plain_delay3_finite(r)) {
             s->faults |= HC_P5_PLAIN_DELAY3_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0f) {
-                s->faults |= HC_P5_PLAIN_DELAY3_FAULT_FORCE_LIMIT;
-            }
             s->faults |= HC_P5_PLAIN_DELAY3_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0f) {
-        s->faults |= HC_P5_PLAIN_DELAY3_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0f) {
         u = 50.0f;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 1af0157805b4cf43980974fdc5d2da2bfda426d0568a5165c3531dcb973c6418
+ * content sha256: 930c8cd13f0c566c58b2ab6ca8b46552bd9bf3fba90d6d5de77a7779be3b43e9
  * end of banner
  */
 #include "hc_p5_tv.h"
@@ -62,19 +62,16 @@ hc_p5_tv_real hc_p5_tv_step(hc_p5_tv_state *s, hc_p5_tv_real y, hc_p5_tv_real r)
         hc_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const hc_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+        if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0)) {
             if (!hc_p5_tv_finite(y) || !hc_p5_tv_finite(r)) {
                 s->faults |= HC_P5_TV_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 15.0) {
-                    s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
-                }
                 s->faults |= HC_P5_TV_FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return s->u;
-        }
-        if (y > 15.0) {
-            s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
         }
         if (u > 50.0) {
             u = 50.0;
@@ -130,19 +127,16 @@ hc_p5_tv_real hc_p5_tv_step(hc_p5_tv_state *s, hc_p5_tv_real y, hc_p5_tv_real r)
         hc_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const hc_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+        if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0)) {
             if (!hc_p5_tv_finite(y) || !hc_p5_tv_finite(r)) {
                 s->faults |= HC_P5_TV_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 15.0) {
-                    s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
-                }
                 s->faults |= HC_P5_TV_FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return s->u;
-        }
-        if (y > 15.0) {
-            s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
         }
         if (u > 50.0) {
             u = 50.0;

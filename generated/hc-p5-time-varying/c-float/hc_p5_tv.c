@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 8ee88188585abc7767ad8ad72847830d30ce333234228dfee95f71f55799bf40
+ * content sha256: 32582a22fc438b961b8de236a15c5a70aee6845abf4bcaac084a307bd1ebaa66
  * end of banner
  */
 #include "hc_p5_tv.h"
@@ -62,19 +62,16 @@ hc_p5_tv_real hc_p5_tv_step(hc_p5_tv_state *s, hc_p5_tv_real y, hc_p5_tv_real r)
         hc_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const hc_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+        if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0f)) {
             if (!hc_p5_tv_finite(y) || !hc_p5_tv_finite(r)) {
                 s->faults |= HC_P5_TV_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 15.0f) {
-                    s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
-                }
                 s->faults |= HC_P5_TV_FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return s->u;
-        }
-        if (y > 15.0f) {
-            s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
         }
         if (u > 50.0f) {
             u = 50.0f;
@@ -130,19 +127,16 @@ hc_p5_tv_real hc_p5_tv_step(hc_p5_tv_state *s, hc_p5_tv_real y, hc_p5_tv_real r)
         hc_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const hc_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+        if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0f)) {
             if (!hc_p5_tv_finite(y) || !hc_p5_tv_finite(r)) {
                 s->faults |= HC_P5_TV_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 15.0f) {
-                    s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
-                }
                 s->faults |= HC_P5_TV_FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return s->u;
-        }
-        if (y > 15.0f) {
-            s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
         }
         if (u > 50.0f) {
             u = 50.0f;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 75818f08c2356467de5adfeb8f0b8264fb7f3f8e50c49b5295840d87b2bd663e
+ * content sha256: 363d41a138fe7f7e5373a909e914a4592113d6a4194f4ac518f7675d500806aa
  * end of banner
  */
 #include "kb_p2_rest.h"
@@ -56,19 +56,16 @@ kb_p2_rest_real kb_p2_rest_step(kb_p2_rest_state *s, kb_p2_rest_real y, kb_p2_re
     kb_p2_rest_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const kb_p2_rest_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+    if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= KB_P2_REST_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0)) {
         if (!kb_p2_rest_finite(y) || !kb_p2_rest_finite(r)) {
             s->faults |= KB_P2_REST_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0) {
-                s->faults |= KB_P2_REST_FAULT_FORCE_LIMIT;
-            }
             s->faults |= KB_P2_REST_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0) {
-        s->faults |= KB_P2_REST_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0) {
         u = 50.0;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 2ba93ddae7e590c953225681c97549c39a24f15b71430bd1eba4958c22ecfe32
+ * content sha256: 2ce540821f4b8805c925dcac3a70713ce880f6ddac45f6411f901325f030e124
  * end of banner
  */
 #include "kb_p2_rest.h"
@@ -56,19 +56,16 @@ kb_p2_rest_real kb_p2_rest_step(kb_p2_rest_state *s, kb_p2_rest_real y, kb_p2_re
     kb_p2_rest_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const kb_p2_rest_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+    if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= KB_P2_REST_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0f)) {
         if (!kb_p2_rest_finite(y) || !kb_p2_rest_finite(r)) {
             s->faults |= KB_P2_REST_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0f) {
-                s->faults |= KB_P2_REST_FAULT_FORCE_LIMIT;
-            }
             s->faults |= KB_P2_REST_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0f) {
-        s->faults |= KB_P2_REST_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0f) {
         u = 50.0f;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 18ca8f260b16178f9d18058c4b321550b6bd25e8d9f2cd75b2ccb2885c65fb46
+ * content sha256: b3b41e329204449ca2c7f0f8dd4d9c50b720f8dbd0791ad45174edaa77a02f4b
  * end of banner
  */
 #ifndef KB_P2_REST_HPP
@@ -25,6 +25,12 @@
 //     ctl.faults()                       // 0 = healthy, else the Fault bits
 //
 // The step never returns NaN or Inf.
+
+/* The step's NaN and Inf guards test v - v == 0: -ffast-math or -ffinite-math-only would let
+ * the compiler assume every value finite and drop them. Refuse such builds. */
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "kb_p2_rest: do not build with -ffast-math or -ffinite-math-only: they remove the NaN/Inf guards"
+#endif
 
 #include <Eigen/Core>
 
@@ -86,19 +92,16 @@ public:
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+        if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            faults_ |= FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0)) {
             if (!finite(y) || !finite(r)) {
                 faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 15.0) {
-                    faults_ |= FAULT_FORCE_LIMIT;
-                }
                 faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return u_;
-        }
-        if (y > 15.0) {
-            faults_ |= FAULT_FORCE_LIMIT;
         }
         if (u > 50.0) {
             u = 50.0;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 5ee49a74fbe1c7b24927b31f2dbf9e43b6aa1c294a78b4a9ae944198647fbd89
+ * content sha256: 8b8539799eebdf1fdd5eb6a8477daad4dbf5aed79861f677b9621275d8764664
  * end of banner
  */
 #include "kb_p5_tv.h"
@@ -69,19 +69,16 @@ kb_p5_tv_real kb_p5_tv_step(kb_p5_tv_state *s, kb_p5_tv_real y, kb_p5_tv_real r)
         kb_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const kb_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+        if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0)) {
             if (!kb_p5_tv_finite(y) || !kb_p5_tv_finite(r)) {
                 s->faults |= KB_P5_TV_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 15.0) {
-                    s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
-                }
                 s->faults |= KB_P5_TV_FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return s->u;
-        }
-        if (y > 15.0) {
-            s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
         }
         if (u > 50.0) {
             u = 50.0;
@@ -162,19 +159,16 @@ kb_p5_tv_real kb_p5_tv_step(kb_p5_tv_state *s, kb_p5_tv_real y, kb_p5_tv_real r)
         kb_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const kb_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+        if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0)) {
             if (!kb_p5_tv_finite(y) || !kb_p5_tv_finite(r)) {
                 s->faults |= KB_P5_TV_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 15.0) {
-                    s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
-                }
                 s->faults |= KB_P5_TV_FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return s->u;
-        }
-        if (y > 15.0) {
-            s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
         }
         if (u > 50.0) {
             u = 50.0;

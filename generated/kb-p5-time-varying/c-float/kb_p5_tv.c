@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: e2b1bbbb19f25c4ef780c59f610c7d5ec0d2745ef28c31932b1e434df476ef90
+ * content sha256: b9e5be02c94546bc1bb7b79a3af50c57bdcd2fcc315ec0d12ca2b57c68ee7d81
  * end of banner
  */
 #include "kb_p5_tv.h"
@@ -69,19 +69,16 @@ kb_p5_tv_real kb_p5_tv_step(kb_p5_tv_state *s, kb_p5_tv_real y, kb_p5_tv_real r)
         kb_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const kb_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+        if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0f)) {
             if (!kb_p5_tv_finite(y) || !kb_p5_tv_finite(r)) {
                 s->faults |= KB_P5_TV_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 15.0f) {
-                    s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
-                }
                 s->faults |= KB_P5_TV_FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return s->u;
-        }
-        if (y > 15.0f) {
-            s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
         }
         if (u > 50.0f) {
             u = 50.0f;
@@ -162,19 +159,16 @@ kb_p5_tv_real kb_p5_tv_step(kb_p5_tv_state *s, kb_p5_tv_real y, kb_p5_tv_real r)
         kb_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const kb_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+        if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0f)) {
             if (!kb_p5_tv_finite(y) || !kb_p5_tv_finite(r)) {
                 s->faults |= KB_P5_TV_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 15.0f) {
-                    s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
-                }
                 s->faults |= KB_P5_TV_FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return s->u;
-        }
-        if (y > 15.0f) {
-            s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
         }
         if (u > 50.0f) {
             u = 50.0f;

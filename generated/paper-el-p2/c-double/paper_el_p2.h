@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 21f0e606c60c7e17aab077784332de28c492f4544a9a2f74df9c84d6d48a8cc9
+ * content sha256: aed83c46757f5a85c05c5be5b30d4a49aa9e226a3aca13149fe5c99e8bb46e43
  * end of banner
  */
 #ifndef PAPER_EL_P2_H
@@ -26,6 +26,12 @@
  * U is the auxiliary command [m/s^2] of the inverse-dynamics axis (U = xdd + Kv xd).
  * The step never returns NaN or Inf.
  */
+
+/* The step's NaN and Inf guards test v - v == 0: -ffast-math or -ffinite-math-only would let
+ * the compiler assume every value finite and drop them. Refuse such builds. */
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "paper_el_p2: do not build with -ffast-math or -ffinite-math-only: they remove the NaN/Inf guards"
+#endif
 
 #ifdef __cplusplus
 extern "C" {

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 9b8ddd9b573b9cdb76dfdc33ad51e7221d35d4ae6b45ee3bad490008bc3305de
+ * content sha256: 6378222c85f888092a7ca30caf2f797bb72ed449fbdae6afefcfc308207194ee
  * end of banner
  */
 #include "paper_el_p5.h"
@@ -52,19 +52,16 @@ paper_el_p5_real paper_el_p5_step(paper_el_p5_state *s, paper_el_p5_real y, pape
     paper_el_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_el_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= PAPER_EL_P5_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0f)) {
         if (!paper_el_p5_finite(y) || !paper_el_p5_finite(r)) {
             s->faults |= PAPER_EL_P5_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0f) {
-                s->faults |= PAPER_EL_P5_FAULT_FORCE_LIMIT;
-            }
             s->faults |= PAPER_EL_P5_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0f) {
-        s->faults |= PAPER_EL_P5_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0f) {
         u = 50.0f;

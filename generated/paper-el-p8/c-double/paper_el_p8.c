@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 1af92fbf10aec565ad5ffaad6bb6a2e1ac8d3a634003cf16b02b200b67bb69bf
+ * content sha256: 8a581b1a0d11a677e76bec427ee5379a6389a503fb2be47f277d3e9ed3708d8a
  * end of banner
  */
 #include "paper_el_p8.h"
@@ -52,19 +52,16 @@ paper_el_p8_real paper_el_p8_step(paper_el_p8_state *s, paper_el_p8_real y, pape
     paper_el_p8_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_el_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= PAPER_EL_P8_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0)) {
         if (!paper_el_p8_finite(y) || !paper_el_p8_finite(r)) {
             s->faults |= PAPER_EL_P8_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0) {
-                s->faults |= PAPER_EL_P8_FAULT_FORCE_LIMIT;
-            }
             s->faults |= PAPER_EL_P8_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0) {
-        s->faults |= PAPER_EL_P8_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0) {
         u = 50.0;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 473d4fab716ab78704f65265fe6977c90f33f194c7cd86c62807556d2f237eb9
+ * content sha256: 662acfc9b792e0ff10e67fa738268a8cd40d2e904d79a60e58d595d7c08ca816
  * end of banner
  */
 #include "paper_el_p8.h"
@@ -52,19 +52,16 @@ paper_el_p8_real paper_el_p8_step(paper_el_p8_state *s, paper_el_p8_real y, pape
     paper_el_p8_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_el_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= PAPER_EL_P8_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0f)) {
         if (!paper_el_p8_finite(y) || !paper_el_p8_finite(r)) {
             s->faults |= PAPER_EL_P8_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0f) {
-                s->faults |= PAPER_EL_P8_FAULT_FORCE_LIMIT;
-            }
             s->faults |= PAPER_EL_P8_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0f) {
-        s->faults |= PAPER_EL_P8_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0f) {
         u = 50.0f;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 4801b20b65c7452b392ace1bf22e1f21fd44a05e9e61d4b9247dfaaddbac11ef
+ * content sha256: 3a4944120bba4e6ea5ee5786abdfbb21c87d16fc0745c5862e5495ecd1388d23
  * end of banner
  */
 #include "paper_hc_p2.h"
@@ -52,19 +52,16 @@ paper_hc_p2_real paper_hc_p2_step(paper_hc_p2_state *s, paper_hc_p2_real y, pape
     paper_hc_p2_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_hc_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= PAPER_HC_P2_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0)) {
         if (!paper_hc_p2_finite(y) || !paper_hc_p2_finite(r)) {
             s->faults |= PAPER_HC_P2_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0) {
-                s->faults |= PAPER_HC_P2_FAULT_FORCE_LIMIT;
-            }
             s->faults |= PAPER_HC_P2_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0) {
-        s->faults |= PAPER_HC_P2_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0) {
         u = 50.0;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 913c23c834d4c191076994a812cbe7815d842201bcfdad0393ee214fc81cba35
+ * content sha256: 80f414d6a850f8d7db8206bd92dbeb31723830779542bed0606a90348e68d8cc
  * end of banner
  */
 #include "paper_hc_p2.h"
@@ -52,19 +52,16 @@ paper_hc_p2_real paper_hc_p2_step(paper_hc_p2_state *s, paper_hc_p2_real y, pape
     paper_hc_p2_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_hc_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= PAPER_HC_P2_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0f)) {
         if (!paper_hc_p2_finite(y) || !paper_hc_p2_finite(r)) {
             s->faults |= PAPER_HC_P2_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0f) {
-                s->faults |= PAPER_HC_P2_FAULT_FORCE_LIMIT;
-            }
             s->faults |= PAPER_HC_P2_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0f) {
-        s->faults |= PAPER_HC_P2_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0f) {
         u = 50.0f;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: b7914e9c1134bd908ecb17602f08ca555a02d6e231d85df6f7e354afdc92adeb
+ * content sha256: 5a6af7616747d5fce07b19d222c29d971f18df52c6c2e0a67edb8c64ee2116b4
  * end of banner
  */
 #include "paper_hc_p5.h"
@@ -52,19 +52,16 @@ paper_hc_p5_real paper_hc_p5_step(paper_hc_p5_state *s, paper_hc_p5_real y, pape
     paper_hc_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_hc_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= PAPER_HC_P5_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0)) {
         if (!paper_hc_p5_finite(y) || !paper_hc_p5_finite(r)) {
             s->faults |= PAPER_HC_P5_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0) {
-                s->faults |= PAPER_HC_P5_FAULT_FORCE_LIMIT;
-            }
             s->faults |= PAPER_HC_P5_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0) {
-        s->faults |= PAPER_HC_P5_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0) {
         u = 50.0;

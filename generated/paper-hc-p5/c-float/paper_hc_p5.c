@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 659dfd040c539950c1db765351ab4af19c0558ea6bfe58659d5f3a02f4d0046e
+ * content sha256: de84744fa1b3e1bbee20d42d3823778bc02e0fd4c451535b3fe96978b8413f77
  * end of banner
  */
 #include "paper_hc_p5.h"
@@ -52,19 +52,16 @@ paper_hc_p5_real paper_hc_p5_step(paper_hc_p5_state *s, paper_hc_p5_real y, pape
     paper_hc_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_hc_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= PAPER_HC_P5_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0f)) {
         if (!paper_hc_p5_finite(y) || !paper_hc_p5_finite(r)) {
             s->faults |= PAPER_HC_P5_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0f) {
-                s->faults |= PAPER_HC_P5_FAULT_FORCE_LIMIT;
-            }
             s->faults |= PAPER_HC_P5_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0f) {
-        s->faults |= PAPER_HC_P5_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0f) {
         u = 50.0f;

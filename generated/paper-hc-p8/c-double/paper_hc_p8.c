@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 898f96d699e80dce90cfca31ae24674a605a8b6835b03a4595053042835ea5e8
+ * content sha256: 84520bf376811962dfc56871a30c211596890d6521ec5351e016ac63d0ce5f47
  * end of banner
  */
 #include "paper_hc_p8.h"
@@ -52,19 +52,16 @@ paper_hc_p8_real paper_hc_p8_step(paper_hc_p8_state *s, paper_hc_p8_real y, pape
     paper_hc_p8_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_hc_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= PAPER_HC_P8_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0)) {
         if (!paper_hc_p8_finite(y) || !paper_hc_p8_finite(r)) {
             s->faults |= PAPER_HC_P8_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0) {
-                s->faults |= PAPER_HC_P8_FAULT_FORCE_LIMIT;
-            }
             s->faults |= PAPER_HC_P8_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0) {
-        s->faults |= PAPER_HC_P8_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0) {
         u = 50.0;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: af8b874b45cb7ee28e151c8f30fd021538788a512de55ff16bb3c6c242f6cf0f
+ * content sha256: a007976e5425ac560668e5ef3b7a3e4881d09383af7fab3e5430662c0ca75cb4
  * end of banner
  */
 #ifndef PAPER_HC_P8_H
@@ -26,6 +26,12 @@
  * U is the auxiliary command [m/s^2] of the inverse-dynamics axis (U = xdd + Kv xd).
  * The step never returns NaN or Inf.
  */
+
+/* The step's NaN and Inf guards test v - v == 0: -ffast-math or -ffinite-math-only would let
+ * the compiler assume every value finite and drop them. Refuse such builds. */
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "paper_hc_p8: do not build with -ffast-math or -ffinite-math-only: they remove the NaN/Inf guards"
+#endif
 
 #ifdef __cplusplus
 extern "C" {

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 0a0a553c8e58640b3d03d2d46f7e28e7565465d85c4a3474b98914acbe0ebf98
+ * content sha256: d429385d5eb234b66f7cff726a792b1e35c1ad3359db0a531a0aec95328f7b0a
  * end of banner
  */
 #include "paper_hc_p8.h"
@@ -52,19 +52,16 @@ paper_hc_p8_real paper_hc_p8_step(paper_hc_p8_state *s, paper_hc_p8_real y, pape
     paper_hc_p8_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_hc_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= PAPER_HC_P8_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0f)) {
         if (!paper_hc_p8_finite(y) || !paper_hc_p8_finite(r)) {
             s->faults |= PAPER_HC_P8_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0f) {
-                s->faults |= PAPER_HC_P8_FAULT_FORCE_LIMIT;
-            }
             s->faults |= PAPER_HC_P8_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0f) {
-        s->faults |= PAPER_HC_P8_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0f) {
         u = 50.0f;

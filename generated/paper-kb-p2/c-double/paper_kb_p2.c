@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 7e72269f7c597e1de4b3a6bacfc86cca56695a7fde9f8118550fc017b03df458
+ * content sha256: ef826934a98078cc6c3f4032edc8019433b53173dc5da36a8a67111732db77f6
  * end of banner
  */
 #include "paper_kb_p2.h"
@@ -54,19 +54,16 @@ paper_kb_p2_real paper_kb_p2_step(paper_kb_p2_state *s, paper_kb_p2_real y, pape
     paper_kb_p2_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_kb_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+    if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= PAPER_KB_P2_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0)) {
         if (!paper_kb_p2_finite(y) || !paper_kb_p2_finite(r)) {
             s->faults |= PAPER_KB_P2_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0) {
-                s->faults |= PAPER_KB_P2_FAULT_FORCE_LIMIT;
-            }
             s->faults |= PAPER_KB_P2_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0) {
-        s->faults |= PAPER_KB_P2_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0) {
         u = 50.0;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 2d1fa5519739363c1c8fc4db2f9e561dcba5a26a32be788512e338d6975b4e79
+ * content sha256: 017a78fe966c9afc41f5a7232116fdd33c79182155a680cc5ae74b3d2a53aac8
  * end of banner
  */
 #include "paper_kb_p5.h"
@@ -54,19 +54,16 @@ paper_kb_p5_real paper_kb_p5_step(paper_kb_p5_state *s, paper_kb_p5_real y, pape
     paper_kb_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_kb_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+    if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= PAPER_KB_P5_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0)) {
         if (!paper_kb_p5_finite(y) || !paper_kb_p5_finite(r)) {
             s->faults |= PAPER_KB_P5_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0) {
-                s->faults |= PAPER_KB_P5_FAULT_FORCE_LIMIT;
-            }
             s->faults |= PAPER_KB_P5_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0) {
-        s->faults |= PAPER_KB_P5_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0) {
         u = 50.0;

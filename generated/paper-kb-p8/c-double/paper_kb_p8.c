@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 57c4847c778c23aeb0a7d4da710cada948395b1fbea789277e10f3f7fdf8379e
+ * content sha256: 46b4c0426221b639df7a61fcc507b6c67a66bb34a2837cefec70b0eb9be82708
  * end of banner
  */
 #include "paper_kb_p8.h"
@@ -54,19 +54,16 @@ paper_kb_p8_real paper_kb_p8_step(paper_kb_p8_state *s, paper_kb_p8_real y, pape
     paper_kb_p8_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_kb_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+    if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= PAPER_KB_P8_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0)) {
         if (!paper_kb_p8_finite(y) || !paper_kb_p8_finite(r)) {
             s->faults |= PAPER_KB_P8_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 15.0) {
-                s->faults |= PAPER_KB_P8_FAULT_FORCE_LIMIT;
-            }
             s->faults |= PAPER_KB_P8_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 15.0) {
-        s->faults |= PAPER_KB_P8_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0) {
         u = 50.0;

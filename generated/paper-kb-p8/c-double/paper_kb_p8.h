@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 5548722c395e2f99d6062dc00f6cdc4a81b42c90272be2dcb0032628215383aa
+ * content sha256: 9aa5566861fd4e744d0651ca6f829efa575e290d47f91078be8fb1b430354a13
  * end of banner
  */
 #ifndef PAPER_KB_P8_H
@@ -26,6 +26,12 @@
  * U is the auxiliary command [m/s^2] of the inverse-dynamics axis (U = xdd + Kv xd).
  * The step never returns NaN or Inf.
  */
+
+/* The step's NaN and Inf guards test v - v == 0: -ffast-math or -ffinite-math-only would let
+ * the compiler assume every value finite and drop them. Refuse such builds. */
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "paper_kb_p8: do not build with -ffast-math or -ffinite-math-only: they remove the NaN/Inf guards"
+#endif
 
 #ifdef __cplusplus
 extern "C" {

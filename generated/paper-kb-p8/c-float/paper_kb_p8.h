@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 4b3cdcd5bd04e7e250da6ee770a5efe13948733ca269c828eb035e28ceb83583
+ * content sha256: c37e0dd5d6459746c6de1d78dfd183ffd86b4a1077377f5acb5a274f3ec6c013
  * end of banner
  */
 #ifndef PAPER_KB_P8_H
@@ -26,6 +26,12 @@
  * U is the auxiliary command [m/s^2] of the inverse-dynamics axis (U = xdd + Kv xd).
  * The step never returns NaN or Inf.
  */
+
+/* The step's NaN and Inf guards test v - v == 0: -ffast-math or -ffinite-math-only would let
+ * the compiler assume every value finite and drop them. Refuse such builds. */
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "paper_kb_p8: do not build with -ffast-math or -ffinite-math-only: they remove the NaN/Inf guards"
+#endif
 
 #ifdef __cplusplus
 extern "C" {

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: daf05f1e1a0540cad73376f6d4da9001d164d22f90f18cdf289b6160800a8b81
+ * content sha256: 9e10c67eca27feb5184250daa47e1e7a824d6663e1cfbe1fa3fa207372ac9ce5
  * end of banner
  */
 #ifndef PAPER_KB_P8_HPP
@@ -25,6 +25,12 @@
 //     ctl.faults()                       // 0 = healthy, else the Fault bits
 //
 // The step never returns NaN or Inf.
+
+/* The step's NaN and Inf guards test v - v == 0: -ffast-math or -ffinite-math-only would let
+ * the compiler assume every value finite and drop them. Refuse such builds. */
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "paper_kb_p8: do not build with -ffast-math or -ffinite-math-only: they remove the NaN/Inf guards"
+#endif
 
 #include <Eigen/Core>
 
@@ -84,19 +90,16 @@ public:
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+        if (y > 15.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            faults_ |= FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0)) {
             if (!finite(y) || !finite(r)) {
                 faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 15.0) {
-                    faults_ |= FAULT_FORCE_LIMIT;
-                }
                 faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return u_;
-        }
-        if (y > 15.0) {
-            faults_ |= FAULT_FORCE_LIMIT;
         }
         if (u > 50.0) {
             u = 50.0;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 4765ec39b5dceb13e9118a5a28364e574acf0e25fac35f58e0b01b77b3a5e3e8
+ * content sha256: f0a0fb692b954cd6d2b2b5177661de0cdd3df1b3f993c5ea7aa32dffb50f3718
  * end of banner
  */
 #ifndef PAPER_KB_P8_HPP
@@ -25,6 +25,12 @@
 //     ctl.faults()                       // 0 = healthy, else the Fault bits
 //
 // The step never returns NaN or Inf.
+
+/* The step's NaN and Inf guards test v - v == 0: -ffast-math or -ffinite-math-only would let
+ * the compiler assume every value finite and drop them. Refuse such builds. */
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "paper_kb_p8: do not build with -ffast-math or -ffinite-math-only: they remove the NaN/Inf guards"
+#endif
 
 #include <Eigen/Core>
 
@@ -84,19 +90,16 @@ public:
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
+        if (y > 15.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            faults_ |= FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0f)) {
             if (!finite(y) || !finite(r)) {
                 faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 15.0f) {
-                    faults_ |= FAULT_FORCE_LIMIT;
-                }
                 faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return u_;
-        }
-        if (y > 15.0f) {
-            faults_ |= FAULT_FORCE_LIMIT;
         }
         if (u > 50.0f) {
             u = 50.0f;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     double
- * content sha256: 7266fe1f3aa178c3df6d5edea35b6275dc581faa639ce1f51002a669a47c5392
+ * content sha256: df96ac32fcb59a0353e8bef93b4fe974be9ade447885ddd15af3af633eb94686
  * end of banner
  */
 #include "robust_hc_p5.h"
@@ -52,19 +52,16 @@ robust_hc_p5_real robust_hc_p5_step(robust_hc_p5_state *s, robust_hc_p5_real y, 
     robust_hc_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const robust_hc_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 30.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= ROBUST_HC_P5_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0)) {
         if (!robust_hc_p5_finite(y) || !robust_hc_p5_finite(r)) {
             s->faults |= ROBUST_HC_P5_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 30.0) {
-                s->faults |= ROBUST_HC_P5_FAULT_FORCE_LIMIT;
-            }
             s->faults |= ROBUST_HC_P5_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 30.0) {
-        s->faults |= ROBUST_HC_P5_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0) {
         u = 50.0;

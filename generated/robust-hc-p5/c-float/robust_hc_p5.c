@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     float
- * content sha256: 3e0d9030dea97b98ec0cc6302c7cadf9f2c03018ca206cbe0d2459aebd184506
+ * content sha256: a93b3dbb1b69c50bbeab32a9b39956a2decd6f8d91f05f72ddb5689d94ce514b
  * end of banner
  */
 #include "robust_hc_p5.h"
@@ -52,19 +52,16 @@ robust_hc_p5_real robust_hc_p5_step(robust_hc_p5_state *s, robust_hc_p5_real y, 
     robust_hc_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const robust_hc_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 30.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= ROBUST_HC_P5_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0f)) {
         if (!robust_hc_p5_finite(y) || !robust_hc_p5_finite(r)) {
             s->faults |= ROBUST_HC_P5_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 30.0f) {
-                s->faults |= ROBUST_HC_P5_FAULT_FORCE_LIMIT;
-            }
             s->faults |= ROBUST_HC_P5_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 30.0f) {
-        s->faults |= ROBUST_HC_P5_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0f) {
         u = 50.0f;

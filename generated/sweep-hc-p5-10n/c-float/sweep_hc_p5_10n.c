@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: a144096e6be8ca30cae1ed857ceabeecde62a681c8158bbdc2e5818256734588
+ * content sha256: 847a1d7d12a63e5607bda447399322ba4a18855ff4a757fb3940732e26f152a6
  * end of banner
  */
 #include "sweep_hc_p5_10n.h"
@@ -52,19 +52,16 @@ sweep_hc_p5_10n_real sweep_hc_p5_10n_step(sweep_hc_p5_10n_state *s, sweep_hc_p5_
     sweep_hc_p5_10n_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const sweep_hc_p5_10n_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 25.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= SWEEP_HC_P5_10N_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0f)) {
         if (!sweep_hc_p5_10n_finite(y) || !sweep_hc_p5_10n_finite(r)) {
             s->faults |= SWEEP_HC_P5_10N_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 25.0f) {
-                s->faults |= SWEEP_HC_P5_10N_FAULT_FORCE_LIMIT;
-            }
             s->faults |= SWEEP_HC_P5_10N_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 25.0f) {
-        s->faults |= SWEEP_HC_P5_10N_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0f) {
         u = 50.0f;

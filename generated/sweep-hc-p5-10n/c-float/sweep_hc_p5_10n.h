@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: f8c5776530e1a08c671647ef56616a025420e5b5032f68bda95000dde8bbf9ba
+ * content sha256: 23afd04a1176794dbe0240da7b739a80422833ba4429d4866d62ec9aad61a823
  * end of banner
  */
 #ifndef SWEEP_HC_P5_10N_H
@@ -26,6 +26,12 @@
  * U is the auxiliary command [m/s^2] of the inverse-dynamics axis (U = xdd + Kv xd).
  * The step never returns NaN or Inf.
  */
+
+/* The step's NaN and Inf guards test v - v == 0: -ffast-math or -ffinite-math-only would let
+ * the compiler assume every value finite and drop them. Refuse such builds. */
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "sweep_hc_p5_10n: do not build with -ffast-math or -ffinite-math-only: they remove the NaN/Inf guards"
+#endif
 
 #ifdef __cplusplus
 extern "C" {

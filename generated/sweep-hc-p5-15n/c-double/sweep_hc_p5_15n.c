@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 771a97b803d6bfbe233aac6c535c543d61e5df4b185e07ad6afdcb5477a244e6
+ * content sha256: 9a8c12cb205d7c74da1b7f0f5aa7527d4381145cba8f820f8868ef5997b3e817
  * end of banner
  */
 #include "sweep_hc_p5_15n.h"
@@ -52,19 +52,16 @@ sweep_hc_p5_15n_real sweep_hc_p5_15n_step(sweep_hc_p5_15n_state *s, sweep_hc_p5_
     sweep_hc_p5_15n_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const sweep_hc_p5_15n_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 25.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= SWEEP_HC_P5_15N_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0)) {
         if (!sweep_hc_p5_15n_finite(y) || !sweep_hc_p5_15n_finite(r)) {
             s->faults |= SWEEP_HC_P5_15N_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 25.0) {
-                s->faults |= SWEEP_HC_P5_15N_FAULT_FORCE_LIMIT;
-            }
             s->faults |= SWEEP_HC_P5_15N_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 25.0) {
-        s->faults |= SWEEP_HC_P5_15N_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0) {
         u = 50.0;

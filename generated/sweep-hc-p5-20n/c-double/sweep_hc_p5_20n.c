@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 9f669850af037a7800441f723e7f65504e16d058c7222318e3c146594325cb99
+ * content sha256: c8b0b89c564b5b16ff6188e17bc365818a21c4da37567d6103d0adcf82af39b2
  * end of banner
  */
 #include "sweep_hc_p5_20n.h"
@@ -52,19 +52,16 @@ sweep_hc_p5_20n_real sweep_hc_p5_20n_step(sweep_hc_p5_20n_state *s, sweep_hc_p5_
     sweep_hc_p5_20n_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const sweep_hc_p5_20n_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 25.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= SWEEP_HC_P5_20N_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0)) {
         if (!sweep_hc_p5_20n_finite(y) || !sweep_hc_p5_20n_finite(r)) {
             s->faults |= SWEEP_HC_P5_20N_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 25.0) {
-                s->faults |= SWEEP_HC_P5_20N_FAULT_FORCE_LIMIT;
-            }
             s->faults |= SWEEP_HC_P5_20N_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 25.0) {
-        s->faults |= SWEEP_HC_P5_20N_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0) {
         u = 50.0;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 87351ef2442b0eeb9a1def48c6e4525e1ed518c7601f2f47321a7471e8cba1ba
+ * content sha256: 3a5c01bff60919d830d18bfbbf05d4b308bf2b013d3e47b8b625bac75db426ae
  * end of banner
  */
 #include "sweep_hc_p5_20n.h"
@@ -52,19 +52,16 @@ sweep_hc_p5_20n_real sweep_hc_p5_20n_step(sweep_hc_p5_20n_state *s, sweep_hc_p5_
     sweep_hc_p5_20n_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const sweep_hc_p5_20n_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 25.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= SWEEP_HC_P5_20N_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0f)) {
         if (!sweep_hc_p5_20n_finite(y) || !sweep_hc_p5_20n_finite(r)) {
             s->faults |= SWEEP_HC_P5_20N_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 25.0f) {
-                s->faults |= SWEEP_HC_P5_20N_FAULT_FORCE_LIMIT;
-            }
             s->faults |= SWEEP_HC_P5_20N_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 25.0f) {
-        s->faults |= SWEEP_HC_P5_20N_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0f) {
         u = 50.0f;

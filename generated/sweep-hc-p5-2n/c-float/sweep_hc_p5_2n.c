@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 3f2b21dc8542588f0cdf377e4220251b2507ae227dd3a89132ef509fbed42502
+ * content sha256: 1578bbc45e17a945f1354e148e5d806e0bf6741c2b6bfa1923405182c02d137d
  * end of banner
  */
 #include "sweep_hc_p5_2n.h"
@@ -52,19 +52,16 @@ sweep_hc_p5_2n_real sweep_hc_p5_2n_step(sweep_hc_p5_2n_state *s, sweep_hc_p5_2n_
     sweep_hc_p5_2n_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const sweep_hc_p5_2n_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+    if (y > 25.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+        s->faults |= SWEEP_HC_P5_2N_FAULT_FORCE_LIMIT;
+    }
     if (!(check == 0.0f)) {
         if (!sweep_hc_p5_2n_finite(y) || !sweep_hc_p5_2n_finite(r)) {
             s->faults |= SWEEP_HC_P5_2N_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
-            if (y > 25.0f) {
-                s->faults |= SWEEP_HC_P5_2N_FAULT_FORCE_LIMIT;
-            }
             s->faults |= SWEEP_HC_P5_2N_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
         return s->u;
-    }
-    if (y > 25.0f) {
-        s->faults |= SWEEP_HC_P5_2N_FAULT_FORCE_LIMIT;
     }
     if (u > 50.0f) {
         u = 50.0f;

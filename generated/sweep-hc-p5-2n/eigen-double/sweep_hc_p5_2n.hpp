@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 31e2befc297d81df3da3831b488426812479d3d8459d13f0978a210b6d9407d1
+ * content sha256: 569af2e14f0b4db9cc9154d5b153c3320d8ef673cd2d648d59ef44ea14481e14
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_HPP
@@ -25,6 +25,12 @@
 //     ctl.faults()                       // 0 = healthy, else the Fault bits
 //
 // The step never returns NaN or Inf.
+
+/* The step's NaN and Inf guards test v - v == 0: -ffast-math or -ffinite-math-only would let
+ * the compiler assume every value finite and drop them. Refuse such builds. */
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "sweep_hc_p5_2n: do not build with -ffast-math or -ffinite-math-only: they remove the NaN/Inf guards"
+#endif
 
 #include <Eigen/Core>
 
@@ -82,19 +88,16 @@ public:
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+        if (y > 25.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            faults_ |= FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0)) {
             if (!finite(y) || !finite(r)) {
                 faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 25.0) {
-                    faults_ |= FAULT_FORCE_LIMIT;
-                }
                 faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return u_;
-        }
-        if (y > 25.0) {
-            faults_ |= FAULT_FORCE_LIMIT;
         }
         if (u > 50.0) {
             u = 50.0;

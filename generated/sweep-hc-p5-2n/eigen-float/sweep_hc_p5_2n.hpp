@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 8cbf0e219decf1b80f9d607117059982819739bd80530df3dfc1e8f4b219e4ac
+ * content sha256: 9a14d78c1f4b0ecc24cb62191beb1fb5269e9bd4b9f7d0042712bb4c1aa18add
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_HPP
@@ -25,6 +25,12 @@
 //     ctl.faults()                       // 0 = healthy, else the Fault bits
 //
 // The step never returns NaN or Inf.
+
+/* The step's NaN and Inf guards test v - v == 0: -ffast-math or -ffinite-math-only would let
+ * the compiler assume every value finite and drop them. Refuse such builds. */
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "sweep_hc_p5_2n: do not build with -ffast-math or -ffinite-math-only: they remove the NaN/Inf guards"
+#endif
 
 #include <Eigen/Core>
 
@@ -82,19 +88,16 @@ public:
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
+        if (y > 25.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
+            faults_ |= FAULT_FORCE_LIMIT;
+        }
         if (!(check == 0.0f)) {
             if (!finite(y) || !finite(r)) {
                 faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
-                if (y > 25.0f) {
-                    faults_ |= FAULT_FORCE_LIMIT;
-                }
                 faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
             return u_;
-        }
-        if (y > 25.0f) {
-            faults_ |= FAULT_FORCE_LIMIT;
         }
         if (u > 50.0f) {
             u = 50.0f;

@@ -134,8 +134,8 @@ class PythonController:
             for a in nxt:
                 ok = ok & np.isfinite(a)
             bits = pick(inputs_ok, 0, FAULT["NONFINITE_INPUT"]) | pick(inputs_ok & ~ok, FAULT["NUMERIC"], 0)
-            if self.force_max is not None:
-                bits = bits | pick(inputs_ok & (y > self.force_max), FAULT["FORCE_LIMIT"], 0)
+            if self.force_max is not None:  # every sample, whatever else is wrong with it
+                bits = bits | pick(y > self.force_max, FAULT["FORCE_LIMIT"], 0)
             if self.u_max is not None:
                 high, low = ok & (v > self.u_max), ok & (v < -self.u_max)
                 bits = bits | pick(high | low, FAULT["SATURATED"], 0)

@@ -1,0 +1,142 @@
+"""Hardening: designs that are not what was asked are refused, constants a type cannot hold are
+refused, extreme numbers end in one line and exit 2 quickly, YAML reads numbers as YAML 1.2
+does and refuses duplicate keys, fast-math builds are refused."""
+
+import shutil
+import subprocess
+import time
+
+import pytest
+import yaml
+
+from conftest import EXAMPLES, render, run_cli, spec_dict
+
+PAPER = yaml.safe_load((EXAMPLES / "paper-hc-p5.yaml").read_text())
+
+
+def spec_file(tmp_path, data, name="s.yaml"):
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def one_line_exit_2(args, field, seconds=5.0):
+    t0 = time.monotonic()
+    code, out, err = run_cli(*args)
+    assert time.monotonic() - t0 < seconds, err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert f": {field}:" in err, err
+    return err
+
+
+@pytest.mark.parametrize("gamma", [1e-9, 1e-10])
+def test_an_ill_conditioned_placement_is_refused(gamma, tmp_path):
+    d = spec_dict(contact={"model": "kelvin_boltzmann", "K": 1000.0, "eta": 100.0, "gamma": gamma},
+                  design={"poles": [-5.0, -5.0, -25.0]})
+    p = spec_file(tmp_path, d)
+    for cmd in ("design", "generate"):
+        args = [cmd, p] + (["-o", tmp_path / "out"] if cmd == "generate" else [])
+        one_line_exit_2(args, "design.poles" if gamma == 1e-9 else "observer")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("change,field", [
+    ({"observer": {"Qx": 1e-6, "Qp": 1e-2, "R": 1e300}}, "observer"),
+    ({"contact": {"model": "hunt_crossley", "K": 1e308, "lambda": 40000.0, "beta": 1.23}}, "operating_point.force"),
+    ({"contact": {"model": "hunt_crossley", "K": 2000.0, "lambda": 40000.0, "beta": 100.0}}, "operating_point.force"),
+])
+def test_extreme_numbers_end_in_one_line_quickly(change, field, tmp_path):
+    err = one_line_exit_2(["design", spec_file(tmp_path, {**PAPER, **change})], field)
+    assert "CasADi" not in err
+
+
+@pytest.mark.parametrize("u_max,why", [(1e39, "overflows float"), (1e-320, "underflows float")])
+def test_a_float_controller_refuses_constants_it_cannot_hold(u_max, why, tmp_path):
+    data = {**PAPER, "limits": {"u_max": u_max, "force_max": 15.0}}
+    err = one_line_exit_2(["generate", spec_file(tmp_path, data), "-o", tmp_path / "g", "--precision", "float"],
+                          "limits.u_max")
+    assert why in err and not (tmp_path / "g").exists()
+
+
+def test_yaml_numbers_are_read_as_yaml_1_2(tmp_path):
+    text = (EXAMPLES / "paper-hc-p5.yaml").read_text().replace("Qx: 1.0e-6", "Qx: 1e-6").replace("K: 2000.0",
+                                                                                                  "K: 2e3")
+    p = tmp_path / "a.yaml"
+    p.write_text(text)
+    code, out, err = run_cli("design", p, "--json")
+    assert code == 0, err
+    q = tmp_path / "octal.yaml"
+    q.write_text((EXAMPLES / "paper-hc-p5.yaml").read_text().replace("K: 2000.0", "K: 03720"))
+    import hcsynth
+
+    assert hcsynth.load_spec(q).contact.params["K"] == 3720.0  # decimal, not octal
+    r = tmp_path / "sexa.yaml"
+    r.write_text((EXAMPLES / "paper-hc-p5.yaml").read_text().replace("K: 2000.0", "K: 33:20"))
+    one_line_exit_2(["design", r], "contact.K")
+
+
+def test_duplicate_keys_are_refused_naming_both_lines(tmp_path):
+    p = tmp_path / "dup.yaml"
+    text = (EXAMPLES / "paper-hc-p5.yaml").read_text()
+    p.write_text(text.replace("sample_time: 0.001\n", "sample_time: 0.001\nsample_time: 0.002\n"))
+    err = one_line_exit_2(["design", p], "sample_time")
+    assert "twice (lines 4 and 5)" in err
+
+
+def test_deep_nesting_is_one_line(tmp_path):
+    p = tmp_path / "deep.yaml"
+    p.write_text("name: " + "[" * 1000 + "]" * 1000 + "\n")
+    one_line_exit_2(["design", p], "<yaml>")
+
+
+def test_the_header_refuses_fast_math_builds(tmp_path):
+    import hcsynth
+
+    d = hcsynth.design(hcsynth.load_spec(EXAMPLES / "paper-hc-p5.yaml"))
+    for name, text in render(d).items():
+        (tmp_path / name).write_text(text)
+    cc = shutil.which("gcc")
+    for flag in ("-ffast-math", "-ffinite-math-only"):
+        p = subprocess.run([cc, "-std=c99", flag, "-c", "paper_hc_p5.c", "-o", "x.o"], cwd=tmp_path,
+                           capture_output=True, text=True)
+        assert p.returncode != 0 and "do not build with -ffast-math" in p.stderr
+    assert subprocess.run([cc, "-std=c99", "-O2", "-c", "paper_hc_p5.c", "-o", "x.o"], cwd=tmp_path).returncode == 0
+
+
+def test_a_fifo_or_a_device_link_in_the_output_folder_neither_blocks_nor_reads_forever(tmp_path):
+    import os
+
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / "pipe")
+    os.symlink("/dev/zero", out / "zero")
+    err = one_line_exit_2(["generate", EXAMPLES / "paper-hc-p5.yaml", "-o", out], "-o")
+    assert "pipe" in err and "zero" in err
+
+
+@pytest.mark.parametrize("args,field", [(["--noise", "-1"], "--noise"), (["--noise", "nan"], "--noise"),
+                                        (["--sample-time", "0"], "--sample-time"),
+                                        (["--sample-time", "100"], "--sample-time"),
+                                        (["--sample-time", "1e-9"], "--sample-time"), (["--seed", "-5"], "--seed")])
+def test_relaxation_test_refuses_bad_numbers(args, field, tmp_path):
+    one_line_exit_2(["relaxation-test", "--tissue", "hunt_crossley", "K=2000", "lambda=40000", "beta=1.23",
+                     "-o", tmp_path / "r.csv", *args], field)
+    assert not (tmp_path / "r.csv").exists()
+
+
+@pytest.mark.parametrize("duration,ts", [(1e-4, 0.001), (1e6, 0.001), (6.0, 1e-9)])
+def test_simulations_too_short_or_too_long_are_refused_up_front(duration, ts, tmp_path):
+    data = {**PAPER, "sample_time": ts, "simulation": {**PAPER["simulation"], "duration": duration}}
+    if duration < 1:
+        data["simulation"]["reference"] = {"initial": 0.5, "final": 5.0, "step_time": 0.0}
+    one_line_exit_2(["simulate", spec_file(tmp_path, data)], "simulation.duration", seconds=5.0)
+
+
+def test_json_never_carries_infinity_or_nan(tmp_path):
+    import json
+
+    d = spec_dict(contact={"model": "elastic", "K": 628.92})
+    code, out, err = run_cli("design", spec_file(tmp_path, d), "--json")
+    assert code == 0, err
+    assert "Infinity" not in out and "NaN" not in out
+    json.loads(out)
