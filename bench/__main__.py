@@ -156,24 +156,25 @@ def markdown(res: dict) -> str:
                   f"| numpy batch | {r['samples']} | {r['numpy_samples_per_s']:.0f} | "
                   f"{r['c_ns_per_loop_step'] * r['ratio_c_to_numpy']:.1f} |", "",
                   f"C / numpy: **{r['ratio_c_to_numpy']:.2f} x** (goal 4 x); max |dMFE| = "
-                  f"{r['max_abs_mfe_diff_c_numpy_n']:.1e} N (goal 1e-9). Dask: {r['scaling_samples']} loops in "
-                  f"{r['one_worker_s']:.1f} s on 1 worker, {r['two_workers_s']:.1f} s on 2 (efficiency "
-                  f"**{r['scaling_efficiency']:.2f}**, goal 0.8); 1,000,000 loops on 2 workers: projected "
-                  f"{r['projected_million_two_workers_s']:.0f} s"
-                  + (f", measured **{r['million_two_workers_s']:.0f} s**" if "million_two_workers_s" in r else "")
-                  + " (goal 60 s).", ""]
+                  f"{r['max_abs_mfe_diff_c_numpy_n']:.1e} N (goal 1e-9)."
+                  + (f" Dask: {r['scaling_samples']} loops in {r['one_worker_s']:.1f} s on 1 worker, "
+                     f"{r['two_workers_s']:.1f} s on 2 (efficiency **{r['scaling_efficiency']:.2f}**, goal 0.8); "
+                     f"1,000,000 loops on 2 workers: projected {r['projected_million_two_workers_s']:.0f} s"
+                     + (f", measured **{r['million_two_workers_s']:.0f} s**" if "million_two_workers_s" in r else "")
+                     + " (goal 60 s)." if "scaling_samples" in r else ""), ""]
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench", description=__doc__.splitlines()[0])
     p.add_argument("--tiny", action="store_true", help="a few seconds: small batch, few repeats (for the tests)")
-    p.add_argument("--out", default=str(ROOT / "bench"), help="folder for RESULTS.md and results.json")
+    p.add_argument("--out", help="folder for RESULTS.md and results.json (default: bench/, or bench/build/tiny "
+                                 "with --tiny, so a tiny run never overwrites the committed results)")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--million", action="store_true", help="also run 1,000,000 closed loops on 2 workers (~2 min)")
     a = p.parse_args(argv)
     say = (lambda _m: None) if a.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
-    out = Path(a.out)
+    out = Path(a.out) if a.out else (ROOT / "bench" / "build" / "tiny" if a.tiny else ROOT / "bench")
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="hcsynth-bench-") as tmp:
         work = Path(tmp)
@@ -185,7 +186,7 @@ def main(argv=None) -> int:
         res["throughput"] = throughput.run(d, batch=40 if a.tiny else 10000, duration=1.0 if a.tiny else None,
                                            reference_runs=2 if a.tiny else 3, check=4 if a.tiny else 5,
                                            progress=say)
-        res["robustness"] = robust.run(ROOT, samples=64 if a.tiny else 8192, scaling_samples=256 if a.tiny else 65536,
+        res["robustness"] = robust.run(ROOT, samples=64 if a.tiny else 8192, scaling_samples=0 if a.tiny else 65536,
                                        million=a.million, progress=say)
         if not a.tiny and not __import__("shutil").which("arm-none-eabi-gcc") is None:
             sys.path.insert(0, str(ROOT / "firmware"))

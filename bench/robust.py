@@ -48,6 +48,8 @@ def run(root, samples: int = 8192, scaling_samples: int = 65536, million: bool =
     out = {"samples": samples, "c_samples_per_s": samples / t_c, "numpy_samples_per_s": samples / t_np,
            "ratio_c_to_numpy": t_np / t_c, "c_ns_per_loop_step": t_c / samples / 6000 * 1e9,
            "max_abs_mfe_diff_c_numpy_n": agree}
+    if not scaling_samples:  # the tiny run: no cluster
+        return out
     spec = paper_spec(root, scaling_samples)
     progress(f"robust: {scaling_samples} closed loops on 1 and 2 Dask workers")
     t1 = _loops(spec, scaling_samples, "c", 1)

@@ -14,7 +14,7 @@ import logging
 from ..errors import SpecError
 from .run import chunks, run_chunk
 
-CONNECT_TIMEOUT_S = 6
+CONNECT_TIMEOUT_S = 3
 
 
 def _dask():
