@@ -20,6 +20,21 @@ def _write(path, text: str) -> None:
         f.write(text)
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _mode_for(path: str, default: int) -> int:
+    """The mode a file written to ``path`` gets: the one it has if it exists (a replaced file
+    keeps its mode), else ``default`` under the user's umask."""
+    try:
+        return os.stat(path).st_mode & 0o7777
+    except OSError:
+        return default & ~_umask()
+
+
 @contextmanager
 def atomic_path(path: str):
     """Yield a temporary path beside ``path``; on success it replaces ``path``.
@@ -36,6 +51,7 @@ def atomic_path(path: str):
     os.close(fd)
     try:
         yield tmp
+        os.chmod(tmp, _mode_for(path, 0o666))  # mkstemp made it 0600: honour the umask
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -69,7 +85,9 @@ def write_folder(out_dir: str, files: dict[str, str], _fail_after: int | None = 
             if _fail_after is not None and k >= _fail_after:
                 raise OSError("simulated failure half-way through generation")
             _write(tmp / fname, text)
+            os.chmod(tmp / fname, _mode_for(str(out / fname), 0o666))
         if not out.exists():
+            os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp made it 0700
             os.replace(tmp, out)
         else:
             for fname in sorted(files):

@@ -276,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog=f"example: hcsynth design {EXAMPLE} --json")
     d.add_argument("spec", help="YAML spec file")
     d.add_argument("--json", action="store_true", help="print the design as JSON (keys: docs/api.md)")
-    d.add_argument("--plot", metavar="FILE.png", help="Bode plot of the loop with the margins, and the pole map")
+    d.add_argument("--plot", metavar="FILE.png|pdf|svg", help="Bode plot of the loop with the margins, and the pole map")
     d.set_defaults(func=cmd_design)
 
     s = sub.add_parser("simulate", help="closed loop against the spec's (nonlinear) tissue",
@@ -286,7 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("spec", help="YAML spec file")
     s.add_argument("--json", action="store_true", help="print the metrics as JSON")
     s.add_argument("--csv", metavar="FILE", help="write the trajectory (columns t,r,F,u)")
-    s.add_argument("--plot", metavar="FILE.png", help="force, command and active state against time")
+    s.add_argument("--plot", metavar="FILE.png|pdf|svg", help="force, command and active state against time")
     s.set_defaults(func=cmd_simulate)
 
     g = sub.add_parser("generate", help="write the controller's C (or C++/Eigen) sources",
@@ -320,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("specs", nargs="+", metavar="SPEC", help="YAML spec files")
     c.add_argument("--json", action="store_true", help="print the rows as JSON")
     c.add_argument("--csv", metavar="FILE", help="write the table as CSV")
-    c.add_argument("--plot", metavar="FILE.png", help="one panel per pole: force against time per spec")
+    c.add_argument("--plot", metavar="FILE.png|pdf|svg", help="one panel per pole: force against time per spec")
     c.add_argument("--quiet", action="store_true", help="no progress on stderr")
     c.set_defaults(func=cmd_compare)
 
@@ -343,7 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "auto (default): c when a C compiler exists")
     rb.add_argument("--json", action="store_true", help="print the summary as JSON")
     rb.add_argument("--csv", metavar="FILE", help="write one row per sample (parameters, metrics, flags)")
-    rb.add_argument("--plot", metavar="FILE.png", help="histograms and each metric against each uncertain parameter")
+    rb.add_argument("--plot", metavar="FILE.png|pdf|svg", help="histograms and each metric against each uncertain parameter")
     rb.add_argument("--emit-worst", metavar="FILE.yaml", help="write the worst sample as a plain spec")
     rb.add_argument("--require", action="append", metavar="EXPR",
                     help="a requirement, e.g. 'p_unstable<=0' or 'overshoot_n.p95<0.2' (repeatable): exit 1 "
@@ -358,7 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("data", metavar="DATA.csv", help="relaxation test, columns t,x,F with a header row")
     i.add_argument("--model", required=True, choices=tuple(MODEL_PARAMETERS) + ("all",))
     i.add_argument("--json", action="store_true", help="print the fits as JSON")
-    i.add_argument("--plot", metavar="FILE.png", help="measured and reconstructed force, and the hysteresis")
+    i.add_argument("--plot", metavar="FILE.png|pdf|svg", help="measured and reconstructed force, and the hysteresis")
     i.add_argument("--emit-spec", metavar="FILE", help="write a spec designing on the fitted (selected) law")
     i.add_argument("--quiet", action="store_true", help="no progress on stderr")
     i.set_defaults(func=cmd_identify)
@@ -382,6 +382,10 @@ def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        if getattr(args, "plot", None):  # a bad extension is refused before any work
+            from .plots import plot_format
+
+            plot_format(args.plot)
         return args.func(args)
     except VerificationError as e:
         print(f"hcsynth: verification failed: {e}", file=sys.stderr)

@@ -14,10 +14,23 @@ def _pyplot():
     return plt
 
 
+FORMATS = ("png", "pdf", "svg")
+
+
+def plot_format(path: str) -> str:
+    """The figure format a --plot path asks for, from its extension (SpecError otherwise)."""
+    from ..errors import SpecError
+
+    ext = str(path).rsplit(".", 1)[-1].lower() if "." in str(path) else ""
+    if ext not in FORMATS:
+        raise SpecError("<arguments>", "--plot", repr(str(path)), "a file ending in .png, .pdf or .svg")
+    return ext
+
+
 def _save(plt, fig, path: str, dpi: int) -> None:
-    """Write the figure as PNG, atomically, and free it."""
+    """Write the figure in the format its extension names, atomically, and free it."""
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=dpi)
+        fig.savefig(tmp, format=plot_format(path), dpi=dpi)
     plt.close(fig)
 
 

@@ -27,10 +27,13 @@ from ..physics.laws import LAWS, tissue_force_law
 from ..sim.batch import DIVERGED_FORCE_N, BatchResult
 
 FLAGS = ["-std=c99", "-O3", "-fPIC", "-march=native"]
-# The tissue's own unit: the law inlined into the lane loop. Not -ffast-math: its vectorized
-# pow would give a lane in the vector body other bits than one in the remainder, and the
-# result must not depend on where a sample falls in a chunk.
-TISSUE_FLAGS = ["-fno-semantic-interposition"]
+# The tissue's own unit: the law inlined into the lane loop and vectorized, its pow from the
+# vector math library (-ffast-math, in this unit only: the controller keeps IEEE order).
+# The kernel pads the lanes to a multiple of LANE_PAD in 64-byte aligned arrays, so every
+# lane is computed in the vector body, never in a scalar remainder: a sample's numbers do not
+# depend on where it falls in a chunk (tests: chunking does not change the result).
+TISSUE_FLAGS = ["-fno-semantic-interposition", "-ffast-math"]
+LANE_PAD = 8  # lanes are padded to a multiple of this: whole AVX-512 vectors
 
 
 def c_engine_available() -> bool:
@@ -55,7 +58,7 @@ def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
     ctx = common_context(model) | {"lv": lv} | step_context(
         model, state=state, cov=lambda k: f"mem[{m + 1 + k} * n + l]", gain=lambda i: f"mem[{offk + i} * n + l]",
         u=f"mem[{m} * n + l]")
-    ctx |= {"ns": ns, "lanes_vars": offk + m, "nparams": len(law.parameters)}
+    ctx |= {"ns": ns, "lanes_vars": offk + m, "nparams": len(law.parameters), "lane_pad": LANE_PAD}
     return environment().get_template("engine/kernel.c.j2").render(**ctx)
 
 
@@ -70,6 +73,7 @@ void tissue_lanes(long n, const double *restrict x, const double *restrict xd, c
                   const double *restrict P, long ldp, double *restrict F)
 {
     long l;
+
     for (l = 0; l < n; ++l) {
         casadi_real xi = x[l], xdi = xd[l], fi = fs[l], out = 0.0;
         casadi_real p[%(np)d];
@@ -121,23 +125,43 @@ def _library(kernel: str, tissue: str) -> str:
     return str(lib)
 
 
+_ENGINES: dict = {}
+
+
+def _engine(model, law_model: str, damping_exponent: str):
+    """The compiled kernel of (controller, law), built and loaded once per process."""
+    key = (model.spec_sha256, model.name, model.numeric.name, law_model, damping_exponent)
+    if key not in _ENGINES:
+        lib = ctypes.CDLL(_library(kernel_source(model, law_model, damping_exponent),
+                                   tissue_source(law_model, damping_exponent)))
+        fn = getattr(lib, f"{model.name}_engine")
+        fn.restype = ctypes.c_int
+        _ENGINES[key] = (lib, fn)
+    return _ENGINES[key][1]
+
+
 def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResult:
     """:func:`hcsynth.sim.batch.run_lanes` on the compiled engine (the spec's reference,
     duration and limits)."""
     model = lower(d, precision)
     law = LAWS[lanes.model]
     ns = 3 if law.lag else 2
-    lib = ctypes.CDLL(_library(kernel_source(model, lanes.model, lanes.damping_exponent),
-                               tissue_source(lanes.model, lanes.damping_exponent)))
-    fn = getattr(lib, f"{model.name}_engine")
+    fn = _engine(model, lanes.model, lanes.damping_exponent)
     n = lanes.size
     sim = d.spec.simulation
     ref = sim.reference
     ones = np.ones(n)
     p = {k: np.broadcast_to(np.asarray(lanes.params[k], dtype=float), (n,)) for k in law.parameters}
-    params = np.stack([p[k] for k in law.parameters])  # (parameters, lanes)
+    nb = -(-n // LANE_PAD) * LANE_PAD
+    params = np.empty((len(law.parameters), nb))  # (parameters, lanes), padded with lane 0's
+    params[:, :n] = np.stack([p[k] for k in law.parameters])
+    params[:, n:] = params[:, :1]
     kv = ones * d.spec.velocity_damping if lanes.velocity_damping is None else np.asarray(lanes.velocity_damping)
-    E, e = transitions(lanes.model, p, kv, d.sample_time)
+    if law.lag or np.any(kv != kv[0]):
+        E, e = transitions(lanes.model, p, kv, d.sample_time)
+    else:  # one axis for every lane
+        E1, e1 = transitions(lanes.model, {k: v[:1] for k, v in p.items()}, kv[:1], d.sample_time)
+        E, e = np.broadcast_to(E1, (n,) + E1.shape[1:]), np.broadcast_to(e1, (n,) + e1.shape[1:])
     x0 = equilibria(lanes.model, p, ref.initial, lanes.damping_exponent)
     s0 = np.zeros((n, ns))
     s0[:, 0] = x0
@@ -157,7 +181,6 @@ def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResu
     ptr = lambda a: a.ctypes.data_as(dbl)  # noqa: E731
     delay_c = np.ascontiguousarray(delay, dtype=np.int64)
     noise_c = None if noise is None else np.ascontiguousarray(noise, dtype=float)
-    fn.restype = ctypes.c_int
     rc = fn(ctypes.c_long(n), ctypes.c_long(steps), ctypes.c_double(d.sample_time), ctypes.c_double(ref.step_time),
             ctypes.c_double(ref.initial), ctypes.c_double(0.0 if fm is None else fm), ctypes.c_int(fm is not None),
             ctypes.c_double(DIVERGED_FORCE_N), ptr(args[0]), ptr(args[1]), ptr(args[2]), ptr(args[3]), ptr(args[4]),
