@@ -74,9 +74,9 @@ def test_simulate_json_csv_and_plot(tmp_path):
     code, out, err = run_cli("simulate", EXAMPLES / "paper-hc-p5.yaml", "--json", "--csv", csv, "--plot", png)
     assert code == 0, err
     m = json.loads(out)
-    assert SIM_KEYS == set(m)
+    assert SIM_KEYS <= set(m) and {"name", "hcsynth_version", "format_version", "safety"} <= set(m)
     rows = csv.read_text().splitlines()
-    assert rows[0] == "t,r,F,u" and len(rows) == 6001
+    assert rows[0] == "t,r,F,u,y,p,faults" and len(rows) == 6001  # the contract's columns first
     assert abs(float(rows[-1].split(",")[2]) - 5.0) < 0.05
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10000
 

@@ -52,8 +52,13 @@ def test_compare_json_rows_match_simulate_and_design(tmp_path):
     _, sim, _ = run_cli("simulate", EXAMPLES / "paper-kb-p5.yaml", "--json")
     _, des, _ = run_cli("design", EXAMPLES / "paper-kb-p5.yaml", "--json")
     sim, des = json.loads(sim), json.loads(des)
-    for k, v in sim.items():
-        assert rows[1][k] == v
+    from hcsynth.sim.metrics import Metrics  # noqa: F401  (the metric keys are shared)
+
+    for k in ("rise_time_s", "overshoot_n", "mfe_n", "std_n", "peak_n", "final_error_n"):
+        assert rows[1][k] == sim[k]
+    assert sim["name"] == "paper_kb_p5" and sim["hcsynth_version"] and sim["format_version"] >= 1
+    assert set(sim["safety"]) >= {"faults_seen", "saturated_s", "out_of_contact_s", "peak_n", "force_max_n",
+                                  "contact_loss", "force_limit", "saturated", "unstable"}
     assert rows[1]["gain_margin_db"] == des["margins"]["gain_margin_db"]
     assert rows[1]["phase_margin_deg"] == des["margins"]["phase_margin_deg"]
 

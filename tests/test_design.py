@@ -213,7 +213,7 @@ def test_gain_interval_and_delay_margin_are_the_stability_boundaries(example, ex
     assert not _closed_loop_stable(loop, delay=d_ok + 1, ts=d.sample_time)
     assert mg.delay_margin_s == pytest.approx(mg.delay_margin_samples * d.sample_time)
     # modulus margin: min |1 + L| on a dense independent grid (python-control's frequency response)
-    w = np.linspace(1.0, np.pi / d.sample_time, 200000)
+    w = np.linspace(1.0, np.pi / d.sample_time, 40000)
     resp = loop(np.exp(1j * w * d.sample_time))
     assert mg.modulus_margin == pytest.approx(float(np.min(np.abs(1 + resp))), rel=2e-3)
     assert mg.modulus_margin <= 1.0

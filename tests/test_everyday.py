@@ -49,3 +49,41 @@ def test_an_unknown_plot_extension_is_refused_before_any_work(tmp_path):
     code, out, err = run_cli("design", EXAMPLES / "paper-hc-p5.yaml", "--plot", tmp_path / "x.jpg")
     assert code == 2 and out == "" and "--plot" in err and ".svg" in err
     assert not (tmp_path / "x.jpg").exists()
+
+
+def test_simulate_shows_the_safety_summary_and_fails_on_request(tmp_path):
+    """A run that saturates, trips the force limit and is unstable with its true delay: shown in
+    the text and JSON, and --fail-on turns it into exit 1 naming what happened."""
+    import json
+
+    import yaml
+
+    from conftest import spec_dict
+
+    d = spec_dict(design={"poles": [-8.0, -8.0]}, limits={"u_max": 2.0, "force_max": 5.2},
+                  simulation={"delay_samples": 5})
+    p = tmp_path / "bad.yaml"
+    p.write_text(yaml.safe_dump(d))
+    code, out, err = run_cli("simulate", p, "--json")
+    assert code == 0, err
+    safe = json.loads(out)["safety"]
+    assert safe["faults_seen"] == ["FORCE_LIMIT", "SATURATED"] and safe["saturated_s"] > 1.0
+    assert safe["force_limit"] and safe["saturated"] and safe["unstable"] and not safe["contact_loss"]
+    assert safe["peak_n"] > safe["force_max_n"] == 5.2
+    code, out, err = run_cli("simulate", p, "--fail-on", "contact_loss,unstable")
+    assert code == 1 and "FLAGGED: force_limit, saturated, unstable" in out
+    assert err.strip().splitlines()[-1].endswith("--fail-on unstable")
+    code, _, err = run_cli("simulate", EXAMPLES / "paper-hc-p5.yaml", "--fail-on", "contact_loss,force_limit,"
+                                                                                  "saturated,unstable")
+    assert code == 0, err
+    code, _, err = run_cli("simulate", p, "--fail-on", "typo")
+    assert code == 2 and "--fail-on" in err
+
+
+def test_a_force_limit_at_the_operating_force_warns():
+    from hcsynth.cli.report import warnings_for
+
+    from conftest import make_design
+
+    d = make_design(limits={"u_max": 50.0, "force_max": 5.0})
+    assert any("at or below the operating force" in w for w in warnings_for(d))

@@ -80,9 +80,11 @@ def cmake_project(tmp_path, d, target="c", precision=None):
         (app / "main.cpp").write_text(f'#include "{d.spec.name}.hpp"\nint main()\n{{\n    hcsynth::{d.spec.name}_controller c;\n'
                                       f"    c.init(0.5);\n    return c.step(0.5, 5.0) > 1e30;\n}}\n")
         lang, src = "CXX", "main.cpp"
+    link = d.spec.name if target == "c" and precision in (None, d.spec.precision) else \
+        f"{d.spec.name}_{target}_{precision or d.spec.precision}"
     (app / "CMakeLists.txt").write_text(f"cmake_minimum_required(VERSION 3.13)\nproject(app LANGUAGES {lang})\n"
                                         f"add_subdirectory(../controller controller)\nadd_executable(app {src})\n"
-                                        f"target_link_libraries(app PRIVATE {d.spec.name})\n")
+                                        f"target_link_libraries(app PRIVATE {link})\n")
     return app
 
 
@@ -111,3 +113,26 @@ def test_generated_eigen_cmake_library_builds_on_the_host(tmp_path):
     sh(["cmake", "-S", app, "-B", tmp_path / "build"], tmp_path)
     sh(["cmake", "--build", tmp_path / "build"], tmp_path)
     assert subprocess.run([tmp_path / "build" / "app"]).returncode == 0
+
+
+def test_the_c_and_eigen_folders_of_one_spec_build_in_one_project(tmp_path):
+    """Their CMake targets are named by target and precision: no collision (the C one in the
+    spec's precision keeps the plain name as an alias)."""
+    d = design(load_spec(EXAMPLES / "paper-hc-p5.yaml"))
+    for target, precision in (("c", "double"), ("c", "float"), ("eigen", "double")):
+        backends.write(render(d, target, precision), str(tmp_path / f"{target}_{precision}"))
+    app = tmp_path / "app"
+    app.mkdir()
+    (app / "main.cpp").write_text('extern "C" {\n#include "paper_hc_p5.h"\n}\n#include "paper_hc_p5.hpp"\n'
+                                  "int main()\n{\n    paper_hc_p5_state s;\n    hcsynth::paper_hc_p5_controller c;\n"
+                                  "    paper_hc_p5_init(&s, 0.5);\n    c.init(0.5);\n"
+                                  "    return paper_hc_p5_step(&s, 0.5, 5.0) != c.step(0.5, 5.0);\n}\n")
+    (app / "CMakeLists.txt").write_text(
+        "cmake_minimum_required(VERSION 3.13)\nproject(app LANGUAGES C CXX)\n"
+        "add_subdirectory(../c_double c_double)\nadd_subdirectory(../c_float c_float)\n"
+        "add_subdirectory(../eigen_double eigen_double)\nadd_executable(app main.cpp)\n"
+        "target_link_libraries(app PRIVATE paper_hc_p5 paper_hc_p5_eigen_double)\n")
+    sh(["cmake", "-S", app, "-B", tmp_path / "build"], tmp_path)
+    sh(["cmake", "--build", tmp_path / "build"], tmp_path)
+    assert subprocess.run([tmp_path / "build" / "app"]).returncode == 0  # C and Eigen: the same command
+    assert (tmp_path / "build" / "c_float" / "libpaper_hc_p5_c_float.a").exists()

@@ -12,6 +12,7 @@ from .. import __version__
 from ..errors import HcsynthError, RequirementError, SpecError, VerificationError
 
 EXAMPLE = "examples/paper-hc-p5.yaml"
+FORMAT_VERSION = 2  # of every --json document (docs/api.md)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -56,7 +57,8 @@ def cmd_design(a) -> int:
 
         design_plot(a.plot, d)
     if a.json:
-        print(_json(report.design_json(d), indent=2))
+        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION, **report.design_json(d)},
+                    indent=2))
     else:
         print(report.design_text(d))
     return 0
@@ -70,24 +72,36 @@ def cmd_simulate(a) -> int:
     d = _load(a.spec)
     for w in report.warnings_for(d):
         print(w, file=sys.stderr)
+    from ..sim.metrics import SAFETY_FLAGS, safety
+
+    fail_on = [f.strip() for f in (a.fail_on or "").split(",") if f.strip()]
+    bad = [f for f in fail_on if f not in SAFETY_FLAGS]
+    if bad:
+        raise SpecError("<arguments>", "--fail-on", repr(",".join(bad)), "a comma list of " + ", ".join(SAFETY_FLAGS))
     tr = simulate(d)
     m = metrics(tr, d.spec.simulation.reference)
+    safe = safety(tr, d)
     if a.csv:
         from ..files import write_text
 
         buf = io.StringIO()
-        buf.write("t,r,F,u\n")
-        for row in zip(tr.t, tr.r, tr.F, tr.u):
-            buf.write(",".join(repr(float(v)) for v in row) + "\n")
+        buf.write("t,r,F,u,y,p,faults\n")  # s, N, N, m/s^2, N, m/s^2, fault bits (docs/api.md)
+        for row in zip(tr.t, tr.r, tr.F, tr.u, tr.y, tr.p):
+            buf.write(",".join(repr(float(v)) for v in row) + f",{tr.faults}\n")
         write_text(a.csv, buf.getvalue())
     if a.plot:
         from .plots import simulation_plot
 
         simulation_plot(a.plot, d, tr, d.spec.simulation.tissue)
     if a.json:
-        print(_json(m, indent=2))
+        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION, "name": d.spec.name, **m,
+                     "safety": safe}, indent=2))
     else:
         print(report.simulate_text(d, m, d.spec.simulation.tissue))
+        print(report.safety_text(safe))
+    failed = [f for f in fail_on if safe[f]]
+    if failed:
+        raise RequirementError(f"{a.spec}: --fail-on {', '.join(failed)}")
     return 0
 
 
@@ -285,8 +299,10 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog=f"example: hcsynth simulate {EXAMPLE} --plot step.png")
     s.add_argument("spec", help="YAML spec file")
     s.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    s.add_argument("--csv", metavar="FILE", help="write the trajectory (columns t,r,F,u)")
+    s.add_argument("--csv", metavar="FILE", help="write the trajectory (columns t,r,F,u,y,p,faults)")
     s.add_argument("--plot", metavar="FILE.png|pdf|svg", help="force, command and active state against time")
+    s.add_argument("--fail-on", metavar="FLAGS", help="exit 1 when any of these happens: a comma list of "
+                                                      "contact_loss, force_limit, saturated, unstable")
     s.set_defaults(func=cmd_simulate)
 
     g = sub.add_parser("generate", help="write the controller's C (or C++/Eigen) sources",

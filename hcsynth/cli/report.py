@@ -140,6 +140,18 @@ def simulate_text(d, m: dict, tissue) -> str:
     ])
 
 
+def safety_text(safe: dict) -> str:
+    seen = ", ".join(safe["faults_seen"]) or "none"
+    limit = "no limits.force_max" if safe["force_max_n"] is None else f"limit {safe['force_max_n']:g} N"
+    flags = [k for k in ("contact_loss", "force_limit", "saturated", "unstable") if safe[k]]
+    return "\n".join([
+        f"  safety               fault bits seen: {seen}",
+        f"                       saturated {safe['saturated_s']:.3f} s, out of contact {safe['out_of_contact_s']:.3f} s, "
+        f"peak {safe['peak_n']:.4f} N ({limit})",
+        f"                       {'FLAGGED: ' + ', '.join(flags) if flags else 'no contact loss, force limit, saturation or instability'}",
+    ])
+
+
 def warnings_for(d, generating: bool = False) -> list[str]:
     """Designs that are legal but unwise: they pass, with a clear warning."""
     s = d.spec
@@ -170,6 +182,9 @@ def warnings_for(d, generating: bool = False) -> list[str]:
     fast = [p for p in d.poles_s if abs(p) > 0.1 * 2 * math.pi / s.sample_time]
     if fast:
         out.append(f"poles {', '.join(_complex(p) for p in fast)} rad/s are faster than a tenth of the sample rate")
+    if s.limits.force_max is not None and s.limits.force_max <= s.force:
+        out.append(f"limits.force_max {s.limits.force_max:g} N is at or below the operating force {s.force:g} N: "
+                   f"the force fault will trip in normal operation")
     if generating and s.limits.u_max is None:
         out.append("no limits.u_max: the generated controller will not saturate its command")
     return [f"{s.source}: warning: {w}" for w in out]

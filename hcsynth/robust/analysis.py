@@ -41,3 +41,19 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
     for k in KEYS:  # an infinite margin (no crossover) is reported as undefined
         out[k][~np.isfinite(out[k])] = np.nan
     return out
+
+
+def true_loop_stable(d) -> bool:
+    """Whether the spec's simulation loop is linearly stable: its true tissue linearized at the
+    final reference, its true Kv, robot gain and delay, closed by the designed controller."""
+    from .sampling import Samples
+
+    sim = d.spec.simulation
+    tis = sim.tissue
+    one = np.ones(1)
+    samples = Samples(index=np.zeros(1, dtype=np.int64), tissue_model=np.array([tis.model]),
+                      tissue={k: one * v for k, v in tis.params.items()}, damping_exponent=tis.damping_exponent,
+                      gain=one * sim.robot_gain, velocity_damping=one * sim.true_velocity_damping(d.spec.velocity_damping),
+                      delay_samples=np.array([sim.delay_samples]), noise_std=one * sim.noise_std,
+                      bias=one * sim.sensor_bias, final=one * sim.reference.final)
+    return bool(linear_analysis(d, samples)["linear_stable"][0])

@@ -11,8 +11,8 @@ from .metrics import metrics
 from .simulate import Trajectory, simulate
 from ..spec import load_spec
 
-COLUMNS = ("name", "model", "poles", "delay_samples", "true_delay_samples", "rise_time_s", "overshoot_n", "mfe_n",
-           "std_n", "gain_margin_db", "phase_margin_deg")
+COLUMNS = ("name", "model", "poles", "tissue", "force_n", "sample_time_s", "delay_samples", "true_delay_samples",
+           "rise_time_s", "overshoot_n", "mfe_n", "std_n", "gain_margin_db", "phase_margin_deg")
 
 
 @dataclass(frozen=True)
@@ -40,6 +40,7 @@ class Row:
             "file": self.file, "name": d.spec.name, "model": d.spec.contact.model,
             "tissue": d.spec.simulation.tissue.model,
             "poles": [[p.real, p.imag] for p in d.poles_s],
+            "force_n": d.spec.force, "sample_time_s": d.sample_time,
             "delay_samples": d.delay, "true_delay_samples": d.true_delay,
             **self.metrics,
             "gain_margin_db": fin(mg.gain_margin_db), "phase_margin_deg": fin(mg.phase_margin_deg),
@@ -60,7 +61,7 @@ def compare(paths, progress=None) -> list[Row]:
 
 def table(rows: list[Row]) -> str:
     """An aligned terminal table."""
-    head = ["spec", "model", "poles [rad/s]", "delay", "rise [s]", "overshoot [N]", "MFE [N]", "STD [N]", "GM [dB]",
+    head = ["spec", "model", "tissue", "F_d [N]", "Ts [ms]", "poles [rad/s]", "delay", "rise [s]", "overshoot [N]", "MFE [N]", "STD [N]", "GM [dB]",
             "PM [deg]"]
 
     def num(v, fmt):
@@ -70,11 +71,12 @@ def table(rows: list[Row]) -> str:
     for r in rows:
         d, m, mg = r.design, r.metrics, r.margins
         poles = ", ".join(f"{p.real:g}" if p.imag == 0 else f"{p.real:g}{p.imag:+g}j" for p in d.poles_s)
-        body.append([d.spec.name, d.spec.contact.model, poles, f"{d.delay}/{d.true_delay}", num(m["rise_time_s"], ".4f"),
+        body.append([d.spec.name, d.spec.contact.model, d.spec.simulation.tissue.model, f"{d.spec.force:g}",
+                     f"{d.sample_time * 1e3:g}", poles, f"{d.delay}/{d.true_delay}", num(m["rise_time_s"], ".4f"),
                      num(m["overshoot_n"], ".4f"), num(m["mfe_n"], ".4f"), num(m["std_n"], ".4f"),
                      num(mg.gain_margin_db, ".2f"), num(mg.phase_margin_deg, ".2f")])
     widths = [max(len(x[i]) for x in [head] + body) for i in range(len(head))]
-    left = {0, 1, 2, 3}
+    left = {0, 1, 2, 5, 6}
 
     def line(cells):
         return "  ".join(c.ljust(w) if i in left else c.rjust(w) for i, (c, w) in enumerate(zip(cells, widths)))
@@ -87,6 +89,6 @@ def csv_text(rows: list[Row]) -> str:
     for r in rows:
         d = r.as_dict()
         poles = " ".join(f"{re:g}{im:+g}j" if im else f"{re:g}" for re, im in d["poles"])
-        vals = [d["name"], d["model"], poles] + ["" if d[c] is None else repr(d[c]) for c in COLUMNS[3:]]
+        vals = [d["name"], d["model"], poles, d["tissue"]] + ["" if d[c] is None else repr(d[c]) for c in COLUMNS[4:]]
         out.append(",".join(vals))
     return "\n".join(out) + "\n"

@@ -89,3 +89,37 @@ def metrics(tr, reference) -> dict:
     if not np.isfinite(out["rise_time_s"]):
         out["rise_time_s"] = None
     return out
+
+
+SAFETY_FLAGS = ("contact_loss", "force_limit", "saturated", "unstable")
+
+
+def safety(tr, d) -> dict:
+    """What matters most in surgery, of one closed loop: the fault bits seen, the time the
+    command was saturated, the time out of contact (F = 0), whether contact was lost after
+    first reaching 90 % of the final reference, the peak force against ``limits.force_max``,
+    and whether the loop is unstable (the force diverged, or the true loop linearized at the
+    final reference has a pole outside the unit circle)."""
+    from ..lower.model import FAULTS
+    from ..robust.analysis import true_loop_stable
+    from ..sim.batch import DIVERGED_FORCE_N
+
+    ts = d.sample_time
+    lim = d.spec.limits
+    ref = d.spec.simulation.reference
+    saturated = np.abs(tr.u) >= lim.u_max if lim.u_max is not None else np.zeros(len(tr.u), bool)
+    reached = np.nonzero((tr.t >= ref.step_time) & (tr.F >= 0.9 * ref.final))[0]
+    lost = bool(len(reached) and np.any(tr.F[reached[0]:] == 0.0))
+    diverged = bool(not np.all(np.isfinite(tr.F)) or np.max(tr.F) > DIVERGED_FORCE_N)
+    peak = float(np.max(tr.F))
+    return {
+        "faults_seen": [f.name for f in FAULTS if tr.faults & f.bit],
+        "saturated_s": float(np.count_nonzero(saturated) * ts),
+        "out_of_contact_s": float(np.count_nonzero(tr.F == 0.0) * ts),
+        "peak_n": peak,
+        "force_max_n": lim.force_max,
+        "contact_loss": lost,
+        "force_limit": bool(lim.force_max is not None and peak > lim.force_max),
+        "saturated": bool(np.any(saturated)),
+        "unstable": diverged or not true_loop_stable(d),
+    }

@@ -8,15 +8,17 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: f5b3c2807b3ae54bb31f2d3be084dc8e87c2fdd6dd48403b8c927039e39606cf
+# content sha256: 190cd2168c6ebcf3a7e2104274093636ea3794bb7e3ef4c651102022026d7a29
 # end of banner
-# The controller hc_p5_delay3 as a CMake library. In a firmware project:
+# The controller hc_p5_delay3 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/hc_p5_delay3)
-#     target_link_libraries(my_firmware PRIVATE hc_p5_delay3)
+#     target_link_libraries(my_firmware PRIVATE hc_p5_delay3_c_float)
 # then #include "hc_p5_delay3.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(hc_p5_delay3 LANGUAGES C)
+project(hc_p5_delay3_c_float LANGUAGES C)
 
-add_library(hc_p5_delay3 STATIC hc_p5_delay3.c)
-target_include_directories(hc_p5_delay3 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(hc_p5_delay3 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(hc_p5_delay3_c_float STATIC hc_p5_delay3.c)
+target_include_directories(hc_p5_delay3_c_float PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(hc_p5_delay3_c_float PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)

@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: fb3f2bcdb5f5e47c4a4e35e161e0cca8319675251e006d3a7128545158909438
+# content sha256: 21261629161849497bef895ddb05c8711f94bf3fd72b194752889612dd748b3c
 # end of banner
-# The controller hcsynth::hc_p5_delay3_controller as a header-only CMake library. In a project:
+# The controller hcsynth::hc_p5_delay3_controller (double) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/hc_p5_delay3)
-#     target_link_libraries(my_app PRIVATE hc_p5_delay3)
-# then #include "hc_p5_delay3.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE hc_p5_delay3_eigen_double)
+# then #include "hc_p5_delay3.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(hc_p5_delay3 LANGUAGES CXX)
+project(hc_p5_delay3_eigen_double LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(hc_p5_delay3 INTERFACE)
-target_include_directories(hc_p5_delay3 INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(hc_p5_delay3 INTERFACE cxx_std_17)
-target_link_libraries(hc_p5_delay3 INTERFACE Eigen3::Eigen)
+add_library(hc_p5_delay3_eigen_double INTERFACE)
+target_include_directories(hc_p5_delay3_eigen_double INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(hc_p5_delay3_eigen_double INTERFACE cxx_std_17)
+target_link_libraries(hc_p5_delay3_eigen_double INTERFACE Eigen3::Eigen)

@@ -8,15 +8,18 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 286049c7dc417095b2c67ff779cefcfe4e1a7e57acc07944bbd6bdd51cd64cd4
+# content sha256: 32a6af453498bc20b27387f0717dfc20ad1493ccec88805091ca1b1a3d5a46f1
 # end of banner
-# The controller hc_p5_tv as a CMake library. In a firmware project:
+# The controller hc_p5_tv (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/hc_p5_tv)
-#     target_link_libraries(my_firmware PRIVATE hc_p5_tv)
+#     target_link_libraries(my_firmware PRIVATE hc_p5_tv_c_double)
 # then #include "hc_p5_tv.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project; hc_p5_tv is an alias.
 cmake_minimum_required(VERSION 3.13)
-project(hc_p5_tv LANGUAGES C)
+project(hc_p5_tv_c_double LANGUAGES C)
 
-add_library(hc_p5_tv STATIC hc_p5_tv.c)
-target_include_directories(hc_p5_tv PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(hc_p5_tv PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(hc_p5_tv_c_double STATIC hc_p5_tv.c)
+target_include_directories(hc_p5_tv_c_double PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(hc_p5_tv_c_double PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(hc_p5_tv ALIAS hc_p5_tv_c_double)

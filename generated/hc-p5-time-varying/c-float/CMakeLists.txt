@@ -8,15 +8,17 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 286049c7dc417095b2c67ff779cefcfe4e1a7e57acc07944bbd6bdd51cd64cd4
+# content sha256: 72297a5ec15cbc9c111dcb8a8cb44dee6ddb27f0b2ffbf26948b1f93cae66ef4
 # end of banner
-# The controller hc_p5_tv as a CMake library. In a firmware project:
+# The controller hc_p5_tv (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/hc_p5_tv)
-#     target_link_libraries(my_firmware PRIVATE hc_p5_tv)
+#     target_link_libraries(my_firmware PRIVATE hc_p5_tv_c_float)
 # then #include "hc_p5_tv.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(hc_p5_tv LANGUAGES C)
+project(hc_p5_tv_c_float LANGUAGES C)
 
-add_library(hc_p5_tv STATIC hc_p5_tv.c)
-target_include_directories(hc_p5_tv PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(hc_p5_tv PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(hc_p5_tv_c_float STATIC hc_p5_tv.c)
+target_include_directories(hc_p5_tv_c_float PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(hc_p5_tv_c_float PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)

@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: db4b7d6074314d2f3f1d6de5b39ec0011d1369858f1b87e1d43f9b701eaa49c9
+# content sha256: 0b5554411462987c781acf2a515d210c9e0b68a8e020ebf4ec4cf174f81e6aa6
 # end of banner
-# The controller hcsynth::hc_p5_tv_controller as a header-only CMake library. In a project:
+# The controller hcsynth::hc_p5_tv_controller (double) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/hc_p5_tv)
-#     target_link_libraries(my_app PRIVATE hc_p5_tv)
-# then #include "hc_p5_tv.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE hc_p5_tv_eigen_double)
+# then #include "hc_p5_tv.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(hc_p5_tv LANGUAGES CXX)
+project(hc_p5_tv_eigen_double LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(hc_p5_tv INTERFACE)
-target_include_directories(hc_p5_tv INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(hc_p5_tv INTERFACE cxx_std_17)
-target_link_libraries(hc_p5_tv INTERFACE Eigen3::Eigen)
+add_library(hc_p5_tv_eigen_double INTERFACE)
+target_include_directories(hc_p5_tv_eigen_double INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(hc_p5_tv_eigen_double INTERFACE cxx_std_17)
+target_link_libraries(hc_p5_tv_eigen_double INTERFACE Eigen3::Eigen)

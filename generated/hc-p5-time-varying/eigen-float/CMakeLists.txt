@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: db4b7d6074314d2f3f1d6de5b39ec0011d1369858f1b87e1d43f9b701eaa49c9
+# content sha256: b54c6c4ea0f3191fbdaf74697e43a5141e1c9cddf6ad5359b4ffca5519fca3fc
 # end of banner
-# The controller hcsynth::hc_p5_tv_controller as a header-only CMake library. In a project:
+# The controller hcsynth::hc_p5_tv_controller (float) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/hc_p5_tv)
-#     target_link_libraries(my_app PRIVATE hc_p5_tv)
-# then #include "hc_p5_tv.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE hc_p5_tv_eigen_float)
+# then #include "hc_p5_tv.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(hc_p5_tv LANGUAGES CXX)
+project(hc_p5_tv_eigen_float LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(hc_p5_tv INTERFACE)
-target_include_directories(hc_p5_tv INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(hc_p5_tv INTERFACE cxx_std_17)
-target_link_libraries(hc_p5_tv INTERFACE Eigen3::Eigen)
+add_library(hc_p5_tv_eigen_float INTERFACE)
+target_include_directories(hc_p5_tv_eigen_float INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(hc_p5_tv_eigen_float INTERFACE cxx_std_17)
+target_link_libraries(hc_p5_tv_eigen_float INTERFACE Eigen3::Eigen)

@@ -8,15 +8,18 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 44f18862ce27029a5030b991e9e6286fd26e8593740d01d3689e18e91c46451a
+# content sha256: 25c8a3b97367ff08067da5a1e9888439a831793ab41a44b548e7160013cc8d36
 # end of banner
-# The controller kb_p2_rest as a CMake library. In a firmware project:
+# The controller kb_p2_rest (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/kb_p2_rest)
-#     target_link_libraries(my_firmware PRIVATE kb_p2_rest)
+#     target_link_libraries(my_firmware PRIVATE kb_p2_rest_c_double)
 # then #include "kb_p2_rest.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project; kb_p2_rest is an alias.
 cmake_minimum_required(VERSION 3.13)
-project(kb_p2_rest LANGUAGES C)
+project(kb_p2_rest_c_double LANGUAGES C)
 
-add_library(kb_p2_rest STATIC kb_p2_rest.c)
-target_include_directories(kb_p2_rest PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(kb_p2_rest PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(kb_p2_rest_c_double STATIC kb_p2_rest.c)
+target_include_directories(kb_p2_rest_c_double PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(kb_p2_rest_c_double PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(kb_p2_rest ALIAS kb_p2_rest_c_double)

@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 911acfc96e75ccb1a6f5a93c2fdc8f6d36d137bc5b58bf5938dc11ca0aae07da
+# content sha256: 680d2c49e452e96952d50a8054547cc5b606d8b61eb9c1db4ccd24e60cad4a98
 # end of banner
-# The controller hcsynth::kb_p2_rest_controller as a header-only CMake library. In a project:
+# The controller hcsynth::kb_p2_rest_controller (float) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/kb_p2_rest)
-#     target_link_libraries(my_app PRIVATE kb_p2_rest)
-# then #include "kb_p2_rest.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE kb_p2_rest_eigen_float)
+# then #include "kb_p2_rest.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(kb_p2_rest LANGUAGES CXX)
+project(kb_p2_rest_eigen_float LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(kb_p2_rest INTERFACE)
-target_include_directories(kb_p2_rest INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(kb_p2_rest INTERFACE cxx_std_17)
-target_link_libraries(kb_p2_rest INTERFACE Eigen3::Eigen)
+add_library(kb_p2_rest_eigen_float INTERFACE)
+target_include_directories(kb_p2_rest_eigen_float INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(kb_p2_rest_eigen_float INTERFACE cxx_std_17)
+target_link_libraries(kb_p2_rest_eigen_float INTERFACE Eigen3::Eigen)

@@ -8,15 +8,17 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 8f55879109238328540bd649f4296524fc011bbad433455200544c4a12f96185
+# content sha256: a8211a90657ae99cc4be51aafa859dfc58282ac841a4f5680b7d0b2f966f630f
 # end of banner
-# The controller kb_p5_tv as a CMake library. In a firmware project:
+# The controller kb_p5_tv (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/kb_p5_tv)
-#     target_link_libraries(my_firmware PRIVATE kb_p5_tv)
+#     target_link_libraries(my_firmware PRIVATE kb_p5_tv_c_float)
 # then #include "kb_p5_tv.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(kb_p5_tv LANGUAGES C)
+project(kb_p5_tv_c_float LANGUAGES C)
 
-add_library(kb_p5_tv STATIC kb_p5_tv.c)
-target_include_directories(kb_p5_tv PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(kb_p5_tv PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(kb_p5_tv_c_float STATIC kb_p5_tv.c)
+target_include_directories(kb_p5_tv_c_float PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(kb_p5_tv_c_float PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)

@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 09d17fba4274b3890d56404abab8e6240d345ac7831685370f6fd578022fa393
+# content sha256: 1f4ded7c121a57a8f1b8a44506f0cc377e157d42704923ada35eb3bb28e1a117
 # end of banner
-# The controller hcsynth::kb_p5_tv_controller as a header-only CMake library. In a project:
+# The controller hcsynth::kb_p5_tv_controller (float) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/kb_p5_tv)
-#     target_link_libraries(my_app PRIVATE kb_p5_tv)
-# then #include "kb_p5_tv.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE kb_p5_tv_eigen_float)
+# then #include "kb_p5_tv.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(kb_p5_tv LANGUAGES CXX)
+project(kb_p5_tv_eigen_float LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(kb_p5_tv INTERFACE)
-target_include_directories(kb_p5_tv INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(kb_p5_tv INTERFACE cxx_std_17)
-target_link_libraries(kb_p5_tv INTERFACE Eigen3::Eigen)
+add_library(kb_p5_tv_eigen_float INTERFACE)
+target_include_directories(kb_p5_tv_eigen_float INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(kb_p5_tv_eigen_float INTERFACE cxx_std_17)
+target_link_libraries(kb_p5_tv_eigen_float INTERFACE Eigen3::Eigen)

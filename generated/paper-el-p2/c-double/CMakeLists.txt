@@ -8,15 +8,18 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 9c8069e7b17d3b2342a8f7455bc576b1abd110f0d30f6666296a6f52590f86b5
+# content sha256: e2d701651e08fbbff690270ed98eda59953c9b9ebb08da2b08c975a10cd995e1
 # end of banner
-# The controller paper_el_p2 as a CMake library. In a firmware project:
+# The controller paper_el_p2 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_el_p2)
-#     target_link_libraries(my_firmware PRIVATE paper_el_p2)
+#     target_link_libraries(my_firmware PRIVATE paper_el_p2_c_double)
 # then #include "paper_el_p2.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project; paper_el_p2 is an alias.
 cmake_minimum_required(VERSION 3.13)
-project(paper_el_p2 LANGUAGES C)
+project(paper_el_p2_c_double LANGUAGES C)
 
-add_library(paper_el_p2 STATIC paper_el_p2.c)
-target_include_directories(paper_el_p2 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(paper_el_p2 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(paper_el_p2_c_double STATIC paper_el_p2.c)
+target_include_directories(paper_el_p2_c_double PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(paper_el_p2_c_double PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(paper_el_p2 ALIAS paper_el_p2_c_double)

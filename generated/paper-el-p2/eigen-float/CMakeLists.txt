@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 8e766848ea535d27cc8bb541a040662001628788f664d5e985cac5e56f734e0f
+# content sha256: 525afd4ce2f2ee55f5f9f57481ecb555a869decbe64481ad4114ce30007e75d6
 # end of banner
-# The controller hcsynth::paper_el_p2_controller as a header-only CMake library. In a project:
+# The controller hcsynth::paper_el_p2_controller (float) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/paper_el_p2)
-#     target_link_libraries(my_app PRIVATE paper_el_p2)
-# then #include "paper_el_p2.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE paper_el_p2_eigen_float)
+# then #include "paper_el_p2.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(paper_el_p2 LANGUAGES CXX)
+project(paper_el_p2_eigen_float LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(paper_el_p2 INTERFACE)
-target_include_directories(paper_el_p2 INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(paper_el_p2 INTERFACE cxx_std_17)
-target_link_libraries(paper_el_p2 INTERFACE Eigen3::Eigen)
+add_library(paper_el_p2_eigen_float INTERFACE)
+target_include_directories(paper_el_p2_eigen_float INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(paper_el_p2_eigen_float INTERFACE cxx_std_17)
+target_link_libraries(paper_el_p2_eigen_float INTERFACE Eigen3::Eigen)

@@ -8,15 +8,18 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 36da5422df0f8cb4b49be6900a3bb89251058225ed2417267696c86be37a260c
+# content sha256: 6e59b1bdbf6b857d9664d6cc53eb93b24232d7c8f9a3fc1746901eb8290a1171
 # end of banner
-# The controller paper_el_p8 as a CMake library. In a firmware project:
+# The controller paper_el_p8 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_el_p8)
-#     target_link_libraries(my_firmware PRIVATE paper_el_p8)
+#     target_link_libraries(my_firmware PRIVATE paper_el_p8_c_double)
 # then #include "paper_el_p8.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project; paper_el_p8 is an alias.
 cmake_minimum_required(VERSION 3.13)
-project(paper_el_p8 LANGUAGES C)
+project(paper_el_p8_c_double LANGUAGES C)
 
-add_library(paper_el_p8 STATIC paper_el_p8.c)
-target_include_directories(paper_el_p8 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(paper_el_p8 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(paper_el_p8_c_double STATIC paper_el_p8.c)
+target_include_directories(paper_el_p8_c_double PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(paper_el_p8_c_double PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(paper_el_p8 ALIAS paper_el_p8_c_double)

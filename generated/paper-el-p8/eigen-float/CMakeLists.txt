@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: c5542e01564a931b5106c516b4c5cb9e72a0513c0b313a2e6b9e5d639aa5a25f
+# content sha256: 72ad8444f0306183c3ea42bba466e3dd07a0eafbc17cf2f053218bce2e9b0624
 # end of banner
-# The controller hcsynth::paper_el_p8_controller as a header-only CMake library. In a project:
+# The controller hcsynth::paper_el_p8_controller (float) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/paper_el_p8)
-#     target_link_libraries(my_app PRIVATE paper_el_p8)
-# then #include "paper_el_p8.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE paper_el_p8_eigen_float)
+# then #include "paper_el_p8.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(paper_el_p8 LANGUAGES CXX)
+project(paper_el_p8_eigen_float LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(paper_el_p8 INTERFACE)
-target_include_directories(paper_el_p8 INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(paper_el_p8 INTERFACE cxx_std_17)
-target_link_libraries(paper_el_p8 INTERFACE Eigen3::Eigen)
+add_library(paper_el_p8_eigen_float INTERFACE)
+target_include_directories(paper_el_p8_eigen_float INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(paper_el_p8_eigen_float INTERFACE cxx_std_17)
+target_link_libraries(paper_el_p8_eigen_float INTERFACE Eigen3::Eigen)

@@ -8,15 +8,18 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 2ba5e98b04439c35d2a462f6f16c3d9f5fb0cd9f2c56c86ee7cb33549c56dc44
+# content sha256: ebcd660aa7928f5fb547b45461d1ae7ae846871429bbf41c04c780c50f56e358
 # end of banner
-# The controller paper_hc_p2 as a CMake library. In a firmware project:
+# The controller paper_hc_p2 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_hc_p2)
-#     target_link_libraries(my_firmware PRIVATE paper_hc_p2)
+#     target_link_libraries(my_firmware PRIVATE paper_hc_p2_c_double)
 # then #include "paper_hc_p2.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project; paper_hc_p2 is an alias.
 cmake_minimum_required(VERSION 3.13)
-project(paper_hc_p2 LANGUAGES C)
+project(paper_hc_p2_c_double LANGUAGES C)
 
-add_library(paper_hc_p2 STATIC paper_hc_p2.c)
-target_include_directories(paper_hc_p2 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(paper_hc_p2 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(paper_hc_p2_c_double STATIC paper_hc_p2.c)
+target_include_directories(paper_hc_p2_c_double PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(paper_hc_p2_c_double PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(paper_hc_p2 ALIAS paper_hc_p2_c_double)

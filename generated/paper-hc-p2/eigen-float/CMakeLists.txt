@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 5c82ff4998d65d725a8abff431607aa025f4c51a5fb9b66209e60cd68eea3389
+# content sha256: d558cf3b74d324ee51144bfc596a1bd94f967c2aa06a8189ae817d0b3af2bd9a
 # end of banner
-# The controller hcsynth::paper_hc_p2_controller as a header-only CMake library. In a project:
+# The controller hcsynth::paper_hc_p2_controller (float) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/paper_hc_p2)
-#     target_link_libraries(my_app PRIVATE paper_hc_p2)
-# then #include "paper_hc_p2.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE paper_hc_p2_eigen_float)
+# then #include "paper_hc_p2.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(paper_hc_p2 LANGUAGES CXX)
+project(paper_hc_p2_eigen_float LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(paper_hc_p2 INTERFACE)
-target_include_directories(paper_hc_p2 INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(paper_hc_p2 INTERFACE cxx_std_17)
-target_link_libraries(paper_hc_p2 INTERFACE Eigen3::Eigen)
+add_library(paper_hc_p2_eigen_float INTERFACE)
+target_include_directories(paper_hc_p2_eigen_float INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(paper_hc_p2_eigen_float INTERFACE cxx_std_17)
+target_link_libraries(paper_hc_p2_eigen_float INTERFACE Eigen3::Eigen)

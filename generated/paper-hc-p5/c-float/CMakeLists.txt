@@ -8,15 +8,17 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 7cb04bbf00a043ab0cefadd39131fcc4c04be9d4322970aaf4bbeec428d744ba
+# content sha256: 1cb3a20e257336944ceaf75798e956c4da35d339a1b446fe2e422d62f49aa210
 # end of banner
-# The controller paper_hc_p5 as a CMake library. In a firmware project:
+# The controller paper_hc_p5 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_hc_p5)
-#     target_link_libraries(my_firmware PRIVATE paper_hc_p5)
+#     target_link_libraries(my_firmware PRIVATE paper_hc_p5_c_float)
 # then #include "paper_hc_p5.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(paper_hc_p5 LANGUAGES C)
+project(paper_hc_p5_c_float LANGUAGES C)
 
-add_library(paper_hc_p5 STATIC paper_hc_p5.c)
-target_include_directories(paper_hc_p5 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(paper_hc_p5 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(paper_hc_p5_c_float STATIC paper_hc_p5.c)
+target_include_directories(paper_hc_p5_c_float PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(paper_hc_p5_c_float PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)

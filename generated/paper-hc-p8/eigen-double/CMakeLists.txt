@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: e0369584fc7c4925330d5d009d475a81006597a869cc46df7665ffcd91d04c54
+# content sha256: 5ae8c14b2c14200eda0161cb8fcc1ccdd14062d262cb8450dea73cf612eeef34
 # end of banner
-# The controller hcsynth::paper_hc_p8_controller as a header-only CMake library. In a project:
+# The controller hcsynth::paper_hc_p8_controller (double) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/paper_hc_p8)
-#     target_link_libraries(my_app PRIVATE paper_hc_p8)
-# then #include "paper_hc_p8.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE paper_hc_p8_eigen_double)
+# then #include "paper_hc_p8.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(paper_hc_p8 LANGUAGES CXX)
+project(paper_hc_p8_eigen_double LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(paper_hc_p8 INTERFACE)
-target_include_directories(paper_hc_p8 INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(paper_hc_p8 INTERFACE cxx_std_17)
-target_link_libraries(paper_hc_p8 INTERFACE Eigen3::Eigen)
+add_library(paper_hc_p8_eigen_double INTERFACE)
+target_include_directories(paper_hc_p8_eigen_double INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(paper_hc_p8_eigen_double INTERFACE cxx_std_17)
+target_link_libraries(paper_hc_p8_eigen_double INTERFACE Eigen3::Eigen)

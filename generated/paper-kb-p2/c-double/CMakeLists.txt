@@ -8,15 +8,18 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: d3b79e57eaf1a98b33d2a5351519518f299b2269b5354b60b55aa6f42ba758ff
+# content sha256: 1a9f990425adbb62a949c1e7d32dc312f155f1e1ff50c3aaf4856b8881e104e6
 # end of banner
-# The controller paper_kb_p2 as a CMake library. In a firmware project:
+# The controller paper_kb_p2 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_kb_p2)
-#     target_link_libraries(my_firmware PRIVATE paper_kb_p2)
+#     target_link_libraries(my_firmware PRIVATE paper_kb_p2_c_double)
 # then #include "paper_kb_p2.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project; paper_kb_p2 is an alias.
 cmake_minimum_required(VERSION 3.13)
-project(paper_kb_p2 LANGUAGES C)
+project(paper_kb_p2_c_double LANGUAGES C)
 
-add_library(paper_kb_p2 STATIC paper_kb_p2.c)
-target_include_directories(paper_kb_p2 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(paper_kb_p2 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(paper_kb_p2_c_double STATIC paper_kb_p2.c)
+target_include_directories(paper_kb_p2_c_double PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(paper_kb_p2_c_double PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(paper_kb_p2 ALIAS paper_kb_p2_c_double)

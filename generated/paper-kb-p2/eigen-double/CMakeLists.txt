@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: ed990f0a5b1483aedca3e5dc4d27fe6b6330fb6dc8aa9a3e1bb1daaf8498297d
+# content sha256: fd95e5fb66d6aac4bc6ed9c3db624243dca935389380af21396d25cbff5ebd8f
 # end of banner
-# The controller hcsynth::paper_kb_p2_controller as a header-only CMake library. In a project:
+# The controller hcsynth::paper_kb_p2_controller (double) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/paper_kb_p2)
-#     target_link_libraries(my_app PRIVATE paper_kb_p2)
-# then #include "paper_kb_p2.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE paper_kb_p2_eigen_double)
+# then #include "paper_kb_p2.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(paper_kb_p2 LANGUAGES CXX)
+project(paper_kb_p2_eigen_double LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(paper_kb_p2 INTERFACE)
-target_include_directories(paper_kb_p2 INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(paper_kb_p2 INTERFACE cxx_std_17)
-target_link_libraries(paper_kb_p2 INTERFACE Eigen3::Eigen)
+add_library(paper_kb_p2_eigen_double INTERFACE)
+target_include_directories(paper_kb_p2_eigen_double INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(paper_kb_p2_eigen_double INTERFACE cxx_std_17)
+target_link_libraries(paper_kb_p2_eigen_double INTERFACE Eigen3::Eigen)

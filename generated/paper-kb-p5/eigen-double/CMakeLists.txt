@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 290561d65491e4510b58cb6c36decdf776a20c192001e4ccf6d5654328f53169
+# content sha256: f3f26517e26771c5695c5e84d30c3154d182c8f599ff2534341e71914f01efbe
 # end of banner
-# The controller hcsynth::paper_kb_p5_controller as a header-only CMake library. In a project:
+# The controller hcsynth::paper_kb_p5_controller (double) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/paper_kb_p5)
-#     target_link_libraries(my_app PRIVATE paper_kb_p5)
-# then #include "paper_kb_p5.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE paper_kb_p5_eigen_double)
+# then #include "paper_kb_p5.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(paper_kb_p5 LANGUAGES CXX)
+project(paper_kb_p5_eigen_double LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(paper_kb_p5 INTERFACE)
-target_include_directories(paper_kb_p5 INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(paper_kb_p5 INTERFACE cxx_std_17)
-target_link_libraries(paper_kb_p5 INTERFACE Eigen3::Eigen)
+add_library(paper_kb_p5_eigen_double INTERFACE)
+target_include_directories(paper_kb_p5_eigen_double INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(paper_kb_p5_eigen_double INTERFACE cxx_std_17)
+target_link_libraries(paper_kb_p5_eigen_double INTERFACE Eigen3::Eigen)

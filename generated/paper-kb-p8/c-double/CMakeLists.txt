@@ -8,15 +8,18 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 30970714183dd39da59be4271af4d66efc337a17935b3fa371cd4c408c07c4d8
+# content sha256: 77748d0ce9e36ac14d189d6246a5b6cd8cf61592abfd55585e5ae564d4fa0a79
 # end of banner
-# The controller paper_kb_p8 as a CMake library. In a firmware project:
+# The controller paper_kb_p8 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_kb_p8)
-#     target_link_libraries(my_firmware PRIVATE paper_kb_p8)
+#     target_link_libraries(my_firmware PRIVATE paper_kb_p8_c_double)
 # then #include "paper_kb_p8.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project; paper_kb_p8 is an alias.
 cmake_minimum_required(VERSION 3.13)
-project(paper_kb_p8 LANGUAGES C)
+project(paper_kb_p8_c_double LANGUAGES C)
 
-add_library(paper_kb_p8 STATIC paper_kb_p8.c)
-target_include_directories(paper_kb_p8 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(paper_kb_p8 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(paper_kb_p8_c_double STATIC paper_kb_p8.c)
+target_include_directories(paper_kb_p8_c_double PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(paper_kb_p8_c_double PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(paper_kb_p8 ALIAS paper_kb_p8_c_double)

@@ -8,15 +8,17 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 30970714183dd39da59be4271af4d66efc337a17935b3fa371cd4c408c07c4d8
+# content sha256: e5bb2c24d9615255d89a6ed7878b5b365570a524ffd874333c64a49c4e20df1c
 # end of banner
-# The controller paper_kb_p8 as a CMake library. In a firmware project:
+# The controller paper_kb_p8 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_kb_p8)
-#     target_link_libraries(my_firmware PRIVATE paper_kb_p8)
+#     target_link_libraries(my_firmware PRIVATE paper_kb_p8_c_float)
 # then #include "paper_kb_p8.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(paper_kb_p8 LANGUAGES C)
+project(paper_kb_p8_c_float LANGUAGES C)
 
-add_library(paper_kb_p8 STATIC paper_kb_p8.c)
-target_include_directories(paper_kb_p8 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(paper_kb_p8 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(paper_kb_p8_c_float STATIC paper_kb_p8.c)
+target_include_directories(paper_kb_p8_c_float PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(paper_kb_p8_c_float PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)

@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: fef21bf5a42df72ae9840ff20e2b00bd2df000c504ecaa98d171744c705c9484
+# content sha256: 6694d5180a1caaf8dc9b82fdab3525bb5ad846cbdda5b66e0e1a4af02068118f
 # end of banner
-# The controller hcsynth::paper_kb_p8_controller as a header-only CMake library. In a project:
+# The controller hcsynth::paper_kb_p8_controller (float) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/paper_kb_p8)
-#     target_link_libraries(my_app PRIVATE paper_kb_p8)
-# then #include "paper_kb_p8.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE paper_kb_p8_eigen_float)
+# then #include "paper_kb_p8.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(paper_kb_p8 LANGUAGES CXX)
+project(paper_kb_p8_eigen_float LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(paper_kb_p8 INTERFACE)
-target_include_directories(paper_kb_p8 INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(paper_kb_p8 INTERFACE cxx_std_17)
-target_link_libraries(paper_kb_p8 INTERFACE Eigen3::Eigen)
+add_library(paper_kb_p8_eigen_float INTERFACE)
+target_include_directories(paper_kb_p8_eigen_float INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(paper_kb_p8_eigen_float INTERFACE cxx_std_17)
+target_link_libraries(paper_kb_p8_eigen_float INTERFACE Eigen3::Eigen)

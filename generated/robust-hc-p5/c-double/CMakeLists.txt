@@ -8,15 +8,18 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 30
 # precision:     double
-# content sha256: 9c23ffe042871880832ca2d27a69d3f12c3f78c9edd0fe70d81db9cef7dd3438
+# content sha256: 60c84ced8027105715f5b98838e9af241893d0d6c9e6d9cc09e2a325b5edb5fc
 # end of banner
-# The controller robust_hc_p5 as a CMake library. In a firmware project:
+# The controller robust_hc_p5 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/robust_hc_p5)
-#     target_link_libraries(my_firmware PRIVATE robust_hc_p5)
+#     target_link_libraries(my_firmware PRIVATE robust_hc_p5_c_double)
 # then #include "robust_hc_p5.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project; robust_hc_p5 is an alias.
 cmake_minimum_required(VERSION 3.13)
-project(robust_hc_p5 LANGUAGES C)
+project(robust_hc_p5_c_double LANGUAGES C)
 
-add_library(robust_hc_p5 STATIC robust_hc_p5.c)
-target_include_directories(robust_hc_p5 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(robust_hc_p5 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(robust_hc_p5_c_double STATIC robust_hc_p5.c)
+target_include_directories(robust_hc_p5_c_double PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(robust_hc_p5_c_double PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(robust_hc_p5 ALIAS robust_hc_p5_c_double)

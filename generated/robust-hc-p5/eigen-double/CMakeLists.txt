@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 30
 # precision:     double
-# content sha256: e15c99b145c8e7fd55840206b9a558d0ed4b9d84ff1aa86be281f8c123a1ef34
+# content sha256: 566a91d30c7e85cdd773f915b66bc843899b6574bfc422dbc342f908524a64b7
 # end of banner
-# The controller hcsynth::robust_hc_p5_controller as a header-only CMake library. In a project:
+# The controller hcsynth::robust_hc_p5_controller (double) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/robust_hc_p5)
-#     target_link_libraries(my_app PRIVATE robust_hc_p5)
-# then #include "robust_hc_p5.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE robust_hc_p5_eigen_double)
+# then #include "robust_hc_p5.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(robust_hc_p5 LANGUAGES CXX)
+project(robust_hc_p5_eigen_double LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(robust_hc_p5 INTERFACE)
-target_include_directories(robust_hc_p5 INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(robust_hc_p5 INTERFACE cxx_std_17)
-target_link_libraries(robust_hc_p5 INTERFACE Eigen3::Eigen)
+add_library(robust_hc_p5_eigen_double INTERFACE)
+target_include_directories(robust_hc_p5_eigen_double INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(robust_hc_p5_eigen_double INTERFACE cxx_std_17)
+target_link_libraries(robust_hc_p5_eigen_double INTERFACE Eigen3::Eigen)

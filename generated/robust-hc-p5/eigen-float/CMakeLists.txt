@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 30
 # precision:     float
-# content sha256: e15c99b145c8e7fd55840206b9a558d0ed4b9d84ff1aa86be281f8c123a1ef34
+# content sha256: 1b8eeab19e6b207b959594efb7ce7f3897fe9cfdd61c4c4678147b8003d25cd3
 # end of banner
-# The controller hcsynth::robust_hc_p5_controller as a header-only CMake library. In a project:
+# The controller hcsynth::robust_hc_p5_controller (float) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/robust_hc_p5)
-#     target_link_libraries(my_app PRIVATE robust_hc_p5)
-# then #include "robust_hc_p5.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE robust_hc_p5_eigen_float)
+# then #include "robust_hc_p5.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(robust_hc_p5 LANGUAGES CXX)
+project(robust_hc_p5_eigen_float LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(robust_hc_p5 INTERFACE)
-target_include_directories(robust_hc_p5 INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(robust_hc_p5 INTERFACE cxx_std_17)
-target_link_libraries(robust_hc_p5 INTERFACE Eigen3::Eigen)
+add_library(robust_hc_p5_eigen_float INTERFACE)
+target_include_directories(robust_hc_p5_eigen_float INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(robust_hc_p5_eigen_float INTERFACE cxx_std_17)
+target_link_libraries(robust_hc_p5_eigen_float INTERFACE Eigen3::Eigen)

@@ -8,15 +8,18 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: a5c5eb79126e8a96b1fabc1038a34b8d9951379b93634ea60a136c46c9bd0efa
+# content sha256: 32898dc21c221ba1aa5957fbdfbb5d34c3ba3c84f2f0010ffa46f996a4a386dc
 # end of banner
-# The controller sweep_hc_p5_10n as a CMake library. In a firmware project:
+# The controller sweep_hc_p5_10n (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_10n)
-#     target_link_libraries(my_firmware PRIVATE sweep_hc_p5_10n)
+#     target_link_libraries(my_firmware PRIVATE sweep_hc_p5_10n_c_double)
 # then #include "sweep_hc_p5_10n.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project; sweep_hc_p5_10n is an alias.
 cmake_minimum_required(VERSION 3.13)
-project(sweep_hc_p5_10n LANGUAGES C)
+project(sweep_hc_p5_10n_c_double LANGUAGES C)
 
-add_library(sweep_hc_p5_10n STATIC sweep_hc_p5_10n.c)
-target_include_directories(sweep_hc_p5_10n PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(sweep_hc_p5_10n PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(sweep_hc_p5_10n_c_double STATIC sweep_hc_p5_10n.c)
+target_include_directories(sweep_hc_p5_10n_c_double PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(sweep_hc_p5_10n_c_double PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(sweep_hc_p5_10n ALIAS sweep_hc_p5_10n_c_double)

@@ -8,15 +8,17 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     float
-# content sha256: a5c5eb79126e8a96b1fabc1038a34b8d9951379b93634ea60a136c46c9bd0efa
+# content sha256: 2af7b0f2cfad712889cdbd306b186d1a4aab047137dfb23cc439a21d16926263
 # end of banner
-# The controller sweep_hc_p5_10n as a CMake library. In a firmware project:
+# The controller sweep_hc_p5_10n (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_10n)
-#     target_link_libraries(my_firmware PRIVATE sweep_hc_p5_10n)
+#     target_link_libraries(my_firmware PRIVATE sweep_hc_p5_10n_c_float)
 # then #include "sweep_hc_p5_10n.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(sweep_hc_p5_10n LANGUAGES C)
+project(sweep_hc_p5_10n_c_float LANGUAGES C)
 
-add_library(sweep_hc_p5_10n STATIC sweep_hc_p5_10n.c)
-target_include_directories(sweep_hc_p5_10n PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(sweep_hc_p5_10n PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(sweep_hc_p5_10n_c_float STATIC sweep_hc_p5_10n.c)
+target_include_directories(sweep_hc_p5_10n_c_float PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(sweep_hc_p5_10n_c_float PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)

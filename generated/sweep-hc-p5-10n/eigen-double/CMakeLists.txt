@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: 7fae00b558cf89c50fe05560043897be5af85e5f7f8bec450e708937de8bd23d
+# content sha256: 33a84a4b04c11881e0a67fe259ea3f6f54b35877d50ba61d3d2a7edc6e5a4c02
 # end of banner
-# The controller hcsynth::sweep_hc_p5_10n_controller as a header-only CMake library. In a project:
+# The controller hcsynth::sweep_hc_p5_10n_controller (double) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/sweep_hc_p5_10n)
-#     target_link_libraries(my_app PRIVATE sweep_hc_p5_10n)
-# then #include "sweep_hc_p5_10n.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE sweep_hc_p5_10n_eigen_double)
+# then #include "sweep_hc_p5_10n.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(sweep_hc_p5_10n LANGUAGES CXX)
+project(sweep_hc_p5_10n_eigen_double LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(sweep_hc_p5_10n INTERFACE)
-target_include_directories(sweep_hc_p5_10n INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(sweep_hc_p5_10n INTERFACE cxx_std_17)
-target_link_libraries(sweep_hc_p5_10n INTERFACE Eigen3::Eigen)
+add_library(sweep_hc_p5_10n_eigen_double INTERFACE)
+target_include_directories(sweep_hc_p5_10n_eigen_double INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(sweep_hc_p5_10n_eigen_double INTERFACE cxx_std_17)
+target_link_libraries(sweep_hc_p5_10n_eigen_double INTERFACE Eigen3::Eigen)

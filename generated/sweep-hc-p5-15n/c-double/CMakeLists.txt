@@ -8,15 +8,18 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: ffec20a2c3508b8930c0253818ce695b82b9485a52a920a7a71ff23d2874cb1e
+# content sha256: b53144fb86f9fb85a6ca270a4f12629b38ce8d4234f5490ba1f20d94ddea5a07
 # end of banner
-# The controller sweep_hc_p5_15n as a CMake library. In a firmware project:
+# The controller sweep_hc_p5_15n (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_15n)
-#     target_link_libraries(my_firmware PRIVATE sweep_hc_p5_15n)
+#     target_link_libraries(my_firmware PRIVATE sweep_hc_p5_15n_c_double)
 # then #include "sweep_hc_p5_15n.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project; sweep_hc_p5_15n is an alias.
 cmake_minimum_required(VERSION 3.13)
-project(sweep_hc_p5_15n LANGUAGES C)
+project(sweep_hc_p5_15n_c_double LANGUAGES C)
 
-add_library(sweep_hc_p5_15n STATIC sweep_hc_p5_15n.c)
-target_include_directories(sweep_hc_p5_15n PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(sweep_hc_p5_15n PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(sweep_hc_p5_15n_c_double STATIC sweep_hc_p5_15n.c)
+target_include_directories(sweep_hc_p5_15n_c_double PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(sweep_hc_p5_15n_c_double PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(sweep_hc_p5_15n ALIAS sweep_hc_p5_15n_c_double)

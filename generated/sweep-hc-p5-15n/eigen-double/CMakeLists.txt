@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: 6a1d733a2322555d738cbc30ac44e11419b539ce115789ef9940cdb60abfa7e3
+# content sha256: 847fc348b42ac8379b323f571e2aec61c4412b39530469104089e4d0d12959fe
 # end of banner
-# The controller hcsynth::sweep_hc_p5_15n_controller as a header-only CMake library. In a project:
+# The controller hcsynth::sweep_hc_p5_15n_controller (double) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/sweep_hc_p5_15n)
-#     target_link_libraries(my_app PRIVATE sweep_hc_p5_15n)
-# then #include "sweep_hc_p5_15n.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE sweep_hc_p5_15n_eigen_double)
+# then #include "sweep_hc_p5_15n.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(sweep_hc_p5_15n LANGUAGES CXX)
+project(sweep_hc_p5_15n_eigen_double LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(sweep_hc_p5_15n INTERFACE)
-target_include_directories(sweep_hc_p5_15n INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(sweep_hc_p5_15n INTERFACE cxx_std_17)
-target_link_libraries(sweep_hc_p5_15n INTERFACE Eigen3::Eigen)
+add_library(sweep_hc_p5_15n_eigen_double INTERFACE)
+target_include_directories(sweep_hc_p5_15n_eigen_double INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(sweep_hc_p5_15n_eigen_double INTERFACE cxx_std_17)
+target_link_libraries(sweep_hc_p5_15n_eigen_double INTERFACE Eigen3::Eigen)

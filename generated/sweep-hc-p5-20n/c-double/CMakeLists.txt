@@ -8,15 +8,18 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: 0d706f41a2cba0ac6b421c5d4401914a8cd25000b434349885bd780e3977bb22
+# content sha256: 1c25f426ef532a9551bd0ba60a2d4e0f8a2bfa67a0691a024cd305f6f27be0f2
 # end of banner
-# The controller sweep_hc_p5_20n as a CMake library. In a firmware project:
+# The controller sweep_hc_p5_20n (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_20n)
-#     target_link_libraries(my_firmware PRIVATE sweep_hc_p5_20n)
+#     target_link_libraries(my_firmware PRIVATE sweep_hc_p5_20n_c_double)
 # then #include "sweep_hc_p5_20n.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project; sweep_hc_p5_20n is an alias.
 cmake_minimum_required(VERSION 3.13)
-project(sweep_hc_p5_20n LANGUAGES C)
+project(sweep_hc_p5_20n_c_double LANGUAGES C)
 
-add_library(sweep_hc_p5_20n STATIC sweep_hc_p5_20n.c)
-target_include_directories(sweep_hc_p5_20n PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(sweep_hc_p5_20n PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(sweep_hc_p5_20n_c_double STATIC sweep_hc_p5_20n.c)
+target_include_directories(sweep_hc_p5_20n_c_double PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(sweep_hc_p5_20n_c_double PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(sweep_hc_p5_20n ALIAS sweep_hc_p5_20n_c_double)

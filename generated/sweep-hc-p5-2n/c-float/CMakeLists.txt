@@ -8,15 +8,17 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     float
-# content sha256: 5635008a87ec69f9fbb0162ffd524b0f60eb18234bba2accc42b12a641657cae
+# content sha256: d7596eccfb4cc8a86fdb55df94fb360abe141a44f73e1a1ea8d4e845a438b117
 # end of banner
-# The controller sweep_hc_p5_2n as a CMake library. In a firmware project:
+# The controller sweep_hc_p5_2n (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_2n)
-#     target_link_libraries(my_firmware PRIVATE sweep_hc_p5_2n)
+#     target_link_libraries(my_firmware PRIVATE sweep_hc_p5_2n_c_float)
 # then #include "sweep_hc_p5_2n.h". Cross-compile with a toolchain file (see hcsynth's README).
+# The target is named by controller, target and precision, so that the C and Eigen folders and
+# a double and a float build of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(sweep_hc_p5_2n LANGUAGES C)
+project(sweep_hc_p5_2n_c_float LANGUAGES C)
 
-add_library(sweep_hc_p5_2n STATIC sweep_hc_p5_2n.c)
-target_include_directories(sweep_hc_p5_2n PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-set_target_properties(sweep_hc_p5_2n PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+add_library(sweep_hc_p5_2n_c_float STATIC sweep_hc_p5_2n.c)
+target_include_directories(sweep_hc_p5_2n_c_float PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+set_target_properties(sweep_hc_p5_2n_c_float PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)

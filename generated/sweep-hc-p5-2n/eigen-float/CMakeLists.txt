@@ -8,17 +8,19 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     float
-# content sha256: 45cbdc44c3eed08733b0377bb1dc48f55058ecb191fc7fd697c65ab4d5edf74b
+# content sha256: afe711392a58fef950d00d18aa99cf65a48d17bf80d15b8971f889e4c5d630d1
 # end of banner
-# The controller hcsynth::sweep_hc_p5_2n_controller as a header-only CMake library. In a project:
+# The controller hcsynth::sweep_hc_p5_2n_controller (float) as a header-only CMake library.
+# In a project:
 #     add_subdirectory(path/to/sweep_hc_p5_2n)
-#     target_link_libraries(my_app PRIVATE sweep_hc_p5_2n)
-# then #include "sweep_hc_p5_2n.hpp". Needs Eigen 3.3 or newer.
+#     target_link_libraries(my_app PRIVATE sweep_hc_p5_2n_eigen_float)
+# then #include "sweep_hc_p5_2n.hpp". Needs Eigen 3.3 or newer. The target is named by controller,
+# target and precision, so that the C and Eigen folders of one spec can sit in one project.
 cmake_minimum_required(VERSION 3.13)
-project(sweep_hc_p5_2n LANGUAGES CXX)
+project(sweep_hc_p5_2n_eigen_float LANGUAGES CXX)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-add_library(sweep_hc_p5_2n INTERFACE)
-target_include_directories(sweep_hc_p5_2n INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_features(sweep_hc_p5_2n INTERFACE cxx_std_17)
-target_link_libraries(sweep_hc_p5_2n INTERFACE Eigen3::Eigen)
+add_library(sweep_hc_p5_2n_eigen_float INTERFACE)
+target_include_directories(sweep_hc_p5_2n_eigen_float INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(sweep_hc_p5_2n_eigen_float INTERFACE cxx_std_17)
+target_link_libraries(sweep_hc_p5_2n_eigen_float INTERFACE Eigen3::Eigen)

@@ -18,7 +18,9 @@ class CTarget:
         lv = {"real": f"{prefix}_real", "finite": f"{prefix}_finite", "faults": "s->faults", "u": "s->u",
               "xa": "s->xa[{}]", "K": "s->K[{}]", "gain_frozen": "s->gain_frozen", "reject": "return s->u;", "finish": "return u;", "nxa": f"{prefix.upper()}_NXA",
               "bit": {f.name: f"{prefix.upper()}_FAULT_{f.name}" for f in model.faults}}
-        return common_context(model) | {"lv": lv} | step_context(
+        cmake = {"cmake_target": f"{prefix}_c_{model.numeric.name}",
+                 "cmake_alias": model.numeric.name == model.design.spec.precision}
+        return common_context(model) | {"lv": lv} | cmake | step_context(
             model, state=lambda i: f"s->xa[{i}]", cov=lambda k: f"s->P[{k}]", gain=lambda i: f"s->K[{i}]", u="s->u")
 
 
