@@ -11,6 +11,7 @@ because a typo must never be silently ignored. A spec comes from a file
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import hashlib
 import json
 import math
@@ -398,7 +399,9 @@ class _Parser:
         for k in value:
             if not isinstance(k, str) or k not in required + optional:
                 keys = ", ".join(required + optional)
-                raise SpecError(self.src, _join(fld, str(k)), "an unknown key", f"the keys {keys}")
+                near = difflib.get_close_matches(str(k), required + optional, n=1)
+                hint = f" (did you mean '{near[0]}'?)" if near else ""
+                raise SpecError(self.src, _join(fld, str(k)), "an unknown key" + hint, f"the keys {keys}")
         for k in required:
             if k not in value:
                 raise SpecError(self.src, _join(fld, k), "nothing (missing)", "a value: this key is required")
@@ -687,6 +690,10 @@ def _join(prefix: str, key: str) -> str:
 
 
 def _show(value: Any) -> str:
-    text = repr(value) if not isinstance(value, (dict, list)) else type(value).__name__
+    if value is None:
+        return "nothing (an empty value)"
+    if hasattr(value, "item") and not isinstance(value, (dict, list)):  # a numpy scalar: its plain value
+        value = value.item()
+    text = repr(value) if not isinstance(value, (dict, list)) else ("a mapping" if isinstance(value, dict) else "a list")
     text = text.replace("\n", " ")
     return text if len(text) <= 60 else text[:57] + "..."

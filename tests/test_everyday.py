@@ -87,3 +87,38 @@ def test_a_force_limit_at_the_operating_force_warns():
 
     d = make_design(limits={"u_max": 50.0, "force_max": 5.0})
     assert any("at or below the operating force" in w for w in warnings_for(d))
+
+
+def test_smaller_frictions(tmp_path):
+    """A typo gets a did-you-mean; an empty block says so, not 'None'; a folder holding only a
+    .gitkeep and a README is generated into; numpy values print plainly; a UTF-8 BOM in a CSV
+    is read."""
+    text = (EXAMPLES / "paper-hc-p5.yaml").read_text()
+    p = tmp_path / "typo.yaml"
+    p.write_text(text.replace("  velocity_damping: 0.05", "  velocty_damping: 0.05"))
+    code, _, err = run_cli("design", p)
+    assert code == 2 and "did you mean 'velocity_damping'?" in err
+    q = tmp_path / "empty.yaml"
+    q.write_text(text.replace("design:\n  poles: [-5.0, -5.0]\n", "design:\n"))
+    code, _, err = run_cli("design", q)
+    assert code == 2 and "design: found nothing (an empty value)" in err and "None" not in err
+    out = tmp_path / "ctl"
+    out.mkdir()
+    (out / ".gitkeep").write_text("")
+    (out / "README.md").write_text("our controllers\n")
+    code, _, err = run_cli("generate", EXAMPLES / "paper-hc-p5.yaml", "-o", out)
+    assert code == 0, err
+    assert (out / "README.md").read_text() == "our controllers\n" and (out / "paper_hc_p5.c").exists()
+    import numpy as np
+
+    from hcsynth.spec import _show  # noqa: the message helper itself
+
+    assert _show(np.float64(0.5)) == "0.5"
+    csv = tmp_path / "bom.csv"
+    code, _, err = run_cli("relaxation-test", "--tissue", "hunt_crossley", "K=2000", "lambda=40000", "beta=1.23",
+                           "-o", csv)
+    assert code == 0, err
+    csv.write_bytes(b"\xef\xbb\xbf" + csv.read_bytes())
+    code, out, err = run_cli("identify", csv, "--model", "hunt_crossley")
+    assert code == 0, err
+    assert "transient STD" in out

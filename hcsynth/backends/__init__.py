@@ -16,6 +16,7 @@ from .cfamily import edited, render as _render
 
 TARGETS = {t.name: t for t in (CTarget(), EigenTarget())}
 MAX_GENERATED_BYTES = 16 * 2**20  # larger files in an output folder are not hcsynth's
+KEPT = (".gitkeep", ".gitignore", ".gitattributes")  # with README*: may sit beside generated files
 
 
 def render(model, target: str = "c", spec_file: str | None = None) -> dict[str, str]:
@@ -46,6 +47,8 @@ def write(files: dict[str, str], out_dir: str, force: bool = False, _fail_after:
         import stat
 
         for p in sorted(out.iterdir()):
+            if p.name in KEPT or p.name.lower().startswith("readme"):
+                continue  # a folder's own markers and notes stay, untouched
             st = os.lstat(p)
             if stat.S_ISDIR(st.st_mode):
                 foreign.append(p.name + "/")

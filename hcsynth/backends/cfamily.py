@@ -135,15 +135,29 @@ def render(target, model, spec_file: str) -> dict[str, str]:
     out = {}
     for fname, tmpl in target.files(model.name):
         body = env.get_template(tmpl).render(**ctx)
-        head = banner(env, model, tmpl, body, spec_file)
-        out[fname] = (_hash_comments(head) if fname == "CMakeLists.txt" else head) + body
+        head = banner(env, model, tmpl, spec_file)
+        out[fname] = seal((_hash_comments(head) if fname == "CMakeLists.txt" else head) + body)
     return out
 
 
-def banner(env, model, template: str, body: str, spec_file: str) -> str:
-    digest = hashlib.sha256(body.encode()).hexdigest()
-    return env.get_template("banner.j2").render(template=template, content_sha256=digest, spec_file=spec_file,
+_UNSEALED = "0" * 64
+
+
+def banner(env, model, template: str, spec_file: str) -> str:
+    """The banner, its content hash a placeholder until :func:`seal` fills it in."""
+    return env.get_template("banner.j2").render(template=template, content_sha256=_UNSEALED, spec_file=spec_file,
                                                 **model.banner)
+
+
+def _digest(text: str) -> str:
+    """SHA-256 of a generated file with its own content-hash line blanked: banner and body."""
+    return hashlib.sha256(_CONTENT_ANY.sub(lambda m: m.group(0).replace(m.group(1), _UNSEALED), text, count=1)
+                          .encode()).hexdigest()
+
+
+def seal(text: str) -> str:
+    """Fill in the content hash: it covers the whole file, the banner included."""
+    return text.replace(_UNSEALED, _digest(text), 1)
 
 
 def _hash_comments(c_banner: str) -> str:
@@ -157,12 +171,32 @@ _CONTENT_ANY = re.compile(r"^(?: \*|#) content sha256: ([0-9a-f]{64})$", re.M)
 
 
 def edited(text: str) -> bool | None:
-    """True if a generated file's body no longer matches its banner hash; None if no banner."""
+    """True if a generated file (banner or body) no longer matches its content hash; None if it
+    has no banner."""
     end = next((e for e in _ENDS if e in text), None)
     if end is None:
         return None
-    head, body = text.split(end, 1)
-    m = _CONTENT_ANY.search(head)
+    m = _CONTENT_ANY.search(text.split(end, 1)[0])
     if m is None:
         return None
-    return hashlib.sha256(body.encode()).hexdigest() != m.group(1)
+    return _digest(text) != m.group(1)
+
+
+_BANNER_FIELDS = re.compile(r"^(?: \*|#) (spec|precision): +(.*)$", re.M)
+_TEMPLATE = re.compile(r"from template (\S+)\.\n")
+
+
+def banner_facts(text: str) -> dict:
+    """What a generated file's banner says: template, spec file, spec sha256, precision."""
+    out = {}
+    m = _TEMPLATE.search(text)
+    if m:
+        out["template"] = m.group(1)
+    for key, value in _BANNER_FIELDS.findall(text.split(_ENDS[0], 1)[0].split(_ENDS[1], 1)[0]):
+        if key == "spec":
+            sm = re.match(r"(\S+) \(sha256 ([0-9a-f]{64})\)", value)
+            if sm:
+                out["spec_file"], out["spec_sha256"] = sm.group(1), sm.group(2)
+        else:
+            out[key] = value.strip()
+    return out

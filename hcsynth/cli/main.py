@@ -162,6 +162,23 @@ def cmd_compare(a) -> int:
     return 0
 
 
+def cmd_check(a) -> int:
+    from ..check import check
+
+    findings, spec = check(a.dir, a.spec)
+    ok = all(f.ok for f in findings)
+    if a.json:
+        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION, "folder": a.dir, "spec": spec,
+                     "ok": ok, "files": [{"file": f.file, "ok": f.ok, "reason": f.reason} for f in findings]}))
+    else:
+        for f in findings:
+            print(f"{os.path.join(a.dir, f.file)}: {'ok' if f.ok else 'FAIL'}: {f.reason}")
+    if not ok:
+        bad = [f.file for f in findings if not f.ok]
+        raise VerificationError(f"{a.dir}: not current: {', '.join(bad)}")
+    return 0
+
+
 def cmd_robustness(a) -> int:
     from ..robust import report as rep
     from ..robust.run import robustness
@@ -291,6 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("spec", help="YAML spec file")
     d.add_argument("--json", action="store_true", help="print the design as JSON (keys: docs/api.md)")
     d.add_argument("--plot", metavar="FILE.png|pdf|svg", help="Bode plot of the loop with the margins, and the pole map")
+    d.add_argument("--quiet", action="store_true", help="no progress on stderr (design has none)")
     d.set_defaults(func=cmd_design)
 
     s = sub.add_parser("simulate", help="closed loop against the spec's (nonlinear) tissue",
@@ -301,6 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print the metrics as JSON")
     s.add_argument("--csv", metavar="FILE", help="write the trajectory (columns t,r,F,u,y,p,faults)")
     s.add_argument("--plot", metavar="FILE.png|pdf|svg", help="force, command and active state against time")
+    s.add_argument("--quiet", action="store_true", help="no progress on stderr (simulate has none)")
     s.add_argument("--fail-on", metavar="FLAGS", help="exit 1 when any of these happens: a comma list of "
                                                       "contact_loss, force_limit, saturated, unstable")
     s.set_defaults(func=cmd_simulate)
@@ -315,6 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--target", choices=tuple(TARGETS), default="c", help="c (C99, default) or eigen (C++17)")
     g.add_argument("--precision", choices=tuple(NUMERICS), help="override codegen.precision")
     g.add_argument("--force", action="store_true", help="overwrite foreign or hand-edited files")
+    g.add_argument("--quiet", action="store_true", help="no progress on stderr (generate has none)")
     g.set_defaults(func=cmd_generate)
 
     v = sub.add_parser("verify", help="compile the generated controller and compare it with the Python reference",
@@ -339,6 +359,18 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--plot", metavar="FILE.png|pdf|svg", help="one panel per pole: force against time per spec")
     c.add_argument("--quiet", action="store_true", help="no progress on stderr")
     c.set_defaults(func=cmd_compare)
+
+    ck = sub.add_parser("check", help="prove a committed generated folder current (firmware CI)",
+                        description="Every file's banner and content hash intact, one spec for all, the spec's "
+                                    "hash unchanged, and a regeneration byte-identical. Exit 1 naming the file "
+                                    "and the reason otherwise.",
+                        epilog="example: hcsynth check firmware/controllers/hc_p5 examples/paper-hc-p5.yaml")
+    ck.add_argument("dir", metavar="DIR", help="the folder hcsynth generate wrote")
+    ck.add_argument("spec", metavar="SPEC", nargs="?", help="the spec (default: the banner's spec file, found "
+                                                            "beside the folder or in the working directory)")
+    ck.add_argument("--json", action="store_true", help="print the findings as JSON")
+    ck.add_argument("--quiet", action="store_true", help="no progress on stderr (check has none)")
+    ck.set_defaults(func=cmd_check)
 
     rb = sub.add_parser("robustness", help="the controller over uncertain tissues, robots, delays and set-points",
                         description="Draw the spec's uncertainty: block, run every sample's closed loop (the "
@@ -390,6 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--noise", type=float, default=0.0, help="Gaussian force noise [N] (default 0)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--sample-time", type=float, default=1e-3, help="[s] (default 0.001)")
+    r.add_argument("--quiet", action="store_true", help="no progress on stderr (relaxation-test has none)")
     r.set_defaults(func=cmd_relaxation_test)
     return p
 

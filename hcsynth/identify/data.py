@@ -32,6 +32,8 @@ def load_csv(path: str) -> Relaxation:
         raise SpecError(src, "<file>", "no such file", "a CSV file with columns t,x,F") from None
     except (OSError, UnicodeDecodeError) as e:
         raise SpecError(src, "<file>", f"unreadable ({e.__class__.__name__})", "a UTF-8 CSV file") from None
+    if lines and lines[0].startswith("\ufeff"):  # a UTF-8 byte-order mark (spreadsheet exports)
+        lines[0] = lines[0][1:]
     lines = [ln for ln in lines if ln.strip()]
     if not lines:
         raise SpecError(src, "<file>", "an empty file", "a header row t,x,F and samples")

@@ -21,10 +21,12 @@ def text(data: Relaxation, fits: list[Fit]) -> str:
     s = data.start
     lines = [f"{data.source}: force offset {data.offset:.4g} N removed; {len(data.t) - s} samples in contact "
              f"({data.t[s]:.3g}-{data.t[-1]:.3g} s)",
-             f"  {'model':<17} {'parameters':<52} {'MFE [N]':>8} {'STD [N]':>8} {'transient MFE':>13}"]
+             f"  {'model':<17} {'parameters':<52} {'MFE [N]':>8} {'STD [N]':>8} {'transient MFE':>13} "
+             f"{'transient STD':>13}"]
     for f in fits:
         params = ", ".join(f"{k} = {v:.5g}" for k, v in f.parameters.items())
-        lines.append(f"  {f.model:<17} {params:<52} {f.mfe_n:>8.4f} {f.std_n:>8.4f} {f.transient_mfe_n:>13.4f}")
+        lines.append(f"  {f.model:<17} {params:<52} {f.mfe_n:>8.4f} {f.std_n:>8.4f} {f.transient_mfe_n:>13.4f} "
+                     f"{f.transient_std_n:>13.4f}")
     if len(fits) > 1:
         kw = kruskal_wallis(fits)
         for window in ("whole", "transient"):

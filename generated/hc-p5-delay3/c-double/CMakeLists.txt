@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 8b52021e80fc4f1e4f99f2ea2cdc6adc7e913b8dc6d02e42dddfec8610a6e5e6
+# content sha256: c34eac5574963e6f84cea468bcde914d98eef4410966e0fb10214d2ed44e187b
 # end of banner
 # The controller hc_p5_delay3 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/hc_p5_delay3)

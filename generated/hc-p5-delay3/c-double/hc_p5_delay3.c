@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: c06021e654f2f1560988784d63b159d001e4eefea83b8e3d8cb283c1968a5cf8
+ * content sha256: 1c606ddad111234c85a850a6488e3c4b122ab7ae532d0edffd4daaa3ed32f45e
  * end of banner
  */
 #include "hc_p5_delay3.h"

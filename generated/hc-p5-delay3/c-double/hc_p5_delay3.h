@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 4233dc2f453791e4d4a3823853c151c6ec4eb3d11f92cc719660d129152fe3e6
+ * content sha256: 096f4e2668c1e1dcf6cd9ddfbb3f16c12bca467468ee619014e6bb8fca0cac73
  * end of banner
  */
 #ifndef HC_P5_DELAY3_H

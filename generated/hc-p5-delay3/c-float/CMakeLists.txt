@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 190cd2168c6ebcf3a7e2104274093636ea3794bb7e3ef4c651102022026d7a29
+# content sha256: 88e698c78bcf9ba9a87b4a5fc9285e155188654c510327052304005697b6cd8a
 # end of banner
 # The controller hc_p5_delay3 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/hc_p5_delay3)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: aba11602cce80d82748e44c5eb8ae8fb8c006d8e659d6212661928edbda6d018
+ * content sha256: 72f3eac3dc4a4b8d7c0c670b097e6f3600f83966232eb950356d51eef5664d25
  * end of banner
  */
 #include "hc_p5_delay3.h"

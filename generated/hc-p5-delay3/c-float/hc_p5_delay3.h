@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 40ba55f810977b07d608e237c3705cfd1728c384d89f869fef7581f7481f520b
+ * content sha256: 14267a230b787e3a768bcba51645d787cc11e675e6cc7a92e645d7a5411d7778
  * end of banner
  */
 #ifndef HC_P5_DELAY3_H

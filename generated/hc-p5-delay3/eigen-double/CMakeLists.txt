@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 21261629161849497bef895ddb05c8711f94bf3fd72b194752889612dd748b3c
+# content sha256: 122e94bab811aa7dd1b7069d8e733a55442a47cd2751b6ceb2fa4399e49543fa
 # end of banner
 # The controller hcsynth::hc_p5_delay3_controller (double) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 2c5dcf2af2413bc16bdd7b012c924d0652638d68034d3a56793ae142879fec68
+ * content sha256: 99be687568fc0017c6ac09a549e7774bfca62e1952b254d6a7acb5eaa1b78f63
  * end of banner
  */
 #ifndef HC_P5_DELAY3_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: e19a05293408b4fde87bab5a028f40b8a33c78f9cb2a9410328ddd2144f977fd
+# content sha256: c47a4571387ac7e2d7096ce90611a62b895dd37acb02a0170e9accd92d574141
 # end of banner
 # The controller hcsynth::hc_p5_delay3_controller (float) as a header-only CMake library.
 # In a project:

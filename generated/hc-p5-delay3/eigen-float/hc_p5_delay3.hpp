@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: de7f14df9f28b80c1f47fc98be7342da5a07dc21aa7f3a32443a6142a37160e6
+ * content sha256: e43df913d65b938af41363ac4fc6b9a1c3332f65230392e1d39d0610c1ef6bb6
  * end of banner
  */
 #ifndef HC_P5_DELAY3_HPP

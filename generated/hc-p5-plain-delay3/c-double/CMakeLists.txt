@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: cb1d800b7894941ae8d16ddb35662ff5cd18225171abec1c852001c33d54d308
+# content sha256: a4534d4be4a76d646766f7d8e4099e3c2e75aecbd3604f67d1c13f4e85ff1dfd
 # end of banner
 # The controller hc_p5_plain_delay3 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/hc_p5_plain_delay3)

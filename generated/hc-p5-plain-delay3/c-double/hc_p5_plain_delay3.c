@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: d8da726f2fb0feaf0636d3871605de12fb3b9bc4adb716d7c144744ecd29eaf9
+ * content sha256: e64db976fa6f7735d7af2029f6ab9a1a13f9b8f1bf65f0b0400e04330133a8a4
  * end of banner
  */
 #include "hc_p5_plain_delay3.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 7da86f39e6d54630b4c306cd3114017b71059689ee19be608e920870ad906457
+ * content sha256: 636c31e015a126be2940ba8bd3ae719eb0b2fd53bb45d224ede11cd7827c2e8a
  * end of banner
  */
 #ifndef HC_P5_PLAIN_DELAY3_H

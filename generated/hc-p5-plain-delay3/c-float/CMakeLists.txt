@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: e945820dbb26fc8d266df86ed5612e41ca21963fb1917cd32ef73a54668f9ffa
+# content sha256: 7fe51bd4aaea8059a44aea5b097bf9bd98cabd3dfb82d7fa36f99bef5d2c3641
 # end of banner
 # The controller hc_p5_plain_delay3 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/hc_p5_plain_delay3)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 0f9d65e57302437906b575c036d2a63495ec00814a97a371bf76a1bc030ae1da
+ * content sha256: 6b2a99731a420522fe3c59f52eb3c6f2a7b2db0d0a6c5cac96f912a07b19afd6
  * end of banner
  */
 #include "hc_p5_plain_delay3.h"

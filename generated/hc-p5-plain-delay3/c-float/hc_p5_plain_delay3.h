@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 489f8f4edf787d13d7db36338664a865cef8cb12de0ae82dc60cdf54c19a568a
+ * content sha256: da914285064e8e4637f3f59e911e8a919b4c7c4ab45588ce1dd0619341e8e917
  * end of banner
  */
 #ifndef HC_P5_PLAIN_DELAY3_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 6fb0ad152acfc643567b2c66d83340f9803436ba923b89924b41bfadfa9cd721
+# content sha256: bbef66b67dbfa55a4570fd8305de4648375cc81c1a409b9e7d8f38c64efb1c77
 # end of banner
 # The controller hcsynth::hc_p5_plain_delay3_controller (double) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: e236ef763c7ed9bbbed41f5fb77c9e8fffddae30bf0bc474cabdc1eb506591cb
+ * content sha256: bf71d4513e351c6cd14daea2aa676394086e93021eae2a0775b4200d2317a525
  * end of banner
  */
 #ifndef HC_P5_PLAIN_DELAY3_HPP

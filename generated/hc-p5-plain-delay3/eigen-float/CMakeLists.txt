@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 32af8e330cc650a97c16ea3330f8c96082aec2fc76e5daba618c0fcd7f7ecd6d
+# content sha256: d5cbb8213c62518753df81cd795a3633c2c5450c61aab2f86aa6e09d0d132ff0
 # end of banner
 # The controller hcsynth::hc_p5_plain_delay3_controller (float) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: bd5d2a1050a9dd7feefa81155bfcbe9270d76d862f676f8859dd262ea4db8685
+ * content sha256: 1225211be5a310896ac8f40b495dcbb97044e6e9f2e634def42761ced0da46a8
  * end of banner
  */
 #ifndef HC_P5_PLAIN_DELAY3_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 32a6af453498bc20b27387f0717dfc20ad1493ccec88805091ca1b1a3d5a46f1
+# content sha256: 88d0edbf9b0a43af97277f5ce7f51412d08fa7b690e3d0a31c8400058eb88512
 # end of banner
 # The controller hc_p5_tv (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/hc_p5_tv)

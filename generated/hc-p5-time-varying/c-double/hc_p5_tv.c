@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 930c8cd13f0c566c58b2ab6ca8b46552bd9bf3fba90d6d5de77a7779be3b43e9
+ * content sha256: 7e28ccf4c8b02e010afce790e6a42bd2b7efc78d8a83175668122e5a514f25d2
  * end of banner
  */
 #include "hc_p5_tv.h"

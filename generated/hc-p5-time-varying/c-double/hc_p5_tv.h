@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 8cf4af7194564af410973e503888ca85a2aa1fc06a2ebd34cb758586ccf95739
+ * content sha256: 563bdef1d18d9e799b49a896cd8e553cedd868622d32ae3448c58ebb5ff59122
  * end of banner
  */
 #ifndef HC_P5_TV_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 72297a5ec15cbc9c111dcb8a8cb44dee6ddb27f0b2ffbf26948b1f93cae66ef4
+# content sha256: c6f3a0d78736465500d7300064f8c8623f9cb485150a50644d01f88d4117e269
 # end of banner
 # The controller hc_p5_tv (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/hc_p5_tv)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 32582a22fc438b961b8de236a15c5a70aee6845abf4bcaac084a307bd1ebaa66
+ * content sha256: 72e76c28b8b00a1b1330dee3b73e1e9517e73df14244c978ccae35bad3480f2c
  * end of banner
  */
 #include "hc_p5_tv.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 2bd1e820613697b4c9dfc7629a12e797d0e42a13885f54220908d681d03b547e
+ * content sha256: 611174c10f13ef5680494d85da887ee0d8c8e566c058d6b6393e6343a9851ef8
  * end of banner
  */
 #ifndef HC_P5_TV_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 0b5554411462987c781acf2a515d210c9e0b68a8e020ebf4ec4cf174f81e6aa6
+# content sha256: ed51f3378220b180c3c7f30d01338c88698471ba14c8c91d7313464abd85fd98
 # end of banner
 # The controller hcsynth::hc_p5_tv_controller (double) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 75b4473ec866ac2a8f40f580e212e2c860a421e36b05b28be11f74fee2a49e80
+ * content sha256: a4ed612a02965447caff2785785462f3018747d028f57867d265b59fd1d88014
  * end of banner
  */
 #ifndef HC_P5_TV_HPP

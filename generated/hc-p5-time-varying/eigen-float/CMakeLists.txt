@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: b54c6c4ea0f3191fbdaf74697e43a5141e1c9cddf6ad5359b4ffca5519fca3fc
+# content sha256: 10e6ff157e6b46f360c6a2fe7c91d7687114279f66614d7d834373b1b628c9ff
 # end of banner
 # The controller hcsynth::hc_p5_tv_controller (float) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: e049ac30800295e73c70545a29a89132d44744b06a14b781871f71ffb95477f7
+ * content sha256: cd802058adbfcc1398bb292c04c367eb1bc7b7e150eb7a4ca846816477faf74b
  * end of banner
  */
 #ifndef HC_P5_TV_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 25c8a3b97367ff08067da5a1e9888439a831793ab41a44b548e7160013cc8d36
+# content sha256: 6ecfaab6b609a50f960681e2c16ece5f231ba690395265911266c5180753bf5e
 # end of banner
 # The controller kb_p2_rest (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/kb_p2_rest)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 363d41a138fe7f7e5373a909e914a4592113d6a4194f4ac518f7675d500806aa
+ * content sha256: f90fc7164cb30cb8eede7623a183d62a6e3bd1e0d38b2146e5dac47da3e818ee
  * end of banner
  */
 #include "kb_p2_rest.h"

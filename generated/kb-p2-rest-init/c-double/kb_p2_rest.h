@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: d06d94194fbf5a7b80178bf1014d135ec973e3d6bddcf7408747fe709a9301a7
+ * content sha256: ba5b7aac6dda9e65afbc2a23a8749afc97b76e57e68ddce6098facaf1390ba97
  * end of banner
  */
 #ifndef KB_P2_REST_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 9c34d67a2ebc3e3a93409f02970e9120d0c210888aab308d316ddc66e967bd99
+# content sha256: 21720ba767a1d216c2084527aeb3251dad44bb3d319ca331b4726591b2783a20
 # end of banner
 # The controller kb_p2_rest (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/kb_p2_rest)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 2ce540821f4b8805c925dcac3a70713ce880f6ddac45f6411f901325f030e124
+ * content sha256: 81ee7076204a6e03270a0ec6cbcb8a5fc231022dfd1da851bbaf7410623068ab
  * end of banner
  */
 #include "kb_p2_rest.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 59a8d18de199279eac5b32f9480c35d52eb6585385ed51198322b5f7b61c1a91
+ * content sha256: 16765b4c436116e3758ed8cce77308503f22e028b28385da52eb3c9d3d1bd497
  * end of banner
  */
 #ifndef KB_P2_REST_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 9c27816416fc2b304aa8ea85645971e018cfcff8992aedd80813c52cb14adcf1
+# content sha256: 3f1b97afcf812124f9084662535b274d644edeb60295bc2b088eb772475d31cf
 # end of banner
 # The controller hcsynth::kb_p2_rest_controller (double) as a header-only CMake library.
 # In a project:

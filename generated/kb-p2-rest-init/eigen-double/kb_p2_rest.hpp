@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: b3b41e329204449ca2c7f0f8dd4d9c50b720f8dbd0791ad45174edaa77a02f4b
+ * content sha256: ea3090e3131b020ee7b189c95bda49771c1a406ba078e76e5630c103adf54468
  * end of banner
  */
 #ifndef KB_P2_REST_HPP

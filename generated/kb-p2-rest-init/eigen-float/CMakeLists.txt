@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 680d2c49e452e96952d50a8054547cc5b606d8b61eb9c1db4ccd24e60cad4a98
+# content sha256: 5a9c04849d3fd1793d0918f22463a88619f6c40a0776a0dbf5e45f7601445d25
 # end of banner
 # The controller hcsynth::kb_p2_rest_controller (float) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: fc19551c88b2b9cac95388e7a962bf08ef842981db0003d325577fac6e5c1ba4
+ * content sha256: 1b692bfcdad0caf77e01995cb7db7461b49f671d06ca6f5ee22870f5d9319f90
  * end of banner
  */
 #ifndef KB_P2_REST_HPP

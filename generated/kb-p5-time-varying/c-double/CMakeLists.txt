@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 4e4657224bd2b5da02e17d99e2b90d0a3d35f8ee33f1d3e188e8c9e926e9dc03
+# content sha256: 94e8a4d058015d56f0281d80419b11724ba097346be5747f88f7d0b2b9cbb0f4
 # end of banner
 # The controller kb_p5_tv (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/kb_p5_tv)

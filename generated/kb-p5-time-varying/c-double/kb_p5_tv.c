@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 8b8539799eebdf1fdd5eb6a8477daad4dbf5aed79861f677b9621275d8764664
+ * content sha256: c633b665ec9b5669aa4797ce41c5609fe61b928ef8aaadc638930c621a789975
  * end of banner
  */
 #include "kb_p5_tv.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: ffbf0b1b7d889931b8115240ff792fdcbc552809dff14cad515f086fcabea2a3
+ * content sha256: 2c0912592733099980b45bd8c7f6b3b1fda02edd2f23dafe3c36849360b5f995
  * end of banner
  */
 #ifndef KB_P5_TV_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: a8211a90657ae99cc4be51aafa859dfc58282ac841a4f5680b7d0b2f966f630f
+# content sha256: d0b767c703132fe2d8c513a72ae045367a184a247662b3d6f0cf8cff4e367b03
 # end of banner
 # The controller kb_p5_tv (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/kb_p5_tv)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: b9e5be02c94546bc1bb7b79a3af50c57bdcd2fcc315ec0d12ca2b57c68ee7d81
+ * content sha256: 89498c1155576d33fd9502e47fc2249289fcaff72a0c90fc3e7642ea985e8fd2
  * end of banner
  */
 #include "kb_p5_tv.h"

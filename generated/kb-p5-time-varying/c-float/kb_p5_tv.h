@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 46d58e1e61ef9e8285ef1ed0bb04c22522ea23112f98b1e923985c768ed3be1c
+ * content sha256: 2aa3d0883bf90ae6293f64797901d6d40c8293c4e4e3721c0ae9709d5e86ea66
  * end of banner
  */
 #ifndef KB_P5_TV_H

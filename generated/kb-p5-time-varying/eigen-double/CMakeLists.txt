@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 1e450c707dc6ebeabb1279e92e3b521f83d1bb4fa351b6e1a35f61a0b71db43e
+# content sha256: df13a379163dbda122a59166fbf9f9288fb5e9d79232c380270d18fc58f2bb11
 # end of banner
 # The controller hcsynth::kb_p5_tv_controller (double) as a header-only CMake library.
 # In a project:

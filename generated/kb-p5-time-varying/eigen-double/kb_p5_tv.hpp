@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 35b9cd7d4ef28d47742e5d2b96607d266eb920ec02bafd30756f155918c341c4
+ * content sha256: 1bdef661cd86596b815c3458cdec891470f8009f2bff62172c235593558afae1
  * end of banner
  */
 #ifndef KB_P5_TV_HPP

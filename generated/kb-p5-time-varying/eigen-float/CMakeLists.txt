@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 1f4ded7c121a57a8f1b8a44506f0cc377e157d42704923ada35eb3bb28e1a117
+# content sha256: c05619a11cf2386bbc9502d02e74918d3cdd9068a2cabe0591190afb5a6df7d1
 # end of banner
 # The controller hcsynth::kb_p5_tv_controller (float) as a header-only CMake library.
 # In a project:

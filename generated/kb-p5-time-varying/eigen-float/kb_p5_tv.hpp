@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 4a8fbda5c2a640092242079e6e5bfa65a41628605022f16bfbe34bb625058987
+ * content sha256: 06f690fc90d9c468db2695abb4f9acfdacabb0c1ea2122bc68aa3a39e4529794
  * end of banner
  */
 #ifndef KB_P5_TV_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: e2d701651e08fbbff690270ed98eda59953c9b9ebb08da2b08c975a10cd995e1
+# content sha256: b41fcc3e743d05a49ca0e4ce6f6773da177b3520f5a1638d26bc1032023b4d6b
 # end of banner
 # The controller paper_el_p2 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_el_p2)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: d6e73ace68e2f0ea7391aa5d199c89e930b15b8ba166801742c8e1ff82c65ea1
+ * content sha256: fceeb6ee2c8a5404c322b52b487bc7493a62154d712ddd18cac2fe059d35547a
  * end of banner
  */
 #include "paper_el_p2.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: aed83c46757f5a85c05c5be5b30d4a49aa9e226a3aca13149fe5c99e8bb46e43
+ * content sha256: 1591c358365307653187a75ee3af821f9f7982992701cabb6882bfe216d34919
  * end of banner
  */
 #ifndef PAPER_EL_P2_H

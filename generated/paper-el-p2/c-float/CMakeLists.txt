@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: d15a69f8a1b71410941065027189f274fb89bf21d1717b2079b251bad8498933
+# content sha256: 8cfbc7924c72a29dbde852d115b728db190ca4ee3d1a9d873a80f54230c69278
 # end of banner
 # The controller paper_el_p2 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_el_p2)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 94b9f9037509136d447eda6c41f794995537fec9b4b46e912c7d72b14498575d
+ * content sha256: 9764db929c610b37fed1faad48867712e26771bd345f26925acc99f2386a0dc4
  * end of banner
  */
 #include "paper_el_p2.h"

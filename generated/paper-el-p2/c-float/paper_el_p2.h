@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: e09c740fb250dadfe4f3c8d3f48d112a98c4e5412ff2cb7157ae09ddb9c9dc1a
+ * content sha256: 5964e9cb19df9acdeee1ca958c02383d5e2b3302408a3406ef51158e7d504427
  * end of banner
  */
 #ifndef PAPER_EL_P2_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 31004ef5fbb38f693f1efd4afe6326bcc3317227ffffe75c9a520196fbce31d8
+# content sha256: b7b2edce82949cf6e7a3baca93f6567b006cd9ba2d72ec8b17b05fb204e4df66
 # end of banner
 # The controller hcsynth::paper_el_p2_controller (double) as a header-only CMake library.
 # In a project:

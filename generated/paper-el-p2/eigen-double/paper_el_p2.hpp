@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 0cbd7c290cf17f736c0d73a44016ed8b323ecc0498dd538e996a65bca23da1a6
+ * content sha256: a25c00e8d8845e529005fea3e4705327c7b24d6937d9cb17057183d5bd50013d
  * end of banner
  */
 #ifndef PAPER_EL_P2_HPP

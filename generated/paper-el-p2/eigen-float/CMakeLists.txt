@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 525afd4ce2f2ee55f5f9f57481ecb555a869decbe64481ad4114ce30007e75d6
+# content sha256: b9d7b78ebdde1324b6c244a4285cfe1b2071a39b437992ef3aa700e526e63fa0
 # end of banner
 # The controller hcsynth::paper_el_p2_controller (float) as a header-only CMake library.
 # In a project:

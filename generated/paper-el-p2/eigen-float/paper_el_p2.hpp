@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 57079f667c722cdf166b8b0612c4b507fcef82d0bb6c997db69d68aee3253ac6
+ * content sha256: 158c76ee9902686f3348aa6d5571600d96179e005922db8da7cd5717d423bf59
  * end of banner
  */
 #ifndef PAPER_EL_P2_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 50b53d0f62a19e037140c925df7d50bfc7807b80d836d29ca6ca08f8413d3a80
+# content sha256: 24d164b492c60a0fa191ef2ca4f7b759f9a6d4839bcd72b27b0721e2a868fc45
 # end of banner
 # The controller paper_el_p5 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_el_p5)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 48937bcefb448a76087217e394a2ce647098fc8aef2a84b201bd2b5c33c5edef
+ * content sha256: 989387fd3915a6bb19a876871604c66a4509411a8c17e00274a74b17e563d3f7
  * end of banner
  */
 #include "paper_el_p5.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 611f6106065eb42e45a036038a6b525d46cc9e733afdf74c8b3198c35f767ba9
+ * content sha256: 545085bff31b7a783c6d3de102825d22fd48a61006e3a1822815a82983dfd7da
  * end of banner
  */
 #ifndef PAPER_EL_P5_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 8574d906531bd3a144e83715f151341c0fe65aaadd57b0ed05559e0c67206fe5
+# content sha256: 08b2b7cd715a92b1fa93c25163564a8356e86012f3477c8c73fa6cb694da6fff
 # end of banner
 # The controller paper_el_p5 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_el_p5)

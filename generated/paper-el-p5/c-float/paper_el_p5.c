@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 6378222c85f888092a7ca30caf2f797bb72ed449fbdae6afefcfc308207194ee
+ * content sha256: 9fa3ba92ee76350bbd012b91f244ffdb7c8ed35cf43ac5dc0dee48c5636d10c9
  * end of banner
  */
 #include "paper_el_p5.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 116f3a19ce5d9cb6c0756effcb6d7623eb84c9b3798b1bc4609dd8be3bc024fb
+ * content sha256: c28ef17ec4a541ed7a68f2f0b5b6c5b610cd6562ae7738ee49039ce237f9dbb1
  * end of banner
  */
 #ifndef PAPER_EL_P5_H

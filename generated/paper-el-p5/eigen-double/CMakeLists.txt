@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 35cfe19c8334384c94824c5d2937c04bc238f9575be4c7e75c8c63799f0b0ffb
+# content sha256: 70f216e8561ca6f1cb8803932ad1e88fe25b76999ff951dc58ebe0c3f72215c7
 # end of banner
 # The controller hcsynth::paper_el_p5_controller (double) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: be4f99dd31e9e94f0e6214561480de9aafd0f273145a7271e364acb6c40991a4
+ * content sha256: a9cdb1ebdce785200dd7101a831f7f3a36fd148197e55fe391824568820566ff
  * end of banner
  */
 #ifndef PAPER_EL_P5_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 79fbc7bd0fb25988812584397ef88c4199430d4ec2a23081edc9b29b23ccb7b4
+# content sha256: 58719ebd49e6681b71ba4acbaed719f341f87cfdc3d4966ff2a9ae97958da9ce
 # end of banner
 # The controller hcsynth::paper_el_p5_controller (float) as a header-only CMake library.
 # In a project:

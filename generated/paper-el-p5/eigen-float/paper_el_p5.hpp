@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 90730b58a7b4a44e7aa5389dc709f55648874f4a3778153ad7ac006afe580586
+ * content sha256: 8d1ea4a5d67be7014a35f7ac922fb04f0a41925c44ca5a88c84925637c405cd0
  * end of banner
  */
 #ifndef PAPER_EL_P5_HPP

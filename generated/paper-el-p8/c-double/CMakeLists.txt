@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 6e59b1bdbf6b857d9664d6cc53eb93b24232d7c8f9a3fc1746901eb8290a1171
+# content sha256: 963cfff6ff5f646f1f1d6407b9f4062b786df5efecd9c0e313d64566f271bfc4
 # end of banner
 # The controller paper_el_p8 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_el_p8)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 8a581b1a0d11a677e76bec427ee5379a6389a503fb2be47f277d3e9ed3708d8a
+ * content sha256: c0ee0a3bcdb500bf915816f150733aa055954f15a580ea53320c0e04e5023d59
  * end of banner
  */
 #include "paper_el_p8.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: ef98475d2e915ed3199d037c81d9c9d36056999008d26c48a0b7f405347a2372
+ * content sha256: 203b5a0f17a39b2bc0fa1524924dee7147a0fd9c53578d8b0571f96f7a37bd12
  * end of banner
  */
 #ifndef PAPER_EL_P8_H

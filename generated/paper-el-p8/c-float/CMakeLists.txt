@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: e6b723cd1799ffb6d34855bdf0ae73ba1eb6709746c9d7179aabcd6c25f916ca
+# content sha256: 78e1a57ee5563a7a6a9845891d3906ea4967a768856653303289b746a2ed6ad6
 # end of banner
 # The controller paper_el_p8 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_el_p8)

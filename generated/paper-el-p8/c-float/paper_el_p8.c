@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 662acfc9b792e0ff10e67fa738268a8cd40d2e904d79a60e58d595d7c08ca816
+ * content sha256: bdbe7bb4a088ed587f2d9ff5d32e25633ea47f072cd581d67f0d15da99176c23
  * end of banner
  */
 #include "paper_el_p8.h"

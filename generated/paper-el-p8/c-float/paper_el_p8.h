@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 2a7b3e690c5af32aa2ae0cee49ce0c483e889a1df80e45079f95672eb7593298
+ * content sha256: 1e72b25b40f3f8b3867f1b2c48272ccc72f446478f4937943c3138b6c3249f5a
  * end of banner
  */
 #ifndef PAPER_EL_P8_H

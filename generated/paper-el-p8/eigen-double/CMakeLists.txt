@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: ace09c6bb4dfa300f6b981c88ed80a2beb4ec8cee5ae1823ca57e228c7f1d588
+# content sha256: e46b01659da65f657bb91e2608018a5e0c6cc9418023baaf20b27df8e8bdd53b
 # end of banner
 # The controller hcsynth::paper_el_p8_controller (double) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: eada0bfb66ceab9d5024f66a2cbce5161bc8ec86bf43e88d3dc74870cba457eb
+ * content sha256: a7daef1ecdafc2c66df7fd274ebcbb0aeacede6d541eb24f0d80d184966c7397
  * end of banner
  */
 #ifndef PAPER_EL_P8_HPP

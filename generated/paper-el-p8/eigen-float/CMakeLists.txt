@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 72ad8444f0306183c3ea42bba466e3dd07a0eafbc17cf2f053218bce2e9b0624
+# content sha256: 6a0b7f096e646ccac7d3ccefcc8bdcd188034c72f2d9a4cc9b5432079f2aec2e
 # end of banner
 # The controller hcsynth::paper_el_p8_controller (float) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: b40c81a10f93a2a0175f7179350676b7549df62f0a7d35df44062c47858b7fc2
+ * content sha256: fd55fea3bca001d14c6f50d88aa6448512d63c084e05a749d7d0b2335aab9023
  * end of banner
  */
 #ifndef PAPER_EL_P8_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: ebcd660aa7928f5fb547b45461d1ae7ae846871429bbf41c04c780c50f56e358
+# content sha256: 5f8ddcb597374f443961e626412ae5d958a491c054b3363762b6c55e9318688c
 # end of banner
 # The controller paper_hc_p2 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_hc_p2)

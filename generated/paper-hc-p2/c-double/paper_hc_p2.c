@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 3a4944120bba4e6ea5ee5786abdfbb21c87d16fc0745c5862e5495ecd1388d23
+ * content sha256: 8153ebb17de8aaaedf47c7d30961897afefbc1203b3f4ef9f1be1e55d9dcd71f
  * end of banner
  */
 #include "paper_hc_p2.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 34816f51884363410bcb3a62b233d2b4b483fe622403123c0d9087ca4d314112
+ * content sha256: 2777e0ffecc07d171329e0e5a4b121d5a47cd70dcb946a44126933572d564226
  * end of banner
  */
 #ifndef PAPER_HC_P2_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 21b54dfb7af370de9b9e1315f22d979440f3c539038c02dcbaa7729b2082219d
+# content sha256: 2d9154db760b4a1384441c212ebd0cc5c875ec813ee60b2089bc48720f87ae08
 # end of banner
 # The controller paper_hc_p2 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_hc_p2)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 80f414d6a850f8d7db8206bd92dbeb31723830779542bed0606a90348e68d8cc
+ * content sha256: fa01516aab23715980e2a5b948a271d3f0a88bce3244eeeb226d236476c350cb
  * end of banner
  */
 #include "paper_hc_p2.h"

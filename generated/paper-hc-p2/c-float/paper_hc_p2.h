@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: abcc5a92fa7dfa581f6f852a775583012ed81a9b986bb6cef8788b7b976f4d2f
+ * content sha256: cf0ebc5213b0de8757140ba1ebace9e142c35db091bc35cca0dc466c9c48c2bc
  * end of banner
  */
 #ifndef PAPER_HC_P2_H

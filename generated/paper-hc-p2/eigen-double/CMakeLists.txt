@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 2b0fb2fda088b0720373546514f5de4b4d9a9b79cd3938f1b78fe1f2b47d7593
+# content sha256: a7c7002c0a065c6ddd1d4cafe78ea5a4ba10c314cf95637a961fdc87272989a1
 # end of banner
 # The controller hcsynth::paper_hc_p2_controller (double) as a header-only CMake library.
 # In a project:

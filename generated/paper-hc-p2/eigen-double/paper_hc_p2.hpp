@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: f74d1056c850eac8a35a5d186ac86311e4e4f43df22f11d19bf16ee0a5b2ded3
+ * content sha256: 79f99b0543776226527e07b959c1c549b83c165011eaade9a71895d0f5e213a3
  * end of banner
  */
 #ifndef PAPER_HC_P2_HPP

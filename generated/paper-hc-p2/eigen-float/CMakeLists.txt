@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: d558cf3b74d324ee51144bfc596a1bd94f967c2aa06a8189ae817d0b3af2bd9a
+# content sha256: 3bbb0d050a077e3150afa4acb625a4570572d488171ce72d3f67f0f3e4adc9c6
 # end of banner
 # The controller hcsynth::paper_hc_p2_controller (float) as a header-only CMake library.
 # In a project:

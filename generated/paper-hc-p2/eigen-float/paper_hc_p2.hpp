@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 429a957e0dd0bfc273de0f186b8012afb4cc5f05e23ac495c27a74659ac63d75
+ * content sha256: e967344d28857e75a700d6695c15ce5d02649dca73fba874b09e45811e1e04ab
  * end of banner
  */
 #ifndef PAPER_HC_P2_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 7a87c147197ad7db13cb8e5d707c844d9f89178a61ead899f4a863eafb66fb5b
+# content sha256: 432891b7434728e4b391786b1050b3f921f2b1ea44675427288143cfa5483196
 # end of banner
 # The controller paper_hc_p5 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_hc_p5)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 5a6af7616747d5fce07b19d222c29d971f18df52c6c2e0a67edb8c64ee2116b4
+ * content sha256: 0b61d4c378fbcfc43ca5ce9d227029be920a28ddcaf924a4f2054b840397e772
  * end of banner
  */
 #include "paper_hc_p5.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 4082e42f029d9050376146e18846ee152580492f8a8c5ac8900d521eebb9c9c8
+ * content sha256: 4971bc7abbe0fc8f09113b0ad46df317153a982607ad21ed6a7edd254ced99b9
  * end of banner
  */
 #ifndef PAPER_HC_P5_H

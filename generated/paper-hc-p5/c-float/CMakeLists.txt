@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 1cb3a20e257336944ceaf75798e956c4da35d339a1b446fe2e422d62f49aa210
+# content sha256: 9eb835a4211c3ee1cc0783f5345fe664df681cafe9d6e7f341d93fc7bc14490c
 # end of banner
 # The controller paper_hc_p5 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_hc_p5)

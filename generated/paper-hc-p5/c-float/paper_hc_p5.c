@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: de84744fa1b3e1bbee20d42d3823778bc02e0fd4c451535b3fe96978b8413f77
+ * content sha256: 16f097eb353e38864f9c60b00adea6e0dad54859a26b3e254a2a83aec969a774
  * end of banner
  */
 #include "paper_hc_p5.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: f9a06bc56dcc04ba4752ba524ea7313f49b1a240268d9517907569da6b00110d
+ * content sha256: 24b5a37a1b0ab2e0de0d86a5d156310f08a39ccb339975dc13467f6b88823cea
  * end of banner
  */
 #ifndef PAPER_HC_P5_H

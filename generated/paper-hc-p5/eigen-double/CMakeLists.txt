@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: a18a9c00dc42c200deb57d50a26cc981af5e916cab33fd11bde5539036727e03
+# content sha256: 5b89c5bf0e275bbfeed68119962c74b8a860ac21b133cb3069bf9fe152a7ec3c
 # end of banner
 # The controller hcsynth::paper_hc_p5_controller (double) as a header-only CMake library.
 # In a project:

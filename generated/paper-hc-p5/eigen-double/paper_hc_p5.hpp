@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 7dd694ac1cdf8c13f111527fce8317a9156c194635606c958ddba75c31a7392f
+ * content sha256: 2aa52ee00d63c24f1563be43fed6fba312edcb9114dec729792ba17ae94f2da1
  * end of banner
  */
 #ifndef PAPER_HC_P5_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 973af2c23b79188e86b19b529915237649ad1480148617158fb262db53833b86
+# content sha256: ce61903d1161b3e70eea903aa08747ca3b0ab88583eadc2db6c705f35c4d6003
 # end of banner
 # The controller hcsynth::paper_hc_p5_controller (float) as a header-only CMake library.
 # In a project:

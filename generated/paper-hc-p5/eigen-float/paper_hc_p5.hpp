@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: c3d3e7395d9f9ed413e4fe6859e22cb74050ae7f73cc707506f17ba0282c64c9
+ * content sha256: 60c53b0acdcd8a1f2e628f7e0df73c396e8966b3707588d1db371880f510db3c
  * end of banner
  */
 #ifndef PAPER_HC_P5_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: b2184e0dffe2e5ebce8af4def1d4afea81ece413575b82d97ea7754367c472cf
+# content sha256: 2c06e25e5553302f0f2ab8c4faee4801cb0a8bf07266d3f8bbd38c81e0ca954e
 # end of banner
 # The controller paper_hc_p8 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_hc_p8)

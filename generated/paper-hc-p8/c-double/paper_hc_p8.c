@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 84520bf376811962dfc56871a30c211596890d6521ec5351e016ac63d0ce5f47
+ * content sha256: 51df769c5a9f7e70c854608cae27f19d37d6c10959540fc5103d8c8236d33aa6
  * end of banner
  */
 #include "paper_hc_p8.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: a007976e5425ac560668e5ef3b7a3e4881d09383af7fab3e5430662c0ca75cb4
+ * content sha256: d04447aacd24ba44611ce2698697ac14a8197187249db9ca4bf77c9ffec6176c
  * end of banner
  */
 #ifndef PAPER_HC_P8_H

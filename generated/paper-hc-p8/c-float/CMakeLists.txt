@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 7df780d7ffa292cdb33ab8d8e13419035c59a001898b8a034708abd358b2847a
+# content sha256: a59a74a124775eb4c0ffde08a2a5c45d17c5016267789cdfcbd1f02fedb0f0d4
 # end of banner
 # The controller paper_hc_p8 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_hc_p8)

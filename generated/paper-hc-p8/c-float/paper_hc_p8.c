@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: d429385d5eb234b66f7cff726a792b1e35c1ad3359db0a531a0aec95328f7b0a
+ * content sha256: 2c59bdacbb074c85438a6b43dbc375f108150376a09bb4110ffcd9b6fb6378c4
  * end of banner
  */
 #include "paper_hc_p8.h"

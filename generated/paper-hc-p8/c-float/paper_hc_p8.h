@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 119779119dc83c8a3497521c0c41e217c0252f3dfb98998245fe6195b579d9c2
+ * content sha256: a52f20172cf46b4e5ce66e033b3ba45f6c1c9197152d623f839bb25287e55703
  * end of banner
  */
 #ifndef PAPER_HC_P8_H

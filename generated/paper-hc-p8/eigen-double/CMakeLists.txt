@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 5ae8c14b2c14200eda0161cb8fcc1ccdd14062d262cb8450dea73cf612eeef34
+# content sha256: d64c78b92134d00a1a2d993e121b14d33047eafcd874c9a2bad5061d711549ab
 # end of banner
 # The controller hcsynth::paper_hc_p8_controller (double) as a header-only CMake library.
 # In a project:

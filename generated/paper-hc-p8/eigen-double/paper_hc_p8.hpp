@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: b38e9ab1f05b95fa7a4902d7f75b0ae61a2f6f8469be1ff0e37d7f5d81c0fb30
+ * content sha256: 30237fd1c66f287c6d123776c87a855bc2964a25f819bcf9a881e03c73843d96
  * end of banner
  */
 #ifndef PAPER_HC_P8_HPP

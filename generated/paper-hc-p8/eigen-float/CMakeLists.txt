@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 93aabf69a4eec517bbe3e3a701b898f9a9ed6953aa5708d979dce589cb36de53
+# content sha256: a93cf2ab9cdeccd460c2549ecc45faadefeb3cc8db91ec20f77c4186ce95535f
 # end of banner
 # The controller hcsynth::paper_hc_p8_controller (float) as a header-only CMake library.
 # In a project:

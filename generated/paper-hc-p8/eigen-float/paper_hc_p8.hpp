@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: d4aa62792251c63e347b6015521019422aedc24598dc8f583903d1ea8535f520
+ * content sha256: f0567e09ff719749365e2ef6c10394f76d6ea61aaca096a907aa21b67f6e569c
  * end of banner
  */
 #ifndef PAPER_HC_P8_HPP

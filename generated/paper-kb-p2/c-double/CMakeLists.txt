@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 1a9f990425adbb62a949c1e7d32dc312f155f1e1ff50c3aaf4856b8881e104e6
+# content sha256: 567aefb959a1e49f09698ca32fce8bd8ca9e65f51aa829de03521aed0df30049
 # end of banner
 # The controller paper_kb_p2 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_kb_p2)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: ef826934a98078cc6c3f4032edc8019433b53173dc5da36a8a67111732db77f6
+ * content sha256: 1cab00e388cbdc517d350e991662bce5f877e163f39eb311c4f4f5bbc0426d74
  * end of banner
  */
 #include "paper_kb_p2.h"

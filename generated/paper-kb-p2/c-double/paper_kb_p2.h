@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: c25b618f3c41b34425a93d6813a182b9ec9ac88038c02be4360281958991ca4a
+ * content sha256: b86b939a24e5dc7e7bfa92bd0cdb7a0aa42ccf1b5574cb65ded84ce65b2fb9e9
  * end of banner
  */
 #ifndef PAPER_KB_P2_H

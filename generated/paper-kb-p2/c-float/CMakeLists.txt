@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: d712eefb2bb8e8d02dd36137d9ec9d6602f9495de06fde8cb705af914fb7e6ac
+# content sha256: e63aa5a9e6ecc3fd6f1f9b5cad4787bfc63ceb2cabadbcfa68bb5ae21ecfd9d4
 # end of banner
 # The controller paper_kb_p2 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_kb_p2)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: d480edd319635fa57adce48a93078dbceb533293a0cf1b85192bb61213a1a40c
+ * content sha256: 57e97e1a21f6c537f4eb1536232ee2577ff609f1f2ab7672db771bddfbd6b7d7
  * end of banner
  */
 #include "paper_kb_p2.h"

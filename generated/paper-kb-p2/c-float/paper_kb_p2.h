@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: bd0df2b17a517aee75345ad63aa6ca903c902dfafbd64441ed562e062a3e0b23
+ * content sha256: f157ab8246cab31a38a90710bb11e4f4e6f74bb38c55b6ad8c4ce06511e3d588
  * end of banner
  */
 #ifndef PAPER_KB_P2_H

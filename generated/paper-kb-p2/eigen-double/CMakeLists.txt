@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: fd95e5fb66d6aac4bc6ed9c3db624243dca935389380af21396d25cbff5ebd8f
+# content sha256: a6c6ec510f609f5c73cf5c946553a18e6bc97021c6c6c6ffc9e7aa94b66a45c4
 # end of banner
 # The controller hcsynth::paper_kb_p2_controller (double) as a header-only CMake library.
 # In a project:

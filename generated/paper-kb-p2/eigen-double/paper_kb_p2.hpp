@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 72d6cdc5464dd4753162c1ab4c37277274af972f7c4f0b9cbaabd0eb0b69f09b
+ * content sha256: a6d7cb2fc4f3ce171096edb6592f602f5839263c23bcafca888d85ea9e19df8c
  * end of banner
  */
 #ifndef PAPER_KB_P2_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 003a9187b2c34c21c008234a4c15ec721a4806628556ecc54e38b804f0cb9eab
+# content sha256: cc40261806a2f5a845978620bcb7e1ca2ef3904aa616747a1fc3bc8429f13a9c
 # end of banner
 # The controller hcsynth::paper_kb_p2_controller (float) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 584d4c104480f7f7898abe78ed892411e35013a3820959c756dd79ba222031ee
+ * content sha256: 41073e46ba28498e1de0c33c06405887b96146411a5ad3c36778e9b3e226890a
  * end of banner
  */
 #ifndef PAPER_KB_P2_HPP

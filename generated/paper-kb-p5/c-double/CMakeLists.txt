@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 0e1491608fc62c5538cb2a3a0dda4085d4d79eb41b7c818f5e7ed544c89ba416
+# content sha256: 1eb07f5f935bdd1c7b82590efd08aa3d33650a13a909915e122e9f10c417151e
 # end of banner
 # The controller paper_kb_p5 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_kb_p5)

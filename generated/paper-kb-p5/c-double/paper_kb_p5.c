@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 017a78fe966c9afc41f5a7232116fdd33c79182155a680cc5ae74b3d2a53aac8
+ * content sha256: 8c801e553b67ce85707e42255aaf684075fffb76c42e9bc40735bd5b7b6db34a
  * end of banner
  */
 #include "paper_kb_p5.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: d0ec389e56593e2c184fd56e50cc6b61b478558cbac6114c4bd5801ba114d21b
+ * content sha256: d975a4d2a2dc25db4906d23a929174a3a72be24b8528356508913917c9103b7c
  * end of banner
  */
 #ifndef PAPER_KB_P5_H

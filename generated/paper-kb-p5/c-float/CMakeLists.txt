@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 14a446f7bccd37be0e2ab56a49e74df126385db8d55c510cb22fc5c1fbf39212
+# content sha256: 1e9295e39af9331c1d0ef5cd3f360e462c146fe094b39a91e0f76bc6feae031f
 # end of banner
 # The controller paper_kb_p5 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_kb_p5)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: b4e7931bc36c14bbc9f53fa0b7cb9263dcffac22cb890424dd4bef399cbf8f7c
+ * content sha256: db9621f0a3a766d792a911ed070f104e9249989509d273ba53995d6016494f5a
  * end of banner
  */
 #include "paper_kb_p5.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: cf2ab58ae55c16a5e4b70d1e3adfb0eaa46859c94afbad5ba6d70bb93a219029
+ * content sha256: d9ccfdfc2e44eed3ef2582525d7affdc0e1df43c4ab8e091b642f3574a8b5eb1
  * end of banner
  */
 #ifndef PAPER_KB_P5_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: f3f26517e26771c5695c5e84d30c3154d182c8f599ff2534341e71914f01efbe
+# content sha256: 22a3bb9f61adf803418b5bb5d8e009b5fb3174a37663282af9910a7b4a7224a9
 # end of banner
 # The controller hcsynth::paper_kb_p5_controller (double) as a header-only CMake library.
 # In a project:

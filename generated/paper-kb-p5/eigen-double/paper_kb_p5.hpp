@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 5094ef87aaf603333d8ac6c5e2bba0d3a79d7a2b0dc8c5d7561829af80251038
+ * content sha256: 6b2aa258f964e9c1fa10489d1c665e967dfccb344349769b21dc4d3701b8b3f4
  * end of banner
  */
 #ifndef PAPER_KB_P5_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 887d5d412116d84c926194a1116a9a1fa0feeca10143b60b4231f92bb3201c0a
+# content sha256: 9acfa22ff9a2b72a642376611c2e8185bcde90da842d3e6c474d661a559dbdb6
 # end of banner
 # The controller hcsynth::paper_kb_p5_controller (float) as a header-only CMake library.
 # In a project:

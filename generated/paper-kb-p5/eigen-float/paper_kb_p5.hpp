@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 162bfa0c858cc59f8afd477c992967d67ede5862955caee8b49d6946e342fa11
+ * content sha256: f3c5e1c56f01b92d1e672139edc13c1131234e1383aaac4792acc5e380702db8
  * end of banner
  */
 #ifndef PAPER_KB_P5_HPP

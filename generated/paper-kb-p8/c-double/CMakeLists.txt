@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: 77748d0ce9e36ac14d189d6246a5b6cd8cf61592abfd55585e5ae564d4fa0a79
+# content sha256: 48f254ab80393e526df825cf314f7995489f06868a8b62cd92acd81c3fd7052a
 # end of banner
 # The controller paper_kb_p8 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_kb_p8)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 46b4c0426221b639df7a61fcc507b6c67a66bb34a2837cefec70b0eb9be82708
+ * content sha256: f2af78257df53d4b163f10af91a36a75aef3cb9286528f2cc8e9da61575be94d
  * end of banner
  */
 #include "paper_kb_p8.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 9aa5566861fd4e744d0651ca6f829efa575e290d47f91078be8fb1b430354a13
+ * content sha256: a780d4b414a87a0373bf76f37d9ae0fde186395ea0e6ba18511b7264a1393729
  * end of banner
  */
 #ifndef PAPER_KB_P8_H

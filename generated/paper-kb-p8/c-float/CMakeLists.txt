@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: e5bb2c24d9615255d89a6ed7878b5b365570a524ffd874333c64a49c4e20df1c
+# content sha256: 1eea6a051ba653d718f92f375fd7828f6931e12768266de7371a8c26e432170c
 # end of banner
 # The controller paper_kb_p8 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/paper_kb_p8)

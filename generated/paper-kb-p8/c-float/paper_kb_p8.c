@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: ef81867705d79f13e2530ee1e94e81fe0a3b620250ba98fa086534284f751944
+ * content sha256: 014cb57fbd830a9b905faef9d3dfe57c3ead809b3fd68f8384515ba2f6023312
  * end of banner
  */
 #include "paper_kb_p8.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: c37e0dd5d6459746c6de1d78dfd183ffd86b4a1077377f5acb5a274f3ec6c013
+ * content sha256: f7981a8a25367d0229ce47dd84c038c50cc9dfa56f15b823b2c1c266cf75b72e
  * end of banner
  */
 #ifndef PAPER_KB_P8_H

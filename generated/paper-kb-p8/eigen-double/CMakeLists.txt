@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     double
-# content sha256: db45539aa5fb608f82309ddd45ab035f3f824e88b5fc452a8c936ccc8a10d6d3
+# content sha256: f924e18c35904e28656039892f67f70e4ad3ca66df305414b04a2e9809d07c85
 # end of banner
 # The controller hcsynth::paper_kb_p8_controller (double) as a header-only CMake library.
 # In a project:

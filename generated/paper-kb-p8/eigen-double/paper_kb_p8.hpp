@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 9e10c67eca27feb5184250daa47e1e7a824d6663e1cfbe1fa3fa207372ac9ce5
+ * content sha256: b04cd01406bfc4990839602987cc76477cc4d75d77785e453a3ac27b89ea40bf
  * end of banner
  */
 #ifndef PAPER_KB_P8_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 15
 # precision:     float
-# content sha256: 6694d5180a1caaf8dc9b82fdab3525bb5ad846cbdda5b66e0e1a4af02068118f
+# content sha256: 7b81cd8afa25f48b67178aca9a96820c723e03326efc20f2ca4466085da51059
 # end of banner
 # The controller hcsynth::paper_kb_p8_controller (float) as a header-only CMake library.
 # In a project:

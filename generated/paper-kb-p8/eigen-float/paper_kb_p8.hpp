@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: f0a0fb692b954cd6d2b2b5177661de0cdd3df1b3f993c5ea7aa32dffb50f3718
+ * content sha256: a4c4c385d2797e7ee43e26838d9759e067d7d5b560d7a83c3eaa94595480498d
  * end of banner
  */
 #ifndef PAPER_KB_P8_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 30
 # precision:     double
-# content sha256: 60c84ced8027105715f5b98838e9af241893d0d6c9e6d9cc09e2a325b5edb5fc
+# content sha256: c5abf3f21f2d88d1e1bd4bd565d665d205f54be691f8b629774b3f87ecb2fb86
 # end of banner
 # The controller robust_hc_p5 (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/robust_hc_p5)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     double
- * content sha256: df96ac32fcb59a0353e8bef93b4fe974be9ade447885ddd15af3af633eb94686
+ * content sha256: 39f8a2f175b9fb72a9be9ad1dc0fa692c6810656f2edeabbc60274d8cbf56e72
  * end of banner
  */
 #include "robust_hc_p5.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     double
- * content sha256: 89227df5313beb8e7aca4c763ecc2039c0b79cd7113cc7df178bc438cd0a6817
+ * content sha256: 79e7a8201c22a187f5653dd35b0e09db7e1399206dbdcfa7539d5f155911b166
  * end of banner
  */
 #ifndef ROBUST_HC_P5_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 30
 # precision:     float
-# content sha256: d5caf33e25c61629af721f544a46a1e6b7335194de213584f9b0decf6487e63b
+# content sha256: e8a5f1d6dc50274aaa2ca43b24490af4b64edf9adb96f49304ea456d7eceb709
 # end of banner
 # The controller robust_hc_p5 (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/robust_hc_p5)

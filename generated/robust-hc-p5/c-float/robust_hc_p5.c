@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     float
- * content sha256: a93b3dbb1b69c50bbeab32a9b39956a2decd6f8d91f05f72ddb5689d94ce514b
+ * content sha256: 186a0b8b23b0ecc4f27b9e9d85e258eaef46673134c66a74df6daf5f52706862
  * end of banner
  */
 #include "robust_hc_p5.h"

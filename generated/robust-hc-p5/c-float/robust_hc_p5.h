@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     float
- * content sha256: 6ee7be55e274cd8714eb3b10ee612cc03023fa1b61447d996ddda0cee111dc8a
+ * content sha256: 41d4b7e43a001e4af768804fdbd916f82f71abfcd3e24dc00ad74a50236328d9
  * end of banner
  */
 #ifndef ROBUST_HC_P5_H

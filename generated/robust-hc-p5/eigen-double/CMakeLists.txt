@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 30
 # precision:     double
-# content sha256: 566a91d30c7e85cdd773f915b66bc843899b6574bfc422dbc342f908524a64b7
+# content sha256: a9c6dd8d524234548b7fc428a03058d748e23481726d79997e420c2da469f748
 # end of banner
 # The controller hcsynth::robust_hc_p5_controller (double) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     double
- * content sha256: 650886403a41b6295df9f24320295520fe615cea75b5d5272ca75649c9a378c8
+ * content sha256: a6155d8602a782af216da1f65ca74a9c1f48afa2915bf3b6f4a1abf735a3577b
  * end of banner
  */
 #ifndef ROBUST_HC_P5_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 30
 # precision:     float
-# content sha256: 1b8eeab19e6b207b959594efb7ce7f3897fe9cfdd61c4c4678147b8003d25cd3
+# content sha256: 3656946f943528725ca47d063d16e8bd7a1e7ed52bae635e1bd36c9032f6626d
 # end of banner
 # The controller hcsynth::robust_hc_p5_controller (float) as a header-only CMake library.
 # In a project:

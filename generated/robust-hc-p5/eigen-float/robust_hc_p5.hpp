@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     float
- * content sha256: 8c3910fc2f0300fa7ed85c12658a6b58717d0653d1189f693ad8e8291daf9997
+ * content sha256: 833c7458b83b753046903984464f48f4dfcf40756d4f338ab02a2c311d1c1b17
  * end of banner
  */
 #ifndef ROBUST_HC_P5_HPP

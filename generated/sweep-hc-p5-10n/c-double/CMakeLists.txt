@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: 32898dc21c221ba1aa5957fbdfbb5d34c3ba3c84f2f0010ffa46f996a4a386dc
+# content sha256: 2f1c50cdeee0eec4c7119c441d0cb5ddc1d32a7753f683cbe834f4fcc78f5d32
 # end of banner
 # The controller sweep_hc_p5_10n (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_10n)

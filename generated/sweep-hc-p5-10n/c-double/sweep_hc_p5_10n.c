@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 551f8babb683556a4a7830eba014026e4852f1bf1bba2c0e5ae0ca24e0b9d3a7
+ * content sha256: 6ebf0e9064312f9ba3c048a609578b6416307c5a3b8cfe65fd8921cdb6903620
  * end of banner
  */
 #include "sweep_hc_p5_10n.h"

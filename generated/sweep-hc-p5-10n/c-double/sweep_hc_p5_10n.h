@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: e65064aad8a2c7cd358a28731e895f00469da8112215cb2838f76c64a0017099
+ * content sha256: c39de2e84e7e4617afc8ca45219a4909cc857443a49273248860251a882b31b3
  * end of banner
  */
 #ifndef SWEEP_HC_P5_10N_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     float
-# content sha256: 2af7b0f2cfad712889cdbd306b186d1a4aab047137dfb23cc439a21d16926263
+# content sha256: a2d807311e95e8b44e071a09fa47c5864d0e1b76b7d2d626ad7b05a1bf788ae6
 # end of banner
 # The controller sweep_hc_p5_10n (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_10n)

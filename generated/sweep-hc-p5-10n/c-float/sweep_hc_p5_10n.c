@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 847a1d7d12a63e5607bda447399322ba4a18855ff4a757fb3940732e26f152a6
+ * content sha256: b1ea8f4a388127ea43c195bd65d3964a69849da9862944da798bd4f3bf661b43
  * end of banner
  */
 #include "sweep_hc_p5_10n.h"

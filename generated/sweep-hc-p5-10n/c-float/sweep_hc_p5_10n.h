@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 23afd04a1176794dbe0240da7b739a80422833ba4429d4866d62ec9aad61a823
+ * content sha256: 50b19a59bce07be93da41eafdc7e9e3105db137072e1604734c097ded02e84d0
  * end of banner
  */
 #ifndef SWEEP_HC_P5_10N_H

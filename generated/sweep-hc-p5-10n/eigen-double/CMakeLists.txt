@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: 33a84a4b04c11881e0a67fe259ea3f6f54b35877d50ba61d3d2a7edc6e5a4c02
+# content sha256: 02af2e90f6cc6a3e8136db7b3557ec150eed6db6bc89b6ddcb71923e2813f16c
 # end of banner
 # The controller hcsynth::sweep_hc_p5_10n_controller (double) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 26eff3e0a5427df75c7f277e589349beca3a191615062835baf69bdf748c150b
+ * content sha256: 7fba323ed6da1e0fd8fce5f4464cf9ce6a8120bd4cc9bc47bb0e4d7f6d741117
  * end of banner
  */
 #ifndef SWEEP_HC_P5_10N_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     float
-# content sha256: 13b220cfbec4f412a29796edb3d04b36f64b30a9273c8445303a4378fd55eb6e
+# content sha256: ed8024ed95292b82417ac8eb23bc862f250c92fa6782c14126c9c8a738019a75
 # end of banner
 # The controller hcsynth::sweep_hc_p5_10n_controller (float) as a header-only CMake library.
 # In a project:

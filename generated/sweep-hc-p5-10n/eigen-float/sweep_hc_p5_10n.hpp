@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 7cbcbb278d44ad26492e1513db9ca19debed267b2989a9d9e115f3b3dc153753
+ * content sha256: 0394cf0fa85e4d7fb63beb336c60f164766121405be104831bdc93bd24606ee9
  * end of banner
  */
 #ifndef SWEEP_HC_P5_10N_HPP

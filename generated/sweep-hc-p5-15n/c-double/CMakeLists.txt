@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: b53144fb86f9fb85a6ca270a4f12629b38ce8d4234f5490ba1f20d94ddea5a07
+# content sha256: 551c24cb1bbcf4fd5025c69f0ea25d2e279bb7193464b07c371f4ae931a6a7b3
 # end of banner
 # The controller sweep_hc_p5_15n (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_15n)

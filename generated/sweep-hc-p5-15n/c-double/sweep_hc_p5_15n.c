@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 9a8c12cb205d7c74da1b7f0f5aa7527d4381145cba8f820f8868ef5997b3e817
+ * content sha256: 76d9155fbe2e670027db44317333af4a07d75a6d19a1f5a2972438f648d31b34
  * end of banner
  */
 #include "sweep_hc_p5_15n.h"

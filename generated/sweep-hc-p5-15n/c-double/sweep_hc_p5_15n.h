@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 29d72eb088328fe6ff2780b82f1405218fa34eb03994ddbfb5e758da0a9bac59
+ * content sha256: da00e3a73f8d5f67c826a7f604dac4c829596360fc98c8dcbd6af9250ff1c64b
  * end of banner
  */
 #ifndef SWEEP_HC_P5_15N_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     float
-# content sha256: a7f3de448a29c780b3f2799c0437ba92a9675a73bea54efff9c6d774e63759a0
+# content sha256: 6e3cd1a107249429a8f41093cd07a67c1672c6dbe2f04a2f3c3886ff5b53a564
 # end of banner
 # The controller sweep_hc_p5_15n (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_15n)

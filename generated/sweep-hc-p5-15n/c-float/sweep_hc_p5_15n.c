@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 12ac47c189c728a09287422049687719b105c29393c1c7b73f3745a424a18adb
+ * content sha256: 122364a14814b967e7189346a58215f3b16849859e0783cd1784b67f0d79fa29
  * end of banner
  */
 #include "sweep_hc_p5_15n.h"

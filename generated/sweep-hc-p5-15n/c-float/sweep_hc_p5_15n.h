@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: bc8b74fd2527a3980eaafbee224ba517c6f07120188dd197efdb26d1f4216079
+ * content sha256: 068cbbafd8a04a0c7d9e66dbe3ab5fe35bc3551481312b4d3088dcf319de9b46
  * end of banner
  */
 #ifndef SWEEP_HC_P5_15N_H

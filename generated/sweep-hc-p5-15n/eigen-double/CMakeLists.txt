@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: 847fc348b42ac8379b323f571e2aec61c4412b39530469104089e4d0d12959fe
+# content sha256: 61a671f2f71259b7aa469c0424dc00840061e98c07644b666d84a05c539d93c7
 # end of banner
 # The controller hcsynth::sweep_hc_p5_15n_controller (double) as a header-only CMake library.
 # In a project:

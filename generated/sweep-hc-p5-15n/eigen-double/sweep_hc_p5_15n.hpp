@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: d46c2238b0a4784187fb27a819927db1889cb6d034810ca54973d04472bd8716
+ * content sha256: 9d82dcf83659f896adca73f4f876143a819391ef7e4992c3a12e9fc50605bbbd
  * end of banner
  */
 #ifndef SWEEP_HC_P5_15N_HPP

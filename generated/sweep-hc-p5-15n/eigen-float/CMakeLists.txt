@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     float
-# content sha256: 0edff20292ec5152a7ac4b97ca059d8dae84a035580c61960cfc9725dcff1e57
+# content sha256: e1bb3e0049d1814df50f77aa2c5fcda5ed77a8c70a3a67aa26f9808165624625
 # end of banner
 # The controller hcsynth::sweep_hc_p5_15n_controller (float) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: a4771b0a7a7f45b2128523830f5a9f02209b5ba694d79cfd45b13f07bad6adb9
+ * content sha256: 1be095d34bfd1e1e4f1fd262fe9c3704ed0ff91db28757a03653ef0a44db17c1
  * end of banner
  */
 #ifndef SWEEP_HC_P5_15N_HPP

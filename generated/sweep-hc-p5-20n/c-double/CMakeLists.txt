@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: 1c25f426ef532a9551bd0ba60a2d4e0f8a2bfa67a0691a024cd305f6f27be0f2
+# content sha256: 4d846ff317653ef35680ca11fbfbfbc8b142e4c1c52108399da3e9e377ad0f2c
 # end of banner
 # The controller sweep_hc_p5_20n (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_20n)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: c8b0b89c564b5b16ff6188e17bc365818a21c4da37567d6103d0adcf82af39b2
+ * content sha256: a234d1b847ca327638afbf4e75a93d59240e8183d73929c45fa05988642a7989
  * end of banner
  */
 #include "sweep_hc_p5_20n.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 9cec81d51c4cf443a238ab5c7696a7bdc10a07adb9f5dd34ea05ff6d297f33fb
+ * content sha256: 3e5c1fb08024340247a77b76f1b2aed48aca5571ff30edffd282158cd80ed6d7
  * end of banner
  */
 #ifndef SWEEP_HC_P5_20N_H

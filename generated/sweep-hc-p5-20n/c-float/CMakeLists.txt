@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     float
-# content sha256: 8067a8973963df94baa8566d32429c604866ceb717088d89c781078344f3000c
+# content sha256: 258cf74eb701fa19119170fc349fa5f47baaacdfd1871309e3eae52872257432
 # end of banner
 # The controller sweep_hc_p5_20n (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_20n)

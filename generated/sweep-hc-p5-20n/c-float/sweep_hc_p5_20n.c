@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 3a5c01bff60919d830d18bfbbf05d4b308bf2b013d3e47b8b625bac75db426ae
+ * content sha256: da8ffe11acc28a1e51758a2abad4fbe7b17b63fdf8bdfb9d42e0bf2de64839d3
  * end of banner
  */
 #include "sweep_hc_p5_20n.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: b92afb70ce4a4535dc5261be1a8beacf6efb722a976e0ab5afca81b6d55f1f7c
+ * content sha256: dadeab69af0639764f918b8e9f70756b2c3797ba41dacfdb2f5e2246ce006a63
  * end of banner
  */
 #ifndef SWEEP_HC_P5_20N_H

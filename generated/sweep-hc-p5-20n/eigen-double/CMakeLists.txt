@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: c9e4dea6e4da8de7acf0744ff9f1a8ebd4d9d8bbd950d69447cf1a1e4f7e9ca3
+# content sha256: caff4014d0b900f244260da5c0f439fdb6f2c5e9fba3a9760b95b82b46c3dece
 # end of banner
 # The controller hcsynth::sweep_hc_p5_20n_controller (double) as a header-only CMake library.
 # In a project:

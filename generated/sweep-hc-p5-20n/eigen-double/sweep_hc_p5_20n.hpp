@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 8adae18f4eb60a8f3fd86ea3a3817a2b1f0de63a163a2cde36e635a6c1ecad7f
+ * content sha256: 5f79b4cdb947e5c5a3f43be50e30b61ad61999f15f4896a88a44a600d4ba6d70
  * end of banner
  */
 #ifndef SWEEP_HC_P5_20N_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     float
-# content sha256: c53981519d081a155002c700093fe06d17d778ab8e1dd1d77465328fe64a2520
+# content sha256: b6963edc15fb89e13959a774015957efc8a441414d1703a103ff393e88dfab2d
 # end of banner
 # The controller hcsynth::sweep_hc_p5_20n_controller (float) as a header-only CMake library.
 # In a project:

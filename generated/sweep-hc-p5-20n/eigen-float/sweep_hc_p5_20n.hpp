@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: ea298b8aa5f717abde9433af313e84ffd9c04e90bf7a1e48785a3d768c507826
+ * content sha256: d99bc0b8ca1236ad54273494e85eb4585d55e5faa2305701d96afb9a9020e712
  * end of banner
  */
 #ifndef SWEEP_HC_P5_20N_HPP

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: f33b1bffb641e6ee3f7a7d5247135dfc1a5b766fea8f623e1d249d259ffebdb9
+# content sha256: 8694ab35a343468ff52aaf9e6272d1df2bab73f447e29802174c95cfb5e43972
 # end of banner
 # The controller sweep_hc_p5_2n (double) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_2n)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 4c0eeca00e43f0852b0b16147fe7f7fcf6c2234f0952273cf2901be0baf666c9
+ * content sha256: fca264075205a600947bbfb55e006eed6d578450699c163788baf21db2258d00
  * end of banner
  */
 #include "sweep_hc_p5_2n.h"

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: d9ed00c86bc053cec21955a6734cecc73107d507bbca6a298b12516aa47f6bfb
+ * content sha256: 1f8896b7993da313ddc26b296b10b734480606c455c8fc33012413a25a063929
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     float
-# content sha256: d7596eccfb4cc8a86fdb55df94fb360abe141a44f73e1a1ea8d4e845a438b117
+# content sha256: 5f1ffa12d24d308a813d4a3892434d3492adb7e9f9db4fb0925330178b142e29
 # end of banner
 # The controller sweep_hc_p5_2n (float) as a CMake library. In a firmware project:
 #     add_subdirectory(path/to/sweep_hc_p5_2n)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 1578bbc45e17a945f1354e148e5d806e0bf6741c2b6bfa1923405182c02d137d
+ * content sha256: 76da56e714c9f54be68430dc44c1179c0fa07b508eec48b5528a35bd67b0bac7
  * end of banner
  */
 #include "sweep_hc_p5_2n.h"

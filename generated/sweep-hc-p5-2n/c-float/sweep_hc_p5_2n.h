@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 0366681f32d5a940578ef2ce8d4ef79c3365b2b30ee8e872325e7290c9fb1aa1
+ * content sha256: dccb21e887f32278493bda2f3004d484001b01c71798e32b83a7ad1cb73ecf5e
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_H

@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     double
-# content sha256: 57bc6e786c09e67efae3c1afbfc7465e7a60f275aad018e9e985db4fea7b788e
+# content sha256: dcb201a455062cbc2e89b4666a13f80de774d7e643e78b457905037f62fc6627
 # end of banner
 # The controller hcsynth::sweep_hc_p5_2n_controller (double) as a header-only CMake library.
 # In a project:

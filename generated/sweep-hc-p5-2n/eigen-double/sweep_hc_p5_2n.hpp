@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 569af2e14f0b4db9cc9154d5b153c3320d8ef673cd2d648d59ef44ea14481e14
+ * content sha256: 5cb10869bf1eddf718682c6ad2a1cb489e16884495c4b6366121ebe690d54baf
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_HPP

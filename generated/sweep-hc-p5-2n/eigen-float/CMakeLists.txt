@@ -8,7 +8,7 @@
 # observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
 # limits:        u_max = 50, force_max = 25
 # precision:     float
-# content sha256: afe711392a58fef950d00d18aa99cf65a48d17bf80d15b8971f889e4c5d630d1
+# content sha256: a83fd15f4f57985271b7846f74bc1ec6f45b7c19a65f93ad123658ce03ec8625
 # end of banner
 # The controller hcsynth::sweep_hc_p5_2n_controller (float) as a header-only CMake library.
 # In a project:

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 9a14d78c1f4b0ecc24cb62191beb1fb5269e9bd4b9f7d0042712bb4c1aa18add
+ * content sha256: ad7affb9c401e6a5b561a39b03141094829dc3dfff4d99e74b70b38ee4f6ede6
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_HPP
