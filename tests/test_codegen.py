@@ -364,3 +364,38 @@ def test_verify_command_passes_on_an_example():
     code, out, err = run_cli("verify", EXAMPLES / "paper-hc-p5.yaml", "--target", "all")
     assert code == 0, out + err
     assert out.count(" ok") == 4
+
+
+MISRA_CASES = ["paper-hc-p5", "hc-p5-time-varying", "paper-kb-p5", "kb-p5-time-varying", "hc-p5-delay3",
+               "kb-p2-rest-init"]
+
+
+def test_the_generated_c_is_misra_c2012_clean_under_cppcheck(designs, tmp_path):
+    """cppcheck's MISRA C:2012 addon: zero findings on every model kind, gain kind, delay and
+    start, both precisions. The only suppressions are the interface macros' Rule 2.5 lines of
+    the header's deviation record D1."""
+    cppcheck = shutil.which("cppcheck")
+    if cppcheck is None:
+        pytest.fail("cppcheck is missing: .ci/setup installs it")
+    folders = []
+    for name in MISRA_CASES:
+        for precision in ("double", "float"):
+            f = tmp_path / f"{name}-{precision}"
+            f.mkdir()
+            write(f, designs[name], "c", precision)
+            folders.append(f)
+            h = next(f.glob("*.h")).read_text()
+            assert "deviation record D1" in h and "Rule 2.5 (advisory)" in h
+    procs = [subprocess.Popen([cppcheck, "--addon=misra", "--std=c99", "--inline-suppr", "--quiet",
+                               "--error-exitcode=1", *map(str, f.glob("*.c"))], cwd=f, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for f in folders]
+    for f, p in zip(folders, procs):
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0 and "misra" not in err, f"{f.name}: {err}"
+    # the suppressions are exactly the interface macros: one before each #define but the guard
+    h = next(folders[0].glob("*.h")).read_text()
+    lines = h.splitlines()
+    marks = [i for i, line in enumerate(lines) if line.strip() == "/* cppcheck-suppress misra-c2012-2.5 */"]
+    defines = [i for i, line in enumerate(lines) if line.startswith("#define") and not line.endswith("_H")]
+    assert [i + 1 for i in marks] == defines and len(marks) == 4 + 4
+    assert not (folders[0] / next(folders[0].glob("*.c")).name).read_text().count("cppcheck-suppress")

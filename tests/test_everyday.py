@@ -122,3 +122,27 @@ def test_smaller_frictions(tmp_path):
     code, out, err = run_cli("identify", csv, "--model", "hunt_crossley")
     assert code == 0, err
     assert "transient STD" in out
+
+
+@pytest.mark.parametrize("model", ["hunt_crossley", "kelvin_boltzmann", "kelvin_voigt", "elastic"])
+def test_init_writes_a_spec_design_accepts_as_it_is(model, tmp_path):
+    p = tmp_path / f"{model}.yaml"
+    code, out, err = run_cli("init", "--model", model, "-o", p)
+    assert code == 0, err
+    assert "docs/spec.md" in p.read_text()
+    code, out, err = run_cli("design", p, "--json")
+    assert code == 0 and err == "", err
+    assert run_cli("init", "--model", model, "-o", p)[0] == 2  # never over an existing file without --force
+
+
+def test_generate_and_verify_speak_json(tmp_path):
+    import json
+
+    code, out, err = run_cli("generate", EXAMPLES / "paper-hc-p5.yaml", "-o", tmp_path / "g", "--json")
+    assert code == 0, err
+    g = json.loads(out)
+    assert g["target"] == "c" and len(g["files"]) == 3 and g["hcsynth_version"]
+    code, out, err = run_cli("verify", EXAMPLES / "paper-hc-p5.yaml", "--json")
+    assert code == 0, err
+    v = json.loads(out)
+    assert v["ok"] and [c["max_abs_diff"] for c in v["comparisons"]] == [0.0, 0.0]

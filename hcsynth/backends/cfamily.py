@@ -53,20 +53,24 @@ def c_expr(terms, var, lit) -> str:
     as the Python reference evaluates it. ``a + (-c)*x`` is printed ``a - c*x``: the same
     number in IEEE arithmetic (x - y is x + (-y), and (-c)*x is -(c*x))."""
 
-    def leaf(t, positive: bool = False) -> str:
+    def leaf(t, positive: bool = False, inner: bool = True) -> str:
+        """A term; inside a sum a product is parenthesized (MISRA C:2012 rule 12.1: the
+        precedence made explicit; the same arithmetic)."""
         c = abs(t.coef) if positive else t.coef
         if t.a is None:
             return lit(c)
         factors = "*".join([var(t.a)] + ([var(t.b)] if t.b else []))
         if c == 1.0:
-            return factors
-        if c == -1.0:
-            return "-" + factors
-        return f"{lit(c)}*{factors}"
+            text = factors
+        elif c == -1.0:
+            return "-" + (f"({factors})" if t.b else factors)
+        else:
+            text = f"{lit(c)}*{factors}"
+        return f"({text})" if inner and "*" in text else text
 
     def node(n, top: bool = False) -> str:
         if isinstance(n, Term):
-            return leaf(n)
+            return leaf(n, inner=not top)
         left, right = n
         if isinstance(right, Term) and right.coef < 0:
             text = f"{node(left)} - {leaf(right, positive=True)}"

@@ -113,9 +113,16 @@ def cmd_generate(a) -> int:
     d = _load(a.spec)
     for w in report.warnings_for(d, generating=True):
         print(w, file=sys.stderr)
-    files = backends.render(lower(d, a.precision), a.target)
-    for path in backends.write(files, a.output, force=a.force):
-        print(path)
+    model = lower(d, a.precision)
+    files = backends.render(model, a.target)
+    paths = backends.write(files, a.output, force=a.force)
+    if a.json:
+        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION, "name": d.spec.name,
+                     "target": a.target, "precision": model.numeric.name, "spec_sha256": model.spec_sha256,
+                     "files": paths}))
+    else:
+        for path in paths:
+            print(path)
     return 0
 
 
@@ -128,6 +135,23 @@ def cmd_verify(a) -> int:
 
     targets = tuple(TARGETS) if a.target == "all" else (a.target,)
     results = verify(d, targets, a.precision, progress=Progress(a.quiet))
+    if a.json:
+        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION, "name": d.spec.name,
+                     "ok": all(c.ok for c in results),
+                     "comparisons": [{"target": c.target, "precision": c.precision, "case": c.case, "steps": c.steps,
+                                      "max_abs_diff": c.max_abs_diff, "max_rel_diff": c.max_rel_diff,
+                                      "tolerance": c.tolerance, "faults_equal": c.faults_equal,
+                                      "all_finite": c.all_finite, "ok": c.ok} for c in results]}))
+    else:
+        _verify_table(d, results)
+    bad = [c for c in results if not c.ok]
+    if bad:
+        raise VerificationError(f"{a.spec}: {len(bad)} of {len(results)} comparisons over tolerance "
+                                f"(worst {max(c.max_rel_diff for c in bad):.3g} relative)")
+    return 0
+
+
+def _verify_table(d, results) -> None:
     print(f"{d.spec.name}: compiled controller against the Python reference")
     print(f"  {'target':<7} {'precision':<9} {'case':<26} {'steps':>6} {'max |du|':>10} {'rel. range':>10} "
           f"{'tolerance':>9}  faults  verdict")
@@ -135,11 +159,6 @@ def cmd_verify(a) -> int:
         print(f"  {c.target:<7} {c.precision:<9} {c.case:<26} {c.steps:>6} {c.max_abs_diff:>10.3g} "
               f"{c.max_rel_diff:>10.3g} {c.tolerance:>9.0e}  {'equal' if c.faults_equal else 'DIFFER':<6}  "
               f"{'ok' if c.ok else 'FAIL'}")
-    bad = [c for c in results if not c.ok]
-    if bad:
-        raise VerificationError(f"{a.spec}: {len(bad)} of {len(results)} comparisons over tolerance "
-                                f"(worst {max(c.max_rel_diff for c in bad):.3g} relative)")
-    return 0
 
 
 def cmd_compare(a) -> int:
@@ -159,6 +178,22 @@ def cmd_compare(a) -> int:
         print(_json([r.as_dict() for r in rows], indent=2))
     else:
         print(cmp.table(rows))
+    return 0
+
+
+def cmd_init(a) -> int:
+    from ..init import starting_spec
+
+    text = starting_spec(a.model, a.name)
+    if a.output:
+        from ..files import write_text
+
+        if os.path.exists(a.output) and not a.force:
+            raise SpecError(a.output, "-o", "an existing file", "a new file (or --force)")
+        write_text(a.output, text)
+        print(a.output)
+    else:
+        print(text, end="")
     return 0
 
 
@@ -335,6 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--precision", choices=tuple(NUMERICS), help="override codegen.precision")
     g.add_argument("--force", action="store_true", help="overwrite foreign or hand-edited files")
     g.add_argument("--quiet", action="store_true", help="no progress on stderr (generate has none)")
+    g.add_argument("--json", action="store_true", help="print what was written as JSON")
     g.set_defaults(func=cmd_generate)
 
     v = sub.add_parser("verify", help="compile the generated controller and compare it with the Python reference",
@@ -346,6 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--target", choices=tuple(TARGETS) + ("all",), default="c")
     v.add_argument("--precision", choices=tuple(NUMERICS), help="override codegen.precision")
     v.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    v.add_argument("--json", action="store_true", help="print the comparisons as JSON")
     v.set_defaults(func=cmd_verify)
 
     c = sub.add_parser("compare", help="one table of metrics and margins for several specs",
@@ -359,6 +396,17 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--plot", metavar="FILE.png|pdf|svg", help="one panel per pole: force against time per spec")
     c.add_argument("--quiet", action="store_true", help="no progress on stderr")
     c.set_defaults(func=cmd_compare)
+
+    it = sub.add_parser("init", help="write a commented starting spec for a law",
+                        description="A commented spec designing on the law (the paper's parameters), that "
+                                    "hcsynth design accepts as it is.",
+                        epilog="example: hcsynth init --model kelvin_boltzmann -o kb.yaml")
+    it.add_argument("--model", required=True, choices=tuple(k for k in MODEL_PARAMETERS if k != "maxwell"))
+    it.add_argument("--name", help="the spec's name (the C prefix; default my_<model>)")
+    it.add_argument("-o", "--output", metavar="FILE", help="write here (default: print)")
+    it.add_argument("--force", action="store_true", help="overwrite an existing file")
+    it.add_argument("--quiet", action="store_true", help="no progress on stderr (init has none)")
+    it.set_defaults(func=cmd_init)
 
     ck = sub.add_parser("check", help="prove a committed generated folder current (firmware CI)",
                         description="Every file's banner and content hash intact, one spec for all, the spec's "

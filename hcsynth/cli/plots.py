@@ -35,24 +35,39 @@ def _save(plt, fig, path: str, dpi: int) -> None:
 
 
 def simulation_plot(path: str, d, tr, tissue) -> None:
-    """Force and reference, the command, and the active state's estimate against time."""
+    """Force and reference (with limits.force_max), the command (with +-limits.u_max), and the
+    active state's estimate against time; legends outside the data."""
+    import numpy as np
+
     plt = _pyplot()
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
+    lim = d.spec.limits
     ax = axes[0]
     ax.plot(tr.t, tr.r, "k--", lw=1, label="reference r")
     if d.spec.simulation.noise_std > 0:
         ax.plot(tr.t, tr.y, color="0.7", lw=0.5, label="measured y")
     ax.plot(tr.t, tr.F, "C0", lw=1.5, label="contact force F")
+    if lim.force_max is not None:
+        ax.axhline(lim.force_max, color="C3", ls=":", lw=1.2, label=f"force_max {lim.force_max:g} N")
     ax.set_ylabel("force [N]")
-    ax.legend(loc="lower right")
     ax.grid(alpha=0.3)
-    axes[1].plot(tr.t, tr.u, "C1", lw=1)
+    finite = tr.F[np.isfinite(tr.F)]
+    if len(finite) and np.max(np.abs(finite)) > 50 * max(abs(d.spec.simulation.reference.final), 1.0):
+        ax.set_yscale("symlog", linthresh=max(1.0, abs(d.spec.simulation.reference.final)))  # a diverging run
+    axes[1].plot(tr.t, tr.u, "C1", lw=1, label="command U")
+    if lim.u_max is not None:
+        for sign in (1, -1):
+            axes[1].axhline(sign * lim.u_max, color="C3", ls=":", lw=1.2,
+                            label=f"+-u_max {lim.u_max:g} m/s$^2$" if sign > 0 else None)
     axes[1].set_ylabel("command U [m/s$^2$]")
     axes[1].grid(alpha=0.3)
-    axes[2].plot(tr.t, tr.p, "C2", lw=1)
-    axes[2].set_ylabel("active state p")
+    axes[2].plot(tr.t, tr.p, "C2", lw=1, label="active state p")
+    axes[2].set_ylabel("active state p [m/s$^2$]")
     axes[2].set_xlabel("time [s]")
     axes[2].grid(alpha=0.3)
+    for a in axes:  # legends beside the plots: an unstable run fills the whole axes
+        a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+    axes[2].set_xlim(tr.t[0], tr.t[-1] + (tr.t[1] - tr.t[0] if len(tr.t) > 1 else 0.0))
     fig.suptitle(f"{d.spec.name}: {d.spec.contact.model} controller on a {tissue.model} tissue")
     _save(plt, fig, path, dpi=110)
 
@@ -165,7 +180,7 @@ def compare_plot(path: str, rows) -> None:
         ax.set_ylabel("force [N]")
         ax.grid(alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)
-        ax.set_xlim(first.t[0], first.t[-1])
+        ax.set_xlim(first.t[0], first.t[-1] + (first.t[1] - first.t[0]))  # to the last tick (the duration)
     axes[-1, 0].set_xlabel("time [s]")
     tissues = sorted({r.design.spec.simulation.tissue.model for r in rows})
     fig.suptitle(f"force control on a {', '.join(tissues)} tissue: controllers compared")

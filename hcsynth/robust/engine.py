@@ -53,7 +53,7 @@ def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
 
     lv = {"real": f"{model.name}_real", "finite": f"{model.name}_finite", "faults": "faults[l]",
           "u": f"mem[{m} * n + l]", "xa": "mem[({}) * n + l]", "K": "mem[({} + " + str(offk) + ") * n + l]",
-          "gain_frozen": "frozen[l]", "nxa": str(m), "reject": "continue;", "finish": None,
+          "gain_frozen": "frozen[l]", "nxa": str(m), "finish": None,
           "bit": {f.name: f"FAULT_{f.name}" for f in model.faults}}
     ctx = common_context(model) | {"lv": lv} | step_context(
         model, state=state, cov=lambda k: f"mem[{m + 1 + k} * n + l]", gain=lambda i: f"mem[{offk + i} * n + l]",

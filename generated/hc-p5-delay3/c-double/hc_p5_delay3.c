@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 1c606ddad111234c85a850a6488e3c4b122ab7ae532d0edffd4daaa3ed32f45e
+ * content sha256: 6f4a853c8dde10d36976b2f0911ba3d99344a64a193c6b9c127ca53037d438af
  * end of banner
  */
 #include "hc_p5_delay3.h"
@@ -23,34 +23,36 @@ static int hc_p5_delay3_finite(hc_p5_delay3_real v)
 void hc_p5_delay3_init(hc_p5_delay3_state *s, hc_p5_delay3_real y0)
 {
     int i;
+    hc_p5_delay3_real start = y0;
     s->faults = 0u;
-    if (!hc_p5_delay3_finite(y0)) {
-        y0 = 0.0;
+    if (hc_p5_delay3_finite(y0) == 0) {
+        start = 0.0;
         s->faults = HC_P5_DELAY3_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < HC_P5_DELAY3_NXA; ++i) {
         s->xa[i] = 0.0;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->u = 0.0;
 }
 
 hc_p5_delay3_real hc_p5_delay3_step(hc_p5_delay3_state *s, hc_p5_delay3_real y, hc_p5_delay3_real r)
 {
+    hc_p5_delay3_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const hc_p5_delay3_real e0 = y - s->xa[0];
-    const hc_p5_delay3_real dxn0 = ((-2.904913837612238e-05*s->xa[0] + 0.0005809827675224478*s->xa[1]) + 0.05833135831332068*s->xa[2]) + (0.05833135831332068*s->xa[5] + 0.4190027077873262*e0);
+    const hc_p5_delay3_real dxn0 = (((-2.904913837612238e-05*s->xa[0]) + (0.0005809827675224478*s->xa[1])) + (0.05833135831332068*s->xa[2])) + ((0.05833135831332068*s->xa[5]) + (0.4190027077873262*e0));
     const hc_p5_delay3_real xn0 = s->xa[0] + dxn0;
-    const hc_p5_delay3_real dxn1 = ((0.00016556487503059542*s->xa[0] - 0.0033112975006119095*s->xa[1]) + 0.46990508456133534*s->xa[2]) + (0.46990508456133534*s->xa[5] + 3.3113802837392776*e0);
+    const hc_p5_delay3_real dxn1 = (((0.00016556487503059542*s->xa[0]) - (0.0033112975006119095*s->xa[1])) + (0.46990508456133534*s->xa[2])) + ((0.46990508456133534*s->xa[5]) + (3.3113802837392776*e0));
     const hc_p5_delay3_real xn1 = s->xa[1] + dxn1;
     const hc_p5_delay3_real xn2 = s->xa[3];
     const hc_p5_delay3_real xn3 = s->xa[4];
     const hc_p5_delay3_real xn4 = s->u;
-    const hc_p5_delay3_real dxn5 = ((5.389657888935705e-05*s->xa[0] - 0.0010779315777871413*s->xa[1]) - 0.10822560773924404*s->xa[2]) + (-0.10822560773924404*s->xa[5] + 1.0779585263011549*e0);
+    const hc_p5_delay3_real dxn5 = (((5.389657888935705e-05*s->xa[0]) - (0.0010779315777871413*s->xa[1])) - (0.10822560773924404*s->xa[2])) + ((-0.10822560773924404*s->xa[5]) + (1.0779585263011549*e0));
     const hc_p5_delay3_real xn5 = s->xa[5] + dxn5;
-    const hc_p5_delay3_real v = (((0.03100339508526721*r - 0.030626057173641728*s->xa[0]) - 0.007546758232504372*s->xa[1]) + (0.10238444750963066*s->xa[2] - 0.009973799893814975*s->xa[3])) + ((-0.009949421988688775*s->xa[4] - 0.8976155524903693*s->xa[5]) + (-1.119363618058865*e0 - 0.009925042864602511*s->u));
+    const hc_p5_delay3_real v = ((((0.03100339508526721*r) - (0.030626057173641728*s->xa[0])) - (0.007546758232504372*s->xa[1])) + ((0.10238444750963066*s->xa[2]) - (0.009973799893814975*s->xa[3]))) + (((-0.009949421988688775*s->xa[4]) - (0.8976155524903693*s->xa[5])) + ((-1.119363618058865*e0) - (0.009925042864602511*s->u)));
     hc_p5_delay3_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const hc_p5_delay3_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (xn4 - xn4) + (xn5 - xn5);
@@ -58,28 +60,32 @@ hc_p5_delay3_real hc_p5_delay3_step(hc_p5_delay3_state *s, hc_p5_delay3_real y, 
         s->faults |= HC_P5_DELAY3_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0)) {
-        if (!hc_p5_delay3_finite(y) || !hc_p5_delay3_finite(r)) {
+        if ((hc_p5_delay3_finite(y) == 0) || (hc_p5_delay3_finite(r) == 0)) {
             s->faults |= HC_P5_DELAY3_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= HC_P5_DELAY3_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0) {
+            u = 50.0;
+            s->faults |= HC_P5_DELAY3_FAULT_SATURATED;
+        } else if (u < -50.0) {
+            u = -50.0;
+            s->faults |= HC_P5_DELAY3_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->xa[3] = xn3;
+        s->xa[4] = xn4;
+        s->xa[5] = xn5;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0) {
-        u = 50.0;
-        s->faults |= HC_P5_DELAY3_FAULT_SATURATED;
-    } else if (u < -50.0) {
-        u = -50.0;
-        s->faults |= HC_P5_DELAY3_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->xa[3] = xn3;
-    s->xa[4] = xn4;
-    s->xa[5] = xn5;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned hc_p5_delay3_faults(const hc_p5_delay3_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 72f3eac3dc4a4b8d7c0c670b097e6f3600f83966232eb950356d51eef5664d25
+ * content sha256: 5e896011d408535213fe387c70acfda7823807476be212bfd186cb10e051941d
  * end of banner
  */
 #include "hc_p5_delay3.h"
@@ -23,34 +23,36 @@ static int hc_p5_delay3_finite(hc_p5_delay3_real v)
 void hc_p5_delay3_init(hc_p5_delay3_state *s, hc_p5_delay3_real y0)
 {
     int i;
+    hc_p5_delay3_real start = y0;
     s->faults = 0u;
-    if (!hc_p5_delay3_finite(y0)) {
-        y0 = 0.0f;
+    if (hc_p5_delay3_finite(y0) == 0) {
+        start = 0.0f;
         s->faults = HC_P5_DELAY3_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < HC_P5_DELAY3_NXA; ++i) {
         s->xa[i] = 0.0f;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->u = 0.0f;
 }
 
 hc_p5_delay3_real hc_p5_delay3_step(hc_p5_delay3_state *s, hc_p5_delay3_real y, hc_p5_delay3_real r)
 {
+    hc_p5_delay3_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const hc_p5_delay3_real e0 = y - s->xa[0];
-    const hc_p5_delay3_real dxn0 = ((-2.9049139e-05f*s->xa[0] + 0.00058098277f*s->xa[1]) + 0.05833136f*s->xa[2]) + (0.05833136f*s->xa[5] + 0.4190027f*e0);
+    const hc_p5_delay3_real dxn0 = (((-2.9049139e-05f*s->xa[0]) + (0.00058098277f*s->xa[1])) + (0.05833136f*s->xa[2])) + ((0.05833136f*s->xa[5]) + (0.4190027f*e0));
     const hc_p5_delay3_real xn0 = s->xa[0] + dxn0;
-    const hc_p5_delay3_real dxn1 = ((0.00016556488f*s->xa[0] - 0.0033112974f*s->xa[1]) + 0.46990508f*s->xa[2]) + (0.46990508f*s->xa[5] + 3.3113804f*e0);
+    const hc_p5_delay3_real dxn1 = (((0.00016556488f*s->xa[0]) - (0.0033112974f*s->xa[1])) + (0.46990508f*s->xa[2])) + ((0.46990508f*s->xa[5]) + (3.3113804f*e0));
     const hc_p5_delay3_real xn1 = s->xa[1] + dxn1;
     const hc_p5_delay3_real xn2 = s->xa[3];
     const hc_p5_delay3_real xn3 = s->xa[4];
     const hc_p5_delay3_real xn4 = s->u;
-    const hc_p5_delay3_real dxn5 = ((5.389658e-05f*s->xa[0] - 0.0010779316f*s->xa[1]) - 0.10822561f*s->xa[2]) + (-0.10822561f*s->xa[5] + 1.0779586f*e0);
+    const hc_p5_delay3_real dxn5 = (((5.389658e-05f*s->xa[0]) - (0.0010779316f*s->xa[1])) - (0.10822561f*s->xa[2])) + ((-0.10822561f*s->xa[5]) + (1.0779586f*e0));
     const hc_p5_delay3_real xn5 = s->xa[5] + dxn5;
-    const hc_p5_delay3_real v = (((0.031003395f*r - 0.030626057f*s->xa[0]) - 0.0075467583f*s->xa[1]) + (0.10238445f*s->xa[2] - 0.0099738f*s->xa[3])) + ((-0.009949422f*s->xa[4] - 0.89761555f*s->xa[5]) + (-1.1193637f*e0 - 0.009925043f*s->u));
+    const hc_p5_delay3_real v = ((((0.031003395f*r) - (0.030626057f*s->xa[0])) - (0.0075467583f*s->xa[1])) + ((0.10238445f*s->xa[2]) - (0.0099738f*s->xa[3]))) + (((-0.009949422f*s->xa[4]) - (0.89761555f*s->xa[5])) + ((-1.1193637f*e0) - (0.009925043f*s->u)));
     hc_p5_delay3_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const hc_p5_delay3_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (xn4 - xn4) + (xn5 - xn5);
@@ -58,28 +60,32 @@ hc_p5_delay3_real hc_p5_delay3_step(hc_p5_delay3_state *s, hc_p5_delay3_real y, 
         s->faults |= HC_P5_DELAY3_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0f)) {
-        if (!hc_p5_delay3_finite(y) || !hc_p5_delay3_finite(r)) {
+        if ((hc_p5_delay3_finite(y) == 0) || (hc_p5_delay3_finite(r) == 0)) {
             s->faults |= HC_P5_DELAY3_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= HC_P5_DELAY3_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0f) {
+            u = 50.0f;
+            s->faults |= HC_P5_DELAY3_FAULT_SATURATED;
+        } else if (u < -50.0f) {
+            u = -50.0f;
+            s->faults |= HC_P5_DELAY3_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->xa[3] = xn3;
+        s->xa[4] = xn4;
+        s->xa[5] = xn5;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0f) {
-        u = 50.0f;
-        s->faults |= HC_P5_DELAY3_FAULT_SATURATED;
-    } else if (u < -50.0f) {
-        u = -50.0f;
-        s->faults |= HC_P5_DELAY3_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->xa[3] = xn3;
-    s->xa[4] = xn4;
-    s->xa[5] = xn5;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned hc_p5_delay3_faults(const hc_p5_delay3_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 14267a230b787e3a768bcba51645d787cc11e675e6cc7a92e645d7a5411d7778
+ * content sha256: be1e39ac1580ee2897bcdda617c43b23471c0920fb0ab5100a78182e417e1ac6
  * end of banner
  */
 #ifndef HC_P5_DELAY3_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_DELAY3_NX 5             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_DELAY3_NXA 6            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_DELAY3_TS 0.001f           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_DELAY3_SPEC_SHA256 "d563be0466e7b36c3c6b99407664194670217c0cbfd8a8c934f0d7a3a72c67bd"
 
 /* Fault bits of hc_p5_delay3_faults(); sticky from hc_p5_delay3_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_DELAY3_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_DELAY3_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_DELAY3_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_DELAY3_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef float hc_p5_delay3_real;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 99be687568fc0017c6ac09a549e7774bfca62e1952b254d6a7acb5eaa1b78f63
+ * content sha256: 5de1c11b93eb0a4b7a0d649d02865d9cf708101af9538f0377adccd45c4c43b8
  * end of banner
  */
 #ifndef HC_P5_DELAY3_HPP
@@ -58,35 +58,37 @@ public:
     void init(Real y0)
     {
         int i;
+        Real start = y0;
         faults_ = 0u;
-        if (!finite(y0)) {
-            y0 = 0.0;
+        if (finite(y0) == 0) {
+            start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
         for (i = 0; i < NXA; ++i) {
             xa_(i) = 0.0;
         }
-        xa_(0) = y0;
+        xa_(0) = start;
         u_ = 0.0;
     }
 
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
+        Real result;
         /* predict, correct and control folded into one step from the old state, in delta form
          * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
          * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
         const Real e0 = y - xa_(0);
-        const Real dxn0 = ((-2.904913837612238e-05*xa_(0) + 0.0005809827675224478*xa_(1)) + 0.05833135831332068*xa_(2)) + (0.05833135831332068*xa_(5) + 0.4190027077873262*e0);
+        const Real dxn0 = (((-2.904913837612238e-05*xa_(0)) + (0.0005809827675224478*xa_(1))) + (0.05833135831332068*xa_(2))) + ((0.05833135831332068*xa_(5)) + (0.4190027077873262*e0));
         const Real xn0 = xa_(0) + dxn0;
-        const Real dxn1 = ((0.00016556487503059542*xa_(0) - 0.0033112975006119095*xa_(1)) + 0.46990508456133534*xa_(2)) + (0.46990508456133534*xa_(5) + 3.3113802837392776*e0);
+        const Real dxn1 = (((0.00016556487503059542*xa_(0)) - (0.0033112975006119095*xa_(1))) + (0.46990508456133534*xa_(2))) + ((0.46990508456133534*xa_(5)) + (3.3113802837392776*e0));
         const Real xn1 = xa_(1) + dxn1;
         const Real xn2 = xa_(3);
         const Real xn3 = xa_(4);
         const Real xn4 = u_;
-        const Real dxn5 = ((5.389657888935705e-05*xa_(0) - 0.0010779315777871413*xa_(1)) - 0.10822560773924404*xa_(2)) + (-0.10822560773924404*xa_(5) + 1.0779585263011549*e0);
+        const Real dxn5 = (((5.389657888935705e-05*xa_(0)) - (0.0010779315777871413*xa_(1))) - (0.10822560773924404*xa_(2))) + ((-0.10822560773924404*xa_(5)) + (1.0779585263011549*e0));
         const Real xn5 = xa_(5) + dxn5;
-        const Real v = (((0.03100339508526721*r - 0.030626057173641728*xa_(0)) - 0.007546758232504372*xa_(1)) + (0.10238444750963066*xa_(2) - 0.009973799893814975*xa_(3))) + ((-0.009949421988688775*xa_(4) - 0.8976155524903693*xa_(5)) + (-1.119363618058865*e0 - 0.009925042864602511*u_));
+        const Real v = ((((0.03100339508526721*r) - (0.030626057173641728*xa_(0))) - (0.007546758232504372*xa_(1))) + ((0.10238444750963066*xa_(2)) - (0.009973799893814975*xa_(3)))) + (((-0.009949421988688775*xa_(4)) - (0.8976155524903693*xa_(5))) + ((-1.119363618058865*e0) - (0.009925042864602511*u_)));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (xn4 - xn4) + (xn5 - xn5);
@@ -94,28 +96,32 @@ public:
             faults_ |= FAULT_FORCE_LIMIT;
         }
         if (!(check == 0.0)) {
-            if (!finite(y) || !finite(r)) {
+            if ((finite(y) == 0) || (finite(r) == 0)) {
                 faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
-            return u_;
+            u = u_;  /* the last command stands */
+        } else {
+            if (u > 50.0) {
+                u = 50.0;
+                faults_ |= FAULT_SATURATED;
+            } else if (u < -50.0) {
+                u = -50.0;
+                faults_ |= FAULT_SATURATED;
+            } else {
+                /* within the limits */
+            }
+            xa_(0) = xn0;
+            xa_(1) = xn1;
+            xa_(2) = xn2;
+            xa_(3) = xn3;
+            xa_(4) = xn4;
+            xa_(5) = xn5;
+            u_ = u;  /* the observer predicts with the command actually applied */
         }
-        if (u > 50.0) {
-            u = 50.0;
-            faults_ |= FAULT_SATURATED;
-        } else if (u < -50.0) {
-            u = -50.0;
-            faults_ |= FAULT_SATURATED;
-        }
-        xa_(0) = xn0;
-        xa_(1) = xn1;
-        xa_(2) = xn2;
-        xa_(3) = xn3;
-        xa_(4) = xn4;
-        xa_(5) = xn5;
-        u_ = u;  /* the observer predicts with the command actually applied */
-        return u;
+        result = u;
+        return result;
     }
 
     unsigned faults() const { return faults_; }

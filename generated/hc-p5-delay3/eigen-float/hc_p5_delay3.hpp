@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: e43df913d65b938af41363ac4fc6b9a1c3332f65230392e1d39d0610c1ef6bb6
+ * content sha256: 7974ed78c75348f4623f04fde49731801f9c705bd1a90f98125e605576d22b05
  * end of banner
  */
 #ifndef HC_P5_DELAY3_HPP
@@ -58,35 +58,37 @@ public:
     void init(Real y0)
     {
         int i;
+        Real start = y0;
         faults_ = 0u;
-        if (!finite(y0)) {
-            y0 = 0.0f;
+        if (finite(y0) == 0) {
+            start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
         for (i = 0; i < NXA; ++i) {
             xa_(i) = 0.0f;
         }
-        xa_(0) = y0;
+        xa_(0) = start;
         u_ = 0.0f;
     }
 
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
+        Real result;
         /* predict, correct and control folded into one step from the old state, in delta form
          * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
          * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
         const Real e0 = y - xa_(0);
-        const Real dxn0 = ((-2.9049139e-05f*xa_(0) + 0.00058098277f*xa_(1)) + 0.05833136f*xa_(2)) + (0.05833136f*xa_(5) + 0.4190027f*e0);
+        const Real dxn0 = (((-2.9049139e-05f*xa_(0)) + (0.00058098277f*xa_(1))) + (0.05833136f*xa_(2))) + ((0.05833136f*xa_(5)) + (0.4190027f*e0));
         const Real xn0 = xa_(0) + dxn0;
-        const Real dxn1 = ((0.00016556488f*xa_(0) - 0.0033112974f*xa_(1)) + 0.46990508f*xa_(2)) + (0.46990508f*xa_(5) + 3.3113804f*e0);
+        const Real dxn1 = (((0.00016556488f*xa_(0)) - (0.0033112974f*xa_(1))) + (0.46990508f*xa_(2))) + ((0.46990508f*xa_(5)) + (3.3113804f*e0));
         const Real xn1 = xa_(1) + dxn1;
         const Real xn2 = xa_(3);
         const Real xn3 = xa_(4);
         const Real xn4 = u_;
-        const Real dxn5 = ((5.389658e-05f*xa_(0) - 0.0010779316f*xa_(1)) - 0.10822561f*xa_(2)) + (-0.10822561f*xa_(5) + 1.0779586f*e0);
+        const Real dxn5 = (((5.389658e-05f*xa_(0)) - (0.0010779316f*xa_(1))) - (0.10822561f*xa_(2))) + ((-0.10822561f*xa_(5)) + (1.0779586f*e0));
         const Real xn5 = xa_(5) + dxn5;
-        const Real v = (((0.031003395f*r - 0.030626057f*xa_(0)) - 0.0075467583f*xa_(1)) + (0.10238445f*xa_(2) - 0.0099738f*xa_(3))) + ((-0.009949422f*xa_(4) - 0.89761555f*xa_(5)) + (-1.1193637f*e0 - 0.009925043f*u_));
+        const Real v = ((((0.031003395f*r) - (0.030626057f*xa_(0))) - (0.0075467583f*xa_(1))) + ((0.10238445f*xa_(2)) - (0.0099738f*xa_(3)))) + (((-0.009949422f*xa_(4)) - (0.89761555f*xa_(5))) + ((-1.1193637f*e0) - (0.009925043f*u_)));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (xn4 - xn4) + (xn5 - xn5);
@@ -94,28 +96,32 @@ public:
             faults_ |= FAULT_FORCE_LIMIT;
         }
         if (!(check == 0.0f)) {
-            if (!finite(y) || !finite(r)) {
+            if ((finite(y) == 0) || (finite(r) == 0)) {
                 faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
-            return u_;
+            u = u_;  /* the last command stands */
+        } else {
+            if (u > 50.0f) {
+                u = 50.0f;
+                faults_ |= FAULT_SATURATED;
+            } else if (u < -50.0f) {
+                u = -50.0f;
+                faults_ |= FAULT_SATURATED;
+            } else {
+                /* within the limits */
+            }
+            xa_(0) = xn0;
+            xa_(1) = xn1;
+            xa_(2) = xn2;
+            xa_(3) = xn3;
+            xa_(4) = xn4;
+            xa_(5) = xn5;
+            u_ = u;  /* the observer predicts with the command actually applied */
         }
-        if (u > 50.0f) {
-            u = 50.0f;
-            faults_ |= FAULT_SATURATED;
-        } else if (u < -50.0f) {
-            u = -50.0f;
-            faults_ |= FAULT_SATURATED;
-        }
-        xa_(0) = xn0;
-        xa_(1) = xn1;
-        xa_(2) = xn2;
-        xa_(3) = xn3;
-        xa_(4) = xn4;
-        xa_(5) = xn5;
-        u_ = u;  /* the observer predicts with the command actually applied */
-        return u;
+        result = u;
+        return result;
     }
 
     unsigned faults() const { return faults_; }

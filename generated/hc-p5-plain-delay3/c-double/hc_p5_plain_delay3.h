@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 636c31e015a126be2940ba8bd3ae719eb0b2fd53bb45d224ede11cd7827c2e8a
+ * content sha256: 2e9aa98d615d9a4aa862ed5ffff2b9dce1229cf48ab20c09877a7949dc830619
  * end of banner
  */
 #ifndef HC_P5_PLAIN_DELAY3_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_PLAIN_DELAY3_NX 2             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_PLAIN_DELAY3_NXA 3            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_PLAIN_DELAY3_TS 0.001           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_PLAIN_DELAY3_SPEC_SHA256 "7e92e778dc0ea44485abe809f48cf1cdba88eb09636055747e07218422a709d7"
 
 /* Fault bits of hc_p5_plain_delay3_faults(); sticky from hc_p5_plain_delay3_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_PLAIN_DELAY3_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_PLAIN_DELAY3_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_PLAIN_DELAY3_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_PLAIN_DELAY3_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef double hc_p5_plain_delay3_real;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 563bdef1d18d9e799b49a896cd8e553cedd868622d32ae3448c58ebb5ff59122
+ * content sha256: ff7ceaf3d0b8411f5e6994a03a5d2e13566e5e0726cd6283b64055f3e7d2a4dd
  * end of banner
  */
 #ifndef HC_P5_TV_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_TV_NX 2             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_TV_NXA 3            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_TV_TS 0.001           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_TV_SPEC_SHA256 "d072da08aa43eaa1bf2f651261ad656200087e2163abe066a5d88d6673108c07"
 
 /* Fault bits of hc_p5_tv_faults(); sticky from hc_p5_tv_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_TV_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_TV_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_TV_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_TV_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef double hc_p5_tv_real;

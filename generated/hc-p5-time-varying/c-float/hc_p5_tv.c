@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 72e76c28b8b00a1b1330dee3b73e1e9517e73df14244c978ccae35bad3480f2c
+ * content sha256: c675423bb24d45a32d971fa27209916bf018ef625050d7abe2adcd1cf69daf13
  * end of banner
  */
 #include "hc_p5_tv.h"
@@ -23,15 +23,16 @@ static int hc_p5_tv_finite(hc_p5_tv_real v)
 void hc_p5_tv_init(hc_p5_tv_state *s, hc_p5_tv_real y0)
 {
     int i;
+    hc_p5_tv_real start = y0;
     s->faults = 0u;
-    if (!hc_p5_tv_finite(y0)) {
-        y0 = 0.0f;
+    if (hc_p5_tv_finite(y0) == 0) {
+        start = 0.0f;
         s->faults = HC_P5_TV_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < HC_P5_TV_NXA; ++i) {
         s->xa[i] = 0.0f;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->P[0] = 1.0f;
     s->P[1] = 0.0f;
     s->P[2] = 0.0f;
@@ -47,18 +48,19 @@ void hc_p5_tv_init(hc_p5_tv_state *s, hc_p5_tv_real y0)
 
 hc_p5_tv_real hc_p5_tv_step(hc_p5_tv_state *s, hc_p5_tv_real y, hc_p5_tv_real r)
 {
+    hc_p5_tv_real result;
     /* predict in delta form, x + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
-    if (s->gain_frozen) {
+    if (s->gain_frozen != 0u) {
         /* P reached an exact fixed point of eq. 35: its gain, without recomputing it */
         const hc_p5_tv_real w = s->xa[2] + s->u;
-        const hc_p5_tv_real dxp0 = (-4.999875e-05f*s->xa[0] + 0.000999975f*s->xa[1]) + 0.100398675f*w;
+        const hc_p5_tv_real dxp0 = ((-4.999875e-05f*s->xa[0]) + (0.000999975f*s->xa[1])) + (0.100398675f*w);
         const hc_p5_tv_real xp0 = s->xa[0] + dxp0;
-        const hc_p5_tv_real xp1 = s->xa[1] + 0.8023633f*w;
+        const hc_p5_tv_real xp1 = s->xa[1] + (0.8023633f*w);
         const hc_p5_tv_real e = y - xp0;
-        const hc_p5_tv_real xn0 = xp0 + s->K[0]*e;
-        const hc_p5_tv_real xn1 = xp1 + s->K[1]*e;
-        const hc_p5_tv_real xn2 = s->xa[2] + s->K[2]*e;
-        const hc_p5_tv_real v = (0.031003395f*r - 0.030576205f*xn0) + (-0.0085438015f*xn1 - xn2);
+        const hc_p5_tv_real xn0 = xp0 + (s->K[0]*e);
+        const hc_p5_tv_real xn1 = xp1 + (s->K[1]*e);
+        const hc_p5_tv_real xn2 = s->xa[2] + (s->K[2]*e);
+        const hc_p5_tv_real v = ((0.031003395f*r) - (0.030576205f*xn0)) + ((-0.0085438015f*xn1) - xn2);
         hc_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const hc_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -66,41 +68,44 @@ hc_p5_tv_real hc_p5_tv_step(hc_p5_tv_state *s, hc_p5_tv_real y, hc_p5_tv_real r)
             s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
         }
         if (!(check == 0.0f)) {
-            if (!hc_p5_tv_finite(y) || !hc_p5_tv_finite(r)) {
+            if ((hc_p5_tv_finite(y) == 0) || (hc_p5_tv_finite(r) == 0)) {
                 s->faults |= HC_P5_TV_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 s->faults |= HC_P5_TV_FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
-            return s->u;
+            u = s->u;  /* the last command stands */
+        } else {
+            if (u > 50.0f) {
+                u = 50.0f;
+                s->faults |= HC_P5_TV_FAULT_SATURATED;
+            } else if (u < -50.0f) {
+                u = -50.0f;
+                s->faults |= HC_P5_TV_FAULT_SATURATED;
+            } else {
+                /* within the limits */
+            }
+            s->xa[0] = xn0;
+            s->xa[1] = xn1;
+            s->xa[2] = xn2;
+            s->u = u;  /* the observer predicts with the command actually applied */
         }
-        if (u > 50.0f) {
-            u = 50.0f;
-            s->faults |= HC_P5_TV_FAULT_SATURATED;
-        } else if (u < -50.0f) {
-            u = -50.0f;
-            s->faults |= HC_P5_TV_FAULT_SATURATED;
-        }
-        s->xa[0] = xn0;
-        s->xa[1] = xn1;
-        s->xa[2] = xn2;
-        s->u = u;  /* the observer predicts with the command actually applied */
-        return u;
+        result = u;
     } else {
         /* eq. 35: P1 = Phi_a P Phi_a' + Q, K = P1 C_a' / (C_a P1 C_a' + R), P = P1 - K C_a P1 */
-        const hc_p5_tv_real dT0_0 = (-4.999875e-05f*s->P[0] + 0.000999975f*s->P[1]) + 0.100398675f*s->P[2];
+        const hc_p5_tv_real dT0_0 = ((-4.999875e-05f*s->P[0]) + (0.000999975f*s->P[1])) + (0.100398675f*s->P[2]);
         const hc_p5_tv_real T0_0 = s->P[0] + dT0_0;
-        const hc_p5_tv_real dT0_1 = (-4.999875e-05f*s->P[1] + 0.000999975f*s->P[3]) + 0.100398675f*s->P[4];
+        const hc_p5_tv_real dT0_1 = ((-4.999875e-05f*s->P[1]) + (0.000999975f*s->P[3])) + (0.100398675f*s->P[4]);
         const hc_p5_tv_real T0_1 = s->P[1] + dT0_1;
-        const hc_p5_tv_real dT0_2 = (-4.999875e-05f*s->P[2] + 0.000999975f*s->P[4]) + 0.100398675f*s->P[5];
+        const hc_p5_tv_real dT0_2 = ((-4.999875e-05f*s->P[2]) + (0.000999975f*s->P[4])) + (0.100398675f*s->P[5]);
         const hc_p5_tv_real T0_2 = s->P[2] + dT0_2;
-        const hc_p5_tv_real T1_1 = s->P[3] + 0.8023633f*s->P[4];
-        const hc_p5_tv_real T1_2 = s->P[4] + 0.8023633f*s->P[5];
+        const hc_p5_tv_real T1_1 = s->P[3] + (0.8023633f*s->P[4]);
+        const hc_p5_tv_real T1_2 = s->P[4] + (0.8023633f*s->P[5]);
         const hc_p5_tv_real T2_2 = s->P[5];
-        const hc_p5_tv_real dS0_0 = (-4.999875e-05f*T0_0 + 0.000999975f*T0_1) + (0.100398675f*T0_2 + 1e-06f);
+        const hc_p5_tv_real dS0_0 = ((-4.999875e-05f*T0_0) + (0.000999975f*T0_1)) + ((0.100398675f*T0_2) + 1e-06f);
         const hc_p5_tv_real S0_0 = T0_0 + dS0_0;
-        const hc_p5_tv_real S0_1 = T0_1 + 0.8023633f*T0_2;
+        const hc_p5_tv_real S0_1 = T0_1 + (0.8023633f*T0_2);
         const hc_p5_tv_real S0_2 = T0_2;
-        const hc_p5_tv_real dS1_1 = 0.8023633f*T1_2 + 1e-06f;
+        const hc_p5_tv_real dS1_1 = (0.8023633f*T1_2) + 1e-06f;
         const hc_p5_tv_real S1_1 = T1_1 + dS1_1;
         const hc_p5_tv_real S1_2 = T1_2;
         const hc_p5_tv_real S2_2 = T2_2 + 0.01f;
@@ -109,21 +114,21 @@ hc_p5_tv_real hc_p5_tv_step(hc_p5_tv_state *s, hc_p5_tv_real y, hc_p5_tv_real r)
         const hc_p5_tv_real K0 = S0_0*den_inv;
         const hc_p5_tv_real K1 = S0_1*den_inv;
         const hc_p5_tv_real K2 = S0_2*den_inv;
-        const hc_p5_tv_real Pn0_0 = S0_0 - K0*S0_0;
-        const hc_p5_tv_real Pn0_1 = S0_1 - K0*S0_1;
-        const hc_p5_tv_real Pn0_2 = S0_2 - K0*S0_2;
-        const hc_p5_tv_real Pn1_1 = S1_1 - K1*S0_1;
-        const hc_p5_tv_real Pn1_2 = S1_2 - K1*S0_2;
-        const hc_p5_tv_real Pn2_2 = S2_2 - K2*S0_2;
+        const hc_p5_tv_real Pn0_0 = S0_0 - (K0*S0_0);
+        const hc_p5_tv_real Pn0_1 = S0_1 - (K0*S0_1);
+        const hc_p5_tv_real Pn0_2 = S0_2 - (K0*S0_2);
+        const hc_p5_tv_real Pn1_1 = S1_1 - (K1*S0_1);
+        const hc_p5_tv_real Pn1_2 = S1_2 - (K1*S0_2);
+        const hc_p5_tv_real Pn2_2 = S2_2 - (K2*S0_2);
         const hc_p5_tv_real w = s->xa[2] + s->u;
-        const hc_p5_tv_real dxp0 = (-4.999875e-05f*s->xa[0] + 0.000999975f*s->xa[1]) + 0.100398675f*w;
+        const hc_p5_tv_real dxp0 = ((-4.999875e-05f*s->xa[0]) + (0.000999975f*s->xa[1])) + (0.100398675f*w);
         const hc_p5_tv_real xp0 = s->xa[0] + dxp0;
-        const hc_p5_tv_real xp1 = s->xa[1] + 0.8023633f*w;
+        const hc_p5_tv_real xp1 = s->xa[1] + (0.8023633f*w);
         const hc_p5_tv_real e = y - xp0;
-        const hc_p5_tv_real xn0 = xp0 + K0*e;
-        const hc_p5_tv_real xn1 = xp1 + K1*e;
-        const hc_p5_tv_real xn2 = s->xa[2] + K2*e;
-        const hc_p5_tv_real v = (0.031003395f*r - 0.030576205f*xn0) + (-0.0085438015f*xn1 - xn2);
+        const hc_p5_tv_real xn0 = xp0 + (K0*e);
+        const hc_p5_tv_real xn1 = xp1 + (K1*e);
+        const hc_p5_tv_real xn2 = s->xa[2] + (K2*e);
+        const hc_p5_tv_real v = ((0.031003395f*r) - (0.030576205f*xn0)) + ((-0.0085438015f*xn1) - xn2);
         hc_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const hc_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -131,42 +136,50 @@ hc_p5_tv_real hc_p5_tv_step(hc_p5_tv_state *s, hc_p5_tv_real y, hc_p5_tv_real r)
             s->faults |= HC_P5_TV_FAULT_FORCE_LIMIT;
         }
         if (!(check == 0.0f)) {
-            if (!hc_p5_tv_finite(y) || !hc_p5_tv_finite(r)) {
+            if ((hc_p5_tv_finite(y) == 0) || (hc_p5_tv_finite(r) == 0)) {
                 s->faults |= HC_P5_TV_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 s->faults |= HC_P5_TV_FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
-            return s->u;
+            u = s->u;  /* the last command stands */
+        } else {
+            if (u > 50.0f) {
+                u = 50.0f;
+                s->faults |= HC_P5_TV_FAULT_SATURATED;
+            } else if (u < -50.0f) {
+                u = -50.0f;
+                s->faults |= HC_P5_TV_FAULT_SATURATED;
+            } else {
+                /* within the limits */
+            }
+            s->xa[0] = xn0;
+            s->xa[1] = xn1;
+            s->xa[2] = xn2;
+            /* an exact fixed point of eq. 35 freezes the gain from the next sample on */
+            if ((s->P[0] == Pn0_0) &&
+                (s->P[1] == Pn0_1) &&
+                (s->P[2] == Pn0_2) &&
+                (s->P[3] == Pn1_1) &&
+                (s->P[4] == Pn1_2) &&
+                (s->P[5] == Pn2_2)) {
+                s->gain_frozen = 1u;
+            } else {
+                s->gain_frozen = 0u;
+            }
+            s->P[0] = Pn0_0;
+            s->P[1] = Pn0_1;
+            s->P[2] = Pn0_2;
+            s->P[3] = Pn1_1;
+            s->P[4] = Pn1_2;
+            s->P[5] = Pn2_2;
+            s->K[0] = K0;
+            s->K[1] = K1;
+            s->K[2] = K2;
+            s->u = u;  /* the observer predicts with the command actually applied */
         }
-        if (u > 50.0f) {
-            u = 50.0f;
-            s->faults |= HC_P5_TV_FAULT_SATURATED;
-        } else if (u < -50.0f) {
-            u = -50.0f;
-            s->faults |= HC_P5_TV_FAULT_SATURATED;
-        }
-        s->xa[0] = xn0;
-        s->xa[1] = xn1;
-        s->xa[2] = xn2;
-        /* an exact fixed point of eq. 35 freezes the gain from the next sample on */
-        s->gain_frozen = (unsigned)((s->P[0] == Pn0_0) &&
-            (s->P[1] == Pn0_1) &&
-            (s->P[2] == Pn0_2) &&
-            (s->P[3] == Pn1_1) &&
-            (s->P[4] == Pn1_2) &&
-            (s->P[5] == Pn2_2));
-        s->P[0] = Pn0_0;
-        s->P[1] = Pn0_1;
-        s->P[2] = Pn0_2;
-        s->P[3] = Pn1_1;
-        s->P[4] = Pn1_2;
-        s->P[5] = Pn2_2;
-        s->K[0] = K0;
-        s->K[1] = K1;
-        s->K[2] = K2;
-        s->u = u;  /* the observer predicts with the command actually applied */
-        return u;
+        result = u;
     }
+    return result;
 }
 
 unsigned hc_p5_tv_faults(const hc_p5_tv_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: cd802058adbfcc1398bb292c04c367eb1bc7b7e150eb7a4ca846816477faf74b
+ * content sha256: 14a865696701a0914a4bfba51f3dc825068bb0a57709a548a0de7a312bf20bce
  * end of banner
  */
 #ifndef HC_P5_TV_HPP
@@ -58,15 +58,16 @@ public:
     void init(Real y0)
     {
         int i;
+        Real start = y0;
         faults_ = 0u;
-        if (!finite(y0)) {
-            y0 = 0.0f;
+        if (finite(y0) == 0) {
+            start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
         for (i = 0; i < NXA; ++i) {
             xa_(i) = 0.0f;
         }
-        xa_(0) = y0;
+        xa_(0) = start;
         P_(0) = 1.0f;
         P_(1) = 0.0f;
         P_(2) = 0.0f;
@@ -83,18 +84,19 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
+        Real result;
         /* predict in delta form, x + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
-        if (gain_frozen_) {
+        if (gain_frozen_ != 0u) {
             /* P reached an exact fixed point of eq. 35: its gain, without recomputing it */
             const Real w = xa_(2) + u_;
-            const Real dxp0 = (-4.999875e-05f*xa_(0) + 0.000999975f*xa_(1)) + 0.100398675f*w;
+            const Real dxp0 = ((-4.999875e-05f*xa_(0)) + (0.000999975f*xa_(1))) + (0.100398675f*w);
             const Real xp0 = xa_(0) + dxp0;
-            const Real xp1 = xa_(1) + 0.8023633f*w;
+            const Real xp1 = xa_(1) + (0.8023633f*w);
             const Real e = y - xp0;
-            const Real xn0 = xp0 + K_(0)*e;
-            const Real xn1 = xp1 + K_(1)*e;
-            const Real xn2 = xa_(2) + K_(2)*e;
-            const Real v = (0.031003395f*r - 0.030576205f*xn0) + (-0.0085438015f*xn1 - xn2);
+            const Real xn0 = xp0 + (K_(0)*e);
+            const Real xn1 = xp1 + (K_(1)*e);
+            const Real xn2 = xa_(2) + (K_(2)*e);
+            const Real v = ((0.031003395f*r) - (0.030576205f*xn0)) + ((-0.0085438015f*xn1) - xn2);
             Real u = v;
             /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
             const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -102,41 +104,44 @@ public:
                 faults_ |= FAULT_FORCE_LIMIT;
             }
             if (!(check == 0.0f)) {
-                if (!finite(y) || !finite(r)) {
+                if ((finite(y) == 0) || (finite(r) == 0)) {
                     faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
                 } else {
                     faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
                 }
-                return u_;
+                u = u_;  /* the last command stands */
+            } else {
+                if (u > 50.0f) {
+                    u = 50.0f;
+                    faults_ |= FAULT_SATURATED;
+                } else if (u < -50.0f) {
+                    u = -50.0f;
+                    faults_ |= FAULT_SATURATED;
+                } else {
+                    /* within the limits */
+                }
+                xa_(0) = xn0;
+                xa_(1) = xn1;
+                xa_(2) = xn2;
+                u_ = u;  /* the observer predicts with the command actually applied */
             }
-            if (u > 50.0f) {
-                u = 50.0f;
-                faults_ |= FAULT_SATURATED;
-            } else if (u < -50.0f) {
-                u = -50.0f;
-                faults_ |= FAULT_SATURATED;
-            }
-            xa_(0) = xn0;
-            xa_(1) = xn1;
-            xa_(2) = xn2;
-            u_ = u;  /* the observer predicts with the command actually applied */
-            return u;
+            result = u;
         } else {
             /* eq. 35: P1 = Phi_a P Phi_a' + Q, K = P1 C_a' / (C_a P1 C_a' + R), P = P1 - K C_a P1 */
-            const Real dT0_0 = (-4.999875e-05f*P_(0) + 0.000999975f*P_(1)) + 0.100398675f*P_(2);
+            const Real dT0_0 = ((-4.999875e-05f*P_(0)) + (0.000999975f*P_(1))) + (0.100398675f*P_(2));
             const Real T0_0 = P_(0) + dT0_0;
-            const Real dT0_1 = (-4.999875e-05f*P_(1) + 0.000999975f*P_(3)) + 0.100398675f*P_(4);
+            const Real dT0_1 = ((-4.999875e-05f*P_(1)) + (0.000999975f*P_(3))) + (0.100398675f*P_(4));
             const Real T0_1 = P_(1) + dT0_1;
-            const Real dT0_2 = (-4.999875e-05f*P_(2) + 0.000999975f*P_(4)) + 0.100398675f*P_(5);
+            const Real dT0_2 = ((-4.999875e-05f*P_(2)) + (0.000999975f*P_(4))) + (0.100398675f*P_(5));
             const Real T0_2 = P_(2) + dT0_2;
-            const Real T1_1 = P_(3) + 0.8023633f*P_(4);
-            const Real T1_2 = P_(4) + 0.8023633f*P_(5);
+            const Real T1_1 = P_(3) + (0.8023633f*P_(4));
+            const Real T1_2 = P_(4) + (0.8023633f*P_(5));
             const Real T2_2 = P_(5);
-            const Real dS0_0 = (-4.999875e-05f*T0_0 + 0.000999975f*T0_1) + (0.100398675f*T0_2 + 1e-06f);
+            const Real dS0_0 = ((-4.999875e-05f*T0_0) + (0.000999975f*T0_1)) + ((0.100398675f*T0_2) + 1e-06f);
             const Real S0_0 = T0_0 + dS0_0;
-            const Real S0_1 = T0_1 + 0.8023633f*T0_2;
+            const Real S0_1 = T0_1 + (0.8023633f*T0_2);
             const Real S0_2 = T0_2;
-            const Real dS1_1 = 0.8023633f*T1_2 + 1e-06f;
+            const Real dS1_1 = (0.8023633f*T1_2) + 1e-06f;
             const Real S1_1 = T1_1 + dS1_1;
             const Real S1_2 = T1_2;
             const Real S2_2 = T2_2 + 0.01f;
@@ -145,21 +150,21 @@ public:
             const Real K0 = S0_0*den_inv;
             const Real K1 = S0_1*den_inv;
             const Real K2 = S0_2*den_inv;
-            const Real Pn0_0 = S0_0 - K0*S0_0;
-            const Real Pn0_1 = S0_1 - K0*S0_1;
-            const Real Pn0_2 = S0_2 - K0*S0_2;
-            const Real Pn1_1 = S1_1 - K1*S0_1;
-            const Real Pn1_2 = S1_2 - K1*S0_2;
-            const Real Pn2_2 = S2_2 - K2*S0_2;
+            const Real Pn0_0 = S0_0 - (K0*S0_0);
+            const Real Pn0_1 = S0_1 - (K0*S0_1);
+            const Real Pn0_2 = S0_2 - (K0*S0_2);
+            const Real Pn1_1 = S1_1 - (K1*S0_1);
+            const Real Pn1_2 = S1_2 - (K1*S0_2);
+            const Real Pn2_2 = S2_2 - (K2*S0_2);
             const Real w = xa_(2) + u_;
-            const Real dxp0 = (-4.999875e-05f*xa_(0) + 0.000999975f*xa_(1)) + 0.100398675f*w;
+            const Real dxp0 = ((-4.999875e-05f*xa_(0)) + (0.000999975f*xa_(1))) + (0.100398675f*w);
             const Real xp0 = xa_(0) + dxp0;
-            const Real xp1 = xa_(1) + 0.8023633f*w;
+            const Real xp1 = xa_(1) + (0.8023633f*w);
             const Real e = y - xp0;
-            const Real xn0 = xp0 + K0*e;
-            const Real xn1 = xp1 + K1*e;
-            const Real xn2 = xa_(2) + K2*e;
-            const Real v = (0.031003395f*r - 0.030576205f*xn0) + (-0.0085438015f*xn1 - xn2);
+            const Real xn0 = xp0 + (K0*e);
+            const Real xn1 = xp1 + (K1*e);
+            const Real xn2 = xa_(2) + (K2*e);
+            const Real v = ((0.031003395f*r) - (0.030576205f*xn0)) + ((-0.0085438015f*xn1) - xn2);
             Real u = v;
             /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
             const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -167,42 +172,50 @@ public:
                 faults_ |= FAULT_FORCE_LIMIT;
             }
             if (!(check == 0.0f)) {
-                if (!finite(y) || !finite(r)) {
+                if ((finite(y) == 0) || (finite(r) == 0)) {
                     faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
                 } else {
                     faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
                 }
-                return u_;
+                u = u_;  /* the last command stands */
+            } else {
+                if (u > 50.0f) {
+                    u = 50.0f;
+                    faults_ |= FAULT_SATURATED;
+                } else if (u < -50.0f) {
+                    u = -50.0f;
+                    faults_ |= FAULT_SATURATED;
+                } else {
+                    /* within the limits */
+                }
+                xa_(0) = xn0;
+                xa_(1) = xn1;
+                xa_(2) = xn2;
+                /* an exact fixed point of eq. 35 freezes the gain from the next sample on */
+                if ((P_(0) == Pn0_0) &&
+                    (P_(1) == Pn0_1) &&
+                    (P_(2) == Pn0_2) &&
+                    (P_(3) == Pn1_1) &&
+                    (P_(4) == Pn1_2) &&
+                    (P_(5) == Pn2_2)) {
+                    gain_frozen_ = 1u;
+                } else {
+                    gain_frozen_ = 0u;
+                }
+                P_(0) = Pn0_0;
+                P_(1) = Pn0_1;
+                P_(2) = Pn0_2;
+                P_(3) = Pn1_1;
+                P_(4) = Pn1_2;
+                P_(5) = Pn2_2;
+                K_(0) = K0;
+                K_(1) = K1;
+                K_(2) = K2;
+                u_ = u;  /* the observer predicts with the command actually applied */
             }
-            if (u > 50.0f) {
-                u = 50.0f;
-                faults_ |= FAULT_SATURATED;
-            } else if (u < -50.0f) {
-                u = -50.0f;
-                faults_ |= FAULT_SATURATED;
-            }
-            xa_(0) = xn0;
-            xa_(1) = xn1;
-            xa_(2) = xn2;
-            /* an exact fixed point of eq. 35 freezes the gain from the next sample on */
-            gain_frozen_ = (unsigned)((P_(0) == Pn0_0) &&
-                (P_(1) == Pn0_1) &&
-                (P_(2) == Pn0_2) &&
-                (P_(3) == Pn1_1) &&
-                (P_(4) == Pn1_2) &&
-                (P_(5) == Pn2_2));
-            P_(0) = Pn0_0;
-            P_(1) = Pn0_1;
-            P_(2) = Pn0_2;
-            P_(3) = Pn1_1;
-            P_(4) = Pn1_2;
-            P_(5) = Pn2_2;
-            K_(0) = K0;
-            K_(1) = K1;
-            K_(2) = K2;
-            u_ = u;  /* the observer predicts with the command actually applied */
-            return u;
+            result = u;
         }
+        return result;
     }
 
     unsigned faults() const { return faults_; }

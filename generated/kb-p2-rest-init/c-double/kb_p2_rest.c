@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: f90fc7164cb30cb8eede7623a183d62a6e3bd1e0d38b2146e5dac47da3e818ee
+ * content sha256: 05d46a7305586d4685295f803dee55b122793e9c2ddd02399928b67546d51e57
  * end of banner
  */
 #include "kb_p2_rest.h"
@@ -23,36 +23,38 @@ static int kb_p2_rest_finite(kb_p2_rest_real v)
 void kb_p2_rest_init(kb_p2_rest_state *s, kb_p2_rest_real y0)
 {
     int i;
+    kb_p2_rest_real start = y0;
     s->faults = 0u;
-    if (!kb_p2_rest_finite(y0)) {
-        y0 = 0.0;
+    if (kb_p2_rest_finite(y0) == 0) {
+        start = 0.0;
         s->faults = KB_P2_REST_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < KB_P2_REST_NXA; ++i) {
         s->xa[i] = 0.0;
     }
-    s->xa[0] = y0;
-    s->xa[1] = 19.28076923076923*y0;  /* observer.initial_state: rest */
-    s->xa[2] = 0.9615384615384617*y0;  /* observer.initial_state: rest */
+    s->xa[0] = start;
+    s->xa[1] = 19.28076923076923*start;  /* observer.initial_state: rest */
+    s->xa[2] = 0.9615384615384617*start;  /* observer.initial_state: rest */
     s->u = 0.0;
 }
 
 kb_p2_rest_real kb_p2_rest_step(kb_p2_rest_state *s, kb_p2_rest_real y, kb_p2_rest_real r)
 {
+    kb_p2_rest_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const kb_p2_rest_real w = s->xa[3] + s->u;
     const kb_p2_rest_real e0 = y - s->xa[0];
-    const kb_p2_rest_real dxn0 = ((-0.014001796531609467*s->xa[0] + 0.0007261871201129366*s->xa[1]) + 3.642603692422012e-07*s->xa[2]) + (0.001100713275771886*w + 0.26678954283032313*e0);
+    const kb_p2_rest_real dxn0 = (((-0.014001796531609467*s->xa[0]) + (0.0007261871201129366*s->xa[1])) + (3.642603692422012e-07*s->xa[2])) + ((0.001100713275771886*w) + (0.26678954283032313*e0));
     const kb_p2_rest_real xn0 = s->xa[0] + dxn0;
-    const kb_p2_rest_real dxn1 = ((0.8844694237656271*s->xa[0] - 0.045921861464202546*s->xa[1]) + 0.0009769653639368839*s->xa[2]) + (2.9542026606502843*w + 46.365513591950105*e0);
+    const kb_p2_rest_real dxn1 = (((0.8844694237656271*s->xa[0]) - (0.045921861464202546*s->xa[1])) + (0.0009769653639368839*s->xa[2])) + ((2.9542026606502843*w) + (46.365513591950105*e0));
     const kb_p2_rest_real xn1 = s->xa[1] + dxn1;
-    const kb_p2_rest_real dxn2 = ((3.5011511445477224*s->xa[0] - 0.1815831890571667*s->xa[1]) - 9.108335532562641e-05*s->xa[2]) + (11.956497263545437*w + 183.3393754521938*e0);
+    const kb_p2_rest_real dxn2 = (((3.5011511445477224*s->xa[0]) - (0.1815831890571667*s->xa[1])) - (9.108335532562641e-05*s->xa[2])) + ((11.956497263545437*w) + (183.3393754521938*e0));
     const kb_p2_rest_real xn2 = s->xa[2] + dxn2;
-    const kb_p2_rest_real dxn3 = ((0.02312514342912405*s->xa[0] - 0.0011993590444685505*s->xa[1]) - 6.016066056420063e-07*s->xa[2]) + (-0.0018179204589284198*w + 1.2109586757316917*e0);
+    const kb_p2_rest_real dxn3 = (((0.02312514342912405*s->xa[0]) - (0.0011993590444685505*s->xa[1])) - (6.016066056420063e-07*s->xa[2])) + ((-0.0018179204589284198*w) + (1.2109586757316917*e0));
     const kb_p2_rest_real xn3 = s->xa[3] + dxn3;
-    const kb_p2_rest_real v = ((0.003278793342684177*r - 0.0803028534355941*s->xa[0]) + (0.0040095003208894696*s->xa[1] - 0.0002934779378490709*s->xa[2])) + ((-s->xa[3] - 1.1452468188664904*e0) + 0.006870139703407678*w);
+    const kb_p2_rest_real v = (((0.003278793342684177*r) - (0.0803028534355941*s->xa[0])) + ((0.0040095003208894696*s->xa[1]) - (0.0002934779378490709*s->xa[2]))) + ((-s->xa[3] - (1.1452468188664904*e0)) + (0.006870139703407678*w));
     kb_p2_rest_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const kb_p2_rest_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
@@ -60,26 +62,30 @@ kb_p2_rest_real kb_p2_rest_step(kb_p2_rest_state *s, kb_p2_rest_real y, kb_p2_re
         s->faults |= KB_P2_REST_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0)) {
-        if (!kb_p2_rest_finite(y) || !kb_p2_rest_finite(r)) {
+        if ((kb_p2_rest_finite(y) == 0) || (kb_p2_rest_finite(r) == 0)) {
             s->faults |= KB_P2_REST_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= KB_P2_REST_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0) {
+            u = 50.0;
+            s->faults |= KB_P2_REST_FAULT_SATURATED;
+        } else if (u < -50.0) {
+            u = -50.0;
+            s->faults |= KB_P2_REST_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->xa[3] = xn3;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0) {
-        u = 50.0;
-        s->faults |= KB_P2_REST_FAULT_SATURATED;
-    } else if (u < -50.0) {
-        u = -50.0;
-        s->faults |= KB_P2_REST_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->xa[3] = xn3;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned kb_p2_rest_faults(const kb_p2_rest_state *s)

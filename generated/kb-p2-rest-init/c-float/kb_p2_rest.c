@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 81ee7076204a6e03270a0ec6cbcb8a5fc231022dfd1da851bbaf7410623068ab
+ * content sha256: e686abf70414dc3863b68a1dc37424f58988cc2907b3bda212cded156d2e3df3
  * end of banner
  */
 #include "kb_p2_rest.h"
@@ -23,36 +23,38 @@ static int kb_p2_rest_finite(kb_p2_rest_real v)
 void kb_p2_rest_init(kb_p2_rest_state *s, kb_p2_rest_real y0)
 {
     int i;
+    kb_p2_rest_real start = y0;
     s->faults = 0u;
-    if (!kb_p2_rest_finite(y0)) {
-        y0 = 0.0f;
+    if (kb_p2_rest_finite(y0) == 0) {
+        start = 0.0f;
         s->faults = KB_P2_REST_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < KB_P2_REST_NXA; ++i) {
         s->xa[i] = 0.0f;
     }
-    s->xa[0] = y0;
-    s->xa[1] = 19.28077f*y0;  /* observer.initial_state: rest */
-    s->xa[2] = 0.96153843f*y0;  /* observer.initial_state: rest */
+    s->xa[0] = start;
+    s->xa[1] = 19.28077f*start;  /* observer.initial_state: rest */
+    s->xa[2] = 0.96153843f*start;  /* observer.initial_state: rest */
     s->u = 0.0f;
 }
 
 kb_p2_rest_real kb_p2_rest_step(kb_p2_rest_state *s, kb_p2_rest_real y, kb_p2_rest_real r)
 {
+    kb_p2_rest_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const kb_p2_rest_real w = s->xa[3] + s->u;
     const kb_p2_rest_real e0 = y - s->xa[0];
-    const kb_p2_rest_real dxn0 = ((-0.014001797f*s->xa[0] + 0.00072618714f*s->xa[1]) + 3.6426036e-07f*s->xa[2]) + (0.0011007133f*w + 0.26678956f*e0);
+    const kb_p2_rest_real dxn0 = (((-0.014001797f*s->xa[0]) + (0.00072618714f*s->xa[1])) + (3.6426036e-07f*s->xa[2])) + ((0.0011007133f*w) + (0.26678956f*e0));
     const kb_p2_rest_real xn0 = s->xa[0] + dxn0;
-    const kb_p2_rest_real dxn1 = ((0.88446945f*s->xa[0] - 0.045921862f*s->xa[1]) + 0.0009769654f*s->xa[2]) + (2.9542027f*w + 46.365513f*e0);
+    const kb_p2_rest_real dxn1 = (((0.88446945f*s->xa[0]) - (0.045921862f*s->xa[1])) + (0.0009769654f*s->xa[2])) + ((2.9542027f*w) + (46.365513f*e0));
     const kb_p2_rest_real xn1 = s->xa[1] + dxn1;
-    const kb_p2_rest_real dxn2 = ((3.501151f*s->xa[0] - 0.1815832f*s->xa[1]) - 9.1083355e-05f*s->xa[2]) + (11.956497f*w + 183.33937f*e0);
+    const kb_p2_rest_real dxn2 = (((3.501151f*s->xa[0]) - (0.1815832f*s->xa[1])) - (9.1083355e-05f*s->xa[2])) + ((11.956497f*w) + (183.33937f*e0));
     const kb_p2_rest_real xn2 = s->xa[2] + dxn2;
-    const kb_p2_rest_real dxn3 = ((0.023125144f*s->xa[0] - 0.0011993591f*s->xa[1]) - 6.016066e-07f*s->xa[2]) + (-0.0018179205f*w + 1.2109587f*e0);
+    const kb_p2_rest_real dxn3 = (((0.023125144f*s->xa[0]) - (0.0011993591f*s->xa[1])) - (6.016066e-07f*s->xa[2])) + ((-0.0018179205f*w) + (1.2109587f*e0));
     const kb_p2_rest_real xn3 = s->xa[3] + dxn3;
-    const kb_p2_rest_real v = ((0.0032787933f*r - 0.08030286f*s->xa[0]) + (0.0040095f*s->xa[1] - 0.00029347793f*s->xa[2])) + ((-s->xa[3] - 1.1452469f*e0) + 0.00687014f*w);
+    const kb_p2_rest_real v = (((0.0032787933f*r) - (0.08030286f*s->xa[0])) + ((0.0040095f*s->xa[1]) - (0.00029347793f*s->xa[2]))) + ((-s->xa[3] - (1.1452469f*e0)) + (0.00687014f*w));
     kb_p2_rest_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const kb_p2_rest_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
@@ -60,26 +62,30 @@ kb_p2_rest_real kb_p2_rest_step(kb_p2_rest_state *s, kb_p2_rest_real y, kb_p2_re
         s->faults |= KB_P2_REST_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0f)) {
-        if (!kb_p2_rest_finite(y) || !kb_p2_rest_finite(r)) {
+        if ((kb_p2_rest_finite(y) == 0) || (kb_p2_rest_finite(r) == 0)) {
             s->faults |= KB_P2_REST_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= KB_P2_REST_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0f) {
+            u = 50.0f;
+            s->faults |= KB_P2_REST_FAULT_SATURATED;
+        } else if (u < -50.0f) {
+            u = -50.0f;
+            s->faults |= KB_P2_REST_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->xa[3] = xn3;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0f) {
-        u = 50.0f;
-        s->faults |= KB_P2_REST_FAULT_SATURATED;
-    } else if (u < -50.0f) {
-        u = -50.0f;
-        s->faults |= KB_P2_REST_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->xa[3] = xn3;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned kb_p2_rest_faults(const kb_p2_rest_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 16765b4c436116e3758ed8cce77308503f22e028b28385da52eb3c9d3d1bd497
+ * content sha256: 93e1379cdb04377a1a7c8b52754dc2e5c884066bc8eb6d067a997d0895191f22
  * end of banner
  */
 #ifndef KB_P2_REST_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P2_REST_NX 3             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P2_REST_NXA 4            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P2_REST_TS 0.001f           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P2_REST_SPEC_SHA256 "ddff33ae4245ea12a2cd906b253310f09591eacac4962dab40c50c55bf8d977f"
 
 /* Fault bits of kb_p2_rest_faults(); sticky from kb_p2_rest_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P2_REST_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P2_REST_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P2_REST_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P2_REST_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef float kb_p2_rest_real;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: c633b665ec9b5669aa4797ce41c5609fe61b928ef8aaadc638930c621a789975
+ * content sha256: c3c97dc70c604fc87e144b52387614977f7c66651586efaf1cc14438ec6781b4
  * end of banner
  */
 #include "kb_p5_tv.h"
@@ -23,15 +23,16 @@ static int kb_p5_tv_finite(kb_p5_tv_real v)
 void kb_p5_tv_init(kb_p5_tv_state *s, kb_p5_tv_real y0)
 {
     int i;
+    kb_p5_tv_real start = y0;
     s->faults = 0u;
-    if (!kb_p5_tv_finite(y0)) {
-        y0 = 0.0;
+    if (kb_p5_tv_finite(y0) == 0) {
+        start = 0.0;
         s->faults = KB_P5_TV_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < KB_P5_TV_NXA; ++i) {
         s->xa[i] = 0.0;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->P[0] = 1.0;
     s->P[1] = 0.0;
     s->P[2] = 0.0;
@@ -51,21 +52,22 @@ void kb_p5_tv_init(kb_p5_tv_state *s, kb_p5_tv_real y0)
 
 kb_p5_tv_real kb_p5_tv_step(kb_p5_tv_state *s, kb_p5_tv_real y, kb_p5_tv_real r)
 {
+    kb_p5_tv_real result;
     /* predict in delta form, x + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
-    if (s->gain_frozen) {
+    if (s->gain_frozen != 0u) {
         /* P reached an exact fixed point of eq. 35: its gain, without recomputing it */
         const kb_p5_tv_real w = s->xa[3] + s->u;
-        const kb_p5_tv_real dxp0 = (-0.01909655869565595*s->xa[0] + 0.0009904211171730263*s->xa[1]) + (4.968019286690361e-07*s->xa[2] + 0.0015012241915109007*w);
+        const kb_p5_tv_real dxp0 = ((-0.01909655869565595*s->xa[0]) + (0.0009904211171730263*s->xa[1])) + ((4.968019286690361e-07*s->xa[2]) + (0.0015012241915109007*w));
         const kb_p5_tv_real xp0 = s->xa[0] + dxp0;
-        const kb_p5_tv_real dxp1 = (-0.0009523279972817562*s->xa[0] - 4.776941621817656e-07*s->xa[1]) + (0.000999999840513095*s->xa[2] + 3.0238076913063474*w);
+        const kb_p5_tv_real dxp1 = ((-0.0009523279972817562*s->xa[0]) - (4.776941621817656e-07*s->xa[1])) + ((0.000999999840513095*s->xa[2]) + (3.0238076913063474*w));
         const kb_p5_tv_real xp1 = s->xa[1] + dxp1;
-        const kb_p5_tv_real xp2 = s->xa[2] + 12.23173076923077*w;
+        const kb_p5_tv_real xp2 = s->xa[2] + (12.23173076923077*w);
         const kb_p5_tv_real e = y - xp0;
-        const kb_p5_tv_real xn0 = xp0 + s->K[0]*e;
-        const kb_p5_tv_real xn1 = xp1 + s->K[1]*e;
-        const kb_p5_tv_real xn2 = xp2 + s->K[2]*e;
-        const kb_p5_tv_real xn3 = s->xa[3] + s->K[3]*e;
-        const kb_p5_tv_real v = ((0.05069723090627268*r + 0.025263089833038217*xn0) - 0.0039244481039675755*xn1) + (-0.0003057001881251991*xn2 - xn3);
+        const kb_p5_tv_real xn0 = xp0 + (s->K[0]*e);
+        const kb_p5_tv_real xn1 = xp1 + (s->K[1]*e);
+        const kb_p5_tv_real xn2 = xp2 + (s->K[2]*e);
+        const kb_p5_tv_real xn3 = s->xa[3] + (s->K[3]*e);
+        const kb_p5_tv_real v = (((0.05069723090627268*r) + (0.025263089833038217*xn0)) - (0.0039244481039675755*xn1)) + ((-0.0003057001881251991*xn2) - xn3);
         kb_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const kb_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
@@ -73,58 +75,61 @@ kb_p5_tv_real kb_p5_tv_step(kb_p5_tv_state *s, kb_p5_tv_real y, kb_p5_tv_real r)
             s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
         }
         if (!(check == 0.0)) {
-            if (!kb_p5_tv_finite(y) || !kb_p5_tv_finite(r)) {
+            if ((kb_p5_tv_finite(y) == 0) || (kb_p5_tv_finite(r) == 0)) {
                 s->faults |= KB_P5_TV_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 s->faults |= KB_P5_TV_FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
-            return s->u;
+            u = s->u;  /* the last command stands */
+        } else {
+            if (u > 50.0) {
+                u = 50.0;
+                s->faults |= KB_P5_TV_FAULT_SATURATED;
+            } else if (u < -50.0) {
+                u = -50.0;
+                s->faults |= KB_P5_TV_FAULT_SATURATED;
+            } else {
+                /* within the limits */
+            }
+            s->xa[0] = xn0;
+            s->xa[1] = xn1;
+            s->xa[2] = xn2;
+            s->xa[3] = xn3;
+            s->u = u;  /* the observer predicts with the command actually applied */
         }
-        if (u > 50.0) {
-            u = 50.0;
-            s->faults |= KB_P5_TV_FAULT_SATURATED;
-        } else if (u < -50.0) {
-            u = -50.0;
-            s->faults |= KB_P5_TV_FAULT_SATURATED;
-        }
-        s->xa[0] = xn0;
-        s->xa[1] = xn1;
-        s->xa[2] = xn2;
-        s->xa[3] = xn3;
-        s->u = u;  /* the observer predicts with the command actually applied */
-        return u;
+        result = u;
     } else {
         /* eq. 35: P1 = Phi_a P Phi_a' + Q, K = P1 C_a' / (C_a P1 C_a' + R), P = P1 - K C_a P1 */
-        const kb_p5_tv_real dT0_0 = (-0.01909655869565595*s->P[0] + 0.0009904211171730263*s->P[1]) + (4.968019286690361e-07*s->P[2] + 0.0015012241915109007*s->P[3]);
+        const kb_p5_tv_real dT0_0 = ((-0.01909655869565595*s->P[0]) + (0.0009904211171730263*s->P[1])) + ((4.968019286690361e-07*s->P[2]) + (0.0015012241915109007*s->P[3]));
         const kb_p5_tv_real T0_0 = s->P[0] + dT0_0;
-        const kb_p5_tv_real dT0_1 = (-0.01909655869565595*s->P[1] + 0.0009904211171730263*s->P[4]) + (4.968019286690361e-07*s->P[5] + 0.0015012241915109007*s->P[6]);
+        const kb_p5_tv_real dT0_1 = ((-0.01909655869565595*s->P[1]) + (0.0009904211171730263*s->P[4])) + ((4.968019286690361e-07*s->P[5]) + (0.0015012241915109007*s->P[6]));
         const kb_p5_tv_real T0_1 = s->P[1] + dT0_1;
-        const kb_p5_tv_real dT0_2 = (-0.01909655869565595*s->P[2] + 0.0009904211171730263*s->P[5]) + (4.968019286690361e-07*s->P[7] + 0.0015012241915109007*s->P[8]);
+        const kb_p5_tv_real dT0_2 = ((-0.01909655869565595*s->P[2]) + (0.0009904211171730263*s->P[5])) + ((4.968019286690361e-07*s->P[7]) + (0.0015012241915109007*s->P[8]));
         const kb_p5_tv_real T0_2 = s->P[2] + dT0_2;
-        const kb_p5_tv_real dT0_3 = (-0.01909655869565595*s->P[3] + 0.0009904211171730263*s->P[6]) + (4.968019286690361e-07*s->P[8] + 0.0015012241915109007*s->P[9]);
+        const kb_p5_tv_real dT0_3 = ((-0.01909655869565595*s->P[3]) + (0.0009904211171730263*s->P[6])) + ((4.968019286690361e-07*s->P[8]) + (0.0015012241915109007*s->P[9]));
         const kb_p5_tv_real T0_3 = s->P[3] + dT0_3;
-        const kb_p5_tv_real dT1_0 = (-0.0009523279972817562*s->P[0] - 4.776941621817656e-07*s->P[1]) + (0.000999999840513095*s->P[2] + 3.0238076913063474*s->P[3]);
+        const kb_p5_tv_real dT1_0 = ((-0.0009523279972817562*s->P[0]) - (4.776941621817656e-07*s->P[1])) + ((0.000999999840513095*s->P[2]) + (3.0238076913063474*s->P[3]));
         const kb_p5_tv_real T1_0 = s->P[1] + dT1_0;
-        const kb_p5_tv_real dT1_1 = (-0.0009523279972817562*s->P[1] - 4.776941621817656e-07*s->P[4]) + (0.000999999840513095*s->P[5] + 3.0238076913063474*s->P[6]);
+        const kb_p5_tv_real dT1_1 = ((-0.0009523279972817562*s->P[1]) - (4.776941621817656e-07*s->P[4])) + ((0.000999999840513095*s->P[5]) + (3.0238076913063474*s->P[6]));
         const kb_p5_tv_real T1_1 = s->P[4] + dT1_1;
-        const kb_p5_tv_real dT1_2 = (-0.0009523279972817562*s->P[2] - 4.776941621817656e-07*s->P[5]) + (0.000999999840513095*s->P[7] + 3.0238076913063474*s->P[8]);
+        const kb_p5_tv_real dT1_2 = ((-0.0009523279972817562*s->P[2]) - (4.776941621817656e-07*s->P[5])) + ((0.000999999840513095*s->P[7]) + (3.0238076913063474*s->P[8]));
         const kb_p5_tv_real T1_2 = s->P[5] + dT1_2;
-        const kb_p5_tv_real dT1_3 = (-0.0009523279972817562*s->P[3] - 4.776941621817656e-07*s->P[6]) + (0.000999999840513095*s->P[8] + 3.0238076913063474*s->P[9]);
+        const kb_p5_tv_real dT1_3 = ((-0.0009523279972817562*s->P[3]) - (4.776941621817656e-07*s->P[6])) + ((0.000999999840513095*s->P[8]) + (3.0238076913063474*s->P[9]));
         const kb_p5_tv_real T1_3 = s->P[6] + dT1_3;
-        const kb_p5_tv_real T2_2 = s->P[7] + 12.23173076923077*s->P[8];
-        const kb_p5_tv_real T2_3 = s->P[8] + 12.23173076923077*s->P[9];
+        const kb_p5_tv_real T2_2 = s->P[7] + (12.23173076923077*s->P[8]);
+        const kb_p5_tv_real T2_3 = s->P[8] + (12.23173076923077*s->P[9]);
         const kb_p5_tv_real T3_3 = s->P[9];
-        const kb_p5_tv_real dS0_0 = ((-0.01909655869565595*T0_0 + 0.0009904211171730263*T0_1) + 4.968019286690361e-07*T0_2) + (0.0015012241915109007*T0_3 + 1e-06);
+        const kb_p5_tv_real dS0_0 = (((-0.01909655869565595*T0_0) + (0.0009904211171730263*T0_1)) + (4.968019286690361e-07*T0_2)) + ((0.0015012241915109007*T0_3) + 1e-06);
         const kb_p5_tv_real S0_0 = T0_0 + dS0_0;
-        const kb_p5_tv_real dS0_1 = (-0.0009523279972817562*T0_0 - 4.776941621817656e-07*T0_1) + (0.000999999840513095*T0_2 + 3.0238076913063474*T0_3);
+        const kb_p5_tv_real dS0_1 = ((-0.0009523279972817562*T0_0) - (4.776941621817656e-07*T0_1)) + ((0.000999999840513095*T0_2) + (3.0238076913063474*T0_3));
         const kb_p5_tv_real S0_1 = T0_1 + dS0_1;
-        const kb_p5_tv_real S0_2 = T0_2 + 12.23173076923077*T0_3;
+        const kb_p5_tv_real S0_2 = T0_2 + (12.23173076923077*T0_3);
         const kb_p5_tv_real S0_3 = T0_3;
-        const kb_p5_tv_real dS1_1 = ((-0.0009523279972817562*T1_0 - 4.776941621817656e-07*T1_1) + 0.000999999840513095*T1_2) + (3.0238076913063474*T1_3 + 1e-06);
+        const kb_p5_tv_real dS1_1 = (((-0.0009523279972817562*T1_0) - (4.776941621817656e-07*T1_1)) + (0.000999999840513095*T1_2)) + ((3.0238076913063474*T1_3) + 1e-06);
         const kb_p5_tv_real S1_1 = T1_1 + dS1_1;
-        const kb_p5_tv_real S1_2 = T1_2 + 12.23173076923077*T1_3;
+        const kb_p5_tv_real S1_2 = T1_2 + (12.23173076923077*T1_3);
         const kb_p5_tv_real S1_3 = T1_3;
-        const kb_p5_tv_real dS2_2 = 12.23173076923077*T2_3 + 1e-06;
+        const kb_p5_tv_real dS2_2 = (12.23173076923077*T2_3) + 1e-06;
         const kb_p5_tv_real S2_2 = T2_2 + dS2_2;
         const kb_p5_tv_real S2_3 = T2_3;
         const kb_p5_tv_real S3_3 = T3_3 + 0.01;
@@ -134,28 +139,28 @@ kb_p5_tv_real kb_p5_tv_step(kb_p5_tv_state *s, kb_p5_tv_real y, kb_p5_tv_real r)
         const kb_p5_tv_real K1 = S0_1*den_inv;
         const kb_p5_tv_real K2 = S0_2*den_inv;
         const kb_p5_tv_real K3 = S0_3*den_inv;
-        const kb_p5_tv_real Pn0_0 = S0_0 - K0*S0_0;
-        const kb_p5_tv_real Pn0_1 = S0_1 - K0*S0_1;
-        const kb_p5_tv_real Pn0_2 = S0_2 - K0*S0_2;
-        const kb_p5_tv_real Pn0_3 = S0_3 - K0*S0_3;
-        const kb_p5_tv_real Pn1_1 = S1_1 - K1*S0_1;
-        const kb_p5_tv_real Pn1_2 = S1_2 - K1*S0_2;
-        const kb_p5_tv_real Pn1_3 = S1_3 - K1*S0_3;
-        const kb_p5_tv_real Pn2_2 = S2_2 - K2*S0_2;
-        const kb_p5_tv_real Pn2_3 = S2_3 - K2*S0_3;
-        const kb_p5_tv_real Pn3_3 = S3_3 - K3*S0_3;
+        const kb_p5_tv_real Pn0_0 = S0_0 - (K0*S0_0);
+        const kb_p5_tv_real Pn0_1 = S0_1 - (K0*S0_1);
+        const kb_p5_tv_real Pn0_2 = S0_2 - (K0*S0_2);
+        const kb_p5_tv_real Pn0_3 = S0_3 - (K0*S0_3);
+        const kb_p5_tv_real Pn1_1 = S1_1 - (K1*S0_1);
+        const kb_p5_tv_real Pn1_2 = S1_2 - (K1*S0_2);
+        const kb_p5_tv_real Pn1_3 = S1_3 - (K1*S0_3);
+        const kb_p5_tv_real Pn2_2 = S2_2 - (K2*S0_2);
+        const kb_p5_tv_real Pn2_3 = S2_3 - (K2*S0_3);
+        const kb_p5_tv_real Pn3_3 = S3_3 - (K3*S0_3);
         const kb_p5_tv_real w = s->xa[3] + s->u;
-        const kb_p5_tv_real dxp0 = (-0.01909655869565595*s->xa[0] + 0.0009904211171730263*s->xa[1]) + (4.968019286690361e-07*s->xa[2] + 0.0015012241915109007*w);
+        const kb_p5_tv_real dxp0 = ((-0.01909655869565595*s->xa[0]) + (0.0009904211171730263*s->xa[1])) + ((4.968019286690361e-07*s->xa[2]) + (0.0015012241915109007*w));
         const kb_p5_tv_real xp0 = s->xa[0] + dxp0;
-        const kb_p5_tv_real dxp1 = (-0.0009523279972817562*s->xa[0] - 4.776941621817656e-07*s->xa[1]) + (0.000999999840513095*s->xa[2] + 3.0238076913063474*w);
+        const kb_p5_tv_real dxp1 = ((-0.0009523279972817562*s->xa[0]) - (4.776941621817656e-07*s->xa[1])) + ((0.000999999840513095*s->xa[2]) + (3.0238076913063474*w));
         const kb_p5_tv_real xp1 = s->xa[1] + dxp1;
-        const kb_p5_tv_real xp2 = s->xa[2] + 12.23173076923077*w;
+        const kb_p5_tv_real xp2 = s->xa[2] + (12.23173076923077*w);
         const kb_p5_tv_real e = y - xp0;
-        const kb_p5_tv_real xn0 = xp0 + K0*e;
-        const kb_p5_tv_real xn1 = xp1 + K1*e;
-        const kb_p5_tv_real xn2 = xp2 + K2*e;
-        const kb_p5_tv_real xn3 = s->xa[3] + K3*e;
-        const kb_p5_tv_real v = ((0.05069723090627268*r + 0.025263089833038217*xn0) - 0.0039244481039675755*xn1) + (-0.0003057001881251991*xn2 - xn3);
+        const kb_p5_tv_real xn0 = xp0 + (K0*e);
+        const kb_p5_tv_real xn1 = xp1 + (K1*e);
+        const kb_p5_tv_real xn2 = xp2 + (K2*e);
+        const kb_p5_tv_real xn3 = s->xa[3] + (K3*e);
+        const kb_p5_tv_real v = (((0.05069723090627268*r) + (0.025263089833038217*xn0)) - (0.0039244481039675755*xn1)) + ((-0.0003057001881251991*xn2) - xn3);
         kb_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const kb_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
@@ -163,52 +168,60 @@ kb_p5_tv_real kb_p5_tv_step(kb_p5_tv_state *s, kb_p5_tv_real y, kb_p5_tv_real r)
             s->faults |= KB_P5_TV_FAULT_FORCE_LIMIT;
         }
         if (!(check == 0.0)) {
-            if (!kb_p5_tv_finite(y) || !kb_p5_tv_finite(r)) {
+            if ((kb_p5_tv_finite(y) == 0) || (kb_p5_tv_finite(r) == 0)) {
                 s->faults |= KB_P5_TV_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 s->faults |= KB_P5_TV_FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
-            return s->u;
+            u = s->u;  /* the last command stands */
+        } else {
+            if (u > 50.0) {
+                u = 50.0;
+                s->faults |= KB_P5_TV_FAULT_SATURATED;
+            } else if (u < -50.0) {
+                u = -50.0;
+                s->faults |= KB_P5_TV_FAULT_SATURATED;
+            } else {
+                /* within the limits */
+            }
+            s->xa[0] = xn0;
+            s->xa[1] = xn1;
+            s->xa[2] = xn2;
+            s->xa[3] = xn3;
+            /* an exact fixed point of eq. 35 freezes the gain from the next sample on */
+            if ((s->P[0] == Pn0_0) &&
+                (s->P[1] == Pn0_1) &&
+                (s->P[2] == Pn0_2) &&
+                (s->P[3] == Pn0_3) &&
+                (s->P[4] == Pn1_1) &&
+                (s->P[5] == Pn1_2) &&
+                (s->P[6] == Pn1_3) &&
+                (s->P[7] == Pn2_2) &&
+                (s->P[8] == Pn2_3) &&
+                (s->P[9] == Pn3_3)) {
+                s->gain_frozen = 1u;
+            } else {
+                s->gain_frozen = 0u;
+            }
+            s->P[0] = Pn0_0;
+            s->P[1] = Pn0_1;
+            s->P[2] = Pn0_2;
+            s->P[3] = Pn0_3;
+            s->P[4] = Pn1_1;
+            s->P[5] = Pn1_2;
+            s->P[6] = Pn1_3;
+            s->P[7] = Pn2_2;
+            s->P[8] = Pn2_3;
+            s->P[9] = Pn3_3;
+            s->K[0] = K0;
+            s->K[1] = K1;
+            s->K[2] = K2;
+            s->K[3] = K3;
+            s->u = u;  /* the observer predicts with the command actually applied */
         }
-        if (u > 50.0) {
-            u = 50.0;
-            s->faults |= KB_P5_TV_FAULT_SATURATED;
-        } else if (u < -50.0) {
-            u = -50.0;
-            s->faults |= KB_P5_TV_FAULT_SATURATED;
-        }
-        s->xa[0] = xn0;
-        s->xa[1] = xn1;
-        s->xa[2] = xn2;
-        s->xa[3] = xn3;
-        /* an exact fixed point of eq. 35 freezes the gain from the next sample on */
-        s->gain_frozen = (unsigned)((s->P[0] == Pn0_0) &&
-            (s->P[1] == Pn0_1) &&
-            (s->P[2] == Pn0_2) &&
-            (s->P[3] == Pn0_3) &&
-            (s->P[4] == Pn1_1) &&
-            (s->P[5] == Pn1_2) &&
-            (s->P[6] == Pn1_3) &&
-            (s->P[7] == Pn2_2) &&
-            (s->P[8] == Pn2_3) &&
-            (s->P[9] == Pn3_3));
-        s->P[0] = Pn0_0;
-        s->P[1] = Pn0_1;
-        s->P[2] = Pn0_2;
-        s->P[3] = Pn0_3;
-        s->P[4] = Pn1_1;
-        s->P[5] = Pn1_2;
-        s->P[6] = Pn1_3;
-        s->P[7] = Pn2_2;
-        s->P[8] = Pn2_3;
-        s->P[9] = Pn3_3;
-        s->K[0] = K0;
-        s->K[1] = K1;
-        s->K[2] = K2;
-        s->K[3] = K3;
-        s->u = u;  /* the observer predicts with the command actually applied */
-        return u;
+        result = u;
     }
+    return result;
 }
 
 unsigned kb_p5_tv_faults(const kb_p5_tv_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 2aa3d0883bf90ae6293f64797901d6d40c8293c4e4e3721c0ae9709d5e86ea66
+ * content sha256: 59be898b7c127d51937c65ef55653c397cda6a383cb6ca1f6c0ffe9e67d1fc97
  * end of banner
  */
 #ifndef KB_P5_TV_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P5_TV_NX 3             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P5_TV_NXA 4            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P5_TV_TS 0.001f           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P5_TV_SPEC_SHA256 "5e245f2ebdae5753101eaa287d06c9da1be0b16f9e93fa53d23571e5d504744f"
 
 /* Fault bits of kb_p5_tv_faults(); sticky from kb_p5_tv_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P5_TV_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P5_TV_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P5_TV_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P5_TV_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef float kb_p5_tv_real;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 06f690fc90d9c468db2695abb4f9acfdacabb0c1ea2122bc68aa3a39e4529794
+ * content sha256: c257cc061f4cb5b1cba7e1a81e40627f942d9295b6286910904375ecf3f1ba12
  * end of banner
  */
 #ifndef KB_P5_TV_HPP
@@ -58,15 +58,16 @@ public:
     void init(Real y0)
     {
         int i;
+        Real start = y0;
         faults_ = 0u;
-        if (!finite(y0)) {
-            y0 = 0.0f;
+        if (finite(y0) == 0) {
+            start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
         for (i = 0; i < NXA; ++i) {
             xa_(i) = 0.0f;
         }
-        xa_(0) = y0;
+        xa_(0) = start;
         P_(0) = 1.0f;
         P_(1) = 0.0f;
         P_(2) = 0.0f;
@@ -87,21 +88,22 @@ public:
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
+        Real result;
         /* predict in delta form, x + ((Phi - I) x + Gamma w) with w = p + u; correct; control */
-        if (gain_frozen_) {
+        if (gain_frozen_ != 0u) {
             /* P reached an exact fixed point of eq. 35: its gain, without recomputing it */
             const Real w = xa_(3) + u_;
-            const Real dxp0 = (-0.019096559f*xa_(0) + 0.0009904212f*xa_(1)) + (4.9680193e-07f*xa_(2) + 0.0015012242f*w);
+            const Real dxp0 = ((-0.019096559f*xa_(0)) + (0.0009904212f*xa_(1))) + ((4.9680193e-07f*xa_(2)) + (0.0015012242f*w));
             const Real xp0 = xa_(0) + dxp0;
-            const Real dxp1 = (-0.000952328f*xa_(0) - 4.776942e-07f*xa_(1)) + (0.0009999998f*xa_(2) + 3.0238078f*w);
+            const Real dxp1 = ((-0.000952328f*xa_(0)) - (4.776942e-07f*xa_(1))) + ((0.0009999998f*xa_(2)) + (3.0238078f*w));
             const Real xp1 = xa_(1) + dxp1;
-            const Real xp2 = xa_(2) + 12.23173f*w;
+            const Real xp2 = xa_(2) + (12.23173f*w);
             const Real e = y - xp0;
-            const Real xn0 = xp0 + K_(0)*e;
-            const Real xn1 = xp1 + K_(1)*e;
-            const Real xn2 = xp2 + K_(2)*e;
-            const Real xn3 = xa_(3) + K_(3)*e;
-            const Real v = ((0.05069723f*r + 0.02526309f*xn0) - 0.003924448f*xn1) + (-0.00030570017f*xn2 - xn3);
+            const Real xn0 = xp0 + (K_(0)*e);
+            const Real xn1 = xp1 + (K_(1)*e);
+            const Real xn2 = xp2 + (K_(2)*e);
+            const Real xn3 = xa_(3) + (K_(3)*e);
+            const Real v = (((0.05069723f*r) + (0.02526309f*xn0)) - (0.003924448f*xn1)) + ((-0.00030570017f*xn2) - xn3);
             Real u = v;
             /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
             const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
@@ -109,58 +111,61 @@ public:
                 faults_ |= FAULT_FORCE_LIMIT;
             }
             if (!(check == 0.0f)) {
-                if (!finite(y) || !finite(r)) {
+                if ((finite(y) == 0) || (finite(r) == 0)) {
                     faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
                 } else {
                     faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
                 }
-                return u_;
+                u = u_;  /* the last command stands */
+            } else {
+                if (u > 50.0f) {
+                    u = 50.0f;
+                    faults_ |= FAULT_SATURATED;
+                } else if (u < -50.0f) {
+                    u = -50.0f;
+                    faults_ |= FAULT_SATURATED;
+                } else {
+                    /* within the limits */
+                }
+                xa_(0) = xn0;
+                xa_(1) = xn1;
+                xa_(2) = xn2;
+                xa_(3) = xn3;
+                u_ = u;  /* the observer predicts with the command actually applied */
             }
-            if (u > 50.0f) {
-                u = 50.0f;
-                faults_ |= FAULT_SATURATED;
-            } else if (u < -50.0f) {
-                u = -50.0f;
-                faults_ |= FAULT_SATURATED;
-            }
-            xa_(0) = xn0;
-            xa_(1) = xn1;
-            xa_(2) = xn2;
-            xa_(3) = xn3;
-            u_ = u;  /* the observer predicts with the command actually applied */
-            return u;
+            result = u;
         } else {
             /* eq. 35: P1 = Phi_a P Phi_a' + Q, K = P1 C_a' / (C_a P1 C_a' + R), P = P1 - K C_a P1 */
-            const Real dT0_0 = (-0.019096559f*P_(0) + 0.0009904212f*P_(1)) + (4.9680193e-07f*P_(2) + 0.0015012242f*P_(3));
+            const Real dT0_0 = ((-0.019096559f*P_(0)) + (0.0009904212f*P_(1))) + ((4.9680193e-07f*P_(2)) + (0.0015012242f*P_(3)));
             const Real T0_0 = P_(0) + dT0_0;
-            const Real dT0_1 = (-0.019096559f*P_(1) + 0.0009904212f*P_(4)) + (4.9680193e-07f*P_(5) + 0.0015012242f*P_(6));
+            const Real dT0_1 = ((-0.019096559f*P_(1)) + (0.0009904212f*P_(4))) + ((4.9680193e-07f*P_(5)) + (0.0015012242f*P_(6)));
             const Real T0_1 = P_(1) + dT0_1;
-            const Real dT0_2 = (-0.019096559f*P_(2) + 0.0009904212f*P_(5)) + (4.9680193e-07f*P_(7) + 0.0015012242f*P_(8));
+            const Real dT0_2 = ((-0.019096559f*P_(2)) + (0.0009904212f*P_(5))) + ((4.9680193e-07f*P_(7)) + (0.0015012242f*P_(8)));
             const Real T0_2 = P_(2) + dT0_2;
-            const Real dT0_3 = (-0.019096559f*P_(3) + 0.0009904212f*P_(6)) + (4.9680193e-07f*P_(8) + 0.0015012242f*P_(9));
+            const Real dT0_3 = ((-0.019096559f*P_(3)) + (0.0009904212f*P_(6))) + ((4.9680193e-07f*P_(8)) + (0.0015012242f*P_(9)));
             const Real T0_3 = P_(3) + dT0_3;
-            const Real dT1_0 = (-0.000952328f*P_(0) - 4.776942e-07f*P_(1)) + (0.0009999998f*P_(2) + 3.0238078f*P_(3));
+            const Real dT1_0 = ((-0.000952328f*P_(0)) - (4.776942e-07f*P_(1))) + ((0.0009999998f*P_(2)) + (3.0238078f*P_(3)));
             const Real T1_0 = P_(1) + dT1_0;
-            const Real dT1_1 = (-0.000952328f*P_(1) - 4.776942e-07f*P_(4)) + (0.0009999998f*P_(5) + 3.0238078f*P_(6));
+            const Real dT1_1 = ((-0.000952328f*P_(1)) - (4.776942e-07f*P_(4))) + ((0.0009999998f*P_(5)) + (3.0238078f*P_(6)));
             const Real T1_1 = P_(4) + dT1_1;
-            const Real dT1_2 = (-0.000952328f*P_(2) - 4.776942e-07f*P_(5)) + (0.0009999998f*P_(7) + 3.0238078f*P_(8));
+            const Real dT1_2 = ((-0.000952328f*P_(2)) - (4.776942e-07f*P_(5))) + ((0.0009999998f*P_(7)) + (3.0238078f*P_(8)));
             const Real T1_2 = P_(5) + dT1_2;
-            const Real dT1_3 = (-0.000952328f*P_(3) - 4.776942e-07f*P_(6)) + (0.0009999998f*P_(8) + 3.0238078f*P_(9));
+            const Real dT1_3 = ((-0.000952328f*P_(3)) - (4.776942e-07f*P_(6))) + ((0.0009999998f*P_(8)) + (3.0238078f*P_(9)));
             const Real T1_3 = P_(6) + dT1_3;
-            const Real T2_2 = P_(7) + 12.23173f*P_(8);
-            const Real T2_3 = P_(8) + 12.23173f*P_(9);
+            const Real T2_2 = P_(7) + (12.23173f*P_(8));
+            const Real T2_3 = P_(8) + (12.23173f*P_(9));
             const Real T3_3 = P_(9);
-            const Real dS0_0 = ((-0.019096559f*T0_0 + 0.0009904212f*T0_1) + 4.9680193e-07f*T0_2) + (0.0015012242f*T0_3 + 1e-06f);
+            const Real dS0_0 = (((-0.019096559f*T0_0) + (0.0009904212f*T0_1)) + (4.9680193e-07f*T0_2)) + ((0.0015012242f*T0_3) + 1e-06f);
             const Real S0_0 = T0_0 + dS0_0;
-            const Real dS0_1 = (-0.000952328f*T0_0 - 4.776942e-07f*T0_1) + (0.0009999998f*T0_2 + 3.0238078f*T0_3);
+            const Real dS0_1 = ((-0.000952328f*T0_0) - (4.776942e-07f*T0_1)) + ((0.0009999998f*T0_2) + (3.0238078f*T0_3));
             const Real S0_1 = T0_1 + dS0_1;
-            const Real S0_2 = T0_2 + 12.23173f*T0_3;
+            const Real S0_2 = T0_2 + (12.23173f*T0_3);
             const Real S0_3 = T0_3;
-            const Real dS1_1 = ((-0.000952328f*T1_0 - 4.776942e-07f*T1_1) + 0.0009999998f*T1_2) + (3.0238078f*T1_3 + 1e-06f);
+            const Real dS1_1 = (((-0.000952328f*T1_0) - (4.776942e-07f*T1_1)) + (0.0009999998f*T1_2)) + ((3.0238078f*T1_3) + 1e-06f);
             const Real S1_1 = T1_1 + dS1_1;
-            const Real S1_2 = T1_2 + 12.23173f*T1_3;
+            const Real S1_2 = T1_2 + (12.23173f*T1_3);
             const Real S1_3 = T1_3;
-            const Real dS2_2 = 12.23173f*T2_3 + 1e-06f;
+            const Real dS2_2 = (12.23173f*T2_3) + 1e-06f;
             const Real S2_2 = T2_2 + dS2_2;
             const Real S2_3 = T2_3;
             const Real S3_3 = T3_3 + 0.01f;
@@ -170,28 +175,28 @@ public:
             const Real K1 = S0_1*den_inv;
             const Real K2 = S0_2*den_inv;
             const Real K3 = S0_3*den_inv;
-            const Real Pn0_0 = S0_0 - K0*S0_0;
-            const Real Pn0_1 = S0_1 - K0*S0_1;
-            const Real Pn0_2 = S0_2 - K0*S0_2;
-            const Real Pn0_3 = S0_3 - K0*S0_3;
-            const Real Pn1_1 = S1_1 - K1*S0_1;
-            const Real Pn1_2 = S1_2 - K1*S0_2;
-            const Real Pn1_3 = S1_3 - K1*S0_3;
-            const Real Pn2_2 = S2_2 - K2*S0_2;
-            const Real Pn2_3 = S2_3 - K2*S0_3;
-            const Real Pn3_3 = S3_3 - K3*S0_3;
+            const Real Pn0_0 = S0_0 - (K0*S0_0);
+            const Real Pn0_1 = S0_1 - (K0*S0_1);
+            const Real Pn0_2 = S0_2 - (K0*S0_2);
+            const Real Pn0_3 = S0_3 - (K0*S0_3);
+            const Real Pn1_1 = S1_1 - (K1*S0_1);
+            const Real Pn1_2 = S1_2 - (K1*S0_2);
+            const Real Pn1_3 = S1_3 - (K1*S0_3);
+            const Real Pn2_2 = S2_2 - (K2*S0_2);
+            const Real Pn2_3 = S2_3 - (K2*S0_3);
+            const Real Pn3_3 = S3_3 - (K3*S0_3);
             const Real w = xa_(3) + u_;
-            const Real dxp0 = (-0.019096559f*xa_(0) + 0.0009904212f*xa_(1)) + (4.9680193e-07f*xa_(2) + 0.0015012242f*w);
+            const Real dxp0 = ((-0.019096559f*xa_(0)) + (0.0009904212f*xa_(1))) + ((4.9680193e-07f*xa_(2)) + (0.0015012242f*w));
             const Real xp0 = xa_(0) + dxp0;
-            const Real dxp1 = (-0.000952328f*xa_(0) - 4.776942e-07f*xa_(1)) + (0.0009999998f*xa_(2) + 3.0238078f*w);
+            const Real dxp1 = ((-0.000952328f*xa_(0)) - (4.776942e-07f*xa_(1))) + ((0.0009999998f*xa_(2)) + (3.0238078f*w));
             const Real xp1 = xa_(1) + dxp1;
-            const Real xp2 = xa_(2) + 12.23173f*w;
+            const Real xp2 = xa_(2) + (12.23173f*w);
             const Real e = y - xp0;
-            const Real xn0 = xp0 + K0*e;
-            const Real xn1 = xp1 + K1*e;
-            const Real xn2 = xp2 + K2*e;
-            const Real xn3 = xa_(3) + K3*e;
-            const Real v = ((0.05069723f*r + 0.02526309f*xn0) - 0.003924448f*xn1) + (-0.00030570017f*xn2 - xn3);
+            const Real xn0 = xp0 + (K0*e);
+            const Real xn1 = xp1 + (K1*e);
+            const Real xn2 = xp2 + (K2*e);
+            const Real xn3 = xa_(3) + (K3*e);
+            const Real v = (((0.05069723f*r) + (0.02526309f*xn0)) - (0.003924448f*xn1)) + ((-0.00030570017f*xn2) - xn3);
             Real u = v;
             /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
             const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
@@ -199,52 +204,60 @@ public:
                 faults_ |= FAULT_FORCE_LIMIT;
             }
             if (!(check == 0.0f)) {
-                if (!finite(y) || !finite(r)) {
+                if ((finite(y) == 0) || (finite(r) == 0)) {
                     faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
                 } else {
                     faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
                 }
-                return u_;
+                u = u_;  /* the last command stands */
+            } else {
+                if (u > 50.0f) {
+                    u = 50.0f;
+                    faults_ |= FAULT_SATURATED;
+                } else if (u < -50.0f) {
+                    u = -50.0f;
+                    faults_ |= FAULT_SATURATED;
+                } else {
+                    /* within the limits */
+                }
+                xa_(0) = xn0;
+                xa_(1) = xn1;
+                xa_(2) = xn2;
+                xa_(3) = xn3;
+                /* an exact fixed point of eq. 35 freezes the gain from the next sample on */
+                if ((P_(0) == Pn0_0) &&
+                    (P_(1) == Pn0_1) &&
+                    (P_(2) == Pn0_2) &&
+                    (P_(3) == Pn0_3) &&
+                    (P_(4) == Pn1_1) &&
+                    (P_(5) == Pn1_2) &&
+                    (P_(6) == Pn1_3) &&
+                    (P_(7) == Pn2_2) &&
+                    (P_(8) == Pn2_3) &&
+                    (P_(9) == Pn3_3)) {
+                    gain_frozen_ = 1u;
+                } else {
+                    gain_frozen_ = 0u;
+                }
+                P_(0) = Pn0_0;
+                P_(1) = Pn0_1;
+                P_(2) = Pn0_2;
+                P_(3) = Pn0_3;
+                P_(4) = Pn1_1;
+                P_(5) = Pn1_2;
+                P_(6) = Pn1_3;
+                P_(7) = Pn2_2;
+                P_(8) = Pn2_3;
+                P_(9) = Pn3_3;
+                K_(0) = K0;
+                K_(1) = K1;
+                K_(2) = K2;
+                K_(3) = K3;
+                u_ = u;  /* the observer predicts with the command actually applied */
             }
-            if (u > 50.0f) {
-                u = 50.0f;
-                faults_ |= FAULT_SATURATED;
-            } else if (u < -50.0f) {
-                u = -50.0f;
-                faults_ |= FAULT_SATURATED;
-            }
-            xa_(0) = xn0;
-            xa_(1) = xn1;
-            xa_(2) = xn2;
-            xa_(3) = xn3;
-            /* an exact fixed point of eq. 35 freezes the gain from the next sample on */
-            gain_frozen_ = (unsigned)((P_(0) == Pn0_0) &&
-                (P_(1) == Pn0_1) &&
-                (P_(2) == Pn0_2) &&
-                (P_(3) == Pn0_3) &&
-                (P_(4) == Pn1_1) &&
-                (P_(5) == Pn1_2) &&
-                (P_(6) == Pn1_3) &&
-                (P_(7) == Pn2_2) &&
-                (P_(8) == Pn2_3) &&
-                (P_(9) == Pn3_3));
-            P_(0) = Pn0_0;
-            P_(1) = Pn0_1;
-            P_(2) = Pn0_2;
-            P_(3) = Pn0_3;
-            P_(4) = Pn1_1;
-            P_(5) = Pn1_2;
-            P_(6) = Pn1_3;
-            P_(7) = Pn2_2;
-            P_(8) = Pn2_3;
-            P_(9) = Pn3_3;
-            K_(0) = K0;
-            K_(1) = K1;
-            K_(2) = K2;
-            K_(3) = K3;
-            u_ = u;  /* the observer predicts with the command actually applied */
-            return u;
+            result = u;
         }
+        return result;
     }
 
     unsigned faults() const { return faults_; }

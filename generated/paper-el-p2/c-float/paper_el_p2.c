@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 9764db929c610b37fed1faad48867712e26771bd345f26925acc99f2386a0dc4
+ * content sha256: 183498ae0fa58d86f7421a7eb7e07de82909e8792c99e6704116c395c935f019
  * end of banner
  */
 #include "paper_el_p2.h"
@@ -23,32 +23,34 @@ static int paper_el_p2_finite(paper_el_p2_real v)
 void paper_el_p2_init(paper_el_p2_state *s, paper_el_p2_real y0)
 {
     int i;
+    paper_el_p2_real start = y0;
     s->faults = 0u;
-    if (!paper_el_p2_finite(y0)) {
-        y0 = 0.0f;
+    if (paper_el_p2_finite(y0) == 0) {
+        start = 0.0f;
         s->faults = PAPER_EL_P2_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < PAPER_EL_P2_NXA; ++i) {
         s->xa[i] = 0.0f;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->u = 0.0f;
 }
 
 paper_el_p2_real paper_el_p2_step(paper_el_p2_state *s, paper_el_p2_real y, paper_el_p2_real r)
 {
+    paper_el_p2_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const paper_el_p2_real w = s->xa[2] + s->u;
     const paper_el_p2_real e0 = y - s->xa[0];
-    const paper_el_p2_real dxn0 = (-4.122391e-05f*s->xa[0] + 0.00082447816f*s->xa[1]) + (0.00025926757f*w + 0.17550123f*e0);
+    const paper_el_p2_real dxn0 = ((-4.122391e-05f*s->xa[0]) + (0.00082447816f*s->xa[1])) + ((0.00025926757f*w) + (0.17550123f*e0));
     const paper_el_p2_real xn0 = s->xa[0] + dxn0;
-    const paper_el_p2_real dxn1 = (0.000841925f*s->xa[0] - 0.0168385f*s->xa[1]) + (0.6236249f*w + 16.83892f*e0);
+    const paper_el_p2_real dxn1 = ((0.000841925f*s->xa[0]) - (0.0168385f*s->xa[1])) + ((0.6236249f*w) + (16.83892f*e0));
     const paper_el_p2_real xn1 = s->xa[1] + dxn1;
-    const paper_el_p2_real dxn2 = (6.420504e-05f*s->xa[0] - 0.0012841009f*s->xa[1]) + (-0.00040380174f*w + 1.284133f*e0);
+    const paper_el_p2_real dxn2 = ((6.420504e-05f*s->xa[0]) - (0.0012841009f*s->xa[1])) + ((-0.00040380174f*w) + (1.284133f*e0));
     const paper_el_p2_real xn2 = s->xa[2] + dxn2;
-    const paper_el_p2_real v = ((0.0063475627f*r - 0.006103237f*s->xa[0]) - 0.004886513f*s->xa[1]) + ((-s->xa[2] - 1.3907928f*e0) - 0.0035086626f*w);
+    const paper_el_p2_real v = (((0.0063475627f*r) - (0.006103237f*s->xa[0])) - (0.004886513f*s->xa[1])) + ((-s->xa[2] - (1.3907928f*e0)) - (0.0035086626f*w));
     paper_el_p2_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_el_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -56,25 +58,29 @@ paper_el_p2_real paper_el_p2_step(paper_el_p2_state *s, paper_el_p2_real y, pape
         s->faults |= PAPER_EL_P2_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0f)) {
-        if (!paper_el_p2_finite(y) || !paper_el_p2_finite(r)) {
+        if ((paper_el_p2_finite(y) == 0) || (paper_el_p2_finite(r) == 0)) {
             s->faults |= PAPER_EL_P2_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= PAPER_EL_P2_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0f) {
+            u = 50.0f;
+            s->faults |= PAPER_EL_P2_FAULT_SATURATED;
+        } else if (u < -50.0f) {
+            u = -50.0f;
+            s->faults |= PAPER_EL_P2_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0f) {
-        u = 50.0f;
-        s->faults |= PAPER_EL_P2_FAULT_SATURATED;
-    } else if (u < -50.0f) {
-        u = -50.0f;
-        s->faults |= PAPER_EL_P2_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned paper_el_p2_faults(const paper_el_p2_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: a25c00e8d8845e529005fea3e4705327c7b24d6937d9cb17057183d5bd50013d
+ * content sha256: 16dbe67554d000497b25319cceca45d4fcb7487393889a89894762788bdb52a6
  * end of banner
  */
 #ifndef PAPER_EL_P2_HPP
@@ -58,33 +58,35 @@ public:
     void init(Real y0)
     {
         int i;
+        Real start = y0;
         faults_ = 0u;
-        if (!finite(y0)) {
-            y0 = 0.0;
+        if (finite(y0) == 0) {
+            start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
         for (i = 0; i < NXA; ++i) {
             xa_(i) = 0.0;
         }
-        xa_(0) = y0;
+        xa_(0) = start;
         u_ = 0.0;
     }
 
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
+        Real result;
         /* predict, correct and control folded into one step from the old state, in delta form
          * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
          * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
         const Real w = xa_(2) + u_;
         const Real e0 = y - xa_(0);
-        const Real dxn0 = (-4.1223908049795765e-05*xa_(0) + 0.0008244781609959155*xa_(1)) + (0.0002592675630517963*w + 0.17550122687829348*e0);
+        const Real dxn0 = ((-4.1223908049795765e-05*xa_(0)) + (0.0008244781609959155*xa_(1))) + ((0.0002592675630517963*w) + (0.17550122687829348*e0));
         const Real xn0 = xa_(0) + dxn0;
-        const Real dxn1 = (0.0008419249831575377*xa_(0) - 0.01683849966315076*xa_(1)) + (0.6236249212706372*w + 16.838920629150355*e0);
+        const Real dxn1 = ((0.0008419249831575377*xa_(0)) - (0.01683849966315076*xa_(1))) + ((0.6236249212706372*w) + (16.838920629150355*e0));
         const Real xn1 = xa_(1) + dxn1;
-        const Real dxn2 = (6.420504455980927e-05*xa_(0) - 0.0012841008911961857*xa_(1)) + (-0.00040380173123193765*w + 1.2841329939859862*e0);
+        const Real dxn2 = ((6.420504455980927e-05*xa_(0)) - (0.0012841008911961857*xa_(1))) + ((-0.00040380173123193765*w) + (1.2841329939859862*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real v = ((0.006347562689059965*r - 0.006103237040172385*xa_(0)) - 0.004886512977746435*xa_(1)) + ((-xa_(2) - 1.3907928338637157*e0) - 0.003508662489830312*w);
+        const Real v = (((0.006347562689059965*r) - (0.006103237040172385*xa_(0))) - (0.004886512977746435*xa_(1))) + ((-xa_(2) - (1.3907928338637157*e0)) - (0.003508662489830312*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -92,25 +94,29 @@ public:
             faults_ |= FAULT_FORCE_LIMIT;
         }
         if (!(check == 0.0)) {
-            if (!finite(y) || !finite(r)) {
+            if ((finite(y) == 0) || (finite(r) == 0)) {
                 faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
-            return u_;
+            u = u_;  /* the last command stands */
+        } else {
+            if (u > 50.0) {
+                u = 50.0;
+                faults_ |= FAULT_SATURATED;
+            } else if (u < -50.0) {
+                u = -50.0;
+                faults_ |= FAULT_SATURATED;
+            } else {
+                /* within the limits */
+            }
+            xa_(0) = xn0;
+            xa_(1) = xn1;
+            xa_(2) = xn2;
+            u_ = u;  /* the observer predicts with the command actually applied */
         }
-        if (u > 50.0) {
-            u = 50.0;
-            faults_ |= FAULT_SATURATED;
-        } else if (u < -50.0) {
-            u = -50.0;
-            faults_ |= FAULT_SATURATED;
-        }
-        xa_(0) = xn0;
-        xa_(1) = xn1;
-        xa_(2) = xn2;
-        u_ = u;  /* the observer predicts with the command actually applied */
-        return u;
+        result = u;
+        return result;
     }
 
     unsigned faults() const { return faults_; }

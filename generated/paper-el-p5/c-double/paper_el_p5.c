@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 989387fd3915a6bb19a876871604c66a4509411a8c17e00274a74b17e563d3f7
+ * content sha256: 4107368f3177d672e925e5e071730c67ca445a08a7d2a8e5eed6a42287f1f489
  * end of banner
  */
 #include "paper_el_p5.h"
@@ -23,32 +23,34 @@ static int paper_el_p5_finite(paper_el_p5_real v)
 void paper_el_p5_init(paper_el_p5_state *s, paper_el_p5_real y0)
 {
     int i;
+    paper_el_p5_real start = y0;
     s->faults = 0u;
-    if (!paper_el_p5_finite(y0)) {
-        y0 = 0.0;
+    if (paper_el_p5_finite(y0) == 0) {
+        start = 0.0;
         s->faults = PAPER_EL_P5_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < PAPER_EL_P5_NXA; ++i) {
         s->xa[i] = 0.0;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->u = 0.0;
 }
 
 paper_el_p5_real paper_el_p5_step(paper_el_p5_state *s, paper_el_p5_real y, paper_el_p5_real r)
 {
+    paper_el_p5_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const paper_el_p5_real w = s->xa[2] + s->u;
     const paper_el_p5_real e0 = y - s->xa[0];
-    const paper_el_p5_real dxn0 = (-4.1223908049795765e-05*s->xa[0] + 0.0008244781609959155*s->xa[1]) + (0.0002592675630517963*w + 0.17550122687829348*e0);
+    const paper_el_p5_real dxn0 = ((-4.1223908049795765e-05*s->xa[0]) + (0.0008244781609959155*s->xa[1])) + ((0.0002592675630517963*w) + (0.17550122687829348*e0));
     const paper_el_p5_real xn0 = s->xa[0] + dxn0;
-    const paper_el_p5_real dxn1 = (0.0008419249831575377*s->xa[0] - 0.01683849966315076*s->xa[1]) + (0.6236249212706372*w + 16.838920629150355*e0);
+    const paper_el_p5_real dxn1 = ((0.0008419249831575377*s->xa[0]) - (0.01683849966315076*s->xa[1])) + ((0.6236249212706372*w) + (16.838920629150355*e0));
     const paper_el_p5_real xn1 = s->xa[1] + dxn1;
-    const paper_el_p5_real dxn2 = (6.420504455980927e-05*s->xa[0] - 0.0012841008911961857*s->xa[1]) + (-0.00040380173123193765*w + 1.2841329939859862*e0);
+    const paper_el_p5_real dxn2 = ((6.420504455980927e-05*s->xa[0]) - (0.0012841008911961857*s->xa[1])) + ((-0.00040380173123193765*w) + (1.2841329939859862*e0));
     const paper_el_p5_real xn2 = s->xa[2] + dxn2;
-    const paper_el_p5_real v = ((0.039553497571557995*r - 0.03884128936908226*s->xa[0]) - 0.014244164049501525*s->xa[1]) + ((-s->xa[2] - 1.5563465080182037*e0) - 0.009435642298413167*w);
+    const paper_el_p5_real v = (((0.039553497571557995*r) - (0.03884128936908226*s->xa[0])) - (0.014244164049501525*s->xa[1])) + ((-s->xa[2] - (1.5563465080182037*e0)) - (0.009435642298413167*w));
     paper_el_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_el_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -56,25 +58,29 @@ paper_el_p5_real paper_el_p5_step(paper_el_p5_state *s, paper_el_p5_real y, pape
         s->faults |= PAPER_EL_P5_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0)) {
-        if (!paper_el_p5_finite(y) || !paper_el_p5_finite(r)) {
+        if ((paper_el_p5_finite(y) == 0) || (paper_el_p5_finite(r) == 0)) {
             s->faults |= PAPER_EL_P5_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= PAPER_EL_P5_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0) {
+            u = 50.0;
+            s->faults |= PAPER_EL_P5_FAULT_SATURATED;
+        } else if (u < -50.0) {
+            u = -50.0;
+            s->faults |= PAPER_EL_P5_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0) {
-        u = 50.0;
-        s->faults |= PAPER_EL_P5_FAULT_SATURATED;
-    } else if (u < -50.0) {
-        u = -50.0;
-        s->faults |= PAPER_EL_P5_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned paper_el_p5_faults(const paper_el_p5_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: c28ef17ec4a541ed7a68f2f0b5b6c5b610cd6562ae7738ee49039ce237f9dbb1
+ * content sha256: 727b1f14049f79f93606690976966a0fafc2ab33c85d3767b16ea3ef18ce59c8
  * end of banner
  */
 #ifndef PAPER_EL_P5_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P5_NX 2             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P5_NXA 3            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P5_TS 0.001f           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P5_SPEC_SHA256 "46b84dd0a17014c64bcda7f0c065f0289bbb6c9cce345cbafd09bf3213a3a848"
 
 /* Fault bits of paper_el_p5_faults(); sticky from paper_el_p5_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P5_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P5_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef float paper_el_p5_real;

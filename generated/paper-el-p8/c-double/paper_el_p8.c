@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: c0ee0a3bcdb500bf915816f150733aa055954f15a580ea53320c0e04e5023d59
+ * content sha256: 560223ed53c4565f31865844c2f9da17bcf86a3290f0758b946d3ffe01aac31f
  * end of banner
  */
 #include "paper_el_p8.h"
@@ -23,32 +23,34 @@ static int paper_el_p8_finite(paper_el_p8_real v)
 void paper_el_p8_init(paper_el_p8_state *s, paper_el_p8_real y0)
 {
     int i;
+    paper_el_p8_real start = y0;
     s->faults = 0u;
-    if (!paper_el_p8_finite(y0)) {
-        y0 = 0.0;
+    if (paper_el_p8_finite(y0) == 0) {
+        start = 0.0;
         s->faults = PAPER_EL_P8_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < PAPER_EL_P8_NXA; ++i) {
         s->xa[i] = 0.0;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->u = 0.0;
 }
 
 paper_el_p8_real paper_el_p8_step(paper_el_p8_state *s, paper_el_p8_real y, paper_el_p8_real r)
 {
+    paper_el_p8_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const paper_el_p8_real w = s->xa[2] + s->u;
     const paper_el_p8_real e0 = y - s->xa[0];
-    const paper_el_p8_real dxn0 = (-4.1223908049795765e-05*s->xa[0] + 0.0008244781609959155*s->xa[1]) + (0.0002592675630517963*w + 0.17550122687829348*e0);
+    const paper_el_p8_real dxn0 = ((-4.1223908049795765e-05*s->xa[0]) + (0.0008244781609959155*s->xa[1])) + ((0.0002592675630517963*w) + (0.17550122687829348*e0));
     const paper_el_p8_real xn0 = s->xa[0] + dxn0;
-    const paper_el_p8_real dxn1 = (0.0008419249831575377*s->xa[0] - 0.01683849966315076*s->xa[1]) + (0.6236249212706372*w + 16.838920629150355*e0);
+    const paper_el_p8_real dxn1 = ((0.0008419249831575377*s->xa[0]) - (0.01683849966315076*s->xa[1])) + ((0.6236249212706372*w) + (16.838920629150355*e0));
     const paper_el_p8_real xn1 = s->xa[1] + dxn1;
-    const paper_el_p8_real dxn2 = (6.420504455980927e-05*s->xa[0] - 0.0012841008911961857*s->xa[1]) + (-0.00040380173123193765*w + 1.2841329939859862*e0);
+    const paper_el_p8_real dxn2 = ((6.420504455980927e-05*s->xa[0]) - (0.0012841008911961857*s->xa[1])) + ((-0.00040380173123193765*w) + (1.2841329939859862*e0));
     const paper_el_p8_real xn2 = s->xa[2] + dxn2;
-    const paper_el_p8_real v = ((0.10095396622242941*r - 0.09977480603728878*s->xa[0]) - 0.023583203702792363*s->xa[1]) + ((-s->xa[2] - 1.7261317994407077*e0) - 0.015343381216749361*w);
+    const paper_el_p8_real v = (((0.10095396622242941*r) - (0.09977480603728878*s->xa[0])) - (0.023583203702792363*s->xa[1])) + ((-s->xa[2] - (1.7261317994407077*e0)) - (0.015343381216749361*w));
     paper_el_p8_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_el_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -56,25 +58,29 @@ paper_el_p8_real paper_el_p8_step(paper_el_p8_state *s, paper_el_p8_real y, pape
         s->faults |= PAPER_EL_P8_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0)) {
-        if (!paper_el_p8_finite(y) || !paper_el_p8_finite(r)) {
+        if ((paper_el_p8_finite(y) == 0) || (paper_el_p8_finite(r) == 0)) {
             s->faults |= PAPER_EL_P8_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= PAPER_EL_P8_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0) {
+            u = 50.0;
+            s->faults |= PAPER_EL_P8_FAULT_SATURATED;
+        } else if (u < -50.0) {
+            u = -50.0;
+            s->faults |= PAPER_EL_P8_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0) {
-        u = 50.0;
-        s->faults |= PAPER_EL_P8_FAULT_SATURATED;
-    } else if (u < -50.0) {
-        u = -50.0;
-        s->faults |= PAPER_EL_P8_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned paper_el_p8_faults(const paper_el_p8_state *s)

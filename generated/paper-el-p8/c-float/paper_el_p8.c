@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: bdbe7bb4a088ed587f2d9ff5d32e25633ea47f072cd581d67f0d15da99176c23
+ * content sha256: e486d10a3fa3f8009b630cbb78fd5f31d568c9ddced9312df271a6d6e2039a1a
  * end of banner
  */
 #include "paper_el_p8.h"
@@ -23,32 +23,34 @@ static int paper_el_p8_finite(paper_el_p8_real v)
 void paper_el_p8_init(paper_el_p8_state *s, paper_el_p8_real y0)
 {
     int i;
+    paper_el_p8_real start = y0;
     s->faults = 0u;
-    if (!paper_el_p8_finite(y0)) {
-        y0 = 0.0f;
+    if (paper_el_p8_finite(y0) == 0) {
+        start = 0.0f;
         s->faults = PAPER_EL_P8_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < PAPER_EL_P8_NXA; ++i) {
         s->xa[i] = 0.0f;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->u = 0.0f;
 }
 
 paper_el_p8_real paper_el_p8_step(paper_el_p8_state *s, paper_el_p8_real y, paper_el_p8_real r)
 {
+    paper_el_p8_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const paper_el_p8_real w = s->xa[2] + s->u;
     const paper_el_p8_real e0 = y - s->xa[0];
-    const paper_el_p8_real dxn0 = (-4.122391e-05f*s->xa[0] + 0.00082447816f*s->xa[1]) + (0.00025926757f*w + 0.17550123f*e0);
+    const paper_el_p8_real dxn0 = ((-4.122391e-05f*s->xa[0]) + (0.00082447816f*s->xa[1])) + ((0.00025926757f*w) + (0.17550123f*e0));
     const paper_el_p8_real xn0 = s->xa[0] + dxn0;
-    const paper_el_p8_real dxn1 = (0.000841925f*s->xa[0] - 0.0168385f*s->xa[1]) + (0.6236249f*w + 16.83892f*e0);
+    const paper_el_p8_real dxn1 = ((0.000841925f*s->xa[0]) - (0.0168385f*s->xa[1])) + ((0.6236249f*w) + (16.83892f*e0));
     const paper_el_p8_real xn1 = s->xa[1] + dxn1;
-    const paper_el_p8_real dxn2 = (6.420504e-05f*s->xa[0] - 0.0012841009f*s->xa[1]) + (-0.00040380174f*w + 1.284133f*e0);
+    const paper_el_p8_real dxn2 = ((6.420504e-05f*s->xa[0]) - (0.0012841009f*s->xa[1])) + ((-0.00040380174f*w) + (1.284133f*e0));
     const paper_el_p8_real xn2 = s->xa[2] + dxn2;
-    const paper_el_p8_real v = ((0.10095397f*r - 0.09977481f*s->xa[0]) - 0.023583204f*s->xa[1]) + ((-s->xa[2] - 1.7261318f*e0) - 0.015343381f*w);
+    const paper_el_p8_real v = (((0.10095397f*r) - (0.09977481f*s->xa[0])) - (0.023583204f*s->xa[1])) + ((-s->xa[2] - (1.7261318f*e0)) - (0.015343381f*w));
     paper_el_p8_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_el_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -56,25 +58,29 @@ paper_el_p8_real paper_el_p8_step(paper_el_p8_state *s, paper_el_p8_real y, pape
         s->faults |= PAPER_EL_P8_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0f)) {
-        if (!paper_el_p8_finite(y) || !paper_el_p8_finite(r)) {
+        if ((paper_el_p8_finite(y) == 0) || (paper_el_p8_finite(r) == 0)) {
             s->faults |= PAPER_EL_P8_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= PAPER_EL_P8_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0f) {
+            u = 50.0f;
+            s->faults |= PAPER_EL_P8_FAULT_SATURATED;
+        } else if (u < -50.0f) {
+            u = -50.0f;
+            s->faults |= PAPER_EL_P8_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0f) {
-        u = 50.0f;
-        s->faults |= PAPER_EL_P8_FAULT_SATURATED;
-    } else if (u < -50.0f) {
-        u = -50.0f;
-        s->faults |= PAPER_EL_P8_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned paper_el_p8_faults(const paper_el_p8_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 1e72b25b40f3f8b3867f1b2c48272ccc72f446478f4937943c3138b6c3249f5a
+ * content sha256: 602e76449acd4c5c7a413e28c7f8142efc44b922e02106f856eb43af327de3e8
  * end of banner
  */
 #ifndef PAPER_EL_P8_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P8_NX 2             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P8_NXA 3            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P8_TS 0.001f           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P8_SPEC_SHA256 "e6a02f527d710395d96e156b4fc51f2a622c90188c228692be55b70bd9648e4a"
 
 /* Fault bits of paper_el_p8_faults(); sticky from paper_el_p8_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P8_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P8_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P8_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P8_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef float paper_el_p8_real;

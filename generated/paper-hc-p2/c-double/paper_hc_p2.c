@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 8153ebb17de8aaaedf47c7d30961897afefbc1203b3f4ef9f1be1e55d9dcd71f
+ * content sha256: a7007a34b5643a177b3bbc5e17f85b2f22ff4c77506f32be740b0645154fc802
  * end of banner
  */
 #include "paper_hc_p2.h"
@@ -23,32 +23,34 @@ static int paper_hc_p2_finite(paper_hc_p2_real v)
 void paper_hc_p2_init(paper_hc_p2_state *s, paper_hc_p2_real y0)
 {
     int i;
+    paper_hc_p2_real start = y0;
     s->faults = 0u;
-    if (!paper_hc_p2_finite(y0)) {
-        y0 = 0.0;
+    if (paper_hc_p2_finite(y0) == 0) {
+        start = 0.0;
         s->faults = PAPER_HC_P2_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < PAPER_HC_P2_NXA; ++i) {
         s->xa[i] = 0.0;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->u = 0.0;
 }
 
 paper_hc_p2_real paper_hc_p2_step(paper_hc_p2_state *s, paper_hc_p2_real y, paper_hc_p2_real r)
 {
+    paper_hc_p2_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const paper_hc_p2_real w = s->xa[2] + s->u;
     const paper_hc_p2_real e0 = y - s->xa[0];
-    const paper_hc_p2_real dxn0 = (-2.9049138376122368e-05*s->xa[0] + 0.0005809827675224476*s->xa[1]) + (0.058331358313320654*w + 0.41900270778732646*e0);
+    const paper_hc_p2_real dxn0 = ((-2.9049138376122368e-05*s->xa[0]) + (0.0005809827675224476*s->xa[1])) + ((0.058331358313320654*w) + (0.41900270778732646*e0));
     const paper_hc_p2_real xn0 = s->xa[0] + dxn0;
-    const paper_hc_p2_real dxn1 = (0.00016556487503059514*s->xa[0] - 0.003311297500611904*s->xa[1]) + (0.4699050845613359*w + 3.3113802837392723*e0);
+    const paper_hc_p2_real dxn1 = ((0.00016556487503059514*s->xa[0]) - (0.003311297500611904*s->xa[1])) + ((0.4699050845613359*w) + (3.3113802837392723*e0));
     const paper_hc_p2_real xn1 = s->xa[1] + dxn1;
-    const paper_hc_p2_real dxn2 = (5.389657888935682e-05*s->xa[0] - 0.0010779315777871366*s->xa[1]) + (-0.10822560773924357*w + 1.0779585263011502*e0);
+    const paper_hc_p2_real dxn2 = ((5.389657888935682e-05*s->xa[0]) - (0.0010779315777871366*s->xa[1])) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
     const paper_hc_p2_real xn2 = s->xa[2] + dxn2;
-    const paper_hc_p2_real v = ((0.004975438481044384*r - 0.004813789967528675*s->xa[0]) - 0.003232970270310624*s->xa[1]) + ((-s->xa[2] - 1.0942659672532633*e0) + 0.10591684928806754*w);
+    const paper_hc_p2_real v = (((0.004975438481044384*r) - (0.004813789967528675*s->xa[0])) - (0.003232970270310624*s->xa[1])) + ((-s->xa[2] - (1.0942659672532633*e0)) + (0.10591684928806754*w));
     paper_hc_p2_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_hc_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -56,25 +58,29 @@ paper_hc_p2_real paper_hc_p2_step(paper_hc_p2_state *s, paper_hc_p2_real y, pape
         s->faults |= PAPER_HC_P2_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0)) {
-        if (!paper_hc_p2_finite(y) || !paper_hc_p2_finite(r)) {
+        if ((paper_hc_p2_finite(y) == 0) || (paper_hc_p2_finite(r) == 0)) {
             s->faults |= PAPER_HC_P2_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= PAPER_HC_P2_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0) {
+            u = 50.0;
+            s->faults |= PAPER_HC_P2_FAULT_SATURATED;
+        } else if (u < -50.0) {
+            u = -50.0;
+            s->faults |= PAPER_HC_P2_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0) {
-        u = 50.0;
-        s->faults |= PAPER_HC_P2_FAULT_SATURATED;
-    } else if (u < -50.0) {
-        u = -50.0;
-        s->faults |= PAPER_HC_P2_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned paper_hc_p2_faults(const paper_hc_p2_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 2777e0ffecc07d171329e0e5a4b121d5a47cd70dcb946a44126933572d564226
+ * content sha256: 47db4314516860f181561f165eb8a8544ee18f8d04e2bbcf891f36a47ae55cff
  * end of banner
  */
 #ifndef PAPER_HC_P2_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P2_NX 2             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P2_NXA 3            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P2_TS 0.001           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P2_SPEC_SHA256 "81a5101821817200576901a537b07478ea23ba88fc13f581028d8c74608a51de"
 
 /* Fault bits of paper_hc_p2_faults(); sticky from paper_hc_p2_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P2_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P2_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P2_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P2_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef double paper_hc_p2_real;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 4971bc7abbe0fc8f09113b0ad46df317153a982607ad21ed6a7edd254ced99b9
+ * content sha256: ff1d3fee7507dc95c174cbe8b2d0d8abd91b0efb23cbd2910e890e7a77302a1f
  * end of banner
  */
 #ifndef PAPER_HC_P5_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P5_NX 2             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P5_NXA 3            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P5_TS 0.001           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P5_SPEC_SHA256 "6141ca742e39dad462f2178ab4ff369740072f93acc1264d4df13ebb87d3ec28"
 
 /* Fault bits of paper_hc_p5_faults(); sticky from paper_hc_p5_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P5_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P5_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef double paper_hc_p5_real;

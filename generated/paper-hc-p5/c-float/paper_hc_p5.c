@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 16f097eb353e38864f9c60b00adea6e0dad54859a26b3e254a2a83aec969a774
+ * content sha256: 62e82f69deb86199399931bb834eb7dd780df726a1cf4beb1212f101f2bb37c0
  * end of banner
  */
 #include "paper_hc_p5.h"
@@ -23,32 +23,34 @@ static int paper_hc_p5_finite(paper_hc_p5_real v)
 void paper_hc_p5_init(paper_hc_p5_state *s, paper_hc_p5_real y0)
 {
     int i;
+    paper_hc_p5_real start = y0;
     s->faults = 0u;
-    if (!paper_hc_p5_finite(y0)) {
-        y0 = 0.0f;
+    if (paper_hc_p5_finite(y0) == 0) {
+        start = 0.0f;
         s->faults = PAPER_HC_P5_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < PAPER_HC_P5_NXA; ++i) {
         s->xa[i] = 0.0f;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->u = 0.0f;
 }
 
 paper_hc_p5_real paper_hc_p5_step(paper_hc_p5_state *s, paper_hc_p5_real y, paper_hc_p5_real r)
 {
+    paper_hc_p5_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const paper_hc_p5_real w = s->xa[2] + s->u;
     const paper_hc_p5_real e0 = y - s->xa[0];
-    const paper_hc_p5_real dxn0 = (-2.9049139e-05f*s->xa[0] + 0.00058098277f*s->xa[1]) + (0.05833136f*w + 0.4190027f*e0);
+    const paper_hc_p5_real dxn0 = ((-2.9049139e-05f*s->xa[0]) + (0.00058098277f*s->xa[1])) + ((0.05833136f*w) + (0.4190027f*e0));
     const paper_hc_p5_real xn0 = s->xa[0] + dxn0;
-    const paper_hc_p5_real dxn1 = (0.00016556488f*s->xa[0] - 0.0033112974f*s->xa[1]) + (0.46990508f*w + 3.3113804f*e0);
+    const paper_hc_p5_real dxn1 = ((0.00016556488f*s->xa[0]) - (0.0033112974f*s->xa[1])) + ((0.46990508f*w) + (3.3113804f*e0));
     const paper_hc_p5_real xn1 = s->xa[1] + dxn1;
-    const paper_hc_p5_real dxn2 = (5.389658e-05f*s->xa[0] - 0.0010779316f*s->xa[1]) + (-0.10822561f*w + 1.0779586f*e0);
+    const paper_hc_p5_real dxn2 = ((5.389658e-05f*s->xa[0]) - (0.0010779316f*s->xa[1])) + ((-0.10822561f*w) + (1.0779586f*e0));
     const paper_hc_p5_real xn2 = s->xa[2] + dxn2;
-    const paper_hc_p5_real v = ((0.031003395f*r - 0.030630628f*s->xa[0]) - 0.007455343f*s->xa[1]) + ((-s->xa[2] - 1.1190618f*e0) + 0.10242728f*w);
+    const paper_hc_p5_real v = (((0.031003395f*r) - (0.030630628f*s->xa[0])) - (0.007455343f*s->xa[1])) + ((-s->xa[2] - (1.1190618f*e0)) + (0.10242728f*w));
     paper_hc_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_hc_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -56,25 +58,29 @@ paper_hc_p5_real paper_hc_p5_step(paper_hc_p5_state *s, paper_hc_p5_real y, pape
         s->faults |= PAPER_HC_P5_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0f)) {
-        if (!paper_hc_p5_finite(y) || !paper_hc_p5_finite(r)) {
+        if ((paper_hc_p5_finite(y) == 0) || (paper_hc_p5_finite(r) == 0)) {
             s->faults |= PAPER_HC_P5_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= PAPER_HC_P5_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0f) {
+            u = 50.0f;
+            s->faults |= PAPER_HC_P5_FAULT_SATURATED;
+        } else if (u < -50.0f) {
+            u = -50.0f;
+            s->faults |= PAPER_HC_P5_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0f) {
-        u = 50.0f;
-        s->faults |= PAPER_HC_P5_FAULT_SATURATED;
-    } else if (u < -50.0f) {
-        u = -50.0f;
-        s->faults |= PAPER_HC_P5_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned paper_hc_p5_faults(const paper_hc_p5_state *s)

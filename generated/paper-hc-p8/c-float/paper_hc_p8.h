@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: a52f20172cf46b4e5ce66e033b3ba45f6c1c9197152d623f839bb25287e55703
+ * content sha256: 68925019a0480e919b629be67a7616cf66078f2b05be25b1a3382e29910f07ff
  * end of banner
  */
 #ifndef PAPER_HC_P8_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P8_NX 2             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P8_NXA 3            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P8_TS 0.001f           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P8_SPEC_SHA256 "76b0548872589a8c394637b3824df35653bf66050541fa11c0d8850d3bc967ef"
 
 /* Fault bits of paper_hc_p8_faults(); sticky from paper_hc_p8_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P8_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P8_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P8_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P8_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef float paper_hc_p8_real;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: b86b939a24e5dc7e7bfa92bd0cdb7a0aa42ccf1b5574cb65ded84ce65b2fb9e9
+ * content sha256: d52e42b9fe58b539f6b022544a9757ed8979d303b7bf22ae18efcd37afa5b23a
  * end of banner
  */
 #ifndef PAPER_KB_P2_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P2_NX 3             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P2_NXA 4            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P2_TS 0.001           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P2_SPEC_SHA256 "4b83256bdb4023b2058331d8856f1235b4ca80d1b05b4a210e06ba937c65a772"
 
 /* Fault bits of paper_kb_p2_faults(); sticky from paper_kb_p2_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P2_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P2_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P2_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P2_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef double paper_kb_p2_real;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 8c801e553b67ce85707e42255aaf684075fffb76c42e9bc40735bd5b7b6db34a
+ * content sha256: 928658bf6b6a842f365bef2deed6784ef2283b0939a845a16b5e2c96ba95b6ae
  * end of banner
  */
 #include "paper_kb_p5.h"
@@ -23,34 +23,36 @@ static int paper_kb_p5_finite(paper_kb_p5_real v)
 void paper_kb_p5_init(paper_kb_p5_state *s, paper_kb_p5_real y0)
 {
     int i;
+    paper_kb_p5_real start = y0;
     s->faults = 0u;
-    if (!paper_kb_p5_finite(y0)) {
-        y0 = 0.0;
+    if (paper_kb_p5_finite(y0) == 0) {
+        start = 0.0;
         s->faults = PAPER_KB_P5_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < PAPER_KB_P5_NXA; ++i) {
         s->xa[i] = 0.0;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->u = 0.0;
 }
 
 paper_kb_p5_real paper_kb_p5_step(paper_kb_p5_state *s, paper_kb_p5_real y, paper_kb_p5_real r)
 {
+    paper_kb_p5_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const paper_kb_p5_real w = s->xa[3] + s->u;
     const paper_kb_p5_real e0 = y - s->xa[0];
-    const paper_kb_p5_real dxn0 = ((-0.014001796531609467*s->xa[0] + 0.0007261871201129366*s->xa[1]) + 3.642603692422012e-07*s->xa[2]) + (0.001100713275771886*w + 0.26678954283032313*e0);
+    const paper_kb_p5_real dxn0 = (((-0.014001796531609467*s->xa[0]) + (0.0007261871201129366*s->xa[1])) + (3.642603692422012e-07*s->xa[2])) + ((0.001100713275771886*w) + (0.26678954283032313*e0));
     const paper_kb_p5_real xn0 = s->xa[0] + dxn0;
-    const paper_kb_p5_real dxn1 = ((0.8844694237656271*s->xa[0] - 0.045921861464202546*s->xa[1]) + 0.0009769653639368839*s->xa[2]) + (2.9542026606502843*w + 46.365513591950105*e0);
+    const paper_kb_p5_real dxn1 = (((0.8844694237656271*s->xa[0]) - (0.045921861464202546*s->xa[1])) + (0.0009769653639368839*s->xa[2])) + ((2.9542026606502843*w) + (46.365513591950105*e0));
     const paper_kb_p5_real xn1 = s->xa[1] + dxn1;
-    const paper_kb_p5_real dxn2 = ((3.5011511445477224*s->xa[0] - 0.1815831890571667*s->xa[1]) - 9.108335532562641e-05*s->xa[2]) + (11.956497263545437*w + 183.3393754521938*e0);
+    const paper_kb_p5_real dxn2 = (((3.5011511445477224*s->xa[0]) - (0.1815831890571667*s->xa[1])) - (9.108335532562641e-05*s->xa[2])) + ((11.956497263545437*w) + (183.3393754521938*e0));
     const paper_kb_p5_real xn2 = s->xa[2] + dxn2;
-    const paper_kb_p5_real dxn3 = ((0.02312514342912405*s->xa[0] - 0.0011993590444685505*s->xa[1]) - 6.016066056420063e-07*s->xa[2]) + (-0.0018179204589284198*w + 1.2109586757316917*e0);
+    const paper_kb_p5_real dxn3 = (((0.02312514342912405*s->xa[0]) - (0.0011993590444685505*s->xa[1])) - (6.016066056420063e-07*s->xa[2])) + ((-0.0018179204589284198*w) + (1.2109586757316917*e0));
     const paper_kb_p5_real xn3 = s->xa[3] + dxn3;
-    const paper_kb_p5_real v = ((0.05069723090627268*r - 0.002757139156345109*s->xa[0]) + (-0.002471015351839016*s->xa[1] - 0.0003088955848484123*s->xa[2])) + ((-s->xa[3] - 1.4422246810165575*e0) - 0.013402990615814582*w);
+    const paper_kb_p5_real v = (((0.05069723090627268*r) - (0.002757139156345109*s->xa[0])) + ((-0.002471015351839016*s->xa[1]) - (0.0003088955848484123*s->xa[2]))) + ((-s->xa[3] - (1.4422246810165575*e0)) - (0.013402990615814582*w));
     paper_kb_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_kb_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
@@ -58,26 +60,30 @@ paper_kb_p5_real paper_kb_p5_step(paper_kb_p5_state *s, paper_kb_p5_real y, pape
         s->faults |= PAPER_KB_P5_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0)) {
-        if (!paper_kb_p5_finite(y) || !paper_kb_p5_finite(r)) {
+        if ((paper_kb_p5_finite(y) == 0) || (paper_kb_p5_finite(r) == 0)) {
             s->faults |= PAPER_KB_P5_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= PAPER_KB_P5_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0) {
+            u = 50.0;
+            s->faults |= PAPER_KB_P5_FAULT_SATURATED;
+        } else if (u < -50.0) {
+            u = -50.0;
+            s->faults |= PAPER_KB_P5_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->xa[3] = xn3;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0) {
-        u = 50.0;
-        s->faults |= PAPER_KB_P5_FAULT_SATURATED;
-    } else if (u < -50.0) {
-        u = -50.0;
-        s->faults |= PAPER_KB_P5_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->xa[3] = xn3;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned paper_kb_p5_faults(const paper_kb_p5_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: d9ccfdfc2e44eed3ef2582525d7affdc0e1df43c4ab8e091b642f3574a8b5eb1
+ * content sha256: 11a06f22f4cf564242434f01f01e9648239840412684253a813c03cb1b0cb859
  * end of banner
  */
 #ifndef PAPER_KB_P5_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P5_NX 3             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P5_NXA 4            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P5_TS 0.001f           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P5_SPEC_SHA256 "d4615124025f58efee2da928bc7b3d0ad300755827515e346f8befd4497c5cfc"
 
 /* Fault bits of paper_kb_p5_faults(); sticky from paper_kb_p5_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P5_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P5_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef float paper_kb_p5_real;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: f3c5e1c56f01b92d1e672139edc13c1131234e1383aaac4792acc5e380702db8
+ * content sha256: c52a27a3b4a20a9cd28dd8a2635cc100674888a6eb518a686f15816845ca6a61
  * end of banner
  */
 #ifndef PAPER_KB_P5_HPP
@@ -58,35 +58,37 @@ public:
     void init(Real y0)
     {
         int i;
+        Real start = y0;
         faults_ = 0u;
-        if (!finite(y0)) {
-            y0 = 0.0f;
+        if (finite(y0) == 0) {
+            start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
         for (i = 0; i < NXA; ++i) {
             xa_(i) = 0.0f;
         }
-        xa_(0) = y0;
+        xa_(0) = start;
         u_ = 0.0f;
     }
 
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
+        Real result;
         /* predict, correct and control folded into one step from the old state, in delta form
          * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
          * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
         const Real w = xa_(3) + u_;
         const Real e0 = y - xa_(0);
-        const Real dxn0 = ((-0.014001797f*xa_(0) + 0.00072618714f*xa_(1)) + 3.6426036e-07f*xa_(2)) + (0.0011007133f*w + 0.26678956f*e0);
+        const Real dxn0 = (((-0.014001797f*xa_(0)) + (0.00072618714f*xa_(1))) + (3.6426036e-07f*xa_(2))) + ((0.0011007133f*w) + (0.26678956f*e0));
         const Real xn0 = xa_(0) + dxn0;
-        const Real dxn1 = ((0.88446945f*xa_(0) - 0.045921862f*xa_(1)) + 0.0009769654f*xa_(2)) + (2.9542027f*w + 46.365513f*e0);
+        const Real dxn1 = (((0.88446945f*xa_(0)) - (0.045921862f*xa_(1))) + (0.0009769654f*xa_(2))) + ((2.9542027f*w) + (46.365513f*e0));
         const Real xn1 = xa_(1) + dxn1;
-        const Real dxn2 = ((3.501151f*xa_(0) - 0.1815832f*xa_(1)) - 9.1083355e-05f*xa_(2)) + (11.956497f*w + 183.33937f*e0);
+        const Real dxn2 = (((3.501151f*xa_(0)) - (0.1815832f*xa_(1))) - (9.1083355e-05f*xa_(2))) + ((11.956497f*w) + (183.33937f*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real dxn3 = ((0.023125144f*xa_(0) - 0.0011993591f*xa_(1)) - 6.016066e-07f*xa_(2)) + (-0.0018179205f*w + 1.2109587f*e0);
+        const Real dxn3 = (((0.023125144f*xa_(0)) - (0.0011993591f*xa_(1))) - (6.016066e-07f*xa_(2))) + ((-0.0018179205f*w) + (1.2109587f*e0));
         const Real xn3 = xa_(3) + dxn3;
-        const Real v = ((0.05069723f*r - 0.0027571393f*xa_(0)) + (-0.0024710153f*xa_(1) - 0.00030889557f*xa_(2))) + ((-xa_(3) - 1.4422246f*e0) - 0.013402991f*w);
+        const Real v = (((0.05069723f*r) - (0.0027571393f*xa_(0))) + ((-0.0024710153f*xa_(1)) - (0.00030889557f*xa_(2)))) + ((-xa_(3) - (1.4422246f*e0)) - (0.013402991f*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
@@ -94,26 +96,30 @@ public:
             faults_ |= FAULT_FORCE_LIMIT;
         }
         if (!(check == 0.0f)) {
-            if (!finite(y) || !finite(r)) {
+            if ((finite(y) == 0) || (finite(r) == 0)) {
                 faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
-            return u_;
+            u = u_;  /* the last command stands */
+        } else {
+            if (u > 50.0f) {
+                u = 50.0f;
+                faults_ |= FAULT_SATURATED;
+            } else if (u < -50.0f) {
+                u = -50.0f;
+                faults_ |= FAULT_SATURATED;
+            } else {
+                /* within the limits */
+            }
+            xa_(0) = xn0;
+            xa_(1) = xn1;
+            xa_(2) = xn2;
+            xa_(3) = xn3;
+            u_ = u;  /* the observer predicts with the command actually applied */
         }
-        if (u > 50.0f) {
-            u = 50.0f;
-            faults_ |= FAULT_SATURATED;
-        } else if (u < -50.0f) {
-            u = -50.0f;
-            faults_ |= FAULT_SATURATED;
-        }
-        xa_(0) = xn0;
-        xa_(1) = xn1;
-        xa_(2) = xn2;
-        xa_(3) = xn3;
-        u_ = u;  /* the observer predicts with the command actually applied */
-        return u;
+        result = u;
+        return result;
     }
 
     unsigned faults() const { return faults_; }

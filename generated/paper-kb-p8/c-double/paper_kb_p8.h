@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: a780d4b414a87a0373bf76f37d9ae0fde186395ea0e6ba18511b7264a1393729
+ * content sha256: 0cd97c33f4829b6686f9ce11b5146fd01db244296ec7bb68aaf1ed7a9a64b3ba
  * end of banner
  */
 #ifndef PAPER_KB_P8_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_NX 3             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_NXA 4            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_TS 0.001           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_SPEC_SHA256 "9061064a356a077804185ea5c49bd4346333bd35cfa0add7c77b587f943a9475"
 
 /* Fault bits of paper_kb_p8_faults(); sticky from paper_kb_p8_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef double paper_kb_p8_real;

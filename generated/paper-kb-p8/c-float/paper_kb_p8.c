@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 014cb57fbd830a9b905faef9d3dfe57c3ead809b3fd68f8384515ba2f6023312
+ * content sha256: 876f28ab49bec2a92f6df7b659040f94243f0ffe2475b72d30d965f303eabf41
  * end of banner
  */
 #include "paper_kb_p8.h"
@@ -23,34 +23,36 @@ static int paper_kb_p8_finite(paper_kb_p8_real v)
 void paper_kb_p8_init(paper_kb_p8_state *s, paper_kb_p8_real y0)
 {
     int i;
+    paper_kb_p8_real start = y0;
     s->faults = 0u;
-    if (!paper_kb_p8_finite(y0)) {
-        y0 = 0.0f;
+    if (paper_kb_p8_finite(y0) == 0) {
+        start = 0.0f;
         s->faults = PAPER_KB_P8_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < PAPER_KB_P8_NXA; ++i) {
         s->xa[i] = 0.0f;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->u = 0.0f;
 }
 
 paper_kb_p8_real paper_kb_p8_step(paper_kb_p8_state *s, paper_kb_p8_real y, paper_kb_p8_real r)
 {
+    paper_kb_p8_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const paper_kb_p8_real w = s->xa[3] + s->u;
     const paper_kb_p8_real e0 = y - s->xa[0];
-    const paper_kb_p8_real dxn0 = ((-0.014001797f*s->xa[0] + 0.00072618714f*s->xa[1]) + 3.6426036e-07f*s->xa[2]) + (0.0011007133f*w + 0.26678956f*e0);
+    const paper_kb_p8_real dxn0 = (((-0.014001797f*s->xa[0]) + (0.00072618714f*s->xa[1])) + (3.6426036e-07f*s->xa[2])) + ((0.0011007133f*w) + (0.26678956f*e0));
     const paper_kb_p8_real xn0 = s->xa[0] + dxn0;
-    const paper_kb_p8_real dxn1 = ((0.88446945f*s->xa[0] - 0.045921862f*s->xa[1]) + 0.0009769654f*s->xa[2]) + (2.9542027f*w + 46.365513f*e0);
+    const paper_kb_p8_real dxn1 = (((0.88446945f*s->xa[0]) - (0.045921862f*s->xa[1])) + (0.0009769654f*s->xa[2])) + ((2.9542027f*w) + (46.365513f*e0));
     const paper_kb_p8_real xn1 = s->xa[1] + dxn1;
-    const paper_kb_p8_real dxn2 = ((3.501151f*s->xa[0] - 0.1815832f*s->xa[1]) - 9.1083355e-05f*s->xa[2]) + (11.956497f*w + 183.33937f*e0);
+    const paper_kb_p8_real dxn2 = (((3.501151f*s->xa[0]) - (0.1815832f*s->xa[1])) - (9.1083355e-05f*s->xa[2])) + ((11.956497f*w) + (183.33937f*e0));
     const paper_kb_p8_real xn2 = s->xa[2] + dxn2;
-    const paper_kb_p8_real dxn3 = ((0.023125144f*s->xa[0] - 0.0011993591f*s->xa[1]) - 6.016066e-07f*s->xa[2]) + (-0.0018179205f*w + 1.2109587f*e0);
+    const paper_kb_p8_real dxn3 = (((0.023125144f*s->xa[0]) - (0.0011993591f*s->xa[1])) - (6.016066e-07f*s->xa[2])) + ((-0.0018179205f*w) + (1.2109587f*e0));
     const paper_kb_p8_real xn3 = s->xa[3] + dxn3;
-    const paper_kb_p8_real v = ((0.2054959f*r + 0.021783154f*s->xa[0]) + (-0.011807551f*s->xa[1] + 0.0003947894f*s->xa[2])) + ((-s->xa[3] - 1.7517204f*e0) - 0.03341997f*w);
+    const paper_kb_p8_real v = (((0.2054959f*r) + (0.021783154f*s->xa[0])) + ((-0.011807551f*s->xa[1]) + (0.0003947894f*s->xa[2]))) + ((-s->xa[3] - (1.7517204f*e0)) - (0.03341997f*w));
     paper_kb_p8_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_kb_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
@@ -58,26 +60,30 @@ paper_kb_p8_real paper_kb_p8_step(paper_kb_p8_state *s, paper_kb_p8_real y, pape
         s->faults |= PAPER_KB_P8_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0f)) {
-        if (!paper_kb_p8_finite(y) || !paper_kb_p8_finite(r)) {
+        if ((paper_kb_p8_finite(y) == 0) || (paper_kb_p8_finite(r) == 0)) {
             s->faults |= PAPER_KB_P8_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= PAPER_KB_P8_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0f) {
+            u = 50.0f;
+            s->faults |= PAPER_KB_P8_FAULT_SATURATED;
+        } else if (u < -50.0f) {
+            u = -50.0f;
+            s->faults |= PAPER_KB_P8_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->xa[3] = xn3;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0f) {
-        u = 50.0f;
-        s->faults |= PAPER_KB_P8_FAULT_SATURATED;
-    } else if (u < -50.0f) {
-        u = -50.0f;
-        s->faults |= PAPER_KB_P8_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->xa[3] = xn3;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned paper_kb_p8_faults(const paper_kb_p8_state *s)

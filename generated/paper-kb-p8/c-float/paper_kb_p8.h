@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: f7981a8a25367d0229ce47dd84c038c50cc9dfa56f15b823b2c1c266cf75b72e
+ * content sha256: de9ebcf7a00eb59cc67fe1021f53aa567d6730a14721314aebcd50084589c78b
  * end of banner
  */
 #ifndef PAPER_KB_P8_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_NX 3             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_NXA 4            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_TS 0.001f           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_SPEC_SHA256 "9061064a356a077804185ea5c49bd4346333bd35cfa0add7c77b587f943a9475"
 
 /* Fault bits of paper_kb_p8_faults(); sticky from paper_kb_p8_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef float paper_kb_p8_real;

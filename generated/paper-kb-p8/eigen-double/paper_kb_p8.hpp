@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: b04cd01406bfc4990839602987cc76477cc4d75d77785e453a3ac27b89ea40bf
+ * content sha256: 8486dca88f5e0771d5f757bc6f74ffcda1a01c169c28cbc2af164039d623a848
  * end of banner
  */
 #ifndef PAPER_KB_P8_HPP
@@ -58,35 +58,37 @@ public:
     void init(Real y0)
     {
         int i;
+        Real start = y0;
         faults_ = 0u;
-        if (!finite(y0)) {
-            y0 = 0.0;
+        if (finite(y0) == 0) {
+            start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
         for (i = 0; i < NXA; ++i) {
             xa_(i) = 0.0;
         }
-        xa_(0) = y0;
+        xa_(0) = start;
         u_ = 0.0;
     }
 
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
+        Real result;
         /* predict, correct and control folded into one step from the old state, in delta form
          * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
          * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
         const Real w = xa_(3) + u_;
         const Real e0 = y - xa_(0);
-        const Real dxn0 = ((-0.014001796531609467*xa_(0) + 0.0007261871201129366*xa_(1)) + 3.642603692422012e-07*xa_(2)) + (0.001100713275771886*w + 0.26678954283032313*e0);
+        const Real dxn0 = (((-0.014001796531609467*xa_(0)) + (0.0007261871201129366*xa_(1))) + (3.642603692422012e-07*xa_(2))) + ((0.001100713275771886*w) + (0.26678954283032313*e0));
         const Real xn0 = xa_(0) + dxn0;
-        const Real dxn1 = ((0.8844694237656271*xa_(0) - 0.045921861464202546*xa_(1)) + 0.0009769653639368839*xa_(2)) + (2.9542026606502843*w + 46.365513591950105*e0);
+        const Real dxn1 = (((0.8844694237656271*xa_(0)) - (0.045921861464202546*xa_(1))) + (0.0009769653639368839*xa_(2))) + ((2.9542026606502843*w) + (46.365513591950105*e0));
         const Real xn1 = xa_(1) + dxn1;
-        const Real dxn2 = ((3.5011511445477224*xa_(0) - 0.1815831890571667*xa_(1)) - 9.108335532562641e-05*xa_(2)) + (11.956497263545437*w + 183.3393754521938*e0);
+        const Real dxn2 = (((3.5011511445477224*xa_(0)) - (0.1815831890571667*xa_(1))) - (9.108335532562641e-05*xa_(2))) + ((11.956497263545437*w) + (183.3393754521938*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real dxn3 = ((0.02312514342912405*xa_(0) - 0.0011993590444685505*xa_(1)) - 6.016066056420063e-07*xa_(2)) + (-0.0018179204589284198*w + 1.2109586757316917*e0);
+        const Real dxn3 = (((0.02312514342912405*xa_(0)) - (0.0011993590444685505*xa_(1))) - (6.016066056420063e-07*xa_(2))) + ((-0.0018179204589284198*w) + (1.2109586757316917*e0));
         const Real xn3 = xa_(3) + dxn3;
-        const Real v = ((0.20549589413407418*r + 0.021783155049836217*xa_(0)) + (-0.011807550395475814*xa_(1) + 0.00039478937881389853*xa_(2))) + ((-xa_(3) - 1.751720448119964*e0) - 0.03341996967040853*w);
+        const Real v = (((0.20549589413407418*r) + (0.021783155049836217*xa_(0))) + ((-0.011807550395475814*xa_(1)) + (0.00039478937881389853*xa_(2)))) + ((-xa_(3) - (1.751720448119964*e0)) - (0.03341996967040853*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
@@ -94,26 +96,30 @@ public:
             faults_ |= FAULT_FORCE_LIMIT;
         }
         if (!(check == 0.0)) {
-            if (!finite(y) || !finite(r)) {
+            if ((finite(y) == 0) || (finite(r) == 0)) {
                 faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
-            return u_;
+            u = u_;  /* the last command stands */
+        } else {
+            if (u > 50.0) {
+                u = 50.0;
+                faults_ |= FAULT_SATURATED;
+            } else if (u < -50.0) {
+                u = -50.0;
+                faults_ |= FAULT_SATURATED;
+            } else {
+                /* within the limits */
+            }
+            xa_(0) = xn0;
+            xa_(1) = xn1;
+            xa_(2) = xn2;
+            xa_(3) = xn3;
+            u_ = u;  /* the observer predicts with the command actually applied */
         }
-        if (u > 50.0) {
-            u = 50.0;
-            faults_ |= FAULT_SATURATED;
-        } else if (u < -50.0) {
-            u = -50.0;
-            faults_ |= FAULT_SATURATED;
-        }
-        xa_(0) = xn0;
-        xa_(1) = xn1;
-        xa_(2) = xn2;
-        xa_(3) = xn3;
-        u_ = u;  /* the observer predicts with the command actually applied */
-        return u;
+        result = u;
+        return result;
     }
 
     unsigned faults() const { return faults_; }

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     double
- * content sha256: 39f8a2f175b9fb72a9be9ad1dc0fa692c6810656f2edeabbc60274d8cbf56e72
+ * content sha256: fb5835632fda32d737216e9633b47f9d4875d83e0cb3587f06dd430aee678810
  * end of banner
  */
 #include "robust_hc_p5.h"
@@ -23,32 +23,34 @@ static int robust_hc_p5_finite(robust_hc_p5_real v)
 void robust_hc_p5_init(robust_hc_p5_state *s, robust_hc_p5_real y0)
 {
     int i;
+    robust_hc_p5_real start = y0;
     s->faults = 0u;
-    if (!robust_hc_p5_finite(y0)) {
-        y0 = 0.0;
+    if (robust_hc_p5_finite(y0) == 0) {
+        start = 0.0;
         s->faults = ROBUST_HC_P5_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < ROBUST_HC_P5_NXA; ++i) {
         s->xa[i] = 0.0;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->u = 0.0;
 }
 
 robust_hc_p5_real robust_hc_p5_step(robust_hc_p5_state *s, robust_hc_p5_real y, robust_hc_p5_real r)
 {
+    robust_hc_p5_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const robust_hc_p5_real w = s->xa[2] + s->u;
     const robust_hc_p5_real e0 = y - s->xa[0];
-    const robust_hc_p5_real dxn0 = (-2.9049138376122368e-05*s->xa[0] + 0.0005809827675224476*s->xa[1]) + (0.058331358313320654*w + 0.41900270778732646*e0);
+    const robust_hc_p5_real dxn0 = ((-2.9049138376122368e-05*s->xa[0]) + (0.0005809827675224476*s->xa[1])) + ((0.058331358313320654*w) + (0.41900270778732646*e0));
     const robust_hc_p5_real xn0 = s->xa[0] + dxn0;
-    const robust_hc_p5_real dxn1 = (0.00016556487503059514*s->xa[0] - 0.003311297500611904*s->xa[1]) + (0.4699050845613359*w + 3.3113802837392723*e0);
+    const robust_hc_p5_real dxn1 = ((0.00016556487503059514*s->xa[0]) - (0.003311297500611904*s->xa[1])) + ((0.4699050845613359*w) + (3.3113802837392723*e0));
     const robust_hc_p5_real xn1 = s->xa[1] + dxn1;
-    const robust_hc_p5_real dxn2 = (5.389657888935682e-05*s->xa[0] - 0.0010779315777871366*s->xa[1]) + (-0.10822560773924357*w + 1.0779585263011502*e0);
+    const robust_hc_p5_real dxn2 = ((5.389657888935682e-05*s->xa[0]) - (0.0010779315777871366*s->xa[1])) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
     const robust_hc_p5_real xn2 = s->xa[2] + dxn2;
-    const robust_hc_p5_real v = ((0.031003395085266883*r - 0.030630627941309843*s->xa[0]) - 0.007455342879133878*s->xa[1]) + ((-s->xa[2] - 1.119061814094249*e0) + 0.102427280506958*w);
+    const robust_hc_p5_real v = (((0.031003395085266883*r) - (0.030630627941309843*s->xa[0])) - (0.007455342879133878*s->xa[1])) + ((-s->xa[2] - (1.119061814094249*e0)) + (0.102427280506958*w));
     robust_hc_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const robust_hc_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -56,25 +58,29 @@ robust_hc_p5_real robust_hc_p5_step(robust_hc_p5_state *s, robust_hc_p5_real y, 
         s->faults |= ROBUST_HC_P5_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0)) {
-        if (!robust_hc_p5_finite(y) || !robust_hc_p5_finite(r)) {
+        if ((robust_hc_p5_finite(y) == 0) || (robust_hc_p5_finite(r) == 0)) {
             s->faults |= ROBUST_HC_P5_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= ROBUST_HC_P5_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0) {
+            u = 50.0;
+            s->faults |= ROBUST_HC_P5_FAULT_SATURATED;
+        } else if (u < -50.0) {
+            u = -50.0;
+            s->faults |= ROBUST_HC_P5_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0) {
-        u = 50.0;
-        s->faults |= ROBUST_HC_P5_FAULT_SATURATED;
-    } else if (u < -50.0) {
-        u = -50.0;
-        s->faults |= ROBUST_HC_P5_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned robust_hc_p5_faults(const robust_hc_p5_state *s)

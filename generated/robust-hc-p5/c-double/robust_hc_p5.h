@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     double
- * content sha256: 79e7a8201c22a187f5653dd35b0e09db7e1399206dbdcfa7539d5f155911b166
+ * content sha256: 85cc2a5f42be1d241000e725cbdd16363fee59bc00280c3473974fc2585190ce
  * end of banner
  */
 #ifndef ROBUST_HC_P5_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_NX 2             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_NXA 3            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_TS 0.001           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_SPEC_SHA256 "1296312aad785ad864b0407bbe9e51d44f17a087166a123487860a87a522d1c9"
 
 /* Fault bits of robust_hc_p5_faults(); sticky from robust_hc_p5_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef double robust_hc_p5_real;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     float
- * content sha256: 41d4b7e43a001e4af768804fdbd916f82f71abfcd3e24dc00ad74a50236328d9
+ * content sha256: f0244301810d42cffb76f01a50646574d820a66138c6acb05774fa6629b6795e
  * end of banner
  */
 #ifndef ROBUST_HC_P5_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_NX 2             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_NXA 3            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_TS 0.001f           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_SPEC_SHA256 "1296312aad785ad864b0407bbe9e51d44f17a087166a123487860a87a522d1c9"
 
 /* Fault bits of robust_hc_p5_faults(); sticky from robust_hc_p5_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef float robust_hc_p5_real;

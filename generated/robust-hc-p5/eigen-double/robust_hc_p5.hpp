@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     double
- * content sha256: a6155d8602a782af216da1f65ca74a9c1f48afa2915bf3b6f4a1abf735a3577b
+ * content sha256: c1304ca7c80205b81513f88074b7896afccd91000caa602a109186da4353afa2
  * end of banner
  */
 #ifndef ROBUST_HC_P5_HPP
@@ -58,33 +58,35 @@ public:
     void init(Real y0)
     {
         int i;
+        Real start = y0;
         faults_ = 0u;
-        if (!finite(y0)) {
-            y0 = 0.0;
+        if (finite(y0) == 0) {
+            start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
         for (i = 0; i < NXA; ++i) {
             xa_(i) = 0.0;
         }
-        xa_(0) = y0;
+        xa_(0) = start;
         u_ = 0.0;
     }
 
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
+        Real result;
         /* predict, correct and control folded into one step from the old state, in delta form
          * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
          * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
         const Real w = xa_(2) + u_;
         const Real e0 = y - xa_(0);
-        const Real dxn0 = (-2.9049138376122368e-05*xa_(0) + 0.0005809827675224476*xa_(1)) + (0.058331358313320654*w + 0.41900270778732646*e0);
+        const Real dxn0 = ((-2.9049138376122368e-05*xa_(0)) + (0.0005809827675224476*xa_(1))) + ((0.058331358313320654*w) + (0.41900270778732646*e0));
         const Real xn0 = xa_(0) + dxn0;
-        const Real dxn1 = (0.00016556487503059514*xa_(0) - 0.003311297500611904*xa_(1)) + (0.4699050845613359*w + 3.3113802837392723*e0);
+        const Real dxn1 = ((0.00016556487503059514*xa_(0)) - (0.003311297500611904*xa_(1))) + ((0.4699050845613359*w) + (3.3113802837392723*e0));
         const Real xn1 = xa_(1) + dxn1;
-        const Real dxn2 = (5.389657888935682e-05*xa_(0) - 0.0010779315777871366*xa_(1)) + (-0.10822560773924357*w + 1.0779585263011502*e0);
+        const Real dxn2 = ((5.389657888935682e-05*xa_(0)) - (0.0010779315777871366*xa_(1))) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real v = ((0.031003395085266883*r - 0.030630627941309843*xa_(0)) - 0.007455342879133878*xa_(1)) + ((-xa_(2) - 1.119061814094249*e0) + 0.102427280506958*w);
+        const Real v = (((0.031003395085266883*r) - (0.030630627941309843*xa_(0))) - (0.007455342879133878*xa_(1))) + ((-xa_(2) - (1.119061814094249*e0)) + (0.102427280506958*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -92,25 +94,29 @@ public:
             faults_ |= FAULT_FORCE_LIMIT;
         }
         if (!(check == 0.0)) {
-            if (!finite(y) || !finite(r)) {
+            if ((finite(y) == 0) || (finite(r) == 0)) {
                 faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
-            return u_;
+            u = u_;  /* the last command stands */
+        } else {
+            if (u > 50.0) {
+                u = 50.0;
+                faults_ |= FAULT_SATURATED;
+            } else if (u < -50.0) {
+                u = -50.0;
+                faults_ |= FAULT_SATURATED;
+            } else {
+                /* within the limits */
+            }
+            xa_(0) = xn0;
+            xa_(1) = xn1;
+            xa_(2) = xn2;
+            u_ = u;  /* the observer predicts with the command actually applied */
         }
-        if (u > 50.0) {
-            u = 50.0;
-            faults_ |= FAULT_SATURATED;
-        } else if (u < -50.0) {
-            u = -50.0;
-            faults_ |= FAULT_SATURATED;
-        }
-        xa_(0) = xn0;
-        xa_(1) = xn1;
-        xa_(2) = xn2;
-        u_ = u;  /* the observer predicts with the command actually applied */
-        return u;
+        result = u;
+        return result;
     }
 
     unsigned faults() const { return faults_; }

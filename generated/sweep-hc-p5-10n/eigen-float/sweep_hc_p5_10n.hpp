@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 0394cf0fa85e4d7fb63beb336c60f164766121405be104831bdc93bd24606ee9
+ * content sha256: 6f3e52f9a156f172495d10a9e77f8f8359f8ee93ff1b5daae5e7ad7236a6192f
  * end of banner
  */
 #ifndef SWEEP_HC_P5_10N_HPP
@@ -58,33 +58,35 @@ public:
     void init(Real y0)
     {
         int i;
+        Real start = y0;
         faults_ = 0u;
-        if (!finite(y0)) {
-            y0 = 0.0f;
+        if (finite(y0) == 0) {
+            start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
         for (i = 0; i < NXA; ++i) {
             xa_(i) = 0.0f;
         }
-        xa_(0) = y0;
+        xa_(0) = start;
         u_ = 0.0f;
     }
 
     // One sample: predict, correct with y, control toward r. Returns the applied command.
     Real step(Real y, Real r)
     {
+        Real result;
         /* predict, correct and control folded into one step from the old state, in delta form
          * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
          * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
         const Real w = xa_(2) + u_;
         const Real e0 = y - xa_(0);
-        const Real dxn0 = (-2.9049139e-05f*xa_(0) + 0.00058098277f*xa_(1)) + (0.05833136f*w + 0.4190027f*e0);
+        const Real dxn0 = ((-2.9049139e-05f*xa_(0)) + (0.00058098277f*xa_(1))) + ((0.05833136f*w) + (0.4190027f*e0));
         const Real xn0 = xa_(0) + dxn0;
-        const Real dxn1 = (0.00016556488f*xa_(0) - 0.0033112974f*xa_(1)) + (0.46990508f*w + 3.3113804f*e0);
+        const Real dxn1 = ((0.00016556488f*xa_(0)) - (0.0033112974f*xa_(1))) + ((0.46990508f*w) + (3.3113804f*e0));
         const Real xn1 = xa_(1) + dxn1;
-        const Real dxn2 = (5.389658e-05f*xa_(0) - 0.0010779316f*xa_(1)) + (-0.10822561f*w + 1.0779586f*e0);
+        const Real dxn2 = ((5.389658e-05f*xa_(0)) - (0.0010779316f*xa_(1))) + ((-0.10822561f*w) + (1.0779586f*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real v = ((0.031003395f*r - 0.030630628f*xa_(0)) - 0.007455343f*xa_(1)) + ((-xa_(2) - 1.1190618f*e0) + 0.10242728f*w);
+        const Real v = (((0.031003395f*r) - (0.030630628f*xa_(0))) - (0.007455343f*xa_(1))) + ((-xa_(2) - (1.1190618f*e0)) + (0.10242728f*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -92,25 +94,29 @@ public:
             faults_ |= FAULT_FORCE_LIMIT;
         }
         if (!(check == 0.0f)) {
-            if (!finite(y) || !finite(r)) {
+            if ((finite(y) == 0) || (finite(r) == 0)) {
                 faults_ |= FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
             } else {
                 faults_ |= FAULT_NUMERIC;  /* overflow: the result is discarded */
             }
-            return u_;
+            u = u_;  /* the last command stands */
+        } else {
+            if (u > 50.0f) {
+                u = 50.0f;
+                faults_ |= FAULT_SATURATED;
+            } else if (u < -50.0f) {
+                u = -50.0f;
+                faults_ |= FAULT_SATURATED;
+            } else {
+                /* within the limits */
+            }
+            xa_(0) = xn0;
+            xa_(1) = xn1;
+            xa_(2) = xn2;
+            u_ = u;  /* the observer predicts with the command actually applied */
         }
-        if (u > 50.0f) {
-            u = 50.0f;
-            faults_ |= FAULT_SATURATED;
-        } else if (u < -50.0f) {
-            u = -50.0f;
-            faults_ |= FAULT_SATURATED;
-        }
-        xa_(0) = xn0;
-        xa_(1) = xn1;
-        xa_(2) = xn2;
-        u_ = u;  /* the observer predicts with the command actually applied */
-        return u;
+        result = u;
+        return result;
     }
 
     unsigned faults() const { return faults_; }

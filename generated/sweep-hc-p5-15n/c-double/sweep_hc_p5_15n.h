@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: da00e3a73f8d5f67c826a7f604dac4c829596360fc98c8dcbd6af9250ff1c64b
+ * content sha256: ae25b4d23efec04e48b14d685c2ea10674a448b267266271282de4cde8756445
  * end of banner
  */
 #ifndef SWEEP_HC_P5_15N_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_15N_NX 2             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_15N_NXA 3            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_15N_TS 0.001           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_15N_SPEC_SHA256 "4f0eeae0f38d91b328f90a7a184d88823b7649317e3bfd20437c8f857902c066"
 
 /* Fault bits of sweep_hc_p5_15n_faults(); sticky from sweep_hc_p5_15n_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_15N_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_15N_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_15N_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_15N_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef double sweep_hc_p5_15n_real;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 3e5c1fb08024340247a77b76f1b2aed48aca5571ff30edffd282158cd80ed6d7
+ * content sha256: f6de943b48fa62e9f0ecc02a0858adc041f5ca25899d4a5b70f42ea9e7553ca8
  * end of banner
  */
 #ifndef SWEEP_HC_P5_20N_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_20N_NX 2             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_20N_NXA 3            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_20N_TS 0.001           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_20N_SPEC_SHA256 "537491637730bb5f4a74d6c5d45bfd5a47c18288325d933a95c440a293bd9cb5"
 
 /* Fault bits of sweep_hc_p5_20n_faults(); sticky from sweep_hc_p5_20n_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_20N_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_20N_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_20N_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_20N_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef double sweep_hc_p5_20n_real;

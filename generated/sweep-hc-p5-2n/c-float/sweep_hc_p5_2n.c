@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 76da56e714c9f54be68430dc44c1179c0fa07b508eec48b5528a35bd67b0bac7
+ * content sha256: 7a6cfd6a16a6af7e8926a79972b06b800350843e26a9b820de0ac0ce5e9c468f
  * end of banner
  */
 #include "sweep_hc_p5_2n.h"
@@ -23,32 +23,34 @@ static int sweep_hc_p5_2n_finite(sweep_hc_p5_2n_real v)
 void sweep_hc_p5_2n_init(sweep_hc_p5_2n_state *s, sweep_hc_p5_2n_real y0)
 {
     int i;
+    sweep_hc_p5_2n_real start = y0;
     s->faults = 0u;
-    if (!sweep_hc_p5_2n_finite(y0)) {
-        y0 = 0.0f;
+    if (sweep_hc_p5_2n_finite(y0) == 0) {
+        start = 0.0f;
         s->faults = SWEEP_HC_P5_2N_FAULT_NONFINITE_INPUT;
     }
     for (i = 0; i < SWEEP_HC_P5_2N_NXA; ++i) {
         s->xa[i] = 0.0f;
     }
-    s->xa[0] = y0;
+    s->xa[0] = start;
     s->u = 0.0f;
 }
 
 sweep_hc_p5_2n_real sweep_hc_p5_2n_step(sweep_hc_p5_2n_state *s, sweep_hc_p5_2n_real y, sweep_hc_p5_2n_real r)
 {
+    sweep_hc_p5_2n_real result;
     /* predict, correct and control folded into one step from the old state, in delta form
      * with e0 = y - xa0:  xa' = xa + (Mv xa + ga u + K e0),  u' = Lr r - [L 1] (xa + Mv xa + ga u + K e0),
      * Mv = (I - K C_a)(Phi_a - I), ga = (I - K C_a) Gamma_a; sums in balanced trees */
     const sweep_hc_p5_2n_real w = s->xa[2] + s->u;
     const sweep_hc_p5_2n_real e0 = y - s->xa[0];
-    const sweep_hc_p5_2n_real dxn0 = (-2.9049139e-05f*s->xa[0] + 0.00058098277f*s->xa[1]) + (0.05833136f*w + 0.4190027f*e0);
+    const sweep_hc_p5_2n_real dxn0 = ((-2.9049139e-05f*s->xa[0]) + (0.00058098277f*s->xa[1])) + ((0.05833136f*w) + (0.4190027f*e0));
     const sweep_hc_p5_2n_real xn0 = s->xa[0] + dxn0;
-    const sweep_hc_p5_2n_real dxn1 = (0.00016556488f*s->xa[0] - 0.0033112974f*s->xa[1]) + (0.46990508f*w + 3.3113804f*e0);
+    const sweep_hc_p5_2n_real dxn1 = ((0.00016556488f*s->xa[0]) - (0.0033112974f*s->xa[1])) + ((0.46990508f*w) + (3.3113804f*e0));
     const sweep_hc_p5_2n_real xn1 = s->xa[1] + dxn1;
-    const sweep_hc_p5_2n_real dxn2 = (5.389658e-05f*s->xa[0] - 0.0010779316f*s->xa[1]) + (-0.10822561f*w + 1.0779586f*e0);
+    const sweep_hc_p5_2n_real dxn2 = ((5.389658e-05f*s->xa[0]) - (0.0010779316f*s->xa[1])) + ((-0.10822561f*w) + (1.0779586f*e0));
     const sweep_hc_p5_2n_real xn2 = s->xa[2] + dxn2;
-    const sweep_hc_p5_2n_real v = ((0.031003395f*r - 0.030630628f*s->xa[0]) - 0.007455343f*s->xa[1]) + ((-s->xa[2] - 1.1190618f*e0) + 0.10242728f*w);
+    const sweep_hc_p5_2n_real v = (((0.031003395f*r) - (0.030630628f*s->xa[0])) - (0.007455343f*s->xa[1])) + ((-s->xa[2] - (1.1190618f*e0)) + (0.10242728f*w));
     sweep_hc_p5_2n_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const sweep_hc_p5_2n_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -56,25 +58,29 @@ sweep_hc_p5_2n_real sweep_hc_p5_2n_step(sweep_hc_p5_2n_state *s, sweep_hc_p5_2n_
         s->faults |= SWEEP_HC_P5_2N_FAULT_FORCE_LIMIT;
     }
     if (!(check == 0.0f)) {
-        if (!sweep_hc_p5_2n_finite(y) || !sweep_hc_p5_2n_finite(r)) {
+        if ((sweep_hc_p5_2n_finite(y) == 0) || (sweep_hc_p5_2n_finite(r) == 0)) {
             s->faults |= SWEEP_HC_P5_2N_FAULT_NONFINITE_INPUT;  /* the sample never reaches the state */
         } else {
             s->faults |= SWEEP_HC_P5_2N_FAULT_NUMERIC;  /* overflow: the result is discarded */
         }
-        return s->u;
+        u = s->u;  /* the last command stands */
+    } else {
+        if (u > 50.0f) {
+            u = 50.0f;
+            s->faults |= SWEEP_HC_P5_2N_FAULT_SATURATED;
+        } else if (u < -50.0f) {
+            u = -50.0f;
+            s->faults |= SWEEP_HC_P5_2N_FAULT_SATURATED;
+        } else {
+            /* within the limits */
+        }
+        s->xa[0] = xn0;
+        s->xa[1] = xn1;
+        s->xa[2] = xn2;
+        s->u = u;  /* the observer predicts with the command actually applied */
     }
-    if (u > 50.0f) {
-        u = 50.0f;
-        s->faults |= SWEEP_HC_P5_2N_FAULT_SATURATED;
-    } else if (u < -50.0f) {
-        u = -50.0f;
-        s->faults |= SWEEP_HC_P5_2N_FAULT_SATURATED;
-    }
-    s->xa[0] = xn0;
-    s->xa[1] = xn1;
-    s->xa[2] = xn2;
-    s->u = u;  /* the observer predicts with the command actually applied */
-    return u;
+    result = u;
+    return result;
 }
 
 unsigned sweep_hc_p5_2n_faults(const sweep_hc_p5_2n_state *s)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: dccb21e887f32278493bda2f3004d484001b01c71798e32b83a7ad1cb73ecf5e
+ * content sha256: 4fc56ad021a27f302920aaca406a30c38e06c554a050d8e35015b2eed11151a3
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_H
@@ -37,15 +37,28 @@
 extern "C" {
 #endif
 
+/* MISRA C:2012 deviation record D1. Rule 2.5 (advisory): a project should not contain unused
+ * macro declarations. Scope: the interface macros below (sizes, sample time, spec hash, fault
+ * bits), and only they. Reason: they are the controller's interface for the firmware that
+ * includes this header; the controller's own .c need not use each of them. Each is marked
+ * for cppcheck's MISRA addon (run with --inline-suppr); nothing else is suppressed. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_2N_NX 2             /* plant states (first = contact force) */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_2N_NXA 3            /* augmented states: plant + active state */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_2N_TS 0.001f           /* sample time [s] */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_2N_SPEC_SHA256 "79b5a642b92138e6a6dcc43601d658a2a9954afce43591b9c5005c69eeabd18f"
 
 /* Fault bits of sweep_hc_p5_2n_faults(); sticky from sweep_hc_p5_2n_init() on. */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_2N_FAULT_NONFINITE_INPUT 1u  /* y or r was NaN or infinite: sample ignored, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_2N_FAULT_FORCE_LIMIT 2u  /* measured force above limits.force_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_2N_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
+/* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_2N_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
 
 typedef float sweep_hc_p5_2n_real;

@@ -16,7 +16,7 @@ class CTarget:
     def context(self, model) -> dict:
         prefix = model.name
         lv = {"real": f"{prefix}_real", "finite": f"{prefix}_finite", "faults": "s->faults", "u": "s->u",
-              "xa": "s->xa[{}]", "K": "s->K[{}]", "gain_frozen": "s->gain_frozen", "reject": "return s->u;", "finish": "return u;", "nxa": f"{prefix.upper()}_NXA",
+              "xa": "s->xa[{}]", "K": "s->K[{}]", "gain_frozen": "s->gain_frozen", "finish": "result = u;", "nxa": f"{prefix.upper()}_NXA",
               "bit": {f.name: f"{prefix.upper()}_FAULT_{f.name}" for f in model.faults}}
         cmake = {"cmake_target": f"{prefix}_c_{model.numeric.name}",
                  "cmake_alias": model.numeric.name == model.design.spec.precision}

@@ -16,7 +16,7 @@ class EigenTarget:
 
     def context(self, model) -> dict:
         lv = {"real": "Real", "finite": "finite", "faults": "faults_", "u": "u_", "xa": "xa_({})", "K": "K_({})",
-              "gain_frozen": "gain_frozen_", "reject": "return u_;", "finish": "return u;", "nxa": "NXA", "bit": {f.name: f"FAULT_{f.name}" for f in model.faults}}
+              "gain_frozen": "gain_frozen_", "finish": "result = u;", "nxa": "NXA", "bit": {f.name: f"FAULT_{f.name}" for f in model.faults}}
         cmake = {"cmake_target": f"{model.name}_eigen_{model.numeric.name}", "cmake_alias": False}
         return common_context(model) | {"lv": lv} | cmake | step_context(
             model, state=lambda i: f"xa_({i})", cov=lambda k: f"P_({k})", gain=lambda i: f"K_({i})", u="u_")

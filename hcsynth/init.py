@@ -1,0 +1,58 @@
+"""``hcsynth init``: a commented starting spec for any law that can be designed on."""
+
+from __future__ import annotations
+
+from .physics.laws import LAWS, MAXWELL_REASON
+
+#: starting parameters: the paper's tissue (eq. 39) and its Table 2 identifications
+STARTS = {
+    "hunt_crossley": {"K": 2000.0, "lambda": 40000.0, "beta": 1.23},
+    "kelvin_boltzmann": {"K": 636.05, "eta": 156.92, "gamma": 0.052},
+    "kelvin_voigt": {"K": 629.11, "b": 112.72},
+    "elastic": {"K": 628.92},
+}
+UNITS = {("hunt_crossley", "K"): "N/m^beta", ("hunt_crossley", "lambda"): "N s/m^(beta+1)",
+         ("hunt_crossley", "beta"): "-", ("kelvin_boltzmann", "K"): "N/m", ("kelvin_boltzmann", "eta"): "N s/m",
+         ("kelvin_boltzmann", "gamma"): "s", ("kelvin_voigt", "K"): "N/m", ("kelvin_voigt", "b"): "N s/m",
+         ("elastic", "K"): "N/m"}
+
+
+def starting_spec(model: str, name: str | None = None) -> str:
+    """The YAML text of a spec designing on ``model`` (``hcsynth design`` accepts it as it is)."""
+    if model not in STARTS:
+        from .errors import SpecError
+
+        raise SpecError("<arguments>", "--model", repr(model),
+                        MAXWELL_REASON if model == "maxwell" else "one of " + ", ".join(STARTS))
+    name = name or f"my_{model}"
+    params = "\n".join(f"  {k}: {v!r}{' ' * max(1, 12 - len(repr(v)) - len(k))}# [{UNITS[(model, k)]}]"
+                       for k, v in STARTS[model].items())
+    poles = "[-5.0, -5.0, -25.0]" if LAWS[model].lag else "[-5.0, -5.0]"
+    third = "  # the third (lag) pole: the examples use -5p" if LAWS[model].lag else ""
+    return f"""# A starting spec written by hcsynth init (every key: docs/spec.md). Edit, then:
+#     hcsynth design {name}.yaml && hcsynth simulate {name}.yaml --plot step.png
+name: {name}                 # the C prefix of every generated symbol
+sample_time: 0.001          # Ts [s]
+robot:
+  velocity_damping: 0.05    # Kv [1/s] of the inverse-dynamics axis (U = xdd + Kv xd)
+  delay_samples: 0          # the known loop delay [samples] to design for
+contact:                    # the law the controller is designed on
+  model: {model}
+{params}
+operating_point:
+  force: 5.0                # F_d [N], the linearization point
+design:
+  poles: {poles}          # continuous closed-loop poles [rad/s]{third}
+observer:
+  Qx: 1.0e-6                # process covariance of the plant states
+  Qp: 1.0e-2                # of the active state (the model error)
+  R: 0.005                  # measurement covariance [N^2]
+limits:
+  u_max: 50.0               # |U| bound [m/s^2]
+  force_max: 15.0           # a measured force above this sets FORCE_LIMIT [N]
+simulation:
+  duration: 6.0             # [s]
+  reference: {{initial: 0.5, final: 5.0, step_time: 0.5}}  # [N, N, s]
+codegen:
+  precision: double         # float for a Cortex-M4F
+"""
