@@ -140,3 +140,21 @@ def test_json_never_carries_infinity_or_nan(tmp_path):
     assert code == 0, err
     assert "Infinity" not in out and "NaN" not in out
     json.loads(out)
+
+
+def test_a_csv_cell_with_an_underscore_is_not_a_number(tmp_path):
+    p = tmp_path / "u.csv"
+    p.write_text("t,x,F\n" + "".join(f"{0.01 * k:.2f},0.001,1_0\n" for k in range(60)))
+    err = one_line_exit_2(["identify", p, "--model", "elastic"], "line 2")
+    assert "'1_0'" in err
+
+
+def test_unwise_specs_pass_with_a_warning(tmp_path):
+    slow = {**PAPER, "design": {"poles": [-1e-4, -1e-4]}}
+    code, _, err = run_cli("design", spec_file(tmp_path, slow, "slow.yaml"))
+    assert code == 0 and "slower than 1e-3 rad/s" in err
+    never = {**PAPER, "design": {"poles": [-1e-300, -1e-300]}}  # z = 1 exactly: refused, not warned
+    one_line_exit_2(["design", spec_file(tmp_path, never, "never.yaml")], "design.poles")
+    big = {**PAPER, "observer": {**PAPER["observer"], "gain": "time_varying", "P0": 1e300}}
+    code, _, err = run_cli("design", spec_file(tmp_path, big, "p0.yaml"))
+    assert code == 0 and "observer.P0 = 1e+300" in err

@@ -182,6 +182,13 @@ def warnings_for(d, generating: bool = False) -> list[str]:
     fast = [p for p in d.poles_s if abs(p) > 0.1 * 2 * math.pi / s.sample_time]
     if fast:
         out.append(f"poles {', '.join(_complex(p) for p in fast)} rad/s are faster than a tenth of the sample rate")
+    slow = [p for p in d.poles_s if abs(p) < 1e-3]
+    if slow:
+        out.append(f"poles {', '.join(_complex(p) for p in slow)} rad/s are slower than 1e-3 rad/s (a time constant "
+                   f"over 1000 s): the loop will not track in any practical time (Lr = {d.Lr:.3g})")
+    if d.time_varying and s.observer.P0 > 1e6:
+        out.append(f"observer.P0 = {s.observer.P0:g} starts the time-varying gain from a huge covariance: expect a "
+                   f"large transient in the first samples")
     if s.limits.force_max is not None and s.limits.force_max <= s.force:
         out.append(f"limits.force_max {s.limits.force_max:g} N is at or below the operating force {s.force:g} N: "
                    f"the force fault will trip in normal operation")

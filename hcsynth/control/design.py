@@ -320,6 +320,11 @@ def check(d: Design) -> None:
             raise DesignError(src, "design.poles" if name in ("L", "Lr") else "observer",
                               f"the {name} of this design is not finite: the plant or the weights are out of the "
                               f"range a design can be computed in")
+    unresolved = [p for p, z in zip(d.poles_s, d.poles_z) if not abs(z) < 1.0]
+    if unresolved:
+        raise DesignError(src, "design.poles", f"the poles {', '.join(f'{complex(p):.3g}' for p in unresolved)} rad/s are "
+                                               f"z = exp(s Ts) = 1 in double precision at Ts = {d.sample_time:g} s: "
+                                               f"too slow to place at this sample time")
     want = np.real(np.poly(np.array(d.poles_z)))
     got = np.real(np.poly(d.discrete.Phi - d.discrete.Gamma @ d.L))
     err = float(np.max(np.abs(got - want)) / max(1.0, float(np.max(np.abs(want)))))

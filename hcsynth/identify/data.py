@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,7 +49,7 @@ def load_csv(path: str) -> Relaxation:
         if len(cells) != len(head):
             raise SpecError(src, f"line {n}", f"{len(cells)} cells", f"{len(head)} cells, as in the header")
         try:
-            vals = [float(cells[i]) for i in idx]
+            vals = [_number(cells[i]) for i in idx]
         except ValueError:
             bad = next(cells[i] for i in idx if not _isfloat(cells[i]))
             raise SpecError(src, f"line {n}", f"a non-numeric cell {bad.strip()!r}", "numbers") from None
@@ -77,12 +78,19 @@ def load_csv(path: str) -> Relaxation:
     return Relaxation(t=t, x=x, F=Fc, offset=offset, start=start, source=src)
 
 
+_NUMBER = re.compile(r"^\s*[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?\s*$")
+
+
+def _number(s: str) -> float:
+    """A CSV cell as a number: plain decimal notation only (Python's float() would read
+    '1_0' as 10 and 'nan' or 'inf' as numbers)."""
+    if not _NUMBER.match(s):
+        raise ValueError(s)
+    return float(s)
+
+
 def _isfloat(s: str) -> bool:
-    try:
-        float(s)
-        return True
-    except ValueError:
-        return False
+    return bool(_NUMBER.match(s))
 
 
 def csv_text(t, x, F) -> str:
