@@ -434,7 +434,9 @@ def build_parser() -> argparse.ArgumentParser:
     where = rb.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, metavar="K", help="a local Dask cluster of K single-threaded workers")
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
-    rb.add_argument("--engine", choices=("auto", "c", "numpy"), default="auto",
+    from ..robust.run import ENGINES
+
+    rb.add_argument("--engine", choices=ENGINES, default="auto",
                     help="c: the generated controller compiled for the host; numpy: the Python batch; "
                          "auto (default): c when a C compiler exists")
     rb.add_argument("--json", action="store_true", help="print the summary as JSON")

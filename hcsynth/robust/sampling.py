@@ -92,16 +92,6 @@ class Samples:
     def __len__(self) -> int:
         return len(self.index)
 
-    def params_of(self, i: int) -> dict:
-        """Sample i's drawn parameters as plain numbers (for the report and the worst case)."""
-        model = str(self.tissue_model[i])
-        from ..physics.laws import MODEL_PARAMETERS
-
-        return {"tissue": {"model": model, **{k: float(self.tissue[k][i]) for k in MODEL_PARAMETERS[model]}},
-                "robot_gain": float(self.gain[i]), "velocity_damping": float(self.velocity_damping[i]),
-                "delay_samples": int(self.delay_samples[i]), "noise_std": float(self.noise_std[i]),
-                "sensor_bias": float(self.bias[i]), "final_n": float(self.final[i])}
-
 
 def draw_samples(unc, index, damping_exponent: str = "beta") -> Samples:
     """The parameters of samples ``index`` under ``unc`` (a :class:`hcsynth.spec.Uncertainty`);
