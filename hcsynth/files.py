@@ -65,12 +65,49 @@ def write_text(path: str, text: str) -> None:
         _write(tmp, text)
 
 
-def write_folder(out_dir: str, files: dict[str, str], _fail_after: int | None = None) -> list[str]:
-    """Write ``files`` ({name: text}) into ``out_dir`` without ever leaving it half-written.
+_RENAME_EXCHANGE = 2  # renameat2(2) flag: swap two paths in one step
+_AT_FDCWD = -100
 
-    The files go into a temporary folder beside ``out_dir`` first. A new ``out_dir`` is
-    then that folder, renamed; an existing one gets each file moved in by ``os.replace``.
-    ``_fail_after`` simulates a failure after that many files (tests only).
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap folders ``a`` and ``b`` in one atomic step (Linux renameat2); False where the
+    system or the file system cannot."""
+    import ctypes
+
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).renameat2
+    except (AttributeError, OSError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    return fn(_AT_FDCWD, os.fsencode(str(a)), _AT_FDCWD, os.fsencode(str(b)), _RENAME_EXCHANGE) == 0
+
+
+@contextmanager
+def _locked(folder: Path):
+    """Hold an exclusive lock on ``folder`` (flock on the folder itself: no lock file left
+    behind), so concurrent runs writing beside each other take turns."""
+    import fcntl
+
+    fd = os.open(str(folder), os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def write_folder(out_dir: str, files: dict[str, str], check=None, _fail_after: int | None = None) -> list[str]:
+    """Write ``files`` ({name: text}) into ``out_dir`` as one set: never half-written, never
+    mixed with an earlier set.
+
+    The files go into a temporary folder beside ``out_dir`` first. A new ``out_dir`` is then
+    that folder, renamed. An existing one is swapped with it in one atomic step (the other
+    regular files it holds are hard-linked into the new folder first, so they stay); where
+    the system cannot swap, or the folder holds sub-folders or links, each file is moved in
+    by ``os.replace``. Runs into one parent folder take turns under a lock, and temporary
+    folders an earlier, killed run left behind are removed. ``check(out)``, if given, runs
+    under the lock first (it may refuse the folder by raising). ``_fail_after`` simulates a
+    failure after that many files (tests only).
     """
     out = Path(out_dir)
     parent = out.resolve().parent
@@ -79,20 +116,48 @@ def write_folder(out_dir: str, files: dict[str, str], _fail_after: int | None = 
     except OSError as e:
         raise SpecError(str(out), "-o", f"a folder that cannot be created ({e.strerror})",
                         "a writable path") from None
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.hcsynth-", dir=str(parent)))
+    prefix = f".{out.name}.hcsynth-"
+    with _locked(parent):
+        if check is not None:
+            check(out)
+        for stale in parent.glob(prefix + "*"):  # a killed run's leftovers: nobody else holds the lock
+            if stale.is_dir() and not stale.is_symlink():
+                shutil.rmtree(stale, ignore_errors=True)
+        tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=str(parent)))
+        try:
+            for k, (fname, text) in enumerate(sorted(files.items())):
+                if _fail_after is not None and k >= _fail_after:
+                    raise OSError("simulated failure half-way through generation")
+                _write(tmp / fname, text)
+                os.chmod(tmp / fname, _mode_for(str(out / fname), 0o666))
+            if not out.exists():
+                os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp made it 0700
+                os.replace(tmp, out)
+            elif not _swap_in(tmp, out, files):
+                for fname in sorted(files):
+                    os.replace(tmp / fname, out / fname)
+            return [str(out / f) for f in sorted(files)]
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _swap_in(tmp: Path, out: Path, files: dict[str, str]) -> bool:
+    """Carry ``out``'s other regular files into ``tmp`` by hard link and swap the two
+    folders; False (nothing changed in ``out``) where that cannot be done."""
+    import stat
+
+    extras = []
+    for p in out.iterdir():
+        if p.name in files:
+            continue
+        if not stat.S_ISREG(os.lstat(p).st_mode):
+            return False  # sub-folders, links, FIFOs: left where they are, files moved in one by one
+        extras.append(p.name)
     try:
-        for k, (fname, text) in enumerate(sorted(files.items())):
-            if _fail_after is not None and k >= _fail_after:
-                raise OSError("simulated failure half-way through generation")
-            _write(tmp / fname, text)
-            os.chmod(tmp / fname, _mode_for(str(out / fname), 0o666))
-        if not out.exists():
-            os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp made it 0700
-            os.replace(tmp, out)
-        else:
-            for fname in sorted(files):
-                os.replace(tmp / fname, out / fname)
-        return [str(out / f) for f in sorted(files)]
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        for name in extras:
+            os.link(out / name, tmp / name)
+        os.chmod(tmp, os.stat(out).st_mode & 0o7777)
+    except OSError:
+        return False
+    return _exchange(tmp, out)  # tmp now holds the old set; the caller removes it

@@ -1,8 +1,10 @@
 """compare, safe generation, warnings, help: the command line engineers use every day."""
 
 import json
+import os
 import struct
 import zlib
+from pathlib import Path
 
 import pytest
 
@@ -170,3 +172,73 @@ def test_progress_shows_on_a_terminal_only():
     Progress(quiet=True, stream=tty)("hidden")
     assert "[1/9] paper-hc-p2.yaml" in tty.getvalue() and "hidden" not in tty.getvalue()
     assert pipe.getvalue() == ""
+
+
+def test_a_folder_named_like_a_generated_file_is_refused_even_with_force(tmp_path):
+    out = tmp_path / "out"
+    (out / "paper_hc_p5.c").mkdir(parents=True)
+    code, _, err = run_cli("generate", EXAMPLES / "paper-hc-p5.yaml", "-o", out, "--force")
+    assert code == 2 and "Traceback" not in err
+    assert "paper_hc_p5.c" in err and "non-file" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in out.iterdir()) == ["paper_hc_p5.c"]  # nothing half-written
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary left
+
+
+def test_a_mixed_set_is_refused_and_force_replaces_it_whole(tmp_path):
+    out = tmp_path / "ctl"
+    hc, kb = render(make_design(), "c"), render(make_design(poles=[-2.0, -2.0]), "c")
+    backends.write(hc, str(out))
+    name = sorted(hc)[0]
+    (out / name).write_text(kb[name] if name in kb else "")  # what a run killed half-way could leave
+    assert name in kb  # same file names, other spec
+    with pytest.raises(SpecError, match="a mixed set generated from different specs"):
+        backends.write(hc, str(out))
+    backends.write(hc, str(out), force=True)
+    assert {p.name: p.read_text() for p in out.iterdir()} == hc
+
+
+def test_replacing_a_set_swaps_the_whole_folder_and_keeps_other_files(tmp_path):
+    out = tmp_path / "ctl"
+    backends.write(render(make_design(poles=[-2.0, -2.0]), "c"), str(out))
+    (out / "README.md").write_text("my notes")
+    old_inode = os.stat(out).st_ino
+    new = render(make_design(), "c")
+    backends.write(new, str(out))
+    assert os.stat(out).st_ino != old_inode  # one rename swapped the folder: no moment holds a mixed set
+    assert (out / "README.md").read_text() == "my notes"
+    assert {p.name: p.read_text() for p in out.iterdir() if p.name != "README.md"} == new
+    assert [p.name for p in tmp_path.iterdir()] == ["ctl"]
+
+
+def test_a_killed_runs_temporary_is_cleaned_up(tmp_path):
+    out = tmp_path / "ctl"
+    stale = tmp_path / ".ctl.hcsynth-killed"
+    stale.mkdir()
+    (stale / "half.c").write_text("/* half */")
+    backends.write(render(make_design(), "c"), str(out))
+    assert [p.name for p in tmp_path.iterdir()] == ["ctl"]
+
+
+def _write_many(args):
+    files, out, n = args
+    for _ in range(n):
+        backends.write(files, out)
+
+
+def test_concurrent_generations_never_mix(tmp_path):
+    import multiprocessing as mp
+
+    out = str(tmp_path / "ctl")
+    a, b = render(make_design(), "c"), render(make_design(poles=[-2.0, -2.0]), "c")
+    assert set(a) == set(b) and a != b
+    ctx = mp.get_context("fork")
+    for _ in range(20):
+        procs = [ctx.Process(target=_write_many, args=((f, out, 3),)) for f in (a, b)]
+        for p in procs:
+            p.start()
+        for p in procs:
+            p.join(60)
+            assert p.exitcode == 0
+        got = {p.name: p.read_text() for p in Path(out).iterdir()}
+        assert got in (a, b)  # one whole set, never a mix
+    assert [p.name for p in tmp_path.iterdir()] == ["ctl"]

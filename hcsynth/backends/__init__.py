@@ -12,7 +12,7 @@ import os
 
 from .c import CTarget
 from .eigen import EigenTarget
-from .cfamily import edited, render as _render
+from .cfamily import banner_facts, edited, render as _render
 
 TARGETS = {t.name: t for t in (CTarget(), EigenTarget())}
 MAX_GENERATED_BYTES = 16 * 2**20  # larger files in an output folder are not hcsynth's
@@ -31,8 +31,11 @@ def render(model, target: str = "c", spec_file: str | None = None) -> dict[str, 
 def write(files: dict[str, str], out_dir: str, force: bool = False, _fail_after: int | None = None) -> list[str]:
     """Write rendered files into ``out_dir`` (atomically, :func:`hcsynth.files.write_folder`).
 
-    Unless ``force``, refuse a folder that holds files hcsynth did not write or generated
-    files edited since (their banner hash no longer matches).
+    Unless ``force``, refuse a folder that holds files hcsynth did not write, generated
+    files edited since (their banner hash no longer matches) or a mixed set (files generated
+    from different specs, as a run killed half-way on a system without an atomic folder swap
+    leaves). Always refuse a folder in which a file to be written is a sub-folder or other
+    non-file.
     """
     from pathlib import Path
 
@@ -42,9 +45,27 @@ def write(files: dict[str, str], out_dir: str, force: bool = False, _fail_after:
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise SpecError(str(out), "-o", "a file, not a folder", "a folder to generate into")
+    return write_folder(str(out), files, check=lambda o: _refuse_unsafe(o, files, force), _fail_after=_fail_after)
+
+
+
+def _refuse_unsafe(out, files: dict[str, str], force: bool) -> None:
+    """Raise SpecError for a folder :func:`write` must not write into (run under its lock)."""
+    import stat
+
+    from ..errors import SpecError
+
+    if out.is_dir():
+        for fname in sorted(files):
+            try:
+                st = os.lstat(out / fname)
+            except FileNotFoundError:
+                continue
+            if not stat.S_ISREG(st.st_mode):
+                raise SpecError(str(out / fname), "-o", "a folder or other non-file where a generated file goes",
+                                "a regular file, or nothing, by that name")
     if out.is_dir() and not force:
-        foreign, changed = [], []
-        import stat
+        foreign, changed, specs = [], [], {}
 
         for p in sorted(out.iterdir()):
             if p.name in KEPT or p.name.lower().startswith("readme"):
@@ -60,19 +81,23 @@ def write(files: dict[str, str], out_dir: str, force: bool = False, _fail_after:
                 continue
             try:
                 with open(p, "rb") as f:
-                    state = edited(f.read(MAX_GENERATED_BYTES).decode("utf-8"))
+                    text = f.read(MAX_GENERATED_BYTES).decode("utf-8")
+                state = edited(text)
             except (OSError, UnicodeDecodeError):
                 state = None
             if state is None:
                 foreign.append(p.name)
             elif state:
                 changed.append(p.name)
-        if foreign or changed:
+            else:
+                specs.setdefault(banner_facts(text).get("spec_sha256", "?"), []).append(p.name)
+        mixed = " vs ".join(", ".join(names) for names in specs.values()) if len(specs) > 1 else ""
+        if foreign or changed or mixed:
             what = "; ".join(x for x in (
                 f"files hcsynth did not write: {', '.join(foreign)}" if foreign else "",
-                f"generated files edited by hand: {', '.join(changed)}" if changed else "") if x)
+                f"generated files edited by hand: {', '.join(changed)}" if changed else "",
+                f"a mixed set generated from different specs: {mixed}" if mixed else "") if x)
             raise SpecError(str(out), "-o", what, "a folder holding only unedited hcsynth output (or --force)")
-    return write_folder(str(out), files, _fail_after=_fail_after)
 
 
 __all__ = ["TARGETS", "render", "edited", "write"]
