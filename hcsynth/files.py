@@ -43,6 +43,8 @@ def atomic_path(path: str):
     """
     path = os.path.abspath(path)
     folder = os.path.dirname(path)
+    if os.path.isdir(path):
+        raise SpecError(path, "<output>", "a folder, not a file", "a file path (a folder is never replaced)")
     try:
         fd, tmp = tempfile.mkstemp(prefix=".hcsynth-", suffix=os.path.splitext(path)[1], dir=folder)
     except OSError as e:
@@ -109,8 +111,11 @@ def write_folder(out_dir: str, files: dict[str, str], check=None, _fail_after: i
     under the lock first (it may refuse the folder by raising). ``_fail_after`` simulates a
     failure after that many files (tests only).
     """
-    out = Path(out_dir)
-    parent = out.resolve().parent
+    shown = Path(out_dir)
+    if os.path.islink(shown) and not shown.exists():
+        raise SpecError(str(shown), "-o", "a dangling symbolic link", "a folder, a link to one, or a new path")
+    out = shown.resolve()  # a link to a folder: write into the folder it names, keep the link
+    parent = out.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -136,7 +141,7 @@ def write_folder(out_dir: str, files: dict[str, str], check=None, _fail_after: i
             elif not _swap_in(tmp, out, files):
                 for fname in sorted(files):
                     os.replace(tmp / fname, out / fname)
-            return [str(out / f) for f in sorted(files)]
+            return [str(shown / f) for f in sorted(files)]
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp, ignore_errors=True)

@@ -410,7 +410,10 @@ class _Parser:
     def number(self, value: Any, fld: str, *, positive: bool = False, nonneg: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(fld, value, "a number")
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:  # an integer beyond the double range (YAML ints are unbounded)
+            raise self.fail(fld, f"<an integer of {len(str(abs(value)))} digits>", "a finite number") from None
         if not math.isfinite(v):
             raise self.fail(fld, value, "a finite number")
         if positive and not v > 0:

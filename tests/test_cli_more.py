@@ -242,3 +242,40 @@ def test_concurrent_generations_never_mix(tmp_path):
         got = {p.name: p.read_text() for p in Path(out).iterdir()}
         assert got in (a, b)  # one whole set, never a mix
     assert [p.name for p in tmp_path.iterdir()] == ["ctl"]
+
+
+def test_an_integer_beyond_the_double_range_is_one_line(tmp_path):
+    import yaml
+
+    d = spec_dict()
+    text = yaml.safe_dump(d).replace("sample_time: 0.001", "sample_time: " + "1" * 400)
+    assert "1" * 400 in text
+    spec = tmp_path / "big.yaml"
+    spec.write_text(text)
+    code, _, err = run_cli("design", spec)
+    assert code == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert "sample_time" in err and "an integer of 400 digits" in err
+
+
+def test_output_paths_that_are_folders_or_dangling_links_are_refused(tmp_path):
+    spec = EXAMPLES / "paper-hc-p5.yaml"
+    (tmp_path / "d").mkdir()
+    code, _, err = run_cli("simulate", spec, "--csv", tmp_path / "d")
+    assert code == 2 and "a folder, not a file" in err and len(err.strip().splitlines()) == 1
+    assert list((tmp_path / "d").iterdir()) == []
+    dangling = tmp_path / "dang"
+    dangling.symlink_to(tmp_path / "missing" / "x")
+    code, _, err = run_cli("generate", spec, "-o", dangling)
+    assert code == 2 and "a dangling symbolic link" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "missing").exists()  # nothing created where the link points
+
+
+def test_generate_through_a_link_to_a_folder_keeps_the_link(tmp_path):
+    real = tmp_path / "real"
+    real.mkdir()
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    for _ in range(2):  # new, then replacing the set
+        assert run_cli("generate", EXAMPLES / "paper-hc-p5.yaml", "-o", link)[0] == 0
+    assert link.is_symlink() and (real / "paper_hc_p5.c").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]
