@@ -50,6 +50,7 @@ observer:
 limits:
   u_max: 50.0               # |U| bound [m/s^2]
   force_max: 15.0           # a measured force above this sets FORCE_LIMIT [N]
+  # force_valid_max: 100.0  # sensor plausibility: |y| above this is a glitch, ignored [N]
 simulation:
   duration: 6.0             # [s]
   reference: {{initial: 0.5, final: 5.0, step_time: 0.5}}  # [N, N, s]

@@ -58,6 +58,7 @@ class Observer:
 class Limits:
     u_max: float | None = None  # |U| bound [m/s^2]
     force_max: float | None = None  # fault threshold on measured force [N]
+    force_valid_max: float | None = None  # plausibility bound on |measured force| [N]: beyond it a sample is ignored
 
 
 @dataclass(frozen=True)
@@ -182,8 +183,8 @@ class Spec:
                          **({"P0": ob.P0} if ob.gain == "time_varying" else {}),
                          "initial_state": ob.initial_state},
         }
-        lim = {k: v for k, v in (("u_max", self.limits.u_max), ("force_max", self.limits.force_max))
-               if v is not None}
+        lim = {k: v for k, v in (("u_max", self.limits.u_max), ("force_max", self.limits.force_max),
+                                 ("force_valid_max", self.limits.force_valid_max)) if v is not None}
         if lim:
             out["limits"] = lim
         sim = self.simulation
@@ -259,6 +260,8 @@ class Spec:
         if ob["initial_state"] == "zero":
             del ob["initial_state"]
         d["limits"] = {"u_max": self.limits.u_max, "force_max": self.limits.force_max}
+        if self.limits.force_valid_max is not None:  # only when set: older specs keep their hash
+            d["limits"]["force_valid_max"] = self.limits.force_valid_max
         return d
 
     def sha256(self) -> str:
@@ -457,6 +460,9 @@ class _Parser:
                                 f"exactly robot.delay_samples = {delay}, one per buffer state")
         observer = self.observer(d["observer"])
         limits = self.limits(d.get("limits"))
+        if limits.force_valid_max is not None and not limits.force_valid_max > force:
+            raise self.fail("limits.force_valid_max", d["limits"]["force_valid_max"],
+                            f"a bound above operating_point.force ({force:g} N): the force sought must be plausible")
         simulation = self.simulation(d.get("simulation"), contact, force, delay, ts)
         cg = self.mapping(d.get("codegen", {}) or {}, "codegen", (), ("precision",))
         precision = self.choice(cg.get("precision", "double"), "codegen.precision", PRECISIONS)
@@ -523,10 +529,17 @@ class _Parser:
     def limits(self, value: Any) -> Limits:
         if value is None:
             return Limits()
-        lim = self.mapping(value, "limits", (), ("u_max", "force_max"))
-        return Limits(
+        lim = self.mapping(value, "limits", (), ("u_max", "force_max", "force_valid_max"))
+        out = Limits(
             u_max=self.number(lim["u_max"], "limits.u_max", positive=True) if "u_max" in lim else None,
-            force_max=self.number(lim["force_max"], "limits.force_max", positive=True) if "force_max" in lim else None)
+            force_max=self.number(lim["force_max"], "limits.force_max", positive=True) if "force_max" in lim else None,
+            force_valid_max=(self.number(lim["force_valid_max"], "limits.force_valid_max", positive=True)
+                             if "force_valid_max" in lim else None))
+        if out.force_valid_max is not None and out.force_max is not None and not out.force_valid_max > out.force_max:
+            raise self.fail("limits.force_valid_max", lim["force_valid_max"],
+                            f"a bound above limits.force_max ({out.force_max:g} N): samples between them must "
+                            "still reach FORCE_LIMIT")
+        return out
 
     def simulation(self, value: Any, contact: Contact, force: float, robot_delay: int = 0,
                    ts: float | None = None) -> Simulation:

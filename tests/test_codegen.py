@@ -367,7 +367,7 @@ def test_verify_command_passes_on_an_example():
 
 
 MISRA_CASES = ["paper-hc-p5", "hc-p5-time-varying", "paper-kb-p5", "kb-p5-time-varying", "hc-p5-delay3",
-               "kb-p2-rest-init"]
+               "kb-p2-rest-init", "hc-p5-glitch-guard"]
 
 
 def test_the_generated_c_is_misra_c2012_clean_under_cppcheck(designs, tmp_path):
@@ -397,5 +397,5 @@ def test_the_generated_c_is_misra_c2012_clean_under_cppcheck(designs, tmp_path):
     lines = h.splitlines()
     marks = [i for i, line in enumerate(lines) if line.strip() == "/* cppcheck-suppress misra-c2012-2.5 */"]
     defines = [i for i, line in enumerate(lines) if line.startswith("#define") and not line.endswith("_H")]
-    assert [i + 1 for i in marks] == defines and len(marks) == 4 + 4
+    assert [i + 1 for i in marks] == defines and len(marks) == 4 + 5  # NX, NXA, TS, SHA256 and five fault bits
     assert not (folders[0] / next(folders[0].glob("*.c")).name).read_text().count("cppcheck-suppress")

@@ -6,6 +6,7 @@ import shutil
 import subprocess
 import time
 
+import numpy as np
 import pytest
 import yaml
 
@@ -158,3 +159,56 @@ def test_unwise_specs_pass_with_a_warning(tmp_path):
     big = {**PAPER, "observer": {**PAPER["observer"], "gain": "time_varying", "P0": 1e300}}
     code, _, err = run_cli("design", spec_file(tmp_path, big, "p0.yaml"))
     assert code == 0 and "observer.P0 = 1e+300" in err
+
+
+class _Glitchy:
+    """The controller behind a force sensor that reads ``value`` once, at sample ``at``."""
+
+    def __init__(self, ctrl, at: int, value: float):
+        self.ctrl, self.at, self.value, self.k = ctrl, at, value, 0
+
+    def init(self, y0):
+        self.ctrl.init(y0)
+
+    def step(self, y, r):
+        self.k += 1
+        return self.ctrl.step(self.value if self.k == self.at + 1 else y, r)
+
+    @property
+    def active_state(self):
+        return self.ctrl.active_state
+
+    @property
+    def faults(self):
+        return self.ctrl.faults
+
+
+def test_force_valid_max_keeps_one_sensor_glitch_out_of_the_state():
+    """Issue 15 item 12: one 1 ms sample of y = 1e6 N. Without the bound it enters the state;
+    with limits.force_valid_max it is ignored (the last command stands) and flagged."""
+    from hcsynth import design, load_spec, lower, simulate
+    from hcsynth.backends.python import PythonController
+    from hcsynth.lower.model import FAULT
+
+    guarded = design(load_spec(EXAMPLES / "hc-p5-glitch-guard.yaml"))
+    plain = design(load_spec(EXAMPLES / "paper-hc-p5.yaml"))
+    at = 3000  # mid-run, at 3 s, in steady contact
+    clean = simulate(guarded)
+    hit = simulate(guarded, controller=_Glitchy(PythonController(lower(guarded)), at, 1e6))
+    assert hit.faults & FAULT["IMPLAUSIBLE_INPUT"] and not clean.faults & FAULT["IMPLAUSIBLE_INPUT"]
+    assert hit.u[at] == hit.u[at - 1]  # the glitch sample returns the last command
+    assert np.max(np.abs(hit.F - clean.F)) < 1e-3  # one held sample: the force barely moves
+    assert abs(hit.F[-1] - 5.0) < 0.01
+    bare = simulate(plain, controller=_Glitchy(PythonController(lower(plain)), at, 1e6))
+    assert not bare.faults & FAULT["IMPLAUSIBLE_INPUT"]
+    assert np.max(np.abs(bare.F - clean.F)) > 100 * np.max(np.abs(hit.F - clean.F))  # what the bound prevents
+
+
+def test_force_valid_max_must_sit_above_the_force_limit_and_the_operating_force(tmp_path):
+    for lim, needle in (({"force_max": 15.0, "force_valid_max": 15.0}, "above limits.force_max"),
+                        ({"force_valid_max": 4.0}, "above operating_point.force"),
+                        ({"force_valid_max": -1.0}, "a number > 0")):
+        spec = tmp_path / "s.yaml"
+        spec.write_text(yaml.safe_dump(spec_dict(limits=lim)))
+        code, _, err = run_cli("design", spec)
+        assert code == 2 and "limits.force_valid_max" in err and needle in err, err

@@ -13,9 +13,11 @@ them to a sample whose program has been evaluated:
    (a NaN is never above; +Inf is);
 2. a non-finite y or r: ``NONFINITE_INPUT``; the sample is discarded (state kept, the
    last command returned);
-3. otherwise a non-finite command or new state (overflow): ``NUMERIC``, discarded the
+3. otherwise a finite y beyond +-``force_valid_max`` (a sensor glitch, not a force):
+   ``IMPLAUSIBLE_INPUT``, discarded the same way;
+4. otherwise a non-finite command or new state (overflow): ``NUMERIC``, discarded the
    same way;
-4. the command beyond +-``u_max``: clamped, ``SATURATED``; the clamped command is the
+5. the command beyond +-``u_max``: clamped, ``SATURATED``; the clamped command is the
    one the observer predicts with next sample.
 
 Fault bits are sticky from ``init`` on.
@@ -42,6 +44,7 @@ FAULTS = (
     FaultBit("FORCE_LIMIT", 2, "measured force above limits.force_max"),
     FaultBit("SATURATED", 4, "command clamped to +-limits.u_max"),
     FaultBit("NUMERIC", 8, "non-finite result discarded: state kept, last command returned"),
+    FaultBit("IMPLAUSIBLE_INPUT", 16, "|y| above limits.force_valid_max: sample ignored, last command returned"),
 )
 FAULT = {f.name: f.bit for f in FAULTS}
 
@@ -51,8 +54,8 @@ class ControllerModel:
     """One controller, lowered: what every backend prints or evaluates.
 
     ``initial_weights`` give xa(0) = w y0; ``initial_covariance`` the packed P(0) of the
-    time-varying gain (empty otherwise). ``u_max`` and ``force_max`` are None when the
-    spec sets no limit. ``design`` is kept for the consumers that simulate the plant.
+    time-varying gain (empty otherwise). ``u_max``, ``force_max`` and ``force_valid_max``
+    are None when the spec sets no limit. ``design`` is kept for the consumers that simulate the plant.
     """
 
     name: str
@@ -64,6 +67,7 @@ class ControllerModel:
     initial_covariance: tuple[tuple[str, float], ...]
     u_max: float | None
     force_max: float | None
+    force_valid_max: float | None
     faults: tuple[FaultBit, ...]
     sample_time: float
     spec_sha256: str
@@ -117,7 +121,8 @@ def banner_facts(d, num: Numeric) -> dict:
         "kv": _fmt(spec.velocity_damping),
         "limits": ("none (no saturation, no force fault)" if lim.u_max is None and lim.force_max is None else
                    f"u_max = {'none' if lim.u_max is None else _fmt(lim.u_max)}, "
-                   f"force_max = {'none' if lim.force_max is None else _fmt(lim.force_max)}"),
+                   f"force_max = {'none' if lim.force_max is None else _fmt(lim.force_max)}")
+                  + ("" if lim.force_valid_max is None else f", force_valid_max = {_fmt(lim.force_valid_max)}"),
         "precision": num.name,
         "sha256": spec.sha256(),
     }
@@ -130,6 +135,7 @@ def _check_range(d, num: Numeric, prog: Program) -> None:
 
     spec = d.spec
     named = [("limits.u_max", spec.limits.u_max), ("limits.force_max", spec.limits.force_max),
+             ("limits.force_valid_max", spec.limits.force_valid_max),
              ("sample_time", spec.sample_time)]
     if d.time_varying:
         named.append(("observer.P0", spec.observer.P0))
@@ -178,5 +184,6 @@ def lower(d, precision: "str | Numeric | None" = None) -> ControllerModel:
     _check_range(d, num, prog)
     return ControllerModel(name=d.spec.name, numeric=num, order=d.order, program=prog, time_varying=d.time_varying,
                            initial_weights=initial_weights(d), initial_covariance=cov, u_max=lim.u_max,
-                           force_max=lim.force_max, faults=FAULTS, sample_time=d.sample_time,
+                           force_max=lim.force_max,
+                           force_valid_max=lim.force_valid_max, faults=FAULTS, sample_time=d.sample_time,
                            spec_sha256=d.spec.sha256(), banner=banner_facts(d, num), design=d)

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 1b6011d905cb35393c4e73712544ba5ef335fa1fb898338bbd883c2977b2787b
+ * content sha256: 534d767e615e8a26767a6db6a549906a02f07c9ede28fdafa7ec76051dd5921d
  * end of banner
  */
 #ifndef HC_P5_DELAY3_H
@@ -60,6 +60,8 @@ extern "C" {
 #define HC_P5_DELAY3_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_DELAY3_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define HC_P5_DELAY3_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double hc_p5_delay3_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: be1e39ac1580ee2897bcdda617c43b23471c0920fb0ab5100a78182e417e1ac6
+ * content sha256: e14f54e357dcb38c3dde8512bff65329f31f0b6ea50e7c02fe0c2f08cf5f95bc
  * end of banner
  */
 #ifndef HC_P5_DELAY3_H
@@ -60,6 +60,8 @@ extern "C" {
 #define HC_P5_DELAY3_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_DELAY3_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define HC_P5_DELAY3_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float hc_p5_delay3_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 5de1c11b93eb0a4b7a0d649d02865d9cf708101af9538f0377adccd45c4c43b8
+ * content sha256: 47e6e0a1c36b84b037329781f28680f7aae3d73c3353158658b54b52db4b9bfc
  * end of banner
  */
 #ifndef HC_P5_DELAY3_HPP
@@ -51,6 +51,7 @@ public:
         FAULT_FORCE_LIMIT = 2u,  // measured force above limits.force_max
         FAULT_SATURATED = 4u,  // command clamped to +-limits.u_max
         FAULT_NUMERIC = 8u,  // non-finite result discarded: state kept, last command returned
+        FAULT_IMPLAUSIBLE_INPUT = 16u,  // |y| above limits.force_valid_max: sample ignored, last command returned
     };
 
     // xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),

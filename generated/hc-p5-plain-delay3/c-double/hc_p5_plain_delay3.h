@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 2e9aa98d615d9a4aa862ed5ffff2b9dce1229cf48ab20c09877a7949dc830619
+ * content sha256: a07e3351db79362e502d15f6373bc22a63cb5a18bac8d386ec7ab2aaec147f21
  * end of banner
  */
 #ifndef HC_P5_PLAIN_DELAY3_H
@@ -60,6 +60,8 @@ extern "C" {
 #define HC_P5_PLAIN_DELAY3_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_PLAIN_DELAY3_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define HC_P5_PLAIN_DELAY3_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double hc_p5_plain_delay3_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 8bc3dadac08eac437a39424fddd10dbdc222ba9b2212ce12743e03592970db45
+ * content sha256: 5463c97deeda9814ca245dde731f2a90b9f74a3c4785b65aea226b4a0ace4874
  * end of banner
  */
 #ifndef HC_P5_PLAIN_DELAY3_H
@@ -60,6 +60,8 @@ extern "C" {
 #define HC_P5_PLAIN_DELAY3_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_PLAIN_DELAY3_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define HC_P5_PLAIN_DELAY3_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float hc_p5_plain_delay3_real;
 

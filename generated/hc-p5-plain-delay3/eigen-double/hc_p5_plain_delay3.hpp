@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 8604c6c10419452d90aa5f17a6b188eadcb4f0cfb414d558ad0f7f6903d57594
+ * content sha256: 2f4236cb6da8caefd0f8c784393d1360f3550286d2169c2dd9bd30f4c6bc6776
  * end of banner
  */
 #ifndef HC_P5_PLAIN_DELAY3_HPP
@@ -51,6 +51,7 @@ public:
         FAULT_FORCE_LIMIT = 2u,  // measured force above limits.force_max
         FAULT_SATURATED = 4u,  // command clamped to +-limits.u_max
         FAULT_NUMERIC = 8u,  // non-finite result discarded: state kept, last command returned
+        FAULT_IMPLAUSIBLE_INPUT = 16u,  // |y| above limits.force_valid_max: sample ignored, last command returned
     };
 
     // xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: ff7ceaf3d0b8411f5e6994a03a5d2e13566e5e0726cd6283b64055f3e7d2a4dd
+ * content sha256: 196c81f2e37400207e21d2d8f9e1afa4d0e378da62bb1fe10dd1d05d28719804
  * end of banner
  */
 #ifndef HC_P5_TV_H
@@ -60,6 +60,8 @@ extern "C" {
 #define HC_P5_TV_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_TV_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define HC_P5_TV_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double hc_p5_tv_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 32c696681cfc6c163c95246550db2625bf81298190aa615bf7a7d387780818d0
+ * content sha256: 43c01226f0e29975047f815dd8a174792c7ea380a8806af2ec34a8f4ca01e43a
  * end of banner
  */
 #ifndef HC_P5_TV_H
@@ -60,6 +60,8 @@ extern "C" {
 #define HC_P5_TV_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define HC_P5_TV_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define HC_P5_TV_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float hc_p5_tv_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 05d0752f42068392ee4386b6b9cc28beff71b2c725442b99ca0d2612b43bcfc3
+ * content sha256: e085bad2ab16cf8b893b328bf4a3cf4e27722d7bc2007492c3d0612b1967f308
  * end of banner
  */
 #ifndef HC_P5_TV_HPP
@@ -51,6 +51,7 @@ public:
         FAULT_FORCE_LIMIT = 2u,  // measured force above limits.force_max
         FAULT_SATURATED = 4u,  // command clamped to +-limits.u_max
         FAULT_NUMERIC = 8u,  // non-finite result discarded: state kept, last command returned
+        FAULT_IMPLAUSIBLE_INPUT = 16u,  // |y| above limits.force_valid_max: sample ignored, last command returned
     };
 
     // xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),

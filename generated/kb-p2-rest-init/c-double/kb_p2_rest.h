@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 914b3dd5dc5847e6fe1ad506891ff8426c1579bfd499edd109c237e065ac049d
+ * content sha256: ed1e7b126b2d9d1f076ca39d47db717ec02de284fe6dd50f0fd7d716f23c3a34
  * end of banner
  */
 #ifndef KB_P2_REST_H
@@ -60,6 +60,8 @@ extern "C" {
 #define KB_P2_REST_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P2_REST_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define KB_P2_REST_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double kb_p2_rest_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 93e1379cdb04377a1a7c8b52754dc2e5c884066bc8eb6d067a997d0895191f22
+ * content sha256: eb0136cc3b0dad7be2f69a6b2dfa7f670862f6f74ff68d60df74420f1a78651b
  * end of banner
  */
 #ifndef KB_P2_REST_H
@@ -60,6 +60,8 @@ extern "C" {
 #define KB_P2_REST_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P2_REST_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define KB_P2_REST_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float kb_p2_rest_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 3c03aba78c7f6cb2e08e5eb1b0a95c5f689468a1f9769f3fefe890cc5fab0974
+ * content sha256: 82eb2f3b4bb18e726f95f3b605eaee86705d1ec4d1be6c14c481971a355396f6
  * end of banner
  */
 #ifndef KB_P5_TV_H
@@ -60,6 +60,8 @@ extern "C" {
 #define KB_P5_TV_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P5_TV_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define KB_P5_TV_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double kb_p5_tv_real;
 

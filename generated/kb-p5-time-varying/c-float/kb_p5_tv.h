@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 59be898b7c127d51937c65ef55653c397cda6a383cb6ca1f6c0ffe9e67d1fc97
+ * content sha256: 40e030536cdead42ac9a4428f3521a625f5e58df90d35dce1625bf764835e0d2
  * end of banner
  */
 #ifndef KB_P5_TV_H
@@ -60,6 +60,8 @@ extern "C" {
 #define KB_P5_TV_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define KB_P5_TV_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define KB_P5_TV_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float kb_p5_tv_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: bacb098be53a2203e4fb48cac36b95c0328526d429924914fe31f8a04cbc0585
+ * content sha256: d1f7f3fbcf54cf0091881065aa575ba56d0c7cdb16d243cf3b46ca5408a1b1f2
  * end of banner
  */
 #ifndef PAPER_EL_P2_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_EL_P2_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P2_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_EL_P2_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double paper_el_p2_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: d192acbe2c6087dd78f0cb5c5779667a34e727e0f3b85fdb779669eee4980f0a
+ * content sha256: d5567ff28f2b838b60d61ab168abe815e18d0c32093b56c8055c8b8bb08a2c47
  * end of banner
  */
 #ifndef PAPER_EL_P2_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_EL_P2_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P2_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_EL_P2_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float paper_el_p2_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: aa390475f13cf85f9ccd2385c4f6f1db21a81fca64be151162a6c5d44e965b5e
+ * content sha256: 7cb155fe4e8dbd9338f5e1d93b4ba71222955a9c8a174439ca2f70898319d50e
  * end of banner
  */
 #ifndef PAPER_EL_P5_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_EL_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_EL_P5_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double paper_el_p5_real;
 

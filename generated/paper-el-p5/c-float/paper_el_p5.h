@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 727b1f14049f79f93606690976966a0fafc2ab33c85d3767b16ea3ef18ce59c8
+ * content sha256: 72392efa0b543364f969ee310466f2a2849770aedfd448a795c89d018e9e1a1d
  * end of banner
  */
 #ifndef PAPER_EL_P5_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_EL_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_EL_P5_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float paper_el_p5_real;
 

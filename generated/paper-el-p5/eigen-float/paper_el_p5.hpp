@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: b5b71d374dc8760eed2f10ec2c7608b0441e83f08a717d99faaba6bc64afca07
+ * content sha256: e294bcc6e53779cd91953da0cefaa2cfc2097c1ac48118d0db582a1616ebd69e
  * end of banner
  */
 #ifndef PAPER_EL_P5_HPP
@@ -51,6 +51,7 @@ public:
         FAULT_FORCE_LIMIT = 2u,  // measured force above limits.force_max
         FAULT_SATURATED = 4u,  // command clamped to +-limits.u_max
         FAULT_NUMERIC = 8u,  // non-finite result discarded: state kept, last command returned
+        FAULT_IMPLAUSIBLE_INPUT = 16u,  // |y| above limits.force_valid_max: sample ignored, last command returned
     };
 
     // xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),

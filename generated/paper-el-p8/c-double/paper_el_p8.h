@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 6fa1c8568c87b24056aa0375f8b4d56aad32b68e09e1902909b4b28aad7e84d2
+ * content sha256: fdbc03433d09f3ab27d624b5593703cffe3900c39f58688479cb141c3f0fe59f
  * end of banner
  */
 #ifndef PAPER_EL_P8_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_EL_P8_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P8_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_EL_P8_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double paper_el_p8_real;
 

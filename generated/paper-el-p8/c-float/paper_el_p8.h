@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 602e76449acd4c5c7a413e28c7f8142efc44b922e02106f856eb43af327de3e8
+ * content sha256: f438d8ea8013f7e7b370a1cf8ec2e529218c32a1bb911d8cf66f65f4163b7768
  * end of banner
  */
 #ifndef PAPER_EL_P8_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_EL_P8_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_EL_P8_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_EL_P8_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float paper_el_p8_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 47db4314516860f181561f165eb8a8544ee18f8d04e2bbcf891f36a47ae55cff
+ * content sha256: f9bbde811eaaef0024578758a34068e4634f80ad4ff1b9defa39e1ce320793e7
  * end of banner
  */
 #ifndef PAPER_HC_P2_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_HC_P2_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P2_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_HC_P2_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double paper_hc_p2_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: d30d54bcd0dc98ce61060c8709312590a24e1f8c2fd8bda4cd282eee526d84b1
+ * content sha256: a260bb21e883a6054d38283cf348bc4c6e81f81bb321d12122810a7dddf57072
  * end of banner
  */
 #ifndef PAPER_HC_P2_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_HC_P2_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P2_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_HC_P2_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float paper_hc_p2_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: ff1d3fee7507dc95c174cbe8b2d0d8abd91b0efb23cbd2910e890e7a77302a1f
+ * content sha256: 79a14107a212f67468d00ecd01cbc8f605d9390011787d976746223a9de599c4
  * end of banner
  */
 #ifndef PAPER_HC_P5_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_HC_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_HC_P5_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double paper_hc_p5_real;
 

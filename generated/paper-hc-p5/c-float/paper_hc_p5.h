@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 3966a54aee5cb4f2a14ee92a7bf880492cffe4fd24fbcd36e179e1f12178286d
+ * content sha256: cd1138ffe3e91049af13223bb22b371bf88de11842a52d4893fff3efe4413c8c
  * end of banner
  */
 #ifndef PAPER_HC_P5_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_HC_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_HC_P5_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float paper_hc_p5_real;
 

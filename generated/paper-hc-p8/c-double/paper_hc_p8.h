@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 091ab70a38a01723da840afb2eedfe783385e3bbac14f608c6e90a438f8badf2
+ * content sha256: 5d34916e539d03e28df82ee790102fb8a738d26321f69e08a92cbdb12bde459a
  * end of banner
  */
 #ifndef PAPER_HC_P8_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_HC_P8_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P8_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_HC_P8_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double paper_hc_p8_real;
 

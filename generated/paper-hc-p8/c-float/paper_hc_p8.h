@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 68925019a0480e919b629be67a7616cf66078f2b05be25b1a3382e29910f07ff
+ * content sha256: 1bd4902ddd1816461bd869a48615c45c0150a5e8eb429b9f7678d63f152b28fc
  * end of banner
  */
 #ifndef PAPER_HC_P8_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_HC_P8_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_HC_P8_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_HC_P8_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float paper_hc_p8_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: d52e42b9fe58b539f6b022544a9757ed8979d303b7bf22ae18efcd37afa5b23a
+ * content sha256: ab1f9c418ce83ff68d56ce14a8ba5a693cd5e8d102a61f7584ec557ee5155536
  * end of banner
  */
 #ifndef PAPER_KB_P2_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_KB_P2_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P2_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_KB_P2_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double paper_kb_p2_real;
 

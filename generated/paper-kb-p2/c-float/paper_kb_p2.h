@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 864e70291ccd5567b0e62013e7059e86c198cc7b545636f93b425666d3cde631
+ * content sha256: a6c211ce2dcbf7a5208e7e35c77691f70a5d3fb8be55e6aa689363d5b45c62d7
  * end of banner
  */
 #ifndef PAPER_KB_P2_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_KB_P2_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P2_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_KB_P2_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float paper_kb_p2_real;
 

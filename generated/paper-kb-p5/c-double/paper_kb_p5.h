@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 0110574e123a88b4080ca3d59432e0df9b0d3cd5ea73741b4325d8b3657aa175
+ * content sha256: cff2fab4bea1b8a216de46d0f1807cfd763f733a3961f2cb7bb9dd85af1bf2bf
  * end of banner
  */
 #ifndef PAPER_KB_P5_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_KB_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_KB_P5_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double paper_kb_p5_real;
 

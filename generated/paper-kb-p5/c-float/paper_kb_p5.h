@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 11a06f22f4cf564242434f01f01e9648239840412684253a813c03cb1b0cb859
+ * content sha256: 512edd6c0693a728c401ec343c6fc25baf1018299c0750b7727efaf4ddb377a0
  * end of banner
  */
 #ifndef PAPER_KB_P5_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_KB_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_KB_P5_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float paper_kb_p5_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 0cd97c33f4829b6686f9ce11b5146fd01db244296ec7bb68aaf1ed7a9a64b3ba
+ * content sha256: 4af8ff8a7e35d6f6b459329257ddf69dd4e7e76345412e503e693983dbc4a453
  * end of banner
  */
 #ifndef PAPER_KB_P8_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_KB_P8_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_KB_P8_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double paper_kb_p8_real;
 

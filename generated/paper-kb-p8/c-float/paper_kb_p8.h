@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: de9ebcf7a00eb59cc67fe1021f53aa567d6730a14721314aebcd50084589c78b
+ * content sha256: 5253ac679a4c2f4539192652109ab6d61e34579feb60f832b2400eb19c34afe6
  * end of banner
  */
 #ifndef PAPER_KB_P8_H
@@ -60,6 +60,8 @@ extern "C" {
 #define PAPER_KB_P8_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define PAPER_KB_P8_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define PAPER_KB_P8_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float paper_kb_p8_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     double
- * content sha256: 85cc2a5f42be1d241000e725cbdd16363fee59bc00280c3473974fc2585190ce
+ * content sha256: 2264ff2157b9f9eaae686fb17fb165111c74e84c2afa4d9245fb0ec448bb8bea
  * end of banner
  */
 #ifndef ROBUST_HC_P5_H
@@ -60,6 +60,8 @@ extern "C" {
 #define ROBUST_HC_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define ROBUST_HC_P5_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double robust_hc_p5_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     float
- * content sha256: f0244301810d42cffb76f01a50646574d820a66138c6acb05774fa6629b6795e
+ * content sha256: df62eab762d512bb1419099aabbc92c0470c5d4199373be64975cc0e55b1630f
  * end of banner
  */
 #ifndef ROBUST_HC_P5_H
@@ -60,6 +60,8 @@ extern "C" {
 #define ROBUST_HC_P5_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define ROBUST_HC_P5_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define ROBUST_HC_P5_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float robust_hc_p5_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 3d9f6bb4aed77319ee7f548a2fd6ee8b8528eb88e05aa19913c78d451e1d0319
+ * content sha256: 449f79f90dbb1a6e1b883c6ac328caca1f9ab09949b113a6d28914afcd0067fd
  * end of banner
  */
 #ifndef SWEEP_HC_P5_10N_H
@@ -60,6 +60,8 @@ extern "C" {
 #define SWEEP_HC_P5_10N_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_10N_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define SWEEP_HC_P5_10N_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double sweep_hc_p5_10n_real;
 

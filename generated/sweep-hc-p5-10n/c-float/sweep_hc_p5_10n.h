@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 4367098deae5d8cc04f848855f2ecc7c0fecfddf0911f6fe7aa98e147ea0686f
+ * content sha256: cf3fd6525d983a01412417ed48a3e17d2fa7c9fc6a9b041629da3ac66b2991ca
  * end of banner
  */
 #ifndef SWEEP_HC_P5_10N_H
@@ -60,6 +60,8 @@ extern "C" {
 #define SWEEP_HC_P5_10N_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_10N_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define SWEEP_HC_P5_10N_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float sweep_hc_p5_10n_real;
 

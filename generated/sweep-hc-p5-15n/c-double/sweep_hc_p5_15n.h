@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: ae25b4d23efec04e48b14d685c2ea10674a448b267266271282de4cde8756445
+ * content sha256: c6084aab82ed0c17ec17e01c81c24ec6cf0a75b09bda9fb3933a28cbce550e5e
  * end of banner
  */
 #ifndef SWEEP_HC_P5_15N_H
@@ -60,6 +60,8 @@ extern "C" {
 #define SWEEP_HC_P5_15N_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_15N_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define SWEEP_HC_P5_15N_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double sweep_hc_p5_15n_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: d5f97232296d582006be9b97c3eea338a356c8b64c967eb87bff422de2765720
+ * content sha256: 4f07f735779e3034d5e0b0d15f2d203c713425364aed60ae23d86ac4fa0f235d
  * end of banner
  */
 #ifndef SWEEP_HC_P5_15N_H
@@ -60,6 +60,8 @@ extern "C" {
 #define SWEEP_HC_P5_15N_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_15N_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define SWEEP_HC_P5_15N_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float sweep_hc_p5_15n_real;
 

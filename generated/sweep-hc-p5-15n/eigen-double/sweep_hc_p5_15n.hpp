@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 7a4145e7c4f55c989507383754ca639e2009720655e1f900b953b0a24b7ce1a0
+ * content sha256: 39123163d3f5366af267331aecc6c9718796cab3a5d56f060de8f7c4f5d7009f
  * end of banner
  */
 #ifndef SWEEP_HC_P5_15N_HPP
@@ -51,6 +51,7 @@ public:
         FAULT_FORCE_LIMIT = 2u,  // measured force above limits.force_max
         FAULT_SATURATED = 4u,  // command clamped to +-limits.u_max
         FAULT_NUMERIC = 8u,  // non-finite result discarded: state kept, last command returned
+        FAULT_IMPLAUSIBLE_INPUT = 16u,  // |y| above limits.force_valid_max: sample ignored, last command returned
     };
 
     // xa = [y0, 0, ..., 0] (or, with observer.initial_state: rest, the plant at rest at y0),

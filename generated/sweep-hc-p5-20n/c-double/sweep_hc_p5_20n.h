@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: f6de943b48fa62e9f0ecc02a0858adc041f5ca25899d4a5b70f42ea9e7553ca8
+ * content sha256: 070c01820dba8faa622082a51f5ae6e09590f6886c2961db45c57fb0c657efa5
  * end of banner
  */
 #ifndef SWEEP_HC_P5_20N_H
@@ -60,6 +60,8 @@ extern "C" {
 #define SWEEP_HC_P5_20N_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_20N_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define SWEEP_HC_P5_20N_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double sweep_hc_p5_20n_real;
 

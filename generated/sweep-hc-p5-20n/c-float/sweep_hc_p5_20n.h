@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 4fe7dcde676aff491a218180b6bba54c7810f19a0b3cc4a72a45740e77f0734e
+ * content sha256: 210c8a1c52828cb77109d4f7eea06976ade6dccb24b41f33edf3ccb6eb0cc906
  * end of banner
  */
 #ifndef SWEEP_HC_P5_20N_H
@@ -60,6 +60,8 @@ extern "C" {
 #define SWEEP_HC_P5_20N_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_20N_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define SWEEP_HC_P5_20N_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float sweep_hc_p5_20n_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 71243969e533de5b46abd96ffbb869b6a05277767bbeaf42b8f5fe472cb4f1f9
+ * content sha256: a23c2d6db27f6fb2f96eb6474fc593757757686b0ad876cdc7ab7362fd3358e9
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_H
@@ -60,6 +60,8 @@ extern "C" {
 #define SWEEP_HC_P5_2N_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_2N_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define SWEEP_HC_P5_2N_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef double sweep_hc_p5_2n_real;
 

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 4fc56ad021a27f302920aaca406a30c38e06c554a050d8e35015b2eed11151a3
+ * content sha256: 1d7e1976488bdd898be3c0766f0bb442bbc1252347689888f90276959b8f0a90
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_H
@@ -60,6 +60,8 @@ extern "C" {
 #define SWEEP_HC_P5_2N_FAULT_SATURATED 4u  /* command clamped to +-limits.u_max */
 /* cppcheck-suppress misra-c2012-2.5 */
 #define SWEEP_HC_P5_2N_FAULT_NUMERIC 8u  /* non-finite result discarded: state kept, last command returned */
+/* cppcheck-suppress misra-c2012-2.5 */
+#define SWEEP_HC_P5_2N_FAULT_IMPLAUSIBLE_INPUT 16u  /* |y| above limits.force_valid_max: sample ignored, last command returned */
 
 typedef float sweep_hc_p5_2n_real;
 

@@ -36,6 +36,7 @@ def common_context(model) -> dict:
         "time_varying": model.time_varying,
         "u_max": None if model.u_max is None else lit(model.u_max),
         "force_max": None if model.force_max is None else lit(model.force_max),
+        "force_valid_max": None if model.force_valid_max is None else lit(model.force_valid_max),
         "zero": lit(0.0),
         "ts": lit(model.sample_time),
         "sha256": model.spec_sha256,

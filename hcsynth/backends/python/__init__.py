@@ -83,6 +83,7 @@ class PythonController:
             self._cast = lambda v: np.broadcast_to(num.array(v), (batch,)).copy()
         self.u_max = None if model.u_max is None else num.scalar(model.u_max)
         self.force_max = None if model.force_max is None else num.scalar(model.force_max)
+        self.force_valid_max = None if model.force_valid_max is None else num.scalar(model.force_valid_max)
         self.state: dict = {}
         self.P: dict = {}
         self.K: dict = {}
@@ -92,11 +93,14 @@ class PythonController:
 
     def init(self, y0) -> None:
         """xa(0) = w y0 in the controller's precision; u = 0; faults cleared (a non-finite
-        y0 counts as 0 and sets NONFINITE_INPUT)."""
+        y0 counts as 0 and sets NONFINITE_INPUT; one beyond +-force_valid_max counts as 0 and
+        sets IMPLAUSIBLE_INPUT)."""
         y0 = self._cast(y0)
         fin = np.isfinite(y0)
-        y0 = self._pick(fin, y0, self._cast(0.0))
-        self.faults = self._pick(fin, 0, FAULT["NONFINITE_INPUT"])
+        plausible = fin if self.force_valid_max is None else fin & (np.abs(y0) <= self.force_valid_max)
+        y0 = self._pick(plausible, y0, self._cast(0.0))
+        self.faults = self._pick(fin, 0, FAULT["NONFINITE_INPUT"]) | self._pick(fin & ~plausible,
+                                                                              FAULT["IMPLAUSIBLE_INPUT"], 0)
         real = self.model.numeric.scalar
         self.state = {f"xa{i}": (y0 if w == 1.0 else real(w) * y0) for i, w in enumerate(self.model.initial_weights)}
         self.P = {k: self._cast(v) for k, v in self.model.initial_covariance}
@@ -130,10 +134,12 @@ class PythonController:
             nxt = [env[k] for k in prog.next_state]
             # the safety rules of hcsynth.lower.model, in their order
             inputs_ok = np.isfinite(y) & np.isfinite(r)
-            ok = inputs_ok & np.isfinite(v)
+            plausible = inputs_ok if self.force_valid_max is None else inputs_ok & (np.abs(y) <= self.force_valid_max)
+            ok = plausible & np.isfinite(v)
             for a in nxt:
                 ok = ok & np.isfinite(a)
-            bits = pick(inputs_ok, 0, FAULT["NONFINITE_INPUT"]) | pick(inputs_ok & ~ok, FAULT["NUMERIC"], 0)
+            bits = (pick(inputs_ok, 0, FAULT["NONFINITE_INPUT"]) | pick(inputs_ok & ~plausible, FAULT["IMPLAUSIBLE_INPUT"], 0)
+                    | pick(plausible & ~ok, FAULT["NUMERIC"], 0))
             if self.force_max is not None:  # every sample, whatever else is wrong with it
                 bits = bits | pick(y > self.force_max, FAULT["FORCE_LIMIT"], 0)
             if self.u_max is not None:
