@@ -38,6 +38,7 @@ INITIAL_STATES = ("zero", "rest")
 PRECISIONS = ("double", "float")
 DISTRIBUTIONS = ("normal", "lognormal", "uniform", "choice")
 MAX_DELAY_SAMPLES = 1000
+MIN_SAMPLE_TIME = 1e-9  # [s]
 MAX_SAMPLES = 10**8
 MAX_SIMULATION_SAMPLES = 2 * 10**6  # a simulation's arrays stay under ~120 MB
 
@@ -440,8 +441,8 @@ class _Parser:
             raise self.fail("name", name, "a prefix not ending in " + ", ".join(RESERVED_SUFFIXES)
                             + " (its symbols would collide with another controller's: x_active_state)")
         ts = self.number(d["sample_time"], "sample_time", positive=True)
-        if ts > 1.0:
-            raise self.fail("sample_time", d["sample_time"], "a sample time in seconds, 0 < Ts <= 1")
+        if not MIN_SAMPLE_TIME <= ts <= 1.0:  # below 1 ns no force loop runs, and 1/Ts must stay finite
+            raise self.fail("sample_time", d["sample_time"], f"a sample time in seconds, {MIN_SAMPLE_TIME:g} <= Ts <= 1")
         robot = self.mapping(d["robot"], "robot", ("velocity_damping",), ("delay_samples",))
         kv = self.number(robot["velocity_damping"], "robot.velocity_damping", nonneg=True)
         delay = self.delay(robot.get("delay_samples", 0), "robot.delay_samples", ts)
