@@ -8,13 +8,10 @@ hash, and regenerating must give the same bytes, file for file.
 
 from __future__ import annotations
 
-import os
-import stat
 from dataclasses import dataclass
 from pathlib import Path
 
-from .backends import KEPT, MAX_GENERATED_BYTES, TARGETS, render
-from .backends.cfamily import banner_facts, edited
+from .backends import TARGETS, by_spec, render, survey
 
 
 @dataclass(frozen=True)
@@ -22,26 +19,6 @@ class Finding:
     file: str
     ok: bool
     reason: str
-
-
-def _files(folder: Path) -> list[Path]:
-    out = []
-    for p in sorted(folder.iterdir()):
-        if p.name in KEPT or p.name.lower().startswith("readme"):
-            continue
-        out.append(p)
-    return out
-
-
-def _read(p: Path) -> str | None:
-    st = os.lstat(p)
-    if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_GENERATED_BYTES:
-        return None
-    try:
-        with open(p, "rb") as f:
-            return f.read(MAX_GENERATED_BYTES).decode("utf-8")
-    except (OSError, UnicodeDecodeError):
-        return None
 
 
 def find_spec(folder: Path, spec_file: str) -> Path | None:
@@ -65,20 +42,18 @@ def check(folder: str, spec_path: str | None = None) -> tuple[list[Finding], str
         raise SpecError(str(root), "DIR", "no such folder" if not root.exists() else "not a folder",
                         "a folder hcsynth generate wrote")
     findings, facts = [], {}
-    for p in _files(root):
-        text = _read(p)
-        state = None if text is None else edited(text)
-        if state is None:
-            findings.append(Finding(p.name, False, "not a file hcsynth generated (no banner)"))
-        elif state:
-            findings.append(Finding(p.name, False, "edited since it was generated (its content hash, which covers "
+    entries = survey(root)
+    for e in entries:
+        if e.kind in ("foreign", "folder"):
+            findings.append(Finding(e.name, False, "not a file hcsynth generated (no banner)"))
+        elif e.kind == "edited":
+            findings.append(Finding(e.name, False, "edited since it was generated (its content hash, which covers "
                                                    "the banner and the body, no longer matches)"))
         else:
-            facts[p.name] = banner_facts(text)
+            facts[e.name] = e.facts
     if not facts:
         return findings or [Finding(str(root), False, "no generated files")], None
-    hashes = {f.get("spec_sha256") for f in facts.values()}
-    if len(hashes) > 1:
+    if len(by_spec(entries)) > 1:
         return findings + [Finding(n, False, f"a mixed set: generated from another spec than its neighbours "
                                              f"(spec sha256 {f.get('spec_sha256', '?')[:12]}...)")
                            for n, f in facts.items()], None

@@ -9,6 +9,7 @@ context) and its templates under ``templates/<name>/``; registering it in
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 from .c import CTarget
 from .eigen import EigenTarget
@@ -26,6 +27,62 @@ def render(model, target: str = "c", spec_file: str | None = None) -> dict[str, 
     except KeyError:
         raise ValueError(f"target {target!r}: allowed {', '.join(TARGETS)}") from None
     return _render(tgt, model, spec_file or os.path.basename(model.design.spec.source))
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One entry of an output folder: ``kind`` is "generated" (intact banner; ``facts`` holds
+    it), "edited" (banner, but its content hash no longer matches), "foreign" (no banner, or
+    not a regular file) or "folder"."""
+
+    name: str
+    kind: str
+    facts: dict
+
+
+def read_generated(p) -> str | None:
+    """The text of ``p`` if it is a regular file (never followed through a link) of at most
+    MAX_GENERATED_BYTES in UTF-8, else None: a FIFO or a link to /dev/zero in the folder must
+    not block or exhaust memory."""
+    import stat
+
+    st = os.lstat(p)
+    if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_GENERATED_BYTES:
+        return None
+    try:
+        with open(p, "rb") as f:
+            return f.read(MAX_GENERATED_BYTES).decode("utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
+def survey(folder) -> list[Entry]:
+    """Every entry of ``folder`` but its markers (KEPT) and READMEs, by name, classified."""
+    import stat
+    from pathlib import Path
+
+    out = []
+    for p in sorted(Path(folder).iterdir()):
+        if p.name in KEPT or p.name.lower().startswith("readme"):
+            continue  # a folder's own markers and notes stay, untouched
+        if stat.S_ISDIR(os.lstat(p).st_mode):
+            out.append(Entry(p.name, "folder", {}))
+            continue
+        text = read_generated(p)
+        state = None if text is None else edited(text)
+        kind = "foreign" if state is None else "edited" if state else "generated"
+        out.append(Entry(p.name, kind, banner_facts(text) if kind == "generated" else {}))
+    return out
+
+
+def by_spec(entries: list[Entry]) -> dict[str, list[str]]:
+    """The generated files grouped by their banner's spec SHA-256: more than one group is a
+    mixed set."""
+    groups: dict[str, list[str]] = {}
+    for e in entries:
+        if e.kind == "generated":
+            groups.setdefault(e.facts.get("spec_sha256", "?"), []).append(e.name)
+    return groups
 
 
 def write(files: dict[str, str], out_dir: str, force: bool = False, _fail_after: int | None = None) -> list[str]:
@@ -48,7 +105,6 @@ def write(files: dict[str, str], out_dir: str, force: bool = False, _fail_after:
     return write_folder(str(out), files, check=lambda o: _refuse_unsafe(o, files, force), _fail_after=_fail_after)
 
 
-
 def _refuse_unsafe(out, files: dict[str, str], force: bool) -> None:
     """Raise SpecError for a folder :func:`write` must not write into (run under its lock)."""
     import stat
@@ -65,32 +121,10 @@ def _refuse_unsafe(out, files: dict[str, str], force: bool) -> None:
                 raise SpecError(str(out / fname), "-o", "a folder or other non-file where a generated file goes",
                                 "a regular file, or nothing, by that name")
     if out.is_dir() and not force:
-        foreign, changed, specs = [], [], {}
-
-        for p in sorted(out.iterdir()):
-            if p.name in KEPT or p.name.lower().startswith("readme"):
-                continue  # a folder's own markers and notes stay, untouched
-            st = os.lstat(p)
-            if stat.S_ISDIR(st.st_mode):
-                foreign.append(p.name + "/")
-                continue
-            # only regular files, never followed through a link, read up to a size limit: a FIFO
-            # or a link to /dev/zero in the folder must not block or exhaust memory
-            if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_GENERATED_BYTES:
-                foreign.append(p.name)
-                continue
-            try:
-                with open(p, "rb") as f:
-                    text = f.read(MAX_GENERATED_BYTES).decode("utf-8")
-                state = edited(text)
-            except (OSError, UnicodeDecodeError):
-                state = None
-            if state is None:
-                foreign.append(p.name)
-            elif state:
-                changed.append(p.name)
-            else:
-                specs.setdefault(banner_facts(text).get("spec_sha256", "?"), []).append(p.name)
+        entries = survey(out)
+        foreign = [e.name + ("/" if e.kind == "folder" else "") for e in entries if e.kind in ("foreign", "folder")]
+        changed = [e.name for e in entries if e.kind == "edited"]
+        specs = by_spec(entries)
         mixed = " vs ".join(", ".join(names) for names in specs.values()) if len(specs) > 1 else ""
         if foreign or changed or mixed:
             what = "; ".join(x for x in (
@@ -100,4 +134,4 @@ def _refuse_unsafe(out, files: dict[str, str], force: bool) -> None:
             raise SpecError(str(out), "-o", what, "a folder holding only unedited hcsynth output (or --force)")
 
 
-__all__ = ["TARGETS", "render", "edited", "write"]
+__all__ = ["TARGETS", "Entry", "by_spec", "edited", "read_generated", "render", "survey", "write"]
