@@ -91,13 +91,19 @@ class PythonController:
         self.u = self._cast(0.0)
         self.faults = 0
 
+    def _plausible(self, y):
+        """The safety rules' plausibility test: y finite and, with limits.force_valid_max
+        set, within +-force_valid_max."""
+        fin = np.isfinite(y)
+        return fin if self.force_valid_max is None else fin & (np.abs(y) <= self.force_valid_max)
+
     def init(self, y0) -> None:
         """xa(0) = w y0 in the controller's precision; u = 0; faults cleared (a non-finite
         y0 counts as 0 and sets NONFINITE_INPUT; one beyond +-force_valid_max counts as 0 and
         sets IMPLAUSIBLE_INPUT)."""
         y0 = self._cast(y0)
         fin = np.isfinite(y0)
-        plausible = fin if self.force_valid_max is None else fin & (np.abs(y0) <= self.force_valid_max)
+        plausible = self._plausible(y0)
         y0 = self._pick(plausible, y0, self._cast(0.0))
         self.faults = self._pick(fin, 0, FAULT["NONFINITE_INPUT"]) | self._pick(fin & ~plausible,
                                                                               FAULT["IMPLAUSIBLE_INPUT"], 0)
@@ -134,7 +140,7 @@ class PythonController:
             nxt = [env[k] for k in prog.next_state]
             # the safety rules of hcsynth.lower.model, in their order
             inputs_ok = np.isfinite(y) & np.isfinite(r)
-            plausible = inputs_ok if self.force_valid_max is None else inputs_ok & (np.abs(y) <= self.force_valid_max)
+            plausible = inputs_ok & self._plausible(y)
             ok = plausible & np.isfinite(v)
             for a in nxt:
                 ok = ok & np.isfinite(a)
