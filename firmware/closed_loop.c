@@ -40,6 +40,18 @@ static double force(const double *s)
     return f;
 }
 
+/* a strain law's elastic response g(x) (qlv: max(x, 0)^beta) */
+static double strain(double x)
+{
+    const double *arg[1];
+    double g = 0.0;
+    double *res[1];
+    arg[0] = &x;
+    res[0] = &g;
+    (void)tissue_strain(arg, res, 0, 0, 0);
+    return g;
+}
+
 #define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
 #define SYST_RVR (*(volatile uint32_t *)0xE000E014u)
 #define SYST_CVR (*(volatile uint32_t *)0xE000E018u)
@@ -88,6 +100,9 @@ int main(void)
                     acc += plant_E[i][j] * ps[j];
                 }
                 next[i] = acc + plant_e[i] * U;
+            }
+            if (STRAIN) {  /* the strain's share, as hcsynth.physics.axis.StrainInput adds it */
+                next[NS - 1] = next[NS - 1] + (STRAIN_A0 * strain(ps[0]) + STRAIN_A1 * strain(next[0]));
             }
             for (i = 0; i < NS; ++i) {
                 ps[i] = next[i];

@@ -28,8 +28,8 @@ sys.path.insert(0, str(ROOT))
 from hcsynth import backends, design, load_spec, lower, simulate  # noqa: E402
 from hcsynth.backends.build import STRICT_C  # noqa: E402
 from hcsynth.backends.python import PythonController  # noqa: E402
-from hcsynth.physics.axis import transition  # noqa: E402
-from hcsynth.physics.laws import tissue_force_function  # noqa: E402
+from hcsynth.physics.axis import strain_input, transition  # noqa: E402
+from hcsynth.physics.laws import strain_function, tissue_force_function  # noqa: E402
 from hcsynth.sim.simulate import Tissue  # noqa: E402
 
 CPU = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
@@ -53,12 +53,14 @@ def plant_sources(d) -> dict[str, str]:
     ts = d.sample_time
     kv = sim.true_velocity_damping(d.spec.velocity_damping)
     E, e = transition(tis, kv, ts)
+    strain = strain_input(tis, ts)  # a strain law (qlv): its input to the force state after each step
     s0 = Tissue(tis, kv, ts).rest_state(sim.reference.initial)
     ns = len(s0)
     vals = {"STEPS": int(round(sim.duration / ts)), "TIMING_STEPS": TIMING_STEPS, "NS": ns, "TS": ts,
             "STEP_TIME": sim.reference.step_time, "R_INITIAL": sim.reference.initial,
             "R_FINAL": sim.reference.final, "LAG": int(bool(tis.lag)), "DELAY": sim.delay_samples,
-            "ROBOT_GAIN": sim.robot_gain, "SENSOR_BIAS": sim.sensor_bias}
+            "ROBOT_GAIN": sim.robot_gain, "SENSOR_BIAS": sim.sensor_bias, "STRAIN": int(strain is not None),
+            "STRAIN_A0": float(strain.a0) if strain else 0.0, "STRAIN_A1": float(strain.a1) if strain else 0.0}
     if sim.noise_std > 0:
         raise ValueError("the firmware closed loop runs without sensor noise (simulation.noise_std: 0)")
     lines = ["/* written by firmware/run.py: the plant of the spec's simulation block */"]
@@ -69,9 +71,11 @@ def plant_sources(d) -> dict[str, str]:
     lines.append(f"static const double plant_e[NS] = {row(e)};")
     lines.append(f"static const double plant_s0[NS] = {row(s0)};")
     lines.append("int tissue_force(const double **arg, double **res, long int *iw, double *w, int mem);")
+    lines.append("int tissue_strain(const double **arg, double **res, long int *iw, double *w, int mem);")
     with tempfile.TemporaryDirectory(prefix="hcsynth-tissue-") as tmp:
         cg = ca.CodeGenerator("tissue.c", {"casadi_real": "double", "casadi_int": "long int"})
         cg.add(tissue_force_function(tis))
+        cg.add(strain_function(tis))
         cg.generate(tmp + "/")
         tissue = Path(tmp, "tissue.c").read_text()
     return {"plant.h": "\n".join(lines) + "\n", "tissue.c": tissue}

@@ -10,11 +10,14 @@ STARTS = {
     "kelvin_boltzmann": {"K": 636.05, "eta": 156.92, "gamma": 0.052},
     "kelvin_voigt": {"K": 629.11, "b": 112.72},
     "elastic": {"K": 628.92},
+    # the paper's tissue stiffness, relaxing to a third of its instantaneous response in 0.5 s (illustrative)
+    "qlv": {"K": 2000.0, "eta": 3000.0, "gamma": 0.5, "beta": 1.23},
 }
 UNITS = {("hunt_crossley", "K"): "N/m^beta", ("hunt_crossley", "lambda"): "N s/m^(beta+1)",
          ("hunt_crossley", "beta"): "-", ("kelvin_boltzmann", "K"): "N/m", ("kelvin_boltzmann", "eta"): "N s/m",
          ("kelvin_boltzmann", "gamma"): "s", ("kelvin_voigt", "K"): "N/m", ("kelvin_voigt", "b"): "N s/m",
-         ("elastic", "K"): "N/m"}
+         ("elastic", "K"): "N/m", ("qlv", "K"): "N/m^beta", ("qlv", "eta"): "N s/m^beta", ("qlv", "gamma"): "s",
+         ("qlv", "beta"): "-"}
 
 
 def starting_spec(model: str, name: str | None = None) -> str:

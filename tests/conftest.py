@@ -32,6 +32,8 @@ CONTACTS = {
     "kelvin_boltzmann": {"model": "kelvin_boltzmann", "K": 636.05, "eta": 156.92, "gamma": 0.052},
     "kelvin_voigt": {"model": "kelvin_voigt", "K": 629.11, "b": 112.72},
     "elastic": {"model": "elastic", "K": 628.92},
+    # the paper's tissue stiffness, relaxing to a third of its instantaneous response in 0.5 s
+    "qlv": {"model": "qlv", "K": 2000.0, "eta": 3000.0, "gamma": 0.5, "beta": 1.23},
 }
 
 
@@ -46,7 +48,7 @@ def make_spec(model: str = "hunt_crossley", poles=None, **over):
     d = spec_dict(**over)
     d["contact"] = dict(CONTACTS[model]) if "contact" not in over else over["contact"]
     if poles is None:
-        poles = [-5.0, -5.0, -25.0] if d["contact"]["model"] == "kelvin_boltzmann" else [-5.0, -5.0]
+        poles = [-5.0, -5.0, -25.0] if d["contact"]["model"] in ("kelvin_boltzmann", "qlv") else [-5.0, -5.0]
     d["design"] = {**over.get("design", {}), "poles": over.get("design", {}).get("poles", poles)}
     return parse_spec(yaml.safe_dump(d), source="<test>")
 

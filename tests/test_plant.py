@@ -48,6 +48,10 @@ def test_realization_is_the_transfer_function_of_sec_3(model):
         G = (plant.C @ np.linalg.solve(s * np.eye(plant.order) - plant.A, plant.B))[0, 0]
         if model == "kelvin_boltzmann":
             want = (c["eta"] * s + c["K"]) / ((c["gamma"] * s + 1) * (s**2 + kv * s))
+        elif model == "qlv":  # K_tilde = K beta x_s^(beta-1), eta_tilde = eta beta x_s^(beta-1) (closed forms)
+            x_s = (5.0 / c["K"]) ** (1 / c["beta"])
+            slope = c["beta"] * x_s ** (c["beta"] - 1)
+            want = (c["eta"] * slope * s + c["K"] * slope) / ((c["gamma"] * s + 1) * (s**2 + kv * s))
         else:
             want = (lin.lambda_tilde * s + lin.K_tilde) / (s**2 + kv * s)
         assert abs(G - want) < 1e-12 * abs(want)

@@ -5,11 +5,18 @@ a sample the axis is linear, and so is the force state of a lag law
 (lag dF/dt + F = K x + eta xd): the state s = [x, xd] (plus F for a lag law) advances
 exactly as s(k+1) = E s(k) + e U(k). This is the one transition every simulation path
 uses (scalar, batch, firmware, benchmarks).
+
+A lag law linear in a nonlinear strain g(x) (qlv: g = x^beta) drives its force state with
+g instead: the state F decays by exp(-Ts/lag) in E, and :class:`StrainInput` adds the
+strain's contribution, exact when g is linear in time over the sample (a first-order
+hold on g between g(x(k)) and g(x(k+1)); docs/method.md, "Contact laws").
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from dataclasses import dataclass
 
 from ..numerics import zoh, zoh_batch
 from .laws import LAWS, Contact
@@ -26,7 +33,7 @@ def _axis(kv, stiffness=None, damping=None, lag=None):
 def transition(contact: Contact, velocity_damping: float, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
     """(E, e) of s(k+1) = E s(k) + e U(k) for the axis on ``contact``."""
     if contact.lag:
-        k, eta = contact.linear_rhs()
+        k, eta = contact.strain_rhs() if contact.law.strain is None else (0.0, 0.0)
         A, B = _axis(velocity_damping, k, eta, contact.lag)
     else:
         A, B = _axis(velocity_damping)
@@ -42,8 +49,9 @@ def transitions(model: str, params: dict, velocity_damping, sample_time: float):
     batch = kv.shape[0]
     if law.lag:
         c = Contact(model, {k: np.broadcast_to(np.asarray(params[k], dtype=float), (batch,)) for k in law.parameters})
-        k_, eta, lag = c.rhs(1.0, 0.0), c.rhs(0.0, 1.0), c.params[law.lag]
         z, one = np.zeros(batch), np.ones(batch)
+        k_, eta = c.strain_rhs() if law.strain is None else (z, z)
+        lag = c.params[law.lag]
         A = np.stack([np.stack([z, one, z], -1), np.stack([z, -kv, z], -1),
                       np.stack([k_ / lag, eta / lag, -one / lag], -1)], 1)
         B = np.broadcast_to(np.array([[0.0], [1.0], [0.0]]), (batch, 3, 1))
@@ -55,13 +63,42 @@ def transitions(model: str, params: dict, velocity_damping, sample_time: float):
     return E, e[:, :, 0]
 
 
-def advance(E: np.ndarray, e: np.ndarray, state, U):
+@dataclass(frozen=True)
+class StrainInput:
+    """The strain's share of a strain law's force state over one sample:
+    F(k+1) = exp(-Ts/lag) F(k) + a0 g(x(k)) + a1 g(x(k+1)), exact for g linear in time
+    over the sample. With phi = lag (1 - exp(-Ts/lag)) / Ts:
+    a1 = K (1 - phi) + (eta/lag) phi, a0 = K (phi - exp(-Ts/lag)) - (eta/lag) phi
+    (a0 + a1 = K (1 - exp(-Ts/lag)): at rest F = K g)."""
+
+    contact: Contact
+    a0: object
+    a1: object
+
+    def __call__(self, x_old, x_new):
+        return self.a0 * self.contact.strain(x_old) + self.a1 * self.contact.strain(x_new)
+
+
+def strain_input(contact: Contact, sample_time: float) -> StrainInput | None:
+    """The :class:`StrainInput` of a strain law (None for the others); array parameters give
+    per-loop coefficients."""
+    if contact.law.strain is None:
+        return None
+    K, eta = contact.strain_rhs()
+    lag = np.asarray(contact.params[contact.law.lag], dtype=float)
+    d = np.exp(-sample_time / lag)
+    phi = lag * -np.expm1(-sample_time / lag) / sample_time
+    inst = eta / lag
+    return StrainInput(contact, K * (phi - d) - inst * phi, K * (1.0 - phi) + inst * phi)
+
+
+def advance(E: np.ndarray, e: np.ndarray, state, U, strain: StrainInput | None = None):
     """s(k+1) = E s(k) + e U(k), summed left to right: ((E00 s0 + E01 s1) + ...) + e0 U.
 
     ``state`` is a sequence of the state's components: floats for one closed loop, arrays
     for a batch. ``E`` (n, n) and ``e`` (n,) are shared, or per loop (batch, n, n) and
     (batch, n). The explicit order makes every path (scalar, batch, the firmware's C loop)
-    produce the same bits.
+    produce the same bits. ``strain`` adds a strain law's input to the force state.
     """
     per_lane = np.ndim(E) == 3
     out = []
@@ -71,4 +108,6 @@ def advance(E: np.ndarray, e: np.ndarray, state, U):
         for j in range(1, len(state)):
             acc = acc + row[..., j] * state[j]
         out.append(acc + (e[:, i] if per_lane else e[i]) * U)
+    if strain is not None:
+        out[2] = out[2] + strain(state[0], out[0])
     return out

@@ -27,7 +27,9 @@ class Law:
 
     ``rhs(p, x, xd, damping_exponent)`` is ``static + damping``; ``lag`` names the
     parameter multiplying dF/dt (None for the algebraic laws). ``designable`` is False
-    for Maxwell, which has no static stiffness.
+    for Maxwell, which has no static stiffness. ``strain`` is the elastic response
+    g(x) a lag law is linear in (``rhs = K g + eta dg/dt``): None when it is x itself
+    (Kelvin-Boltzmann), x^beta for the quasi-linear law.
     """
 
     name: str
@@ -35,11 +37,23 @@ class Law:
     rhs: Callable
     lag: str | None = None
     designable: bool = True
+    strain: Callable | None = None
+    strain_slope: Callable | None = None  # dg/dx
 
     @property
     def plant_order(self) -> int:
         """Order of the plant U -> F designed on this law (2, or 3 with a lag)."""
         return 3 if self.lag else 2
+
+
+def _power(p, x):
+    """The quasi-linear law's elastic response x^beta."""
+    return x ** p["beta"]
+
+
+def _power_slope(p, x):
+    """d(x^beta)/dx."""
+    return p["beta"] * x ** (p["beta"] - 1.0)
 
 
 def _hc_power(p, damping_exponent: str):
@@ -58,6 +72,10 @@ LAWS: Mapping[str, Law] = MappingProxyType({
     "hunt_crossley": Law("hunt_crossley", ("K", "lambda", "beta"),
                          lambda p, x, xd, de="beta": p["K"] * x ** p["beta"]
                          + p["lambda"] * x ** _hc_power(p, de) * xd),
+    # Fung's quasi-linear viscoelasticity, one Prony term: gamma dF/dt + F = K x^beta + eta d(x^beta)/dt
+    "qlv": Law("qlv", ("K", "eta", "gamma", "beta"),
+               lambda p, x, xd, de="beta": p["K"] * _power(p, x) + p["eta"] * _power_slope(p, x) * xd,
+               lag="gamma", strain=_power, strain_slope=_power_slope),
 })
 
 #: parameter names of each law
@@ -102,9 +120,26 @@ class Contact:
         """static + damping at (x, xd): floats, numpy arrays or CasADi symbols."""
         return self.law.rhs(self.params, x, xd, self.damping_exponent)
 
-    def linear_rhs(self) -> tuple[float, float]:
-        """(stiffness, damping) of a law whose right-hand side is linear (the lag laws)."""
-        return float(self.rhs(1.0, 0.0)), float(self.rhs(0.0, 1.0))
+    def strain_rhs(self):
+        """(stiffness, damping) of a lag law's right-hand side in its strain g:
+        rhs = stiffness g + damping dg/dt (g = x for Kelvin-Boltzmann, x^beta for qlv), read
+        off the law at x = 1: rhs(1, 0) = K g(1), rhs(1, 1) - rhs(1, 0) = eta g'(1) (floats,
+        or arrays for array parameters)."""
+        law = self.law
+        if law.strain is None:
+            return _scalar(self.rhs(1.0, 0.0)), _scalar(self.rhs(0.0, 1.0))
+        s0 = self.rhs(1.0, 0.0)
+        return (_scalar(s0 / law.strain(self.params, 1.0)),
+                _scalar((self.rhs(1.0, 1.0) - s0) / law.strain_slope(self.params, 1.0)))
+
+    def strain(self, x, ops: "_Ops | None" = None):
+        """The elastic response g(max(x, 0)) a lag law is linear in (x itself without ``law.strain``)."""
+        xp = (ops or NUMPY).fmax(x, 0.0)
+        return xp if self.law.strain is None else self.law.strain(self.params, xp)
+
+
+def _scalar(v):
+    return float(v) if np.ndim(v) == 0 else np.asarray(v, dtype=float)
 
 
 def _contact(model, params, damping_exponent):
@@ -144,6 +179,12 @@ def tissue_force_law(model: str, damping_exponent: str = "beta", name: str = "ti
     # common subexpressions once (x^beta appears in both terms of Hunt-Crossley): the same values
     return ca.Function(name, [x, xd, fs, P], [ca.cse(tissue_force(contact, x, xd, fs, CASADI))],
                        ["x", "xd", "lag_force", "p"], ["F"])
+
+
+def strain_function(contact: Contact, name: str = "tissue_strain") -> ca.Function:
+    """:meth:`Contact.strain` as a CasADi function g(x), e.g. to print as C."""
+    x = ca.SX.sym("x")
+    return ca.Function(name, [x], [contact.strain(x, CASADI)], ["x"], ["g"])
 
 
 def tissue_force_function(contact: Contact, name: str = "tissue_force") -> ca.Function:

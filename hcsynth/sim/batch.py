@@ -18,7 +18,7 @@ import numpy as np
 
 from ..backends.python import PythonController
 from ..lower.model import FAULT, lower
-from ..physics.axis import advance, transitions
+from ..physics.axis import advance, strain_input, transitions
 from ..physics.equilibrium import equilibria
 from ..physics.laws import LAWS, Contact, tissue_force
 from ..spec import Reference
@@ -85,6 +85,7 @@ def run_lanes(d, lanes: Lanes, reference: Reference | None = None, duration: flo
     else:  # one transition for all
         E, e = transitions(lanes.model, {k: v[:1] for k, v in p.items()}, kv[:1], ts)
         E, e = E[0], e[0]
+    strain = strain_input(contact, ts)
     gain = ones if lanes.gain is None else lanes.gain
     delay = np.zeros(batch, dtype=np.int64) if lanes.delay is None else np.asarray(lanes.delay, dtype=np.int64)
     bias = 0.0 if lanes.bias is None else lanes.bias
@@ -129,7 +130,7 @@ def run_lanes(d, lanes: Lanes, reference: Reference | None = None, duration: flo
             rec["u"][k] = u[i]
         history[k % rows] = u
         applied = history[(k - delay) % rows, lanes_idx] if rows > 1 else u
-        state = advance(E, e, state, gain * applied)
+        state = advance(E, e, state, gain * applied, strain)
     faults = np.asarray(ctrl.faults) * ones.astype(np.int64)
     flags = {"diverged": ~alive, "contact_loss": lost, "force_limit": over,
              "saturated": (faults & FAULT["SATURATED"]) != 0}

@@ -15,7 +15,7 @@ import numpy as np
 from ..backends.python import PythonController
 from ..errors import DesignError
 from ..lower.model import lower
-from ..physics.axis import advance, transition
+from ..physics.axis import advance, strain_input, transition
 from ..physics.equilibrium import EquilibriumError, equilibrium
 from ..physics.laws import Contact, tissue_force
 from ..robust.sampling import sensor_noise
@@ -29,6 +29,7 @@ class Tissue:
     def __init__(self, contact: Contact, velocity_damping: float, sample_time: float):
         self.contact = contact
         self._E, self._e = transition(contact, velocity_damping, sample_time)
+        self._strain = strain_input(contact, sample_time)
 
     def rest_state(self, force: float, source: str = "<spec>") -> np.ndarray:
         """At rest, at the indentation where the tissue pushes with ``force``."""
@@ -45,7 +46,10 @@ class Tissue:
         return float(tissue_force(self.contact, one[0], one[1], one[2] if self.contact.lag else None)[0])
 
     def advance(self, s: np.ndarray, U: float) -> np.ndarray:
-        return np.array(advance(self._E, self._e, s, U))
+        if self._strain is None:
+            return np.array(advance(self._E, self._e, s, U))
+        # one-element arrays, as for the force: the strain's pow is numpy's vectorized one
+        return np.concatenate(advance(self._E, self._e, list(s[:, None]), U, self._strain))
 
 
 @dataclass(frozen=True)
