@@ -167,6 +167,7 @@ class Spec:
     uncertainty: Uncertainty | None = None
     delay_samples: int = 0  # robot.delay_samples: the known loop delay the design is made for
     delay_poles: tuple[complex, ...] = ()  # design.delay_poles: of the delay buffer (default z = 0)
+    indentation_max: float | None = None  # operating_point.indentation_max [m]: the law's measured range
 
     def as_mapping(self) -> dict:
         """The spec as a file would hold it: :func:`spec_from_dict` reads it back equal."""
@@ -177,7 +178,8 @@ class Spec:
             "robot": {"velocity_damping": self.velocity_damping,
                       **({"delay_samples": self.delay_samples} if self.delay_samples else {})},
             "contact": self.contact.as_dict(),
-            "operating_point": {"force": self.force},
+            "operating_point": {"force": self.force,
+                                **({"indentation_max": self.indentation_max} if self.indentation_max else {})},
             "design": {"poles": [_pole_text(p) for p in self.poles],
                        **({"delay_poles": [_pole_text(p) for p in self.delay_poles]} if self.delay_poles else {})},
             "observer": {"Qx": ob.Qx, "Qp": ob.Qp, "R": ob.R, "gain": ob.gain,
@@ -449,8 +451,10 @@ class _Parser:
         contact = self.contact(d["contact"], "contact")
         if contact.model == "maxwell":
             raise DesignError(self.src, "contact.model", MAXWELL_REASON)
-        op = self.mapping(d["operating_point"], "operating_point", ("force",))
+        op = self.mapping(d["operating_point"], "operating_point", ("force",), ("indentation_max",))
         force = self.number(op["force"], "operating_point.force", positive=True)
+        depth = (self.number(op["indentation_max"], "operating_point.indentation_max", positive=True)
+                 if "indentation_max" in op else None)
         design = self.mapping(d["design"], "design", ("poles",), ("delay_poles",))
         poles = self.poles(design["poles"], "design.poles", contact.model)
         delay_poles = ()
@@ -471,7 +475,7 @@ class _Parser:
         return Spec(name=name, sample_time=ts, velocity_damping=kv, contact=contact, force=force,
                     poles=poles, observer=observer, limits=limits, simulation=simulation,
                     precision=precision, source=self.src, uncertainty=uncertainty, delay_samples=delay,
-                    delay_poles=delay_poles)
+                    delay_poles=delay_poles, indentation_max=depth)
 
     def contact(self, value: Any, fld: str) -> Contact:
         if not isinstance(value, dict) or "model" not in value:

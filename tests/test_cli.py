@@ -49,7 +49,10 @@ def test_design_json_carries_the_documented_keys():
     d = json.loads(out)
     assert DESIGN_KEYS <= set(d)
     assert d["order"] == 2
-    assert set(d["linearization"]) == {"x_s", "K_tilde", "lambda_tilde", "offset"}
+    assert set(d["linearization"]) == {"x_s", "K_tilde", "lambda_tilde", "offset", "x_s_m", "K_tilde_n_per_m",
+                                       "lambda_tilde_n_s_per_m", "offset_n", "lag_s"}
+    x_s = (5.0 / 2000.0) ** (1 / 1.23)  # eq. 9 of the paper's tissue
+    assert d["linearization"]["x_s_m"] == pytest.approx(x_s, rel=1e-12) == d["linearization"]["x_s"]
     assert set(d["margins"]) == {"gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
                                  "phase_crossover_rad_s", "gain_margin_low_db", "gain_margin_low_rad_s",
                                  "gain_interval", "delay_margin_s", "delay_margin_samples", "delay_margin_rad_s",
@@ -63,10 +66,13 @@ def test_design_json_carries_the_documented_keys():
     assert all(len(p) == 2 for p in d["closed_loop_poles"])
 
 
-def test_design_json_of_a_linear_model_has_no_linearization():
+def test_design_json_of_a_linear_model_has_its_linearization_too():
     code, out, _ = run_cli("design", EXAMPLES / "paper-kb-p5.yaml", "--json")
     d = json.loads(out)
-    assert code == 0 and d["linearization"] is None and d["order"] == 3
+    assert code == 0 and d["order"] == 3
+    lin = d["linearization"]  # Kelvin-Boltzmann: x_s = F/K, K_tilde = K, lambda_tilde = eta, the lag gamma
+    assert lin["x_s_m"] == pytest.approx(5.0 / 636.05, rel=1e-12) and lin["K_tilde_n_per_m"] == pytest.approx(636.05)
+    assert lin["lambda_tilde_n_s_per_m"] == pytest.approx(156.92) and lin["lag_s"] == 0.052
 
 
 def test_simulate_json_csv_and_plot(tmp_path):

@@ -121,10 +121,10 @@ def test_smaller_frictions(tmp_path):
     csv.write_bytes(b"\xef\xbb\xbf" + csv.read_bytes())
     code, out, err = run_cli("identify", csv, "--model", "hunt_crossley")
     assert code == 0, err
-    assert "transient STD" in out
+    assert "hold MFE" in out
 
 
-@pytest.mark.parametrize("model", ["hunt_crossley", "kelvin_boltzmann", "kelvin_voigt", "elastic"])
+@pytest.mark.parametrize("model", ["hunt_crossley", "kelvin_boltzmann", "kelvin_voigt", "elastic", "qlv"])
 def test_init_writes_a_spec_design_accepts_as_it_is(model, tmp_path):
     p = tmp_path / f"{model}.yaml"
     code, out, err = run_cli("init", "--model", model, "-o", p)

@@ -1,6 +1,8 @@
 """The README's examples, run as a newcomer would: every shown command prints what the
 README shows, and the Python example runs."""
 
+import glob
+import os
 import re
 import subprocess
 import sys
@@ -39,9 +41,11 @@ def test_the_readme_shows_the_main_commands():
 def test_each_readme_command_prints_what_the_readme_shows(words, expected, tmp_path):
     args = [w.replace("out/", f"{tmp_path}/out/") if w.startswith("out/") else w for w in words[1:]]
     args = [str(tmp_path / a) if a.endswith(".png") else a for a in args]
-    if "examples/paper-*.yaml" in args:  # the shell expands the glob
-        i = args.index("examples/paper-*.yaml")
-        args[i:i + 1] = sorted(str(p.relative_to(ROOT)) for p in ROOT.glob("examples/paper-*.yaml"))
+    for pattern in [a for a in args if "*" in a]:  # the shell expands the globs (from the repository's root)
+        matches = sorted(os.path.relpath(p, ROOT) for p in glob.glob(str(ROOT / pattern)))
+        assert matches, f"{pattern} matches nothing (the measured tests: ../shared/data beside the repository)"
+        i = args.index(pattern)
+        args[i:i + 1] = matches
     code, out, err = run_cli(*args)
     assert code == 0, err
     assert out.strip("\n").replace(f"{tmp_path}/", "") == expected

@@ -12,7 +12,7 @@ from .. import __version__
 from ..errors import HcsynthError, RequirementError, SpecError, VerificationError
 
 EXAMPLE = "examples/paper-hc-p5.yaml"
-FORMAT_VERSION = 2  # of every --json document (docs/api.md)
+FORMAT_VERSION = 3  # of every --json document (docs/api.md)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -261,27 +261,70 @@ def cmd_robustness(a) -> int:
 
 def cmd_identify(a) -> int:
     from .. import identify as idf
+    from ..identify import population as pop
+    from ..identify.report import choose, design_force
     from .progress import Progress
 
-    data, fits = idf.identify(a.data, a.model, progress=Progress(a.quiet))
+    if len(a.data) > 1 and a.emit_spec:
+        raise SpecError("<arguments>", "--emit-spec", f"{len(a.data)} tests", "one test (--population for many)")
+    if a.force is not None and not a.emit_spec:
+        raise SpecError("<arguments>", "--force", repr(a.force), "--force only with --emit-spec")
+    st = pop.study(a.data, a.model, progress=Progress(a.quiet) if len(a.data) > 1 or a.model == "all" else None)
+    for data, _ in st.tests:
+        for w in data.warnings:
+            print(f"warning: {w}", file=sys.stderr)
+    said = []
+    if a.emit_spec:  # checked before anything is written
+        data, fits = st.tests[0]
+        chosen = choose(fits, a.model)
+        force, depth = design_force(data, chosen, a.force)
+        spec_text = ("# identified by hcsynth " + __version__ + " from " + os.path.basename(a.data[0]) + "\n"
+                     + _yaml_dump(idf.spec_for(chosen, force=force, indentation_max=depth * (1 + 1e-5))))
+    if a.population:
+        law, entries, left = st.population(a.model)
+        pop_text = (f"# tissue population identified by hcsynth {__version__}: {law} fitted to {len(entries)} of "
+                    f"{len(st.tests)} tests\n"
+                    + "".join(f"# left out {os.path.basename(src)}: {why}\n" for src, why in left)
+                    + _yaml_dump(entries))
+    from ..files import write_text
+
     if a.emit_spec:
-        import yaml
-
-        from ..files import write_text
-
-        candidates = [f for f in fits if f.model != "maxwell"] or fits
-        chosen = fits[0] if len(fits) == 1 else idf.selected(candidates)
-        write_text(a.emit_spec, "# identified by hcsynth from " + os.path.basename(a.data) + "\n"
-                   + yaml.safe_dump(idf.spec_for(chosen), sort_keys=False))
+        write_text(a.emit_spec, spec_text)
+        why = "the law asked for" if a.model != "all" else "selected: lowest BIC among the designable, non-degenerate fits"
+        said.append(f"wrote {a.emit_spec}: {chosen.model} ({why}) designed at {force:g} N, x_s within the "
+                    f"measured {depth * 1e3:.4g} mm")
+    if a.population:
+        write_text(a.population, pop_text)
+        said.append(f"wrote {a.population}: {len(entries)} {law} tissues"
+                    + (f" ({len(left)} left out: degenerate)" if left else ""))
     if a.plot:
-        from .plots import identify_plot
+        from .plots import identify_plot, identify_study_plot
 
-        identify_plot(a.plot, data, fits)
+        if len(st.tests) == 1:
+            identify_plot(a.plot, *st.tests[0])
+        else:
+            identify_study_plot(a.plot, st)
     if a.json:
-        print(_json(idf.report(data, fits), indent=2))
+        doc = {"hcsynth_version": __version__, "format_version": FORMAT_VERSION}
+        if len(st.tests) == 1:
+            doc |= idf.report(*st.tests[0])
+        else:
+            doc |= {"tests": [idf.report(d, f) for d, f in st.tests], "summary": st.summary()}
+        print(_json(doc, indent=2))
     else:
-        print(idf.text(data, fits))
+        if len(st.tests) == 1:
+            print(idf.text(*st.tests[0]))
+        else:
+            print(pop.table(st))
+    for line in said:
+        print(line, file=sys.stderr)
     return 0
+
+
+def _yaml_dump(obj) -> str:
+    import yaml
+
+    return yaml.safe_dump(obj, sort_keys=False)
 
 
 def cmd_relaxation_test(a) -> int:
@@ -449,15 +492,25 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--quiet", action="store_true", help="no progress on stderr")
     rb.set_defaults(func=cmd_robustness)
 
-    i = sub.add_parser("identify", help="fit contact models to a relaxation test",
-                       description="Fit one contact law (or all) to a relaxation test with columns t,x,F "
-                                   "[s, m, N]: parameters, reconstruction MFE/STD, Kruskal-Wallis tests.",
+    i = sub.add_parser("identify", help="fit contact models to relaxation tests",
+                       description="Fit one contact law (or all) to relaxation tests with columns t,x,F "
+                                   "[s, m, N]: contact and phases found in the data, parameters with standard "
+                                   "errors, reconstruction MFE/STD per phase, Kruskal-Wallis tests; with several "
+                                   "tests a table across them and a tissue population.",
                        epilog="example: hcsynth identify test.csv --model all --plot fit.png --emit-spec tissue.yaml")
-    i.add_argument("data", metavar="DATA.csv", help="relaxation test, columns t,x,F with a header row")
+    i.add_argument("data", metavar="DATA.csv", nargs="+", help="relaxation tests, columns t,x,F with a header row")
     i.add_argument("--model", required=True, choices=tuple(MODEL_PARAMETERS) + ("all",))
     i.add_argument("--json", action="store_true", help="print the fits as JSON")
-    i.add_argument("--plot", metavar="FILE.png|pdf|svg", help="measured and reconstructed force, and the hysteresis")
-    i.add_argument("--emit-spec", metavar="FILE", help="write a spec designing on the fitted (selected) law")
+    i.add_argument("--plot", metavar="FILE.png|pdf|svg",
+                   help="one test: forces with phases, residual, force against indentation and log time; several: "
+                        "each law's error per test")
+    i.add_argument("--emit-spec", metavar="FILE", help="write a spec designing on the fitted (selected) law (one test)")
+    i.add_argument("--force", type=float, metavar="N",
+                   help="the emitted spec's operating force (default: half the peak measured force); its "
+                        "equilibrium must lie within the measured indentation")
+    i.add_argument("--population", metavar="FILE.yaml",
+                   help="write every test's fit of the law (--model, or the one selected most often) as a tissue "
+                        "population for uncertainty.tissue.population")
     i.add_argument("--quiet", action="store_true", help="no progress on stderr")
     i.set_defaults(func=cmd_identify)
 

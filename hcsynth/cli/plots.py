@@ -188,35 +188,97 @@ def compare_plot(path: str, rows) -> None:
 
 
 def identify_plot(path: str, data, fits) -> None:
-    """Measured and reconstructed forces (whole test and its transient) and the hysteresis (Fig. 5)."""
-    from ..identify import TRANSIENT_S
+    """One test: measured and reconstructed forces with the phases shaded and the selected law's
+    parameters; the residuals; force against indentation (the hold a vertical drop); the hold's
+    relaxation against log time."""
+    import numpy as np
+
+    from ..identify.stats import selected
 
     plt = _pyplot()
-    fig, (ax_t, ax_z, ax_h) = plt.subplots(1, 3, figsize=(15, 4.8), constrained_layout=True)
+    fig, axes = plt.subplots(2, 2, figsize=(14, 8.5), constrained_layout=True,
+                             gridspec_kw={"height_ratios": [3, 2]})
+    (ax_f, ax_h), (ax_r, ax_l) = axes
+    ax_r.sharex(ax_f)
     s = data.start
-    t0 = data.t[s]
-    zoom = (data.t >= t0) & (data.t <= t0 + TRANSIENT_S)
-    for ax, sel in ((ax_t, slice(None)), (ax_z, zoom)):
-        ax.plot(data.t[sel], data.F[sel], color="0.55", lw=2.5, label="measured (offset removed)")
-    ax_h.plot(data.x[s:] * 1e3, data.F[s:], color="0.55", lw=2.5, label="measured")
+    sel = selected(fits)
+    shade = {"ramp": "#dbe9f6", "hold": "#e6f2df", "unload": "#f8e3d4"}
+    for name, (a, b) in data.phases.items():
+        if b > a:
+            for ax in (ax_f, ax_r):
+                ax.axvspan(data.t[a], data.t[b - 1], color=shade[name], lw=0, zorder=0)
+            ax_f.text((data.t[a] + data.t[b - 1]) / 2, 1.0, name, transform=ax_f.get_xaxis_transform(),
+                      ha="center", va="bottom", fontsize=9, color="0.3")
+    ax_f.axvline(data.t[s], color="0.4", ls=":", lw=1)
+    ax_f.plot(data.t, data.F, color="0.55", lw=2.6, label="measured (offset removed)")
+    ax_h.plot(data.x[s:] * 1e3, data.F[s:], color="0.55", lw=2.6, label="measured")
+    hold = data.phase_mask("hold")
+    th = data.t[hold] - data.t[hold][0] if hold.any() else None
+    if th is not None:
+        ax_l.plot(th[1:], data.F[hold][1:], color="0.55", lw=2.6, label="measured")
     for k, f in enumerate(fits):
-        ax_t.plot(data.t, f.reconstruction, color=f"C{k}", lw=1.2, label=f"{f.model} (MFE {f.mfe_n:.3f} N)")
-        ax_z.plot(data.t[zoom], f.reconstruction[zoom], color=f"C{k}", lw=1.2,
-                  label=f"{f.model} (MFE {f.transient_mfe_n:.3f} N)")
-        ax_h.plot(data.x[s:] * 1e3, f.reconstruction[s:], color=f"C{k}", lw=1.2, label=f.model)
-    for ax, title in ((ax_t, "measured and reconstructed force"),
-                      (ax_z, f"transient: first {TRANSIENT_S:g} s of contact")):
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("force [N]")
-        ax.set_title(title)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    ax_h.set_xlabel("indentation x [mm]")
+        mine = sel is not None and f.model == sel.model
+        lw, ls = (2.2, "-") if mine else (1.0, "-" if not f.degenerate else "--")
+        tag = f"{f.model}{' (selected)' if mine else ''}{' degenerate' if f.degenerate else ''}"
+        ax_f.plot(data.t, f.reconstruction, color=f"C{k}", lw=lw, ls=ls, label=f"{tag}: MFE {f.mfe_n:.3g} N")
+        ax_r.plot(data.t, f.residual, color=f"C{k}", lw=lw, ls=ls, label=f.model)
+        ax_h.plot(data.x[s:] * 1e3, f.reconstruction[s:], color=f"C{k}", lw=lw, ls=ls, label=f.model)
+        if th is not None:
+            ax_l.plot(th[1:], f.reconstruction[hold][1:], color=f"C{k}", lw=lw, ls=ls, label=f.model)
+    if sel is not None:
+        lines = [f"selected: {sel.model}"] + [
+            f"{k} = {v:.4g}" + (f" ± {sel.standard_errors[k]:.2g}" if np.isfinite(sel.standard_errors[k]) else "")
+            for k, v in sel.parameters.items()] + [f"(standard errors, n_eff = {sel.n_eff:.3g})"]
+        ax_f.text(0.99, 0.03, "\n".join(lines), transform=ax_f.transAxes, ha="right", va="bottom", fontsize=9,
+                  bbox={"facecolor": "white", "edgecolor": "0.6", "alpha": 0.9})
+    ax_r.axhline(0.0, color="0.3", lw=0.8)
+    ax_f.set_ylabel("force [N]")
+    ax_f.set_title(f"measured and reconstructed force (contact at {data.contact_time_s:.3g} s)", pad=16)
+    ax_f.legend(fontsize=8, loc="upper left")
+    ax_r.set_xlabel("time [s]")
+    ax_r.set_ylabel("residual F - F_rec [N]")
+    ax_r.set_title("residuals")
+    ax_h.set_xlabel("indentation from the surface [mm]")
     ax_h.set_ylabel("force [N]")
-    ax_h.set_title("force-indentation hysteresis")
-    ax_h.grid(alpha=0.3)
-    ax_h.legend(fontsize=8)
+    ax_h.set_title("force against indentation: the hold is the vertical drop")
+    ax_l.set_xscale("log")
+    ax_l.set_xlabel("time since the hold began [s] (log)")
+    ax_l.set_ylabel("force [N]")
+    ax_l.set_title("relaxation during the hold")
+    for ax in (ax_f, ax_r, ax_h, ax_l):
+        ax.grid(alpha=0.3)
+    ax_h.legend(fontsize=8, loc="upper left")
     fig.suptitle(f"identification: {data.source.rsplit('/', 1)[-1]}")
+    _save(plt, fig, path, dpi=100)
+
+
+def identify_study_plot(path: str, st) -> None:
+    """Several tests: each law's reconstruction error per test (log scale), degenerate fits hollow."""
+    import numpy as np
+
+    plt = _pyplot()
+    models = st.models
+    names = [d.source.rsplit("/", 1)[-1].rsplit(".", 1)[0] for d, _ in st.tests]
+    fig, ax = plt.subplots(figsize=(max(8, 0.7 * len(names) + 3), 5), constrained_layout=True)
+    width = 0.8 / len(models)
+    xs = np.arange(len(names))
+    for k, m in enumerate(models):
+        fs = [next(f for f in fits if f.model == m) for _, fits in st.tests]
+        pos = xs - 0.4 + (k + 0.5) * width
+        mfe = [f.mfe_n for f in fs]
+        deg = np.array([f.degenerate for f in fs])
+        ax.bar(pos[~deg], np.array(mfe)[~deg], width, color=f"C{k}", label=m)
+        ax.bar(pos[deg], np.array(mfe)[deg], width, facecolor="none", edgecolor=f"C{k}", hatch="//")
+    from matplotlib.patches import Patch
+
+    handles, _ = ax.get_legend_handles_labels()
+    handles.append(Patch(facecolor="none", edgecolor="0.4", hatch="//", label="degenerate (never selected)"))
+    ax.set_yscale("log")
+    ax.set_xticks(xs, names, rotation=45, ha="right")
+    ax.set_ylabel("MFE of the reconstruction [N] (log)")
+    ax.set_title(f"each law's error on {len(names)} tests")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(handles=handles, fontsize=8, ncols=min(4, len(models) + 1))
     _save(plt, fig, path, dpi=100)
 
 

@@ -244,6 +244,22 @@ class Design:
         return control_systems(self)
 
 
+PLAUSIBLE_INDENTATION_M = 0.5  # no soft-tissue force task indents half a metre
+
+
+def _check_indentation(spec, x_s: float) -> None:
+    """Refuse an operating point far outside anything measured: deeper than the law was
+    identified on (operating_point.indentation_max), or than any tissue (half a metre)."""
+    limit, why = (spec.indentation_max, "operating_point.indentation_max, the deepest indentation the law was "
+                  "identified on") if spec.indentation_max is not None else (
+        PLAUSIBLE_INDENTATION_M, "half a metre, deeper than any soft tissue: the law's parameters do not describe a "
+        "tissue at this force")
+    if not x_s <= limit:
+        raise DesignError(spec.source, "operating_point.force",
+                          f"the equilibrium at {spec.force:g} N is x_s = {x_s * 1e3:.4g} mm, beyond {limit * 1e3:.4g} "
+                          f"mm ({why}); choose a force the law covers")
+
+
 def design(spec: Spec) -> Design:
     """Linearize, discretize, place the poles and compute the active observer of ``spec``.
 
@@ -268,6 +284,7 @@ def design(spec: Spec) -> Design:
         lin = linearize(spec.contact, spec.force)
     except EquilibriumError as e:
         raise DesignError(spec.source, "operating_point.force", str(e)) from None
+    _check_indentation(spec, lin.x_s)
     plant = continuous_plant(lin, spec.velocity_damping)
     undelayed = discretize(plant, spec.sample_time)
     delay = spec.delay_samples

@@ -1,4 +1,5 @@
-"""Relaxation tests as data: CSV in (columns t,x,F [s, m, N]) and out."""
+"""Relaxation tests as data: CSV in (columns t,x,F [s, m, N]) and out; the contact point
+and the protocol's phases found in the data (docs/method.md, "Identification")."""
 
 from __future__ import annotations
 
@@ -11,16 +12,45 @@ import numpy as np
 from ..errors import SpecError
 
 MIN_SAMPLES = 40
+ONSET_SIGMAS = 5.0  # contact: the force above the offset by this many noise deviations ...
+ONSET_FLOOR = 0.01  # ... and by at least this share of the force's range
+ONSET_RUN = 3  # ... for this many samples in a row
+HOLD_TOLERANCE = 0.005  # the hold: indentation within this share of its maximum
+PLAUSIBLE_INDENTATION_M = 0.1  # a soft-tissue test deeper than this is likely not in metres
+PLAUSIBLE_FORCE_N = (1e-3, 1e3)  # a peak force outside this is likely not in newtons
 
 
 @dataclass(frozen=True)
 class Relaxation:
+    """A test: ``x`` is the indentation from the detected surface (``surface_m``, the position
+    at the last sample before the force rose above its noise; 0 when the test starts in
+    contact), ``F`` the force with the offset removed. ``start`` is the first sample in
+    contact; ``phases`` name slices of the samples from ``start`` on. A force that stiffens
+    rises out of the noise after the true contact: the fits place the surface themselves
+    between ``approach`` (the indenter at rest) and ``start``."""
+
     t: np.ndarray
     x: np.ndarray
     F: np.ndarray  # offset removed
     offset: float
     start: int  # first sample in contact
     source: str
+    noise_std: float = 0.0  # of the force before contact [N] (0: no samples before contact)
+    surface_m: float = 0.0  # the machine position of the tissue surface [m]
+    phases: dict = None  # name -> (first, stop) indices of the whole test: ramp, hold, unload
+    warnings: tuple = ()
+    approach: int | None = None  # the last sample at rest before the indenter moved (None: in contact)
+
+    @property
+    def contact_time_s(self) -> float:
+        return float(self.t[self.start])
+
+    def phase_mask(self, name: str) -> np.ndarray:
+        """Samples of the whole test in phase ``name``."""
+        a, b = self.phases[name]
+        m = np.zeros(len(self.t), dtype=bool)
+        m[a:b] = True
+        return m
 
 
 def load_csv(path: str) -> Relaxation:
@@ -64,18 +94,81 @@ def load_csv(path: str) -> Relaxation:
     if np.any(dt <= 0):
         k = int(np.nonzero(dt <= 0)[0][0])
         raise SpecError(src, f"line {k + 3}", f"t = {t[k + 1]!r} after {t[k]!r}", "strictly increasing time")
+    return relaxation(t, x, F, src)
+
+
+def relaxation(t: np.ndarray, x: np.ndarray, F: np.ndarray, src: str = "<data>") -> Relaxation:
+    """Find the contact, the offset, the noise and the phases of a test (t, x, F)."""
+    scale = max(float(np.max(np.abs(x))), float(np.max(np.abs(F))), 1e-300)
+    if not np.all(np.isfinite(np.diff(t))) or not (np.all(np.isfinite(x / scale)) and np.all(np.isfinite(F))):
+        raise SpecError(src, "<samples>", "values whose differences overflow", "finite t, x and F of a real test")
     xmax = float(np.max(x))
     if not xmax > 0:
         raise SpecError(src, "x", "no positive indentation", "a test that indents the tissue (x > 0)")
-    inside = np.nonzero(x > 1e-3 * xmax)[0]
-    start = int(inside[0])
-    offset = float(np.median(F[:start])) if start > 0 else 0.0
+    moving = int(np.nonzero(x > 1e-3 * xmax)[0][0])
+    if moving == 0:  # the test starts in contact (the paper's protocol): no offset to remove
+        start, offset, noise, surface, approach = 0, 0.0, 0.0, 0.0, None
+    else:
+        start, offset, noise = _onset(F, moving, src)
+        surface = float(x[start - 1])
+        approach = min(moving, start) - 1
     Fc = F - offset
-    if not np.max(Fc[start:]) > 0:
-        raise SpecError(src, "F", "no force above the offset while indenting", "a test with contact")
     if len(t) - start < MIN_SAMPLES:
         raise SpecError(src, "<samples>", f"{len(t) - start} samples in contact", f"at least {MIN_SAMPLES}")
-    return Relaxation(t=t, x=x, F=Fc, offset=offset, start=start, source=src)
+    xi = x - surface
+    phases = _phases(xi, start)
+    warn = []
+    depth, peak = float(np.max(xi[start:])), float(np.max(Fc[start:]))
+    if depth > PLAUSIBLE_INDENTATION_M:
+        warn.append(f"{src}: the indentation reaches {depth:.4g} m, implausible for soft tissue: x must be in "
+                    f"metres (was it written in mm?)")
+    if not PLAUSIBLE_FORCE_N[0] <= peak <= PLAUSIBLE_FORCE_N[1]:
+        warn.append(f"{src}: the force peaks at {peak:.4g} N above the offset, outside the plausible "
+                    f"{PLAUSIBLE_FORCE_N[0]:g}-{PLAUSIBLE_FORCE_N[1]:g} N: F must be in newtons")
+    return Relaxation(t=t, x=xi, F=Fc, offset=offset, start=start, source=src, noise_std=noise,
+                      surface_m=surface, phases=phases, warnings=tuple(warn), approach=approach)
+
+
+def _onset(F: np.ndarray, moving: int, src: str) -> tuple[int, float, float]:
+    """The first contact sample, the force offset and its noise: the force before the
+    indenter moves gives a first offset and noise; contact is where the force rises above
+    them (ONSET_SIGMAS deviations, at least ONSET_FLOOR of the range) for ONSET_RUN samples,
+    walked back to the last sample still within two deviations; offset and noise are then
+    re-estimated from every sample before contact (the approach in air included)."""
+    offset, noise = _level(F[:moving])
+    thr = offset + max(ONSET_SIGMAS * noise, ONSET_FLOOR * (float(np.max(F)) - offset))
+    above = F > thr
+    run = np.ones(len(F) - ONSET_RUN + 1, dtype=bool) if len(F) >= ONSET_RUN else np.zeros(0, dtype=bool)
+    for j in range(ONSET_RUN):
+        run &= above[j:len(F) - ONSET_RUN + 1 + j]
+    hits = np.nonzero(run[moving:])[0]
+    if not len(hits):
+        raise SpecError(src, "F", f"no force rising above the offset {offset:.4g} N (noise {noise:.3g} N) while "
+                                  f"indenting", "a test with contact")
+    c = moving + int(hits[0])
+    while c > 1 and F[c - 1] > offset + 2.0 * noise:
+        c -= 1
+    offset, noise = _level(F[:c])
+    return c, offset, noise
+
+
+def _level(v: np.ndarray) -> tuple[float, float]:
+    """Median and a robust standard deviation (1.4826 MAD) of a force level."""
+    med = float(np.median(v))
+    return med, 1.4826 * float(np.median(np.abs(v - med)))
+
+
+def _phases(x: np.ndarray, start: int) -> dict:
+    """Ramp (contact to the hold), hold (the longest run within HOLD_TOLERANCE of the deepest
+    indentation) and unload (after the hold), as (first, stop) indices; a phase the test lacks
+    is empty (first == stop)."""
+    xs = x[start:]
+    deep = xs >= float(np.max(xs)) * (1.0 - HOLD_TOLERANCE)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], deep.astype(np.int8), [0]])))
+    runs = list(zip(edges[::2], edges[1::2]))
+    a, b = max(runs, key=lambda r: r[1] - r[0])
+    n = len(x)
+    return {"ramp": (start, start + int(a)), "hold": (start + int(a), start + int(b)), "unload": (start + int(b), n)}
 
 
 _NUMBER = re.compile(r"^\s*[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?\s*$")

@@ -1,35 +1,47 @@
 """Fitting contact laws to a relaxation test (docs/method.md, "Identification"; the
 paper's Sec. 3).
 
-A force offset before contact is estimated (median force before the indentation starts)
-and removed (:mod:`hcsynth.identify.data`).
+The contact point, force offset and noise and the protocol's phases come from
+:mod:`hcsynth.identify.data`. Every law is fitted the same way, in two steps:
 
-- Laws linear in their parameters (elastic, Kelvin-Voigt, Maxwell, Kelvin-Boltzmann):
-  least squares on moving-average-filtered derivatives, constrained to positive
-  parameters (non-negative least squares); the regression columns are the law itself
-  evaluated at unit parameters. The laws with dF/dt are then refined on the force
-  *reconstructed from x alone* (the ODE integrated exactly for piecewise-linear x),
-  kept if that lowers its error.
-- Hunt-Crossley: a scan over beta (linear in K and lambda at fixed beta), then
-  Levenberg-Marquardt on log-parameters (so K, lambda, beta > 0).
+1. A start: laws linear in their parameters (elastic, Kelvin-Voigt, Maxwell,
+   Kelvin-Boltzmann) by non-negative least squares on moving-average-filtered
+   derivatives, the regression columns being the law itself at unit parameters (and
+   ``-dF/dt`` for a lag); Hunt-Crossley and qlv the same at each beta of a scan.
+2. The fit of the force *reconstructed from x alone* (:func:`reconstruct`), by bounded
+   least squares over log-parameters from that start and a few others; when the test
+   approaches the tissue first, the surface position is fitted too, between the indenter
+   at rest and the sample where the force left the noise (a stiffening tissue's force
+   rises out of the noise after the true contact). Each linear
+   parameter is searched as the share of the force its term carries (between 1e-4 and
+   1e4), a time constant between half a sample and 100 test durations, beta in
+   [0.2, 6]: a parameter that ends at a bound is reported and the fit marked degenerate.
 
-Reconstruction errors over the contact (MFE = mean |F - F_rec|, STD of F - F_rec) for
-the whole test and its transient (first 0.8 s of contact).
+Reported: the reconstruction's MFE = mean |F - F_rec| and STD over the contact and per
+phase; the effective sample size of the autocorrelated residual (AR(1)); standard errors
+and 95 % intervals of the parameters from the Jacobian, inflated by n / n_eff.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..physics.laws import LAWS, MODEL_PARAMETERS, Contact
 from .data import Relaxation
 
-MODELS = tuple(MODEL_PARAMETERS)  # elastic, maxwell, kelvin_voigt, kelvin_boltzmann, hunt_crossley
-TRANSIENT_S = 0.8
+MODELS = tuple(MODEL_PARAMETERS)  # elastic, maxwell, kelvin_voigt, kelvin_boltzmann, hunt_crossley, qlv
+PHASES = ("ramp", "hold", "unload")
 FILTER_S = 0.01  # moving-average window [s] (at least 3 samples)
+SHARE_BOUNDS = (1e-4, 1e4)  # a linear parameter's term: its share of the force (RMS over RMS)
+EXPONENT_BOUNDS = (0.2, 6.0)
+LAG_BOUNDS = (0.5, 100.0)  # a time constant: from half a sample time to 100 test durations
+AT_BOUND = math.log(1.01)  # within 1 % of a bound is at it
+QUADRATURE = np.polynomial.legendre.leggauss(4)
+KIND = {"K": "linear", "b": "linear", "eta": "linear", "lambda": "linear", "gamma": "lag", "alpha": "lag",
+        "beta": "exponent"}
 
 
 def moving_average(v: np.ndarray, window: int) -> np.ndarray:
@@ -49,12 +61,25 @@ def derivatives(t, v):
     return vf, np.gradient(vf, t)
 
 
+def _recurrence(F0: float, d: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """F(0) = F0, F(k+1) = d(k) F(k) + c(k): a filter for a constant d, else a loop."""
+    F = np.empty(len(c) + 1)
+    F[0] = F0
+    if np.allclose(d, d[0], rtol=1e-9, atol=0.0):
+        from scipy.signal import lfilter
+
+        F[1:], _ = lfilter([1.0], [1.0, -d[0]], c, zi=[d[0] * F0])
+    else:
+        for k in range(len(c)):
+            F[k + 1] = d[k] * F[k] + c[k]
+    return F
+
+
 def simulate_lag(t, x, F0: float, K: float, eta: float, lag: float) -> np.ndarray:
     """lag F' + F = K x + eta xd, integrated exactly for x piecewise linear between samples.
 
     On each interval the forcing is a + b s; with the particular solution a + b s - lag b,
-    F(k+1) = d F(k) + c(k) with d = exp(-h/lag). Uniform sampling runs the recurrence as a
-    filter (scipy.signal.lfilter), uneven sampling as a loop.
+    F(k+1) = d F(k) + c(k) with d = exp(-h/lag).
     """
     h = np.diff(t)
     v = np.diff(x) / h
@@ -62,25 +87,49 @@ def simulate_lag(t, x, F0: float, K: float, eta: float, lag: float) -> np.ndarra
     b = K * v
     d = np.exp(-h / lag)
     c = (a + b * h - lag * b) - (a - lag * b) * d
-    F = np.empty(len(t))
-    F[0] = F0
-    if np.allclose(h, h[0], rtol=1e-9, atol=0.0):
-        from scipy.signal import lfilter
-
-        F[1:], _ = lfilter([1.0], [1.0, -d[0]], c, zi=[d[0] * F0])
-    else:
-        for k in range(len(h)):
-            F[k + 1] = d[k] * F[k] + c[k]
-    return F
+    return _recurrence(F0, d, c)
 
 
-def reconstruct(model: str, p: dict, t, x, xd_f, F0: float = 0.0) -> np.ndarray:
-    """The force each law predicts from the indentation alone (``xd_f``: its rate)."""
+def simulate_strain_lag(t, x, F0: float, contact: Contact) -> np.ndarray:
+    """lag F' + F = K g(x) + eta dg/dt for a strain law (qlv: g = x^beta), x piecewise linear.
+
+    With F = (eta/lag) g + w the relaxing part obeys lag w' + w = (K - eta/lag) g: over each
+    interval w(k+1) = d w(k) + (K - eta/lag)/lag int_0^h exp(-(h-s)/lag) g(x(s)) ds, the integral
+    by 4-point Gauss-Legendre on sub-intervals no longer than lag / 4 (at most 64), so the
+    exponential is resolved whatever the time constant (relative error under 1e-9 for smooth g).
+    """
+    K, eta = contact.strain_rhs()
+    lag = contact.lag
+    h = np.diff(t)
+    v = np.diff(x) / h
+    m = int(min(64, max(1, math.ceil(4.0 * float(np.max(h)) / lag))))
+    nodes, weights = QUADRATURE
+    # sub-interval j of m: s = h (j + (node + 1) / 2) / m
+    frac = ((np.arange(m)[:, None] + (nodes[None, :] + 1.0) / 2.0) / m).ravel()
+    wts = np.tile(weights / (2.0 * m), m)
+    uniform = np.allclose(h, h[0], rtol=1e-9, atol=0.0)
+    s = (h[:1] if uniform else h)[:, None] * frac[None, :]
+    kernel = wts[None, :] * np.exp(-((h[:1] if uniform else h)[:, None] - s) / lag)  # one row when uniform
+    g = contact.strain(x[:-1, None] + v[:, None] * s)
+    integral = h * np.sum(kernel * g, axis=1)
+    inst = eta / lag
+    gx = contact.strain(x)
+    w = _recurrence(F0 - inst * float(gx[0]), np.exp(-h / lag), (K - inst) / lag * integral)
+    return inst * gx + w
+
+
+def reconstruct(model: str, p: dict, t, x, rate, F0: float | None = None) -> np.ndarray:
+    """The force each law predicts from the indentation alone (``rate``: its rate). A lag law
+    starts from ``F0``, or relaxed at the first sample when None."""
     contact = Contact(model, p)
     if contact.lag:
-        k, eta = contact.linear_rhs()
-        return simulate_lag(t, x, k * x[0] if k else F0, k, eta, contact.lag)
-    return contact.rhs(np.maximum(x, 0.0), xd_f)
+        if F0 is None:
+            F0 = float(contact.rhs(max(float(x[0]), 0.0), 0.0)) if contact.law.designable else 0.0
+        if contact.law.strain is not None:
+            return simulate_strain_lag(t, x, F0, contact)
+        k, eta = contact.strain_rhs()
+        return simulate_lag(t, x, F0, k, eta, contact.lag)
+    return contact.rhs(np.maximum(x, 0.0), rate)
 
 
 def _columns(model: str, x, xd, fixed: dict | None = None) -> tuple[list[str], list[np.ndarray]]:
@@ -89,8 +138,9 @@ def _columns(model: str, x, xd, fixed: dict | None = None) -> tuple[list[str], l
     law = LAWS[model]
     fixed = fixed or {}
     names = [k for k in law.parameters if k not in fixed and k != law.lag]
-    cols = [Contact(model, {**{n: float(n == k) for n in names}, **fixed}).rhs(x, xd) for k in names]
-    return names, [np.broadcast_to(np.asarray(c, dtype=float), np.shape(x)) for c in cols]
+    with np.errstate(all="ignore"):
+        cols = [Contact(model, {**{n: float(n == k) for n in names}, **fixed}).rhs(x, xd) for k in names]
+    return names, [np.nan_to_num(np.broadcast_to(np.asarray(c, dtype=float), np.shape(x))) for c in cols]
 
 
 @dataclass(frozen=True)
@@ -100,22 +150,42 @@ class Fit:
     offset_n: float
     mfe_n: float
     std_n: float
-    transient_mfe_n: float
-    transient_std_n: float
+    phases: dict  # name -> {"samples", "mfe_n", "std_n"} (None errors for an empty phase)
     refined: bool
-    bic: float  # n ln(mean e^2) + k ln n: error penalized by the parameter count
+    bic: float  # n_eff ln(mean e^2) + k ln n_eff
+    n_eff: float  # effective sample size of the residual (AR(1))
+    lag1_autocorrelation: float
+    standard_errors: dict  # same units as the parameters (inf: not identifiable)
+    ci95: dict  # name -> (low, high)
+    at_bound: tuple  # parameters at a search bound
     abs_error: np.ndarray  # |F - F_rec| over the contact
-    transient_abs_error: np.ndarray
-    reconstruction: np.ndarray  # over the whole test (NaN before contact)
+    phase_abs_error: dict = field(default_factory=dict)
+    residual: np.ndarray = None  # F - F_rec over the whole test (NaN where not fitted)
+    reconstruction: np.ndarray = None  # over the whole test (NaN before contact)
+    surface_m: float = 0.0  # the fitted surface position (machine coordinates) [m]
+    surface_se_m: float = 0.0  # its standard error (0: fixed, the test starts in contact)
+
+    @property
+    def degenerate(self) -> bool:
+        """A parameter at a search bound or not identifiable: the law reduces to a simpler one."""
+        return bool(self.at_bound) or not all(math.isfinite(v) for v in self.standard_errors.values())
 
     def as_dict(self) -> dict:
         return {"model": self.model, "parameters": dict(self.parameters), "offset_n": self.offset_n,
-                "mfe_n": self.mfe_n, "std_n": self.std_n, "transient_mfe_n": self.transient_mfe_n,
-                "transient_std_n": self.transient_std_n, "bic": self.bic,
+                "mfe_n": self.mfe_n, "std_n": self.std_n, "phases": {k: dict(v) for k, v in self.phases.items()},
+                "bic": self.bic, "n_eff": self.n_eff, "lag1_autocorrelation": self.lag1_autocorrelation,
+                "standard_errors": {k: _finite_or_none(v) for k, v in self.standard_errors.items()},
+                "ci95": {k: [_finite_or_none(a), _finite_or_none(b)] for k, (a, b) in self.ci95.items()},
+                "at_bound": list(self.at_bound), "degenerate": self.degenerate, "surface_m": self.surface_m,
+                "surface_standard_error_m": _finite_or_none(self.surface_se_m),
                 "refined_on_reconstruction": self.refined}
 
     def contact(self) -> Contact:
         return Contact(self.model, dict(self.parameters))
+
+
+def _finite_or_none(v):
+    return float(v) if math.isfinite(v) else None
 
 
 def _nnls(A, b):
@@ -126,116 +196,254 @@ def _nnls(A, b):
     return sol / scale
 
 
+def contact_mask(t: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Samples in contact: all from the start of the indentation up to where, after the force
+    peak, the force (averaged over 50 ms) first falls under 2 % of the peak: there the tissue
+    has let go (or a law would pull), and no law describes the measurement. One cut, not a
+    choice of samples by their noisy force (which would bias the fit)."""
+    dt = float(np.median(np.diff(t)))
+    smooth = moving_average(F, max(3, int(round(0.05 / dt)) | 1))
+    peak = int(np.argmax(smooth))
+    on = np.ones(len(F), dtype=bool)
+    low = np.nonzero(smooth[peak:] < 0.02 * float(smooth[peak]))[0]
+    if len(low):
+        on[peak + int(low[0]):] = False
+    return on
+
+
+def _linear_start(model: str, x, xd, F, Ff, Fd, on, fixed=None) -> tuple[dict, float]:
+    """Non-negative least squares on the filtered signals: (parameters, squared residual)."""
+    law = LAWS[model]
+    names, cols = _columns(model, x, xd, fixed)
+    target = Ff if law.lag else F
+    if law.lag:
+        names, cols = names + [law.lag], cols + [-Fd]
+    A = np.column_stack(cols)[on]
+    sol = _nnls(A, target[on])
+    return {**(fixed or {}), **dict(zip(names, map(float, sol)))}, float(np.sum((A @ sol - target[on]) ** 2))
+
+
+def _start(model: str, x, xd, F, Ff, Fd, on) -> dict:
+    """The least-squares start; laws with beta scan it (linear in the others at fixed beta)."""
+    if "beta" not in LAWS[model].parameters:
+        return _linear_start(model, x, xd, F, Ff, Fd, on)[0]
+    xp = np.maximum(x, 0.0)
+    best = min((_linear_start(model, xp, xd, F, Ff, Fd, on, {"beta": float(b)})
+                for b in np.linspace(0.5, 4.0, 36)), key=lambda r: r[1])
+    return best[0]
+
+
+class _Search:
+    """The bounded search space of one law on one test (see the module docstring): the law's
+    log-parameters, and the surface position when the test has an approach before contact."""
+
+    def __init__(self, model: str, t, x, F, on, F0, surface: tuple[float, float] | None):
+        self.model, self.t, self.x, self.F, self.on, self.F0 = model, t, x, F, on, F0
+        self.names = MODEL_PARAMETERS[model]
+        self.surface = surface  # (low, high) of the surface position in x's coordinates, or None: at 0
+        self.rms = max(float(np.sqrt(np.mean(F[on] ** 2))), 1e-300)
+        dt, span = float(np.median(np.diff(t))), float(t[-1] - t[0])
+        self.fixed_bounds = {"lag": (math.log(LAG_BOUNDS[0] * dt), math.log(LAG_BOUNDS[1] * span)),
+                             "exponent": tuple(map(math.log, EXPONENT_BOUNDS))}
+        self._base = self.indentation(0.0)
+
+    def indentation(self, c: float):
+        """(indentation, its rate) with the surface at c."""
+        d = np.maximum(self.x - c, 0.0)
+        return d, np.gradient(d, self.t)
+
+    def _shares(self, p: dict) -> dict:
+        """RMS of each linear parameter's column at p's nonlinear parameters, over the force's
+        (on the indentation from the detected surface)."""
+        fixed = {k: p[k] for k in self.names if KIND[k] == "exponent"}
+        names, cols = _columns(self.model, *self._base, fixed)
+        with np.errstate(all="ignore"):  # overflow: an infinite share, whose bound excludes the parameter
+            return {k: min(max(float(np.sqrt(np.mean(c[self.on] ** 2))) / self.rms, 1e-300), 1e300)
+                    for k, c in zip(names, cols)}
+
+    def bounds(self, p: dict) -> dict:
+        """name -> (low, high) of log p at p's exponent (a linear parameter's bound moves with beta)."""
+        shares = self._shares(p)
+        return {k: ((math.log(SHARE_BOUNDS[0] / shares[k]), math.log(SHARE_BOUNDS[1] / shares[k]))
+                    if KIND[k] == "linear" else self.fixed_bounds[KIND[k]]) for k in self.names}
+
+    def to_theta(self, p: dict, c: float = 0.0) -> np.ndarray:
+        """Search variables: log beta and log lag as they are, a linear parameter as log of its
+        share, then the surface (when free)."""
+        shares = self._shares(p)
+        th = [math.log(max(p[k], 1e-300)) + (math.log(shares[k]) if KIND[k] == "linear" else 0.0)
+              for k in self.names]
+        return np.array(th + ([c] if self.surface else []))
+
+    def split(self, theta) -> tuple[dict, float]:
+        """(law parameters, surface) of search variables."""
+        p = {k: math.exp(float(v)) for k, v in zip(self.names, theta) if KIND[k] != "linear"}
+        shares = self._shares({**{k: 1.0 for k in self.names}, **p})
+        for k, v in zip(self.names, theta):
+            if KIND[k] == "linear":
+                p[k] = math.exp(float(v)) / shares[k]
+        return {k: p[k] for k in self.names}, (float(theta[len(self.names)]) if self.surface else 0.0)
+
+    def theta_bounds(self):
+        lo = [math.log(SHARE_BOUNDS[0]) if KIND[k] == "linear" else self.fixed_bounds[KIND[k]][0]
+              for k in self.names]
+        hi = [math.log(SHARE_BOUNDS[1]) if KIND[k] == "linear" else self.fixed_bounds[KIND[k]][1]
+              for k in self.names]
+        if self.surface:
+            lo, hi = lo + [self.surface[0]], hi + [self.surface[1]]
+        return np.array(lo), np.array(hi)
+
+    def reconstruction(self, p: dict, c: float = 0.0) -> np.ndarray:
+        d, rate = self.indentation(c)
+        with np.errstate(all="ignore"):
+            return reconstruct(self.model, p, self.t, d, rate, self.F0)
+
+    def residual(self, p: dict, c: float = 0.0) -> np.ndarray:
+        return (self.reconstruction(p, c) - self.F)[self.on]
+
+
+def _lag_starts(model: str, p: dict, x, F, t) -> list[dict]:
+    """Starts with a few time constants and stiffnesses from the data (a parameter pinned at
+    zero by the least squares cannot recover from log(0))."""
+    if not LAWS[model].lag:
+        return []
+    beta = p.get("beta", 1.0)
+    g = np.maximum(x, 0.0) ** beta
+    k_static = float(np.dot(g, F) / max(np.dot(g, g), 1e-300))
+    k_inst = max(float(np.max(F) / max(np.max(g), 1e-300)), k_static * 1.01)
+    span = float(t[-1] - t[0])
+    out = []
+    for tau in (0.01 * span, 0.1 * span, 0.5 * span):
+        if model == "maxwell":
+            out.append({"b": tau * k_inst, "alpha": tau})
+        else:
+            out.append({**p, "K": k_static, "eta": tau * k_inst, "gamma": tau})
+    return out
+
+
 def fit(data: Relaxation, model: str) -> Fit:
     """Fit one law to a relaxation test (see the module docstring)."""
     from scipy.optimize import least_squares
 
     s = data.start
-    t, x, F = data.t[s:], data.x[s:], data.F[s:]
-    _, xd = derivatives(t, x)
+    # from the indenter at rest before contact (no force there), or relaxed at the first sample
+    s0 = data.approach if data.approach is not None else s
+    t, x, F = data.t[s0:], data.x[s0:], data.F[s0:]
+    F0 = 0.0 if s0 < s else None
+    depth = float(np.max(x))
+    free = s0 < s and -float(x[0]) > 1e-6 * depth  # an approach to place the surface in
+    on = contact_mask(t, F)
+    search = _Search(model, t, x, F, on, F0, (float(x[0]), 0.0) if free else None)
+    d, rate = search.indentation(0.0)
+    _, xd = derivatives(t, d)
     Ff, Fd = derivatives(t, F)
-    on = contact_mask(F)
-    tiny = 1e-12
-    law = LAWS[model]
-    if model == "hunt_crossley":
-        p = _fit_hunt_crossley(x[on], xd[on], F[on])
-    else:  # linear in the parameters: rhs - lag dF/dt = F on the filtered signals
-        names, cols = _columns(model, x, xd)
-        target = Ff if law.lag else F
-        if law.lag:
-            names, cols = names + [law.lag], cols + [-Fd]
-        p = dict(zip(names, _nnls(np.column_stack(cols)[on], target[on])))
-    p = {k: max(float(v), tiny) for k, v in p.items()}
-    F0 = float(F[0])
-    rate = np.gradient(x, t)  # the reconstruction sees the indentation's own rate, unfiltered
+    contact = on & (np.arange(len(t)) >= s - s0)
+    lo, hi = search.theta_bounds()
+    start = _start(model, d, xd, F, Ff, Fd, contact)
+    best, best_e, refined = None, math.inf, False
+    surfaces = [0.0, 0.5 * float(x[0]), float(x[0])] if free else [0.0]
+    tries = [(start, c) for c in surfaces] + [(q, 0.0) for q in _lag_starts(model, start, d, F, t)]
+    for cand0, c0 in tries:
+        cand0 = {n: max(float(cand0[n]), 1e-300) for n in search.names}
+        theta0 = np.clip(search.to_theta(cand0, c0), lo + 1e-9, hi - 1e-9)
+        try:
+            with np.errstate(all="ignore"):
+                res = least_squares(lambda th: _safe(search.residual(*search.split(th))), theta0,
+                                    bounds=(lo, hi), method="trf", max_nfev=300, x_scale=1.0)
+        except (ValueError, FloatingPointError, ZeroDivisionError, OverflowError):
+            continue
+        cand = search.split(res.x)
+        e = search.residual(*cand)
+        if np.all(np.isfinite(e)) and float(np.mean(e**2)) < best_e:
+            best, best_e, refined = cand, float(np.mean(e**2)), True
+    if best is None:
+        best = ({n: max(float(start[n]), 1e-300) for n in search.names}, 0.0)
+    return _summarize(data, model, *best, search, s0, refined)
 
-    def err(params):
-        return (reconstruct(model, params, t, x, rate, F0) - F)[on]
 
-    refined = False
-    if model != "elastic":  # elastic least squares already fits the reconstruction
-        names = MODEL_PARAMETERS[model]
-        base = float(np.mean(np.abs(err(p))))
-        best_p, best_e = p, base
-        for start in _starts(model, p, x, F, t):
-            try:
-                with np.errstate(all="ignore"):
-                    res = least_squares(lambda th: err(dict(zip(names, np.exp(th)))),
-                                        np.log([start[k] for k in names]), method="trf", max_nfev=200)
-            except (ValueError, FloatingPointError):
-                continue
-            cand = dict(zip(names, map(float, np.exp(res.x))))
-            e_c = err(cand)
-            if np.all(np.isfinite(e_c)) and float(np.mean(np.abs(e_c))) < best_e:
-                best_p, best_e = cand, float(np.mean(np.abs(e_c)))
-        if best_p is not p:
-            p, refined = best_p, True
-    rec = reconstruct(model, p, t, x, rate, F0)
-    e = (F - rec)[on]
-    window = (t - t[0] <= TRANSIENT_S)[on]
+def _safe(e: np.ndarray) -> np.ndarray:
+    return np.where(np.isfinite(e), e, 1e6 * (1.0 + np.abs(np.nan_to_num(e))))
+
+
+def _summarize(data: Relaxation, model: str, p: dict, c: float, search: _Search, s0: int, refined: bool) -> Fit:
+    names = search.names
+    rec = search.reconstruction(p, c)
+    contact = search.on & (np.arange(len(search.t)) >= data.start - s0)
+    e_fit = (search.F - rec)[search.on]
+    e = (search.F - rec)[contact]
+    n, k = len(e), len(names) + (1 if search.surface else 0)
+    rho = _lag1(e_fit)
+    n_fit = len(e_fit)
+    n_eff = float(min(n, max(1.0, n * (1.0 - rho) / (1.0 + rho))))
+    mse = max(float(np.mean(e**2)), 1e-300)
+    bic = n_eff * math.log(mse) + k * math.log(max(n_eff, 1.0))
+    se, ci, surface_se = _uncertainty(p, c, search, e_fit, n_fit * (1.0 - rho) / (1.0 + rho))
+    bnds = search.bounds(p)
+    at_bound = tuple(q for q in names
+                     if min(abs(math.log(p[q]) - bnds[q][0]), abs(math.log(p[q]) - bnds[q][1])) < AT_BOUND)
     full = np.full(len(data.t), np.nan)
-    full[s:] = rec
-    n, k = len(e), len(MODEL_PARAMETERS[model])
-    bic = n * math.log(max(float(np.mean(e**2)), 1e-300)) + k * math.log(n)
-    return Fit(model=model, parameters={k: float(p[k]) for k in MODEL_PARAMETERS[model]}, offset_n=data.offset,
-               mfe_n=float(np.mean(np.abs(e))), std_n=float(np.std(e)), bic=bic,
-               transient_mfe_n=float(np.mean(np.abs(e[window]))), transient_std_n=float(np.std(e[window])),
-               refined=refined, abs_error=np.abs(e), transient_abs_error=np.abs(e[window]), reconstruction=full)
+    full[s0:] = rec
+    resid = np.full(len(data.t), np.nan)
+    resid[s0:][contact] = e
+    phases, phase_err = {}, {}
+    for ph in PHASES:
+        sel = data.phase_mask(ph)[s0:][contact]
+        ee = e[sel]
+        phase_err[ph] = np.abs(ee)
+        phases[ph] = {"samples": int(len(ee)), "mfe_n": float(np.mean(np.abs(ee))) if len(ee) else None,
+                      "std_n": float(np.std(ee)) if len(ee) else None}
+    return Fit(model=model, parameters={q: float(p[q]) for q in names}, offset_n=data.offset,
+               mfe_n=float(np.mean(np.abs(e))), std_n=float(np.std(e)), phases=phases, refined=refined, bic=bic,
+               n_eff=n_eff, lag1_autocorrelation=rho, standard_errors=se, ci95=ci, at_bound=at_bound,
+               abs_error=np.abs(e), phase_abs_error=phase_err, residual=resid, reconstruction=full,
+               surface_m=data.surface_m + c, surface_se_m=surface_se)
 
 
-def _starts(model: str, p: dict, x, F, t) -> list[dict]:
-    """Starting points of the refinement: the least-squares fit, and for the laws with a
-    time constant a few time constants with stiffnesses from the data (a parameter pinned
-    at zero by the least squares cannot recover from log(0))."""
-    floor = 1e-9
-    starts = [p]
-    if model in ("kelvin_boltzmann", "maxwell"):
-        k_static = max(float(np.dot(x, F) / max(np.dot(x, x), 1e-300)), floor)
-        k_inst = max(float(np.max(F) / max(np.max(x), 1e-300)), k_static * 1.01)
-        span = float(t[-1] - t[0])
-        for tau in (0.01 * span, 0.1 * span, 0.5 * span):
-            if model == "kelvin_boltzmann":
-                starts.append({"K": k_static, "eta": tau * k_inst, "gamma": tau})
-            else:
-                starts.append({"b": tau * k_inst, "alpha": tau})
-    return [{k: max(v, floor) for k, v in s.items()} for s in starts]
+def _lag1(e: np.ndarray) -> float:
+    """Lag-1 autocorrelation of a residual (clipped to [0, 0.999]: negative correlation is not
+    credited as extra information)."""
+    d = e - np.mean(e)
+    den = float(np.dot(d, d))
+    if not den > 0:
+        return 0.0
+    return float(min(0.999, max(0.0, np.dot(d[:-1], d[1:]) / den)))
 
 
-def contact_mask(F: np.ndarray) -> np.ndarray:
-    """Samples in contact: all from the start of the indentation, except those after the
-    force peak where it has fallen under 2 % of the peak: there the tissue has let go
-    (or a law would pull), and no law describes the measurement."""
-    peak = int(np.argmax(F))
-    on = np.ones(len(F), dtype=bool)
-    on[peak:] = F[peak:] > 0.02 * float(F[peak])
-    return on
+def _uncertainty(p: dict, c: float, search: _Search, e: np.ndarray, n_eff: float) -> tuple[dict, dict, float]:
+    """Standard errors and 95 % intervals from the Jacobian in log-parameters (and the surface)
+    by central differences: s^2 (J'J)^-1 inflated by n / n_eff for the residual's
+    autocorrelation. Returns (standard errors, intervals, the surface's standard error [m])."""
+    names = search.names
+    n = len(e)
+    n_eff = max(n_eff, 1.0)
+    theta = [math.log(p[q]) for q in names] + ([c] if search.surface else [])
+    k = len(theta)
+    depth = float(np.max(search.x))
 
+    def at(th):
+        return search.residual(dict(zip(names, np.exp(th[:len(names)]))), th[len(names)] if search.surface else 0.0)
 
-def _fit_hunt_crossley(x, xd, F) -> dict:
-    """F = K x^beta + lambda x^beta xd: a beta scan for the start, then Levenberg-Marquardt."""
-    from scipy.optimize import least_squares
-
-    xp = np.maximum(x, 1e-300)
-    best = None
-    for beta in np.linspace(0.5, 3.0, 51):
-        _, cols = _columns("hunt_crossley", xp, xd, {"beta": beta})
-        A = np.column_stack(cols)
-        K, lam = _nnls(A, F)
-        r = float(np.sum((A @ [K, lam] - F) ** 2))
-        if best is None or r < best[0]:
-            best = (r, K, lam, beta)
-    _, K, lam, beta = best
-    lam = max(lam, 1e-9 * K)
-    theta0 = np.log([K, lam, beta])
-
-    def resid(th):
-        k, la, be = np.exp(th)
-        return Contact("hunt_crossley", {"K": k, "lambda": la, "beta": be}).rhs(xp, xd) - F
-
-    with np.errstate(all="ignore"):
-        res = least_squares(resid, theta0, method="lm", max_nfev=2000)
-    K, lam, beta = np.exp(res.x)
-    return {"K": K, "lambda": lam, "beta": beta}
+    J = np.empty((n, k))
+    for j in range(k):
+        step = 1e-5 if j < len(names) else 1e-5 * depth
+        up, dn = np.array(theta, dtype=float), np.array(theta, dtype=float)
+        up[j] += step
+        dn[j] -= step
+        J[:, j] = (at(up) - at(dn)) / (2 * step)
+    s2 = float(np.sum(e**2)) / max(n - k, 1)
+    unknown = ({q: math.inf for q in names}, {q: (0.0, math.inf) for q in names}, math.inf)
+    if not np.all(np.isfinite(J)):
+        return unknown
+    _, sv, vt = np.linalg.svd(J / np.maximum(np.linalg.norm(J, axis=0), 1e-300), full_matrices=False)
+    if sv[-1] <= sv[0] * 1e-10:
+        return unknown
+    scale = np.maximum(np.linalg.norm(J, axis=0), 1e-300)
+    cov = ((vt.T / sv**2) @ vt) / np.outer(scale, scale) * s2 * (n / n_eff)
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    se = {q: float(p[q] * sd[j]) for j, q in enumerate(names)}
+    ci = {q: (float(math.exp(theta[j] - 1.96 * sd[j])), float(math.exp(min(theta[j] + 1.96 * sd[j], 700.0))))
+          for j, q in enumerate(names)}
+    return se, ci, (float(sd[-1]) if search.surface else 0.0)
 
 
 def identify(path: str, model: str = "all", progress=None) -> tuple[Relaxation, list[Fit]]:
@@ -243,10 +451,14 @@ def identify(path: str, model: str = "all", progress=None) -> tuple[Relaxation, 
     from .data import load_csv
 
     data = load_csv(path)
+    return data, fit_all(data, model, progress)
+
+
+def fit_all(data: Relaxation, model: str = "all", progress=None) -> list[Fit]:
     models = MODELS if model == "all" else (model,)
     fits = []
     for k, m in enumerate(models, 1):
         if progress:
             progress(f"[{k}/{len(models)}] fitting {m}")
         fits.append(fit(data, m))
-    return data, fits
+    return fits

@@ -7,7 +7,7 @@ import numpy as np
 
 from ..physics.equilibrium import equilibrium
 from ..physics.laws import Contact, tissue_force
-from .fit import simulate_lag
+from .fit import reconstruct
 
 
 def relaxation_protocol(contact: Contact, sample_time: float = 1e-3, depth: float = 0.015,
@@ -25,9 +25,8 @@ def relaxation_protocol(contact: Contact, sample_time: float = 1e-3, depth: floa
 def synthetic_test(contact: Contact, noise_std: float = 0.0, seed: int = 0, sample_time: float = 1e-3):
     """(t, x, F) of the protocol on ``contact``; F never negative, plus Gaussian noise."""
     t, x = relaxation_protocol(contact, sample_time)
-    if contact.lag:
-        k, eta = contact.linear_rhs()
-        F = simulate_lag(t, x, k * x[0], k, eta, contact.lag)
+    if contact.lag:  # from rest at the first sample
+        F = reconstruct(contact.model, dict(contact.params), t, x, None)
     else:
         v = np.gradient(x, t)  # the rate of each linear piece (its mean at the kinks)
         F = tissue_force(contact, x, v)
