@@ -225,3 +225,16 @@ def test_the_measured_tissue_goals_and_a_population_the_robustness_analysis_read
     assert json.loads(out)["samples"] == 8
     code, out, err = run_cli("identify", *files[:3], "--model", "qlv")
     assert code == 0 and "qlv MFE / the better" not in out and files[2].name in out
+
+
+@pytest.mark.parametrize("case,field", [("x_huge", "x"), ("F_huge", "F"), ("t_subnormal", "t"), ("x_tiny", "x")])
+def test_values_no_test_reaches_are_refused_in_one_line(case, field, tmp_path):
+    t, x = zwick_like()
+    F = law_force("hunt_crossley", HC, t, x) + 0.015
+    t, x, F = {"x_huge": (t, x * 1e306, F), "F_huge": (t, x, F * 1e306), "t_subnormal": (t * 1e-310, x, F),
+               "x_tiny": (t, x * 1e-300, F)}[case]
+    p = tmp_path / f"{case}.csv"
+    p.write_text("t,x,F\n" + "".join(f"{a!r},{b!r},{c!r}\n" for a, b, c in zip(map(float, t), map(float, x),
+                                                                                 map(float, F))))
+    code, out, err = run_cli("identify", p, "--model", "all")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and f": {field}: " in err and "Traceback" not in err

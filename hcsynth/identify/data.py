@@ -18,6 +18,8 @@ ONSET_RUN = 3  # ... for this many samples in a row
 HOLD_TOLERANCE = 0.005  # the hold: indentation within this share of its maximum
 PLAUSIBLE_INDENTATION_M = 0.1  # a soft-tissue test deeper than this is likely not in metres
 PLAUSIBLE_FORCE_N = (1e-3, 1e3)  # a peak force outside this is likely not in newtons
+DT_RANGE_S = (1e-6, 10.0)  # median time step of a test (refused outside)
+X_LIMIT_M, F_LIMIT_N, X_MIN_M = 1e3, 1e9, 1e-9  # refused beyond: no relaxation test is there
 
 
 @dataclass(frozen=True)
@@ -99,12 +101,19 @@ def load_csv(path: str) -> Relaxation:
 
 def relaxation(t: np.ndarray, x: np.ndarray, F: np.ndarray, src: str = "<data>") -> Relaxation:
     """Find the contact, the offset, the noise and the phases of a test (t, x, F)."""
-    scale = max(float(np.max(np.abs(x))), float(np.max(np.abs(F))), 1e-300)
-    if not np.all(np.isfinite(np.diff(t))) or not (np.all(np.isfinite(x / scale)) and np.all(np.isfinite(F))):
-        raise SpecError(src, "<samples>", "values whose differences overflow", "finite t, x and F of a real test")
+    dt = float(np.median(np.diff(t)))
+    if not (np.all(np.isfinite(np.diff(t))) and DT_RANGE_S[0] <= dt <= DT_RANGE_S[1]):
+        raise SpecError(src, "t", f"a median time step of {dt:.3g} s",
+                        f"time steps from {DT_RANGE_S[0]:g} to {DT_RANGE_S[1]:g} s (t in seconds)")
+    for name, v, top in (("x", x, X_LIMIT_M), ("F", F, F_LIMIT_N)):
+        big = float(np.max(np.abs(v)))
+        if not big <= top:
+            raise SpecError(src, name, f"values up to {big:.3g}", f"|{name}| <= {top:g} "
+                            f"({'m' if name == 'x' else 'N'}): no relaxation test reaches beyond")
     xmax = float(np.max(x))
-    if not xmax > 0:
-        raise SpecError(src, "x", "no positive indentation", "a test that indents the tissue (x > 0)")
+    if not xmax > X_MIN_M:
+        raise SpecError(src, "x", "no positive indentation" if not xmax > 0 else f"a deepest x of {xmax:.3g} m",
+                        f"a test that indents the tissue (x above {X_MIN_M:g} m)")
     moving = int(np.nonzero(x > 1e-3 * xmax)[0][0])
     if moving == 0:  # the test starts in contact (the paper's protocol): no offset to remove
         start, offset, noise, surface, approach = 0, 0.0, 0.0, 0.0, None
