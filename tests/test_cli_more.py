@@ -49,7 +49,9 @@ def test_compare_reproduces_the_papers_nine_designs_in_one_command(tmp_path):
 def test_compare_json_rows_match_simulate_and_design(tmp_path):
     code, out, err = run_cli("compare", EXAMPLES / "paper-hc-p5.yaml", EXAMPLES / "paper-kb-p5.yaml", "--json")
     assert code == 0, err
-    rows = json.loads(out)
+    doc = json.loads(out)
+    assert doc["hcsynth_version"] and doc["format_version"] >= 3
+    rows = doc["rows"]
     assert [r["name"] for r in rows] == ["paper_hc_p5", "paper_kb_p5"]
     _, sim, _ = run_cli("simulate", EXAMPLES / "paper-kb-p5.yaml", "--json")
     _, des, _ = run_cli("design", EXAMPLES / "paper-kb-p5.yaml", "--json")

@@ -175,7 +175,8 @@ def cmd_compare(a) -> int:
 
         compare_plot(a.plot, rows)
     if a.json:
-        print(_json([r.as_dict() for r in rows], indent=2))
+        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION,
+                     "rows": [r.as_dict() for r in rows]}, indent=2))
     else:
         print(cmp.table(rows))
     return 0
@@ -248,7 +249,7 @@ def cmd_robustness(a) -> int:
 
         robustness_plot(a.plot, spec, res, requirements)
     if a.json:
-        print(_json({"hcsynth_version": __version__, **summary,
+        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION, **summary,
                           "requirements": [{"requirement": r.text, "measured": r.measured(summary),
                                             "holds": r.holds(summary)} for r in requirements]}, indent=2))
     else:
