@@ -41,6 +41,24 @@ MAX_DELAY_SAMPLES = 1000
 MIN_SAMPLE_TIME = 1e-9  # [s]
 MAX_SAMPLES = 10**8
 MAX_SIMULATION_SAMPLES = 2 * 10**6  # a simulation's arrays stay under ~120 MB
+#: the keys of every fixed section: (required, optional); read by the parser and the JSON Schema
+KEYS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = MappingProxyType({
+    "": (("name", "sample_time", "robot", "contact", "operating_point", "design", "observer"),
+         ("limits", "simulation", "codegen", "uncertainty")),
+    "robot": (("velocity_damping",), ("delay_samples",)),
+    "operating_point": (("force",), ("indentation_max",)),
+    "design": (("poles",), ("delay_poles",)),
+    "codegen": ((), ("precision",)),
+    "observer": (("Qx", "Qp", "R"), ("gain", "P0", "initial_state")),
+    "limits": ((), ("u_max", "force_max", "force_valid_max")),
+    "simulation": ((), ("tissue", "duration", "reference", "noise_std", "seed", "robot_gain", "velocity_damping",
+                        "delay_samples", "sensor_bias")),
+    "simulation.reference": ((), ("initial", "final", "step_time")),
+    "uncertainty": ((), ("tissue", "robot", "sensor", "reference", "samples", "seed", "overshoot_n")),
+    "uncertainty.robot": ((), ("gain", "velocity_damping", "delay_samples")),
+    "uncertainty.sensor": ((), ("noise_std", "bias")),
+    "uncertainty.reference": ((), ("final",)),
+})
 
 _COMPLEX = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*[-+]\s*(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?j\s*$")
 
@@ -413,6 +431,10 @@ class _Parser:
                 raise SpecError(self.src, _join(fld, k), "nothing (missing)", "a value: this key is required")
         return value
 
+    def section(self, value: Any, fld: str) -> dict:
+        """A fixed section of the spec: its keys from KEYS."""
+        return self.mapping(value, fld, *KEYS[fld])
+
     def number(self, value: Any, fld: str, *, positive: bool = False, nonneg: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(fld, value, "a number")
@@ -434,8 +456,7 @@ class _Parser:
         return value
 
     def spec(self, data: Any) -> Spec:
-        d = self.mapping(data, "", ("name", "sample_time", "robot", "contact", "operating_point", "design", "observer"),
-                         ("limits", "simulation", "codegen", "uncertainty"))
+        d = self.section(data, "")
         name = d["name"]
         if not isinstance(name, str) or not NAME_PATTERN.match(name):
             raise self.fail("name", name, "a C identifier prefix matching ^[a-z][a-z0-9_]{0,30}$")
@@ -445,17 +466,17 @@ class _Parser:
         ts = self.number(d["sample_time"], "sample_time", positive=True)
         if not MIN_SAMPLE_TIME <= ts <= 1.0:  # below 1 ns no force loop runs, and 1/Ts must stay finite
             raise self.fail("sample_time", d["sample_time"], f"a sample time in seconds, {MIN_SAMPLE_TIME:g} <= Ts <= 1")
-        robot = self.mapping(d["robot"], "robot", ("velocity_damping",), ("delay_samples",))
+        robot = self.section(d["robot"], "robot")
         kv = self.number(robot["velocity_damping"], "robot.velocity_damping", nonneg=True)
         delay = self.delay(robot.get("delay_samples", 0), "robot.delay_samples", ts)
         contact = self.contact(d["contact"], "contact")
         if contact.model == "maxwell":
             raise DesignError(self.src, "contact.model", MAXWELL_REASON)
-        op = self.mapping(d["operating_point"], "operating_point", ("force",), ("indentation_max",))
+        op = self.section(d["operating_point"], "operating_point")
         force = self.number(op["force"], "operating_point.force", positive=True)
         depth = (self.number(op["indentation_max"], "operating_point.indentation_max", positive=True)
                  if "indentation_max" in op else None)
-        design = self.mapping(d["design"], "design", ("poles",), ("delay_poles",))
+        design = self.section(d["design"], "design")
         poles = self.poles(design["poles"], "design.poles", contact.model)
         delay_poles = ()
         if "delay_poles" in design:
@@ -469,7 +490,7 @@ class _Parser:
             raise self.fail("limits.force_valid_max", d["limits"]["force_valid_max"],
                             f"a bound above operating_point.force ({force:g} N): the force sought must be plausible")
         simulation = self.simulation(d.get("simulation"), contact, force, delay, ts)
-        cg = self.mapping(d.get("codegen", {}) or {}, "codegen", (), ("precision",))
+        cg = self.section(d.get("codegen", {}) or {}, "codegen")
         precision = self.choice(cg.get("precision", "double"), "codegen.precision", PRECISIONS)
         uncertainty = self.uncertainty(d["uncertainty"], simulation, kv, ts) if "uncertainty" in d else None
         return Spec(name=name, sample_time=ts, velocity_damping=kv, contact=contact, force=force,
@@ -520,7 +541,7 @@ class _Parser:
         raise SpecError(self.src, fld, "complex poles without their conjugates", "complex poles in conjugate pairs")
 
     def observer(self, value: Any) -> Observer:
-        o = self.mapping(value, "observer", ("Qx", "Qp", "R"), ("gain", "P0", "initial_state"))
+        o = self.section(value, "observer")
         gain = self.choice(o.get("gain", "steady_state"), "observer.gain", GAINS)
         if "P0" in o and gain != "time_varying":
             raise SpecError(self.src, "observer.P0", "P0 with gain: steady_state", "P0 only with gain: time_varying")
@@ -534,7 +555,7 @@ class _Parser:
     def limits(self, value: Any) -> Limits:
         if value is None:
             return Limits()
-        lim = self.mapping(value, "limits", (), ("u_max", "force_max", "force_valid_max"))
+        lim = self.section(value, "limits")
         out = Limits(
             u_max=self.number(lim["u_max"], "limits.u_max", positive=True) if "u_max" in lim else None,
             force_max=self.number(lim["force_max"], "limits.force_max", positive=True) if "force_max" in lim else None,
@@ -548,15 +569,13 @@ class _Parser:
 
     def simulation(self, value: Any, contact: Contact, force: float, robot_delay: int = 0,
                    ts: float | None = None) -> Simulation:
-        s = self.mapping({} if value is None else value, "simulation", (),
-                         ("tissue", "duration", "reference", "noise_std", "seed", "robot_gain", "velocity_damping",
-                          "delay_samples", "sensor_bias"))
+        s = self.section({} if value is None else value, "simulation")
         tissue = self.contact(s["tissue"], "simulation.tissue") if "tissue" in s else contact
         if tissue.model == "maxwell":
             raise SpecError(self.src, "simulation.tissue.model", "maxwell",
                             "a law with a static equilibrium (Maxwell cannot hold the initial force)")
         duration = self.number(s.get("duration", 6.0), "simulation.duration", positive=True)
-        ref = self.mapping(s.get("reference", {}) or {}, "simulation.reference", (), ("initial", "final", "step_time"))
+        ref = self.section(s.get("reference", {}) or {}, "simulation.reference")
         reference = Reference(
             initial=self.number(ref.get("initial", 0.1 * force), "simulation.reference.initial", positive=True),
             final=self.number(ref.get("final", force), "simulation.reference.final", positive=True),
@@ -627,8 +646,7 @@ class _Parser:
         return Dist(kind, a, b)
 
     def uncertainty(self, value: Any, sim: Simulation, kv: float, ts: float) -> Uncertainty:
-        u = self.mapping(value, "uncertainty", (), ("tissue", "robot", "sensor", "reference", "samples", "seed",
-                                                     "overshoot_n"))
+        u = self.section(value, "uncertainty")
         t = u.get("tissue") or {}
         if not isinstance(t, dict):
             raise self.fail("uncertainty.tissue", t, "a mapping: model and parameters, or population: FILE")
@@ -647,9 +665,9 @@ class _Parser:
                          + optional)
             tissue = {k: (self.dist(t[k], f"uncertainty.tissue.{k}", positive=True) if k in t
                           else Dist("fixed", float(sim.tissue.params[k]))) for k in names}
-        r = self.mapping(u.get("robot") or {}, "uncertainty.robot", (), ("gain", "velocity_damping", "delay_samples"))
-        sn = self.mapping(u.get("sensor") or {}, "uncertainty.sensor", (), ("noise_std", "bias"))
-        ref = self.mapping(u.get("reference") or {}, "uncertainty.reference", (), ("final",))
+        r = self.section(u.get("robot") or {}, "uncertainty.robot")
+        sn = self.section(u.get("sensor") or {}, "uncertainty.sensor")
+        ref = self.section(u.get("reference") or {}, "uncertainty.reference")
         samples = u.get("samples", 1000)
         if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_SAMPLES:
             raise self.fail("uncertainty.samples", samples, f"an integer from 1 to {MAX_SAMPLES}")

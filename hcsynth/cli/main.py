@@ -198,6 +198,27 @@ def cmd_init(a) -> int:
     return 0
 
 
+def cmd_schema(a) -> int:
+    from ..schema import schema_text
+
+    text = schema_text()
+    if a.output:
+        from ..files import write_text
+
+        write_text(a.output, text)
+        print(a.output)
+    else:
+        print(text, end="")
+    return 0
+
+
+def cmd_completion(a) -> int:
+    from .completion import script
+
+    print(script(build_parser(), a.shell), end="")
+    return 0
+
+
 def cmd_check(a) -> int:
     from ..check import check
 
@@ -451,6 +472,21 @@ def build_parser() -> argparse.ArgumentParser:
     it.add_argument("--force", action="store_true", help="overwrite an existing file")
     it.add_argument("--quiet", action="store_true", help="no progress on stderr (init has none)")
     it.set_defaults(func=cmd_init)
+
+    sc = sub.add_parser("schema", help="print the JSON Schema of a spec (for editors)",
+                        description="The spec's JSON Schema (draft 2020-12): keys, types and simple ranges, built "
+                                    "from the parser's own tables; docs/spec.schema.json is a copy.",
+                        epilog="example: hcsynth schema -o spec.schema.json")
+    sc.add_argument("-o", "--output", metavar="FILE", help="write here (default: print)")
+    sc.add_argument("--quiet", action="store_true", help="no progress on stderr (schema has none)")
+    sc.set_defaults(func=cmd_schema)
+
+    co = sub.add_parser("completion", help="print a shell completion script",
+                        description="Completion of commands, options and their choices for bash or zsh.",
+                        epilog='example: eval "$(hcsynth completion bash)"  (or add it to ~/.bashrc)')
+    co.add_argument("shell", choices=("bash", "zsh"))
+    co.add_argument("--quiet", action="store_true", help="no progress on stderr (completion has none)")
+    co.set_defaults(func=cmd_completion)
 
     ck = sub.add_parser("check", help="prove a committed generated folder current (firmware CI)",
                         description="Every file's banner and content hash intact, one spec for all, the spec's "

@@ -1,0 +1,132 @@
+"""The spec as a JSON Schema (draft 2020-12) for editors: completion and first checks.
+
+Built from the parser's own tables (``hcsynth.spec.KEYS``, the laws' parameters, the
+choices and bounds), so the keys it knows are the keys the parser accepts. It checks
+structure, types and simple ranges; what needs the whole spec (the number of poles of a
+law, a force limit above the operating force, a design that can be made) is left to
+``hcsynth design``. ``hcsynth schema`` prints it; docs/spec.schema.json is a copy.
+"""
+
+from __future__ import annotations
+
+import json
+
+from .physics.laws import DAMPING_EXPONENTS, LAWS
+from .spec import (DISTRIBUTIONS, GAINS, INITIAL_STATES, KEYS, MAX_DELAY_SAMPLES, MAX_SAMPLES, MIN_SAMPLE_TIME,
+                   NAME_PATTERN, PRECISIONS)
+
+POSITIVE = {"type": "number", "exclusiveMinimum": 0}
+NONNEG = {"type": "number", "minimum": 0}
+NUMBER = {"type": "number"}
+DELAY = {"type": "integer", "minimum": 0, "maximum": MAX_DELAY_SAMPLES}
+POLE = {"oneOf": [{"type": "number", "exclusiveMaximum": 0},
+                  {"type": "string", "pattern": r"^\s*[-+]?[0-9.eE+-]+\s*[-+]\s*[0-9.eE+-]+j\s*$"}],
+        "description": "a continuous pole [rad/s] with real part < 0; complex ones as strings '-4+3j'"}
+
+#: the type of every key of the fixed sections (the section keys themselves are built below)
+LEAVES = {
+    "name": {"type": "string", "pattern": NAME_PATTERN.pattern, "description": "C prefix of every symbol"},
+    "sample_time": {"type": "number", "minimum": MIN_SAMPLE_TIME, "maximum": 1.0, "description": "Ts [s]"},
+    "robot.velocity_damping": dict(NONNEG, description="Kv [1/s]"),
+    "robot.delay_samples": dict(DELAY, description="the known loop delay to design for [samples]"),
+    "operating_point.force": dict(POSITIVE, description="F_d [N]: the linearization point"),
+    "operating_point.indentation_max": dict(POSITIVE, description="the deepest indentation the law was "
+                                                                  "identified on [m]"),
+    "design.poles": {"type": "array", "items": POLE, "minItems": 2, "maxItems": 3,
+                     "description": "one per plant state: 2, or 3 for the lag laws"},
+    "design.delay_poles": {"type": "array", "items": POLE, "description": "one per sample of robot.delay_samples"},
+    "codegen.precision": {"enum": list(PRECISIONS)},
+    "observer.Qx": POSITIVE, "observer.Qp": POSITIVE, "observer.R": POSITIVE,
+    "observer.gain": {"enum": list(GAINS)},
+    "observer.P0": dict(POSITIVE, description="only with gain: time_varying"),
+    "observer.initial_state": {"enum": list(INITIAL_STATES)},
+    "limits.u_max": dict(POSITIVE, description="[m/s^2]"),
+    "limits.force_max": dict(POSITIVE, description="[N]"),
+    "limits.force_valid_max": dict(POSITIVE, description="sensor plausibility bound [N]"),
+    "simulation.duration": dict(POSITIVE, description="[s]"),
+    "simulation.noise_std": dict(NONNEG, description="[N]"),
+    "simulation.seed": {"type": "integer", "minimum": 0},
+    "simulation.robot_gain": POSITIVE,
+    "simulation.velocity_damping": dict(NONNEG, description="the true Kv [1/s]"),
+    "simulation.delay_samples": dict(DELAY, description="the true loop delay [samples]"),
+    "simulation.sensor_bias": dict(NUMBER, description="[N]"),
+    "simulation.reference.initial": dict(POSITIVE, description="[N]"),
+    "simulation.reference.final": dict(POSITIVE, description="[N]"),
+    "simulation.reference.step_time": dict(NONNEG, description="[s]"),
+    "uncertainty.samples": {"type": "integer", "minimum": 1, "maximum": MAX_SAMPLES},
+    "uncertainty.seed": {"type": "integer", "minimum": 0, "maximum": 2**63 - 1},
+    "uncertainty.overshoot_n": dict(POSITIVE, description="[N]"),
+}
+DISTRIBUTED = {"uncertainty.robot.gain", "uncertainty.robot.velocity_damping", "uncertainty.robot.delay_samples",
+               "uncertainty.sensor.noise_std", "uncertainty.sensor.bias", "uncertainty.reference.final"}
+
+
+def _dist() -> dict:
+    """A number or {dist: ..., parameters}."""
+    two = {kind: ("low", "high") if kind == "uniform" else ("mean", "std") for kind in DISTRIBUTIONS
+           if kind != "choice"}
+    forms = [NUMBER, {"type": "object", "required": ["dist", "values"], "additionalProperties": False,
+                      "properties": {"dist": {"const": "choice"}, "values": {"type": "array", "minItems": 1,
+                                                                             "maxItems": 10000, "items": NUMBER}}}]
+    for kind, (a, b) in two.items():
+        forms.append({"type": "object", "required": ["dist", a, b], "additionalProperties": False,
+                      "properties": {"dist": {"const": kind}, a: NUMBER, b: NUMBER}})
+    return {"oneOf": forms}
+
+
+def _contact(designable_only: bool) -> dict:
+    forms = []
+    for name, law in LAWS.items():
+        if designable_only and not law.designable:
+            continue
+        props = {"model": {"const": name}, **{k: POSITIVE for k in law.parameters}}
+        if name == "hunt_crossley":
+            props["damping_exponent"] = {"enum": list(DAMPING_EXPONENTS)}
+        forms.append({"type": "object", "required": ["model", *law.parameters], "additionalProperties": False,
+                      "properties": props})
+    return {"oneOf": forms}
+
+
+def _uncertain_tissue() -> dict:
+    names = sorted({k for law in LAWS.values() if law.designable for k in law.parameters})
+    return {"oneOf": [
+        {"type": "object", "required": ["population"], "additionalProperties": False,
+         "properties": {"population": {"type": "string", "description": "a YAML file of contact blocks"}}},
+        {"type": "object", "additionalProperties": False, "not": {"required": ["population"]},
+         "properties": {"model": {"enum": [k for k, v in LAWS.items() if v.designable]},
+                        **{k: _dist() for k in names}}}]}
+
+
+def _section(path: str) -> dict:
+    required, optional = KEYS[path]
+    props = {}
+    for key in required + optional:
+        full = f"{path}.{key}" if path else key
+        if full in KEYS:
+            props[key] = _section(full)
+        elif full in LEAVES:
+            props[key] = LEAVES[full]
+        elif full in DISTRIBUTED:
+            props[key] = _dist()
+        elif full == "contact":
+            props[key] = _contact(True)
+        elif full == "simulation.tissue":
+            props[key] = _contact(True)
+        elif full == "uncertainty.tissue":
+            props[key] = _uncertain_tissue()
+        else:  # a key of KEYS without a type here: the test of the schema names it
+            raise KeyError(full)
+    return {"type": "object", "required": list(required), "additionalProperties": False, "properties": props}
+
+
+def schema() -> dict:
+    out = {"$schema": "https://json-schema.org/draft/2020-12/schema",
+           "$id": "https://hcsynth.invalid/spec.schema.json",
+           "title": "hcsynth spec",
+           "description": "A robot-tissue force-control task (docs/spec.md). Structure and simple ranges; "
+                          "`hcsynth design` checks the rest."}
+    return out | _section("")
+
+
+def schema_text() -> str:
+    return json.dumps(schema(), indent=2) + "\n"
