@@ -64,6 +64,8 @@ def test_design_json_carries_the_documented_keys():
     assert m["gain_crossover_rad_s"] in m["gain_crossovers_rad_s"]
     assert len(d["kalman_gain"]) == 3 and len(d["L"]) == 1 and len(d["L"][0]) == 2
     assert all(len(p) == 2 for p in d["closed_loop_poles"])
+    assert d["closed_loop_poles_rad_s"] == d["closed_loop_poles"] and d["sample_time_s"] == 0.001
+    assert d["requested_poles_rad_s"] == [[-5.0, 0.0], [-5.0, 0.0]]
 
 
 def test_design_json_of_a_linear_model_has_its_linearization_too():

@@ -41,6 +41,7 @@ def design_json(d) -> dict:
         "closed_loop_poles": [[p.real, p.imag] for p in d.closed_loop_poles],
         "closed_loop_poles_rad_s": [[p.real, p.imag] for p in d.closed_loop_poles],
         "requested_poles": [[p.real, p.imag] for p in d.poles_s],
+        "requested_poles_rad_s": [[p.real, p.imag] for p in d.poles_s],
         "delay_samples": d.delay,
         "true_delay_samples": d.true_delay,
         "true_loop_margins": margins_json(d.margins_with_delay(d.true_delay)) if d.true_delay != d.delay else None,
