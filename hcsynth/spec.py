@@ -41,6 +41,7 @@ MAX_DELAY_SAMPLES = 1000
 MIN_SAMPLE_TIME = 1e-9  # [s]
 MAX_SAMPLES = 10**8
 MAX_SIMULATION_SAMPLES = 2 * 10**6  # a simulation's arrays stay under ~120 MB
+EXPONENT_RANGE = (0.1, 10.0)  # beta of a power law: beyond it x^beta under- or overflows at any indentation
 #: the keys of every fixed section: (required, optional); read by the parser and the JSON Schema
 KEYS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = MappingProxyType({
     "": (("name", "sample_time", "robot", "contact", "operating_point", "design", "observer"),
@@ -508,6 +509,9 @@ class _Parser:
         optional = ("damping_exponent",) if model == "hunt_crossley" else ()
         self.mapping(value, fld, ("model",) + names, optional)
         params = {k: self.number(value[k], _join(fld, k), positive=True) for k in names}
+        if "beta" in params and not EXPONENT_RANGE[0] <= params["beta"] <= EXPONENT_RANGE[1]:
+            raise self.fail(_join(fld, "beta"), value["beta"], f"an exponent from {EXPONENT_RANGE[0]:g} to "
+                            f"{EXPONENT_RANGE[1]:g} (measured soft tissue: about 1 to 3.5)")
         de = self.choice(value.get("damping_exponent", "beta"), _join(fld, "damping_exponent"), DAMPING_EXPONENTS)
         return Contact(model=model, params=MappingProxyType(params), damping_exponent=de)
 

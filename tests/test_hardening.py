@@ -43,8 +43,8 @@ def test_an_ill_conditioned_placement_is_refused(gamma, tmp_path):
 
 @pytest.mark.parametrize("change,field", [
     ({"observer": {"Qx": 1e-6, "Qp": 1e-2, "R": 1e300}}, "observer"),
-    ({"contact": {"model": "hunt_crossley", "K": 1e308, "lambda": 40000.0, "beta": 1.23}}, "operating_point.force"),
-    ({"contact": {"model": "hunt_crossley", "K": 2000.0, "lambda": 40000.0, "beta": 100.0}}, "operating_point.force"),
+    ({"contact": {"model": "hunt_crossley", "K": 1e308, "lambda": 40000.0, "beta": 1.23}}, "contact.K"),
+    ({"contact": {"model": "hunt_crossley", "K": 2000.0, "lambda": 40000.0, "beta": 100.0}}, "contact.beta"),
 ])
 def test_extreme_numbers_end_in_one_line_quickly(change, field, tmp_path):
     err = one_line_exit_2(["design", spec_file(tmp_path, {**PAPER, **change})], field)

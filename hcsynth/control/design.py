@@ -247,6 +247,19 @@ class Design:
 PLAUSIBLE_INDENTATION_M = 0.5  # no soft-tissue force task indents half a metre
 
 
+def _no_equilibrium(spec, reason: str) -> tuple[str, str]:
+    """(field, reason) when no equilibrium was found: the stiffness when the law cannot push
+    with the force at any plausible indentation (1 nm to 1 m), else the force."""
+    c = spec.contact
+    with np.errstate(all="ignore"):
+        lo, hi = float(c.rhs(1e-9, 0.0)), float(c.rhs(1.0, 0.0))
+    if not (np.isfinite(lo) and np.isfinite(hi)) or not lo <= spec.force <= hi:
+        return "contact.K", (f"the {c.model} law pushes with {lo:.3g} N at 1 nm and {hi:.3g} N at 1 m: no "
+                             f"plausible indentation holds operating_point.force = {spec.force:g} N (K = "
+                             f"{c['K']:g}; is it in the law's units, docs/spec.md?)")
+    return "operating_point.force", reason
+
+
 def _check_indentation(spec, x_s: float) -> None:
     """Refuse an operating point far outside anything measured: deeper than the law was
     identified on (operating_point.indentation_max), or than any tissue (half a metre)."""
@@ -283,7 +296,7 @@ def design(spec: Spec) -> Design:
     try:
         lin = linearize(spec.contact, spec.force)
     except EquilibriumError as e:
-        raise DesignError(spec.source, "operating_point.force", str(e)) from None
+        raise DesignError(spec.source, *_no_equilibrium(spec, str(e))) from None
     _check_indentation(spec, lin.x_s)
     plant = continuous_plant(lin, spec.velocity_damping)
     undelayed = discretize(plant, spec.sample_time)

@@ -56,7 +56,8 @@ def equilibria(model: str, params: dict, force, damping_exponent: str = "beta") 
     solver, residual = _solver(model, damping_exponent, batch)
     xi = np.array(solver(np.ones((1, batch)), P)).ravel()
     res = np.array(residual(xi, P)).ravel()
-    x_s = xi * P[-1] / P[0]
+    with np.errstate(all="ignore"):  # an overflow here is a tissue without equilibrium, reported below
+        x_s = xi * P[-1] / P[0]
     bad = ~((x_s > 0) & (np.abs(res) * P[-1] <= 1e-9 * np.maximum(1.0, P[-1])))
     if bad.any():
         i = int(np.nonzero(bad)[0][0])
