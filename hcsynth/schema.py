@@ -12,8 +12,8 @@ from __future__ import annotations
 import json
 
 from .physics.laws import DAMPING_EXPONENTS, LAWS
-from .spec import (DISTRIBUTIONS, GAINS, INITIAL_STATES, KEYS, MAX_DELAY_SAMPLES, MAX_SAMPLES, MIN_SAMPLE_TIME,
-                   NAME_PATTERN, PRECISIONS)
+from .spec import (DISTRIBUTIONS, EXPONENT_RANGE, GAINS, INITIAL_STATES, KEYS, MAX_DELAY_SAMPLES, MAX_SAMPLES,
+                   MIN_SAMPLE_TIME, NAME_PATTERN, PRECISIONS)
 
 POSITIVE = {"type": "number", "exclusiveMinimum": 0}
 NONNEG = {"type": "number", "minimum": 0}
@@ -79,7 +79,8 @@ def _contact(designable_only: bool) -> dict:
     for name, law in LAWS.items():
         if designable_only and not law.designable:
             continue
-        props = {"model": {"const": name}, **{k: POSITIVE for k in law.parameters}}
+        exponent = {"type": "number", "minimum": EXPONENT_RANGE[0], "maximum": EXPONENT_RANGE[1]}
+        props = {"model": {"const": name}, **{k: exponent if k == "beta" else POSITIVE for k in law.parameters}}
         if name == "hunt_crossley":
             props["damping_exponent"] = {"enum": list(DAMPING_EXPONENTS)}
         forms.append({"type": "object", "required": ["model", *law.parameters], "additionalProperties": False,

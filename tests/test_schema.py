@@ -45,7 +45,7 @@ def _set(d, path, value):
 BROKEN = {  # what the parser refuses (exit 2, naming the field) and the schema must refuse too
     "sample_time": "fast", "contact.model": "jelly", "contact.K": -1.0, "observer.gain": "fast",
     "design.poles": [1.0, -2.0], "codegen.precision": "half", "robot.delay_samples": 1.5,
-    "limits.u_max": 0.0, "simulation.reference.final": "five", "name": "Hc-P5",
+    "limits.u_max": 0.0, "simulation.reference.final": "five", "name": "Hc-P5", "contact.beta": 100.0,
 }
 
 
