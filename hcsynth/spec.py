@@ -584,7 +584,7 @@ class _Parser:
             initial=self.number(ref.get("initial", 0.1 * force), "simulation.reference.initial", positive=True),
             final=self.number(ref.get("final", force), "simulation.reference.final", positive=True),
             step_time=self.number(ref.get("step_time", 0.5), "simulation.reference.step_time", nonneg=True))
-        if ts is not None and not 2 <= round(duration / ts) <= MAX_SIMULATION_SAMPLES:
+        if ts is not None and not (math.isfinite(duration / ts) and 2 <= round(duration / ts) <= MAX_SIMULATION_SAMPLES):
             raise self.fail("simulation.duration", s.get("duration", 6.0),
                             f"a duration of 2 to {MAX_SIMULATION_SAMPLES} samples of sample_time {ts:g} s "
                             f"(found {duration / ts:.3g} samples)")

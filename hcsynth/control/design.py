@@ -247,6 +247,22 @@ class Design:
 PLAUSIBLE_INDENTATION_M = 0.5  # no soft-tissue force task indents half a metre
 
 
+PLANT_LIMIT = 1e15  # |A Ts|, |B Ts| beyond this: the ZOH's scaling and squaring has no meaning left
+
+
+def _check_plant(spec, lin, plant) -> None:
+    """Refuse a linearized plant whose coefficients are not finite or beyond computation
+    (K_tilde, lambda_tilde or 1/lag near the double range: eta = 1e308, gamma = 1e-320)."""
+    ts = spec.sample_time
+    with np.errstate(all="ignore"):
+        big = float(np.max(np.abs(np.concatenate([np.ravel(plant.A), np.ravel(plant.B)])))) * ts  # NaN stays NaN
+    if not big <= PLANT_LIMIT:
+        raise DesignError(spec.source, "contact", f"the linearized plant is beyond computation (K_tilde = "
+                          f"{lin.K_tilde:.3g} N/m, lambda_tilde = {lin.lambda_tilde:.3g} N s/m, lag = {lin.lag:.3g} s: "
+                          f"coefficients x Ts up to {big:.3g}, at most {PLANT_LIMIT:g}); a tissue's parameters are "
+                          f"many orders of magnitude smaller")
+
+
 def _no_equilibrium(spec, reason: str) -> tuple[str, str]:
     """(field, reason) when no equilibrium was found: the stiffness when the law cannot push
     with the force at any plausible indentation (1 nm to 1 m), else the force."""
@@ -299,6 +315,7 @@ def design(spec: Spec) -> Design:
         raise DesignError(spec.source, *_no_equilibrium(spec, str(e))) from None
     _check_indentation(spec, lin.x_s)
     plant = continuous_plant(lin, spec.velocity_damping)
+    _check_plant(spec, lin, plant)
     undelayed = discretize(plant, spec.sample_time)
     delay = spec.delay_samples
     dp = delay_augment(undelayed, delay)
@@ -307,7 +324,14 @@ def design(spec: Spec) -> Design:
     poles_z = tuple(cmath.exp(p * ts) for p in spec.poles) + (
         tuple(cmath.exp(p * ts) for p in spec.delay_poles) if spec.delay_poles else (0j,) * delay)
     L = ackermann(dp.Phi, dp.Gamma, poles_z)
-    Lr = reference_gain(dp.Phi, dp.Gamma, dp.C, L)
+    try:
+        Lr = reference_gain(dp.Phi, dp.Gamma, dp.C, L)
+    except ZeroDivisionError:
+        Lr = math.inf
+    if not math.isfinite(Lr):
+        raise DesignError(spec.source, "design.poles", "the closed loop's static gain from r to F is zero or not "
+                          "finite, so no reference gain Lr can set it (placement numerically unreliable for this "
+                          "plant and these poles)")
     n = plant.order
     N = n + delay
     Gp = np.vstack([undelayed.Gamma, np.zeros((delay, 1))])  # the active state acts at the plant input
