@@ -128,11 +128,15 @@ def write_folder(out_dir: str, files: dict[str, str], check=None, _fail_after: i
         for stale in parent.glob(prefix + "*"):  # a killed run's leftovers: nobody else holds the lock
             if stale.is_dir() and not stale.is_symlink():
                 shutil.rmtree(stale, ignore_errors=True)
-        tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=str(parent)))
+        try:
+            tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=str(parent)))
+        except OSError as e:
+            raise SpecError(str(shown), "-o", f"a folder whose parent cannot be written ({e.strerror or e})",
+                            "a folder in a writable place") from None
         try:
             for k, (fname, text) in enumerate(sorted(files.items())):
                 if _fail_after is not None and k >= _fail_after:
-                    raise OSError("simulated failure half-way through generation")
+                    raise _Simulated("simulated failure half-way through generation")
                 _write(tmp / fname, text)
                 os.chmod(tmp / fname, _mode_for(str(out / fname), 0o666))
             if not out.exists():
@@ -142,9 +146,18 @@ def write_folder(out_dir: str, files: dict[str, str], check=None, _fail_after: i
                 for fname in sorted(files):
                     os.replace(tmp / fname, out / fname)
             return [str(shown / f) for f in sorted(files)]
+        except _Simulated:
+            raise
+        except OSError as e:  # nothing of the new set is in place: the folder is as it was
+            raise SpecError(str(shown), "-o", f"a folder that cannot be written ({e.strerror or e})",
+                            "a folder you can write into") from None
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp, ignore_errors=True)
+
+
+class _Simulated(OSError):
+    """The failure ``_fail_after`` simulates (tests): passed on as it is."""
 
 
 def _swap_in(tmp: Path, out: Path, files: dict[str, str]) -> bool:

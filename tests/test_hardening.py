@@ -212,3 +212,32 @@ def test_force_valid_max_must_sit_above_the_force_limit_and_the_operating_force(
         spec.write_text(yaml.safe_dump(spec_dict(limits=lim)))
         code, _, err = run_cli("design", spec)
         assert code == 2 and "limits.force_valid_max" in err and needle in err, err
+
+
+def test_an_unwritable_output_folder_is_one_line_and_leaves_what_was_there(tmp_path, monkeypatch, capsys):
+    """A read-only parent, or a folder the process may not write (root ignores mode bits, so the
+    system's refusal is simulated where it is raised: at the temporary folder, at a file)."""
+    import errno
+
+    from hcsynth import files
+    from hcsynth.cli.main import main
+
+    def refuse(*a, **k):
+        raise PermissionError(errno.EACCES, "Permission denied")
+
+    monkeypatch.setattr(files.tempfile, "mkdtemp", refuse)
+    assert main(["generate", str(EXAMPLES / "paper-hc-p5.yaml"), "-o", str(tmp_path / "new")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "-o" in err and "cannot be written" in err
+    assert not (tmp_path / "new").exists()
+    monkeypatch.undo()
+    out = tmp_path / "ctl"
+    assert main(["generate", str(EXAMPLES / "paper-hc-p5.yaml"), "-o", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
+    monkeypatch.setattr(files, "_write", refuse)
+    assert main(["generate", str(EXAMPLES / "paper-kb-p5.yaml"), "-o", str(out), "--force"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".ctl.hcsynth-")]  # no temporary left
