@@ -190,12 +190,17 @@ def state_size(work: Path, name: str, cc: str, flags=()) -> int:
 
 
 def footprint_markdown(paths) -> str:
-    rows = ["| controller (float) | flash -Os | RAM -Os | flash -O2 | RAM -O2 | of which: state struct, stack -Os |",
-            "|---|---:|---:|---:|---:|---:|"]
+    rows = ["| controller (float) | flash -Os | RAM -Os | flash -O2 | RAM -O2 | of which: state struct, stack -Os | "
+            "emulated instructions per step -Os |",
+            "|---|---:|---:|---:|---:|---:|---:|"]
     for path in paths:
         f = footprint(str(path))
+        try:
+            steps = f"{compare(str(path), '-Os')['emulated_instructions_per_step']:.1f}"
+        except ValueError:  # a spec the closed-loop program cannot run (sensor noise)
+            steps = "-"
         rows.append(f"| {f['name']} | {f['-Os']['flash']} | {f['-Os']['ram']} | {f['-O2']['flash']} | "
-                    f"{f['-O2']['ram']} | {f['state_bytes']}, {f['-Os']['stack']} |")
+                    f"{f['-O2']['ram']} | {f['state_bytes']}, {f['-Os']['stack']} | {steps} |")
     return "\n".join(rows)
 
 

@@ -13,7 +13,7 @@ import json
 
 from .physics.laws import DAMPING_EXPONENTS, LAWS
 from .spec import (DISTRIBUTIONS, EXPONENT_RANGE, GAINS, INITIAL_STATES, KEYS, MAX_DELAY_SAMPLES, MAX_SAMPLES,
-                   MIN_SAMPLE_TIME, NAME_PATTERN, PRECISIONS)
+                   MAX_SCHEDULE_POINTS, MIN_SAMPLE_TIME, NAME_PATTERN, PRECISIONS, SCHEDULE_ON)
 
 POSITIVE = {"type": "number", "exclusiveMinimum": 0}
 NONNEG = {"type": "number", "minimum": 0}
@@ -32,6 +32,10 @@ LEAVES = {
     "operating_point.force": dict(POSITIVE, description="F_d [N]: the linearization point"),
     "operating_point.indentation_max": dict(POSITIVE, description="the deepest indentation the law was "
                                                                   "identified on [m]"),
+    "operating_point.schedule": {"type": "array", "items": POSITIVE, "minItems": 2, "maxItems": MAX_SCHEDULE_POINTS,
+                                 "description": "forces [N], increasing, covering operating_point.force: one design "
+                                                "each, interpolated (gain scheduling)"},
+    "operating_point.schedule_on": {"enum": list(SCHEDULE_ON)},
     "design.poles": {"type": "array", "items": POLE, "minItems": 2, "maxItems": 3,
                      "description": "one per plant state: 2, or 3 for the lag laws"},
     "design.delay_poles": {"type": "array", "items": POLE, "description": "one per sample of robot.delay_samples"},

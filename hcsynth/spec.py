@@ -41,13 +41,15 @@ MAX_DELAY_SAMPLES = 1000
 MIN_SAMPLE_TIME = 1e-9  # [s]
 MAX_SAMPLES = 10**8
 MAX_SIMULATION_SAMPLES = 2 * 10**6  # a simulation's arrays stay under ~120 MB
+SCHEDULE_ON = ("estimate", "reference")
+MAX_SCHEDULE_POINTS = 64
 EXPONENT_RANGE = (0.1, 10.0)  # beta of a power law: beyond it x^beta under- or overflows at any indentation
 #: the keys of every fixed section: (required, optional); read by the parser and the JSON Schema
 KEYS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = MappingProxyType({
     "": (("name", "sample_time", "robot", "contact", "operating_point", "design", "observer"),
          ("limits", "simulation", "codegen", "uncertainty")),
     "robot": (("velocity_damping",), ("delay_samples",)),
-    "operating_point": (("force",), ("indentation_max",)),
+    "operating_point": (("force",), ("indentation_max", "schedule", "schedule_on")),
     "design": (("poles",), ("delay_poles",)),
     "codegen": ((), ("precision",)),
     "observer": (("Qx", "Qp", "R"), ("gain", "P0", "initial_state")),
@@ -187,6 +189,8 @@ class Spec:
     delay_samples: int = 0  # robot.delay_samples: the known loop delay the design is made for
     delay_poles: tuple[complex, ...] = ()  # design.delay_poles: of the delay buffer (default z = 0)
     indentation_max: float | None = None  # operating_point.indentation_max [m]: the law's measured range
+    schedule: tuple[float, ...] = ()  # operating_point.schedule [N]: the forces of a gain-scheduled design
+    schedule_on: str = "estimate"  # operating_point.schedule_on: estimate (xa0) or reference (r)
 
     def as_mapping(self) -> dict:
         """The spec as a file would hold it: :func:`spec_from_dict` reads it back equal."""
@@ -198,7 +202,9 @@ class Spec:
                       **({"delay_samples": self.delay_samples} if self.delay_samples else {})},
             "contact": self.contact.as_dict(),
             "operating_point": {"force": self.force,
-                                **({"indentation_max": self.indentation_max} if self.indentation_max else {})},
+                                **({"indentation_max": self.indentation_max} if self.indentation_max else {}),
+                                **({"schedule": list(self.schedule), "schedule_on": self.schedule_on}
+                                   if self.schedule else {})},
             "design": {"poles": [_pole_text(p) for p in self.poles],
                        **({"delay_poles": [_pole_text(p) for p in self.delay_poles]} if self.delay_poles else {})},
             "observer": {"Qx": ob.Qx, "Qp": ob.Qp, "R": ob.R, "gain": ob.gain,
@@ -249,7 +255,8 @@ class Spec:
                  "delay_samples": ("robot", "delay_samples"), "delay_poles": ("design", "delay_poles"),
                  "force": ("operating_point", "force"), "poles": ("design", "poles"),
                  "precision": ("codegen", "precision"), "contact": ("contact",), "observer": ("observer",),
-                 "limits": ("limits",), "simulation": ("simulation",), "uncertainty": ("uncertainty",)}
+                 "limits": ("limits",), "simulation": ("simulation",), "uncertainty": ("uncertainty",),
+                 "schedule": ("operating_point", "schedule")}
         for key, value in changes.items():
             if key not in where:
                 raise SpecError(self.source, key, "an unknown field of Spec", ", ".join(where))
@@ -259,6 +266,10 @@ class Spec:
                 value = [_pole_text(complex(p)) for p in value]
             if key == "uncertainty" and value is None:
                 data.pop("uncertainty", None)
+                continue
+            if key == "schedule" and not value:  # the plain controller at one force
+                data["operating_point"].pop("schedule", None)
+                data["operating_point"].pop("schedule_on", None)
                 continue
             if key in ("observer", "limits", "simulation") and isinstance(value, dict):
                 base = dict(data.get(key, {}))
@@ -432,6 +443,24 @@ class _Parser:
                 raise SpecError(self.src, _join(fld, k), "nothing (missing)", "a value: this key is required")
         return value
 
+    def schedule(self, value: Any, force: float) -> tuple[float, ...]:
+        """operating_point.schedule: forces [N], increasing, all > 0, covering the operating force."""
+        fld = "operating_point.schedule"
+        if value is None:
+            return ()
+        if not isinstance(value, list) or not 2 <= len(value) <= MAX_SCHEDULE_POINTS:
+            raise self.fail(fld, value if not isinstance(value, list) else f"<a list of {len(value)} forces>",
+                            f"a list of 2 to {MAX_SCHEDULE_POINTS} forces [N]")
+        out = tuple(self.number(v, f"{fld}[{i}]", positive=True) for i, v in enumerate(value))
+        for i in range(1, len(out)):
+            if not out[i] > out[i - 1]:
+                raise SpecError(self.src, f"{fld}[{i}]", f"{out[i]!r} after {out[i - 1]!r}",
+                                "strictly increasing forces (no repeats)")
+        if not out[0] <= force <= out[-1]:
+            raise SpecError(self.src, fld, f"{out[0]:g} to {out[-1]:g} N",
+                            f"a range covering operating_point.force = {force:g} N")
+        return out
+
     def section(self, value: Any, fld: str) -> dict:
         """A fixed section of the spec: its keys from KEYS."""
         return self.mapping(value, fld, *KEYS[fld])
@@ -477,6 +506,11 @@ class _Parser:
         force = self.number(op["force"], "operating_point.force", positive=True)
         depth = (self.number(op["indentation_max"], "operating_point.indentation_max", positive=True)
                  if "indentation_max" in op else None)
+        schedule = self.schedule(op.get("schedule"), force)
+        schedule_on = self.choice(op.get("schedule_on", "estimate"), "operating_point.schedule_on", SCHEDULE_ON)
+        if "schedule_on" in op and not schedule:
+            raise SpecError(self.src, "operating_point.schedule_on", repr(op["schedule_on"]),
+                            "schedule_on only with operating_point.schedule")
         design = self.section(d["design"], "design")
         poles = self.poles(design["poles"], "design.poles", contact.model)
         delay_poles = ()
@@ -497,7 +531,7 @@ class _Parser:
         return Spec(name=name, sample_time=ts, velocity_damping=kv, contact=contact, force=force,
                     poles=poles, observer=observer, limits=limits, simulation=simulation,
                     precision=precision, source=self.src, uncertainty=uncertainty, delay_samples=delay,
-                    delay_poles=delay_poles, indentation_max=depth)
+                    delay_poles=delay_poles, indentation_max=depth, schedule=schedule, schedule_on=schedule_on)
 
     def contact(self, value: Any, fld: str) -> Contact:
         if not isinstance(value, dict) or "model" not in value:

@@ -18,10 +18,15 @@ EXAMPLES = [p.stem for p in example_paths()]
 
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_each_example_tracks_its_step_to_under_one_percent(name, example_designs):
+    from hcsynth.robust.analysis import true_loop_stable
+
     d = example_designs[name]
     tr = simulate(d)
     ref = d.spec.simulation.reference
     m = metrics(tr, ref)
+    if not true_loop_stable(d):  # an example of what breaks (hc-p5-20n-delay1): it must not track
+        assert np.std(tr.F[-1000:]) > 0.1 * ref.final, name
+        return
     assert abs(m["final_error_n"]) < 0.01 * ref.final
     # the initial level too, just before the step. Not for a Kelvin-Boltzmann observer started
     # at xa = [y0, 0, 0, 0] (the default, docs/method.md): the rest state has x2 = (Kv + 1/gamma) y0,

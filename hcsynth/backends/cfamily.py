@@ -116,7 +116,15 @@ def step_context(model, state, cov, gain, u: str) -> dict:
     def var_frozen(name: str) -> str:  # once frozen, the gains are the stored ones
         return gain(int(name[1:])) if name in gains else var(name)
 
+    sched = prog.schedule
+    schedule = None
+    if sched is not None:
+        schedule = {"n": len(sched.grid), "variable": var(sched.variable), "names": list(sched.names),
+                    "grid": ", ".join(lit(v) for v in sched.grid), "inv": ", ".join(lit(v) for v in sched.inv),
+                    "tables": [", ".join(lit(v) for v in t) for t in sched.tables],
+                    "deltas": [", ".join(lit(v) for v in t) for t in sched.deltas], "on": sched.variable}
     return {
+        "schedule": schedule,
         "statements": statements(prog.assigns, var, lit),
         "statements_frozen": statements(prog.assigns, var_frozen, lit),
         "cov_statements": statements(prog.covariance, var, lit),

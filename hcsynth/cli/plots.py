@@ -100,6 +100,18 @@ def design_plot(path: str, d) -> None:
         shift = 360.0 * round((phase[k] + 180.0 - mg.phase_margin_deg) / 360.0)
         phase = phase - shift
     ax_p.semilogx(w, phase, "C0")
+    if d.scheduled:  # the grid's loops, each with the true delay, faint behind the nominal one
+        from ..control.schedule import frozen_loop
+
+        cmap = plt.get_cmap("viridis")
+        for k, g in enumerate(d.schedule):
+            Lg = frozen_loop(d, g.spec.force, d.true_delay).response(w)
+            ph = np.degrees(np.unwrap(np.angle(Lg)))
+            ph = ph - 360.0 * round((ph[len(ph) // 2] - phase[len(ph) // 2]) / 360.0)
+            c = cmap(k / max(1, len(d.schedule) - 1))
+            ax_m.semilogx(w, 20 * np.log10(np.abs(Lg)), color=c, lw=0.9, alpha=0.8,
+                          label=f"schedule {g.spec.force:g} N (true delay {d.true_delay})")
+            ax_p.semilogx(w, ph, color=c, lw=0.9, alpha=0.8)
     for level in (-180, -540, 180):
         if phase.min() - 20 < level < phase.max() + 20:
             ax_p.axhline(level, color="k", lw=0.8)

@@ -46,6 +46,7 @@ def design_json(d) -> dict:
         "true_delay_samples": d.true_delay,
         "true_loop_margins": margins_json(d.margins_with_delay(d.true_delay)) if d.true_delay != d.delay else None,
         "delay_mismatch_margins": {str(k): margins_json(d.margins_with_delay(k)) for k in _mismatch(d)},
+        "schedule": schedule_json(d) if d.scheduled else None,
     }
 
 
@@ -127,7 +128,70 @@ def design_text(d) -> str:
         lines.append(f"  true delay {k} (designed for {d.delay}): GM = {_margin(mg_k.gain_margin_db, 'dB')}, "
                      f"PM = {_margin(mg_k.phase_margin_deg, 'deg')}, delay margin "
                      f"{mg_k.delay_margin_samples:.2f} samples")
+    if d.scheduled:
+        lines.extend(schedule_text(d))
     return "\n".join(lines)
+
+
+def schedule_text(d) -> list[str]:
+    """The grid's designs and the frozen-point margins between them."""
+    sj = schedule_json(d)
+    on = "the force estimate xa0" if d.spec.schedule_on == "estimate" else "the reference r"
+    lines = [f"  schedule        {len(d.schedule)} designs, interpolated on {on}; margins with the true delay of "
+             f"{sj['frozen']['delay_samples']} samples",
+             f"  {'F [N]':>8} {'x_s [mm]':>9} {'K_tilde':>10} {'lambda_t':>10}  {'L':<34} {'Lr':>9} {'GM [dB]':>8} "
+             f"{'PM [deg]':>8} {'delay m.':>8}"]
+    for g in sj["points"]:
+        lin, m = g["linearization"], g["margins"]
+        lines.append(f"  {g['force_n']:>8g} {lin['x_s_m'] * 1e3:>9.4g} {lin['K_tilde_n_per_m']:>10.4g} "
+                     f"{lin['lambda_tilde_n_s_per_m']:>10.4g}  {_vec(g['L'], '{:.4g}'):<34} {g['Lr']:>9.4g} "
+                     f"{_fm(m['gain_margin_db'])} {_fm(m['phase_margin_deg'])} {_fm(m['delay_margin_samples'])}")
+    fz = sj["frozen"]
+    lines.append(f"  frozen points   {len(fz['points'])} forces from {fz['points'][0]['force_n']:g} to "
+                 f"{fz['points'][-1]['force_n']:g} N: worst PM {fz['worst_phase_margin']['phase_margin_deg']:.2f} deg "
+                 f"at {fz['worst_phase_margin']['force_n']:.4g} N, worst GM "
+                 f"{fz['worst_gain_margin']['gain_margin_db']:.2f} dB at {fz['worst_gain_margin']['force_n']:.4g} N")
+    return lines
+
+
+def _fm(v) -> str:
+    return f"{'inf':>8}" if v is None else f"{v:>8.2f}"
+
+
+def schedule_json(d) -> dict:
+    """``design --json`` ``schedule``: every grid design (linearization, gains, margins with the
+    true delay) and the frozen-point margins between them (docs/api.md)."""
+    from ..control.schedule import coarse_intervals, frozen_points
+
+    cached = d.__dict__.get("_schedule_json")
+    if cached is not None:
+        return cached
+    delay = d.true_delay
+    pts = frozen_points(d, delay)
+    grid = []
+    for g in d.schedule:
+        lin = g.linearization
+        grid.append({"force_n": g.spec.force,
+                     "linearization": {"x_s_m": lin.x_s, "K_tilde_n_per_m": lin.K_tilde,
+                                       "lambda_tilde_n_s_per_m": lin.lambda_tilde, "offset_n": lin.offset,
+                                       "lag_s": lin.lag},
+                     "L": [float(v) for v in np.ravel(g.L)], "Lr": g.Lr,
+                     "kalman_gain": [float(v) for v in np.ravel(g.kalman_gain)],
+                     "margins": margins_json(g.margins_with_delay(delay))})
+    frozen = [{"force_n": p.force_n, "on_grid": p.on_grid, "gain_margin_db": _num(p.margins.gain_margin_db),
+               "phase_margin_deg": _num(p.margins.phase_margin_deg),
+               "delay_margin_samples": _num(p.margins.delay_margin_samples)} for p in pts]
+    worst_pm = min(pts, key=lambda p: p.margins.phase_margin_deg)
+    worst_gm = min(pts, key=lambda p: p.margins.gain_margin_db)
+    out = {"schedule_on": d.spec.schedule_on, "points": grid,
+           "frozen": {"delay_samples": delay, "points": frozen,
+                      "worst_phase_margin": {"force_n": worst_pm.force_n,
+                                             "phase_margin_deg": _num(worst_pm.margins.phase_margin_deg)},
+                      "worst_gain_margin": {"force_n": worst_gm.force_n,
+                                            "gain_margin_db": _num(worst_gm.margins.gain_margin_db)}},
+           "coarse": coarse_intervals(pts)}
+    object.__setattr__(d, "_schedule_json", out)
+    return out
 
 
 def simulate_text(d, m: dict, tissue) -> str:
@@ -184,6 +248,11 @@ def warnings_for(d, generating: bool = False) -> list[str]:
             out.append(f"with the simulation's true delay of {d.true_delay} samples (designed for {d.delay}): "
                        f"PM {true.phase_margin_deg:.2f} deg, GM {true.gain_margin_db:.2f} dB "
                        f"(under 30 deg / 10 dB): design for the delay (robot.delay_samples)")
+    if d.scheduled:
+        for c in schedule_json(d)["coarse"]:
+            out.append(f"the schedule is too coarse between {c['from_n']:g} and {c['to_n']:g} N: the frozen "
+                       f"{'phase' if c['margin'] == 'phase_margin_deg' else 'gain'} margin dips {c['dip']:.1f} "
+                       f"{c['unit']} below the smaller of the two; add a point near {c['suggest_n']:g} N")
     fast = [p for p in d.poles_s if abs(p) > 0.1 * 2 * math.pi / s.sample_time]
     if fast:
         out.append(f"poles {', '.join(_complex(p) for p in fast)} rad/s are faster than a tenth of the sample rate")

@@ -169,6 +169,11 @@ class Design:
     undelayed: DiscretePlant  # the ZOH plant alone
     delay: int = 0  # robot.delay_samples: buffer states of the design model
     P0_diag: tuple = ()  # time-varying gain: the diagonal of P(0) (P0, and 0 on the known buffer)
+    schedule: tuple = ()  # operating_point.schedule: the Design at each of its forces (docs/method.md)
+
+    @property
+    def scheduled(self) -> bool:
+        return bool(self.schedule)
 
     @property
     def order(self) -> int:
@@ -356,9 +361,27 @@ def design(spec: Spec) -> Design:
                poles_z=poles_z, L=frozen(L), Lr=Lr, Phi_a=frozen(Phi_a),
                Phi_a_minus_I=frozen(Da), Gamma_a=frozen(Gamma_a),
                C_a=frozen(C_a), Q=frozen(Q), R=ob.R, P_prior=frozen(P), kalman_gain=frozen(K),
-               undelayed=undelayed, delay=delay, P0_diag=P0_diag)
+               undelayed=undelayed, delay=delay, P0_diag=P0_diag, schedule=_grid(spec))
     check(d)
     return d
+
+
+def _grid(spec: Spec) -> tuple:
+    """The frozen-point designs of operating_point.schedule: the same poles, weights and delay
+    at each listed force (a DesignError names the force that fails)."""
+    if not spec.schedule:
+        return ()
+    if spec.observer.gain == "time_varying":
+        raise DesignError(spec.source, "operating_point.schedule", "a schedule with observer.gain: time_varying "
+                          "(scheduling interpolates the steady-state gains); use gain: steady_state")
+    out = []
+    for i, force in enumerate(spec.schedule):
+        try:
+            out.append(design(spec.replace(force=force, schedule=None)))
+        except DesignError as e:
+            raise DesignError(spec.source, f"operating_point.schedule[{i}]",
+                              f"no design at {force:g} N: {str(e).split(': ', 2)[-1]}") from None
+    return tuple(out)
 
 
 PLACEMENT_TOLERANCE = 1e-6  # relative, on the characteristic polynomial of Phi - Gamma L

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 from .. import __version__
 from .numeric import Numeric, numeric
-from .program import Program, packed, program
+from .program import Program, packed, program, scheduled_program
 
 
 @dataclass(frozen=True)
@@ -143,6 +143,14 @@ def _check_range(d, num: Numeric, prog: Program) -> None:
         why = None if v is None else num.problem(v)
         if why:
             raise SpecError(spec.source, fld, why, f"a value a {num.name} controller can hold (codegen.precision)")
+    sched = prog.schedule
+    values = [("a coefficient table", v) for tab in (sched.tables if sched else ()) for v in tab] + [
+        ("the schedule", v) for v in ((sched.grid + sched.inv[:-1]) if sched else ())]
+    for where, v in values:
+        why = num.problem(v)
+        if why:
+            raise DesignError(spec.source, "operating_point.schedule",
+                              f"{where} holds {v!r}, which cannot be a {num.name} constant: {why}")
     for a in prog.assigns + prog.covariance:
         for t in a.terms:
             why = num.problem(t.coef)
@@ -175,7 +183,7 @@ def lower(d, precision: "str | Numeric | None" = None) -> ControllerModel:
     ('float', 2, 50.0, False)
     """
     num = numeric(precision or d.spec.precision)
-    prog = program(d)
+    prog = scheduled_program(d) if d.scheduled else program(d)
     m = d.order + 1
     cov = ()
     if d.time_varying:  # P(0): P0 on the plant and the active state, 0 on the known delay buffer

@@ -38,6 +38,23 @@ class Assign:
 
 
 @dataclass(frozen=True)
+class Schedule:
+    """Gain scheduling (docs/method.md, "Gain scheduling"): before the step, the scheduling
+    variable s (``variable``: xa0, the observer's force estimate, or r) gives an index i and a
+    fraction f on ``grid``: s <= grid[0] (or not finite): i = 0, f = 0; s >= grid[-1]:
+    i = N - 1, f = 0; else i the last point with grid[i] <= s and f = (s - grid[i]) inv[i].
+    Each coefficient ``names[k]`` is then tables[k][i] + f deltas[k][i]: piecewise linear
+    between the designs, the end designs held outside."""
+
+    variable: str
+    grid: tuple[float, ...]
+    inv: tuple[float, ...]  # 1 / (grid[i+1] - grid[i]); 0 for the last point
+    names: tuple[str, ...]
+    tables: tuple[tuple[float, ...], ...]
+    deltas: tuple[tuple[float, ...], ...]  # tables[k][i+1] - tables[k][i]; 0 for the last point
+
+
+@dataclass(frozen=True)
 class Program:
     """Straight-line arithmetic of one sample.
 
@@ -61,6 +78,7 @@ class Program:
     cov_state: tuple[str, ...] = ()
     cov_next: tuple[str, ...] = ()
     gains: tuple[str, ...] = ()
+    schedule: Schedule | None = None
 
     def operation_count(self) -> dict:
         """Multiplies, adds (and subtracts) and divides of one sample (eq. 35 included)."""
@@ -198,6 +216,48 @@ def program(d) -> Program:
                    next_state=tuple(next_state), command="v",
                    covariance=_prune(cov, set(cov_next) | set(gains)),
                    cov_state=tuple(packed(i, j) for i, j in pairs), cov_next=cov_next, gains=gains)
+
+
+def scheduled_program(d) -> Program:
+    """The program of a gain-scheduled design: the programs of its grid designs, which have
+    one structure (the plants share their denominator, so only coefficients differ), merged;
+    a coefficient equal at every point stays a constant, the others become the variables
+    ``sc{k}`` the :class:`Schedule` interpolates."""
+    progs = [program(g) for g in d.schedule]
+    first = progs[0]
+    shape = [(a.target, a.recip, tuple((t.a, t.b) for t in a.terms)) for a in first.assigns]
+    for g, p in zip(d.schedule[1:], progs[1:]):
+        if [(a.target, a.recip, tuple((t.a, t.b) for t in a.terms)) for a in p.assigns] != shape:
+            from ..errors import DesignError
+
+            raise DesignError(d.spec.source, "operating_point.schedule",
+                              f"the design at {g.spec.force:g} N has another structure than at "
+                              f"{d.schedule[0].spec.force:g} N (a coefficient exactly zero at one force only)")
+    names, tables, assigns = [], [], []
+    known: dict = {}  # a table met before (the same coefficient in two sums): its variable
+    for k, a in enumerate(first.assigns):
+        terms = []
+        for j, t in enumerate(a.terms):
+            vals = tuple(p.assigns[k].terms[j].coef for p in progs)
+            if all(v == vals[0] for v in vals):
+                terms.append(t)
+                continue
+            name = known.get(vals)
+            if name is None:
+                name = known[vals] = f"sc{len(names)}"
+                names.append(name)
+                tables.append(vals)
+            if t.b is not None:
+                raise ValueError("a scheduled product of two variables")  # only in eq. 35, refused before
+            terms.append(Term(1.0, name, t.a))
+        assigns.append(Assign(a.target, tuple(terms), a.recip))
+    grid = tuple(g.spec.force for g in d.schedule)
+    inv = tuple(1.0 / (grid[i + 1] - grid[i]) for i in range(len(grid) - 1)) + (0.0,)
+    deltas = tuple(tuple(t[i + 1] - t[i] for i in range(len(t) - 1)) + (0.0,) for t in tables)
+    sched = Schedule(variable="xa0" if d.spec.schedule_on == "estimate" else "r", grid=grid, inv=inv,
+                     names=tuple(names), tables=tuple(tables), deltas=deltas)
+    return Program(assigns=tuple(assigns), state=first.state, next_state=first.next_state, command=first.command,
+                   schedule=sched)
 
 
 def one_step(d):

@@ -73,6 +73,10 @@ class PythonController:
         self.batch = batch
         prog = model.program
         self._code = compile_program(prog.assigns, num.scalar)
+        self._sched = None
+        if prog.schedule is not None:
+            sc = prog.schedule
+            self._sched = (num.array(sc.grid), num.array(sc.inv), num.array(sc.tables), num.array(sc.deltas))
         self._cov_code = compile_program(prog.covariance, num.scalar)
         self._one = num.scalar(1.0)
         self._pick = _pick if batch is None else np.where
@@ -135,6 +139,8 @@ class PythonController:
             env = dict(self.state)
             env.update(gain)
             env["y"], env["r"], env["u"] = y, r, self.u
+            if self._sched is not None:
+                env.update(self._scheduled(env[prog.schedule.variable]))
             evaluate(self._code, env, self._one)
             v = env[prog.command]
             nxt = [env[k] for k in prog.next_state]
@@ -163,6 +169,28 @@ class PythonController:
         self.state = {k: pick(ok, x, self.state[k]) for k, x in zip(prog.state, nxt)}
         self.u = pick(ok, v, self.u)
         return self.u
+
+    def _scheduled(self, s) -> dict:
+        """The interpolated coefficients at scheduling variable ``s`` (the rule of
+        :class:`hcsynth.lower.program.Schedule`, in the controller's type)."""
+        grid, inv, tab, dl = self._sched
+        last = len(grid) - 1
+        names = self.model.program.schedule.names
+        if self.batch is None:
+            if not s > grid[0]:
+                i, f = 0, grid.dtype.type(0.0)
+            elif not s < grid[last]:
+                i, f = last, grid.dtype.type(0.0)
+            else:
+                i = int(np.searchsorted(grid, s, side="right")) - 1
+                f = (s - grid[i]) * inv[i]
+            return {k: tab[j, i] + f * dl[j, i] for j, k in enumerate(names)}
+        low = ~(s > grid[0])
+        high = ~low & ~(s < grid[last])
+        mid = ~low & ~high
+        i = np.where(low, 0, np.where(high, last, np.searchsorted(grid, np.where(mid, s, grid[0]), side="right") - 1))
+        f = np.where(mid, (s - grid[i]) * inv[i], grid.dtype.type(0.0))
+        return {k: tab[j, i] + f * dl[j, i] for j, k in enumerate(names)}
 
     @property
     def active_state(self):

@@ -1,0 +1,110 @@
+"""What a gain-scheduled controller is at a frozen scheduling variable, and its margins over
+the force range (docs/method.md, "Gain scheduling").
+
+The controller at a frozen scheduling variable s is the lowered program with its
+coefficients interpolated at s (the rule of :class:`hcsynth.lower.program.Schedule`, in
+double). It is linear: its state-space form is read off the program by evaluating it on
+unit inputs, state z = [xa; u] (the estimate and the last command), z(k) = A z(k-1) + B y(k),
+u(k) the last component of z(k): in the loop's compensator form M = A, K = B,
+[L 1] = -[0 ... 0 1]. At a grid force it is that force's design, exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import margins as margins_mod
+
+FINE = 8  # frozen points inside each interval of the grid
+COARSE_PM_DEG = 10.0  # a dip inside an interval deeper than this below its ends: too coarse
+COARSE_GM_DB = 3.0
+
+
+def _double_model(d):
+    """The design lowered to double, once per design (kept on the design object)."""
+    model = d.__dict__.get("_schedule_double_model")
+    if model is None:
+        from ..lower.model import lower
+
+        model = lower(d, "double")
+        object.__setattr__(d, "_schedule_double_model", model)
+    return model
+
+
+def frozen_compensator(d, force: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(M, K, [L 1]) of the scheduled controller frozen at scheduling variable ``force``."""
+    from ..backends.python import PythonController, compile_program, evaluate
+
+    model = _double_model(d)
+    prog = model.program
+    coeffs = PythonController(model)._scheduled(np.float64(force))
+    code = compile_program(prog.assigns, float)
+    m = len(prog.state)
+    inputs = list(prog.state) + ["u", "y"]
+    cols = []
+    for j in range(len(inputs)):
+        env = {k: float(v) for k, v in coeffs.items()}
+        env.update({name: float(i == j) for i, name in enumerate(inputs)})
+        env["r"] = 0.0
+        evaluate(code, env)
+        cols.append([env[k] for k in prog.next_state] + [env[prog.command]])
+    T = np.array(cols).T  # (m + 1, m + 2): columns xa..., u, y
+    La = np.zeros((1, m + 1))
+    La[0, m] = -1.0
+    return T[:, :m + 1], T[:, m + 1:], La
+
+
+def frozen_loop(d, force: float, delay: int = 0, plant=None) -> margins_mod.Loop:
+    """The loop broken at the plant input: the controller frozen at ``force`` on ``plant``
+    (default: the design law linearized at ``force``, without its delay buffer) with
+    ``delay`` samples of loop delay."""
+    if plant is None:
+        from ..physics.linearize import linearize
+        from .plant import continuous_plant, discretize
+
+        lin = linearize(d.spec.contact, force)
+        plant = discretize(continuous_plant(lin, d.spec.velocity_damping), d.sample_time)
+    M, K, La = frozen_compensator(d, force)
+    return margins_mod.Loop(M=M, K=K, La=La, Phi=plant.Phi, Gamma=plant.Gamma, C=plant.C, ts=d.sample_time,
+                            delay=delay)
+
+
+@dataclass(frozen=True)
+class Frozen:
+    force_n: float
+    margins: margins_mod.Margins
+    on_grid: bool
+
+
+def frozen_points(d, delay: int | None = None) -> list[Frozen]:
+    """The frozen-point margins over the grid (``FINE`` points inside each interval) with
+    ``delay`` samples of true loop delay (default: simulation.delay_samples)."""
+    delay = d.true_delay if delay is None else delay
+    grid = [g.spec.force for g in d.schedule]
+    out = []
+    for i, f in enumerate(grid):
+        out.append(Frozen(f, margins_mod.loop_margins(frozen_loop(d, f, delay)), True))
+        if i + 1 < len(grid):
+            for k in range(1, FINE + 1):
+                g = f + (grid[i + 1] - f) * k / (FINE + 1)
+                out.append(Frozen(g, margins_mod.loop_margins(frozen_loop(d, g, delay)), False))
+    return out
+
+
+def coarse_intervals(points: list[Frozen]) -> list[dict]:
+    """Intervals whose inside dips below the smaller end margin by more than COARSE_PM_DEG or
+    COARSE_GM_DB: each with the force where it dips most (the point to add)."""
+    out = []
+    ends = [i for i, p in enumerate(points) if p.on_grid]
+    for a, b in zip(ends, ends[1:]):
+        inside = points[a + 1:b]
+        for key, limit, unit in (("phase_margin_deg", COARSE_PM_DEG, "deg"), ("gain_margin_db", COARSE_GM_DB, "dB")):
+            low_end = min(getattr(points[a].margins, key), getattr(points[b].margins, key))
+            worst = min(inside, key=lambda p: getattr(p.margins, key))
+            dip = low_end - getattr(worst.margins, key)
+            if dip > limit:
+                out.append({"from_n": points[a].force_n, "to_n": points[b].force_n, "margin": key,
+                            "dip": float(dip), "unit": unit, "suggest_n": float(f"{worst.force_n:.3g}")})
+    return out

@@ -1,0 +1,165 @@
+"""Gain scheduling (issue 16): the interpolated controller against its grid designs, the
+compiled code against the reference, the frozen-point margins, the measured goals."""
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from hcsynth import design, load_spec, lower, simulate
+from hcsynth.backends.python import PythonController
+from hcsynth.control.margins import loop_margins
+from hcsynth.control.schedule import frozen_loop
+from hcsynth.lower.program import program
+from hcsynth.physics.linearize import linearize
+
+from conftest import EXAMPLES, run_cli, spec_dict
+
+SCHED = EXAMPLES / "hc-p5-scheduled.yaml"
+
+
+@pytest.fixture(scope="module")
+def d():
+    return design(load_spec(SCHED))
+
+
+def _coefficients(d, sigma, precision="double"):
+    return PythonController(lower(d, precision))._scheduled(lower(d, precision).numeric.scalar(sigma))
+
+
+def test_the_coefficients_are_the_grid_designs_and_lerp_between_them(d):
+    """Each scheduled coefficient, read back as the program term it multiplies, is the grid
+    design's own at a grid force, the straight line between two neighbours inside, and the
+    end design outside the grid (or for a non-finite scheduling variable)."""
+    model = lower(d, "double")
+    sched = model.program.schedule
+    grid = [g.spec.force for g in d.schedule]
+    progs = [program(g) for g in d.schedule]
+
+    def term_values(p):  # every coefficient of the grid program, in the order of the merged one
+        return [t.coef for a in p.assigns for t in a.terms]
+
+    merged = [t for a in model.program.assigns for t in a.terms]
+    for i, f in enumerate(grid):
+        c = _coefficients(d, f)
+        got = [c[t.a] if t.a in c else t.coef for t in merged]
+        assert got == term_values(progs[i])  # exactly the design at that force
+    f, lo, hi = 7.5, term_values(progs[1]), term_values(progs[2])
+    c = _coefficients(d, f)
+    frac = (f - 5.0) / 5.0
+    for t, a, b in zip(merged, lo, hi):
+        if t.a in c:
+            assert c[t.a] == pytest.approx(a + frac * (b - a), rel=1e-12, abs=1e-18)
+    for outside, end in ((0.1, 0), (-5.0, 0), (float("nan"), 0), (1e9, 3), (float("inf"), 3)):
+        assert _coefficients(d, outside) == _coefficients(d, grid[end])
+    assert len(sched.names) == len(set(sched.tables))  # a table is never printed twice
+
+
+def test_the_frozen_controller_at_a_grid_force_has_that_designs_margins(d):
+    """Read off the lowered program, the frozen controller's loop equals the grid design's own
+    loop (built from its matrices): the same margins to rounding."""
+    for g in d.schedule:
+        a = loop_margins(frozen_loop(d, g.spec.force, 1))
+        b = g.margins_with_delay(1)
+        assert a.phase_margin_deg == pytest.approx(b.phase_margin_deg, abs=1e-9)
+        assert a.gain_margin_db == pytest.approx(b.gain_margin_db, abs=1e-9)
+        assert a.delay_margin_samples == pytest.approx(b.delay_margin_samples, rel=1e-9)
+
+
+@pytest.mark.parametrize("target", ["c", "eigen"])
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_the_compiled_scheduled_controller_equals_the_reference_bit_for_bit(target, precision):
+    code, out, err = run_cli("verify", SCHED, "--target", target, "--precision", precision, "--json")
+    assert code == 0, err
+    rep = json.loads(out)
+    assert rep["ok"] and all(c["max_abs_diff"] == 0.0 and c["faults_equal"] for c in rep["comparisons"])
+
+
+def test_the_issue_goals_measured_with_the_tools(d):
+    code, out, err = run_cli("design", SCHED, "--json")
+    assert code == 0, err
+    sch = json.loads(out)["schedule"]
+    frozen = sch["frozen"]
+    assert frozen["delay_samples"] == 1 and frozen["points"][0]["force_n"] == 2.0 and frozen["points"][-1]["force_n"] == 20
+    assert min(p["phase_margin_deg"] for p in frozen["points"]) >= 45.0  # the goal: PM >= 45 deg from 2 to 20 N
+    assert [p["force_n"] for p in sch["points"]] == [2.0, 5.0, 10.0, 20.0] and sch["coarse"] == []
+    # the unscheduled 5 N design made for the same delay: far less at 20 N (same plant, same delay)
+    single = design(load_spec(EXAMPLES / "hc-p5-20n-delay1-designed.yaml"))
+    from hcsynth.control.plant import continuous_plant, discretize
+
+    p20 = discretize(continuous_plant(linearize(single.spec.contact, 20.0), 0.05), 1e-3)
+    assert 8.0 < loop_margins(single.loop(plant=p20, delay=1)).phase_margin_deg < 10.0  # "9 deg" (docs)
+    plain = design(load_spec(EXAMPLES / "hc-p5-20n-delay1.yaml"))  # made without the delay: unstable above 18.6 N
+
+    def pm(force):
+        pl = discretize(continuous_plant(linearize(plain.spec.contact, force), 0.05), 1e-3)
+        return loop_margins(plain.loop(plant=pl, delay=1)).phase_margin_deg
+
+    assert pm(18.55) > 0 > pm(18.65)
+    # one more sample of delay at 20 N: the unscheduled design unstable (PM -29 deg), the scheduled one 41 deg
+    assert -30 < loop_margins(single.loop(plant=p20, delay=2)).phase_margin_deg < -28
+    assert 40 < loop_margins(frozen_loop(d, 20.0, 2)).phase_margin_deg < 42
+    # the p = 5 design at 20 N overshoots this step by 11 % on its own (the README's reason)
+    at20 = simulate(design(load_spec(SCHED).replace(schedule=None, force=20.0)))
+    assert 0.10 < (at20.F.max() - 20.0) / 19.5 < 0.12
+    # the 0.5 -> 20 N step with one sample of delay settles; the 5 N design made without the delay oscillates
+    tr = simulate(d)
+    assert np.std(tr.F[-1000:]) < 1e-3 and abs(tr.F[-1] - 20.0) < 1e-3 and tr.faults == 0
+    bad = simulate(design(load_spec(EXAMPLES / "hc-p5-20n-delay1.yaml")))
+    assert np.std(bad.F[-1000:]) > 1.0
+
+
+def test_robustness_over_the_force_range_finds_no_unstable_sample(tmp_path):
+    code, out, err = run_cli("robustness", SCHED, "--json", "--require", "p_unstable<=0")  # 1000, as the README
+    assert code == 0, err
+    rep = json.loads(out)
+    assert rep["p_unstable"] == 0.0 and rep["metrics"]["phase_margin_deg"]["min"] > 45.0
+
+
+def test_the_engine_runs_scheduled_controllers_as_the_numpy_batch():
+    from hcsynth.robust.run import run_chunk
+
+    spec = load_spec(SCHED)
+    c = run_chunk(spec, 0, 16, engine="c", linear=False)
+    n = run_chunk(spec, 0, 16, engine="numpy", linear=False)
+    assert np.allclose(c["mfe_n"], n["mfe_n"], rtol=0, atol=1e-9)
+    assert np.array_equal(c["faults"], n["faults"])
+
+
+def test_a_coarse_schedule_is_warned_with_a_point_to_add(tmp_path):
+    spec = yaml.safe_load(SCHED.read_text())
+    spec["operating_point"]["schedule"] = [2.0, 20.0]
+    p = tmp_path / "coarse.yaml"
+    p.write_text(yaml.safe_dump(spec))
+    code, out, err = run_cli("design", p)
+    assert code == 0 and "too coarse between 2 and 20 N" in err and "add a point near" in err
+
+
+BAD = {
+    "unsorted": ([5.0, 2.0, 10.0], "operating_point.schedule[1]"),
+    "repeated": ([2.0, 5.0, 5.0, 10.0], "operating_point.schedule[2]"),
+    "non-positive": ([0.0, 5.0, 10.0], "operating_point.schedule[0]"),
+    "not-covering": ([6.0, 10.0], "operating_point.schedule"),
+    "too-many": ([1.0 + i for i in range(65)], "operating_point.schedule"),
+    "one-point": ([5.0], "operating_point.schedule"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_schedules_exit_2_naming_the_field(case, tmp_path):
+    values, field = BAD[case]
+    d = spec_dict(operating_point={"force": 5.0, "schedule": values})
+    p = tmp_path / f"{case}.yaml"
+    p.write_text(yaml.safe_dump(d))
+    code, _, err = run_cli("design", p)
+    assert code == 2 and f": {field}: " in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_schedule_with_the_time_varying_gain_is_refused(tmp_path):
+    d = spec_dict(operating_point={"force": 5.0, "schedule": [2.0, 5.0]},
+                  observer={"Qx": 1e-6, "Qp": 1e-2, "R": 0.005, "gain": "time_varying"})
+    p = tmp_path / "tv.yaml"
+    p.write_text(yaml.safe_dump(d))
+    code, _, err = run_cli("design", p)
+    assert code == 2 and "operating_point.schedule" in err and "time_varying" in err
