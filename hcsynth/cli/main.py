@@ -185,14 +185,18 @@ def cmd_compare(a) -> int:
 def cmd_init(a) -> int:
     from ..init import starting_spec
 
-    text = starting_spec(a.model, a.name)
-    if a.output:
+    if a.output and os.path.exists(a.output) and not a.force:
+        raise SpecError(a.output, "-o", "an existing file", "a new file (or --force)")
+    return _print_or_write(starting_spec(a.model, a.name), a.output)
+
+
+def _print_or_write(text: str, output: str | None) -> int:
+    """``text`` to ``output`` (then its name is printed), or to stdout."""
+    if output:
         from ..files import write_text
 
-        if os.path.exists(a.output) and not a.force:
-            raise SpecError(a.output, "-o", "an existing file", "a new file (or --force)")
-        write_text(a.output, text)
-        print(a.output)
+        write_text(output, text)
+        print(output)
     else:
         print(text, end="")
     return 0
@@ -201,15 +205,7 @@ def cmd_init(a) -> int:
 def cmd_schema(a) -> int:
     from ..schema import schema_text
 
-    text = schema_text()
-    if a.output:
-        from ..files import write_text
-
-        write_text(a.output, text)
-        print(a.output)
-    else:
-        print(text, end="")
-    return 0
+    return _print_or_write(schema_text(), a.output)
 
 
 def cmd_completion(a) -> int:
