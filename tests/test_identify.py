@@ -119,7 +119,8 @@ def test_json_keys_and_emitted_spec_designs_and_simulates(synthetic, tmp_path):
     assert phases["unload"]["stop_s"] - phases["unload"]["start_s"] == pytest.approx(1.0, abs=0.01)
     code, out, err = run_cli("identify", synthetic["kelvin_boltzmann"], "--model", "kelvin_boltzmann", "--json")
     one = json.loads(out)
-    assert [f["model"] for f in one["fits"]] == ["kelvin_boltzmann"]
+    assert [f["model"] for f in one["fits"]] == ["kelvin_boltzmann"] and one["model"] == "kelvin_boltzmann"
+    assert one["parameters"] == one["fits"][0]["parameters"]
     assert set(one["fits"][0]["parameters"]) == {"K", "eta", "gamma"}
     code, out, err = run_cli("design", spec, "--json")
     assert code == 0, err

@@ -33,6 +33,8 @@ def report(data: Relaxation, fits: list[Fit]) -> dict:
            "assumptions": ASSUMPTIONS}
     if len(fits) > 1:
         out["kruskal_wallis"] = kruskal_wallis(fits)
+    else:  # one law: its keys at the top as well, as format 2 gave them
+        out = fits[0].as_dict() | out
     return out
 
 
