@@ -77,7 +77,8 @@ def text(data: Relaxation, fits: list[Fit]) -> str:
             if e["all"] is None:
                 continue
             vs = ", ".join(f"{m} {_p(p)}" for m, p in e["against_hunt_crossley"].items())
-            lines.append(f"  Kruskal-Wallis p ({window}, every {kw['thinning']}th error, {e['samples']} each): "
+            thin = "every error" if kw["thinning"] == 1 else f"1 error in {kw['thinning']}"
+            lines.append(f"  Kruskal-Wallis p ({window}, {thin}, {e['samples']} each): "
                          f"all {_p(e['all'])}; against hunt_crossley: {vs}")
         sel = selected(fits)
         lines.append(f"  lowest error: {lowest_error(fits).model}; selected for design (lowest BIC among the laws "
@@ -126,12 +127,16 @@ def choose(fits: list[Fit], model: str) -> Fit:
 
 
 def spec_for(f: Fit, name: str | None = None, force: float = 5.0, indentation_max: float | None = None) -> dict:
-    """A spec designing on the fitted law at ``force``, simulated against it."""
+    """A spec designing on the fitted law at ``force``, simulated against it: poles -5, -5 (and
+    for a lag law the third on its zero -K/eta, within -0.01 to -25 rad/s)."""
     if not LAWS[f.model].designable:
         raise SpecError("<arguments>", "--emit-spec", f"a {f.model} fit",
                         "a model that can be designed on (maxwell has no static stiffness): choose --model")
     contact = {"model": f.model, **{k: float(f"{v:.6g}") for k, v in f.parameters.items()}}
-    poles = [-5.0, -5.0, -25.0] if LAWS[f.model].lag else [-5.0, -5.0]
+    poles = [-5.0, -5.0]
+    if LAWS[f.model].lag:  # the third pole on the plant's zero -K/eta (the same at every force): a slow zero
+        K, eta = f.contact().strain_rhs()  # left uncancelled makes the step overshoot by its size
+        poles.append(-min(25.0, max(0.01, float(f"{K / eta:.4g}"))))
     op = {"force": force}
     if indentation_max is not None:
         op["indentation_max"] = float(f"{indentation_max:.6g}")
