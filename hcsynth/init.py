@@ -20,6 +20,14 @@ UNITS = {("hunt_crossley", "K"): "N/m^beta", ("hunt_crossley", "lambda"): "N s/m
          ("qlv", "beta"): "-"}
 
 
+def zero_pole(contact) -> float:
+    """A lag law's third pole placed on its plant zero -K/eta [rad/s] (the same at every force,
+    docs/method.md), kept within -0.01 to -25 rad/s: a slow zero left uncancelled makes a step
+    overshoot by its size."""
+    K, eta = contact.strain_rhs()
+    return -min(25.0, max(0.01, float(f"{K / eta:.4g}")))
+
+
 def starting_spec(model: str, name: str | None = None) -> str:
     """The YAML text of a spec designing on ``model`` (``hcsynth design`` accepts it as it is)."""
     if model not in STARTS:
@@ -30,8 +38,15 @@ def starting_spec(model: str, name: str | None = None) -> str:
     name = name or f"my_{model}"
     params = "\n".join(f"  {k}: {v!r}{' ' * max(1, 12 - len(repr(v)) - len(k))}# [{UNITS[(model, k)]}]"
                        for k, v in STARTS[model].items())
-    poles = "[-5.0, -5.0, -25.0]" if LAWS[model].lag else "[-5.0, -5.0]"
-    third = "  # the third (lag) pole: the examples use -5p" if LAWS[model].lag else ""
+    poles = "[-5.0, -5.0]"
+    third = ""
+    if model == "kelvin_boltzmann":  # the paper's convention
+        poles, third = "[-5.0, -5.0, -25.0]", "  # the third (lag) pole: the examples use -5p"
+    elif LAWS[model].lag:
+        from .physics.laws import Contact
+
+        poles = f"[-5.0, -5.0, {zero_pole(Contact(model, STARTS[model]))!r}]"
+        third = "  # the third on the plant's zero -K/eta (examples/qlv-p5.yaml)"
     return f"""# A starting spec written by hcsynth init (every key: docs/spec.md). Edit, then:
 #     hcsynth design {name}.yaml && hcsynth simulate {name}.yaml --plot step.png
 name: {name}                 # the C prefix of every generated symbol

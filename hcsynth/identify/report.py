@@ -133,10 +133,9 @@ def spec_for(f: Fit, name: str | None = None, force: float = 5.0, indentation_ma
         raise SpecError("<arguments>", "--emit-spec", f"a {f.model} fit",
                         "a model that can be designed on (maxwell has no static stiffness): choose --model")
     contact = {"model": f.model, **{k: float(f"{v:.6g}") for k, v in f.parameters.items()}}
-    poles = [-5.0, -5.0]
-    if LAWS[f.model].lag:  # the third pole on the plant's zero -K/eta (the same at every force): a slow zero
-        K, eta = f.contact().strain_rhs()  # left uncancelled makes the step overshoot by its size
-        poles.append(-min(25.0, max(0.01, float(f"{K / eta:.4g}"))))
+    from ..init import zero_pole
+
+    poles = [-5.0, -5.0] + ([zero_pole(f.contact())] if LAWS[f.model].lag else [])
     op = {"force": force}
     if indentation_max is not None:
         op["indentation_max"] = float(f"{indentation_max:.6g}")
