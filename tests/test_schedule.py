@@ -163,3 +163,20 @@ def test_a_schedule_with_the_time_varying_gain_is_refused(tmp_path):
     p.write_text(yaml.safe_dump(d))
     code, _, err = run_cli("design", p)
     assert code == 2 and "operating_point.schedule" in err and "time_varying" in err
+
+
+def test_a_law_whose_linearization_ignores_the_force_needs_no_tables(tmp_path):
+    """Kelvin-Boltzmann is linear: every grid design is the same, so the controller carries no
+    schedule (and compiles: no zero-size tables), and every frozen point has the same margins."""
+    spec = yaml.safe_load((EXAMPLES / "paper-kb-p5.yaml").read_text())
+    spec["operating_point"]["schedule"] = [1.0, 5.0, 12.0]
+    spec["codegen"] = {"precision": "float"}
+    p = tmp_path / "kb.yaml"
+    p.write_text(yaml.safe_dump(spec))
+    d = design(load_spec(p))
+    assert lower(d).program.schedule is None
+    code, out, err = run_cli("verify", p, "--json")
+    assert code == 0 and json.loads(out)["ok"], err
+    code, out, err = run_cli("design", p, "--json")
+    pms = {round(q["phase_margin_deg"], 9) for q in json.loads(out)["schedule"]["frozen"]["points"]}
+    assert len(pms) == 1

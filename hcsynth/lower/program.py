@@ -251,6 +251,8 @@ def scheduled_program(d) -> Program:
                 raise ValueError("a scheduled product of two variables")  # only in eq. 35, refused before
             terms.append(Term(1.0, name, t.a))
         assigns.append(Assign(a.target, tuple(terms), a.recip))
+    if not names:  # the law's linearization does not depend on the force (Kelvin-Boltzmann): one controller
+        return first
     grid = tuple(g.spec.force for g in d.schedule)
     inv = tuple(1.0 / (grid[i + 1] - grid[i]) for i in range(len(grid) - 1)) + (0.0,)
     deltas = tuple(tuple(t[i + 1] - t[i] for i in range(len(t) - 1)) + (0.0,) for t in tables)

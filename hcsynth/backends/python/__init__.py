@@ -173,6 +173,8 @@ class PythonController:
     def _scheduled(self, s) -> dict:
         """The interpolated coefficients at scheduling variable ``s`` (the rule of
         :class:`hcsynth.lower.program.Schedule`, in the controller's type)."""
+        if self._sched is None:  # nothing scheduled (the same design at every force)
+            return {}
         grid, inv, tab, dl = self._sched
         last = len(grid) - 1
         names = self.model.program.schedule.names
