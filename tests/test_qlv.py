@@ -11,7 +11,7 @@ from hcsynth.physics.laws import Contact
 from hcsynth.physics.linearize import linearize
 from hcsynth.sim.simulate import Tissue, simulate
 
-from conftest import CONTACTS, make_design, run_cli
+from conftest import CONTACTS, make_design
 
 P = {k: v for k, v in CONTACTS["qlv"].items() if k != "model"}
 QLV = Contact("qlv", P)
@@ -125,23 +125,22 @@ def test_batch_lanes_of_qlv_tissues_equal_the_scalar_loop_bit_for_bit():
         assert np.array_equal(res.kept[i]["u"], tr.u), i
 
 
-def test_robustness_over_qlv_tissues_runs_on_numpy_and_the_c_engine_refuses(tmp_path):
-    import yaml
+def test_robustness_over_qlv_tissues_the_c_engine_equals_the_numpy_batch():
+    """The C engine adds the strain input as the batch does (the tissue's pow is the vector
+    library's there: equal to 1e-9 N, as for every law)."""
+    from hcsynth.robust.run import run_chunk
+    from hcsynth.spec import spec_from_dict
 
     from conftest import spec_dict
 
-    spec = spec_dict(contact=dict(CONTACTS["qlv"]), design={"poles": [-5.0, -5.0, -25.0]},
-                     simulation={"tissue": dict(CONTACTS["qlv"]), "duration": 2.0,
-                                 "reference": {"initial": 0.5, "final": 5.0, "step_time": 0.5}},
-                     uncertainty={"tissue": {"gamma": {"dist": "uniform", "low": 0.2, "high": 1.0}}, "samples": 6,
-                                  "seed": 1})
-    p = tmp_path / "qlv-robust.yaml"
-    p.write_text(yaml.safe_dump(spec))
-    code, out, err = run_cli("robustness", p, "--json")
-    assert code == 0, err
-    import json
-
-    rep = json.loads(out)
-    assert rep["engine"] == "numpy" and rep["samples"] == 6
-    code, _, err = run_cli("robustness", p, "--engine", "c")
-    assert code == 2 and "qlv" in err and "Traceback" not in err
+    spec = spec_from_dict(spec_dict(contact=dict(CONTACTS["qlv"]), design={"poles": [-5.0, -5.0, -0.6667]},
+                                    simulation={"tissue": dict(CONTACTS["qlv"]), "duration": 2.0,
+                                                "reference": {"initial": 0.5, "final": 5.0, "step_time": 0.5}},
+                                    uncertainty={"tissue": {"gamma": {"dist": "uniform", "low": 0.2, "high": 1.0},
+                                                            "beta": {"dist": "uniform", "low": 1.1, "high": 1.6}},
+                                                 "samples": 24, "seed": 1}), source="<test>")
+    c = run_chunk(spec, 0, 24, engine="c", linear=False)
+    n = run_chunk(spec, 0, 24, engine="numpy", linear=False)
+    for k in ("mfe_n", "std_n", "peak_n", "overshoot_n"):
+        assert np.allclose(c[k], n[k], rtol=0, atol=1e-9), k
+    assert np.array_equal(c["faults"], n["faults"]) and np.ptp(n["mfe_n"]) > 1e-3  # the lanes differ

@@ -181,6 +181,15 @@ def tissue_force_law(model: str, damping_exponent: str = "beta", name: str = "ti
                        ["x", "xd", "lag_force", "p"], ["F"])
 
 
+def strain_law(model: str, name: str = "tissue_strain_p") -> ca.Function:
+    """:meth:`Contact.strain` of a strain law with its parameters as an input: g(x, p)."""
+    law = LAWS[model]
+    x = ca.SX.sym("x")
+    P = ca.SX.sym("p", len(law.parameters))
+    contact = Contact(model, {k: P[i] for i, k in enumerate(law.parameters)})
+    return ca.Function(name, [x, P], [contact.strain(x, CASADI)], ["x", "p"], ["g"])
+
+
 def strain_function(contact: Contact, name: str = "tissue_strain") -> ca.Function:
     """:meth:`Contact.strain` as a CasADi function g(x), e.g. to print as C."""
     x = ca.SX.sym("x")

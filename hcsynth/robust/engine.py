@@ -21,9 +21,9 @@ from ..backends.build import run
 from ..backends.c import common_context
 from ..backends.cfamily import environment, step_context
 from ..lower.model import lower
-from ..physics.axis import transitions
+from ..physics.axis import strain_input, transitions
 from ..physics.equilibrium import equilibria
-from ..physics.laws import LAWS, tissue_force_law
+from ..physics.laws import LAWS, Contact, strain_law, tissue_force_law
 from ..sim.batch import DIVERGED_FORCE_N, BatchResult
 
 FLAGS = ["-std=c99", "-O3", "-fPIC", "-march=native"]
@@ -58,7 +58,8 @@ def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
     ctx = common_context(model) | {"lv": lv} | step_context(
         model, state=state, cov=lambda k: f"mem[{m + 1 + k} * n + l]", gain=lambda i: f"mem[{offk + i} * n + l]",
         u=f"mem[{m} * n + l]")
-    ctx |= {"ns": ns, "lanes_vars": offk + m, "nparams": len(law.parameters), "lane_pad": LANE_PAD}
+    ctx |= {"ns": ns, "lanes_vars": offk + m, "nparams": len(law.parameters), "lane_pad": LANE_PAD,
+            "strain": law.strain is not None}
     return environment().get_template("engine/kernel.c.j2").render(**ctx)
 
 
@@ -95,14 +96,39 @@ void tissue_lanes(long n, const double *restrict x, const double *restrict xd, c
 """
 
 
+# A strain law's strain g(x) of one lane (physics.axis.StrainInput adds a0 g(x(k)) + a1 g(x(k+1))).
+_STRAIN_ONE = """
+double tissue_strain_one(double x, const double *restrict P, long ldp, long l)
+{
+    casadi_real xi = x, out = 0.0;
+    casadi_real p[%(np)d];
+    const casadi_real *a[2];
+    casadi_real *r[1];
+    int j;
+    for (j = 0; j < %(np)d; ++j) {
+        p[j] = P[j * ldp + l];
+    }
+    a[0] = &xi;
+    a[1] = p;
+    r[0] = &out;
+    (void)tissue_strain_p(a, r, 0, 0, 0);
+    return out;
+}
+"""
+
+
 def tissue_source(law_model: str, damping_exponent: str) -> str:
     f = _tissue_function(law_model, damping_exponent)
+    strain = LAWS[law_model].strain is not None
     with tempfile.TemporaryDirectory(prefix="hcsynth-tissue-") as tmp:
         cg = ca.CodeGenerator("tissue.c", {"casadi_real": "double", "casadi_int": "long long int"})
         cg.add(f)
+        if strain:
+            cg.add(strain_law(law_model))
         cg.generate(tmp + "/")
         text = Path(tmp, "tissue.c").read_text()
-    return text + _LANE_LOOP % {"np": len(LAWS[law_model].parameters)}
+    npar = {"np": len(LAWS[law_model].parameters)}
+    return text + _LANE_LOOP % npar + (_STRAIN_ONE % npar if strain else "")
 
 
 @functools.lru_cache(maxsize=16)
@@ -162,6 +188,9 @@ def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResu
     else:  # one axis for every lane
         E1, e1 = transitions(lanes.model, {k: v[:1] for k, v in p.items()}, kv[:1], d.sample_time)
         E, e = np.broadcast_to(E1, (n,) + E1.shape[1:]), np.broadcast_to(e1, (n,) + e1.shape[1:])
+    si = strain_input(Contact(lanes.model, p), d.sample_time)
+    sa = [None, None] if si is None else [np.ascontiguousarray(np.broadcast_to(c, (n,)), dtype=float)
+                                          for c in (si.a0, si.a1)]
     x0 = equilibria(lanes.model, p, ref.initial, lanes.damping_exponent)
     s0 = np.zeros((n, ns))
     s0[:, 0] = x0
@@ -185,7 +214,8 @@ def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResu
             ctypes.c_double(ref.initial), ctypes.c_double(0.0 if fm is None else fm), ctypes.c_int(fm is not None),
             ctypes.c_double(DIVERGED_FORCE_N), ptr(args[0]), ptr(args[1]), ptr(args[2]), ptr(args[3]), ptr(args[4]),
             delay_c.ctypes.data_as(ctypes.POINTER(ctypes.c_long)), ctypes.c_long(rows), ptr(args[5]),
-            None if noise_c is None else ptr(noise_c), ptr(args[6]), ptr(args[7]), ptr(out))
+            None if noise_c is None else ptr(noise_c), ptr(args[6]), ptr(args[7]), ptr(out),
+            None if sa[0] is None else ptr(sa[0]), None if sa[1] is None else ptr(sa[1]))
     if rc != 0:
         raise MemoryError("the robustness engine could not allocate its work arrays")
     rise = np.where(out[:, 0] >= 0, out[:, 0], np.nan)

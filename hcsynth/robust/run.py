@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SpecError
-from ..physics.laws import LAWS, MODEL_PARAMETERS
+from ..physics.laws import MODEL_PARAMETERS
 from .analysis import KEYS as LINEAR_KEYS
 from .analysis import linear_analysis
 from .sampling import draw_samples, noise_seeds, sensor_noise
@@ -195,15 +195,10 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     unc = dataclasses.replace(spec.uncertainty, **({"samples": samples} if samples is not None else {}),
                               **({"seed": seed} if seed is not None else {}))
     spec = dataclasses.replace(spec, uncertainty=unc)
-    laws = {c.model for c in unc.population} | {unc.tissue_model}
-    strain_laws = sorted(m for m in laws if LAWS[m].strain is not None)
     if engine == "auto":
         from .engine import c_engine_available
 
-        engine = "c" if c_engine_available() and not strain_laws else "numpy"
-    elif engine == "c" and strain_laws:
-        raise SpecError(spec.source, "uncertainty.tissue", f"{', '.join(strain_laws)} tissues with --engine c",
-                        "--engine numpy (or auto): the C engine has no strain law yet")
+        engine = "c" if c_engine_available() else "numpy"
     say = progress or (lambda _msg: None)
     t0 = time.perf_counter()
     if workers or scheduler:
