@@ -70,6 +70,14 @@ def _tissue_function(law_model: str, damping_exponent: str) -> ca.Function:
 # Appended to CasADi's printed law: the loop over the lanes, in the tissue's own translation
 # unit. The arguments point at locals, so the inlined law's null checks fold away.
 _LANE_LOOP = """
+static inline void lane_params(const double *restrict P, long ldp, long l, casadi_real *restrict p)
+{
+    int j;
+    for (j = 0; j < %(np)d; ++j) {
+        p[j] = P[j * ldp + l];
+    }
+}
+
 void tissue_lanes(long n, const double *restrict x, const double *restrict xd, const double *restrict fs,
                   const double *restrict P, long ldp, double *restrict F)
 {
@@ -80,10 +88,7 @@ void tissue_lanes(long n, const double *restrict x, const double *restrict xd, c
         casadi_real p[%(np)d];
         const casadi_real *a[4];
         casadi_real *r[1];
-        int j;
-        for (j = 0; j < %(np)d; ++j) {
-            p[j] = P[j * ldp + l];
-        }
+        lane_params(P, ldp, l, p);
         a[0] = &xi;
         a[1] = &xdi;
         a[2] = &fi;
@@ -104,10 +109,7 @@ double tissue_strain_one(double x, const double *restrict P, long ldp, long l)
     casadi_real p[%(np)d];
     const casadi_real *a[2];
     casadi_real *r[1];
-    int j;
-    for (j = 0; j < %(np)d; ++j) {
-        p[j] = P[j * ldp + l];
-    }
+    lane_params(P, ldp, l, p);
     a[0] = &xi;
     a[1] = p;
     r[0] = &out;
