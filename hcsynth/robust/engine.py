@@ -1,8 +1,10 @@
 """The robustness engine in C: the controller model printed lane-wise (the same program and
 safety rules as the generated controller, from the same templates) over a chunk of
 closed loops, with the tissue force printed by CasADi from the law's one definition,
-compiled for the host and driven through ctypes. Each lane equals the numpy batch's
-(:func:`hcsynth.sim.batch.run_lanes`) to the last bit."""
+compiled for the host and driven through ctypes. Each lane's controller runs the same
+program as the numpy batch (:func:`hcsynth.sim.batch.run_lanes`); its tissue's pow comes from
+the vector math library, so the metrics agree to about 1e-14 N, not to the last bit (tests
+hold them to 1e-9 N and the flags and fault bits equal)."""
 
 from __future__ import annotations
 
