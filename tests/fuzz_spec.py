@@ -65,7 +65,10 @@ def mutate(spec: dict, rng: random.Random) -> dict:
         if op < 0.45:
             parent[key] = copy.deepcopy(rng.choice(VALUES))
         elif op < 0.65 and isinstance(parent[key], (int, float)) and not isinstance(parent[key], bool):
-            parent[key] = parent[key] * rng.choice([-1, 0, 1e-12, 1e-6, 1e3, 1e12, 1e300])
+            try:
+                parent[key] = parent[key] * rng.choice([-1, 0, 1e-12, 1e-6, 1e3, 1e12, 1e300])
+            except OverflowError:  # a 400-digit integer met a float: keep the integer
+                pass
         elif op < 0.8 and isinstance(parent, dict):
             v = parent.pop(key)
             if rng.random() < 0.5:
