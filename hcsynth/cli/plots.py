@@ -177,7 +177,7 @@ def compare_plot(path: str, rows) -> None:
     for r in rows:
         groups.setdefault(round(r.pole_group, 9), []).append(r)
     keys = sorted(groups)
-    fig, axes = plt.subplots(len(keys), 1, figsize=(9, 3.2 * len(keys)), squeeze=False, constrained_layout=True)
+    fig, axes = plt.subplots(len(keys), 1, figsize=(11.5, 3.2 * len(keys)), squeeze=False, constrained_layout=True)
     for ax, key in zip(axes[:, 0], keys):
         first = groups[key][0].trajectory
         refs = {}
@@ -186,12 +186,12 @@ def compare_plot(path: str, rows) -> None:
             ref_key = (tuple(tr.r[:1]), tuple(tr.r[-1:]))
             if ref_key not in refs:
                 refs[ref_key] = ax.plot(tr.t, tr.r, "k--", lw=1, label="reference" if not refs else None)
-            ax.plot(tr.t, tr.F, color=f"C{k}", lw=1.4,
-                    label=f"{r.design.spec.contact.model} ({r.design.spec.name})")
+            ax.plot(tr.t, tr.F, color=f"C{k}", lw=1.4, ls=("-", "--", "-.", ":")[k % 4],  # overlapping traces stay
+                    label=f"{r.design.spec.contact.model} ({r.design.spec.name})")       # distinguishable
         ax.set_title(f"p = {key:g} rad/s")
         ax.set_ylabel("force [N]")
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower right", fontsize=8)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)  # beside the data, never over it
         ax.set_xlim(first.t[0], first.t[-1] + (first.t[1] - first.t[0]))  # to the last tick (the duration)
     axes[-1, 0].set_xlabel("time [s]")
     tissues = sorted({r.design.spec.simulation.tissue.model for r in rows})
