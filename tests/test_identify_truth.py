@@ -203,6 +203,8 @@ def test_the_measured_tissue_goals_and_a_population_the_robustness_analysis_read
         ratios.append(by["qlv"]["mfe_n"] / min(by["hunt_crossley"]["mfe_n"], by["kelvin_boltzmann"]["mfe_n"]))
         assert not by[t["selected_model"]]["degenerate"]  # no degenerate fit selected
     assert sum(r <= 0.7 for r in ratios) >= 15, ratios  # the goal
+    kb = [next(f for f in t["fits"] if f["model"] == "kelvin_boltzmann") for t in rep["tests"]]
+    assert sum(f["degenerate"] for f in kb) == 8 and all(f["at_bound"] == ["K"] for f in kb if f["degenerate"])
     summary = rep["summary"]
     assert summary["qlv"]["selected_count"] + sum(v["selected_count"] for k, v in summary.items() if k != "qlv") == 17
     entries = yaml.safe_load(pop.read_text())
