@@ -25,7 +25,7 @@ def d():
 
 
 def _coefficients(d, sigma, precision="double"):
-    return PythonController(lower(d, precision))._scheduled(lower(d, precision).numeric.scalar(sigma))
+    return PythonController(lower(d, precision)).scheduled_coefficients(lower(d, precision).numeric.scalar(sigma))
 
 
 def test_the_coefficients_are_the_grid_designs_and_lerp_between_them(d):

@@ -254,13 +254,11 @@ def cmd_robustness(a) -> int:
 
         write_text(a.csv, rep.csv_text(res.per_sample))
     if a.emit_worst:
-        import yaml
-
         from ..files import write_text
 
         write_text(a.emit_worst, f"# the worst sample ({summary['worst']['index']}, largest MFE) of "
                    f"hcsynth robustness {os.path.basename(a.spec)}\n"
-                   + yaml.safe_dump(rep.worst_spec(spec, summary), sort_keys=False))
+                   + _yaml_dump(rep.worst_spec(spec, summary)))
     if a.plot:
         from .plots import robustness_plot
 

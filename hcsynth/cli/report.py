@@ -161,13 +161,10 @@ def _fm(v) -> str:
 def schedule_json(d) -> dict:
     """``design --json`` ``schedule``: every grid design (linearization, gains, margins with the
     true delay) and the frozen-point margins between them (docs/api.md)."""
-    from ..control.schedule import coarse_intervals, frozen_points
+    from ..control.schedule import coarse_intervals
 
-    cached = d.__dict__.get("_schedule_json")
-    if cached is not None:
-        return cached
     delay = d.true_delay
-    pts = frozen_points(d, delay)
+    pts = d.frozen_points
     grid = []
     for g in d.schedule:
         lin = g.linearization
@@ -190,7 +187,6 @@ def schedule_json(d) -> dict:
                       "worst_gain_margin": {"force_n": worst_gm.force_n,
                                             "gain_margin_db": _num(worst_gm.margins.gain_margin_db)}},
            "coarse": coarse_intervals(pts)}
-    object.__setattr__(d, "_schedule_json", out)
     return out
 
 

@@ -175,6 +175,14 @@ class Design:
     def scheduled(self) -> bool:
         return bool(self.schedule)
 
+    @functools.cached_property
+    def frozen_points(self) -> list:
+        """A scheduled design's frozen-point margins over its grid, with the true delay
+        (:func:`hcsynth.control.schedule.frozen_points`)."""
+        from .schedule import frozen_points
+
+        return frozen_points(self, self.true_delay)
+
     @property
     def order(self) -> int:
         """States of the design model: the plant's and the delay buffer's."""

@@ -39,7 +39,7 @@ def frozen_compensator(d, force: float) -> tuple[np.ndarray, np.ndarray, np.ndar
 
     model = _double_model(d)
     prog = model.program
-    coeffs = PythonController(model)._scheduled(np.float64(force))
+    coeffs = PythonController(model).scheduled_coefficients(np.float64(force))
     code = compile_program(prog.assigns, float)
     m = len(prog.state)
     inputs = list(prog.state) + ["u", "y"]

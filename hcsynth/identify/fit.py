@@ -164,6 +164,7 @@ class Fit:
     reconstruction: np.ndarray = None  # over the whole test (NaN before contact)
     surface_m: float = 0.0  # the fitted surface position (machine coordinates) [m]
     surface_se_m: float = 0.0  # its standard error (0: fixed, the test starts in contact)
+    free_values: int = 0  # the fitted values: the parameters, and the surface when it was fitted
 
     @property
     def degenerate(self) -> bool:
@@ -174,18 +175,14 @@ class Fit:
         return {"model": self.model, "parameters": dict(self.parameters), "offset_n": self.offset_n,
                 "mfe_n": self.mfe_n, "std_n": self.std_n, "phases": {k: dict(v) for k, v in self.phases.items()},
                 "bic": self.bic, "n_eff": self.n_eff, "lag1_autocorrelation": self.lag1_autocorrelation,
-                "standard_errors": {k: _finite_or_none(v) for k, v in self.standard_errors.items()},
-                "ci95": {k: [_finite_or_none(a), _finite_or_none(b)] for k, (a, b) in self.ci95.items()},
+                "standard_errors": dict(self.standard_errors),  # inf: not identifiable (null in JSON)
+                "ci95": {k: [a, b] for k, (a, b) in self.ci95.items()},
                 "at_bound": list(self.at_bound), "degenerate": self.degenerate, "surface_m": self.surface_m,
-                "surface_standard_error_m": _finite_or_none(self.surface_se_m),
+                "surface_standard_error_m": self.surface_se_m,
                 "refined_on_reconstruction": self.refined}
 
     def contact(self) -> Contact:
         return Contact(self.model, dict(self.parameters))
-
-
-def _finite_or_none(v):
-    return float(v) if math.isfinite(v) else None
 
 
 def _nnls(A, b):
@@ -260,12 +257,6 @@ class _Search:
         with np.errstate(all="ignore"):  # overflow: an infinite share, whose bound excludes the parameter
             return {k: min(max(float(np.sqrt(np.mean(c[self.on] ** 2))) / self.rms, 1e-300), 1e300)
                     for k, c in zip(names, cols)}
-
-    def bounds(self, p: dict) -> dict:
-        """name -> (low, high) of log p at p's exponent (a linear parameter's bound moves with beta)."""
-        shares = self._shares(p)
-        return {k: ((math.log(SHARE_BOUNDS[0] / shares[k]), math.log(SHARE_BOUNDS[1] / shares[k]))
-                    if KIND[k] == "linear" else self.fixed_bounds[KIND[k]]) for k in self.names}
 
     def to_theta(self, p: dict, c: float = 0.0) -> np.ndarray:
         """Search variables: log beta and log lag as they are, a linear parameter as log of its
@@ -375,12 +366,10 @@ def _summarize(data: Relaxation, model: str, p: dict, c: float, search: _Search,
     rho = _lag1(e_fit)
     n_fit = len(e_fit)
     n_eff = float(min(n, max(1.0, n * (1.0 - rho) / (1.0 + rho))))
-    mse = max(float(np.mean(e**2)), 1e-300)
-    bic = n_eff * math.log(mse) + k * math.log(max(n_eff, 1.0))
+    bic = bic_value(e, k, n_eff)
     se, ci, surface_se = _uncertainty(p, c, search, e_fit, n_fit * (1.0 - rho) / (1.0 + rho))
-    bnds = search.bounds(p)
-    at_bound = tuple(q for q in names
-                     if min(abs(math.log(p[q]) - bnds[q][0]), abs(math.log(p[q]) - bnds[q][1])) < AT_BOUND)
+    theta, (lo, hi) = search.to_theta(p, c), search.theta_bounds()
+    at_bound = tuple(q for j, q in enumerate(names) if min(theta[j] - lo[j], hi[j] - theta[j]) < AT_BOUND)
     full = np.full(len(data.t), np.nan)
     full[s0:] = rec
     resid = np.full(len(data.t), np.nan)
@@ -396,7 +385,12 @@ def _summarize(data: Relaxation, model: str, p: dict, c: float, search: _Search,
                mfe_n=float(np.mean(np.abs(e))), std_n=float(np.std(e)), phases=phases, refined=refined, bic=bic,
                n_eff=n_eff, lag1_autocorrelation=rho, standard_errors=se, ci95=ci, at_bound=at_bound,
                abs_error=np.abs(e), phase_abs_error=phase_err, residual=resid, reconstruction=full,
-               surface_m=data.surface_m + c, surface_se_m=surface_se)
+               surface_m=data.surface_m + c, surface_se_m=surface_se, free_values=k)
+
+
+def bic_value(e: np.ndarray, k: int, n_eff: float) -> float:
+    """n_eff ln(mean e^2) + k ln n_eff: the error penalized by the k fitted values."""
+    return n_eff * math.log(max(float(np.mean(e**2)), 1e-300)) + k * math.log(max(n_eff, 1.0))
 
 
 def _lag1(e: np.ndarray) -> float:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 from ..physics.laws import LAWS
-from .fit import PHASES, Fit
+from .fit import PHASES, Fit, bic_value
 
 ASSUMPTIONS = ("p-values and BIC use the effective sample size n_eff of the residual (AR(1) lag-1 "
                "autocorrelation): Kruskal-Wallis runs on every m-th error, m = n / n_eff of the best fit, and "
@@ -53,9 +53,8 @@ def lowest_error(fits: list[Fit]) -> Fit:
 
 
 def bic(f: Fit, n_eff: float) -> float:
-    """n_eff ln(mean e^2) + k ln n_eff."""
-    mse = max(float((f.abs_error**2).mean()), 1e-300)
-    return n_eff * math.log(mse) + len(f.parameters) * math.log(max(n_eff, 1.0))
+    """The fit's BIC at another effective sample size (fit.bic_value)."""
+    return bic_value(f.abs_error, f.free_values, n_eff)
 
 
 def candidates(fits: list[Fit]) -> list[Fit]:

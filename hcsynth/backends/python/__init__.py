@@ -140,7 +140,7 @@ class PythonController:
             env.update(gain)
             env["y"], env["r"], env["u"] = y, r, self.u
             if self._sched is not None:
-                env.update(self._scheduled(env[prog.schedule.variable]))
+                env.update(self.scheduled_coefficients(env[prog.schedule.variable]))
             evaluate(self._code, env, self._one)
             v = env[prog.command]
             nxt = [env[k] for k in prog.next_state]
@@ -170,7 +170,7 @@ class PythonController:
         self.u = pick(ok, v, self.u)
         return self.u
 
-    def _scheduled(self, s) -> dict:
+    def scheduled_coefficients(self, s) -> dict:
         """The interpolated coefficients at scheduling variable ``s`` (the rule of
         :class:`hcsynth.lower.program.Schedule`, in the controller's type)."""
         if self._sched is None:  # nothing scheduled (the same design at every force)
