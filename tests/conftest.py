@@ -84,3 +84,19 @@ def reference(d, precision=None, batch=None):
 def render(d, target="c", precision=None):
     """The generated files of design ``d``: {name: text}."""
     return backends.render(lower(d, precision), target)
+
+
+def zwick_dir() -> Path:
+    """The measured relaxation tests (docs/data.md): $HCSYNTH_SHARED_DATA/relaxation-zwick or
+    ../shared/data/relaxation-zwick beside the repository. Missing: a failure under CI (CI has
+    them), a skip that says so elsewhere (a clone without them)."""
+    import pytest
+
+    base = Path(os.environ.get("HCSYNTH_SHARED_DATA", ROOT.parent / "shared" / "data")) / "relaxation-zwick"
+    if not base.is_dir():
+        why = (f"the measured tissue tests are missing: {base} (docs/data.md; ../shared/data beside the "
+               f"repository, or set HCSYNTH_SHARED_DATA)")
+        if os.environ.get("CI"):
+            pytest.fail(why)
+        pytest.skip(why)
+    return base

@@ -2,13 +2,11 @@
 phases from the protocol, degenerate fits never selected, forces the test covered,
 uncertainties that account for correlated residuals, units checked, populations.
 
-The measured tests are read from ../shared/data/relaxation-zwick (beside the repository;
-CI has it). From a clone without it these tests fail and say so: they are not skipped.
+The measured tests (docs/data.md) are found by conftest.zwick_dir: under CI a missing
+folder fails, elsewhere the tests that need it say so and skip.
 """
 
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,17 +16,11 @@ from hcsynth import identify as idf
 from hcsynth.identify.data import relaxation
 from hcsynth.physics.laws import Contact
 
-from conftest import run_cli
-
-ZWICK = Path(os.environ.get("HCSYNTH_SHARED_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data")) \
-    / "relaxation-zwick"
-
+from conftest import run_cli, zwick_dir
 
 def zwick(name: str | None = None):
-    if not ZWICK.is_dir():
-        pytest.fail(f"the measured tissue tests are missing: {ZWICK} (../shared/data beside the repository, as in "
-                    f"CI; or set HCSYNTH_SHARED_DATA)")
-    return ZWICK / name if name else sorted(ZWICK.glob("*.csv"))
+    base = zwick_dir()
+    return base / name if name else sorted(base.glob("*.csv"))
 
 
 def zwick_like(x_start=0.0, approach=0.0, dt=0.1):

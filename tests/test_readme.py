@@ -41,9 +41,13 @@ def test_the_readme_shows_the_main_commands():
 def test_each_readme_command_prints_what_the_readme_shows(words, expected, tmp_path):
     args = [w.replace("out/", f"{tmp_path}/out/") if w.startswith("out/") else w for w in words[1:]]
     args = [str(tmp_path / a) if a.endswith(".png") else a for a in args]
+    if any(a.startswith("zwick/") for a in args):  # the measured tests' folder (docs/data.md)
+        from conftest import zwick_dir
+
+        args = [str(zwick_dir() / a[len("zwick/"):]) if a.startswith("zwick/") else a for a in args]
     for pattern in [a for a in args if "*" in a]:  # the shell expands the globs (from the repository's root)
         matches = sorted(os.path.relpath(p, ROOT) for p in glob.glob(str(ROOT / pattern)))
-        assert matches, f"{pattern} matches nothing (the measured tests: ../shared/data beside the repository)"
+        assert matches, f"{pattern} matches nothing"
         i = args.index(pattern)
         args[i:i + 1] = matches
     code, out, err = run_cli(*args)
