@@ -232,11 +232,12 @@ def identify_plot(path: str, data, fits) -> None:
         mine = sel is not None and f.model == sel.model
         lw, ls = (2.2, "-") if mine else (1.0, "-" if not f.degenerate else "--")
         tag = f"{f.model}{' (selected)' if mine else ''}{' degenerate' if f.degenerate else ''}"
-        ax_f.plot(data.t, f.reconstruction, color=f"C{k}", lw=lw, ls=ls, label=f"{tag}: MFE {f.mfe_n:.3g} N")
+        rec = np.where(np.isfinite(f.residual), f.reconstruction, np.nan)  # where it was fitted (not after lift-off)
+        ax_f.plot(data.t, rec, color=f"C{k}", lw=lw, ls=ls, label=f"{tag}: MFE {f.mfe_n:.3g} N")
         ax_r.plot(data.t, f.residual, color=f"C{k}", lw=lw, ls=ls, label=f.model)
-        ax_h.plot(data.x[s:] * 1e3, f.reconstruction[s:], color=f"C{k}", lw=lw, ls=ls, label=f.model)
+        ax_h.plot(data.x[s:] * 1e3, rec[s:], color=f"C{k}", lw=lw, ls=ls, label=f.model)
         if th is not None:
-            ax_l.plot(th[1:], f.reconstruction[hold][1:], color=f"C{k}", lw=lw, ls=ls, label=f.model)
+            ax_l.plot(th[1:], rec[hold][1:], color=f"C{k}", lw=lw, ls=ls, label=f.model)
     if sel is not None:
         lines = [f"selected: {sel.model}"] + [
             f"{k} = {v:.4g}" + (f" ± {sel.standard_errors[k]:.2g}" if np.isfinite(sel.standard_errors[k]) else "")
