@@ -2,7 +2,9 @@
 # Hunt-Crossley p = 5 design made at 2, 5, 10 and 20 N, for one sample of loop delay, and
 # interpolated on the observer's force estimate. Its frozen-point phase margin stays near
 # 60 deg from 2 to 20 N, where the one 5 N design (made for the same delay) falls to 9 deg
-# at 20 N, and the 5 N design made without the delay is unstable above 18.6 N.
+# at 20 N, and the 5 N design made without the delay is unstable above 18.6 N. The reference
+# filter (docs/method.md, "The reference filter") cancels the plant zero the poles cannot
+# move: without it the 0.5 -> 20 N step overshoots 14 % (hc-p5-scheduled-unfiltered.yaml).
 name: hc_p5_sched
 sample_time: 0.001
 robot:
@@ -19,6 +21,7 @@ operating_point:
   schedule_on: estimate
 design:
   poles: [-5.0, -5.0]
+  reference_filter: plant_zero  # r through a first-order filter whose pole is the plant's zero
 observer:
   Qx: 1.0e-6
   Qp: 1.0e-2

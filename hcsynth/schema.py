@@ -13,7 +13,7 @@ import json
 
 from .physics.laws import DAMPING_EXPONENTS, LAWS
 from .spec import (DISTRIBUTIONS, EXPONENT_RANGE, GAINS, INITIAL_STATES, KEYS, MAX_DELAY_SAMPLES, MAX_SAMPLES,
-                   MAX_SCHEDULE_POINTS, MIN_SAMPLE_TIME, NAME_PATTERN, PRECISIONS, SCHEDULE_ON)
+                   MAX_SCHEDULE_POINTS, MIN_SAMPLE_TIME, NAME_PATTERN, PRECISIONS, REFERENCE_FILTERS, SCHEDULE_ON)
 
 POSITIVE = {"type": "number", "exclusiveMinimum": 0}
 NONNEG = {"type": "number", "minimum": 0}
@@ -39,6 +39,9 @@ LEAVES = {
     "design.poles": {"type": "array", "items": POLE, "minItems": 2, "maxItems": 3,
                      "description": "one per plant state: 2, or 3 for the lag laws"},
     "design.delay_poles": {"type": "array", "items": POLE, "description": "one per sample of robot.delay_samples"},
+    "design.reference_filter": {"enum": list(REFERENCE_FILTERS),
+                                "description": "plant_zero: r through a first-order filter whose pole cancels the "
+                                               "sampled plant's zero (not for the elastic law)"},
     "codegen.precision": {"enum": list(PRECISIONS)},
     "observer.Qx": POSITIVE, "observer.Qp": POSITIVE, "observer.R": POSITIVE,
     "observer.gain": {"enum": list(GAINS)},

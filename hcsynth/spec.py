@@ -42,6 +42,7 @@ MIN_SAMPLE_TIME = 1e-9  # [s]
 MAX_SAMPLES = 10**8
 MAX_SIMULATION_SAMPLES = 2 * 10**6  # a simulation's arrays stay under ~120 MB
 SCHEDULE_ON = ("estimate", "reference")
+REFERENCE_FILTERS = ("none", "plant_zero")  # design.reference_filter (docs/method.md, "The reference filter")
 MAX_SCHEDULE_POINTS = 64
 EXPONENT_RANGE = (0.1, 10.0)  # beta of a power law: beyond it x^beta under- or overflows at any indentation
 #: the keys of every fixed section: (required, optional); read by the parser and the JSON Schema
@@ -50,7 +51,7 @@ KEYS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = MappingProxyType({
          ("limits", "simulation", "codegen", "uncertainty")),
     "robot": (("velocity_damping",), ("delay_samples",)),
     "operating_point": (("force",), ("indentation_max", "schedule", "schedule_on")),
-    "design": (("poles",), ("delay_poles",)),
+    "design": (("poles",), ("delay_poles", "reference_filter")),
     "codegen": ((), ("precision",)),
     "observer": (("Qx", "Qp", "R"), ("gain", "P0", "initial_state")),
     "limits": ((), ("u_max", "force_max", "force_valid_max")),
@@ -191,6 +192,7 @@ class Spec:
     indentation_max: float | None = None  # operating_point.indentation_max [m]: the law's measured range
     schedule: tuple[float, ...] = ()  # operating_point.schedule [N]: the forces of a gain-scheduled design
     schedule_on: str = "estimate"  # operating_point.schedule_on: estimate (xa0) or reference (r)
+    reference_filter: str = "none"  # design.reference_filter: none, or plant_zero (r filtered by the plant's zero)
 
     def as_mapping(self) -> dict:
         """The spec as a file would hold it: :func:`spec_from_dict` reads it back equal."""
@@ -206,7 +208,8 @@ class Spec:
                                 **({"schedule": list(self.schedule), "schedule_on": self.schedule_on}
                                    if self.schedule else {})},
             "design": {"poles": [_pole_text(p) for p in self.poles],
-                       **({"delay_poles": [_pole_text(p) for p in self.delay_poles]} if self.delay_poles else {})},
+                       **({"delay_poles": [_pole_text(p) for p in self.delay_poles]} if self.delay_poles else {}),
+                       **({"reference_filter": self.reference_filter} if self.reference_filter != "none" else {})},
             "observer": {"Qx": ob.Qx, "Qp": ob.Qp, "R": ob.R, "gain": ob.gain,
                          **({"P0": ob.P0} if ob.gain == "time_varying" else {}),
                          "initial_state": ob.initial_state},
@@ -256,7 +259,7 @@ class Spec:
                  "force": ("operating_point", "force"), "poles": ("design", "poles"),
                  "precision": ("codegen", "precision"), "contact": ("contact",), "observer": ("observer",),
                  "limits": ("limits",), "simulation": ("simulation",), "uncertainty": ("uncertainty",),
-                 "schedule": ("operating_point", "schedule")}
+                 "schedule": ("operating_point", "schedule"), "reference_filter": ("design", "reference_filter")}
         for key, value in changes.items():
             if key not in where:
                 raise SpecError(self.source, key, "an unknown field of Spec", ", ".join(where))
@@ -519,6 +522,11 @@ class _Parser:
             if len(delay_poles) != delay:
                 raise SpecError(self.src, "design.delay_poles", f"{len(delay_poles)} poles",
                                 f"exactly robot.delay_samples = {delay}, one per buffer state")
+        reference_filter = self.choice(design.get("reference_filter", "none"), "design.reference_filter",
+                                       REFERENCE_FILTERS)
+        if reference_filter == "plant_zero" and contact.model == "elastic":
+            raise SpecError(self.src, "design.reference_filter", "plant_zero",
+                            "none for the elastic law: its plant K_tilde / (s^2 + Kv s) has no zero to cancel")
         observer = self.observer(d["observer"])
         limits = self.limits(d.get("limits"))
         if limits.force_valid_max is not None and not limits.force_valid_max > force:
@@ -531,7 +539,8 @@ class _Parser:
         return Spec(name=name, sample_time=ts, velocity_damping=kv, contact=contact, force=force,
                     poles=poles, observer=observer, limits=limits, simulation=simulation,
                     precision=precision, source=self.src, uncertainty=uncertainty, delay_samples=delay,
-                    delay_poles=delay_poles, indentation_max=depth, schedule=schedule, schedule_on=schedule_on)
+                    delay_poles=delay_poles, indentation_max=depth, schedule=schedule, schedule_on=schedule_on,
+                    reference_filter=reference_filter)
 
     def contact(self, value: Any, fld: str) -> Contact:
         if not isinstance(value, dict) or "model" not in value:

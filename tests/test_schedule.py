@@ -100,12 +100,18 @@ def test_the_issue_goals_measured_with_the_tools(d):
     # one more sample of delay at 20 N: the unscheduled design unstable (PM -29 deg), the scheduled one 41 deg
     assert -30 < loop_margins(single.loop(plant=p20, delay=2)).phase_margin_deg < -28
     assert 40 < loop_margins(frozen_loop(d, 20.0, 2)).phase_margin_deg < 42
-    # the p = 5 design at 20 N overshoots this step by 11 % on its own (the README's reason)
-    at20 = simulate(design(load_spec(SCHED).replace(schedule=None, force=20.0)))
+    # the p = 5 design at 20 N, without the reference filter, overshoots this step by 11 % on its own
+    unfiltered = load_spec(EXAMPLES / "hc-p5-scheduled-unfiltered.yaml")
+    at20 = simulate(design(unfiltered.replace(schedule=None, force=20.0)))
     assert 0.10 < (at20.F.max() - 20.0) / 19.5 < 0.12
-    # the 0.5 -> 20 N step with one sample of delay settles; the 5 N design made without the delay oscillates
+    # the 0.5 -> 20 N step with one sample of delay settles with an overshoot under 5 % of the step (the
+    # goal; 1.1 %, README); the same schedule without the filter overshoots 14 %; the 5 N design made
+    # without the delay oscillates
     tr = simulate(d)
     assert np.std(tr.F[-1000:]) < 1e-3 and abs(tr.F[-1] - 20.0) < 1e-3 and tr.faults == 0
+    assert 0.010 < (tr.F.max() - 20.0) / 19.5 < 0.012
+    raw = simulate(design(unfiltered))
+    assert 0.135 < (raw.F.max() - 20.0) / 19.5 < 0.145
     bad = simulate(design(load_spec(EXAMPLES / "hc-p5-20n-delay1.yaml")))
     assert np.std(bad.F[-1000:]) > 1.0
 

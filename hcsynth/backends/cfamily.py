@@ -94,21 +94,25 @@ def statements(assigns, var, lit) -> list[Statement]:
             for a in assigns]
 
 
-def step_context(model, state, cov, gain, u: str) -> dict:
+def step_context(model, state, cov, gain, u: str, ref=None) -> dict:
     """The program and its commits as a C-family backend prints them.
 
-    ``state(i)``, ``cov(k)`` and ``gain(i)`` give the lvalues of xa[i], packed P[k] and the
-    stored gain K[i]; ``u`` that of the last applied command.
+    ``state(i)``, ``cov(k)``, ``gain(i)`` and ``ref(i)`` give the lvalues of xa[i], packed
+    P[k], the stored gain K[i] and the reference filter's state rf[i]; ``u`` that of the last
+    applied command.
     """
     prog: Program = model.program
     lit = model.numeric.literal
     m = model.augmented
     pidx = {name: k for k, name in enumerate(prog.cov_state)}
+    ridx = {name: k for k, name in enumerate(prog.ref_state)}
     gains = set(prog.gains)
 
     def var(name: str) -> str:  # the gains K{i} are locals of the covariance block
         if name.startswith("xa"):
             return state(int(name[2:]))
+        if name in ridx:
+            return ref(ridx[name])
         if name in pidx:
             return cov(pidx[name])
         return u if name == "u" else name
@@ -119,7 +123,12 @@ def step_context(model, state, cov, gain, u: str) -> dict:
     sched = prog.schedule
     schedule = None
     if sched is not None:
-        schedule = {"n": len(sched.grid), "variable": var(sched.variable), "names": list(sched.names),
+        # one index search per scheduling variable, the loop's first: si, sf (and si_r, sf_r on r)
+        looks = [{"variable": var(v), "on": v, "sigma": "sigma" + sfx, "i": "si" + sfx, "k": "sk" + sfx,
+                  "f": "sf" + sfx} for v, sfx in zip(sched.variables, ("", "_r"))]
+        at = {lk["on"]: lk for lk in looks}
+        schedule = {"n": len(sched.grid), "names": list(sched.names), "looks": looks,
+                    "coefficients": [(name, at[v]["i"], at[v]["f"]) for name, v in zip(sched.names, sched.on)],
                     "grid": ", ".join(lit(v) for v in sched.grid), "inv": ", ".join(lit(v) for v in sched.inv),
                     "tables": [", ".join(lit(v) for v in t) for t in sched.tables],
                     "deltas": [", ".join(lit(v) for v in t) for t in sched.deltas], "on": sched.variable}
@@ -128,10 +137,13 @@ def step_context(model, state, cov, gain, u: str) -> dict:
         "statements": statements(prog.assigns, var, lit),
         "statements_frozen": statements(prog.assigns, var_frozen, lit),
         "cov_statements": statements(prog.covariance, var, lit),
-        "commits": [(state(i), name) for i, name in enumerate(prog.next_state)],
+        "commits": [(state(i), name) for i, name in enumerate(prog.next_state)]
+                   + [(ref(i), name) for i, name in enumerate(prog.ref_next)],
+        "ref_init": [ref(i) for i in range(len(prog.ref_state))],
+        "nrf": len(prog.ref_state),
         "cov_commits": [(cov(k), name) for k, name in enumerate(prog.cov_next)],
         "gain_commits": [(gain(i), name) for i, name in enumerate(prog.gains)],
-        "checks": list(prog.next_state),
+        "checks": list(prog.next_state + prog.ref_next),
         "command": prog.command,
         "np": len(prog.cov_state),
         "cov_init": [(cov(k), lit(v)) for k, (_, v) in enumerate(model.initial_covariance)],

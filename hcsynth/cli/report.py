@@ -47,7 +47,20 @@ def design_json(d) -> dict:
         "true_loop_margins": margins_json(d.margins_with_delay(d.true_delay)) if d.true_delay != d.delay else None,
         "delay_mismatch_margins": {str(k): margins_json(d.margins_with_delay(k)) for k in _mismatch(d)},
         "schedule": schedule_json(d) if d.scheduled else None,
+        "reference_filter": reference_filter_json(d),
     }
+
+
+def reference_filter_json(d) -> dict | None:
+    """design.reference_filter: its gain c, its pole (z and the continuous equivalent) and the
+    tissue zero it cancels; None without a filter."""
+    if not d.reference_filter:
+        return None
+    c = d.reference_filter[0]
+    lin = d.linearization
+    return {"kind": d.spec.reference_filter, "gain": c, "pole_z": 1.0 - c,
+            "pole_rad_s": float(np.log1p(-c) / d.sample_time),
+            "tissue_zero_rad_s": -lin.K_tilde / lin.lambda_tilde}
 
 
 def _mismatch(d) -> list[int]:
@@ -128,6 +141,11 @@ def design_text(d) -> str:
         lines.append(f"  true delay {k} (designed for {d.delay}): GM = {_margin(mg_k.gain_margin_db, 'dB')}, "
                      f"PM = {_margin(mg_k.phase_margin_deg, 'deg')}, delay margin "
                      f"{mg_k.delay_margin_samples:.2f} samples")
+    rf = reference_filter_json(d)
+    if rf is not None:
+        lines.append(f"  reference filter rf = rf + c (r - rf), c = {rf['gain']:.6g}: pole s = {rf['pole_rad_s']:.6g} "
+                     f"rad/s on the plant zero -K_tilde/lambda_tilde = {rf['tissue_zero_rad_s']:.6g} rad/s"
+                     + (" (here; scheduled on r)" if d.scheduled else ""))
     if d.scheduled:
         lines.extend(schedule_text(d))
     return "\n".join(lines)
@@ -151,6 +169,9 @@ def schedule_text(d) -> list[str]:
                  f"{fz['points'][-1]['force_n']:g} N: worst PM {fz['worst_phase_margin']['phase_margin_deg']:.2f} deg "
                  f"at {fz['worst_phase_margin']['force_n']:.4g} N, worst GM "
                  f"{fz['worst_gain_margin']['gain_margin_db']:.2f} dB at {fz['worst_gain_margin']['force_n']:.4g} N")
+    if d.reference_filter:
+        poles = ", ".join(f"{g['reference_filter']['pole_rad_s']:.4g}" for g in sj["points"])
+        lines.append(f"  reference filter on r (outside the loop): pole s = {poles} rad/s at the grid's forces")
     return lines
 
 
@@ -174,7 +195,8 @@ def schedule_json(d) -> dict:
                                        "lag_s": lin.lag},
                      "L": [float(v) for v in np.ravel(g.L)], "Lr": g.Lr,
                      "kalman_gain": [float(v) for v in np.ravel(g.kalman_gain)],
-                     "margins": margins_json(g.margins_with_delay(delay))})
+                     "margins": margins_json(g.margins_with_delay(delay)),
+                     "reference_filter": reference_filter_json(g)})
     frozen = [{"force_n": p.force_n, "on_grid": p.on_grid, "gain_margin_db": _num(p.margins.gain_margin_db),
                "phase_margin_deg": _num(p.margins.phase_margin_deg),
                "delay_margin_samples": _num(p.margins.delay_margin_samples)} for p in pts]

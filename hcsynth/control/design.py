@@ -67,6 +67,29 @@ def reference_gain(Phi, Gamma, C, L) -> float:
     return 1.0 / float(dc)
 
 
+def tissue_zeros(dp: DiscretePlant) -> tuple[float, ...]:
+    """The sampled plant's zeros zeta in (0, 1), as ``zeta - 1`` (exact where zeta is near 1).
+
+    The invariant zeros of (Phi, Gamma, C) are the finite generalized eigenvalues of the
+    Rosenbrock pencil; written in delta form, [[Phi - I, Gamma], [C, 0]] against
+    diag(I, 0), they come out as zeta - 1 without the cancellation of Phi's entries near 1.
+    A zero in (0, 1) is the image of the tissue's zero -K_tilde / lambda_tilde; the
+    sampling zeros of a lag law's plant are negative and stay (docs/method.md, "The
+    reference filter").
+    """
+    import scipy.linalg
+
+    n = dp.Phi.shape[0]
+    top = np.hstack([dp.Phi_minus_I, dp.Gamma])
+    bottom = np.hstack([dp.C, np.zeros((1, 1))])
+    E = np.zeros((n + 1, n + 1))
+    E[:n, :n] = np.eye(n)
+    with np.errstate(all="ignore"):
+        w = scipy.linalg.eigvals(np.vstack([top, bottom]), E)
+    finite = [complex(v) for v in w if np.isfinite(v)]
+    return tuple(sorted(v.real for v in finite if v.imag == 0.0 and -1.0 < v.real < 0.0))
+
+
 def delay_augment(dp: DiscretePlant, delay: int) -> DiscretePlant:
     """The plant with ``delay`` command-buffer states: x_d = [x; u(k-d), ..., u(k-1)].
 
@@ -170,6 +193,7 @@ class Design:
     delay: int = 0  # robot.delay_samples: buffer states of the design model
     P0_diag: tuple = ()  # time-varying gain: the diagonal of P(0) (P0, and 0 on the known buffer)
     schedule: tuple = ()  # operating_point.schedule: the Design at each of its forces (docs/method.md)
+    reference_filter: tuple = ()  # design.reference_filter: the gain c = 1 - zeta of each cancelled plant zero zeta
 
     @property
     def scheduled(self) -> bool:
@@ -369,9 +393,25 @@ def design(spec: Spec) -> Design:
                poles_z=poles_z, L=frozen(L), Lr=Lr, Phi_a=frozen(Phi_a),
                Phi_a_minus_I=frozen(Da), Gamma_a=frozen(Gamma_a),
                C_a=frozen(C_a), Q=frozen(Q), R=ob.R, P_prior=frozen(P), kalman_gain=frozen(K),
-               undelayed=undelayed, delay=delay, P0_diag=P0_diag, schedule=_grid(spec))
+               undelayed=undelayed, delay=delay, P0_diag=P0_diag, schedule=_grid(spec),
+               reference_filter=_reference_filter(spec, lin, undelayed))
     check(d)
     return d
+
+
+def _reference_filter(spec: Spec, lin: Linearization, undelayed: DiscretePlant) -> tuple[float, ...]:
+    """design.reference_filter: plant_zero: the gain c = 1 - zeta of the first-order filter
+    rf(k) = rf(k-1) + c (r(k) - rf(k-1)), whose pole zeta is the sampled tissue zero."""
+    if spec.reference_filter == "none":
+        return ()
+    zeros = tissue_zeros(undelayed)
+    if len(zeros) != 1 or not 0.0 < -zeros[0] <= 1.0:
+        zero = (f"{-lin.K_tilde / lin.lambda_tilde:.4g} rad/s" if lin.lambda_tilde > 0.0 else "none (lambda_tilde = 0)")
+        raise DesignError(spec.source, "design.reference_filter",
+                          f"plant_zero: the sampled plant at {spec.force:g} N has no zero in (0, 1) to cancel (the "
+                          f"tissue zero -K_tilde/lambda_tilde is {zero}; at Ts = {spec.sample_time:g} s); allowed: "
+                          f"none, or a tissue whose zero the sample rate resolves")
+    return (-zeros[0],)
 
 
 def _grid(spec: Spec) -> tuple:

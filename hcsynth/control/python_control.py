@@ -21,7 +21,7 @@ class ControlSystems:
     plant_d: object  # its ZOH discretization G(z), dt = Ts
     controller: object  # D(z) from y to u, u = -D(z) y (r = 0)
     loop: object  # L(z) = D(z) G(z), broken at the plant input
-    closed_loop: object  # from r to F (plant and AOB, steady-state gain)
+    closed_loop: object  # from r to F (plant and AOB, steady-state gain; through the reference filter, if any)
 
 
 def control_systems(d) -> ControlSystems:
@@ -46,4 +46,6 @@ def control_systems(d) -> ControlSystems:
     B_cl = np.vstack([Gamma, B_a]) * d.Lr
     C_cl = np.hstack([C, np.zeros((1, n + 1))])
     closed = control.ss(A_cl, B_cl, C_cl, 0.0, ts)
+    for c in d.reference_filter:  # rf(k) = rf(k-1) + c (r(k) - rf(k-1)): c z / (z - (1 - c)), state rf(k-1)
+        closed = control.series(control.ss([[1.0 - c]], [[c]], [[1.0 - c]], [[c]], ts), closed)
     return ControlSystems(plant=G, plant_d=Gd, controller=D, loop=loop, closed_loop=closed)

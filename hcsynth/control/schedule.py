@@ -48,6 +48,7 @@ def frozen_compensator(d, force: float) -> tuple[np.ndarray, np.ndarray, np.ndar
         env = {k: float(v) for k, v in coeffs.items()}
         env.update({name: float(i == j) for i, name in enumerate(inputs)})
         env["r"] = 0.0
+        env.update({name: 0.0 for name in prog.ref_state})  # the reference path is outside the loop
         evaluate(code, env)
         cols.append([env[k] for k in prog.next_state] + [env[prog.command]])
     T = np.array(cols).T  # (m + 1, m + 2): columns xa..., u, y

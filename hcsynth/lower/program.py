@@ -6,6 +6,9 @@ One sample k, in this order:
 2. correct  xa(k)   = xa_pred + K (y(k) - C_a xa_pred)        (filter form)
 3. control  u(k)    = Lr r(k) - [L 1] xa(k)
 
+With ``design.reference_filter: plant_zero``, r(k) in 3. is the filtered reference
+rf(k) = rf(k-1) + c (r(k) - rf(k-1)) (docs/method.md, "The reference filter").
+
 :func:`program` turns a :class:`~hcsynth.control.design.Design` into a list of
 assignments whose right-hand sides are sums of products, with every exactly-zero term
 dropped and every unit factor folded away. Every backend evaluates or prints exactly
@@ -39,12 +42,13 @@ class Assign:
 
 @dataclass(frozen=True)
 class Schedule:
-    """Gain scheduling (docs/method.md, "Gain scheduling"): before the step, the scheduling
-    variable s (``variable``: xa0, the observer's force estimate, or r) gives an index i and a
-    fraction f on ``grid``: s <= grid[0] (or not finite): i = 0, f = 0; s >= grid[-1]:
-    i = N - 1, f = 0; else i the last point with grid[i] <= s and f = (s - grid[i]) inv[i].
-    Each coefficient ``names[k]`` is then tables[k][i] + f deltas[k][i]: piecewise linear
-    between the designs, the end designs held outside."""
+    """Gain scheduling (docs/method.md, "Gain scheduling"): before the step, each scheduling
+    variable s (``variable``: xa0, the observer's force estimate, or r; the reference filter's
+    coefficients are always on r) gives an index i and a fraction f on ``grid``: s <= grid[0]
+    (or not finite): i = 0, f = 0; s >= grid[-1]: i = N - 1, f = 0; else i the last point with
+    grid[i] <= s and f = (s - grid[i]) inv[i]. Each coefficient ``names[k]`` is then
+    tables[k][i] + f deltas[k][i] at its variable ``on[k]``: piecewise linear between the
+    designs, the end designs held outside."""
 
     variable: str
     grid: tuple[float, ...]
@@ -52,6 +56,12 @@ class Schedule:
     names: tuple[str, ...]
     tables: tuple[tuple[float, ...], ...]
     deltas: tuple[tuple[float, ...], ...]  # tables[k][i+1] - tables[k][i]; 0 for the last point
+    on: tuple[str, ...]  # the variable of each coefficient (xa0 or r)
+
+    @property
+    def variables(self) -> tuple[str, ...]:
+        """The scheduling variables in use, the loop's first: one index search each."""
+        return tuple(dict.fromkeys(self.on))
 
 
 @dataclass(frozen=True)
@@ -79,6 +89,8 @@ class Program:
     cov_next: tuple[str, ...] = ()
     gains: tuple[str, ...] = ()
     schedule: Schedule | None = None
+    ref_state: tuple[str, ...] = ()  # the reference filter's state rf{i} (design.reference_filter)
+    ref_next: tuple[str, ...] = ()  # the variables holding it after the sample
 
     def operation_count(self) -> dict:
         """Multiplies, adds (and subtracts) and divides of one sample (eq. 35 included)."""
@@ -107,6 +119,20 @@ def _lin(pairs) -> tuple[Term, ...]:
 def packed(i: int, j: int) -> str:
     """The name of entry (i, j) of the packed upper triangle of P."""
     return f"P{min(i, j)}_{max(i, j)}"
+
+
+def _reference(d, out: list) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
+    """The reference the control law reads: r, or r through the reference filter,
+    er = r - rf, rfn = rf + c er (a unit-gain first-order filter without delay whose
+    pole 1 - c is the sampled plant's zero). Returns (its name, filter state, next)."""
+    src, state, nxt = "r", [], []
+    for i, c in enumerate(d.reference_filter):
+        out.append(Assign(f"er{i}", _lin([(1.0, src), (-1.0, f"rf{i}")])))
+        out.append(Assign(f"rfn{i}", _lin([(1.0, f"rf{i}"), (c, f"er{i}")])))
+        src = f"rfn{i}"
+        state.append(f"rf{i}")
+        nxt.append(src)
+    return src, tuple(state), tuple(nxt)
 
 
 def program(d) -> Program:
@@ -187,10 +213,11 @@ def program(d) -> Program:
             if folded or not copy(f"xn{i}", i, Mv[i], [(ga[i], "u"), (K[i, 0], "e0")]):
                 plus(f"xn{i}", f"xa{i}", [(Mv[i, j], f"xa{j}") for j in range(cols)] + [(ga[i], cmd),
                                                                                         (K[i, 0], "e0")])
-        out.append(Assign("v", _lin([(d.Lr, "r")] + [(-c_x[j], f"xa{j}") for j in range(cols)]
+        ref, ref_state, ref_next = _reference(d, out)
+        out.append(Assign("v", _lin([(d.Lr, ref)] + [(-c_x[j], f"xa{j}") for j in range(cols)]
                                     + ([(-1.0, f"xa{n}")] if folded else []) + [(-c_e, "e0"), (-c_u, cmd)])))
-        return Program(assigns=_prune(out, set(next_state) | {"v"}), state=tuple(state),
-                       next_state=tuple(next_state), command="v")
+        return Program(assigns=_prune(out, set(next_state) | set(ref_next) | {"v"}), state=tuple(state),
+                       next_state=tuple(next_state), command="v", ref_state=ref_state, ref_next=ref_next)
 
     # Time-varying gain: 1. predict, x + ((Phi - I) x + Gamma (p + u)), the active state kept
     if folded:
@@ -208,12 +235,13 @@ def program(d) -> Program:
         out.append(Assign(f"xn{i}", _lin([(1.0, pred[i]), (1.0, f"K{i}", "e")])))
     # 3. control: Lr r - [L 1] xa
     L = d.L_aug[0]
-    out.append(Assign("v", _lin([(d.Lr, "r")] + [(-L[i], f"xn{i}") for i in range(m)])))
+    ref, ref_state, ref_next = _reference(d, out)
+    out.append(Assign("v", _lin([(d.Lr, ref)] + [(-L[i], f"xn{i}") for i in range(m)])))
     pairs = [(i, j) for i in range(m) for j in range(i, m)]
     cov_next = tuple(f"Pn{i}_{j}" for i, j in pairs)
     gains = tuple(f"K{i}" for i in range(m))
-    return Program(assigns=_prune(out, set(next_state) | {"v"}), state=tuple(state),
-                   next_state=tuple(next_state), command="v",
+    return Program(assigns=_prune(out, set(next_state) | set(ref_next) | {"v"}), state=tuple(state),
+                   next_state=tuple(next_state), command="v", ref_state=ref_state, ref_next=ref_next,
                    covariance=_prune(cov, set(cov_next) | set(gains)),
                    cov_state=tuple(packed(i, j) for i, j in pairs), cov_next=cov_next, gains=gains)
 
@@ -233,20 +261,24 @@ def scheduled_program(d) -> Program:
             raise DesignError(d.spec.source, "operating_point.schedule",
                               f"the design at {g.spec.force:g} N has another structure than at "
                               f"{d.schedule[0].spec.force:g} N (a coefficient exactly zero at one force only)")
-    names, tables, assigns = [], [], []
-    known: dict = {}  # a table met before (the same coefficient in two sums): its variable
+    loop_var = "xa0" if d.spec.schedule_on == "estimate" else "r"
+    filtered = set(first.ref_next)  # the reference filter sits outside the loop: its coefficient follows r
+    names, tables, on, assigns = [], [], [], []
+    known: dict = {}  # a table met before (the same coefficient in two sums, on one variable): its variable
     for k, a in enumerate(first.assigns):
+        var = "r" if a.target in filtered else loop_var
         terms = []
         for j, t in enumerate(a.terms):
             vals = tuple(p.assigns[k].terms[j].coef for p in progs)
             if all(v == vals[0] for v in vals):
                 terms.append(t)
                 continue
-            name = known.get(vals)
+            name = known.get((vals, var))
             if name is None:
-                name = known[vals] = f"sc{len(names)}"
+                name = known[(vals, var)] = f"sc{len(names)}"
                 names.append(name)
                 tables.append(vals)
+                on.append(var)
             if t.b is not None:
                 raise ValueError("a scheduled product of two variables")  # only in eq. 35, refused before
             terms.append(Term(1.0, name, t.a))
@@ -256,10 +288,17 @@ def scheduled_program(d) -> Program:
     grid = tuple(g.spec.force for g in d.schedule)
     inv = tuple(1.0 / (grid[i + 1] - grid[i]) for i in range(len(grid) - 1)) + (0.0,)
     deltas = tuple(tuple(t[i + 1] - t[i] for i in range(len(t) - 1)) + (0.0,) for t in tables)
-    sched = Schedule(variable="xa0" if d.spec.schedule_on == "estimate" else "r", grid=grid, inv=inv,
-                     names=tuple(names), tables=tuple(tables), deltas=deltas)
+    order = sorted(range(len(names)), key=lambda k: on[k] != loop_var)  # the loop's variable first
+    if order != list(range(len(names))):
+        rename = {names[k]: f"sc{i}" for i, k in enumerate(order)}
+        assigns = [Assign(a.target, tuple(Term(t.coef, rename.get(t.a, t.a), t.b) for t in a.terms), a.recip)
+                   for a in assigns]
+        names, tables, deltas, on = ([f"sc{i}" for i in range(len(order))], [tables[k] for k in order],
+                                     [deltas[k] for k in order], [on[k] for k in order])
+    sched = Schedule(variable=loop_var, grid=grid, inv=inv, names=tuple(names), tables=tuple(tables),
+                     deltas=tuple(deltas), on=tuple(on))
     return Program(assigns=tuple(assigns), state=first.state, next_state=first.next_state, command=first.command,
-                   schedule=sched)
+                   schedule=sched, ref_state=first.ref_state, ref_next=first.ref_next)
 
 
 def one_step(d):

@@ -59,8 +59,8 @@ def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
           "bit": {f.name: f"FAULT_{f.name}" for f in model.faults}}
     ctx = common_context(model) | {"lv": lv} | step_context(
         model, state=state, cov=lambda k: f"mem[{m + 1 + k} * n + l]", gain=lambda i: f"mem[{offk + i} * n + l]",
-        u=f"mem[{m} * n + l]")
-    ctx |= {"ns": ns, "lanes_vars": offk + m, "nparams": len(law.parameters), "lane_pad": LANE_PAD,
+        u=f"mem[{m} * n + l]", ref=lambda i: f"mem[{offk + m + i} * n + l]")
+    ctx |= {"ns": ns, "lanes_vars": offk + m + len(model.program.ref_state), "nparams": len(law.parameters), "lane_pad": LANE_PAD,
             "strain": law.strain is not None}
     return environment().get_template("engine/kernel.c.j2").render(**ctx)
 

@@ -21,7 +21,8 @@ class CTarget:
         cmake = {"cmake_target": f"{prefix}_c_{model.numeric.name}",
                  "cmake_alias": model.numeric.name == model.design.spec.precision}
         return common_context(model) | {"lv": lv} | cmake | step_context(
-            model, state=lambda i: f"s->xa[{i}]", cov=lambda k: f"s->P[{k}]", gain=lambda i: f"s->K[{i}]", u="s->u")
+            model, state=lambda i: f"s->xa[{i}]", cov=lambda k: f"s->P[{k}]", gain=lambda i: f"s->K[{i}]", u="s->u",
+            ref=lambda i: f"s->rf[{i}]")
 
 
 def common_context(model) -> dict:

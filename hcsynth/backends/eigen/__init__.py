@@ -19,4 +19,5 @@ class EigenTarget:
               "gain_frozen": "gain_frozen_", "finish": "result = u;", "nxa": "NXA", "bit": {f.name: f"FAULT_{f.name}" for f in model.faults}}
         cmake = {"cmake_target": f"{model.name}_eigen_{model.numeric.name}", "cmake_alias": False}
         return common_context(model) | {"lv": lv} | cmake | step_context(
-            model, state=lambda i: f"xa_({i})", cov=lambda k: f"P_({k})", gain=lambda i: f"K_({i})", u="u_")
+            model, state=lambda i: f"xa_({i})", cov=lambda k: f"P_({k})", gain=lambda i: f"K_({i})", u="u_",
+            ref=lambda i: f"rf_({i})")

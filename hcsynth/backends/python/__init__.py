@@ -64,7 +64,7 @@ class PythonController:
         default one, on scalars.
 
     The interface is the generated C's: ``init(y0)``, ``step(y, r) -> u``, ``faults``,
-    ``active_state``.
+    ``active_state`` (and ``filtered_reference`` with design.reference_filter).
     """
 
     def __init__(self, model: ControllerModel, batch: int | None = None):
@@ -113,6 +113,7 @@ class PythonController:
                                                                               FAULT["IMPLAUSIBLE_INPUT"], 0)
         real = self.model.numeric.scalar
         self.state = {f"xa{i}": (y0 if w == 1.0 else real(w) * y0) for i, w in enumerate(self.model.initial_weights)}
+        self.state.update({k: y0 for k in self.model.program.ref_state})  # the filtered reference starts at y0
         self.P = {k: self._cast(v) for k, v in self.model.initial_covariance}
         self.K = {k: self._cast(0.0) for k in self.model.program.gains}
         self.gain_frozen = False if self.batch is None else np.zeros(self.batch, bool)
@@ -140,10 +141,10 @@ class PythonController:
             env.update(gain)
             env["y"], env["r"], env["u"] = y, r, self.u
             if self._sched is not None:
-                env.update(self.scheduled_coefficients(env[prog.schedule.variable]))
+                env.update(self.scheduled_coefficients(env[prog.schedule.variable], r))
             evaluate(self._code, env, self._one)
             v = env[prog.command]
-            nxt = [env[k] for k in prog.next_state]
+            nxt = [env[k] for k in prog.next_state + prog.ref_next]
             # the safety rules of hcsynth.lower.model, in their order
             inputs_ok = np.isfinite(y) & np.isfinite(r)
             plausible = inputs_ok & self._plausible(y)
@@ -166,33 +167,51 @@ class PythonController:
             self.gain_frozen = self.gain_frozen | fixed
             self.P = {c: pick(ok, P_next[c], self.P[c]) for c in self.P}
             self.K = {g: pick(ok, gain[g], self.K[g]) for g in gain}
-        self.state = {k: pick(ok, x, self.state[k]) for k, x in zip(prog.state, nxt)}
+        self.state = {k: pick(ok, x, self.state[k]) for k, x in zip(prog.state + prog.ref_state, nxt)}
         self.u = pick(ok, v, self.u)
         return self.u
 
-    def scheduled_coefficients(self, s) -> dict:
-        """The interpolated coefficients at scheduling variable ``s`` (the rule of
+    def scheduled_coefficients(self, s, r=None) -> dict:
+        """The interpolated coefficients: the loop's at its scheduling variable ``s``, the
+        reference filter's at the reference ``r`` (default ``s``: a frozen point) (the rule of
         :class:`hcsynth.lower.program.Schedule`, in the controller's type)."""
         if self._sched is None:  # nothing scheduled (the same design at every force)
             return {}
-        grid, inv, tab, dl = self._sched
+        sc = self.model.program.schedule
+        at = {sc.variable: s}
+        for var in sc.variables:
+            at.setdefault(var, s if r is None else r)
+        where = {var: self._lookup(v) for var, v in at.items()}
+        _, _, tab, dl = self._sched
+        out = {}
+        for j, (k, var) in enumerate(zip(sc.names, sc.on)):
+            i, f = where[var]
+            out[k] = tab[j, i] + f * dl[j, i]
+        return out
+
+    def _lookup(self, s):
+        """(index, fraction) of scheduling variable ``s`` on the grid (scalar or per lane)."""
+        grid, inv, _, _ = self._sched
         last = len(grid) - 1
-        names = self.model.program.schedule.names
         if self.batch is None:
             if not s > grid[0]:
-                i, f = 0, grid.dtype.type(0.0)
-            elif not s < grid[last]:
-                i, f = last, grid.dtype.type(0.0)
-            else:
-                i = int(np.searchsorted(grid, s, side="right")) - 1
-                f = (s - grid[i]) * inv[i]
-            return {k: tab[j, i] + f * dl[j, i] for j, k in enumerate(names)}
+                return 0, grid.dtype.type(0.0)
+            if not s < grid[last]:
+                return last, grid.dtype.type(0.0)
+            i = int(np.searchsorted(grid, s, side="right")) - 1
+            return i, (s - grid[i]) * inv[i]
         low = ~(s > grid[0])
         high = ~low & ~(s < grid[last])
         mid = ~low & ~high
         i = np.where(low, 0, np.where(high, last, np.searchsorted(grid, np.where(mid, s, grid[0]), side="right") - 1))
-        f = np.where(mid, (s - grid[i]) * inv[i], grid.dtype.type(0.0))
-        return {k: tab[j, i] + f * dl[j, i] for j, k in enumerate(names)}
+        return i, np.where(mid, (s - grid[i]) * inv[i], grid.dtype.type(0.0))
+
+    @property
+    def filtered_reference(self):
+        """The reference the control law tracks: r through the reference filter (docs/method.md,
+        "The reference filter"); None without one."""
+        ref = self.model.program.ref_state
+        return self.state[ref[-1]] if ref else None
 
     @property
     def active_state(self):

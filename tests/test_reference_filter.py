@@ -1,0 +1,163 @@
+"""The reference filter (design.reference_filter: plant_zero): its pole against scipy's own
+ZOH of the plant, the filtered closed loop against the placed poles alone, the scheduled
+filter following r, the safety rules, bad input."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.signal
+import yaml
+
+from hcsynth import design, load_spec, lower, spec_from_dict
+from hcsynth.backends.python import PythonController
+
+from conftest import EXAMPLES, make_design, run_cli, spec_dict
+
+SCHED = EXAMPLES / "hc-p5-scheduled.yaml"
+# scipy warns that a transfer function's leading numerator coefficient is tiny (the ZOH's): its roots stay exact
+pytestmark = pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")
+
+
+def _filtered(path, **changes):
+    return load_spec(path).replace(reference_filter="plant_zero", **changes)
+
+
+@pytest.mark.parametrize("model,poles", [("hunt_crossley", None), ("kelvin_boltzmann", None), ("qlv", None),
+                                         ("hunt_crossley", [-40.0, -60.0])])
+@pytest.mark.parametrize("force", [2.0, 5.0, 20.0])
+def test_the_filter_pole_is_the_sampled_plants_zero_from_scipy(model, poles, force):
+    """1 - c is the zero in (0, 1) of scipy's ZOH of G(s) = (lambda_tilde s + K_tilde) / den(s),
+    and close to exp(-K_tilde/lambda_tilde Ts)."""
+    d = make_design(model, poles, design={"reference_filter": "plant_zero"},
+                    operating_point={"force": force})
+    (c,) = d.reference_filter
+    num, den = scipy.signal.cont2discrete((d.plant.num, d.plant.den), d.sample_time, method="zoh")[:2]
+    zeros = np.roots(np.trim_zeros(np.ravel(num), "f"))
+    inside = [z.real for z in zeros if abs(z.imag) < 1e-12 and 0 < z.real < 1]
+    assert len(inside) == 1
+    assert 1.0 - c == pytest.approx(inside[0], rel=1e-10)
+    lin = d.linearization
+    assert c == pytest.approx(-math.expm1(-lin.K_tilde / lin.lambda_tilde * d.sample_time), rel=1e-3)
+
+
+def _linear_step(d, steps: int) -> np.ndarray:
+    """The lowered controller on the nominal linear design plant (its delay buffer included),
+    from rest at 0 N, r = 1 N from sample 0: F(k)."""
+    ctl = PythonController(lower(d, "double"))
+    ctl.init(0.0)
+    Phi, Gamma, C = d.discrete.Phi, d.discrete.Gamma[:, 0], d.discrete.C[0]
+    x = np.zeros(d.order)
+    F = np.empty(steps)
+    for k in range(steps):
+        F[k] = C @ x
+        u = ctl.step(F[k], 1.0)
+        x = Phi @ x + Gamma * u
+    return F
+
+
+@pytest.mark.parametrize("force", [5.0, 20.0])
+def test_the_filtered_step_is_the_placed_poles_alone(force):
+    """Through the filter, the nominal step response is that of Lr N(z) c z / ((z - zeta) Delta(z))
+    with the zero zeta divided out of N analytically (scipy's state-feedback transfer function,
+    not the program): it rises without overshoot at 20 N, where the unfiltered loop overshoots."""
+    spec = load_spec(EXAMPLES / "hc-p5-scheduled.yaml").replace(schedule=None, force=force)
+    d = design(spec)
+    (c,) = d.reference_filter
+    zeta = 1.0 - c
+    A = d.discrete.Phi - d.discrete.Gamma @ d.L
+    num, den = scipy.signal.ss2tf(A, d.discrete.Gamma * d.Lr, d.discrete.C, np.zeros((1, 1)))
+    num = np.trim_zeros(np.ravel(num), "f")
+    quot, rem = np.polydiv(num, [1.0, -zeta])
+    assert abs(rem[-1]) < 1e-12 * np.max(np.abs(num))  # the zero is the plant's: N(z) = (z - zeta) quot(z)
+    steps = 4000
+    # c z quot(z) / Delta(z): the filter's pole cancelled against the zero
+    want = scipy.signal.dlsim((np.polymul([c, 0.0], quot), np.ravel(den), d.sample_time), np.ones(steps))[1][:, 0]
+    got = _linear_step(d, steps)
+    assert np.max(np.abs(got - want)) < 1e-9
+    assert got[-1] == pytest.approx(1.0, abs=1e-3)
+    assert np.max(got) <= 1.0 + 1e-9  # real placed poles: no overshoot once the zero is cancelled
+    raw = _linear_step(design(load_spec(EXAMPLES / "hc-p5-scheduled-unfiltered.yaml").replace(
+        schedule=None, force=force)), steps)
+    if force == 20.0:
+        assert np.max(raw) > 1.05  # the zero at -2.6 rad/s, slower than the poles: over 5 %
+
+
+def test_to_control_closed_loop_includes_the_filter():
+    """python-control's closed loop from r to F: unit static gain, and the same step as the
+    lowered controller on the linear plant."""
+    import control
+
+    d = design(_filtered(EXAMPLES / "paper-hc-p5.yaml"))
+    cl = d.to_control().closed_loop
+    assert float(control.dcgain(cl)) == pytest.approx(1.0, abs=1e-9)
+    t, y = control.step_response(cl, T=np.arange(3000) * d.sample_time)
+    assert np.max(np.abs(np.ravel(y) - _linear_step(d, 3000))) < 1e-9
+
+
+def test_the_scheduled_filter_follows_the_reference_not_the_estimate():
+    """With schedule_on: estimate, the loop's coefficients follow xa0 and the filter's
+    coefficient r: one sample from rf = 3 N with r = 15 N and xa0 = 3 N moves rf by
+    c(15 N) (15 - 3), c(15 N) halfway between the 10 and 20 N designs' own gains."""
+    d = design(load_spec(SCHED))
+    ctl = PythonController(lower(d, "double"))
+    ctl.init(3.0)
+    ctl.step(3.0, 15.0)
+    c10, c20 = (g.reference_filter[0] for g in d.schedule[2:])
+    assert ctl.filtered_reference == pytest.approx(3.0 + 0.5 * (c10 + c20) * 12.0, rel=1e-12)
+    on_estimate = ctl.scheduled_coefficients(3.0, 15.0)
+    on_reference = ctl.scheduled_coefficients(15.0, 15.0)
+    sched = ctl.model.program.schedule
+    for name, var in zip(sched.names, sched.on):
+        if var == "r":
+            assert on_estimate[name] == on_reference[name]
+        else:
+            assert var == "xa0"
+    assert sched.on.count("r") == 1 and sched.variables == ("xa0", "r")
+
+
+def test_a_non_finite_reference_leaves_the_filter_where_it_was():
+    d = design(_filtered(EXAMPLES / "paper-hc-p5.yaml"))
+    ctl = PythonController(lower(d, "double"))
+    ctl.init(2.0)
+    assert ctl.filtered_reference == 2.0  # the filter starts at the first measured force
+    ctl.step(2.0, 5.0)
+    before = ctl.filtered_reference
+    assert 2.0 < before < 5.0
+    for bad in (float("nan"), float("inf")):
+        ctl.step(2.0, bad)
+        assert ctl.filtered_reference == before and ctl.faults & 1
+
+
+def test_the_filter_leaves_the_loop_and_its_margins_alone():
+    base = design(load_spec(EXAMPLES / "paper-hc-p5.yaml"))
+    filt = design(_filtered(EXAMPLES / "paper-hc-p5.yaml"))
+    assert filt.margins == base.margins and np.array_equal(filt.L, base.L) and filt.Lr == base.Lr
+
+
+@pytest.mark.parametrize("design_part,contact,why", [
+    ({"poles": [-5.0, -5.0], "reference_filter": "yes"}, None, "design.reference_filter"),
+    ({"poles": [-5.0, -5.0], "reference_filter": "plant_zero"}, {"model": "elastic", "K": 2000.0},
+     "design.reference_filter"),
+    # the tissue zero K_tilde/lambda_tilde ~ 1e7 rad/s is beyond 1 kHz: no sampled zero in (0, 1)
+    ({"poles": [-5.0, -5.0], "reference_filter": "plant_zero"},
+     {"model": "hunt_crossley", "K": 2000.0, "lambda": 0.001, "beta": 1.23}, "design.reference_filter"),
+])
+def test_a_filter_that_cannot_be_is_refused_naming_the_field(design_part, contact, why, tmp_path):
+    d = spec_dict(design=design_part)
+    if contact is not None:
+        d["contact"] = contact
+        d["simulation"] = {"tissue": contact}
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(d))
+    code, out, err = run_cli("design", f)
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and why in err and "Traceback" not in err
+
+
+def test_a_spec_without_the_filter_keeps_its_hash_and_the_filter_round_trips():
+    spec = load_spec(EXAMPLES / "paper-hc-p5.yaml")
+    assert spec.replace(reference_filter="none").sha256() == spec.sha256()
+    f = spec.replace(reference_filter="plant_zero")
+    assert f.sha256() != spec.sha256()
+    assert spec_from_dict(f.as_mapping()).reference_filter == "plant_zero"
