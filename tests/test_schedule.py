@@ -186,3 +186,20 @@ def test_a_law_whose_linearization_ignores_the_force_needs_no_tables(tmp_path):
     code, out, err = run_cli("design", p, "--json")
     pms = {round(q["phase_margin_deg"], 9) for q in json.loads(out)["schedule"]["frozen"]["points"]}
     assert len(pms) == 1
+
+
+def test_the_readme_step_comparison_meets_the_goal_in_one_plot(tmp_path):
+    """The README's compare: the scheduled controller's overshoot under 5 % of the 0.5 -> 20 N
+    step, the unfiltered one's above, the 5 N design made without the delay oscillating; one plot."""
+    from test_cli_more import png_ok
+
+    png = tmp_path / "steps.png"
+    specs = [EXAMPLES / f"{n}.yaml" for n in ("hc-p5-scheduled", "hc-p5-scheduled-unfiltered",
+                                              "hc-p5-20n-delay1-designed", "hc-p5-20n-delay1")]
+    code, out, err = run_cli("compare", *specs, "--json", "--plot", png)
+    assert code == 0, err
+    rows = {r["name"]: r for r in json.loads(out)["rows"]}
+    assert rows["hc_p5_sched"]["overshoot_n"] / 19.5 < 0.05
+    assert rows["hc_p5_sched_unfiltered"]["overshoot_n"] / 19.5 > 0.05
+    assert rows["hc_p5_20n_delay1"]["overshoot_n"] > 19.5  # the oscillation grows past twice the set-point
+    png_ok(png)
