@@ -203,3 +203,10 @@ def test_the_readme_step_comparison_meets_the_goal_in_one_plot(tmp_path):
     assert rows["hc_p5_sched_unfiltered"]["overshoot_n"] / 19.5 > 0.05
     assert rows["hc_p5_20n_delay1"]["overshoot_n"] > 19.5  # the oscillation grows past twice the set-point
     png_ok(png)
+    # a scheduled row's margins are the worst frozen-point ones design names, not the 5 N design's
+    _, des, _ = run_cli("design", specs[0], "--json")
+    frozen = json.loads(des)["schedule"]["frozen"]
+    assert rows["hc_p5_sched"]["phase_margin_deg"] == frozen["worst_phase_margin"]["phase_margin_deg"]
+    assert rows["hc_p5_sched"]["gain_margin_db"] == frozen["worst_gain_margin"]["gain_margin_db"]
+    assert rows["hc_p5_sched"]["schedule_n"] == [2.0, 5.0, 10.0, 20.0] and rows["hc_p5_20n_delay1"]["schedule_n"] is None
+    assert rows["hc_p5_sched"]["phase_margin_deg"] < json.loads(des)["margins"]["phase_margin_deg"]

@@ -16,6 +16,14 @@ COLUMNS = ("name", "model", "poles", "tissue", "force_n", "sample_time_s", "dela
 
 
 @dataclass(frozen=True)
+class Worst:
+    """The worst frozen-point margins of a scheduled controller."""
+
+    gain_margin_db: float
+    phase_margin_deg: float
+
+
+@dataclass(frozen=True)
 class Row:
     file: str
     design: Design
@@ -24,9 +32,20 @@ class Row:
 
     @property
     def margins(self):
-        """The margins of the loop the simulation runs: with the true delay."""
+        """The margins of the loop the simulation runs, with the true delay; for a scheduled
+        controller the worst frozen-point margins over its grid (each at its own force)."""
         d = self.design
+        if d.scheduled:
+            pts = d.frozen_points
+            return Worst(gain_margin_db=min(p.margins.gain_margin_db for p in pts),
+                         phase_margin_deg=min(p.margins.phase_margin_deg for p in pts))
         return d.margins if d.true_delay == d.delay else d.margins_with_delay(d.true_delay)
+
+    @property
+    def force_text(self) -> str:
+        """F_d, or the range a scheduled controller covers."""
+        s = self.design.spec
+        return f"{s.schedule[0]:g}-{s.schedule[-1]:g}" if s.schedule else f"{s.force:g}"
 
     @property
     def pole_group(self) -> float:
@@ -44,6 +63,7 @@ class Row:
             "delay_samples": d.delay, "true_delay_samples": d.true_delay,
             **self.metrics,
             "gain_margin_db": fin(mg.gain_margin_db), "phase_margin_deg": fin(mg.phase_margin_deg),
+            "schedule_n": list(d.spec.schedule) or None,
         }
 
 
@@ -71,7 +91,7 @@ def table(rows: list[Row]) -> str:
     for r in rows:
         d, m, mg = r.design, r.metrics, r.margins
         poles = ", ".join(f"{p.real:g}" if p.imag == 0 else f"{p.real:g}{p.imag:+g}j" for p in d.poles_s)
-        body.append([d.spec.name, d.spec.contact.model, d.spec.simulation.tissue.model, f"{d.spec.force:g}",
+        body.append([d.spec.name, d.spec.contact.model, d.spec.simulation.tissue.model, r.force_text,
                      f"{d.sample_time * 1e3:g}", poles, f"{d.delay}/{d.true_delay}", num(m["rise_time_s"], ".4f"),
                      num(m["overshoot_n"], ".4f"), num(m["mfe_n"], ".4f"), num(m["std_n"], ".4f"),
                      num(mg.gain_margin_db, ".2f"), num(mg.phase_margin_deg, ".2f")])
