@@ -47,6 +47,8 @@ def starting_spec(model: str, name: str | None = None) -> str:
 
         poles = f"[-5.0, -5.0, {zero_pole(Contact(model, STARTS[model]))!r}]"
         third = "  # the third on the plant's zero -K/eta (examples/qlv-p5.yaml)"
+    ref = ("" if model == "elastic" else "\n  # reference_filter: plant_zero  # r through a filter on the plant's zero: "
+           "no overshoot from it")
     return f"""# A starting spec written by hcsynth init (every key: docs/spec.md). Edit, then:
 #     hcsynth design {name}.yaml && hcsynth simulate {name}.yaml --plot step.png
 name: {name}                 # the C prefix of every generated symbol
@@ -60,7 +62,7 @@ contact:                    # the law the controller is designed on
 operating_point:
   force: 5.0                # F_d [N], the linearization point
 design:
-  poles: {poles}          # continuous closed-loop poles [rad/s]{third}
+  poles: {poles}          # continuous closed-loop poles [rad/s]{third}{ref}
 observer:
   Qx: 1.0e-6                # process covariance of the plant states
   Qp: 1.0e-2                # of the active state (the model error)

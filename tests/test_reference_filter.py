@@ -161,3 +161,16 @@ def test_a_spec_without_the_filter_keeps_its_hash_and_the_filter_round_trips():
     f = spec.replace(reference_filter="plant_zero")
     assert f.sha256() != spec.sha256()
     assert spec_from_dict(f.as_mapping()).reference_filter == "plant_zero"
+
+
+@pytest.mark.parametrize("model", ["kelvin_voigt", "kelvin_boltzmann", "hunt_crossley", "qlv"])
+def test_the_init_specs_filter_line_designs_once_uncommented(model):
+    from hcsynth.init import starting_spec
+    from hcsynth.spec import parse_spec
+
+    text = starting_spec(model)
+    line = "  # reference_filter: plant_zero"
+    assert line in text
+    d = design(parse_spec(text.replace(line, "  reference_filter: plant_zero"), source="<init>"))
+    assert len(d.reference_filter) == 1 and 0.0 < d.reference_filter[0] < 1.0
+    assert "reference_filter" not in starting_spec("elastic")
