@@ -210,3 +210,31 @@ def test_the_readme_step_comparison_meets_the_goal_in_one_plot(tmp_path):
     assert rows["hc_p5_sched"]["gain_margin_db"] == frozen["worst_gain_margin"]["gain_margin_db"]
     assert rows["hc_p5_sched"]["schedule_n"] == [2.0, 5.0, 10.0, 20.0] and rows["hc_p5_20n_delay1"]["schedule_n"] is None
     assert rows["hc_p5_sched"]["phase_margin_deg"] < json.loads(des)["margins"]["phase_margin_deg"]
+
+
+def test_the_batched_frozen_analysis_equals_each_samples_own_loop(d):
+    """The robustness analysis evaluates one compensator per sample in one batch; each
+    sample's margins equal those of its frozen loop analysed alone."""
+    from hcsynth.control.margins import Loops, margins_batch
+    from hcsynth.control.plant import discrete_plants
+    from hcsynth.control.schedule import frozen_compensator
+    from hcsynth.physics.linearize import linearize_batch
+    from hcsynth.robust.analysis import POINTS, linear_analysis
+    from hcsynth.robust.sampling import draw_samples
+
+    spec = load_spec(SCHED)
+    smp = draw_samples(spec.uncertainty, np.arange(12))
+    got = linear_analysis(d, smp)
+    lin = linearize_batch("hunt_crossley", {k: smp.tissue[k] for k in ("K", "lambda", "beta")}, smp.final,
+                          smp.damping_exponent)
+    Phi, Gamma = discrete_plants(lin, smp.velocity_damping, d.sample_time)
+    C = np.eye(Phi.shape[1])[0]
+    for i in range(12):
+        M, K, La = frozen_compensator(d, float(smp.final[i]))
+        one = Loops(M=M, K=K, La=La, Phi=Phi[i:i + 1], Gamma=Gamma[i:i + 1], C=C, ts=d.sample_time,
+                    gain=smp.gain[i:i + 1], delay=smp.delay_samples[i:i + 1])
+        m = margins_batch(one, points=POINTS)[0]
+        assert got["phase_margin_deg"][i] == pytest.approx(m.phase_margin_deg, abs=1e-9)
+        assert got["gain_margin_db"][i] == pytest.approx(m.gain_margin_db, abs=1e-9)
+        assert got["linear_stable"][i] == (one.spectral_radius(np.ones(1))[0] < 1.0)
+    assert len(set(np.round(got["phase_margin_deg"], 6))) == 12  # twelve different loops, not one repeated

@@ -66,6 +66,22 @@ def _tf(A, B, C, D, z: np.ndarray) -> np.ndarray:
     return (C @ sol)[:, 0, 0] + D
 
 
+def _tf_rows(M, K, La, z: np.ndarray, chunk: int = 32) -> np.ndarray:
+    """D(z) = [L 1] M (zI - M)^-1 K + [L 1] K of R compensators (M (R, m, m), K (R, m, 1),
+    La (R, 1, m)), each at its own points z (R, W); rows in chunks to bound the memory."""
+    R, m = M.shape[0], M.shape[1]
+    out = np.empty(z.shape, dtype=complex)
+    eye = np.eye(m)
+    C, D = La @ M, (La @ K)[:, 0, 0]
+    for a in range(0, R, chunk):
+        b = min(R, a + chunk)
+        mats = z[a:b, :, None, None] * eye - M[a:b, None]
+        rhs = np.broadcast_to(K[a:b, None].astype(complex), mats.shape[:-1] + (1,))
+        sol = np.linalg.solve(mats, rhs)
+        out[a:b] = (C[a:b, None] @ sol)[:, :, 0, 0] + D[a:b, None]
+    return out
+
+
 @dataclass(frozen=True)
 class Loop:
     """The AOB loop broken at the plant input: compensator (M, K, [L 1]) and a plant
@@ -140,9 +156,11 @@ def _horner(coef: np.ndarray, z: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Loops:
-    """N loops sharing one compensator (M, K, [L 1]): loop i has the plant (Phi[i], Gamma[i], C),
-    the gain ``gain[i]`` on its input and ``delay[i]`` samples of delay. G(z) is evaluated as
-    num/den with den = det(zI - Phi) and num = det(zI - Phi + Gamma C) - den."""
+    """N loops sharing one compensator (M, K, [L 1]), or each with its own (M (N, m, m), K
+    (N, m, 1), La (N, 1, m): a scheduled controller frozen at each loop's set-point): loop i
+    has the plant (Phi[i], Gamma[i], C), the gain ``gain[i]`` on its input and ``delay[i]``
+    samples of delay. G(z) is evaluated as num/den with den = det(zI - Phi) and
+    num = det(zI - Phi + Gamma C) - den."""
 
     M: np.ndarray
     K: np.ndarray
@@ -162,6 +180,15 @@ class Loops:
     def __len__(self) -> int:
         return self.Phi.shape[0]
 
+    @property
+    def batched(self) -> bool:
+        """True when every loop has its own compensator."""
+        return np.ndim(self.M) == 3
+
+    def compensator(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(M, K, [L 1]) of loop i."""
+        return (self.M[i], self.K[i], self.La[i]) if self.batched else (self.M, self.K, self.La)
+
     def _polys(self):
         den = charpoly(self.Phi)
         num = charpoly(self.Phi - self.Gamma[:, :, None] * self.C[None, None, :]) - den
@@ -175,8 +202,11 @@ class Loops:
         shared = np.ndim(w) == 1  # one grid for every loop: the compensator once
         w = np.asarray(w, dtype=float)
         zc = np.exp(1j * w * self.ts)
-        D = _tf(self.M, self.K, self.La @ self.M, float((self.La @ self.K)[0, 0]), zc.ravel()).reshape(zc.shape)
         z = np.broadcast_to(zc, (len(rows),) + zc.shape[-1:]) if shared else zc
+        if self.batched:
+            D = _tf_rows(self.M[rows], self.K[rows], self.La[rows], z)
+        else:
+            D = _tf(self.M, self.K, self.La @ self.M, float((self.La @ self.K)[0, 0]), zc.ravel()).reshape(zc.shape)
         G = _horner(num[rows], z) / _horner(den[rows], z)
         return self.gain[rows, None] * D * G * z ** (-self.delay[rows, None])
 
@@ -195,7 +225,7 @@ class Loops:
         out = np.empty(len(rows))
         for d in np.unique(self.delay[rows]):
             sel = np.nonzero(self.delay[rows] == d)[0]
-            mats = np.stack([Loop(M=self.M, K=self.K, La=self.La, Phi=self.Phi[i], Gamma=self.Gamma[i][:, None],
+            mats = np.stack([Loop(*self.compensator(i), Phi=self.Phi[i], Gamma=self.Gamma[i][:, None],
                                   C=self.C[None, :], ts=self.ts, gain=self.gain[i] * kk, delay=int(d))
                              .closed_loop_matrix() for i, kk in zip(rows[sel], k[sel])])
             out[sel] = np.max(np.abs(np.linalg.eigvals(mats)), axis=-1)

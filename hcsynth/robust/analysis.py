@@ -29,20 +29,17 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
         Phi, Gamma = discrete_plants(lin, samples.velocity_damping[idx], d.sample_time)
         C = np.zeros(Phi.shape[1])
         C[0] = 1.0
-        if d.scheduled:  # the controller frozen at each sample's set-point: one compensator per sample
+        if d.scheduled:  # the controller frozen at each sample's set-point: one compensator per loop
             from ..control.schedule import frozen_compensator
 
-            comps = [frozen_compensator(d, float(samples.final[i])) for i in idx]
-            groups = [np.array([j]) for j in range(len(idx))]
+            frozen = [frozen_compensator(d, float(samples.final[i])) for i in idx]
+            M, K, La = (np.stack([f[k] for f in frozen]) for k in range(3))
         else:
-            comps, groups = [(ref.M, ref.K, ref.La)], [np.arange(len(idx))]
-        results = [None] * len(idx)
-        for (M, K, La), g in zip(comps, groups):
-            loops = Loops(M=M, K=K, La=La, Phi=Phi[g], Gamma=Gamma[g], C=C, ts=d.sample_time,
-                          gain=samples.gain[idx][g], delay=samples.delay_samples[idx][g])
-            out["linear_stable"][sel[g]] = loops.spectral_radius(np.ones(len(g))) < 1.0
-            for j, m in zip(g, margins_batch(loops, points=POINTS)):
-                results[j] = m
+            M, K, La = ref.M, ref.K, ref.La
+        loops = Loops(M=M, K=K, La=La, Phi=Phi, Gamma=Gamma, C=C, ts=d.sample_time, gain=samples.gain[idx],
+                      delay=samples.delay_samples[idx])
+        out["linear_stable"][sel] = loops.spectral_radius(np.ones(len(idx))) < 1.0
+        results = margins_batch(loops, points=POINTS)
         for j, m in enumerate(results):
             i = sel[j]
             out["gain_margin_db"][i] = m.gain_margin_db
