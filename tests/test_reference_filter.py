@@ -174,3 +174,24 @@ def test_the_init_specs_filter_line_designs_once_uncommented(model):
     d = design(parse_spec(text.replace(line, "  reference_filter: plant_zero"), source="<init>"))
     assert len(d.reference_filter) == 1 and 0.0 < d.reference_filter[0] < 1.0
     assert "reference_filter" not in starting_spec("elastic")
+
+
+@pytest.mark.parametrize("example,within", [("qlv-p5", 30000), ("hc-p5-scheduled", 8000)])
+def test_a_float_filter_reaches_a_held_reference_exactly(example, within):
+    """The filter's state is its lag behind r: on a held reference the lag decays with full
+    relative precision and rf becomes r exactly. The textbook form rf + c (r - rf) in float
+    stalls where c (r - rf) is under half an ulp of rf: 0.4 to 1.4 mN short of 20 N here."""
+    spec = _filtered(EXAMPLES / f"{example}.yaml", precision="float")
+    d = design(spec)
+    ctl = PythonController(lower(d, "float"))
+    ctl.init(0.0)
+    for k in range(within):
+        ctl.step(20.0, 20.0)
+        if ctl.filtered_reference == np.float32(20.0):
+            break
+    assert ctl.filtered_reference == np.float32(20.0) and k < within - 1
+    c = np.float32((d.schedule[-1] if d.scheduled else d).reference_filter[0])
+    rf = np.float32(0.0)
+    for _ in range(10 * within):
+        rf = rf + c * (np.float32(20.0) - rf)
+    assert 3e-4 < 20.0 - float(rf) < 2e-3

@@ -7,7 +7,7 @@ One sample k, in this order:
 3. control  u(k)    = Lr r(k) - [L 1] xa(k)
 
 With ``design.reference_filter: plant_zero``, r(k) in 3. is the filtered reference
-rf(k) = rf(k-1) + c (r(k) - rf(k-1)) (docs/method.md, "The reference filter").
+rf(k) = rf(k-1) + c (r(k) - rf(k-1)), computed from its lag behind r (:func:`_reference`).
 
 :func:`program` turns a :class:`~hcsynth.control.design.Design` into a list of
 assignments whose right-hand sides are sums of products, with every exactly-zero term
@@ -89,8 +89,9 @@ class Program:
     cov_next: tuple[str, ...] = ()
     gains: tuple[str, ...] = ()
     schedule: Schedule | None = None
-    ref_state: tuple[str, ...] = ()  # the reference filter's state rf{i} (design.reference_filter)
+    ref_state: tuple[str, ...] = ()  # the reference filter's state: its lag rq and the last reference rp
     ref_next: tuple[str, ...] = ()  # the variables holding it after the sample
+    ref_init: tuple[str, ...] = ("zero", "start")  # what init() sets each to: 0, or the first force y0
 
     def operation_count(self) -> dict:
         """Multiplies, adds (and subtracts) and divides of one sample (eq. 35 included)."""
@@ -122,17 +123,26 @@ def packed(i: int, j: int) -> str:
 
 
 def _reference(d, out: list) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
-    """The reference the control law reads: r, or r through the reference filter,
-    er = r - rf, rfn = rf + c er (a unit-gain first-order filter without delay whose
-    pole 1 - c is the sampled plant's zero). Returns (its name, filter state, next)."""
-    src, state, nxt = "r", [], []
-    for i, c in enumerate(d.reference_filter):
-        out.append(Assign(f"er{i}", _lin([(1.0, src), (-1.0, f"rf{i}")])))
-        out.append(Assign(f"rfn{i}", _lin([(1.0, f"rf{i}"), (c, f"er{i}")])))
-        src = f"rfn{i}"
-        state.append(f"rf{i}")
-        nxt.append(src)
-    return src, tuple(state), tuple(nxt)
+    """The reference the control law reads: r, or r through the reference filter
+    (docs/method.md, "The reference filter"): rf(k) = r(k) - q(k), with the lag
+    q(k) = zeta (q(k-1) + r(k) - r(k-1)) behind the reference, zeta = 1 - c the sampled
+    plant's zero (the same filter as rf(k) = rf(k-1) + c (r(k) - rf(k-1))). The state is the
+    lag q and the last reference rp, not rf: on a held reference q decays with full relative
+    precision and rf reaches r exactly, where rf + c (r - rf) stalls once c (r - rf) falls
+    under half an ulp of rf (in float at 1 kHz, 0.4 mN short of 20 N for c = 2.6e-3).
+    Returns (its name, filter state, next)."""
+    if not d.reference_filter:
+        return "r", (), ()
+    (c,) = d.reference_filter
+    out.append(Assign("rdr", _lin([(1.0, "r"), (-1.0, "rp")])))  # first: exactly 0 on a held reference
+    out.append(Assign("rqs", _lin([(1.0, "rq"), (1.0, "rdr")])))
+    out.append(Assign("rqn", _lin([(1.0 - c, "rqs")])))
+    out.append(Assign("rfn", _lin([(1.0, "r"), (-1.0, "rqn")])))
+    out.append(Assign("rpn", (Term(1.0, "r"),)))
+    return "rfn", ("rq", "rp"), ("rqn", "rpn")
+
+
+FILTER_TARGETS = ("rdr", "rqs", "rqn", "rfn", "rpn")  # the reference filter's assignments (outside the loop)
 
 
 def program(d) -> Program:
@@ -262,7 +272,7 @@ def scheduled_program(d) -> Program:
                               f"the design at {g.spec.force:g} N has another structure than at "
                               f"{d.schedule[0].spec.force:g} N (a coefficient exactly zero at one force only)")
     loop_var = "xa0" if d.spec.schedule_on == "estimate" else "r"
-    filtered = set(first.ref_next)  # the reference filter sits outside the loop: its coefficient follows r
+    filtered = set(FILTER_TARGETS)  # the reference filter sits outside the loop: its coefficient follows r
     names, tables, on, assigns = [], [], [], []
     known: dict = {}  # a table met before (the same coefficient in two sums, on one variable): its variable
     for k, a in enumerate(first.assigns):

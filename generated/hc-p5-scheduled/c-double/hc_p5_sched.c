@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: 85d7493c595285bea806f0acbacea00e3bd619bf19e421ce141827d6fac11390
+ * content sha256: cd597da0ee49b023d89f003e66b3de09973e635f3771f5414c3abf6d1714fc7f
  * end of banner
  */
 #include "hc_p5_sched.h"
@@ -33,7 +33,8 @@ void hc_p5_sched_init(hc_p5_sched_state *s, hc_p5_sched_real y0)
         s->xa[i] = 0.0;
     }
     s->xa[0] = start;
-    s->rf[0] = start;  /* the reference filter starts at the force */
+    s->rf[0] = 0.0;
+    s->rf[1] = start;  /* the reference filter starts at the force */
     s->u = 0.0;
 }
 
@@ -67,7 +68,7 @@ hc_p5_sched_real hc_p5_sched_step(hc_p5_sched_state *s, hc_p5_sched_real y, hc_p
         { -0.9592909078006229, -0.897586997872707, -0.8112909810237809, -0.6748625290458893 },
         { -1.2558819131198344, -1.1191624204458956, -0.9910539457596497, -0.8366507257280258 },
         { -0.009925042864615026, -0.00992504286460387, -0.009925042864615291, -0.009925042864616892 },
-        { 0.016758880264594135, 0.00799157178866959, 0.00455659700358234, 0.0025961349360224518 }
+        { 0.9832411197354058, 0.9920084282113304, 0.9954434029964176, 0.9974038650639776 }
     };
     static const hc_p5_sched_real sched_d[20][4] = {
         { 6.048459120920224e-06, 5.790509156623527e-06, 6.442290406129849e-06, 0.0 },
@@ -89,7 +90,7 @@ hc_p5_sched_real hc_p5_sched_step(hc_p5_sched_state *s, hc_p5_sched_real y, hc_p
         { 0.061703909927915856, 0.08629601684892607, 0.13642845197789166, 0.0 },
         { 0.1367194926739388, 0.12810847468624598, 0.15440322003162388, 0.0 },
         { 1.1156006674006846e-14, -1.1421419365831298e-14, -1.601149768326593e-15, 0.0 },
-        { -0.008767308475924544, -0.0034349747850872508, -0.0019604620675598883, 0.0 }
+        { 0.008767308475924551, 0.0034349747850872525, 0.0019604620675599538, 0.0 }
     };
     const hc_p5_sched_real sigma = s->xa[0];
     unsigned si = 0u;
@@ -153,12 +154,15 @@ hc_p5_sched_real hc_p5_sched_step(hc_p5_sched_state *s, hc_p5_sched_real y, hc_p
     const hc_p5_sched_real xn2 = s->u;
     const hc_p5_sched_real dxn3 = (((sc8*s->xa[0]) + (sc9*s->xa[1])) + (sc10*s->xa[2])) + ((sc10*s->xa[3]) + (sc11*e0));
     const hc_p5_sched_real xn3 = s->xa[3] + dxn3;
-    const hc_p5_sched_real er0 = r - s->rf[0];
-    const hc_p5_sched_real rfn0 = s->rf[0] + (sc19*er0);
-    const hc_p5_sched_real v = (((sc12*rfn0) + (sc13*s->xa[0])) + ((sc14*s->xa[1]) + (sc15*s->xa[2]))) + (((sc16*s->xa[3]) + (sc17*e0)) + (sc18*s->u));
+    const hc_p5_sched_real rdr = r - s->rf[1];
+    const hc_p5_sched_real rqs = s->rf[0] + rdr;
+    const hc_p5_sched_real rqn = sc19*rqs;
+    const hc_p5_sched_real rfn = r - rqn;
+    const hc_p5_sched_real rpn = r;
+    const hc_p5_sched_real v = (((sc12*rfn) + (sc13*s->xa[0])) + ((sc14*s->xa[1]) + (sc15*s->xa[2]))) + (((sc16*s->xa[3]) + (sc17*e0)) + (sc18*s->u));
     hc_p5_sched_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
-    const hc_p5_sched_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (rfn0 - rfn0);
+    const hc_p5_sched_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (rqn - rqn) + (rpn - rpn);
     if (y > 60.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
         s->faults |= HC_P5_SCHED_FAULT_FORCE_LIMIT;
     }
@@ -183,7 +187,8 @@ hc_p5_sched_real hc_p5_sched_step(hc_p5_sched_state *s, hc_p5_sched_real y, hc_p
         s->xa[1] = xn1;
         s->xa[2] = xn2;
         s->xa[3] = xn3;
-        s->rf[0] = rfn0;
+        s->rf[0] = rqn;
+        s->rf[1] = rpn;
         s->u = u;  /* the observer predicts with the command actually applied */
     }
     result = u;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: 03ca93027e2d714872077c25c4668e26bf10075d52f841b608dd2495f3820675
+ * content sha256: ee44a65247e7ed6436479eb95f521d0eccf0c8466eb13520c655ac6520e0c0a3
  * end of banner
  */
 #ifndef HC_P5_SCHED_H
@@ -68,7 +68,7 @@ typedef double hc_p5_sched_real;
 /* Controller state. Opaque to callers: allocate it, never touch its fields. */
 typedef struct {
     hc_p5_sched_real xa[HC_P5_SCHED_NXA];    /* augmented estimate [x; p] */
-    hc_p5_sched_real rf[1];             /* the reference filter: the reference the law tracks [N] */
+    hc_p5_sched_real rf[2];             /* the reference filter: its lag behind r, the last r [N] */
     hc_p5_sched_real u;                  /* last applied command */
     unsigned faults;
 } hc_p5_sched_state;

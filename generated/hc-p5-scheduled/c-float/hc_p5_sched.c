@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     float
- * content sha256: dce9f951087954d5a28b69153e0a999428b00b7070111fe30a8d6c3e1dbeb0bb
+ * content sha256: 31c30acbefdcf15f5a4f2274d02de6985682d4e3d6aa1b788718da92ec7b21eb
  * end of banner
  */
 #include "hc_p5_sched.h"
@@ -33,7 +33,8 @@ void hc_p5_sched_init(hc_p5_sched_state *s, hc_p5_sched_real y0)
         s->xa[i] = 0.0f;
     }
     s->xa[0] = start;
-    s->rf[0] = start;  /* the reference filter starts at the force */
+    s->rf[0] = 0.0f;
+    s->rf[1] = start;  /* the reference filter starts at the force */
     s->u = 0.0f;
 }
 
@@ -67,7 +68,7 @@ hc_p5_sched_real hc_p5_sched_step(hc_p5_sched_state *s, hc_p5_sched_real y, hc_p
         { -0.9592909f, -0.897587f, -0.811291f, -0.6748625f },
         { -1.2558819f, -1.1191624f, -0.99105394f, -0.8366507f },
         { -0.009925043f, -0.009925043f, -0.009925043f, -0.009925043f },
-        { 0.01675888f, 0.007991572f, 0.004556597f, 0.002596135f }
+        { 0.98324114f, 0.99200845f, 0.9954434f, 0.99740386f }
     };
     static const hc_p5_sched_real sched_d[20][4] = {
         { 6.048459e-06f, 5.790509e-06f, 6.44229e-06f, 0.0f },
@@ -89,7 +90,7 @@ hc_p5_sched_real hc_p5_sched_step(hc_p5_sched_state *s, hc_p5_sched_real y, hc_p
         { 0.06170391f, 0.086296014f, 0.13642845f, 0.0f },
         { 0.1367195f, 0.12810847f, 0.15440322f, 0.0f },
         { 1.1156007e-14f, -1.1421419e-14f, -1.6011498e-15f, 0.0f },
-        { -0.008767309f, -0.0034349747f, -0.001960462f, 0.0f }
+        { 0.008767309f, 0.0034349747f, 0.001960462f, 0.0f }
     };
     const hc_p5_sched_real sigma = s->xa[0];
     unsigned si = 0u;
@@ -153,12 +154,15 @@ hc_p5_sched_real hc_p5_sched_step(hc_p5_sched_state *s, hc_p5_sched_real y, hc_p
     const hc_p5_sched_real xn2 = s->u;
     const hc_p5_sched_real dxn3 = (((sc8*s->xa[0]) + (sc9*s->xa[1])) + (sc10*s->xa[2])) + ((sc10*s->xa[3]) + (sc11*e0));
     const hc_p5_sched_real xn3 = s->xa[3] + dxn3;
-    const hc_p5_sched_real er0 = r - s->rf[0];
-    const hc_p5_sched_real rfn0 = s->rf[0] + (sc19*er0);
-    const hc_p5_sched_real v = (((sc12*rfn0) + (sc13*s->xa[0])) + ((sc14*s->xa[1]) + (sc15*s->xa[2]))) + (((sc16*s->xa[3]) + (sc17*e0)) + (sc18*s->u));
+    const hc_p5_sched_real rdr = r - s->rf[1];
+    const hc_p5_sched_real rqs = s->rf[0] + rdr;
+    const hc_p5_sched_real rqn = sc19*rqs;
+    const hc_p5_sched_real rfn = r - rqn;
+    const hc_p5_sched_real rpn = r;
+    const hc_p5_sched_real v = (((sc12*rfn) + (sc13*s->xa[0])) + ((sc14*s->xa[1]) + (sc15*s->xa[2]))) + (((sc16*s->xa[3]) + (sc17*e0)) + (sc18*s->u));
     hc_p5_sched_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
-    const hc_p5_sched_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (rfn0 - rfn0);
+    const hc_p5_sched_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (rqn - rqn) + (rpn - rpn);
     if (y > 60.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
         s->faults |= HC_P5_SCHED_FAULT_FORCE_LIMIT;
     }
@@ -183,7 +187,8 @@ hc_p5_sched_real hc_p5_sched_step(hc_p5_sched_state *s, hc_p5_sched_real y, hc_p
         s->xa[1] = xn1;
         s->xa[2] = xn2;
         s->xa[3] = xn3;
-        s->rf[0] = rfn0;
+        s->rf[0] = rqn;
+        s->rf[1] = rpn;
         s->u = u;  /* the observer predicts with the command actually applied */
     }
     result = u;

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     float
- * content sha256: b6ae2e63235795647be6158e094a351e76b8c217e8c797ec4dfb952859547261
+ * content sha256: 13bd12f1d11f1dbc3e9a4ad460f796c7161ecf37e7133ec220a1837626ada3c8
  * end of banner
  */
 #ifndef HC_P5_SCHED_H
@@ -68,7 +68,7 @@ typedef float hc_p5_sched_real;
 /* Controller state. Opaque to callers: allocate it, never touch its fields. */
 typedef struct {
     hc_p5_sched_real xa[HC_P5_SCHED_NXA];    /* augmented estimate [x; p] */
-    hc_p5_sched_real rf[1];             /* the reference filter: the reference the law tracks [N] */
+    hc_p5_sched_real rf[2];             /* the reference filter: its lag behind r, the last r [N] */
     hc_p5_sched_real u;                  /* last applied command */
     unsigned faults;
 } hc_p5_sched_state;

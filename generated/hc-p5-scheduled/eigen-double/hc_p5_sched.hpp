@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: 66ec59e4dc1006fbe601e0c3bedefbcd0d203d8a0c50ac9ca6f2adb7a105fc8f
+ * content sha256: f19e65124d2d6d905848dd9688bd634272062880f3240fc4f06b958d439b187c
  * end of banner
  */
 #ifndef HC_P5_SCHED_HPP
@@ -70,7 +70,8 @@ public:
             xa_(i) = 0.0;
         }
         xa_(0) = start;
-        rf_(0) = start;  /* the reference filter starts at the force */
+        rf_(0) = 0.0;
+        rf_(1) = start;  /* the reference filter starts at the force */
         u_ = 0.0;
     }
 
@@ -105,7 +106,7 @@ public:
             { -0.9592909078006229, -0.897586997872707, -0.8112909810237809, -0.6748625290458893 },
             { -1.2558819131198344, -1.1191624204458956, -0.9910539457596497, -0.8366507257280258 },
             { -0.009925042864615026, -0.00992504286460387, -0.009925042864615291, -0.009925042864616892 },
-            { 0.016758880264594135, 0.00799157178866959, 0.00455659700358234, 0.0025961349360224518 }
+            { 0.9832411197354058, 0.9920084282113304, 0.9954434029964176, 0.9974038650639776 }
         };
         static const Real sched_d[20][4] = {
             { 6.048459120920224e-06, 5.790509156623527e-06, 6.442290406129849e-06, 0.0 },
@@ -127,7 +128,7 @@ public:
             { 0.061703909927915856, 0.08629601684892607, 0.13642845197789166, 0.0 },
             { 0.1367194926739388, 0.12810847468624598, 0.15440322003162388, 0.0 },
             { 1.1156006674006846e-14, -1.1421419365831298e-14, -1.601149768326593e-15, 0.0 },
-            { -0.008767308475924544, -0.0034349747850872508, -0.0019604620675598883, 0.0 }
+            { 0.008767308475924551, 0.0034349747850872525, 0.0019604620675599538, 0.0 }
         };
         const Real sigma = xa_(0);
         unsigned si = 0u;
@@ -191,12 +192,15 @@ public:
         const Real xn2 = u_;
         const Real dxn3 = (((sc8*xa_(0)) + (sc9*xa_(1))) + (sc10*xa_(2))) + ((sc10*xa_(3)) + (sc11*e0));
         const Real xn3 = xa_(3) + dxn3;
-        const Real er0 = r - rf_(0);
-        const Real rfn0 = rf_(0) + (sc19*er0);
-        const Real v = (((sc12*rfn0) + (sc13*xa_(0))) + ((sc14*xa_(1)) + (sc15*xa_(2)))) + (((sc16*xa_(3)) + (sc17*e0)) + (sc18*u_));
+        const Real rdr = r - rf_(1);
+        const Real rqs = rf_(0) + rdr;
+        const Real rqn = sc19*rqs;
+        const Real rfn = r - rqn;
+        const Real rpn = r;
+        const Real v = (((sc12*rfn) + (sc13*xa_(0))) + ((sc14*xa_(1)) + (sc15*xa_(2)))) + (((sc16*xa_(3)) + (sc17*e0)) + (sc18*u_));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
-        const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (rfn0 - rfn0);
+        const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (rqn - rqn) + (rpn - rpn);
         if (y > 60.0) {  /* every sample, whatever else is wrong with it (NaN is never above) */
             faults_ |= FAULT_FORCE_LIMIT;
         }
@@ -221,7 +225,8 @@ public:
             xa_(1) = xn1;
             xa_(2) = xn2;
             xa_(3) = xn3;
-            rf_(0) = rfn0;
+            rf_(0) = rqn;
+            rf_(1) = rpn;
             u_ = u;  /* the observer predicts with the command actually applied */
         }
         result = u;
@@ -237,7 +242,7 @@ private:
     static bool finite(Real v) { return (v - v) == 0.0; }  // no libm: NaN for NaN and +-Inf
 
     Vector xa_ = Vector::Zero();  // augmented estimate [x; p]
-    Eigen::Matrix<Real, 1, 1> rf_ = Eigen::Matrix<Real, 1, 1>::Zero();  // the reference filter: the reference the law tracks [N]
+    Eigen::Matrix<Real, 2, 1> rf_ = Eigen::Matrix<Real, 2, 1>::Zero();  // the reference filter: its lag behind r, the last r [N]
     Real u_ = 0.0;  // last applied command
     unsigned faults_ = 0u;
 };

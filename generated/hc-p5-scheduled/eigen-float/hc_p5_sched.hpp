@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     float
- * content sha256: 073dc729188eee20bfeecdbe04f3bc524164b9cbd1e3d748c4ab5f1819da0f1e
+ * content sha256: 6fdb34dd1d2a2194e6b6bde5f41e74c325c50619ce3e3426c6f394ca8ccb07f0
  * end of banner
  */
 #ifndef HC_P5_SCHED_HPP
@@ -70,7 +70,8 @@ public:
             xa_(i) = 0.0f;
         }
         xa_(0) = start;
-        rf_(0) = start;  /* the reference filter starts at the force */
+        rf_(0) = 0.0f;
+        rf_(1) = start;  /* the reference filter starts at the force */
         u_ = 0.0f;
     }
 
@@ -105,7 +106,7 @@ public:
             { -0.9592909f, -0.897587f, -0.811291f, -0.6748625f },
             { -1.2558819f, -1.1191624f, -0.99105394f, -0.8366507f },
             { -0.009925043f, -0.009925043f, -0.009925043f, -0.009925043f },
-            { 0.01675888f, 0.007991572f, 0.004556597f, 0.002596135f }
+            { 0.98324114f, 0.99200845f, 0.9954434f, 0.99740386f }
         };
         static const Real sched_d[20][4] = {
             { 6.048459e-06f, 5.790509e-06f, 6.44229e-06f, 0.0f },
@@ -127,7 +128,7 @@ public:
             { 0.06170391f, 0.086296014f, 0.13642845f, 0.0f },
             { 0.1367195f, 0.12810847f, 0.15440322f, 0.0f },
             { 1.1156007e-14f, -1.1421419e-14f, -1.6011498e-15f, 0.0f },
-            { -0.008767309f, -0.0034349747f, -0.001960462f, 0.0f }
+            { 0.008767309f, 0.0034349747f, 0.001960462f, 0.0f }
         };
         const Real sigma = xa_(0);
         unsigned si = 0u;
@@ -191,12 +192,15 @@ public:
         const Real xn2 = u_;
         const Real dxn3 = (((sc8*xa_(0)) + (sc9*xa_(1))) + (sc10*xa_(2))) + ((sc10*xa_(3)) + (sc11*e0));
         const Real xn3 = xa_(3) + dxn3;
-        const Real er0 = r - rf_(0);
-        const Real rfn0 = rf_(0) + (sc19*er0);
-        const Real v = (((sc12*rfn0) + (sc13*xa_(0))) + ((sc14*xa_(1)) + (sc15*xa_(2)))) + (((sc16*xa_(3)) + (sc17*e0)) + (sc18*u_));
+        const Real rdr = r - rf_(1);
+        const Real rqs = rf_(0) + rdr;
+        const Real rqn = sc19*rqs;
+        const Real rfn = r - rqn;
+        const Real rpn = r;
+        const Real v = (((sc12*rfn) + (sc13*xa_(0))) + ((sc14*xa_(1)) + (sc15*xa_(2)))) + (((sc16*xa_(3)) + (sc17*e0)) + (sc18*u_));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
-        const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (rfn0 - rfn0);
+        const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (rqn - rqn) + (rpn - rpn);
         if (y > 60.0f) {  /* every sample, whatever else is wrong with it (NaN is never above) */
             faults_ |= FAULT_FORCE_LIMIT;
         }
@@ -221,7 +225,8 @@ public:
             xa_(1) = xn1;
             xa_(2) = xn2;
             xa_(3) = xn3;
-            rf_(0) = rfn0;
+            rf_(0) = rqn;
+            rf_(1) = rpn;
             u_ = u;  /* the observer predicts with the command actually applied */
         }
         result = u;
@@ -237,7 +242,7 @@ private:
     static bool finite(Real v) { return (v - v) == 0.0f; }  // no libm: NaN for NaN and +-Inf
 
     Vector xa_ = Vector::Zero();  // augmented estimate [x; p]
-    Eigen::Matrix<Real, 1, 1> rf_ = Eigen::Matrix<Real, 1, 1>::Zero();  // the reference filter: the reference the law tracks [N]
+    Eigen::Matrix<Real, 2, 1> rf_ = Eigen::Matrix<Real, 2, 1>::Zero();  // the reference filter: its lag behind r, the last r [N]
     Real u_ = 0.0f;  // last applied command
     unsigned faults_ = 0u;
 };

@@ -113,7 +113,8 @@ class PythonController:
                                                                               FAULT["IMPLAUSIBLE_INPUT"], 0)
         real = self.model.numeric.scalar
         self.state = {f"xa{i}": (y0 if w == 1.0 else real(w) * y0) for i, w in enumerate(self.model.initial_weights)}
-        self.state.update({k: y0 for k in self.model.program.ref_state})  # the filtered reference starts at y0
+        prog = self.model.program
+        self.state.update({k: (y0 if how == "start" else self._cast(0.0)) for k, how in zip(prog.ref_state, prog.ref_init)})
         self.P = {k: self._cast(v) for k, v in self.model.initial_covariance}
         self.K = {k: self._cast(0.0) for k in self.model.program.gains}
         self.gain_frozen = False if self.batch is None else np.zeros(self.batch, bool)
@@ -210,8 +211,9 @@ class PythonController:
     def filtered_reference(self):
         """The reference the control law tracks: r through the reference filter (docs/method.md,
         "The reference filter"); None without one."""
-        ref = self.model.program.ref_state
-        return self.state[ref[-1]] if ref else None
+        if not self.model.program.ref_state:
+            return None
+        return self.state["rp"] - self.state["rq"]  # rf = r - q (hcsynth.lower.program._reference)
 
     @property
     def active_state(self):
