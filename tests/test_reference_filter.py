@@ -195,3 +195,23 @@ def test_a_float_filter_reaches_a_held_reference_exactly(example, within):
     for _ in range(10 * within):
         rf = rf + c * (np.float32(20.0) - rf)
     assert 3e-4 < 20.0 - float(rf) < 2e-3
+
+
+def test_simulate_records_plots_and_writes_the_filtered_reference(tmp_path):
+    """simulate --csv has rf last (from the first force to r exactly), --plot draws it; a spec
+    without the filter keeps the contract's columns."""
+    from test_cli_more import png_ok
+
+    csv, png = tmp_path / "s.csv", tmp_path / "s.png"
+    code, out, err = run_cli("simulate", SCHED, "--csv", csv, "--plot", png)
+    assert code == 0, err
+    rows = csv.read_text().splitlines()
+    assert rows[0] == "t,r,F,u,y,p,faults,rf"
+    data = np.array([[float(v) for v in row.split(",")] for row in rows[1:]])
+    assert data[0, 7] == data[0, 4]  # rf(0) = y0 (at rest: the first measured force)
+    assert data[-1, 1] == 20.0 and 0 < 20.0 - data[-1, 7] < 19.5 * math.exp(-2.5 * 5.5)  # the 20 N zero's pace
+    step = np.nonzero(data[:, 1] == 20.0)[0][0]
+    assert np.all(np.diff(data[step:, 7]) >= 0) and data[step + 100, 7] < 19.0  # the filter rises, no jump
+    png_ok(png)
+    code, out, err = run_cli("simulate", EXAMPLES / "paper-hc-p5.yaml", "--csv", csv)
+    assert csv.read_text().splitlines()[0] == "t,r,F,u,y,p,faults"

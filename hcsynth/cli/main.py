@@ -85,9 +85,11 @@ def cmd_simulate(a) -> int:
         from ..files import write_text
 
         buf = io.StringIO()
-        buf.write("t,r,F,u,y,p,faults\n")  # s, N, N, m/s^2, N, m/s^2, fault bits (docs/api.md)
-        for row in zip(tr.t, tr.r, tr.F, tr.u, tr.y, tr.p):
-            buf.write(",".join(repr(float(v)) for v in row) + f",{tr.faults}\n")
+        # s, N, N, m/s^2, N, m/s^2, fault bits (docs/api.md); with a reference filter, rf [N] last
+        buf.write("t,r,F,u,y,p,faults" + (",rf" if tr.rf is not None else "") + "\n")
+        for k, row in enumerate(zip(tr.t, tr.r, tr.F, tr.u, tr.y, tr.p)):
+            buf.write(",".join(repr(float(v)) for v in row) + f",{tr.faults}"
+                      + (f",{float(tr.rf[k])!r}" if tr.rf is not None else "") + "\n")
         write_text(a.csv, buf.getvalue())
     if a.plot:
         from .plots import simulation_plot

@@ -44,6 +44,8 @@ def simulation_plot(path: str, d, tr, tissue) -> None:
     lim = d.spec.limits
     ax = axes[0]
     ax.plot(tr.t, tr.r, "k--", lw=1, label="reference r")
+    if tr.rf is not None:
+        ax.plot(tr.t, tr.rf, "k:", lw=1, label="filtered reference rf")
     if d.spec.simulation.noise_std > 0:
         ax.plot(tr.t, tr.y, color="0.7", lw=0.5, label="measured y")
     ax.plot(tr.t, tr.F, "C0", lw=1.5, label="contact force F")

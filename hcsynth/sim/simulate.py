@@ -62,6 +62,7 @@ class Trajectory:
     p: np.ndarray  # active state estimate [m/s^2]
     x: np.ndarray  # indentation [m]
     faults: int
+    rf: np.ndarray | None = None  # the filtered reference the law tracks [N] (design.reference_filter), else None
 
 
 def simulate(d, tissue: Contact | None = None, reference: Reference | None = None, duration: float | None = None,
@@ -114,6 +115,8 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
     t = np.arange(n) * ts
     r = np.where(t >= reference.step_time, reference.final, reference.initial)
     F, y, u, p, x = (np.empty(n) for _ in range(5))
+    reports = getattr(type(ctrl), "filtered_reference", None) is not None  # the Python controller does
+    rf = np.empty(n) if d.reference_filter and reports else None
     s = plant.rest_state(reference.initial, d.spec.source)
     rows = delay + 1
     history = [0.0] * rows  # the commands applied, newest at k % rows
@@ -125,6 +128,8 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
             ctrl.init(y[0])
         u[k] = ctrl.step(y[k], r[k])
         p[k] = ctrl.active_state
+        if rf is not None:
+            rf[k] = ctrl.filtered_reference
         history[k % rows] = float(u[k])
         s = plant.advance(s, gain * history[(k - delay) % rows])
-    return Trajectory(t=t, r=r, F=F, y=y, u=u, p=p, x=x, faults=int(ctrl.faults))
+    return Trajectory(t=t, r=r, F=F, y=y, u=u, p=p, x=x, faults=int(ctrl.faults), rf=rf)
