@@ -77,6 +77,9 @@ def test_the_filtered_step_is_the_placed_poles_alone(force):
     assert np.max(np.abs(got - want)) < 1e-9
     assert got[-1] == pytest.approx(1.0, abs=1e-3)
     assert np.max(got) <= 1.0 + 1e-9  # real placed poles: no overshoot once the zero is cancelled
+    # the double pole at -5 rad/s alone: 1 - (1 + 5t) exp(-5t) rises 10-90 % in 3.358/5 s (README: 0.67 s)
+    t10, t90 = (np.argmax(got >= lvl) * d.sample_time for lvl in (0.1, 0.9))
+    assert t90 - t10 == pytest.approx(3.358 / 5.0, rel=0.02)
     raw = _linear_step(design(load_spec(EXAMPLES / "hc-p5-scheduled-unfiltered.yaml").replace(
         schedule=None, force=force)), steps)
     if force == 20.0:
