@@ -524,9 +524,6 @@ class _Parser:
                                 f"exactly robot.delay_samples = {delay}, one per buffer state")
         reference_filter = self.choice(design.get("reference_filter", "none"), "design.reference_filter",
                                        REFERENCE_FILTERS)
-        if reference_filter == "plant_zero" and contact.model == "elastic":
-            raise SpecError(self.src, "design.reference_filter", "plant_zero",
-                            "none for the elastic law: its plant K_tilde / (s^2 + Kv s) has no zero to cancel")
         observer = self.observer(d["observer"])
         limits = self.limits(d.get("limits"))
         if limits.force_valid_max is not None and not limits.force_valid_max > force:

@@ -139,7 +139,7 @@ def step_context(model, state, cov, gain, u: str, ref=None) -> dict:
         "cov_statements": statements(prog.covariance, var, lit),
         "commits": [(state(i), name) for i, name in enumerate(prog.next_state)]
                    + [(ref(i), name) for i, name in enumerate(prog.ref_next)],
-        "ref_init": [(ref(i), how) for i, how in enumerate(prog.ref_init[:len(prog.ref_state)])],
+        "ref_init": [(ref(i), how) for i, how in enumerate(prog.ref_init)],
         "nrf": len(prog.ref_state),
         "cov_commits": [(cov(k), name) for k, name in enumerate(prog.cov_next)],
         "gain_commits": [(gain(i), name) for i, name in enumerate(prog.gains)],

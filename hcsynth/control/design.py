@@ -406,11 +406,12 @@ def _reference_filter(spec: Spec, lin: Linearization, undelayed: DiscretePlant) 
         return ()
     zeros = tissue_zeros(undelayed)
     if len(zeros) != 1 or not 0.0 < -zeros[0] <= 1.0:
-        zero = (f"{-lin.K_tilde / lin.lambda_tilde:.4g} rad/s" if lin.lambda_tilde > 0.0 else "none (lambda_tilde = 0)")
+        why = (f"the tissue zero -K_tilde/lambda_tilde is {-lin.K_tilde / lin.lambda_tilde:.4g} rad/s, beyond what "
+               f"Ts = {spec.sample_time:g} s resolves" if lin.lambda_tilde > 0.0 else
+               f"the {spec.contact.model} law's plant K_tilde / (s^2 + Kv s) has no zero")
         raise DesignError(spec.source, "design.reference_filter",
-                          f"plant_zero: the sampled plant at {spec.force:g} N has no zero in (0, 1) to cancel (the "
-                          f"tissue zero -K_tilde/lambda_tilde is {zero}; at Ts = {spec.sample_time:g} s); allowed: "
-                          f"none, or a tissue whose zero the sample rate resolves")
+                          f"plant_zero: the sampled plant at {spec.force:g} N has no zero in (0, 1) to cancel ({why}); "
+                          f"allowed: none")
     return (-zeros[0],)
 
 

@@ -59,26 +59,20 @@ def compensator_matrix(Phi_a, Gamma_a, C_a, L_aug, K) -> np.ndarray:
 
 def _tf(A, B, C, D, z: np.ndarray) -> np.ndarray:
     """C (zI - A)^-1 B + D at each complex z (SISO), batched."""
-    n = A.shape[0]
-    mats = z[:, None, None] * np.eye(n)[None] - A[None]
-    rhs = np.broadcast_to(B.astype(complex), (len(z), n, 1))
-    sol = np.linalg.solve(mats, rhs)
-    return (C @ sol)[:, 0, 0] + D
+    return _tf_rows(A[None], B[None], C[None], np.array([D], dtype=float), np.asarray(z)[None])[0]
 
 
-def _tf_rows(M, K, La, z: np.ndarray, chunk: int = 32) -> np.ndarray:
-    """D(z) = [L 1] M (zI - M)^-1 K + [L 1] K of R compensators (M (R, m, m), K (R, m, 1),
-    La (R, 1, m)), each at its own points z (R, W); rows in chunks to bound the memory."""
-    R, m = M.shape[0], M.shape[1]
+def _tf_rows(A, B, C, D, z: np.ndarray, chunk: int = 32) -> np.ndarray:
+    """C (zI - A)^-1 B + D of R systems (A (R, n, n), B (R, n, 1), C (R, 1, n), D (R,)), each
+    at its own points z (R, W); rows in chunks to bound the memory."""
+    R, n = A.shape[0], A.shape[1]
     out = np.empty(z.shape, dtype=complex)
-    eye = np.eye(m)
-    C, D = La @ M, (La @ K)[:, 0, 0]
+    eye = np.eye(n)
     for a in range(0, R, chunk):
         b = min(R, a + chunk)
-        mats = z[a:b, :, None, None] * eye - M[a:b, None]
-        rhs = np.broadcast_to(K[a:b, None].astype(complex), mats.shape[:-1] + (1,))
-        sol = np.linalg.solve(mats, rhs)
-        out[a:b] = (C[a:b, None] @ sol)[:, :, 0, 0] + D[a:b, None]
+        mats = z[a:b, :, None, None] * eye - A[a:b, None]
+        rhs = np.broadcast_to(B[a:b, None].astype(complex), mats.shape[:-1] + (1,))
+        out[a:b] = (C[a:b, None] @ np.linalg.solve(mats, rhs))[:, :, 0, 0] + D[a:b, None]
     return out
 
 
@@ -204,7 +198,8 @@ class Loops:
         zc = np.exp(1j * w * self.ts)
         z = np.broadcast_to(zc, (len(rows),) + zc.shape[-1:]) if shared else zc
         if self.batched:
-            D = _tf_rows(self.M[rows], self.K[rows], self.La[rows], z)
+            M, K, La = self.M[rows], self.K[rows], self.La[rows]
+            D = _tf_rows(M, K, La @ M, (La @ K)[:, 0, 0], z)
         else:
             D = _tf(self.M, self.K, self.La @ self.M, float((self.La @ self.K)[0, 0]), zc.ravel()).reshape(zc.shape)
         G = _horner(num[rows], z) / _horner(den[rows], z)

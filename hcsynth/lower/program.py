@@ -61,7 +61,7 @@ class Schedule:
     @property
     def variables(self) -> tuple[str, ...]:
         """The scheduling variables in use, the loop's first: one index search each."""
-        return tuple(dict.fromkeys(self.on))
+        return tuple(v for v in dict.fromkeys((self.variable, "r")) if v in self.on)
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ class Program:
     schedule: Schedule | None = None
     ref_state: tuple[str, ...] = ()  # the reference filter's state: its lag rq and the last reference rp
     ref_next: tuple[str, ...] = ()  # the variables holding it after the sample
-    ref_init: tuple[str, ...] = ("zero", "start")  # what init() sets each to: 0, or the first force y0
+    ref_init: tuple[str, ...] = ()  # what init() sets each to: "zero", or "start" (the first force y0)
 
     def operation_count(self) -> dict:
         """Multiplies, adds (and subtracts) and divides of one sample (eq. 35 included)."""
@@ -122,7 +122,7 @@ def packed(i: int, j: int) -> str:
     return f"P{min(i, j)}_{max(i, j)}"
 
 
-def _reference(d, out: list) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
+def _reference(d, out: list) -> tuple[str, dict]:
     """The reference the control law reads: r, or r through the reference filter
     (docs/method.md, "The reference filter"): rf(k) = r(k) - q(k), with the lag
     q(k) = zeta (q(k-1) + r(k) - r(k-1)) behind the reference, zeta = 1 - c the sampled
@@ -130,16 +130,16 @@ def _reference(d, out: list) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
     lag q and the last reference rp, not rf: on a held reference q decays with full relative
     precision and rf reaches r exactly, where rf + c (r - rf) stalls once c (r - rf) falls
     under half an ulp of rf (in float at 1 kHz, 0.4 mN short of 20 N for c = 2.6e-3).
-    Returns (its name, filter state, next)."""
+    Returns its name and the Program fields of the filter's state (ref_state, ref_next, ref_init)."""
     if not d.reference_filter:
-        return "r", (), ()
+        return "r", {}
     (c,) = d.reference_filter
     out.append(Assign("rdr", _lin([(1.0, "r"), (-1.0, "rp")])))  # first: exactly 0 on a held reference
     out.append(Assign("rqs", _lin([(1.0, "rq"), (1.0, "rdr")])))
     out.append(Assign("rqn", _lin([(1.0 - c, "rqs")])))
     out.append(Assign("rfn", _lin([(1.0, "r"), (-1.0, "rqn")])))
     out.append(Assign("rpn", (Term(1.0, "r"),)))
-    return "rfn", ("rq", "rp"), ("rqn", "rpn")
+    return "rfn", {"ref_state": ("rq", "rp"), "ref_next": ("rqn", "rpn"), "ref_init": ("zero", "start")}
 
 
 FILTER_TARGETS = ("rdr", "rqs", "rqn", "rfn", "rpn")  # the reference filter's assignments (outside the loop)
@@ -223,11 +223,11 @@ def program(d) -> Program:
             if folded or not copy(f"xn{i}", i, Mv[i], [(ga[i], "u"), (K[i, 0], "e0")]):
                 plus(f"xn{i}", f"xa{i}", [(Mv[i, j], f"xa{j}") for j in range(cols)] + [(ga[i], cmd),
                                                                                         (K[i, 0], "e0")])
-        ref, ref_state, ref_next = _reference(d, out)
+        ref, filt = _reference(d, out)
         out.append(Assign("v", _lin([(d.Lr, ref)] + [(-c_x[j], f"xa{j}") for j in range(cols)]
                                     + ([(-1.0, f"xa{n}")] if folded else []) + [(-c_e, "e0"), (-c_u, cmd)])))
-        return Program(assigns=_prune(out, set(next_state) | set(ref_next) | {"v"}), state=tuple(state),
-                       next_state=tuple(next_state), command="v", ref_state=ref_state, ref_next=ref_next)
+        return Program(assigns=_prune(out, set(next_state) | set(filt.get("ref_next", ())) | {"v"}),
+                       state=tuple(state), next_state=tuple(next_state), command="v", **filt)
 
     # Time-varying gain: 1. predict, x + ((Phi - I) x + Gamma (p + u)), the active state kept
     if folded:
@@ -245,13 +245,13 @@ def program(d) -> Program:
         out.append(Assign(f"xn{i}", _lin([(1.0, pred[i]), (1.0, f"K{i}", "e")])))
     # 3. control: Lr r - [L 1] xa
     L = d.L_aug[0]
-    ref, ref_state, ref_next = _reference(d, out)
+    ref, filt = _reference(d, out)
     out.append(Assign("v", _lin([(d.Lr, ref)] + [(-L[i], f"xn{i}") for i in range(m)])))
     pairs = [(i, j) for i in range(m) for j in range(i, m)]
     cov_next = tuple(f"Pn{i}_{j}" for i, j in pairs)
     gains = tuple(f"K{i}" for i in range(m))
-    return Program(assigns=_prune(out, set(next_state) | set(ref_next) | {"v"}), state=tuple(state),
-                   next_state=tuple(next_state), command="v", ref_state=ref_state, ref_next=ref_next,
+    return Program(assigns=_prune(out, set(next_state) | set(filt.get("ref_next", ())) | {"v"}), state=tuple(state),
+                   next_state=tuple(next_state), command="v", **filt,
                    covariance=_prune(cov, set(cov_next) | set(gains)),
                    cov_state=tuple(packed(i, j) for i, j in pairs), cov_next=cov_next, gains=gains)
 
@@ -298,17 +298,10 @@ def scheduled_program(d) -> Program:
     grid = tuple(g.spec.force for g in d.schedule)
     inv = tuple(1.0 / (grid[i + 1] - grid[i]) for i in range(len(grid) - 1)) + (0.0,)
     deltas = tuple(tuple(t[i + 1] - t[i] for i in range(len(t) - 1)) + (0.0,) for t in tables)
-    order = sorted(range(len(names)), key=lambda k: on[k] != loop_var)  # the loop's variable first
-    if order != list(range(len(names))):
-        rename = {names[k]: f"sc{i}" for i, k in enumerate(order)}
-        assigns = [Assign(a.target, tuple(Term(t.coef, rename.get(t.a, t.a), t.b) for t in a.terms), a.recip)
-                   for a in assigns]
-        names, tables, deltas, on = ([f"sc{i}" for i in range(len(order))], [tables[k] for k in order],
-                                     [deltas[k] for k in order], [on[k] for k in order])
     sched = Schedule(variable=loop_var, grid=grid, inv=inv, names=tuple(names), tables=tuple(tables),
                      deltas=tuple(deltas), on=tuple(on))
     return Program(assigns=tuple(assigns), state=first.state, next_state=first.next_state, command=first.command,
-                   schedule=sched, ref_state=first.ref_state, ref_next=first.ref_next)
+                   schedule=sched, ref_state=first.ref_state, ref_next=first.ref_next, ref_init=first.ref_init)
 
 
 def one_step(d):

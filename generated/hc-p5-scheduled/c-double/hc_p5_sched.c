@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: cd597da0ee49b023d89f003e66b3de09973e635f3771f5414c3abf6d1714fc7f
+ * content sha256: 2e91a73a8d94ea5e24861aa866688ef581f5fefc568e3a7f63a192a58d4abb0b
  * end of banner
  */
 #include "hc_p5_sched.h"
@@ -61,14 +61,14 @@ hc_p5_sched_real hc_p5_sched_step(hc_p5_sched_state *s, hc_p5_sched_real y, hc_p
         { -0.0011848496963198275, -0.0010779315777871385, -0.0009645319644980006, -0.0008201443388064174 },
         { -0.047794482192403495, -0.10822560773924375, -0.19334689851967302, -0.3284841336434955 },
         { 1.1848793178090788, 1.077958526301152, 0.964556077998057, 0.8201648425857507 },
+        { 0.9832411197354058, 0.9920084282113304, 0.9954434029964176, 0.9974038650639776 },
         { 0.03679771072611197, 0.031003395085266894, 0.02723448033693426, 0.023923732132654404 },
         { -0.036230721966238985, -0.030629104275906913, -0.027034158373144324, -0.023946338438766306 },
         { -0.011339775197449251, -0.007485816187192591, -0.0040064392757947894, 0.0004521261222382539 },
         { 0.040709092199377156, 0.10241300212729303, 0.1887090189762191, 0.3251374709541107 },
         { -0.9592909078006229, -0.897586997872707, -0.8112909810237809, -0.6748625290458893 },
         { -1.2558819131198344, -1.1191624204458956, -0.9910539457596497, -0.8366507257280258 },
-        { -0.009925042864615026, -0.00992504286460387, -0.009925042864615291, -0.009925042864616892 },
-        { 0.9832411197354058, 0.9920084282113304, 0.9954434029964176, 0.9974038650639776 }
+        { -0.009925042864615026, -0.00992504286460387, -0.009925042864615291, -0.009925042864616892 }
     };
     static const hc_p5_sched_real sched_d[20][4] = {
         { 6.048459120920224e-06, 5.790509156623527e-06, 6.442290406129849e-06, 0.0 },
@@ -83,14 +83,14 @@ hc_p5_sched_real hc_p5_sched_step(hc_p5_sched_state *s, hc_p5_sched_real y, hc_p
         { 0.00010691811853268899, 0.00011339961328913793, 0.00014438762569158323, 0.0 },
         { -0.060431125546840256, -0.08512129078042927, -0.13513723512382247, 0.0 },
         { -0.10692079150792688, -0.11340244830309498, -0.14439123541230625, 0.0 },
+        { 0.008767308475924551, 0.0034349747850872525, 0.0019604620675599538, 0.0 },
         { -0.00579431564084508, -0.0037689147483326337, -0.0033107482042798557, 0.0 },
         { 0.0056016176903320725, 0.003594945902762589, 0.003087819934378018, 0.0 },
         { 0.0038539590102566607, 0.003479376911397801, 0.004458565398033043, 0.0 },
         { 0.06170390992791587, 0.08629601684892609, 0.1364284519778916, 0.0 },
         { 0.061703909927915856, 0.08629601684892607, 0.13642845197789166, 0.0 },
         { 0.1367194926739388, 0.12810847468624598, 0.15440322003162388, 0.0 },
-        { 1.1156006674006846e-14, -1.1421419365831298e-14, -1.601149768326593e-15, 0.0 },
-        { 0.008767308475924551, 0.0034349747850872525, 0.0019604620675599538, 0.0 }
+        { 1.1156006674006846e-14, -1.1421419365831298e-14, -1.601149768326593e-15, 0.0 }
     };
     const hc_p5_sched_real sigma = s->xa[0];
     unsigned si = 0u;
@@ -137,14 +137,14 @@ hc_p5_sched_real hc_p5_sched_step(hc_p5_sched_state *s, hc_p5_sched_real y, hc_p
     const hc_p5_sched_real sc9 = sched_t[9][si] + (sf * sched_d[9][si]);
     const hc_p5_sched_real sc10 = sched_t[10][si] + (sf * sched_d[10][si]);
     const hc_p5_sched_real sc11 = sched_t[11][si] + (sf * sched_d[11][si]);
-    const hc_p5_sched_real sc12 = sched_t[12][si] + (sf * sched_d[12][si]);
+    const hc_p5_sched_real sc12 = sched_t[12][si_r] + (sf_r * sched_d[12][si_r]);
     const hc_p5_sched_real sc13 = sched_t[13][si] + (sf * sched_d[13][si]);
     const hc_p5_sched_real sc14 = sched_t[14][si] + (sf * sched_d[14][si]);
     const hc_p5_sched_real sc15 = sched_t[15][si] + (sf * sched_d[15][si]);
     const hc_p5_sched_real sc16 = sched_t[16][si] + (sf * sched_d[16][si]);
     const hc_p5_sched_real sc17 = sched_t[17][si] + (sf * sched_d[17][si]);
     const hc_p5_sched_real sc18 = sched_t[18][si] + (sf * sched_d[18][si]);
-    const hc_p5_sched_real sc19 = sched_t[19][si_r] + (sf_r * sched_d[19][si_r]);
+    const hc_p5_sched_real sc19 = sched_t[19][si] + (sf * sched_d[19][si]);
 
     const hc_p5_sched_real e0 = y - s->xa[0];
     const hc_p5_sched_real dxn0 = (((sc0*s->xa[0]) + (sc1*s->xa[1])) + (sc2*s->xa[2])) + ((sc2*s->xa[3]) + (sc3*e0));
@@ -156,10 +156,10 @@ hc_p5_sched_real hc_p5_sched_step(hc_p5_sched_state *s, hc_p5_sched_real y, hc_p
     const hc_p5_sched_real xn3 = s->xa[3] + dxn3;
     const hc_p5_sched_real rdr = r - s->rf[1];
     const hc_p5_sched_real rqs = s->rf[0] + rdr;
-    const hc_p5_sched_real rqn = sc19*rqs;
+    const hc_p5_sched_real rqn = sc12*rqs;
     const hc_p5_sched_real rfn = r - rqn;
     const hc_p5_sched_real rpn = r;
-    const hc_p5_sched_real v = (((sc12*rfn) + (sc13*s->xa[0])) + ((sc14*s->xa[1]) + (sc15*s->xa[2]))) + (((sc16*s->xa[3]) + (sc17*e0)) + (sc18*s->u));
+    const hc_p5_sched_real v = (((sc13*rfn) + (sc14*s->xa[0])) + ((sc15*s->xa[1]) + (sc16*s->xa[2]))) + (((sc17*s->xa[3]) + (sc18*e0)) + (sc19*s->u));
     hc_p5_sched_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const hc_p5_sched_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (rqn - rqn) + (rpn - rpn);

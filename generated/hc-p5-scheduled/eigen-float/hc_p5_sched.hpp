@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     float
- * content sha256: 6fdb34dd1d2a2194e6b6bde5f41e74c325c50619ce3e3426c6f394ca8ccb07f0
+ * content sha256: 2d989eb19d2b0d2182cfe5bae406d87eb64545e30146cc7767cdedf4741e43ae
  * end of banner
  */
 #ifndef HC_P5_SCHED_HPP
@@ -99,14 +99,14 @@ public:
             { -0.0011848497f, -0.0010779316f, -0.00096453197f, -0.0008201443f },
             { -0.047794484f, -0.10822561f, -0.1933469f, -0.32848415f },
             { 1.1848793f, 1.0779586f, 0.9645561f, 0.82016486f },
+            { 0.98324114f, 0.99200845f, 0.9954434f, 0.99740386f },
             { 0.03679771f, 0.031003395f, 0.02723448f, 0.023923732f },
             { -0.03623072f, -0.030629104f, -0.027034158f, -0.02394634f },
             { -0.011339775f, -0.0074858163f, -0.0040064394f, 0.0004521261f },
             { 0.040709093f, 0.102413f, 0.18870902f, 0.32513747f },
             { -0.9592909f, -0.897587f, -0.811291f, -0.6748625f },
             { -1.2558819f, -1.1191624f, -0.99105394f, -0.8366507f },
-            { -0.009925043f, -0.009925043f, -0.009925043f, -0.009925043f },
-            { 0.98324114f, 0.99200845f, 0.9954434f, 0.99740386f }
+            { -0.009925043f, -0.009925043f, -0.009925043f, -0.009925043f }
         };
         static const Real sched_d[20][4] = {
             { 6.048459e-06f, 5.790509e-06f, 6.44229e-06f, 0.0f },
@@ -121,14 +121,14 @@ public:
             { 0.000106918116f, 0.00011339961f, 0.00014438762f, 0.0f },
             { -0.060431127f, -0.08512129f, -0.13513723f, 0.0f },
             { -0.10692079f, -0.11340245f, -0.14439124f, 0.0f },
+            { 0.008767309f, 0.0034349747f, 0.001960462f, 0.0f },
             { -0.0057943156f, -0.0037689148f, -0.0033107481f, 0.0f },
             { 0.0056016175f, 0.0035949459f, 0.00308782f, 0.0f },
             { 0.003853959f, 0.003479377f, 0.0044585653f, 0.0f },
             { 0.06170391f, 0.086296014f, 0.13642845f, 0.0f },
             { 0.06170391f, 0.086296014f, 0.13642845f, 0.0f },
             { 0.1367195f, 0.12810847f, 0.15440322f, 0.0f },
-            { 1.1156007e-14f, -1.1421419e-14f, -1.6011498e-15f, 0.0f },
-            { 0.008767309f, 0.0034349747f, 0.001960462f, 0.0f }
+            { 1.1156007e-14f, -1.1421419e-14f, -1.6011498e-15f, 0.0f }
         };
         const Real sigma = xa_(0);
         unsigned si = 0u;
@@ -175,14 +175,14 @@ public:
         const Real sc9 = sched_t[9][si] + (sf * sched_d[9][si]);
         const Real sc10 = sched_t[10][si] + (sf * sched_d[10][si]);
         const Real sc11 = sched_t[11][si] + (sf * sched_d[11][si]);
-        const Real sc12 = sched_t[12][si] + (sf * sched_d[12][si]);
+        const Real sc12 = sched_t[12][si_r] + (sf_r * sched_d[12][si_r]);
         const Real sc13 = sched_t[13][si] + (sf * sched_d[13][si]);
         const Real sc14 = sched_t[14][si] + (sf * sched_d[14][si]);
         const Real sc15 = sched_t[15][si] + (sf * sched_d[15][si]);
         const Real sc16 = sched_t[16][si] + (sf * sched_d[16][si]);
         const Real sc17 = sched_t[17][si] + (sf * sched_d[17][si]);
         const Real sc18 = sched_t[18][si] + (sf * sched_d[18][si]);
-        const Real sc19 = sched_t[19][si_r] + (sf_r * sched_d[19][si_r]);
+        const Real sc19 = sched_t[19][si] + (sf * sched_d[19][si]);
 
         const Real e0 = y - xa_(0);
         const Real dxn0 = (((sc0*xa_(0)) + (sc1*xa_(1))) + (sc2*xa_(2))) + ((sc2*xa_(3)) + (sc3*e0));
@@ -194,10 +194,10 @@ public:
         const Real xn3 = xa_(3) + dxn3;
         const Real rdr = r - rf_(1);
         const Real rqs = rf_(0) + rdr;
-        const Real rqn = sc19*rqs;
+        const Real rqn = sc12*rqs;
         const Real rfn = r - rqn;
         const Real rpn = r;
-        const Real v = (((sc12*rfn) + (sc13*xa_(0))) + ((sc14*xa_(1)) + (sc15*xa_(2)))) + (((sc16*xa_(3)) + (sc17*e0)) + (sc18*u_));
+        const Real v = (((sc13*rfn) + (sc14*xa_(0))) + ((sc15*xa_(1)) + (sc16*xa_(2)))) + (((sc17*xa_(3)) + (sc18*e0)) + (sc19*u_));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (rqn - rqn) + (rpn - rpn);
