@@ -94,3 +94,55 @@ def zoh_batch(A: np.ndarray, B: np.ndarray, sample_time: float) -> tuple[np.ndar
         D[sel] = np.array(Ds).reshape(n, len(sel), n).transpose(1, 0, 2)
         G[sel] = np.array(Gs).reshape(n, len(sel), m).transpose(1, 0, 2)
     return np.eye(n) + D, G, D
+
+
+def exact(a) -> list:
+    """A float matrix (or vector) as nested lists of exact fractions."""
+    from fractions import Fraction
+
+    arr = np.asarray(a, dtype=float)
+    return [[Fraction(float(v)) for v in row] for row in np.atleast_2d(arr)]
+
+
+def exact_matmul(*mats) -> list:
+    """The exact product of matrices given as nested lists of fractions."""
+    out = mats[0]
+    for b in mats[1:]:
+        cols = list(zip(*b))
+        out = [[sum((x * y for x, y in zip(row, col)), start=0) for col in cols] for row in out]
+    return out
+
+
+def _bareiss_det(M: list) -> int:
+    """The determinant of an integer matrix, exactly (Bareiss's fraction-free elimination)."""
+    M = [row[:] for row in M]
+    n = len(M)
+    sign, prev = 1, 1
+    for k in range(n - 1):
+        if M[k][k] == 0:
+            swap = next((i for i in range(k + 1, n) if M[i][k] != 0), None)
+            if swap is None:
+                return 0
+            M[k], M[swap] = M[swap], M[k]
+            sign = -sign
+        for i in range(k + 1, n):
+            for j in range(k + 1, n):
+                M[i][j] = (M[i][j] * M[k][k] - M[i][k] * M[k][j]) // prev
+        prev = M[k][k]
+    return sign * M[n - 1][n - 1]
+
+
+def exact_solve_component(A: list, b: list, i: int):
+    """x[i] of A x = b (fractions), exactly: Cramer's rule on the rows scaled to integers."""
+    from fractions import Fraction
+
+    rows = []
+    for row, rhs in zip(A, b):
+        den = math.lcm(*(v.denominator for v in row), rhs.denominator)
+        rows.append(([int(v * den) for v in row], int(rhs * den)))
+    M = [r for r, _ in rows]
+    det = _bareiss_det(M)
+    if det == 0:
+        raise ZeroDivisionError("singular matrix")
+    Mi = [r[:i] + [rhs] + r[i + 1:] for r, rhs in rows]
+    return Fraction(_bareiss_det(Mi), det)

@@ -64,7 +64,7 @@ def test_simulate_shows_the_safety_summary_and_fails_on_request(tmp_path):
                   simulation={"delay_samples": 5})
     p = tmp_path / "bad.yaml"
     p.write_text(yaml.safe_dump(d))
-    code, out, err = run_cli("simulate", p, "--json")
+    code, out, err = run_cli("simulate", p, "--json", "--fail-on", "none")
     assert code == 0, err
     safe = json.loads(out)["safety"]
     assert safe["faults_seen"] == ["FORCE_LIMIT", "SATURATED"] and safe["saturated_s"] > 1.0

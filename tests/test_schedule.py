@@ -92,13 +92,13 @@ def test_the_issue_goals_measured_with_the_tools(d):
     assert 8.0 < loop_margins(single.loop(plant=p20, delay=1)).phase_margin_deg < 10.0  # "9 deg" (docs)
     plain = design(load_spec(EXAMPLES / "hc-p5-20n-delay1.yaml"))  # made without the delay: unstable above 18.6 N
 
-    def pm(force):
+    def margins_at(force):
         pl = discretize(continuous_plant(linearize(plain.spec.contact, force), 0.05), 1e-3)
-        return loop_margins(plain.loop(plant=pl, delay=1)).phase_margin_deg
+        return loop_margins(plain.loop(plant=pl, delay=1))
 
-    assert pm(18.55) > 0 > pm(18.65)
+    assert margins_at(18.55).stable and margins_at(18.55).phase_margin_deg > 0 and not margins_at(18.65).stable
     # one more sample of delay at 20 N: the unscheduled design unstable (PM -29 deg), the scheduled one 41 deg
-    assert -30 < loop_margins(single.loop(plant=p20, delay=2)).phase_margin_deg < -28
+    assert not loop_margins(single.loop(plant=p20, delay=2)).stable
     assert 40 < loop_margins(frozen_loop(d, 20.0, 2)).phase_margin_deg < 42
     # the p = 5 design at 20 N, without the reference filter, overshoots this step by 11 % on its own
     unfiltered = load_spec(EXAMPLES / "hc-p5-scheduled-unfiltered.yaml")

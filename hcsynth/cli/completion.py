@@ -14,9 +14,10 @@ def _commands(parser: argparse.ArgumentParser) -> dict:
         for act in p._actions:
             if act.option_strings:
                 opts += [o for o in act.option_strings if o.startswith("--")] or act.option_strings
-                if act.choices:
+                words = act.choices or getattr(act, "completion_words", None)  # a comma list's words
+                if words:
                     for o in act.option_strings:
-                        choices[o] = list(act.choices)
+                        choices[o] = list(words)
             elif act.choices:
                 pos += list(act.choices)
         out[name] = (sorted(set(opts)), choices, pos)

@@ -72,12 +72,14 @@ def cmd_simulate(a) -> int:
     d = _load(a.spec)
     for w in report.warnings_for(d):
         print(w, file=sys.stderr)
-    from ..sim.metrics import SAFETY_FLAGS, safety
+    from ..sim.metrics import FAIL_ON_DEFAULT, SAFETY_FLAGS, safety
 
-    fail_on = [f.strip() for f in (a.fail_on or "").split(",") if f.strip()]
+    text = ",".join(FAIL_ON_DEFAULT) if a.fail_on is None else a.fail_on
+    fail_on = [] if text.strip() == "none" else [f.strip() for f in text.split(",") if f.strip()]
     bad = [f for f in fail_on if f not in SAFETY_FLAGS]
     if bad:
-        raise SpecError("<arguments>", "--fail-on", repr(",".join(bad)), "a comma list of " + ", ".join(SAFETY_FLAGS))
+        raise SpecError("<arguments>", "--fail-on", repr(",".join(bad)),
+                        "none, or a comma list of " + ", ".join(SAFETY_FLAGS))
     tr = simulate(d)
     m = metrics(tr, d.spec.simulation.reference)
     safe = safety(tr, d)
@@ -249,7 +251,7 @@ def cmd_robustness(a) -> int:
         raise SpecError("<arguments>", "--seed", repr(a.seed), "an integer from 0 to 2^63 - 1")
     spec = load_spec(a.spec)
     res = robustness(spec, samples=a.samples, seed=a.seed, workers=a.workers or 0, scheduler=a.scheduler,
-                     engine=a.engine, progress=Progress(a.quiet))
+                     engine=a.engine, progress=Progress(a.quiet), worst_by=a.worst_by)
     summary = res.summary
     if a.csv:
         from ..files import write_text
@@ -258,7 +260,7 @@ def cmd_robustness(a) -> int:
     if a.emit_worst:
         from ..files import write_text
 
-        write_text(a.emit_worst, f"# the worst sample ({summary['worst']['index']}, largest MFE) of "
+        write_text(a.emit_worst, f"# the worst sample ({summary['worst']['index']}, by {summary['worst']['by']}) of "
                    f"hcsynth robustness {os.path.basename(a.spec)}\n"
                    + _yaml_dump(rep.worst_spec(spec, summary)))
     if a.plot:
@@ -416,8 +418,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--csv", metavar="FILE", help="write the trajectory (columns t,r,F,u,y,p,faults)")
     s.add_argument("--plot", metavar="FILE.png|pdf|svg", help="force, command and active state against time")
     s.add_argument("--quiet", action="store_true", help="no progress on stderr (simulate has none)")
-    s.add_argument("--fail-on", metavar="FLAGS", help="exit 1 when any of these happens: a comma list of "
-                                                      "contact_loss, force_limit, saturated, unstable")
+    fail = s.add_argument("--fail-on", metavar="FLAGS", help="exit 1 when any of these happens: none, or a comma list of "
+                                                      "contact_loss, force_limit, saturated, unstable, static_error "
+                                                      "(default: unstable,static_error)")
+    from ..sim.metrics import FAIL_ON_DEFAULT, SAFETY_FLAGS  # the flag names, defined once
+
+    fail.completion_words = ("none", ",".join(FAIL_ON_DEFAULT)) + SAFETY_FLAGS
     s.set_defaults(func=cmd_simulate)
 
     g = sub.add_parser("generate", help="write the controller's C (or C++/Eigen) sources",
@@ -519,6 +525,12 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--csv", metavar="FILE", help="write one row per sample (parameters, metrics, flags)")
     rb.add_argument("--plot", metavar="FILE.png|pdf|svg", help="histograms and each metric against each uncertain parameter")
     rb.add_argument("--emit-worst", metavar="FILE.yaml", help="write the worst sample as a plain spec")
+    from ..robust.run import WORST_BY
+
+    rb.add_argument("--worst-by", choices=WORST_BY, default="failure",
+                    help="how the worst sample is chosen: failure (default: linearly unstable by spectral radius, "
+                         "then diverged, then the smallest PM, then the largest MFE), or the largest spectral "
+                         "radius / MFE / overshoot / peak, or the smallest margin")
     rb.add_argument("--require", action="append", metavar="EXPR",
                     help="a requirement, e.g. 'p_unstable<=0' or 'overshoot_n.p95<0.2' (repeatable): exit 1 "
                          "when one fails")

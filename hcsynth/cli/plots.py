@@ -99,7 +99,7 @@ def design_plot(path: str, d) -> None:
     ax_m.grid(alpha=0.3, which="both")
     if mg.gain_crossover_rad_s:  # the branch where the classical crossover reads -180 + PM
         k = int(np.argmin(np.abs(w - mg.gain_crossover_rad_s)))
-        shift = 360.0 * round((phase[k] + 180.0 - mg.phase_margin_deg) / 360.0)
+        shift = 360.0 * round((phase[k] + 180.0) / 360.0)  # the branch where that crossover is within 180 of -180
         phase = phase - shift
     ax_p.semilogx(w, phase, "C0")
     if d.scheduled:  # the grid's loops, each with the true delay, faint behind the nominal one
@@ -129,7 +129,7 @@ def design_plot(path: str, d) -> None:
     if mg.gain_crossover_rad_s:
         wgc = mg.gain_crossover_rad_s
         k = int(np.argmin(np.abs(w - wgc)))
-        ax_p.annotate("", xy=(wgc, phase[k]), xytext=(wgc, phase[k] - mg.phase_margin_deg),
+        ax_p.annotate("", xy=(wgc, phase[k]), xytext=(wgc, -180.0),
                       arrowprops=dict(arrowstyle="<->", color="C3"))
         ax_p.plot([], [], color="C3", ls=":", label=f"gain crossovers; PM = {mg.phase_margin_deg:.1f} deg at "
                                                     f"{wgc:.3g} rad/s")
@@ -141,7 +141,7 @@ def design_plot(path: str, d) -> None:
         ax_m.annotate("", xy=(wpc, 0), xytext=(wpc, -mg.gain_margin_db),
                       arrowprops=dict(arrowstyle="<->", color="C2"))
         ax_m.plot([], [], color="C2", label=f"GM = {mg.gain_margin_db:.1f} dB at {wpc:.3g} rad/s")
-    if mg.gain_margin_low_db is not None:
+    if mg.gain_margin_low_db is not None and mg.gain_margin_low_rad_s is not None:
         wl = mg.gain_margin_low_rad_s
         ax_m.annotate("", xy=(wl, 0), xytext=(wl, mg.gain_margin_low_db),
                       arrowprops=dict(arrowstyle="<->", color="C4"))

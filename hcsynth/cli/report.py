@@ -69,33 +69,64 @@ def _mismatch(d) -> list[int]:
 
 
 def margins_json(mg) -> dict:
-    """Every margin (docs/api.md); infinite or absent values are null."""
-    return {"gain_margin_db": _num(mg.gain_margin_db), "phase_margin_deg": _num(mg.phase_margin_deg),
+    """Every margin (docs/api.md); infinite or absent values are null. An unstable loop has
+    ``stable`` false, its ``spectral_radius`` and null margins."""
+    return {"stable": bool(mg.stable), "spectral_radius": float(mg.spectral_radius),
+            "gain_margin_db": _num(mg.gain_margin_db), "phase_margin_deg": _num(mg.phase_margin_deg),
             "gain_crossover_rad_s": _num(mg.gain_crossover_rad_s),
             "phase_crossover_rad_s": _num(mg.phase_crossover_rad_s),
             "gain_margin_low_db": _num(mg.gain_margin_low_db), "gain_margin_low_rad_s": _num(mg.gain_margin_low_rad_s),
-            "gain_interval": [_num(mg.gain_interval[0]), _num(mg.gain_interval[1])],
+            "gain_interval": [_num(mg.gain_interval[0]), _num(mg.gain_interval[1])] if mg.stable else None,
+            "stable_gain_intervals": [[_num(a), _num(b)] for a, b in mg.gain_intervals],
             "delay_margin_s": _num(mg.delay_margin_s), "delay_margin_samples": _num(mg.delay_margin_samples),
             "delay_margin_rad_s": _num(mg.delay_margin_rad_s),
+            "delay_margin_int_samples": (None if not mg.stable else
+                                         "inf" if mg.delay_margin_int == math.inf else int(mg.delay_margin_int)),
+            "delay_margin_int_is_lower_bound": bool(mg.delay_margin_int_bounded),
             "modulus_margin": _num(mg.modulus_margin), "modulus_margin_rad_s": _num(mg.modulus_margin_rad_s),
             "gain_crossovers_rad_s": [_num(x) for x in mg.gain_crossovers_rad_s],
             "phase_crossovers_rad_s": [_num(x) for x in mg.phase_crossovers_rad_s]}
 
 
+def _intervals(mg) -> str:
+    return ", ".join(f"[{a:.4g}, {b:.4g}]" for a, b in mg.gain_intervals) or "none found"
+
+
+def _delay_int(mg) -> str:
+    if mg.delay_margin_int == math.inf:
+        return "any number of"
+    return f"{'at least ' if mg.delay_margin_int_bounded else ''}{int(mg.delay_margin_int)}"
+
+
 def margins_text(mg) -> list[str]:
-    """The margins as the design summary prints them (two lines)."""
+    """The margins as the design summary prints them (three lines; one for an unstable loop)."""
+    if not mg.stable:
+        return [f"  margins         UNSTABLE: a closed-loop pole at |z| = {mg.spectral_radius:.6g} (spectral radius); "
+                f"no margin. Stable loop gains: x {_intervals(mg)}"]
     wgc = "-" if mg.gain_crossover_rad_s is None else f"{mg.gain_crossover_rad_s:.4g} rad/s"
     wpc = "-" if mg.phase_crossover_rad_s is None else f"{mg.phase_crossover_rad_s:.4g} rad/s"
     low = ("none" if mg.gain_margin_low_db is None else
-           f"{mg.gain_margin_low_db:.2f} dB (at {mg.gain_margin_low_rad_s:.4g} rad/s)")
+           f"{mg.gain_margin_low_db:.2f} dB" + ("" if mg.gain_margin_low_rad_s is None else
+                                                f" (at {mg.gain_margin_low_rad_s:.4g} rad/s)"))
     k_low, k_high = mg.gain_interval
     delay = ("inf" if not math.isfinite(mg.delay_margin_s) else
              f"{mg.delay_margin_s * 1e3:.4g} ms = {mg.delay_margin_samples:.2f} samples")
-    return [f"  margins         GM = {_margin(mg.gain_margin_db, 'dB')} (at {wpc}), "
-            f"PM = {_margin(mg.phase_margin_deg, 'deg')} (at {wgc})",
-            f"                  lower GM = {low}; stable for loop gain x [{k_low:.4g}, {k_high:.4g}]",
-            f"                  delay margin {delay}; modulus margin {mg.modulus_margin:.3f} "
-            f"(at {mg.modulus_margin_rad_s:.4g} rad/s)"]
+    lines = [f"  margins         GM = {_margin(mg.gain_margin_db, 'dB')} (at {wpc}), "
+             f"PM = {_margin(mg.phase_margin_deg, 'deg')} (at {wgc}); spectral radius {mg.spectral_radius:.6g}",
+             f"                  lower GM = {low}; stable for loop gain x [{k_low:.4g}, {k_high:.4g}]"]
+    if len(mg.gain_intervals) > 1:
+        lines.append(f"                  stable loop gains form {len(mg.gain_intervals)} intervals: x {_intervals(mg)}")
+    lines.append(f"                  delay margin {delay} ({_delay_int(mg)} whole extra samples stay stable); "
+                 f"modulus margin {mg.modulus_margin:.3f} (at {mg.modulus_margin_rad_s:.4g} rad/s)")
+    return lines
+
+
+def margins_brief(mg) -> str:
+    """One line: GM, PM and the delay margins, or UNSTABLE with the spectral radius."""
+    if not mg.stable:
+        return f"UNSTABLE (spectral radius {mg.spectral_radius:.6g})"
+    return (f"GM = {_margin(mg.gain_margin_db, 'dB')}, PM = {_margin(mg.phase_margin_deg, 'deg')}, delay margin "
+            f"{mg.delay_margin_samples:.2f} samples ({_delay_int(mg)} whole extra samples stay stable)")
 
 
 def _vec(a, fmt: str = "{:.6g}") -> str:
@@ -138,9 +169,7 @@ def design_text(d) -> str:
         lines.extend(margins_text(d.margins_with_delay(d.true_delay)))
     for k in _mismatch(d):
         mg_k = d.margins_with_delay(k)
-        lines.append(f"  true delay {k} (designed for {d.delay}): GM = {_margin(mg_k.gain_margin_db, 'dB')}, "
-                     f"PM = {_margin(mg_k.phase_margin_deg, 'deg')}, delay margin "
-                     f"{mg_k.delay_margin_samples:.2f} samples")
+        lines.append(f"  true delay {k} (designed for {d.delay}): {margins_brief(mg_k)}")
     rf = reference_filter_json(d)
     if rf is not None:
         lines.append(f"  reference filter rf = rf + c (r - rf), c = {rf['gain']:.6g}: pole s = {rf['pole_rad_s']:.6g} "
@@ -165,10 +194,15 @@ def schedule_text(d) -> list[str]:
                      f"{lin['lambda_tilde_n_s_per_m']:>10.4g}  {_vec(g['L'], '{:.4g}'):<34} {g['Lr']:>9.4g} "
                      f"{_fm(m['gain_margin_db'])} {_fm(m['phase_margin_deg'])} {_fm(m['delay_margin_samples'])}")
     fz = sj["frozen"]
-    lines.append(f"  frozen points   {len(fz['points'])} forces from {fz['points'][0]['force_n']:g} to "
-                 f"{fz['points'][-1]['force_n']:g} N: worst PM {fz['worst_phase_margin']['phase_margin_deg']:.2f} deg "
-                 f"at {fz['worst_phase_margin']['force_n']:.4g} N, worst GM "
-                 f"{fz['worst_gain_margin']['gain_margin_db']:.2f} dB at {fz['worst_gain_margin']['force_n']:.4g} N")
+    unstable = [p["force_n"] for p in fz["points"] if not p["stable"]]
+    if unstable:
+        lines.append(f"  frozen points   UNSTABLE at {len(unstable)} of {len(fz['points'])} forces ("
+                     f"{', '.join(f'{f:.4g}' for f in unstable)} N)")
+    else:
+        lines.append(f"  frozen points   {len(fz['points'])} forces from {fz['points'][0]['force_n']:g} to "
+                     f"{fz['points'][-1]['force_n']:g} N: worst PM {fz['worst_phase_margin']['phase_margin_deg']:.2f} "
+                     f"deg at {fz['worst_phase_margin']['force_n']:.4g} N, worst GM "
+                     f"{fz['worst_gain_margin']['gain_margin_db']:.2f} dB at {fz['worst_gain_margin']['force_n']:.4g} N")
     if d.reference_filter:
         poles = ", ".join(f"{g['reference_filter']['pole_rad_s']:.4g}" for g in sj["points"])
         lines.append(f"  reference filter on r (outside the loop): pole s = {poles} rad/s at the grid's forces")
@@ -176,7 +210,7 @@ def schedule_text(d) -> list[str]:
 
 
 def _fm(v) -> str:
-    return f"{'inf':>8}" if v is None else f"{v:>8.2f}"
+    return f"{'-':>8}" if v is None else f"{v:>8.2f}"
 
 
 def schedule_json(d) -> dict:
@@ -197,11 +231,14 @@ def schedule_json(d) -> dict:
                      "kalman_gain": [float(v) for v in np.ravel(g.kalman_gain)],
                      "margins": margins_json(g.margins_with_delay(delay)),
                      "reference_filter": reference_filter_json(g)})
-    frozen = [{"force_n": p.force_n, "on_grid": p.on_grid, "gain_margin_db": _num(p.margins.gain_margin_db),
+    from ..control.margins import rank
+
+    frozen = [{"force_n": p.force_n, "on_grid": p.on_grid, "stable": bool(p.margins.stable),
+               "spectral_radius": float(p.margins.spectral_radius), "gain_margin_db": _num(p.margins.gain_margin_db),
                "phase_margin_deg": _num(p.margins.phase_margin_deg),
                "delay_margin_samples": _num(p.margins.delay_margin_samples)} for p in pts]
-    worst_pm = min(pts, key=lambda p: p.margins.phase_margin_deg)
-    worst_gm = min(pts, key=lambda p: p.margins.gain_margin_db)
+    worst_pm = min(pts, key=lambda p: rank(p.margins, "phase_margin_deg"))
+    worst_gm = min(pts, key=lambda p: rank(p.margins, "gain_margin_db"))
     out = {"schedule_on": d.spec.schedule_on, "points": grid,
            "frozen": {"delay_samples": delay, "points": frozen,
                       "worst_phase_margin": {"force_n": worst_pm.force_n,
@@ -228,14 +265,19 @@ def simulate_text(d, m: dict, tissue) -> str:
 
 
 def safety_text(safe: dict) -> str:
+    from ..sim.metrics import SAFETY_FLAGS
+
     seen = ", ".join(safe["faults_seen"]) or "none"
     limit = "no limits.force_max" if safe["force_max_n"] is None else f"limit {safe['force_max_n']:g} N"
-    flags = [k for k in ("contact_loss", "force_limit", "saturated", "unstable") if safe[k]]
+    flags = [k for k in SAFETY_FLAGS if safe[k]]
+    final = ("not finite" if safe["final_error_n"] is None else f"{safe['final_error_n']:+.3g} N")
     return "\n".join([
         f"  safety               fault bits seen: {seen}",
         f"                       saturated {safe['saturated_s']:.3f} s, out of contact {safe['out_of_contact_s']:.3f} s, "
         f"peak {safe['peak_n']:.4f} N ({limit})",
-        f"                       {'FLAGGED: ' + ', '.join(flags) if flags else 'no contact loss, force limit, saturation or instability'}",
+        f"                       final error {final} (mean over the last tenth of the run; tolerance "
+        f"{safe['final_error_tolerance_n']:.3g} N)",
+        f"                       {'FLAGGED: ' + ', '.join(flags) if flags else 'no contact loss, force limit, saturation, instability or static error'}",
     ])
 
 
@@ -244,6 +286,8 @@ def warnings_for(d, generating: bool = False) -> list[str]:
     s = d.spec
     out = []
     mg = d.margins
+    if not mg.stable:  # a design is refused first (control/design.check); kept for a loop read back
+        out.append(f"the nominal loop is unstable (spectral radius {mg.spectral_radius:.6g})")
     if mg.gain_margin_db < 10:
         out.append(f"gain margin {mg.gain_margin_db:.2f} dB is under 10 dB")
     if mg.phase_margin_deg < 30:
@@ -259,9 +303,9 @@ def warnings_for(d, generating: bool = False) -> list[str]:
                    f"({mg.delay_margin_s * 1e3:.3g} ms of loop delay destabilizes it)")
     if d.true_delay != d.delay:
         true = d.margins_with_delay(d.true_delay)
-        if not (true.phase_margin_deg > 0 and true.gain_margin_db > 0):
+        if not true.stable:  # the eigenvalues decide, not the sign of a wrapped phase
             out.append(f"with the simulation's true delay of {d.true_delay} samples the loop is unstable "
-                       f"(PM {true.phase_margin_deg:.1f} deg, GM {true.gain_margin_db:.1f} dB)")
+                       f"(a closed-loop pole at |z| = {true.spectral_radius:.6g})")
         elif true.phase_margin_deg < 30 or true.gain_margin_db < 10:
             out.append(f"with the simulation's true delay of {d.true_delay} samples (designed for {d.delay}): "
                        f"PM {true.phase_margin_deg:.2f} deg, GM {true.gain_margin_db:.2f} dB "

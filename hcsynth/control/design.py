@@ -59,11 +59,16 @@ def ackermann(Phi, Gamma, poles_z) -> np.ndarray:
     return np.array(ca.mtimes(v.T, alpha)).reshape(1, n)
 
 
-def reference_gain(Phi, Gamma, C, L) -> float:
-    """Lr = 1 / (C (I - Phi + Gamma L)^-1 Gamma): unit nominal static gain (docs/method.md)."""
-    Phi, Gamma, C, L = (ca.DM(np.asarray(m, dtype=float)) for m in (Phi, Gamma, C, L))
-    n = Phi.shape[0]
-    dc = ca.mtimes(C, ca.solve(ca.DM.eye(n) - Phi + ca.mtimes(Gamma, L), Gamma))
+def reference_gain(Phi_minus_I, Gamma, C, L) -> float:
+    """Lr = 1 / (C (I - Phi + Gamma L)^-1 Gamma): unit nominal static gain (docs/method.md).
+
+    Formed in delta form, I - Phi = -(Phi - I) from the accurate ``Phi_minus_I``, and solved
+    by LU with partial pivoting (CasADi's ``lapacklu``): the matrix is badly scaled (states in
+    N, N/s, ... and a delay buffer; condition numbers of 1e11 occur), and CasADi's default
+    solve returned 0.0786 for an exact 52.94 on such a design. The design is checked
+    afterwards against an independent static gain of the whole loop (:func:`static_gain`)."""
+    D, Gamma, C, L = (ca.DM(np.asarray(m, dtype=float)) for m in (Phi_minus_I, Gamma, C, L))
+    dc = ca.mtimes(C, ca.solve(-D + ca.mtimes(Gamma, L), Gamma, "lapacklu"))
     return 1.0 / float(dc)
 
 
@@ -232,8 +237,9 @@ class Design:
         design plant) with ``gain`` on its input and ``delay`` samples of loop delay."""
         dp = plant or self.discrete
         M = margins_mod.compensator_matrix(self.Phi_a, self.Gamma_a, self.C_a, self.L_aug, self.kalman_gain)
+        Md = margins_mod.compensator_delta(self.Phi_a_minus_I, self.Gamma_a, self.C_a, self.L_aug, self.kalman_gain)
         return margins_mod.Loop(M=M, K=self.kalman_gain, La=self.L_aug, Phi=dp.Phi, Gamma=dp.Gamma, C=dp.C,
-                                ts=self.sample_time, gain=gain, delay=delay)
+                                ts=self.sample_time, gain=gain, delay=delay, Phi_minus_I=dp.Phi_minus_I, M_minus_I=Md)
 
     @functools.cached_property
     def margins(self) -> margins_mod.Margins:
@@ -362,7 +368,7 @@ def design(spec: Spec) -> Design:
         tuple(cmath.exp(p * ts) for p in spec.delay_poles) if spec.delay_poles else (0j,) * delay)
     L = ackermann(dp.Phi, dp.Gamma, poles_z)
     try:
-        Lr = reference_gain(dp.Phi, dp.Gamma, dp.C, L)
+        Lr = reference_gain(dp.Phi_minus_I, dp.Gamma, dp.C, L)
     except ZeroDivisionError:
         Lr = math.inf
     if not math.isfinite(Lr):
@@ -434,6 +440,71 @@ def _grid(spec: Spec) -> tuple:
 
 
 PLACEMENT_TOLERANCE = 1e-6  # relative, on the characteristic polynomial of Phi - Gamma L
+STATIC_GAIN_TOLERANCE = 1e-9  # relative: the nominal loop's static gain from r to y is 1
+
+
+EXACT_STATIC_GAIN_SIZE = 48  # loop states up to which the static gain is computed exactly (time grows as n^3)
+
+
+def _static_gain_float(d: "Design") -> float:
+    """:func:`static_gain` in double (large delay buffers): equilibrated LU, delta form."""
+    dp, K, La, Ca, Ga = d.discrete, d.kalman_gain, d.L_aug, d.C_a, d.Gamma_a
+    N, m = dp.Phi.shape[0], d.Phi_a.shape[0]
+    IKC = np.eye(m) - K @ Ca
+    M = IKC @ (d.Phi_a - Ga @ La)
+    A = np.block([[dp.Phi_minus_I - dp.Gamma @ La @ K @ dp.C, -dp.Gamma @ La @ M],
+                  [K @ dp.C, IKC @ (d.Phi_a_minus_I - Ga @ La) - K @ Ca]])
+    B = np.concatenate([(dp.Gamma * (1.0 - float((La @ IKC @ Ga)[0, 0])))[:, 0], (IKC @ Ga)[:, 0]]) * d.Lr
+    with np.errstate(all="ignore"):
+        row = 1.0 / np.maximum(np.max(np.abs(A), axis=1), np.finfo(float).tiny)
+        try:
+            s = np.linalg.solve(A * row[:, None], -row * B)
+        except np.linalg.LinAlgError:
+            raise ZeroDivisionError("singular matrix") from None
+    return float(s[0])
+
+
+def static_gain(d: "Design") -> float:
+    """The static gain from r to y of the whole nominal loop: the design plant (its delay
+    buffer included) closed by the active observer and the feedback u = Lr r - [L 1] xa,
+    computed independently of Lr's formula and exactly (rational arithmetic on the double
+    matrices the controller is printed from: the loop of a slow design is too ill-conditioned
+    for a floating-point solve to tell 1e-9).
+
+    With w(k) = xa(k-1), the loop's state is s = [x; w]:
+
+        w(k+1) = M w + K C x + (I - K C_a) Gamma_a Lr r
+        x(k+1) = (Phi - Gamma [L 1] K C) x - Gamma [L 1] M w + Gamma (1 - [L 1] (I - K C_a) Gamma_a) Lr r
+
+    and the static gain is y = x[0] of (I - A_s) s = B_s, with A_s - I in delta form (Phi - I,
+    Phi_a - I; M - I = (I - K C_a)(Phi_a - I - Gamma_a [L 1]) - K C_a)."""
+    from fractions import Fraction
+
+    from ..numerics import exact, exact_matmul as mul, exact_solve_component
+
+    dp = d.discrete
+    N, m = dp.Phi.shape[0], d.Phi_a.shape[0]
+    if N + m > EXACT_STATIC_GAIN_SIZE:
+        return _static_gain_float(d)
+    K, La, Ca, Ga, G, C = (exact(a) for a in (d.kalman_gain, d.L_aug, d.C_a, d.Gamma_a, dp.Gamma, dp.C))
+    Da, D = exact(d.Phi_a_minus_I), exact(dp.Phi_minus_I)
+    KC_a = mul(K, Ca)
+    IKC = [[Fraction(i == j) - KC_a[i][j] for j in range(m)] for i in range(m)]
+    GaLa = mul(Ga, La)
+    Da_GL = [[Da[i][j] - GaLa[i][j] for j in range(m)] for i in range(m)]
+    M_minus_I = [[v - KC_a[i][j] for j, v in enumerate(row)] for i, row in enumerate(mul(IKC, Da_GL))]
+    M = [[v + (i == j) for j, v in enumerate(row)] for i, row in enumerate(M_minus_I)]
+    GLa = mul(G, La)
+    top_left = [[D[i][j] - v for j, v in enumerate(row)] for i, row in enumerate(mul(GLa, K, C))]
+    top_right = [[-v for v in row] for row in mul(GLa, M)]
+    KC = mul(K, C)
+    A = [tl + tr for tl, tr in zip(top_left, top_right)] + [kc + mi for kc, mi in zip(KC, M_minus_I)]
+    Lr = Fraction(d.Lr)
+    IKCGa = mul(IKC, Ga)
+    feed = 1 - mul(La, IKCGa)[0][0]
+    B = [G[i][0] * feed * Lr for i in range(N)] + [IKCGa[i][0] * Lr for i in range(m)]
+    # (A_s - I) s = -B_s
+    return float(exact_solve_component(A, [-b for b in B], 0))  # y = C x = x[0] (the first state is F)
 
 
 def check(d: Design) -> None:
@@ -467,3 +538,11 @@ def check(d: Design) -> None:
         raise DesignError(src, "observer", f"the nominal closed loop (plant and observer) is unstable (a pole at "
                                            f"|z| = {radius:.6g}): the observer weights Qx, Qp, R do not give a "
                                            f"stabilizing active observer for this plant")
+    try:
+        gain = static_gain(d)
+    except ZeroDivisionError:
+        gain = math.nan
+    if not abs(gain - 1.0) <= STATIC_GAIN_TOLERANCE:
+        raise DesignError(src, "design.poles", f"the closed loop's static gain from r to F is {gain:.10g}, not 1 "
+                                               f"(within {STATIC_GAIN_TOLERANCE:g}): the reference gain Lr = "
+                                               f"{d.Lr:.6g} is numerically unreliable for this plant and these poles")

@@ -11,18 +11,31 @@ feedback convention) is L(z) = g z^-d D(z) G(z), G(z) = C (zI - Phi)^-1 Gamma, w
 gain on the plant input (1: nominal) and d samples of loop delay (0: nominal). The
 plant may be another than the one designed on (robustness: the true tissue).
 
-The loop is type 2 (plant integrator and active state): its phase starts near -180
-degrees and |L| may cross 1 several times. Reported (:class:`Margins`):
+Every figure is judged by the eigenvalues of the sampled closed loop (:meth:`Loop.closed_loop_matrix`);
+the frequency response only proposes where to look. Reported (:class:`Margins`):
 
-- the classical margins: the phase margin at the highest gain crossover, the gain
-  margin at the first phase crossover above it (often the Nyquist frequency pi/Ts);
-- the gain interval [k_low, k_high]: the factors on the loop gain between which the
-  closed loop stays stable, found from the critical gains 1/|L| at every phase
-  crossover and checked on the closed loop's eigenvalues; the lower gain margin is
-  -20 log10 k_low (None when k_low = 0);
-- the delay margin: the smallest extra delay that brings a gain crossover to -180
-  degrees, min over crossovers of ((angle L + 180) mod 360) / w, in s and samples;
-- the modulus margin: min |1 + L| over the frequencies up to Nyquist.
+- ``stable`` and the ``spectral_radius`` of the closed loop; an unstable loop has no margin
+  (NaN), only the gain intervals on which it would be stable;
+- the gain interval [k_low, k_high]: the factors on the loop gain between which the closed
+  loop stays stable, the interval containing 1. Its candidate edges are the critical gains
+  1/|L| at the phase crossovers (and the Nyquist frequency); every interval between two is
+  classified by the eigenvalues at a gain inside it, and the edges of the one containing 1
+  are checked by the eigenvalues just inside and just outside (else found by an eigenvalue
+  scan). ``gain_margin_db`` = 20 log10 k_high, ``gain_margin_low_db`` = -20 log10 k_low;
+  ``gain_intervals`` lists every stable interval (a loop may be stable on several);
+- the phase margin: the smallest phase change, of either sign, that puts a gain crossover
+  on -1 (min over the crossovers of |180 + angle L| wrapped to [0, 180]): never negative for a
+  stable loop;
+- the delay margin: the smallest extra delay that brings a gain crossover to -180 degrees,
+  min over crossovers of ((angle L + 180) mod 360) / w, with the Nyquist frequency included
+  (where |L(-1)| > 1 and L(-1) > 0 one sample flips its sign: a lag of Ts); and the integer
+  delay margin ``delay_margin_int``: the most extra whole samples for which the closed loop
+  and every shorter one are stable (eigenvalues), at most :data:`DELAY_SCAN_LIMIT`;
+- the modulus margin: min |1 + L| up to Nyquist, refined around the grid's minima.
+
+The frequency response is evaluated in delta form: z - 1 = expm1(j w Ts) against Phi - I and
+M - I, so the loop's poles near z = 1 (the plant integrator and the active state) do not
+cancel digits at low frequency, where a type-2 loop's phase sits on -180 degrees.
 """
 
 from __future__ import annotations
@@ -32,23 +45,38 @@ from dataclasses import dataclass
 
 import numpy as np
 
+DELAY_SCAN_LIMIT = 64  # extra samples the integer delay margin is checked up to (beyond: a lower bound)
+EDGE_CHECK = 1e-4  # relative: a gain edge is checked at k (1 -+ EDGE_CHECK) (0.00087 dB)
+SCAN_RATIO = 1.01  # the eigenvalue scan's step in loop gain (fallback of the gain interval)
+SCAN_DECADES = 6.0  # ... over this many decades either side of 1
+
 
 @dataclass(frozen=True)
 class Margins:
-    gain_margin_db: float  # inf when the phase never crosses -180 deg above the gain crossover
-    phase_margin_deg: float  # inf when |L| never crosses 1
-    gain_crossover_rad_s: float | None
-    phase_crossover_rad_s: float | None
-    gain_margin_low_db: float | None  # how far the loop gain may fall [dB, > 0]; None: no lower limit
-    gain_margin_low_rad_s: float | None  # the phase crossover of the lower limit
-    gain_interval: tuple[float, float]  # (k_low, k_high): stable for k_low < k < k_high (k_high may be inf)
-    delay_margin_s: float  # inf when |L| never crosses 1
+    stable: bool  # every closed-loop eigenvalue inside the unit circle
+    spectral_radius: float  # max |eig| of the closed loop
+    gain_margin_db: float  # 20 log10 k_high; inf: no upper limit; NaN: unstable loop
+    phase_margin_deg: float  # inf when |L| never crosses 1; NaN: unstable loop
+    gain_crossover_rad_s: float | None  # the crossover that sets the phase margin
+    phase_crossover_rad_s: float | None  # the frequency of the critical gain k_high
+    gain_margin_low_db: float | None  # -20 log10 k_low [dB, > 0]; None: no lower limit (or unstable)
+    gain_margin_low_rad_s: float | None  # the frequency of the critical gain k_low
+    gain_interval: tuple[float, float]  # (k_low, k_high) containing 1; (0, 0) when unstable
+    gain_intervals: tuple[tuple[float, float], ...]  # every interval of stable loop gains found
+    delay_margin_s: float  # inf when |L| never reaches 1; NaN: unstable loop
     delay_margin_samples: float
-    delay_margin_rad_s: float | None  # the gain crossover it is set by
-    modulus_margin: float  # min |1 + L|
-    modulus_margin_rad_s: float
+    delay_margin_rad_s: float | None  # the frequency that sets it
+    delay_margin_int: float  # extra whole samples that keep it stable (inf: |L| < 1 everywhere; NaN: unstable)
+    delay_margin_int_bounded: bool  # True: delay_margin_int is only a lower bound (DELAY_SCAN_LIMIT reached)
+    modulus_margin: float  # min |1 + L|; NaN: unstable loop
+    modulus_margin_rad_s: float | None
     gain_crossovers_rad_s: tuple[float, ...]
     phase_crossovers_rad_s: tuple[float, ...]
+
+
+def rank(m: Margins, key: str) -> float:
+    """A margin for ranking loops worst first: -inf for an unstable loop (it has none)."""
+    return getattr(m, key) if m.stable else -math.inf
 
 
 def compensator_matrix(Phi_a, Gamma_a, C_a, L_aug, K) -> np.ndarray:
@@ -57,73 +85,24 @@ def compensator_matrix(Phi_a, Gamma_a, C_a, L_aug, K) -> np.ndarray:
     return (np.eye(m) - K @ C_a) @ (Phi_a - Gamma_a @ L_aug)
 
 
-def _tf(A, B, C, D, z: np.ndarray) -> np.ndarray:
-    """C (zI - A)^-1 B + D at each complex z (SISO), batched."""
-    return _tf_rows(A[None], B[None], C[None], np.array([D], dtype=float), np.asarray(z)[None])[0]
+def compensator_delta(Phi_a_minus_I, Gamma_a, C_a, L_aug, K) -> np.ndarray:
+    """M - I = (I - K C_a)(Phi_a - I - Gamma_a [L 1]) - K C_a, from the accurate Phi_a - I."""
+    m = Phi_a_minus_I.shape[0]
+    return (np.eye(m) - K @ C_a) @ (Phi_a_minus_I - Gamma_a @ L_aug) - K @ C_a
 
 
-def _tf_rows(A, B, C, D, z: np.ndarray, chunk: int = 32) -> np.ndarray:
-    """C (zI - A)^-1 B + D of R systems (A (R, n, n), B (R, n, 1), C (R, 1, n), D (R,)), each
-    at its own points z (R, W); rows in chunks to bound the memory."""
-    R, n = A.shape[0], A.shape[1]
-    out = np.empty(z.shape, dtype=complex)
+def _tf_rows(A_minus_I, B, C, D, delta: np.ndarray, chunk: int = 32) -> np.ndarray:
+    """C (zI - A)^-1 B + D of R systems (A - I (R, n, n), B (R, n, 1), C (R, 1, n), D (R,)),
+    each at its own points given as delta = z - 1 (R, W); rows in chunks to bound the memory."""
+    R, n = A_minus_I.shape[0], A_minus_I.shape[1]
+    out = np.empty(delta.shape, dtype=complex)
     eye = np.eye(n)
     for a in range(0, R, chunk):
         b = min(R, a + chunk)
-        mats = z[a:b, :, None, None] * eye - A[a:b, None]
+        mats = delta[a:b, :, None, None] * eye - A_minus_I[a:b, None]
         rhs = np.broadcast_to(B[a:b, None].astype(complex), mats.shape[:-1] + (1,))
         out[a:b] = (C[a:b, None] @ np.linalg.solve(mats, rhs))[:, :, 0, 0] + D[a:b, None]
     return out
-
-
-@dataclass(frozen=True)
-class Loop:
-    """The AOB loop broken at the plant input: compensator (M, K, [L 1]) and a plant
-    (Phi, Gamma, C) at sample time ``ts``, with ``gain`` on the plant input and ``delay``
-    samples between the command and the plant."""
-
-    M: np.ndarray
-    K: np.ndarray
-    La: np.ndarray
-    Phi: np.ndarray
-    Gamma: np.ndarray
-    C: np.ndarray
-    ts: float
-    gain: float = 1.0
-    delay: int = 0
-
-    def response(self, w) -> np.ndarray:
-        """L(e^{j w Ts}) at the angular frequencies ``w`` [rad/s]."""
-        z = np.exp(1j * np.atleast_1d(np.asarray(w, dtype=float)) * self.ts)
-        D = _tf(self.M, self.K, self.La @ self.M, float((self.La @ self.K)[0, 0]), z)
-        G = _tf(self.Phi, self.Gamma, self.C, 0.0, z)
-        return self.gain * D * G * z ** (-self.delay)
-
-    def closed_loop_matrix(self, k: float = 1.0) -> np.ndarray:
-        """The closed loop (r = 0) with the loop gain scaled by ``k``, on the state
-        [x(k); u(k-d), ..., u(k-1); xa(k-1)]."""
-        n, m, d = self.Phi.shape[0], self.M.shape[0], self.delay
-        La, K, M, C = self.La, self.K, self.M, self.C
-        size = n + d + m
-        A = np.zeros((size, size))
-        u_x, u_w = -(La @ K @ C)[0], -(La @ M)[0]  # u(k) = u_x x(k) + u_w w(k)
-        g = k * self.gain * self.Gamma[:, 0]
-        A[:n, :n] = self.Phi
-        if d == 0:
-            A[:n, :n] += np.outer(g, u_x)
-            A[:n, n:] += np.outer(g, u_w)
-        else:
-            A[:n, n] = g  # the oldest command in the buffer reaches the plant
-            for i in range(d - 1):
-                A[n + i, n + i + 1] = 1.0
-            A[n + d - 1, :n] = u_x
-            A[n + d - 1, n + d:] = u_w
-        A[n + d:, :n] = K @ C
-        A[n + d:, n + d:] = M
-        return A
-
-    def stable(self, k: float = 1.0) -> bool:
-        return bool(np.max(np.abs(np.linalg.eigvals(self.closed_loop_matrix(k)))) < 1.0)
 
 
 def charpoly(A: np.ndarray) -> np.ndarray:
@@ -148,13 +127,20 @@ def _horner(coef: np.ndarray, z: np.ndarray) -> np.ndarray:
     return out
 
 
+def _delta(w, ts: float) -> np.ndarray:
+    """z - 1 = exp(j w Ts) - 1, without cancellation at low frequency."""
+    x = np.asarray(w, dtype=float) * ts
+    return -2.0 * np.sin(0.5 * x) ** 2 + 1j * np.sin(x)
+
+
 @dataclass(frozen=True)
 class Loops:
     """N loops sharing one compensator (M, K, [L 1]), or each with its own (M (N, m, m), K
     (N, m, 1), La (N, 1, m): a scheduled controller frozen at each loop's set-point): loop i
     has the plant (Phi[i], Gamma[i], C), the gain ``gain[i]`` on its input and ``delay[i]``
-    samples of delay. G(z) is evaluated as num/den with den = det(zI - Phi) and
-    num = det(zI - Phi + Gamma C) - den."""
+    samples of delay. ``D`` (Phi - I) and ``M_minus_I`` (M - I) are the accurate delta forms
+    (formed from Phi and M when not given). G(z) is evaluated in delta form as num/den with
+    den = det(delta I - D) and num = det(delta I - D + Gamma C) - den."""
 
     M: np.ndarray
     K: np.ndarray
@@ -165,11 +151,14 @@ class Loops:
     ts: float
     gain: np.ndarray  # (N,)
     delay: np.ndarray  # (N,) int
+    D: np.ndarray | None = None  # (N, n, n): Phi - I
+    M_minus_I: np.ndarray | None = None
 
     @classmethod
-    def of(cls, loop: Loop) -> "Loops":
+    def of(cls, loop: "Loop") -> "Loops":
         return cls(M=loop.M, K=loop.K, La=loop.La, Phi=loop.Phi[None], Gamma=loop.Gamma[None, :, 0],
-                   C=loop.C[0], ts=loop.ts, gain=np.array([float(loop.gain)]), delay=np.array([int(loop.delay)]))
+                   C=loop.C[0], ts=loop.ts, gain=np.array([float(loop.gain)]), delay=np.array([int(loop.delay)]),
+                   D=None if loop.Phi_minus_I is None else loop.Phi_minus_I[None], M_minus_I=loop.M_minus_I)
 
     def __len__(self) -> int:
         return self.Phi.shape[0]
@@ -183,51 +172,140 @@ class Loops:
         """(M, K, [L 1]) of loop i."""
         return (self.M[i], self.K[i], self.La[i]) if self.batched else (self.M, self.K, self.La)
 
+    def _cache(self, key, make):
+        value = self.__dict__.get(key)
+        if value is None:
+            value = make()
+            object.__setattr__(self, key, value)
+        return value
+
+    @property
     def _polys(self):
-        den = charpoly(self.Phi)
-        num = charpoly(self.Phi - self.Gamma[:, :, None] * self.C[None, None, :]) - den
-        return num, den
+        def make():
+            D = self.Phi - np.eye(self.Phi.shape[1]) if self.D is None else self.D
+            den = charpoly(D)
+            num = charpoly(D - self.Gamma[:, :, None] * self.C[None, None, :]) - den
+            return num, den
+        return self._cache("_polys_value", make)
+
+    @property
+    def _mdelta(self):
+        return self._cache("_mdelta_value", lambda: (self.M - np.eye(self.M.shape[-1]) if self.M_minus_I is None
+                                                     else self.M_minus_I))
 
     def response(self, w, rows=None) -> np.ndarray:
         """L at frequencies ``w``: a grid (W,) for every loop, or (N, W) per loop; ``rows``
         picks loops (then ``w`` is (len(rows), W))."""
-        num, den = self._polys_cached
+        num, den = self._polys
         rows = np.arange(len(self)) if rows is None else np.asarray(rows)
         shared = np.ndim(w) == 1  # one grid for every loop: the compensator once
         w = np.asarray(w, dtype=float)
-        zc = np.exp(1j * w * self.ts)
-        z = np.broadcast_to(zc, (len(rows),) + zc.shape[-1:]) if shared else zc
+        dc = _delta(w, self.ts)
+        dz = np.broadcast_to(dc, (len(rows),) + dc.shape[-1:]) if shared else dc
+        Md = self._mdelta
         if self.batched:
             M, K, La = self.M[rows], self.K[rows], self.La[rows]
-            D = _tf_rows(M, K, La @ M, (La @ K)[:, 0, 0], z)
+            Dz = _tf_rows(Md[rows], K, La @ M, (La @ K)[:, 0, 0], dz)
         else:
-            D = _tf(self.M, self.K, self.La @ self.M, float((self.La @ self.K)[0, 0]), zc.ravel()).reshape(zc.shape)
-        G = _horner(num[rows], z) / _horner(den[rows], z)
-        return self.gain[rows, None] * D * G * z ** (-self.delay[rows, None])
+            flat = dc.ravel()[None]
+            Dz = _tf_rows(Md[None], self.K[None], (self.La @ self.M)[None], np.array([float((self.La @ self.K)[0, 0])]),
+                          flat)[0].reshape(dc.shape)
+        G = _horner(num[rows], dz) / _horner(den[rows], dz)
+        z = 1.0 + dz
+        return self.gain[rows, None] * Dz * G * z ** (-self.delay[rows, None])
 
-    @property
-    def _polys_cached(self):
-        cache = self.__dict__.get("_polys_value")
-        if cache is None:
-            cache = self._polys()
-            object.__setattr__(self, "_polys_value", cache)
-        return cache
+    def closed_loop(self, rows, k, extra=0) -> np.ndarray:
+        """The closed-loop matrices (R, S, S) of loops ``rows`` (one delay), their loop gain
+        scaled by ``k`` (R,), with ``extra`` samples of delay added, on the state
+        [x(k); u(k-d), ..., u(k-1); xa(k-1)] (r = 0)."""
+        rows = np.asarray(rows)
+        d = int(self.delay[rows[0]]) + int(extra)
+        n = self.Phi.shape[1]
+        m = self.M.shape[-1]
+        R, S = len(rows), n + d + m
+        if self.batched:
+            M, K, La = self.M[rows], self.K[rows], self.La[rows]
+        else:
+            M, K, La = (np.broadcast_to(a, (R,) + a.shape) for a in (self.M, self.K, self.La))
+        C = self.C
+        lak = (La @ K)[:, 0, 0]
+        u_x = -lak[:, None] * C[None, :]  # u(k) = u_x x(k) + u_w w(k)
+        u_w = -(La @ M)[:, 0, :]
+        g = (np.asarray(k, dtype=float) * self.gain[rows])[:, None] * self.Gamma[rows]
+        A = np.zeros((R, S, S))
+        A[:, :n, :n] = self.Phi[rows]
+        if d == 0:
+            A[:, :n, :n] += g[:, :, None] * u_x[:, None, :]
+            A[:, :n, n:] += g[:, :, None] * u_w[:, None, :]
+        else:
+            A[:, :n, n] = g
+            idx = np.arange(d - 1)
+            A[:, n + idx, n + idx + 1] = 1.0
+            A[:, n + d - 1, :n] = u_x
+            A[:, n + d - 1, n + d:] = u_w
+        A[:, n + d:, :n] = K[:, :, 0:1] * C[None, None, :]
+        A[:, n + d:, n + d:] = M
+        return A
 
-    def spectral_radius(self, k: np.ndarray, rows=None) -> np.ndarray:
-        """max |eig| of each loop's closed loop with its loop gain scaled by ``k``."""
+    def spectral_radius(self, k, rows=None, extra=None) -> np.ndarray:
+        """max |eig| of each loop's closed loop with its loop gain scaled by ``k`` and
+        ``extra`` (R,) samples of delay added (default none)."""
         rows = np.arange(len(self)) if rows is None else np.asarray(rows)
         k = np.broadcast_to(np.asarray(k, dtype=float), rows.shape)
+        extra = np.zeros(len(rows), dtype=int) if extra is None else np.broadcast_to(np.asarray(extra, int), rows.shape)
         out = np.empty(len(rows))
-        for d in np.unique(self.delay[rows]):
-            sel = np.nonzero(self.delay[rows] == d)[0]
-            mats = np.stack([Loop(*self.compensator(i), Phi=self.Phi[i], Gamma=self.Gamma[i][:, None],
-                                  C=self.C[None, :], ts=self.ts, gain=self.gain[i] * kk, delay=int(d))
-                             .closed_loop_matrix() for i, kk in zip(rows[sel], k[sel])])
-            out[sel] = np.max(np.abs(np.linalg.eigvals(mats)), axis=-1)
+        total = self.delay[rows] + extra
+        for d in np.unique(total):
+            sel = np.nonzero(total == d)[0]
+            for a in range(0, len(sel), 256):  # bounded memory
+                part = sel[a:a + 256]
+                # the matrix depends on the total delay only: one call for rows of any base delay
+                mats = self.closed_loop(rows[part], k[part], extra=int(d - self.delay[rows[part[0]]]))
+                with np.errstate(all="ignore"):
+                    finite = np.all(np.isfinite(mats), axis=(1, 2))
+                    r = np.full(len(part), np.inf)
+                    if finite.any():
+                        r[finite] = np.max(np.abs(np.linalg.eigvals(mats[finite])), axis=-1)
+                out[part] = r
         return out
 
 
-def _bisect_batch(f, lo: np.ndarray, hi: np.ndarray, iters: int = 80) -> np.ndarray:
+@dataclass(frozen=True)
+class Loop:
+    """The AOB loop broken at the plant input: compensator (M, K, [L 1]) and a plant
+    (Phi, Gamma, C) at sample time ``ts``, with ``gain`` on the plant input and ``delay``
+    samples between the command and the plant. ``Phi_minus_I`` and ``M_minus_I``: the
+    accurate delta forms, when known."""
+
+    M: np.ndarray
+    K: np.ndarray
+    La: np.ndarray
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    C: np.ndarray
+    ts: float
+    gain: float = 1.0
+    delay: int = 0
+    Phi_minus_I: np.ndarray | None = None
+    M_minus_I: np.ndarray | None = None
+
+    def response(self, w) -> np.ndarray:
+        """L(e^{j w Ts}) at the angular frequencies ``w`` [rad/s]."""
+        return Loops.of(self).response(np.atleast_1d(np.asarray(w, dtype=float)))[0]
+
+    def closed_loop_matrix(self, k: float = 1.0) -> np.ndarray:
+        """The closed loop (r = 0) with the loop gain scaled by ``k``, on the state
+        [x(k); u(k-d), ..., u(k-1); xa(k-1)]."""
+        return Loops.of(self).closed_loop(np.array([0]), np.array([float(k)]))[0]
+
+    def spectral_radius(self, k: float = 1.0, extra: int = 0) -> float:
+        return float(Loops.of(self).spectral_radius(np.array([float(k)]), extra=np.array([int(extra)]))[0])
+
+    def stable(self, k: float = 1.0) -> bool:
+        return self.spectral_radius(k) < 1.0
+
+
+def _bisect_batch(f, lo: np.ndarray, hi: np.ndarray, iters: int = 60) -> np.ndarray:
     """Roots of f (vectorized, a sign change on each [lo, hi]), bisection in log w."""
     a, b = np.log(lo), np.log(hi)
     flo = f(lo)
@@ -241,8 +319,37 @@ def _bisect_batch(f, lo: np.ndarray, hi: np.ndarray, iters: int = 80) -> np.ndar
     return np.exp(0.5 * (a + b))
 
 
+def _golden_min(f, lo: np.ndarray, hi: np.ndarray, iters: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """Minima of f (vectorized) on each [lo, hi], golden-section search in log w: (w, f(w))."""
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = np.log(lo), np.log(hi)
+    c, e = b - g * (b - a), a + g * (b - a)
+    fc, fe = f(np.exp(c)), f(np.exp(e))
+    for _ in range(iters):
+        left = fc < fe
+        b = np.where(left, e, b)
+        a = np.where(left, a, c)
+        c_new = np.where(left, b - g * (b - a), e)
+        e_new = np.where(left, c, a + g * (b - a))
+        fe_new = np.where(left, fc, np.nan)
+        fc_new = np.where(left, np.nan, fe)
+        c, e = c_new, e_new
+        need_c, need_e = np.isnan(fc_new), np.isnan(fe_new)
+        vals_c = f(np.exp(c)) if need_c.any() else fc_new
+        vals_e = f(np.exp(e)) if need_e.any() else fe_new
+        fc = np.where(need_c, vals_c, fc_new)
+        fe = np.where(need_e, vals_e, fe_new)
+    x = np.where(fc < fe, c, e)
+    return np.exp(x), np.minimum(fc, fe)
+
+
 def _wrap(deg):
     return (deg + 180.0) % 360.0 - 180.0
+
+
+def _crossings(values: np.ndarray):
+    """(row, column j) of every sign change between columns j and j + 1."""
+    return np.nonzero(np.sign(values[:, :-1]) * np.sign(values[:, 1:]) < 0)
 
 
 def margins_batch(loops: Loops, points: int = 8000) -> list[Margins]:
@@ -254,110 +361,240 @@ def margins_batch(loops: Loops, points: int = 8000) -> list[Margins]:
     w[-1] = w_nyq
     Lw = loops.response(w)  # (N, W)
 
-    def crossings(values):
-        i, j = np.nonzero(np.sign(values[:, :-1]) != np.sign(values[:, 1:]))
-        return i, j
-
     def at(rows, x):
         return loops.response(x[:, None], rows=rows)[:, 0]
 
+    radius = loops.spectral_radius(np.ones(N))
+    stable = radius < 1.0
     # gain crossovers |L| = 1
-    gi, gj = crossings(np.abs(Lw) - 1.0)
+    gi, gj = _crossings(np.abs(Lw) - 1.0)
     gw = _bisect_batch(lambda x: np.abs(at(gi, x)) - 1.0, w[gj], w[gj + 1]) if len(gi) else np.array([])
     g_phase = np.degrees(np.angle(at(gi, gw))) if len(gi) else np.array([])
-    # phase crossovers: Im L = 0 with Re L < 0 (the Nyquist point, where L is real, apart)
-    im = Lw.imag
-    pi_, pj = crossings(im)
-    keep = ~((pj + 1 == len(w) - 1) & (np.abs(im[pi_, -1]) < 1e-12 * np.maximum(1.0, np.abs(Lw[pi_, -1]))))
-    pi_, pj = pi_[keep], pj[keep]
+    # phase crossovers: Im L = 0 with Re L < 0, inside the grid; the Nyquist point (L real) apart
+    im = Lw.imag[:, :-1]
+    pi_, pj = _crossings(im)
     pw = _bisect_batch(lambda x: at(pi_, x).imag, w[pj], w[pj + 1]) if len(pi_) else np.array([])
     pL = at(pi_, pw) if len(pi_) else np.array([], dtype=complex)
     neg = pL.real < 0
     pi_, pw, pL = pi_[neg], pw[neg], pL[neg]
-    nyq = np.nonzero(Lw[:, -1].real < 0)[0]
+    L_nyq = Lw[:, -1].real
+    nyq = np.nonzero(L_nyq < 0)[0]
     pi_ = np.concatenate([pi_, nyq])
     pw = np.concatenate([pw, np.full(len(nyq), w_nyq)])
     pL = np.concatenate([pL, Lw[nyq, -1]])
-    # per loop
-    radius1 = loops.spectral_radius(np.ones(N))
+    critical = [sorted({(float(1.0 / abs(v)), float(x)) for v, x in zip(pL[pi_ == i], pw[pi_ == i])}) for i in range(N)]
+    intervals, edges = _gain_intervals(loops, critical, stable)
+    ints = _delay_margins_int(loops, stable, [_continuous_delay(i, gi, gw, g_phase, Lw[i, -1], ts) for i in range(N)])
+    mods = _modulus(loops, Lw, w, stable)
     out = []
-    crit_all = []
     for i in range(N):
         gsel = gi == i
         gc, gph = gw[gsel], g_phase[gsel]
-        if len(gc):
-            top = int(np.argmax(gc))
-            wgc = float(gc[top])
-            pm = float(_wrap(180.0 + gph[top]))
-            lags = np.radians((gph + 180.0) % 360.0) / gc
-            t = int(np.argmin(lags))
-            delay_s, w_delay = float(lags[t]), float(gc[t])
-        else:
-            wgc, pm, delay_s, w_delay = None, math.inf, math.inf, None
         psel = pi_ == i
-        pc, pLc = pw[psel], pL[psel]
-        order = np.argsort(pc)
-        pc, pLc = pc[order], pLc[order]
-        above = pc > wgc if wgc is not None else np.ones(len(pc), bool)
-        if above.any():
-            j = int(np.nonzero(above)[0][0])
-            wpc, gm = float(pc[j]), float(-20.0 * math.log10(abs(pLc[j])))
+        pc = np.sort(pw[psel])
+        delay_s, w_delay = _continuous_delay(i, gi, gw, g_phase, Lw[i, -1], ts)
+        d_int, bounded = ints[i]
+        if not stable[i]:
+            out.append(Margins(stable=False, spectral_radius=float(radius[i]), gain_margin_db=math.nan,
+                               phase_margin_deg=math.nan, gain_crossover_rad_s=None, phase_crossover_rad_s=None,
+                               gain_margin_low_db=None, gain_margin_low_rad_s=None, gain_interval=(0.0, 0.0),
+                               gain_intervals=tuple(intervals[i]), delay_margin_s=math.nan,
+                               delay_margin_samples=math.nan, delay_margin_rad_s=None, delay_margin_int=math.nan,
+                               delay_margin_int_bounded=False, modulus_margin=math.nan, modulus_margin_rad_s=None,
+                               gain_crossovers_rad_s=tuple(float(x) for x in np.sort(gc)),
+                               phase_crossovers_rad_s=tuple(float(x) for x in pc)))
+            continue
+        if len(gc):
+            dist = np.abs(_wrap(180.0 + gph))
+            t = int(np.argmin(dist))
+            pm, wgc = float(dist[t]), float(gc[t])
         else:
-            wpc, gm = None, math.inf
-        crit_all.append(sorted({(float(1.0 / abs(v)), float(x)) for v, x in zip(pLc, pc)}))
-        dist = np.abs(1.0 + Lw[i])
-        m = int(np.argmin(dist))
-        out.append(dict(gain_margin_db=gm, phase_margin_deg=pm, gain_crossover_rad_s=wgc, phase_crossover_rad_s=wpc,
-                        delay_margin_s=delay_s, delay_margin_samples=delay_s / ts, delay_margin_rad_s=w_delay,
-                        modulus_margin=float(dist[m]), modulus_margin_rad_s=float(w[m]),
-                        gain_crossovers_rad_s=tuple(float(x) for x in np.sort(gc)),
-                        phase_crossovers_rad_s=tuple(float(x) for x in pc)))
-    lows, highs = _gain_intervals(loops, crit_all, radius1 < 1.0)
-    result = []
+            pm, wgc = math.inf, None
+        if d_int + 1 < delay_s / ts and not bounded:  # the eigenvalues are the judge: d_int + 1 extra samples fail
+            delay_s, w_delay = (d_int + 1) * ts, None
+        (k_low, w_low), (k_high, w_high) = edges[i]
+        out.append(Margins(stable=True, spectral_radius=float(radius[i]),
+                           gain_margin_db=(20.0 * math.log10(k_high) if math.isfinite(k_high) else math.inf),
+                           phase_margin_deg=pm, gain_crossover_rad_s=wgc, phase_crossover_rad_s=w_high,
+                           gain_margin_low_db=(-20.0 * math.log10(k_low) if k_low > 0 else None),
+                           gain_margin_low_rad_s=w_low if k_low > 0 else None, gain_interval=(k_low, k_high),
+                           gain_intervals=tuple(intervals[i]), delay_margin_s=float(delay_s),
+                           delay_margin_samples=float(delay_s / ts), delay_margin_rad_s=w_delay,
+                           delay_margin_int=d_int, delay_margin_int_bounded=bounded,
+                           modulus_margin=mods[i][0], modulus_margin_rad_s=mods[i][1],
+                           gain_crossovers_rad_s=tuple(float(x) for x in np.sort(gc)),
+                           phase_crossovers_rad_s=tuple(float(x) for x in pc)))
+    return out
+
+
+def _continuous_delay(i, gi, gw, g_phase, L_nyq: complex, ts: float) -> tuple[float, float | None]:
+    """(delay margin [s], the frequency setting it) of loop i: the lag that brings a gain
+    crossover to -180 degrees, the Nyquist frequency included (|L(-1)| > 1 with L(-1) > 0:
+    one sample, Ts, flips it onto the negative real axis beyond -1)."""
+    sel = gi == i
+    gc, gph = gw[sel], g_phase[sel]
+    cands = [(float(np.radians((p + 180.0) % 360.0) / x), float(x)) for p, x in zip(gph, gc)]
+    if L_nyq.real > 1.0:
+        cands.append((ts, math.pi / ts))
+    if not cands:
+        return math.inf, None
+    return min(cands)
+
+
+def _delay_margins_int(loops: Loops, stable: np.ndarray, continuous: list) -> list[tuple[float, bool]]:
+    """Per loop (the most extra whole samples e such that the loop with 1..e extra samples is
+    stable, whether that is only a lower bound): eigenvalues of the loop with each extra sample
+    in turn, up to DELAY_SCAN_LIMIT; inf where |L| < 1 at every frequency (no delay destabilizes
+    it: small gain), NaN for an unstable loop."""
+    N = len(loops)
+    out: list = [(math.nan, False)] * N
+    pending = []
     for i in range(N):
-        (k_low, w_low), k_high = lows[i], highs[i]
-        result.append(Margins(gain_margin_low_db=(-20.0 * math.log10(k_low) if k_low > 0 else None),
-                              gain_margin_low_rad_s=w_low, gain_interval=(k_low, k_high), **out[i]))
-    return result
+        if not stable[i]:
+            continue
+        if not math.isfinite(continuous[i][0]):
+            out[i] = (math.inf, False)
+        else:
+            pending.append(i)
+    e = 1
+    while pending and e <= DELAY_SCAN_LIMIT:
+        rows = np.array(pending)
+        r = loops.spectral_radius(np.ones(len(rows)), rows=rows, extra=np.full(len(rows), e))
+        still = []
+        for i, ri in zip(pending, r):
+            if ri >= 1.0:
+                out[i] = (float(e - 1), False)
+            else:
+                still.append(i)
+        pending = still
+        e += 1
+    for i in pending:
+        out[i] = (float(DELAY_SCAN_LIMIT), True)
+    return out
+
+
+def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, keep: int = 3) -> list:
+    """(min |1 + L|, its frequency) per stable loop: the grid's lowest local minima (up to
+    ``keep``) refined by golden-section search between their neighbours."""
+    N = len(loops)
+    dist = np.abs(1.0 + Lw)
+    rows, lo, hi = [], [], []
+    W = len(w)
+    for i in range(N):
+        if not stable[i]:
+            continue
+        dv = dist[i]
+        interior = np.nonzero((dv[1:-1] <= dv[:-2]) & (dv[1:-1] <= dv[2:]))[0] + 1
+        cand = list(interior) + [j for j in (0, W - 1) if (j == 0 and dv[0] <= dv[1]) or (j == W - 1 and dv[-1] <= dv[-2])]
+        cand = sorted(cand, key=lambda j: dv[j])[:keep]
+        for j in cand:
+            rows.append(i)
+            lo.append(w[max(j - 1, 0)])
+            hi.append(w[min(j + 1, W - 1)])
+    out: list = [(math.nan, None)] * N
+    if not rows:
+        return out
+    rows_a = np.array(rows)
+    xw, fv = _golden_min(lambda x: np.abs(1.0 + loops.response(x[:, None], rows=rows_a)[:, 0]), np.array(lo), np.array(hi))
+    for i in set(rows):
+        sel = np.nonzero(rows_a == i)[0]
+        # the grid's own endpoints stay candidates (the refinement only lowers a minimum)
+        j = int(np.argmin(dist[i]))
+        best = (float(dist[i, j]), float(w[j]))
+        for s in sel:
+            if fv[s] < best[0]:
+                best = (float(fv[s]), float(xw[s]))
+        out[i] = best
+    return out
 
 
 def _gain_intervals(loops: Loops, critical: list, stable: np.ndarray):
-    """Per loop, (k_low, its frequency) and k_high: walk the critical gains 1/|L| of the
-    phase crossovers away from 1 until the closed loop (eigenvalues) loses stability."""
+    """Per loop: every interval of stable loop gains (from the critical gains, each interval
+    classified by the eigenvalues at a gain inside it), and the edges ((k_low, w), (k_high, w))
+    of the one containing 1, each checked by the eigenvalues just inside and just outside
+    (else found by an eigenvalue scan from 1)."""
     N = len(loops)
-    lows = [(0.0, None) if stable[i] else (0.0, None) for i in range(N)]
-    highs = [math.inf if stable[i] else 0.0 for i in range(N)]
-    below = [[c for c in critical[i] if c[0] < 1.0][::-1] if stable[i] else [] for i in range(N)]
-    above = [[c for c in critical[i] if c[0] > 1.0] if stable[i] else [] for i in range(N)]
-    for side, lists in (("low", below), ("high", above)):
-        pos = [0] * N
-        pending = [i for i in range(N) if lists[i]]
-        while pending:
-            tests = []
-            for i in pending:
-                ks = lists[i]
-                k = ks[pos[i]][0]
-                if side == "low":
-                    nxt = ks[pos[i] + 1][0] if pos[i] + 1 < len(ks) else 0.0
-                    tests.append(0.5 * (k + nxt) if nxt else 0.5 * k)
+    tests_rows, tests_k, spans = [], [], []
+    for i in range(N):
+        ks = [c[0] for c in critical[i]]
+        bounds = [0.0] + ks + [math.inf]
+        sp = []
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            t = 0.5 * b if a == 0.0 else (2.0 * a if not math.isfinite(b) else math.sqrt(a * b))
+            sp.append((a, b, len(tests_k)))
+            tests_rows.append(i)
+            tests_k.append(t)
+        spans.append(sp)
+    r = loops.spectral_radius(np.array(tests_k), rows=np.array(tests_rows, dtype=int)) if tests_k else np.array([])
+    freq = [dict(critical[i]) for i in range(N)]
+    intervals, edges, check_rows, check_k = [], [], [], []
+    for i in range(N):
+        merged = []
+        for a, b, t in spans[i]:
+            if r[t] < 1.0:
+                if merged and merged[-1][1] == a:
+                    merged[-1] = (merged[-1][0], b)
                 else:
-                    nxt = ks[pos[i] + 1][0] if pos[i] + 1 < len(ks) else 2.0 * k
-                    tests.append(0.5 * (k + nxt))
-            radius = loops.spectral_radius(np.array(tests), rows=np.array(pending))
-            still = []
-            for i, r in zip(pending, radius):
-                if r >= 1.0:  # unstable past this critical gain: it bounds the interval
-                    k, x = lists[i][pos[i]]
-                    if side == "low":
-                        lows[i] = (k, x)
-                    else:
-                        highs[i] = k
-                else:
-                    pos[i] += 1
-                    if pos[i] < len(lists[i]):
-                        still.append(i)
-            pending = still
-    return lows, highs
+                    merged.append((a, b))
+        intervals.append(merged)
+        edge = None
+        if stable[i]:
+            hit = [iv for iv in merged if iv[0] < 1.0 < iv[1]]
+            if hit:
+                edge = hit[0]
+                for k in (edge[0] * (1 + EDGE_CHECK), edge[0] * (1 - EDGE_CHECK), edge[1] * (1 - EDGE_CHECK),
+                          edge[1] * (1 + EDGE_CHECK)):
+                    check_rows.append(i)
+                    check_k.append(k if math.isfinite(k) and k > 0 else 1.0)
+        edges.append(edge)
+    rc = loops.spectral_radius(np.array(check_k), rows=np.array(check_rows, dtype=int)) if check_k else np.array([])
+    out = []
+    pos = 0
+    for i in range(N):
+        if not stable[i]:
+            out.append(((0.0, None), (0.0, None)))
+            continue
+        edge = edges[i]
+        ok = False
+        if edge is not None:
+            c = rc[pos:pos + 4]
+            pos += 4
+            lo, hi = edge
+            ok = ((lo == 0.0 or (c[0] < 1.0 and c[1] >= 1.0)) and
+                  (not math.isfinite(hi) or (c[2] < 1.0 and c[3] >= 1.0)))
+        if not ok:  # the frequency analysis missed a crossing: the eigenvalues decide alone
+            lo, hi = _scan_edges(loops, i)
+            if (lo, hi) not in intervals[i]:
+                intervals[i] = sorted(intervals[i] + [(lo, hi)])
+            out.append(((lo, None), (hi, None)))
+            continue
+        lo, hi = edge
+        out.append(((lo, freq[i].get(lo)), (hi, freq[i].get(hi) if math.isfinite(hi) else None)))
+    return intervals, out
+
+
+def _scan_edges(loops: Loops, i: int) -> tuple[float, float]:
+    """The stable interval of loop gains around 1 by eigenvalues alone: steps of SCAN_RATIO
+    over SCAN_DECADES either side, then bisection of the first unstable step (0 / inf when none)."""
+    steps = int(math.ceil(SCAN_DECADES * math.log(10.0) / math.log(SCAN_RATIO)))
+    res = []
+    for sign in (1.0, -1.0):
+        ks = SCAN_RATIO ** (sign * np.arange(1, steps + 1))
+        r = loops.spectral_radius(ks, rows=np.full(len(ks), i))
+        bad = np.nonzero(r >= 1.0)[0]
+        if not len(bad):
+            res.append(math.inf if sign > 0 else 0.0)
+            continue
+        j = int(bad[0])
+        good_k, bad_k = (1.0 if j == 0 else float(ks[j - 1])), float(ks[j])
+        for _ in range(50):
+            mid = math.sqrt(good_k * bad_k)
+            if loops.spectral_radius(np.array([mid]), rows=np.array([i]))[0] < 1.0:
+                good_k = mid
+            else:
+                bad_k = mid
+        res.append(good_k)
+    return res[1], res[0]
 
 
 def loop_margins(loop: Loop, points: int = 8000) -> Margins:

@@ -89,15 +89,16 @@ def continuous_plant(lin: Linearization, velocity_damping: float) -> Plant:
     return observable_canonical(list(num[0]), list(den[0]))
 
 
-def discrete_plants(lin: dict, velocity_damping, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
+def discrete_plants(lin: dict, velocity_damping, sample_time: float, delta: bool = False) -> tuple:
     """Phi (N, n, n) and Gamma (N, n) of many linearized tissues (``lin`` from
     :func:`hcsynth.physics.linearize.linearize_batch`, all with or all without a lag) on
-    axes of damping ``velocity_damping``; the same numbers as one by one."""
+    axes of damping ``velocity_damping``; the same numbers as one by one. With ``delta``,
+    Phi - I (accurate) as a third array."""
     kv = np.broadcast_to(np.asarray(velocity_damping, dtype=float), lin["K_tilde"].shape)
     num, den = _polynomials(lin["K_tilde"], lin["lambda_tilde"], lin["lag"], kv)
     A, B, _, _ = _canonical(num, den)
-    Phi, Gamma, _ = zoh_batch(A, B[:, :, None], sample_time)
-    return Phi, Gamma[:, :, 0]
+    Phi, Gamma, D = zoh_batch(A, B[:, :, None], sample_time)
+    return (Phi, Gamma[:, :, 0], D) if delta else (Phi, Gamma[:, :, 0])
 
 
 def discretize(plant: Plant, sample_time: float) -> DiscretePlant:

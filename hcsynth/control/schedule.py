@@ -11,6 +11,7 @@ u(k) the last component of z(k): in the loop's compensator form M = A, K = B,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,10 +103,10 @@ def coarse_intervals(points: list[Frozen]) -> list[dict]:
     for a, b in zip(ends, ends[1:]):
         inside = points[a + 1:b]
         for key, limit, unit in (("phase_margin_deg", COARSE_PM_DEG, "deg"), ("gain_margin_db", COARSE_GM_DB, "dB")):
-            low_end = min(getattr(points[a].margins, key), getattr(points[b].margins, key))
-            worst = min(inside, key=lambda p: getattr(p.margins, key))
-            dip = low_end - getattr(worst.margins, key)
-            if dip > limit:
+            low_end = min(margins_mod.rank(points[a].margins, key), margins_mod.rank(points[b].margins, key))
+            worst = min(inside, key=lambda p: margins_mod.rank(p.margins, key))
+            dip = low_end - margins_mod.rank(worst.margins, key)
+            if math.isfinite(low_end) and dip > limit:  # (an unstable point is reported as unstable)
                 out.append({"from_n": points[a].force_n, "to_n": points[b].force_n, "margin": key,
                             "dip": float(dip), "unit": unit, "suggest_n": float(f"{worst.force_n:.3g}")})
     return out

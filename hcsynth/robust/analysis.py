@@ -16,17 +16,19 @@ POINTS = 2000  # frequency grid of the per-sample margins (crossovers refined by
 
 
 def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
-    """Per sample: ``linear_stable`` (every closed-loop pole inside |z| < 1) and the margins
-    of :data:`KEYS` (NaN where undefined: no lower gain limit, no crossover)."""
+    """Per sample: ``linear_stable`` (every closed-loop pole inside |z| < 1), the
+    ``spectral_radius`` and the margins of :data:`KEYS` (NaN where undefined: an unstable
+    loop, no lower gain limit, no crossover)."""
     rows = np.arange(len(samples)) if rows is None else rows
-    out = {"linear_stable": np.zeros(len(rows), dtype=bool), **{k: np.full(len(rows), np.nan) for k in KEYS}}
+    out = {"linear_stable": np.zeros(len(rows), dtype=bool), "spectral_radius": np.full(len(rows), np.nan),
+           **{k: np.full(len(rows), np.nan) for k in KEYS}}
     ref = d.loop()
     for model in np.unique(samples.tissue_model[rows]):
         sel = np.nonzero(samples.tissue_model[rows] == model)[0]
         idx = rows[sel]
         params = {k: samples.tissue[k][idx] for k in MODEL_PARAMETERS[str(model)]}
         lin = linearize_batch(str(model), params, samples.final[idx], samples.damping_exponent)
-        Phi, Gamma = discrete_plants(lin, samples.velocity_damping[idx], d.sample_time)
+        Phi, Gamma, D = discrete_plants(lin, samples.velocity_damping[idx], d.sample_time, delta=True)
         C = np.zeros(Phi.shape[1])
         C[0] = 1.0
         if d.scheduled:  # the controller frozen at each sample's set-point: one compensator per loop
@@ -37,11 +39,12 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
         else:
             M, K, La = ref.M, ref.K, ref.La
         loops = Loops(M=M, K=K, La=La, Phi=Phi, Gamma=Gamma, C=C, ts=d.sample_time, gain=samples.gain[idx],
-                      delay=samples.delay_samples[idx])
-        out["linear_stable"][sel] = loops.spectral_radius(np.ones(len(idx))) < 1.0
+                      delay=samples.delay_samples[idx], D=D, M_minus_I=None if d.scheduled else ref.M_minus_I)
         results = margins_batch(loops, points=POINTS)
         for j, m in enumerate(results):
             i = sel[j]
+            out["linear_stable"][i] = m.stable
+            out["spectral_radius"][i] = m.spectral_radius
             out["gain_margin_db"][i] = m.gain_margin_db
             out["gain_margin_low_db"][i] = np.nan if m.gain_margin_low_db is None else m.gain_margin_low_db
             out["phase_margin_deg"][i] = m.phase_margin_deg

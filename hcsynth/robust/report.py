@@ -12,6 +12,8 @@ import numpy as np
 from ..errors import SpecError
 from .run import SUMMARY_METRICS
 
+WORST_TEXT = {"failure": "failure", "spectral_radius": "largest spectral radius", "mfe_n": "largest MFE",
+              "overshoot_n": "largest overshoot", "peak_n": "largest peak"}
 PROBABILITIES = ("p_unstable", "p_contact_loss", "p_force_limit", "p_saturated", "p_overshoot")
 STATS = ("p5", "p50", "p95", "min", "max")
 _OPS = {"<=": operator.le, ">=": operator.ge, "<": operator.lt, ">": operator.gt, "==": operator.eq}
@@ -62,9 +64,24 @@ def text(summary: dict, requirements=()) -> str:
     w = s["worst"]
     p = w["parameters"]
     tis = ", ".join(f"{k} = {v:.5g}" for k, v in p["tissue"].items() if k != "model")
-    lines.append(f"  worst (largest MFE): sample {w['index']}: {p['tissue']['model']} ({tis}), gain "
-                 f"{p['robot_gain']:.3f}, Kv {p['velocity_damping']:.3g}, delay {p['delay_samples']}, set-point "
-                 f"{p['final_n']:.3f} N; MFE {_fmt(w['metrics']['mfe_n'])} N")
+    wm = w["metrics"]
+    verdict = (f"linearly UNSTABLE (spectral radius {wm['spectral_radius']:.6g})" if not wm["linear_stable"] else
+               f"linearly stable, PM {_fmt(wm['phase_margin_deg'])} deg")
+    lines.append(f"  worst (by {WORST_TEXT.get(w['by'], w['by'])}): sample {w['index']}: {p['tissue']['model']} ({tis}), "
+                 f"gain {p['robot_gain']:.3f}, Kv {p['velocity_damping']:.3g}, delay {p['delay_samples']}, set-point "
+                 f"{p['final_n']:.3f} N; {verdict}; MFE {_fmt(wm['mfe_n'])} N")
+    if w["verdicts_disagree"]:
+        lines.append("    its linear verdict and its simulation disagree: " + (
+            f"linearly unstable, but the simulated force stayed bounded within the run's {s['duration_s']:g} s "
+            f"(saturation or contact loss can hold it in a bounded oscillation, or the growth starts later: "
+            f"--emit-worst writes a spec long enough to show it)" if not wm["linear_stable"] else
+            "the force diverged although the loop linearized at its set-point is stable (the nonlinear tissue, "
+            "saturation or contact loss)"))
+    dis = s["disagreements"]
+    if dis["linear_unstable_not_diverged"] or dis["diverged_linear_stable"]:
+        lines.append(f"  linear verdict and simulation disagree on {dis['linear_unstable_not_diverged']} linearly "
+                     f"unstable samples whose force stayed bounded and {dis['diverged_linear_stable']} linearly "
+                     f"stable samples that diverged (both counted unstable)")
     for r in requirements:
         lines.append(f"  require {r.text:<28} measured {_fmt(r.measured(s))}: {'ok' if r.holds(s) else 'FAILED'}")
     return "\n".join(lines)
@@ -116,4 +133,22 @@ def worst_spec(spec, summary: dict) -> dict:
     sim["sensor_bias"] = p["sensor_bias"]
     sim["noise_std"] = p["noise_std"]
     sim["seed"] = int(noise_seeds(spec.uncertainty.seed, np.array([w["index"]]))[0])
+    sim["duration"] = worst_duration(spec, w)
     return data
+
+
+GROWTH_SHOWN = 1e6  # a linearly unstable worst sample is simulated until a disturbance could grow this much
+DURATION_CAP_S = 600.0
+
+
+def worst_duration(spec, worst: dict) -> float:
+    """The emitted worst spec's duration: the run's own, or, for a linearly unstable sample
+    that did not diverge within it, long enough after the step for its slowest growing mode
+    (spectral radius r) to grow GROWTH_SHOWN-fold: ln(GROWTH_SHOWN) / ln(r) samples (at most
+    DURATION_CAP_S)."""
+    sim = spec.simulation
+    r = worst["metrics"].get("spectral_radius")
+    if worst["metrics"].get("linear_stable", True) or worst["metrics"].get("diverged") or r is None or not r > 1.0:
+        return sim.duration
+    grow = math.log(GROWTH_SHOWN) / math.log(r) * spec.sample_time
+    return float(f"{min(DURATION_CAP_S, max(sim.duration, sim.reference.step_time + grow)):.6g}")

@@ -80,6 +80,7 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
             flags[k][sel] = res.flags[k]
         faults[sel] = res.faults
     lin = linear_analysis(d, samples) if linear else {"linear_stable": np.ones(n, dtype=bool),
+                                                       "spectral_radius": np.full(n, np.nan),
                                                        **{k: np.full(n, np.nan) for k in LINEAR_KEYS}}
     threshold = (np.full(n, unc.overshoot_n) if unc.overshoot_n is not None
                  else 0.1 * np.abs(samples.final - spec.simulation.reference.initial))
@@ -88,6 +89,7 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
               "velocity_damping": samples.velocity_damping, "delay_samples": samples.delay_samples,
               "noise_std": samples.noise_std, "sensor_bias": samples.bias, "final_n": samples.final,
               **out, **{k: lin[k] for k in LINEAR_KEYS}, "linear_stable": lin["linear_stable"],
+              "spectral_radius": lin["spectral_radius"],
               "diverged": flags["diverged"], "contact_loss": flags["contact_loss"],
               "force_limit": flags["force_limit"], "saturated": flags["saturated"],
               "overshoot": out["overshoot_n"] > threshold, "faults": faults}
@@ -124,20 +126,60 @@ def _stats(values: np.ndarray) -> dict:
     return {"p5": p5, "p50": p50, "p95": p95, "min": float(v.min()), "max": float(v.max()), "count": int(len(v))}
 
 
-def summarize(spec, per: dict, engine: str, workers: int, seconds: float) -> dict:
+WORST_BY = ("failure", "spectral_radius", "mfe_n", "overshoot_n", "peak_n", "phase_margin_deg", "gain_margin_db",
+            "gain_margin_low_db", "delay_margin_samples")
+WORST_LARGEST = ("spectral_radius", "mfe_n", "overshoot_n", "peak_n")  # the others: the smallest is the worst
+
+
+def worst_index(per: dict, by: str = "failure") -> int:
+    """The worst sample. ``failure`` (default): failures first — linearly unstable samples by
+    spectral radius (largest first), then samples whose simulation diverged, then the
+    smallest phase margin, then the largest MFE; any other key of :data:`WORST_BY`: the
+    largest (spectral radius, MFE, overshoot, peak) or smallest (margins) value, a
+    non-finite value last. Ties: the lowest index."""
+    n = len(per["index"])
+
+    def fin(v, fill):
+        v = np.asarray(v, dtype=float)
+        return np.where(np.isfinite(v), v, fill)
+
+    if by == "failure":
+        lin_unstable = ~per["linear_stable"]
+        keys = (np.arange(n),  # np.lexsort: the last key is the primary one
+                -fin(per["mfe_n"], np.inf),
+                fin(per["phase_margin_deg"], np.inf),
+                np.where(lin_unstable, -fin(per["spectral_radius"], np.inf), 0.0),
+                ~per["diverged"],
+                ~lin_unstable)
+    elif by in WORST_LARGEST:
+        keys = (np.arange(n), -fin(per[by], -np.inf))
+    else:
+        keys = (np.arange(n), fin(per[by], np.inf))
+    return int(np.lexsort(keys)[0])
+
+
+def _disagree(per: dict) -> dict:
+    """Samples whose linear verdict and simulation disagree: linearly unstable loops that did
+    not diverge within the run (the growth may start later), and linearly stable ones that
+    diverged (the nonlinear tissue, saturation or contact loss)."""
+    lin_unstable = ~per["linear_stable"]
+    return {"linear_unstable_not_diverged": int(np.count_nonzero(lin_unstable & ~per["diverged"])),
+            "diverged_linear_stable": int(np.count_nonzero(per["linear_stable"] & per["diverged"]))}
+
+
+def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_by: str = "failure") -> dict:
     n = len(per["index"])
     stable = ~per["unstable"]
     metrics = {k: _stats(np.where(stable, per[k], np.nan)) for k in SUMMARY_METRICS}
-    mfe = np.where(np.isfinite(per["mfe_n"]), per["mfe_n"], np.inf)
-    w = int(np.argmax(mfe))
+    w = worst_index(per, worst_by)
     worst_params = {"tissue": {"model": str(per["tissue_model"][w]),
                                **{k: float(per[f"tissue.{k}"][w])
                                   for k in MODEL_PARAMETERS[str(per["tissue_model"][w])]}},
                     "robot_gain": float(per["robot_gain"][w]), "velocity_damping": float(per["velocity_damping"][w]),
                     "delay_samples": int(per["delay_samples"][w]), "noise_std": float(per["noise_std"][w]),
                     "sensor_bias": float(per["sensor_bias"][w]), "final_n": float(per["final_n"][w])}
-    worst_metrics = {k: _num(per[k][w]) for k in METRIC_KEYS + LINEAR_KEYS}
-    worst_metrics.update({k: bool(per[k][w]) for k in FLAGS})
+    worst_metrics = {k: _num(per[k][w]) for k in METRIC_KEYS + LINEAR_KEYS + ("spectral_radius",)}
+    worst_metrics.update({k: bool(per[k][w]) for k in FLAGS + ("linear_stable", "diverged")})
     return {
         "spec": spec.name,
         "p_unstable": float(np.mean(per["unstable"])),
@@ -147,8 +189,11 @@ def summarize(spec, per: dict, engine: str, workers: int, seconds: float) -> dic
         "p_overshoot": float(np.mean(per["overshoot"])),
         "overshoot_threshold_n": spec.uncertainty.overshoot_n,
         "metrics": metrics,
-        "worst": {"index": int(per["index"][w]), "parameters": worst_params, "metrics": worst_metrics},
+        "worst": {"index": int(per["index"][w]), "by": worst_by, "parameters": worst_params, "metrics": worst_metrics,
+                  "verdicts_disagree": bool(per["linear_stable"][w] == per["diverged"][w])},
+        "disagreements": _disagree(per),
         "samples": n, "seed": spec.uncertainty.seed, "engine": engine, "workers": workers,
+        "duration_s": spec.simulation.duration,
         "seconds": seconds,
     }
 
@@ -159,7 +204,8 @@ def _num(v):
 
 
 def robustness(spec, samples: int | None = None, seed: int | None = None, workers: int = 0,
-               scheduler: str | None = None, engine: str = "auto", progress=None) -> RobustnessResult:
+               scheduler: str | None = None, engine: str = "auto", progress=None,
+               worst_by: str = "failure") -> RobustnessResult:
     """Run the spec's robustness analysis (its ``uncertainty:`` block).
 
     Parameters
@@ -175,6 +221,8 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     engine : "auto", "c" or "numpy"
         ``c`` runs the closed loops on the generated controller compiled for the host;
         ``numpy`` on the Python batch; ``auto`` picks ``c`` when a C compiler exists.
+    worst_by : str
+        How the worst sample is chosen (:func:`worst_index`; one of :data:`WORST_BY`).
 
     Returns
     -------
@@ -189,6 +237,8 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     """
     import dataclasses
 
+    if worst_by not in WORST_BY:
+        raise SpecError("<arguments>", "worst_by", repr(worst_by), "one of " + ", ".join(WORST_BY))
     if spec.uncertainty is None:
         raise SpecError(spec.source, "uncertainty", "nothing (missing)",
                         "an uncertainty: block (docs/spec.md) to run the robustness analysis")
@@ -212,7 +262,7 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
             parts.append(run_chunk(spec, a, b, engine))
             say(f"robustness: {b}/{unc.samples} samples ({k}/{len(ranges)} chunks)")
     per = _concat(parts)
-    summary = summarize(spec, per, engine, workers, time.perf_counter() - t0)
+    summary = summarize(spec, per, engine, workers, time.perf_counter() - t0, worst_by)
     summary["worst"]["metrics"].update(_reference_metrics(spec, summary))
     summary["seconds"] = time.perf_counter() - t0
     return RobustnessResult(per_sample=per, summary=summary)

@@ -7,6 +7,7 @@ import os
 from dataclasses import dataclass
 
 from ..control.design import Design, design
+from ..control.margins import rank
 from .metrics import metrics
 from .simulate import Trajectory, simulate
 from ..spec import load_spec
@@ -21,6 +22,8 @@ class Worst:
 
     gain_margin_db: float
     phase_margin_deg: float
+    stable: bool
+    spectral_radius: float
 
 
 @dataclass(frozen=True)
@@ -37,8 +40,10 @@ class Row:
         d = self.design
         if d.scheduled:
             pts = d.frozen_points
-            return Worst(gain_margin_db=min(p.margins.gain_margin_db for p in pts),
-                         phase_margin_deg=min(p.margins.phase_margin_deg for p in pts))
+            stable = all(p.margins.stable for p in pts)
+            return Worst(gain_margin_db=min(rank(p.margins, "gain_margin_db") for p in pts) if stable else math.nan,
+                         phase_margin_deg=min(rank(p.margins, "phase_margin_deg") for p in pts) if stable else math.nan,
+                         stable=stable, spectral_radius=max(p.margins.spectral_radius for p in pts))
         return d.margins if d.true_delay == d.delay else d.margins_with_delay(d.true_delay)
 
     @property
@@ -63,6 +68,7 @@ class Row:
             "delay_samples": d.delay, "true_delay_samples": d.true_delay,
             **self.metrics,
             "gain_margin_db": fin(mg.gain_margin_db), "phase_margin_deg": fin(mg.phase_margin_deg),
+            "linear_stable": bool(mg.stable), "spectral_radius": float(mg.spectral_radius),
             "schedule_n": list(d.spec.schedule) or None,
         }
 
@@ -94,7 +100,8 @@ def table(rows: list[Row]) -> str:
         body.append([d.spec.name, d.spec.contact.model, d.spec.simulation.tissue.model, r.force_text,
                      f"{d.sample_time * 1e3:g}", poles, f"{d.delay}/{d.true_delay}", num(m["rise_time_s"], ".4f"),
                      num(m["overshoot_n"], ".4f"), num(m["mfe_n"], ".4f"), num(m["std_n"], ".4f"),
-                     num(mg.gain_margin_db, ".2f"), num(mg.phase_margin_deg, ".2f")])
+                     *((num(mg.gain_margin_db, ".2f"), num(mg.phase_margin_deg, ".2f")) if mg.stable else
+                       ("unstable", f"r={mg.spectral_radius:.4g}"))])
     widths = [max(len(x[i]) for x in [head] + body) for i in range(len(head))]
     left = {0, 1, 2, 5, 6}
 

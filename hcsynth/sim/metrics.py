@@ -91,15 +91,34 @@ def metrics(tr, reference) -> dict:
     return out
 
 
-SAFETY_FLAGS = ("contact_loss", "force_limit", "saturated", "unstable")
+SAFETY_FLAGS = ("contact_loss", "force_limit", "saturated", "unstable", "static_error")
+FAIL_ON_DEFAULT = ("unstable", "static_error")  # what simulate exits 1 on unless --fail-on says otherwise
+STATIC_ERROR_FRACTION = 0.02  # of |final reference|: a settled loop ends closer than this
+STATIC_ERROR_FLOOR_N = 1e-3  # below a millinewton no force sensor tells the difference
+FINAL_WINDOW = 0.1  # the final error is the mean of F - r over the last tenth of the run
+
+
+def final_error(tr, reference, noise_std: float = 0.0) -> tuple[float, float]:
+    """(the mean of F - r over the last tenth of the run after the step, the tolerance it is
+    held to): STATIC_ERROR_FRACTION of the final reference, at least STATIC_ERROR_FLOOR_N, and
+    at least three standard errors of the sensor noise over the window."""
+    after = np.nonzero(tr.t >= reference.step_time)[0]
+    idx = after if len(after) else np.arange(len(tr.t))
+    n = max(1, int(round(FINAL_WINDOW * len(idx))))
+    win = idx[-n:]
+    err = float(np.mean(tr.F[win] - tr.r[win]))
+    tol = max(STATIC_ERROR_FRACTION * abs(float(reference.final)), STATIC_ERROR_FLOOR_N,
+              3.0 * float(noise_std) / float(np.sqrt(n)))
+    return err, tol
 
 
 def safety(tr, d) -> dict:
     """What matters most in surgery, of one closed loop: the fault bits seen, the time the
     command was saturated, the time out of contact (F = 0), whether contact was lost after
     first reaching 90 % of the final reference, the peak force against ``limits.force_max``,
-    and whether the loop is unstable (the force diverged, or the true loop linearized at the
-    final reference has a pole outside the unit circle)."""
+    whether the loop is unstable (the force diverged, or the true loop linearized at the
+    final reference has a pole outside the unit circle), and the final error (:func:`final_error`)
+    with ``static_error`` when it exceeds its tolerance."""
     from ..lower.model import FAULTS
     from ..robust.analysis import true_loop_stable
     from ..sim.batch import DIVERGED_FORCE_N
@@ -112,6 +131,7 @@ def safety(tr, d) -> dict:
     lost = bool(len(reached) and np.any(tr.F[reached[0]:] == 0.0))
     diverged = bool(not np.all(np.isfinite(tr.F)) or np.max(tr.F) > DIVERGED_FORCE_N)
     peak = float(np.max(tr.F))
+    err, tol = final_error(tr, ref, d.spec.simulation.noise_std)
     return {
         "faults_seen": [f.name for f in FAULTS if tr.faults & f.bit],
         "saturated_s": float(np.count_nonzero(saturated) * ts),
@@ -122,4 +142,7 @@ def safety(tr, d) -> dict:
         "force_limit": bool(lim.force_max is not None and peak > lim.force_max),
         "saturated": bool(np.any(saturated)),
         "unstable": diverged or not true_loop_stable(d),
+        "final_error_n": err if np.isfinite(err) else None,
+        "final_error_tolerance_n": tol,
+        "static_error": bool(not abs(err) <= tol),
     }

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: f71bb2b77576455e4eebf8eb0565609348f50b97f3d542a21b84e20848d92984
+ * content sha256: 4d07ddd0c6489de9422eb94785c880d7b015eafbf15e76bd2eaef1996a6b55b1
  * end of banner
  */
 #include "hc_p5_20n_delay1_designed.h"
@@ -50,7 +50,7 @@ hc_p5_20n_delay1_designed_real hc_p5_20n_delay1_designed_step(hc_p5_20n_delay1_d
     const hc_p5_20n_delay1_designed_real xn2 = s->u;
     const hc_p5_20n_delay1_designed_real dxn3 = (((5.389657888935691e-05*s->xa[0]) - (0.0010779315777871385*s->xa[1])) - (0.10822560773924375*s->xa[2])) + ((-0.10822560773924375*s->xa[3]) + (1.077958526301152*e0));
     const hc_p5_20n_delay1_designed_real xn3 = s->xa[3] + dxn3;
-    const hc_p5_20n_delay1_designed_real v = (((0.031003395085266894*r) - (0.030629104275906913*s->xa[0])) + ((-0.007485816187192591*s->xa[1]) + (0.10241300212729303*s->xa[2]))) + (((-0.897586997872707*s->xa[3]) - (1.1191624204458956*e0)) - (0.00992504286460387*s->u));
+    const hc_p5_20n_delay1_designed_real v = (((0.03100339508526654*r) - (0.030629104275906913*s->xa[0])) + ((-0.007485816187192591*s->xa[1]) + (0.10241300212729303*s->xa[2]))) + (((-0.897586997872707*s->xa[3]) - (1.1191624204458956*e0)) - (0.00992504286460387*s->u));
     hc_p5_20n_delay1_designed_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const hc_p5_20n_delay1_designed_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

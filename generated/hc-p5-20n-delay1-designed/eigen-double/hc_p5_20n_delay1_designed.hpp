@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: 2466ef87cddf007fcb110d17724aab236def76671270d9ecfd1f0c6675128c56
+ * content sha256: 7f1fc7d46f5c2c925a77927c4831e7492657379407b70d440cc8761f522e4111
  * end of banner
  */
 #ifndef HC_P5_20N_DELAY1_DESIGNED_HPP
@@ -87,7 +87,7 @@ public:
         const Real xn2 = u_;
         const Real dxn3 = (((5.389657888935691e-05*xa_(0)) - (0.0010779315777871385*xa_(1))) - (0.10822560773924375*xa_(2))) + ((-0.10822560773924375*xa_(3)) + (1.077958526301152*e0));
         const Real xn3 = xa_(3) + dxn3;
-        const Real v = (((0.031003395085266894*r) - (0.030629104275906913*xa_(0))) + ((-0.007485816187192591*xa_(1)) + (0.10241300212729303*xa_(2)))) + (((-0.897586997872707*xa_(3)) - (1.1191624204458956*e0)) - (0.00992504286460387*u_));
+        const Real v = (((0.03100339508526654*r) - (0.030629104275906913*xa_(0))) + ((-0.007485816187192591*xa_(1)) + (0.10241300212729303*xa_(2)))) + (((-0.897586997872707*xa_(3)) - (1.1191624204458956*e0)) - (0.00992504286460387*u_));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

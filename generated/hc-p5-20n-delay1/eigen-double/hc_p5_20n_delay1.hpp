@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: adce564bd753113a129f5289bf72a4786f34656bc6f73250c1cfcaf2b06a63cc
+ * content sha256: 3b11738566a3b071a7493a022a7a7d00ae3ee99f7804e9e67eaaac00dd30752e
  * end of banner
  */
 #ifndef HC_P5_20N_DELAY1_HPP
@@ -87,7 +87,7 @@ public:
         const Real xn1 = xa_(1) + dxn1;
         const Real dxn2 = ((5.389657888935682e-05*xa_(0)) - (0.0010779315777871366*xa_(1))) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real v = (((0.031003395085266883*r) - (0.030630627941309843*xa_(0))) - (0.007455342879133878*xa_(1))) + ((-xa_(2) - (1.119061814094249*e0)) + (0.102427280506958*w));
+        const Real v = (((0.031003395085266533*r) - (0.030630627941309843*xa_(0))) - (0.007455342879133878*xa_(1))) + ((-xa_(2) - (1.119061814094249*e0)) + (0.102427280506958*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

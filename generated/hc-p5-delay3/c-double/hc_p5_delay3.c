@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 6f4a853c8dde10d36976b2f0911ba3d99344a64a193c6b9c127ca53037d438af
+ * content sha256: 80ba898a873c0bb7468850f39a1367bce37bd7e5677b2ed795b11f8e8e627465
  * end of banner
  */
 #include "hc_p5_delay3.h"
@@ -52,7 +52,7 @@ hc_p5_delay3_real hc_p5_delay3_step(hc_p5_delay3_state *s, hc_p5_delay3_real y, 
     const hc_p5_delay3_real xn4 = s->u;
     const hc_p5_delay3_real dxn5 = (((5.389657888935705e-05*s->xa[0]) - (0.0010779315777871413*s->xa[1])) - (0.10822560773924404*s->xa[2])) + ((-0.10822560773924404*s->xa[5]) + (1.0779585263011549*e0));
     const hc_p5_delay3_real xn5 = s->xa[5] + dxn5;
-    const hc_p5_delay3_real v = ((((0.03100339508526721*r) - (0.030626057173641728*s->xa[0])) - (0.007546758232504372*s->xa[1])) + ((0.10238444750963066*s->xa[2]) - (0.009973799893814975*s->xa[3]))) + (((-0.009949421988688775*s->xa[4]) - (0.8976155524903693*s->xa[5])) + ((-1.119363618058865*e0) - (0.009925042864602511*s->u)));
+    const hc_p5_delay3_real v = ((((0.031003395085266942*r) - (0.030626057173641728*s->xa[0])) - (0.007546758232504372*s->xa[1])) + ((0.10238444750963066*s->xa[2]) - (0.009973799893814975*s->xa[3]))) + (((-0.009949421988688775*s->xa[4]) - (0.8976155524903693*s->xa[5])) + ((-1.119363618058865*e0) - (0.009925042864602511*s->u)));
     hc_p5_delay3_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const hc_p5_delay3_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3) + (xn4 - xn4) + (xn5 - xn5);

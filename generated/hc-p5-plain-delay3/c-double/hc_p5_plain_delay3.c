@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: b2750482981b3c3fa2ddd0079842ea9a81ba0e6e193388c5e21c9786aa4626fc
+ * content sha256: dd00300d1298339aafe3025c8c424e28f47e493eb54669a927405458433a6d6f
  * end of banner
  */
 #include "hc_p5_plain_delay3.h"
@@ -50,7 +50,7 @@ hc_p5_plain_delay3_real hc_p5_plain_delay3_step(hc_p5_plain_delay3_state *s, hc_
     const hc_p5_plain_delay3_real xn1 = s->xa[1] + dxn1;
     const hc_p5_plain_delay3_real dxn2 = ((5.389657888935682e-05*s->xa[0]) - (0.0010779315777871366*s->xa[1])) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
     const hc_p5_plain_delay3_real xn2 = s->xa[2] + dxn2;
-    const hc_p5_plain_delay3_real v = (((0.031003395085266883*r) - (0.030630627941309843*s->xa[0])) - (0.007455342879133878*s->xa[1])) + ((-s->xa[2] - (1.119061814094249*e0)) + (0.102427280506958*w));
+    const hc_p5_plain_delay3_real v = (((0.031003395085266533*r) - (0.030630627941309843*s->xa[0])) - (0.007455342879133878*s->xa[1])) + ((-s->xa[2] - (1.119061814094249*e0)) + (0.102427280506958*w));
     hc_p5_plain_delay3_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const hc_p5_plain_delay3_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

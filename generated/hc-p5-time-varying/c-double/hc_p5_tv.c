@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 00ac3219fbe44d6fcf4bf155331f0222455ac16e351c7d97571c0d63cc48e64b
+ * content sha256: a6991923f8656409abaa480da5e38c10289148a8fcc9a6e5e8803f16978e7c5d
  * end of banner
  */
 #include "hc_p5_tv.h"
@@ -60,7 +60,7 @@ hc_p5_tv_real hc_p5_tv_step(hc_p5_tv_state *s, hc_p5_tv_real y, hc_p5_tv_real r)
         const hc_p5_tv_real xn0 = xp0 + (s->K[0]*e);
         const hc_p5_tv_real xn1 = xp1 + (s->K[1]*e);
         const hc_p5_tv_real xn2 = s->xa[2] + (s->K[2]*e);
-        const hc_p5_tv_real v = ((0.031003395085266883*r) - (0.03057620502144054*xn0)) + ((-0.00854380127651999*xn1) - xn2);
+        const hc_p5_tv_real v = ((0.031003395085266533*r) - (0.03057620502144054*xn0)) + ((-0.00854380127651999*xn1) - xn2);
         hc_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const hc_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -128,7 +128,7 @@ hc_p5_tv_real hc_p5_tv_step(hc_p5_tv_state *s, hc_p5_tv_real y, hc_p5_tv_real r)
         const hc_p5_tv_real xn0 = xp0 + (K0*e);
         const hc_p5_tv_real xn1 = xp1 + (K1*e);
         const hc_p5_tv_real xn2 = s->xa[2] + (K2*e);
-        const hc_p5_tv_real v = ((0.031003395085266883*r) - (0.03057620502144054*xn0)) + ((-0.00854380127651999*xn1) - xn2);
+        const hc_p5_tv_real v = ((0.031003395085266533*r) - (0.03057620502144054*xn0)) + ((-0.00854380127651999*xn1) - xn2);
         hc_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const hc_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: e085bad2ab16cf8b893b328bf4a3cf4e27722d7bc2007492c3d0612b1967f308
+ * content sha256: 22679bdd719ee13a6d983b471530b86ba29a8a03c68c15ac775e8e4f987454fe
  * end of banner
  */
 #ifndef HC_P5_TV_HPP
@@ -97,7 +97,7 @@ public:
             const Real xn0 = xp0 + (K_(0)*e);
             const Real xn1 = xp1 + (K_(1)*e);
             const Real xn2 = xa_(2) + (K_(2)*e);
-            const Real v = ((0.031003395085266883*r) - (0.03057620502144054*xn0)) + ((-0.00854380127651999*xn1) - xn2);
+            const Real v = ((0.031003395085266533*r) - (0.03057620502144054*xn0)) + ((-0.00854380127651999*xn1) - xn2);
             Real u = v;
             /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
             const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);
@@ -165,7 +165,7 @@ public:
             const Real xn0 = xp0 + (K0*e);
             const Real xn1 = xp1 + (K1*e);
             const Real xn2 = xa_(2) + (K2*e);
-            const Real v = ((0.031003395085266883*r) - (0.03057620502144054*xn0)) + ((-0.00854380127651999*xn1) - xn2);
+            const Real v = ((0.031003395085266533*r) - (0.03057620502144054*xn0)) + ((-0.00854380127651999*xn1) - xn2);
             Real u = v;
             /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
             const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

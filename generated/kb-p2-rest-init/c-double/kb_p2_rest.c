@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 05d46a7305586d4685295f803dee55b122793e9c2ddd02399928b67546d51e57
+ * content sha256: 5c78e12b848fc3bfc8944ecceb95c3b8e29820e2b80897318574676aa767491b
  * end of banner
  */
 #include "kb_p2_rest.h"
@@ -54,7 +54,7 @@ kb_p2_rest_real kb_p2_rest_step(kb_p2_rest_state *s, kb_p2_rest_real y, kb_p2_re
     const kb_p2_rest_real xn2 = s->xa[2] + dxn2;
     const kb_p2_rest_real dxn3 = (((0.02312514342912405*s->xa[0]) - (0.0011993590444685505*s->xa[1])) - (6.016066056420063e-07*s->xa[2])) + ((-0.0018179204589284198*w) + (1.2109586757316917*e0));
     const kb_p2_rest_real xn3 = s->xa[3] + dxn3;
-    const kb_p2_rest_real v = (((0.003278793342684177*r) - (0.0803028534355941*s->xa[0])) + ((0.0040095003208894696*s->xa[1]) - (0.0002934779378490709*s->xa[2]))) + ((-s->xa[3] - (1.1452468188664904*e0)) + (0.006870139703407678*w));
+    const kb_p2_rest_real v = (((0.0032787933426839506*r) - (0.0803028534355941*s->xa[0])) + ((0.0040095003208894696*s->xa[1]) - (0.0002934779378490709*s->xa[2]))) + ((-s->xa[3] - (1.1452468188664904*e0)) + (0.006870139703407678*w));
     kb_p2_rest_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const kb_p2_rest_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: e7c67546b991d5f8d03f9e8ec464f582eab54ff06c3112e44c41e77fe81ddeaa
+ * content sha256: 53f4cd297007cd09317404d27859f16568d0cc0788ef7d856f6f9aa0751318d7
  * end of banner
  */
 #ifndef KB_P2_REST_HPP
@@ -91,7 +91,7 @@ public:
         const Real xn2 = xa_(2) + dxn2;
         const Real dxn3 = (((0.02312514342912405*xa_(0)) - (0.0011993590444685505*xa_(1))) - (6.016066056420063e-07*xa_(2))) + ((-0.0018179204589284198*w) + (1.2109586757316917*e0));
         const Real xn3 = xa_(3) + dxn3;
-        const Real v = (((0.003278793342684177*r) - (0.0803028534355941*xa_(0))) + ((0.0040095003208894696*xa_(1)) - (0.0002934779378490709*xa_(2)))) + ((-xa_(3) - (1.1452468188664904*e0)) + (0.006870139703407678*w));
+        const Real v = (((0.0032787933426839506*r) - (0.0803028534355941*xa_(0))) + ((0.0040095003208894696*xa_(1)) - (0.0002934779378490709*xa_(2)))) + ((-xa_(3) - (1.1452468188664904*e0)) + (0.006870139703407678*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

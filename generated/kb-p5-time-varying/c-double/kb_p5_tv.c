@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: c3c97dc70c604fc87e144b52387614977f7c66651586efaf1cc14438ec6781b4
+ * content sha256: 800024cf883aa246d761270c1e6946857d3772fbbb8c303bacd373711977b8d0
  * end of banner
  */
 #include "kb_p5_tv.h"
@@ -67,7 +67,7 @@ kb_p5_tv_real kb_p5_tv_step(kb_p5_tv_state *s, kb_p5_tv_real y, kb_p5_tv_real r)
         const kb_p5_tv_real xn1 = xp1 + (s->K[1]*e);
         const kb_p5_tv_real xn2 = xp2 + (s->K[2]*e);
         const kb_p5_tv_real xn3 = s->xa[3] + (s->K[3]*e);
-        const kb_p5_tv_real v = (((0.05069723090627268*r) + (0.025263089833038217*xn0)) - (0.0039244481039675755*xn1)) + ((-0.0003057001881251991*xn2) - xn3);
+        const kb_p5_tv_real v = (((0.05069723090627234*r) + (0.025263089833038217*xn0)) - (0.0039244481039675755*xn1)) + ((-0.0003057001881251991*xn2) - xn3);
         kb_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const kb_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
@@ -160,7 +160,7 @@ kb_p5_tv_real kb_p5_tv_step(kb_p5_tv_state *s, kb_p5_tv_real y, kb_p5_tv_real r)
         const kb_p5_tv_real xn1 = xp1 + (K1*e);
         const kb_p5_tv_real xn2 = xp2 + (K2*e);
         const kb_p5_tv_real xn3 = s->xa[3] + (K3*e);
-        const kb_p5_tv_real v = (((0.05069723090627268*r) + (0.025263089833038217*xn0)) - (0.0039244481039675755*xn1)) + ((-0.0003057001881251991*xn2) - xn3);
+        const kb_p5_tv_real v = (((0.05069723090627234*r) + (0.025263089833038217*xn0)) - (0.0039244481039675755*xn1)) + ((-0.0003057001881251991*xn2) - xn3);
         kb_p5_tv_real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const kb_p5_tv_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: f2498a8ce9b2612955813f23a35ae9aac1f37f648ba6ed9e177f76cd34d09a01
+ * content sha256: ba5246f5ff2d1fd2023371d757c566435f332d87585f50e8d6d4be9ae6b31171
  * end of banner
  */
 #ifndef KB_P5_TV_HPP
@@ -104,7 +104,7 @@ public:
             const Real xn1 = xp1 + (K_(1)*e);
             const Real xn2 = xp2 + (K_(2)*e);
             const Real xn3 = xa_(3) + (K_(3)*e);
-            const Real v = (((0.05069723090627268*r) + (0.025263089833038217*xn0)) - (0.0039244481039675755*xn1)) + ((-0.0003057001881251991*xn2) - xn3);
+            const Real v = (((0.05069723090627234*r) + (0.025263089833038217*xn0)) - (0.0039244481039675755*xn1)) + ((-0.0003057001881251991*xn2) - xn3);
             Real u = v;
             /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
             const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);
@@ -197,7 +197,7 @@ public:
             const Real xn1 = xp1 + (K1*e);
             const Real xn2 = xp2 + (K2*e);
             const Real xn3 = xa_(3) + (K3*e);
-            const Real v = (((0.05069723090627268*r) + (0.025263089833038217*xn0)) - (0.0039244481039675755*xn1)) + ((-0.0003057001881251991*xn2) - xn3);
+            const Real v = (((0.05069723090627234*r) + (0.025263089833038217*xn0)) - (0.0039244481039675755*xn1)) + ((-0.0003057001881251991*xn2) - xn3);
             Real u = v;
             /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
             const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 1154c954961044f36e4a31e22f107b9dbf8d5d0446f715ab856f03ecf03dd502
+ * content sha256: 9e5036583b21a684b86341b46f8e9945fd0df10f1110b460edd48fbdf451a1ae
  * end of banner
  */
 #include "paper_el_p2.h"
@@ -50,7 +50,7 @@ paper_el_p2_real paper_el_p2_step(paper_el_p2_state *s, paper_el_p2_real y, pape
     const paper_el_p2_real xn1 = s->xa[1] + dxn1;
     const paper_el_p2_real dxn2 = ((6.420504455980927e-05*s->xa[0]) - (0.0012841008911961857*s->xa[1])) + ((-0.00040380173123193765*w) + (1.2841329939859862*e0));
     const paper_el_p2_real xn2 = s->xa[2] + dxn2;
-    const paper_el_p2_real v = (((0.006347562689059965*r) - (0.006103237040172385*s->xa[0])) - (0.004886512977746435*s->xa[1])) + ((-s->xa[2] - (1.3907928338637157*e0)) - (0.003508662489830312*w));
+    const paper_el_p2_real v = (((0.006347562689059705*r) - (0.006103237040172385*s->xa[0])) - (0.004886512977746435*s->xa[1])) + ((-s->xa[2] - (1.3907928338637157*e0)) - (0.003508662489830312*w));
     paper_el_p2_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_el_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

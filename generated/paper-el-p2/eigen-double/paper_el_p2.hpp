@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 4065b30a9d9e2a92bd672e90de6e37ec432d6357333ad9fef11e00551f654456
+ * content sha256: 4dfcde0b83c88a6f45409579004626915fa3791428bd1aaf779166085ea42969
  * end of banner
  */
 #ifndef PAPER_EL_P2_HPP
@@ -87,7 +87,7 @@ public:
         const Real xn1 = xa_(1) + dxn1;
         const Real dxn2 = ((6.420504455980927e-05*xa_(0)) - (0.0012841008911961857*xa_(1))) + ((-0.00040380173123193765*w) + (1.2841329939859862*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real v = (((0.006347562689059965*r) - (0.006103237040172385*xa_(0))) - (0.004886512977746435*xa_(1))) + ((-xa_(2) - (1.3907928338637157*e0)) - (0.003508662489830312*w));
+        const Real v = (((0.006347562689059705*r) - (0.006103237040172385*xa_(0))) - (0.004886512977746435*xa_(1))) + ((-xa_(2) - (1.3907928338637157*e0)) - (0.003508662489830312*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 4107368f3177d672e925e5e071730c67ca445a08a7d2a8e5eed6a42287f1f489
+ * content sha256: 9117e75aa8531234db5509f56f2514f8eaca2f503b6adf2d0714208153e9ebb6
  * end of banner
  */
 #include "paper_el_p5.h"
@@ -50,7 +50,7 @@ paper_el_p5_real paper_el_p5_step(paper_el_p5_state *s, paper_el_p5_real y, pape
     const paper_el_p5_real xn1 = s->xa[1] + dxn1;
     const paper_el_p5_real dxn2 = ((6.420504455980927e-05*s->xa[0]) - (0.0012841008911961857*s->xa[1])) + ((-0.00040380173123193765*w) + (1.2841329939859862*e0));
     const paper_el_p5_real xn2 = s->xa[2] + dxn2;
-    const paper_el_p5_real v = (((0.039553497571557995*r) - (0.03884128936908226*s->xa[0])) - (0.014244164049501525*s->xa[1])) + ((-s->xa[2] - (1.5563465080182037*e0)) - (0.009435642298413167*w));
+    const paper_el_p5_real v = (((0.039553497571557336*r) - (0.03884128936908226*s->xa[0])) - (0.014244164049501525*s->xa[1])) + ((-s->xa[2] - (1.5563465080182037*e0)) - (0.009435642298413167*w));
     paper_el_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_el_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: aa24bed82026c1667beba42e9352f2f083c9cddb2e2af4571fade0252e74fdbb
+ * content sha256: 6a75933a2299694ba1a47b0d8c7032217cc82494321ad47c24e97f4e80150cfe
  * end of banner
  */
 #ifndef PAPER_EL_P5_HPP
@@ -87,7 +87,7 @@ public:
         const Real xn1 = xa_(1) + dxn1;
         const Real dxn2 = ((6.420504455980927e-05*xa_(0)) - (0.0012841008911961857*xa_(1))) + ((-0.00040380173123193765*w) + (1.2841329939859862*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real v = (((0.039553497571557995*r) - (0.03884128936908226*xa_(0))) - (0.014244164049501525*xa_(1))) + ((-xa_(2) - (1.5563465080182037*e0)) - (0.009435642298413167*w));
+        const Real v = (((0.039553497571557336*r) - (0.03884128936908226*xa_(0))) - (0.014244164049501525*xa_(1))) + ((-xa_(2) - (1.5563465080182037*e0)) - (0.009435642298413167*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 560223ed53c4565f31865844c2f9da17bcf86a3290f0758b946d3ffe01aac31f
+ * content sha256: 0347f7ce9afe4b8a1ac9befdbd166c75f0ebd2e157aaa8704f62286cbe8c9c81
  * end of banner
  */
 #include "paper_el_p8.h"
@@ -50,7 +50,7 @@ paper_el_p8_real paper_el_p8_step(paper_el_p8_state *s, paper_el_p8_real y, pape
     const paper_el_p8_real xn1 = s->xa[1] + dxn1;
     const paper_el_p8_real dxn2 = ((6.420504455980927e-05*s->xa[0]) - (0.0012841008911961857*s->xa[1])) + ((-0.00040380173123193765*w) + (1.2841329939859862*e0));
     const paper_el_p8_real xn2 = s->xa[2] + dxn2;
-    const paper_el_p8_real v = (((0.10095396622242941*r) - (0.09977480603728878*s->xa[0])) - (0.023583203702792363*s->xa[1])) + ((-s->xa[2] - (1.7261317994407077*e0)) - (0.015343381216749361*w));
+    const paper_el_p8_real v = (((0.10095396622242837*r) - (0.09977480603728878*s->xa[0])) - (0.023583203702792363*s->xa[1])) + ((-s->xa[2] - (1.7261317994407077*e0)) - (0.015343381216749361*w));
     paper_el_p8_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_el_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

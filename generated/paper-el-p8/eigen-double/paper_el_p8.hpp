@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 5f45c4ff5b5098a9a4ec24529253c62e8c8dfae1b860ca59a43d30e78b82f9d8
+ * content sha256: e0085474f01d8a06a3d4a5f4f328c92f529ce98acdb9936271c070909bdc4620
  * end of banner
  */
 #ifndef PAPER_EL_P8_HPP
@@ -87,7 +87,7 @@ public:
         const Real xn1 = xa_(1) + dxn1;
         const Real dxn2 = ((6.420504455980927e-05*xa_(0)) - (0.0012841008911961857*xa_(1))) + ((-0.00040380173123193765*w) + (1.2841329939859862*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real v = (((0.10095396622242941*r) - (0.09977480603728878*xa_(0))) - (0.023583203702792363*xa_(1))) + ((-xa_(2) - (1.7261317994407077*e0)) - (0.015343381216749361*w));
+        const Real v = (((0.10095396622242837*r) - (0.09977480603728878*xa_(0))) - (0.023583203702792363*xa_(1))) + ((-xa_(2) - (1.7261317994407077*e0)) - (0.015343381216749361*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: a7007a34b5643a177b3bbc5e17f85b2f22ff4c77506f32be740b0645154fc802
+ * content sha256: d1596d02223a269465dcc0a4ae8865e7fcd8727f0186cb201bfc8bae31f8c84a
  * end of banner
  */
 #include "paper_hc_p2.h"
@@ -50,7 +50,7 @@ paper_hc_p2_real paper_hc_p2_step(paper_hc_p2_state *s, paper_hc_p2_real y, pape
     const paper_hc_p2_real xn1 = s->xa[1] + dxn1;
     const paper_hc_p2_real dxn2 = ((5.389657888935682e-05*s->xa[0]) - (0.0010779315777871366*s->xa[1])) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
     const paper_hc_p2_real xn2 = s->xa[2] + dxn2;
-    const paper_hc_p2_real v = (((0.004975438481044384*r) - (0.004813789967528675*s->xa[0])) - (0.003232970270310624*s->xa[1])) + ((-s->xa[2] - (1.0942659672532633*e0)) + (0.10591684928806754*w));
+    const paper_hc_p2_real v = (((0.004975438481044206*r) - (0.004813789967528675*s->xa[0])) - (0.003232970270310624*s->xa[1])) + ((-s->xa[2] - (1.0942659672532633*e0)) + (0.10591684928806754*w));
     paper_hc_p2_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_hc_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 5c4afcb082a574b88877f4ea729f252f24a00a5335f95875804caa7975395b92
+ * content sha256: 1d584944d98c7f852c766244d95a8e1f3ac976de4c3c50b164603cc2da281b44
  * end of banner
  */
 #ifndef PAPER_HC_P2_HPP
@@ -87,7 +87,7 @@ public:
         const Real xn1 = xa_(1) + dxn1;
         const Real dxn2 = ((5.389657888935682e-05*xa_(0)) - (0.0010779315777871366*xa_(1))) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real v = (((0.004975438481044384*r) - (0.004813789967528675*xa_(0))) - (0.003232970270310624*xa_(1))) + ((-xa_(2) - (1.0942659672532633*e0)) + (0.10591684928806754*w));
+        const Real v = (((0.004975438481044206*r) - (0.004813789967528675*xa_(0))) - (0.003232970270310624*xa_(1))) + ((-xa_(2) - (1.0942659672532633*e0)) + (0.10591684928806754*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

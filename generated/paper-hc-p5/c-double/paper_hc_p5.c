@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 6f930d6a7de76831606eb4ca1ca61356dbbd54c97f682956f19681ab1374b2e9
+ * content sha256: 8fa2b892ca56aadbda65b0e057b9f4d1e8c301c4d95b4dcdf5017211ce989505
  * end of banner
  */
 #include "paper_hc_p5.h"
@@ -50,7 +50,7 @@ paper_hc_p5_real paper_hc_p5_step(paper_hc_p5_state *s, paper_hc_p5_real y, pape
     const paper_hc_p5_real xn1 = s->xa[1] + dxn1;
     const paper_hc_p5_real dxn2 = ((5.389657888935682e-05*s->xa[0]) - (0.0010779315777871366*s->xa[1])) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
     const paper_hc_p5_real xn2 = s->xa[2] + dxn2;
-    const paper_hc_p5_real v = (((0.031003395085266883*r) - (0.030630627941309843*s->xa[0])) - (0.007455342879133878*s->xa[1])) + ((-s->xa[2] - (1.119061814094249*e0)) + (0.102427280506958*w));
+    const paper_hc_p5_real v = (((0.031003395085266533*r) - (0.030630627941309843*s->xa[0])) - (0.007455342879133878*s->xa[1])) + ((-s->xa[2] - (1.119061814094249*e0)) + (0.102427280506958*w));
     paper_hc_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_hc_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

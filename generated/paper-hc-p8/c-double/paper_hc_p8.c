@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 1aac7301b25a52cf40d069e6cf3633a20884fb3baf1a776a40056cc87e80664c
+ * content sha256: a46ff86114fe4467cfde63efbc6c90bd6583264f6655b02f0c756e489db1c76a
  * end of banner
  */
 #include "paper_hc_p8.h"
@@ -50,7 +50,7 @@ paper_hc_p8_real paper_hc_p8_step(paper_hc_p8_state *s, paper_hc_p8_real y, pape
     const paper_hc_p8_real xn1 = s->xa[1] + dxn1;
     const paper_hc_p8_real dxn2 = ((5.389657888935682e-05*s->xa[0]) - (0.0010779315777871366*s->xa[1])) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
     const paper_hc_p8_real xn2 = s->xa[2] + dxn2;
-    const paper_hc_p8_real v = (((0.07913119932203717*r) - (0.07868646293097646*s->xa[0])) - (0.008894727821206115*s->xa[1])) + ((-s->xa[2] - (1.143887250081572*e0)) + (0.09895859267499311*w));
+    const paper_hc_p8_real v = (((0.07913119932203677*r) - (0.07868646293097646*s->xa[0])) - (0.008894727821206115*s->xa[1])) + ((-s->xa[2] - (1.143887250081572*e0)) + (0.09895859267499311*w));
     paper_hc_p8_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_hc_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 30df50441ef79b199463adb9a98e4f117e797f78063a74a2d3de38983e1cdc36
+ * content sha256: 982a54eafe6068a589627b231e06d78b4126f108da93091b019866ec94d80603
  * end of banner
  */
 #ifndef PAPER_HC_P8_HPP
@@ -87,7 +87,7 @@ public:
         const Real xn1 = xa_(1) + dxn1;
         const Real dxn2 = ((5.389657888935682e-05*xa_(0)) - (0.0010779315777871366*xa_(1))) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real v = (((0.07913119932203717*r) - (0.07868646293097646*xa_(0))) - (0.008894727821206115*xa_(1))) + ((-xa_(2) - (1.143887250081572*e0)) + (0.09895859267499311*w));
+        const Real v = (((0.07913119932203677*r) - (0.07868646293097646*xa_(0))) - (0.008894727821206115*xa_(1))) + ((-xa_(2) - (1.143887250081572*e0)) + (0.09895859267499311*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: ba7f58072dd7a58ff9e2e9de1b923b25aa981cfde47118c758ead600ddd8cf92
+ * content sha256: 5166e9fe2591a41707d044d8b32bda70ef7d40eea05ae2f486c41f11fd3f7138
  * end of banner
  */
 #include "paper_kb_p2.h"
@@ -52,7 +52,7 @@ paper_kb_p2_real paper_kb_p2_step(paper_kb_p2_state *s, paper_kb_p2_real y, pape
     const paper_kb_p2_real xn2 = s->xa[2] + dxn2;
     const paper_kb_p2_real dxn3 = (((0.02312514342912405*s->xa[0]) - (0.0011993590444685505*s->xa[1])) - (6.016066056420063e-07*s->xa[2])) + ((-0.0018179204589284198*w) + (1.2109586757316917*e0));
     const paper_kb_p2_real xn3 = s->xa[3] + dxn3;
-    const paper_kb_p2_real v = (((0.003278793342684177*r) - (0.0803028534355941*s->xa[0])) + ((0.0040095003208894696*s->xa[1]) - (0.0002934779378490709*s->xa[2]))) + ((-s->xa[3] - (1.1452468188664904*e0)) + (0.006870139703407678*w));
+    const paper_kb_p2_real v = (((0.0032787933426839506*r) - (0.0803028534355941*s->xa[0])) + ((0.0040095003208894696*s->xa[1]) - (0.0002934779378490709*s->xa[2]))) + ((-s->xa[3] - (1.1452468188664904*e0)) + (0.006870139703407678*w));
     paper_kb_p2_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_kb_p2_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

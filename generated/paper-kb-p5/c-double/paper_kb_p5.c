@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 928658bf6b6a842f365bef2deed6784ef2283b0939a845a16b5e2c96ba95b6ae
+ * content sha256: db713a680e995bcaf76b8478fef9ea0ec4d926060885cebeb37f355bfa918144
  * end of banner
  */
 #include "paper_kb_p5.h"
@@ -52,7 +52,7 @@ paper_kb_p5_real paper_kb_p5_step(paper_kb_p5_state *s, paper_kb_p5_real y, pape
     const paper_kb_p5_real xn2 = s->xa[2] + dxn2;
     const paper_kb_p5_real dxn3 = (((0.02312514342912405*s->xa[0]) - (0.0011993590444685505*s->xa[1])) - (6.016066056420063e-07*s->xa[2])) + ((-0.0018179204589284198*w) + (1.2109586757316917*e0));
     const paper_kb_p5_real xn3 = s->xa[3] + dxn3;
-    const paper_kb_p5_real v = (((0.05069723090627268*r) - (0.002757139156345109*s->xa[0])) + ((-0.002471015351839016*s->xa[1]) - (0.0003088955848484123*s->xa[2]))) + ((-s->xa[3] - (1.4422246810165575*e0)) - (0.013402990615814582*w));
+    const paper_kb_p5_real v = (((0.05069723090627234*r) - (0.002757139156345109*s->xa[0])) + ((-0.002471015351839016*s->xa[1]) - (0.0003088955848484123*s->xa[2]))) + ((-s->xa[3] - (1.4422246810165575*e0)) - (0.013402990615814582*w));
     paper_kb_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_kb_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: d34be8e580632edab44ef0f6ccea660c2c7449d07f366ae3218eb8d296e203cb
+ * content sha256: 188816439e8af8205083f5be324b0dad67d86edd1fb6af3e702cbd39c42a71d8
  * end of banner
  */
 #ifndef PAPER_KB_P5_HPP
@@ -89,7 +89,7 @@ public:
         const Real xn2 = xa_(2) + dxn2;
         const Real dxn3 = (((0.02312514342912405*xa_(0)) - (0.0011993590444685505*xa_(1))) - (6.016066056420063e-07*xa_(2))) + ((-0.0018179204589284198*w) + (1.2109586757316917*e0));
         const Real xn3 = xa_(3) + dxn3;
-        const Real v = (((0.05069723090627268*r) - (0.002757139156345109*xa_(0))) + ((-0.002471015351839016*xa_(1)) - (0.0003088955848484123*xa_(2)))) + ((-xa_(3) - (1.4422246810165575*e0)) - (0.013402990615814582*w));
+        const Real v = (((0.05069723090627234*r) - (0.002757139156345109*xa_(0))) + ((-0.002471015351839016*xa_(1)) - (0.0003088955848484123*xa_(2)))) + ((-xa_(3) - (1.4422246810165575*e0)) - (0.013402990615814582*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 2c017d3615c3ab3e366c2f6b37d2d2f5c8a1f3239dbc783f7de8358b935d714e
+ * content sha256: 544859796a764e374efd58045575855f6f55c32e968e374ceb681d4e3ba237ef
  * end of banner
  */
 #include "paper_kb_p8.h"
@@ -52,7 +52,7 @@ paper_kb_p8_real paper_kb_p8_step(paper_kb_p8_state *s, paper_kb_p8_real y, pape
     const paper_kb_p8_real xn2 = s->xa[2] + dxn2;
     const paper_kb_p8_real dxn3 = (((0.02312514342912405*s->xa[0]) - (0.0011993590444685505*s->xa[1])) - (6.016066056420063e-07*s->xa[2])) + ((-0.0018179204589284198*w) + (1.2109586757316917*e0));
     const paper_kb_p8_real xn3 = s->xa[3] + dxn3;
-    const paper_kb_p8_real v = (((0.20549589413407418*r) + (0.021783155049836217*s->xa[0])) + ((-0.011807550395475814*s->xa[1]) + (0.00039478937881389853*s->xa[2]))) + ((-s->xa[3] - (1.751720448119964*e0)) - (0.03341996967040853*w));
+    const paper_kb_p8_real v = (((0.20549589413407435*r) + (0.021783155049836217*s->xa[0])) + ((-0.011807550395475814*s->xa[1]) + (0.00039478937881389853*s->xa[2]))) + ((-s->xa[3] - (1.751720448119964*e0)) - (0.03341996967040853*w));
     paper_kb_p8_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const paper_kb_p8_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

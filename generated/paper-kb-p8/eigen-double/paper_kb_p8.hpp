@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 3244efdf88b93766ec6cfd4cbbc3c3aac71bcfbbd05f4a229b9e3e1d2b7a123a
+ * content sha256: e47614afd4016668ff701397762c16efd762dd6e6e6c09dffafae5458cc32457
  * end of banner
  */
 #ifndef PAPER_KB_P8_HPP
@@ -89,7 +89,7 @@ public:
         const Real xn2 = xa_(2) + dxn2;
         const Real dxn3 = (((0.02312514342912405*xa_(0)) - (0.0011993590444685505*xa_(1))) - (6.016066056420063e-07*xa_(2))) + ((-0.0018179204589284198*w) + (1.2109586757316917*e0));
         const Real xn3 = xa_(3) + dxn3;
-        const Real v = (((0.20549589413407418*r) + (0.021783155049836217*xa_(0))) + ((-0.011807550395475814*xa_(1)) + (0.00039478937881389853*xa_(2)))) + ((-xa_(3) - (1.751720448119964*e0)) - (0.03341996967040853*w));
+        const Real v = (((0.20549589413407435*r) + (0.021783155049836217*xa_(0))) + ((-0.011807550395475814*xa_(1)) + (0.00039478937881389853*xa_(2)))) + ((-xa_(3) - (1.751720448119964*e0)) - (0.03341996967040853*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

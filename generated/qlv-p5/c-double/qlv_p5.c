@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 758418b5ef70c988f05e4b75dfae8107139258e9db500b6e87a0e4a1d389e630
+ * content sha256: 1028eb7dcff089a4004c4132ebb5ab03b816fcb9f20feb4db9e463c146c96d1c
  * end of banner
  */
 #include "qlv_p5.h"
@@ -54,7 +54,7 @@ qlv_p5_real qlv_p5_step(qlv_p5_state *s, qlv_p5_real y, qlv_p5_real r)
     const qlv_p5_real xn2 = s->xa[2] + dxn2;
     const qlv_p5_real dxn3 = (((0.002492905630414795*s->xa[0]) - (0.0012160218578281426*s->xa[1])) - (6.08218671036081e-07*s->xa[2])) + ((-0.0014643623760206323*w) + (1.217268726381185*e0));
     const qlv_p5_real xn3 = s->xa[3] + dxn3;
-    const qlv_p5_real v = (((0.010341872339176932*r) - (0.0063282280598413974*s->xa[0])) + ((-0.001937512193966319*s->xa[1]) - (0.0004174428170457292*s->xa[2]))) + ((-s->xa[3] - (1.358090406275464*e0)) - (0.0069597498626212855*w));
+    const qlv_p5_real v = (((0.010341872339176918*r) - (0.0063282280598413974*s->xa[0])) + ((-0.001937512193966319*s->xa[1]) - (0.0004174428170457292*s->xa[2]))) + ((-s->xa[3] - (1.358090406275464*e0)) - (0.0069597498626212855*w));
     qlv_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const qlv_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

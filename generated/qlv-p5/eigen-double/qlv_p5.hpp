@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 7415cf0491d0db44729af10981994455c96997e18a1b7a1c8df6c019fdc4daec
+ * content sha256: c0573db21f6be1f8c9085ce0ce52d8cb2b746e8f7f7982d5837360ec39583bca
  * end of banner
  */
 #ifndef QLV_P5_HPP
@@ -91,7 +91,7 @@ public:
         const Real xn2 = xa_(2) + dxn2;
         const Real dxn3 = (((0.002492905630414795*xa_(0)) - (0.0012160218578281426*xa_(1))) - (6.08218671036081e-07*xa_(2))) + ((-0.0014643623760206323*w) + (1.217268726381185*e0));
         const Real xn3 = xa_(3) + dxn3;
-        const Real v = (((0.010341872339176932*r) - (0.0063282280598413974*xa_(0))) + ((-0.001937512193966319*xa_(1)) - (0.0004174428170457292*xa_(2)))) + ((-xa_(3) - (1.358090406275464*e0)) - (0.0069597498626212855*w));
+        const Real v = (((0.010341872339176918*r) - (0.0063282280598413974*xa_(0))) + ((-0.001937512193966319*xa_(1)) - (0.0004174428170457292*xa_(2)))) + ((-xa_(3) - (1.358090406275464*e0)) - (0.0069597498626212855*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2) + (xn3 - xn3);

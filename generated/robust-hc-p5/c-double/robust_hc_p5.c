@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     double
- * content sha256: fb5835632fda32d737216e9633b47f9d4875d83e0cb3587f06dd430aee678810
+ * content sha256: a9a0bc9d676e877b7e9631c75fe1731efd9cd17a3c009a8868fa2168a41ae8b3
  * end of banner
  */
 #include "robust_hc_p5.h"
@@ -50,7 +50,7 @@ robust_hc_p5_real robust_hc_p5_step(robust_hc_p5_state *s, robust_hc_p5_real y, 
     const robust_hc_p5_real xn1 = s->xa[1] + dxn1;
     const robust_hc_p5_real dxn2 = ((5.389657888935682e-05*s->xa[0]) - (0.0010779315777871366*s->xa[1])) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
     const robust_hc_p5_real xn2 = s->xa[2] + dxn2;
-    const robust_hc_p5_real v = (((0.031003395085266883*r) - (0.030630627941309843*s->xa[0])) - (0.007455342879133878*s->xa[1])) + ((-s->xa[2] - (1.119061814094249*e0)) + (0.102427280506958*w));
+    const robust_hc_p5_real v = (((0.031003395085266533*r) - (0.030630627941309843*s->xa[0])) - (0.007455342879133878*s->xa[1])) + ((-s->xa[2] - (1.119061814094249*e0)) + (0.102427280506958*w));
     robust_hc_p5_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const robust_hc_p5_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

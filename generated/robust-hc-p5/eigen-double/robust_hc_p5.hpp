@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     double
- * content sha256: cccfff8d54cca173f4f20677f205f400e839b8ad935d7a0090878983dbfebd39
+ * content sha256: 601b47bfc0b0bc1100de2105f45f5750641098c6f8da065718109dd6dc84d4b5
  * end of banner
  */
 #ifndef ROBUST_HC_P5_HPP
@@ -87,7 +87,7 @@ public:
         const Real xn1 = xa_(1) + dxn1;
         const Real dxn2 = ((5.389657888935682e-05*xa_(0)) - (0.0010779315777871366*xa_(1))) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real v = (((0.031003395085266883*r) - (0.030630627941309843*xa_(0))) - (0.007455342879133878*xa_(1))) + ((-xa_(2) - (1.119061814094249*e0)) + (0.102427280506958*w));
+        const Real v = (((0.031003395085266533*r) - (0.030630627941309843*xa_(0))) - (0.007455342879133878*xa_(1))) + ((-xa_(2) - (1.119061814094249*e0)) + (0.102427280506958*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: f52ec48eee27bdc1737e99cf9537ced80140d8f84cf46c31094e04503b29f90e
+ * content sha256: 6a258647b673bf33f7458a8dfb460f513efe46155f4b1402c5d40117475e734d
  * end of banner
  */
 #include "sweep_hc_p5_20n.h"
@@ -50,7 +50,7 @@ sweep_hc_p5_20n_real sweep_hc_p5_20n_step(sweep_hc_p5_20n_state *s, sweep_hc_p5_
     const sweep_hc_p5_20n_real xn1 = s->xa[1] + dxn1;
     const sweep_hc_p5_20n_real dxn2 = ((5.389657888935682e-05*s->xa[0]) - (0.0010779315777871366*s->xa[1])) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
     const sweep_hc_p5_20n_real xn2 = s->xa[2] + dxn2;
-    const sweep_hc_p5_20n_real v = (((0.031003395085266883*r) - (0.030630627941309843*s->xa[0])) - (0.007455342879133878*s->xa[1])) + ((-s->xa[2] - (1.119061814094249*e0)) + (0.102427280506958*w));
+    const sweep_hc_p5_20n_real v = (((0.031003395085266533*r) - (0.030630627941309843*s->xa[0])) - (0.007455342879133878*s->xa[1])) + ((-s->xa[2] - (1.119061814094249*e0)) + (0.102427280506958*w));
     sweep_hc_p5_20n_real u = v;
     /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
     const sweep_hc_p5_20n_real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: e6577db6b8f98e7cfbad095be951681c4374ea5fabca91cd5bcc7b6685171664
+ * content sha256: b1527055f367fbcf8be8dbf636d62938eeaaf893320e4a17a49e1961910d51cf
  * end of banner
  */
 #ifndef SWEEP_HC_P5_20N_HPP
@@ -87,7 +87,7 @@ public:
         const Real xn1 = xa_(1) + dxn1;
         const Real dxn2 = ((5.389657888935682e-05*xa_(0)) - (0.0010779315777871366*xa_(1))) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real v = (((0.031003395085266883*r) - (0.030630627941309843*xa_(0))) - (0.007455342879133878*xa_(1))) + ((-xa_(2) - (1.119061814094249*e0)) + (0.102427280506958*w));
+        const Real v = (((0.031003395085266533*r) - (0.030630627941309843*xa_(0))) - (0.007455342879133878*xa_(1))) + ((-xa_(2) - (1.119061814094249*e0)) + (0.102427280506958*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

@@ -9,7 +9,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 45e36982230f7c6fa6ab84fcc6c1cae072c40f6d3dc697f63dae5befb4dc2c19
+ * content sha256: c69b22923dae20470bab5a60804ecff190cc68a034830ffe01ceb08804fb9fc8
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_HPP
@@ -87,7 +87,7 @@ public:
         const Real xn1 = xa_(1) + dxn1;
         const Real dxn2 = ((5.389657888935682e-05*xa_(0)) - (0.0010779315777871366*xa_(1))) + ((-0.10822560773924357*w) + (1.0779585263011502*e0));
         const Real xn2 = xa_(2) + dxn2;
-        const Real v = (((0.031003395085266883*r) - (0.030630627941309843*xa_(0))) - (0.007455342879133878*xa_(1))) + ((-xa_(2) - (1.119061814094249*e0)) + (0.102427280506958*w));
+        const Real v = (((0.031003395085266533*r) - (0.030630627941309843*xa_(0))) - (0.007455342879133878*xa_(1))) + ((-xa_(2) - (1.119061814094249*e0)) + (0.102427280506958*w));
         Real u = v;
         /* one check for inputs, command and new state: v - v is 0 if v is finite, else NaN */
         const Real check = (y - y) + (r - r) + (u - u) + (xn0 - xn0) + (xn1 - xn1) + (xn2 - xn2);

@@ -1,0 +1,253 @@
+"""Every number hcsynth prints is checked against the closed loop (issue 21).
+
+The oracle here is independent of hcsynth's margins module: the controller is read off the
+lowered program by running the Python reference on unit inputs (state, last command, y, r),
+and the sampled closed loop with its delay buffer is assembled here, in another state order,
+from that read-off and the ZOH plant. Its eigenvalues are the judge of every margin; its
+frequency response is evaluated by a plain solve at each point.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.optimize
+import yaml
+
+from hcsynth import design, lower, parse_spec
+from hcsynth.backends.python import PythonController
+from hcsynth.errors import HcsynthError
+
+X149 = """
+name: x149
+sample_time: 0.0012185
+robot: {velocity_damping: 0.100287, delay_samples: 4}
+contact: {model: qlv, K: 6096.33, eta: 59045.1, gamma: 2.05487, beta: 2.43341}
+operating_point: {force: 1.3335}
+design: {poles: [-2.25887, -15.6507, -80.0635]}
+observer: {Qx: 4.441e-06, Qp: 0.002062, R: 0.06231}
+simulation: {delay_samples: 4}
+"""
+
+
+class Oracle:
+    """The lowered controller (double) read off the Python reference, closed around a plant."""
+
+    def __init__(self, d, plant=None):
+        model = lower(d, "double")
+        ctrl = PythonController(model)
+        ctrl.init(0.0)
+        prog = model.program
+        names = list(prog.state) + list(prog.ref_state)
+        S = len(names)
+        cols = []
+        for j in range(S + 3):  # columns: each state, u (last command), y, r
+            ctrl.state = {k: float(i == j) for i, k in enumerate(names)}
+            ctrl.u = float(j == S)
+            ctrl.faults = 0
+            u = ctrl.step(float(j == S + 1), float(j == S + 2))
+            cols.append([float(ctrl.state[k]) for k in names] + [float(u)])
+        T = np.array(cols).T  # (S + 1, S + 3)
+        self.A, self.By, self.Br = T[:, :S + 1], T[:, S + 1], T[:, S + 2]
+        p = plant or d.undelayed
+        self.Phi, self.Gamma, self.C = np.asarray(p.Phi), np.asarray(p.Gamma)[:, 0], np.asarray(p.C)[0]
+        self.ts = d.sample_time
+
+    def closed(self, k: float = 1.0, delay: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B_r) of the loop on X(k) = [z(k-1); u(k-1) .. u(k-d); x(k)], r the input."""
+        n, m = len(self.Phi), len(self.A)
+        S = m + delay + n
+        A = np.zeros((S, S))
+        B = np.zeros(S)
+        zr, br, xr = slice(0, m), slice(m, m + delay), slice(m + delay, S)
+        # z(k) = A z(k-1) + By C x(k) + Br r
+        A[zr, zr] = self.A
+        A[zr, xr] = np.outer(self.By, self.C)
+        B[zr] = self.Br
+        u_row_A = np.zeros(S)  # u(k) as a row over X(k)
+        u_row_A[zr] = self.A[-1]
+        u_row_A[xr] = self.By[-1] * self.C
+        u_r = self.Br[-1]
+        if delay == 0:
+            A[xr, :] = k * np.outer(self.Gamma, u_row_A)
+            A[xr, xr] += self.Phi
+            B[xr] = k * self.Gamma * u_r
+        else:
+            A[m, :] = u_row_A  # the newest buffer slot holds u(k)
+            B[m] = u_r
+            for i in range(1, delay):
+                A[m + i, m + i - 1] = 1.0
+            A[xr, xr] = self.Phi
+            A[xr, m + delay - 1] = k * self.Gamma  # the oldest command u(k-d) drives the plant
+        return A, B
+
+    def radius(self, k: float = 1.0, delay: int = 0) -> float:
+        return float(np.max(np.abs(np.linalg.eigvals(self.closed(k, delay)[0]))))
+
+    def radii(self, ks, delay: int = 0) -> np.ndarray:
+        A0, A1 = self.closed(0.0, delay)[0], self.closed(1.0, delay)[0]  # the loop is affine in k
+        ks = np.asarray(ks, dtype=float)
+        mats = A0[None] + ks[:, None, None] * (A1 - A0)[None]
+        return np.max(np.abs(np.linalg.eigvals(mats)), axis=1)
+
+    def loop(self, w, delay: int = 0) -> np.ndarray:
+        """L(e^{j w Ts}) = -z^-d U/Y G(z) (r = 0), by a solve at each point."""
+        m, n = len(self.A), len(self.Phi)
+        z = np.exp(1j * np.atleast_1d(np.asarray(w, dtype=float)) * self.ts)[:, None, None]
+        Dz = -np.linalg.solve(np.eye(m) - self.A / z, np.broadcast_to(self.By[:, None], (len(z), m, 1)))[:, -1, 0]
+        Gz = (self.C @ np.linalg.solve(z * np.eye(n) - self.Phi,
+                                       np.broadcast_to(self.Gamma[:, None], (len(z), n, 1))))[:, 0]
+        return Dz * Gz * z[:, 0, 0] ** (-delay)
+
+    def static_gain(self, delay: int = 0) -> float:
+        A, B = self.closed(1.0, delay)
+        x = np.linalg.solve(np.eye(len(A)) - A, B)
+        return float(self.C @ x[-len(self.Phi):])
+
+
+def gain_edges(orc: Oracle, delay: int) -> tuple[float, float]:
+    """The interval of stable loop gains around 1, by eigenvalues alone (1 % steps over six
+    decades, then bisection)."""
+    out = []
+    for sign in (1, -1):
+        ks = 1.02 ** (sign * np.arange(1, 700))
+        r = orc.radii(ks, delay)
+        bad = np.nonzero(r >= 1.0)[0]
+        if not len(bad):
+            out.append(math.inf if sign > 0 else 0.0)
+            continue
+        good, badk = (1.0 if bad[0] == 0 else ks[bad[0] - 1]), ks[bad[0]]
+        for _ in range(6):  # 16-fold refinement a round: 2 % -> 1e-9
+            grid = np.geomspace(good, badk, 18)[1:-1]
+            r = orc.radii(grid, delay)
+            bad_i = np.nonzero(r >= 1.0)[0]
+            j = int(bad_i[0]) if len(bad_i) else len(grid)
+            good, badk = (good if j == 0 else grid[j - 1]), (badk if j == len(grid) else grid[j])
+        out.append(good)
+    return out[1], out[0]
+
+
+def check_loop(mg, orc: Oracle, delay: int) -> None:
+    """Assert every printed margin of ``mg`` against the oracle's closed loop."""
+    r = orc.radius(1.0, delay)
+    assert mg.stable == (r < 1.0)
+    assert mg.spectral_radius == pytest.approx(r, rel=1e-6, abs=1e-9)
+    if not mg.stable:
+        assert math.isnan(mg.phase_margin_deg) and math.isnan(mg.gain_margin_db)
+        return
+    lo, hi = gain_edges(orc, delay)
+    if math.isinf(hi):
+        assert mg.gain_margin_db == math.inf
+    else:
+        assert mg.gain_margin_db == pytest.approx(20 * math.log10(hi), abs=0.01)
+    if lo == 0.0:
+        assert mg.gain_margin_low_db is None
+    else:
+        assert mg.gain_margin_low_db == pytest.approx(-20 * math.log10(lo), abs=0.01)
+    assert mg.phase_margin_deg >= 0.0
+    # the integer delay margin: its own number of extra samples is stable, the next is not
+    if math.isfinite(mg.delay_margin_int) and not mg.delay_margin_int_bounded:
+        e = int(mg.delay_margin_int)
+        assert orc.radius(1.0, delay + e) < 1.0
+        assert orc.radius(1.0, delay + e + 1) >= 1.0
+        assert mg.delay_margin_samples <= e + 1 + 1e-9  # the continuous figure never claims more
+    # the modulus margin: within 1e-6 of a refined minimum of |1 + L|
+    w = np.logspace(-4, math.log10(math.pi / orc.ts), 1500)
+    dist = np.abs(1 + orc.loop(w, delay))
+    j = int(np.argmin(dist))
+    res = scipy.optimize.minimize_scalar(lambda lw: float(np.abs(1 + orc.loop(np.exp(lw), delay))[0]),
+                                         bounds=(math.log(w[max(j - 1, 0)]), math.log(w[min(j + 1, len(w) - 1)])),
+                                         method="bounded", options={"xatol": 1e-12})
+    assert mg.modulus_margin <= min(res.fun, dist[j]) + 1e-6
+    assert mg.modulus_margin >= min(res.fun, dist[j]) - 1e-6
+
+
+LAWS = {
+    "elastic": lambda g: {"model": "elastic", "K": float(g.uniform(300, 3000))},
+    "kelvin_voigt": lambda g: {"model": "kelvin_voigt", "K": float(g.uniform(300, 3000)), "b": float(g.uniform(20, 300))},
+    "kelvin_boltzmann": lambda g: {"model": "kelvin_boltzmann", "K": float(g.uniform(300, 3000)),
+                                   "eta": float(g.uniform(50, 500)), "gamma": float(g.uniform(0.02, 0.2))},
+    "hunt_crossley": lambda g: {"model": "hunt_crossley", "K": float(g.uniform(1000, 4000)),
+                                "lambda": float(g.uniform(1e4, 8e4)), "beta": float(g.uniform(1.05, 1.6))},
+    "qlv": lambda g: {"model": "qlv", "K": float(g.uniform(1000, 4000)), "eta": float(g.uniform(1000, 6000)),
+                      "gamma": float(g.uniform(0.2, 1.0)), "beta": float(g.uniform(1.05, 1.6))},
+}
+
+
+def random_spec(g: np.random.Generator, i: int) -> str:
+    law = list(LAWS)[i % len(LAWS)]
+    contact = LAWS[law](g)
+    third = law in ("kelvin_boltzmann", "qlv")
+    p = float(g.uniform(2, 20))
+    poles = [-p, -p * float(g.uniform(1, 3))] + ([-p * float(g.uniform(3, 8))] if third else [])
+    spec = {"name": f"r{i}", "sample_time": float(g.uniform(0.25e-3, 2e-3)),
+            "robot": {"velocity_damping": float(g.uniform(0.01, 1.0)), "delay_samples": int(g.integers(0, 5))},
+            "contact": contact, "operating_point": {"force": float(g.uniform(1, 20))},
+            "design": {"poles": poles},
+            "observer": {"Qx": float(10 ** g.uniform(-7, -4)), "Qp": float(10 ** g.uniform(-4, -1)),
+                         "R": float(10 ** g.uniform(-3, -1))},
+            "simulation": {"delay_samples": int(g.integers(0, 5))}}
+    return yaml.safe_dump(spec)
+
+
+def test_lr_of_an_ill_conditioned_design_is_the_exact_one_and_the_loop_tracks():
+    """Issue 21's x149: cond(I - Phi + Gamma L) = 3.4e11; CasADi's default solve gave 0.0786."""
+    d = design(parse_spec(X149, source="<x149>"))
+    dp, und = d.discrete, d.undelayed
+    # closed form Lr = Delta(1) / N(1): the placed characteristic polynomial (delta form: the
+    # eigenvalues of Phi - I - Gamma L are z - 1) over the plant numerator at z = 1 (Rosenbrock)
+    delta1 = float(np.real(np.prod(-np.linalg.eigvals(dp.Phi_minus_I - dp.Gamma @ d.L))))
+    n = und.Phi.shape[0]
+    N1 = float(np.linalg.det(np.block([[-und.Phi_minus_I, und.Gamma], [-und.C, np.zeros((1, 1))]])))
+    assert d.Lr == pytest.approx(delta1 / N1, rel=1e-6)
+    assert d.Lr == pytest.approx(52.936290572832918, rel=1e-12)  # 50-digit arithmetic (mpmath) on the same matrices
+    assert Oracle(d, dp).static_gain() == pytest.approx(1.0, rel=1e-7)
+
+
+def test_a_design_whose_static_gain_is_not_one_is_refused(monkeypatch):
+    import hcsynth.control.design as dm
+
+    monkeypatch.setattr(dm, "reference_gain", lambda *a: 0.0786)
+    with pytest.raises(HcsynthError, match="static gain from r to F is .* not 1"):
+        design(parse_spec(X149, source="<x149>"))
+
+
+@pytest.mark.parametrize("part", range(4))
+def test_margins_of_200_random_specs_equal_the_closed_loops_own(part):
+    """GM and lower GM are the eigenvalue-checked gain interval's edges (0.01 dB), the integer
+    delay margin's next sample is unstable and its own stable, Lr gives unit static gain on the
+    linear plant, the modulus margin is within 1e-6 of a refined minimum, an unstable loop
+    prints no margin: for the nominal loop and the loop with the simulation's true delay.
+    Four parts of 50 designs each (seeds 21-24), so that the suite's workers share them."""
+    g = np.random.default_rng(21 + part)
+    loops = designs = 0
+    i = 0
+    while designs < 50 and i < 150:
+        text = random_spec(g, i)
+        i += 1
+        try:
+            d = design(parse_spec(text, source=f"<random {i}>"))
+        except HcsynthError:
+            continue
+        designs += 1
+        orc = Oracle(d)
+        assert Oracle(d, d.discrete).static_gain() == pytest.approx(1.0, rel=1e-7)
+        check_loop(d.margins_with_delay(d.delay), orc, d.delay)
+        loops += 1
+        if d.true_delay != d.delay:
+            check_loop(d.margins_with_delay(d.true_delay), orc, d.true_delay)
+            loops += 1
+    assert designs >= 50, f"only {designs} of {i} random specs could be designed"
+    assert loops >= 75
+
+
+def test_the_design_margins_are_the_design_models():
+    """Design.margins (the design model with its delay buffer) equals the undelayed plant with
+    the designed delay in the loop: the same loop, two realizations."""
+    d = design(parse_spec(X149, source="<x149>"))
+    a, b = d.margins, d.margins_with_delay(d.delay)
+    assert a.gain_margin_db == pytest.approx(b.gain_margin_db, abs=1e-6)
+    assert a.phase_margin_deg == pytest.approx(b.phase_margin_deg, abs=1e-6)
+    assert a.delay_margin_int == b.delay_margin_int
