@@ -3,7 +3,9 @@
 Every file must carry an intact banner (its content hash covers banner and body), all must
 come from one spec (the same spec SHA-256: a mixed set is refused), the spec (given, or the
 banner's spec file found beside the folder or in the working directory) must still have that
-hash, and regenerating must give the same bytes, file for file.
+hash, and regenerating must give the same bytes, file for file. The hash covers exactly what the
+generated code is made from (:meth:`hcsynth.spec.Spec.generation_sha256`): editing the spec's
+simulation or uncertainty sections (analysis only) leaves a folder current.
 """
 
 from __future__ import annotations
@@ -63,10 +65,11 @@ def check(folder: str, spec_path: str | None = None) -> tuple[list[Finding], str
         return findings + [Finding(n, False, f"its spec file {first.get('spec_file')!r} was not found: pass SPEC")
                            for n in facts], None
     spec = load_spec(path)
-    if spec.sha256() != first.get("spec_sha256"):
-        return findings + [Finding(n, False, f"the spec {path} has changed since generation (sha256 "
-                                             f"{spec.sha256()[:12]}... now, {first.get('spec_sha256', '')[:12]}... "
-                                             f"then)") for n in facts], str(path)
+    now = spec.generation_sha256()
+    if now != first.get("spec_sha256"):
+        return findings + [Finding(n, False, f"the spec {path} has changed since generation in what the code is made "
+                                             f"from (every key but simulation and uncertainty: sha256 {now[:12]}... "
+                                             f"now, {first.get('spec_sha256', '')[:12]}... then)") for n in facts], str(path)
     target = first.get("template", "").split("/", 1)[0]
     if target not in TARGETS:
         return findings + [Finding(n, False, f"an unknown template {first.get('template')!r}") for n in facts], str(path)

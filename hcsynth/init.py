@@ -47,8 +47,10 @@ def starting_spec(model: str, name: str | None = None) -> str:
 
         poles = f"[-5.0, -5.0, {zero_pole(Contact(model, STARTS[model]))!r}]"
         third = "  # the third on the plant's zero -K/eta (examples/qlv-p5.yaml)"
-    ref = ("" if model == "elastic" else "\n  # reference_filter: plant_zero  # r through a filter on the plant's zero: "
-           "no overshoot from it")
+    ref = ("" if model == "elastic" else
+           "\n  # reference_filter: none  # the third pole already cancels the plant's zero (plant_zero is refused)"
+           if LAWS[model].lag and model != "kelvin_boltzmann" else
+           "\n  # reference_filter: plant_zero  # r through a filter on the plant's zero: no overshoot from it")
     return f"""# A starting spec written by hcsynth init (every key: docs/spec.md). Edit, then:
 #     hcsynth design {name}.yaml && hcsynth simulate {name}.yaml --plot step.png
 name: {name}                 # the C prefix of every generated symbol

@@ -148,6 +148,7 @@ class Uncertainty:
     overshoot_n: float | None  # None: 10 % of each sample's step
     samples: int
     seed: int
+    population_depth: tuple = ()  # per member: the deepest indentation it was identified on [m], or None
 
     def __reduce__(self):  # picklable (Dask): the read-only mapping travels as a dict
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -304,6 +305,18 @@ class Spec:
         """SHA-256 of the canonical parsed spec (independent of YAML formatting)."""
         text = json.dumps(self.canonical(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
+
+    def generation_sha256(self) -> str:
+        """SHA-256 of exactly what determines the generated files: the canonical spec without
+        its analysis-only sections (:data:`ANALYSIS_SECTIONS`: simulation, uncertainty; a
+        population file is read by the analysis only). The banners and ``<PREFIX>_SPEC_SHA256``
+        carry it, and ``hcsynth check`` compares it."""
+        d = {k: v for k, v in self.canonical().items() if k not in ANALYSIS_SECTIONS}
+        text = json.dumps(d, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+ANALYSIS_SECTIONS = ("simulation", "uncertainty")  # read by simulate/robustness, never by generate
 
 
 def _plain(value):
@@ -694,11 +707,11 @@ class _Parser:
         t = u.get("tissue") or {}
         if not isinstance(t, dict):
             raise self.fail("uncertainty.tissue", t, "a mapping: model and parameters, or population: FILE")
-        population, pfile = (), None
+        population, pfile, depth = (), None, ()
         if "population" in t:
             self.mapping(t, "uncertainty.tissue", ("population",))
             pfile = t["population"]
-            population = self.population(pfile, "uncertainty.tissue.population")
+            population, depth = self.population(pfile, "uncertainty.tissue.population")
             model, tissue = population[0].model, {}
         else:
             model = self.choice(t.get("model", sim.tissue.model), "uncertainty.tissue.model",
@@ -730,10 +743,12 @@ class _Parser:
             noise_std=self.dist(sn.get("noise_std", sim.noise_std), "uncertainty.sensor.noise_std", nonneg=True),
             bias=self.dist(sn.get("bias", sim.sensor_bias), "uncertainty.sensor.bias"),
             final=self.dist(ref.get("final", sim.reference.final), "uncertainty.reference.final", positive=True),
-            overshoot_n=over, samples=samples, seed=seed)
+            overshoot_n=over, samples=samples, seed=seed, population_depth=depth)
 
-    def population(self, value: Any, fld: str) -> tuple[Contact, ...]:
-        """A YAML list of contact-style blocks (a file beside the spec, or an absolute path)."""
+    def population(self, value: Any, fld: str) -> tuple[tuple[Contact, ...], tuple]:
+        """A YAML list of contact-style blocks (a file beside the spec, or an absolute path), and
+        each entry's ``indentation_max_m`` (the deepest indentation it was identified on; None
+        where not given)."""
         if not isinstance(value, str) or not value:
             raise self.fail(fld, value, "the path of a YAML file listing contact blocks")
         base = os.path.dirname(self.src) if not self.src.startswith("<") else "."
@@ -754,10 +769,13 @@ class _Parser:
         if not isinstance(data, list) or not data:
             raise SpecError(self.src, fld, f"{value!r} holding {type(data).__name__}",
                             "a non-empty YAML list of contact blocks")
-        out = []
+        out, depths = [], []
         for i, entry in enumerate(data):
             where = f"{fld}[{i}]"
+            depth = None
             if isinstance(entry, dict) and "contact" in entry:
+                if "indentation_max_m" in entry:
+                    depth = self.number(entry["indentation_max_m"], f"{where}.indentation_max_m", positive=True)
                 entry = entry["contact"]
             c = _Parser(path).contact(entry, where) if isinstance(entry, dict) else None
             if c is None:
@@ -765,7 +783,8 @@ class _Parser:
             if not c.law.designable:
                 raise SpecError(self.src, f"{where}.model", "maxwell", "a law with a static equilibrium")
             out.append(c)
-        return tuple(out)
+            depths.append(depth)
+        return tuple(out), tuple(depths)
 
 
 def _join(prefix: str, key: str) -> str:

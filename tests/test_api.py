@@ -110,9 +110,9 @@ def test_float_lowering_keeps_the_specs_hash():
     d = hcsynth.design(hcsynth.load_spec(EXAMPLES / "paper-hc-p5.yaml"))
     for precision in ("double", "float"):
         model = hcsynth.lower(d, precision)
-        assert model.spec_sha256 == d.spec.sha256()
+        assert model.spec_sha256 == d.spec.generation_sha256()
         h = hcsynth.backends.render(model, "c")["paper_hc_p5.h"]
-        assert f'PAPER_HC_P5_SPEC_SHA256 "{d.spec.sha256()}"' in h
+        assert f'PAPER_HC_P5_SPEC_SHA256 "{d.spec.generation_sha256()}"' in h
         assert f"typedef {precision} paper_hc_p5_real;" in h
 
 

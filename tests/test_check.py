@@ -67,3 +67,23 @@ def test_a_foreign_file_and_a_missing_folder(tmp_path):
     assert code == 1 and "notes.txt: FAIL: not a file hcsynth generated" in text
     code, _, err = run_cli("check", tmp_path / "nope", SPEC)
     assert code == 2 and "no such folder" in err
+
+
+def test_the_hash_covers_exactly_what_the_code_is_made_from(tmp_path):
+    """Issue 21: editing the analysis-only sections (simulation, uncertainty, hence a population
+    file too) leaves a generated folder current; editing what the code is made from does not."""
+    import yaml
+
+    data = yaml.safe_load((EXAMPLES / "robust-hc-p5.yaml").read_text())
+    spec = tmp_path / "robust.yaml"
+    spec.write_text(yaml.safe_dump(data))
+    out = gen(tmp_path, spec)
+    data["uncertainty"]["samples"] = 7
+    data["simulation"]["duration"] = 2.5
+    spec.write_text(yaml.safe_dump(data))
+    code, text, err = run_cli("check", out, spec)
+    assert code == 0, text + err
+    data["observer"]["Qp"] = 2e-2
+    spec.write_text(yaml.safe_dump(data))
+    code, text, err = run_cli("check", out, spec)
+    assert code == 1 and "changed since generation in what the code is made from" in text

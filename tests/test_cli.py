@@ -57,8 +57,10 @@ def test_design_json_carries_the_documented_keys():
                                  "phase_crossover_rad_s", "gain_margin_low_db", "gain_margin_low_rad_s",
                                  "gain_interval", "delay_margin_s", "delay_margin_samples", "delay_margin_rad_s",
                                  "modulus_margin", "modulus_margin_rad_s", "gain_crossovers_rad_s",
-                                 "phase_crossovers_rad_s"}
+                                 "phase_crossovers_rad_s", "stable", "spectral_radius", "stable_gain_intervals",
+                                 "delay_margin_int_samples", "delay_margin_int_is_lower_bound"}
     m = d["margins"]
+    assert m["stable"] and m["spectral_radius"] < 1 and m["delay_margin_int_samples"] == 4
     assert m["gain_interval"][0] < 1 < m["gain_interval"][1]
     assert m["delay_margin_samples"] == pytest.approx(m["delay_margin_s"] / 0.001)
     assert m["gain_crossover_rad_s"] in m["gain_crossovers_rad_s"]

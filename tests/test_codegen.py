@@ -105,7 +105,7 @@ def test_regeneration_is_byte_identical_so_the_banner_has_no_timestamp(tmp_path)
     for name in names:
         assert (tmp_path / "g1" / name).read_bytes() == (tmp_path / "g2" / name).read_bytes()
     text = (tmp_path / "g1" / "paper_kb_p5.c").read_text()
-    assert "do not edit" in text and load_spec(spec).sha256() in text
+    assert "do not edit" in text and load_spec(spec).generation_sha256() in text
 
 
 def test_banner_carries_the_traceability_fields(designs):
@@ -113,7 +113,7 @@ def test_banner_carries_the_traceability_fields(designs):
     head = text.split("end of banner")[0]
     installed = importlib.metadata.version("hcsynth")
     assert installed == hcsynth.__version__
-    for needle in (f"hcsynth {installed} from", "c/controller.h.j2", "paper-hc-p5.yaml", designs["paper-hc-p5"].spec.sha256(),
+    for needle in (f"hcsynth {installed} from", "c/controller.h.j2", "paper-hc-p5.yaml", designs["paper-hc-p5"].spec.generation_sha256(),
                    "F_d = 5 N", "-5, -5 rad/s", "Qx = 1e-06, Qp = 0.01, R = 0.005", "Ts = 0.001 s",
                    "content sha256"):
         assert needle in head, needle

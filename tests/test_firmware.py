@@ -62,7 +62,7 @@ def test_closed_loop_on_an_emulated_cortex_m4_is_bit_identical_to_the_reference(
     assert r["samples"] == r["expected_samples"]
     assert r["identical_commands"] == r["samples"], r
     assert r["max_abs_force_diff_n"] <= 1e-13, r
-    assert r["spec_sha256"] == load_spec(EXAMPLES / f"{name}.yaml").sha256()
+    assert r["spec_sha256"] == load_spec(EXAMPLES / f"{name}.yaml").generation_sha256()
     assert 20 < r["emulated_instructions_per_step"] < 2000
 
 

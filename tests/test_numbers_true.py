@@ -251,3 +251,131 @@ def test_the_design_margins_are_the_design_models():
     assert a.gain_margin_db == pytest.approx(b.gain_margin_db, abs=1e-6)
     assert a.phase_margin_deg == pytest.approx(b.phase_margin_deg, abs=1e-6)
     assert a.delay_margin_int == b.delay_margin_int
+
+
+@pytest.mark.parametrize("target", ["c", "eigen"])
+def test_the_compiled_state_is_sized_by_the_generated_code(tmp_path, target):
+    """A time-varying design with 30 samples of delay has a state over 4096 bytes (the harness's
+    old fixed buffer: heap corruption); the generated code exports its size and the harness
+    allocates exactly that, and the compiled step equals the Python reference."""
+    from conftest import make_spec
+    from hcsynth.backends.build import CompiledController, build_shared
+
+    spec = make_spec(robot={"velocity_damping": 0.05, "delay_samples": 30},
+                     observer={"Qx": 1e-6, "Qp": 1e-2, "R": 0.005, "gain": "time_varying", "P0": 1.0})
+    model = lower(design(spec), "double")
+    ctl = CompiledController(build_shared(model, target, str(tmp_path)), model)
+    S = 2 + 30 + 1  # augmented states
+    assert ctl.state_size >= 8 * (S + S * (S + 1) // 2 + S + 1) > 4096
+    ref = PythonController(model)
+    for c in (ctl, ref):
+        c.init(0.5)
+    for k in range(300):
+        y = 0.5 + 0.01 * math.sin(0.1 * k)
+        assert ctl.step(y, 5.0) == ref.step(y, 5.0)
+
+
+def test_the_python_control_cross_check_in_docs_api_gives_hcsynths_margins():
+    """docs/api.md's first example, run: python-control on a dense grid agrees with hcsynth's PM and
+    modulus margin; control.margin, which the docs warn against, does not."""
+    import re
+
+    import control
+
+    from conftest import ROOT
+
+    code = re.search(r"```python\n(.*?)```", (ROOT / "docs" / "api.md").read_text(), re.S).group(1)
+    env: dict = {}
+    exec(compile(code, "docs/api.md", "exec"), env)  # the repository's own documentation example
+    d = env["d"]
+    assert float(env["pm"]) == pytest.approx(d.margins.phase_margin_deg, abs=0.01)
+    assert float(env["wgc"]) == pytest.approx(d.margins.gain_crossover_rad_s, rel=1e-4)
+    assert float(env["sm"]) == pytest.approx(d.margins.modulus_margin, abs=1e-4)
+    assert float(env["gm"]) == pytest.approx(d.margins.gain_interval[0], rel=1e-3)
+    _, pm_wrong, _, _ = control.margin(env["sys"].loop)
+    assert abs(pm_wrong - d.margins.phase_margin_deg) > 30  # "PM 8.5 deg at 10 rad/s"
+
+
+def test_the_worst_sample_is_a_failure_when_there_is_one(tmp_path):
+    """Issue 21: --emit-worst emitted the largest MFE, a stable sample on a run with unstable ones.
+    Failures rank first (linearly unstable by spectral radius); --worst-by picks another key."""
+    from conftest import EXAMPLES, run_cli
+
+    from hcsynth import load_spec, robustness
+
+    spec = load_spec(EXAMPLES / "robust-hc-p5.yaml")
+    res = robustness(spec, samples=200, engine="numpy")
+    per, w = res.per_sample, res.summary["worst"]
+    unstable = ~per["linear_stable"]
+    assert unstable.any() and not per["linear_stable"][w["index"]]
+    assert per["spectral_radius"][w["index"]] == np.max(per["spectral_radius"][unstable])
+    by_mfe = robustness(spec, samples=200, engine="numpy", worst_by="mfe_n").summary["worst"]
+    assert by_mfe["index"] == int(np.nanargmax(per["mfe_n"])) and by_mfe["by"] == "mfe_n"
+    by_pm = robustness(spec, samples=200, engine="numpy", worst_by="phase_margin_deg").summary["worst"]
+    assert by_pm["index"] == int(np.nanargmin(per["phase_margin_deg"]))
+    # the command: the emitted spec is the unstable sample, run long enough to show its growth
+    out = tmp_path / "w.yaml"
+    code, text, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--samples", "200", "--engine", "numpy",
+                              "--emit-worst", out)
+    assert code == 0, err
+    assert "linearly UNSTABLE (spectral radius" in text
+    emitted = yaml.safe_load(out.read_text())
+    assert emitted["simulation"]["delay_samples"] == per["delay_samples"][w["index"]]
+    code, _, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--worst-by", "typo")
+    assert code == 2
+
+
+def test_a_linearly_unstable_worst_that_stayed_bounded_is_run_long_enough():
+    from hcsynth import load_spec
+    from hcsynth.robust.report import GROWTH_SHOWN, worst_duration
+
+    from conftest import EXAMPLES
+
+    spec = load_spec(EXAMPLES / "robust-hc-p5.yaml")
+    worst = {"metrics": {"linear_stable": False, "diverged": False, "spectral_radius": 1.001}}
+    want = spec.simulation.reference.step_time + math.log(GROWTH_SHOWN) / math.log(1.001) * spec.sample_time
+    assert worst_duration(spec, worst) == pytest.approx(want, rel=1e-5) and want > spec.simulation.duration
+    worst["metrics"]["diverged"] = True  # it showed its divergence already
+    assert worst_duration(spec, worst) == spec.simulation.duration
+
+
+def test_simulate_fails_on_instability_by_default(tmp_path):
+    """Issue 21: simulate exited 0 on a flagged instability unless --fail-on was given."""
+    from conftest import EXAMPLES, run_cli
+
+    data = yaml.safe_load((EXAMPLES / "paper-hc-p5.yaml").read_text())
+    data["simulation"]["delay_samples"] = 20
+    p = tmp_path / "d20.yaml"
+    p.write_text(yaml.safe_dump(data))
+    code, out, err = run_cli("simulate", p)
+    assert code == 1 and "--fail-on unstable" in err and "FLAGGED:" in out
+    code, out, err = run_cli("simulate", p, "--fail-on", "none")
+    assert code == 0
+    code, out, err = run_cli("simulate", EXAMPLES / "paper-hc-p5.yaml")
+    assert code == 0 and "static error" in out
+
+
+def test_a_loop_unstable_at_its_simulation_delay_is_called_unstable(tmp_path):
+    """Issue 28 item 1: the paper's design with simulation.delay_samples 20 has gain interval
+    [0, 0] and peaks at 8.8e4 N, yet design warned 'PM 143.19 deg, GM 4.14 dB' and compare
+    printed them. The verdict comes from the eigenvalues."""
+    import json
+
+    from conftest import EXAMPLES, run_cli
+
+    data = yaml.safe_load((EXAMPLES / "paper-hc-p5.yaml").read_text())
+    for delay in (20, 30, 50):
+        data["simulation"]["delay_samples"] = delay
+        p = tmp_path / f"d{delay}.yaml"
+        p.write_text(yaml.safe_dump(data))
+        code, out, err = run_cli("design", p)
+        assert code == 0 and f"true delay of {delay} samples the loop is unstable" in err
+        assert "UNSTABLE" in out
+        code, out, err = run_cli("design", p, "--json")
+        tl = json.loads(out)["true_loop_margins"]
+        assert tl["stable"] is False and tl["spectral_radius"] > 1 and tl["phase_margin_deg"] is None
+        orc = Oracle(design(parse_spec(p.read_text(), source=str(p))))
+        assert orc.radius(1.0, delay) == pytest.approx(tl["spectral_radius"], rel=1e-6)
+    code, out, err = run_cli("compare", p, "--json")
+    row = json.loads(out)["rows"][0]
+    assert row["linear_stable"] is False and row["phase_margin_deg"] is None

@@ -166,7 +166,7 @@ def test_a_spec_without_the_filter_keeps_its_hash_and_the_filter_round_trips():
     assert spec_from_dict(f.as_mapping()).reference_filter == "plant_zero"
 
 
-@pytest.mark.parametrize("model", ["kelvin_voigt", "kelvin_boltzmann", "hunt_crossley", "qlv"])
+@pytest.mark.parametrize("model", ["kelvin_voigt", "kelvin_boltzmann", "hunt_crossley"])
 def test_the_init_specs_filter_line_designs_once_uncommented(model):
     from hcsynth.init import starting_spec
     from hcsynth.spec import parse_spec
@@ -179,12 +179,33 @@ def test_the_init_specs_filter_line_designs_once_uncommented(model):
     assert "reference_filter" not in starting_spec("elastic")
 
 
+def test_init_qlv_puts_its_third_pole_on_the_zero_and_so_suggests_no_filter():
+    """Issue 21: init --model qlv suggested plant_zero while its third pole sits on that zero; the
+    filter then added a slow pole (rise 0.66 s -> 3.4 s). Now init says none, and the combination
+    is refused naming the field."""
+    from hcsynth.errors import DesignError
+    from hcsynth.init import starting_spec
+    from hcsynth.sim.metrics import metrics
+    from hcsynth.sim.simulate import simulate
+    from hcsynth.spec import parse_spec
+
+    text = starting_spec("qlv")
+    line = "  # reference_filter: none"
+    assert line in text and "# reference_filter: plant_zero" not in text
+    d = design(parse_spec(text.replace(line, "  reference_filter: none"), source="<init>"))
+    assert metrics(simulate(d), d.spec.simulation.reference)["rise_time_s"] < 1.0
+    with pytest.raises(DesignError, match="design.reference_filter: plant_zero: design.poles already places"):
+        design(parse_spec(text.replace(line, "  reference_filter: plant_zero"), source="<init>"))
+
+
 @pytest.mark.parametrize("example,within", [("qlv-p5", 30000), ("hc-p5-scheduled", 8000)])
 def test_a_float_filter_reaches_a_held_reference_exactly(example, within):
     """The filter's state is its lag behind r: on a held reference the lag decays with full
     relative precision and rf becomes r exactly. The textbook form rf + c (r - rf) in float
     stalls where c (r - rf) is under half an ulp of rf: 0.4 to 1.4 mN short of 20 N here."""
     spec = _filtered(EXAMPLES / f"{example}.yaml", precision="float")
+    if example == "qlv-p5":  # its third pole sits on the zero (refused with the filter): move it
+        spec = spec.replace(poles=(-5.0, -5.0, -25.0))
     d = design(spec)
     ctl = PythonController(lower(d, "float"))
     ctl.init(0.0)

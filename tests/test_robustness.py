@@ -293,3 +293,64 @@ def test_the_readme_findings_hold(tmp_path):
     g = per["robot_gain"]
     assert abs(u[(d == 1) & (g < 0.9)].mean() - 0.13) < 0.01 and abs(u[(d == 1) & (g >= 1.1)].mean() - 0.28) < 0.01
     assert pm["max"] <= 72
+
+
+def test_population_members_keep_their_damping_exponent_and_measured_depth(tmp_path):
+    """Issue 28 items 2-3 and issue 21: two Hunt-Crossley members with different damping
+    exponents are each simulated with their own (the result does not depend on the file's
+    order), the emitted worst spec keeps its exponent and reproduces the sample, and samples
+    that press a member deeper than it was measured are counted (n_extrapolated, a
+    requirement)."""
+    import dataclasses
+
+    from hcsynth.physics.linearize import linearize
+    from hcsynth.physics.laws import Contact
+    from hcsynth.robust import report as rep
+
+    a = {"contact": {"model": "hunt_crossley", "K": 2000.0, "lambda": 40000.0, "beta": 1.23,
+                     "damping_exponent": "beta_minus_1"}, "indentation_max_m": 0.02}
+    b = {"contact": {"model": "hunt_crossley", "K": 2000.0, "lambda": 40000.0, "beta": 1.23},
+         "indentation_max_m": 0.009}
+    runs = {}
+    for name, pop in (("ab", [a, b]), ("ba", [b, a])):
+        (tmp_path / "pop.yaml").write_text(yaml.safe_dump(pop))
+        p = robust_spec(tmp_path, tissue={"population": "pop.yaml"}, robot={"delay_samples": 0, "gain": 1.0},
+                        reference={"final": {"dist": "uniform", "low": 2.0, "high": 12.0}})
+        spec = hcsynth.load_spec(p)
+        runs[name] = (spec, robustness(spec, samples=40, engine="numpy"))
+    spec, res = runs["ab"]
+    per = res.per_sample
+    assert set(per["damping_exponent"]) == {"beta", "beta_minus_1"}
+    d = hcsynth.design(spec)
+    for entry in (a, b):  # each sample equals its own member simulated alone
+        c = Contact(entry["contact"]["model"], {k: v for k, v in entry["contact"].items()
+                                                if k in ("K", "lambda", "beta")},
+                    entry["contact"].get("damping_exponent", "beta"))
+        sel = np.nonzero(per["damping_exponent"] == c.damping_exponent)[0]
+        i = int(sel[0])
+        ref = dataclasses.replace(spec.simulation.reference, final=float(per["final_n"][i]))
+        m = hcsynth.metrics(hcsynth.simulate(d, tissue=c, reference=ref), ref)
+        assert per["mfe_n"][i] == pytest.approx(m["mfe_n"], rel=1e-9)
+        # the extrapolation count: x_s at the set-point against the member's measured depth
+        for j in sel:
+            x_s = linearize(c, float(per["final_n"][j])).x_s
+            assert per["x_s_m"][j] == pytest.approx(x_s, rel=1e-9)
+            assert per["extrapolated"][j] == (x_s > entry["indentation_max_m"])
+    n = int(np.count_nonzero(per["extrapolated"]))
+    assert 0 < n < 40 and res.summary["n_extrapolated"] == n
+    assert "n_extrapolated" in rep.text(res.summary)
+    assert not rep.Requirement("n_extrapolated<=0").holds(res.summary)
+    # the file's order does not matter: the same members give the same distribution of outcomes
+    other = runs["ba"][1].per_sample
+    for de in ("beta", "beta_minus_1"):
+        mine, theirs = per["damping_exponent"] == de, other["damping_exponent"] == de
+        f_mine, f_theirs = per["final_n"][mine], other["final_n"][theirs]
+        for f in sorted(set(f_mine) & set(f_theirs)):
+            assert per["mfe_n"][mine][f_mine == f][0] == pytest.approx(other["mfe_n"][theirs][f_theirs == f][0],
+                                                                      rel=1e-9)
+    # the worst spec keeps the member's damping exponent and reproduces the sample
+    w = res.summary["worst"]
+    ws = hcsynth.spec_from_dict(rep.worst_spec(spec, res.summary), source="<worst>")
+    assert ws.simulation.tissue.damping_exponent == str(per["damping_exponent"][w["index"]])
+    m = hcsynth.metrics(hcsynth.simulate(hcsynth.design(ws)), ws.simulation.reference)
+    assert m["mfe_n"] == pytest.approx(per["mfe_n"][w["index"]], rel=1e-9)

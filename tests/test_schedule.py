@@ -226,7 +226,7 @@ def test_the_batched_frozen_analysis_equals_each_samples_own_loop(d):
     smp = draw_samples(spec.uncertainty, np.arange(12))
     got = linear_analysis(d, smp)
     lin = linearize_batch("hunt_crossley", {k: smp.tissue[k] for k in ("K", "lambda", "beta")}, smp.final,
-                          smp.damping_exponent)
+                          str(smp.damping_exponent[0]))
     Phi, Gamma = discrete_plants(lin, smp.velocity_damping, d.sample_time)
     C = np.eye(Phi.shape[1])[0]
     for i in range(12):

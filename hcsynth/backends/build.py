@@ -113,7 +113,10 @@ class CompiledController:
         self._faults.argtypes, self._faults.restype = [ctypes.c_void_p], ctypes.c_uint
         self._p = getattr(self._lib, f"{prefix}_active_state")
         self._p.argtypes, self._p.restype = [ctypes.c_void_p], real
-        self._mem = ctypes.create_string_buffer(4096)  # larger than any state struct, suitably aligned
+        size = getattr(self._lib, f"{prefix}_state_size")  # the generated code says how large its state is
+        size.argtypes, size.restype = [], ctypes.c_size_t
+        self.state_size = int(size())
+        self._mem = ctypes.create_string_buffer(self.state_size)  # malloc'ed: aligned for any type
         self.u = self._np(0.0)
 
     def init(self, y0: float) -> None:

@@ -298,8 +298,13 @@ def cmd_identify(a) -> int:
         data, fits = st.tests[0]
         chosen = choose(fits, a.model)
         force, depth = design_force(data, chosen, a.force)
-        spec_text = ("# identified by hcsynth " + __version__ + " from " + os.path.basename(a.data[0]) + "\n"
-                     + _yaml_dump(idf.spec_for(chosen, force=force, indentation_max=depth * (1 + 1e-5))))
+        r_note = (f"# observer.R = {idf.measured_r(data.noise_std):g} N^2: the variance of the force noise measured "
+                  f"before contact ({data.noise_std * 1e3:.3g} mN rms)\n" if data.noise_std else
+                  f"# observer.R = {idf.PAPER_R:g} N^2 (the paper's): the test has no samples before contact to "
+                  f"measure its noise\n")
+        spec_text = ("# identified by hcsynth " + __version__ + " from " + os.path.basename(a.data[0]) + "\n" + r_note
+                     + _yaml_dump(idf.spec_for(chosen, force=force, indentation_max=depth * (1 + 1e-5),
+                                               noise_std=data.noise_std)))
     if a.population:
         law, entries, left = st.population(a.model)
         pop_text = (f"# tissue population identified by hcsynth {__version__}: {law} fitted to {len(entries)} of "
@@ -551,7 +556,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "each law's error per test")
     i.add_argument("--emit-spec", metavar="FILE", help="write a spec designing on the fitted (selected) law (one test)")
     i.add_argument("--force", type=float, metavar="N",
-                   help="the emitted spec's operating force (default: half the peak measured force); its "
+                   help="the emitted spec's operating force (default: half the fitted law's static force at the "
+                        "test's deepest indentation); its "
                         "equilibrium must lie within the measured indentation")
     i.add_argument("--population", metavar="FILE.yaml",
                    help="write every test's fit of the law (--model, or the one selected most often) as a tissue "

@@ -275,10 +275,13 @@ class Design:
 
         Examples
         --------
-        >>> import control
+        >>> import control, numpy as np
         >>> from hcsynth import design, load_spec
         >>> sys = design(load_spec("examples/paper-hc-p5.yaml")).to_control()
-        >>> gm, pm, wcg, wcp = control.margin(sys.loop)
+        >>> w = np.logspace(-3, np.log10(np.pi / 1e-3), 20000)  # dense, up to Nyquist (not control.margin)
+        >>> gm, pm, sm, wpc, wgc, wms = control.stability_margins(control.frd(sys.loop, w))
+        >>> round(float(pm), 2), round(float(wgc), 1)
+        (62.98, 244.2)
         >>> round(float(control.dcgain(sys.closed_loop)), 9)
         1.0
         """
@@ -418,7 +421,22 @@ def _reference_filter(spec: Spec, lin: Linearization, undelayed: DiscretePlant) 
         raise DesignError(spec.source, "design.reference_filter",
                           f"plant_zero: the sampled plant at {spec.force:g} N has no zero in (0, 1) to cancel ({why}); "
                           f"allowed: none")
+    zeta = 1.0 + zeros[0]
+    on_zero = [p for p in spec.poles if abs(cmath.exp(p * spec.sample_time) - zeta) <= ZERO_POLE_TOLERANCE * -zeros[0]]
+    if on_zero:  # the loop already cancels the zero: a filter on it would add a slow pole of its own
+        raise DesignError(spec.source, "design.reference_filter",
+                          f"plant_zero: design.poles already places {_fmt_poles(on_zero)} rad/s on the plant zero "
+                          f"({math.log(zeta) / spec.sample_time:.4g} rad/s), which cancels it in the loop; the filter "
+                          f"would add a second, uncancelled pole there and slow the step (rise 0.66 s -> 3.4 s on "
+                          f"init's qlv spec); allowed: none, or move that pole")
     return (-zeros[0],)
+
+
+ZERO_POLE_TOLERANCE = 0.01  # relative to 1 - zeta: a requested pole this close sits on the plant zero
+
+
+def _fmt_poles(poles) -> str:
+    return ", ".join(f"{complex(p).real:.4g}" if complex(p).imag == 0 else f"{complex(p):.4g}" for p in poles)
 
 
 def _grid(spec: Spec) -> tuple:

@@ -54,7 +54,8 @@ class Study:
         return max(self.models, key=lambda m: (chosen[m], -self.models.index(m)))
 
     def population(self, model: str) -> tuple[str, list[dict], list[tuple[str, str]]]:
-        """(law, entries, left out): one ``{contact, source, mfe_n, std_n, n_eff}`` entry per test
+        """(law, entries, left out): one ``{contact, source, mfe_n, std_n, n_eff, indentation_max_m}``
+        entry per test
         whose fit of the law can be designed on; the others with the reason."""
         law = self.population_law(model)
         entries, left = [], []
@@ -66,7 +67,8 @@ class Study:
                 continue
             entries.append({"contact": {"model": law, **{k: float(f"{v:.6g}") for k, v in f.parameters.items()}},
                             "source": data.source.rsplit("/", 1)[-1], "mfe_n": float(f"{f.mfe_n:.4g}"),
-                            "std_n": float(f"{f.std_n:.4g}"), "n_eff": float(f"{f.n_eff:.3g}")})
+                            "std_n": float(f"{f.std_n:.4g}"), "n_eff": float(f"{f.n_eff:.3g}"),
+                            "indentation_max_m": float(f"{float(data.x[data.start:].max()):.6g}")})
         if not entries:
             raise SpecError("<arguments>", "--population", f"no test whose {law} fit can be designed on",
                             "tests on which the law fits without degenerate parameters (" +

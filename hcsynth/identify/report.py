@@ -126,9 +126,20 @@ def choose(fits: list[Fit], model: str) -> Fit:
     return chosen
 
 
-def spec_for(f: Fit, name: str | None = None, force: float = 5.0, indentation_max: float | None = None) -> dict:
+PAPER_R = 0.005  # N^2: the paper's measurement noise variance, where a test measures none
+
+
+def measured_r(noise_std: float | None) -> float:
+    """observer.R from a test: the variance of the force noise before contact [N^2] (4
+    significant digits), or the paper's PAPER_R when the test has no samples before contact."""
+    return float(f"{noise_std ** 2:.4g}") if noise_std else PAPER_R
+
+
+def spec_for(f: Fit, name: str | None = None, force: float = 5.0, indentation_max: float | None = None,
+             noise_std: float | None = None) -> dict:
     """A spec designing on the fitted law at ``force``, simulated against it: poles -5, -5 (and
-    for a lag law the third on its zero -K/eta, within -0.01 to -25 rad/s)."""
+    for a lag law the third on its zero -K/eta, within -0.01 to -25 rad/s); observer.R from the
+    measured noise (:func:`measured_r`). Numbers are written with 6 significant digits."""
     if not LAWS[f.model].designable:
         raise SpecError("<arguments>", "--emit-spec", f"a {f.model} fit",
                         "a model that can be designed on (maxwell has no static stiffness): choose --model")
@@ -136,7 +147,7 @@ def spec_for(f: Fit, name: str | None = None, force: float = 5.0, indentation_ma
     from ..init import zero_pole
 
     poles = [-5.0, -5.0] + ([zero_pole(f.contact())] if LAWS[f.model].lag else [])
-    op = {"force": force}
+    op = {"force": float(f"{force:.6g}")}
     if indentation_max is not None:
         op["indentation_max"] = float(f"{indentation_max:.6g}")
     return {
@@ -146,8 +157,8 @@ def spec_for(f: Fit, name: str | None = None, force: float = 5.0, indentation_ma
         "contact": contact,
         "operating_point": op,
         "design": {"poles": poles},
-        "observer": {"Qx": 1.0e-6, "Qp": 1.0e-2, "R": 0.005},
-        "limits": {"u_max": 50.0, "force_max": 3 * force},
+        "observer": {"Qx": 1.0e-6, "Qp": 1.0e-2, "R": measured_r(noise_std)},
+        "limits": {"u_max": 50.0, "force_max": float(f"{3 * force:.6g}")},
         "simulation": {"tissue": dict(contact), "duration": 6.0,
-                       "reference": {"initial": 0.1 * force, "final": force, "step_time": 0.5}},
+                       "reference": {"initial": float(f"{0.1 * force:.6g}"), "final": op["force"], "step_time": 0.5}},
     }

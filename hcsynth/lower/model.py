@@ -124,7 +124,7 @@ def banner_facts(d, num: Numeric) -> dict:
                    f"force_max = {'none' if lim.force_max is None else _fmt(lim.force_max)}")
                   + ("" if lim.force_valid_max is None else f", force_valid_max = {_fmt(lim.force_valid_max)}"),
         "precision": num.name,
-        "sha256": spec.sha256(),
+        "sha256": spec.generation_sha256(),
     }
 
 
@@ -194,4 +194,4 @@ def lower(d, precision: "str | Numeric | None" = None) -> ControllerModel:
                            initial_weights=initial_weights(d), initial_covariance=cov, u_max=lim.u_max,
                            force_max=lim.force_max,
                            force_valid_max=lim.force_valid_max, faults=FAULTS, sample_time=d.sample_time,
-                           spec_sha256=d.spec.sha256(), banner=banner_facts(d, num), design=d)
+                           spec_sha256=d.spec.generation_sha256(), banner=banner_facts(d, num), design=d)

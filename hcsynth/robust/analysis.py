@@ -17,17 +17,18 @@ POINTS = 2000  # frequency grid of the per-sample margins (crossovers refined by
 
 def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
     """Per sample: ``linear_stable`` (every closed-loop pole inside |z| < 1), the
-    ``spectral_radius`` and the margins of :data:`KEYS` (NaN where undefined: an unstable
-    loop, no lower gain limit, no crossover)."""
+    ``spectral_radius``, the equilibrium indentation ``x_s_m`` at its set-point and the margins
+    of :data:`KEYS` (NaN where undefined: an unstable loop, no lower gain limit, no crossover)."""
     rows = np.arange(len(samples)) if rows is None else rows
     out = {"linear_stable": np.zeros(len(rows), dtype=bool), "spectral_radius": np.full(len(rows), np.nan),
+           "x_s_m": np.full(len(rows), np.nan),
            **{k: np.full(len(rows), np.nan) for k in KEYS}}
     ref = d.loop()
-    for model in np.unique(samples.tissue_model[rows]):
-        sel = np.nonzero(samples.tissue_model[rows] == model)[0]
+    for model, de, sel in samples.groups(rows):
         idx = rows[sel]
         params = {k: samples.tissue[k][idx] for k in MODEL_PARAMETERS[str(model)]}
-        lin = linearize_batch(str(model), params, samples.final[idx], samples.damping_exponent)
+        lin = linearize_batch(str(model), params, samples.final[idx], de)
+        out["x_s_m"][sel] = lin["x_s"]
         Phi, Gamma, D = discrete_plants(lin, samples.velocity_damping[idx], d.sample_time, delta=True)
         C = np.zeros(Phi.shape[1])
         C[0] = 1.0
@@ -63,7 +64,8 @@ def true_loop_stable(d) -> bool:
     tis = sim.tissue
     one = np.ones(1)
     samples = Samples(index=np.zeros(1, dtype=np.int64), tissue_model=np.array([tis.model]),
-                      tissue={k: one * v for k, v in tis.params.items()}, damping_exponent=tis.damping_exponent,
+                      tissue={k: one * v for k, v in tis.params.items()},
+                      damping_exponent=np.array([tis.damping_exponent]),
                       gain=one * sim.robot_gain, velocity_damping=one * sim.true_velocity_damping(d.spec.velocity_damping),
                       delay_samples=np.array([sim.delay_samples]), noise_std=one * sim.noise_std,
                       bias=one * sim.sensor_bias, final=one * sim.reference.final)

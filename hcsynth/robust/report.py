@@ -15,6 +15,7 @@ from .run import SUMMARY_METRICS
 WORST_TEXT = {"failure": "failure", "spectral_radius": "largest spectral radius", "mfe_n": "largest MFE",
               "overshoot_n": "largest overshoot", "peak_n": "largest peak"}
 PROBABILITIES = ("p_unstable", "p_contact_loss", "p_force_limit", "p_saturated", "p_overshoot")
+COUNTS = ("n_extrapolated",)  # samples whose set-point lies beyond their tissue's measured indentation
 STATS = ("p5", "p50", "p95", "min", "max")
 _OPS = {"<=": operator.le, ">=": operator.ge, "<": operator.lt, ">": operator.gt, "==": operator.eq}
 _REQ = re.compile(r"^\s*([a-z_][a-z0-9_]*(?:\.[a-z0-9]+)?)\s*(<=|>=|==|<|>)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)"
@@ -31,16 +32,17 @@ class Requirement:
             raise SpecError("<arguments>", "--require", repr(text),
                             "NAME OP NUMBER, e.g. 'p_unstable<=0' or 'overshoot_n.p95<0.2' (OP one of < <= > >= ==)")
         self.text, self.name, self.op, self.value = text.strip(), m.group(1), m.group(2), float(m.group(3))
-        if self.name in PROBABILITIES:
+        if self.name in PROBABILITIES + COUNTS:
             return
         metric, _, stat = self.name.partition(".")
         if metric not in SUMMARY_METRICS or stat not in STATS:
             raise SpecError("<arguments>", "--require", repr(text),
-                            f"a probability ({', '.join(PROBABILITIES)}) or METRIC.STAT with METRIC one of "
+                            f"a probability ({', '.join(PROBABILITIES)}), a count ({', '.join(COUNTS)}) or "
+                            f"METRIC.STAT with METRIC one of "
                             f"{', '.join(SUMMARY_METRICS)} and STAT one of {', '.join(STATS)}")
 
     def measured(self, summary: dict):
-        if self.name in PROBABILITIES:
+        if self.name in PROBABILITIES + COUNTS:
             return summary[self.name]
         metric, _, stat = self.name.partition(".")
         return summary["metrics"][metric][stat]
@@ -56,6 +58,9 @@ def text(summary: dict, requirements=()) -> str:
              f"{s['workers'] or 'no'} workers, {s['seconds']:.1f} s"]
     for k in PROBABILITIES:
         lines.append(f"  {k:<16} {s[k]:.4f}")
+    if s["n_extrapolated"]:
+        lines.append(f"  n_extrapolated   {s['n_extrapolated']} of {s['samples']} samples press their tissue deeper "
+                     f"than it was measured (its indentation_max_m): the law is extrapolated there")
     lines.append(f"  {'metric (stable samples)':<26} {'p5':>10} {'p50':>10} {'p95':>10} {'min':>10} {'max':>10}")
     for k in SUMMARY_METRICS:
         st = s["metrics"][k]
@@ -63,7 +68,8 @@ def text(summary: dict, requirements=()) -> str:
         lines.append(f"  {k:<26} {row}")
     w = s["worst"]
     p = w["parameters"]
-    tis = ", ".join(f"{k} = {v:.5g}" for k, v in p["tissue"].items() if k != "model")
+    tis = ", ".join(f"{k} = {v:.5g}" if isinstance(v, float) else f"{k} = {v}"
+                    for k, v in p["tissue"].items() if k != "model")
     wm = w["metrics"]
     verdict = (f"linearly UNSTABLE (spectral radius {wm['spectral_radius']:.6g})" if not wm["linear_stable"] else
                f"linearly stable, PM {_fmt(wm['phase_margin_deg'])} deg")
@@ -123,9 +129,7 @@ def worst_spec(spec, summary: dict) -> dict:
     data["name"] = spec.name
     sim = data["simulation"]
     sim["tissue"] = dict(p["tissue"])
-    if spec.uncertainty.population == () and spec.simulation.tissue.damping_exponent != "beta" \
-            and p["tissue"]["model"] == "hunt_crossley":
-        sim["tissue"]["damping_exponent"] = spec.simulation.tissue.damping_exponent
+    # (the tissue carries its own damping_exponent when it is not the default: summarize puts it there)
     sim["reference"]["final"] = p["final_n"]
     sim["robot_gain"] = p["robot_gain"]
     sim["velocity_damping"] = p["velocity_damping"]

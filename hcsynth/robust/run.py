@@ -36,11 +36,9 @@ class RobustnessResult:
 
 
 def _damping_exponent(spec) -> str:
-    unc = spec.uncertainty
+    """The damping exponent of a parametric tissue (a population's members carry their own)."""
     tis = spec.simulation.tissue
-    if unc.population:
-        return unc.population[0].damping_exponent
-    return tis.damping_exponent if unc.tissue_model == tis.model else "beta"
+    return tis.damping_exponent if spec.uncertainty.tissue_model == tis.model else "beta"
 
 
 def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool = True) -> dict:
@@ -59,15 +57,14 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
     flags = {k: np.zeros(n, dtype=bool) for k in ("diverged", "contact_loss", "force_limit", "saturated")}
     faults = np.zeros(n, dtype=np.int64)
     seeds = noise_seeds(unc.seed, samples.index)
-    for model in np.unique(samples.tissue_model):
-        sel = np.nonzero(samples.tissue_model == model)[0]
+    for model, de, sel in samples.groups():
         params = {k: samples.tissue[k][sel] for k in MODEL_PARAMETERS[str(model)]}
         noisy = bool(np.any(samples.noise_std[sel] > 0))
         lanes = Lanes(model=str(model), params=params, final=samples.final[sel], gain=samples.gain[sel],
                       velocity_damping=samples.velocity_damping[sel], delay=samples.delay_samples[sel],
                       bias=samples.bias[sel], noise_std=samples.noise_std[sel],
                       noise=(lambda k, s=seeds[sel]: sensor_noise(s, k)) if noisy else None,
-                      damping_exponent=samples.damping_exponent)
+                      damping_exponent=de)
         if engine == "c":
             from .engine import run_lanes_c
 
@@ -81,15 +78,19 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
         faults[sel] = res.faults
     lin = linear_analysis(d, samples) if linear else {"linear_stable": np.ones(n, dtype=bool),
                                                        "spectral_radius": np.full(n, np.nan),
+                                                       "x_s_m": np.full(n, np.nan),
                                                        **{k: np.full(n, np.nan) for k in LINEAR_KEYS}}
     threshold = (np.full(n, unc.overshoot_n) if unc.overshoot_n is not None
                  else 0.1 * np.abs(samples.final - spec.simulation.reference.initial))
     result = {"index": samples.index, **{f"tissue.{k}": v for k, v in samples.tissue.items()},
-              "tissue_model": samples.tissue_model, "robot_gain": samples.gain,
+              "tissue_model": samples.tissue_model, "damping_exponent": np.asarray(samples.damping_exponent),
+              "robot_gain": samples.gain,
               "velocity_damping": samples.velocity_damping, "delay_samples": samples.delay_samples,
               "noise_std": samples.noise_std, "sensor_bias": samples.bias, "final_n": samples.final,
               **out, **{k: lin[k] for k in LINEAR_KEYS}, "linear_stable": lin["linear_stable"],
               "spectral_radius": lin["spectral_radius"],
+              "x_s_m": lin["x_s_m"], "indentation_max_m": samples.indentation_max,
+              "extrapolated": lin["x_s_m"] > samples.indentation_max,
               "diverged": flags["diverged"], "contact_loss": flags["contact_loss"],
               "force_limit": flags["force_limit"], "saturated": flags["saturated"],
               "overshoot": out["overshoot_n"] > threshold, "faults": faults}
@@ -174,7 +175,9 @@ def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_
     w = worst_index(per, worst_by)
     worst_params = {"tissue": {"model": str(per["tissue_model"][w]),
                                **{k: float(per[f"tissue.{k}"][w])
-                                  for k in MODEL_PARAMETERS[str(per["tissue_model"][w])]}},
+                                  for k in MODEL_PARAMETERS[str(per["tissue_model"][w])]},
+                               **({"damping_exponent": str(per["damping_exponent"][w])}
+                                  if str(per["damping_exponent"][w]) != "beta" else {})},
                     "robot_gain": float(per["robot_gain"][w]), "velocity_damping": float(per["velocity_damping"][w]),
                     "delay_samples": int(per["delay_samples"][w]), "noise_std": float(per["noise_std"][w]),
                     "sensor_bias": float(per["sensor_bias"][w]), "final_n": float(per["final_n"][w])}
@@ -187,6 +190,7 @@ def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_
         "p_force_limit": float(np.mean(per["force_limit"])),
         "p_saturated": float(np.mean(per["saturated"])),
         "p_overshoot": float(np.mean(per["overshoot"])),
+        "n_extrapolated": int(np.count_nonzero(per["extrapolated"])),
         "overshoot_threshold_n": spec.uncertainty.overshoot_n,
         "metrics": metrics,
         "worst": {"index": int(per["index"][w]), "by": worst_by, "parameters": worst_params, "metrics": worst_metrics,

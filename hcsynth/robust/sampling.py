@@ -81,16 +81,25 @@ class Samples:
     index: np.ndarray
     tissue_model: np.ndarray  # the law of each sample (str array)
     tissue: dict  # parameter name -> array (NaN where a sample's law has no such parameter)
-    damping_exponent: str
+    damping_exponent: np.ndarray  # the Hunt-Crossley damping exponent of each sample (str array)
     gain: np.ndarray
     velocity_damping: np.ndarray
     delay_samples: np.ndarray  # int
     noise_std: np.ndarray
     bias: np.ndarray
     final: np.ndarray
+    indentation_max: np.ndarray | None = None  # the sample's tissue's measured range [m] (NaN: not known)
 
     def __len__(self) -> int:
         return len(self.index)
+
+    def groups(self, rows: np.ndarray | None = None):
+        """(law, damping exponent, positions in ``rows``) of each distinct tissue law among the
+        samples ``rows`` (default all): every batch runs one law."""
+        rows = np.arange(len(self)) if rows is None else np.asarray(rows)
+        models, des = self.tissue_model[rows], np.asarray(self.damping_exponent)[rows]
+        for model, de in sorted(set(zip(models.tolist(), des.tolist()))):
+            yield model, de, np.nonzero((models == model) & (des == de))[0]
 
 
 def draw_samples(unc, index, damping_exponent: str = "beta") -> Samples:
@@ -109,14 +118,17 @@ def draw_samples(unc, index, damping_exponent: str = "beta") -> Samples:
         names = sorted({k for c in unc.population for k in c.params})
         models = np.array([c.model for c in unc.population])[pick]
         tissue = {k: np.array([c.params.get(k, np.nan) for c in unc.population])[pick] for k in names}
-        de = unc.population[0].damping_exponent
+        de = np.array([c.damping_exponent for c in unc.population])[pick]  # each member its own
+        depth_of = unc.population_depth or (None,) * len(unc.population)
+        depth = np.array([np.nan if v is None else float(v) for v in depth_of])[pick]
     else:
         models = np.full(len(idx), unc.tissue_model)
         tissue = {k: draw(unc.tissue[k], uniforms(seed, STREAMS["tissue"] + j, idx))
                   for j, k in enumerate(MODEL_PARAMETERS[unc.tissue_model])}
-        de = damping_exponent
+        de = np.full(len(idx), damping_exponent)
+        depth = np.full(len(idx), np.nan)
     return Samples(index=idx, tissue_model=models, tissue=tissue, damping_exponent=de,
                    gain=draw(unc.gain, u("gain")), velocity_damping=draw(unc.velocity_damping, u("velocity_damping")),
                    delay_samples=draw(unc.delay_samples, u("delay_samples")).astype(np.int64),
                    noise_std=draw(unc.noise_std, u("noise_std")), bias=draw(unc.bias, u("bias")),
-                   final=draw(unc.final, u("final")))
+                   final=draw(unc.final, u("final")), indentation_max=depth)
