@@ -164,3 +164,30 @@ def test_relaxation_test_refuses_bad_tissue_arguments(tmp_path):
     code, _, err = run_cli("relaxation-test", "--tissue", "jelly", "K=1", "-o", tmp_path / "x.csv")
     assert code == 2 and "jelly" in err
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_the_emitted_spec_takes_r_from_the_measured_noise_and_prints_plain_numbers(tmp_path):
+    """Issue 21: --emit-spec copied the paper's R = 0.005 N^2 whatever the data's noise, and wrote
+    numbers such as 1.2000000000000002. R is now the variance of the noise measured before contact
+    (a measured test: 0.21-0.7 mN rms), said in a comment; the numbers carry at most 6 significant
+    digits."""
+    import re
+
+    import yaml
+
+    from conftest import zwick_dir
+    from hcsynth import identify as idf
+
+    data_path = str(zwick_dir() / "FF1_1A.csv")
+    spec = tmp_path / "s.yaml"
+    code, _, err = run_cli("identify", data_path, "--model", "qlv", "--emit-spec", spec, "--force", "1.2")
+    assert code == 0, err
+    text = spec.read_text()
+    R = yaml.safe_load(text)["observer"]["R"]
+    noise = idf.identify(data_path, "elastic")[0].noise_std
+    assert 1e-4 < noise < 2e-3 and R == pytest.approx(noise ** 2, rel=1e-3)
+    assert "observer.R = " in text and "variance of the force noise measured before contact" in text
+    assert not re.search(r"\d\.\d{10,}", text), text  # no 1.2000000000000002
+    assert yaml.safe_load(text)["operating_point"]["force"] == 1.2
+    code, _, err = run_cli("design", spec)
+    assert code == 0, err

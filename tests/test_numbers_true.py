@@ -35,6 +35,19 @@ simulation: {delay_samples: 4}
 class Oracle:
     """The lowered controller (double) read off the Python reference, closed around a plant."""
 
+    @classmethod
+    def frozen(cls, d, force: float, plant) -> "Oracle":
+        """A scheduled controller frozen at ``force``: its program read off at that force
+        (hcsynth.control.schedule.frozen_compensator, the same [xa; u] state), on ``plant``."""
+        from hcsynth.control.schedule import frozen_compensator
+
+        M, K, _ = frozen_compensator(d, force)
+        self = cls.__new__(cls)
+        self.A, self.By, self.Br = np.asarray(M), np.asarray(K)[:, 0], None
+        self.Phi, self.Gamma, self.C = np.asarray(plant.Phi), np.asarray(plant.Gamma)[:, 0], np.asarray(plant.C)[0]
+        self.ts = d.sample_time
+        return self
+
     def __init__(self, d, plant=None):
         model = lower(d, "double")
         ctrl = PythonController(model)
@@ -65,11 +78,11 @@ class Oracle:
         # z(k) = A z(k-1) + By C x(k) + Br r
         A[zr, zr] = self.A
         A[zr, xr] = np.outer(self.By, self.C)
-        B[zr] = self.Br
+        B[zr] = 0.0 if self.Br is None else self.Br
         u_row_A = np.zeros(S)  # u(k) as a row over X(k)
         u_row_A[zr] = self.A[-1]
         u_row_A[xr] = self.By[-1] * self.C
-        u_r = self.Br[-1]
+        u_r = 0.0 if self.Br is None else self.Br[-1]
         if delay == 0:
             A[xr, :] = k * np.outer(self.Gamma, u_row_A)
             A[xr, xr] += self.Phi
@@ -189,6 +202,9 @@ def random_spec(g: np.random.Generator, i: int) -> str:
             "observer": {"Qx": float(10 ** g.uniform(-7, -4)), "Qp": float(10 ** g.uniform(-4, -1)),
                          "R": float(10 ** g.uniform(-3, -1))},
             "simulation": {"delay_samples": int(g.integers(0, 5))}}
+    if i % 7 == 3:  # a schedule over the set-point range around the force
+        F = spec["operating_point"]["force"]
+        spec["operating_point"]["schedule"] = [round(0.5 * F, 3), round(F, 3), round(1.5 * F, 3)]
     return yaml.safe_dump(spec)
 
 
@@ -232,6 +248,17 @@ def test_margins_of_200_random_specs_equal_the_closed_loops_own(part):
         except HcsynthError:
             continue
         designs += 1
+        if d.scheduled:  # the frozen points the tool prints (first, one inside, last), with the true delay
+            from hcsynth.control.plant import continuous_plant, discretize
+            from hcsynth.physics.linearize import linearize
+
+            pts = d.frozen_points
+            for p in (pts[0], pts[len(pts) // 2], pts[-1]):
+                plant = discretize(continuous_plant(linearize(d.spec.contact, p.force_n), d.spec.velocity_damping),
+                                   d.sample_time)
+                check_loop(p.margins, Oracle.frozen(d, p.force_n, plant), d.true_delay)
+                loops += 1
+            continue
         orc = Oracle(d)
         assert Oracle(d, d.discrete).static_gain() == pytest.approx(1.0, rel=1e-7)
         check_loop(d.margins_with_delay(d.delay), orc, d.delay)
@@ -379,3 +406,25 @@ def test_a_loop_unstable_at_its_simulation_delay_is_called_unstable(tmp_path):
     code, out, err = run_cli("compare", p, "--json")
     row = json.loads(out)["rows"][0]
     assert row["linear_stable"] is False and row["phase_margin_deg"] is None
+
+
+@pytest.mark.parametrize("example", ["qlv-p5", "paper-kb-p5", "paper-hc-p5"])
+def test_only_true_phase_crossovers_are_listed(example):
+    """Issue 21 item 4: design --json listed 218 phase crossovers between 1e-4 and 1.5e-4 rad/s
+    for qlv-p5 (rounding flipping a type-2 loop's phase around -180 deg). Each listed one is a
+    real crossing of the negative real axis: L there is real and negative (the oracle's own
+    response), and Im L changes sign across it."""
+    from conftest import EXAMPLES
+
+    from hcsynth import load_spec
+
+    d = design(load_spec(EXAMPLES / f"{example}.yaml"))
+    mg = d.margins_with_delay(d.delay)
+    orc = Oracle(d)
+    assert 1 <= len(mg.phase_crossovers_rad_s) <= 4
+    for w in mg.phase_crossovers_rad_s:
+        L = orc.loop(np.array([w]), d.delay)[0]
+        assert L.real < 0 and abs(L.imag) <= 1e-6 * abs(L)
+        if w < math.pi / d.sample_time * (1 - 1e-9):
+            side = orc.loop(np.array([w * (1 - 1e-4), w * (1 + 1e-4)]), d.delay).imag
+            assert side[0] * side[1] < 0

@@ -93,3 +93,9 @@ def test_bash_completion_offers_commands_options_and_choices():
     assert _complete(["hcsynth", "generate", "x.yaml", "--target", '""'], 4) == ["c", "eigen"]
     zsh = run_cli("completion", "zsh")[1]
     assert zsh.startswith("# zsh") and "bashcompinit" in zsh and "complete -o filenames -F _hcsynth hcsynth" in zsh
+
+
+def test_completion_offers_the_fail_on_words():
+    words = _complete(["hcsynth", "simulate", "x.yaml", "--fail-on", '""'], 4)
+    assert {"none", "unstable,static_error", "contact_loss", "static_error"} <= set(words)
+    assert "--worst-by" in _complete(["hcsynth", "robustness", "--wor"], 2)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from ..files import atomic_path
 
 
@@ -134,7 +136,9 @@ def design_plot(path: str, d) -> None:
         ax_p.plot([], [], color="C3", ls=":", label=f"gain crossovers; PM = {mg.phase_margin_deg:.1f} deg at "
                                                     f"{wgc:.3g} rad/s")
         ax_p.plot([], [], color="none", label=f"delay margin {mg.delay_margin_s * 1e3:.3g} ms = "
-                                               f"{mg.delay_margin_samples:.2f} samples")
+                                               f"{mg.delay_margin_samples:.2f} samples ("
+                                               + ("any" if mg.delay_margin_int == math.inf else
+                                                  f"{int(mg.delay_margin_int)}") + " whole samples)")
     ax_p.plot([], [], color="C2", ls=":", label="phase crossovers")
     if mg.phase_crossover_rad_s:
         wpc = mg.phase_crossover_rad_s
