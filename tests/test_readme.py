@@ -72,3 +72,16 @@ def test_the_first_command_is_setup_generate_verify():
     assert first.startswith("bash .ci/setup && .venv/bin/hcsynth generate examples/paper-hc-p5.yaml -o ")
     assert first.endswith("&& .venv/bin/hcsynth verify examples/paper-hc-p5.yaml")
     assert README.split("```sh\n", 1)[1].splitlines()[1] == "bash .ci/run"
+
+
+def test_the_readme_c_api_is_the_generated_headers():
+    """Every function the README's C API block declares is declared in the generated header."""
+    from conftest import make_spec
+    from hcsynth import backends, design, lower
+
+    block = re.search(r"```c\ntypedef double hc_p5_real;(.*?)```", README, re.S).group(1)
+    names = set(re.findall(r"\b(hc_p5_[a-z_]+)\(", block))
+    assert {"hc_p5_init", "hc_p5_step", "hc_p5_faults", "hc_p5_active_state", "hc_p5_state_size"} <= names
+    header = backends.render(lower(design(make_spec(name="hc_p5")), "double"), "c")["hc_p5.h"]
+    for n in names:
+        assert re.search(rf"\b{n}\(", header), n
