@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from hcsynth import load_spec
-from hcsynth.robust.run import chunks, run_chunk
+from hcsynth.robust.chunk import chunks, run_chunk
 
 
 def paper_spec(root, samples: int):

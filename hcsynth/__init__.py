@@ -25,8 +25,8 @@ Functions: :func:`load_spec`, :func:`spec_from_dict`, :func:`parse_spec`,
 from :class:`HcsynthError`; bad input raises :class:`SpecError` (the CLI's exit 2).
 """
 
-__version__ = "0.1.0"
-
+from .version import __version__  # noqa: E402
+from . import backends  # noqa: E402
 from .control.design import Design, design  # noqa: E402
 from .errors import DesignError, HcsynthError, SpecError, VerificationError  # noqa: E402
 from .lower.model import ControllerModel, lower  # noqa: E402
@@ -63,8 +63,6 @@ def generate(spec, out_dir: str, target: str = "c", precision: str | None = None
     >>> [p.rsplit("/", 1)[1] for p in hcsynth.generate(spec, tempfile.mkdtemp() + "/hc")]
     ['CMakeLists.txt', 'paper_hc_p5.c', 'paper_hc_p5.h']
     """
-    from . import backends
-
     d = spec if isinstance(spec, Design) else design(spec)
     return backends.write(backends.render(lower(d, precision), target), out_dir, force=force)
 

@@ -14,6 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .backends import TARGETS, by_spec, render, survey
+from .control.design import design
+from .errors import HcsynthError, SpecError
+from .lower.model import lower
+from .spec import load_spec
 
 
 @dataclass(frozen=True)
@@ -34,11 +38,6 @@ def find_spec(folder: Path, spec_file: str) -> Path | None:
 
 def check(folder: str, spec_path: str | None = None) -> tuple[list[Finding], str | None]:
     """Findings per file, and the spec file used (None when none was found)."""
-    from .control.design import design
-    from .errors import HcsynthError, SpecError
-    from .lower.model import lower
-    from .spec import load_spec
-
     root = Path(folder)
     if not root.is_dir():
         raise SpecError(str(root), "DIR", "no such folder" if not root.exists() else "not a folder",

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from .physics.laws import LAWS, MAXWELL_REASON
+from .errors import SpecError
+from .physics.laws import LAWS, MAXWELL_REASON, Contact, zero_pole
 
 #: starting parameters: the paper's tissue (eq. 39) and its Table 2 identifications
 STARTS = {
@@ -20,21 +21,11 @@ UNITS = {("hunt_crossley", "K"): "N/m^beta", ("hunt_crossley", "lambda"): "N s/m
          ("qlv", "beta"): "-"}
 
 
-def zero_pole(contact) -> float:
-    """A lag law's third pole placed on its plant zero -K/eta [rad/s] (the same at every force,
-    docs/method.md), kept within -0.01 to -25 rad/s: a slow zero left uncancelled makes a step
-    overshoot by its size."""
-    K, eta = contact.strain_rhs()
-    return -min(25.0, max(0.01, float(f"{K / eta:.4g}")))
-
-
 def starting_spec(model: str, name: str | None = None) -> str:
     """The YAML text of a spec designing on ``model`` (``hcsynth design`` accepts it as it is)."""
     if model not in STARTS:
-        from .errors import SpecError
-
         raise SpecError("<arguments>", "--model", repr(model),
-                        MAXWELL_REASON if model == "maxwell" else "one of " + ", ".join(STARTS))
+                        MAXWELL_REASON if model in LAWS and not LAWS[model].designable else "one of " + ", ".join(STARTS))
     name = name or f"my_{model}"
     params = "\n".join(f"  {k}: {v!r}{' ' * max(1, 12 - len(repr(v)) - len(k))}# [{UNITS[(model, k)]}]"
                        for k, v in STARTS[model].items())
@@ -43,8 +34,6 @@ def starting_spec(model: str, name: str | None = None) -> str:
     if model == "kelvin_boltzmann":  # the paper's convention
         poles, third = "[-5.0, -5.0, -25.0]", "  # the third (lag) pole: the examples use -5p"
     elif LAWS[model].lag:
-        from .physics.laws import Contact
-
         poles = f"[-5.0, -5.0, {zero_pole(Contact(model, STARTS[model]))!r}]"
         third = "  # the third on the plant's zero -K/eta (examples/qlv-p5.yaml)"
     ref = ("" if model == "elastic" else

@@ -146,3 +146,11 @@ def exact_solve_component(A: list, b: list, i: int):
         raise ZeroDivisionError("singular matrix")
     Mi = [r[:i] + [rhs] + r[i + 1:] for r, rhs in rows]
     return Fraction(_bareiss_det(Mi), det)
+
+
+def finite_or_none(v) -> float | None:
+    """A number as a float, or None when it is absent, NaN or infinite (JSON has neither)."""
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None

@@ -516,7 +516,7 @@ class _Parser:
         kv = self.number(robot["velocity_damping"], "robot.velocity_damping", nonneg=True)
         delay = self.delay(robot.get("delay_samples", 0), "robot.delay_samples", ts)
         contact = self.contact(d["contact"], "contact")
-        if contact.model == "maxwell":
+        if not contact.law.designable:
             raise DesignError(self.src, "contact.model", MAXWELL_REASON)
         op = self.section(d["operating_point"], "operating_point")
         force = self.number(op["force"], "operating_point.force", positive=True)
@@ -628,8 +628,8 @@ class _Parser:
                    ts: float | None = None) -> Simulation:
         s = self.section({} if value is None else value, "simulation")
         tissue = self.contact(s["tissue"], "simulation.tissue") if "tissue" in s else contact
-        if tissue.model == "maxwell":
-            raise SpecError(self.src, "simulation.tissue.model", "maxwell",
+        if not tissue.law.designable:
+            raise SpecError(self.src, "simulation.tissue.model", tissue.model,
                             "a law with a static equilibrium (Maxwell cannot hold the initial force)")
         duration = self.number(s.get("duration", 6.0), "simulation.duration", positive=True)
         ref = self.section(s.get("reference", {}) or {}, "simulation.reference")
@@ -717,9 +717,7 @@ class _Parser:
             model = self.choice(t.get("model", sim.tissue.model), "uncertainty.tissue.model",
                                 tuple(k for k, v in LAWS.items() if v.designable))
             names = MODEL_PARAMETERS[model]
-            optional = () if model == sim.tissue.model else ()
-            self.mapping(t, "uncertainty.tissue", () if model == sim.tissue.model else names, ("model",) + names
-                         + optional)
+            self.mapping(t, "uncertainty.tissue", () if model == sim.tissue.model else names, ("model",) + names)
             tissue = {k: (self.dist(t[k], f"uncertainty.tissue.{k}", positive=True) if k in t
                           else Dist("fixed", float(sim.tissue.params[k]))) for k in names}
         r = self.section(u.get("robot") or {}, "uncertainty.robot")
@@ -781,7 +779,7 @@ class _Parser:
             if c is None:
                 raise SpecError(self.src, where, _show(entry), "a contact block (model and parameters)")
             if not c.law.designable:
-                raise SpecError(self.src, f"{where}.model", "maxwell", "a law with a static equilibrium")
+                raise SpecError(self.src, f"{where}.model", c.model, "a law with a static equilibrium")
             out.append(c)
             depths.append(depth)
         return tuple(out), tuple(depths)

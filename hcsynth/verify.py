@@ -22,6 +22,7 @@ import numpy as np
 from .backends.build import CompiledController, build_shared
 from .backends.python import PythonController
 from .lower.model import lower
+from .sim.simulate import simulate
 
 REINIT = -1e300  # an r of this value re-initializes the controller with y (fault replay)
 
@@ -75,19 +76,26 @@ class Comparison:
     faults_equal: bool
     all_finite: bool
     tolerance: float
+    active_state_rel_diff: float = 0.0  # max |p - p_ref| relative to max |p_ref|
 
     @property
     def ok(self) -> bool:
-        return self.max_rel_diff <= self.tolerance and self.faults_equal and self.all_finite
+        return (self.max_rel_diff <= self.tolerance and self.active_state_rel_diff <= self.tolerance
+                and self.faults_equal and self.all_finite)
 
 
-def compare(case: str, target: str, precision: str, ref, got, tolerance: float) -> Comparison:
-    (u0, _, f0), (u1, _, f1) = ref, got
-    scale = max(float(np.max(np.abs(u0))), 1e-300)
+def _against_reference(case: str, target: str, precision: str, ref, got, tolerance: float) -> Comparison:
+    """Commands, active states and fault bits of a compiled run against the reference's."""
+    (u0, p0, f0), (u1, p1, f1) = ref, got
+    scale = max(float(np.max(np.abs(u0))), 1e-300) if len(u0) else 1.0
     diff = float(np.max(np.abs(u1 - u0))) if len(u0) else 0.0
+    p0, p1 = np.asarray(p0, dtype=float), np.asarray(p1, dtype=float)
+    pscale = max(float(np.max(np.abs(p0))), 1e-300) if len(p0) else 1.0
+    pdiff = float(np.max(np.abs(p1 - p0))) / pscale if len(p0) else 0.0
     return Comparison(case=case, target=target, precision=precision, steps=len(u0), max_abs_diff=diff,
                       max_rel_diff=diff / scale, faults_equal=bool(np.array_equal(f0, f1)),
-                      all_finite=bool(np.all(np.isfinite(u1))), tolerance=tolerance)
+                      all_finite=bool(np.all(np.isfinite(u1))), tolerance=tolerance,
+                      active_state_rel_diff=pdiff)
 
 
 def verify(d, targets=("c",), precision: str | None = None, progress=None) -> list[Comparison]:
@@ -100,8 +108,6 @@ def verify(d, targets=("c",), precision: str | None = None, progress=None) -> li
     >>> [(c.case, c.max_abs_diff, c.ok) for c in results]
     [('closed loop', 0.0, True), ('faults and random inputs', 0.0, True)]
     """
-    from .sim.simulate import simulate
-
     model = lower(d, precision)
     precision, tol = model.numeric.name, model.numeric.tolerance
     say = progress or (lambda _msg: None)
@@ -117,9 +123,9 @@ def verify(d, targets=("c",), precision: str | None = None, progress=None) -> li
             ctrl = CompiledController(lib, model)
             say(f"{target}: {len(ref_loop.t)} closed-loop samples")
             loop = simulate(d, controller=ctrl)
-            results.append(compare("closed loop", target, precision, (ref_loop.u, ref_loop.p, ref_loop.faults),
+            results.append(_against_reference("closed loop", target, precision, (ref_loop.u, ref_loop.p, ref_loop.faults),
                                    (loop.u, loop.p, loop.faults), tol))
             say(f"{target}: {len(pairs)} samples of faults and random inputs")
-            results.append(compare("faults and random inputs", target, precision, ref_faults,
+            results.append(_against_reference("faults and random inputs", target, precision, ref_faults,
                                    drive(ctrl, y0, pairs), tol))
     return results

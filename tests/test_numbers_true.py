@@ -38,8 +38,8 @@ class Oracle:
     @classmethod
     def frozen(cls, d, force: float, plant) -> "Oracle":
         """A scheduled controller frozen at ``force``: its program read off at that force
-        (hcsynth.control.schedule.frozen_compensator, the same [xa; u] state), on ``plant``."""
-        from hcsynth.control.schedule import frozen_compensator
+        (hcsynth.analysis.schedule.frozen_compensator, the same [xa; u] state), on ``plant``."""
+        from hcsynth.analysis.schedule import frozen_compensator
 
         M, K, _ = frozen_compensator(d, force)
         self = cls.__new__(cls)
@@ -74,7 +74,7 @@ class Oracle:
         S = m + delay + n
         A = np.zeros((S, S))
         B = np.zeros(S)
-        zr, br, xr = slice(0, m), slice(m, m + delay), slice(m + delay, S)
+        zr, xr = slice(0, m), slice(m + delay, S)  # the buffer's rows are m .. m + delay - 1
         # z(k) = A z(k-1) + By C x(k) + Br r
         A[zr, zr] = self.A
         A[zr, xr] = np.outer(self.By, self.C)
@@ -215,7 +215,6 @@ def test_lr_of_an_ill_conditioned_design_is_the_exact_one_and_the_loop_tracks():
     # closed form Lr = Delta(1) / N(1): the placed characteristic polynomial (delta form: the
     # eigenvalues of Phi - I - Gamma L are z - 1) over the plant numerator at z = 1 (Rosenbrock)
     delta1 = float(np.real(np.prod(-np.linalg.eigvals(dp.Phi_minus_I - dp.Gamma @ d.L))))
-    n = und.Phi.shape[0]
     N1 = float(np.linalg.det(np.block([[-und.Phi_minus_I, und.Gamma], [-und.C, np.zeros((1, 1))]])))
     assert d.Lr == pytest.approx(delta1 / N1, rel=1e-6)
     assert d.Lr == pytest.approx(52.936290572832918, rel=1e-12)  # 50-digit arithmetic (mpmath) on the same matrices
@@ -252,7 +251,9 @@ def test_margins_of_200_random_specs_equal_the_closed_loops_own(part):
             from hcsynth.control.plant import continuous_plant, discretize
             from hcsynth.physics.linearize import linearize
 
-            pts = d.frozen_points
+            from hcsynth.analysis.schedule import frozen_points
+
+            pts = frozen_points(d)
             for p in (pts[0], pts[len(pts) // 2], pts[-1]):
                 plant = discretize(continuous_plant(linearize(d.spec.contact, p.force_n), d.spec.velocity_damping),
                                    d.sample_time)
@@ -428,3 +429,14 @@ def test_only_true_phase_crossovers_are_listed(example):
         if w < math.pi / d.sample_time * (1 - 1e-9):
             side = orc.loop(np.array([w * (1 - 1e-4), w * (1 + 1e-4)]), d.delay).imag
             assert side[0] * side[1] < 0
+
+
+def test_verify_compares_the_active_states_as_its_docstring_says():
+    """Issue 22 item 6: verify's docstring said it compared active states; it compared commands and
+    faults only. A compiled run whose active state differs is now a failed comparison."""
+    from hcsynth.verify import _against_reference
+
+    u, p, f = np.array([1.0, 2.0]), np.array([0.5, 0.25]), np.array([0, 0])
+    assert _against_reference("x", "c", "double", (u, p, f), (u, p, f), 0.0).ok
+    bad = _against_reference("x", "c", "double", (u, p, f), (u, p * (1 + 1e-9), f), 0.0)
+    assert not bad.ok and bad.active_state_rel_diff == pytest.approx(1e-9, rel=1e-3)

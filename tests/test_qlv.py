@@ -128,7 +128,7 @@ def test_batch_lanes_of_qlv_tissues_equal_the_scalar_loop_bit_for_bit():
 def test_robustness_over_qlv_tissues_the_c_engine_equals_the_numpy_batch():
     """The C engine adds the strain input as the batch does (the tissue's pow is the vector
     library's there: equal to 1e-9 N, as for every law)."""
-    from hcsynth.robust.run import run_chunk
+    from hcsynth.robust.chunk import run_chunk
     from hcsynth.spec import spec_from_dict
 
     from conftest import spec_dict

@@ -14,8 +14,10 @@ import pytest
 import yaml
 
 import hcsynth
-from hcsynth.robust.run import robustness, run_chunk
-from hcsynth.robust.sampling import draw_samples, uniforms
+from hcsynth.robust.chunk import run_chunk
+from hcsynth.robust.run import robustness
+from hcsynth.rng import uniforms
+from hcsynth.robust.sampling import draw_samples
 from hcsynth.sim.batch import Lanes, run_lanes, table2_tissues
 
 from conftest import EXAMPLES, ROOT, run_cli
@@ -140,7 +142,7 @@ def test_linear_analysis_is_python_controls_closed_loop():
     from hcsynth.control.plant import continuous_plant, discretize
     from hcsynth.physics.laws import Contact
     from hcsynth.physics.linearize import linearize
-    from hcsynth.robust.analysis import linear_analysis
+    from hcsynth.analysis.true_loop import linear_analysis
 
     spec = hcsynth.load_spec(ROBUST)
     d = hcsynth.design(spec)

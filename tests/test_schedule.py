@@ -10,7 +10,7 @@ import yaml
 from hcsynth import design, load_spec, lower, simulate
 from hcsynth.backends.python import PythonController
 from hcsynth.control.margins import loop_margins
-from hcsynth.control.schedule import frozen_loop
+from hcsynth.analysis.schedule import frozen_loop
 from hcsynth.lower.program import program
 from hcsynth.physics.linearize import linearize
 
@@ -124,7 +124,7 @@ def test_robustness_over_the_force_range_finds_no_unstable_sample(tmp_path):
 
 
 def test_the_engine_runs_scheduled_controllers_as_the_numpy_batch():
-    from hcsynth.robust.run import run_chunk
+    from hcsynth.robust.chunk import run_chunk
 
     spec = load_spec(SCHED)
     c = run_chunk(spec, 0, 16, engine="c", linear=False)
@@ -217,9 +217,9 @@ def test_the_batched_frozen_analysis_equals_each_samples_own_loop(d):
     sample's margins equal those of its frozen loop analysed alone."""
     from hcsynth.control.margins import Loops, margins_batch
     from hcsynth.control.plant import discrete_plants
-    from hcsynth.control.schedule import frozen_compensator
+    from hcsynth.analysis.schedule import frozen_compensator
     from hcsynth.physics.linearize import linearize_batch
-    from hcsynth.robust.analysis import POINTS, linear_analysis
+    from hcsynth.analysis.true_loop import POINTS, linear_analysis
     from hcsynth.robust.sampling import draw_samples
 
     spec = load_spec(SCHED)

@@ -18,7 +18,7 @@ EXAMPLES = [p.stem for p in example_paths()]
 
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_each_example_tracks_its_step_to_under_one_percent(name, example_designs):
-    from hcsynth.robust.analysis import true_loop_stable
+    from hcsynth.analysis.true_loop import true_loop_stable
 
     d = example_designs[name]
     tr = simulate(d)

@@ -13,7 +13,9 @@ from dataclasses import dataclass
 
 from .c import CTarget
 from .eigen import EigenTarget
-from .cfamily import banner_facts, edited, render as _render
+from .cfamily import edited, read_banner, render as _render
+from ..errors import SpecError
+from ..files import write_folder
 
 TARGETS = {t.name: t for t in (CTarget(), EigenTarget())}
 MAX_GENERATED_BYTES = 16 * 2**20  # larger files in an output folder are not hcsynth's
@@ -71,7 +73,7 @@ def survey(folder) -> list[Entry]:
         text = read_generated(p)
         state = None if text is None else edited(text)
         kind = "foreign" if state is None else "edited" if state else "generated"
-        out.append(Entry(p.name, kind, banner_facts(text) if kind == "generated" else {}))
+        out.append(Entry(p.name, kind, read_banner(text) if kind == "generated" else {}))
     return out
 
 
@@ -96,9 +98,6 @@ def write(files: dict[str, str], out_dir: str, force: bool = False, _fail_after:
     """
     from pathlib import Path
 
-    from ..errors import SpecError
-    from ..files import write_folder
-
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise SpecError(str(out), "-o", "a file, not a folder", "a folder to generate into")
@@ -108,8 +107,6 @@ def write(files: dict[str, str], out_dir: str, force: bool = False, _fail_after:
 def _refuse_unsafe(out, files: dict[str, str], force: bool) -> None:
     """Raise SpecError for a folder :func:`write` must not write into (run under its lock)."""
     import stat
-
-    from ..errors import SpecError
 
     if out.is_dir():
         for fname in sorted(files):

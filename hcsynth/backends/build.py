@@ -13,10 +13,9 @@ import shutil
 import subprocess
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import HcsynthError
 from .cfamily import environment
+from . import render
 
 STRICT_C = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-Wshadow",
             "-Wdouble-promotion"]
@@ -67,8 +66,6 @@ def run(cmd: list[str], cwd: str | None = None) -> str:
 
 def write_sources(model, target: str, workdir: str) -> list[str]:
     """Render ``target`` for ``model`` into ``workdir``; the file names."""
-    from . import render
-
     files = render(model, target)
     for name, text in files.items():
         Path(workdir, name).write_text(text)

@@ -210,7 +210,7 @@ _BANNER_FIELDS = re.compile(r"^(?: \*|#) (spec|precision): +(.*)$", re.M)
 _TEMPLATE = re.compile(r"from template (\S+)\.\n")
 
 
-def banner_facts(text: str) -> dict:
+def read_banner(text: str) -> dict:
     """What a generated file's banner says: template, spec file, spec sha256, precision."""
     out = {}
     m = _TEMPLATE.search(text)

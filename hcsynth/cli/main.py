@@ -8,14 +8,15 @@ import json
 import os
 import sys
 
-from .. import __version__
+from ..version import __version__
+from ..numerics import finite_or_none
 from ..errors import HcsynthError, RequirementError, SpecError, VerificationError
 
 EXAMPLE = "examples/paper-hc-p5.yaml"
 FORMAT_VERSION = 3  # of every --json document (docs/api.md)
 
 
-class _Parser(argparse.ArgumentParser):
+class _ArgumentParser(argparse.ArgumentParser):
     """argparse that reports a bad argument on one line, exit code 2."""
 
     def error(self, message):  # noqa: D401 - argparse API
@@ -24,10 +25,8 @@ class _Parser(argparse.ArgumentParser):
 
 def _finite_json(obj):
     """JSON has no Infinity or NaN: a non-finite number is written as null."""
-    import math
-
     if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
+        return finite_or_none(obj)
     if isinstance(obj, dict):
         return {k: _finite_json(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -72,7 +71,7 @@ def cmd_simulate(a) -> int:
     d = _load(a.spec)
     for w in report.warnings_for(d):
         print(w, file=sys.stderr)
-    from ..sim.metrics import FAIL_ON_DEFAULT, SAFETY_FLAGS, safety
+    from ..analysis.safety import FAIL_ON_DEFAULT, SAFETY_FLAGS, safety
 
     text = ",".join(FAIL_ON_DEFAULT) if a.fail_on is None else a.fail_on
     fail_on = [] if text.strip() == "none" else [f.strip() for f in text.split(",") if f.strip()]
@@ -144,7 +143,7 @@ def cmd_verify(a) -> int:
                      "ok": all(c.ok for c in results),
                      "comparisons": [{"target": c.target, "precision": c.precision, "case": c.case, "steps": c.steps,
                                       "max_abs_diff": c.max_abs_diff, "max_rel_diff": c.max_rel_diff,
-                                      "tolerance": c.tolerance, "faults_equal": c.faults_equal,
+                                      "active_state_rel_diff": c.active_state_rel_diff, "tolerance": c.tolerance, "faults_equal": c.faults_equal,
                                       "all_finite": c.all_finite, "ok": c.ok} for c in results]}))
     else:
         _verify_table(d, results)
@@ -395,13 +394,13 @@ def _tissue_argument(words):
 def build_parser() -> argparse.ArgumentParser:
     from ..backends import TARGETS
     from ..lower.numeric import NUMERICS
-    from ..physics.laws import MODEL_PARAMETERS
+    from ..physics.laws import LAWS, MODEL_PARAMETERS
 
-    p = _Parser(prog="hcsynth", description="Hunt-Crossley force-controller synthesis: YAML spec in, "
+    p = _ArgumentParser(prog="hcsynth", description="Hunt-Crossley force-controller synthesis: YAML spec in, "
                                             "verified embeddable C out.",
                 epilog=f"example: hcsynth design {EXAMPLE}")
     p.add_argument("--version", action="version", version=f"hcsynth {__version__}")
-    sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
+    sub = p.add_subparsers(dest="command", parser_class=_ArgumentParser, metavar="COMMAND")
     sub.required = True
 
     d = sub.add_parser("design", help="linearization, plant, gains, margins",
@@ -426,7 +425,7 @@ def build_parser() -> argparse.ArgumentParser:
     fail = s.add_argument("--fail-on", metavar="FLAGS", help="exit 1 when any of these happens: none, or a comma list of "
                                                       "contact_loss, force_limit, saturated, unstable, static_error "
                                                       "(default: unstable,static_error)")
-    from ..sim.metrics import FAIL_ON_DEFAULT, SAFETY_FLAGS  # the flag names, defined once
+    from ..analysis.safety import FAIL_ON_DEFAULT, SAFETY_FLAGS  # the flag names, defined once
 
     fail.completion_words = ("none", ",".join(FAIL_ON_DEFAULT)) + SAFETY_FLAGS
     s.set_defaults(func=cmd_simulate)
@@ -473,7 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
                         description="A commented spec designing on the law (the paper's parameters), that "
                                     "hcsynth design accepts as it is.",
                         epilog="example: hcsynth init --model kelvin_boltzmann -o kb.yaml")
-    it.add_argument("--model", required=True, choices=tuple(k for k in MODEL_PARAMETERS if k != "maxwell"))
+    it.add_argument("--model", required=True, choices=tuple(k for k, law in LAWS.items() if law.designable))
     it.add_argument("--name", help="the spec's name (the C prefix; default my_<model>)")
     it.add_argument("-o", "--output", metavar="FILE", help="write here (default: print)")
     it.add_argument("--force", action="store_true", help="overwrite an existing file")
@@ -521,7 +520,7 @@ def build_parser() -> argparse.ArgumentParser:
     where = rb.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, metavar="K", help="a local Dask cluster of K single-threaded workers")
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
-    from ..robust.run import ENGINES
+    from ..robust.chunk import ENGINES
 
     rb.add_argument("--engine", choices=ENGINES, default="auto",
                     help="c: the generated controller compiled for the host; numpy: the Python batch; "
@@ -530,7 +529,7 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--csv", metavar="FILE", help="write one row per sample (parameters, metrics, flags)")
     rb.add_argument("--plot", metavar="FILE.png|pdf|svg", help="histograms and each metric against each uncertain parameter")
     rb.add_argument("--emit-worst", metavar="FILE.yaml", help="write the worst sample as a plain spec")
-    from ..robust.run import WORST_BY
+    from ..robust.summary import WORST_BY
 
     rb.add_argument("--worst-by", choices=WORST_BY, default="failure",
                     help="how the worst sample is chosen: failure (default: linearly unstable by spectral radius, "

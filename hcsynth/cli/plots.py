@@ -79,8 +79,6 @@ def simulation_plot(path: str, d, tr, tissue) -> None:
 def design_plot(path: str, d) -> None:
     """Bode plot of the loop D(z)G(z) with every crossover and margin marked, and the
     closed-loop poles as continuous equivalents s = ln(z)/Ts (readable at 1-2 kHz)."""
-    import math
-
     import numpy as np
 
     plt = _pyplot()
@@ -105,7 +103,7 @@ def design_plot(path: str, d) -> None:
         phase = phase - shift
     ax_p.semilogx(w, phase, "C0")
     if d.scheduled:  # the grid's loops, each with the true delay, faint behind the nominal one
-        from ..control.schedule import frozen_loop
+        from ..analysis.schedule import frozen_loop
 
         cmap = plt.get_cmap("viridis")
         for k, g in enumerate(d.schedule):

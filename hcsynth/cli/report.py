@@ -6,17 +6,11 @@ import math
 
 import numpy as np
 
+from ..numerics import finite_or_none
+
 
 def _rows(a) -> list:
     return np.asarray(a, dtype=float).tolist()
-
-
-def _num(v):
-    """JSON has no inf or NaN: an infinite margin is reported as null."""
-    if v is None:
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 def design_json(d) -> dict:
@@ -72,20 +66,20 @@ def margins_json(mg) -> dict:
     """Every margin (docs/api.md); infinite or absent values are null. An unstable loop has
     ``stable`` false, its ``spectral_radius`` and null margins."""
     return {"stable": bool(mg.stable), "spectral_radius": float(mg.spectral_radius),
-            "gain_margin_db": _num(mg.gain_margin_db), "phase_margin_deg": _num(mg.phase_margin_deg),
-            "gain_crossover_rad_s": _num(mg.gain_crossover_rad_s),
-            "phase_crossover_rad_s": _num(mg.phase_crossover_rad_s),
-            "gain_margin_low_db": _num(mg.gain_margin_low_db), "gain_margin_low_rad_s": _num(mg.gain_margin_low_rad_s),
-            "gain_interval": [_num(mg.gain_interval[0]), _num(mg.gain_interval[1])] if mg.stable else None,
-            "stable_gain_intervals": [[_num(a), _num(b)] for a, b in mg.gain_intervals],
-            "delay_margin_s": _num(mg.delay_margin_s), "delay_margin_samples": _num(mg.delay_margin_samples),
-            "delay_margin_rad_s": _num(mg.delay_margin_rad_s),
+            "gain_margin_db": finite_or_none(mg.gain_margin_db), "phase_margin_deg": finite_or_none(mg.phase_margin_deg),
+            "gain_crossover_rad_s": finite_or_none(mg.gain_crossover_rad_s),
+            "phase_crossover_rad_s": finite_or_none(mg.phase_crossover_rad_s),
+            "gain_margin_low_db": finite_or_none(mg.gain_margin_low_db), "gain_margin_low_rad_s": finite_or_none(mg.gain_margin_low_rad_s),
+            "gain_interval": [finite_or_none(mg.gain_interval[0]), finite_or_none(mg.gain_interval[1])] if mg.stable else None,
+            "stable_gain_intervals": [[finite_or_none(a), finite_or_none(b)] for a, b in mg.gain_intervals],
+            "delay_margin_s": finite_or_none(mg.delay_margin_s), "delay_margin_samples": finite_or_none(mg.delay_margin_samples),
+            "delay_margin_rad_s": finite_or_none(mg.delay_margin_rad_s),
             "delay_margin_int_samples": (None if not mg.stable else
                                          "inf" if mg.delay_margin_int == math.inf else int(mg.delay_margin_int)),
             "delay_margin_int_is_lower_bound": bool(mg.delay_margin_int_bounded),
-            "modulus_margin": _num(mg.modulus_margin), "modulus_margin_rad_s": _num(mg.modulus_margin_rad_s),
-            "gain_crossovers_rad_s": [_num(x) for x in mg.gain_crossovers_rad_s],
-            "phase_crossovers_rad_s": [_num(x) for x in mg.phase_crossovers_rad_s]}
+            "modulus_margin": finite_or_none(mg.modulus_margin), "modulus_margin_rad_s": finite_or_none(mg.modulus_margin_rad_s),
+            "gain_crossovers_rad_s": [finite_or_none(x) for x in mg.gain_crossovers_rad_s],
+            "phase_crossovers_rad_s": [finite_or_none(x) for x in mg.phase_crossovers_rad_s]}
 
 
 def _intervals(mg) -> str:
@@ -216,10 +210,10 @@ def _fm(v) -> str:
 def schedule_json(d) -> dict:
     """``design --json`` ``schedule``: every grid design (linearization, gains, margins with the
     true delay) and the frozen-point margins between them (docs/api.md)."""
-    from ..control.schedule import coarse_intervals
+    from ..analysis.schedule import coarse_intervals, frozen_points
 
     delay = d.true_delay
-    pts = d.frozen_points
+    pts = frozen_points(d)
     grid = []
     for g in d.schedule:
         lin = g.linearization
@@ -234,17 +228,17 @@ def schedule_json(d) -> dict:
     from ..control.margins import rank
 
     frozen = [{"force_n": p.force_n, "on_grid": p.on_grid, "stable": bool(p.margins.stable),
-               "spectral_radius": float(p.margins.spectral_radius), "gain_margin_db": _num(p.margins.gain_margin_db),
-               "phase_margin_deg": _num(p.margins.phase_margin_deg),
-               "delay_margin_samples": _num(p.margins.delay_margin_samples)} for p in pts]
+               "spectral_radius": float(p.margins.spectral_radius), "gain_margin_db": finite_or_none(p.margins.gain_margin_db),
+               "phase_margin_deg": finite_or_none(p.margins.phase_margin_deg),
+               "delay_margin_samples": finite_or_none(p.margins.delay_margin_samples)} for p in pts]
     worst_pm = min(pts, key=lambda p: rank(p.margins, "phase_margin_deg"))
     worst_gm = min(pts, key=lambda p: rank(p.margins, "gain_margin_db"))
     out = {"schedule_on": d.spec.schedule_on, "points": grid,
            "frozen": {"delay_samples": delay, "points": frozen,
                       "worst_phase_margin": {"force_n": worst_pm.force_n,
-                                             "phase_margin_deg": _num(worst_pm.margins.phase_margin_deg)},
+                                             "phase_margin_deg": finite_or_none(worst_pm.margins.phase_margin_deg)},
                       "worst_gain_margin": {"force_n": worst_gm.force_n,
-                                            "gain_margin_db": _num(worst_gm.margins.gain_margin_db)}},
+                                            "gain_margin_db": finite_or_none(worst_gm.margins.gain_margin_db)}},
            "coarse": coarse_intervals(pts)}
     return out
 
@@ -265,7 +259,7 @@ def simulate_text(d, m: dict, tissue) -> str:
 
 
 def safety_text(safe: dict) -> str:
-    from ..sim.metrics import SAFETY_FLAGS
+    from ..analysis.safety import SAFETY_FLAGS
 
     seen = ", ".join(safe["faults_seen"]) or "none"
     limit = "no limits.force_max" if safe["force_max_n"] is None else f"limit {safe['force_max_n']:g} N"

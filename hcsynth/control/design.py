@@ -11,12 +11,13 @@ import cmath
 import math
 import functools
 from dataclasses import dataclass
+from fractions import Fraction
 
 import casadi as ca
 import numpy as np
 
 from ..errors import DesignError
-from ..numerics import frozen
+from ..numerics import exact, exact_matmul as mul, exact_solve_component, frozen
 from ..physics.equilibrium import EquilibriumError
 from ..physics.linearize import Linearization, linearize
 from ..spec import Spec
@@ -204,14 +205,6 @@ class Design:
     def scheduled(self) -> bool:
         return bool(self.schedule)
 
-    @functools.cached_property
-    def frozen_points(self) -> list:
-        """A scheduled design's frozen-point margins over its grid, with the true delay
-        (:func:`hcsynth.control.schedule.frozen_points`)."""
-        from .schedule import frozen_points
-
-        return frozen_points(self, self.true_delay)
-
     @property
     def order(self) -> int:
         """States of the design model: the plant's and the delay buffer's."""
@@ -290,7 +283,7 @@ class Design:
         return control_systems(self)
 
 
-PLAUSIBLE_INDENTATION_M = 0.5  # no soft-tissue force task indents half a metre
+MAX_INDENTATION_M = 0.5  # no soft-tissue force task indents half a metre: a design deeper is refused
 
 
 PLANT_LIMIT = 1e15  # |A Ts|, |B Ts| beyond this: the ZOH's scaling and squaring has no meaning left
@@ -327,7 +320,7 @@ def _check_indentation(spec, x_s: float) -> None:
     identified on (operating_point.indentation_max), or than any tissue (half a metre)."""
     limit, why = (spec.indentation_max, "operating_point.indentation_max, the deepest indentation the law was "
                   "identified on") if spec.indentation_max is not None else (
-        PLAUSIBLE_INDENTATION_M, "half a metre, deeper than any soft tissue: the law's parameters do not describe a "
+        MAX_INDENTATION_M, "half a metre, deeper than any soft tissue: the law's parameters do not describe a "
         "tissue at this force")
     if not x_s <= limit:
         raise DesignError(spec.source, "operating_point.force",
@@ -467,7 +460,7 @@ EXACT_STATIC_GAIN_SIZE = 48  # loop states up to which the static gain is comput
 def _static_gain_float(d: "Design") -> float:
     """:func:`static_gain` in double (large delay buffers): equilibrated LU, delta form."""
     dp, K, La, Ca, Ga = d.discrete, d.kalman_gain, d.L_aug, d.C_a, d.Gamma_a
-    N, m = dp.Phi.shape[0], d.Phi_a.shape[0]
+    m = d.Phi_a.shape[0]
     IKC = np.eye(m) - K @ Ca
     M = IKC @ (d.Phi_a - Ga @ La)
     A = np.block([[dp.Phi_minus_I - dp.Gamma @ La @ K @ dp.C, -dp.Gamma @ La @ M],
@@ -496,10 +489,6 @@ def static_gain(d: "Design") -> float:
 
     and the static gain is y = x[0] of (I - A_s) s = B_s, with A_s - I in delta form (Phi - I,
     Phi_a - I; M - I = (I - K C_a)(Phi_a - I - Gamma_a [L 1]) - K C_a)."""
-    from fractions import Fraction
-
-    from ..numerics import exact, exact_matmul as mul, exact_solve_component
-
     dp = d.discrete
     N, m = dp.Phi.shape[0], d.Phi_a.shape[0]
     if N + m > EXACT_STATIC_GAIN_SIZE:

@@ -16,7 +16,7 @@ ONSET_SIGMAS = 5.0  # contact: the force above the offset by this many noise dev
 ONSET_FLOOR = 0.01  # ... and by at least this share of the force's range
 ONSET_RUN = 3  # ... for this many samples in a row
 HOLD_TOLERANCE = 0.005  # the hold: indentation within this share of its maximum
-PLAUSIBLE_INDENTATION_M = 0.1  # a soft-tissue test deeper than this is likely not in metres
+UNIT_CHECK_DEPTH_M = 0.1  # a relaxation test deeper than this was likely not recorded in metres (a warning)
 PLAUSIBLE_FORCE_N = (1e-3, 1e3)  # a peak force outside this is likely not in newtons
 DT_RANGE_S = (1e-6, 10.0)  # median time step of a test (refused outside)
 X_LIMIT_M, F_LIMIT_N, X_MIN_M = 1e3, 1e9, 1e-9  # refused beyond: no relaxation test is there
@@ -128,7 +128,7 @@ def relaxation(t: np.ndarray, x: np.ndarray, F: np.ndarray, src: str = "<data>")
     phases = _phases(xi, start)
     warn = []
     depth, peak = float(np.max(xi[start:])), float(np.max(Fc[start:]))
-    if depth > PLAUSIBLE_INDENTATION_M:
+    if depth > UNIT_CHECK_DEPTH_M:
         warn.append(f"{src}: the indentation reaches {depth:.4g} m, implausible for soft tissue: x must be in "
                     f"metres (was it written in mm?)")
     if not PLAUSIBLE_FORCE_N[0] <= peak <= PLAUSIBLE_FORCE_N[1]:

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..physics.laws import LAWS, MODEL_PARAMETERS, Contact
 from .data import Relaxation
+from .data import load_csv
 
 MODELS = tuple(MODEL_PARAMETERS)  # elastic, maxwell, kelvin_voigt, kelvin_boltzmann, hunt_crossley, qlv
 PHASES = ("ramp", "hold", "unload")
@@ -442,8 +443,6 @@ def _uncertainty(p: dict, c: float, search: _Search, e: np.ndarray, n_eff: float
 
 def identify(path: str, model: str = "all", progress=None) -> tuple[Relaxation, list[Fit]]:
     """Load a test and fit one model or all of them."""
-    from .data import load_csv
-
     data = load_csv(path)
     return data, fit_all(data, model, progress)
 

@@ -6,7 +6,7 @@ import math
 
 from ..errors import SpecError
 from ..physics.equilibrium import EquilibriumError, equilibrium
-from ..physics.laws import LAWS
+from ..physics.laws import LAWS, zero_pole
 from .data import Relaxation
 from .fit import PHASES, Fit
 from .stats import ASSUMPTIONS, kruskal_wallis, lowest_error, selected, why_not
@@ -144,8 +144,6 @@ def spec_for(f: Fit, name: str | None = None, force: float = 5.0, indentation_ma
         raise SpecError("<arguments>", "--emit-spec", f"a {f.model} fit",
                         "a model that can be designed on (maxwell has no static stiffness): choose --model")
     contact = {"model": f.model, **{k: float(f"{v:.6g}") for k, v in f.parameters.items()}}
-    from ..init import zero_pole
-
     poles = [-5.0, -5.0] + ([zero_pole(f.contact())] if LAWS[f.model].lag else [])
     op = {"force": float(f"{force:.6g}")}
     if indentation_max is not None:

@@ -27,9 +27,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .. import __version__
+from ..version import __version__
 from .numeric import Numeric, numeric
 from .program import Program, packed, program, scheduled_program
+from ..errors import DesignError, SpecError
 
 
 @dataclass(frozen=True)
@@ -131,8 +132,6 @@ def banner_facts(d, num: Numeric) -> dict:
 def _check_range(d, num: Numeric, prog: Program) -> None:
     """Every constant the controller carries must be a normal number of its type (SpecError or
     DesignError naming the field): a float controller cannot hold u_max = 1e39 or 1e-320."""
-    from ..errors import DesignError, SpecError
-
     spec = d.spec
     named = [("limits.u_max", spec.limits.u_max), ("limits.force_max", spec.limits.force_max),
              ("limits.force_valid_max", spec.limits.force_valid_max),

@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from ..errors import DesignError
 
 @dataclass(frozen=True)
 class Term:
@@ -77,7 +78,7 @@ class Program:
     (``K{i}``, read by ``assigns``) and the next covariance ``cov_next``. It does not
     depend on the measurements, and reaches an exact floating-point fixed point after a
     few thousand samples; from then on the step uses the stored gain and skips it,
-    with the same numbers as before (see ReferenceController.step).
+    with the same numbers as before (see hcsynth.backends.python.PythonController.step).
     """
 
     assigns: tuple[Assign, ...]
@@ -266,8 +267,6 @@ def scheduled_program(d) -> Program:
     shape = [(a.target, a.recip, tuple((t.a, t.b) for t in a.terms)) for a in first.assigns]
     for g, p in zip(d.schedule[1:], progs[1:]):
         if [(a.target, a.recip, tuple((t.a, t.b) for t in a.terms)) for a in p.assigns] != shape:
-            from ..errors import DesignError
-
             raise DesignError(d.spec.source, "operating_point.schedule",
                               f"the design at {g.spec.force:g} N has another structure than at "
                               f"{d.schedule[0].spec.force:g} N (a coefficient exactly zero at one force only)")

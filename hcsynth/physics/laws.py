@@ -201,3 +201,11 @@ def tissue_force_function(contact: Contact, name: str = "tissue_force") -> ca.Fu
     x, xd, fs = ca.SX.sym("x"), ca.SX.sym("xd"), ca.SX.sym("lag_force")
     return ca.Function(name, [x, xd, fs], [tissue_force(contact, x, xd, fs, CASADI)],
                        ["x", "xd", "lag_force"], ["F"])
+
+
+def zero_pole(contact) -> float:
+    """A lag law's third pole placed on its plant zero -K/eta [rad/s] (the same at every force,
+    docs/method.md), kept within -0.01 to -25 rad/s: a slow zero left uncancelled makes a step
+    overshoot by its size. The starting specs of ``init`` and ``identify --emit-spec`` use it."""
+    K, eta = contact.strain_rhs()
+    return -min(25.0, max(0.01, float(f"{K / eta:.4g}")))

@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 
 from ..errors import SpecError
-from .run import chunks, run_chunk
+from .chunk import chunks, run_chunk
 
 CONNECT_TIMEOUT_S = 3
 

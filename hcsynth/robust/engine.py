@@ -22,11 +22,12 @@ import numpy as np
 from ..backends.build import run
 from ..backends.c import common_context
 from ..backends.cfamily import environment, step_context
-from ..lower.model import lower
+from ..lower.model import FAULT, lower
 from ..physics.axis import strain_input, transitions
 from ..physics.equilibrium import equilibria
 from ..physics.laws import LAWS, Contact, strain_law, tissue_force_law
-from ..sim.batch import DIVERGED_FORCE_N, BatchResult
+from ..analysis.safety import DIVERGED_FORCE_N
+from ..sim.batch import BatchResult
 
 FLAGS = ["-std=c99", "-O3", "-fPIC", "-march=native"]
 # The tissue's own unit: the law inlined into the lane loop and vectorized, its pow from the
@@ -226,8 +227,6 @@ def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResu
     metrics = {"rise_time_s": rise, "overshoot_n": out[:, 1], "mfe_n": out[:, 2], "std_n": np.sqrt(out[:, 3]),
                "peak_n": out[:, 4], "final_error_n": out[:, 5]}
     faults = out[:, 9].astype(np.int64)
-    from ..lower.model import FAULT
-
     flags = {"diverged": out[:, 6] > 0, "contact_loss": out[:, 7] > 0, "force_limit": out[:, 8] > 0,
              "saturated": (faults & FAULT["SATURATED"]) != 0}
     return BatchResult(metrics=metrics, faults=faults, kept={}, flags=flags)

@@ -10,7 +10,8 @@ import re
 import numpy as np
 
 from ..errors import SpecError
-from .run import SUMMARY_METRICS
+from ..rng import noise_seeds
+from .summary import SUMMARY_METRICS
 
 WORST_TEXT = {"failure": "failure", "spectral_radius": "largest spectral radius", "mfe_n": "largest MFE",
               "overshoot_n": "largest overshoot", "peak_n": "largest peak"}
@@ -120,8 +121,6 @@ def csv_text(per: dict) -> str:
 def worst_spec(spec, summary: dict) -> dict:
     """A plain spec (no uncertainty block) whose simulation is the worst sample: ``hcsynth
     simulate`` on it reproduces that sample's closed loop."""
-    from .sampling import noise_seeds
-
     w = summary["worst"]
     p = w["parameters"]
     data = spec.as_mapping()

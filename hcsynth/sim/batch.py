@@ -23,8 +23,8 @@ from ..physics.equilibrium import equilibria
 from ..physics.laws import LAWS, Contact, tissue_force
 from ..spec import Reference
 from .metrics import Metrics
+from ..analysis.safety import DIVERGED_FORCE_N
 
-DIVERGED_FORCE_N = 1e6  # a loop whose force passes this (or is not finite) has diverged
 
 
 @dataclass(frozen=True)

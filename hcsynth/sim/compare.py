@@ -7,7 +7,9 @@ import os
 from dataclasses import dataclass
 
 from ..control.design import Design, design
+from ..analysis.schedule import frozen_points
 from ..control.margins import rank
+from ..numerics import finite_or_none
 from .metrics import metrics
 from .simulate import Trajectory, simulate
 from ..spec import load_spec
@@ -39,7 +41,7 @@ class Row:
         controller the worst frozen-point margins over its grid (each at its own force)."""
         d = self.design
         if d.scheduled:
-            pts = d.frozen_points
+            pts = frozen_points(d)
             stable = all(p.margins.stable for p in pts)
             return Worst(gain_margin_db=min(rank(p.margins, "gain_margin_db") for p in pts) if stable else math.nan,
                          phase_margin_deg=min(rank(p.margins, "phase_margin_deg") for p in pts) if stable else math.nan,
@@ -59,7 +61,6 @@ class Row:
 
     def as_dict(self) -> dict:
         d, mg = self.design, self.margins
-        fin = lambda v: v if v is not None and math.isfinite(v) else None  # noqa: E731
         return {
             "file": self.file, "name": d.spec.name, "model": d.spec.contact.model,
             "tissue": d.spec.simulation.tissue.model,
@@ -67,7 +68,7 @@ class Row:
             "force_n": d.spec.force, "sample_time_s": d.sample_time,
             "delay_samples": d.delay, "true_delay_samples": d.true_delay,
             **self.metrics,
-            "gain_margin_db": fin(mg.gain_margin_db), "phase_margin_deg": fin(mg.phase_margin_deg),
+            "gain_margin_db": finite_or_none(mg.gain_margin_db), "phase_margin_deg": finite_or_none(mg.phase_margin_deg),
             "linear_stable": bool(mg.stable), "spectral_radius": float(mg.spectral_radius),
             "schedule_n": list(d.spec.schedule) or None,
         }

@@ -18,9 +18,8 @@ from ..lower.model import lower
 from ..physics.axis import advance, strain_input, transition
 from ..physics.equilibrium import EquilibriumError, equilibrium
 from ..physics.laws import Contact, tissue_force
-from ..robust.sampling import sensor_noise
+from ..rng import sensor_noise
 from ..spec import Reference
-from .metrics import metrics  # noqa: F401  (re-exported: hcsynth.sim.simulate.metrics)
 
 
 class Tissue:

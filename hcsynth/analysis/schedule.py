@@ -16,7 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import margins as margins_mod
+from ..backends.python import PythonController, compile_program, evaluate
+from ..control import margins as margins_mod
+from ..control.plant import continuous_plant, discretize
+from ..lower.model import lower
+from ..physics.linearize import linearize
+from . import cached
 
 FINE = 8  # frozen points inside each interval of the grid
 COARSE_PM_DEG = 10.0  # a dip inside an interval deeper than this below its ends: too coarse
@@ -24,20 +29,12 @@ COARSE_GM_DB = 3.0
 
 
 def _double_model(d):
-    """The design lowered to double, once per design (kept on the design object)."""
-    model = d.__dict__.get("_schedule_double_model")
-    if model is None:
-        from ..lower.model import lower
-
-        model = lower(d, "double")
-        object.__setattr__(d, "_schedule_double_model", model)
-    return model
+    """The design lowered to double, once per design."""
+    return cached(d, "double_model", lambda: lower(d, "double"))
 
 
 def frozen_compensator(d, force: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(M, K, [L 1]) of the scheduled controller frozen at scheduling variable ``force``."""
-    from ..backends.python import PythonController, compile_program, evaluate
-
     model = _double_model(d)
     prog = model.program
     coeffs = PythonController(model).scheduled_coefficients(np.float64(force))
@@ -63,9 +60,6 @@ def frozen_loop(d, force: float, delay: int = 0, plant=None) -> margins_mod.Loop
     (default: the design law linearized at ``force``, without its delay buffer) with
     ``delay`` samples of loop delay."""
     if plant is None:
-        from ..physics.linearize import linearize
-        from .plant import continuous_plant, discretize
-
         lin = linearize(d.spec.contact, force)
         plant = discretize(continuous_plant(lin, d.spec.velocity_damping), d.sample_time)
     M, K, La = frozen_compensator(d, force)
@@ -82,8 +76,13 @@ class Frozen:
 
 def frozen_points(d, delay: int | None = None) -> list[Frozen]:
     """The frozen-point margins over the grid (``FINE`` points inside each interval) with
-    ``delay`` samples of true loop delay (default: simulation.delay_samples)."""
+    ``delay`` samples of true loop delay (default: simulation.delay_samples), once per design
+    and delay."""
     delay = d.true_delay if delay is None else delay
+    return cached(d, f"frozen_points/{delay}", lambda: _frozen_points(d, delay))
+
+
+def _frozen_points(d, delay: int) -> list[Frozen]:
     grid = [g.spec.force for g in d.schedule]
     out = []
     for i, f in enumerate(grid):

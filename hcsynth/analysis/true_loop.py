@@ -1,8 +1,11 @@
-"""The linear analysis of each sample's true loop: the true tissue linearized at the
-sample's set-point, on the true axis, with the true robot gain and loop delay, closed by
-the designed controller (docs/method.md, "Robustness")."""
+"""The true loop: the true tissue linearized at the set-point, on the true axis, with the true
+robot gain and loop delay, closed by the designed controller (docs/method.md, "Robustness"),
+for the spec's simulation or for each of many drawn samples, and its linear analysis.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -10,19 +13,50 @@ from ..control.margins import Loops, margins_batch
 from ..control.plant import discrete_plants
 from ..physics.laws import MODEL_PARAMETERS
 from ..physics.linearize import linearize_batch
+from .schedule import frozen_compensator
 
-KEYS = ("gain_margin_db", "gain_margin_low_db", "phase_margin_deg", "delay_margin_samples")
+
+@dataclass(frozen=True)
+class Samples:
+    """True loops, one per ``index`` (arrays of the same length): the tissue, the robot, the
+    sensor and the set-point of each (a robustness run's drawn samples, or one simulation)."""
+
+    index: np.ndarray
+    tissue_model: np.ndarray  # the law of each sample (str array)
+    tissue: dict  # parameter name -> array (NaN where a sample's law has no such parameter)
+    damping_exponent: np.ndarray  # the Hunt-Crossley damping exponent of each sample (str array)
+    gain: np.ndarray
+    velocity_damping: np.ndarray
+    delay_samples: np.ndarray  # int
+    noise_std: np.ndarray
+    bias: np.ndarray
+    final: np.ndarray
+    indentation_max: np.ndarray | None = None  # the sample's tissue's measured range [m] (NaN: not known)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def groups(self, rows: np.ndarray | None = None):
+        """(law, damping exponent, positions in ``rows``) of each distinct tissue law among the
+        samples ``rows`` (default all): every batch runs one law."""
+        rows = np.arange(len(self)) if rows is None else np.asarray(rows)
+        models, des = self.tissue_model[rows], np.asarray(self.damping_exponent)[rows]
+        for model, de in sorted(set(zip(models.tolist(), des.tolist()))):
+            yield model, de, np.nonzero((models == model) & (des == de))[0]
+
+
+MARGIN_KEYS = ("gain_margin_db", "gain_margin_low_db", "phase_margin_deg", "delay_margin_samples")
 POINTS = 2000  # frequency grid of the per-sample margins (crossovers refined by bisection)
 
 
 def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
     """Per sample: ``linear_stable`` (every closed-loop pole inside |z| < 1), the
     ``spectral_radius``, the equilibrium indentation ``x_s_m`` at its set-point and the margins
-    of :data:`KEYS` (NaN where undefined: an unstable loop, no lower gain limit, no crossover)."""
+    of :data:`MARGIN_KEYS` (NaN where undefined: an unstable loop, no lower gain limit, no crossover)."""
     rows = np.arange(len(samples)) if rows is None else rows
     out = {"linear_stable": np.zeros(len(rows), dtype=bool), "spectral_radius": np.full(len(rows), np.nan),
            "x_s_m": np.full(len(rows), np.nan),
-           **{k: np.full(len(rows), np.nan) for k in KEYS}}
+           **{k: np.full(len(rows), np.nan) for k in MARGIN_KEYS}}
     ref = d.loop()
     for model, de, sel in samples.groups(rows):
         idx = rows[sel]
@@ -33,8 +67,6 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
         C = np.zeros(Phi.shape[1])
         C[0] = 1.0
         if d.scheduled:  # the controller frozen at each sample's set-point: one compensator per loop
-            from ..control.schedule import frozen_compensator
-
             frozen = [frozen_compensator(d, float(samples.final[i])) for i in idx]
             M, K, La = (np.stack([f[k] for f in frozen]) for k in range(3))
         else:
@@ -50,7 +82,7 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
             out["gain_margin_low_db"][i] = np.nan if m.gain_margin_low_db is None else m.gain_margin_low_db
             out["phase_margin_deg"][i] = m.phase_margin_deg
             out["delay_margin_samples"][i] = m.delay_margin_samples
-    for k in KEYS:  # an infinite margin (no crossover) is reported as undefined
+    for k in MARGIN_KEYS:  # an infinite margin (no crossover) is reported as undefined
         out[k][~np.isfinite(out[k])] = np.nan
     return out
 
@@ -58,8 +90,6 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
 def true_loop_stable(d) -> bool:
     """Whether the spec's simulation loop is linearly stable: its true tissue linearized at the
     final reference, its true Kv, robot gain and delay, closed by the designed controller."""
-    from .sampling import Samples
-
     sim = d.spec.simulation
     tis = sim.tissue
     one = np.ones(1)

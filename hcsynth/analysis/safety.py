@@ -1,0 +1,65 @@
+"""The safety verdicts of one closed-loop run (docs/method.md, "Simulation and metrics"): the
+fault bits seen, saturation, contact loss, the force limit, instability (the force diverged,
+or the true loop is linearly unstable) and the static error, each a flag ``simulate
+--fail-on`` can fail on."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..lower.model import FAULTS
+from .true_loop import true_loop_stable
+
+DIVERGED_FORCE_N = 1e6  # a loop whose force passes this (or is not finite) has diverged
+
+SAFETY_FLAGS = ("contact_loss", "force_limit", "saturated", "unstable", "static_error")
+FAIL_ON_DEFAULT = ("unstable", "static_error")  # what simulate exits 1 on unless --fail-on says otherwise
+STATIC_ERROR_FRACTION = 0.02  # of |final reference|: a settled loop ends closer than this
+STATIC_ERROR_FLOOR_N = 1e-3  # below a millinewton no force sensor tells the difference
+FINAL_WINDOW = 0.1  # the final error is the mean of F - r over the last tenth of the run
+
+
+def final_error(tr, reference, noise_std: float = 0.0) -> tuple[float, float]:
+    """(the mean of F - r over the last tenth of the run after the step, the tolerance it is
+    held to): STATIC_ERROR_FRACTION of the final reference, at least STATIC_ERROR_FLOOR_N, and
+    at least three standard errors of the sensor noise over the window."""
+    after = np.nonzero(tr.t >= reference.step_time)[0]
+    idx = after if len(after) else np.arange(len(tr.t))
+    n = max(1, int(round(FINAL_WINDOW * len(idx))))
+    win = idx[-n:]
+    err = float(np.mean(tr.F[win] - tr.r[win]))
+    tol = max(STATIC_ERROR_FRACTION * abs(float(reference.final)), STATIC_ERROR_FLOOR_N,
+              3.0 * float(noise_std) / float(np.sqrt(n)))
+    return err, tol
+
+
+def safety(tr, d) -> dict:
+    """What matters most in surgery, of one closed loop: the fault bits seen, the time the
+    command was saturated, the time out of contact (F = 0), whether contact was lost after
+    first reaching 90 % of the final reference, the peak force against ``limits.force_max``,
+    whether the loop is unstable (the force diverged, or the true loop linearized at the
+    final reference has a pole outside the unit circle), and the final error (:func:`final_error`)
+    with ``static_error`` when it exceeds its tolerance."""
+    ts = d.sample_time
+    lim = d.spec.limits
+    ref = d.spec.simulation.reference
+    saturated = np.abs(tr.u) >= lim.u_max if lim.u_max is not None else np.zeros(len(tr.u), bool)
+    reached = np.nonzero((tr.t >= ref.step_time) & (tr.F >= 0.9 * ref.final))[0]
+    lost = bool(len(reached) and np.any(tr.F[reached[0]:] == 0.0))
+    diverged = bool(not np.all(np.isfinite(tr.F)) or np.max(tr.F) > DIVERGED_FORCE_N)
+    peak = float(np.max(tr.F))
+    err, tol = final_error(tr, ref, d.spec.simulation.noise_std)
+    return {
+        "faults_seen": [f.name for f in FAULTS if tr.faults & f.bit],
+        "saturated_s": float(np.count_nonzero(saturated) * ts),
+        "out_of_contact_s": float(np.count_nonzero(tr.F == 0.0) * ts),
+        "peak_n": peak,
+        "force_max_n": lim.force_max,
+        "contact_loss": lost,
+        "force_limit": bool(lim.force_max is not None and peak > lim.force_max),
+        "saturated": bool(np.any(saturated)),
+        "unstable": diverged or not true_loop_stable(d),
+        "final_error_n": err if np.isfinite(err) else None,
+        "final_error_tolerance_n": tol,
+        "static_error": bool(not abs(err) <= tol),
+    }

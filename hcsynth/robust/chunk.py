@@ -1,0 +1,99 @@
+"""One chunk of a robustness run: samples start..stop-1 drawn, their closed loops run (the C
+engine or the numpy batch) and their true loops analysed (docs/method.md, "Robustness").
+
+Chunks are ranges of sample indices; every sample's numbers depend on (seed, index) alone, so
+the result is the same whatever the chunking, the workers or their order.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..analysis.true_loop import MARGIN_KEYS
+from ..analysis.true_loop import linear_analysis
+from ..control.design import design
+from ..physics.laws import MODEL_PARAMETERS
+from ..rng import noise_seeds, sensor_noise
+from ..sim.batch import Lanes, run_lanes
+from .engine import run_lanes_c
+from .sampling import draw_samples
+
+METRIC_KEYS = ("rise_time_s", "overshoot_n", "mfe_n", "std_n", "peak_n", "final_error_n")
+ENGINES = ("auto", "c", "numpy")
+
+
+def _damping_exponent(spec) -> str:
+    """The damping exponent of a parametric tissue (a population's members carry their own)."""
+    tis = spec.simulation.tissue
+    return tis.damping_exponent if spec.uncertainty.tissue_model == tis.model else "beta"
+
+
+def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool = True) -> dict:
+    """The per-sample results of samples start..stop-1 (arrays in index order); without
+    ``linear`` the closed loops only (benchmarks), the margins NaN and every loop counted
+    linearly stable."""
+    d = _design_cache(spec, design)
+    unc = spec.uncertainty
+    samples = draw_samples(unc, np.arange(start, stop), _damping_exponent(spec))
+    n = len(samples)
+    steps = int(round(spec.simulation.duration / spec.sample_time))
+    out = {k: np.full(n, np.nan) for k in METRIC_KEYS}
+    flags = {k: np.zeros(n, dtype=bool) for k in ("diverged", "contact_loss", "force_limit", "saturated")}
+    faults = np.zeros(n, dtype=np.int64)
+    seeds = noise_seeds(unc.seed, samples.index)
+    for model, de, sel in samples.groups():
+        params = {k: samples.tissue[k][sel] for k in MODEL_PARAMETERS[str(model)]}
+        noisy = bool(np.any(samples.noise_std[sel] > 0))
+        lanes = Lanes(model=str(model), params=params, final=samples.final[sel], gain=samples.gain[sel],
+                      velocity_damping=samples.velocity_damping[sel], delay=samples.delay_samples[sel],
+                      bias=samples.bias[sel], noise_std=samples.noise_std[sel],
+                      noise=(lambda k, s=seeds[sel]: sensor_noise(s, k)) if noisy else None,
+                      damping_exponent=de)
+        if engine == "c":
+            res = run_lanes_c(d, lanes, steps)
+        else:
+            res = run_lanes(d, lanes)
+        for k in METRIC_KEYS:
+            out[k][sel] = res.metrics[k]
+        for k in flags:
+            flags[k][sel] = res.flags[k]
+        faults[sel] = res.faults
+    lin = linear_analysis(d, samples) if linear else {"linear_stable": np.ones(n, dtype=bool),
+                                                       "spectral_radius": np.full(n, np.nan),
+                                                       "x_s_m": np.full(n, np.nan),
+                                                       **{k: np.full(n, np.nan) for k in MARGIN_KEYS}}
+    threshold = (np.full(n, unc.overshoot_n) if unc.overshoot_n is not None
+                 else 0.1 * np.abs(samples.final - spec.simulation.reference.initial))
+    result = {"index": samples.index, **{f"tissue.{k}": v for k, v in samples.tissue.items()},
+              "tissue_model": samples.tissue_model, "damping_exponent": np.asarray(samples.damping_exponent),
+              "robot_gain": samples.gain,
+              "velocity_damping": samples.velocity_damping, "delay_samples": samples.delay_samples,
+              "noise_std": samples.noise_std, "sensor_bias": samples.bias, "final_n": samples.final,
+              **out, **{k: lin[k] for k in MARGIN_KEYS}, "linear_stable": lin["linear_stable"],
+              "spectral_radius": lin["spectral_radius"],
+              "x_s_m": lin["x_s_m"], "indentation_max_m": samples.indentation_max,
+              "extrapolated": lin["x_s_m"] > samples.indentation_max,
+              "diverged": flags["diverged"], "contact_loss": flags["contact_loss"],
+              "force_limit": flags["force_limit"], "saturated": flags["saturated"],
+              "overshoot": out["overshoot_n"] > threshold, "faults": faults}
+    result["unstable"] = ~lin["linear_stable"] | flags["diverged"]
+    return result
+
+
+_DESIGNS: dict = {}
+
+
+def _design_cache(spec, design):
+    key = spec.sha256()
+    if key not in _DESIGNS:
+        _DESIGNS.clear()
+        _DESIGNS[key] = design(spec)
+    return _DESIGNS[key]
+
+
+def chunks(samples: int, workers: int) -> list[tuple[int, int]]:
+    """Ranges of sample indices: enough chunks to balance the workers, each at most 2048."""
+    size = max(1, min(2048, math.ceil(samples / max(1, 4 * workers))))
+    return [(a, min(a + size, samples)) for a in range(0, samples, size)]

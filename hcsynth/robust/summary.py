@@ -1,0 +1,104 @@
+"""The summary of a robustness run: probabilities, percentiles over the stable samples, the
+worst sample and the disagreements between the linear verdict and the simulation."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..analysis.true_loop import MARGIN_KEYS
+from ..numerics import finite_or_none
+from ..physics.laws import MODEL_PARAMETERS
+from .chunk import METRIC_KEYS
+
+SUMMARY_METRICS = ("rise_time_s", "overshoot_n", "mfe_n", "std_n", "gain_margin_db", "gain_margin_low_db",
+                   "phase_margin_deg", "delay_margin_samples")
+FLAGS = ("unstable", "contact_loss", "force_limit", "saturated", "overshoot")
+
+
+def _concat(parts: list[dict]) -> dict:
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _stats(values: np.ndarray) -> dict:
+    v = values[np.isfinite(values)]
+    if len(v) == 0:
+        return {"p5": None, "p50": None, "p95": None, "min": None, "max": None, "count": 0}
+    p5, p50, p95 = (float(x) for x in np.percentile(v, [5, 50, 95]))
+    return {"p5": p5, "p50": p50, "p95": p95, "min": float(v.min()), "max": float(v.max()), "count": int(len(v))}
+
+
+WORST_BY = ("failure", "spectral_radius", "mfe_n", "overshoot_n", "peak_n", "phase_margin_deg", "gain_margin_db",
+            "gain_margin_low_db", "delay_margin_samples")
+WORST_LARGEST = ("spectral_radius", "mfe_n", "overshoot_n", "peak_n")  # the others: the smallest is the worst
+
+
+def worst_index(per: dict, by: str = "failure") -> int:
+    """The worst sample. ``failure`` (default): failures first — linearly unstable samples by
+    spectral radius (largest first), then samples whose simulation diverged, then the
+    smallest phase margin, then the largest MFE; any other key of :data:`WORST_BY`: the
+    largest (spectral radius, MFE, overshoot, peak) or smallest (margins) value, a
+    non-finite value last. Ties: the lowest index."""
+    n = len(per["index"])
+
+    def fin(v, fill):
+        v = np.asarray(v, dtype=float)
+        return np.where(np.isfinite(v), v, fill)
+
+    if by == "failure":
+        lin_unstable = ~per["linear_stable"]
+        keys = (np.arange(n),  # np.lexsort: the last key is the primary one
+                -fin(per["mfe_n"], np.inf),
+                fin(per["phase_margin_deg"], np.inf),
+                np.where(lin_unstable, -fin(per["spectral_radius"], np.inf), 0.0),
+                ~per["diverged"],
+                ~lin_unstable)
+    elif by in WORST_LARGEST:
+        keys = (np.arange(n), -fin(per[by], -np.inf))
+    else:
+        keys = (np.arange(n), fin(per[by], np.inf))
+    return int(np.lexsort(keys)[0])
+
+
+def _disagree(per: dict) -> dict:
+    """Samples whose linear verdict and simulation disagree: linearly unstable loops that did
+    not diverge within the run (the growth may start later), and linearly stable ones that
+    diverged (the nonlinear tissue, saturation or contact loss)."""
+    lin_unstable = ~per["linear_stable"]
+    return {"linear_unstable_not_diverged": int(np.count_nonzero(lin_unstable & ~per["diverged"])),
+            "diverged_linear_stable": int(np.count_nonzero(per["linear_stable"] & per["diverged"]))}
+
+
+def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_by: str = "failure") -> dict:
+    n = len(per["index"])
+    stable = ~per["unstable"]
+    metrics = {k: _stats(np.where(stable, per[k], np.nan)) for k in SUMMARY_METRICS}
+    w = worst_index(per, worst_by)
+    worst_params = {"tissue": {"model": str(per["tissue_model"][w]),
+                               **{k: float(per[f"tissue.{k}"][w])
+                                  for k in MODEL_PARAMETERS[str(per["tissue_model"][w])]},
+                               **({"damping_exponent": str(per["damping_exponent"][w])}
+                                  if str(per["damping_exponent"][w]) != "beta" else {})},
+                    "robot_gain": float(per["robot_gain"][w]), "velocity_damping": float(per["velocity_damping"][w]),
+                    "delay_samples": int(per["delay_samples"][w]), "noise_std": float(per["noise_std"][w]),
+                    "sensor_bias": float(per["sensor_bias"][w]), "final_n": float(per["final_n"][w])}
+    worst_metrics = {k: finite_or_none(per[k][w]) for k in METRIC_KEYS + MARGIN_KEYS + ("spectral_radius",)}
+    worst_metrics.update({k: bool(per[k][w]) for k in FLAGS + ("linear_stable", "diverged")})
+    return {
+        "spec": spec.name,
+        "p_unstable": float(np.mean(per["unstable"])),
+        "p_contact_loss": float(np.mean(per["contact_loss"])),
+        "p_force_limit": float(np.mean(per["force_limit"])),
+        "p_saturated": float(np.mean(per["saturated"])),
+        "p_overshoot": float(np.mean(per["overshoot"])),
+        "n_extrapolated": int(np.count_nonzero(per["extrapolated"])),
+        "overshoot_threshold_n": spec.uncertainty.overshoot_n,
+        "metrics": metrics,
+        "worst": {"index": int(per["index"][w]), "by": worst_by, "parameters": worst_params, "metrics": worst_metrics,
+                  "verdicts_disagree": bool(per["linear_stable"][w] == per["diverged"][w])},
+        "disagreements": _disagree(per),
+        "samples": n, "seed": spec.uncertainty.seed, "engine": engine, "workers": workers,
+        "duration_s": spec.simulation.duration,
+        "seconds": seconds,
+    }
+
+
