@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from .errors import SpecError
+from .spec import check_name
 from .physics.laws import LAWS, MAXWELL_REASON, Contact, zero_pole
 
 #: starting parameters: the paper's tissue (eq. 39) and its Table 2 identifications
@@ -26,7 +27,7 @@ def starting_spec(model: str, name: str | None = None) -> str:
     if model not in STARTS:
         raise SpecError("<arguments>", "--model", repr(model),
                         MAXWELL_REASON if model in LAWS and not LAWS[model].designable else "one of " + ", ".join(STARTS))
-    name = name or f"my_{model}"
+    name = check_name(name) if name is not None else f"my_{model}"
     params = "\n".join(f"  {k}: {v!r}{' ' * max(1, 12 - len(repr(v)) - len(k))}# [{UNITS[(model, k)]}]"
                        for k, v in STARTS[model].items())
     poles = "[-5.0, -5.0]"

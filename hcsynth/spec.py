@@ -501,14 +501,18 @@ class _Parser:
             raise self.fail(fld, value, " | ".join(allowed))
         return value
 
+    def name(self, name: Any, fld: str = "name") -> str:
+        """The C prefix every generated symbol carries."""
+        if not isinstance(name, str) or not NAME_PATTERN.match(name):
+            raise self.fail(fld, name, "a C identifier prefix matching ^[a-z][a-z0-9_]{0,30}$")
+        if name.endswith(RESERVED_SUFFIXES):
+            raise self.fail(fld, name, "a prefix not ending in " + ", ".join(RESERVED_SUFFIXES)
+                            + " (its symbols would collide with another controller's: x_active_state)")
+        return name
+
     def spec(self, data: Any) -> Spec:
         d = self.section(data, "")
-        name = d["name"]
-        if not isinstance(name, str) or not NAME_PATTERN.match(name):
-            raise self.fail("name", name, "a C identifier prefix matching ^[a-z][a-z0-9_]{0,30}$")
-        if name.endswith(RESERVED_SUFFIXES):
-            raise self.fail("name", name, "a prefix not ending in " + ", ".join(RESERVED_SUFFIXES)
-                            + " (its symbols would collide with another controller's: x_active_state)")
+        name = self.name(d["name"])
         ts = self.number(d["sample_time"], "sample_time", positive=True)
         if not MIN_SAMPLE_TIME <= ts <= 1.0:  # below 1 ns no force loop runs, and 1/Ts must stay finite
             raise self.fail("sample_time", d["sample_time"], f"a sample time in seconds, {MIN_SAMPLE_TIME:g} <= Ts <= 1")
@@ -783,6 +787,11 @@ class _Parser:
             out.append(c)
             depths.append(depth)
         return tuple(out), tuple(depths)
+
+
+def check_name(name: Any, source: str = "<arguments>", field: str = "--name") -> str:
+    """``name`` if it can be a spec's name (the C prefix), else SpecError naming ``field``."""
+    return _Parser(source).name(name, field)
 
 
 def _join(prefix: str, key: str) -> str:

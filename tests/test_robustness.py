@@ -356,3 +356,66 @@ def test_population_members_keep_their_damping_exponent_and_measured_depth(tmp_p
     assert ws.simulation.tissue.damping_exponent == str(per["damping_exponent"][w["index"]])
     m = hcsynth.metrics(hcsynth.simulate(hcsynth.design(ws)), ws.simulation.reference)
     assert m["mfe_n"] == pytest.approx(per["mfe_n"][w["index"]], rel=1e-9)
+
+
+def _listener(mode: str):
+    """A loopback TCP listener that accepts and then never answers ("silent") or answers with
+    garbage; (port, stop)."""
+    srv = socket.socket()
+    srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    srv.settimeout(0.2)
+    stop = threading.Event()
+    conns = []
+
+    def serve():
+        deadline = time.monotonic() + 60
+        while not stop.is_set() and time.monotonic() < deadline:
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                continue
+            conns.append(c)
+            if mode == "garbage":
+                c.sendall(bytes(range(256)) * 16)
+        for c in conns:
+            c.close()
+        srv.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    return srv.getsockname()[1], stop.set
+
+
+@pytest.mark.parametrize("mode", ["silent", "garbage"])
+def test_a_scheduler_that_never_answers_or_answers_garbage_ends_in_one_line(mode):
+    """Issue 28: a listener that accepts but never answers hung for good; one answering garbage
+    ended in an ArrayMemoryError traceback of '3.07 EiB'."""
+    from hcsynth.robust.cluster import ANSWER_TIMEOUT_S
+
+    port, stop = _listener(mode)
+    try:
+        t0 = time.monotonic()
+        code, out, err = run_cli("robustness", ROBUST, "--samples", "4", "--scheduler", f"tcp://127.0.0.1:{port}")
+        assert time.monotonic() - t0 < ANSWER_TIMEOUT_S + 8
+        assert code == 2 and len(err.strip().splitlines()) == 1 and "--scheduler" in err, err
+    finally:
+        stop()
+
+
+@pytest.mark.parametrize("address", ["tls://127.0.0.1:8786", "ucx://127.0.0.1:8786", "inproc://x", "127.0.0.1:8786"])
+def test_a_transport_other_than_tcp_is_refused_in_one_line(address):
+    code, out, err = run_cli("robustness", ROBUST, "--samples", "4", "--scheduler", address)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "tcp://" in err, err
+
+
+def test_a_scheduler_without_workers_ends_in_one_line():
+    from dask.distributed import LocalCluster
+
+    from hcsynth.robust.cluster import WORKERS_TIMEOUT_S
+
+    with LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
+        t0 = time.monotonic()
+        code, out, err = run_cli("robustness", ROBUST, "--samples", "4", "--scheduler", cluster.scheduler_address)
+        assert time.monotonic() - t0 < WORKERS_TIMEOUT_S + 10
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "no worker" in err, err

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import shlex
 import shutil
 import subprocess
 from pathlib import Path
@@ -32,18 +33,33 @@ class CompileError(HcsynthError):
         self.output = output
 
 
-def c_compiler() -> str:
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
-    if not cc:
-        raise ToolchainError("<system>: CC: found no C compiler; allowed: gcc or clang on PATH, or CC set")
-    return cc
+def _compiler(var: str, defaults: tuple[str, ...], what: str) -> list[str]:
+    """The compiler command: $VAR split like a shell word list (``CC="gcc -m32"``), or the first of
+    ``defaults`` on PATH; ToolchainError (exit 2) when it names nothing executable."""
+    text = os.environ.get(var)
+    if text:
+        try:
+            words = shlex.split(text)
+        except ValueError:
+            words = []
+        if not words or shutil.which(words[0]) is None:
+            raise ToolchainError(f"<system>: {var}: found {text!r}, not an executable on PATH; allowed: a {what} "
+                                 f"command (gcc, clang, ...) or {var} unset")
+        return words
+    found = next((shutil.which(c) for c in defaults if shutil.which(c)), None)
+    if not found:
+        raise ToolchainError(f"<system>: {var}: found no {what}; allowed: {' or '.join(defaults[1:])} on PATH, "
+                             f"or {var} set")
+    return [found]
 
 
-def cxx_compiler() -> str:
-    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or shutil.which("clang++")
-    if not cxx:
-        raise ToolchainError("<system>: CXX: found no C++ compiler; allowed: g++ or clang++ on PATH, or CXX set")
-    return cxx
+def c_compiler() -> list[str]:
+    """The host C compiler command (the one lookup: verify, the tests and the robustness engine)."""
+    return _compiler("CC", ("cc", "gcc", "clang"), "C compiler")
+
+
+def cxx_compiler() -> list[str]:
+    return _compiler("CXX", ("c++", "g++", "clang++"), "C++ compiler")
 
 
 def eigen_include() -> str:
@@ -56,7 +72,11 @@ def eigen_include() -> str:
 
 def run(cmd: list[str], cwd: str | None = None) -> str:
     """Run a build command; a failure raises CompileError with the compiler's first line."""
-    p = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    try:
+        p = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    except OSError as e:  # not executable, vanished, ...
+        raise ToolchainError(f"<system>: {cmd[0]}: found it cannot be run ({e.strerror}); allowed: a working "
+                             f"compiler (CC / CXX)") from None
     if p.returncode != 0:
         first = next((ln for ln in p.stderr.splitlines() if "error" in ln), None) or \
             (p.stderr.strip().splitlines() or ["(no output)"])[0]
@@ -79,14 +99,14 @@ def build_shared(model, target: str, workdir: str, compiler: str | None = None,
     name = model.name
     lib = str(Path(workdir, f"lib{name}_{target}_{model.numeric.name}.so"))
     if target == "c":
-        cc = compiler or c_compiler()
-        run([cc, *STRICT_C, *flags, "-fPIC", "-c", f"{name}.c", "-o", f"{name}.o"], cwd=workdir)
-        run([cc, "-shared", f"{name}.o", "-o", lib], cwd=workdir)
+        cc = [compiler] if compiler else c_compiler()
+        run([*cc, *STRICT_C, *flags, "-fPIC", "-c", f"{name}.c", "-o", f"{name}.o"], cwd=workdir)
+        run([*cc, "-shared", f"{name}.o", "-o", lib], cwd=workdir)
     elif target == "eigen":
         Path(workdir, f"{name}_shim.cpp").write_text(environment().get_template("eigen/shim.cpp.j2")
                                                      .render(prefix=name))
-        cxx = compiler or cxx_compiler()
-        run([cxx, *STRICT_CXX, *flags, "-fPIC", "-shared", "-fvisibility=hidden", "-fvisibility-inlines-hidden",
+        cxx = [compiler] if compiler else cxx_compiler()
+        run([*cxx, *STRICT_CXX, *flags, "-fPIC", "-shared", "-fvisibility=hidden", "-fvisibility-inlines-hidden",
              "-isystem", eigen_include(), f"{name}_shim.cpp",
              "-o", lib], cwd=workdir)
     else:
@@ -98,7 +118,11 @@ class CompiledController:
     """A compiled controller driven through ctypes, with the PythonController interface."""
 
     def __init__(self, lib_path: str, model):
-        self._lib = ctypes.CDLL(lib_path)
+        try:
+            self._lib = ctypes.CDLL(lib_path)
+        except OSError as e:  # built for another machine (a cross compiler, -m32)
+            raise ToolchainError(f"<system>: CC: the controller built with the configured compiler cannot be "
+                                 f"loaded here ({e}); allowed: a host compiler (CC / CXX)") from None
         prefix = model.name
         real = model.numeric.ctype
         self._np = model.numeric.scalar

@@ -188,9 +188,12 @@ def cmd_compare(a) -> int:
 def cmd_init(a) -> int:
     from ..init import starting_spec
 
+    text = starting_spec(a.model, a.name)  # a bad --name is refused before anything is written
+    if a.output and os.path.isdir(a.output):
+        raise SpecError(a.output, "-o", "a folder", "the path of a new spec file")
     if a.output and os.path.exists(a.output) and not a.force:
         raise SpecError(a.output, "-o", "an existing file", "a new file (or --force)")
-    return _print_or_write(starting_spec(a.model, a.name), a.output)
+    return _print_or_write(text, a.output)
 
 
 def _print_or_write(text: str, output: str | None) -> int:

@@ -10,35 +10,71 @@ chunks retried by Dask, and the result (assembled in index order) is the same.
 from __future__ import annotations
 
 import logging
+import threading
 
 from ..errors import SpecError
 from .chunk import chunks, run_chunk
 
-CONNECT_TIMEOUT_S = 3
+CONNECT_TIMEOUT_S = 3  # Dask's own connect timeout
+ANSWER_TIMEOUT_S = 10  # a scheduler that accepted the connection must have answered by then
+WORKERS_TIMEOUT_S = 10  # ... and have a worker
+STALL_TIMEOUT_S = 300  # a run in which no chunk finishes for this long has lost its workers
+SCHEMES = ("tcp://",)  # the transports this tool speaks (tls needs certificates; ucx a GPU fabric)
 
 
 def _dask():
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster
     except ImportError:
         raise SpecError("<arguments>", "--workers/--scheduler", "no dask.distributed in this environment",
                         "pip install 'hcsynth[cluster]' (dask[distributed])") from None
-    return Client, LocalCluster, as_completed
+    return Client, LocalCluster
+
+
+def _bounded(what: str, seconds: float, fn):
+    """``fn()`` within ``seconds`` or a SpecError naming --scheduler: a call into a scheduler that
+    accepts a connection and never answers must not hang the command (the abandoned call runs in
+    a daemon thread); any other failure of the call is reported the same way, in one line."""
+    box: dict = {}
+
+    def target():
+        try:
+            box["value"] = fn()
+        except BaseException as e:  # noqa: BLE001 - reported below, never raised through Dask's threads
+            box["error"] = e
+
+    t = threading.Thread(target=target, daemon=True, name=f"hcsynth-{what}")
+    t.start()
+    t.join(seconds)
+    if t.is_alive():
+        raise SpecError("<arguments>", "--scheduler", f"no answer to {what} within {seconds:g} s",
+                        "the address of a running Dask scheduler (tcp://host:port)")
+    if "error" in box:
+        e = box["error"]
+        raise SpecError("<arguments>", "--scheduler", f"{what} failed ({e.__class__.__name__}: "
+                        f"{str(e).splitlines()[0][:120] if str(e) else 'no message'})",
+                        "the address of a running Dask scheduler (tcp://host:port)") from None
+    return box["value"]
 
 
 def run_on_cluster(spec, samples: int, workers: int, scheduler: str | None, engine: str, say,
                    linear: bool = True) -> tuple[list, int]:
     """The chunks' results in index order, and the number of workers that ran them."""
-    Client, LocalCluster, as_completed = _dask()
+    Client, LocalCluster = _dask()
     cluster = None
     if scheduler:
-        if not isinstance(scheduler, str) or "://" not in scheduler:
-            raise SpecError("<arguments>", "--scheduler", repr(scheduler), "an address like tcp://host:8786")
+        if not isinstance(scheduler, str) or not scheduler.startswith(SCHEMES) or len(scheduler) > 300:
+            raise SpecError("<arguments>", "--scheduler", repr(scheduler)[:80],
+                            "an address like tcp://host:8786 (transport tcp://)")
+        client = _bounded("the connection", ANSWER_TIMEOUT_S,
+                          lambda: Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s"))
         try:
-            client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
-        except (OSError, TimeoutError, ValueError) as e:
-            raise SpecError("<arguments>", "--scheduler", f"{scheduler!r} unreachable ({e.__class__.__name__})",
-                            "the address of a running Dask scheduler") from None
+            _bounded("the wait for a worker", WORKERS_TIMEOUT_S + 5,
+                     lambda: client.wait_for_workers(1, timeout=WORKERS_TIMEOUT_S))
+        except SpecError:
+            _bounded("closing", 5, client.close)
+            raise SpecError("<arguments>", "--scheduler", f"{scheduler!r}: no worker within {WORKERS_TIMEOUT_S} s",
+                            "a scheduler with at least one worker") from None
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None, silence_logs=logging.CRITICAL)
@@ -51,12 +87,37 @@ def run_on_cluster(spec, samples: int, workers: int, scheduler: str | None, engi
         tag = f"hcsynth-robustness-{spec.sha256()[:16]}-{engine}-{int(linear)}"
         futures = [client.submit(run_chunk, remote, a, b, engine, linear, key=f"{tag}-{a}-{b}", retries=3)
                    for a, b in ranges]
-        done = 0
-        for _ in as_completed(futures):
-            done += 1
-            say(f"robustness: {done}/{len(ranges)} chunks")
+        _wait_all(client, futures, say, len(ranges))
         return [f.result() for f in futures], n_workers
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        try:
+            _bounded("closing", 10, client.close)
+        finally:
+            if cluster is not None:
+                cluster.close()
+
+
+def _wait_all(client, futures, say, total: int) -> None:
+    """Wait for every chunk, with progress; a SpecError when none finishes for STALL_TIMEOUT_S
+    (every worker lost, and the scheduler has none to retry the chunks on)."""
+    from dask.distributed import wait
+
+    pending = list(futures)
+    done = 0
+    while pending:
+        try:
+            finished = _bounded("the chunks", STALL_TIMEOUT_S + 5,
+                                lambda p=pending: wait(p, timeout=STALL_TIMEOUT_S, return_when="FIRST_COMPLETED"))
+        except SpecError:
+            finished = None
+        if finished is None or not finished.done:
+            workers = len(client.scheduler_info().get("workers", {}))
+            raise SpecError("<arguments>", "--workers/--scheduler",
+                            f"no chunk finished in {STALL_TIMEOUT_S} s ({workers} workers left)",
+                            "a cluster whose workers stay up (a LocalCluster restarts its own)")
+        for f in finished.done:
+            if f.status == "error":
+                f.result()  # the chunk's own error (a SpecError of the spec), raised here
+        done += len(finished.done)
+        pending = [f for f in pending if f not in finished.done]
+        say(f"robustness: {done}/{total} chunks")

@@ -19,7 +19,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..backends.build import run
+from ..backends.build import CompileError, ToolchainError, c_compiler, run
 from ..backends.c import common_context
 from ..backends.cfamily import environment, step_context
 from ..lower.model import FAULT, lower
@@ -39,8 +39,28 @@ TISSUE_FLAGS = ["-fno-semantic-interposition", "-ffast-math"]
 LANE_PAD = 8  # lanes are padded to a multiple of this: whole AVX-512 vectors
 
 
+_PROBES: dict = {}
+
+
 def c_engine_available() -> bool:
-    return bool(os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang"))
+    """Whether the host C compiler builds a shared library this process can load (a cross
+    compiler, CC="gcc -m32" or a missing compiler cannot): probed once per compiler command."""
+    try:
+        cc = c_compiler()
+    except ToolchainError:
+        return False
+    key = tuple(cc)
+    if key not in _PROBES:
+        work = Path(tempfile.mkdtemp(prefix="hcsynth-probe-"))
+        try:
+            (work / "probe.c").write_text("int hcsynth_probe(void) { return 42; }\n")
+            run([*cc, "-fPIC", "-shared", "probe.c", "-o", "probe.so"], cwd=str(work))
+            _PROBES[key] = ctypes.CDLL(str(work / "probe.so")).hcsynth_probe() == 42
+        except (ToolchainError, CompileError, OSError, AttributeError):
+            _PROBES[key] = False
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
+    return _PROBES[key]
 
 
 def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
@@ -139,7 +159,8 @@ def tissue_source(law_model: str, damping_exponent: str) -> str:
 @functools.lru_cache(maxsize=16)
 def _library(kernel: str, tissue: str) -> str:
     """Compile (once per process and source) the engine into a shared library; its path."""
-    digest = hashlib.sha256("\0".join([kernel, tissue, *FLAGS, *TISSUE_FLAGS]).encode()).hexdigest()[:16]
+    cc = c_compiler()
+    digest = hashlib.sha256("\0".join([kernel, tissue, *FLAGS, *TISSUE_FLAGS, *cc]).encode()).hexdigest()[:16]
     work = Path(tempfile.gettempdir()) / f"hcsynth-engine-{os.getuid()}-{digest}"
     lib = work / "engine.so"
     if not lib.exists():
@@ -147,10 +168,9 @@ def _library(kernel: str, tissue: str) -> str:
         tmpdir = Path(tempfile.mkdtemp(prefix="build-", dir=str(work)))
         (tmpdir / "kernel.c").write_text(kernel)
         (tmpdir / "tissue.c").write_text(tissue)
-        cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or "clang"
-        run([cc, *FLAGS, "-c", "kernel.c", "-o", "kernel.o"], cwd=str(tmpdir))
-        run([cc, *FLAGS, *TISSUE_FLAGS, "-c", "tissue.c", "-o", "tissue.o"], cwd=str(tmpdir))
-        run([cc, "-shared", "kernel.o", "tissue.o", "-o", "engine.so", "-lm"], cwd=str(tmpdir))
+        run([*cc, *FLAGS, "-c", "kernel.c", "-o", "kernel.o"], cwd=str(tmpdir))
+        run([*cc, *FLAGS, *TISSUE_FLAGS, "-c", "tissue.c", "-o", "tissue.o"], cwd=str(tmpdir))
+        run([*cc, "-shared", "kernel.o", "tissue.o", "-o", "engine.so", "-lm"], cwd=str(tmpdir))
         os.replace(tmpdir / "engine.so", lib)  # atomic: concurrent workers never load half a library
         shutil.rmtree(tmpdir, ignore_errors=True)
     return str(lib)
@@ -163,8 +183,12 @@ def _engine(model, law_model: str, damping_exponent: str):
     """The compiled kernel of (controller, law), built and loaded once per process."""
     key = (model.spec_sha256, model.name, model.numeric.name, law_model, damping_exponent)
     if key not in _ENGINES:
-        lib = ctypes.CDLL(_library(kernel_source(model, law_model, damping_exponent),
-                                   tissue_source(law_model, damping_exponent)))
+        path = _library(kernel_source(model, law_model, damping_exponent), tissue_source(law_model, damping_exponent))
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError as e:  # built for another machine (a cross compiler, -m32)
+            raise ToolchainError(f"<system>: CC: the robustness engine built with {' '.join(c_compiler())!r} cannot "
+                                 f"be loaded here ({e}); allowed: a host compiler, or --engine numpy") from None
         fn = getattr(lib, f"{model.name}_engine")
         fn.restype = ctypes.c_int
         _ENGINES[key] = (lib, fn)
