@@ -17,6 +17,7 @@ from .backends import TARGETS, by_spec, render, survey
 from .control.design import design
 from .errors import HcsynthError, SpecError
 from .lower.model import lower
+from .lower.numeric import NUMERICS
 from .spec import load_spec
 
 
@@ -72,6 +73,9 @@ def check(folder: str, spec_path: str | None = None) -> tuple[list[Finding], str
     target = first.get("template", "").split("/", 1)[0]
     if target not in TARGETS:
         return findings + [Finding(n, False, f"an unknown template {first.get('template')!r}") for n in facts], str(path)
+    if first.get("precision") not in NUMERICS:
+        return findings + [Finding(n, False, f"an unknown precision {first.get('precision')!r} in its banner "
+                                             f"(hcsynth writes {' or '.join(NUMERICS)})") for n in facts], str(path)
     try:
         want = render(lower(design(spec), first.get("precision")), target, spec_file=first.get("spec_file"))
     except HcsynthError as e:

@@ -61,6 +61,28 @@ def atomic_path(path: str):
         raise
 
 
+def check_writable(path: str, flag: str) -> None:
+    """Refuse, before any work is done, an output path that :func:`atomic_path` could not write:
+    a folder, a file in a missing or read-only folder, a name the file system refuses."""
+    full = os.path.abspath(path)
+    folder = os.path.dirname(full)
+    try:
+        is_dir, folder_ok = os.path.isdir(full), os.path.isdir(folder)
+        os.stat(folder) if folder_ok else None
+    except OSError as e:
+        raise SpecError(path, flag, f"a path that cannot be written ({e.strerror})",
+                        "a file in an existing, writable folder") from None
+    if is_dir:
+        raise SpecError(path, flag, "a folder, not a file", "a file path (a folder is never replaced)")
+    if not folder_ok:
+        raise SpecError(path, flag, "a file in a folder that does not exist", "a file in an existing, writable folder")
+    if len(os.path.basename(full).encode()) > 250:
+        raise SpecError(path[:80], flag, "a file name longer than the file system allows",
+                        "a file name of at most 250 bytes")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise SpecError(path, flag, "a file in a folder that cannot be written", "a file in a writable folder")
+
+
 def write_text(path: str, text: str) -> None:
     """Write ``text`` to ``path`` atomically."""
     with atomic_path(path) as tmp:

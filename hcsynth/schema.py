@@ -12,7 +12,8 @@ from __future__ import annotations
 import json
 
 from .physics.laws import DAMPING_EXPONENTS, LAWS
-from .spec import (DISTRIBUTIONS, EXPONENT_RANGE, GAINS, INITIAL_STATES, KEYS, MAX_DELAY_SAMPLES, MAX_SAMPLES,
+from .spec import (DISTRIBUTIONS, EXPONENT_RANGE, GAINS, INITIAL_STATES, KEYS, MAX_DELAY_SAMPLES,
+                   MAX_DESIGN_DELAY_SAMPLES, MAX_SAMPLES,
                    MAX_SCHEDULE_POINTS, MIN_SAMPLE_TIME, NAME_PATTERN, PRECISIONS, REFERENCE_FILTERS, SCHEDULE_ON)
 
 POSITIVE = {"type": "number", "exclusiveMinimum": 0}
@@ -28,7 +29,8 @@ LEAVES = {
     "name": {"type": "string", "pattern": NAME_PATTERN.pattern, "description": "C prefix of every symbol"},
     "sample_time": {"type": "number", "minimum": MIN_SAMPLE_TIME, "maximum": 1.0, "description": "Ts [s]"},
     "robot.velocity_damping": dict(NONNEG, description="Kv [1/s]"),
-    "robot.delay_samples": dict(DELAY, description="the known loop delay to design for [samples]"),
+    "robot.delay_samples": dict(DELAY, maximum=MAX_DESIGN_DELAY_SAMPLES,
+                                description="the known loop delay to design for [samples]"),
     "operating_point.force": dict(POSITIVE, description="F_d [N]: the linearization point"),
     "operating_point.indentation_max": dict(POSITIVE, description="the deepest indentation the law was "
                                                                   "identified on [m]"),
@@ -64,21 +66,30 @@ LEAVES = {
     "uncertainty.seed": {"type": "integer", "minimum": 0, "maximum": 2**63 - 1},
     "uncertainty.overshoot_n": dict(POSITIVE, description="[N]"),
 }
-DISTRIBUTED = {"uncertainty.robot.gain", "uncertainty.robot.velocity_damping", "uncertainty.robot.delay_samples",
-               "uncertainty.sensor.noise_std", "uncertainty.sensor.bias", "uncertainty.reference.final"}
 
 
-def _dist() -> dict:
-    """A number or {dist: ..., parameters}."""
-    two = {kind: ("low", "high") if kind == "uniform" else ("mean", "std") for kind in DISTRIBUTIONS
-           if kind != "choice"}
-    forms = [NUMBER, {"type": "object", "required": ["dist", "values"], "additionalProperties": False,
-                      "properties": {"dist": {"const": "choice"}, "values": {"type": "array", "minItems": 1,
-                                                                             "maxItems": 10000, "items": NUMBER}}}]
-    for kind, (a, b) in two.items():
+def _dist(item: dict = NUMBER, integer: bool = False) -> dict:
+    """A value of ``item`` or {dist: ..., parameters} drawing such values (a delay: a whole number
+    of samples, fixed or a choice; as the parser)."""
+    forms = [item, {"type": "object", "required": ["dist", "values"], "additionalProperties": False,
+                    "properties": {"dist": {"const": "choice"}, "values": {"type": "array", "minItems": 1,
+                                                                           "maxItems": 10000, "items": item}}}]
+    if integer:
+        return {"oneOf": forms}
+    for kind in DISTRIBUTIONS:
+        if kind == "choice":
+            continue
+        a, b = ("low", "high") if kind == "uniform" else ("mean", "std")
         forms.append({"type": "object", "required": ["dist", a, b], "additionalProperties": False,
-                      "properties": {"dist": {"const": kind}, a: NUMBER, b: NUMBER}})
+                      "properties": {"dist": {"const": kind}, a: item if kind != "normal" else NUMBER,
+                                     b: item if kind == "uniform" else NONNEG}})
     return {"oneOf": forms}
+
+
+DIST_ITEMS = {"uncertainty.robot.gain": POSITIVE, "uncertainty.robot.velocity_damping": NONNEG,
+              "uncertainty.robot.delay_samples": DELAY, "uncertainty.sensor.noise_std": NONNEG,
+              "uncertainty.sensor.bias": NUMBER, "uncertainty.reference.final": POSITIVE}
+DISTRIBUTED = set(DIST_ITEMS)
 
 
 def _contact(designable_only: bool) -> dict:
@@ -102,7 +113,7 @@ def _uncertain_tissue() -> dict:
          "properties": {"population": {"type": "string", "description": "a YAML file of contact blocks"}}},
         {"type": "object", "additionalProperties": False, "not": {"required": ["population"]},
          "properties": {"model": {"enum": [k for k, v in LAWS.items() if v.designable]},
-                        **{k: _dist() for k in names}}}]}
+                        **{k: _dist(POSITIVE) for k in names}}}]}
 
 
 def _section(path: str) -> dict:
@@ -115,7 +126,7 @@ def _section(path: str) -> dict:
         elif full in LEAVES:
             props[key] = LEAVES[full]
         elif full in DISTRIBUTED:
-            props[key] = _dist()
+            props[key] = _dist(DIST_ITEMS[full], integer=full.endswith("delay_samples"))
         elif full == "contact":
             props[key] = _contact(True)
         elif full == "simulation.tissue":

@@ -37,13 +37,20 @@ GAINS = ("steady_state", "time_varying")
 INITIAL_STATES = ("zero", "rest")
 PRECISIONS = ("double", "float")
 DISTRIBUTIONS = ("normal", "lognormal", "uniform", "choice")
-MAX_DELAY_SAMPLES = 1000
+MAX_DELAY_SAMPLES = 100  # a true loop delay: its closed loop has this many more states to analyse
+MAX_DESIGN_DELAY_SAMPLES = 32  # robot.delay_samples: one placed pole and one observer state per sample
 MIN_SAMPLE_TIME = 1e-9  # [s]
 MAX_SAMPLES = 10**8
 MAX_SIMULATION_SAMPLES = 2 * 10**6  # a simulation's arrays stay under ~120 MB
 SCHEDULE_ON = ("estimate", "reference")
 REFERENCE_FILTERS = ("none", "plant_zero")  # design.reference_filter (docs/method.md, "The reference filter")
 MAX_SCHEDULE_POINTS = 64
+def _exp(x: float) -> float:
+    """exp without OverflowError: inf beyond the double range."""
+    return math.exp(x) if x < 709.0 else math.inf
+
+
+LOGNORMAL_MAX_CV = 1e3  # std / mean of a lognormal draw
 EXPONENT_RANGE = (0.1, 10.0)  # beta of a power law: beyond it x^beta under- or overflows at any indentation
 #: the keys of every fixed section: (required, optional); read by the parser and the JSON Schema
 KEYS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = MappingProxyType({
@@ -129,6 +136,26 @@ class Dist:
     @property
     def uncertain(self) -> bool:
         return self.kind != "fixed"
+
+    SIGMAS = 6.0  # normal and lognormal draws beyond this many standard deviations have probability 2e-9
+
+    def lognormal_params(self) -> tuple[float, float]:
+        """(mu, sigma) of log X for a lognormal X of mean ``a`` and standard deviation ``b``."""
+        s2 = math.log1p((self.b / self.a) ** 2)
+        return math.log(self.a) - 0.5 * s2, math.sqrt(s2)
+
+    def support(self) -> tuple[float, float]:
+        """The range the draws fall in (normal, lognormal: within SIGMAS standard deviations)."""
+        if self.kind == "fixed":
+            return self.a, self.a
+        if self.kind == "choice":
+            return float(min(self.values)), float(max(self.values))
+        if self.kind == "uniform":
+            return self.a, self.b
+        if self.kind == "normal":
+            return self.a - self.SIGMAS * self.b, self.a + self.SIGMAS * self.b
+        mu, sigma = self.lognormal_params()
+        return _exp(mu - self.SIGMAS * sigma), _exp(mu + self.SIGMAS * sigma)
 
 
 @dataclass(frozen=True)
@@ -266,8 +293,11 @@ class Spec:
                 raise SpecError(self.source, key, "an unknown field of Spec", ", ".join(where))
             path = where[key]
             value = _plain(value)
-            if key in ("poles", "delay_poles"):
-                value = [_pole_text(complex(p)) for p in value]
+            if key in ("poles", "delay_poles") and isinstance(value, (list, tuple)):
+                try:
+                    value = [_pole_text(complex(p)) for p in value]
+                except (TypeError, ValueError):
+                    pass  # the parser names the field and what it found
             if key == "uncertainty" and value is None:
                 data.pop("uncertainty", None)
                 continue
@@ -275,7 +305,7 @@ class Spec:
                 data["operating_point"].pop("schedule", None)
                 data["operating_point"].pop("schedule_on", None)
                 continue
-            if key in ("observer", "limits", "simulation") and isinstance(value, dict):
+            if key in ("observer", "limits", "simulation", "uncertainty") and isinstance(value, dict):
                 base = dict(data.get(key, {}))
                 if key == "observer" and value.get("gain") == "steady_state":
                     base.pop("P0", None)
@@ -332,6 +362,10 @@ def _plain(value):
         return out
     if isinstance(value, Mapping):
         return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if type(value).__module__ == "numpy":  # numpy scalars and arrays as the plain numbers a file holds
+        return _plain(value.tolist())
     return value
 
 
@@ -518,7 +552,7 @@ class _Parser:
             raise self.fail("sample_time", d["sample_time"], f"a sample time in seconds, {MIN_SAMPLE_TIME:g} <= Ts <= 1")
         robot = self.section(d["robot"], "robot")
         kv = self.number(robot["velocity_damping"], "robot.velocity_damping", nonneg=True)
-        delay = self.delay(robot.get("delay_samples", 0), "robot.delay_samples", ts)
+        delay = self.delay(robot.get("delay_samples", 0), "robot.delay_samples", ts, most=MAX_DESIGN_DELAY_SAMPLES)
         contact = self.contact(d["contact"], "contact")
         if not contact.law.designable:
             raise DesignError(self.src, "contact.model", MAXWELL_REASON)
@@ -650,8 +684,8 @@ class _Parser:
                             f"a time before the end of the run (duration {duration:g} s)")
         noise = self.number(s.get("noise_std", 0.0), "simulation.noise_std", nonneg=True)
         seed = s.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise self.fail("simulation.seed", seed, "an integer >= 0")
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+            raise self.fail("simulation.seed", seed, "an integer from 0 to 2^63 - 1")
         gain = self.number(s.get("robot_gain", 1.0), "simulation.robot_gain", positive=True)
         kv = (self.number(s["velocity_damping"], "simulation.velocity_damping", nonneg=True)
               if "velocity_damping" in s else None)
@@ -660,21 +694,35 @@ class _Parser:
         return Simulation(tissue=tissue, duration=duration, reference=reference, noise_std=noise, seed=seed,
                           robot_gain=gain, velocity_damping=kv, delay_samples=delay, sensor_bias=bias)
 
-    def delay(self, value: Any, fld: str, ts: float | None = None) -> int:
-        """A delay in samples: an integer >= 0, at most MAX_DELAY_SAMPLES and 1 s of samples."""
+    def delay(self, value: Any, fld: str, ts: float | None = None, most: int = MAX_DELAY_SAMPLES) -> int:
+        """A delay in samples: an integer >= 0, at most ``most`` and 1 s of samples."""
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise self.fail(fld, value, "an integer number of samples >= 0")
-        limit = MAX_DELAY_SAMPLES if ts is None else min(MAX_DELAY_SAMPLES, int(1.0 / ts))
+        limit = most if ts is None else min(most, int(1.0 / ts))
         if value > limit:
-            raise self.fail(fld, value, f"at most {limit} samples (1 s of samples, and at most {MAX_DELAY_SAMPLES})")
+            why = ("a delay-aware design places a pole and estimates a state per sample of delay: beyond "
+                   f"{most} it is numerically unreliable and slow" if most == MAX_DESIGN_DELAY_SAMPLES else
+                   f"the linear analysis of a loop with a longer delay is too large to be quick")
+            raise self.fail(fld, value, f"at most {limit} samples (1 s of samples, and at most {most}: {why})")
         return value
 
     def dist(self, value: Any, fld: str, *, positive: bool = False, nonneg: bool = False,
-             integer: bool = False) -> Dist:
-        """A number or a distribution {dist: normal|lognormal|uniform|choice, ...}."""
+             integer: bool = False, within: tuple[float, float] | None = None, ts: float | None = None) -> Dist:
+        """A number or a distribution {dist: normal|lognormal|uniform|choice, ...} whose draws
+        (normal and lognormal: within 6 standard deviations) lie within ``within``."""
+        d = self._dist(value, fld, positive=positive, nonneg=nonneg, integer=integer, ts=ts)
+        if within is not None:
+            lo, hi = d.support()
+            if not (within[0] <= lo and hi <= within[1]):
+                raise SpecError(self.src, fld, f"{d.kind} drawing from {lo:.4g} to {hi:.4g}",
+                                f"draws within {within[0]:g} to {within[1]:g} (the field's range)")
+        return d
+
+    def _dist(self, value: Any, fld: str, *, positive: bool, nonneg: bool, integer: bool,
+              ts: float | None) -> Dist:
         if not isinstance(value, dict):
             if integer:
-                return Dist("fixed", self.delay(value, fld))
+                return Dist("fixed", self.delay(value, fld, ts))
             return Dist("fixed", self.number(value, fld, positive=positive, nonneg=nonneg))
         kind = self.choice(value.get("dist"), _join(fld, "dist"), DISTRIBUTIONS)
         if integer and kind != "choice":
@@ -684,7 +732,7 @@ class _Parser:
             vals = value["values"]
             if not isinstance(vals, list) or not vals or len(vals) > 10000:
                 raise self.fail(_join(fld, "values"), vals, "a list of 1 to 10000 values")
-            conv = (lambda v, i: self.delay(v, f"{fld}.values[{i}]")) if integer else \
+            conv = (lambda v, i: self.delay(v, f"{fld}.values[{i}]", ts)) if integer else \
                 (lambda v, i: self.number(v, f"{fld}.values[{i}]", positive=positive, nonneg=nonneg))
             return Dist("choice", values=tuple(conv(v, i) for i, v in enumerate(vals)))
         a_key, b_key = ("low", "high") if kind == "uniform" else ("mean", "std")
@@ -701,6 +749,9 @@ class _Parser:
             raise self.fail(_join(fld, "std"), value[b_key], "a standard deviation >= 0")
         if kind == "lognormal" and not a > 0:
             raise self.fail(_join(fld, "mean"), value[a_key], "a mean > 0 (lognormal)")
+        if kind == "lognormal" and not b <= LOGNORMAL_MAX_CV * a:
+            raise self.fail(_join(fld, "std"), value[b_key], f"a standard deviation at most {LOGNORMAL_MAX_CV:g} "
+                            f"times the mean (lognormal: beyond it the draws over- and underflow)")
         if kind == "normal" and (positive or nonneg) and not a - 6.0 * b > 0:
             raise SpecError(self.src, fld, f"normal with mean {a!r} and std {b!r}",
                             "a normal distribution that stays > 0 (mean > 6 std), or lognormal")
@@ -722,7 +773,8 @@ class _Parser:
                                 tuple(k for k, v in LAWS.items() if v.designable))
             names = MODEL_PARAMETERS[model]
             self.mapping(t, "uncertainty.tissue", () if model == sim.tissue.model else names, ("model",) + names)
-            tissue = {k: (self.dist(t[k], f"uncertainty.tissue.{k}", positive=True) if k in t
+            tissue = {k: (self.dist(t[k], f"uncertainty.tissue.{k}", positive=True,
+                                    within=EXPONENT_RANGE if k == "beta" else None) if k in t
                           else Dist("fixed", float(sim.tissue.params[k]))) for k in names}
         r = self.section(u.get("robot") or {}, "uncertainty.robot")
         sn = self.section(u.get("sensor") or {}, "uncertainty.sensor")
@@ -740,7 +792,7 @@ class _Parser:
             gain=self.dist(r.get("gain", sim.robot_gain), "uncertainty.robot.gain", positive=True),
             velocity_damping=self.dist(r.get("velocity_damping", sim.true_velocity_damping(kv)),
                                        "uncertainty.robot.velocity_damping", nonneg=True),
-            delay_samples=self.dist(r.get("delay_samples", sim.delay_samples), "uncertainty.robot.delay_samples",
+            delay_samples=self.dist(r.get("delay_samples", sim.delay_samples), "uncertainty.robot.delay_samples", ts=ts,
                                     integer=True),
             noise_std=self.dist(sn.get("noise_std", sim.noise_std), "uncertainty.sensor.noise_std", nonneg=True),
             bias=self.dist(sn.get("bias", sim.sensor_bias), "uncertainty.sensor.bias"),
@@ -756,6 +808,10 @@ class _Parser:
         base = os.path.dirname(self.src) if not self.src.startswith("<") else "."
         path = value if os.path.isabs(value) else os.path.join(base, value)
         try:
+            if os.path.isdir(path):
+                raise SpecError(self.src, fld, f"{value!r}: a folder", "a YAML file of contact blocks")
+            if os.path.exists(path) and not os.path.isfile(path):
+                raise SpecError(self.src, fld, f"{value!r}: not a regular file", "a YAML file of contact blocks")
             if not os.path.isfile(path):
                 raise FileNotFoundError
             if os.path.getsize(path) > 64 * 2**20:

@@ -119,8 +119,10 @@ def test_time_varying_gain_with_a_buffer_converges_to_the_steady_state_one():
 @pytest.mark.parametrize("where,value,allowed", [
     ("robot", -1, "an integer number of samples >= 0"),
     ("robot", 1.5, "an integer number of samples >= 0"),
-    ("robot", 2000, "at most 1000 samples"),
+    ("robot", 2000, "at most 32 samples"),
+    ("robot", 33, "at most 32 samples"),
     ("simulation", -2, "an integer number of samples >= 0"),
+    ("simulation", 101, "at most 100 samples"),
 ])
 def test_bad_delays_exit_2_naming_the_field(where, value, allowed, tmp_path):
     import yaml
@@ -138,8 +140,8 @@ def test_bad_delays_exit_2_naming_the_field(where, value, allowed, tmp_path):
 
 
 def test_a_delay_of_more_than_one_second_is_refused():
-    with pytest.raises(hcsynth.SpecError, match="robot.delay_samples: found 600; allowed: at most 500 samples"):
-        make_design(sample_time=0.002, robot={"velocity_damping": 0.05, "delay_samples": 600})
+    with pytest.raises(hcsynth.SpecError, match="robot.delay_samples: found 30; allowed: at most 25 samples"):
+        make_design(sample_time=0.04, robot={"velocity_damping": 0.05, "delay_samples": 30})
     with pytest.raises(hcsynth.SpecError, match="design.delay_poles"):
         make_design(robot={"velocity_damping": 0.05, "delay_samples": 2},
                     design={"poles": [-5.0, -5.0], "delay_poles": [-300.0]})

@@ -2,6 +2,7 @@
 refused, extreme numbers end in one line and exit 2 quickly, YAML reads numbers as YAML 1.2
 does and refuses duplicate keys, fast-math builds are refused."""
 
+import re
 import shutil
 import subprocess
 import time
@@ -241,3 +242,85 @@ def test_an_unwritable_output_folder_is_one_line_and_leaves_what_was_there(tmp_p
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".ctl.hcsynth-")]  # no temporary left
+
+
+# Issue 28: the Python API, check, outputs, sample size, overshoot of a zero step.
+
+def test_the_api_refuses_bad_arguments_naming_them():
+    import numpy as np
+
+    import hcsynth
+
+    spec = hcsynth.load_spec(EXAMPLES / "robust-hc-p5.yaml")
+    for kw, field in ((dict(samples=0), "uncertainty.samples"), (dict(samples=2.5), "uncertainty.samples"),
+                      (dict(seed=-1), "uncertainty.seed"), (dict(engine="gpu"), "engine"),
+                      (dict(workers=-1), "workers")):
+        with pytest.raises(hcsynth.SpecError, match=field):
+            hcsynth.robustness(spec, **{"engine": "numpy", **kw})
+    r = hcsynth.robustness(spec, samples=np.int64(3), seed=np.int64(2), engine="numpy")  # numpy integers are integers
+    assert r.summary["samples"] == 3 and r.summary["seed"] == 2
+    d = hcsynth.design(hcsynth.load_spec(EXAMPLES / "paper-hc-p5.yaml"))
+    for kw, field in ((dict(noise_std=-1), "simulation.noise_std"), (dict(duration=-1), "simulation.duration"),
+                      (dict(delay_samples=-3), "simulation.delay_samples"),
+                      (dict(robot_gain=float("nan")), "simulation.robot_gain")):
+        with pytest.raises(hcsynth.SpecError, match=field):
+            hcsynth.simulate(d, **kw)
+    assert len(hcsynth.simulate(d, duration=np.float64(1.0)).t) == 1000
+    s = hcsynth.load_spec(EXAMPLES / "paper-hc-p5.yaml")
+    with pytest.raises(hcsynth.SpecError, match="design.poles"):
+        s.replace(poles=None)
+    assert s.replace(poles=np.array([-6.0, -6.0])).poles == (-6 + 0j, -6 + 0j)
+
+
+def test_check_on_a_resealed_banner_with_a_forged_precision_is_a_finding(tmp_path):
+    from hcsynth.backends.cfamily import seal
+
+    out = tmp_path / "g"
+    code, _, err = run_cli("generate", EXAMPLES / "paper-hc-p5.yaml", "-o", out)
+    assert code == 0, err
+    for f in out.iterdir():  # every file forged and resealed: their banners agree on "quad"
+        text = f.read_text().replace("precision:     double", "precision:     quad")
+        text = re.sub(r"content sha256: [0-9a-f]{64}", "content sha256: " + "0" * 64, text, count=1)
+        f.write_text(seal(text))
+    code, out_text, err = run_cli("check", out, EXAMPLES / "paper-hc-p5.yaml")
+    assert code == 1 and "unknown precision 'quad'" in out_text and "Traceback" not in err
+
+
+def test_every_output_path_is_checked_before_any_work(tmp_path):
+    ok = tmp_path / "ok.csv"
+    code, _, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--samples", "4", "--csv", ok,
+                           "--emit-worst", tmp_path / "missing" / "x.yaml")
+    assert code == 2 and "--emit-worst" in err and not ok.exists()
+    code, _, err = run_cli("simulate", EXAMPLES / "paper-hc-p5.yaml", "--csv", tmp_path, "--fail-on", "none")
+    assert code == 2 and "a folder, not a file" in err
+
+
+def test_a_requirement_resting_on_too_few_samples_says_so_and_intervals_are_exact():
+    import scipy.stats
+
+    from hcsynth import load_spec, robustness
+    from hcsynth.robust import report as rep
+    from hcsynth.robust.summary import clopper_pearson
+
+    s = robustness(load_spec(EXAMPLES / "robust-hc-p5.yaml"), samples=1, engine="numpy").summary
+    req = rep.Requirement("p_unstable<=0")
+    assert req.holds(s) and "rests on 1 samples" in req.caveat(s)
+    assert "caution:" in rep.text(s, [req])
+    lo, hi = clopper_pearson(3, 40)  # against scipy's own exact binomial interval
+    ci = scipy.stats.binomtest(3, 40).proportion_ci(0.95, method="exact")
+    assert (lo, hi) == pytest.approx((ci.low, ci.high), rel=1e-9)
+    assert clopper_pearson(0, 1)[1] == pytest.approx(0.975)
+
+
+def test_a_zero_step_counts_no_rounding_level_overshoot(tmp_path):
+    import yaml
+
+    from hcsynth import load_spec, robustness
+
+    data = yaml.safe_load((EXAMPLES / "robust-hc-p5.yaml").read_text())
+    data["uncertainty"]["reference"]["final"] = data["simulation"]["reference"]["initial"]
+    data["uncertainty"]["robot"]["delay_samples"] = 0
+    p = tmp_path / "flat.yaml"
+    p.write_text(yaml.safe_dump(data))
+    s = robustness(load_spec(p), samples=20, engine="numpy").summary
+    assert s["p_overshoot"] == 0.0

@@ -99,7 +99,12 @@ def write(files: dict[str, str], out_dir: str, force: bool = False, _fail_after:
     from pathlib import Path
 
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
+    try:
+        exists, is_dir = out.exists(), out.is_dir()
+    except OSError as e:  # a name the file system refuses (too long, ...)
+        raise SpecError(str(out)[:80], "-o", f"a path the file system refuses ({e.strerror})",
+                        "a folder path of at most 255 characters a component") from None
+    if exists and not is_dir:
         raise SpecError(str(out), "-o", "a file, not a folder", "a folder to generate into")
     return write_folder(str(out), files, check=lambda o: _refuse_unsafe(o, files, force), _fail_after=_fail_after)
 

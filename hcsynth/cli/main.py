@@ -34,6 +34,22 @@ def _finite_json(obj):
     return obj
 
 
+OUTPUT_FILES = {"csv": "--csv", "plot": "--plot", "emit_worst": "--emit-worst", "emit_spec": "--emit-spec",
+                "population": "--population"}  # every file a command writes (generate's -o is a folder)
+
+
+def _check_outputs(args) -> None:
+    """Every output file of the command checked before any work: a run never ends with some
+    outputs written and a later one refused."""
+    from ..files import check_writable
+
+    for attr, flag in OUTPUT_FILES.items():
+        if getattr(args, attr, None):
+            check_writable(getattr(args, attr), flag)
+    if args.command in ("init", "schema", "relaxation-test") and getattr(args, "output", None):
+        check_writable(args.output, "-o")
+
+
 def _json(obj, indent: int = 2) -> str:
     return json.dumps(_finite_json(obj), indent=indent, allow_nan=False)
 
@@ -591,6 +607,7 @@ def main(argv=None) -> int:
             from .plots import plot_format
 
             plot_format(args.plot)
+        _check_outputs(args)
         return args.func(args)
     except VerificationError as e:
         print(f"hcsynth: verification failed: {e}", file=sys.stderr)

@@ -38,12 +38,13 @@ def _solver(model: str, damping_exponent: str, batch: int):
     return solver, residual
 
 
-def equilibria(model: str, params: dict, force, damping_exponent: str = "beta") -> np.ndarray:
+def equilibria(model: str, params: dict, force, damping_exponent: str = "beta", strict: bool = True) -> np.ndarray:
     """x_s > 0 of every tissue with ``rhs(x_s, 0) = force`` (parameter arrays broadcast).
 
     Newton's method from x = force / K: for the laws here rhs(x, 0) is increasing and
     convex or concave in x, so the iterates stay positive. Raises EquilibriumError when a
-    tissue has none (Maxwell, or no convergence).
+    tissue has none (Maxwell, or no convergence); with ``strict`` False such a tissue's x_s is
+    NaN instead (a batch of drawn tissues, some out of any law's range).
     """
     law = LAWS[model]
     if not law.designable:
@@ -58,7 +59,10 @@ def equilibria(model: str, params: dict, force, damping_exponent: str = "beta") 
     res = np.array(residual(xi, P)).ravel()
     with np.errstate(all="ignore"):  # an overflow here is a tissue without equilibrium, reported below
         x_s = xi * P[-1] / P[0]
-    bad = ~((x_s > 0) & (np.abs(res) * P[-1] <= 1e-9 * np.maximum(1.0, P[-1])))
+    with np.errstate(all="ignore"):
+        bad = ~((x_s > 0) & np.isfinite(x_s) & (np.abs(res) * P[-1] <= 1e-9 * np.maximum(1.0, P[-1])))
+    if bad.any() and not strict:
+        return np.where(bad, np.nan, x_s).reshape(shape)
     if bad.any():
         i = int(np.nonzero(bad)[0][0])
         raise EquilibriumError(f"no equilibrium indentation found for {float(P[-1, i])!r} N "

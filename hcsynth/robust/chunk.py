@@ -14,6 +14,7 @@ import numpy as np
 from ..analysis.true_loop import MARGIN_KEYS
 from ..analysis.true_loop import linear_analysis
 from ..control.design import design
+from ..physics.equilibrium import equilibria
 from ..physics.laws import MODEL_PARAMETERS
 from ..rng import noise_seeds, sensor_noise
 from ..sim.batch import Lanes, run_lanes
@@ -38,12 +39,15 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
     unc = spec.uncertainty
     samples = draw_samples(unc, np.arange(start, stop), _damping_exponent(spec))
     n = len(samples)
+    valid = valid_samples(samples, spec.simulation.reference.initial)
+    ok = np.nonzero(valid)[0]
     steps = int(round(spec.simulation.duration / spec.sample_time))
     out = {k: np.full(n, np.nan) for k in METRIC_KEYS}
     flags = {k: np.zeros(n, dtype=bool) for k in ("diverged", "contact_loss", "force_limit", "saturated")}
     faults = np.zeros(n, dtype=np.int64)
     seeds = noise_seeds(unc.seed, samples.index)
-    for model, de, sel in samples.groups():
+    for model, de, pos in samples.groups(ok):
+        sel = ok[pos]
         params = {k: samples.tissue[k][sel] for k in MODEL_PARAMETERS[str(model)]}
         noisy = bool(np.any(samples.noise_std[sel] > 0))
         lanes = Lanes(model=str(model), params=params, final=samples.final[sel], gain=samples.gain[sel],
@@ -60,12 +64,16 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
         for k in flags:
             flags[k][sel] = res.flags[k]
         faults[sel] = res.faults
-    lin = linear_analysis(d, samples) if linear else {"linear_stable": np.ones(n, dtype=bool),
-                                                       "spectral_radius": np.full(n, np.nan),
-                                                       "x_s_m": np.full(n, np.nan),
-                                                       **{k: np.full(n, np.nan) for k in MARGIN_KEYS}}
-    threshold = (np.full(n, unc.overshoot_n) if unc.overshoot_n is not None
-                 else 0.1 * np.abs(samples.final - spec.simulation.reference.initial))
+    lin = {"linear_stable": np.ones(n, dtype=bool), "spectral_radius": np.full(n, np.nan),
+           "x_s_m": np.full(n, np.nan), **{k: np.full(n, np.nan) for k in MARGIN_KEYS}}
+    if linear and len(ok):
+        part = linear_analysis(d, samples, rows=ok)
+        for k, v in part.items():
+            lin[k][ok] = v
+    initial = spec.simulation.reference.initial
+    threshold = (np.full(n, unc.overshoot_n) if unc.overshoot_n is not None  # 10 % of the step, and never a
+                 else np.maximum(0.1 * np.abs(samples.final - initial),  # rounding-level excursion
+                                 OVERSHOOT_FLOOR * np.maximum(np.abs(samples.final), abs(initial))))
     result = {"index": samples.index, **{f"tissue.{k}": v for k, v in samples.tissue.items()},
               "tissue_model": samples.tissue_model, "damping_exponent": np.asarray(samples.damping_exponent),
               "robot_gain": samples.gain,
@@ -77,9 +85,29 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
               "extrapolated": lin["x_s_m"] > samples.indentation_max,
               "diverged": flags["diverged"], "contact_loss": flags["contact_loss"],
               "force_limit": flags["force_limit"], "saturated": flags["saturated"],
-              "overshoot": out["overshoot_n"] > threshold, "faults": faults}
-    result["unstable"] = ~lin["linear_stable"] | flags["diverged"]
+              "overshoot": out["overshoot_n"] > threshold, "faults": faults, "invalid": ~valid}
+    result["unstable"] = (~lin["linear_stable"] | flags["diverged"]) & valid
     return result
+
+
+OVERSHOOT_FLOOR = 1e-6  # relative to the force: below it an "overshoot" is rounding (a step of zero)
+MAX_INDENTATION_M = 1.0  # a drawn tissue pressed deeper than this at its set-point is out of any law's range
+
+
+def valid_samples(samples, initial: float) -> np.ndarray:
+    """Which samples can be run: their tissue has an equilibrium at the initial reference and at
+    its set-point (at most MAX_INDENTATION_M deep) with finite parameters. Draws outside a law's
+    range (a beta of 0.05, K = 1e308, a set-point of 1e-300 N) are not run but counted
+    (``invalid``, the summary's ``n_invalid``)."""
+    valid = np.ones(len(samples), dtype=bool)
+    for model, de, sel in samples.groups():
+        params = {k: samples.tissue[k][sel] for k in MODEL_PARAMETERS[str(model)]}
+        finite = np.all([np.isfinite(v) & (v > 0) for v in params.values()], axis=0)
+        with np.errstate(all="ignore"):
+            x0 = equilibria(str(model), params, np.full(len(sel), float(initial)), de, strict=False)
+            xs = equilibria(str(model), params, samples.final[sel], de, strict=False)
+        valid[sel] = finite & np.isfinite(x0) & np.isfinite(xs) & (xs <= MAX_INDENTATION_M) & (x0 <= MAX_INDENTATION_M)
+    return valid
 
 
 _DESIGNS: dict = {}

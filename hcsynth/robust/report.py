@@ -16,7 +16,7 @@ from .summary import SUMMARY_METRICS
 WORST_TEXT = {"failure": "failure", "spectral_radius": "largest spectral radius", "mfe_n": "largest MFE",
               "overshoot_n": "largest overshoot", "peak_n": "largest peak"}
 PROBABILITIES = ("p_unstable", "p_contact_loss", "p_force_limit", "p_saturated", "p_overshoot")
-COUNTS = ("n_extrapolated",)  # samples whose set-point lies beyond their tissue's measured indentation
+COUNTS = ("n_extrapolated", "n_invalid")  # beyond the measured indentation; out of the law's range (not run)
 STATS = ("p5", "p50", "p95", "min", "max")
 _OPS = {"<=": operator.le, ">=": operator.ge, "<": operator.lt, ">": operator.gt, "==": operator.eq}
 _REQ = re.compile(r"^\s*([a-z_][a-z0-9_]*(?:\.[a-z0-9]+)?)\s*(<=|>=|==|<|>)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)"
@@ -48,6 +48,19 @@ class Requirement:
         metric, _, stat = self.name.partition(".")
         return summary["metrics"][metric][stat]
 
+    def caveat(self, summary: dict) -> str | None:
+        """For a probability requirement that holds on the samples but not on the whole of their
+        95 % confidence interval: what the samples can and cannot say."""
+        if self.name not in PROBABILITIES or not self.holds(summary):
+            return None
+        lo, hi = summary["confidence_95"][self.name]
+        edge = hi if self.op in ("<", "<=", "==") else lo
+        if _OPS[self.op](edge, self.value):
+            return None
+        n = summary["samples"] - summary.get("n_invalid", 0)
+        return (f"it rests on {n} samples: the 95 % interval of {self.name} reaches {edge:.4g}, beyond {self.value:g}; "
+                f"more samples are needed to show it")
+
     def holds(self, summary: dict) -> bool:
         v = self.measured(summary)
         return v is not None and _OPS[self.op](v, self.value)
@@ -58,7 +71,12 @@ def text(summary: dict, requirements=()) -> str:
     lines = [f"{s['spec']}: {s['samples']} samples (seed {s['seed']}), engine {s['engine']}, "
              f"{s['workers'] or 'no'} workers, {s['seconds']:.1f} s"]
     for k in PROBABILITIES:
-        lines.append(f"  {k:<16} {s[k]:.4f}")
+        lo, hi = s["confidence_95"][k]
+        lines.append(f"  {k:<16} {s[k]:.4f}   (95 % interval {lo:.4f} to {hi:.4f})")
+    if s["n_invalid"]:
+        lines.append(f"  n_invalid        {s['n_invalid']} of {s['samples']} samples drew a tissue without an "
+                     f"equilibrium at its references (out of its law's range): not run; the probabilities are "
+                     f"over the other {s['samples'] - s['n_invalid']}")
     if s["n_extrapolated"]:
         lines.append(f"  n_extrapolated   {s['n_extrapolated']} of {s['samples']} samples press their tissue deeper "
                      f"than it was measured (its indentation_max_m): the law is extrapolated there")
@@ -91,6 +109,9 @@ def text(summary: dict, requirements=()) -> str:
                      f"stable samples that diverged (both counted unstable)")
     for r in requirements:
         lines.append(f"  require {r.text:<28} measured {_fmt(r.measured(s))}: {'ok' if r.holds(s) else 'FAILED'}")
+        caveat = r.caveat(s)
+        if caveat:
+            lines.append(f"    caution: {caveat}")
     return "\n".join(lines)
 
 

@@ -3,7 +3,6 @@ this process or on a Dask cluster, summarized (docs/method.md, "Robustness")."""
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -12,7 +11,7 @@ from ..errors import SpecError
 from ..sim.metrics import metrics
 from ..sim.simulate import simulate
 from ..spec import spec_from_dict
-from .chunk import chunks, run_chunk
+from .chunk import ENGINES, chunks, run_chunk
 from .cluster import run_on_cluster
 from .engine import c_engine_available
 from .report import worst_spec
@@ -63,12 +62,17 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     """
     if worst_by not in WORST_BY:
         raise SpecError("<arguments>", "worst_by", repr(worst_by), "one of " + ", ".join(WORST_BY))
+    if engine not in ENGINES:
+        raise SpecError("<arguments>", "engine", repr(engine), "one of " + ", ".join(ENGINES))
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise SpecError("<arguments>", "workers", repr(workers), "an integer >= 0 (0: in this process)")
     if spec.uncertainty is None:
         raise SpecError(spec.source, "uncertainty", "nothing (missing)",
                         "an uncertainty: block (docs/spec.md) to run the robustness analysis")
-    unc = dataclasses.replace(spec.uncertainty, **({"samples": samples} if samples is not None else {}),
-                              **({"seed": seed} if seed is not None else {}))
-    spec = dataclasses.replace(spec, uncertainty=unc)
+    given = {k: v for k, v in (("samples", samples), ("seed", seed)) if v is not None}
+    if given:  # validated as the spec's own uncertainty block would be (the error names the field)
+        spec = spec.replace(uncertainty=given)
+    unc = spec.uncertainty
     if engine == "auto":
         engine = "c" if c_engine_available() else "numpy"
     say = progress or (lambda _msg: None)

@@ -23,9 +23,8 @@ def draw(dist, u: np.ndarray) -> np.ndarray:
     z = ndtri(u)
     if dist.kind == "normal":
         return dist.a + dist.b * z
-    # lognormal with the quantity's own mean a and standard deviation b
-    s2 = np.log1p((dist.b / dist.a) ** 2)
-    return np.exp(np.log(dist.a) - 0.5 * s2 + np.sqrt(s2) * z)
+    mu, sigma = dist.lognormal_params()  # lognormal with the quantity's own mean a and standard deviation b
+    return np.exp(mu + sigma * z)
 
 
 def draw_samples(unc, index, damping_exponent: str = "beta") -> Samples:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..analysis.true_loop import MARGIN_KEYS
+from ..errors import SpecError
 from ..numerics import finite_or_none
 from ..physics.laws import MODEL_PARAMETERS
 from .chunk import METRIC_KEYS
@@ -44,6 +45,7 @@ def worst_index(per: dict, by: str = "failure") -> int:
         v = np.asarray(v, dtype=float)
         return np.where(np.isfinite(v), v, fill)
 
+    invalid = per["invalid"] if "invalid" in per else np.zeros(n, dtype=bool)  # never the worst: not run
     if by == "failure":
         lin_unstable = ~per["linear_stable"]
         keys = (np.arange(n),  # np.lexsort: the last key is the primary one
@@ -51,11 +53,12 @@ def worst_index(per: dict, by: str = "failure") -> int:
                 fin(per["phase_margin_deg"], np.inf),
                 np.where(lin_unstable, -fin(per["spectral_radius"], np.inf), 0.0),
                 ~per["diverged"],
-                ~lin_unstable)
+                ~lin_unstable,
+                invalid)
     elif by in WORST_LARGEST:
-        keys = (np.arange(n), -fin(per[by], -np.inf))
+        keys = (np.arange(n), -fin(per[by], -np.inf), invalid)
     else:
-        keys = (np.arange(n), fin(per[by], np.inf))
+        keys = (np.arange(n), fin(per[by], np.inf), invalid)
     return int(np.lexsort(keys)[0])
 
 
@@ -68,9 +71,24 @@ def _disagree(per: dict) -> dict:
             "diverged_linear_stable": int(np.count_nonzero(per["linear_stable"] & per["diverged"]))}
 
 
+def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """The exact (Clopper-Pearson) two-sided confidence interval of a probability seen k times
+    in n samples: with 0 of n the upper bound is 1 - (alpha/2)^(1/n) (0.84 for n = 1)."""
+    from scipy.stats import beta
+
+    a = 1.0 - level
+    lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
+    hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
+    return lo, hi
+
+
 def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_by: str = "failure") -> dict:
     n = len(per["index"])
-    stable = ~per["unstable"]
+    valid = ~per["invalid"]
+    if not valid.any():
+        raise SpecError(spec.source, "uncertainty", f"{n} samples, none with an equilibrium at both references "
+                        "(every drawn tissue is out of its law's range)", "distributions within the laws' ranges")
+    stable = ~per["unstable"] & valid
     metrics = {k: _stats(np.where(stable, per[k], np.nan)) for k in SUMMARY_METRICS}
     w = worst_index(per, worst_by)
     worst_params = {"tissue": {"model": str(per["tissue_model"][w]),
@@ -85,12 +103,16 @@ def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_
     worst_metrics.update({k: bool(per[k][w]) for k in FLAGS + ("linear_stable", "diverged")})
     return {
         "spec": spec.name,
-        "p_unstable": float(np.mean(per["unstable"])),
-        "p_contact_loss": float(np.mean(per["contact_loss"])),
-        "p_force_limit": float(np.mean(per["force_limit"])),
-        "p_saturated": float(np.mean(per["saturated"])),
-        "p_overshoot": float(np.mean(per["overshoot"])),
+        "p_unstable": float(np.mean(per["unstable"][valid])),
+        "p_contact_loss": float(np.mean(per["contact_loss"][valid])),
+        "p_force_limit": float(np.mean(per["force_limit"][valid])),
+        "p_saturated": float(np.mean(per["saturated"][valid])),
+        "p_overshoot": float(np.mean(per["overshoot"][valid])),
+        "confidence_95": {k: list(clopper_pearson(int(np.count_nonzero(per[k.removeprefix("p_")][valid])),
+                                                  int(np.count_nonzero(valid))))
+                          for k in ("p_unstable", "p_contact_loss", "p_force_limit", "p_saturated", "p_overshoot")},
         "n_extrapolated": int(np.count_nonzero(per["extrapolated"])),
+        "n_invalid": int(np.count_nonzero(per["invalid"])),
         "overshoot_threshold_n": spec.uncertainty.overshoot_n,
         "metrics": metrics,
         "worst": {"index": int(per["index"][w]), "by": worst_by, "parameters": worst_params, "metrics": worst_metrics,

@@ -97,15 +97,15 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
     0.2069
     """
     sim = d.spec.simulation
-    tissue = tissue or sim.tissue
-    reference = reference or sim.reference
-    duration = sim.duration if duration is None else duration
-    noise_std = sim.noise_std if noise_std is None else noise_std
-    seed = sim.seed if seed is None else seed
-    delay = sim.delay_samples if delay_samples is None else delay_samples
-    gain = sim.robot_gain if robot_gain is None else robot_gain
-    kv = sim.true_velocity_damping(d.spec.velocity_damping) if velocity_damping is None else velocity_damping
-    bias = sim.sensor_bias if sensor_bias is None else sensor_bias
+    given = {k: v for k, v in (("tissue", tissue), ("reference", reference), ("duration", duration),
+                                ("noise_std", noise_std), ("seed", seed), ("delay_samples", delay_samples),
+                                ("robot_gain", robot_gain), ("velocity_damping", velocity_damping),
+                                ("sensor_bias", sensor_bias)) if v is not None}
+    if given:  # validated as the spec's own simulation block would be (the error names the field)
+        sim = d.spec.replace(simulation=given).simulation
+    tissue, reference, duration, noise_std, seed = sim.tissue, sim.reference, sim.duration, sim.noise_std, sim.seed
+    delay, gain, bias = sim.delay_samples, sim.robot_gain, sim.sensor_bias
+    kv = sim.true_velocity_damping(d.spec.velocity_damping)
     ts = d.sample_time
     n = int(round(duration / ts))
     plant = Tissue(tissue, kv, ts)
