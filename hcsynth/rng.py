@@ -53,3 +53,17 @@ def noise_seeds(seed: int, index) -> np.ndarray:
 def sensor_noise(seed, k: int) -> np.ndarray:
     """Standard-normal sensor noise at step ``k`` of the simulations seeded ``seed``."""
     return normals(seed, STREAMS["noise"], k)
+
+
+class SensorNoise:
+    """The standard-normal sensor noise of simulations seeded ``seeds``, one per loop: called with
+    step k it gives every loop's noise at that step; ``take`` keeps some of the loops."""
+
+    def __init__(self, seeds):
+        self.seeds = np.asarray(seeds)
+
+    def __call__(self, k: int) -> np.ndarray:
+        return sensor_noise(self.seeds, k)
+
+    def take(self, idx) -> "SensorNoise":
+        return SensorNoise(self.seeds[idx])

@@ -702,7 +702,7 @@ class _Parser:
         if value > limit:
             why = ("a delay-aware design places a pole and estimates a state per sample of delay: beyond "
                    f"{most} it is numerically unreliable and slow" if most == MAX_DESIGN_DELAY_SAMPLES else
-                   f"the linear analysis of a loop with a longer delay is too large to be quick")
+                   "the linear analysis of a loop with a longer delay is too large to be quick")
             raise self.fail(fld, value, f"at most {limit} samples (1 s of samples, and at most {most}: {why})")
         return value
 

@@ -419,3 +419,26 @@ def test_a_scheduler_without_workers_ends_in_one_line():
         code, out, err = run_cli("robustness", ROBUST, "--samples", "4", "--scheduler", cluster.scheduler_address)
         assert time.monotonic() - t0 < WORKERS_TIMEOUT_S + 10
     assert code == 2 and len(err.strip().splitlines()) == 1 and "no worker" in err, err
+
+
+def test_noisy_lanes_run_in_memory_bounded_groups_with_the_same_numbers(monkeypatch):
+    """Issue 28: with sensor noise the engine held every step's noise of a whole chunk (3.96 GB for
+    120 s x 8192 samples); lanes now run in groups whose noise fits NOISE_BYTES_MAX, lane for
+    lane the same numbers."""
+    from hcsynth.robust import engine
+
+    data = yaml.safe_load(ROBUST.read_text())
+    data["uncertainty"]["sensor"] = {"noise_std": {"dist": "uniform", "low": 0.001, "high": 0.01}}
+    data["uncertainty"]["robot"]["delay_samples"] = 0
+    spec = hcsynth.spec_from_dict(data, source=str(ROBUST))
+    whole = run_chunk(spec, 0, 48, engine="c")
+    steps = int(round(spec.simulation.duration / spec.sample_time))
+    monkeypatch.setattr(engine, "NOISE_BYTES_MAX", 8 * steps * 16)  # groups of 16 lanes
+    calls = []
+    real = engine._run_lanes_c
+    monkeypatch.setattr(engine, "_run_lanes_c", lambda *a, **k: calls.append(a[1].size) or real(*a, **k))
+    grouped = run_chunk(spec, 0, 48, engine="c")
+    assert max(calls) == 16 and sum(calls) == 48
+    for k, v in whole.items():
+        if v.dtype.kind in "fbi":
+            assert np.array_equal(v, grouped[k], equal_nan=v.dtype.kind == "f"), k

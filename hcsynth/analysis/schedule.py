@@ -24,6 +24,7 @@ from ..physics.linearize import linearize
 from . import cached
 
 FINE = 8  # frozen points inside each interval of the grid
+POINTS = 2000  # frequency grid of the frozen points' margins (crossovers refined by bisection, as robustness's)
 COARSE_PM_DEG = 10.0  # a dip inside an interval deeper than this below its ends: too coarse
 COARSE_GM_DB = 3.0
 
@@ -64,7 +65,7 @@ def frozen_loop(d, force: float, delay: int = 0, plant=None) -> margins_mod.Loop
         plant = discretize(continuous_plant(lin, d.spec.velocity_damping), d.sample_time)
     M, K, La = frozen_compensator(d, force)
     return margins_mod.Loop(M=M, K=K, La=La, Phi=plant.Phi, Gamma=plant.Gamma, C=plant.C, ts=d.sample_time,
-                            delay=delay)
+                            delay=delay, Phi_minus_I=plant.Phi_minus_I)
 
 
 @dataclass(frozen=True)
@@ -83,15 +84,21 @@ def frozen_points(d, delay: int | None = None) -> list[Frozen]:
 
 
 def _frozen_points(d, delay: int) -> list[Frozen]:
+    """Every frozen point's loop analysed in one batch (a compensator per loop): the same
+    margins as each loop alone."""
     grid = [g.spec.force for g in d.schedule]
-    out = []
+    points = []
     for i, f in enumerate(grid):
-        out.append(Frozen(f, margins_mod.loop_margins(frozen_loop(d, f, delay)), True))
+        points.append((f, True))
         if i + 1 < len(grid):
-            for k in range(1, FINE + 1):
-                g = f + (grid[i + 1] - f) * k / (FINE + 1)
-                out.append(Frozen(g, margins_mod.loop_margins(frozen_loop(d, g, delay)), False))
-    return out
+            points.extend((f + (grid[i + 1] - f) * k / (FINE + 1), False) for k in range(1, FINE + 1))
+    loops = [frozen_loop(d, f, delay) for f, _ in points]
+    batch = margins_mod.Loops(M=np.stack([lp.M for lp in loops]), K=np.stack([lp.K for lp in loops]),
+                              La=np.stack([lp.La for lp in loops]), Phi=np.stack([lp.Phi for lp in loops]),
+                              Gamma=np.stack([lp.Gamma[:, 0] for lp in loops]), C=loops[0].C[0], ts=d.sample_time,
+                              gain=np.ones(len(loops)), delay=np.full(len(loops), delay, dtype=int),
+                              D=np.stack([lp.Phi_minus_I for lp in loops]))
+    return [Frozen(f, m, on) for (f, on), m in zip(points, margins_mod.margins_batch(batch, points=POINTS))]
 
 
 def coarse_intervals(points: list[Frozen]) -> list[dict]:

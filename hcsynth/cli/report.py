@@ -214,8 +214,9 @@ def schedule_json(d) -> dict:
 
     delay = d.true_delay
     pts = frozen_points(d)
+    at_grid = [p for p in pts if p.on_grid]  # the frozen controller at a grid force is that force's design
     grid = []
-    for g in d.schedule:
+    for g, here in zip(d.schedule, at_grid):
         lin = g.linearization
         grid.append({"force_n": g.spec.force,
                      "linearization": {"x_s_m": lin.x_s, "K_tilde_n_per_m": lin.K_tilde,
@@ -223,7 +224,7 @@ def schedule_json(d) -> dict:
                                        "lag_s": lin.lag},
                      "L": [float(v) for v in np.ravel(g.L)], "Lr": g.Lr,
                      "kalman_gain": [float(v) for v in np.ravel(g.kalman_gain)],
-                     "margins": margins_json(g.margins_with_delay(delay)),
+                     "margins": margins_json(here.margins),
                      "reference_filter": reference_filter_json(g)})
     from ..control.margins import rank
 

@@ -16,6 +16,7 @@ ONSET_SIGMAS = 5.0  # contact: the force above the offset by this many noise dev
 ONSET_FLOOR = 0.01  # ... and by at least this share of the force's range
 ONSET_RUN = 3  # ... for this many samples in a row
 HOLD_TOLERANCE = 0.005  # the hold: indentation within this share of its maximum
+MAX_SAMPLES = 200_000  # samples of one test: the fits' time grows with it
 UNIT_CHECK_DEPTH_M = 0.1  # a relaxation test deeper than this was likely not recorded in metres (a warning)
 PLAUSIBLE_FORCE_N = (1e-3, 1e3)  # a peak force outside this is likely not in newtons
 DT_RANGE_S = (1e-6, 10.0)  # median time step of a test (refused outside)
@@ -75,6 +76,10 @@ def load_csv(path: str) -> Relaxation:
     if missing:
         raise SpecError(src, "header", f"columns {head}", f"a header naming t, x and F (missing {', '.join(missing)})")
     idx = [head.index(c) for c in ("t", "x", "F")]
+    samples = sum(1 for ln in lines[1:] if ln.strip())
+    if samples > MAX_SAMPLES:
+        raise SpecError(src, "<file>", f"{samples} samples", f"at most {MAX_SAMPLES} (the paper's protocol at 1 kHz has "
+                        f"about 21500; a fit of every law on 200000 takes about a minute): resample the test")
     rows = []
     for n, ln in enumerate(lines[1:], start=2):
         cells = ln.split(",")

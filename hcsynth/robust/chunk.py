@@ -16,7 +16,7 @@ from ..analysis.true_loop import linear_analysis
 from ..control.design import design
 from ..physics.equilibrium import equilibria
 from ..physics.laws import MODEL_PARAMETERS
-from ..rng import noise_seeds, sensor_noise
+from ..rng import SensorNoise, noise_seeds
 from ..sim.batch import Lanes, run_lanes
 from .engine import run_lanes_c
 from .sampling import draw_samples
@@ -53,7 +53,7 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
         lanes = Lanes(model=str(model), params=params, final=samples.final[sel], gain=samples.gain[sel],
                       velocity_damping=samples.velocity_damping[sel], delay=samples.delay_samples[sel],
                       bias=samples.bias[sel], noise_std=samples.noise_std[sel],
-                      noise=(lambda k, s=seeds[sel]: sensor_noise(s, k)) if noisy else None,
+                      noise=SensorNoise(seeds[sel]) if noisy else None,
                       damping_exponent=de)
         if engine == "c":
             res = run_lanes_c(d, lanes, steps)

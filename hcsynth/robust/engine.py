@@ -195,9 +195,26 @@ def _engine(model, law_model: str, damping_exponent: str):
     return _ENGINES[key][1]
 
 
+NOISE_BYTES_MAX = 64 * 2**20  # the sensor noise the engine holds at once: more lanes run in turns
+
+
 def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResult:
     """:func:`hcsynth.sim.batch.run_lanes` on the compiled engine (the spec's reference,
-    duration and limits)."""
+    duration and limits). With sensor noise the engine reads every step's noise of its lanes
+    from memory: lanes run in groups whose noise fits NOISE_BYTES_MAX (the same numbers: lanes
+    are independent)."""
+    n = lanes.size
+    group = max(LANE_PAD, NOISE_BYTES_MAX // max(1, 8 * steps) // LANE_PAD * LANE_PAD)
+    if lanes.noise is not None and n > group:
+        parts = [_run_lanes_c(d, lanes.take(np.arange(a, min(a + group, n))), steps, precision)
+                 for a in range(0, n, group)]
+        return BatchResult(metrics={k: np.concatenate([p.metrics[k] for p in parts]) for k in parts[0].metrics},
+                           faults=np.concatenate([p.faults for p in parts]), kept={},
+                           flags={k: np.concatenate([p.flags[k] for p in parts]) for k in parts[0].flags})
+    return _run_lanes_c(d, lanes, steps, precision)
+
+
+def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResult:
     model = lower(d, precision)
     law = LAWS[lanes.model]
     ns = 3 if law.lag else 2

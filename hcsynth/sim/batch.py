@@ -50,6 +50,19 @@ class Lanes:
     def size(self) -> int:
         return len(self.final)
 
+    def take(self, idx) -> "Lanes":
+        """The loops ``idx`` alone (each loop's numbers do not depend on the others)."""
+        def cut(v):
+            return None if v is None else np.broadcast_to(np.asarray(v), (self.size,))[idx]
+
+        noise = self.noise
+        if noise is not None:
+            noise = noise.take(idx) if hasattr(noise, "take") else (lambda k, f=noise: f(k)[idx])
+        return Lanes(model=self.model, params={k: cut(v) for k, v in self.params.items()}, final=cut(self.final),
+                     gain=cut(self.gain), velocity_damping=cut(self.velocity_damping), delay=cut(self.delay),
+                     bias=cut(self.bias), noise_std=cut(self.noise_std), noise=noise,
+                     damping_exponent=self.damping_exponent)
+
 
 @dataclass(frozen=True)
 class BatchResult:

@@ -39,7 +39,12 @@ class Metrics:
         self.last = np.zeros(batch)
 
     def add(self, t, F, r) -> None:
-        """Samples at times ``t`` (T,): forces ``F`` (T, batch) against references ``r`` (T,)."""
+        """Samples at times ``t`` (T,): forces ``F`` (T, batch) against references ``r`` (T,)
+        (a diverged loop's inf and NaN give NaN metrics, without numpy's warnings)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            self._add(t, F, r)
+
+    def _add(self, t, F, r) -> None:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         F = np.asarray(F, dtype=float).reshape(len(t), -1)
         r = np.asarray(r, dtype=float).reshape(len(t), -1)

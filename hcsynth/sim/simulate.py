@@ -119,16 +119,17 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
     s = plant.rest_state(reference.initial, d.spec.source)
     rows = delay + 1
     history = [0.0] * rows  # the commands applied, newest at k % rows
-    for k in range(n):
-        F[k] = plant.force(s)
-        y[k] = F[k] + bias + noise[k]
-        x[k] = s[0]
-        if k == 0:
-            ctrl.init(y[0])
-        u[k] = ctrl.step(y[k], r[k])
-        p[k] = ctrl.active_state
-        if rf is not None:
-            rf[k] = ctrl.filtered_reference
-        history[k % rows] = float(u[k])
-        s = plant.advance(s, gain * history[(k - delay) % rows])
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging loop overflows: the safety summary says so
+        for k in range(n):
+            F[k] = plant.force(s)
+            y[k] = F[k] + bias + noise[k]
+            x[k] = s[0]
+            if k == 0:
+                ctrl.init(y[0])
+            u[k] = ctrl.step(y[k], r[k])
+            p[k] = ctrl.active_state
+            if rf is not None:
+                rf[k] = ctrl.filtered_reference
+            history[k % rows] = float(u[k])
+            s = plant.advance(s, gain * history[(k - delay) % rows])
     return Trajectory(t=t, r=r, F=F, y=y, u=u, p=p, x=x, faults=int(ctrl.faults), rf=rf)
