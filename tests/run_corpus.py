@@ -57,6 +57,8 @@ def problems(case: dict, code, out: str, err: str, seconds: float, timeout: floa
         return [f"ran past {timeout:g} s"]
     if "Traceback" in err:
         bad.append("a traceback: " + err.strip().splitlines()[-1][:200])
+    if "RuntimeWarning" in err:
+        bad.append("a numpy warning on stderr: " + next(ln for ln in err.splitlines() if "RuntimeWarning" in ln)[:200])
     if code not in (0, 1, 2):
         bad.append(f"exit {code}")
     want = case.get("exit")

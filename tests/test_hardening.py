@@ -324,3 +324,34 @@ def test_a_zero_step_counts_no_rounding_level_overshoot(tmp_path):
     p.write_text(yaml.safe_dump(data))
     s = robustness(load_spec(p), samples=20, engine="numpy").summary
     assert s["p_overshoot"] == 0.0
+
+
+@pytest.mark.parametrize("name", ["Bad-Name", "x_active", "a" * 40, "a\nb: 1"])
+def test_init_refuses_a_name_design_would_refuse(name, tmp_path):
+    """Issue 28: init --name exited 0 with a spec design refuses (a newline even injected keys)."""
+    out = tmp_path / "s.yaml"
+    code, _, err = run_cli("init", "--model", "elastic", "--name", name, "-o", out)
+    assert code == 2 and "--name" in err and len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_init_to_a_folder_says_folder(tmp_path):
+    code, _, err = run_cli("init", "--model", "elastic", "-o", tmp_path)
+    assert code == 2 and "folder" in err and "existing file" not in err
+
+
+def test_a_compiler_that_is_missing_or_not_for_this_host_is_one_line(monkeypatch, tmp_path):
+    """Issue 28: CC=/nonexistent/cc or a cross compiler ended in FileNotFoundError tracebacks; the
+    robustness engine's auto choice falls back to numpy when the compiler's output cannot load."""
+    from hcsynth.robust import engine
+
+    for cc in ("/nonexistent/cc", "arm-none-eabi-gcc"):
+        if cc != "/nonexistent/cc" and shutil.which(cc) is None:
+            continue
+        monkeypatch.setenv("CC", cc)
+        code, _, err = run_cli("verify", EXAMPLES / "paper-hc-p5.yaml")
+        assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+        assert not engine.c_engine_available()
+        code, out, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--samples", "4")
+        assert code == 0 and "engine numpy" in out, err
+        code, _, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--samples", "4", "--engine", "c")
+        assert code == 2 and len(err.strip().splitlines()) == 1, err
