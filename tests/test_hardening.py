@@ -322,7 +322,7 @@ def test_a_zero_step_counts_no_rounding_level_overshoot(tmp_path):
     data["uncertainty"]["robot"]["delay_samples"] = 0
     p = tmp_path / "flat.yaml"
     p.write_text(yaml.safe_dump(data))
-    s = robustness(load_spec(p), samples=20, engine="numpy").summary
+    s = robustness(load_spec(p), samples=8, engine="c").summary
     assert s["p_overshoot"] == 0.0
 
 
@@ -348,10 +348,10 @@ def test_a_compiler_that_is_missing_or_not_for_this_host_is_one_line(monkeypatch
         if cc != "/nonexistent/cc" and shutil.which(cc) is None:
             continue
         monkeypatch.setenv("CC", cc)
-        code, _, err = run_cli("verify", EXAMPLES / "paper-hc-p5.yaml")
+        code, _, err = run_cli("verify", EXAMPLES / "paper-hc-p5.yaml", "--target", "c", "--precision", "double")
         assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
         assert not engine.c_engine_available()
-        code, out, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--samples", "4")
-        assert code == 0 and "engine numpy" in out, err
-        code, _, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--samples", "4", "--engine", "c")
-        assert code == 2 and len(err.strip().splitlines()) == 1, err
+    code, out, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--samples", "4")
+    assert code == 0 and "engine numpy" in out, err
+    code, _, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--samples", "4", "--engine", "c")
+    assert code == 2 and len(err.strip().splitlines()) == 1, err

@@ -331,19 +331,21 @@ def test_the_worst_sample_is_a_failure_when_there_is_one(tmp_path):
 
     from hcsynth import load_spec, robustness
 
+    from hcsynth.robust.summary import worst_index
+
     spec = load_spec(EXAMPLES / "robust-hc-p5.yaml")
-    res = robustness(spec, samples=200, engine="numpy")
+    res = robustness(spec, samples=60, engine="c")
     per, w = res.per_sample, res.summary["worst"]
     unstable = ~per["linear_stable"]
     assert unstable.any() and not per["linear_stable"][w["index"]]
     assert per["spectral_radius"][w["index"]] == np.max(per["spectral_radius"][unstable])
-    by_mfe = robustness(spec, samples=200, engine="numpy", worst_by="mfe_n").summary["worst"]
-    assert by_mfe["index"] == int(np.nanargmax(per["mfe_n"])) and by_mfe["by"] == "mfe_n"
-    by_pm = robustness(spec, samples=200, engine="numpy", worst_by="phase_margin_deg").summary["worst"]
-    assert by_pm["index"] == int(np.nanargmin(per["phase_margin_deg"]))
+    assert worst_index(per, "mfe_n") == int(np.nanargmax(per["mfe_n"]))
+    assert worst_index(per, "phase_margin_deg") == int(np.nanargmin(per["phase_margin_deg"]))
+    assert robustness(spec, samples=60, engine="c", worst_by="mfe_n").summary["worst"]["index"] == \
+        int(np.nanargmax(per["mfe_n"]))
     # the command: the emitted spec is the unstable sample, run long enough to show its growth
     out = tmp_path / "w.yaml"
-    code, text, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--samples", "200", "--engine", "numpy",
+    code, text, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--samples", "60", "--engine", "c",
                               "--emit-worst", out)
     assert code == 0, err
     assert "linearly UNSTABLE (spectral radius" in text

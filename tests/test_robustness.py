@@ -442,3 +442,46 @@ def test_noisy_lanes_run_in_memory_bounded_groups_with_the_same_numbers(monkeypa
     for k, v in whole.items():
         if v.dtype.kind in "fbi":
             assert np.array_equal(v, grouped[k], equal_nan=v.dtype.kind == "f"), k
+
+
+def test_a_run_whose_only_worker_leaves_ends_in_one_line(monkeypatch):
+    """Issue 28: the only worker stopped mid-run ended in a traceback or a wait for good; now in one
+    line: Dask's cancellation of the chunks (their input died with the worker), or, when no chunk
+    finishes for STALL_TIMEOUT_S (here 4 s), a SpecError naming the workers left."""
+    import subprocess
+    import sys
+
+    from dask.distributed import LocalCluster
+
+    from hcsynth.robust import cluster as cl
+
+    monkeypatch.setattr(cl, "STALL_TIMEOUT_S", 4)
+    spec = hcsynth.load_spec(ROBUST)
+    with LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
+        # one worker without a nanny (nothing restarts it), on loopback
+        worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", cluster.scheduler_address,
+                                   "--no-nanny", "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            box = {}
+
+            def run():
+                try:
+                    robustness(spec, samples=8000, engine="numpy", scheduler=cluster.scheduler_address)
+                except hcsynth.SpecError as e:
+                    box["error"] = str(e)
+
+            t = threading.Thread(target=run)
+            t.start()
+            deadline = time.monotonic() + 30
+            while not cluster.scheduler.workers and time.monotonic() < deadline:
+                time.sleep(0.2)
+            time.sleep(2.0)
+            worker.kill()  # the only worker stops mid-run
+            t.join(timeout=60)
+            assert not t.is_alive()
+        finally:
+            worker.kill()
+            worker.wait(timeout=10)
+    err = box.get("error", "")  # Dask cancels the chunks whose input died with the worker, or none finishes
+    assert ("cancelled" in err or "no chunk finished in 4 s (0 workers left)" in err) and "\n" not in err, box

@@ -102,14 +102,16 @@ def _wait_all(client, futures, say, total: int) -> None:
     (every worker lost, and the scheduler has none to retry the chunks on)."""
     from dask.distributed import wait
 
+    def step(p):
+        try:
+            return wait(p, timeout=STALL_TIMEOUT_S, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            return None
+
     pending = list(futures)
     done = 0
     while pending:
-        try:
-            finished = _bounded("the chunks", STALL_TIMEOUT_S + 5,
-                                lambda p=pending: wait(p, timeout=STALL_TIMEOUT_S, return_when="FIRST_COMPLETED"))
-        except SpecError:
-            finished = None
+        finished = _bounded("the chunks", STALL_TIMEOUT_S + 5, lambda p=pending: step(p))
         if finished is None or not finished.done:
             workers = len(client.scheduler_info().get("workers", {}))
             raise SpecError("<arguments>", "--workers/--scheduler",

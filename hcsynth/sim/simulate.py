@@ -109,7 +109,8 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
     ts = d.sample_time
     n = int(round(duration / ts))
     plant = Tissue(tissue, kv, ts)
-    noise = noise_std * sensor_noise(seed, np.arange(n)) if noise_std > 0 else np.zeros(n)
+    with np.errstate(over="ignore"):  # a noise of 1e308 N saturates to inf: the controller discards such samples
+        noise = noise_std * sensor_noise(seed, np.arange(n)) if noise_std > 0 else np.zeros(n)
     ctrl = controller if controller is not None else PythonController(lower(d, precision))
     t = np.arange(n) * ts
     r = np.where(t >= reference.step_time, reference.final, reference.initial)
