@@ -13,7 +13,7 @@ import json
 
 from .physics.laws import DAMPING_EXPONENTS, LAWS
 from .spec import (DISTRIBUTIONS, EXPONENT_RANGE, GAINS, INITIAL_STATES, KEYS, MAX_DELAY_SAMPLES,
-                   MAX_DESIGN_DELAY_SAMPLES, MAX_SAMPLES,
+                   MAX_DESIGN_DELAY_SAMPLES, MAX_SAMPLES, ROBOT_GAIN_RANGE,
                    MAX_SCHEDULE_POINTS, MIN_SAMPLE_TIME, NAME_PATTERN, PRECISIONS, REFERENCE_FILTERS, SCHEDULE_ON)
 
 POSITIVE = {"type": "number", "exclusiveMinimum": 0}
@@ -55,7 +55,7 @@ LEAVES = {
     "simulation.duration": dict(POSITIVE, description="[s]"),
     "simulation.noise_std": dict(NONNEG, description="[N]"),
     "simulation.seed": {"type": "integer", "minimum": 0},
-    "simulation.robot_gain": POSITIVE,
+    "simulation.robot_gain": {"type": "number", "minimum": ROBOT_GAIN_RANGE[0], "maximum": ROBOT_GAIN_RANGE[1]},
     "simulation.velocity_damping": dict(NONNEG, description="the true Kv [1/s]"),
     "simulation.delay_samples": dict(DELAY, description="the true loop delay [samples]"),
     "simulation.sensor_bias": dict(NUMBER, description="[N]"),
@@ -86,7 +86,8 @@ def _dist(item: dict = NUMBER, integer: bool = False) -> dict:
     return {"oneOf": forms}
 
 
-DIST_ITEMS = {"uncertainty.robot.gain": POSITIVE, "uncertainty.robot.velocity_damping": NONNEG,
+DIST_ITEMS = {"uncertainty.robot.gain": {"type": "number", "minimum": ROBOT_GAIN_RANGE[0],
+                                         "maximum": ROBOT_GAIN_RANGE[1]}, "uncertainty.robot.velocity_damping": NONNEG,
               "uncertainty.robot.delay_samples": DELAY, "uncertainty.sensor.noise_std": NONNEG,
               "uncertainty.sensor.bias": NUMBER, "uncertainty.reference.final": POSITIVE}
 DISTRIBUTED = set(DIST_ITEMS)

@@ -50,6 +50,7 @@ def _exp(x: float) -> float:
     return math.exp(x) if x < 709.0 else math.inf
 
 
+ROBOT_GAIN_RANGE = (1e-6, 1e6)  # beyond it no robot is meant, and the arithmetic over- or underflows
 LOGNORMAL_MAX_CV = 1e3  # std / mean of a lognormal draw
 EXPONENT_RANGE = (0.1, 10.0)  # beta of a power law: beyond it x^beta under- or overflows at any indentation
 #: the keys of every fixed section: (required, optional); read by the parser and the JSON Schema
@@ -687,6 +688,9 @@ class _Parser:
         if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
             raise self.fail("simulation.seed", seed, "an integer from 0 to 2^63 - 1")
         gain = self.number(s.get("robot_gain", 1.0), "simulation.robot_gain", positive=True)
+        if not ROBOT_GAIN_RANGE[0] <= gain <= ROBOT_GAIN_RANGE[1]:
+            raise self.fail("simulation.robot_gain", s.get("robot_gain"), f"a gain from {ROBOT_GAIN_RANGE[0]:g} to "
+                            f"{ROBOT_GAIN_RANGE[1]:g} (the robot's true U-to-acceleration factor; 1 is nominal)")
         kv = (self.number(s["velocity_damping"], "simulation.velocity_damping", nonneg=True)
               if "velocity_damping" in s else None)
         delay = self.delay(s.get("delay_samples", robot_delay), "simulation.delay_samples", ts)
@@ -714,7 +718,7 @@ class _Parser:
         if within is not None:
             lo, hi = d.support()
             if not (within[0] <= lo and hi <= within[1]):
-                raise SpecError(self.src, fld, f"{d.kind} drawing from {lo:.4g} to {hi:.4g}",
+                raise SpecError(self.src, fld, f"{lo:.4g}" if d.kind == "fixed" else f"{d.kind} drawing from {lo:.4g} to {hi:.4g}",
                                 f"draws within {within[0]:g} to {within[1]:g} (the field's range)")
         return d
 
@@ -789,7 +793,8 @@ class _Parser:
             else None
         return Uncertainty(
             tissue_model=model, tissue=MappingProxyType(tissue), population=population, population_file=pfile,
-            gain=self.dist(r.get("gain", sim.robot_gain), "uncertainty.robot.gain", positive=True),
+            gain=self.dist(r.get("gain", sim.robot_gain), "uncertainty.robot.gain", positive=True,
+                           within=ROBOT_GAIN_RANGE),
             velocity_damping=self.dist(r.get("velocity_damping", sim.true_velocity_damping(kv)),
                                        "uncertainty.robot.velocity_damping", nonneg=True),
             delay_samples=self.dist(r.get("delay_samples", sim.delay_samples), "uncertainty.robot.delay_samples", ts=ts,

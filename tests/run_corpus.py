@@ -79,8 +79,11 @@ def problems(case: dict, code, out: str, err: str, seconds: float, timeout: floa
 
 def mutate(case: dict, rng: random.Random) -> dict:
     """A case with one more key of its spec replaced by a hostile value (types, signs, extremes)."""
-    values = [-1, 0, 1e308, -1e308, 1e-320, float("nan"), "x", [], {}, None, True, 2**64, 1.5, "1e3"]
-    keys = ["uncertainty.samples", "uncertainty.robot.gain", "uncertainty.robot.delay_samples",
+    values = [-1, 0, 1e308, -1e308, 1e-320, float("nan"), "x", [], {}, None, True, 2**64, 1.5, "1e3",
+              [1.0, 2.0], [20.0, 2.0], [2.0] * 70, {"dist": "uniform", "low": 1, "high": 0},
+              {"dist": "choice", "values": []}, {"dist": "normal", "mean": 1, "std": -1}, {"population": "x.yaml"}]
+    keys = ["operating_point.schedule", "operating_point.schedule_on", "uncertainty.tissue",
+            "design.reference_filter", "observer.gain", "uncertainty.overshoot_n", "uncertainty.samples", "uncertainty.robot.gain", "uncertainty.robot.delay_samples",
             "uncertainty.sensor.noise_std", "uncertainty.reference.final", "uncertainty.tissue.K",
             "uncertainty.tissue.beta", "simulation.duration", "simulation.noise_std", "simulation.delay_samples",
             "robot.delay_samples", "operating_point.force", "observer.R", "limits.u_max", "uncertainty.seed"]

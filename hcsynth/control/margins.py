@@ -353,7 +353,14 @@ def _crossings(values: np.ndarray):
 
 
 def margins_batch(loops: Loops, points: int = 8000) -> list[Margins]:
-    """Every margin of every loop of ``loops`` (see the module docstring)."""
+    """Every margin of every loop of ``loops`` (see the module docstring). A loop whose response
+    overflows (a robot gain of 1e308) is judged by its eigenvalues like any other, without
+    numpy's warnings."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _margins_batch(loops, points)
+
+
+def _margins_batch(loops: Loops, points: int) -> list[Margins]:
     ts = loops.ts
     N = len(loops)
     w_nyq = math.pi / ts

@@ -21,5 +21,8 @@
 - {name: worst-by-typo, base: robust-hc-p5, set: {}, args: [robustness, --samples, "4", --worst-by, mfe], exit: 2}
 - {name: fail-on-typo, base: paper-hc-p5, set: {}, args: [simulate, --fail-on, "unstable,typo"], exit: 2, field: --fail-on}
 - {name: qlv-filter-on-its-zero, base: qlv-p5, set: {design.reference_filter: plant_zero}, args: [design], exit: 2, field: design.reference_filter}
-- {name: robot-gain-1e300, base: paper-hc-p5, set: {simulation.robot_gain: 1.0e300}, args: [simulate, --fail-on, none], exit: 0, stdout: unstable}
+- {name: robot-gain-1e5, base: paper-hc-p5, set: {simulation.robot_gain: 1.0e5}, args: [simulate, --fail-on, none], exit: 0, stdout: unstable}
 - {name: lambda-1e308, base: paper-hc-p5, set: {contact.lambda: 1.0e308}, args: [simulate], exit: 2, field: contact}
+- {name: drawn-gain-1e-320, base: robust-hc-p5, set: {uncertainty.robot.gain: 1.0e-320}, args: [robustness, --samples, "4"], exit: 2, field: uncertainty.robot.gain}
+- {name: drawn-gain-1e308, base: robust-hc-p5, set: {uncertainty.robot.gain: 1.0e+308}, args: [robustness, --samples, "4"], exit: 2, field: uncertainty.robot.gain}
+- {name: sim-gain-1e-320, base: paper-hc-p5, set: {simulation.robot_gain: 1.0e-320}, args: [simulate], exit: 2, field: simulation.robot_gain}
