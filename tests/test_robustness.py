@@ -485,3 +485,26 @@ def test_a_run_whose_only_worker_leaves_ends_in_one_line(monkeypatch):
             worker.wait(timeout=10)
     err = box.get("error", "")  # Dask cancels the chunks whose input died with the worker, or none finishes
     assert ("cancelled" in err or "no chunk finished in 4 s (0 workers left)" in err) and "\n" not in err, box
+
+
+def test_the_engine_signature_table_is_the_kernels_prototype():
+    """Issue 22 item 4: one signature table for the engine's ctypes call (argtypes set from it),
+    equal, name for name and type for type, to the C prototype the kernel template prints."""
+    import ctypes
+    import re
+
+    from hcsynth.robust import engine
+
+    d = hcsynth.design(hcsynth.load_spec(ROBUST))
+    src = engine.kernel_source(hcsynth.lower(d, "double"), "hunt_crossley")
+    proto = re.search(r"int \w+_engine\((.*?)\)\s*\{", src, re.S).group(1)
+    c_types = {"long": ctypes.c_long, "double": ctypes.c_double, "int": ctypes.c_int,
+               "double *": ctypes.POINTER(ctypes.c_double), "long *": ctypes.POINTER(ctypes.c_long)}
+    params = []
+    for p in proto.split(","):
+        p = " ".join(p.replace("const ", "").split())
+        name = p.split()[-1].lstrip("*")
+        kind = p[: p.rindex(name)].strip().replace(" *", " *")
+        params.append((name, c_types[kind if not kind.endswith("*") else kind[:-1].strip() + " *"]))
+    assert [n for n, _ in params] == [n for n, _ in engine.ENGINE_SIGNATURE]
+    assert [t for _, t in params] == [t for _, t in engine.ENGINE_SIGNATURE]

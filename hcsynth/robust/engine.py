@@ -191,10 +191,18 @@ def _engine(model, law_model: str, damping_exponent: str):
                                  f"be loaded here ({e}); allowed: a host compiler, or --engine numpy") from None
         fn = getattr(lib, f"{model.name}_engine")
         fn.restype = ctypes.c_int
+        fn.argtypes = [t for _, t in ENGINE_SIGNATURE]  # ctypes checks every argument against the C prototype
         _ENGINES[key] = (lib, fn)
     return _ENGINES[key][1]
 
 
+_D, _L = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_long)
+ENGINE_SIGNATURE = (  # <prefix>_engine's parameters in order (templates/engine/kernel.c.j2), one table
+    ("n", ctypes.c_long), ("steps", ctypes.c_long), ("ts", ctypes.c_double), ("step_time", ctypes.c_double),
+    ("r_initial", ctypes.c_double), ("force_max", ctypes.c_double), ("has_force_max", ctypes.c_int),
+    ("diverged_n", ctypes.c_double), ("params", _D), ("E", _D), ("e", _D), ("s0", _D), ("gain", _D),
+    ("delay", _L), ("rows", ctypes.c_long), ("bias", _D), ("noise", _D), ("noise_std", _D), ("final", _D),
+    ("out", _D), ("sa0", _D), ("sa1", _D))
 NOISE_BYTES_MAX = 64 * 2**20  # the sensor noise the engine holds at once: more lanes run in turns
 
 
