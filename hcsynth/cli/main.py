@@ -410,6 +410,22 @@ def _tissue_argument(words):
     return parse_contact({"model": model, **params}, "--tissue", "<arguments>")
 
 
+def _command(sub, func, progress: bool, name: str, spec: str | None = None, json_help: str | None = None,
+             **kwargs) -> argparse.ArgumentParser:
+    """A command's parser (``kwargs``: help, description, epilog) with its SPEC argument (``spec``:
+    its help), ``--json`` (``json_help``), ``--quiet`` and the function it runs; ``progress``:
+    whether the command prints progress on stderr at all."""
+    c = sub.add_parser(name, **kwargs)
+    if spec:
+        c.add_argument("spec", help=spec)
+    if json_help:
+        c.add_argument("--json", action="store_true", help=json_help)
+    c.add_argument("--quiet", action="store_true",
+                   help="no progress on stderr" + ("" if progress else f" ({name} has none)"))
+    c.set_defaults(func=func)
+    return c
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ..backends import TARGETS
     from ..lower.numeric import NUMERICS
@@ -422,60 +438,52 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", parser_class=_ArgumentParser, metavar="COMMAND")
     sub.required = True
 
-    d = sub.add_parser("design", help="linearization, plant, gains, margins",
+    d = _command(sub, cmd_design, False, "design", help="linearization, plant, gains, margins",
                        description="Linearize the contact at the operating force, place the poles, "
                                    "compute the active observer and the stability margins.",
-                       epilog=f"example: hcsynth design {EXAMPLE} --json")
-    d.add_argument("spec", help="YAML spec file")
-    d.add_argument("--json", action="store_true", help="print the design as JSON (keys: docs/api.md)")
+                       epilog=f"example: hcsynth design {EXAMPLE} --json",
+                 spec="YAML spec file",
+                 json_help="print the design as JSON (keys: docs/api.md)")
     d.add_argument("--plot", metavar="FILE.png|pdf|svg", help="Bode plot of the loop with the margins, and the pole map")
-    d.add_argument("--quiet", action="store_true", help="no progress on stderr (design has none)")
-    d.set_defaults(func=cmd_design)
 
-    s = sub.add_parser("simulate", help="closed loop against the spec's (nonlinear) tissue",
+    s = _command(sub, cmd_simulate, False, "simulate", help="closed loop against the spec's (nonlinear) tissue",
                        description="Simulate the controller against simulation.tissue and report "
                                    "rise time, overshoot, MFE and STD.",
-                       epilog=f"example: hcsynth simulate {EXAMPLE} --plot step.png")
-    s.add_argument("spec", help="YAML spec file")
-    s.add_argument("--json", action="store_true", help="print the metrics as JSON")
+                       epilog=f"example: hcsynth simulate {EXAMPLE} --plot step.png",
+                 spec="YAML spec file",
+                 json_help="print the metrics as JSON")
     s.add_argument("--csv", metavar="FILE", help="write the trajectory (columns t,r,F,u,y,p,faults)")
     s.add_argument("--plot", metavar="FILE.png|pdf|svg", help="force, command and active state against time")
-    s.add_argument("--quiet", action="store_true", help="no progress on stderr (simulate has none)")
     fail = s.add_argument("--fail-on", metavar="FLAGS", help="exit 1 when any of these happens: none, or a comma list of "
                                                       "contact_loss, force_limit, saturated, unstable, static_error "
                                                       "(default: unstable,static_error)")
     from ..analysis.safety import FAIL_ON_DEFAULT, SAFETY_FLAGS  # the flag names, defined once
 
     fail.completion_words = ("none", ",".join(FAIL_ON_DEFAULT)) + SAFETY_FLAGS
-    s.set_defaults(func=cmd_simulate)
 
-    g = sub.add_parser("generate", help="write the controller's C (or C++/Eigen) sources",
+    g = _command(sub, cmd_generate, False, "generate", help="write the controller's C (or C++/Eigen) sources",
                        description="Generate the embeddable controller. Writes into a temporary folder first; "
                                    "refuses a folder holding files hcsynth did not write or edited since, "
                                    "unless --force.",
-                       epilog=f"example: hcsynth generate {EXAMPLE} -o build/hc_p5")
-    g.add_argument("spec", help="YAML spec file")
+                       epilog=f"example: hcsynth generate {EXAMPLE} -o build/hc_p5",
+                 spec="YAML spec file")
     g.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write into")
     g.add_argument("--target", choices=tuple(TARGETS), default="c", help="c (C99, default) or eigen (C++17)")
     g.add_argument("--precision", choices=tuple(NUMERICS), help="override codegen.precision")
     g.add_argument("--force", action="store_true", help="overwrite foreign or hand-edited files")
-    g.add_argument("--quiet", action="store_true", help="no progress on stderr (generate has none)")
     g.add_argument("--json", action="store_true", help="print what was written as JSON")
-    g.set_defaults(func=cmd_generate)
 
-    v = sub.add_parser("verify", help="compile the generated controller and compare it with the Python reference",
+    v = _command(sub, cmd_verify, True, "verify", help="compile the generated controller and compare it with the Python reference",
                        description="Generate, compile with the system compiler (strict warnings), and run the "
                                    "compiled controller in the spec's closed loop and on a replay of faults and "
                                    "random inputs. Exit 1 if any difference is over tolerance.",
-                       epilog=f"example: hcsynth verify {EXAMPLE} --target all")
-    v.add_argument("spec", help="YAML spec file")
+                       epilog=f"example: hcsynth verify {EXAMPLE} --target all",
+                 spec="YAML spec file")
     v.add_argument("--target", choices=tuple(TARGETS) + ("all",), default="c")
     v.add_argument("--precision", choices=tuple(NUMERICS), help="override codegen.precision")
-    v.add_argument("--quiet", action="store_true", help="no progress on stderr")
     v.add_argument("--json", action="store_true", help="print the comparisons as JSON")
-    v.set_defaults(func=cmd_verify)
 
-    c = sub.add_parser("compare", help="one table of metrics and margins for several specs",
+    c = _command(sub, cmd_compare, True, "compare", help="one table of metrics and margins for several specs",
                        description="Design and simulate each spec; print rise time, overshoot, MFE, STD and "
                                    "the margins side by side. The paper's comparison of HC, Kelvin-Boltzmann "
                                    "and elastic controllers: hcsynth compare examples/paper-*.yaml",
@@ -484,10 +492,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--json", action="store_true", help="print the rows as JSON")
     c.add_argument("--csv", metavar="FILE", help="write the table as CSV")
     c.add_argument("--plot", metavar="FILE.png|pdf|svg", help="one panel per pole: force against time per spec")
-    c.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    c.set_defaults(func=cmd_compare)
 
-    it = sub.add_parser("init", help="write a commented starting spec for a law",
+    it = _command(sub, cmd_init, False, "init", help="write a commented starting spec for a law",
                         description="A commented spec designing on the law (the paper's parameters), that "
                                     "hcsynth design accepts as it is.",
                         epilog="example: hcsynth init --model kelvin_boltzmann -o kb.yaml")
@@ -495,25 +501,19 @@ def build_parser() -> argparse.ArgumentParser:
     it.add_argument("--name", help="the spec's name (the C prefix; default my_<model>)")
     it.add_argument("-o", "--output", metavar="FILE", help="write here (default: print)")
     it.add_argument("--force", action="store_true", help="overwrite an existing file")
-    it.add_argument("--quiet", action="store_true", help="no progress on stderr (init has none)")
-    it.set_defaults(func=cmd_init)
 
-    sc = sub.add_parser("schema", help="print the JSON Schema of a spec (for editors)",
+    sc = _command(sub, cmd_schema, False, "schema", help="print the JSON Schema of a spec (for editors)",
                         description="The spec's JSON Schema (draft 2020-12): keys, types and simple ranges, built "
                                     "from the parser's own tables; docs/spec.schema.json is a copy.",
                         epilog="example: hcsynth schema -o spec.schema.json")
     sc.add_argument("-o", "--output", metavar="FILE", help="write here (default: print)")
-    sc.add_argument("--quiet", action="store_true", help="no progress on stderr (schema has none)")
-    sc.set_defaults(func=cmd_schema)
 
-    co = sub.add_parser("completion", help="print a shell completion script",
+    co = _command(sub, cmd_completion, False, "completion", help="print a shell completion script",
                         description="Completion of commands, options and their choices for bash or zsh.",
                         epilog='example: eval "$(hcsynth completion bash)"  (or add it to ~/.bashrc)')
     co.add_argument("shell", choices=("bash", "zsh"))
-    co.add_argument("--quiet", action="store_true", help="no progress on stderr (completion has none)")
-    co.set_defaults(func=cmd_completion)
 
-    ck = sub.add_parser("check", help="prove a committed generated folder current (firmware CI)",
+    ck = _command(sub, cmd_check, False, "check", help="prove a committed generated folder current (firmware CI)",
                         description="Every file's banner and content hash intact, one spec for all, the spec's "
                                     "hash unchanged, and a regeneration byte-identical. Exit 1 naming the file "
                                     "and the reason otherwise.",
@@ -522,18 +522,16 @@ def build_parser() -> argparse.ArgumentParser:
     ck.add_argument("spec", metavar="SPEC", nargs="?", help="the spec (default: the banner's spec file, found "
                                                             "beside the folder or in the working directory)")
     ck.add_argument("--json", action="store_true", help="print the findings as JSON")
-    ck.add_argument("--quiet", action="store_true", help="no progress on stderr (check has none)")
-    ck.set_defaults(func=cmd_check)
 
-    rb = sub.add_parser("robustness", help="the controller over uncertain tissues, robots, delays and set-points",
+    rb = _command(sub, cmd_robustness, True, "robustness", help="the controller over uncertain tissues, robots, delays and set-points",
                         description="Draw the spec's uncertainty: block, run every sample's closed loop (the "
                                     "generated controller compiled for the host, or the numpy batch) and the "
                                     "linear analysis of its true loop; report probabilities of instability, "
                                     "contact loss, force limit, saturation and overshoot, and percentiles of the "
                                     "metrics and margins.",
                         epilog="example: hcsynth robustness examples/robust-hc-p5.yaml --workers 2 "
-                               "--plot robust.png --require 'p_unstable<=0.5'")
-    rb.add_argument("spec", help="YAML spec file with an uncertainty: block")
+                               "--plot robust.png --require 'p_unstable<=0.5'",
+                 spec="YAML spec file with an uncertainty: block")
     rb.add_argument("--samples", type=int, help="override uncertainty.samples")
     rb.add_argument("--seed", type=int, help="override uncertainty.seed")
     where = rb.add_mutually_exclusive_group()
@@ -557,10 +555,8 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--require", action="append", metavar="EXPR",
                     help="a requirement, e.g. 'p_unstable<=0' or 'overshoot_n.p95<0.2' (repeatable): exit 1 "
                          "when one fails")
-    rb.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    rb.set_defaults(func=cmd_robustness)
 
-    i = sub.add_parser("identify", help="fit contact models to relaxation tests",
+    i = _command(sub, cmd_identify, True, "identify", help="fit contact models to relaxation tests",
                        description="Fit one contact law (or all) to relaxation tests with columns t,x,F "
                                    "[s, m, N]: contact and phases found in the data, parameters with standard "
                                    "errors, reconstruction MFE/STD per phase, Kruskal-Wallis tests; with several "
@@ -580,10 +576,8 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--population", metavar="FILE.yaml",
                    help="write every test's fit of the law (--model, or the one selected most often) as a tissue "
                         "population for uncertainty.tissue.population")
-    i.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    i.set_defaults(func=cmd_identify)
 
-    r = sub.add_parser("relaxation-test", help="write a synthetic relaxation test",
+    r = _command(sub, cmd_relaxation_test, False, "relaxation-test", help="write a synthetic relaxation test",
                        description="The paper's protocol (from 0.5 N contact, ramp 15 mm in 0.5 s, hold 20 s, "
                                    "ramp back in 1 s) on a contact law, with optional sensor noise.",
                        epilog="example: hcsynth relaxation-test --tissue hunt_crossley K=2000 lambda=40000 "
@@ -594,8 +588,6 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--noise", type=float, default=0.0, help="Gaussian force noise [N] (default 0)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--sample-time", type=float, default=1e-3, help="[s] (default 0.001)")
-    r.add_argument("--quiet", action="store_true", help="no progress on stderr (relaxation-test has none)")
-    r.set_defaults(func=cmd_relaxation_test)
     return p
 
 
