@@ -441,17 +441,13 @@ def build_parser() -> argparse.ArgumentParser:
     d = _command(sub, cmd_design, False, "design", help="linearization, plant, gains, margins",
                        description="Linearize the contact at the operating force, place the poles, "
                                    "compute the active observer and the stability margins.",
-                       epilog=f"example: hcsynth design {EXAMPLE} --json",
-                 spec="YAML spec file",
-                 json_help="print the design as JSON (keys: docs/api.md)")
+                       epilog=f"example: hcsynth design {EXAMPLE} --json", spec="YAML spec file", json_help="print the design as JSON (keys: docs/api.md)")
     d.add_argument("--plot", metavar="FILE.png|pdf|svg", help="Bode plot of the loop with the margins, and the pole map")
 
     s = _command(sub, cmd_simulate, False, "simulate", help="closed loop against the spec's (nonlinear) tissue",
                        description="Simulate the controller against simulation.tissue and report "
                                    "rise time, overshoot, MFE and STD.",
-                       epilog=f"example: hcsynth simulate {EXAMPLE} --plot step.png",
-                 spec="YAML spec file",
-                 json_help="print the metrics as JSON")
+                       epilog=f"example: hcsynth simulate {EXAMPLE} --plot step.png", spec="YAML spec file", json_help="print the metrics as JSON")
     s.add_argument("--csv", metavar="FILE", help="write the trajectory (columns t,r,F,u,y,p,faults)")
     s.add_argument("--plot", metavar="FILE.png|pdf|svg", help="force, command and active state against time")
     fail = s.add_argument("--fail-on", metavar="FLAGS", help="exit 1 when any of these happens: none, or a comma list of "
@@ -465,8 +461,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Generate the embeddable controller. Writes into a temporary folder first; "
                                    "refuses a folder holding files hcsynth did not write or edited since, "
                                    "unless --force.",
-                       epilog=f"example: hcsynth generate {EXAMPLE} -o build/hc_p5",
-                 spec="YAML spec file")
+                       epilog=f"example: hcsynth generate {EXAMPLE} -o build/hc_p5", spec="YAML spec file")
     g.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write into")
     g.add_argument("--target", choices=tuple(TARGETS), default="c", help="c (C99, default) or eigen (C++17)")
     g.add_argument("--precision", choices=tuple(NUMERICS), help="override codegen.precision")
@@ -477,8 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Generate, compile with the system compiler (strict warnings), and run the "
                                    "compiled controller in the spec's closed loop and on a replay of faults and "
                                    "random inputs. Exit 1 if any difference is over tolerance.",
-                       epilog=f"example: hcsynth verify {EXAMPLE} --target all",
-                 spec="YAML spec file")
+                       epilog=f"example: hcsynth verify {EXAMPLE} --target all", spec="YAML spec file")
     v.add_argument("--target", choices=tuple(TARGETS) + ("all",), default="c")
     v.add_argument("--precision", choices=tuple(NUMERICS), help="override codegen.precision")
     v.add_argument("--json", action="store_true", help="print the comparisons as JSON")
@@ -530,8 +524,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "contact loss, force limit, saturation and overshoot, and percentiles of the "
                                     "metrics and margins.",
                         epilog="example: hcsynth robustness examples/robust-hc-p5.yaml --workers 2 "
-                               "--plot robust.png --require 'p_unstable<=0.5'",
-                 spec="YAML spec file with an uncertainty: block")
+                               "--plot robust.png --require 'p_unstable<=0.5'", spec="YAML spec file with an uncertainty: block")
     rb.add_argument("--samples", type=int, help="override uncertainty.samples")
     rb.add_argument("--seed", type=int, help="override uncertainty.seed")
     where = rb.add_mutually_exclusive_group()
