@@ -58,7 +58,7 @@ def test_design_json_carries_the_documented_keys():
                                  "gain_interval", "delay_margin_s", "delay_margin_samples", "delay_margin_rad_s",
                                  "modulus_margin", "modulus_margin_rad_s", "gain_crossovers_rad_s",
                                  "phase_crossovers_rad_s", "stable", "spectral_radius", "stable_gain_intervals",
-                                 "delay_margin_int_samples", "delay_margin_int_is_lower_bound"}
+                                 "delay_margin_int_samples", "delay_margin_int_is_lower_bound", "disk"}
     m = d["margins"]
     assert m["stable"] and m["spectral_radius"] < 1 and m["delay_margin_int_samples"] == 4
     assert m["gain_interval"][0] < 1 < m["gain_interval"][1]

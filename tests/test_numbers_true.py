@@ -175,6 +175,20 @@ def check_loop(mg, orc: Oracle, delay: int) -> None:
                                          method="bounded", options={"xatol": 1e-12})
     assert mg.modulus_margin <= min(res.fun, dist[j]) + 1e-6
     assert mg.modulus_margin >= min(res.fun, dist[j]) - 1e-6
+    # the balanced disk margin: alpha = 1 / max |S - 1/2| = min |1 + L| / |1 - (1 + L)/2|, to 1e-6 relative
+    L = orc.loop(w, delay)
+    f = np.abs(1 + L) / np.abs(1 - 0.5 * (1 + L))
+    j = int(np.argmin(f))
+
+    def g(lw):
+        Lz = orc.loop(np.exp(lw), delay)[0]
+        return float(abs(1 + Lz) / abs(1 - 0.5 * (1 + Lz)))
+
+    res = scipy.optimize.minimize_scalar(g, bounds=(math.log(w[max(j - 1, 0)]), math.log(w[min(j + 1, len(w) - 1)])),
+                                         method="bounded", options={"xatol": 1e-12})
+    alpha = min(res.fun, f[j])
+    assert mg.disk.alpha == pytest.approx(alpha, rel=1e-6) or mg.disk.alpha < alpha  # never above the truth
+    assert mg.disk.alpha >= alpha * (1 - 1e-6)
 
 
 LAWS = {
@@ -442,3 +456,42 @@ def test_verify_compares_the_active_states_as_its_docstring_says():
     assert _against_reference("x", "c", "double", (u, p, f), (u, p, f), 0.0).ok
     bad = _against_reference("x", "c", "double", (u, p, f), (u, p * (1 + 1e-9), f), 0.0)
     assert not bad.ok and bad.active_state_rel_diff == pytest.approx(1e-9, rel=1e-3)
+
+
+def test_the_disk_margin_formulas_and_the_skew_that_is_the_modulus_margin():
+    """Seiler, Packard and Gahinet (2020): the balanced disk (sigma = 0) of size alpha has the gain
+    interval [(2 - alpha)/(2 + alpha), (2 + alpha)/(2 - alpha)] and phase margin 2 atan(alpha/2);
+    sigma = 1 is the modulus margin's disk (alpha = min |1 + L|, phase 2 asin(alpha/2))."""
+    from hcsynth.control.margins import DiskMargin, loop_margins
+
+    from conftest import EXAMPLES
+
+    from hcsynth import load_spec
+
+    k = DiskMargin.of(0.8, 0.0, 1.0)
+    assert k.gain == pytest.approx(((2 - 0.8) / 2.8, 2.8 / 1.2)) and k.phase_deg == pytest.approx(
+        math.degrees(2 * math.atan(0.4)))
+    d = design(load_spec(EXAMPLES / "paper-hc-p5.yaml"))
+    one = loop_margins(d.loop(), sigma=1.0)
+    assert one.disk.alpha == pytest.approx(one.modulus_margin, rel=1e-9)
+    assert one.disk.phase_deg == pytest.approx(math.degrees(2 * math.asin(one.modulus_margin / 2)), rel=1e-9)
+    assert one.disk.gain == pytest.approx((1 / (1 + one.modulus_margin), 1 / (1 - one.modulus_margin)))
+    # the disk's gains and phase are inside the loop's own margins (a disk is a subset of what is tolerated)
+    mg = d.margins
+    assert mg.gain_interval[0] < mg.disk.gain[0] < 1 < mg.disk.gain[1] < mg.gain_interval[1]
+    assert mg.disk.phase_deg < mg.phase_margin_deg
+
+
+def test_design_prints_the_disk_margin_and_its_skew_on_request():
+    import json
+
+    from conftest import EXAMPLES, run_cli
+
+    code, out, err = run_cli("design", EXAMPLES / "paper-hc-p5.yaml", "--json", "--disk-skew", "1")
+    m = json.loads(out)["margins"]
+    assert code == 0 and m["disk"]["sigma"] == 1.0 and m["disk"]["alpha"] == pytest.approx(m["modulus_margin"], rel=1e-9)
+    assert set(m["disk"]) == {"alpha", "sigma", "gain", "phase_deg", "rad_s"}
+    code, out, err = run_cli("design", EXAMPLES / "paper-hc-p5.yaml")
+    assert "disk margin alpha = " in out and "(skew 0)" in out
+    code, _, err = run_cli("design", EXAMPLES / "paper-hc-p5.yaml", "--disk-skew", "1.5")
+    assert code == 2 and "--disk-skew" in err

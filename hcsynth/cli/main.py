@@ -64,6 +64,8 @@ def _load(path):
 def cmd_design(a) -> int:
     from . import report
 
+    if not -1.0 <= a.disk_skew <= 1.0:  # (NaN fails too)
+        raise SpecError("<arguments>", "--disk-skew", repr(a.disk_skew), "a skew sigma from -1 to 1")
     d = _load(a.spec)
     for w in report.warnings_for(d):
         print(w, file=sys.stderr)
@@ -72,10 +74,10 @@ def cmd_design(a) -> int:
 
         design_plot(a.plot, d)
     if a.json:
-        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION, **report.design_json(d)},
-                    indent=2))
+        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION,
+                     **report.design_json(d, a.disk_skew)}, indent=2))
     else:
-        print(report.design_text(d))
+        print(report.design_text(d, a.disk_skew))
     return 0
 
 
@@ -443,6 +445,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "compute the active observer and the stability margins.",
                        epilog=f"example: hcsynth design {EXAMPLE} --json", spec="YAML spec file", json_help="print the design as JSON (keys: docs/api.md)")
     d.add_argument("--plot", metavar="FILE.png|pdf|svg", help="Bode plot of the loop with the margins, and the pole map")
+    d.add_argument("--disk-skew", type=float, default=0.0, metavar="SIGMA",
+                   help="the disk margin's skew sigma in [-1, 1] (default 0: balanced; 1: the modulus margin)")
 
     s = _command(sub, cmd_simulate, False, "simulate", help="closed loop against the spec's (nonlinear) tissue",
                        description="Simulate the controller against simulation.tissue and report "

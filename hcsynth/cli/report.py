@@ -13,10 +13,21 @@ def _rows(a) -> list:
     return np.asarray(a, dtype=float).tolist()
 
 
-def design_json(d) -> dict:
+def nominal_margins(d, disk_skew: float = 0.0):
+    """The design's margins, their disk margin of skew ``disk_skew`` (the balanced one by default)."""
+    if disk_skew == 0.0:
+        return d.margins
+    import dataclasses
+
+    from ..control.margins import loop_margins
+
+    return dataclasses.replace(d.margins, disk=loop_margins(d.loop(), sigma=disk_skew).disk)
+
+
+def design_json(d, disk_skew: float = 0.0) -> dict:
     """``hcsynth design --json`` (docs/api.md: order, linearization, A..Gamma, L, Lr, ...)."""
     lin = d.linearization
-    mg = d.margins
+    mg = nominal_margins(d, disk_skew)
     return {
         "name": d.spec.name,
         "model": d.spec.contact.model,
@@ -78,6 +89,10 @@ def margins_json(mg) -> dict:
                                          "inf" if mg.delay_margin_int == math.inf else int(mg.delay_margin_int)),
             "delay_margin_int_is_lower_bound": bool(mg.delay_margin_int_bounded),
             "modulus_margin": finite_or_none(mg.modulus_margin), "modulus_margin_rad_s": finite_or_none(mg.modulus_margin_rad_s),
+            "disk": None if mg.disk is None else {
+                "alpha": finite_or_none(mg.disk.alpha), "sigma": mg.disk.sigma,
+                "gain": [finite_or_none(mg.disk.gain[0]), finite_or_none(mg.disk.gain[1])],
+                "phase_deg": finite_or_none(mg.disk.phase_deg), "rad_s": finite_or_none(mg.disk.rad_s)},
             "gain_crossovers_rad_s": [finite_or_none(x) for x in mg.gain_crossovers_rad_s],
             "phase_crossovers_rad_s": [finite_or_none(x) for x in mg.phase_crossovers_rad_s]}
 
@@ -112,6 +127,11 @@ def margins_text(mg) -> list[str]:
         lines.append(f"                  stable loop gains form {len(mg.gain_intervals)} intervals: x {_intervals(mg)}")
     lines.append(f"                  delay margin {delay} ({_delay_int(mg)} whole extra samples stay stable); "
                  f"modulus margin {mg.modulus_margin:.3f} (at {mg.modulus_margin_rad_s:.4g} rad/s)")
+    if mg.disk is not None:
+        k = mg.disk
+        top = "inf" if not math.isfinite(k.gain[1]) else f"{k.gain[1]:.4g}"
+        lines.append(f"                  disk margin alpha = {k.alpha:.4g} (skew {k.sigma:g}): gain x [{k.gain[0]:.4g}, "
+                     f"{top}] with phase +-{k.phase_deg:.2f} deg at once (at {k.rad_s:.4g} rad/s)")
     return lines
 
 
@@ -137,10 +157,10 @@ def _margin(v, unit: str) -> str:
     return "inf" if not math.isfinite(v) else f"{v:.2f} {unit}"
 
 
-def design_text(d) -> str:
+def design_text(d, disk_skew: float = 0.0) -> str:
     s = d.spec
     lin = d.linearization
-    mg = d.margins
+    mg = nominal_margins(d, disk_skew)
     lines = [f"{s.name}: {s.contact.model} design at F_d = {s.force:g} N, Ts = {s.sample_time * 1e3:g} ms, "
              f"Kv = {s.velocity_damping:g} 1/s ({s.source})"]
     lines.append(f"  linearization   x_s = {lin.x_s * 1e3:.6g} mm, K_tilde = {lin.K_tilde:.6g} N/m, "

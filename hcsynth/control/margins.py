@@ -52,6 +52,30 @@ SCAN_DECADES = 6.0  # ... over this many decades either side of 1
 
 
 @dataclass(frozen=True)
+class DiskMargin:
+    """The disk margin of skew ``sigma`` (Seiler, Packard and Gahinet, 2020): the loop stays stable
+    for every simultaneous gain and phase change f in the disk {(1 + (1 - sigma)/2 d) /
+    (1 - (1 + sigma)/2 d) : |d| < alpha}, alpha = 1 / max over frequency |S + (sigma - 1)/2|; the
+    disk's gain interval ``gain`` [gamma_min, gamma_max] (gamma_max inf when alpha (1 + sigma) >= 2)
+    and phase margin ``phase_deg``; ``rad_s`` the frequency of the maximum."""
+
+    alpha: float
+    sigma: float
+    gain: tuple[float, float]
+    phase_deg: float
+    rad_s: float | None
+
+    @classmethod
+    def of(cls, alpha: float, sigma: float, rad_s: float | None) -> "DiskMargin":
+        lo = (2.0 - alpha * (1.0 - sigma)) / (2.0 + alpha * (1.0 + sigma))
+        hi = (2.0 + alpha * (1.0 - sigma)) / (2.0 - alpha * (1.0 + sigma)) if alpha * (1.0 + sigma) < 2.0 else math.inf
+        cos = lo if not math.isfinite(hi) else (1.0 + lo * hi) / (lo + hi)
+        phase = math.degrees(math.acos(max(-1.0, min(1.0, cos)))) if lo + (hi if math.isfinite(hi) else 0) > 0 \
+            else 180.0
+        return cls(alpha=alpha, sigma=sigma, gain=(lo, hi), phase_deg=phase, rad_s=rad_s)
+
+
+@dataclass(frozen=True)
 class Margins:
     stable: bool  # every closed-loop eigenvalue inside the unit circle
     spectral_radius: float  # max |eig| of the closed loop
@@ -72,6 +96,7 @@ class Margins:
     modulus_margin_rad_s: float | None
     gain_crossovers_rad_s: tuple[float, ...]
     phase_crossovers_rad_s: tuple[float, ...]
+    disk: DiskMargin | None = None  # the disk margin (sigma = 0 unless asked); None for an unstable loop
 
 
 def rank(m: Margins, key: str) -> float:
@@ -352,15 +377,15 @@ def _crossings(values: np.ndarray):
     return np.nonzero(np.sign(values[:, :-1]) * np.sign(values[:, 1:]) < 0)
 
 
-def margins_batch(loops: Loops, points: int = 8000) -> list[Margins]:
+def margins_batch(loops: Loops, points: int = 8000, sigma: float = 0.0) -> list[Margins]:
     """Every margin of every loop of ``loops`` (see the module docstring). A loop whose response
     overflows (a robot gain of 1e308) is judged by its eigenvalues like any other, without
     numpy's warnings."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        return _margins_batch(loops, points)
+        return _margins_batch(loops, points, sigma)
 
 
-def _margins_batch(loops: Loops, points: int) -> list[Margins]:
+def _margins_batch(loops: Loops, points: int, sigma: float) -> list[Margins]:
     ts = loops.ts
     N = len(loops)
     w_nyq = math.pi / ts
@@ -393,6 +418,7 @@ def _margins_batch(loops: Loops, points: int) -> list[Margins]:
     intervals, edges = _gain_intervals(loops, critical, stable)
     ints = _delay_margins_int(loops, stable, [_continuous_delay(i, gi, gw, g_phase, Lw[i, -1], ts) for i in range(N)])
     mods = _modulus(loops, Lw, w, stable)
+    disks = _modulus(loops, Lw, w, stable, c=(sigma - 1.0) / 2.0)
     out = []
     for i in range(N):
         gsel = gi == i
@@ -429,6 +455,7 @@ def _margins_batch(loops: Loops, points: int) -> list[Margins]:
                            delay_margin_samples=float(delay_s / ts), delay_margin_rad_s=w_delay,
                            delay_margin_int=d_int, delay_margin_int_bounded=bounded,
                            modulus_margin=mods[i][0], modulus_margin_rad_s=mods[i][1],
+                           disk=DiskMargin.of(disks[i][0], sigma, disks[i][1]),
                            gain_crossovers_rad_s=tuple(float(x) for x in np.sort(gc)),
                            phase_crossovers_rad_s=tuple(float(x) for x in pc)))
     return out
@@ -480,11 +507,19 @@ def _delay_margins_int(loops: Loops, stable: np.ndarray, continuous: list) -> li
     return out
 
 
-def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, keep: int = 3) -> list:
-    """(min |1 + L|, its frequency) per stable loop: the grid's lowest local minima (up to
-    ``keep``) refined by golden-section search between their neighbours."""
+def _distance(L: np.ndarray, c: float) -> np.ndarray:
+    """|1 + L| / |1 + c (1 + L)| = 1 / |S + c| with S = 1 / (1 + L): c = 0 gives the modulus
+    margin's |1 + L|, c = (sigma - 1)/2 the disk margin's (Seiler, Packard and Gahinet, 2020)."""
+    e = 1.0 + L
+    return np.abs(e) / np.abs(1.0 + c * e)
+
+
+def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, keep: int = 3, c: float = 0.0) -> list:
+    """(min over frequency of :func:`_distance` (c), its frequency) per stable loop: the grid's
+    lowest local minima (up to ``keep``) refined by golden-section search between their
+    neighbours."""
     N = len(loops)
-    dist = np.abs(1.0 + Lw)
+    dist = _distance(Lw, c)
     rows, lo, hi = [], [], []
     W = len(w)
     for i in range(N):
@@ -502,7 +537,8 @@ def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, ke
     if not rows:
         return out
     rows_a = np.array(rows)
-    xw, fv = _golden_min(lambda x: np.abs(1.0 + loops.response(x[:, None], rows=rows_a)[:, 0]), np.array(lo), np.array(hi))
+    xw, fv = _golden_min(lambda x: _distance(loops.response(x[:, None], rows=rows_a)[:, 0], c), np.array(lo),
+                         np.array(hi), iters=90)
     for i in set(rows):
         sel = np.nonzero(rows_a == i)[0]
         # the grid's own endpoints stay candidates (the refinement only lowers a minimum)
@@ -604,6 +640,7 @@ def _scan_edges(loops: Loops, i: int) -> tuple[float, float]:
     return res[1], res[0]
 
 
-def loop_margins(loop: Loop, points: int = 8000) -> Margins:
-    """Every margin of one loop (see the module docstring), crossovers refined by bisection."""
-    return margins_batch(Loops.of(loop), points)[0]
+def loop_margins(loop: Loop, points: int = 8000, sigma: float = 0.0) -> Margins:
+    """Every margin of one loop (see the module docstring), crossovers refined by bisection; the
+    disk margin of skew ``sigma``."""
+    return margins_batch(Loops.of(loop), points, sigma)[0]
