@@ -41,10 +41,9 @@ def atomic_path(path: str):
 
     On any error the temporary file is removed and ``path`` is left as it was.
     """
+    check_writable(path, "<output>")
     path = os.path.abspath(path)
     folder = os.path.dirname(path)
-    if os.path.isdir(path):
-        raise SpecError(path, "<output>", "a folder, not a file", "a file path (a folder is never replaced)")
     try:
         fd, tmp = tempfile.mkstemp(prefix=".hcsynth-", suffix=os.path.splitext(path)[1], dir=folder)
     except OSError as e:

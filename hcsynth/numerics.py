@@ -96,21 +96,13 @@ def zoh_batch(A: np.ndarray, B: np.ndarray, sample_time: float) -> tuple[np.ndar
     return np.eye(n) + D, G, D
 
 
-def exact(a) -> list:
-    """A float matrix (or vector) as nested lists of exact fractions."""
+def exact_array(a) -> np.ndarray:
+    """A float array (or number) as an object array of exact fractions: numpy's operators then
+    compute in rational arithmetic."""
     from fractions import Fraction
 
     arr = np.asarray(a, dtype=float)
-    return [[Fraction(float(v)) for v in row] for row in np.atleast_2d(arr)]
-
-
-def exact_matmul(*mats) -> list:
-    """The exact product of matrices given as nested lists of fractions."""
-    out = mats[0]
-    for b in mats[1:]:
-        cols = list(zip(*b))
-        out = [[sum((x * y for x, y in zip(row, col)), start=0) for col in cols] for row in out]
-    return out
+    return np.vectorize(Fraction, otypes=[object])(arr) if arr.ndim else np.array(Fraction(float(arr)), dtype=object)
 
 
 def _bareiss_det(M: list) -> int:

@@ -11,13 +11,12 @@ import cmath
 import math
 import functools
 from dataclasses import dataclass
-from fractions import Fraction
 
 import casadi as ca
 import numpy as np
 
 from ..errors import DesignError
-from ..numerics import exact, exact_matmul as mul, exact_solve_component, frozen
+from ..numerics import exact_array, exact_solve_component, frozen
 from ..physics.equilibrium import EquilibriumError
 from ..physics.linearize import Linearization, linearize
 from ..spec import Spec
@@ -457,22 +456,20 @@ STATIC_GAIN_TOLERANCE = 1e-9  # relative: the nominal loop's static gain from r 
 EXACT_STATIC_GAIN_SIZE = 48  # loop states up to which the static gain is computed exactly (time grows as n^3)
 
 
-def _static_gain_float(d: "Design") -> float:
-    """:func:`static_gain` in double (large delay buffers): equilibrated LU, delta form."""
-    dp, K, La, Ca, Ga = d.discrete, d.kalman_gain, d.L_aug, d.C_a, d.Gamma_a
-    m = d.Phi_a.shape[0]
-    IKC = np.eye(m) - K @ Ca
-    M = IKC @ (d.Phi_a - Ga @ La)
-    A = np.block([[dp.Phi_minus_I - dp.Gamma @ La @ K @ dp.C, -dp.Gamma @ La @ M],
-                  [K @ dp.C, IKC @ (d.Phi_a_minus_I - Ga @ La) - K @ Ca]])
-    B = np.concatenate([(dp.Gamma * (1.0 - float((La @ IKC @ Ga)[0, 0])))[:, 0], (IKC @ Ga)[:, 0]]) * d.Lr
-    with np.errstate(all="ignore"):
-        row = 1.0 / np.maximum(np.max(np.abs(A), axis=1), np.finfo(float).tiny)
-        try:
-            s = np.linalg.solve(A * row[:, None], -row * B)
-        except np.linalg.LinAlgError:
-            raise ZeroDivisionError("singular matrix") from None
-    return float(s[0])
+def _static_system(d: "Design", exact: bool):
+    """(A_s - I, B_s) of :func:`static_gain`'s loop, in double or (``exact``) as object arrays of
+    exact fractions of the double matrices: one assembly for both arithmetics."""
+    conv = (lambda a: exact_array(a)) if exact else (lambda a: np.asarray(a, dtype=float))
+    dp = d.discrete
+    K, La, Ca, Ga, G, C, Da, D = (conv(a) for a in (d.kalman_gain, d.L_aug, d.C_a, d.Gamma_a, dp.Gamma, dp.C,
+                                                    d.Phi_a_minus_I, dp.Phi_minus_I))
+    m = Da.shape[0]
+    IKC = conv(np.eye(m)) - K @ Ca
+    M_minus_I = IKC @ (Da - Ga @ La) - K @ Ca
+    M = M_minus_I + conv(np.eye(m))
+    A = np.block([[D - G @ La @ K @ C, -(G @ La @ M)], [K @ C, M_minus_I]])
+    B = np.concatenate([(G * (1 - (La @ IKC @ Ga)[0, 0]))[:, 0], (IKC @ Ga)[:, 0]]) * conv(d.Lr)
+    return A, B
 
 
 def static_gain(d: "Design") -> float:
@@ -480,38 +477,26 @@ def static_gain(d: "Design") -> float:
     buffer included) closed by the active observer and the feedback u = Lr r - [L 1] xa,
     computed independently of Lr's formula and exactly (rational arithmetic on the double
     matrices the controller is printed from: the loop of a slow design is too ill-conditioned
-    for a floating-point solve to tell 1e-9).
+    for a floating-point solve to tell 1e-9); past EXACT_STATIC_GAIN_SIZE states (long delay
+    buffers) by an equilibrated LU in double.
 
     With w(k) = xa(k-1), the loop's state is s = [x; w]:
 
         w(k+1) = M w + K C x + (I - K C_a) Gamma_a Lr r
         x(k+1) = (Phi - Gamma [L 1] K C) x - Gamma [L 1] M w + Gamma (1 - [L 1] (I - K C_a) Gamma_a) Lr r
 
-    and the static gain is y = x[0] of (I - A_s) s = B_s, with A_s - I in delta form (Phi - I,
+    and the static gain is y = x[0] of (A_s - I) s = -B_s, with A_s - I in delta form (Phi - I,
     Phi_a - I; M - I = (I - K C_a)(Phi_a - I - Gamma_a [L 1]) - K C_a)."""
-    dp = d.discrete
-    N, m = dp.Phi.shape[0], d.Phi_a.shape[0]
-    if N + m > EXACT_STATIC_GAIN_SIZE:
-        return _static_gain_float(d)
-    K, La, Ca, Ga, G, C = (exact(a) for a in (d.kalman_gain, d.L_aug, d.C_a, d.Gamma_a, dp.Gamma, dp.C))
-    Da, D = exact(d.Phi_a_minus_I), exact(dp.Phi_minus_I)
-    KC_a = mul(K, Ca)
-    IKC = [[Fraction(i == j) - KC_a[i][j] for j in range(m)] for i in range(m)]
-    GaLa = mul(Ga, La)
-    Da_GL = [[Da[i][j] - GaLa[i][j] for j in range(m)] for i in range(m)]
-    M_minus_I = [[v - KC_a[i][j] for j, v in enumerate(row)] for i, row in enumerate(mul(IKC, Da_GL))]
-    M = [[v + (i == j) for j, v in enumerate(row)] for i, row in enumerate(M_minus_I)]
-    GLa = mul(G, La)
-    top_left = [[D[i][j] - v for j, v in enumerate(row)] for i, row in enumerate(mul(GLa, K, C))]
-    top_right = [[-v for v in row] for row in mul(GLa, M)]
-    KC = mul(K, C)
-    A = [tl + tr for tl, tr in zip(top_left, top_right)] + [kc + mi for kc, mi in zip(KC, M_minus_I)]
-    Lr = Fraction(d.Lr)
-    IKCGa = mul(IKC, Ga)
-    feed = 1 - mul(La, IKCGa)[0][0]
-    B = [G[i][0] * feed * Lr for i in range(N)] + [IKCGa[i][0] * Lr for i in range(m)]
-    # (A_s - I) s = -B_s
-    return float(exact_solve_component(A, [-b for b in B], 0))  # y = C x = x[0] (the first state is F)
+    exact = d.discrete.Phi.shape[0] + d.Phi_a.shape[0] <= EXACT_STATIC_GAIN_SIZE
+    A, B = _static_system(d, exact)
+    if exact:
+        return float(exact_solve_component(A.tolist(), (-B).tolist(), 0))  # y = C x = x[0] (the first state is F)
+    with np.errstate(all="ignore"):
+        row = 1.0 / np.maximum(np.max(np.abs(A), axis=1), np.finfo(float).tiny)
+        try:
+            return float(np.linalg.solve(A * row[:, None], -row * B)[0])
+        except np.linalg.LinAlgError:
+            raise ZeroDivisionError("singular matrix") from None
 
 
 def check(d: Design) -> None:

@@ -69,9 +69,9 @@ class DiskMargin:
     def of(cls, alpha: float, sigma: float, rad_s: float | None) -> "DiskMargin":
         lo = (2.0 - alpha * (1.0 - sigma)) / (2.0 + alpha * (1.0 + sigma))
         hi = (2.0 + alpha * (1.0 - sigma)) / (2.0 - alpha * (1.0 + sigma)) if alpha * (1.0 + sigma) < 2.0 else math.inf
-        cos = lo if not math.isfinite(hi) else (1.0 + lo * hi) / (lo + hi)
-        phase = math.degrees(math.acos(max(-1.0, min(1.0, cos)))) if lo + (hi if math.isfinite(hi) else 0) > 0 \
-            else 180.0
+        # the disk's widest angle on the unit circle: cos = (1 + lo hi) / (lo + hi), -> lo as hi -> inf
+        cos = lo if not math.isfinite(hi) else (1.0 + lo * hi) / (lo + hi) if lo + hi > 0 else -1.0
+        phase = math.degrees(math.acos(max(-1.0, min(1.0, cos))))
         return cls(alpha=alpha, sigma=sigma, gain=(lo, hi), phase_deg=phase, rad_s=rad_s)
 
 
@@ -416,7 +416,8 @@ def _margins_batch(loops: Loops, points: int, sigma: float) -> list[Margins]:
     pL = np.concatenate([pL, Lw[nyq, -1]])
     critical = [sorted({(float(1.0 / abs(v)), float(x)) for v, x in zip(pL[pi_ == i], pw[pi_ == i])}) for i in range(N)]
     intervals, edges = _gain_intervals(loops, critical, stable)
-    ints = _delay_margins_int(loops, stable, [_continuous_delay(i, gi, gw, g_phase, Lw[i, -1], ts) for i in range(N)])
+    continuous = [_continuous_delay(i, gi, gw, g_phase, Lw[i, -1], ts) for i in range(N)]
+    ints = _delay_margins_int(loops, stable, continuous)
     mods = _modulus(loops, Lw, w, stable)
     disks = _modulus(loops, Lw, w, stable, c=(sigma - 1.0) / 2.0)
     out = []
@@ -425,7 +426,7 @@ def _margins_batch(loops: Loops, points: int, sigma: float) -> list[Margins]:
         gc, gph = gw[gsel], g_phase[gsel]
         psel = pi_ == i
         pc = np.sort(pw[psel])
-        delay_s, w_delay = _continuous_delay(i, gi, gw, g_phase, Lw[i, -1], ts)
+        delay_s, w_delay = continuous[i]
         d_int, bounded = ints[i]
         if not stable[i]:
             out.append(Margins(stable=False, spectral_radius=float(radius[i]), gain_margin_db=math.nan,

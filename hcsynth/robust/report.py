@@ -11,11 +11,10 @@ import numpy as np
 
 from ..errors import SpecError
 from ..rng import noise_seeds
-from .summary import SUMMARY_METRICS
+from .summary import PROBABILITIES, SUMMARY_METRICS
 
 WORST_TEXT = {"failure": "failure", "spectral_radius": "largest spectral radius", "mfe_n": "largest MFE",
               "overshoot_n": "largest overshoot", "peak_n": "largest peak"}
-PROBABILITIES = ("p_unstable", "p_contact_loss", "p_force_limit", "p_saturated", "p_overshoot")
 COUNTS = ("n_extrapolated", "n_invalid")  # beyond the measured indentation; out of the law's range (not run)
 STATS = ("p5", "p50", "p95", "min", "max")
 _OPS = {"<=": operator.le, ">=": operator.ge, "<": operator.lt, ">": operator.gt, "==": operator.eq}
@@ -149,7 +148,6 @@ def worst_spec(spec, summary: dict) -> dict:
     data["name"] = spec.name
     sim = data["simulation"]
     sim["tissue"] = dict(p["tissue"])
-    # (the tissue carries its own damping_exponent when it is not the default: summarize puts it there)
     sim["reference"]["final"] = p["final_n"]
     sim["robot_gain"] = p["robot_gain"]
     sim["velocity_damping"] = p["velocity_damping"]

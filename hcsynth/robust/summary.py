@@ -14,6 +14,7 @@ from .chunk import METRIC_KEYS
 SUMMARY_METRICS = ("rise_time_s", "overshoot_n", "mfe_n", "std_n", "gain_margin_db", "gain_margin_low_db",
                    "phase_margin_deg", "delay_margin_samples")
 FLAGS = ("unstable", "contact_loss", "force_limit", "saturated", "overshoot")
+PROBABILITIES = tuple(f"p_{f}" for f in FLAGS)  # the summary's probability of each flag
 
 
 def _concat(parts: list[dict]) -> dict:
@@ -103,14 +104,9 @@ def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_
     worst_metrics.update({k: bool(per[k][w]) for k in FLAGS + ("linear_stable", "diverged")})
     return {
         "spec": spec.name,
-        "p_unstable": float(np.mean(per["unstable"][valid])),
-        "p_contact_loss": float(np.mean(per["contact_loss"][valid])),
-        "p_force_limit": float(np.mean(per["force_limit"][valid])),
-        "p_saturated": float(np.mean(per["saturated"][valid])),
-        "p_overshoot": float(np.mean(per["overshoot"][valid])),
-        "confidence_95": {k: list(clopper_pearson(int(np.count_nonzero(per[k.removeprefix("p_")][valid])),
-                                                  int(np.count_nonzero(valid))))
-                          for k in ("p_unstable", "p_contact_loss", "p_force_limit", "p_saturated", "p_overshoot")},
+        **{f"p_{f}": float(np.mean(per[f][valid])) for f in FLAGS},
+        "confidence_95": {f"p_{f}": list(clopper_pearson(int(np.count_nonzero(per[f][valid])),
+                                                         int(np.count_nonzero(valid)))) for f in FLAGS},
         "n_extrapolated": int(np.count_nonzero(per["extrapolated"])),
         "n_invalid": int(np.count_nonzero(per["invalid"])),
         "overshoot_threshold_n": spec.uncertainty.overshoot_n,
