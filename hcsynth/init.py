@@ -4,42 +4,35 @@ from __future__ import annotations
 
 from .errors import SpecError
 from .spec import check_name
-from .physics.laws import LAWS, MAXWELL_REASON, Contact, zero_pole
+from .physics.laws import LAWS, Contact, zero_pole
 
-#: starting parameters: the paper's tissue (eq. 39) and its Table 2 identifications
-STARTS = {
-    "hunt_crossley": {"K": 2000.0, "lambda": 40000.0, "beta": 1.23},
-    "kelvin_boltzmann": {"K": 636.05, "eta": 156.92, "gamma": 0.052},
-    "kelvin_voigt": {"K": 629.11, "b": 112.72},
-    "elastic": {"K": 628.92},
-    # the paper's tissue stiffness, relaxing to a third of its instantaneous response in 0.5 s (illustrative)
-    "qlv": {"K": 2000.0, "eta": 3000.0, "gamma": 0.5, "beta": 1.23},
-}
-UNITS = {("hunt_crossley", "K"): "N/m^beta", ("hunt_crossley", "lambda"): "N s/m^(beta+1)",
-         ("hunt_crossley", "beta"): "-", ("kelvin_boltzmann", "K"): "N/m", ("kelvin_boltzmann", "eta"): "N s/m",
-         ("kelvin_boltzmann", "gamma"): "s", ("kelvin_voigt", "K"): "N/m", ("kelvin_voigt", "b"): "N s/m",
-         ("elastic", "K"): "N/m", ("qlv", "K"): "N/m^beta", ("qlv", "eta"): "N s/m^beta", ("qlv", "gamma"): "s",
-         ("qlv", "beta"): "-"}
+
+
+def offered() -> tuple[str, ...]:
+    """The laws ``init`` writes a spec for: every designable law with starting parameters."""
+    return tuple(k for k, law in LAWS.items() if law.designable and law.start is not None)
 
 
 def starting_spec(model: str, name: str | None = None) -> str:
     """The YAML text of a spec designing on ``model`` (``hcsynth design`` accepts it as it is)."""
-    if model not in STARTS:
+    if model not in offered():
         raise SpecError("<arguments>", "--model", repr(model),
-                        MAXWELL_REASON if model in LAWS and not LAWS[model].designable else "one of " + ", ".join(STARTS))
+                        LAWS[model].refusal if model in LAWS and LAWS[model].refusal else "one of " + ", ".join(offered()))
+    law = LAWS[model]
     name = check_name(name) if name is not None else f"my_{model}"
-    params = "\n".join(f"  {k}: {v!r}{' ' * max(1, 12 - len(repr(v)) - len(k))}# [{UNITS[(model, k)]}]"
-                       for k, v in STARTS[model].items())
+    params = "\n".join(f"  {k}: {v!r}{' ' * max(1, 12 - len(repr(v)) - len(k))}# [{law.units[k]}]"
+                       for k, v in law.start.items())
     poles = "[-5.0, -5.0]"
     third = ""
-    if model == "kelvin_boltzmann":  # the paper's convention
-        poles, third = "[-5.0, -5.0, -25.0]", "  # the third (lag) pole: the examples use -5p"
-    elif LAWS[model].lag:
-        poles = f"[-5.0, -5.0, {zero_pole(Contact(model, STARTS[model]))!r}]"
+    if law.lag and law.third_pole is not None:  # Kelvin-Boltzmann: the paper's convention
+        poles, third = f"[-5.0, -5.0, {law.third_pole!r}]", "  # the third (lag) pole: the examples use -5p"
+    elif law.lag:
+        poles = f"[-5.0, -5.0, {zero_pole(Contact(model, law.start))!r}]"
         third = "  # the third on the plant's zero -K/eta (examples/qlv-p5.yaml)"
-    ref = ("" if model == "elastic" else
+    damped = law.rhs(law.start, 1.0, 1.0) != law.rhs(law.start, 1.0, 0.0)  # a plant zero to filter
+    ref = ("" if not damped else
            "\n  # reference_filter: none  # the third pole already cancels the plant's zero (plant_zero is refused)"
-           if LAWS[model].lag and model != "kelvin_boltzmann" else
+           if law.lag and law.third_pole is None else
            "\n  # reference_filter: plant_zero  # r through a filter on the plant's zero: no overshoot from it")
     return f"""# A starting spec written by hcsynth init (every key: docs/spec.md). Edit, then:
 #     hcsynth design {name}.yaml && hcsynth simulate {name}.yaml --plot step.png

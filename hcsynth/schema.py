@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import json
 
-from .physics.laws import DAMPING_EXPONENTS, LAWS
-from .spec import (DISTRIBUTIONS, EXPONENT_RANGE, GAINS, INITIAL_STATES, KEYS, MAX_DELAY_SAMPLES,
+from .physics.laws import EXPONENT_RANGE, LAWS
+from .distributions import FAMILIES
+from .spec import (GAINS, INITIAL_STATES, KEYS, MAX_DELAY_SAMPLES,
                    MAX_DESIGN_DELAY_SAMPLES, MAX_SAMPLES, ROBOT_GAIN_RANGE,
                    MAX_SCHEDULE_POINTS, MIN_SAMPLE_TIME, NAME_PATTERN, PRECISIONS, REFERENCE_FILTERS, SCHEDULE_ON)
 
@@ -76,13 +77,11 @@ def _dist(item: dict = NUMBER, integer: bool = False) -> dict:
                                                                            "maxItems": 10000, "items": item}}}]
     if integer:
         return {"oneOf": forms}
-    for kind in DISTRIBUTIONS:
-        if kind == "choice":
-            continue
-        a, b = ("low", "high") if kind == "uniform" else ("mean", "std")
+    for kind, family in FAMILIES.items():
+        a, b = family.keys
         forms.append({"type": "object", "required": ["dist", a, b], "additionalProperties": False,
-                      "properties": {"dist": {"const": kind}, a: item if kind != "normal" else NUMBER,
-                                     b: item if kind == "uniform" else NONNEG}})
+                      "properties": {"dist": {"const": kind}, a: NUMBER if family.a_any else item,
+                                     b: item if family.b_sign == "item" else NONNEG}})
     return {"oneOf": forms}
 
 
@@ -99,9 +98,9 @@ def _contact(designable_only: bool) -> dict:
         if designable_only and not law.designable:
             continue
         exponent = {"type": "number", "minimum": EXPONENT_RANGE[0], "maximum": EXPONENT_RANGE[1]}
-        props = {"model": {"const": name}, **{k: exponent if k == "beta" else POSITIVE for k in law.parameters}}
-        if name == "hunt_crossley":
-            props["damping_exponent"] = {"enum": list(DAMPING_EXPONENTS)}
+        props = {"model": {"const": name}, **{k: exponent if k in law.exponents else POSITIVE for k in law.parameters}}
+        if law.variants:
+            props["damping_exponent"] = {"enum": list(law.variants)}
         forms.append({"type": "object", "required": ["model", *law.parameters], "additionalProperties": False,
                       "properties": props})
     return {"oneOf": forms}

@@ -24,19 +24,18 @@ from typing import Any, Mapping
 import yaml
 
 from . import yamlio
+from .distributions import FAMILIES, SIGMAS, names as distribution_names
 from .errors import DesignError, SpecError
-from .physics.laws import DAMPING_EXPONENTS, LAWS, MAXWELL_REASON, MODEL_PARAMETERS, Contact
+from .physics.laws import EXPONENT_RANGE, LAWS, MODEL_PARAMETERS, Contact
 
 NAME_PATTERN = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
 #: name endings that would make two controllers' symbols collide (x_active_state is both x's
 #: function and x_active's type)
 RESERVED_SUFFIXES = ("_active",)
 #: plant order of each law that can be designed on (Maxwell cannot)
-MODEL_ORDER: Mapping[str, int] = MappingProxyType({k: v.plant_order for k, v in LAWS.items() if v.designable})
 GAINS = ("steady_state", "time_varying")
 INITIAL_STATES = ("zero", "rest")
 PRECISIONS = ("double", "float")
-DISTRIBUTIONS = ("normal", "lognormal", "uniform", "choice")
 MAX_DELAY_SAMPLES = 100  # a true loop delay: its closed loop has this many more states to analyse
 MAX_DESIGN_DELAY_SAMPLES = 32  # robot.delay_samples: one placed pole and one observer state per sample
 MIN_SAMPLE_TIME = 1e-9  # [s]
@@ -45,14 +44,7 @@ MAX_SIMULATION_SAMPLES = 2 * 10**6  # a simulation's arrays stay under ~120 MB
 SCHEDULE_ON = ("estimate", "reference")
 REFERENCE_FILTERS = ("none", "plant_zero")  # design.reference_filter (docs/method.md, "The reference filter")
 MAX_SCHEDULE_POINTS = 64
-def _exp(x: float) -> float:
-    """exp without OverflowError: inf beyond the double range."""
-    return math.exp(x) if x < 709.0 else math.inf
-
-
 ROBOT_GAIN_RANGE = (1e-6, 1e6)  # beyond it no robot is meant, and the arithmetic over- or underflows
-LOGNORMAL_MAX_CV = 1e3  # std / mean of a lognormal draw
-EXPONENT_RANGE = (0.1, 10.0)  # beta of a power law: beyond it x^beta under- or overflows at any indentation
 #: the keys of every fixed section: (required, optional); read by the parser and the JSON Schema
 KEYS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = MappingProxyType({
     "": (("name", "sample_time", "robot", "contact", "operating_point", "design", "observer"),
@@ -117,9 +109,9 @@ class Simulation:
 
 @dataclass(frozen=True)
 class Dist:
-    """An uncertain number: ``fixed`` (``a``), ``normal`` / ``lognormal`` (mean ``a``, standard
-    deviation ``b`` of the quantity itself), ``uniform`` (``a`` to ``b``) or ``choice`` (one
-    of ``values``, equally likely)."""
+    """An uncertain number: ``fixed`` (``a``), ``choice`` (one of ``values``, equally likely),
+    or a family of :mod:`hcsynth.distributions` with parameters ``a`` and ``b`` (normal and
+    lognormal: the quantity's own mean and standard deviation; uniform: low and high)."""
 
     kind: str
     a: float = 0.0
@@ -131,32 +123,22 @@ class Dist:
             return self.a
         if self.kind == "choice":
             return {"dist": "choice", "values": list(self.values)}
-        keys = ("low", "high") if self.kind == "uniform" else ("mean", "std")
+        keys = FAMILIES[self.kind].keys
         return {"dist": self.kind, keys[0]: self.a, keys[1]: self.b}
 
     @property
     def uncertain(self) -> bool:
         return self.kind != "fixed"
 
-    SIGMAS = 6.0  # normal and lognormal draws beyond this many standard deviations have probability 2e-9
-
-    def lognormal_params(self) -> tuple[float, float]:
-        """(mu, sigma) of log X for a lognormal X of mean ``a`` and standard deviation ``b``."""
-        s2 = math.log1p((self.b / self.a) ** 2)
-        return math.log(self.a) - 0.5 * s2, math.sqrt(s2)
+    SIGMAS = SIGMAS
 
     def support(self) -> tuple[float, float]:
-        """The range the draws fall in (normal, lognormal: within SIGMAS standard deviations)."""
+        """The range the draws fall in (an unbounded family: within SIGMAS standard deviations)."""
         if self.kind == "fixed":
             return self.a, self.a
         if self.kind == "choice":
             return float(min(self.values)), float(max(self.values))
-        if self.kind == "uniform":
-            return self.a, self.b
-        if self.kind == "normal":
-            return self.a - self.SIGMAS * self.b, self.a + self.SIGMAS * self.b
-        mu, sigma = self.lognormal_params()
-        return _exp(mu - self.SIGMAS * sigma), _exp(mu + self.SIGMAS * sigma)
+        return FAMILIES[self.kind].support(self.a, self.b)
 
 
 @dataclass(frozen=True)
@@ -556,7 +538,7 @@ class _Parser:
         delay = self.delay(robot.get("delay_samples", 0), "robot.delay_samples", ts, most=MAX_DESIGN_DELAY_SAMPLES)
         contact = self.contact(d["contact"], "contact")
         if not contact.law.designable:
-            raise DesignError(self.src, "contact.model", MAXWELL_REASON)
+            raise DesignError(self.src, "contact.model", contact.law.refusal)
         op = self.section(d["operating_point"], "operating_point")
         force = self.number(op["force"], "operating_point.force", positive=True)
         depth = (self.number(op["indentation_max"], "operating_point.indentation_max", positive=True)
@@ -598,13 +580,17 @@ class _Parser:
             raise self.fail(fld, value, "a mapping with model and its parameters")
         model = self.choice(value["model"], _join(fld, "model"), tuple(MODEL_PARAMETERS))
         names = MODEL_PARAMETERS[model]
-        optional = ("damping_exponent",) if model == "hunt_crossley" else ()
+        law = LAWS[model]
+        optional = ("damping_exponent",) if law.variants else ()
         self.mapping(value, fld, ("model",) + names, optional)
         params = {k: self.number(value[k], _join(fld, k), positive=True) for k in names}
-        if "beta" in params and not EXPONENT_RANGE[0] <= params["beta"] <= EXPONENT_RANGE[1]:
-            raise self.fail(_join(fld, "beta"), value["beta"], f"an exponent from {EXPONENT_RANGE[0]:g} to "
-                            f"{EXPONENT_RANGE[1]:g} (measured soft tissue: about 1 to 3.5)")
-        de = self.choice(value.get("damping_exponent", "beta"), _join(fld, "damping_exponent"), DAMPING_EXPONENTS)
+        for k in law.exponents:
+            if not EXPONENT_RANGE[0] <= params[k] <= EXPONENT_RANGE[1]:
+                raise self.fail(_join(fld, k), value[k], f"an exponent from {EXPONENT_RANGE[0]:g} to "
+                                f"{EXPONENT_RANGE[1]:g} (measured soft tissue: about 1 to 3.5)")
+        if not law.variants:
+            return Contact(model=model, params=MappingProxyType(params))
+        de = self.choice(value.get("damping_exponent", law.variants[0]), _join(fld, "damping_exponent"), law.variants)
         return Contact(model=model, params=MappingProxyType(params), damping_exponent=de)
 
     def poles(self, value: Any, fld: str, model: str) -> tuple[complex, ...]:
@@ -624,7 +610,8 @@ class _Parser:
             if not c.real < 0:
                 raise self.fail(f, p, "a stable pole: real part < 0")
             poles.append(c)
-        n = MODEL_ORDER.get(model)
+        law = LAWS.get(model)
+        n = law.plant_order if law is not None and law.designable else None
         if n is not None and len(poles) != n:
             raise SpecError(self.src, fld, f"{len(poles)} poles", f"exactly {n}, one per state of the {model} plant")
         rest = sorted((p for p in poles if p.imag != 0), key=lambda c: (c.real, abs(c.imag), c.imag))
@@ -728,7 +715,7 @@ class _Parser:
             if integer:
                 return Dist("fixed", self.delay(value, fld, ts))
             return Dist("fixed", self.number(value, fld, positive=positive, nonneg=nonneg))
-        kind = self.choice(value.get("dist"), _join(fld, "dist"), DISTRIBUTIONS)
+        kind = self.choice(value.get("dist"), _join(fld, "dist"), distribution_names())
         if integer and kind != "choice":
             raise SpecError(self.src, _join(fld, "dist"), repr(kind), "choice (a delay is a whole number of samples)")
         if kind == "choice":
@@ -739,26 +726,17 @@ class _Parser:
             conv = (lambda v, i: self.delay(v, f"{fld}.values[{i}]", ts)) if integer else \
                 (lambda v, i: self.number(v, f"{fld}.values[{i}]", positive=positive, nonneg=nonneg))
             return Dist("choice", values=tuple(conv(v, i) for i, v in enumerate(vals)))
-        a_key, b_key = ("low", "high") if kind == "uniform" else ("mean", "std")
+        family = FAMILIES[kind]
+        a_key, b_key = family.keys
         self.mapping(value, fld, ("dist", a_key, b_key))
         a = self.number(value[a_key], _join(fld, a_key))
         b = self.number(value[b_key], _join(fld, b_key))
-        if kind == "uniform":
-            if not a <= b:
-                raise self.fail(_join(fld, "high"), value[b_key], f"a number >= low ({a!r})")
-            if (positive and not a > 0) or (nonneg and not a >= 0):
-                raise self.fail(_join(fld, "low"), value[a_key], "a number > 0" if positive else "a number >= 0")
-            return Dist(kind, a, b)
-        if not b >= 0:
-            raise self.fail(_join(fld, "std"), value[b_key], "a standard deviation >= 0")
-        if kind == "lognormal" and not a > 0:
-            raise self.fail(_join(fld, "mean"), value[a_key], "a mean > 0 (lognormal)")
-        if kind == "lognormal" and not b <= LOGNORMAL_MAX_CV * a:
-            raise self.fail(_join(fld, "std"), value[b_key], f"a standard deviation at most {LOGNORMAL_MAX_CV:g} "
-                            f"times the mean (lognormal: beyond it the draws over- and underflow)")
-        if kind == "normal" and (positive or nonneg) and not a - 6.0 * b > 0:
-            raise SpecError(self.src, fld, f"normal with mean {a!r} and std {b!r}",
-                            "a normal distribution that stays > 0 (mean > 6 std), or lognormal")
+        wrong = family.problem(a, b, "positive" if positive else "nonneg" if nonneg else "")
+        if wrong is not None:
+            key, allowed = wrong
+            if key is None:
+                raise SpecError(self.src, fld, f"{kind} with {a_key} {a!r} and {b_key} {b!r}", allowed)
+            raise self.fail(_join(fld, key), value[key], allowed)
         return Dist(kind, a, b)
 
     def uncertainty(self, value: Any, sim: Simulation, kv: float, ts: float) -> Uncertainty:
@@ -778,7 +756,7 @@ class _Parser:
             names = MODEL_PARAMETERS[model]
             self.mapping(t, "uncertainty.tissue", () if model == sim.tissue.model else names, ("model",) + names)
             tissue = {k: (self.dist(t[k], f"uncertainty.tissue.{k}", positive=True,
-                                    within=EXPONENT_RANGE if k == "beta" else None) if k in t
+                                    within=EXPONENT_RANGE if k in LAWS[model].exponents else None) if k in t
                           else Dist("fixed", float(sim.tissue.params[k]))) for k in names}
         r = self.section(u.get("robot") or {}, "uncertainty.robot")
         sn = self.section(u.get("sensor") or {}, "uncertainty.sensor")

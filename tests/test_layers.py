@@ -13,7 +13,8 @@ PKG = ROOT / "hcsynth"
 
 # bottom to top; a module belongs to the first entry that prefixes its dotted name
 LAYERS = [
-    ("hcsynth.version", "hcsynth.errors", "hcsynth.numerics", "hcsynth.yamlio", "hcsynth.files", "hcsynth.rng"),
+    ("hcsynth.version", "hcsynth.errors", "hcsynth.numerics", "hcsynth.yamlio", "hcsynth.files", "hcsynth.rng",
+     "hcsynth.distributions"),
     ("hcsynth.physics",),
     ("hcsynth.spec",),
     ("hcsynth.control",),

@@ -431,7 +431,8 @@ def _command(sub, func, progress: bool, name: str, spec: str | None = None, json
 def build_parser() -> argparse.ArgumentParser:
     from ..backends import TARGETS
     from ..lower.numeric import NUMERICS
-    from ..physics.laws import LAWS, MODEL_PARAMETERS
+    from ..init import offered
+    from ..physics.laws import MODEL_PARAMETERS
 
     p = _ArgumentParser(prog="hcsynth", description="Hunt-Crossley force-controller synthesis: YAML spec in, "
                                             "verified embeddable C out.",
@@ -495,7 +496,7 @@ def build_parser() -> argparse.ArgumentParser:
                         description="A commented spec designing on the law (the paper's parameters), that "
                                     "hcsynth design accepts as it is.",
                         epilog="example: hcsynth init --model kelvin_boltzmann -o kb.yaml")
-    it.add_argument("--model", required=True, choices=tuple(k for k, law in LAWS.items() if law.designable))
+    it.add_argument("--model", required=True, choices=offered())
     it.add_argument("--name", help="the spec's name (the C prefix; default my_<model>)")
     it.add_argument("-o", "--output", metavar="FILE", help="write here (default: print)")
     it.add_argument("--force", action="store_true", help="overwrite an existing file")

@@ -8,11 +8,11 @@ fits, :mod:`~hcsynth.identify.protocol` makes synthetic tests,
 """
 
 from .data import Relaxation, csv_text, load_csv, relaxation
-from .fit import MODELS, PHASES, Fit, fit, fit_all, identify, reconstruct, simulate_lag, simulate_strain_lag
+from .fit import PHASES, Fit, fit, fit_all, identify, models, reconstruct, simulate_lag, simulate_strain_lag
 from .protocol import relaxation_protocol, synthetic_test
 from .report import PAPER_R, measured_r, report, spec_for, text
 from .stats import candidates, kruskal_wallis, lowest_error, selected
 
-__all__ = ["MODELS", "PHASES", "Fit", "Relaxation", "candidates", "csv_text", "fit", "fit_all", "identify",
+__all__ = ["PHASES", "Fit", "Relaxation", "candidates", "csv_text", "fit", "fit_all", "identify", "models",
            "kruskal_wallis", "load_csv", "lowest_error", "reconstruct", "relaxation", "relaxation_protocol", "report",
            "selected", "PAPER_R", "measured_r", "simulate_lag", "simulate_strain_lag", "spec_for", "synthetic_test", "text"]

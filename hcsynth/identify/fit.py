@@ -33,7 +33,14 @@ from ..physics.laws import LAWS, MODEL_PARAMETERS, Contact
 from .data import Relaxation
 from .data import load_csv
 
-MODELS = tuple(MODEL_PARAMETERS)  # elastic, maxwell, kelvin_voigt, kelvin_boltzmann, hunt_crossley, qlv
+
+
+def models() -> tuple[str, ...]:
+    """Every registered law (``--model all``): elastic, maxwell, kelvin_voigt, kelvin_boltzmann,
+    hunt_crossley, qlv and any added with :func:`hcsynth.physics.laws.register_law`."""
+    return tuple(MODEL_PARAMETERS)
+
+
 PHASES = ("ramp", "hold", "unload")
 FILTER_S = 0.01  # moving-average window [s] (at least 3 samples)
 SHARE_BOUNDS = (1e-4, 1e4)  # a linear parameter's term: its share of the force (RMS over RMS)
@@ -41,8 +48,6 @@ EXPONENT_BOUNDS = (0.2, 6.0)
 LAG_BOUNDS = (0.5, 100.0)  # a time constant: from half a sample time to 100 test durations
 AT_BOUND = math.log(1.01)  # within 1 % of a bound is at it
 QUADRATURE = np.polynomial.legendre.leggauss(4)
-KIND = {"K": "linear", "b": "linear", "eta": "linear", "lambda": "linear", "gamma": "lag", "alpha": "lag",
-        "beta": "exponent"}
 
 
 def moving_average(v: np.ndarray, window: int) -> np.ndarray:
@@ -222,11 +227,13 @@ def _linear_start(model: str, x, xd, F, Ff, Fd, on, fixed=None) -> tuple[dict, f
 
 
 def _start(model: str, x, xd, F, Ff, Fd, on) -> dict:
-    """The least-squares start; laws with beta scan it (linear in the others at fixed beta)."""
-    if "beta" not in LAWS[model].parameters:
+    """The least-squares start; laws with an exponent scan it (linear in the others at a fixed
+    exponent; several exponents are scanned together)."""
+    exponents = LAWS[model].exponents
+    if not exponents:
         return _linear_start(model, x, xd, F, Ff, Fd, on)[0]
     xp = np.maximum(x, 0.0)
-    best = min((_linear_start(model, xp, xd, F, Ff, Fd, on, {"beta": float(b)})
+    best = min((_linear_start(model, xp, xd, F, Ff, Fd, on, {e: float(b) for e in exponents})
                 for b in np.linspace(0.5, 4.0, 36)), key=lambda r: r[1])
     return best[0]
 
@@ -238,6 +245,7 @@ class _Search:
     def __init__(self, model: str, t, x, F, on, F0, surface: tuple[float, float] | None):
         self.model, self.t, self.x, self.F, self.on, self.F0 = model, t, x, F, on, F0
         self.names = MODEL_PARAMETERS[model]
+        self.kinds = LAWS[model].kinds
         self.surface = surface  # (low, high) of the surface position in x's coordinates, or None: at 0
         self.rms = max(float(np.sqrt(np.mean(F[on] ** 2))), 1e-300)
         dt, span = float(np.median(np.diff(t))), float(t[-1] - t[0])
@@ -253,7 +261,7 @@ class _Search:
     def _shares(self, p: dict) -> dict:
         """RMS of each linear parameter's column at p's nonlinear parameters, over the force's
         (on the indentation from the detected surface)."""
-        fixed = {k: p[k] for k in self.names if KIND[k] == "exponent"}
+        fixed = {k: p[k] for k in self.names if self.kinds[k] == "exponent"}
         names, cols = _columns(self.model, *self._base, fixed)
         with np.errstate(all="ignore"):  # overflow: an infinite share, whose bound excludes the parameter
             return {k: min(max(float(np.sqrt(np.mean(c[self.on] ** 2))) / self.rms, 1e-300), 1e300)
@@ -263,23 +271,23 @@ class _Search:
         """Search variables: log beta and log lag as they are, a linear parameter as log of its
         share, then the surface (when free)."""
         shares = self._shares(p)
-        th = [math.log(max(p[k], 1e-300)) + (math.log(shares[k]) if KIND[k] == "linear" else 0.0)
+        th = [math.log(max(p[k], 1e-300)) + (math.log(shares[k]) if self.kinds[k] == "linear" else 0.0)
               for k in self.names]
         return np.array(th + ([c] if self.surface else []))
 
     def split(self, theta) -> tuple[dict, float]:
         """(law parameters, surface) of search variables."""
-        p = {k: math.exp(float(v)) for k, v in zip(self.names, theta) if KIND[k] != "linear"}
+        p = {k: math.exp(float(v)) for k, v in zip(self.names, theta) if self.kinds[k] != "linear"}
         shares = self._shares({**{k: 1.0 for k in self.names}, **p})
         for k, v in zip(self.names, theta):
-            if KIND[k] == "linear":
+            if self.kinds[k] == "linear":
                 p[k] = math.exp(float(v)) / shares[k]
         return {k: p[k] for k in self.names}, (float(theta[len(self.names)]) if self.surface else 0.0)
 
     def theta_bounds(self):
-        lo = [math.log(SHARE_BOUNDS[0]) if KIND[k] == "linear" else self.fixed_bounds[KIND[k]][0]
+        lo = [math.log(SHARE_BOUNDS[0]) if self.kinds[k] == "linear" else self.fixed_bounds[self.kinds[k]][0]
               for k in self.names]
-        hi = [math.log(SHARE_BOUNDS[1]) if KIND[k] == "linear" else self.fixed_bounds[KIND[k]][1]
+        hi = [math.log(SHARE_BOUNDS[1]) if self.kinds[k] == "linear" else self.fixed_bounds[self.kinds[k]][1]
               for k in self.names]
         if self.surface:
             lo, hi = lo + [self.surface[0]], hi + [self.surface[1]]
@@ -296,20 +304,22 @@ class _Search:
 
 def _lag_starts(model: str, p: dict, x, F, t) -> list[dict]:
     """Starts with a few time constants and stiffnesses from the data (a parameter pinned at
-    zero by the least squares cannot recover from log(0))."""
-    if not LAWS[model].lag:
+    zero by the least squares cannot recover from log(0)): the law's stiffness at the static
+    slope, its other linear parameters at tau times the instantaneous one (Maxwell has no
+    static stiffness: all of them), each exponent kept."""
+    law = LAWS[model]
+    if not law.lag:
         return []
-    beta = p.get("beta", 1.0)
+    beta = next((p[e] for e in law.exponents if e in p), 1.0)
     g = np.maximum(x, 0.0) ** beta
     k_static = float(np.dot(g, F) / max(np.dot(g, g), 1e-300))
     k_inst = max(float(np.max(F) / max(np.max(g), 1e-300)), k_static * 1.01)
     span = float(t[-1] - t[0])
     out = []
+    static = law.stiffness if law.designable else None
     for tau in (0.01 * span, 0.1 * span, 0.5 * span):
-        if model == "maxwell":
-            out.append({"b": tau * k_inst, "alpha": tau})
-        else:
-            out.append({**p, "K": k_static, "eta": tau * k_inst, "gamma": tau})
+        out.append({**p, **{k: k_static if k == static else tau * k_inst for k in law.parameters
+                            if law.kinds[k] == "linear"}, law.lag: tau})
     return out
 
 
@@ -448,10 +458,10 @@ def identify(path: str, model: str = "all", progress=None) -> tuple[Relaxation, 
 
 
 def fit_all(data: Relaxation, model: str = "all", progress=None) -> list[Fit]:
-    models = MODELS if model == "all" else (model,)
+    chosen = models() if model == "all" else (model,)
     fits = []
-    for k, m in enumerate(models, 1):
+    for k, m in enumerate(chosen, 1):
         if progress:
-            progress(f"[{k}/{len(models)}] fitting {m}")
+            progress(f"[{k}/{len(chosen)}] fitting {m}")
         fits.append(fit(data, m))
     return fits

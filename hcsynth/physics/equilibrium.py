@@ -13,7 +13,7 @@ import functools
 import casadi as ca
 import numpy as np
 
-from .laws import LAWS, MAXWELL_REASON, Contact
+from .laws import LAWS, Contact
 
 
 class EquilibriumError(ValueError):
@@ -27,8 +27,8 @@ def _solver(model: str, damping_exponent: str, batch: int):
     P = ca.SX.sym("p", len(law.parameters) + 1)
     p = {k: P[i] for i, k in enumerate(law.parameters)}
     force = P[len(law.parameters)]
-    # dimensionless: x = x0 xi with x0 = force / K, residual relative to the force
-    g = law.rhs(p, force / p["K"] * xi, 0.0, damping_exponent) / force - 1.0
+    # dimensionless: x = x0 xi with x0 = force / K (the law's stiffness), residual relative to the force
+    g = law.rhs(p, force / p[law.stiffness] * xi, 0.0, damping_exponent) / force - 1.0
     solver = ca.rootfinder("equilibrium", "newton", {"x": xi, "p": P, "g": g},
                            {"abstol": 1e-15, "abstolStep": 1e-16, "max_iter": 200, "error_on_fail": False,
                             "show_eval_warnings": False})
@@ -48,7 +48,7 @@ def equilibria(model: str, params: dict, force, damping_exponent: str = "beta", 
     """
     law = LAWS[model]
     if not law.designable:
-        raise EquilibriumError(MAXWELL_REASON)
+        raise EquilibriumError(law.refusal)
     cols = np.broadcast_arrays(*[np.asarray(params[k], dtype=float) for k in law.parameters],
                                np.asarray(force, dtype=float))
     shape = cols[0].shape
@@ -58,7 +58,7 @@ def equilibria(model: str, params: dict, force, damping_exponent: str = "beta", 
     xi = np.array(solver(np.ones((1, batch)), P)).ravel()
     res = np.array(residual(xi, P)).ravel()
     with np.errstate(all="ignore"):  # an overflow here is a tissue without equilibrium, reported below
-        x_s = xi * P[-1] / P[0]
+        x_s = xi * P[-1] / P[law.parameters.index(law.stiffness)]
     with np.errstate(all="ignore"):
         bad = ~((x_s > 0) & np.isfinite(x_s) & (np.abs(res) * P[-1] <= 1e-9 * np.maximum(1.0, P[-1])))
     if bad.any() and not strict:

@@ -21,29 +21,66 @@ import casadi as ca
 import numpy as np
 
 
+#: what a parameter is, for the identification's search and the spec's range checks
+KINDS = ("linear", "lag", "exponent")
+EXPONENT_RANGE = (0.1, 10.0)  # an exponent: beyond it x^beta under- or overflows at any indentation
+
+
 @dataclass(frozen=True)
 class Law:
-    """One contact law: its parameters, its right-hand side and its time constant.
+    """One contact law and every fact the tool derives its handling from.
 
-    ``rhs(p, x, xd, damping_exponent)`` is ``static + damping``; ``lag`` names the
-    parameter multiplying dF/dt (None for the algebraic laws). ``designable`` is False
-    for Maxwell, which has no static stiffness. ``strain`` is the elastic response
-    g(x) a lag law is linear in (``rhs = K g + eta dg/dt``): None when it is x itself
-    (Kelvin-Boltzmann), x^beta for the quasi-linear law.
+    ``rhs(p, x, xd, variant)`` is ``static + damping`` written with ``+``, ``*`` and ``**``
+    only; ``lag`` names the parameter multiplying dF/dt (None for the algebraic laws).
+    ``units`` and ``kinds`` give each parameter's unit and kind (KINDS: a ``linear``
+    coefficient, a ``lag`` time constant, an ``exponent`` checked against EXPONENT_RANGE);
+    ``start`` the illustrative parameters ``hcsynth init`` writes (None: not offered);
+    ``stiffness`` the parameter the equilibrium's search scales x by (x0 = F / stiffness);
+    ``variants`` the values of ``contact.damping_exponent`` the law accepts (the first is the
+    default; empty: the key is refused). ``designable`` is False for Maxwell, which has no
+    static stiffness. ``strain`` is the elastic response g(x) a lag law is linear in
+    (``rhs = K g + eta dg/dt``): None when it is x itself (Kelvin-Boltzmann), x^beta for the
+    quasi-linear law. ``third_pole`` is the lag pole ``init`` writes (None: on the plant zero,
+    :func:`zero_pole`); ``description`` one line for the docs and ``init``.
     """
 
     name: str
     parameters: tuple[str, ...]
     rhs: Callable
+    units: Mapping[str, str]
+    kinds: Mapping[str, str]
+    description: str
     lag: str | None = None
     designable: bool = True
     strain: Callable | None = None
     strain_slope: Callable | None = None  # dg/dx
+    start: Mapping[str, float] | None = None
+    stiffness: str = "K"
+    variants: tuple[str, ...] = ()
+    third_pole: float | None = None
+    refusal: str = ""  # why a law that is not designable cannot be designed on (printed as the error)
+
+    def __post_init__(self):
+        missing = [k for k in self.parameters if k not in self.units or self.kinds.get(k) not in KINDS]
+        if missing or (self.lag is not None and self.kinds.get(self.lag) != "lag"):
+            raise ValueError(f"law {self.name}: every parameter needs a unit and a kind of {KINDS} "
+                             f"(the lag parameter the kind 'lag'): {missing or [self.lag]}")
+        if self.designable and self.stiffness not in self.parameters:
+            raise ValueError(f"law {self.name}: stiffness {self.stiffness!r} is not one of its parameters")
+        if not self.designable and not self.refusal:
+            raise ValueError(f"law {self.name}: a law that is not designable says why (refusal)")
+        if self.start is not None and tuple(self.start) != self.parameters:
+            raise ValueError(f"law {self.name}: start must give every parameter in order {self.parameters}")
 
     @property
     def plant_order(self) -> int:
         """Order of the plant U -> F designed on this law (2, or 3 with a lag)."""
         return 3 if self.lag else 2
+
+    @property
+    def exponents(self) -> tuple[str, ...]:
+        """The parameters checked against EXPONENT_RANGE."""
+        return tuple(k for k in self.parameters if self.kinds[k] == "exponent")
 
 
 def _power(p, x):
@@ -60,30 +97,66 @@ def _hc_power(p, damping_exponent: str):
     return p["beta"] if damping_exponent == "beta" else p["beta"] - 1.0
 
 
-LAWS: Mapping[str, Law] = MappingProxyType({
-    "elastic": Law("elastic", ("K",), lambda p, x, xd, de="beta": p["K"] * x),
-    "maxwell": Law("maxwell", ("b", "alpha"), lambda p, x, xd, de="beta": p["b"] * xd, lag="alpha",
-                   designable=False),
-    "kelvin_voigt": Law("kelvin_voigt", ("K", "b"), lambda p, x, xd, de="beta": p["K"] * x + p["b"] * xd),
-    # eq. 5; eq. 40's F-double-dot is dF/dt
-    "kelvin_boltzmann": Law("kelvin_boltzmann", ("K", "eta", "gamma"),
-                            lambda p, x, xd, de="beta": p["K"] * x + p["eta"] * xd, lag="gamma"),
-    # x^beta damping (Table 1, eq. 39); eq. 6's x^(beta-1) only on request
-    "hunt_crossley": Law("hunt_crossley", ("K", "lambda", "beta"),
-                         lambda p, x, xd, de="beta": p["K"] * x ** p["beta"]
-                         + p["lambda"] * x ** _hc_power(p, de) * xd),
-    # Fung's quasi-linear viscoelasticity, one Prony term: gamma dF/dt + F = K x^beta + eta d(x^beta)/dt
-    "qlv": Law("qlv", ("K", "eta", "gamma", "beta"),
-               lambda p, x, xd, de="beta": p["K"] * _power(p, x) + p["eta"] * _power_slope(p, x) * xd,
-               lag="gamma", strain=_power, strain_slope=_power_slope),
-})
+_LINEAR = "linear"
+_REGISTRY: dict[str, Law] = {}
+_PARAMETERS: dict[str, tuple[str, ...]] = {}
+#: every registered law by name (a read-only view: :func:`register_law` adds to it)
+LAWS: Mapping[str, Law] = MappingProxyType(_REGISTRY)
+#: parameter names of each law (the same view)
+MODEL_PARAMETERS: Mapping[str, tuple[str, ...]] = MappingProxyType(_PARAMETERS)
 
-#: parameter names of each law
-MODEL_PARAMETERS: Mapping[str, tuple[str, ...]] = MappingProxyType({k: v.parameters for k, v in LAWS.items()})
+
+def register_law(law: Law) -> Law:
+    """Make ``law`` known to every stage (spec, design, simulation, robustness, identification,
+    init, schema, generated code): the one step adding a law takes (docs/extending.md).
+    Registering the same name twice is refused."""
+    if not isinstance(law, Law):
+        raise TypeError(f"register_law takes a Law, not {type(law).__name__}")
+    if not law.name.isidentifier() or law.name in _REGISTRY:
+        raise ValueError(f"law {law.name!r}: a new identifier (registered: {', '.join(_REGISTRY)})")
+    _REGISTRY[law.name] = law
+    _PARAMETERS[law.name] = law.parameters
+    return law
+
+
 MAXWELL_REASON = ("maxwell has no static stiffness (F -> 0 at constant x): a constant force set-point cannot be "
                   "held, so no controller can be designed on it; design on kelvin_voigt, kelvin_boltzmann, "
                   "hunt_crossley or elastic (maxwell stays available as a law to identify)")
-DAMPING_EXPONENTS = ("beta", "beta_minus_1")
+
+register_law(Law("elastic", ("K",), lambda p, x, xd, de="beta": p["K"] * x, units={"K": "N/m"},
+                 kinds={"K": _LINEAR}, description="a spring: F = K x", start={"K": 628.92}))
+register_law(Law("maxwell", ("b", "alpha"), lambda p, x, xd, de="beta": p["b"] * xd, lag="alpha",
+                 units={"b": "N s/m", "alpha": "s"}, kinds={"b": _LINEAR, "alpha": "lag"}, designable=False, refusal=MAXWELL_REASON,
+                 description="a spring and damper in series: alpha dF/dt + F = b dx/dt (identification only)",
+                 stiffness="b"))
+register_law(Law("kelvin_voigt", ("K", "b"), lambda p, x, xd, de="beta": p["K"] * x + p["b"] * xd,
+                 units={"K": "N/m", "b": "N s/m"}, kinds={"K": _LINEAR, "b": _LINEAR},
+                 description="a spring and damper in parallel: F = K x + b dx/dt", start={"K": 629.11, "b": 112.72}))
+# eq. 5; eq. 40's F-double-dot is dF/dt
+register_law(Law("kelvin_boltzmann", ("K", "eta", "gamma"),
+                 lambda p, x, xd, de="beta": p["K"] * x + p["eta"] * xd, lag="gamma",
+                 units={"K": "N/m", "eta": "N s/m", "gamma": "s"}, kinds={"K": _LINEAR, "eta": _LINEAR, "gamma": "lag"},
+                 description="the standard linear solid: gamma dF/dt + F = K x + eta dx/dt",
+                 start={"K": 636.05, "eta": 156.92, "gamma": 0.052}, third_pole=-25.0))
+# x^beta damping (Table 1, eq. 39); eq. 6's x^(beta-1) only on request
+register_law(Law("hunt_crossley", ("K", "lambda", "beta"),
+                 lambda p, x, xd, de="beta": p["K"] * x ** p["beta"] + p["lambda"] * x ** _hc_power(p, de) * xd,
+                 units={"K": "N/m^beta", "lambda": "N s/m^(beta+1)", "beta": "-"},
+                 kinds={"K": _LINEAR, "lambda": _LINEAR, "beta": "exponent"},
+                 description="Hunt-Crossley: F = K x^beta + lambda x^beta dx/dt",
+                 start={"K": 2000.0, "lambda": 40000.0, "beta": 1.23}, variants=("beta", "beta_minus_1")))
+# Fung's quasi-linear viscoelasticity, one Prony term: gamma dF/dt + F = K x^beta + eta d(x^beta)/dt
+register_law(Law("qlv", ("K", "eta", "gamma", "beta"),
+                 lambda p, x, xd, de="beta": p["K"] * _power(p, x) + p["eta"] * _power_slope(p, x) * xd,
+                 units={"K": "N/m^beta", "eta": "N s/m^beta", "gamma": "s", "beta": "-"},
+                 kinds={"K": _LINEAR, "eta": _LINEAR, "gamma": "lag", "beta": "exponent"},
+                 description="Fung's quasi-linear viscoelasticity, one Prony term: "
+                             "gamma dF/dt + F = K x^beta + eta d(x^beta)/dt",
+                 lag="gamma", strain=_power, strain_slope=_power_slope,
+                 # the paper's stiffness, relaxing to a third of its instantaneous response in 0.5 s (illustrative)
+                 start={"K": 2000.0, "eta": 3000.0, "gamma": 0.5, "beta": 1.23}))
+
+DAMPING_EXPONENTS = LAWS["hunt_crossley"].variants
 
 
 @dataclass(frozen=True)
@@ -112,7 +185,7 @@ class Contact:
 
     def as_dict(self) -> dict:
         d = {"model": self.model, **self.params}
-        if self.model == "hunt_crossley" and self.damping_exponent != "beta":
+        if self.law.variants and self.damping_exponent != self.law.variants[0]:
             d["damping_exponent"] = self.damping_exponent
         return d
 

@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..analysis.true_loop import Samples
-from ..rng import STREAMS, ndtri, uniforms
+from ..distributions import FAMILIES
+from ..rng import STREAMS, uniforms
 from ..physics.laws import MODEL_PARAMETERS
 
 
@@ -15,16 +16,10 @@ def draw(dist, u: np.ndarray) -> np.ndarray:
     """Values of a :class:`hcsynth.spec.Dist` from uniforms ``u``."""
     if dist.kind == "fixed":
         return np.full(u.shape, dist.a)
-    if dist.kind == "uniform":
-        return dist.a + (dist.b - dist.a) * u
     if dist.kind == "choice":
         vals = np.asarray(dist.values, dtype=float)
         return vals[np.minimum((u * len(vals)).astype(np.int64), len(vals) - 1)]
-    z = ndtri(u)
-    if dist.kind == "normal":
-        return dist.a + dist.b * z
-    mu, sigma = dist.lognormal_params()  # lognormal with the quantity's own mean a and standard deviation b
-    return np.exp(mu + sigma * z)
+    return np.asarray(FAMILIES[dist.kind].quantile(dist.a, dist.b, u), dtype=float)
 
 
 def draw_samples(unc, index, damping_exponent: str = "beta") -> Samples:
