@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 
 from hcsynth import backends, design, load_spec, lower, simulate
-from hcsynth.backends.build import STRICT_C
+from hcsynth.backends.toolchain import STRICT_C
 from hcsynth.lower.numeric import numeric
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -26,7 +26,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
 from hcsynth import backends, design, load_spec, lower, simulate  # noqa: E402
-from hcsynth.backends.build import STRICT_C  # noqa: E402
+from hcsynth.backends.toolchain import STRICT_C  # noqa: E402
 from hcsynth.backends.python import PythonController  # noqa: E402
 from hcsynth.physics.axis import strain_input, transition  # noqa: E402
 from hcsynth.physics.laws import strain_function, tissue_force_function  # noqa: E402

@@ -15,7 +15,8 @@ import pytest
 import update_goldens
 import hcsynth
 from hcsynth import backends, design, load_spec, lower
-from hcsynth.backends.build import STRICT_C, STRICT_CXX, CompiledController, build_shared, eigen_include
+from hcsynth.backends.build import CompiledController, build_shared
+from hcsynth.backends.toolchain import STRICT_C, STRICT_CXX, eigen_include
 from hcsynth.lower.model import FAULT
 from hcsynth.verify import drive, fault_inputs, verify
 

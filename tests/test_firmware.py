@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from hcsynth import backends, design, load_spec, lower
-from hcsynth.backends.build import STRICT_C
+from hcsynth.backends.toolchain import STRICT_C
 
 from conftest import EXAMPLES, ROOT, example_paths, render
 

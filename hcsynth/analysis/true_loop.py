@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.margins import Loops, margins_batch
+from ..control.margins import FIGURES, Loops, margins_batch
 from ..control.plant import discrete_plants
 from ..physics.laws import MODEL_PARAMETERS
 from ..physics.linearize import linearize_batch
@@ -45,18 +45,28 @@ class Samples:
             yield model, de, np.nonzero((models == model) & (des == de))[0]
 
 
-MARGIN_KEYS = ("gain_margin_db", "gain_margin_low_db", "phase_margin_deg", "delay_margin_samples")
+#: the margins a drawn loop is analysed for, read off its Margins (None: undefined)
+MARGIN_OF = {"gain_margin_db": lambda m: m.gain_margin_db, "gain_margin_low_db": lambda m: m.gain_margin_low_db,
+             "phase_margin_deg": lambda m: m.phase_margin_deg, "delay_margin_samples": lambda m: m.delay_margin_samples,
+             "disk_alpha": lambda m: None if m.disk is None else m.disk.alpha}
+MARGIN_KEYS = tuple(MARGIN_OF)
+
+
+def margin_keys() -> tuple[str, ...]:
+    """The per-sample margins: the built-in ones (MARGIN_KEYS) and every registered figure."""
+    return MARGIN_KEYS + tuple(FIGURES)
 POINTS = 2000  # frequency grid of the per-sample margins (crossovers refined by bisection)
 
 
 def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
     """Per sample: ``linear_stable`` (every closed-loop pole inside |z| < 1), the
     ``spectral_radius``, the equilibrium indentation ``x_s_m`` at its set-point and the margins
-    of :data:`MARGIN_KEYS` (NaN where undefined: an unstable loop, no lower gain limit, no crossover)."""
+    of :func:`margin_keys` (NaN where undefined: an unstable loop, no lower gain limit, no crossover)."""
+    keys = margin_keys()
     rows = np.arange(len(samples)) if rows is None else rows
     out = {"linear_stable": np.zeros(len(rows), dtype=bool), "spectral_radius": np.full(len(rows), np.nan),
            "x_s_m": np.full(len(rows), np.nan),
-           **{k: np.full(len(rows), np.nan) for k in MARGIN_KEYS}}
+           **{k: np.full(len(rows), np.nan) for k in keys}}
     ref = d.loop()
     for model, de, sel in samples.groups(rows):
         idx = rows[sel]
@@ -78,11 +88,12 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
             i = sel[j]
             out["linear_stable"][i] = m.stable
             out["spectral_radius"][i] = m.spectral_radius
-            out["gain_margin_db"][i] = m.gain_margin_db
-            out["gain_margin_low_db"][i] = np.nan if m.gain_margin_low_db is None else m.gain_margin_low_db
-            out["phase_margin_deg"][i] = m.phase_margin_deg
-            out["delay_margin_samples"][i] = m.delay_margin_samples
-    for k in MARGIN_KEYS:  # an infinite margin (no crossover) is reported as undefined
+            for k, get in MARGIN_OF.items():
+                v = get(m)
+                out[k][i] = np.nan if v is None else v
+            for k, v in m.extra.items():
+                out[k][i] = v
+    for k in keys:  # an infinite margin (no crossover) is reported as undefined
         out[k][~np.isfinite(out[k])] = np.nan
     return out
 

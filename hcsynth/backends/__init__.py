@@ -1,15 +1,20 @@
 """Backends: each prints (or evaluates) the one controller model.
 
-A printed backend is a folder with a small target class (its files and template
-context) and its templates under ``templates/<name>/``; registering it in
-:data:`TARGETS` is all that adding one takes. The Python backend
-(:mod:`hcsynth.backends.python`) evaluates the same model.
+A printed backend is a folder with one target object: its ``name``, the ``files`` it
+writes (output name, template), the template ``context`` (its storage names and the step
+printed by :func:`hcsynth.backends.cfamily.step_context`), and ``build_shared`` (its build
+command for the host, which ``verify`` runs); its templates sit under ``templates/<name>/``,
+or in the folder the target names as ``template_folder`` (searched first, the shared
+``templates/`` after it: ``common/step.j2`` and ``banner.j2``). :func:`register` (one line)
+makes it a ``--target`` of ``generate``, ``verify`` and ``check`` (docs/extending.md). The
+Python backend (:mod:`hcsynth.backends.python`) evaluates the same model.
 """
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from types import MappingProxyType
 
 from .c import CTarget
 from .eigen import EigenTarget
@@ -17,7 +22,24 @@ from .cfamily import edited, read_banner, render as _render
 from ..errors import SpecError
 from ..files import write_folder
 
-TARGETS = {t.name: t for t in (CTarget(), EigenTarget())}
+_TARGETS: dict = {}
+#: every registered printed target by name (a read-only view; :func:`register` adds to it)
+TARGETS = MappingProxyType(_TARGETS)
+
+
+def register(target):
+    """Make ``target`` a printed backend of every command (see the module docstring)."""
+    for attr in ("name", "files", "context", "build_shared"):
+        if not hasattr(target, attr):
+            raise TypeError(f"a target has {attr} (docs/extending.md); {type(target).__name__} has not")
+    if not str(target.name).isidentifier() or target.name in _TARGETS or target.name == "all":
+        raise ValueError(f"target {target.name!r}: a new identifier (registered: {', '.join(_TARGETS)})")
+    _TARGETS[target.name] = target
+    return target
+
+
+register(CTarget())
+register(EigenTarget())
 MAX_GENERATED_BYTES = 16 * 2**20  # larger files in an output folder are not hcsynth's
 KEPT = (".gitkeep", ".gitignore", ".gitattributes")  # with README*: may sit beside generated files
 
@@ -136,4 +158,4 @@ def _refuse_unsafe(out, files: dict[str, str], force: bool) -> None:
             raise SpecError(str(out), "-o", what, "a folder holding only unedited hcsynth output (or --force)")
 
 
-__all__ = ["TARGETS", "Entry", "by_spec", "edited", "read_generated", "render", "survey", "write"]
+__all__ = ["TARGETS", "Entry", "register", "by_spec", "edited", "read_generated", "render", "survey", "write"]

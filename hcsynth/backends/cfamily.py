@@ -37,15 +37,17 @@ def template_dir() -> Path:
     return Path(str(resources.files("hcsynth"))) / "templates"
 
 
-@functools.lru_cache(maxsize=4)
-def _environment(folder: str) -> jinja2.Environment:
-    return jinja2.Environment(loader=jinja2.FileSystemLoader(folder), undefined=jinja2.StrictUndefined,
+@functools.lru_cache(maxsize=8)
+def _environment(folders: tuple[str, ...]) -> jinja2.Environment:
+    return jinja2.Environment(loader=jinja2.FileSystemLoader(list(folders)), undefined=jinja2.StrictUndefined,
                               trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True, autoescape=False)
 
 
-def environment() -> jinja2.Environment:
-    """The one template environment (per template folder)."""
-    return _environment(str(template_dir()))
+def environment(own: str | os.PathLike | None = None) -> jinja2.Environment:
+    """The one template environment (per template folder); ``own``: a target's own template
+    folder, searched before the shared one."""
+    shared = str(template_dir())
+    return _environment((str(own), shared) if own else (shared,))
 
 
 def c_expr(terms, var, lit) -> str:
@@ -154,7 +156,7 @@ def step_context(model, state, cov, gain, u: str, ref=None) -> dict:
 
 def render(target, model, spec_file: str) -> dict[str, str]:
     """Render ``target``'s files for ``model``: {file name: text}. Pure: nothing is written."""
-    env = environment()
+    env = environment(getattr(target, "template_folder", None))
     ctx = target.context(model)
     out = {}
     for fname, tmpl in target.files(model.name):

@@ -468,7 +468,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "unless --force.",
                        epilog=f"example: hcsynth generate {EXAMPLE} -o build/hc_p5", spec="YAML spec file")
     g.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write into")
-    g.add_argument("--target", choices=tuple(TARGETS), default="c", help="c (C99, default) or eigen (C++17)")
+    g.add_argument("--target", choices=tuple(TARGETS), default="c", help=" or ".join(f"{n} ({getattr(t, 'description', n)}{', default' if n == 'c' else ''})"
+                                                                  for n, t in TARGETS.items()))
     g.add_argument("--precision", choices=tuple(NUMERICS), help="override codegen.precision")
     g.add_argument("--force", action="store_true", help="overwrite foreign or hand-edited files")
     g.add_argument("--json", action="store_true", help="print what was written as JSON")
@@ -544,9 +545,9 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--csv", metavar="FILE", help="write one row per sample (parameters, metrics, flags)")
     rb.add_argument("--plot", metavar="FILE.png|pdf|svg", help="histograms and each metric against each uncertain parameter")
     rb.add_argument("--emit-worst", metavar="FILE.yaml", help="write the worst sample as a plain spec")
-    from ..robust.summary import WORST_BY
+    from ..robust.summary import worst_by_keys
 
-    rb.add_argument("--worst-by", choices=WORST_BY, default="failure",
+    rb.add_argument("--worst-by", choices=worst_by_keys(), default="failure",
                     help="how the worst sample is chosen: failure (default: linearly unstable by spectral radius, "
                          "then diverged, then the smallest PM, then the largest MFE), or the largest spectral "
                          "radius / MFE / overshoot / peak, or the smallest margin")

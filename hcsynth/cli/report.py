@@ -94,7 +94,8 @@ def margins_json(mg) -> dict:
                 "gain": [finite_or_none(mg.disk.gain[0]), finite_or_none(mg.disk.gain[1])],
                 "phase_deg": finite_or_none(mg.disk.phase_deg), "rad_s": finite_or_none(mg.disk.rad_s)},
             "gain_crossovers_rad_s": [finite_or_none(x) for x in mg.gain_crossovers_rad_s],
-            "phase_crossovers_rad_s": [finite_or_none(x) for x in mg.phase_crossovers_rad_s]}
+            "phase_crossovers_rad_s": [finite_or_none(x) for x in mg.phase_crossovers_rad_s],
+            **{k: finite_or_none(v) for k, v in mg.extra.items()}}
 
 
 def _intervals(mg) -> str:
@@ -132,7 +133,19 @@ def margins_text(mg) -> list[str]:
         top = "inf" if not math.isfinite(k.gain[1]) else f"{k.gain[1]:.4g}"
         lines.append(f"                  disk margin alpha = {k.alpha:.4g} (skew {k.sigma:g}): gain x [{k.gain[0]:.4g}, "
                      f"{top}] with phase +-{k.phase_deg:.2f} deg at once (at {k.rad_s:.4g} rad/s)")
+    lines.extend(_figure_lines(mg))
     return lines
+
+
+def _figure_lines(mg) -> list[str]:
+    """The registered margin figures (control.margins.FIGURES), one line each."""
+    from ..control.margins import FIGURES
+
+    def value(v: float, unit: str) -> str:
+        return "undefined" if math.isnan(v) else "inf" if math.isinf(v) else f"{v:.4g}" + ("" if unit == "-" else f" {unit}")
+
+    return [f"                  {FIGURES[k].label} {value(v, FIGURES[k].unit)}" for k, v in mg.extra.items()
+            if k in FIGURES]
 
 
 def margins_brief(mg) -> str:

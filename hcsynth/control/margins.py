@@ -41,7 +41,9 @@ cancel digits at low frequency, where a type-2 loop's phase sits on -180 degrees
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Callable, Mapping
 
 import numpy as np
 
@@ -97,6 +99,59 @@ class Margins:
     gain_crossovers_rad_s: tuple[float, ...]
     phase_crossovers_rad_s: tuple[float, ...]
     disk: DiskMargin | None = None  # the disk margin (sigma = 0 unless asked); None for an unstable loop
+    extra: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))  # registered figures (FIGURES)
+
+
+@dataclass(frozen=True)
+class Response:
+    """What a margin figure is computed from: the loops, the frequency grid ``w`` [rad/s] up to
+    Nyquist, the loops' response ``L`` (N, W) on it, and which loops are ``stable`` (eigenvalues)."""
+
+    loops: "Loops"
+    w: np.ndarray
+    L: np.ndarray
+    stable: np.ndarray
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A margin added to every report through :func:`register_margin` (docs/extending.md).
+
+    ``name`` is its key in ``margins`` (JSON) and robustness's per-sample columns; it ends with
+    its unit (``_db``, ``_deg``, ``_samples``, ``_s``, ``_rad_s``) or ``unit`` is "-".
+    ``compute(response)`` returns one float per loop (NaN where undefined; it is only read for
+    stable loops). Like every figure the tool prints, it must be judged by the eigenvalues of
+    the sampled closed loop (``response.loops.spectral_radius``), the frequency response only
+    proposing where to look. ``label`` is the design text's words, ``smaller_is_worse`` its
+    direction for the worst-sample ranking, ``description`` its line in docs/method.md."""
+
+    name: str
+    unit: str
+    label: str
+    description: str
+    compute: Callable[[Response], np.ndarray]
+    smaller_is_worse: bool = True
+
+
+_FIGURES: dict[str, Figure] = {}
+#: every registered margin figure (read-only view; :func:`register_margin` adds to it)
+FIGURES: Mapping[str, Figure] = MappingProxyType(_FIGURES)
+_UNITS = ("_db", "_deg", "_samples", "_s", "_rad_s")
+BUILT_IN = frozenset(Margins.__dataclass_fields__) | {"gain_interval", "stable_gain_intervals",
+                                                      "delay_margin_int_samples", "delay_margin_int_is_lower_bound"}
+
+
+def register_margin(fig: Figure) -> Figure:
+    """Compute ``fig`` for every loop the tool reports (design, true and mismatched loops,
+    robustness samples) and print it with the others: the one step adding a margin takes."""
+    if not isinstance(fig, Figure):
+        raise TypeError(f"register_margin takes a Figure, not {type(fig).__name__}")
+    if not fig.name.isidentifier() or fig.name in _FIGURES or fig.name in BUILT_IN:
+        raise ValueError(f"margin {fig.name!r}: a new identifier (built in or registered already)")
+    if fig.unit != "-" and not fig.name.endswith(_UNITS):
+        raise ValueError(f"margin {fig.name!r}: its name ends with its unit ({', '.join(_UNITS)}) or unit is '-'")
+    _FIGURES[fig.name] = fig
+    return fig
 
 
 def rank(m: Margins, key: str) -> float:
@@ -420,6 +475,7 @@ def _margins_batch(loops: Loops, points: int, sigma: float) -> list[Margins]:
     ints = _delay_margins_int(loops, stable, continuous)
     mods = _modulus(loops, Lw, w, stable)
     disks = _modulus(loops, Lw, w, stable, c=(sigma - 1.0) / 2.0)
+    extra = _figures(Response(loops, w, Lw, stable))
     out = []
     for i in range(N):
         gsel = gi == i
@@ -457,8 +513,20 @@ def _margins_batch(loops: Loops, points: int, sigma: float) -> list[Margins]:
                            delay_margin_int=d_int, delay_margin_int_bounded=bounded,
                            modulus_margin=mods[i][0], modulus_margin_rad_s=mods[i][1],
                            disk=DiskMargin.of(disks[i][0], sigma, disks[i][1]),
+                           extra=MappingProxyType({k: float(v[i]) for k, v in extra.items()}),
                            gain_crossovers_rad_s=tuple(float(x) for x in np.sort(gc)),
                            phase_crossovers_rad_s=tuple(float(x) for x in pc)))
+    return out
+
+
+def _figures(resp: Response) -> dict[str, np.ndarray]:
+    """Every registered figure of every loop (NaN for an unstable loop)."""
+    out = {}
+    for name, fig in _FIGURES.items():
+        v = np.asarray(fig.compute(resp), dtype=float).reshape(-1)
+        if v.shape != (len(resp.loops),):
+            raise ValueError(f"margin {name}: compute returned {v.shape[0]} values for {len(resp.loops)} loops")
+        out[name] = np.where(resp.stable, v, np.nan)
     return out
 
 

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from ..analysis.true_loop import MARGIN_KEYS
+from ..analysis.true_loop import margin_keys
 from ..analysis.true_loop import linear_analysis
 from ..control.design import design
 from ..physics.equilibrium import equilibria
@@ -65,7 +65,7 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
             flags[k][sel] = res.flags[k]
         faults[sel] = res.faults
     lin = {"linear_stable": np.ones(n, dtype=bool), "spectral_radius": np.full(n, np.nan),
-           "x_s_m": np.full(n, np.nan), **{k: np.full(n, np.nan) for k in MARGIN_KEYS}}
+           "x_s_m": np.full(n, np.nan), **{k: np.full(n, np.nan) for k in margin_keys()}}
     if linear and len(ok):
         part = linear_analysis(d, samples, rows=ok)
         for k, v in part.items():
@@ -79,7 +79,7 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
               "robot_gain": samples.gain,
               "velocity_damping": samples.velocity_damping, "delay_samples": samples.delay_samples,
               "noise_std": samples.noise_std, "sensor_bias": samples.bias, "final_n": samples.final,
-              **out, **{k: lin[k] for k in MARGIN_KEYS}, "linear_stable": lin["linear_stable"],
+              **out, **{k: lin[k] for k in margin_keys()}, "linear_stable": lin["linear_stable"],
               "spectral_radius": lin["spectral_radius"],
               "x_s_m": lin["x_s_m"], "indentation_max_m": samples.indentation_max,
               "extrapolated": lin["x_s_m"] > samples.indentation_max,

@@ -19,7 +19,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..backends.build import CompileError, ToolchainError, c_compiler, run
+from ..backends.toolchain import CompileError, ToolchainError, c_compiler, run
 from ..backends.c import common_context
 from ..backends.cfamily import environment, step_context
 from ..lower.model import FAULT, lower

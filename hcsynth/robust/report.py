@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import SpecError
 from ..rng import noise_seeds
-from .summary import PROBABILITIES, SUMMARY_METRICS
+from .summary import PROBABILITIES, summary_metrics
 
 WORST_TEXT = {"failure": "failure", "spectral_radius": "largest spectral radius", "mfe_n": "largest MFE",
               "overshoot_n": "largest overshoot", "peak_n": "largest peak"}
@@ -35,11 +35,11 @@ class Requirement:
         if self.name in PROBABILITIES + COUNTS:
             return
         metric, _, stat = self.name.partition(".")
-        if metric not in SUMMARY_METRICS or stat not in STATS:
+        if metric not in summary_metrics() or stat not in STATS:
             raise SpecError("<arguments>", "--require", repr(text),
                             f"a probability ({', '.join(PROBABILITIES)}), a count ({', '.join(COUNTS)}) or "
                             f"METRIC.STAT with METRIC one of "
-                            f"{', '.join(SUMMARY_METRICS)} and STAT one of {', '.join(STATS)}")
+                            f"{', '.join(summary_metrics())} and STAT one of {', '.join(STATS)}")
 
     def measured(self, summary: dict):
         if self.name in PROBABILITIES + COUNTS:
@@ -80,7 +80,7 @@ def text(summary: dict, requirements=()) -> str:
         lines.append(f"  n_extrapolated   {s['n_extrapolated']} of {s['samples']} samples press their tissue deeper "
                      f"than it was measured (its indentation_max_m): the law is extrapolated there")
     lines.append(f"  {'metric (stable samples)':<26} {'p5':>10} {'p50':>10} {'p95':>10} {'min':>10} {'max':>10}")
-    for k in SUMMARY_METRICS:
+    for k in summary_metrics():
         st = s["metrics"][k]
         row = " ".join(f"{_fmt(st[x]):>10}" for x in STATS)
         lines.append(f"  {k:<26} {row}")

@@ -16,7 +16,7 @@ from .cluster import run_on_cluster
 from .engine import c_engine_available
 from .report import worst_spec
 from ..numerics import finite_or_none
-from .summary import WORST_BY, _concat, summarize
+from .summary import _concat, summarize, worst_by_keys
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,7 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
         ``c`` runs the closed loops on the generated controller compiled for the host;
         ``numpy`` on the Python batch; ``auto`` picks ``c`` when a C compiler exists.
     worst_by : str
-        How the worst sample is chosen (:func:`worst_index`; one of :data:`WORST_BY`).
+        How the worst sample is chosen (:func:`worst_index`; one of :func:`hcsynth.robust.summary.worst_by_keys`).
 
     Returns
     -------
@@ -60,8 +60,8 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     >>> sorted(res.summary)[:3], res.summary["samples"]
     (['engine', 'metrics', 'overshoot_threshold_n'], 4)
     """
-    if worst_by not in WORST_BY:
-        raise SpecError("<arguments>", "worst_by", repr(worst_by), "one of " + ", ".join(WORST_BY))
+    if worst_by not in worst_by_keys():
+        raise SpecError("<arguments>", "worst_by", repr(worst_by), "one of " + ", ".join(worst_by_keys()))
     if engine not in ENGINES:
         raise SpecError("<arguments>", "engine", repr(engine), "one of " + ", ".join(ENGINES))
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:

@@ -5,14 +5,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.true_loop import MARGIN_KEYS
+from ..analysis.true_loop import margin_keys
+from ..control.margins import FIGURES
 from ..errors import SpecError
 from ..numerics import finite_or_none
 from ..physics.laws import MODEL_PARAMETERS
 from .chunk import METRIC_KEYS
 
 SUMMARY_METRICS = ("rise_time_s", "overshoot_n", "mfe_n", "std_n", "gain_margin_db", "gain_margin_low_db",
-                   "phase_margin_deg", "delay_margin_samples")
+                   "phase_margin_deg", "delay_margin_samples", "disk_alpha")
+
+
+def summary_metrics() -> tuple[str, ...]:
+    """The metrics the summary gives percentiles of: SUMMARY_METRICS and every registered margin."""
+    return SUMMARY_METRICS + tuple(FIGURES)
 FLAGS = ("unstable", "contact_loss", "force_limit", "saturated", "overshoot")
 PROBABILITIES = tuple(f"p_{f}" for f in FLAGS)  # the summary's probability of each flag
 
@@ -30,14 +36,23 @@ def _stats(values: np.ndarray) -> dict:
 
 
 WORST_BY = ("failure", "spectral_radius", "mfe_n", "overshoot_n", "peak_n", "phase_margin_deg", "gain_margin_db",
-            "gain_margin_low_db", "delay_margin_samples")
+            "gain_margin_low_db", "delay_margin_samples", "disk_alpha")
 WORST_LARGEST = ("spectral_radius", "mfe_n", "overshoot_n", "peak_n")  # the others: the smallest is the worst
+
+
+def worst_by_keys() -> tuple[str, ...]:
+    """What ``--worst-by`` accepts: WORST_BY and every registered margin."""
+    return WORST_BY + tuple(FIGURES)
+
+
+def _largest_is_worst(by: str) -> bool:
+    return by in WORST_LARGEST or (by in FIGURES and not FIGURES[by].smaller_is_worse)
 
 
 def worst_index(per: dict, by: str = "failure") -> int:
     """The worst sample. ``failure`` (default): failures first — linearly unstable samples by
     spectral radius (largest first), then samples whose simulation diverged, then the
-    smallest phase margin, then the largest MFE; any other key of :data:`WORST_BY`: the
+    smallest phase margin, then the largest MFE; any other key of :func:`worst_by_keys`: the
     largest (spectral radius, MFE, overshoot, peak) or smallest (margins) value, a
     non-finite value last. Ties: the lowest index."""
     n = len(per["index"])
@@ -56,7 +71,7 @@ def worst_index(per: dict, by: str = "failure") -> int:
                 ~per["diverged"],
                 ~lin_unstable,
                 invalid)
-    elif by in WORST_LARGEST:
+    elif _largest_is_worst(by):
         keys = (np.arange(n), -fin(per[by], -np.inf), invalid)
     else:
         keys = (np.arange(n), fin(per[by], np.inf), invalid)
@@ -90,7 +105,7 @@ def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_
         raise SpecError(spec.source, "uncertainty", f"{n} samples, none with an equilibrium at both references "
                         "(every drawn tissue is out of its law's range)", "distributions within the laws' ranges")
     stable = ~per["unstable"] & valid
-    metrics = {k: _stats(np.where(stable, per[k], np.nan)) for k in SUMMARY_METRICS}
+    metrics = {k: _stats(np.where(stable, per[k], np.nan)) for k in summary_metrics()}
     w = worst_index(per, worst_by)
     worst_params = {"tissue": {"model": str(per["tissue_model"][w]),
                                **{k: float(per[f"tissue.{k}"][w])
@@ -100,7 +115,7 @@ def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_
                     "robot_gain": float(per["robot_gain"][w]), "velocity_damping": float(per["velocity_damping"][w]),
                     "delay_samples": int(per["delay_samples"][w]), "noise_std": float(per["noise_std"][w]),
                     "sensor_bias": float(per["sensor_bias"][w]), "final_n": float(per["final_n"][w])}
-    worst_metrics = {k: finite_or_none(per[k][w]) for k in METRIC_KEYS + MARGIN_KEYS + ("spectral_radius",)}
+    worst_metrics = {k: finite_or_none(per[k][w]) for k in METRIC_KEYS + margin_keys() + ("spectral_radius",)}
     worst_metrics.update({k: bool(per[k][w]) for k in FLAGS + ("linear_stable", "diverged")})
     return {
         "spec": spec.name,

@@ -3,15 +3,24 @@
 from __future__ import annotations
 
 from ..cfamily import step_context
+from ..toolchain import STRICT_C, c_compiler, run
 
 
 class CTarget:
     name = "c"
+    description = "C99"
 
     def files(self, name: str) -> list[tuple[str, str]]:
         """(output file, template) pairs."""
         return [(f"{name}.h", "c/controller.h.j2"), (f"{name}.c", "c/controller.c.j2"),
                 ("CMakeLists.txt", "c/CMakeLists.txt.j2")]
+
+    def build_shared(self, model, workdir: str, lib: str, compiler: str | None, flags: tuple[str, ...]) -> None:
+        """Compile the rendered files in ``workdir`` into the shared library ``lib`` (strict C99)."""
+        cc = [compiler] if compiler else c_compiler()
+        name = model.name
+        run([*cc, *STRICT_C, *flags, "-fPIC", "-c", f"{name}.c", "-o", f"{name}.o"], cwd=workdir)
+        run([*cc, "-shared", f"{name}.o", "-o", lib], cwd=workdir)
 
     def context(self, model) -> dict:
         prefix = model.name

@@ -4,15 +4,27 @@ the Python reference to the last bit."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from ..c import common_context
-from ..cfamily import step_context
+from ..cfamily import environment, step_context
+from ..toolchain import STRICT_CXX, cxx_compiler, eigen_include, run
 
 
 class EigenTarget:
     name = "eigen"
+    description = "C++17"
 
     def files(self, name: str) -> list[tuple[str, str]]:
         return [(f"{name}.hpp", "eigen/controller.hpp.j2"), ("CMakeLists.txt", "eigen/CMakeLists.txt.j2")]
+
+    def build_shared(self, model, workdir: str, lib: str, compiler: str | None, flags: tuple[str, ...]) -> None:
+        """The header behind a C shim (templates/eigen/shim.cpp.j2) as the shared library ``lib``."""
+        name = model.name
+        Path(workdir, f"{name}_shim.cpp").write_text(environment().get_template("eigen/shim.cpp.j2").render(prefix=name))
+        cxx = [compiler] if compiler else cxx_compiler()
+        run([*cxx, *STRICT_CXX, *flags, "-fPIC", "-shared", "-fvisibility=hidden", "-fvisibility-inlines-hidden",
+             "-isystem", eigen_include(), f"{name}_shim.cpp", "-o", lib], cwd=workdir)
 
     def context(self, model) -> dict:
         lv = {"real": "Real", "finite": "finite", "faults": "faults_", "u": "u_", "xa": "xa_({})", "K": "K_({})",
