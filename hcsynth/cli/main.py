@@ -6,6 +6,7 @@ import argparse
 import io
 import json
 import os
+import re
 import sys
 
 from ..version import __version__
@@ -590,7 +591,36 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+_MODULE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+
+
+def load_extensions() -> tuple[str, ...]:
+    """Import the modules named in $HCSYNTH_EXTENSIONS (comma-separated module names, found on
+    sys.path), each registering its laws, distributions, margins or targets when imported
+    (docs/extending.md). A name that is not a module name, or a module that fails to import or
+    to register, is refused in one line (exit 2). Nothing else of the variable is run."""
+    import importlib
+
+    names = tuple(n.strip() for n in os.environ.get("HCSYNTH_EXTENSIONS", "").split(",") if n.strip())
+    for name in names:
+        if not _MODULE.match(name) or len(name) > 200:
+            raise SpecError("<environment>", "HCSYNTH_EXTENSIONS", repr(name[:80]),
+                            "comma-separated Python module names (a.b.c)")
+        try:
+            importlib.import_module(name)
+        except Exception as e:  # noqa: BLE001 - whatever the extension raised, one line
+            raise SpecError("<environment>", "HCSYNTH_EXTENSIONS", f"{name}: {type(e).__name__}: "
+                            f"{str(e).splitlines()[0] if str(e) else ''}"[:300],
+                            "modules importable from sys.path (PYTHONPATH) that register cleanly") from None
+    return names
+
+
 def main(argv=None) -> int:
+    try:
+        load_extensions()
+    except HcsynthError as e:
+        print(f"hcsynth: {e}", file=sys.stderr)
+        return 2
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
