@@ -5,9 +5,10 @@
     python tests/update_goldens.py --update   # rewrite generated/ (review the diff, then commit
                                               # it saying why the output changed)
 
-Per example ``generated/<example>/`` holds the sources of both targets in both
-precisions (``c-double/``, ``c-float/``, ``eigen-double/``, ``eigen-float/``) and
-``trajectory.csv``, the Python reference's closed loop (every 10th sample).
+Per example ``generated/<example>/`` holds the sources of every shipped target in every
+precision (``<target>-<precision>/``: the registered targets times the numerics, today
+``c-double/``, ``c-float/``, ``eigen-double/``, ``eigen-float/``) and ``trajectory.csv``,
+the Python reference's closed loop (every 10th sample).
 """
 
 from __future__ import annotations
@@ -21,9 +22,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from hcsynth import backends, design, load_spec, lower, simulate  # noqa: E402
+from hcsynth.lower.numeric import NUMERICS  # noqa: E402
 
 GOLDEN = ROOT / "generated"
-VARIANTS = (("c", "double"), ("c", "float"), ("eigen", "double"), ("eigen", "float"))
+VARIANTS = tuple((target, precision) for target in backends.TARGETS for precision in NUMERICS)
 TRAJECTORY_EVERY = 10
 UPDATE = "python tests/update_goldens.py --update"
 

@@ -18,6 +18,7 @@ import re
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Callable, Mapping
 
 import jinja2
 
@@ -96,13 +97,34 @@ def statements(assigns, var, lit) -> list[Statement]:
             for a in assigns]
 
 
-def step_context(model, state, cov, gain, u: str, ref=None) -> dict:
-    """The program and its commits as a C-family backend prints them.
+@dataclass(frozen=True)
+class Storage:
+    """Where a C-family backend keeps the controller: the one record its templates and
+    :func:`step_context` print from. ``xa(i)``, ``P(k)``, ``K(i)`` and ``rf(i)`` give the
+    lvalues of the augmented state, the packed covariance, the stored gain and the reference
+    filter's state for an index (an int, or a loop variable's name); ``u`` the last applied
+    command, ``faults`` and ``gain_frozen`` their lvalues; ``real`` and ``finite`` the type and
+    the finite test; ``nxa`` the state size's name; ``bit`` each fault bit's name; ``finish``
+    the statement that hands the sample's command back (None: the step leaves it in ``u``)."""
 
-    ``state(i)``, ``cov(k)``, ``gain(i)`` and ``ref(i)`` give the lvalues of xa[i], packed
-    P[k], the stored gain K[i] and the reference filter's state rf[i]; ``u`` that of the last
-    applied command.
-    """
+    real: str
+    finite: str
+    faults: str
+    u: str
+    xa: Callable[[object], str]
+    P: Callable[[object], str]
+    K: Callable[[object], str]
+    rf: Callable[[object], str]
+    gain_frozen: str
+    nxa: str
+    bit: Mapping[str, str]
+    finish: str | None = "result = u;"
+
+
+def step_context(model, lv: Storage) -> dict:
+    """The program and its commits as a C-family backend with storage ``lv`` prints them
+    (``lv`` itself is in the context: the templates' storage names)."""
+    state, cov, gain, u, ref = lv.xa, lv.P, lv.K, lv.u, lv.rf
     prog: Program = model.program
     lit = model.numeric.literal
     m = model.augmented
@@ -151,6 +173,7 @@ def step_context(model, state, cov, gain, u: str, ref=None) -> dict:
         "cov_init": [(cov(k), lit(v)) for k, (_, v) in enumerate(model.initial_covariance)],
         "initial_weights": [(i, lit(w)) for i, w in enumerate(model.initial_weights) if i > 0 and w != 0.0],
         "m": m,
+        "lv": lv,
     }
 
 

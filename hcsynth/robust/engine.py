@@ -21,7 +21,7 @@ import numpy as np
 
 from ..backends.toolchain import CompileError, ToolchainError, c_compiler, run
 from ..backends.c import common_context
-from ..backends.cfamily import environment, step_context
+from ..backends.cfamily import Storage, environment, step_context
 from ..lower.model import FAULT, lower
 from ..physics.axis import strain_input, transitions
 from ..physics.equilibrium import equilibria
@@ -71,18 +71,15 @@ def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
     npk = len(model.program.cov_state)
     offk = m + 1 + npk
 
-    def state(i):
-        return f"mem[{i} * n + l]"
+    def at(base: int):  # lane l of variable base + i: an int index folded, a loop variable's name added
+        return lambda i: f"mem[{base + i} * n + l]" if isinstance(i, int) else f"mem[({i}{f' + {base}' if base else ''}) * n + l]"
 
-    lv = {"real": f"{model.name}_real", "finite": f"{model.name}_finite", "faults": "faults[l]",
-          "u": f"mem[{m} * n + l]", "xa": "mem[({}) * n + l]", "K": "mem[({} + " + str(offk) + ") * n + l]",
-          "gain_frozen": "frozen[l]", "nxa": str(m), "finish": None,
-          "bit": {f.name: f"FAULT_{f.name}" for f in model.faults}}
-    ctx = common_context(model) | {"lv": lv} | step_context(
-        model, state=state, cov=lambda k: f"mem[{m + 1 + k} * n + l]", gain=lambda i: f"mem[{offk + i} * n + l]",
-        u=f"mem[{m} * n + l]", ref=lambda i: f"mem[{offk + m + i} * n + l]")
+    lv = Storage(real=f"{model.name}_real", finite=f"{model.name}_finite", faults="faults[l]", u=f"mem[{m} * n + l]",
+                 xa=at(0), P=at(m + 1), K=at(offk), rf=at(offk + m), gain_frozen="frozen[l]", nxa=str(m),
+                 bit={f.name: f"FAULT_{f.name}" for f in model.faults}, finish=None)
+    ctx = common_context(model) | step_context(model, lv)
     ctx |= {"ns": ns, "lanes_vars": offk + m + len(model.program.ref_state), "nparams": len(law.parameters), "lane_pad": LANE_PAD,
-            "strain": law.strain is not None}
+            "strain": law.strain is not None, "col": COL, "nout": len(OUT_COLUMNS)}
     return environment().get_template("engine/kernel.c.j2").render(**ctx)
 
 
@@ -203,6 +200,11 @@ ENGINE_SIGNATURE = (  # <prefix>_engine's parameters in order (templates/engine/
     ("diverged_n", ctypes.c_double), ("params", _D), ("E", _D), ("e", _D), ("s0", _D), ("gain", _D),
     ("delay", _L), ("rows", ctypes.c_long), ("bias", _D), ("noise", _D), ("noise_std", _D), ("final", _D),
     ("out", _D), ("sa0", _D), ("sa1", _D))
+#: the engine's output per lane: out[lane * len(OUT_COLUMNS) + column], written by the kernel at these
+#: indices (templates/engine/kernel.c.j2 reads them as col.<name>) and decoded here by name
+OUT_COLUMNS = ("rise_time_s", "overshoot_n", "mfe_n", "variance_n2", "peak_n", "final_error_n", "diverged",
+               "contact_loss", "force_limit", "faults")
+COL = {name: i for i, name in enumerate(OUT_COLUMNS)}
 NOISE_BYTES_MAX = 64 * 2**20  # the sensor noise the engine holds at once: more lanes run in turns
 
 
@@ -259,7 +261,7 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
     args = [np.ascontiguousarray(a, dtype=float) for a in
             (params, E, e, s0, ones if lanes.gain is None else lanes.gain, ones * 0.0 if lanes.bias is None
              else lanes.bias, ones * 0.0 if lanes.noise_std is None else lanes.noise_std, lanes.final)]
-    out = np.zeros((n, 10))
+    out = np.zeros((n, len(OUT_COLUMNS)))
     fm = d.spec.limits.force_max
     ptr = lambda a: a.ctypes.data_as(dbl)  # noqa: E731
     delay_c = np.ascontiguousarray(delay, dtype=np.int64)
@@ -272,10 +274,11 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
             None if sa[0] is None else ptr(sa[0]), None if sa[1] is None else ptr(sa[1]))
     if rc != 0:
         raise MemoryError("the robustness engine could not allocate its work arrays")
-    rise = np.where(out[:, 0] >= 0, out[:, 0], np.nan)
-    metrics = {"rise_time_s": rise, "overshoot_n": out[:, 1], "mfe_n": out[:, 2], "std_n": np.sqrt(out[:, 3]),
-               "peak_n": out[:, 4], "final_error_n": out[:, 5]}
-    faults = out[:, 9].astype(np.int64)
-    flags = {"diverged": out[:, 6] > 0, "contact_loss": out[:, 7] > 0, "force_limit": out[:, 8] > 0,
-             "saturated": (faults & FAULT["SATURATED"]) != 0}
+    col = {name: out[:, i] for name, i in COL.items()}
+    metrics = {"rise_time_s": np.where(col["rise_time_s"] >= 0, col["rise_time_s"], np.nan),
+               "overshoot_n": col["overshoot_n"], "mfe_n": col["mfe_n"], "std_n": np.sqrt(col["variance_n2"]),
+               "peak_n": col["peak_n"], "final_error_n": col["final_error_n"]}
+    faults = col["faults"].astype(np.int64)
+    flags = {"diverged": col["diverged"] > 0, "contact_loss": col["contact_loss"] > 0,
+             "force_limit": col["force_limit"] > 0, "saturated": (faults & FAULT["SATURATED"]) != 0}
     return BatchResult(metrics=metrics, faults=faults, kept={}, flags=flags)

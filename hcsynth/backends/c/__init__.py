@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..cfamily import step_context
+from ..cfamily import Storage, step_context
 from ..toolchain import STRICT_C, c_compiler, run
 
 
@@ -24,14 +24,13 @@ class CTarget:
 
     def context(self, model) -> dict:
         prefix = model.name
-        lv = {"real": f"{prefix}_real", "finite": f"{prefix}_finite", "faults": "s->faults", "u": "s->u",
-              "xa": "s->xa[{}]", "K": "s->K[{}]", "gain_frozen": "s->gain_frozen", "finish": "result = u;", "nxa": f"{prefix.upper()}_NXA",
-              "bit": {f.name: f"{prefix.upper()}_FAULT_{f.name}" for f in model.faults}}
+        lv = Storage(real=f"{prefix}_real", finite=f"{prefix}_finite", faults="s->faults", u="s->u",
+                     xa=lambda i: f"s->xa[{i}]", P=lambda k: f"s->P[{k}]", K=lambda i: f"s->K[{i}]",
+                     rf=lambda i: f"s->rf[{i}]", gain_frozen="s->gain_frozen", nxa=f"{prefix.upper()}_NXA",
+                     bit={f.name: f"{prefix.upper()}_FAULT_{f.name}" for f in model.faults})
         cmake = {"cmake_target": f"{prefix}_c_{model.numeric.name}",
                  "cmake_alias": model.numeric.name == model.design.spec.precision}
-        return common_context(model) | {"lv": lv} | cmake | step_context(
-            model, state=lambda i: f"s->xa[{i}]", cov=lambda k: f"s->P[{k}]", gain=lambda i: f"s->K[{i}]", u="s->u",
-            ref=lambda i: f"s->rf[{i}]")
+        return common_context(model) | cmake | step_context(model, lv)
 
 
 def common_context(model) -> dict:

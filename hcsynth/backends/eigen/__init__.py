@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..c import common_context
-from ..cfamily import environment, step_context
+from ..cfamily import Storage, environment, step_context
 from ..toolchain import STRICT_CXX, cxx_compiler, eigen_include, run
 
 
@@ -27,9 +27,8 @@ class EigenTarget:
              "-isystem", eigen_include(), f"{name}_shim.cpp", "-o", lib], cwd=workdir)
 
     def context(self, model) -> dict:
-        lv = {"real": "Real", "finite": "finite", "faults": "faults_", "u": "u_", "xa": "xa_({})", "K": "K_({})",
-              "gain_frozen": "gain_frozen_", "finish": "result = u;", "nxa": "NXA", "bit": {f.name: f"FAULT_{f.name}" for f in model.faults}}
+        lv = Storage(real="Real", finite="finite", faults="faults_", u="u_", xa=lambda i: f"xa_({i})",
+                     P=lambda k: f"P_({k})", K=lambda i: f"K_({i})", rf=lambda i: f"rf_({i})",
+                     gain_frozen="gain_frozen_", nxa="NXA", bit={f.name: f"FAULT_{f.name}" for f in model.faults})
         cmake = {"cmake_target": f"{model.name}_eigen_{model.numeric.name}", "cmake_alias": False}
-        return common_context(model) | {"lv": lv} | cmake | step_context(
-            model, state=lambda i: f"xa_({i})", cov=lambda k: f"P_({k})", gain=lambda i: f"K_({i})", u="u_",
-            ref=lambda i: f"rf_({i})")
+        return common_context(model) | cmake | step_context(model, lv)
