@@ -50,6 +50,12 @@ class Family:
     quantile: Callable[[float, float, np.ndarray], np.ndarray]
     b_sign: str = "nonneg"
     a_any: bool = False  # the schema lets ``a`` be any number (a normal's mean), the parser checks the rest
+    truncated: Callable[[float, float, float], tuple[float, float]] | None = None  # (a, b, k): within k std
+
+    def certified_range(self, a: float, b: float, sigmas: float) -> tuple[float, float]:
+        """The range ``hcsynth certify`` certifies: an unbounded family's within ``sigmas``
+        standard deviations (``truncated``), a bounded one's support."""
+        return self.truncated(a, b, sigmas) if self.truncated is not None else self.support(a, b)
 
 
 def _uniform_problem(a, b, sign):
@@ -90,6 +96,11 @@ def _lognormal_support(a, b):
     return _exp(mu - SIGMAS * sigma), _exp(mu + SIGMAS * sigma)
 
 
+def _lognormal_truncated(a, b, k):
+    mu, sigma = lognormal_params(a, b)
+    return _exp(mu - k * sigma), _exp(mu + k * sigma)
+
+
 def _lognormal_quantile(a, b, u):
     mu, sigma = lognormal_params(a, b)
     return np.exp(mu + sigma * ndtri(u))
@@ -121,10 +132,11 @@ def names() -> tuple[str, ...]:
 
 register_distribution(Family("normal", ("mean", "std"), "normal of mean and standard deviation (draws within "
                              "6 std)", _normal_problem, lambda a, b: (a - SIGMAS * b, a + SIGMAS * b),
-                             lambda a, b, u: a + b * ndtri(u), a_any=True))
+                             lambda a, b, u: a + b * ndtri(u), a_any=True,
+                             truncated=lambda a, b, k: (a - k * b, a + k * b)))
 register_distribution(Family("lognormal", ("mean", "std"), "lognormal of the quantity's own mean and standard "
                              "deviation (draws within 6 std of log X)", _lognormal_problem, _lognormal_support,
-                             _lognormal_quantile))
+                             _lognormal_quantile, truncated=_lognormal_truncated))
 register_distribution(Family("uniform", ("low", "high"), "uniform from low to high", _uniform_problem,
                              lambda a, b: (a, b), lambda a, b, u: a + (b - a) * u, b_sign="item"))
 

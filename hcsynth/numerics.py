@@ -146,3 +146,95 @@ def finite_or_none(v) -> float | None:
         return None
     v = float(v)
     return v if math.isfinite(v) else None
+
+
+def exact_charpoly(A) -> list:
+    """The characteristic polynomial det(s I - A) of a square matrix of exact fractions (or
+    floats, read exactly), by Berkowitz's division-free algorithm: its coefficients as
+    fractions, highest power first (monic)."""
+    from fractions import Fraction
+
+    M = [[v if isinstance(v, Fraction) else Fraction(float(v)) for v in row] for row in np.asarray(A, dtype=object)]
+    n = len(M)
+    if n == 0:
+        return [Fraction(1)]
+    poly = [Fraction(1), -M[0][0]]  # of the leading 1x1 block
+    for k in range(1, n):
+        # the Toeplitz column of block k: 1, -a_kk, -R C, -R A C, ... (R row, C column, A the leading k x k)
+        R, C = M[k][:k], [M[i][k] for i in range(k)]
+        col = [Fraction(1), -M[k][k]]
+        v = C
+        for _ in range(k):
+            col.append(-sum(r * x for r, x in zip(R, v)))
+            v = [sum(M[i][j] * v[j] for j in range(k)) for i in range(k)]
+        poly = [sum(col[i - j] * poly[j] for j in range(len(poly)) if 0 <= i - j < len(col)) for i in range(k + 2)]
+    return poly
+
+
+class Interval:
+    """A closed interval [lo, hi] of reals with outward rounding: every operation's result
+    contains the exact result for every pair of points of its operands (each bound moved out
+    by one ulp after the rounded operation; exp and log, within 1 ulp in CPython's libm, by
+    four). For the enclosures certification rests on."""
+
+    __slots__ = ("lo", "hi")
+
+    def __init__(self, lo: float, hi: float | None = None):
+        hi = lo if hi is None else hi
+        if not (lo <= hi) or math.isnan(lo) or math.isnan(hi):
+            raise ValueError(f"an interval needs lo <= hi, not [{lo}, {hi}]")
+        self.lo, self.hi = float(lo), float(hi)
+
+    def __repr__(self) -> str:
+        return f"Interval({self.lo!r}, {self.hi!r})"
+
+    @staticmethod
+    def _out(lo: float, hi: float, ulps: int = 1) -> "Interval":
+        for _ in range(ulps):
+            lo, hi = math.nextafter(lo, -math.inf), math.nextafter(hi, math.inf)
+        return Interval(lo, hi)
+
+    @staticmethod
+    def of(v) -> "Interval":
+        return v if isinstance(v, Interval) else Interval(float(v))
+
+    def __add__(self, o):
+        o = Interval.of(o)
+        return Interval._out(self.lo + o.lo, self.hi + o.hi)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Interval(-self.hi, -self.lo)
+
+    def __sub__(self, o):
+        return self + (-Interval.of(o))
+
+    def __mul__(self, o):
+        o = Interval.of(o)
+        p = (self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi)
+        return Interval._out(min(p), max(p))
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o):
+        o = Interval.of(o)
+        if o.lo <= 0.0 <= o.hi:
+            raise ZeroDivisionError("an interval divisor containing 0")
+        q = (self.lo / o.lo, self.lo / o.hi, self.hi / o.lo, self.hi / o.hi)
+        return Interval._out(min(q), max(q))
+
+    def exp(self) -> "Interval":
+        return Interval._out(math.exp(self.lo), math.exp(self.hi), 4)
+
+    def log(self) -> "Interval":
+        if not self.lo > 0.0:
+            raise ValueError("log of an interval reaching 0")
+        return Interval._out(math.log(self.lo), math.log(self.hi), 4)
+
+    def __pow__(self, o):
+        """x ** y for x > 0: exp(y log x)."""
+        return (Interval.of(o) * self.log()).exp()
+
+    def contains(self, v: float) -> bool:
+        return self.lo <= v <= self.hi

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 
 from .physics.laws import EXPONENT_RANGE, LAWS
-from .distributions import FAMILIES
+from .distributions import FAMILIES, SIGMAS
 from .spec import (GAINS, INITIAL_STATES, KEYS, MAX_DELAY_SAMPLES,
                    MAX_DESIGN_DELAY_SAMPLES, MAX_SAMPLES, ROBOT_GAIN_RANGE,
                    MAX_SCHEDULE_POINTS, MIN_SAMPLE_TIME, NAME_PATTERN, PRECISIONS, REFERENCE_FILTERS, SCHEDULE_ON)
@@ -66,6 +66,9 @@ LEAVES = {
     "uncertainty.samples": {"type": "integer", "minimum": 1, "maximum": MAX_SAMPLES},
     "uncertainty.seed": {"type": "integer", "minimum": 0, "maximum": 2**63 - 1},
     "uncertainty.overshoot_n": dict(POSITIVE, description="[N]"),
+    "uncertainty.certify_sigma": {"type": "number", "exclusiveMinimum": 0, "maximum": SIGMAS,
+                                  "description": "hcsynth certify: normal and lognormal ranges truncated at this many "
+                                                 "standard deviations (default 3)"},
 }
 
 

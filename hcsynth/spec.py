@@ -44,6 +44,7 @@ MAX_SIMULATION_SAMPLES = 2 * 10**6  # a simulation's arrays stay under ~120 MB
 SCHEDULE_ON = ("estimate", "reference")
 REFERENCE_FILTERS = ("none", "plant_zero")  # design.reference_filter (docs/method.md, "The reference filter")
 MAX_SCHEDULE_POINTS = 64
+CERTIFY_SIGMA = 3.0  # uncertainty.certify_sigma: normal and lognormal parameters certified within +-3 std
 ROBOT_GAIN_RANGE = (1e-6, 1e6)  # beyond it no robot is meant, and the arithmetic over- or underflows
 #: the keys of every fixed section: (required, optional); read by the parser and the JSON Schema
 KEYS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = MappingProxyType({
@@ -58,7 +59,8 @@ KEYS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = MappingProxyType({
     "simulation": ((), ("tissue", "duration", "reference", "noise_std", "seed", "robot_gain", "velocity_damping",
                         "delay_samples", "sensor_bias")),
     "simulation.reference": ((), ("initial", "final", "step_time")),
-    "uncertainty": ((), ("tissue", "robot", "sensor", "reference", "samples", "seed", "overshoot_n")),
+    "uncertainty": ((), ("tissue", "robot", "sensor", "reference", "samples", "seed", "overshoot_n",
+                         "certify_sigma")),
     "uncertainty.robot": ((), ("gain", "velocity_damping", "delay_samples")),
     "uncertainty.sensor": ((), ("noise_std", "bias")),
     "uncertainty.reference": ((), ("final",)),
@@ -159,6 +161,7 @@ class Uncertainty:
     samples: int
     seed: int
     population_depth: tuple = ()  # per member: the deepest indentation it was identified on [m], or None
+    certify_sigma: float = CERTIFY_SIGMA  # certify's box: normal and lognormal ranges truncated at this many std
 
     def __reduce__(self):  # picklable (Dask): the read-only mapping travels as a dict
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -175,6 +178,8 @@ class Uncertainty:
                "reference": {"final": self.final.as_data()}, "samples": self.samples, "seed": self.seed}
         if self.overshoot_n is not None:
             out["overshoot_n"] = self.overshoot_n
+        if self.certify_sigma != CERTIFY_SIGMA:  # only when set: older specs keep their hash
+            out["certify_sigma"] = self.certify_sigma
         return out
 
 
@@ -769,6 +774,10 @@ class _Parser:
             raise self.fail("uncertainty.seed", seed, "an integer from 0 to 2^63 - 1")
         over = self.number(u["overshoot_n"], "uncertainty.overshoot_n", positive=True) if "overshoot_n" in u \
             else None
+        csig = self.number(u.get("certify_sigma", CERTIFY_SIGMA), "uncertainty.certify_sigma", positive=True)
+        if not csig <= SIGMAS:
+            raise self.fail("uncertainty.certify_sigma", u["certify_sigma"],
+                            f"a number of standard deviations > 0 and at most {SIGMAS:g} (the draws' own range)")
         return Uncertainty(
             tissue_model=model, tissue=MappingProxyType(tissue), population=population, population_file=pfile,
             gain=self.dist(r.get("gain", sim.robot_gain), "uncertainty.robot.gain", positive=True,
@@ -780,7 +789,7 @@ class _Parser:
             noise_std=self.dist(sn.get("noise_std", sim.noise_std), "uncertainty.sensor.noise_std", nonneg=True),
             bias=self.dist(sn.get("bias", sim.sensor_bias), "uncertainty.sensor.bias"),
             final=self.dist(ref.get("final", sim.reference.final), "uncertainty.reference.final", positive=True),
-            overshoot_n=over, samples=samples, seed=seed, population_depth=depth)
+            overshoot_n=over, samples=samples, seed=seed, population_depth=depth, certify_sigma=csig)
 
     def population(self, value: Any, fld: str) -> tuple[tuple[Contact, ...], tuple]:
         """A YAML list of contact-style blocks (a file beside the spec, or an absolute path), and

@@ -371,7 +371,8 @@ def test_the_worst_sample_is_a_failure_when_there_is_one(tmp_path):
 
 def test_a_linearly_unstable_worst_that_stayed_bounded_is_run_long_enough():
     from hcsynth import load_spec
-    from hcsynth.robust.report import GROWTH_SHOWN, worst_duration
+    from hcsynth.analysis.true_loop import GROWTH_SHOWN
+    from hcsynth.robust.report import worst_duration
 
     from conftest import EXAMPLES
 

@@ -5,6 +5,7 @@ for the spec's simulation or for each of many drawn samples, and its linear anal
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,3 +112,41 @@ def true_loop_stable(d) -> bool:
                       delay_samples=np.array([sim.delay_samples]), noise_std=one * sim.noise_std,
                       bias=one * sim.sensor_bias, final=one * sim.reference.final)
     return bool(linear_analysis(d, samples)["linear_stable"][0])
+
+
+GROWTH_SHOWN = 1e6  # a linearly unstable loop is simulated until a disturbance could grow this much
+DURATION_CAP_S = 600.0
+
+
+def shown_duration(spec, growing: float | None) -> float:
+    """The duration of a spec written to show one loop: the spec's own, or, for a linearly
+    unstable loop (``growing``: its spectral radius r > 1), long enough after the step for its
+    slowest growing mode to grow GROWTH_SHOWN-fold: ln(GROWTH_SHOWN) / ln(r) samples (at most
+    DURATION_CAP_S)."""
+    sim = spec.simulation
+    if growing is None or not growing > 1.0:
+        return sim.duration
+    grow = math.log(GROWTH_SHOWN) / math.log(growing) * spec.sample_time
+    return float(f"{min(DURATION_CAP_S, max(sim.duration, sim.reference.step_time + grow)):.6g}")
+
+
+def loop_spec(spec, tissue: dict, final: float, gain: float, velocity_damping: float, delay: int, *,
+              bias: float = 0.0, noise_std: float = 0.0, seed: int | None = None,
+              growing: float | None = None) -> dict:
+    """A plain spec (no uncertainty block) whose simulation is one true loop: ``hcsynth
+    simulate`` on it runs that loop (robustness's worst sample, certify's counterexample)."""
+    data = spec.as_mapping()
+    data.pop("uncertainty", None)
+    data["name"] = spec.name
+    sim = data["simulation"]
+    sim["tissue"] = dict(tissue)
+    sim["reference"]["final"] = float(final)
+    sim["robot_gain"] = float(gain)
+    sim["velocity_damping"] = float(velocity_damping)
+    sim["delay_samples"] = int(delay)
+    sim["sensor_bias"] = float(bias)
+    sim["noise_std"] = float(noise_std)
+    if seed is not None:
+        sim["seed"] = int(seed)
+    sim["duration"] = shown_duration(spec, growing)
+    return data

@@ -274,6 +274,11 @@ def cmd_robustness(a) -> int:
     res = robustness(spec, samples=a.samples, seed=a.seed, workers=a.workers or 0, scheduler=a.scheduler,
                      engine=a.engine, progress=Progress(a.quiet), worst_by=a.worst_by)
     summary = res.summary
+    if any(r.name == rep.CERTIFIED for r in requirements):  # one command demands the proof
+        from ..analysis.certify import as_json, certify
+        from ..control.design import design
+
+        summary = {**summary, "certificate": as_json(certify(design(spec), progress=Progress(a.quiet)))}
     if a.csv:
         from ..files import write_text
 
@@ -298,6 +303,34 @@ def cmd_robustness(a) -> int:
     if failed:
         raise RequirementError(f"{a.spec}: {', '.join(failed)}")
     return 0
+
+
+def cmd_certify(a) -> int:
+    from ..analysis.certify import as_json, certify, counterexample_spec
+    from .progress import Progress
+    from .report import certify_text
+
+    if not 1 <= a.resolution <= 4096:
+        raise SpecError("<arguments>", "--resolution", repr(a.resolution), "an integer from 1 to 4096")
+    d = _load(a.spec)
+    if d.spec.uncertainty is None:
+        raise SpecError(a.spec, "uncertainty", "nothing (no uncertainty block)", "an uncertainty block: the box to certify")
+    cert = certify(d, resolution=a.resolution, progress=Progress(a.quiet))
+    if a.emit_counterexample:
+        if cert.counterexample is None:
+            print(f"hcsynth: --emit-counterexample: no counterexample ({cert.verdict}): nothing written", file=sys.stderr)
+        else:
+            from ..files import write_text
+
+            write_text(a.emit_counterexample, f"# a counterexample of hcsynth certify {os.path.basename(a.spec)}: "
+                       f"linearly unstable (spectral radius {cert.counterexample['spectral_radius']:.6g})\n"
+                       + _yaml_dump(counterexample_spec(d.spec, cert.counterexample)))
+    if a.json:
+        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION, "name": d.spec.name,
+                     **as_json(cert)}))
+    else:
+        print(certify_text(d.spec.name, cert))
+    return 0 if cert.verdict == "proved" else 1
 
 
 def cmd_identify(a) -> int:
@@ -474,6 +507,18 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--precision", choices=tuple(NUMERICS), help="override codegen.precision")
     g.add_argument("--force", action="store_true", help="overwrite foreign or hand-edited files")
     g.add_argument("--json", action="store_true", help="print what was written as JSON")
+
+    ce = _command(sub, cmd_certify, True, "certify", help="prove every loop of the uncertainty box stable, or find one that is not",
+                  description="Decide whether every frozen closed loop over the spec's uncertainty box (uniform ranges, "
+                              "normal and lognormal within uncertainty.certify_sigma std, choices, population members, "
+                              "the set-point range) is Schur-stable: proved (zero exclusion and the argument principle "
+                              "over interval enclosures), refuted with a counterexample, or inconclusive with what is "
+                              "left. Exit 0 proved, 1 refuted or inconclusive.",
+                  epilog="example: hcsynth certify examples/robust-hc-p5.yaml --emit-counterexample unstable.yaml",
+                  spec="YAML spec file with an uncertainty block", json_help="print the certificate as JSON")
+    ce.add_argument("--resolution", type=int, default=64, metavar="R",
+                    help="split unproved boxes down to 1/R of the box in every dimension (default 64)")
+    ce.add_argument("--emit-counterexample", metavar="FILE.yaml", help="write a spec that simulates the counterexample")
 
     v = _command(sub, cmd_verify, True, "verify", help="compile the generated controller and compare it with the Python reference",
                        description="Generate, compile with the system compiler (strict warnings), and run the "

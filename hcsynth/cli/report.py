@@ -359,3 +359,52 @@ def warnings_for(d, generating: bool = False) -> list[str]:
     if generating and s.limits.u_max is None:
         out.append("no limits.u_max: the generated controller will not saturate its command")
     return [f"{s.source}: warning: {w}" for w in out]
+
+
+def _bound(w: dict, unit: str) -> str:
+    lo, up = w.get("lower"), w.get("upper")
+    parts = ([f">= {lo:.4g}{unit} (proved)"] if lo is not None else []) + \
+        ([f"<= {up:.4g}{unit} (a point of the box has it)"] if up is not None else [])
+    return " and ".join(parts) or "not computed"
+
+
+def certify_text(name: str, cert) -> str:
+    """``hcsynth certify``'s summary: the verdict, the box, how each part was decided, the worst
+    margins' bounds."""
+    verdict = {"proved": "PROVED: every frozen loop of the box is Schur-stable",
+               "refuted": "REFUTED: a loop of the box is unstable",
+               "inconclusive": "INCONCLUSIVE: not every part of the box was proved"}[cert.verdict]
+    lines = [f"{name}: certify over the uncertainty box (normal and lognormal within +-{cert.certify_sigma:g} std): "
+             f"{verdict}"]
+    box = []
+    for k, v in cert.box.items():
+        if "values" in v:
+            box.append(f"{k} in {{{', '.join(f'{x:g}' for x in v['values'])}}}")
+        elif v["low"] == v["high"]:
+            box.append(f"{k} = {v['low']:.6g}")
+        else:
+            box.append(f"{k} {v['low']:.6g} to {v['high']:.6g}")
+    lines.append("  box             " + "; ".join(box))
+    c = cert.counterexample
+    if c is not None:
+        t = c["tissue"]
+        tis = ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in t.items() if k != "model")
+        lines.append(f"  counterexample  {t['model']} ({tis}) at {c['force_n']:.6g} N, robot gain {c['robot_gain']:.6g}, "
+                     f"Kv {c['velocity_damping']:g}, delay {c['delay_samples']}: a closed-loop pole at |z| = "
+                     f"{c['spectral_radius']:.6g} (--emit-counterexample FILE writes a spec hcsynth simulate runs)")
+    for m in cert.method:
+        extra = f", {m['boxes_proved']} box(es) proved" if "boxes_proved" in m else ""
+        lines.append(f"  {m['verdict']:<15} {m['case']}: {m['theorem']}{extra}")
+    if cert.unproved:
+        lines.append(f"  unproved        {len(cert.unproved)} sub-boxes, {100 * cert.unproved_fraction:.3g} % of the box "
+                     f"(resolution 1/{cert.resolution}); --json lists them")
+    for why in cert.reasons:
+        lines.append(f"  not covered     {why}")
+    if cert.verdict != "refuted":
+        w = cert.worst
+        lines.append(f"  worst GM        {_bound(w['gain_margin_db'], ' dB')}; lower GM {_bound(w['gain_margin_low_db'], ' dB')}")
+        lines.append(f"  worst delay     {_bound(w['delay_margin_samples'], ' samples')}; whole extra samples "
+                     f"{_bound(w['delay_margin_int_samples'], '')}")
+        lines.append(f"  worst disk      alpha {_bound(w['disk_alpha'], '')}")
+    lines.append(f"  {cert.boxes} box(es), {cert.points} loops evaluated by eigenvalues, {cert.elapsed_s:.2f} s")
+    return "\n".join(lines)

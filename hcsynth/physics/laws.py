@@ -20,6 +20,8 @@ from typing import Callable, Mapping
 import casadi as ca
 import numpy as np
 
+from ..numerics import Interval
+
 
 #: what a parameter is, for the identification's search and the spec's range checks
 KINDS = ("linear", "lag", "exponent")
@@ -41,7 +43,11 @@ class Law:
     static stiffness. ``strain`` is the elastic response g(x) a lag law is linear in
     (``rhs = K g + eta dg/dt``): None when it is x itself (Kelvin-Boltzmann), x^beta for the
     quasi-linear law. ``third_pole`` is the lag pole ``init`` writes (None: on the plant zero,
-    :func:`zero_pole`); ``description`` one line for the docs and ``init``.
+    :func:`zero_pole`); ``description`` one line for the docs and ``init``. ``enclosure``
+    (an algebraic law) encloses the linearization at the equilibrium: from intervals of the
+    parameters and the force (:class:`hcsynth.numerics.Interval`, keyed like ``params``), the
+    intervals of K_tilde and lambda_tilde containing every point's; ``hcsynth certify``
+    needs it (None: the law is not certified).
     """
 
     name: str
@@ -59,6 +65,8 @@ class Law:
     variants: tuple[str, ...] = ()
     third_pole: float | None = None
     refusal: str = ""  # why a law that is not designable cannot be designed on (printed as the error)
+    enclosure: Callable | None = None  # (params, force, variant) -> (K_tilde, lambda_tilde) as numerics.Interval
+
 
     def __post_init__(self):
         missing = [k for k in self.parameters if k not in self.units or self.kinds.get(k) not in KINDS]
@@ -119,19 +127,36 @@ def register_law(law: Law) -> Law:
     return law
 
 
+def _linear_enclosure(p, force, variant="beta"):
+    """Elastic and Kelvin-Voigt: x_s = F / K, K_tilde = K, lambda_tilde = b (0 for elastic)."""
+    return p["K"], p.get("b", Interval(0.0))
+
+
+def _hc_enclosure(p, force, variant="beta"):
+    """Hunt-Crossley: x_s = (F / K)^(1/beta), K_tilde = K beta x_s^(beta-1), lambda_tilde =
+    lambda x_s^beta (or x_s^(beta-1))."""
+    beta = p["beta"]
+    x_s = ((force / p["K"]).log() / beta).exp()
+    k_t = p["K"] * beta * x_s ** (beta - 1.0)
+    l_t = p["lambda"] * x_s ** (beta if variant == "beta" else beta - 1.0)
+    return k_t, l_t
+
+
 MAXWELL_REASON = ("maxwell has no static stiffness (F -> 0 at constant x): a constant force set-point cannot be "
                   "held, so no controller can be designed on it; design on kelvin_voigt, kelvin_boltzmann, "
                   "hunt_crossley or elastic (maxwell stays available as a law to identify)")
 
 register_law(Law("elastic", ("K",), lambda p, x, xd, de="beta": p["K"] * x, units={"K": "N/m"},
-                 kinds={"K": _LINEAR}, description="a spring: F = K x", start={"K": 628.92}))
+                 kinds={"K": _LINEAR}, description="a spring: F = K x", start={"K": 628.92},
+                 enclosure=_linear_enclosure))
 register_law(Law("maxwell", ("b", "alpha"), lambda p, x, xd, de="beta": p["b"] * xd, lag="alpha",
                  units={"b": "N s/m", "alpha": "s"}, kinds={"b": _LINEAR, "alpha": "lag"}, designable=False, refusal=MAXWELL_REASON,
                  description="a spring and damper in series: alpha dF/dt + F = b dx/dt (identification only)",
                  stiffness="b"))
 register_law(Law("kelvin_voigt", ("K", "b"), lambda p, x, xd, de="beta": p["K"] * x + p["b"] * xd,
                  units={"K": "N/m", "b": "N s/m"}, kinds={"K": _LINEAR, "b": _LINEAR},
-                 description="a spring and damper in parallel: F = K x + b dx/dt", start={"K": 629.11, "b": 112.72}))
+                 description="a spring and damper in parallel: F = K x + b dx/dt", start={"K": 629.11, "b": 112.72},
+                 enclosure=_linear_enclosure))
 # eq. 5; eq. 40's F-double-dot is dF/dt
 register_law(Law("kelvin_boltzmann", ("K", "eta", "gamma"),
                  lambda p, x, xd, de="beta": p["K"] * x + p["eta"] * xd, lag="gamma",
@@ -144,7 +169,8 @@ register_law(Law("hunt_crossley", ("K", "lambda", "beta"),
                  units={"K": "N/m^beta", "lambda": "N s/m^(beta+1)", "beta": "-"},
                  kinds={"K": _LINEAR, "lambda": _LINEAR, "beta": "exponent"},
                  description="Hunt-Crossley: F = K x^beta + lambda x^beta dx/dt",
-                 start={"K": 2000.0, "lambda": 40000.0, "beta": 1.23}, variants=("beta", "beta_minus_1")))
+                 start={"K": 2000.0, "lambda": 40000.0, "beta": 1.23}, variants=("beta", "beta_minus_1"),
+                 enclosure=_hc_enclosure))
 # Fung's quasi-linear viscoelasticity, one Prony term: gamma dF/dt + F = K x^beta + eta d(x^beta)/dt
 register_law(Law("qlv", ("K", "eta", "gamma", "beta"),
                  lambda p, x, xd, de="beta": p["K"] * _power(p, x) + p["eta"] * _power_slope(p, x) * xd,

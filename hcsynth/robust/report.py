@@ -9,6 +9,7 @@ import re
 
 import numpy as np
 
+from ..analysis.true_loop import loop_spec, shown_duration
 from ..errors import SpecError
 from ..rng import noise_seeds
 from .summary import PROBABILITIES, summary_metrics
@@ -22,15 +23,23 @@ _REQ = re.compile(r"^\s*([a-z_][a-z0-9_]*(?:\.[a-z0-9]+)?)\s*(<=|>=|==|<|>)\s*([
                   r"\s*$")
 
 
+CERTIFIED = "certified"  # the requirement that hcsynth certify proves the box (summary["certificate"])
+
+
 class Requirement:
     """``name OP number``: a probability (``p_unstable<=0``) or a statistic of a metric
-    (``overshoot_n.p95<0.2``). Parsed, never evaluated as code."""
+    (``overshoot_n.p95<0.2``); or ``certified``: every loop of the uncertainty box proved
+    Schur-stable by :func:`hcsynth.analysis.certify.certify`. Parsed, never evaluated as code."""
 
     def __init__(self, text: str):
+        if text.strip() == CERTIFIED:
+            self.text, self.name, self.op, self.value = CERTIFIED, CERTIFIED, "==", "proved"
+            return
         m = _REQ.match(text)
         if not m:
             raise SpecError("<arguments>", "--require", repr(text),
-                            "NAME OP NUMBER, e.g. 'p_unstable<=0' or 'overshoot_n.p95<0.2' (OP one of < <= > >= ==)")
+                            "NAME OP NUMBER, e.g. 'p_unstable<=0' or 'overshoot_n.p95<0.2' (OP one of < <= > >= ==), "
+                            "or certified")
         self.text, self.name, self.op, self.value = text.strip(), m.group(1), m.group(2), float(m.group(3))
         if self.name in PROBABILITIES + COUNTS:
             return
@@ -42,6 +51,8 @@ class Requirement:
                             f"{', '.join(summary_metrics())} and STAT one of {', '.join(STATS)}")
 
     def measured(self, summary: dict):
+        if self.name == CERTIFIED:
+            return summary["certificate"]["verdict"]
         if self.name in PROBABILITIES + COUNTS:
             return summary[self.name]
         metric, _, stat = self.name.partition(".")
@@ -62,6 +73,8 @@ class Requirement:
 
     def holds(self, summary: dict) -> bool:
         v = self.measured(summary)
+        if self.name == CERTIFIED:
+            return v == "proved"
         return v is not None and _OPS[self.op](v, self.value)
 
 
@@ -115,6 +128,8 @@ def text(summary: dict, requirements=()) -> str:
 
 
 def _fmt(v) -> str:
+    if isinstance(v, str):
+        return v
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.4g}"
 
 
@@ -143,34 +158,16 @@ def worst_spec(spec, summary: dict) -> dict:
     simulate`` on it reproduces that sample's closed loop."""
     w = summary["worst"]
     p = w["parameters"]
-    data = spec.as_mapping()
-    data.pop("uncertainty", None)
-    data["name"] = spec.name
-    sim = data["simulation"]
-    sim["tissue"] = dict(p["tissue"])
-    sim["reference"]["final"] = p["final_n"]
-    sim["robot_gain"] = p["robot_gain"]
-    sim["velocity_damping"] = p["velocity_damping"]
-    sim["delay_samples"] = p["delay_samples"]
-    sim["sensor_bias"] = p["sensor_bias"]
-    sim["noise_std"] = p["noise_std"]
-    sim["seed"] = int(noise_seeds(spec.uncertainty.seed, np.array([w["index"]]))[0])
-    sim["duration"] = worst_duration(spec, w)
-    return data
-
-
-GROWTH_SHOWN = 1e6  # a linearly unstable worst sample is simulated until a disturbance could grow this much
-DURATION_CAP_S = 600.0
+    m = w["metrics"]
+    unstable = not m.get("linear_stable", True) and not m.get("diverged")
+    return loop_spec(spec, p["tissue"], p["final_n"], p["robot_gain"], p["velocity_damping"], p["delay_samples"],
+                     bias=p["sensor_bias"], noise_std=p["noise_std"],
+                     seed=int(noise_seeds(spec.uncertainty.seed, np.array([w["index"]]))[0]),
+                     growing=m.get("spectral_radius") if unstable else None)
 
 
 def worst_duration(spec, worst: dict) -> float:
-    """The emitted worst spec's duration: the run's own, or, for a linearly unstable sample
-    that did not diverge within it, long enough after the step for its slowest growing mode
-    (spectral radius r) to grow GROWTH_SHOWN-fold: ln(GROWTH_SHOWN) / ln(r) samples (at most
-    DURATION_CAP_S)."""
-    sim = spec.simulation
-    r = worst["metrics"].get("spectral_radius")
-    if worst["metrics"].get("linear_stable", True) or worst["metrics"].get("diverged") or r is None or not r > 1.0:
-        return sim.duration
-    grow = math.log(GROWTH_SHOWN) / math.log(r) * spec.sample_time
-    return float(f"{min(DURATION_CAP_S, max(sim.duration, sim.reference.step_time + grow)):.6g}")
+    """The emitted worst spec's duration (:func:`hcsynth.analysis.true_loop.shown_duration`)."""
+    m = worst["metrics"]
+    unstable = not m.get("linear_stable", True) and not m.get("diverged")
+    return shown_duration(spec, m.get("spectral_radius") if unstable else None)

@@ -1,0 +1,538 @@
+"""Certified robust stability over the uncertainty box (docs/method.md, "Certification").
+
+The box is the spec's ``uncertainty:`` block read as ranges: a uniform's [low, high], a
+normal or lognormal truncated at ``uncertainty.certify_sigma`` standard deviations, a
+choice's values and a population's members one by one, the robot's velocity damping and
+delay as their values, and the set-points ``uncertainty.reference.final``. Every point of it
+is a frozen true loop: the tissue linearized at the set-point, on the true axis with the true
+robot gain and delay, closed by the designed controller (the loop every margin of the tool
+analyses). ``certify`` decides whether every such loop is Schur-stable.
+
+The method, for an algebraic contact law (elastic, Kelvin-Voigt, Hunt-Crossley: the laws with
+an ``enclosure``) and an unscheduled controller: the sampled plant is
+``g (lambda_tilde N_l(z) + K_tilde N_K(z)) / Den(z)`` with N_l, N_K and Den fixed by the axis
+(velocity damping) and the sample time, so for a fixed velocity damping and delay the closed
+loop's characteristic polynomial, in delta form (z = 1 + delta), is affine in
+(a, b) = (g lambda_tilde, g K_tilde):
+
+    Q(delta) = Den Dd (1 + delta)^d + a N_l Dn + b N_K Dn
+
+(D(z) = Dn/Dd the compensator), monic of a fixed degree. A box of physical parameters maps
+into a rectangle of (a, b) (enclosed by interval arithmetic with outward rounding); over a
+rectangle the family is a polytope of polynomials, and by the zero-exclusion principle all of
+it is Schur-stable if (1) 0 is outside its value set Q(e^{j theta} - 1) for every theta in
+[0, pi] and (2) one member is stable. (1) is checked on a cover of [0, pi] by intervals, on
+each of which the value set (the parallelogram spanned by the rectangle's four corner
+polynomials at the interval's centre) moved by a bound on the polynomials' derivative times
+the half width, plus a bound on every rounding, stays away from 0; (2) by the argument
+principle on that same cover: the winding of one corner polynomial around 0, summed from
+the cover's endpoints (each step's change of argument is below pi since its disc excludes
+0), equals the degree. Polynomial coefficients are formed exactly (rational arithmetic) from
+the double matrices of the controller and the axis's ZOH; a relative slack of SLACK covers
+their rounding to double and that of the ZOH itself. A box that cannot be proved is split
+(its widest side, in the box's own units) down to 1/resolution of the full box; a point is
+refuted when the eigenvalues of its closed loop put a pole beyond 1 + REFUTE_MARGIN.
+
+Laws with a force lag, scheduled controllers and a velocity-damping range are not covered
+by the proof (their polynomial is not affine in the parameters): for them certify searches
+the box's corners and centre for a counterexample and says what was left unproved.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+
+from ..control.margins import compensator_delta
+from ..distributions import FAMILIES
+from ..numerics import Interval, exact_array, exact_charpoly, zoh
+from ..physics.laws import LAWS, Contact
+from .true_loop import Samples, linear_analysis, loop_spec
+
+U = 2.0 ** -53
+SLACK = 1e-12  # relative: the double ZOH and matrices and the coefficients' rounding to double
+REFUTE_MARGIN = 1e-9  # a counterexample's spectral radius exceeds 1 by at least this
+COVER_START = 64  # theta intervals of the first cover of [0, pi]
+COVER_BUDGET = 400_000  # theta intervals evaluated for one rectangle before it is given up
+MIN_THETA = 1e-13  # an interval narrower than this that still is not excluded: not proved
+DEFAULT_RESOLUTION = 64  # boxes are split down to 1/64 of the full box in every dimension
+BOX_BUDGET = 20_000  # boxes examined in one certification (the rest: inconclusive)
+MAX_CASES = 4096  # combinations of the discrete values (delays, velocity dampings, members, choices)
+
+
+@dataclass(frozen=True)
+class Range:
+    """One uncertain quantity as certified: [lo, hi] (lo == hi: a point) or a set of values."""
+
+    name: str
+    lo: float
+    hi: float
+    values: tuple = ()
+
+    def as_json(self):
+        return {"values": list(self.values)} if self.values else {"low": self.lo, "high": self.hi}
+
+
+@dataclass
+class Certificate:
+    """What certify found (docs/api.md, ``hcsynth certify --json``)."""
+
+    verdict: str  # proved | refuted | inconclusive
+    box: dict
+    certify_sigma: float
+    counterexample: dict | None
+    worst: dict
+    method: list
+    unproved: list  # sub-boxes left: {case, box, volume_fraction}
+    unproved_fraction: float
+    boxes: int
+    points: int
+    elapsed_s: float
+    resolution: int
+    reasons: list = field(default_factory=list)
+
+
+def _range(dist, name: str, sigmas: float) -> Range:
+    if dist.kind == "fixed":
+        return Range(name, dist.a, dist.a)
+    if dist.kind == "choice":
+        return Range(name, min(dist.values), max(dist.values), tuple(sorted(set(float(v) for v in dist.values))))
+    lo, hi = FAMILIES[dist.kind].certified_range(dist.a, dist.b, sigmas)
+    return Range(name, lo, hi)
+
+
+def box_of(spec) -> tuple[list[Range], list]:
+    """The certified box of a spec's uncertainty block: the continuous and discrete ranges,
+    and the tissues (one Contact template per population member, or the parametric law)."""
+    unc = spec.uncertainty
+    if unc is None:
+        raise ValueError("no uncertainty block")
+    k = unc.certify_sigma
+    ranges = [_range(unc.tissue[p], f"tissue.{p}", k) for p in unc.tissue]
+    ranges += [_range(unc.gain, "robot_gain", k), _range(unc.velocity_damping, "velocity_damping", k),
+               _range(unc.delay_samples, "delay_samples", k), _range(unc.final, "force_n", k)]
+    tissues = list(unc.population) if unc.population else [unc.tissue_model]
+    return ranges, tissues
+
+
+# ---- exact polynomials (lowest power first, fractions) ----
+
+def _pmul(p, q):
+    out = [Fraction(0)] * (len(p) + len(q) - 1)
+    for i, a in enumerate(p):
+        if a:
+            for j, b in enumerate(q):
+                out[i + j] += a * b
+    return out
+
+
+def _padd(p, q):
+    n = max(len(p), len(q))
+    return [(p[i] if i < len(p) else 0) + (q[i] if i < len(q) else 0) for i in range(n)]
+
+
+def _charpoly_low(A) -> list:
+    return exact_charpoly(A)[::-1]
+
+
+def loop_polynomials(d, velocity_damping: float, delay: int) -> tuple[list, list, list]:
+    """(P0, P_lambda, P_K): Q = P0 + g lambda_tilde P_lambda + g K_tilde P_K, the delta-form
+    characteristic polynomial of the frozen loop with ``delay`` samples on an axis of
+    ``velocity_damping`` (lowest power first, exact fractions of the double matrices)."""
+    ref = d.loop()
+    Md = exact_array(ref.M_minus_I if ref.M_minus_I is not None else
+                     compensator_delta(d.Phi_a_minus_I, d.Gamma_a, d.C_a, d.L_aug, d.kalman_gain))
+    m = Md.shape[0]
+    I_m = np.array([[Fraction(int(i == j)) for j in range(m)] for i in range(m)], dtype=object)
+    K, La = exact_array(ref.K), exact_array(ref.La)
+    Dd = _charpoly_low(Md)
+    lak = (La @ K)[0, 0]
+    Dn = _padd(_padd(_charpoly_low(Md - K @ (La @ (Md + I_m))), [-c for c in Dd]), [lak * c for c in Dd])
+    A = np.array([[0.0, 1.0], [0.0, -float(velocity_damping)]])
+    _, Gamma, Dp = zoh(A, np.array([[0.0], [1.0]]), d.sample_time)
+    Dp, G = exact_array(Dp), exact_array(Gamma)
+    Den = _charpoly_low(Dp)
+    n_of = {}
+    for name, c in (("K", [1.0, 0.0]), ("lambda", [0.0, 1.0])):
+        cc = exact_array(np.array([c]))
+        n_of[name] = _padd(_charpoly_low(Dp - G @ cc), [-v for v in Den])
+    zd = [Fraction(1)]
+    for _ in range(int(delay)):
+        zd = _pmul(zd, [Fraction(1), Fraction(1)])
+    P0 = _pmul(_pmul(Den, Dd), zd)
+    return P0, _pmul(n_of["lambda"], Dn), _pmul(n_of["K"], Dn)
+
+
+# ---- zero exclusion over a rectangle of (a, b) ----
+
+def _horner(c: np.ndarray, x: np.ndarray) -> np.ndarray:
+    out = np.zeros((c.shape[0],) + x.shape, dtype=x.dtype)
+    for k in range(c.shape[1] - 1, -1, -1):
+        out = out * x + c[:, k:k + 1]
+    return out
+
+
+def _hull_distance(v: np.ndarray) -> np.ndarray:
+    """Distance from 0 to the parallelogram with corners v[0..3] (in order around it), per column."""
+    dist = np.full(v.shape[1], np.inf)
+    cross = []
+    for i in range(4):
+        a, b = v[i], v[(i + 1) % 4]
+        e = b - a
+        ee = (e.real ** 2 + e.imag ** 2)
+        t = np.clip(np.where(ee > 0, -(a.real * e.real + a.imag * e.imag) / np.where(ee > 0, ee, 1.0), 0.0), 0.0, 1.0)
+        dist = np.minimum(dist, np.abs(a + t * e))
+        cross.append(e.real * (-a.imag) - e.imag * (-a.real))
+    cross = np.array(cross)
+    inside = (np.all(cross > 0, axis=0) | np.all(cross < 0, axis=0))
+    return np.where(inside, 0.0, dist)
+
+
+def exclusion(corners: np.ndarray) -> tuple[bool, str]:
+    """Whether every polynomial of the polytope spanned by ``corners`` (4 delta-form
+    polynomials, lowest power first, the rectangle's corners in order around it) is Schur-stable:
+    zero exclusion on a cover of [0, pi] and the argument principle (see the module docstring)."""
+    n = corners.shape[1] - 1
+    absc = np.abs(corners)
+    kk = np.arange(n + 1, dtype=float)
+    dabs = absc[:, 1:] * kk[1:]
+    edges = np.linspace(0.0, math.pi, COVER_START + 1)
+    lo, hi = edges[:-1], edges[1:]
+    kept = []
+    evaluated = 0
+    while len(lo):
+        evaluated += len(lo)
+        if evaluated > COVER_BUDGET:
+            return False, "the frequency cover needed more than its budget of intervals"
+        c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        delta = -2.0 * np.sin(0.5 * c) ** 2 + 1j * np.sin(c)
+        vals = _horner(corners.astype(complex), delta)
+        rho = 2.0 * np.sin(0.5 * np.minimum(hi, math.pi)) * (1.0 + 4 * U)
+        S = _horner(absc, rho)
+        L = _horner(dabs, rho) if n else np.zeros_like(S)
+        err = (8.0 * (n + 2) * U + SLACK) * S + L * (8.0 * U * rho + 1e-300)
+        r = np.max(L * h + err, axis=0) * (1.0 + 1e-9)
+        dist = _hull_distance(vals)
+        ok = dist > 2.0 * r
+        stuck = (dist <= 2.0 * np.max(err, axis=0)) | (h < MIN_THETA)
+        if np.any(~ok & stuck):
+            theta = float(c[np.nonzero(~ok & stuck)[0][0]])
+            return False, f"0 is not excluded from the value set at theta = {theta:.6g} rad"
+        kept.append(np.stack([lo[ok], hi[ok]], axis=1))
+        lo, hi = lo[~ok], hi[~ok]
+        mid = 0.5 * (lo + hi)
+        lo, hi = np.concatenate([lo, mid]), np.concatenate([mid, hi])
+    cover = np.concatenate(kept)
+    cover = cover[np.argsort(cover[:, 0])]
+    if not (cover[0, 0] == 0.0 and cover[-1, 1] == math.pi and np.all(cover[1:, 0] == cover[:-1, 1])):
+        return False, "the frequency cover has a gap"  # cannot happen: the bisection tiles [0, pi]
+    ends = np.concatenate([cover[:, 0], cover[-1:, 1]])
+    q = _horner(corners[:1].astype(complex), -2.0 * np.sin(0.5 * ends) ** 2 + 1j * np.sin(ends))[0]
+    turns = 2.0 * float(np.sum(np.angle(q[1:] / q[:-1]))) / (2.0 * math.pi)
+    inside = round(turns)
+    if abs(turns - inside) > 1e-6 or inside != n:
+        return False, f"the winding number says {turns:.6g} of {n} roots inside the unit circle"
+    return True, f"{len(cover)} frequency intervals"
+
+
+def _corners(P0, P1, P2, a: Interval, b: Interval) -> np.ndarray:
+    out = []
+    for av, bv in ((a.lo, b.lo), (a.hi, b.lo), (a.hi, b.hi), (a.lo, b.hi)):
+        fa, fb = Fraction(av), Fraction(bv)
+        q = _padd(_padd(P0, [fa * c for c in P1]), [fb * c for c in P2])
+        out.append([float(c) for c in q])
+    return np.array(out)
+
+
+# ---- the search ----
+
+@dataclass
+class _Case:
+    """One combination of the discrete values: a tissue law (or population member), a velocity
+    damping, a delay, and the values of the discrete parameters."""
+
+    model: str
+    variant: str
+    fixed: dict  # discrete tissue parameter values (a population member's: all)
+    velocity_damping: float
+    delay: int
+    continuous: list  # Range of the continuous dimensions, in order
+    label: str
+
+
+def _cases(spec, ranges: list[Range], tissues: list) -> list[_Case]:
+    by = {r.name: r for r in ranges}
+    other_discrete = [r for r in ranges if r.values and not r.name.startswith("tissue.")
+                      and r.name not in ("velocity_damping", "delay_samples")]
+    cont_other = [r for r in ranges if not r.values and not r.name.startswith("tissue.")
+                  and r.name not in ("velocity_damping", "delay_samples")]
+    kv, dl = by["velocity_damping"], by["delay_samples"]
+    kvs = kv.values or (kv.lo,)
+    delays = tuple(int(v) for v in (dl.values or (dl.lo,)))
+    out = []
+    for t in tissues:
+        if isinstance(t, Contact):
+            model, variant, base = t.model, t.damping_exponent, [{k: float(v) for k, v in t.params.items()}]
+            tissue_cont = []
+        else:
+            model, variant = t, spec.simulation.tissue.damping_exponent if t == spec.simulation.tissue.model else "beta"
+            tr = [r for r in ranges if r.name.startswith("tissue.")]
+            disc = [r for r in tr if r.values]
+            tissue_cont = [r for r in tr if not r.values]
+            base = [dict(zip([r.name[7:] for r in disc], combo)) for combo in
+                    itertools.product(*[r.values for r in disc])] or [{}]
+        for fixed, v, dly in itertools.product(base, kvs, delays):
+            for combo in itertools.product(*[r.values for r in other_discrete]) if other_discrete else [()]:
+                extra = [Range(r.name, x, x) for r, x in zip(other_discrete, combo)]
+                label = ", ".join([model] + [f"{k} = {val:g}" for k, val in fixed.items() if len(base) > 1]
+                                  + [f"Kv = {v:g}", f"delay {dly}"] + [f"{r.name} = {r.lo:g}" for r in extra])
+                out.append(_Case(model, variant, fixed, float(v), dly, tissue_cont + cont_other + extra, label))
+    return out
+
+
+def _points(case: _Case, unit: np.ndarray) -> dict:
+    """The physical values of normalized points ``unit`` (P, dims) of a case's box."""
+    vals = {}
+    for j, r in enumerate(case.continuous):
+        vals[r.name] = r.lo + (r.hi - r.lo) * unit[:, j]
+    return vals
+
+
+def _samples(case: _Case, vals: dict, n: int) -> Samples:
+    law = LAWS[case.model]
+    tissue = {k: np.full(n, case.fixed[k]) if k in case.fixed else np.asarray(vals[f"tissue.{k}"], dtype=float)
+              for k in law.parameters}
+    one = np.ones(n)
+    return Samples(index=np.arange(n), tissue_model=np.full(n, case.model), tissue=tissue,
+                   damping_exponent=np.full(n, case.variant), gain=one * vals["robot_gain"],
+                   velocity_damping=one * case.velocity_damping, delay_samples=np.full(n, case.delay, dtype=np.int64),
+                   noise_std=one * 0.0, bias=one * 0.0, final=one * vals["force_n"])
+
+
+def _intervals(case: _Case, lo: np.ndarray, hi: np.ndarray) -> dict:
+    out = {}
+    for j, r in enumerate(case.continuous):
+        a = r.lo + (r.hi - r.lo) * lo[j]
+        b = r.lo + (r.hi - r.lo) * hi[j]
+        out[r.name] = Interval(math.nextafter(min(a, b), -math.inf), math.nextafter(max(a, b), math.inf)) \
+            if r.hi > r.lo else Interval(r.lo)
+    return out
+
+
+def _enclose(case: _Case, iv: dict) -> tuple[Interval, Interval]:
+    law = LAWS[case.model]
+    p = {k: Interval(case.fixed[k]) if k in case.fixed else iv[f"tissue.{k}"] for k in law.parameters}
+    k_t, l_t = law.enclosure(p, iv["force_n"], case.variant)
+    g = iv["robot_gain"]
+    return g * Interval.of(l_t), g * Interval.of(k_t)
+
+
+def _covered(d, case: _Case) -> str | None:
+    """Why the proof does not cover a case (None: it does)."""
+    law = LAWS[case.model]
+    if d.scheduled:
+        return "a scheduled controller (its frozen compensator depends on the force)"
+    if law.lag:
+        return f"{case.model} has a force lag (the plant's denominator depends on its time constant)"
+    if law.enclosure is None:
+        return f"{case.model} has no linearization enclosure"
+    return None
+
+
+def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: int = BOX_BUDGET) -> Certificate:
+    """Decide whether every frozen true loop over ``d``'s uncertainty box is Schur-stable (see
+    the module docstring). ``resolution``: boxes are split down to 1/resolution of the full box
+    in every dimension before a part is left unproved."""
+    t0 = time.perf_counter()
+    spec = d.spec
+    ranges, tissues = box_of(spec)
+    by = {r.name: r for r in ranges}
+    reasons = []
+    if by["velocity_damping"].hi > by["velocity_damping"].lo and not by["velocity_damping"].values:
+        reasons.append("a range of velocity damping (certified as its values only: give a choice)")
+    cases = _cases(spec, ranges, tissues)
+    if len(cases) > MAX_CASES:
+        raise ValueError(f"{len(cases)} combinations of discrete values, more than {MAX_CASES}")
+    method, unproved, worst_pts, proofs = [], [], [], []
+    counter = None
+    boxes = points = 0
+    for ci, case in enumerate(cases):
+        if progress:
+            progress(f"[{ci + 1}/{len(cases)}] {case.label}")
+        dims = len(case.continuous)
+        # corners and centre first: a counterexample there ends the search
+        corners = np.array(list(itertools.product((0.0, 1.0), repeat=dims)) + [[0.5] * dims]) if dims else np.zeros((1, 0))
+        res = linear_analysis(d, _samples(case, _points(case, corners), len(corners)))
+        points += len(corners)
+        worst_pts.append(res)
+        bad = np.nonzero(res["spectral_radius"] > 1.0 + REFUTE_MARGIN)[0]
+        if len(bad):
+            j = bad[np.argmax(res["spectral_radius"][bad])]
+            counter = _counterexample(case, _points(case, corners[j:j + 1]), float(res["spectral_radius"][j]))
+            method.append({"case": case.label, "theorem": "eigenvalues of the closed loop at a corner of the box",
+                           "verdict": "refuted"})
+            break
+        why = _covered(d, case) or (reasons[0] if reasons else None)
+        if why is not None:
+            unproved.append({"case": case.label, "box": {r.name: [r.lo, r.hi] for r in case.continuous},
+                             "volume_fraction": 1.0, "why": why})
+            method.append({"case": case.label, "theorem": f"not covered: {why}; corners and centre searched",
+                           "verdict": "inconclusive"})
+            continue
+        P0, Pl, PK = loop_polynomials(d, case.velocity_damping, case.delay)
+        stack = [(np.zeros(dims), np.ones(dims))]
+        proved = 0
+        left = []
+        rects = []
+        while stack:
+            lo, hi = stack.pop()
+            boxes += 1
+            if boxes > box_budget:
+                left.append((lo, hi))
+                left.extend(stack)
+                break
+            a, b = _enclose(case, _intervals(case, lo, hi))
+            ok, _ = exclusion(_corners(P0, Pl, PK, a, b))
+            if ok:
+                proved += 1
+                rects.append((a, b))
+                continue
+            centre = (0.5 * (lo + hi))[None]
+            r = linear_analysis(d, _samples(case, _points(case, centre), 1))
+            points += 1
+            worst_pts.append(r)
+            if r["spectral_radius"][0] > 1.0 + REFUTE_MARGIN:
+                counter = _counterexample(case, _points(case, centre), float(r["spectral_radius"][0]))
+                break
+            width = hi - lo
+            if dims == 0 or np.max(width) <= 1.0 / resolution:
+                left.append((lo, hi))
+                continue
+            j = int(np.argmax(width))
+            mid = 0.5 * (lo[j] + hi[j])
+            hi1, lo2 = hi.copy(), lo.copy()
+            hi1[j], lo2[j] = mid, mid
+            stack.extend([(lo, hi1), (lo2, hi)])
+        if counter is not None:
+            method.append({"case": case.label, "theorem": "eigenvalues of the closed loop at a point of the box",
+                           "verdict": "refuted"})
+            break
+        for lo, hi in left:
+            unproved.append({"case": case.label, "box": {r.name: [r.lo + (r.hi - r.lo) * x, r.lo + (r.hi - r.lo) * y]
+                                                         for r, x, y in zip(case.continuous, lo, hi)},
+                             "volume_fraction": float(np.prod(hi - lo)), "why": "not proved at this resolution"})
+        method.append({"case": case.label, "theorem": "zero exclusion and the argument principle on the affine "
+                       "family over interval enclosures of (g lambda_tilde, g K_tilde)",
+                       "verdict": "proved" if not left else "inconclusive", "boxes_proved": proved})
+        if not left:
+            proofs.append((case, (P0, Pl, PK), rects))
+    fraction = sum(u["volume_fraction"] for u in unproved) / max(1, len(cases))
+    verdict = "refuted" if counter is not None else "inconclusive" if unproved else "proved"
+    worst = _worst(worst_pts)
+    if verdict == "proved":
+        if progress:
+            progress("bounds on the worst margins over the box")
+        worst.update(_proved_bounds(d, proofs, worst))
+    return Certificate(verdict=verdict, box={r.name: r.as_json() for r in ranges}, certify_sigma=spec.uncertainty.certify_sigma,
+                       counterexample=counter, worst=worst, method=method, unproved=unproved,
+                       unproved_fraction=float(fraction), boxes=boxes, points=points,
+                       elapsed_s=time.perf_counter() - t0, resolution=resolution, reasons=reasons)
+
+
+def _counterexample(case: _Case, vals: dict, radius: float) -> dict:
+    law = LAWS[case.model]
+    tissue = {"model": case.model, **{k: float(case.fixed[k]) if k in case.fixed else float(vals[f"tissue.{k}"][0])
+                                      for k in law.parameters}}
+    if law.variants and case.variant != law.variants[0]:
+        tissue["damping_exponent"] = case.variant
+    return {"tissue": tissue, "force_n": float(vals["force_n"][0]), "robot_gain": float(vals["robot_gain"][0]),
+            "velocity_damping": case.velocity_damping, "delay_samples": case.delay, "spectral_radius": radius}
+
+
+WORST_KEYS = ("gain_margin_db", "gain_margin_low_db", "delay_margin_samples", "disk_alpha")
+BOUND_STEPS = 12  # bisection steps of a proved lower bound on the worst gain margins
+MAX_EXTRA_DELAY = 8  # whole extra samples of delay a lower bound on the integer delay margin tries
+
+
+def _worst(parts: list) -> dict:
+    """Over the evaluated points: each margin's smallest value, an upper bound on its worst over
+    the box (a point of the box has it); the lower bounds, where proved, come from
+    :func:`_proved_bounds`."""
+    out = {}
+    for k in WORST_KEYS:
+        vals = np.concatenate([p[k][p["linear_stable"]] for p in parts]) if parts else np.array([])
+        vals = vals[np.isfinite(vals)]
+        out[k] = {"upper": float(vals.min()) if len(vals) else None, "lower": None}
+    out["delay_margin_int_samples"] = {"upper": None, "lower": None}
+    return out
+
+
+def _all_proved(proofs, stretch) -> bool:
+    """Whether every proved rectangle, stretched by ``stretch(a, b)``, is still proved."""
+    for _, (P0, Pl, PK), rects in proofs:
+        for a, b in rects:
+            a2, b2 = stretch(a, b)
+            if not exclusion(_corners(P0, Pl, PK, a2, b2))[0]:
+                return False
+    return True
+
+
+def _proved_bounds(d, proofs, worst) -> dict:
+    """Lower bounds on the worst margins over a proved box. A loop gain k on every loop of the
+    box scales (a, b) by k; since a, b >= 0, gains from 1 to k stay inside the rectangles
+    stretched to [a_lo, k a_hi] x [b_lo, k b_hi] (to [a_lo / k, a_hi] x [b_lo / k, b_hi] for
+    gains below 1): the largest k whose stretched rectangles are all proved bounds the worst
+    gain margin from below (bisection in dB from 0 to the points' upper bound). Extra whole
+    samples of delay: the proved rectangles with the case's delay plus e, e = 1, 2, ..."""
+    out = {}
+    for key, up in (("gain_margin_db", True), ("gain_margin_low_db", False)):
+        top = worst[key]["upper"]
+        if top is None or not top > 0:
+            continue
+        lo, hi = 0.0, top
+        for _ in range(BOUND_STEPS):
+            mid = 0.5 * (lo + hi)
+            k = 10.0 ** (mid / 20.0)
+            if up:
+                high = Interval(1.0, math.nextafter(k, math.inf))
+                ok = _all_proved(proofs, lambda a, b: (a * high, b * high))
+            else:
+                low = Interval(math.nextafter(1.0 / k, 0.0), 1.0)
+                ok = _all_proved(proofs, lambda a, b: (a * low, b * low))
+            lo, hi = (mid, hi) if ok else (lo, mid)
+        out[key] = {"upper": top, "lower": lo}
+    extra = 0
+    for e in range(1, MAX_EXTRA_DELAY + 1):
+        ok = True
+        for case, _, rects in proofs:
+            polys = loop_polynomials(d, case.velocity_damping, case.delay + e)
+            if not all(exclusion(_corners(*polys, a, b))[0] for a, b in rects):
+                ok = False
+                break
+        if not ok:
+            break
+        extra = e
+    out["delay_margin_int_samples"] = {"upper": None, "lower": extra}
+    return out
+
+
+def counterexample_spec(spec, counterexample: dict) -> dict:
+    """A plain spec whose simulation is the counterexample's loop (``hcsynth simulate`` shows
+    it grow)."""
+    c = counterexample
+    return loop_spec(spec, c["tissue"], c["force_n"], c["robot_gain"], c["velocity_damping"], c["delay_samples"],
+                     growing=c["spectral_radius"])
+
+
+def as_json(cert: Certificate) -> dict:
+    """``hcsynth certify --json`` (docs/api.md), numbers in the units their keys name."""
+    return {"verdict": cert.verdict, "box": cert.box, "certify_sigma": cert.certify_sigma,
+            "counterexample": cert.counterexample, "worst": cert.worst, "method": cert.method,
+            "unproved": cert.unproved, "unproved_volume_fraction": cert.unproved_fraction,
+            "not_covered": cert.reasons, "boxes": cert.boxes, "points_evaluated": cert.points,
+            "resolution": cert.resolution, "elapsed_s": cert.elapsed_s}
