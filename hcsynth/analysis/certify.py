@@ -18,13 +18,15 @@ loop's characteristic polynomial, in delta form (z = 1 + delta), is affine in
     Q(delta) = Den Dd (1 + delta)^d + a N_l Dn + b N_K Dn
 
 (D(z) = Dn/Dd the compensator), monic of a fixed degree. A box of physical parameters maps
-into a rectangle of (a, b) (enclosed by interval arithmetic with outward rounding); over a
-rectangle the family is a polytope of polynomials, and by the zero-exclusion principle all of
-it is Schur-stable if (1) 0 is outside its value set Q(e^{j theta} - 1) for every theta in
+into a convex polygon of (a, b): interval arithmetic with outward rounding encloses
+(lambda_tilde, K_tilde) in a rectangle R, and the gains [g_lo, g_hi] scale it from the origin,
+so every loop of the box lies in the convex hull of g_lo R and g_hi R (formed exactly). Over
+that polygon the family is a polytope of polynomials, and by the zero-exclusion principle all
+of it is Schur-stable if (1) 0 is outside its value set Q(e^{j theta} - 1) for every theta in
 [0, pi] and (2) one member is stable. (1) is checked on a cover of [0, pi] by intervals, on
-each of which the value set (the parallelogram spanned by the rectangle's four corner
-polynomials at the interval's centre) moved by a bound on the polynomials' derivative times
-the half width, plus a bound on every rounding, stays away from 0; (2) by the argument
+each of which the value set (the polygon spanned by the vertices' polynomials at the
+interval's centre) moved by a bound on the polynomials' derivative times the half width, plus
+a bound on every rounding, stays away from 0; (2) by the argument
 principle on that same cover: the winding of one corner polynomial around 0, summed from
 the cover's endpoints (each step's change of argument is below pi since its disc excludes
 0), equals the degree. Polynomial coefficients are formed exactly (rational arithmetic) from
@@ -58,7 +60,7 @@ U = 2.0 ** -53
 SLACK = 1e-12  # relative: the double ZOH and matrices and the coefficients' rounding to double
 REFUTE_MARGIN = 1e-9  # a counterexample's spectral radius exceeds 1 by at least this
 COVER_START = 64  # theta intervals of the first cover of [0, pi]
-COVER_BUDGET = 400_000  # theta intervals evaluated for one rectangle before it is given up
+COVER_BUDGET = 400_000  # theta intervals evaluated for one polygon before it is given up
 MIN_THETA = 1e-13  # an interval narrower than this that still is not excluded: not proved
 DEFAULT_RESOLUTION = 64  # boxes are split down to 1/64 of the full box in every dimension
 BOX_BUDGET = 20_000  # boxes examined in one certification (the rest: inconclusive)
@@ -168,7 +170,7 @@ def loop_polynomials(d, velocity_damping: float, delay: int) -> tuple[list, list
     return P0, _pmul(n_of["lambda"], Dn), _pmul(n_of["K"], Dn)
 
 
-# ---- zero exclusion over a rectangle of (a, b) ----
+# ---- zero exclusion over a polygon of (a, b) ----
 
 def _horner(c: np.ndarray, x: np.ndarray) -> np.ndarray:
     out = np.zeros((c.shape[0],) + x.shape, dtype=x.dtype)
@@ -178,25 +180,32 @@ def _horner(c: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def _hull_distance(v: np.ndarray) -> np.ndarray:
-    """Distance from 0 to the parallelogram with corners v[0..3] (in order around it), per column."""
+    """Distance from 0 to the convex polygon with vertices v[0..k-1] (in order around it; k = 1:
+    a point, 2: a segment), per column."""
+    k = v.shape[0]
+    if k == 1:
+        return np.abs(v[0])
     dist = np.full(v.shape[1], np.inf)
     cross = []
-    for i in range(4):
-        a, b = v[i], v[(i + 1) % 4]
+    for i in range(k if k > 2 else 1):
+        a, b = v[i], v[(i + 1) % k]
         e = b - a
         ee = (e.real ** 2 + e.imag ** 2)
         t = np.clip(np.where(ee > 0, -(a.real * e.real + a.imag * e.imag) / np.where(ee > 0, ee, 1.0), 0.0), 0.0, 1.0)
         dist = np.minimum(dist, np.abs(a + t * e))
         cross.append(e.real * (-a.imag) - e.imag * (-a.real))
+    if k < 3:
+        return dist
     cross = np.array(cross)
     inside = (np.all(cross > 0, axis=0) | np.all(cross < 0, axis=0))
     return np.where(inside, 0.0, dist)
 
 
 def exclusion(corners: np.ndarray) -> tuple[bool, str]:
-    """Whether every polynomial of the polytope spanned by ``corners`` (4 delta-form
-    polynomials, lowest power first, the rectangle's corners in order around it) is Schur-stable:
-    zero exclusion on a cover of [0, pi] and the argument principle (see the module docstring)."""
+    """Whether every polynomial of the polytope spanned by ``corners`` (k delta-form
+    polynomials, lowest power first, the images of a convex polygon's vertices in order around
+    it) is Schur-stable: zero exclusion on a cover of [0, pi] and the argument principle (see
+    the module docstring)."""
     n = corners.shape[1] - 1
     absc = np.abs(corners)
     kk = np.arange(n + 1, dtype=float)
@@ -240,11 +249,37 @@ def exclusion(corners: np.ndarray) -> tuple[bool, str]:
     return True, f"{len(cover)} frequency intervals"
 
 
-def _corners(P0, P1, P2, a: Interval, b: Interval) -> np.ndarray:
+def _hull(points: list) -> list:
+    """The convex hull of points (exact fractions) in order around it, collinear points dropped
+    (Andrew's monotone chain; exact cross products)."""
+    pts = sorted(set(points))
+    if len(pts) <= 2:
+        return pts
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return lower[:-1] + upper[:-1]
+
+
+def _corners(P0, P1, P2, l_t: Interval, k_t: Interval, g: Interval) -> np.ndarray:
+    """The delta-form polynomials at the vertices of the convex hull of every (a, b) = (g l, g k)
+    with g in ``g``, l in ``l_t`` and k in ``k_t``: the hull of the two rectangles g_lo R and
+    g_hi R (a loop gain scales the rectangle from the origin), formed exactly."""
+    pts = [(Fraction(gv) * Fraction(lv), Fraction(gv) * Fraction(kv))
+           for gv in (g.lo, g.hi) for lv in (l_t.lo, l_t.hi) for kv in (k_t.lo, k_t.hi)]
     out = []
-    for av, bv in ((a.lo, b.lo), (a.hi, b.lo), (a.hi, b.hi), (a.lo, b.hi)):
-        fa, fb = Fraction(av), Fraction(bv)
-        q = _padd(_padd(P0, [fa * c for c in P1]), [fb * c for c in P2])
+    for a, b in _hull(pts):
+        q = _padd(_padd(P0, [a * c for c in P1]), [b * c for c in P2])
         out.append([float(c) for c in q])
     return np.array(out)
 
@@ -324,12 +359,12 @@ def _intervals(case: _Case, lo: np.ndarray, hi: np.ndarray) -> dict:
     return out
 
 
-def _enclose(case: _Case, iv: dict) -> tuple[Interval, Interval]:
+def _enclose(case: _Case, iv: dict) -> tuple[Interval, Interval, Interval]:
+    """(lambda_tilde, K_tilde, g) enclosing a box's loops."""
     law = LAWS[case.model]
     p = {k: Interval(case.fixed[k]) if k in case.fixed else iv[f"tissue.{k}"] for k in law.parameters}
     k_t, l_t = law.enclosure(p, iv["force_n"], case.variant)
-    g = iv["robot_gain"]
-    return g * Interval.of(l_t), g * Interval.of(k_t)
+    return Interval.of(l_t), Interval.of(k_t), iv["robot_gain"]
 
 
 def _covered(d, case: _Case) -> str | None:
@@ -396,11 +431,11 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
                 left.append((lo, hi))
                 left.extend(stack)
                 break
-            a, b = _enclose(case, _intervals(case, lo, hi))
-            ok, _ = exclusion(_corners(P0, Pl, PK, a, b))
+            enc = _enclose(case, _intervals(case, lo, hi))
+            ok, _ = exclusion(_corners(P0, Pl, PK, *enc))
             if ok:
                 proved += 1
-                rects.append((a, b))
+                rects.append(enc)
                 continue
             centre = (0.5 * (lo + hi))[None]
             r = linear_analysis(d, _samples(case, _points(case, centre), 1))
@@ -472,23 +507,21 @@ def _worst(parts: list) -> dict:
     return out
 
 
-def _all_proved(proofs, stretch) -> bool:
-    """Whether every proved rectangle, stretched by ``stretch(a, b)``, is still proved."""
+def _all_proved(proofs, gains: Interval) -> bool:
+    """Whether every proved box is still proved with its loop gains multiplied by ``gains``."""
     for _, (P0, Pl, PK), rects in proofs:
-        for a, b in rects:
-            a2, b2 = stretch(a, b)
-            if not exclusion(_corners(P0, Pl, PK, a2, b2))[0]:
+        for l_t, k_t, g in rects:
+            if not exclusion(_corners(P0, Pl, PK, l_t, k_t, g * gains))[0]:
                 return False
     return True
 
 
 def _proved_bounds(d, proofs, worst) -> dict:
     """Lower bounds on the worst margins over a proved box. A loop gain k on every loop of the
-    box scales (a, b) by k; since a, b >= 0, gains from 1 to k stay inside the rectangles
-    stretched to [a_lo, k a_hi] x [b_lo, k b_hi] (to [a_lo / k, a_hi] x [b_lo / k, b_hi] for
-    gains below 1): the largest k whose stretched rectangles are all proved bounds the worst
-    gain margin from below (bisection in dB from 0 to the points' upper bound). Extra whole
-    samples of delay: the proved rectangles with the case's delay plus e, e = 1, 2, ..."""
+    box scales (a, b) by k: every box proved again with their gain ranges multiplied by [1, k] (by [1/k, 1] for gains below 1):
+    the largest k for which every box is still proved bounds the worst gain margin from below
+    (bisection in dB from 0 to the points' upper bound). Extra whole
+    samples of delay: the proved boxes with the case's delay plus e, e = 1, 2, ..."""
     out = {}
     for key, up in (("gain_margin_db", True), ("gain_margin_low_db", False)):
         top = worst[key]["upper"]
@@ -498,12 +531,8 @@ def _proved_bounds(d, proofs, worst) -> dict:
         for _ in range(BOUND_STEPS):
             mid = 0.5 * (lo + hi)
             k = 10.0 ** (mid / 20.0)
-            if up:
-                high = Interval(1.0, math.nextafter(k, math.inf))
-                ok = _all_proved(proofs, lambda a, b: (a * high, b * high))
-            else:
-                low = Interval(math.nextafter(1.0 / k, 0.0), 1.0)
-                ok = _all_proved(proofs, lambda a, b: (a * low, b * low))
+            ok = _all_proved(proofs, Interval(1.0, math.nextafter(k, math.inf)) if up
+                             else Interval(math.nextafter(1.0 / k, 0.0), 1.0))
             lo, hi = (mid, hi) if ok else (lo, mid)
         out[key] = {"upper": top, "lower": lo}
     extra = 0
@@ -511,7 +540,7 @@ def _proved_bounds(d, proofs, worst) -> dict:
         ok = True
         for case, _, rects in proofs:
             polys = loop_polynomials(d, case.velocity_damping, case.delay + e)
-            if not all(exclusion(_corners(*polys, a, b))[0] for a, b in rects):
+            if not all(exclusion(_corners(*polys, *enc))[0] for enc in rects):
                 ok = False
                 break
         if not ok:
