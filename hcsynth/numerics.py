@@ -149,12 +149,15 @@ def finite_or_none(v) -> float | None:
 
 
 def exact_charpoly(A) -> list:
-    """The characteristic polynomial det(s I - A) of a square matrix of exact fractions (or
-    floats, read exactly), by Berkowitz's division-free algorithm: its coefficients as
-    fractions, highest power first (monic)."""
+    """The characteristic polynomial det(s I - A) of a square matrix of exact fractions (floats
+    are read exactly; any other entries, e.g. polynomials, need only + and *), by Berkowitz's
+    division-free algorithm: its coefficients, highest power first (monic)."""
     from fractions import Fraction
 
-    M = [[v if isinstance(v, Fraction) else Fraction(float(v)) for v in row] for row in np.asarray(A, dtype=object)]
+    def exact(v):
+        return Fraction(float(v)) if isinstance(v, (float, int, np.floating, np.integer)) else v
+
+    M = [[exact(v) for v in row] for row in np.asarray(A, dtype=object)]
     n = len(M)
     if n == 0:
         return [Fraction(1)]

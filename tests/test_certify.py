@@ -196,6 +196,22 @@ def test_a_boundary_within_2_percent_of_the_box_edge(distance):
     assert outside.verdict == "refuted" and outside.counterexample["force_n"] > F_star
 
 
+def test_the_readme_figures_of_the_robust_example():
+    """README, "Certification": no delay proved, the first counterexample a corner with one sample
+    (the soft, damped end of Table 2 at 20 N and gain 1.3), the scheduled example proved with a
+    gain margin between 0.8 and 9.5 dB."""
+    c = certify(design(load_spec(ROBUST)))
+    assert c.verdict == "refuted" and c.elapsed_s < 5.0
+    assert [m["verdict"] for m in c.method] == ["proved", "refuted"]
+    ce = c.counterexample
+    assert ce["delay_samples"] == 1 and ce["force_n"] == 20.0 and ce["robot_gain"] == 1.3
+    assert ce["tissue"]["K"] == pytest.approx(904.77) and ce["tissue"]["lambda"] == pytest.approx(45836.27)
+    assert ce["tissue"]["beta"] == pytest.approx(1.14) and round(ce["spectral_radius"], 3) == 1.434
+    s = certify(design(load_spec(ROOT / "examples" / "hc-p5-scheduled.yaml")))
+    gm = s.worst["gain_margin_db"]
+    assert s.verdict == "proved" and round(gm["lower"], 1) >= 0.8 and round(gm["upper"], 1) == 9.5
+
+
 def test_the_goal_boxes_are_decided_within_30_seconds_each():
     """The paper's HC p = 5 design over Table 2 at +-3 sigma, robot gain 0.7-1.3, 2-20 N:
     proved without delay, refuted with 0-1 sample (the counterexample has the sample); the
@@ -283,3 +299,36 @@ def test_the_command_line_verdicts_json_and_counterexample(tmp_path):
     assert r.returncode == 0 and "require certified" in r.stdout and "measured proved: ok" in r.stdout
     r = _cli("robustness", bad, "--samples", "50", "--quiet", "--require", "certified")
     assert r.returncode == 1 and "certified" in r.stderr
+
+
+def test_a_scheduled_controller_is_certified_on_its_interpolated_compensator():
+    """The schedule's frozen compensator in a grid cell, as exact polynomials in the fraction f:
+    its roots are the eigenvalues of the frozen loop robustness analyses (forces off the grid
+    nodes, where a placed double pole makes roots hypersensitive); the shipped example is
+    proved over 2-20 N with one sample of delay and dense sampling agrees; robot gains up to 4
+    are refuted."""
+    from hcsynth import lower
+    from hcsynth.analysis.certify import FPoly, scheduled_polynomials
+
+    spec = load_spec(ROOT / "examples" / "hc-p5-scheduled.yaml")
+    d = design(spec)
+    sc = lower(d, "double").program.schedule
+    for F in (2.7, 4.1, 7.3, 12.9, 19.4):
+        i = max(k for k in range(len(sc.grid) - 1) if sc.grid[k] <= F)
+        f = (F - sc.grid[i]) * sc.inv[i]
+        P0, Pl, PK = scheduled_polynomials(d, i, spec.velocity_damping, 1)
+        lin = linearize(spec.contact, F)
+        Q = _padd(_padd(P0, [Fraction(lin.lambda_tilde) * c for c in Pl]), [Fraction(lin.K_tilde) * c for c in PK])
+        roots = np.roots([float(FPoly.of(c).at(Fraction(f))) for c in Q[::-1]]) + 1.0
+        ce = {"tissue": {"model": "hunt_crossley", **spec.contact.params}, "robot_gain": 1.0,
+              "velocity_damping": spec.velocity_damping, "delay_samples": 1, "force_n": F}
+        assert np.max(np.abs(roots)) == pytest.approx(_dense_point(d, ce), abs=1e-9)
+    c = certify(d)
+    assert c.verdict == "proved" and c.elapsed_s < 30
+    assert _dense(d, 400)["linear_stable"].all()
+    m = spec.as_mapping()
+    m["uncertainty"]["robot"] = {"gain": {"dist": "uniform", "low": 0.5, "high": 4.0}, "delay_samples": 1}
+    from hcsynth import spec_from_dict
+
+    bad = certify(design(spec_from_dict(m, "scheduled-gain-4")))
+    assert bad.verdict == "refuted" and _dense_point(d, bad.counterexample) > 1.0

@@ -9,7 +9,7 @@ robot gain and delay, closed by the designed controller (the loop every margin o
 analyses). ``certify`` decides whether every such loop is Schur-stable.
 
 The method, for an algebraic contact law (elastic, Kelvin-Voigt, Hunt-Crossley: the laws with
-an ``enclosure``) and an unscheduled controller: the sampled plant is
+an ``enclosure``): the sampled plant is
 ``g (lambda_tilde N_l(z) + K_tilde N_K(z)) / Den(z)`` with N_l, N_K and Den fixed by the axis
 (velocity damping) and the sample time, so for a fixed velocity damping and delay the closed
 loop's characteristic polynomial, in delta form (z = 1 + delta), is affine in
@@ -35,9 +35,15 @@ their rounding to double and that of the ZOH itself. A box that cannot be proved
 (its widest side, in the box's own units) down to 1/resolution of the full box; a point is
 refuted when the eigenvalues of its closed loop put a pole beyond 1 + REFUTE_MARGIN.
 
-Laws with a force lag, scheduled controllers and a velocity-damping range are not covered
-by the proof (their polynomial is not affine in the parameters): for them certify searches
-the box's corners and centre for a counterexample and says what was left unproved.
+A scheduled controller frozen at a force inside grid cell i has coefficients t + f d, affine
+in the fraction f the controller computes: its program evaluated in exact arithmetic over
+polynomials in f gives Q's coefficients as polynomials in f, and a box (split at the grid's
+forces) adds to every value's distance the bound sum_j j |q_kj| rho^k on |dQ/df| times the
+half width of its fraction interval.
+
+Laws with a force lag and a velocity-damping range are not covered by the proof (the plant's
+denominator depends on them): for them certify searches the box's corners and centre for a
+counterexample and says what was left unproved.
 """
 
 from __future__ import annotations
@@ -52,8 +58,10 @@ import numpy as np
 
 from ..control.margins import compensator_delta
 from ..distributions import FAMILIES
+from ..backends.python import compile_program, evaluate
 from ..numerics import Interval, exact_array, exact_charpoly, zoh
 from ..physics.laws import LAWS, Contact
+from .schedule import _double_model
 from .true_loop import Samples, linear_analysis, loop_spec
 
 U = 2.0 ** -53
@@ -142,21 +150,68 @@ def _charpoly_low(A) -> list:
     return exact_charpoly(A)[::-1]
 
 
-def loop_polynomials(d, velocity_damping: float, delay: int) -> tuple[list, list, list]:
-    """(P0, P_lambda, P_K): Q = P0 + g lambda_tilde P_lambda + g K_tilde P_K, the delta-form
-    characteristic polynomial of the frozen loop with ``delay`` samples on an axis of
-    ``velocity_damping`` (lowest power first, exact fractions of the double matrices)."""
-    ref = d.loop()
-    Md = exact_array(ref.M_minus_I if ref.M_minus_I is not None else
-                     compensator_delta(d.Phi_a_minus_I, d.Gamma_a, d.C_a, d.L_aug, d.kalman_gain))
+class FPoly:
+    """An exact polynomial in the schedule's interpolation fraction f (fractions, lowest power
+    first), with the + and * the controller program and Berkowitz's algorithm need."""
+
+    __slots__ = ("c",)
+
+    def __init__(self, c):
+        self.c = [Fraction(v) if not isinstance(v, Fraction) else v for v in c] or [Fraction(0)]
+
+    @staticmethod
+    def of(v) -> "FPoly":
+        return v if isinstance(v, FPoly) else FPoly([Fraction(float(v)) if isinstance(v, float) else Fraction(v)])
+
+    def __add__(self, o):
+        o = FPoly.of(o)
+        n = max(len(self.c), len(o.c))
+        return FPoly([(self.c[i] if i < len(self.c) else 0) + (o.c[i] if i < len(o.c) else 0) for i in range(n)])
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return FPoly([-v for v in self.c])
+
+    def __sub__(self, o):
+        return self + (-FPoly.of(o))
+
+    def __rsub__(self, o):
+        return FPoly.of(o) + (-self)
+
+    def __mul__(self, o):
+        o = FPoly.of(o)
+        out = [Fraction(0)] * (len(self.c) + len(o.c) - 1)
+        for i, a in enumerate(self.c):
+            if a:
+                for j, b in enumerate(o.c):
+                    out[i + j] += a * b
+        return FPoly(out)
+
+    __rmul__ = __mul__
+
+    def at(self, f: Fraction) -> Fraction:
+        v = Fraction(0)
+        for c in reversed(self.c):
+            v = v * f + c
+        return v
+
+
+def _matmul(A, B):
+    return np.array([[sum((A[i][k] * B[k][j] for k in range(len(B))), Fraction(0)) for j in range(len(B[0]))]
+                     for i in range(len(A))], dtype=object)
+
+
+def _polynomials(Md, K, La, velocity_damping: float, delay: int, ts: float) -> tuple[list, list, list]:
+    """(P0, P_lambda, P_K) of a compensator in delta form (Md = M - I, K, La: exact entries,
+    fractions or FPoly) on an axis of ``velocity_damping`` with ``delay`` samples."""
     m = Md.shape[0]
     I_m = np.array([[Fraction(int(i == j)) for j in range(m)] for i in range(m)], dtype=object)
-    K, La = exact_array(ref.K), exact_array(ref.La)
     Dd = _charpoly_low(Md)
-    lak = (La @ K)[0, 0]
-    Dn = _padd(_padd(_charpoly_low(Md - K @ (La @ (Md + I_m))), [-c for c in Dd]), [lak * c for c in Dd])
+    lak = _matmul(La, K)[0, 0]
+    Dn = _padd(_padd(_charpoly_low(Md - _matmul(K, _matmul(La, Md + I_m))), [-c for c in Dd]), [lak * c for c in Dd])
     A = np.array([[0.0, 1.0], [0.0, -float(velocity_damping)]])
-    _, Gamma, Dp = zoh(A, np.array([[0.0], [1.0]]), d.sample_time)
+    _, Gamma, Dp = zoh(A, np.array([[0.0], [1.0]]), ts)
     Dp, G = exact_array(Dp), exact_array(Gamma)
     Den = _charpoly_low(Dp)
     n_of = {}
@@ -168,6 +223,48 @@ def loop_polynomials(d, velocity_damping: float, delay: int) -> tuple[list, list
         zd = _pmul(zd, [Fraction(1), Fraction(1)])
     P0 = _pmul(_pmul(Den, Dd), zd)
     return P0, _pmul(n_of["lambda"], Dn), _pmul(n_of["K"], Dn)
+
+
+def loop_polynomials(d, velocity_damping: float, delay: int) -> tuple[list, list, list]:
+    """(P0, P_lambda, P_K): Q = P0 + g lambda_tilde P_lambda + g K_tilde P_K, the delta-form
+    characteristic polynomial of the frozen loop of an unscheduled controller with ``delay``
+    samples on an axis of ``velocity_damping`` (lowest power first, exact fractions of the
+    double matrices)."""
+    ref = d.loop()
+    Md = exact_array(ref.M_minus_I if ref.M_minus_I is not None else
+                     compensator_delta(d.Phi_a_minus_I, d.Gamma_a, d.C_a, d.L_aug, d.kalman_gain))
+    return _polynomials(Md, exact_array(ref.K), exact_array(ref.La), velocity_damping, delay, d.sample_time)
+
+
+def scheduled_polynomials(d, cell: int, velocity_damping: float, delay: int) -> tuple[list, list, list]:
+    """The same for a scheduled controller frozen inside grid cell ``cell`` (its coefficients
+    tables[k][cell] + f deltas[k][cell]): coefficients polynomials in f (FPoly), the program
+    evaluated in exact arithmetic on the lowered controller's double tables (the last cell:
+    the end design, f = 0)."""
+    model = _double_model(d)
+    prog = model.program
+    sc = prog.schedule
+    if any(a.recip for a in prog.assigns):
+        raise ValueError("a program with reciprocals")
+    f = FPoly([0, 1])
+    coeffs = {name: FPoly([tab[cell]]) + FPoly([dl[cell]]) * f for name, tab, dl in zip(sc.names, sc.tables, sc.deltas)}
+    code = compile_program(prog.assigns, float)
+    m = len(prog.state)
+    inputs = list(prog.state) + ["u", "y"]
+    cols = []
+    for j in range(len(inputs)):  # as analysis.schedule.frozen_compensator, exactly
+        env = dict(coeffs)
+        env.update({name: FPoly([int(i == j)]) for i, name in enumerate(inputs)})
+        env["r"] = FPoly([0])
+        env.update({name: FPoly([0]) for name in prog.ref_state})
+        evaluate(code, env)
+        cols.append([FPoly.of(env[k]) for k in prog.next_state] + [FPoly.of(env[prog.command])])
+    T = np.array(cols, dtype=object).T
+    M = T[:, :m + 1]
+    I_m = np.array([[FPoly([int(i == j)]) for j in range(m + 1)] for i in range(m + 1)], dtype=object)
+    K = T[:, m + 1:]
+    La = np.array([[FPoly([0])] * m + [FPoly([-1])]], dtype=object)
+    return _polynomials(M - I_m, K, La, velocity_damping, delay, d.sample_time)
 
 
 # ---- zero exclusion over a polygon of (a, b) ----
@@ -201,11 +298,15 @@ def _hull_distance(v: np.ndarray) -> np.ndarray:
     return np.where(inside, 0.0, dist)
 
 
-def exclusion(corners: np.ndarray) -> tuple[bool, str]:
+def exclusion(corners, fder: np.ndarray | None = None, hf: float = 0.0) -> tuple[bool, str]:
     """Whether every polynomial of the polytope spanned by ``corners`` (k delta-form
     polynomials, lowest power first, the images of a convex polygon's vertices in order around
     it) is Schur-stable: zero exclusion on a cover of [0, pi] and the argument principle (see
-    the module docstring)."""
+    the module docstring). With a schedule (``corners`` a tuple from :func:`_corners`, or
+    ``fder`` and ``hf`` given): the polynomials at the fraction's midpoint, every member within
+    sum_k fder_k rho^k times the half width ``hf`` of them."""
+    if isinstance(corners, tuple):
+        corners, fder, hf = corners
     n = corners.shape[1] - 1
     absc = np.abs(corners)
     kk = np.arange(n + 1, dtype=float)
@@ -225,10 +326,11 @@ def exclusion(corners: np.ndarray) -> tuple[bool, str]:
         S = _horner(absc, rho)
         L = _horner(dabs, rho) if n else np.zeros_like(S)
         err = (8.0 * (n + 2) * U + SLACK) * S + L * (8.0 * U * rho + 1e-300)
-        r = np.max(L * h + err, axis=0) * (1.0 + 1e-9)
+        fpart = _horner(fder, rho) * hf if fder is not None else np.zeros_like(S)
+        r = np.max(L * h + err + fpart, axis=0) * (1.0 + 1e-9)
         dist = _hull_distance(vals)
         ok = dist > 2.0 * r
-        stuck = (dist <= 2.0 * np.max(err, axis=0)) | (h < MIN_THETA)
+        stuck = (dist <= 2.0 * np.max(err + fpart, axis=0)) | (h < MIN_THETA)
         if np.any(~ok & stuck):
             theta = float(c[np.nonzero(~ok & stuck)[0][0]])
             return False, f"0 is not excluded from the value set at theta = {theta:.6g} rad"
@@ -271,17 +373,27 @@ def _hull(points: list) -> list:
     return lower[:-1] + upper[:-1]
 
 
-def _corners(P0, P1, P2, l_t: Interval, k_t: Interval, g: Interval) -> np.ndarray:
+def _corners(P0, P1, P2, l_t: Interval, k_t: Interval, g: Interval, f: Interval | None = None):
     """The delta-form polynomials at the vertices of the convex hull of every (a, b) = (g l, g k)
     with g in ``g``, l in ``l_t`` and k in ``k_t``: the hull of the two rectangles g_lo R and
-    g_hi R (a loop gain scales the rectangle from the origin), formed exactly."""
+    g_hi R (a loop gain scales the rectangle from the origin), formed exactly. With a schedule's
+    fraction interval ``f`` (coefficients FPoly): the polynomials at its midpoint, and per
+    vertex the bound sum_j j |q_kj| on |dq_k/df| (0 <= f <= 1) for :func:`exclusion`."""
     pts = [(Fraction(gv) * Fraction(lv), Fraction(gv) * Fraction(kv))
            for gv in (g.lo, g.hi) for lv in (l_t.lo, l_t.hi) for kv in (k_t.lo, k_t.hi)]
-    out = []
-    for a, b in _hull(pts):
-        q = _padd(_padd(P0, [a * c for c in P1]), [b * c for c in P2])
-        out.append([float(c) for c in q])
-    return np.array(out)
+    hull = _hull(pts)
+    if f is None:
+        return np.array([[float(c) for c in _padd(_padd(P0, [a * c for c in P1]), [b * c for c in P2])]
+                         for a, b in hull])
+    fc = (Fraction(f.lo) + Fraction(f.hi)) / 2
+    at = [[FPoly.of(c).at(fc) for c in P] for P in (P0, P1, P2)]  # exactly, at the midpoint
+    vals = [[float(c) for c in _padd(_padd(at[0], [a * c for c in at[1]]), [b * c for c in at[2]])] for a, b in hull]
+    # |dq_k/df| <= sum_j j (|P0_kj| + |a| |P1_kj| + |b| |P2_kj|) for 0 <= f <= 1 (floats, inflated)
+    der = [np.array([float(sum(j * abs(v) for j, v in enumerate(FPoly.of(c).c))) for c in P]) for P in (P0, P1, P2)]
+    n = max(len(x) for x in der)
+    der = [np.pad(x, (0, n - len(x))) for x in der]
+    fder = [der[0] + abs(float(a)) * der[1] + abs(float(b)) * der[2] for a, b in hull]
+    return np.array(vals), np.array(fder) * (1.0 + 1e-9), float(Fraction(f.hi) - fc) * (1.0 + 1e-12)
 
 
 # ---- the search ----
@@ -367,11 +479,83 @@ def _enclose(case: _Case, iv: dict) -> tuple[Interval, Interval, Interval]:
     return Interval.of(l_t), Interval.of(k_t), iv["robot_gain"]
 
 
+class _Polys:
+    """The loop polynomials of one case, per grid cell of a schedule (cell None: unscheduled),
+    and the cell and fraction interval of a box."""
+
+    def __init__(self, d, case: _Case):
+        self.d, self.case, self._cache = d, case, {}
+        self.sched = _double_model(d).program.schedule if d.scheduled else None
+        self.force = next(j for j, r in enumerate(case.continuous) if r.name == "force_n")
+
+    def at(self, cell, delay: int):
+        key = (cell, delay)
+        if key not in self._cache:
+            kv = self.case.velocity_damping
+            self._cache[key] = (loop_polynomials(self.d, kv, delay) if cell is None else
+                                scheduled_polynomials(self.d, cell, kv, delay))
+        return self._cache[key]
+
+    def initial(self, dims: int) -> list:
+        """The full box, split at the schedule's grid forces (each part in one cell)."""
+        box = [(np.zeros(dims), np.ones(dims))]
+        if self.sched is None:
+            return box
+        r = self.case.continuous[self.force]
+        cuts = sorted({0.0, 1.0} | {(g - r.lo) / (r.hi - r.lo) for g in self.sched.grid if r.lo < g < r.hi}) \
+            if r.hi > r.lo else [0.0, 1.0]
+        out = []
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            lo, hi = np.zeros(dims), np.ones(dims)
+            lo[self.force], hi[self.force] = a, b
+            out.append((lo, hi))
+        return out
+
+    def cell(self, iv: dict):
+        """(grid cell, interval of the fraction f the controller computes) of a box's forces;
+        (None, None) unscheduled. Outside the grid the end designs are held (f = 0)."""
+        if self.sched is None:
+            return None, None
+        F = iv["force_n"]
+        grid, inv = self.sched.grid, self.sched.inv
+        mid = 0.5 * (F.lo + F.hi)
+        if mid <= grid[0]:
+            return 0, Interval(0.0)
+        if mid >= grid[-1]:
+            return len(grid) - 1, Interval(0.0)
+        i = max(k for k in range(len(grid) - 1) if grid[k] <= mid)
+        f = (F - grid[i]) * Interval(inv[i])
+        return i, Interval(max(0.0, f.lo), min(1.0, f.hi))
+
+
+def _extent(enc) -> float:
+    """How far a box's loops spread in (a, b): the relative widths of g lambda_tilde and g K_tilde."""
+    l_t, k_t, g = enc
+    a, b = Interval.of(l_t) * g, Interval.of(k_t) * g
+    return sum((x.hi - x.lo) / x.hi for x in (a, b) if x.hi > 0)
+
+
+def _split_dimension(case: _Case, polys: "_Polys", lo, hi, splittable, cell, enc, f) -> int:
+    """The side of an unproved box to halve: the force when the schedule's fraction is what
+    failed (the box is proved with the fraction held at its midpoint), else the side whose
+    collapse narrows the box's loops in (a, b) the most (ties: the widest)."""
+    if f is not None and f.hi > f.lo and splittable[polys.force]:
+        held = _corners(*polys.at(cell, case.delay), *enc, f)
+        if exclusion(held[0], held[1], 0.0)[0]:
+            return polys.force
+    best, pick = math.inf, int(np.argmax((hi - lo) * splittable))
+    for j in np.nonzero(splittable)[0]:
+        lo2, hi2 = lo.copy(), hi.copy()
+        lo2[j] = hi2[j] = 0.5 * (lo[j] + hi[j])
+        e = _extent(_enclose(case, _intervals(case, lo2, hi2)))
+        if e < best - 1e-12:
+            best, pick = e, int(j)
+    return pick
+
+
 def _covered(d, case: _Case) -> str | None:
     """Why the proof does not cover a case (None: it does)."""
     law = LAWS[case.model]
-    if d.scheduled:
-        return "a scheduled controller (its frozen compensator depends on the force)"
     if law.lag:
         return f"{case.model} has a force lag (the plant's denominator depends on its time constant)"
     if law.enclosure is None:
@@ -400,8 +584,11 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
         if progress:
             progress(f"[{ci + 1}/{len(cases)}] {case.label}")
         dims = len(case.continuous)
+        active = np.array([r.hi > r.lo for r in case.continuous], dtype=bool)  # the others are points
         # corners and centre first: a counterexample there ends the search
-        corners = np.array(list(itertools.product((0.0, 1.0), repeat=dims)) + [[0.5] * dims]) if dims else np.zeros((1, 0))
+        corners = np.full((2 ** int(active.sum()) + 1, dims), 0.5)
+        if active.any():
+            corners[:-1, active] = np.array(list(itertools.product((0.0, 1.0), repeat=int(active.sum()))))
         res = linear_analysis(d, _samples(case, _points(case, corners), len(corners)))
         points += len(corners)
         worst_pts.append(res)
@@ -419,8 +606,8 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
             method.append({"case": case.label, "theorem": f"not covered: {why}; corners and centre searched",
                            "verdict": "inconclusive"})
             continue
-        P0, Pl, PK = loop_polynomials(d, case.velocity_damping, case.delay)
-        stack = [(np.zeros(dims), np.ones(dims))]
+        polys = _Polys(d, case)
+        stack = polys.initial(dims)
         proved = 0
         left = []
         rects = []
@@ -431,24 +618,26 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
                 left.append((lo, hi))
                 left.extend(stack)
                 break
-            enc = _enclose(case, _intervals(case, lo, hi))
-            ok, _ = exclusion(_corners(P0, Pl, PK, *enc))
+            iv = _intervals(case, lo, hi)
+            enc = _enclose(case, iv)
+            cell, f = polys.cell(iv)
+            ok, _ = exclusion(_corners(*polys.at(cell, case.delay), *enc, f))
             if ok:
                 proved += 1
-                rects.append(enc)
+                rects.append((cell, enc, f))
                 continue
             centre = (0.5 * (lo + hi))[None]
-            r = linear_analysis(d, _samples(case, _points(case, centre), 1))
+            r = linear_analysis(d, _samples(case, _points(case, centre), 1), margins=False)
             points += 1
             worst_pts.append(r)
             if r["spectral_radius"][0] > 1.0 + REFUTE_MARGIN:
                 counter = _counterexample(case, _points(case, centre), float(r["spectral_radius"][0]))
                 break
-            width = hi - lo
-            if dims == 0 or np.max(width) <= 1.0 / resolution:
+            width = (hi - lo) * active
+            if not active.any() or np.max(width) <= 1.0 / resolution:
                 left.append((lo, hi))
                 continue
-            j = int(np.argmax(width))
+            j = _split_dimension(case, polys, lo, hi, width > 1.0 / resolution, cell, enc, f)
             mid = 0.5 * (lo[j] + hi[j])
             hi1, lo2 = hi.copy(), lo.copy()
             hi1[j], lo2[j] = mid, mid
@@ -460,12 +649,12 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
         for lo, hi in left:
             unproved.append({"case": case.label, "box": {r.name: [r.lo + (r.hi - r.lo) * x, r.lo + (r.hi - r.lo) * y]
                                                          for r, x, y in zip(case.continuous, lo, hi)},
-                             "volume_fraction": float(np.prod(hi - lo)), "why": "not proved at this resolution"})
+                             "volume_fraction": float(np.prod((hi - lo)[active])), "why": "not proved at this resolution"})
         method.append({"case": case.label, "theorem": "zero exclusion and the argument principle on the affine "
                        "family over interval enclosures of (g lambda_tilde, g K_tilde)",
                        "verdict": "proved" if not left else "inconclusive", "boxes_proved": proved})
         if not left:
-            proofs.append((case, (P0, Pl, PK), rects))
+            proofs.append((case, polys, rects))
     fraction = sum(u["volume_fraction"] for u in unproved) / max(1, len(cases))
     verdict = "refuted" if counter is not None else "inconclusive" if unproved else "proved"
     worst = _worst(worst_pts)
@@ -509,9 +698,9 @@ def _worst(parts: list) -> dict:
 
 def _all_proved(proofs, gains: Interval) -> bool:
     """Whether every proved box is still proved with its loop gains multiplied by ``gains``."""
-    for _, (P0, Pl, PK), rects in proofs:
-        for l_t, k_t, g in rects:
-            if not exclusion(_corners(P0, Pl, PK, l_t, k_t, g * gains))[0]:
+    for case, polys, rects in proofs:
+        for cell, (l_t, k_t, g), f in rects:
+            if not exclusion(_corners(*polys.at(cell, case.delay), l_t, k_t, g * gains, f))[0]:
                 return False
     return True
 
@@ -538,9 +727,8 @@ def _proved_bounds(d, proofs, worst) -> dict:
     extra = 0
     for e in range(1, MAX_EXTRA_DELAY + 1):
         ok = True
-        for case, _, rects in proofs:
-            polys = loop_polynomials(d, case.velocity_damping, case.delay + e)
-            if not all(exclusion(_corners(*polys, *enc))[0] for enc in rects):
+        for case, polys, rects in proofs:
+            if not all(exclusion(_corners(*polys.at(cell, case.delay + e), *enc, f))[0] for cell, enc, f in rects):
                 ok = False
                 break
         if not ok:

@@ -59,10 +59,11 @@ def margin_keys() -> tuple[str, ...]:
 POINTS = 2000  # frequency grid of the per-sample margins (crossovers refined by bisection)
 
 
-def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
+def linear_analysis(d, samples, rows: np.ndarray | None = None, margins: bool = True) -> dict:
     """Per sample: ``linear_stable`` (every closed-loop pole inside |z| < 1), the
     ``spectral_radius``, the equilibrium indentation ``x_s_m`` at its set-point and the margins
-    of :func:`margin_keys` (NaN where undefined: an unstable loop, no lower gain limit, no crossover)."""
+    of :func:`margin_keys` (NaN where undefined: an unstable loop, no lower gain limit, no crossover;
+    all NaN without ``margins``: the verdict and the spectral radius only)."""
     keys = margin_keys()
     rows = np.arange(len(samples)) if rows is None else rows
     out = {"linear_stable": np.zeros(len(rows), dtype=bool), "spectral_radius": np.full(len(rows), np.nan),
@@ -84,6 +85,11 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None) -> dict:
             M, K, La = ref.M, ref.K, ref.La
         loops = Loops(M=M, K=K, La=La, Phi=Phi, Gamma=Gamma, C=C, ts=d.sample_time, gain=samples.gain[idx],
                       delay=samples.delay_samples[idx], D=D, M_minus_I=None if d.scheduled else ref.M_minus_I)
+        if not margins:
+            radius = loops.spectral_radius(np.ones(len(idx)))
+            out["spectral_radius"][sel] = radius
+            out["linear_stable"][sel] = radius < 1.0
+            continue
         results = margins_batch(loops, points=POINTS)
         for j, m in enumerate(results):
             i = sel[j]
