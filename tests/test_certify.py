@@ -332,3 +332,30 @@ def test_a_scheduled_controller_is_certified_on_its_interpolated_compensator():
 
     bad = certify(design(spec_from_dict(m, "scheduled-gain-4")))
     assert bad.verdict == "refuted" and _dense_point(d, bad.counterexample) > 1.0
+
+
+@pytest.mark.parametrize("sigma", [0.0, -0.5, 0.5])
+def test_the_nyquist_plot_draws_the_disk_that_the_gain_interval_describes(sigma):
+    """The exclusion region drawn around -1 crosses the real axis at -1/gamma_min and -1/gamma_max
+    (a real gain change g turns L into g L: -1 is reached at L = -1/g); |S| peaks at 1/modulus."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hcsynth.cli.plots import _nyquist_disk, _sensitivities
+    from hcsynth.control.margins import loop_margins
+
+    d = design(load_spec(ROOT / "examples" / "paper-hc-p5.yaml"))
+    mg = loop_margins(d.loop(), sigma=sigma)
+    w = np.logspace(-2, math.log10(math.pi / d.sample_time), 4000)
+    Lw = d.loop().response(w)
+    fig, (a1, a2) = plt.subplots(1, 2)
+    _nyquist_disk(a1, Lw, mg)
+    xs = a1.patches[0].get_path().vertices[:, 0]
+    lo, hi = mg.disk.gain
+    assert xs.min() == pytest.approx(-1.0 / lo, rel=1e-4) and xs.max() == pytest.approx(-1.0 / hi, rel=1e-4)
+    _sensitivities(a2, w, Lw, mg)
+    peak = max(a2.lines[0].get_ydata())
+    assert 10 ** (-peak / 20) == pytest.approx(mg.modulus_margin, rel=1e-3)
+    plt.close(fig)

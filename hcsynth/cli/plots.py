@@ -88,11 +88,13 @@ def design_plot(path: str, d) -> None:
     mag_db = 20 * np.log10(np.abs(Lw))
     phase = np.degrees(np.unwrap(np.angle(Lw)))
     mg = d.margins
-    fig = plt.figure(figsize=(12, 7.5), constrained_layout=True)
-    gs = fig.add_gridspec(2, 2, width_ratios=[1.6, 1])
+    fig = plt.figure(figsize=(17, 7.5), constrained_layout=True)
+    gs = fig.add_gridspec(2, 3, width_ratios=[1.6, 1.1, 1])
     ax_m = fig.add_subplot(gs[0, 0])
     ax_p = fig.add_subplot(gs[1, 0], sharex=ax_m)
-    ax_s = fig.add_subplot(gs[:, 1])
+    ax_s = fig.add_subplot(gs[:, 2])
+    _nyquist_disk(fig.add_subplot(gs[0, 1]), Lw, mg)
+    _sensitivities(fig.add_subplot(gs[1, 1]), w, Lw, mg)
     ax_m.semilogx(w, mag_db, "C0")
     ax_m.axhline(0, color="k", lw=0.8)
     ax_m.set_ylabel("|L| [dB]")
@@ -172,6 +174,64 @@ def design_plot(path: str, d) -> None:
     ax_s.legend(loc="upper left", fontsize=8)
     fig.suptitle(f"{d.spec.name}: {d.spec.contact.model} design, Ts = {ts * 1e3:g} ms")
     _save(plt, fig, path, dpi=100)
+
+
+def _nyquist_disk(ax, Lw, mg) -> None:
+    """L(e^{jwTs}) (and its mirror) near the critical point, with the disk margin's exclusion
+    region: the L for which some gain-and-phase change inside the disk reaches -1 (docs/method.md,
+    "Margins"), bounded by L = 1 / (-c + e^{j phi} / alpha) - 1, c = (sigma - 1) / 2."""
+    import numpy as np
+
+    ax.plot(Lw.real, Lw.imag, "C0", lw=1.2, label="L(e^{jwTs})")
+    ax.plot(Lw.real, -Lw.imag, "C0", lw=0.8, ls="--", alpha=0.6)
+    ax.plot([-1.0], [0.0], "x", color="k", ms=9, mew=2, label="critical point -1")
+    k = mg.disk
+    if k is not None and math.isfinite(k.alpha) and k.alpha > 0:
+        c = (k.sigma - 1.0) / 2.0
+        phi = np.linspace(0.0, 2.0 * math.pi, 721)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            edge = 1.0 / (-c + np.exp(1j * phi) / k.alpha) - 1.0
+        label = (f"disk exclusion region: alpha = {k.alpha:.3g} (skew {k.sigma:g}); gain x [{k.gain[0]:.3g}, "
+                 + ("inf" if not math.isfinite(k.gain[1]) else f"{k.gain[1]:.3g}") + f"], phase +-{k.phase_deg:.1f} deg")
+        if abs(c) < 1.0 / k.alpha:  # a bounded disk around -1
+            ax.fill(edge.real, edge.imag, color="C3", alpha=0.25, label=label)
+        else:
+            ok = np.isfinite(edge)
+            ax.plot(edge.real[ok], edge.imag[ok], color="C3", label=label)
+    ax.axhline(0, color="k", lw=0.6)
+    ax.axvline(0, color="k", lw=0.6)
+    ax.set_xlim(-3.0, 2.0)
+    ax.set_ylim(-2.5, 2.5)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("Re L")
+    ax.set_ylabel("Im L")
+    ax.set_title("Nyquist near -1, with the disk margin")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=7)
+
+
+def _sensitivities(ax, w, Lw, mg) -> None:
+    """|S| = |1 / (1 + L)| and |T| = |L / (1 + L)| against frequency, their peaks marked (the
+    modulus margin is 1 / max |S|)."""
+    import numpy as np
+
+    S = 1.0 / (1.0 + Lw)
+    T = Lw * S
+    for v, name, col in ((S, "|S|", "C0"), (T, "|T|", "C1")):
+        db = 20 * np.log10(np.abs(v))
+        i = int(np.argmax(db))
+        ax.semilogx(w, db, col, label=f"{name}: peak {db[i]:.2f} dB at {w[i]:.3g} rad/s")
+        ax.plot([w[i]], [db[i]], "o", color=col, ms=4)
+    ax.axhline(0, color="k", lw=0.6)
+    top = float(np.max(20 * np.log10(np.abs(np.concatenate([S, T])))))
+    ax.set_ylim(-60.0, max(10.0, top + 5.0))
+    if mg.stable and math.isfinite(mg.modulus_margin):
+        ax.plot([], [], color="none", label=f"modulus margin {mg.modulus_margin:.3f} = 1 / max |S|")
+    ax.set_xlabel("frequency [rad/s]")
+    ax.set_ylabel("[dB]")
+    ax.set_title("sensitivity S and complementary sensitivity T")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc="lower left", fontsize=7)
 
 
 def compare_plot(path: str, rows) -> None:
