@@ -152,7 +152,9 @@ def test_compare_shows_the_delay_and_the_margins_with_it():
     assert code == 0, err
     rows = {line.split()[0]: line for line in out.splitlines()[2:]}
     assert " 3/3 " in rows["hc_p5_delay3"] and " 0/3 " in rows["hc_p5_plain_delay3"]
-    assert rows["hc_p5_plain_delay3"].split()[-1] == "21.01" and " hunt_crossley " in rows["hc_p5_delay3"]
+    assert rows["hc_p5_plain_delay3"].split()[-2] == "21.01" and " hunt_crossley " in rows["hc_p5_delay3"]
+    d = hcsynth.design(hcsynth.load_spec(PLAIN3))  # the last column: the disk margin of the loop with its true delay
+    assert float(rows["hc_p5_plain_delay3"].split()[-1]) == pytest.approx(d.margins_with_delay(3).disk.alpha, abs=5e-4)
 
 
 def test_the_readme_delay_claims_hold():

@@ -15,7 +15,7 @@ from .simulate import Trajectory, simulate
 from ..spec import load_spec
 
 COLUMNS = ("name", "model", "poles", "tissue", "force_n", "sample_time_s", "delay_samples", "true_delay_samples",
-           "rise_time_s", "overshoot_n", "mfe_n", "std_n", "gain_margin_db", "phase_margin_deg")
+           "rise_time_s", "overshoot_n", "mfe_n", "std_n", "gain_margin_db", "phase_margin_deg", "disk_alpha")
 
 
 @dataclass(frozen=True)
@@ -26,6 +26,7 @@ class Worst:
     phase_margin_deg: float
     stable: bool
     spectral_radius: float
+    disk_alpha: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,8 @@ class Row:
             stable = all(p.margins.stable for p in pts)
             return Worst(gain_margin_db=min(rank(p.margins, "gain_margin_db") for p in pts) if stable else math.nan,
                          phase_margin_deg=min(rank(p.margins, "phase_margin_deg") for p in pts) if stable else math.nan,
-                         stable=stable, spectral_radius=max(p.margins.spectral_radius for p in pts))
+                         stable=stable, spectral_radius=max(p.margins.spectral_radius for p in pts),
+                         disk_alpha=min(p.margins.disk.alpha for p in pts) if stable else math.nan)
         return d.margins if d.true_delay == d.delay else d.margins_with_delay(d.true_delay)
 
     @property
@@ -69,9 +71,18 @@ class Row:
             "delay_samples": d.delay, "true_delay_samples": d.true_delay,
             **self.metrics,
             "gain_margin_db": finite_or_none(mg.gain_margin_db), "phase_margin_deg": finite_or_none(mg.phase_margin_deg),
+            "disk_alpha": finite_or_none(_disk(mg)),
             "linear_stable": bool(mg.stable), "spectral_radius": float(mg.spectral_radius),
             "schedule_n": list(d.spec.schedule) or None,
         }
+
+
+def _disk(mg) -> float:
+    """The balanced disk margin's alpha of a loop's margins (a scheduled controller's: the worst
+    frozen point's); NaN for an unstable loop."""
+    if isinstance(mg, Worst):
+        return mg.disk_alpha
+    return mg.disk.alpha if mg.disk is not None else math.nan
 
 
 def compare(paths, progress=None) -> list[Row]:
@@ -89,7 +100,7 @@ def compare(paths, progress=None) -> list[Row]:
 def table(rows: list[Row]) -> str:
     """An aligned terminal table."""
     head = ["spec", "model", "tissue", "F_d [N]", "Ts [ms]", "poles [rad/s]", "delay", "rise [s]", "overshoot [N]", "MFE [N]", "STD [N]", "GM [dB]",
-            "PM [deg]"]
+            "PM [deg]", "disk alpha"]
 
     def num(v, fmt):
         return "-" if v is None or not math.isfinite(v) else format(v, fmt)
@@ -101,8 +112,8 @@ def table(rows: list[Row]) -> str:
         body.append([d.spec.name, d.spec.contact.model, d.spec.simulation.tissue.model, r.force_text,
                      f"{d.sample_time * 1e3:g}", poles, f"{d.delay}/{d.true_delay}", num(m["rise_time_s"], ".4f"),
                      num(m["overshoot_n"], ".4f"), num(m["mfe_n"], ".4f"), num(m["std_n"], ".4f"),
-                     *((num(mg.gain_margin_db, ".2f"), num(mg.phase_margin_deg, ".2f")) if mg.stable else
-                       ("unstable", f"r={mg.spectral_radius:.4g}"))])
+                     *((num(mg.gain_margin_db, ".2f"), num(mg.phase_margin_deg, ".2f"), num(_disk(mg), ".3f"))
+                       if mg.stable else ("unstable", f"r={mg.spectral_radius:.4g}", "-"))])
     widths = [max(len(x[i]) for x in [head] + body) for i in range(len(head))]
     left = {0, 1, 2, 5, 6}
 
