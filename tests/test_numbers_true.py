@@ -306,7 +306,8 @@ def test_the_compiled_state_is_sized_by_the_generated_code(tmp_path, target):
     spec = make_spec(robot={"velocity_damping": 0.05, "delay_samples": 30},
                      observer={"Qx": 1e-6, "Qp": 1e-2, "R": 0.005, "gain": "time_varying", "P0": 1.0})
     model = lower(design(spec), "double")
-    ctl = CompiledController(build_shared(model, target, str(tmp_path)), model)
+    # -O0: the large straight-line step compiles in a fraction of -O2's time; the sizes are the same
+    ctl = CompiledController(build_shared(model, target, str(tmp_path), flags=("-O0",)), model)
     S = 2 + 30 + 1  # augmented states
     assert ctl.state_size >= 8 * (S + S * (S + 1) // 2 + S + 1) > 4096
     ref = PythonController(model)
