@@ -359,3 +359,23 @@ def test_the_nyquist_plot_draws_the_disk_that_the_gain_interval_describes(sigma)
     peak = max(a2.lines[0].get_ydata())
     assert 10 ** (-peak / 20) == pytest.approx(mg.modulus_margin, rel=1e-3)
     plt.close(fig)
+
+
+def test_on_a_dask_cluster_the_certificate_is_the_same():
+    """The cases mapped over a LocalCluster of two workers (127.0.0.1, started and stopped here)
+    give the same verdict, counterexample, bounds and counts as in this process."""
+    from hcsynth.analysis.certify import as_json
+    from hcsynth.robust.cluster import certify_mapper
+
+    base = yaml.safe_load(ROBUST.read_text())
+    base["uncertainty"]["robot"]["delay_samples"] = {"dist": "choice", "values": [0, 1, 2]}
+    base["uncertainty"]["reference"] = {"final": {"dist": "uniform", "low": 2.0, "high": 8.0}}
+    base["uncertainty"]["robot"]["gain"] = {"dist": "uniform", "low": 0.9, "high": 1.1}
+    from hcsynth import spec_from_dict
+
+    for spec in (spec_from_dict(base, "three-delays"), load_spec(ROOT / "examples" / "hc-p5-scheduled.yaml")):
+        d = design(spec)
+        here = as_json(certify(d))
+        there = as_json(certify(d, mapper=certify_mapper(2, None, "hcsynth-certify-test")))
+        here.pop("elapsed_s"), there.pop("elapsed_s")
+        assert here == there

@@ -58,6 +58,7 @@ import numpy as np
 
 from ..control.margins import compensator_delta
 from ..distributions import FAMILIES
+from ..errors import SpecError
 from ..backends.python import compile_program, evaluate
 from ..numerics import Interval, exact_array, exact_charpoly, zoh
 from ..physics.laws import LAWS, Contact
@@ -563,10 +564,16 @@ def _covered(d, case: _Case) -> str | None:
     return None
 
 
-def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: int = BOX_BUDGET) -> Certificate:
+def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: int = BOX_BUDGET,
+            mapper=None) -> Certificate:
     """Decide whether every frozen true loop over ``d``'s uncertainty box is Schur-stable (see
     the module docstring). ``resolution``: boxes are split down to 1/resolution of the full box
-    in every dimension before a part is left unproved."""
+    in every dimension before a part is left unproved; ``box_budget`` boxes at most per case (a
+    combination of the discrete values). ``mapper(fn, jobs, say)``: runs ``fn(*job)`` for every
+    job and returns the results in order (e.g. on Dask; default: here, one after the other,
+    stopping at the first counterexample). The verdict and every number are the same either way:
+    the cases are independent and merged in their order, the first counterexample in that order
+    ending the merge."""
     t0 = time.perf_counter()
     spec = d.spec
     ranges, tissues = box_of(spec)
@@ -576,96 +583,144 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
         reasons.append("a range of velocity damping (certified as its values only: give a choice)")
     cases = _cases(spec, ranges, tissues)
     if len(cases) > MAX_CASES:
-        raise ValueError(f"{len(cases)} combinations of discrete values, more than {MAX_CASES}")
+        raise SpecError(spec.source, "uncertainty", f"{len(cases)} combinations of discrete values (choices, "
+                        "members, delays, velocity dampings)", f"at most {MAX_CASES} to certify one by one")
+    reason = reasons[0] if reasons else None
+    say = progress or (lambda _msg: None)
+    jobs = [(spec, i, reason, resolution, box_budget) for i in range(len(cases))]
+    if mapper is None:  # in this process, stopping at the first counterexample
+        results = []
+        for i, job in enumerate(jobs):
+            say(f"[{i + 1}/{len(cases)}] {cases[i].label}")
+            results.append(certify_case(*job, d=d))
+            if results[-1]["counter"] is not None:
+                break
+    else:
+        results = mapper(_remote_case, jobs, say)
     method, unproved, worst_pts, proofs = [], [], [], []
     counter = None
     boxes = points = 0
-    for ci, case in enumerate(cases):
-        if progress:
-            progress(f"[{ci + 1}/{len(cases)}] {case.label}")
-        dims = len(case.continuous)
-        active = np.array([r.hi > r.lo for r in case.continuous], dtype=bool)  # the others are points
-        # corners and centre first: a counterexample there ends the search
-        corners = np.full((2 ** int(active.sum()) + 1, dims), 0.5)
-        if active.any():
-            corners[:-1, active] = np.array(list(itertools.product((0.0, 1.0), repeat=int(active.sum()))))
-        res = linear_analysis(d, _samples(case, _points(case, corners), len(corners)))
-        points += len(corners)
-        worst_pts.append(res)
-        bad = np.nonzero(res["spectral_radius"] > 1.0 + REFUTE_MARGIN)[0]
-        if len(bad):
-            j = bad[np.argmax(res["spectral_radius"][bad])]
-            counter = _counterexample(case, _points(case, corners[j:j + 1]), float(res["spectral_radius"][j]))
-            method.append({"case": case.label, "theorem": "eigenvalues of the closed loop at a corner of the box",
-                           "verdict": "refuted"})
+    for case, r in zip(cases, results):
+        method.append(r["method"])
+        unproved.extend(r["unproved"])
+        worst_pts.extend(r["worst"])
+        boxes += r["boxes"]
+        points += r["points"]
+        if r["counter"] is not None:
+            counter = r["counter"]
             break
-        why = _covered(d, case) or (reasons[0] if reasons else None)
-        if why is not None:
-            unproved.append({"case": case.label, "box": {r.name: [r.lo, r.hi] for r in case.continuous},
-                             "volume_fraction": 1.0, "why": why})
-            method.append({"case": case.label, "theorem": f"not covered: {why}; corners and centre searched",
-                           "verdict": "inconclusive"})
-            continue
-        polys = _Polys(d, case)
-        stack = polys.initial(dims)
-        proved = 0
-        left = []
-        rects = []
-        while stack:
-            lo, hi = stack.pop()
-            boxes += 1
-            if boxes > box_budget:
-                left.append((lo, hi))
-                left.extend(stack)
-                break
-            iv = _intervals(case, lo, hi)
-            enc = _enclose(case, iv)
-            cell, f = polys.cell(iv)
-            ok, _ = exclusion(_corners(*polys.at(cell, case.delay), *enc, f))
-            if ok:
-                proved += 1
-                rects.append((cell, enc, f))
-                continue
-            centre = (0.5 * (lo + hi))[None]
-            r = linear_analysis(d, _samples(case, _points(case, centre), 1), margins=False)
-            points += 1
-            worst_pts.append(r)
-            if r["spectral_radius"][0] > 1.0 + REFUTE_MARGIN:
-                counter = _counterexample(case, _points(case, centre), float(r["spectral_radius"][0]))
-                break
-            width = (hi - lo) * active
-            if not active.any() or np.max(width) <= 1.0 / resolution:
-                left.append((lo, hi))
-                continue
-            j = _split_dimension(case, polys, lo, hi, width > 1.0 / resolution, cell, enc, f)
-            mid = 0.5 * (lo[j] + hi[j])
-            hi1, lo2 = hi.copy(), lo.copy()
-            hi1[j], lo2[j] = mid, mid
-            stack.extend([(lo, hi1), (lo2, hi)])
-        if counter is not None:
-            method.append({"case": case.label, "theorem": "eigenvalues of the closed loop at a point of the box",
-                           "verdict": "refuted"})
-            break
-        for lo, hi in left:
-            unproved.append({"case": case.label, "box": {r.name: [r.lo + (r.hi - r.lo) * x, r.lo + (r.hi - r.lo) * y]
-                                                         for r, x, y in zip(case.continuous, lo, hi)},
-                             "volume_fraction": float(np.prod((hi - lo)[active])), "why": "not proved at this resolution"})
-        method.append({"case": case.label, "theorem": "zero exclusion and the argument principle on the affine "
-                       "family over interval enclosures of (g lambda_tilde, g K_tilde)",
-                       "verdict": "proved" if not left else "inconclusive", "boxes_proved": proved})
-        if not left:
-            proofs.append((case, polys, rects))
+        if r["rects"] is not None:
+            proofs.append((case, _Polys(d, case), r["rects"]))
     fraction = sum(u["volume_fraction"] for u in unproved) / max(1, len(cases))
     verdict = "refuted" if counter is not None else "inconclusive" if unproved else "proved"
+    if progress and verdict == "proved":
+        progress("bounds on the worst margins over the box")
     worst = _worst(worst_pts)
     if verdict == "proved":
-        if progress:
-            progress("bounds on the worst margins over the box")
         worst.update(_proved_bounds(d, proofs, worst))
     return Certificate(verdict=verdict, box={r.name: r.as_json() for r in ranges}, certify_sigma=spec.uncertainty.certify_sigma,
                        counterexample=counter, worst=worst, method=method, unproved=unproved,
                        unproved_fraction=float(fraction), boxes=boxes, points=points,
                        elapsed_s=time.perf_counter() - t0, resolution=resolution, reasons=reasons)
+
+
+_DESIGNS: dict = {}
+
+
+def _remote_case(spec, index: int, reason, resolution: int, box_budget: int) -> dict:
+    """:func:`certify_case` on a worker: the design made there (once per spec and process)."""
+    from ..control.design import design
+
+    key = spec.sha256()
+    if key not in _DESIGNS:
+        _DESIGNS.clear()
+        _DESIGNS[key] = design(spec)
+    return certify_case(spec, index, reason, resolution, box_budget, d=_DESIGNS[key])
+
+
+def certify_case(spec, index: int, reason, resolution: int, box_budget: int, d) -> dict:
+    """Case ``index`` of ``spec``'s box (see :func:`certify`): its method entry, unproved boxes,
+    the evaluated points' margins, a counterexample or None, the proved boxes (None unless the
+    whole case is proved), and the boxes and points it took."""
+    ranges, tissues = box_of(spec)
+    case = _cases(spec, ranges, tissues)[index]
+    out = {"method": None, "unproved": [], "worst": [], "counter": None, "rects": None, "boxes": 0, "points": 0}
+    keep = ("linear_stable",) + WORST_KEYS
+
+    def note(res):
+        out["worst"].append({k: res[k] for k in keep})
+
+    dims = len(case.continuous)
+    active = np.array([r.hi > r.lo for r in case.continuous], dtype=bool)  # the others are points
+    # corners and centre first: a counterexample there ends the search
+    corners = np.full((2 ** int(active.sum()) + 1, dims), 0.5)
+    if active.any():
+        corners[:-1, active] = np.array(list(itertools.product((0.0, 1.0), repeat=int(active.sum()))))
+    res = linear_analysis(d, _samples(case, _points(case, corners), len(corners)))
+    out["points"] += len(corners)
+    note(res)
+    bad = np.nonzero(res["spectral_radius"] > 1.0 + REFUTE_MARGIN)[0]
+    if len(bad):
+        j = bad[np.argmax(res["spectral_radius"][bad])]
+        out["counter"] = _counterexample(case, _points(case, corners[j:j + 1]), float(res["spectral_radius"][j]))
+        out["method"] = {"case": case.label, "theorem": "eigenvalues of the closed loop at a corner of the box",
+                         "verdict": "refuted"}
+        return out
+    why = _covered(d, case) or reason
+    if why is not None:
+        out["unproved"].append({"case": case.label, "box": {r.name: [r.lo, r.hi] for r in case.continuous},
+                                "volume_fraction": 1.0, "why": why})
+        out["method"] = {"case": case.label, "theorem": f"not covered: {why}; corners and centre searched",
+                         "verdict": "inconclusive"}
+        return out
+    polys = _Polys(d, case)
+    stack = polys.initial(dims)
+    proved = 0
+    left = []
+    rects = []
+    while stack:
+        lo, hi = stack.pop()
+        out["boxes"] += 1
+        if out["boxes"] > box_budget:
+            left.append((lo, hi))
+            left.extend(stack)
+            break
+        iv = _intervals(case, lo, hi)
+        enc = _enclose(case, iv)
+        cell, f = polys.cell(iv)
+        ok, _ = exclusion(_corners(*polys.at(cell, case.delay), *enc, f))
+        if ok:
+            proved += 1
+            rects.append((cell, enc, f))
+            continue
+        centre = (0.5 * (lo + hi))[None]
+        r = linear_analysis(d, _samples(case, _points(case, centre), 1), margins=False)
+        out["points"] += 1
+        note(r)
+        if r["spectral_radius"][0] > 1.0 + REFUTE_MARGIN:
+            out["counter"] = _counterexample(case, _points(case, centre), float(r["spectral_radius"][0]))
+            out["method"] = {"case": case.label, "theorem": "eigenvalues of the closed loop at a point of the box",
+                             "verdict": "refuted"}
+            return out
+        width = (hi - lo) * active
+        if not active.any() or np.max(width) <= 1.0 / resolution:
+            left.append((lo, hi))
+            continue
+        j = _split_dimension(case, polys, lo, hi, width > 1.0 / resolution, cell, enc, f)
+        mid = 0.5 * (lo[j] + hi[j])
+        hi1, lo2 = hi.copy(), lo.copy()
+        hi1[j], lo2[j] = mid, mid
+        stack.extend([(lo, hi1), (lo2, hi)])
+    for lo, hi in left:
+        out["unproved"].append({"case": case.label, "box": {r.name: [r.lo + (r.hi - r.lo) * x, r.lo + (r.hi - r.lo) * y]
+                                                            for r, x, y in zip(case.continuous, lo, hi)},
+                                "volume_fraction": float(np.prod((hi - lo)[active])),
+                                "why": "not proved at this resolution"})
+    out["method"] = {"case": case.label, "theorem": "zero exclusion and the argument principle on the affine "
+                     "family over interval enclosures of (g lambda_tilde, g K_tilde)",
+                     "verdict": "proved" if not left else "inconclusive", "boxes_proved": proved}
+    out["rects"] = None if left else rects
+    return out
 
 
 def _counterexample(case: _Case, vals: dict, radius: float) -> dict:

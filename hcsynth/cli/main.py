@@ -312,10 +312,17 @@ def cmd_certify(a) -> int:
 
     if not 1 <= a.resolution <= 4096:
         raise SpecError("<arguments>", "--resolution", repr(a.resolution), "an integer from 1 to 4096")
+    if a.workers is not None and a.workers < 1:
+        raise SpecError("<arguments>", "--workers", repr(a.workers), "an integer >= 1")
     d = _load(a.spec)
     if d.spec.uncertainty is None:
         raise SpecError(a.spec, "uncertainty", "nothing (no uncertainty block)", "an uncertainty block: the box to certify")
-    cert = certify(d, resolution=a.resolution, progress=Progress(a.quiet))
+    mapper = None
+    if a.workers or a.scheduler:
+        from ..robust.cluster import certify_mapper
+
+        mapper = certify_mapper(a.workers or 0, a.scheduler, f"hcsynth-certify-{d.spec.sha256()[:16]}-{a.resolution}")
+    cert = certify(d, resolution=a.resolution, progress=Progress(a.quiet), mapper=mapper)
     if a.emit_counterexample:
         if cert.counterexample is None:
             print(f"hcsynth: --emit-counterexample: no counterexample ({cert.verdict}): nothing written", file=sys.stderr)
@@ -519,6 +526,9 @@ def build_parser() -> argparse.ArgumentParser:
     ce.add_argument("--resolution", type=int, default=64, metavar="R",
                     help="split unproved boxes down to 1/R of the box in every dimension (default 64)")
     ce.add_argument("--emit-counterexample", metavar="FILE.yaml", help="write a spec that simulates the counterexample")
+    cw = ce.add_mutually_exclusive_group()
+    cw.add_argument("--workers", type=int, metavar="K", help="certify the cases on a local Dask cluster of K workers")
+    cw.add_argument("--scheduler", metavar="ADDRESS", help="certify the cases on an existing Dask scheduler (tcp://host:port)")
 
     v = _command(sub, cmd_verify, True, "verify", help="compile the generated controller and compare it with the Python reference",
                        description="Generate, compile with the system compiler (strict warnings), and run the "

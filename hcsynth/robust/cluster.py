@@ -60,6 +60,28 @@ def _bounded(what: str, seconds: float, fn):
 def run_on_cluster(spec, samples: int, workers: int, scheduler: str | None, engine: str, say,
                    linear: bool = True) -> tuple[list, int]:
     """The chunks' results in index order, and the number of workers that ran them."""
+    def jobs(n_workers):
+        ranges = chunks(samples, n_workers)
+        say(f"robustness: {len(ranges)} chunks on {n_workers} Dask workers")
+        return [(a, b, engine, linear) for a, b in ranges]
+
+    tag = f"hcsynth-robustness-{spec.sha256()[:16]}-{engine}-{int(linear)}"
+    return map_on_cluster(run_chunk, spec, jobs, workers, scheduler, say, tag, "robustness")
+
+
+def certify_mapper(workers: int, scheduler: str | None, tag: str):
+    """A ``mapper`` for :func:`hcsynth.analysis.certify.certify` that runs its cases on Dask."""
+    def mapper(fn, jobs, say):
+        shared = jobs[0][0]  # the spec, sent once
+        return map_on_cluster(fn, shared, [j[1:] for j in jobs], workers, scheduler, say, tag, "certify")[0]
+    return mapper
+
+
+def map_on_cluster(fn, shared, jobs, workers: int, scheduler: str | None, say, tag: str, what: str):
+    """``[fn(shared, *job) for job in jobs]`` on Dask, in order: a LocalCluster of ``workers``
+    processes on 127.0.0.1, or the scheduler at ``scheduler`` (tcp:// only, every call bounded in
+    time). ``shared`` is sent to every worker once; ``jobs`` is a list, or a function of the
+    number of workers giving one. Returns (results, workers)."""
     Client, LocalCluster = _dask()
     cluster = None
     if scheduler:
@@ -81,13 +103,11 @@ def run_on_cluster(spec, samples: int, workers: int, scheduler: str | None, engi
         client = Client(cluster)
     try:
         n_workers = max(1, len(client.scheduler_info().get("workers", {})))
-        ranges = chunks(samples, n_workers)
-        say(f"robustness: {len(ranges)} chunks on {n_workers} Dask workers")
-        remote = client.scatter(spec, broadcast=True)
-        tag = f"hcsynth-robustness-{spec.sha256()[:16]}-{engine}-{int(linear)}"
-        futures = [client.submit(run_chunk, remote, a, b, engine, linear, key=f"{tag}-{a}-{b}", retries=3)
-                   for a, b in ranges]
-        _wait_all(client, futures, say, len(ranges))
+        todo = jobs(n_workers) if callable(jobs) else list(jobs)
+        remote = client.scatter(shared, broadcast=True)
+        futures = [client.submit(fn, remote, *job, key=f"{tag}-{i}", retries=3)
+                   for i, job in enumerate(todo)]
+        _wait_all(client, futures, say, len(todo), what)
         return [f.result() for f in futures], n_workers
     finally:
         try:
@@ -97,7 +117,7 @@ def run_on_cluster(spec, samples: int, workers: int, scheduler: str | None, engi
                 cluster.close()
 
 
-def _wait_all(client, futures, say, total: int) -> None:
+def _wait_all(client, futures, say, total: int, what: str = "robustness") -> None:
     """Wait for every chunk, with progress; a SpecError when none finishes for STALL_TIMEOUT_S
     (every worker lost, and the scheduler has none to retry the chunks on)."""
     from dask.distributed import wait
@@ -122,4 +142,4 @@ def _wait_all(client, futures, say, total: int) -> None:
                 f.result()  # the chunk's own error (a SpecError of the spec), raised here
         done += len(finished.done)
         pending = [f for f in pending if f not in finished.done]
-        say(f"robustness: {done}/{total} chunks")
+        say(f"{what}: {done}/{total} {'chunks' if what == 'robustness' else 'parts'}")
