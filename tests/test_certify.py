@@ -379,3 +379,23 @@ def test_on_a_dask_cluster_the_certificate_is_the_same():
         there = as_json(certify(d, mapper=certify_mapper(2, None, "hcsynth-certify-test")))
         here.pop("elapsed_s"), there.pop("elapsed_s")
         assert here == there
+
+
+def test_a_population_is_certified_member_by_member_and_a_lag_member_refutes(tmp_path):
+    """Each member its own case: the algebraic members proved, a Kelvin-Boltzmann member refuted at
+    a corner of the gain range (eigenvalues), the members listed in the box."""
+    (tmp_path / "pop.yaml").write_text(
+        "- {model: hunt_crossley, K: 2000.0, lambda: 40000.0, beta: 1.23}\n"
+        "- {model: kelvin_voigt, K: 629.11, b: 112.72}\n"
+        "- {model: kelvin_boltzmann, K: 636.05, eta: 156.92, gamma: 0.052}\n")
+    b = yaml.safe_load(ROBUST.read_text())
+    b["uncertainty"]["tissue"] = {"population": "pop.yaml"}
+    b["uncertainty"]["robot"] = {"gain": {"dist": "lognormal", "mean": 1.0, "std": 0.1}, "delay_samples": 0}
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(b))
+    c = certify(design(load_spec(tmp_path / "s.yaml")))
+    assert [m["verdict"] for m in c.method] == ["proved", "proved", "refuted"]
+    assert c.counterexample["tissue"]["model"] == "kelvin_boltzmann" and len(c.box["tissue"]["members"]) == 3
+    mu, sd = math.log(1.0) - 0.5 * math.log1p(0.01), math.sqrt(math.log1p(0.01))
+    assert c.box["robot_gain"]["high"] == pytest.approx(math.exp(mu + 3 * sd))
+    ce = c.counterexample
+    assert ce["robot_gain"] == pytest.approx(math.exp(mu + 3 * sd)) and ce["spectral_radius"] > 1.0

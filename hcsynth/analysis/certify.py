@@ -420,7 +420,7 @@ def _cases(spec, ranges: list[Range], tissues: list) -> list[_Case]:
     cont_other = [r for r in ranges if not r.values and not r.name.startswith("tissue.")
                   and r.name not in ("velocity_damping", "delay_samples")]
     kv, dl = by["velocity_damping"], by["delay_samples"]
-    kvs = kv.values or (kv.lo,)
+    kvs = kv.values or ((kv.lo, 0.5 * (kv.lo + kv.hi), kv.hi) if kv.hi > kv.lo else (kv.lo,))  # a range: searched only
     delays = tuple(int(v) for v in (dl.values or (dl.lo,)))
     out = []
     for t in tissues:
@@ -618,7 +618,10 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
     worst = _worst(worst_pts)
     if verdict == "proved":
         worst.update(_proved_bounds(d, proofs, worst))
-    return Certificate(verdict=verdict, box={r.name: r.as_json() for r in ranges}, certify_sigma=spec.uncertainty.certify_sigma,
+    box = {r.name: r.as_json() for r in ranges}
+    if spec.uncertainty.population:
+        box["tissue"] = {"members": [c.as_dict() for c in spec.uncertainty.population]}
+    return Certificate(verdict=verdict, box=box, certify_sigma=spec.uncertainty.certify_sigma,
                        counterexample=counter, worst=worst, method=method, unproved=unproved,
                        unproved_fraction=float(fraction), boxes=boxes, points=points,
                        elapsed_s=time.perf_counter() - t0, resolution=resolution, reasons=reasons)

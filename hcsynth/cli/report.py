@@ -378,7 +378,9 @@ def certify_text(name: str, cert) -> str:
              f"{verdict}"]
     box = []
     for k, v in cert.box.items():
-        if "values" in v:
+        if "members" in v:
+            box.append(f"tissue: {len(v['members'])} population members")
+        elif "values" in v:
             box.append(f"{k} in {{{', '.join(f'{x:g}' for x in v['values'])}}}")
         elif v["low"] == v["high"]:
             box.append(f"{k} = {v['low']:.6g}")
