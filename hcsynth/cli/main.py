@@ -469,6 +469,13 @@ def _command(sub, func, progress: bool, name: str, spec: str | None = None, json
     return c
 
 
+def _dask_options(c, what: str) -> None:
+    """--workers K | --scheduler ADDRESS: where a command runs its parts on Dask."""
+    where = c.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="K", help=f"{what} on a local Dask cluster of K single-threaded workers")
+    where.add_argument("--scheduler", metavar="ADDRESS", help=f"{what} on an existing Dask scheduler, e.g. tcp://host:8786")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ..backends import TARGETS
     from ..lower.numeric import NUMERICS
@@ -515,20 +522,19 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--force", action="store_true", help="overwrite foreign or hand-edited files")
     g.add_argument("--json", action="store_true", help="print what was written as JSON")
 
-    ce = _command(sub, cmd_certify, True, "certify", help="prove every loop of the uncertainty box stable, or find one that is not",
-                  description="Decide whether every frozen closed loop over the spec's uncertainty box (uniform ranges, "
-                              "normal and lognormal within uncertainty.certify_sigma std, choices, population members, "
-                              "the set-point range) is Schur-stable: proved (zero exclusion and the argument principle "
-                              "over interval enclosures), refuted with a counterexample, or inconclusive with what is "
-                              "left. Exit 0 proved, 1 refuted or inconclusive.",
+    certify_text = ("Decide whether every frozen closed loop over the spec's uncertainty box (uniform ranges, normal and "
+                    "lognormal within uncertainty.certify_sigma std, choices, population members, the set-point range) "
+                    "is Schur-stable: proved (zero exclusion and the argument principle over interval enclosures), "
+                    "refuted with a counterexample, or inconclusive with what is left. Exit 0 proved, 1 refuted or "
+                    "inconclusive.")
+    ce = _command(sub, cmd_certify, True, "certify", help="prove every loop of the uncertainty box stable, or find one "
+                  "that is not", description=certify_text, spec="YAML spec file with an uncertainty block",
                   epilog="example: hcsynth certify examples/robust-hc-p5.yaml --emit-counterexample unstable.yaml",
-                  spec="YAML spec file with an uncertainty block", json_help="print the certificate as JSON")
+                  json_help="print the certificate as JSON")
     ce.add_argument("--resolution", type=int, default=64, metavar="R",
                     help="split unproved boxes down to 1/R of the box in every dimension (default 64)")
     ce.add_argument("--emit-counterexample", metavar="FILE.yaml", help="write a spec that simulates the counterexample")
-    cw = ce.add_mutually_exclusive_group()
-    cw.add_argument("--workers", type=int, metavar="K", help="certify the cases on a local Dask cluster of K workers")
-    cw.add_argument("--scheduler", metavar="ADDRESS", help="certify the cases on an existing Dask scheduler (tcp://host:port)")
+    _dask_options(ce, "the cases")
 
     v = _command(sub, cmd_verify, True, "verify", help="compile the generated controller and compare it with the Python reference",
                        description="Generate, compile with the system compiler (strict warnings), and run the "
@@ -589,9 +595,7 @@ def build_parser() -> argparse.ArgumentParser:
                                "--plot robust.png --require 'p_unstable<=0.5'", spec="YAML spec file with an uncertainty: block")
     rb.add_argument("--samples", type=int, help="override uncertainty.samples")
     rb.add_argument("--seed", type=int, help="override uncertainty.seed")
-    where = rb.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, metavar="K", help="a local Dask cluster of K single-threaded workers")
-    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    _dask_options(rb, "the samples")
     from ..robust.chunk import ENGINES
 
     rb.add_argument("--engine", choices=ENGINES, default="auto",
