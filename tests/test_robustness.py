@@ -189,7 +189,7 @@ def test_a_dask_cluster_gives_the_same_result_even_when_a_worker_is_killed():
     spec = hcsynth.load_spec(ROBUST)
     local = robustness(spec, samples=96, engine="c")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address="127.0.0.1:0") as cluster, Client(cluster) as client:
         pids = list(client.run(os.getpid).values())
         box = {}
         t = threading.Thread(target=lambda: box.update(res=robustness(spec, samples=96, engine="c",
@@ -414,7 +414,7 @@ def test_a_scheduler_without_workers_ends_in_one_line():
 
     from hcsynth.robust.cluster import WORKERS_TIMEOUT_S
 
-    with LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0") as cluster:
         t0 = time.monotonic()
         code, out, err = run_cli("robustness", ROBUST, "--samples", "4", "--scheduler", cluster.scheduler_address)
         assert time.monotonic() - t0 < WORKERS_TIMEOUT_S + 10
@@ -457,7 +457,7 @@ def test_a_run_whose_only_worker_leaves_ends_in_one_line(monkeypatch):
 
     monkeypatch.setattr(cl, "STALL_TIMEOUT_S", 4)
     spec = hcsynth.load_spec(ROBUST)
-    with LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0") as cluster:
         # one worker without a nanny (nothing restarts it), on loopback
         worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", cluster.scheduler_address,
                                    "--no-nanny", "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"],

@@ -20,5 +20,5 @@ def cached(obj, key: str, make):
     if hit is not None and hit[0]() is obj:
         return hit[1]
     value = make()
-    _CACHE[slot] = (weakref.ref(obj, lambda _r, s=slot: _CACHE.pop(s, None)), value)
+    _CACHE[slot] = (weakref.ref(obj, lambda _r, s=slot, c=_CACHE: c.pop(s, None)), value)  # c: at exit too
     return value

@@ -2,7 +2,8 @@
 for: ``pip install hcsynth[cluster]``.
 
 ``--workers K`` starts a LocalCluster of K single-threaded worker processes bound to
-127.0.0.1 (no dashboard); ``--scheduler ADDRESS`` uses an existing cluster. Chunks are
+127.0.0.1 (its dashboard on a free port of 127.0.0.1: dask starts one even when told None,
+dask/distributed#8136); ``--scheduler ADDRESS`` uses an existing cluster. Chunks are
 submitted by sample range with deterministic keys; a worker lost mid-run has its
 chunks retried by Dask, and the result (assembled in index order) is the same.
 """
@@ -99,7 +100,7 @@ def map_on_cluster(fn, shared, jobs, workers: int, scheduler: str | None, say, t
                             "a scheduler with at least one worker") from None
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.CRITICAL)
+                               dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL)
         client = Client(cluster)
     try:
         n_workers = max(1, len(client.scheduler_info().get("workers", {})))
