@@ -190,3 +190,20 @@ def test_names_whose_symbols_would_collide_are_refused():
 
     with pytest.raises(hcsynth.SpecError, match="name: found 'x_active'"):
         make_design(name="x_active")
+
+
+def test_the_safety_rules_are_model_data_every_test_interpreted():
+    """The lowered model carries its rules in order, present only with their limits; the Python
+    backend has an interpreter for every rule test the model may hold."""
+    from hcsynth.backends.python import TESTS
+    from hcsynth.lower.model import RULE_TESTS
+    from hcsynth.spec import Limits
+
+    assert set(TESTS) == set(RULE_TESTS)
+    from hcsynth.lower.model import safety_rules
+
+    full = safety_rules(Limits(u_max=50.0, force_max=30.0, force_valid_max=100.0))
+    assert [(r.fault, r.action, r.limit) for r in full] == [
+        ("FORCE_LIMIT", "flag", 30.0), ("NONFINITE_INPUT", "discard", None), ("IMPLAUSIBLE_INPUT", "discard", 100.0),
+        ("NUMERIC", "discard", None), ("SATURATED", "clamp", 50.0)]
+    assert [r.fault for r in safety_rules(Limits())] == ["NONFINITE_INPUT", "NUMERIC"]

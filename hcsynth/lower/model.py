@@ -6,8 +6,10 @@ covariance, the safety rules as data, the constants and the facts of the banner.
 Every consumer (the Python reference and batch, the C and Eigen printers, verify, the
 firmware harness, the benchmarks) reads this one object and re-derives nothing.
 
-The safety rules (docs/method.md, "Safety rules"), in the order every backend applies
-them to a sample whose program has been evaluated:
+The safety rules (docs/method.md, "Safety rules") are data of the model
+(``ControllerModel.rules``, :func:`safety_rules`): the Python backend interprets them and the
+C-family templates print them, in the order every backend applies them to a sample whose
+program has been evaluated:
 
 1. y above ``force_max``: ``FORCE_LIMIT``, on every sample whatever else is wrong with it
    (a NaN is never above; +Inf is);
@@ -51,12 +53,45 @@ FAULT = {f.name: f.bit for f in FAULTS}
 
 
 @dataclass(frozen=True)
+class SafetyRule:
+    """One safety rule: the fault bit it sets, what it tests (RULE_TESTS), what happens to the
+    sample (``flag``: it goes on; ``discard``: the state is kept and the last command returned,
+    once per sample, the first discarding rule naming the fault; ``clamp``: the command limited to
+    +-limit), and the limit it compares with (None: none needed)."""
+
+    fault: str
+    test: str
+    action: str
+    limit: float | None = None
+
+
+#: what a rule may test: y above its limit; y or r not finite; a finite |y| beyond its limit; the
+#: command or a new state not finite; the command beyond +-its limit
+RULE_TESTS = ("force_above", "input_nonfinite", "input_implausible", "result_nonfinite", "command_beyond")
+
+
+def safety_rules(limits) -> tuple[SafetyRule, ...]:
+    """The rules of a spec's ``limits``, in the order they apply (see the module docstring); a
+    rule whose limit is not set is absent."""
+    rules = []
+    if limits.force_max is not None:
+        rules.append(SafetyRule("FORCE_LIMIT", "force_above", "flag", limits.force_max))
+    rules.append(SafetyRule("NONFINITE_INPUT", "input_nonfinite", "discard"))
+    if limits.force_valid_max is not None:
+        rules.append(SafetyRule("IMPLAUSIBLE_INPUT", "input_implausible", "discard", limits.force_valid_max))
+    rules.append(SafetyRule("NUMERIC", "result_nonfinite", "discard"))
+    if limits.u_max is not None:
+        rules.append(SafetyRule("SATURATED", "command_beyond", "clamp", limits.u_max))
+    return tuple(rules)
+
+
+@dataclass(frozen=True)
 class ControllerModel:
     """One controller, lowered: what every backend prints or evaluates.
 
     ``initial_weights`` give xa(0) = w y0; ``initial_covariance`` the packed P(0) of the
-    time-varying gain (empty otherwise). ``u_max``, ``force_max`` and ``force_valid_max``
-    are None when the spec sets no limit. ``design`` is kept for the consumers that simulate the plant.
+    time-varying gain (empty otherwise). ``rules`` are the safety rules in order; ``u_max``,
+    ``force_max`` and ``force_valid_max`` read their limits (None when the spec sets none). ``design`` is kept for the consumers that simulate the plant.
     """
 
     name: str
@@ -66,10 +101,8 @@ class ControllerModel:
     time_varying: bool
     initial_weights: tuple[float, ...]
     initial_covariance: tuple[tuple[str, float], ...]
-    u_max: float | None
-    force_max: float | None
-    force_valid_max: float | None
     faults: tuple[FaultBit, ...]
+    rules: tuple[SafetyRule, ...]
     sample_time: float
     spec_sha256: str
     banner: dict
@@ -78,6 +111,22 @@ class ControllerModel:
     @property
     def augmented(self) -> int:
         return self.order + 1
+
+    def limit(self, test: str) -> float | None:
+        """The limit of the rule testing ``test`` (None: no such rule)."""
+        return next((r.limit for r in self.rules if r.test == test), None)
+
+    @property
+    def u_max(self) -> float | None:
+        return self.limit("command_beyond")
+
+    @property
+    def force_max(self) -> float | None:
+        return self.limit("force_above")
+
+    @property
+    def force_valid_max(self) -> float | None:
+        return self.limit("input_implausible")
 
 
 def initial_weights(d) -> tuple[float, ...]:
@@ -190,7 +239,6 @@ def lower(d, precision: "str | Numeric | None" = None) -> ControllerModel:
     lim = d.spec.limits
     _check_range(d, num, prog)
     return ControllerModel(name=d.spec.name, numeric=num, order=d.order, program=prog, time_varying=d.time_varying,
-                           initial_weights=initial_weights(d), initial_covariance=cov, u_max=lim.u_max,
-                           force_max=lim.force_max,
-                           force_valid_max=lim.force_valid_max, faults=FAULTS, sample_time=d.sample_time,
+                           initial_weights=initial_weights(d), initial_covariance=cov, faults=FAULTS,
+                           rules=safety_rules(lim), sample_time=d.sample_time,
                            spec_sha256=d.spec.generation_sha256(), banner=banner_facts(d, num), design=d)

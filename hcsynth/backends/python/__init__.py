@@ -10,6 +10,8 @@ safety rules (see :mod:`hcsynth.lower.model`) to scalars and arrays alike.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ...lower.model import FAULT, ControllerModel
@@ -46,6 +48,18 @@ def evaluate(code: list, env: dict, one=1.0) -> None:
     """Run a compiled straight-line program on ``env`` (scalars, or arrays for a batch)."""
     for target, recip, node in code:
         env[target] = one / env[node] if recip else _value(node, env)
+
+
+#: how the Python backend evaluates each rule test of hcsynth.lower.model.RULE_TESTS:
+#: (y, r, command, new states, limit) -> True where the rule applies
+TESTS = {
+    "force_above": lambda y, r, v, nxt, lim: y > lim,
+    "input_nonfinite": lambda y, r, v, nxt, lim: ~(np.isfinite(y) & np.isfinite(r)),
+    "input_implausible": lambda y, r, v, nxt, lim: np.abs(y) > lim,
+    "result_nonfinite": lambda y, r, v, nxt, lim: ~functools.reduce(np.logical_and, [np.isfinite(a) for a in nxt],
+                                                                    np.isfinite(v)),
+    "command_beyond": lambda y, r, v, nxt, lim: (v > lim) | (v < -lim),
+}
 
 
 def _pick(cond, a, b):
@@ -85,8 +99,7 @@ class PythonController:
             self._cast = num.scalar
         else:
             self._cast = lambda v: np.broadcast_to(num.array(v), (batch,)).copy()
-        self.u_max = None if model.u_max is None else num.scalar(model.u_max)
-        self.force_max = None if model.force_max is None else num.scalar(model.force_max)
+        self._rules = [(rule, None if rule.limit is None else num.scalar(rule.limit)) for rule in model.rules]
         self.force_valid_max = None if model.force_valid_max is None else num.scalar(model.force_valid_max)
         self.state: dict = {}
         self.P: dict = {}
@@ -146,20 +159,19 @@ class PythonController:
             evaluate(self._code, env, self._one)
             v = env[prog.command]
             nxt = [env[k] for k in prog.next_state + prog.ref_next]
-            # the safety rules of hcsynth.lower.model, in their order
-            inputs_ok = np.isfinite(y) & np.isfinite(r)
-            plausible = inputs_ok & self._plausible(y)
-            ok = plausible & np.isfinite(v)
-            for a in nxt:
-                ok = ok & np.isfinite(a)
-            bits = (pick(inputs_ok, 0, FAULT["NONFINITE_INPUT"]) | pick(inputs_ok & ~plausible, FAULT["IMPLAUSIBLE_INPUT"], 0)
-                    | pick(plausible & ~ok, FAULT["NUMERIC"], 0))
-            if self.force_max is not None:  # every sample, whatever else is wrong with it
-                bits = bits | pick(y > self.force_max, FAULT["FORCE_LIMIT"], 0)
-            if self.u_max is not None:
-                high, low = ok & (v > self.u_max), ok & (v < -self.u_max)
-                bits = bits | pick(high | low, FAULT["SATURATED"], 0)
-                v = pick(high, self.u_max, pick(low, -self.u_max, v))
+            # the model's safety rules (hcsynth.lower.model.safety_rules), in their order
+            bits, ok = 0, np.isfinite(y) | True  # ok: not discarded yet (a bool per loop)
+            for rule, lim in self._rules:
+                hit = TESTS[rule.test](y, r, v, nxt, lim)
+                if rule.action == "flag":  # every sample, whatever else is wrong with it
+                    bits = bits | pick(hit, FAULT[rule.fault], 0)
+                elif rule.action == "discard":  # the first discarding rule names the fault
+                    bits = bits | pick(ok & hit, FAULT[rule.fault], 0)
+                    ok = ok & ~hit
+                else:  # clamp the command of a sample that stands
+                    high, low = ok & (v > lim), ok & (v < -lim)
+                    bits = bits | pick(high | low, FAULT[rule.fault], 0)
+                    v = pick(high, lim, pick(low, -lim, v))
         self.faults = self.faults | bits
         if prog.covariance:  # an exact fixed point of eq. 35 freezes the gain
             fixed = ok
