@@ -56,13 +56,12 @@ from fractions import Fraction
 
 import numpy as np
 
-from ..control.margins import compensator_delta
+from ..control.margins import compensator_delta, horner
 from ..distributions import FAMILIES
 from ..errors import SpecError
-from ..backends.python import compile_program, evaluate
 from ..numerics import Interval, exact_array, exact_charpoly, zoh
 from ..physics.laws import LAWS, Contact
-from .schedule import _double_model
+from .schedule import _double_model, program_compensator, split_compensator
 from .true_loop import Samples, linear_analysis, loop_spec
 
 U = 2.0 ** -53
@@ -165,9 +164,7 @@ class FPoly:
         return v if isinstance(v, FPoly) else FPoly([Fraction(float(v)) if isinstance(v, float) else Fraction(v)])
 
     def __add__(self, o):
-        o = FPoly.of(o)
-        n = max(len(self.c), len(o.c))
-        return FPoly([(self.c[i] if i < len(self.c) else 0) + (o.c[i] if i < len(o.c) else 0) for i in range(n)])
+        return FPoly(_padd(self.c, FPoly.of(o).c))
 
     __radd__ = __add__
 
@@ -181,13 +178,7 @@ class FPoly:
         return FPoly.of(o) + (-self)
 
     def __mul__(self, o):
-        o = FPoly.of(o)
-        out = [Fraction(0)] * (len(self.c) + len(o.c) - 1)
-        for i, a in enumerate(self.c):
-            if a:
-                for j, b in enumerate(o.c):
-                    out[i + j] += a * b
-        return FPoly(out)
+        return FPoly(_pmul(self.c, FPoly.of(o).c))
 
     __rmul__ = __mul__
 
@@ -249,32 +240,20 @@ def scheduled_polynomials(d, cell: int, velocity_damping: float, delay: int) -> 
         raise ValueError("a program with reciprocals")
     f = FPoly([0, 1])
     coeffs = {name: FPoly([tab[cell]]) + FPoly([dl[cell]]) * f for name, tab, dl in zip(sc.names, sc.tables, sc.deltas)}
-    code = compile_program(prog.assigns, float)
-    m = len(prog.state)
-    inputs = list(prog.state) + ["u", "y"]
-    cols = []
-    for j in range(len(inputs)):  # as analysis.schedule.frozen_compensator, exactly
-        env = dict(coeffs)
-        env.update({name: FPoly([int(i == j)]) for i, name in enumerate(inputs)})
-        env["r"] = FPoly([0])
-        env.update({name: FPoly([0]) for name in prog.ref_state})
-        evaluate(code, env)
-        cols.append([FPoly.of(env[k]) for k in prog.next_state] + [FPoly.of(env[prog.command])])
-    T = np.array(cols, dtype=object).T
-    M = T[:, :m + 1]
-    I_m = np.array([[FPoly([int(i == j)]) for j in range(m + 1)] for i in range(m + 1)], dtype=object)
-    K = T[:, m + 1:]
-    La = np.array([[FPoly([0])] * m + [FPoly([-1])]], dtype=object)
+    cols = program_compensator(prog, coeffs, lambda v: FPoly([v]))  # as frozen_compensator, exactly
+    T = np.array([[FPoly.of(v) for v in col] for col in cols], dtype=object).T
+    M, K, La = split_compensator(T, FPoly([0]), FPoly([-1]))
+    I_m = np.array([[FPoly([int(i == j)]) for j in range(M.shape[0])] for i in range(M.shape[0])], dtype=object)
     return _polynomials(M - I_m, K, La, velocity_damping, delay, d.sample_time)
 
 
 # ---- zero exclusion over a polygon of (a, b) ----
 
 def _horner(c: np.ndarray, x: np.ndarray) -> np.ndarray:
-    out = np.zeros((c.shape[0],) + x.shape, dtype=x.dtype)
-    for k in range(c.shape[1] - 1, -1, -1):
-        out = out * x + c[:, k:k + 1]
-    return out
+    """Polynomials ``c`` (V, n+1, lowest power first) at points ``x`` (W,), for every row: the
+    margins' evaluator (its result real for real ``x``)."""
+    out = horner(c[:, ::-1], np.broadcast_to(x, (c.shape[0],) + x.shape))
+    return out if np.iscomplexobj(x) else out.real
 
 
 def _hull_distance(v: np.ndarray) -> np.ndarray:
@@ -587,12 +566,12 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
                         "members, delays, velocity dampings)", f"at most {MAX_CASES} to certify one by one")
     reason = reasons[0] if reasons else None
     say = progress or (lambda _msg: None)
-    jobs = [(spec, i, reason, resolution, box_budget) for i in range(len(cases))]
+    jobs = [(spec, case, reason, resolution, box_budget) for case in cases]
     if mapper is None:  # in this process, stopping at the first counterexample
         results = []
         for i, job in enumerate(jobs):
             say(f"[{i + 1}/{len(cases)}] {cases[i].label}")
-            results.append(certify_case(*job, d=d))
+            results.append(certify_case(*job[1:], d=d))
             if results[-1]["counter"] is not None:
                 break
     else:
@@ -630,7 +609,7 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
 _DESIGNS: dict = {}
 
 
-def _remote_case(spec, index: int, reason, resolution: int, box_budget: int) -> dict:
+def _remote_case(spec, case, reason, resolution: int, box_budget: int) -> dict:
     """:func:`certify_case` on a worker: the design made there (once per spec and process)."""
     from ..control.design import design
 
@@ -638,15 +617,13 @@ def _remote_case(spec, index: int, reason, resolution: int, box_budget: int) -> 
     if key not in _DESIGNS:
         _DESIGNS.clear()
         _DESIGNS[key] = design(spec)
-    return certify_case(spec, index, reason, resolution, box_budget, d=_DESIGNS[key])
+    return certify_case(case, reason, resolution, box_budget, d=_DESIGNS[key])
 
 
-def certify_case(spec, index: int, reason, resolution: int, box_budget: int, d) -> dict:
-    """Case ``index`` of ``spec``'s box (see :func:`certify`): its method entry, unproved boxes,
-    the evaluated points' margins, a counterexample or None, the proved boxes (None unless the
-    whole case is proved), and the boxes and points it took."""
-    ranges, tissues = box_of(spec)
-    case = _cases(spec, ranges, tissues)[index]
+def certify_case(case: "_Case", reason, resolution: int, box_budget: int, d) -> dict:
+    """One case of ``d``'s box (see :func:`certify`): its method entry, unproved boxes, the
+    evaluated points' margins, a counterexample or None, the proved boxes (None unless the whole
+    case is proved), and the boxes and points it took."""
     out = {"method": None, "unproved": [], "worst": [], "counter": None, "rects": None, "boxes": 0, "points": 0}
     keep = ("linear_stable",) + WORST_KEYS
 

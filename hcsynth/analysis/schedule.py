@@ -34,26 +34,38 @@ def _double_model(d):
     return cached(d, "double_model", lambda: lower(d, "double"))
 
 
-def frozen_compensator(d, force: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(M, K, [L 1]) of the scheduled controller frozen at scheduling variable ``force``."""
-    model = _double_model(d)
-    prog = model.program
-    coeffs = PythonController(model).scheduled_coefficients(np.float64(force))
+def program_compensator(prog, coeffs: dict, const) -> list:
+    """The columns of the program's loop map with its scheduled coefficients set to ``coeffs``:
+    the next state and the command for each unit input among xa..., u, y (r and the reference
+    filter at 0: they sit outside the loop), as a list of columns. ``const`` lifts the inputs' 0
+    and 1 into the arithmetic the coefficients are in (float, or exact polynomials)."""
     code = compile_program(prog.assigns, float)
-    m = len(prog.state)
     inputs = list(prog.state) + ["u", "y"]
     cols = []
     for j in range(len(inputs)):
-        env = {k: float(v) for k, v in coeffs.items()}
-        env.update({name: float(i == j) for i, name in enumerate(inputs)})
-        env["r"] = 0.0
-        env.update({name: 0.0 for name in prog.ref_state})  # the reference path is outside the loop
+        env = dict(coeffs)
+        env.update({name: const(int(i == j)) for i, name in enumerate(inputs)})
+        env["r"] = const(0)
+        env.update({name: const(0) for name in prog.ref_state})  # the reference path is outside the loop
         evaluate(code, env)
         cols.append([env[k] for k in prog.next_state] + [env[prog.command]])
-    T = np.array(cols).T  # (m + 1, m + 2): columns xa..., u, y
-    La = np.zeros((1, m + 1))
-    La[0, m] = -1.0
+    return cols
+
+
+def split_compensator(T: np.ndarray, zero, minus_one):
+    """(M, K, [L 1]) from the columns' matrix T (m + 1, m + 2): the state u (the last applied
+    command) closes the loop through La = [0 ... 0 -1]."""
+    m = T.shape[0] - 1
+    La = np.array([[zero] * m + [minus_one]], dtype=T.dtype)
     return T[:, :m + 1], T[:, m + 1:], La
+
+
+def frozen_compensator(d, force: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(M, K, [L 1]) of the scheduled controller frozen at scheduling variable ``force``."""
+    model = _double_model(d)
+    coeffs = PythonController(model).scheduled_coefficients(np.float64(force))
+    T = np.array(program_compensator(model.program, {k: float(v) for k, v in coeffs.items()}, float)).T
+    return split_compensator(T, 0.0, -1.0)
 
 
 def frozen_loop(d, force: float, delay: int = 0, plant=None) -> margins_mod.Loop:

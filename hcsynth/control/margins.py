@@ -199,8 +199,8 @@ def charpoly(A: np.ndarray) -> np.ndarray:
     return c
 
 
-def _horner(coef: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Polynomials ``coef`` (N, n+1) at points ``z`` (N, W)."""
+def horner(coef: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Polynomials ``coef`` (N, n+1, highest power first) at points ``z`` (N, W), complex."""
     out = np.broadcast_to(coef[:, :1], z.shape).astype(complex)
     for j in range(1, coef.shape[1]):
         out = out * z + coef[:, j:j + 1]
@@ -290,7 +290,7 @@ class Loops:
             flat = dc.ravel()[None]
             Dz = _tf_rows(Md[None], self.K[None], (self.La @ self.M)[None], np.array([float((self.La @ self.K)[0, 0])]),
                           flat)[0].reshape(dc.shape)
-        G = _horner(num[rows], dz) / _horner(den[rows], dz)
+        G = horner(num[rows], dz) / horner(den[rows], dz)
         z = 1.0 + dz
         return self.gain[rows, None] * Dz * G * z ** (-self.delay[rows, None])
 
