@@ -399,3 +399,10 @@ def test_a_population_is_certified_member_by_member_and_a_lag_member_refutes(tmp
     assert c.box["robot_gain"]["high"] == pytest.approx(math.exp(mu + 3 * sd))
     ce = c.counterexample
     assert ce["robot_gain"] == pytest.approx(math.exp(mu + 3 * sd)) and ce["spectral_radius"] > 1.0
+
+
+def test_a_counterexample_file_that_cannot_be_written_is_refused_before_the_work(tmp_path):
+    for target in (tmp_path, tmp_path / "missing" / "x.yaml"):
+        p = _cli("certify", ROBUST, "--emit-counterexample", target, "--quiet")
+        assert p.returncode == 2 and p.stderr.count("\n") == 1 and "--emit-counterexample" in p.stderr + str(target)
+        assert p.stdout == ""  # refused before certifying: nothing printed

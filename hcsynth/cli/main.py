@@ -36,7 +36,7 @@ def _finite_json(obj):
 
 
 OUTPUT_FILES = {"csv": "--csv", "plot": "--plot", "emit_worst": "--emit-worst", "emit_spec": "--emit-spec",
-                "population": "--population"}  # every file a command writes (generate's -o is a folder)
+                "population": "--population", "emit_counterexample": "--emit-counterexample"}  # every file a command writes (generate's -o is a folder)
 
 
 def _check_outputs(args) -> None:
