@@ -1,11 +1,19 @@
 """Spec loading: YAML in, a validated, immutable :class:`Spec` out.
 
 Every value is typed and range-checked here, so that no later stage sees a value
-the user did not mean. The keys are those of docs/spec.md; unknown keys are errors,
-because a typo must never be silently ignored. A spec comes from a file
-(:func:`load_spec`), from text (:func:`parse_spec`) or from a mapping
-(:func:`spec_from_dict`); all three validate the same way, and so does
+the user did not mean. Unknown keys are errors, because a typo must never be silently
+ignored. A spec comes from a file (:func:`load_spec`), from text (:func:`parse_spec`) or
+from a mapping (:func:`spec_from_dict`); all three validate the same way, and so does
 :meth:`Spec.replace`.
+
+The spec is described once: every YAML key is a field of one of the frozen dataclasses
+below, and its :class:`Key` (the field's metadata: where it sits in the YAML, its kind,
+unit, range, default, when it is written, what the docs say of it) drives the parser,
+the canonical dump (:meth:`Spec.as_mapping`, :meth:`Spec.canonical`), :meth:`Spec.replace`,
+the JSON Schema (:mod:`hcsynth.schema`) and the key tables of docs/spec.md
+(:func:`key_table`, printed by ``hcsynth schema --markdown``). What needs more than one key
+(a schedule covering the operating force, one delay pole per sample of delay) is a named
+check of the parser, run right after its key.
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ import os
 import re
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import yaml
 
@@ -32,7 +40,6 @@ NAME_PATTERN = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
 #: name endings that would make two controllers' symbols collide (x_active_state is both x's
 #: function and x_active's type)
 RESERVED_SUFFIXES = ("_active",)
-#: plant order of each law that can be designed on (Maxwell cannot)
 GAINS = ("steady_state", "time_varying")
 INITIAL_STATES = ("zero", "rest")
 PRECISIONS = ("double", "float")
@@ -46,64 +53,207 @@ REFERENCE_FILTERS = ("none", "plant_zero")  # design.reference_filter (docs/meth
 MAX_SCHEDULE_POINTS = 64
 CERTIFY_SIGMA = 3.0  # uncertainty.certify_sigma: normal and lognormal parameters certified within +-3 std
 ROBOT_GAIN_RANGE = (1e-6, 1e6)  # beyond it no robot is meant, and the arithmetic over- or underflows
-#: the keys of every fixed section: (required, optional); read by the parser and the JSON Schema
-KEYS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = MappingProxyType({
-    "": (("name", "sample_time", "robot", "contact", "operating_point", "design", "observer"),
-         ("limits", "simulation", "codegen", "uncertainty")),
-    "robot": (("velocity_damping",), ("delay_samples",)),
-    "operating_point": (("force",), ("indentation_max", "schedule", "schedule_on")),
-    "design": (("poles",), ("delay_poles", "reference_filter")),
-    "codegen": ((), ("precision",)),
-    "observer": (("Qx", "Qp", "R"), ("gain", "P0", "initial_state")),
-    "limits": ((), ("u_max", "force_max", "force_valid_max")),
-    "simulation": ((), ("tissue", "duration", "reference", "noise_std", "seed", "robot_gain", "velocity_damping",
-                        "delay_samples", "sensor_bias")),
-    "simulation.reference": ((), ("initial", "final", "step_time")),
-    "uncertainty": ((), ("tissue", "robot", "sensor", "reference", "samples", "seed", "overshoot_n",
-                         "certify_sigma")),
-    "uncertainty.robot": ((), ("gain", "velocity_damping", "delay_samples")),
-    "uncertainty.sensor": ((), ("noise_std", "bias")),
-    "uncertainty.reference": ((), ("final",)),
-})
+MAX_SEED = 2**63 - 1
 
 _COMPLEX = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*[-+]\s*(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?j\s*$")
 
 
+# ---------------------------------------------------------------------------------
+# the description of a key
+
+
+class _Sentinel:
+    def __init__(self, name: str):
+        self.name = name
+
+    def __repr__(self) -> str:
+        return self.name
+
+
+REQUIRED = _Sentinel("REQUIRED")  # the key must be given
+EMPTY = _Sentinel("EMPTY")  # a section: absent or null reads as an empty mapping
+
+
+@dataclass(frozen=True)
+class Derived:
+    """A default read off keys parsed before it: ``of(values)``, where ``values`` maps each
+    earlier key's dotted path (``operating_point.force``) to its parsed value; ``doc`` is
+    what docs/spec.md says of it. It is validated like a value given."""
+
+    of: Callable[[Mapping[str, Any]], Any]
+    doc: str
+
+
+@dataclass(frozen=True)
+class Key:
+    """One YAML key: the metadata of the dataclass field that holds it.
+
+    ``path`` is where it sits below its section (``("operating_point", "force")`` on
+    :class:`Spec`); ``kind`` names how it is read (``_Parser.kind_<kind>``), written
+    (:func:`_to_data`) and typed in the JSON Schema (``hcsynth.schema``). ``dump`` says when
+    :meth:`Spec.as_mapping` writes it (``always``; ``set``: not None and not empty;
+    ``nondefault``: not equal to its default), ``hash`` the same for :meth:`Spec.canonical`
+    when it differs (older specs keep their hash); ``only_with`` = (sibling field, value)
+    allows the key only when the sibling has that value (None: is set), and it is written
+    only then; ``check`` names a ``_Parser.check_<check>`` run after it is read."""
+
+    path: tuple[str, ...]
+    kind: str
+    unit: str = "–"
+    doc: str = ""
+    default: Any = REQUIRED
+    default_doc: str | None = None
+    sign: str = ""  # positive | nonneg | "" (numbers and distributions)
+    low: float | None = None  # a number's or an integer's range, and what the refusal says
+    high: float | None = None
+    refuse: str = ""
+    choices: tuple = ()
+    most: int = MAX_DELAY_SAMPLES  # delay: the largest number of samples
+    per_state: bool = False  # poles: exactly one per state of the contact law's plant
+    section: type | None = None  # section: the dataclass of the mapping
+    integer: bool = False  # dist: a whole number of samples (a delay)
+    within: tuple[float, float] | None = None  # dist: where every draw must lie
+    dump: str = "always"
+    hash: str | None = None
+    only_with: tuple[str, Any] | None = None
+    check: str | None = None
+    rows: Callable[[], tuple] | None = None  # docs rows of a composite key: (suffix, unit, doc, default)
+    schema: str = ""  # the JSON Schema's short description (default: the unit)
+
+
+def key(path: str, kind: str, *, init: Any = dataclasses.MISSING, **meta) -> Any:
+    """A dataclass field holding the YAML key at ``path`` (dotted, below its section);
+    ``init`` is the field's Python default (needed for the fields after it), the YAML default
+    is ``default``."""
+    return field(default=init, metadata={"key": Key(tuple(path.split(".")), kind, **meta)})
+
+
+def keys_of(cls: type) -> dict[str, Key]:
+    """Field name -> Key, in field order, of a spec dataclass."""
+    return {f.name: f.metadata["key"] for f in dataclasses.fields(cls) if "key" in f.metadata}
+
+
+def tree_of(cls: type) -> dict:
+    """The YAML shape of a section: key -> field name (a leaf) or a sub-mapping, in the order
+    the keys first appear among the fields (the order they are read, written and listed)."""
+    tree: dict = {}
+    for name, k in keys_of(cls).items():
+        node = tree
+        for part in k.path[:-1]:
+            node = node.setdefault(part, {})
+        node[k.path[-1]] = name
+    return tree
+
+
+def _required(cls: type, node) -> bool:
+    if isinstance(node, dict):
+        return any(_required(cls, v) for v in node.values())
+    return keys_of(cls)[node].default is REQUIRED
+
+
+def walk(cls: type, prefix: str = "", tree: dict | None = None):
+    """Every (dotted path, Key, owning class) below ``cls``, sections included, in the YAML's
+    order (:func:`tree_of`)."""
+    ks = keys_of(cls)
+    for yaml_key, node in (tree_of(cls) if tree is None else tree).items():
+        path = _join(prefix, yaml_key)
+        if isinstance(node, dict):
+            yield from walk(cls, path, node)
+            continue
+        yield path, ks[node], cls
+        if ks[node].kind == "section":
+            yield from walk(ks[node].section, path)
+
+
+def _sections(cls: type, prefix: str, tree: dict, out: dict) -> None:
+    out[prefix] = (tuple(k for k, v in tree.items() if _required(cls, v)),
+                   tuple(k for k, v in tree.items() if not _required(cls, v)))
+    for yaml_key, node in tree.items():
+        path = _join(prefix, yaml_key)
+        if isinstance(node, dict):
+            _sections(cls, path, node, out)
+        elif keys_of(cls)[node].kind == "section":
+            sub = keys_of(cls)[node].section
+            _sections(sub, path, tree_of(sub), out)
+
+
+# ---------------------------------------------------------------------------------
+# the sections
+
+
 @dataclass(frozen=True)
 class Observer:
-    Qx: float
-    Qp: float
-    R: float
-    gain: str = "steady_state"
-    P0: float = 1.0
-    initial_state: str = "zero"  # zero: xa(0) = [y0, 0, ..., 0] (docs/method.md) | rest: at rest at y0
+    Qx: float = key("Qx", "number", sign="positive", doc="process covariance of the plant states, `> 0`")
+    Qp: float = key("Qp", "number", sign="positive", doc="process covariance of the active state, `> 0`")
+    R: float = key("R", "number", sign="positive", unit="N²", doc="measurement covariance, `> 0`")
+    gain: str = key("gain", "choice", init="steady_state", default="steady_state", choices=GAINS,
+                    doc="`steady_state` (DARE) or `time_varying` (eq. 35 in the controller)")
+    P0: float = key("P0", "number", init=1.0, default=1.0, sign="positive", only_with=("gain", "time_varying"),
+                    hash="always", doc="`time_varying` only: `P(0) = P0 I`, `> 0`", schema="only with gain: time_varying")
+    initial_state: str = key("initial_state", "choice", init="zero", default="zero", choices=INITIAL_STATES,
+                             hash="nondefault",
+                             doc="`zero` (`xa(0) = [y0, 0, ..., 0]`) or `rest` (the plant at rest at y0; "
+                                 "docs/method.md)")  # canonical: left out at its default, older specs keep their hash
 
 
 @dataclass(frozen=True)
 class Limits:
-    u_max: float | None = None  # |U| bound [m/s^2]
-    force_max: float | None = None  # fault threshold on measured force [N]
-    force_valid_max: float | None = None  # plausibility bound on |measured force| [N]: beyond it a sample is ignored
+    u_max: float | None = key("u_max", "number", init=None, default=None, sign="positive", unit="m/s²",
+                              dump="set", hash="always",
+                              doc="`|U|` bound, `> 0`; absent: no saturation (generate warns)")
+    force_max: float | None = key("force_max", "number", init=None, default=None, sign="positive", unit="N",
+                                  dump="set", hash="always",
+                                  doc="a measured force above it sets `FORCE_LIMIT`, `> 0`; absent: no force fault")
+    force_valid_max: float | None = key(
+        "force_valid_max", "number", init=None, default=None, sign="positive", unit="N", dump="set",
+        check="above_force_max", schema="sensor plausibility bound [N]",
+        doc="sensor plausibility bound: a sample with \\|y\\| above it is ignored (state kept, last command "
+            "returned) and sets `IMPLAUSIBLE_INPUT`; must exceed `force_max` and `operating_point.force`; "
+            "absent: no bound")
 
 
 @dataclass(frozen=True)
 class Reference:
-    initial: float
-    final: float
-    step_time: float
+    initial: float = key("initial", "number", sign="positive", unit="N",
+                         default=Derived(lambda v: 0.1 * v["operating_point.force"], "`0.1 F_d`"),
+                         doc="`> 0` (the tissue starts at rest at this force)")
+    final: float = key("final", "number", sign="positive", unit="N",
+                       default=Derived(lambda v: v["operating_point.force"], "`F_d`"), doc="`> 0`")
+    step_time: float = key("step_time", "number", default=0.5, sign="nonneg", unit="s",
+                           doc="`>= 0`, before the end of the run")
+
+
+def _designed(path: str, doc: str) -> Derived:
+    return Derived(lambda v: v[path], doc)
 
 
 @dataclass(frozen=True)
 class Simulation:
-    tissue: Contact
-    duration: float
-    reference: Reference
-    noise_std: float = 0.0
-    seed: int = 0
-    robot_gain: float = 1.0  # the true U-to-acceleration gain of the axis (1: ideal)
-    velocity_damping: float | None = None  # the true Kv [1/s]; None: robot.velocity_damping
-    delay_samples: int = 0  # the true loop delay [samples]
-    sensor_bias: float = 0.0  # added to the measured force [N]
+    tissue: Contact = key("tissue", "contact", default=_designed("contact", "the `contact` block"),
+                          check="simulated", doc="a `contact:`-style mapping (any law but Maxwell)")
+    duration: float = key("duration", "number", default=6.0, sign="positive", unit="s", doc="`> 0`")
+    reference: Reference = key("reference", "section", section=Reference, default=EMPTY, check="run")
+    noise_std: float = key("noise_std", "number", init=0.0, default=0.0, sign="nonneg", unit="N",
+                           doc="Gaussian sensor noise, `>= 0`")
+    seed: int = key("seed", "integer", init=0, default=0, low=0, high=MAX_SEED, refuse="an integer from 0 to 2^63 - 1",
+                    doc="integer `>= 0`, of the noise (counter-based: the same seed measures the same noise "
+                        "everywhere)")
+    robot_gain: float = key(  # the true U-to-acceleration gain of the axis (1: ideal)
+        "robot_gain", "number", init=1.0, default=1.0, sign="positive", low=ROBOT_GAIN_RANGE[0],
+        high=ROBOT_GAIN_RANGE[1], dump="nondefault",
+        refuse=f"a gain from {ROBOT_GAIN_RANGE[0]:g} to {ROBOT_GAIN_RANGE[1]:g} (the robot's true U-to-acceleration "
+               "factor; 1 is nominal)",
+        doc="the true U-to-acceleration gain of the axis, from 1e-6 to 1e6 (draws of `uncertainty.robot.gain` too)")
+    velocity_damping: float | None = key(  # None: robot.velocity_damping
+        "velocity_damping", "number", init=None, default=None, default_doc="`robot.velocity_damping`",
+        sign="nonneg", unit="1/s", dump="set", doc="the true Kv, `>= 0`")
+    delay_samples: int = key(
+        "delay_samples", "delay", init=0, default=_designed("robot.delay_samples", "`robot.delay_samples`"),
+        unit="samples", dump="nondefault", schema="the true loop delay [samples]",
+        doc="the true loop delay: the plant receives the command applied this many samples earlier; integer "
+            f"`0 ...` 1 s of samples (at most {MAX_DELAY_SAMPLES}: the loop's linear analysis grows with it)")
+    sensor_bias: float = key("sensor_bias", "number", init=0.0, default=0.0, unit="N", dump="nondefault",
+                             doc="added to the measured force")
 
     def true_velocity_damping(self, designed: float) -> float:
         return designed if self.velocity_damping is None else self.velocity_damping
@@ -143,25 +293,61 @@ class Dist:
         return FAMILIES[self.kind].support(self.a, self.b)
 
 
+def _simulated(attr: str, doc: str) -> Derived:
+    return Derived(lambda v: getattr(v["simulation"], attr), doc)
+
+
+def _tissue_rows() -> tuple:
+    return (("model", "–", "a law with a static equilibrium", "`simulation.tissue`'s model"),
+            ("<parameter>", "see below", "a number or a distribution of it, `> 0`",
+             "`simulation.tissue`'s value (every parameter is required when the model differs)"),
+            ("population", "–", "instead of the above: a YAML file (beside the spec, or absolute) listing "
+             "`contact:`-style blocks (or `{contact: {...}, indentation_max_m: ..., ...}` entries: the deepest "
+             "indentation the member was measured at, written by `identify --population`), drawn uniformly; each "
+             "member keeps its own `damping_exponent`", "none"))
+
+
 @dataclass(frozen=True)
 class Uncertainty:
     """What the robustness analysis draws per sample (docs/spec.md, ``uncertainty``)."""
 
     tissue_model: str
-    tissue: Mapping[str, Dist]  # every parameter of tissue_model (empty with a population)
-    population: tuple[Contact, ...]  # tissues drawn uniformly (empty: the parametric tissue)
+    tissue: Mapping[str, Dist] = key("tissue", "tissue_box", default=EMPTY, rows=_tissue_rows)
+    # ^ every parameter of tissue_model (empty with a population); the tissue key also fills
+    #   tissue_model, population (tissues drawn uniformly; empty: the parametric tissue),
+    #   population_file and population_depth
+    population: tuple[Contact, ...]
     population_file: str | None
-    gain: Dist
-    velocity_damping: Dist
-    delay_samples: Dist
-    noise_std: Dist
-    bias: Dist
-    final: Dist
-    overshoot_n: float | None  # None: 10 % of each sample's step
-    samples: int
-    seed: int
+    gain: Dist = key("robot.gain", "dist", sign="positive", within=ROBOT_GAIN_RANGE,
+                     default=_simulated("robot_gain", "`simulation.robot_gain`"), doc="the robot's true gain")
+    velocity_damping: Dist = key(
+        "robot.velocity_damping", "dist", sign="nonneg", unit="1/s", doc="the true Kv",
+        default=Derived(lambda v: v["simulation"].true_velocity_damping(v["robot.velocity_damping"]),
+                        "the simulation's Kv"))
+    delay_samples: Dist = key("robot.delay_samples", "dist", integer=True, unit="samples", doc="the true loop delay",
+                              default=_simulated("delay_samples", "`simulation.delay_samples`"))
+    noise_std: Dist = key("sensor.noise_std", "dist", sign="nonneg", unit="N", doc="Gaussian sensor noise",
+                          default=_simulated("noise_std", "`simulation.noise_std`"))
+    bias: Dist = key("sensor.bias", "dist", unit="N", doc="added to the measured force",
+                     default=_simulated("sensor_bias", "`simulation.sensor_bias`"))
+    final: Dist = key("reference.final", "dist", sign="positive", unit="N", doc="the set-point after the step",
+                      default=Derived(lambda v: v["simulation"].reference.final, "`simulation.reference.final`"))
+    samples: int = key("samples", "integer", default=1000, low=1, high=MAX_SAMPLES,
+                       refuse=f"an integer from 1 to {MAX_SAMPLES}", doc="the number of draws (1 ... 10^8)")
+    seed: int = key("seed", "integer", default=0, low=0, high=MAX_SEED, refuse="an integer from 0 to 2^63 - 1",
+                    doc="each sample's values depend on (seed, sample index) alone")
+    overshoot_n: float | None = key(  # None: 10 % of each sample's step
+        "overshoot_n", "number", sign="positive", unit="N", default=None, dump="set",
+        default_doc="10 % of each sample's step (and never under 1e-6 of the force: a rounding-level excursion is "
+                    "no overshoot)", doc="the overshoot that counts as a failure, `> 0`")
     population_depth: tuple = ()  # per member: the deepest indentation it was identified on [m], or None
-    certify_sigma: float = CERTIFY_SIGMA  # certify's box: normal and lognormal ranges truncated at this many std
+    certify_sigma: float = key(  # certify's box: normal and lognormal ranges truncated at this many std
+        "certify_sigma", "number", init=CERTIFY_SIGMA, default=CERTIFY_SIGMA, sign="positive", high=SIGMAS,
+        dump="nondefault", unit="std",  # written only when set: older specs keep their hash
+        refuse=f"a number of standard deviations > 0 and at most {SIGMAS:g} (the draws' own range)",
+        schema="hcsynth certify: normal and lognormal ranges truncated at this many standard deviations (default 3)",
+        doc=f"`hcsynth certify` certifies a normal or lognormal parameter over its mean +-this many standard "
+            f"deviations (of log X for a lognormal); from > 0 to {SIGMAS:g}")
 
     def __reduce__(self):  # picklable (Dask): the read-only mapping travels as a dict
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -169,95 +355,101 @@ class Uncertainty:
         return (_uncertainty, (fields,))
 
     def as_data(self) -> dict:
-        tissue = ({"population": self.population_file} if self.population_file else
-                  {"model": self.tissue_model, **{k: v.as_data() for k, v in self.tissue.items()}})
-        out = {"tissue": tissue,
-               "robot": {"gain": self.gain.as_data(), "velocity_damping": self.velocity_damping.as_data(),
-                         "delay_samples": self.delay_samples.as_data()},
-               "sensor": {"noise_std": self.noise_std.as_data(), "bias": self.bias.as_data()},
-               "reference": {"final": self.final.as_data()}, "samples": self.samples, "seed": self.seed}
-        if self.overshoot_n is not None:
-            out["overshoot_n"] = self.overshoot_n
-        if self.certify_sigma != CERTIFY_SIGMA:  # only when set: older specs keep their hash
-            out["certify_sigma"] = self.certify_sigma
-        return out
+        return dump(self)
 
 
 def _uncertainty(fields: dict) -> Uncertainty:
     return Uncertainty(**{**fields, "tissue": MappingProxyType(fields["tissue"])})
 
 
+_PLANT_ORDERS = "2; 3 for Kelvin–Boltzmann and qlv"
+
+
+def _contact_rows() -> tuple:
+    can = [f"`{k}`" for k, v in LAWS.items() if v.designable]
+    cannot = [f"`{k}`" for k, v in LAWS.items() if not v.designable]
+    variants = [(k, v.variants) for k, v in LAWS.items() if v.variants]
+    rows = [("model", "–", ", ".join(can) + (f" ({', '.join(cannot)} refused: no static stiffness)" if cannot else ""),
+             "required"),
+            ("<parameter>", "see below", "every parameter of the law, each a finite number `> 0`", "required")]
+    for name, vs in variants:
+        rows.append(("damping_exponent", "–", f"{name} only: " + " or ".join(f"`{v}`" for v in vs), f"`{vs[0]}`"))
+    return tuple(rows)
+
+
 @dataclass(frozen=True)
 class Spec:
-    """A validated spec. ``source`` is the file it came from (for messages only)."""
+    """A validated spec. ``source`` is the file it came from (for messages only).
 
-    name: str
-    sample_time: float
-    velocity_damping: float
-    contact: Contact
-    force: float
-    poles: tuple[complex, ...]
-    observer: Observer
-    limits: Limits
-    simulation: Simulation
-    precision: str
+    The attributes are flat (``spec.force`` is ``operating_point.force``); each field's
+    :class:`Key` says where it sits in the YAML."""
+
+    name: str = key("name", "name", doc="C identifier prefix `^[a-z][a-z0-9_]{0,30}$`; every generated symbol "
+                                        "starts with it", schema="C prefix of every symbol")
+    sample_time: float = key("sample_time", "number", sign="positive", low=MIN_SAMPLE_TIME, high=1.0, unit="s",
+                             refuse=f"a sample time in seconds, {MIN_SAMPLE_TIME:g} <= Ts <= 1", schema="Ts [s]",
+                             doc="`1e-9 <= Ts <= 1` (below a nanosecond no force loop runs; 1/Ts stays finite)")
+    velocity_damping: float = key("robot.velocity_damping", "number", sign="nonneg", unit="1/s",
+                                  doc="`Kv >= 0` (eq. 18: `U = xdd + Kv xd`)", schema="Kv [1/s]")
+    contact: Contact = key("contact", "contact", check="designable", rows=_contact_rows)
+    force: float = key("operating_point.force", "number", sign="positive", unit="N",
+                       doc="`F_d > 0`: the linearization point")
+    poles: tuple[complex, ...] = key(
+        "design.poles", "poles", per_state=True, unit="rad/s",
+        doc=f"one continuous pole per plant state ({_PLANT_ORDERS}), real part `< 0`; complex ones as strings "
+            "`\"-4+3j\"`, in conjugate pairs")
+    observer: Observer = key("observer", "section", section=Observer)
+    limits: Limits = key("limits", "section", section=Limits, default=EMPTY, check="plausible_at_force")
+    simulation: Simulation = key("simulation", "section", section=Simulation, default=EMPTY)
+    precision: str = key("codegen.precision", "choice", init="double", default="double", choices=PRECISIONS,
+                         doc="`double` or `float`")
     source: str = field(default="<spec>", compare=False)
-    uncertainty: Uncertainty | None = None
-    delay_samples: int = 0  # robot.delay_samples: the known loop delay the design is made for
-    delay_poles: tuple[complex, ...] = ()  # design.delay_poles: of the delay buffer (default z = 0)
-    indentation_max: float | None = None  # operating_point.indentation_max [m]: the law's measured range
-    schedule: tuple[float, ...] = ()  # operating_point.schedule [N]: the forces of a gain-scheduled design
-    schedule_on: str = "estimate"  # operating_point.schedule_on: estimate (xa0) or reference (r)
-    reference_filter: str = "none"  # design.reference_filter: none, or plant_zero (r filtered by the plant's zero)
+    uncertainty: Uncertainty | None = key("uncertainty", "section", section=Uncertainty, init=None, default=None)
+    delay_samples: int = key(  # the known loop delay the design is made for
+        "robot.delay_samples", "delay", init=0, default=0, most=MAX_DESIGN_DELAY_SAMPLES, unit="samples",
+        dump="nondefault", schema="the known loop delay to design for [samples]",
+        doc="the known loop delay the design is made for (docs/method.md, \"Delay-aware design\"); integer `0 ...` "
+            f"1 s of samples (at most {MAX_DESIGN_DELAY_SAMPLES}: a delay-aware design places a pole and estimates "
+            f"a state per sample; beyond {MAX_DESIGN_DELAY_SAMPLES} it is numerically unreliable and slow)")
+    delay_poles: tuple[complex, ...] = key(  # of the delay buffer (default z = 0)
+        "design.delay_poles", "poles", init=(), default=(), default_doc="all at z = 0", unit="rad/s", dump="set",
+        check="one_per_delay",
+        doc="with `robot.delay_samples: d`: the `d` poles of the command buffer (continuous, z = exp(s Ts)), real "
+            "part `< 0`")
+    indentation_max: float | None = key(  # the law's measured range [m]
+        "operating_point.indentation_max", "number", init=None, default=None, sign="positive", unit="m", dump="set",
+        doc="`> 0`: the deepest indentation the design law was identified on (`identify --emit-spec` writes it); "
+            "`design` refuses an equilibrium `x_s` deeper than it (without it: deeper than 0.5 m)")
+    schedule: tuple[float, ...] = key(  # the forces of a gain-scheduled design [N]
+        "operating_point.schedule", "schedule", init=(), default=(), unit="N", dump="set",
+        doc=f"gain scheduling (docs/method.md, \"Gain scheduling\"): 2 to {MAX_SCHEDULE_POINTS} forces, strictly "
+            "increasing, all `> 0`, covering `operating_point.force`; a design at each, interpolated; not with "
+            "`observer.gain: time_varying`")
+    schedule_on: str = key(  # estimate (xa0) or reference (r)
+        "operating_point.schedule_on", "choice", init="estimate", default="estimate", choices=SCHEDULE_ON,
+        only_with=("schedule", None),
+        doc="the scheduling variable: `estimate` (the observer's force estimate) or `reference` (r); only with "
+            "`schedule`")
+    reference_filter: str = key(  # none, or plant_zero (r filtered by the plant's zero)
+        "design.reference_filter", "choice", init="none", default="none", choices=REFERENCE_FILTERS,
+        dump="nondefault",
+        doc="`plant_zero`: r through a first-order filter whose pole is the sampled plant's zero "
+            "`-K_tilde/lambda_tilde`, cancelling it (docs/method.md, \"The reference filter\"); with a schedule it "
+            "follows r; not for the elastic law")
 
     def as_mapping(self) -> dict:
         """The spec as a file would hold it: :func:`spec_from_dict` reads it back equal."""
-        ob = self.observer
-        out = {
-            "name": self.name,
-            "sample_time": self.sample_time,
-            "robot": {"velocity_damping": self.velocity_damping,
-                      **({"delay_samples": self.delay_samples} if self.delay_samples else {})},
-            "contact": self.contact.as_dict(),
-            "operating_point": {"force": self.force,
-                                **({"indentation_max": self.indentation_max} if self.indentation_max else {}),
-                                **({"schedule": list(self.schedule), "schedule_on": self.schedule_on}
-                                   if self.schedule else {})},
-            "design": {"poles": [_pole_text(p) for p in self.poles],
-                       **({"delay_poles": [_pole_text(p) for p in self.delay_poles]} if self.delay_poles else {}),
-                       **({"reference_filter": self.reference_filter} if self.reference_filter != "none" else {})},
-            "observer": {"Qx": ob.Qx, "Qp": ob.Qp, "R": ob.R, "gain": ob.gain,
-                         **({"P0": ob.P0} if ob.gain == "time_varying" else {}),
-                         "initial_state": ob.initial_state},
-        }
-        lim = {k: v for k, v in (("u_max", self.limits.u_max), ("force_max", self.limits.force_max),
-                                 ("force_valid_max", self.limits.force_valid_max)) if v is not None}
-        if lim:
-            out["limits"] = lim
-        sim = self.simulation
-        out["simulation"] = {"tissue": sim.tissue.as_dict(), "duration": sim.duration,
-                             "reference": {"initial": sim.reference.initial, "final": sim.reference.final,
-                                           "step_time": sim.reference.step_time},
-                             "noise_std": sim.noise_std, "seed": sim.seed,
-                             # the true robot and sensor, written only when they differ from the design's
-                             **({"robot_gain": sim.robot_gain} if sim.robot_gain != 1.0 else {}),
-                             **({"velocity_damping": sim.velocity_damping} if sim.velocity_damping is not None
-                                else {}),
-                             **({"delay_samples": sim.delay_samples} if sim.delay_samples else {}),
-                             **({"sensor_bias": sim.sensor_bias} if sim.sensor_bias else {})}
-        out["codegen"] = {"precision": self.precision}
-        if self.uncertainty is not None:
-            out["uncertainty"] = self.uncertainty.as_data()
-        return out
+        return dump(self)
 
     def replace(self, **changes) -> "Spec":
         """A new spec with ``changes``, validated as a file would be.
 
         Keys are the fields of :class:`Spec` (``name``, ``sample_time``,
         ``velocity_damping``, ``contact``, ``force``, ``poles``, ``observer``, ``limits``,
-        ``simulation``, ``precision``); nested values may be dataclasses or mappings
-        (a mapping for ``observer``, ``limits`` or ``simulation`` updates only the keys it
-        names).
+        ``simulation``, ``precision``, ``uncertainty``, ``delay_samples``, ...); nested values may
+        be dataclasses or mappings (a mapping for ``observer``, ``limits``, ``simulation`` or
+        ``uncertainty`` updates only the keys it names); None (and an empty schedule) means
+        the key's default.
 
         Examples
         --------
@@ -270,54 +462,41 @@ class Spec:
         hcsynth.errors.SpecError: examples/paper-hc-p5.yaml: sample_time: found -1.0; allowed: a number > 0
         """
         data = self.as_mapping()
-        where = {"name": ("name",), "sample_time": ("sample_time",), "velocity_damping": ("robot", "velocity_damping"),
-                 "delay_samples": ("robot", "delay_samples"), "delay_poles": ("design", "delay_poles"),
-                 "force": ("operating_point", "force"), "poles": ("design", "poles"),
-                 "precision": ("codegen", "precision"), "contact": ("contact",), "observer": ("observer",),
-                 "limits": ("limits",), "simulation": ("simulation",), "uncertainty": ("uncertainty",),
-                 "schedule": ("operating_point", "schedule"), "reference_filter": ("design", "reference_filter")}
-        for key, value in changes.items():
-            if key not in where:
-                raise SpecError(self.source, key, "an unknown field of Spec", ", ".join(where))
-            path = where[key]
+        known = keys_of(Spec)
+        given: set[tuple[str, ...]] = set()
+        for name, value in changes.items():
+            if name not in known:
+                raise SpecError(self.source, name, "an unknown field of Spec", ", ".join(known))
+            k = known[name]
             value = _plain(value)
-            if key in ("poles", "delay_poles") and isinstance(value, (list, tuple)):
+            if k.kind == "poles" and isinstance(value, (list, tuple)):
                 try:
                     value = [_pole_text(complex(p)) for p in value]
                 except (TypeError, ValueError):
                     pass  # the parser names the field and what it found
-            if key == "uncertainty" and value is None:
-                data.pop("uncertainty", None)
-                continue
-            if key == "schedule" and not value:  # the plain controller at one force
-                data["operating_point"].pop("schedule", None)
-                data["operating_point"].pop("schedule_on", None)
-                continue
-            if key in ("observer", "limits", "simulation", "uncertainty") and isinstance(value, dict):
-                base = dict(data.get(key, {}))
-                if key == "observer" and value.get("gain") == "steady_state":
-                    base.pop("P0", None)
-                base.update(value)
-                value = base
             node = data
-            for part in path[:-1]:
+            for part in k.path[:-1]:
                 node = node.setdefault(part, {})
-            node[path[-1]] = value
+            last = k.path[-1]
+            if value is None or (isinstance(value, list) and not value and k.default == ()):
+                node.pop(last, None)  # the key's default
+                continue
+            if k.kind == "section" and isinstance(value, dict):
+                mine = set(value)
+                value = {**dict(node.get(last) or {}), **value}
+                _prune(k.section, value, mine)
+            node[last] = value
+            given.add(k.path)
+        _prune(Spec, data, {"/".join(p) for p in given})
         return _Parser(self.source).spec(data)
 
     def canonical(self) -> dict:
         """The parsed spec with defaults filled in, as plain JSON-able data (what the hash
-        covers). ``observer.initial_state`` is left out at its default, so that specs older
-        than it keep their hash."""
-        d = self.as_mapping()
-        ob = d["observer"]
-        ob["P0"] = self.observer.P0
-        if ob["initial_state"] == "zero":
-            del ob["initial_state"]
-        d["limits"] = {"u_max": self.limits.u_max, "force_max": self.limits.force_max}
-        if self.limits.force_valid_max is not None:  # only when set: older specs keep their hash
-            d["limits"]["force_valid_max"] = self.limits.force_valid_max
-        return d
+        covers): :meth:`as_mapping` with each key's ``hash`` rule (``observer.initial_state``
+        left out at its default and ``limits.force_valid_max`` and ``uncertainty.certify_sigma``
+        unless set, so that specs older than them keep their hash; ``observer.P0`` and the
+        limits always)."""
+        return dump(self, hashing=True)
 
     def sha256(self) -> str:
         """SHA-256 of the canonical parsed spec (independent of YAML formatting)."""
@@ -337,11 +516,121 @@ class Spec:
 ANALYSIS_SECTIONS = ("simulation", "uncertainty")  # read by simulate/robustness, never by generate
 
 
+
+# ---------------------------------------------------------------------------------
+# writing
+
+
+def _values(obj, prefix: str = "", out: dict | None = None) -> dict:
+    """Dotted path -> value of every key of ``obj`` (what a Derived default reads)."""
+    out = {} if out is None else out
+    for name, k in keys_of(type(obj)).items():
+        path = _join(prefix, ".".join(k.path))
+        v = getattr(obj, name)
+        out[path] = v
+        if k.kind == "section" and v is not None:
+            _values(v, path, out)
+    return out
+
+
+def _written(k: Key, name: str, obj, values: dict, path: str, hashing: bool) -> bool:
+    rule = k.hash if hashing and k.hash else k.dump
+    v = getattr(obj, name)
+    if rule == "set" and (v is None or v == ()):
+        return False
+    if rule == "nondefault":
+        d = k.default
+        if isinstance(d, Derived):
+            try:
+                d = d.of(values)
+            except (KeyError, AttributeError):  # outside a spec: against nothing
+                d = REQUIRED
+        if v == d:
+            return False
+    if k.only_with and not (hashing and k.hash == "always"):
+        sib, want = k.only_with
+        s = getattr(obj, sib)
+        if not (s if want is None else s == want):
+            return False
+    return True
+
+
+def dump(obj, hashing: bool = False, values: dict | None = None, prefix: str = "") -> dict:
+    """A spec dataclass as the YAML mapping a file would hold (``hashing``: with the keys'
+    hash rules, :meth:`Spec.canonical`)."""
+    values = _values(obj, prefix) if values is None else values
+    return _dump_tree(obj, tree_of(type(obj)), hashing, values, prefix)
+
+
+def _dump_tree(obj, tree: dict, hashing: bool, values: dict, prefix: str) -> dict:
+    out = {}
+    ks = keys_of(type(obj))
+    for yaml_key, node in tree.items():
+        path = _join(prefix, yaml_key)
+        if isinstance(node, dict):
+            sub = _dump_tree(obj, node, hashing, values, path)
+            if sub:
+                out[yaml_key] = sub
+            continue
+        k = ks[node]
+        if not _written(k, node, obj, values, path, hashing):
+            continue
+        v = getattr(obj, node)
+        if k.kind == "section":
+            if v is None:
+                continue
+            v = dump(v, hashing, values, path)
+            if not v:
+                continue
+        else:
+            v = _to_data(k, v, obj)
+        out[yaml_key] = v
+    return out
+
+
+def _to_data(k: Key, v, obj):
+    if k.kind == "poles":
+        return [_pole_text(p) for p in v]
+    if k.kind == "schedule":
+        return list(v)
+    if k.kind == "contact":
+        return v.as_dict()
+    if k.kind == "dist":
+        return v.as_data()
+    if k.kind == "tissue_box":
+        if obj.population_file:
+            return {"population": obj.population_file}
+        return {"model": obj.tissue_model, **{p: d.as_data() for p, d in v.items()}}
+    return v
+
+
+def _prune(cls: type, data: dict, given: set) -> None:
+    """Drop from ``data`` (a mapping of section ``cls``) every key allowed only with a sibling
+    value it no longer has, unless its path ("a/b") is in ``given`` (Spec.replace: what the caller set)."""
+    ks = keys_of(cls)
+    for name, k in ks.items():
+        if not k.only_with:
+            continue
+        sib, want = k.only_with
+        node = data
+        for part in k.path[:-1]:
+            node = node.get(part) if isinstance(node, dict) else None
+        sib_path = ks[sib].path
+        s = data
+        for part in sib_path:
+            s = s.get(part) if isinstance(s, dict) else None
+        if isinstance(node, dict) and k.path[-1] in node and "/".join(k.path) not in given \
+                and not (s if want is None else s == want):
+            del node[k.path[-1]]
+
+
 def _plain(value):
     """Dataclasses and mappings as plain dicts (for Spec.replace)."""
     if isinstance(value, Contact):
         return value.as_dict()
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        if keys_of(type(value)):  # a spec section: as its file would hold it
+            return dump(value)
         out = {}
         for f in dataclasses.fields(value):
             v = getattr(value, f.name)
@@ -361,8 +650,6 @@ def _pole_text(p: complex) -> float | str:
     if p.imag == 0:
         return p.real
     return f"{p.real!r}{p.imag:+}j"
-
-
 # ---------------------------------------------------------------------------------
 # loading
 
@@ -464,6 +751,163 @@ class _Parser:
     def __init__(self, source: str):
         self.src = source
 
+    # -- the walk: a section's keys in order, each read by its kind, then its check
+
+    def spec(self, data: Any) -> Spec:
+        values: dict = {}
+        return self.read(Spec, data, "", values, source=self.src)
+
+    def read(self, cls: type, raw: Any, prefix: str, values: dict, **extra):
+        """A section of class ``cls`` from the mapping ``raw`` at dotted path ``prefix``;
+        ``values`` collects every key read so far (dotted path -> value: what Derived defaults
+        and checks read)."""
+        out: dict = {}
+        self._read_tree(cls, tree_of(cls), raw, prefix, values, out, prefix)
+        return cls(**out, **extra)
+
+    def _read_tree(self, cls: type, tree: dict, raw: Any, prefix: str, values: dict, out: dict, root: str) -> None:
+        required = tuple(k for k, v in tree.items() if _required(cls, v))
+        optional = tuple(k for k, v in tree.items() if not _required(cls, v))
+        self.mapping(raw, prefix, required, optional)
+        ks = keys_of(cls)
+        for yaml_key, node in tree.items():
+            path = _join(prefix, yaml_key)
+            if isinstance(node, dict):
+                sub = raw.get(yaml_key)
+                self._read_tree(cls, node, {} if sub is None and not _required(cls, node) else sub, path, values, out,
+                                root)
+                continue
+            k = ks[node]
+            given = yaml_key in raw
+            if k.only_with and given:
+                sib, want = k.only_with
+                s = out[sib]
+                if not (s if want is None else s == want):
+                    sib_path = _join(root, ".".join(ks[sib].path))
+                    if want is None:
+                        raise SpecError(self.src, path, f"{yaml_key} without {sib_path}", f"{yaml_key} only with {sib_path}")
+                    raise SpecError(self.src, path, f"{yaml_key} with {ks[sib].path[-1]}: {s}",
+                                    f"{yaml_key} only with {ks[sib].path[-1]}: {want}")
+            if given:
+                value = getattr(self, "kind_" + k.kind)(raw[yaml_key], path, k, values)
+            elif isinstance(k.default, Derived):
+                value = getattr(self, "kind_" + k.kind)(k.default.of(values), path, k, values)
+            elif k.default is EMPTY:
+                value = getattr(self, "kind_" + k.kind)(None, path, k, values)
+            else:
+                value = k.default
+            if k.kind == "tissue_box":  # fills several fields
+                out.update(value)
+                value = value[node]
+            else:
+                out[node] = value
+            values[path] = value
+            if k.check:
+                getattr(self, "check_" + k.check)(value, raw, path, values)
+
+    # -- kinds: how a key's value is read
+
+    def kind_name(self, value: Any, fld: str, k: Key, values: dict) -> str:
+        return self.name(value, fld)
+
+    def kind_number(self, value: Any, fld: str, k: Key, values: dict) -> float:
+        v = self.number(value, fld, positive=k.sign == "positive", nonneg=k.sign == "nonneg")
+        if (k.low is not None and not v >= k.low) or (k.high is not None and not v <= k.high):
+            raise self.fail(fld, value, k.refuse)
+        return v
+
+    def kind_integer(self, value: Any, fld: str, k: Key, values: dict) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or not k.low <= value <= k.high:
+            raise self.fail(fld, value, k.refuse)
+        return value
+
+    def kind_choice(self, value: Any, fld: str, k: Key, values: dict) -> str:
+        return self.choice(value, fld, k.choices)
+
+    def kind_delay(self, value: Any, fld: str, k: Key, values: dict) -> int:
+        return self.delay(value, fld, values["sample_time"], most=k.most)
+
+    def kind_poles(self, value: Any, fld: str, k: Key, values: dict) -> tuple[complex, ...]:
+        return self.poles(value, fld, values["contact"].model if k.per_state else None)
+
+    def kind_schedule(self, value: Any, fld: str, k: Key, values: dict) -> tuple[float, ...]:
+        return self.schedule(value, values["operating_point.force"])
+
+    def kind_contact(self, value: Any, fld: str, k: Key, values: dict) -> Contact:
+        return value if isinstance(value, Contact) else self.contact(value, fld)
+
+    def kind_section(self, value: Any, fld: str, k: Key, values: dict):
+        return self.read(k.section, {} if value is None and k.default is EMPTY else value, fld, values)
+
+    def kind_dist(self, value: Any, fld: str, k: Key, values: dict) -> Dist:
+        return self.dist(value, fld, positive=k.sign == "positive", nonneg=k.sign == "nonneg", integer=k.integer,
+                         within=k.within, ts=values["sample_time"])
+
+    def kind_tissue_box(self, t: Any, fld: str, k: Key, values: dict) -> dict:
+        """uncertainty.tissue: a population file, or the model and a distribution per parameter."""
+        sim = values["simulation"]
+        t = {} if t is None else t
+        if not isinstance(t, dict):
+            raise self.fail(fld, t, "a mapping: model and parameters, or population: FILE")
+        population, pfile, depth = (), None, ()
+        if "population" in t:
+            self.mapping(t, fld, ("population",))
+            pfile = t["population"]
+            population, depth = self.population(pfile, _join(fld, "population"))
+            model, tissue = population[0].model, {}
+        else:
+            model = self.choice(t.get("model", sim.tissue.model), _join(fld, "model"),
+                                tuple(k for k, v in LAWS.items() if v.designable))
+            names = MODEL_PARAMETERS[model]
+            self.mapping(t, fld, () if model == sim.tissue.model else names, ("model",) + names)
+            tissue = {p: (self.dist(t[p], _join(fld, p), positive=True,
+                                    within=EXPONENT_RANGE if p in LAWS[model].exponents else None) if p in t
+                          else Dist("fixed", float(sim.tissue.params[p]))) for p in names}
+        return {"tissue_model": model, "tissue": MappingProxyType(tissue), "population": population,
+                "population_file": pfile, "population_depth": depth}
+
+    # -- checks: what needs more than one key, right after the key it is named on
+
+    def check_designable(self, contact: Contact, raw: dict, fld: str, values: dict) -> None:
+        if not contact.law.designable:
+            raise DesignError(self.src, _join(fld, "model"), contact.law.refusal)
+
+    def check_simulated(self, tissue: Contact, raw: dict, fld: str, values: dict) -> None:
+        if not tissue.law.designable:
+            raise SpecError(self.src, _join(fld, "model"), tissue.model,
+                            "a law with a static equilibrium (Maxwell cannot hold the initial force)")
+
+    def check_one_per_delay(self, poles: tuple, raw: dict, fld: str, values: dict) -> None:
+        delay = values["robot.delay_samples"]
+        if "delay_poles" in raw and len(poles) != delay:
+            raise SpecError(self.src, fld, f"{len(poles)} poles",
+                            f"exactly robot.delay_samples = {delay}, one per buffer state")
+
+    def check_above_force_max(self, fvm: float | None, raw: dict, fld: str, values: dict) -> None:
+        force_max = values["limits.force_max"]
+        if fvm is not None and force_max is not None and not fvm > force_max:
+            raise self.fail(fld, raw["force_valid_max"], f"a bound above limits.force_max ({force_max:g} N): samples "
+                            "between them must still reach FORCE_LIMIT")
+
+    def check_plausible_at_force(self, limits: Limits, raw: dict, fld: str, values: dict) -> None:
+        force = values["operating_point.force"]
+        if limits.force_valid_max is not None and not limits.force_valid_max > force:
+            raise self.fail("limits.force_valid_max", raw["limits"]["force_valid_max"],
+                            f"a bound above operating_point.force ({force:g} N): the force sought must be plausible")
+
+    def check_run(self, reference: Reference, raw: dict, fld: str, values: dict) -> None:
+        """The simulation's duration: 2 samples at least, its arrays bounded, the step inside it."""
+        ts, duration = values["sample_time"], values["simulation.duration"]
+        if not (math.isfinite(duration / ts) and 2 <= round(duration / ts) <= MAX_SIMULATION_SAMPLES):
+            raise self.fail("simulation.duration", raw.get("duration", 6.0),
+                            f"a duration of 2 to {MAX_SIMULATION_SAMPLES} samples of sample_time {ts:g} s "
+                            f"(found {duration / ts:.3g} samples)")
+        if reference.step_time >= duration:
+            raise self.fail("simulation.reference.step_time", (raw.get("reference") or {}).get("step_time", 0.5),
+                            f"a time before the end of the run (duration {duration:g} s)")
+
+    # -- the values themselves
+
     def fail(self, fld: str, found: Any, allowed: str) -> SpecError:
         return SpecError(self.src, fld, found if isinstance(found, str) and found.startswith("<") else _show(found), allowed)
 
@@ -499,10 +943,6 @@ class _Parser:
                             f"a range covering operating_point.force = {force:g} N")
         return out
 
-    def section(self, value: Any, fld: str) -> dict:
-        """A fixed section of the spec: its keys from KEYS."""
-        return self.mapping(value, fld, *KEYS[fld])
-
     def number(self, value: Any, fld: str, *, positive: bool = False, nonneg: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(fld, value, "a number")
@@ -531,52 +971,6 @@ class _Parser:
             raise self.fail(fld, name, "a prefix not ending in " + ", ".join(RESERVED_SUFFIXES)
                             + " (its symbols would collide with another controller's: x_active_state)")
         return name
-
-    def spec(self, data: Any) -> Spec:
-        d = self.section(data, "")
-        name = self.name(d["name"])
-        ts = self.number(d["sample_time"], "sample_time", positive=True)
-        if not MIN_SAMPLE_TIME <= ts <= 1.0:  # below 1 ns no force loop runs, and 1/Ts must stay finite
-            raise self.fail("sample_time", d["sample_time"], f"a sample time in seconds, {MIN_SAMPLE_TIME:g} <= Ts <= 1")
-        robot = self.section(d["robot"], "robot")
-        kv = self.number(robot["velocity_damping"], "robot.velocity_damping", nonneg=True)
-        delay = self.delay(robot.get("delay_samples", 0), "robot.delay_samples", ts, most=MAX_DESIGN_DELAY_SAMPLES)
-        contact = self.contact(d["contact"], "contact")
-        if not contact.law.designable:
-            raise DesignError(self.src, "contact.model", contact.law.refusal)
-        op = self.section(d["operating_point"], "operating_point")
-        force = self.number(op["force"], "operating_point.force", positive=True)
-        depth = (self.number(op["indentation_max"], "operating_point.indentation_max", positive=True)
-                 if "indentation_max" in op else None)
-        schedule = self.schedule(op.get("schedule"), force)
-        schedule_on = self.choice(op.get("schedule_on", "estimate"), "operating_point.schedule_on", SCHEDULE_ON)
-        if "schedule_on" in op and not schedule:
-            raise SpecError(self.src, "operating_point.schedule_on", repr(op["schedule_on"]),
-                            "schedule_on only with operating_point.schedule")
-        design = self.section(d["design"], "design")
-        poles = self.poles(design["poles"], "design.poles", contact.model)
-        delay_poles = ()
-        if "delay_poles" in design:
-            delay_poles = self.poles(design["delay_poles"], "design.delay_poles", None)
-            if len(delay_poles) != delay:
-                raise SpecError(self.src, "design.delay_poles", f"{len(delay_poles)} poles",
-                                f"exactly robot.delay_samples = {delay}, one per buffer state")
-        reference_filter = self.choice(design.get("reference_filter", "none"), "design.reference_filter",
-                                       REFERENCE_FILTERS)
-        observer = self.observer(d["observer"])
-        limits = self.limits(d.get("limits"))
-        if limits.force_valid_max is not None and not limits.force_valid_max > force:
-            raise self.fail("limits.force_valid_max", d["limits"]["force_valid_max"],
-                            f"a bound above operating_point.force ({force:g} N): the force sought must be plausible")
-        simulation = self.simulation(d.get("simulation"), contact, force, delay, ts)
-        cg = self.section(d.get("codegen", {}) or {}, "codegen")
-        precision = self.choice(cg.get("precision", "double"), "codegen.precision", PRECISIONS)
-        uncertainty = self.uncertainty(d["uncertainty"], simulation, kv, ts) if "uncertainty" in d else None
-        return Spec(name=name, sample_time=ts, velocity_damping=kv, contact=contact, force=force,
-                    poles=poles, observer=observer, limits=limits, simulation=simulation,
-                    precision=precision, source=self.src, uncertainty=uncertainty, delay_samples=delay,
-                    delay_poles=delay_poles, indentation_max=depth, schedule=schedule, schedule_on=schedule_on,
-                    reference_filter=reference_filter)
 
     def contact(self, value: Any, fld: str) -> Contact:
         if not isinstance(value, dict) or "model" not in value:
@@ -627,68 +1021,6 @@ class _Parser:
             if len(rest) % 2 == 0:
                 return tuple(poles)
         raise SpecError(self.src, fld, "complex poles without their conjugates", "complex poles in conjugate pairs")
-
-    def observer(self, value: Any) -> Observer:
-        o = self.section(value, "observer")
-        gain = self.choice(o.get("gain", "steady_state"), "observer.gain", GAINS)
-        if "P0" in o and gain != "time_varying":
-            raise SpecError(self.src, "observer.P0", "P0 with gain: steady_state", "P0 only with gain: time_varying")
-        return Observer(Qx=self.number(o["Qx"], "observer.Qx", positive=True),
-                        Qp=self.number(o["Qp"], "observer.Qp", positive=True),
-                        R=self.number(o["R"], "observer.R", positive=True),
-                        gain=gain, P0=self.number(o.get("P0", 1.0), "observer.P0", positive=True),
-                        initial_state=self.choice(o.get("initial_state", "zero"), "observer.initial_state",
-                                                  INITIAL_STATES))
-
-    def limits(self, value: Any) -> Limits:
-        if value is None:
-            return Limits()
-        lim = self.section(value, "limits")
-        out = Limits(
-            u_max=self.number(lim["u_max"], "limits.u_max", positive=True) if "u_max" in lim else None,
-            force_max=self.number(lim["force_max"], "limits.force_max", positive=True) if "force_max" in lim else None,
-            force_valid_max=(self.number(lim["force_valid_max"], "limits.force_valid_max", positive=True)
-                             if "force_valid_max" in lim else None))
-        if out.force_valid_max is not None and out.force_max is not None and not out.force_valid_max > out.force_max:
-            raise self.fail("limits.force_valid_max", lim["force_valid_max"],
-                            f"a bound above limits.force_max ({out.force_max:g} N): samples between them must "
-                            "still reach FORCE_LIMIT")
-        return out
-
-    def simulation(self, value: Any, contact: Contact, force: float, robot_delay: int = 0,
-                   ts: float | None = None) -> Simulation:
-        s = self.section({} if value is None else value, "simulation")
-        tissue = self.contact(s["tissue"], "simulation.tissue") if "tissue" in s else contact
-        if not tissue.law.designable:
-            raise SpecError(self.src, "simulation.tissue.model", tissue.model,
-                            "a law with a static equilibrium (Maxwell cannot hold the initial force)")
-        duration = self.number(s.get("duration", 6.0), "simulation.duration", positive=True)
-        ref = self.section(s.get("reference", {}) or {}, "simulation.reference")
-        reference = Reference(
-            initial=self.number(ref.get("initial", 0.1 * force), "simulation.reference.initial", positive=True),
-            final=self.number(ref.get("final", force), "simulation.reference.final", positive=True),
-            step_time=self.number(ref.get("step_time", 0.5), "simulation.reference.step_time", nonneg=True))
-        if ts is not None and not (math.isfinite(duration / ts) and 2 <= round(duration / ts) <= MAX_SIMULATION_SAMPLES):
-            raise self.fail("simulation.duration", s.get("duration", 6.0),
-                            f"a duration of 2 to {MAX_SIMULATION_SAMPLES} samples of sample_time {ts:g} s "
-                            f"(found {duration / ts:.3g} samples)")
-        if reference.step_time >= duration:
-            raise self.fail("simulation.reference.step_time", ref.get("step_time", 0.5),
-                            f"a time before the end of the run (duration {duration:g} s)")
-        noise = self.number(s.get("noise_std", 0.0), "simulation.noise_std", nonneg=True)
-        seed = s.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
-            raise self.fail("simulation.seed", seed, "an integer from 0 to 2^63 - 1")
-        gain = self.number(s.get("robot_gain", 1.0), "simulation.robot_gain", positive=True)
-        if not ROBOT_GAIN_RANGE[0] <= gain <= ROBOT_GAIN_RANGE[1]:
-            raise self.fail("simulation.robot_gain", s.get("robot_gain"), f"a gain from {ROBOT_GAIN_RANGE[0]:g} to "
-                            f"{ROBOT_GAIN_RANGE[1]:g} (the robot's true U-to-acceleration factor; 1 is nominal)")
-        kv = (self.number(s["velocity_damping"], "simulation.velocity_damping", nonneg=True)
-              if "velocity_damping" in s else None)
-        delay = self.delay(s.get("delay_samples", robot_delay), "simulation.delay_samples", ts)
-        bias = self.number(s.get("sensor_bias", 0.0), "simulation.sensor_bias")
-        return Simulation(tissue=tissue, duration=duration, reference=reference, noise_std=noise, seed=seed,
-                          robot_gain=gain, velocity_damping=kv, delay_samples=delay, sensor_bias=bias)
 
     def delay(self, value: Any, fld: str, ts: float | None = None, most: int = MAX_DELAY_SAMPLES) -> int:
         """A delay in samples: an integer >= 0, at most ``most`` and 1 s of samples."""
@@ -744,53 +1076,6 @@ class _Parser:
             raise self.fail(_join(fld, key), value[key], allowed)
         return Dist(kind, a, b)
 
-    def uncertainty(self, value: Any, sim: Simulation, kv: float, ts: float) -> Uncertainty:
-        u = self.section(value, "uncertainty")
-        t = u.get("tissue") or {}
-        if not isinstance(t, dict):
-            raise self.fail("uncertainty.tissue", t, "a mapping: model and parameters, or population: FILE")
-        population, pfile, depth = (), None, ()
-        if "population" in t:
-            self.mapping(t, "uncertainty.tissue", ("population",))
-            pfile = t["population"]
-            population, depth = self.population(pfile, "uncertainty.tissue.population")
-            model, tissue = population[0].model, {}
-        else:
-            model = self.choice(t.get("model", sim.tissue.model), "uncertainty.tissue.model",
-                                tuple(k for k, v in LAWS.items() if v.designable))
-            names = MODEL_PARAMETERS[model]
-            self.mapping(t, "uncertainty.tissue", () if model == sim.tissue.model else names, ("model",) + names)
-            tissue = {k: (self.dist(t[k], f"uncertainty.tissue.{k}", positive=True,
-                                    within=EXPONENT_RANGE if k in LAWS[model].exponents else None) if k in t
-                          else Dist("fixed", float(sim.tissue.params[k]))) for k in names}
-        r = self.section(u.get("robot") or {}, "uncertainty.robot")
-        sn = self.section(u.get("sensor") or {}, "uncertainty.sensor")
-        ref = self.section(u.get("reference") or {}, "uncertainty.reference")
-        samples = u.get("samples", 1000)
-        if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_SAMPLES:
-            raise self.fail("uncertainty.samples", samples, f"an integer from 1 to {MAX_SAMPLES}")
-        seed = u.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
-            raise self.fail("uncertainty.seed", seed, "an integer from 0 to 2^63 - 1")
-        over = self.number(u["overshoot_n"], "uncertainty.overshoot_n", positive=True) if "overshoot_n" in u \
-            else None
-        csig = self.number(u.get("certify_sigma", CERTIFY_SIGMA), "uncertainty.certify_sigma", positive=True)
-        if not csig <= SIGMAS:
-            raise self.fail("uncertainty.certify_sigma", u["certify_sigma"],
-                            f"a number of standard deviations > 0 and at most {SIGMAS:g} (the draws' own range)")
-        return Uncertainty(
-            tissue_model=model, tissue=MappingProxyType(tissue), population=population, population_file=pfile,
-            gain=self.dist(r.get("gain", sim.robot_gain), "uncertainty.robot.gain", positive=True,
-                           within=ROBOT_GAIN_RANGE),
-            velocity_damping=self.dist(r.get("velocity_damping", sim.true_velocity_damping(kv)),
-                                       "uncertainty.robot.velocity_damping", nonneg=True),
-            delay_samples=self.dist(r.get("delay_samples", sim.delay_samples), "uncertainty.robot.delay_samples", ts=ts,
-                                    integer=True),
-            noise_std=self.dist(sn.get("noise_std", sim.noise_std), "uncertainty.sensor.noise_std", nonneg=True),
-            bias=self.dist(sn.get("bias", sim.sensor_bias), "uncertainty.sensor.bias"),
-            final=self.dist(ref.get("final", sim.reference.final), "uncertainty.reference.final", positive=True),
-            overshoot_n=over, samples=samples, seed=seed, population_depth=depth, certify_sigma=csig)
-
     def population(self, value: Any, fld: str) -> tuple[tuple[Contact, ...], tuple]:
         """A YAML list of contact-style blocks (a file beside the spec, or an absolute path), and
         each entry's ``indentation_max_m`` (the deepest indentation it was identified on; None
@@ -836,7 +1121,6 @@ class _Parser:
             depths.append(depth)
         return tuple(out), tuple(depths)
 
-
 def check_name(name: Any, source: str = "<arguments>", field: str = "--name") -> str:
     """``name`` if it can be a spec's name (the C prefix), else SpecError naming ``field``."""
     return _Parser(source).name(name, field)
@@ -854,3 +1138,53 @@ def _show(value: Any) -> str:
     text = repr(value) if not isinstance(value, (dict, list)) else ("a mapping" if isinstance(value, dict) else "a list")
     text = text.replace("\n", " ")
     return text if len(text) <= 60 else text[:57] + "..."
+
+
+#: the keys of every fixed section: (required, optional), derived from the dataclasses above
+KEYS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]]
+_keys_table: dict = {}
+_sections(Spec, "", tree_of(Spec), _keys_table)
+KEYS = MappingProxyType(_keys_table)
+del _keys_table
+
+
+# ---------------------------------------------------------------------------------
+# the key tables of docs/spec.md
+
+
+def _default_text(k: Key) -> str:
+    if k.default_doc is not None:
+        return k.default_doc
+    d = k.default
+    if d is REQUIRED:
+        return "required"
+    if isinstance(d, Derived):
+        return d.doc
+    if d is None or d == ():
+        return "none"
+    if isinstance(d, str):
+        return f"`{d}`"
+    return f"{d:g}"
+
+
+def key_rows(cls: type = Spec, prefix: str = "") -> list[tuple[str, str, str, str]]:
+    """(key, unit, allowed, default) of every leaf key below ``cls``, in order."""
+    rows = []
+    for path, k, _ in walk(cls, prefix):
+        if k.kind == "section":
+            continue
+        if k.rows is not None:
+            rows.extend((f"{path}.{suffix}", unit, doc, default) for suffix, unit, doc, default in k.rows())
+            continue
+        rows.append((path, k.unit, k.doc, _default_text(k)))
+    return rows
+
+
+def key_table(section: str | None = None) -> str:
+    """The markdown table of docs/spec.md: every key outside ``uncertainty`` (``section`` None)
+    or inside it (``section="uncertainty"``)."""
+    rows = [r for r in key_rows() if (r[0].split(".")[0] == section if section else
+                                      r[0].split(".")[0] != "uncertainty")]
+    lines = ["| key | unit | allowed | default |", "|---|---|---|---|"]
+    lines += [f"| `{path}` | {unit} | {doc} | {default} |" for path, unit, doc, default in rows]
+    return "\n".join(lines) + "\n"

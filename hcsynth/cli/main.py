@@ -228,9 +228,15 @@ def _print_or_write(text: str, output: str | None) -> int:
 
 
 def cmd_schema(a) -> int:
-    from ..schema import schema_text
+    if a.markdown:
+        from ..spec import key_table
 
-    return _print_or_write(schema_text(), a.output)
+        text = key_table() + "\n" + key_table("uncertainty")
+    else:
+        from ..schema import schema_text
+
+        text = schema_text()
+    return _print_or_write(text, a.output)
 
 
 def cmd_completion(a) -> int:
@@ -566,9 +572,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     sc = _command(sub, cmd_schema, False, "schema", help="print the JSON Schema of a spec (for editors)",
                         description="The spec's JSON Schema (draft 2020-12): keys, types and simple ranges, built "
-                                    "from the parser's own tables; docs/spec.schema.json is a copy.",
+                                    "from the spec's own description (hcsynth.spec); docs/spec.schema.json is a "
+                                    "copy. --markdown: the key tables of docs/spec.md instead.",
                         epilog="example: hcsynth schema -o spec.schema.json")
     sc.add_argument("-o", "--output", metavar="FILE", help="write here (default: print)")
+    sc.add_argument("--markdown", action="store_true",
+                    help="print the key tables of docs/spec.md (every key, its unit, what is allowed, its default)")
 
     co = _command(sub, cmd_completion, False, "completion", help="print a shell completion script",
                         description="Completion of commands, options and their choices for bash or zsh.",
