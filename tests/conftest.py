@@ -100,3 +100,35 @@ def zwick_dir() -> Path:
             pytest.fail(why)
         pytest.skip(why)
     return base
+
+
+TRUTH = {  # the paper's Table 2 means
+    "elastic": {"K": 628.92},
+    "maxwell": {"b": 349.58, "alpha": 0.27},
+    "kelvin_voigt": {"K": 629.11, "b": 112.72},
+    "kelvin_boltzmann": {"K": 636.05, "eta": 156.92, "gamma": 0.052},
+    "hunt_crossley": {"K": 2000.0, "lambda": 40000.0, "beta": 1.23},
+    "qlv": {"K": 2000.0, "eta": 3000.0, "gamma": 0.5, "beta": 1.23},  # instantaneous 3x the relaxed response
+}
+
+
+NOISE = 0.01  # N: a six-axis sensor of the ATI Mini45 class
+
+
+@pytest.fixture(scope="session")
+def synthetic(tmp_path_factory):
+    """A relaxation test of every law at its Table 2 parameters (relaxation-test, noise 0.01 N, seed 3)."""
+    out = {}
+    for model, params in TRUTH.items():
+        path = tmp_path_factory.mktemp("relax") / f"{model}.csv"
+        code, _, err = run_cli("relaxation-test", "--tissue", model, *[f"{k}={v}" for k, v in params.items()],
+                               "--noise", NOISE, "--seed", 3, "-o", path)
+        assert code == 0, err
+        out[model] = path
+    return out
+
+
+@pytest.fixture(scope="session")
+def scheduled_design():
+    """The design of examples/hc-p5-scheduled.yaml (gain scheduling over 2-20 N)."""
+    return design(load_spec(EXAMPLES / "hc-p5-scheduled.yaml"))

@@ -4,7 +4,7 @@ exception, and within 5 s each.
 
     python tests/fuzz_spec.py [--iterations N] [--seed S]
 
-runs it standalone (the test suite runs a few hundred cases: tests/test_fuzz.py).
+runs it standalone (the test suite runs a few hundred cases: tests/cli/test_cli_fuzz.py).
 """
 
 from __future__ import annotations

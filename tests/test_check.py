@@ -1,10 +1,11 @@
-"""hcsynth check: a committed generated folder is proved current, or the file and the reason
-are named (exit 1)."""
+"""hcsynth/check.py: `hcsynth check`, generated folders against their spec and generator."""
 
 import json
+import re
 import shutil
 
 from conftest import EXAMPLES, ROOT, run_cli
+
 
 SPEC = EXAMPLES / "paper-hc-p5.yaml"
 
@@ -87,3 +88,17 @@ def test_the_hash_covers_exactly_what_the_code_is_made_from(tmp_path):
     spec.write_text(yaml.safe_dump(data))
     code, text, err = run_cli("check", out, spec)
     assert code == 1 and "changed since generation in what the code is made from" in text
+
+
+def test_check_on_a_resealed_banner_with_a_forged_precision_is_a_finding(tmp_path):
+    from hcsynth.backends.cfamily import seal
+
+    out = tmp_path / "g"
+    code, _, err = run_cli("generate", EXAMPLES / "paper-hc-p5.yaml", "-o", out)
+    assert code == 0, err
+    for f in out.iterdir():  # every file forged and resealed: their banners agree on "quad"
+        text = f.read_text().replace("precision:     double", "precision:     quad")
+        text = re.sub(r"content sha256: [0-9a-f]{64}", "content sha256: " + "0" * 64, text, count=1)
+        f.write_text(seal(text))
+    code, out_text, err = run_cli("check", out, EXAMPLES / "paper-hc-p5.yaml")
+    assert code == 1 and "unknown precision 'quad'" in out_text and "Traceback" not in err

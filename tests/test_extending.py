@@ -12,17 +12,21 @@ import contextlib
 import importlib
 import json
 import math
+import numpy as np
 import os
+import pytest
 import subprocess
 import sys
 
-import numpy as np
-import pytest
-
 from conftest import ROOT
 
+
 EXT = ROOT / "tests" / "extending"
+
+
 TOYS = ("toy_law", "toy_distribution", "toy_margin", "toy_backend")
+
+
 SPEC = EXT / "stiffening.yaml"
 
 

@@ -9,7 +9,9 @@ from pathlib import Path
 
 from conftest import ROOT
 
+
 PKG = ROOT / "hcsynth"
+
 
 # bottom to top; a module belongs to the first entry that prefixes its dotted name
 LAYERS = [
@@ -28,6 +30,8 @@ LAYERS = [
     ("hcsynth.cli", "hcsynth.__main__"),
     ("hcsynth",),  # the package's own __init__: the public API over everything
 ]
+
+
 MAX_FUNCTION_IMPORTS = 5  # hcsynth imports inside functions outside the CLI
 
 
@@ -131,3 +135,35 @@ def test_docs_layout_has_a_row_for_every_module_and_no_other():
     tree = {str(p.relative_to(ROOT)) for p in PKG.rglob("*.py")}
     assert not (tree - rows), f"modules without a row in docs/layout.md: {sorted(tree - rows)}"
     assert not (rows - tree), f"rows of docs/layout.md for no module: {sorted(rows - tree)}"
+
+
+#: test files that test no one module: the public API, the README, this file, the recipes, the benchmarks
+NOT_A_MODULE = {"test_api": "hcsynth/__init__.py", "test_readme": None, "test_layers": None, "test_extending": None,
+                "test_bench": None}
+
+
+def test_the_tests_mirror_the_package():
+    """tests/<package>/test_<module>.py tests hcsynth/<package>/<module>.py (a module named like
+    another package's, report.py, as test_<package>_<module>.py); tests/cli/ holds the command
+    line's end-to-end tests (test_cli_*.py); the top-level modules' tests sit in tests/."""
+    tests = ROOT / "tests"
+    found = []
+    for p in sorted(tests.rglob("test_*.py")):
+        rel = p.relative_to(tests)
+        if rel.parts[0] in ("extending", "bad_specs", "corpus"):
+            continue
+        stem = p.stem
+        if len(rel.parts) == 1:
+            ok = stem in NOT_A_MODULE or (PKG / f"{stem[5:]}.py").is_file()
+        elif rel.parts[0] == "cli":
+            ok = stem.startswith("test_cli_")
+        else:
+            pkg, module = rel.parts[0], stem[5:]
+            ok = (PKG / pkg / f"{module}.py").is_file() or (
+                module.startswith(pkg + "_") and (PKG / pkg / f"{module[len(pkg) + 1:]}.py").is_file())
+        if not ok:
+            found.append(str(rel))
+        else:
+            assert len(rel.parts) <= 2, rel
+    assert not found, f"test files that mirror no module: {found}"
+    assert len(list(tests.rglob("test_*.py"))) >= 40

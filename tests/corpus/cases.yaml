@@ -1,6 +1,6 @@
 # The hardening corpus (issue 28): each case is a command on a spec made from a base example
 # with a few keys replaced (dotted paths), and what must come out. tests/run_corpus.py runs
-# them (and mutated variants) with a per-case timeout; tests/test_corpus.py runs it.
+# them (and mutated variants) with a per-case timeout; tests/cli/test_cli_corpus.py runs it.
 - {name: drawn-beta-0.05, base: robust-hc-p5, set: {uncertainty.tissue.beta: {dist: uniform, low: 0.05, high: 0.06}}, args: [robustness, --samples, "4"], exit: 2, field: uncertainty.tissue.beta}
 - {name: drawn-beta-0.01-50, base: robust-hc-p5, set: {uncertainty.tissue.beta: {dist: uniform, low: 0.01, high: 50}}, args: [robustness, --samples, "4"], exit: 2, field: uncertainty.tissue.beta}
 - {name: drawn-K-1e308, base: robust-hc-p5, set: {uncertainty.tissue.K: {dist: uniform, low: 1.0e307, high: 1.0e308}}, args: [robustness, --samples, "4"], exit: 2, field: uncertainty}

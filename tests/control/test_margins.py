@@ -1,0 +1,319 @@
+"""hcsynth/control/margins.py: every margin against the closed loop's own eigenvalues and
+independent frequency sweeps."""
+
+from __future__ import annotations
+
+import control
+import math
+import numpy as np
+import pytest
+import scipy.optimize
+import scipy.signal
+import yaml
+
+from hcsynth import design, parse_spec, load_spec
+from hcsynth.errors import HcsynthError
+
+from conftest import make_design, EXAMPLES
+from helpers import Oracle, X149, independent_loop
+
+
+def _closed_loop_stable(sys_loop, k=1.0, delay=0, ts=None):
+    """python-control: the unity feedback of k z^-d L(z) is stable (its poles inside |z| = 1)."""
+    L = k * sys_loop
+    if delay:
+        L = L * control.tf([1.0], [1.0] + [0.0] * delay, ts)
+    return bool(np.all(np.abs(control.poles(control.feedback(L, 1))) < 1.0))
+
+
+def gain_edges(orc: Oracle, delay: int) -> tuple[float, float]:
+    """The interval of stable loop gains around 1, by eigenvalues alone (1 % steps over six
+    decades, then bisection)."""
+    out = []
+    for sign in (1, -1):
+        ks = 1.02 ** (sign * np.arange(1, 700))
+        r = orc.radii(ks, delay)
+        bad = np.nonzero(r >= 1.0)[0]
+        if not len(bad):
+            out.append(math.inf if sign > 0 else 0.0)
+            continue
+        good, badk = (1.0 if bad[0] == 0 else ks[bad[0] - 1]), ks[bad[0]]
+        for _ in range(6):  # 16-fold refinement a round: 2 % -> 1e-9
+            grid = np.geomspace(good, badk, 18)[1:-1]
+            r = orc.radii(grid, delay)
+            bad_i = np.nonzero(r >= 1.0)[0]
+            j = int(bad_i[0]) if len(bad_i) else len(grid)
+            good, badk = (good if j == 0 else grid[j - 1]), (badk if j == len(grid) else grid[j])
+        out.append(good)
+    return out[1], out[0]
+
+
+def check_loop(mg, orc: Oracle, delay: int) -> None:
+    """Assert every printed margin of ``mg`` against the oracle's closed loop."""
+    r = orc.radius(1.0, delay)
+    assert mg.stable == (r < 1.0)
+    assert mg.spectral_radius == pytest.approx(r, rel=1e-6, abs=1e-9)
+    if not mg.stable:
+        assert math.isnan(mg.phase_margin_deg) and math.isnan(mg.gain_margin_db)
+        return
+    lo, hi = gain_edges(orc, delay)
+    if math.isinf(hi):
+        assert mg.gain_margin_db == math.inf
+    else:
+        assert mg.gain_margin_db == pytest.approx(20 * math.log10(hi), abs=0.01)
+    if lo == 0.0:
+        assert mg.gain_margin_low_db is None
+    else:
+        assert mg.gain_margin_low_db == pytest.approx(-20 * math.log10(lo), abs=0.01)
+    assert mg.phase_margin_deg >= 0.0
+    # the integer delay margin: its own number of extra samples is stable, the next is not
+    if math.isfinite(mg.delay_margin_int) and not mg.delay_margin_int_bounded:
+        e = int(mg.delay_margin_int)
+        assert orc.radius(1.0, delay + e) < 1.0
+        assert orc.radius(1.0, delay + e + 1) >= 1.0
+        assert mg.delay_margin_samples <= e + 1 + 1e-9  # the continuous figure never claims more
+    # the modulus margin: within 1e-6 of a refined minimum of |1 + L|
+    w = np.logspace(-4, math.log10(math.pi / orc.ts), 1500)
+    dist = np.abs(1 + orc.loop(w, delay))
+    j = int(np.argmin(dist))
+    res = scipy.optimize.minimize_scalar(lambda lw: float(np.abs(1 + orc.loop(np.exp(lw), delay))[0]),
+                                         bounds=(math.log(w[max(j - 1, 0)]), math.log(w[min(j + 1, len(w) - 1)])),
+                                         method="bounded", options={"xatol": 1e-12})
+    assert mg.modulus_margin <= min(res.fun, dist[j]) + 1e-6
+    assert mg.modulus_margin >= min(res.fun, dist[j]) - 1e-6
+    # the balanced disk margin: alpha = 1 / max |S - 1/2| = min |1 + L| / |1 - (1 + L)/2|, to 1e-6 relative
+    L = orc.loop(w, delay)
+    f = np.abs(1 + L) / np.abs(1 - 0.5 * (1 + L))
+    j = int(np.argmin(f))
+
+    def g(lw):
+        Lz = orc.loop(np.exp(lw), delay)[0]
+        return float(abs(1 + Lz) / abs(1 - 0.5 * (1 + Lz)))
+
+    res = scipy.optimize.minimize_scalar(g, bounds=(math.log(w[max(j - 1, 0)]), math.log(w[min(j + 1, len(w) - 1)])),
+                                         method="bounded", options={"xatol": 1e-12})
+    alpha = min(res.fun, f[j])
+    assert mg.disk.alpha == pytest.approx(alpha, rel=1e-6) or mg.disk.alpha < alpha  # never above the truth
+    assert mg.disk.alpha >= alpha * (1 - 1e-6)
+
+
+LAWS = {
+    "elastic": lambda g: {"model": "elastic", "K": float(g.uniform(300, 3000))},
+    "kelvin_voigt": lambda g: {"model": "kelvin_voigt", "K": float(g.uniform(300, 3000)), "b": float(g.uniform(20, 300))},
+    "kelvin_boltzmann": lambda g: {"model": "kelvin_boltzmann", "K": float(g.uniform(300, 3000)),
+                                   "eta": float(g.uniform(50, 500)), "gamma": float(g.uniform(0.02, 0.2))},
+    "hunt_crossley": lambda g: {"model": "hunt_crossley", "K": float(g.uniform(1000, 4000)),
+                                "lambda": float(g.uniform(1e4, 8e4)), "beta": float(g.uniform(1.05, 1.6))},
+    "qlv": lambda g: {"model": "qlv", "K": float(g.uniform(1000, 4000)), "eta": float(g.uniform(1000, 6000)),
+                      "gamma": float(g.uniform(0.2, 1.0)), "beta": float(g.uniform(1.05, 1.6))},
+}
+
+
+def random_spec(g: np.random.Generator, i: int) -> str:
+    law = list(LAWS)[i % len(LAWS)]
+    contact = LAWS[law](g)
+    third = law in ("kelvin_boltzmann", "qlv")
+    p = float(g.uniform(2, 20))
+    poles = [-p, -p * float(g.uniform(1, 3))] + ([-p * float(g.uniform(3, 8))] if third else [])
+    spec = {"name": f"r{i}", "sample_time": float(g.uniform(0.25e-3, 2e-3)),
+            "robot": {"velocity_damping": float(g.uniform(0.01, 1.0)), "delay_samples": int(g.integers(0, 5))},
+            "contact": contact, "operating_point": {"force": float(g.uniform(1, 20))},
+            "design": {"poles": poles},
+            "observer": {"Qx": float(10 ** g.uniform(-7, -4)), "Qp": float(10 ** g.uniform(-4, -1)),
+                         "R": float(10 ** g.uniform(-3, -1))},
+            "simulation": {"delay_samples": int(g.integers(0, 5))}}
+    if i % 7 == 3:  # a schedule over the set-point range around the force
+        F = spec["operating_point"]["force"]
+        spec["operating_point"]["schedule"] = [round(0.5 * F, 3), round(F, 3), round(1.5 * F, 3)]
+    return yaml.safe_dump(spec)
+
+
+# scipy warns that a transfer function's leading numerator coefficient is tiny (the ZOH's): its roots stay exact
+pytestmark = pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")
+
+
+def _filtered(path, **changes):
+    return load_spec(path).replace(reference_filter="plant_zero", **changes)
+
+
+@pytest.mark.parametrize("model,poles", [("hunt_crossley", [-2.0, -2.0]), ("hunt_crossley", [-8.0, -8.0]),
+                                         ("kelvin_boltzmann", [-5.0, -5.0, -25.0]), ("elastic", [-5.0, -5.0])])
+def test_margins_agree_with_an_independent_frequency_sweep(model, poles):
+    d = make_design(model, poles)
+    w = np.logspace(-3, math.log10(math.pi / d.sample_time), 40000)
+    w[-1] = math.pi / d.sample_time
+    Lw = independent_loop(d, w)
+    mag = np.abs(Lw)
+    crossings = np.nonzero((mag[:-1] - 1) * (mag[1:] - 1) < 0)[0]
+    i = crossings[-1]  # the highest gain crossover
+    wgc = np.interp(0.0, [np.log(mag[i + 1]), np.log(mag[i])], [w[i + 1], w[i]])
+    pm = 180 + np.degrees(np.angle(Lw[i]))
+    pm = (pm + 180) % 360 - 180
+    mg = d.margins
+    assert mg.gain_crossover_rad_s == pytest.approx(wgc, rel=2e-3)
+    assert mg.phase_margin_deg == pytest.approx(pm, abs=0.05)
+    ph = np.nonzero((Lw.imag[:-1] * Lw.imag[1:] <= 0) & (Lw.real[:-1] < 0))[0]
+    ph = [j for j in ph if w[j] > wgc]
+    j = ph[0] if ph else len(w) - 1
+    gm = -20 * np.log10(mag[j])
+    assert mg.phase_crossover_rad_s == pytest.approx(w[j], rel=2e-3)
+    assert mg.gain_margin_db == pytest.approx(gm, abs=0.02)
+
+
+@pytest.mark.parametrize("example", ["paper-hc-p5", "paper-kb-p5", "paper-el-p2", "hc-p5-time-varying"])
+def test_gain_interval_and_delay_margin_are_the_stability_boundaries(example, example_designs):
+    """Checked on python-control's closed loops, not on hcsynth's closed-loop matrix."""
+    d = example_designs[example]
+    mg = d.margins
+    loop = d.to_control().loop
+    k_low, k_high = mg.gain_interval
+    assert 0 < k_low < 1 < k_high
+    assert _closed_loop_stable(loop, 1.0)
+    assert _closed_loop_stable(loop, k_low * 1.02) and not _closed_loop_stable(loop, k_low * 0.98)
+    assert _closed_loop_stable(loop, k_high * 0.98) and not _closed_loop_stable(loop, k_high * 1.02)
+    assert mg.gain_margin_low_db == pytest.approx(-20 * np.log10(k_low))
+    assert mg.gain_margin_db == pytest.approx(20 * np.log10(k_high), abs=1e-6)  # the classical GM is k_high
+    # whole samples of delay: stable up to the margin, unstable past it
+    d_ok = int(np.floor(mg.delay_margin_samples))
+    assert _closed_loop_stable(loop, delay=d_ok, ts=d.sample_time)
+    assert not _closed_loop_stable(loop, delay=d_ok + 1, ts=d.sample_time)
+    assert mg.delay_margin_s == pytest.approx(mg.delay_margin_samples * d.sample_time)
+    # modulus margin: min |1 + L| on a dense independent grid (python-control's frequency response)
+    w = np.linspace(1.0, np.pi / d.sample_time, 40000)
+    resp = loop(np.exp(1j * w * d.sample_time))
+    assert mg.modulus_margin == pytest.approx(float(np.min(np.abs(1 + resp))), rel=2e-3)
+    assert mg.modulus_margin <= 1.0
+
+
+def test_the_papers_design_loses_14_degrees_a_sample_and_is_unstable_with_5(example_designs):
+    d = example_designs["paper-hc-p5"]
+    mg = d.margins
+    per_sample = np.degrees(mg.gain_crossover_rad_s * d.sample_time)
+    assert 13.5 < per_sample < 14.5
+    assert 4 < mg.delay_margin_samples < 5
+
+
+def test_a_conditionally_stable_loop_reports_its_lower_gain_margin():
+    """The Kelvin-Voigt design of the robustness issue: GM 57.7 dB upward, but a phase crossover
+    at 17.8 rad/s where a ~10x softer tissue is unstable; simulation confirms it."""
+    from hcsynth import metrics, simulate
+    from hcsynth.physics.laws import Contact
+
+    d = make_design("kelvin_voigt", [-20.0, -20.0], contact={"model": "kelvin_voigt", "K": 500.0, "b": 5.0},
+                    operating_point={"force": 2.0}, sample_time=0.0005)
+    mg = d.margins
+    assert mg.gain_margin_db > 50
+    assert mg.gain_margin_low_rad_s == pytest.approx(17.8, rel=0.01)
+    assert 18 < mg.gain_margin_low_db < 22
+    k_low = mg.gain_interval[0]
+    soft, softer = (Contact("kelvin_voigt", {"K": 500.0 * f, "b": 5.0 * f}) for f in (2 * k_low, 0.8 * k_low))
+    ref = d.spec.simulation.reference
+    assert metrics(simulate(d, tissue=soft, duration=4.0), ref)["peak_n"] < 3 * ref.final
+    assert metrics(simulate(d, tissue=softer, duration=4.0), ref)["peak_n"] > 5 * ref.final
+    from hcsynth.cli.report import warnings_for
+
+    assert not any("tissue half as stiff" in w for w in warnings_for(d))
+
+
+@pytest.mark.parametrize("part", range(4))
+def test_margins_of_200_random_specs_equal_the_closed_loops_own(part):
+    """GM and lower GM are the eigenvalue-checked gain interval's edges (0.01 dB), the integer
+    delay margin's next sample is unstable and its own stable, Lr gives unit static gain on the
+    linear plant, the modulus margin is within 1e-6 of a refined minimum, an unstable loop
+    prints no margin: for the nominal loop and the loop with the simulation's true delay.
+    Four parts of 50 designs each (seeds 21-24), so that the suite's workers share them."""
+    g = np.random.default_rng(21 + part)
+    loops = designs = 0
+    i = 0
+    while designs < 50 and i < 150:
+        text = random_spec(g, i)
+        i += 1
+        try:
+            d = design(parse_spec(text, source=f"<random {i}>"))
+        except HcsynthError:
+            continue
+        designs += 1
+        if d.scheduled:  # the frozen points the tool prints (first, one inside, last), with the true delay
+            from hcsynth.control.plant import continuous_plant, discretize
+            from hcsynth.physics.linearize import linearize
+
+            from hcsynth.analysis.schedule import frozen_points
+
+            pts = frozen_points(d)
+            for p in (pts[0], pts[len(pts) // 2], pts[-1]):
+                plant = discretize(continuous_plant(linearize(d.spec.contact, p.force_n), d.spec.velocity_damping),
+                                   d.sample_time)
+                check_loop(p.margins, Oracle.frozen(d, p.force_n, plant), d.true_delay)
+                loops += 1
+            continue
+        orc = Oracle(d)
+        assert Oracle(d, d.discrete).static_gain() == pytest.approx(1.0, rel=1e-7)
+        check_loop(d.margins_with_delay(d.delay), orc, d.delay)
+        loops += 1
+        if d.true_delay != d.delay:
+            check_loop(d.margins_with_delay(d.true_delay), orc, d.true_delay)
+            loops += 1
+    assert designs >= 50, f"only {designs} of {i} random specs could be designed"
+    assert loops >= 75
+
+
+def test_the_design_margins_are_the_design_models():
+    """Design.margins (the design model with its delay buffer) equals the undelayed plant with
+    the designed delay in the loop: the same loop, two realizations."""
+    d = design(parse_spec(X149, source="<x149>"))
+    a, b = d.margins, d.margins_with_delay(d.delay)
+    assert a.gain_margin_db == pytest.approx(b.gain_margin_db, abs=1e-6)
+    assert a.phase_margin_deg == pytest.approx(b.phase_margin_deg, abs=1e-6)
+    assert a.delay_margin_int == b.delay_margin_int
+
+
+@pytest.mark.parametrize("example", ["qlv-p5", "paper-kb-p5", "paper-hc-p5"])
+def test_only_true_phase_crossovers_are_listed(example):
+    """Issue 21 item 4: design --json listed 218 phase crossovers between 1e-4 and 1.5e-4 rad/s
+    for qlv-p5 (rounding flipping a type-2 loop's phase around -180 deg). Each listed one is a
+    real crossing of the negative real axis: L there is real and negative (the oracle's own
+    response), and Im L changes sign across it."""
+    from conftest import EXAMPLES
+
+    from hcsynth import load_spec
+
+    d = design(load_spec(EXAMPLES / f"{example}.yaml"))
+    mg = d.margins_with_delay(d.delay)
+    orc = Oracle(d)
+    assert 1 <= len(mg.phase_crossovers_rad_s) <= 4
+    for w in mg.phase_crossovers_rad_s:
+        L = orc.loop(np.array([w]), d.delay)[0]
+        assert L.real < 0 and abs(L.imag) <= 1e-6 * abs(L)
+        if w < math.pi / d.sample_time * (1 - 1e-9):
+            side = orc.loop(np.array([w * (1 - 1e-4), w * (1 + 1e-4)]), d.delay).imag
+            assert side[0] * side[1] < 0
+
+
+def test_the_disk_margin_formulas_and_the_skew_that_is_the_modulus_margin():
+    """Seiler, Packard and Gahinet (2020): the balanced disk (sigma = 0) of size alpha has the gain
+    interval [(2 - alpha)/(2 + alpha), (2 + alpha)/(2 - alpha)] and phase margin 2 atan(alpha/2);
+    sigma = 1 is the modulus margin's disk (alpha = min |1 + L|, phase 2 asin(alpha/2))."""
+    from hcsynth.control.margins import DiskMargin, loop_margins
+
+    from conftest import EXAMPLES
+
+    from hcsynth import load_spec
+
+    k = DiskMargin.of(0.8, 0.0, 1.0)
+    assert k.gain == pytest.approx(((2 - 0.8) / 2.8, 2.8 / 1.2)) and k.phase_deg == pytest.approx(
+        math.degrees(2 * math.atan(0.4)))
+    d = design(load_spec(EXAMPLES / "paper-hc-p5.yaml"))
+    one = loop_margins(d.loop(), sigma=1.0)
+    assert one.disk.alpha == pytest.approx(one.modulus_margin, rel=1e-9)
+    assert one.disk.phase_deg == pytest.approx(math.degrees(2 * math.asin(one.modulus_margin / 2)), rel=1e-9)
+    assert one.disk.gain == pytest.approx((1 / (1 + one.modulus_margin), 1 / (1 - one.modulus_margin)))
+    # the disk's gains and phase are inside the loop's own margins (a disk is a subset of what is tolerated)
+    mg = d.margins
+    assert mg.gain_interval[0] < mg.disk.gain[0] < 1 < mg.disk.gain[1] < mg.gain_interval[1]
+    assert mg.disk.phase_deg < mg.phase_margin_deg
+
+
+def test_the_filter_leaves_the_loop_and_its_margins_alone():
+    base = design(load_spec(EXAMPLES / "paper-hc-p5.yaml"))
+    filt = design(_filtered(EXAMPLES / "paper-hc-p5.yaml"))
+    assert filt.margins == base.margins and np.array_equal(filt.L, base.L) and filt.Lr == base.Lr

@@ -1,0 +1,148 @@
+"""hcsynth/robust/engine.py: the C engine's lanes against the numpy batch and the shipped controller."""
+
+import numpy as np
+import pytest
+import yaml
+
+import hcsynth
+from hcsynth import load_spec
+from hcsynth.robust.chunk import run_chunk
+from hcsynth.sim.batch import Lanes, run_lanes, table2_tissues
+
+from conftest import EXAMPLES, CONTACTS
+
+
+ROBUST = EXAMPLES / "robust-hc-p5.yaml"
+
+
+def _lanes(n=40, seed=3):
+    rng = np.random.default_rng(seed)
+    return Lanes(model="hunt_crossley", params=table2_tissues(n, seed=seed), final=rng.uniform(2, 20, n),
+                 gain=rng.uniform(0.7, 1.3, n), delay=rng.integers(0, 3, n), bias=rng.normal(0, 0.02, n),
+                 velocity_damping=rng.uniform(0.0, 0.5, n))
+
+
+SCHED = EXAMPLES / "hc-p5-scheduled.yaml"
+
+
+def test_c_engine_agrees_with_the_numpy_batch():
+    """To 1e-9 N on every loop that stays stable; the same flags and fault bits there."""
+    from hcsynth.robust.engine import run_lanes_c
+
+    d = hcsynth.design(hcsynth.load_spec(ROBUST))
+    lanes = _lanes()
+    steps = int(round(d.spec.simulation.duration / d.sample_time))
+    a, b = run_lanes_c(d, lanes, steps), run_lanes(d, lanes)
+    calm = ~a.flags["diverged"] & ~b.flags["diverged"] & (b.metrics["overshoot_n"] < 0.2 * lanes.final)
+    assert calm.sum() >= 10
+    for k in ("overshoot_n", "mfe_n", "std_n", "peak_n", "final_error_n"):
+        assert np.max(np.abs(a.metrics[k][calm] - b.metrics[k][calm])) < 1e-9, k
+    assert np.array_equal(a.metrics["rise_time_s"][calm], b.metrics["rise_time_s"][calm])
+    for k in ("contact_loss", "force_limit", "saturated"):
+        assert np.array_equal(a.flags[k][calm], b.flags[k][calm]), k
+    assert np.array_equal(a.faults[calm], b.faults[calm])
+    assert np.array_equal(a.flags["diverged"], b.flags["diverged"])
+
+
+@pytest.mark.parametrize("example", ["paper-hc-p5", "hc-p5-time-varying", "paper-kb-p5"])
+def test_c_engine_lanes_are_the_shipped_controller(example, tmp_path):
+    """Each lane of the engine equals the closed loop of the generated controller compiled as
+    it ships (ctypes), the tissue and robot of that lane (metrics to 1e-12 N)."""
+    from hcsynth.backends.build import CompiledController, build_shared
+    from hcsynth.physics.laws import Contact
+    from hcsynth.robust.engine import run_lanes_c
+
+    d = hcsynth.design(hcsynth.load_spec(EXAMPLES / f"{example}.yaml"))
+    model = hcsynth.lower(d)
+    shipped = CompiledController(build_shared(model, "c", str(tmp_path)), model)
+    n = 3
+    lanes = Lanes(model="hunt_crossley", params=table2_tissues(n, seed=9), final=np.array([5.0, 3.0, 8.0]),
+                  gain=np.array([1.0, 0.8, 1.2]), delay=np.array([0, 1, 0]))
+    res = run_lanes_c(d, lanes, 6000)
+    ref = d.spec.simulation.reference
+    for i in range(n):
+        r = type(ref)(initial=ref.initial, final=float(lanes.final[i]), step_time=ref.step_time)
+        tr = hcsynth.simulate(d, tissue=Contact("hunt_crossley", {k: float(v[i]) for k, v in lanes.params.items()}),
+                              reference=r, robot_gain=float(lanes.gain[i]), delay_samples=int(lanes.delay[i]),
+                              controller=shipped)
+        m = hcsynth.metrics(tr, r)
+        assert res.metrics["mfe_n"][i] == pytest.approx(m["mfe_n"], rel=1e-12, abs=1e-12)
+        assert res.metrics["peak_n"][i] == pytest.approx(m["peak_n"], rel=1e-12)
+        assert int(res.faults[i]) == tr.faults
+
+
+def test_noisy_lanes_run_in_memory_bounded_groups_with_the_same_numbers(monkeypatch):
+    """Issue 28: with sensor noise the engine held every step's noise of a whole chunk (3.96 GB for
+    120 s x 8192 samples); lanes now run in groups whose noise fits NOISE_BYTES_MAX, lane for
+    lane the same numbers."""
+    from hcsynth.robust import engine
+
+    data = yaml.safe_load(ROBUST.read_text())
+    data["uncertainty"]["sensor"] = {"noise_std": {"dist": "uniform", "low": 0.001, "high": 0.01}}
+    data["uncertainty"]["robot"]["delay_samples"] = 0
+    spec = hcsynth.spec_from_dict(data, source=str(ROBUST))
+    whole = run_chunk(spec, 0, 48, engine="c")
+    steps = int(round(spec.simulation.duration / spec.sample_time))
+    monkeypatch.setattr(engine, "NOISE_BYTES_MAX", 8 * steps * 16)  # groups of 16 lanes
+    calls = []
+    real = engine._run_lanes_c
+    monkeypatch.setattr(engine, "_run_lanes_c", lambda *a, **k: calls.append(a[1].size) or real(*a, **k))
+    grouped = run_chunk(spec, 0, 48, engine="c")
+    assert max(calls) == 16 and sum(calls) == 48
+    for k, v in whole.items():
+        if v.dtype.kind in "fbi":
+            assert np.array_equal(v, grouped[k], equal_nan=v.dtype.kind == "f"), k
+
+
+def test_the_engine_signature_table_is_the_kernels_prototype():
+    """Issue 22 item 4: one signature table for the engine's ctypes call (argtypes set from it),
+    equal, name for name and type for type, to the C prototype the kernel template prints."""
+    import ctypes
+    import re
+
+    from hcsynth.robust import engine
+
+    d = hcsynth.design(hcsynth.load_spec(ROBUST))
+    src = engine.kernel_source(hcsynth.lower(d, "double"), "hunt_crossley")
+    proto = re.search(r"int \w+_engine\((.*?)\)\s*\{", src, re.S).group(1)
+    c_types = {"long": ctypes.c_long, "double": ctypes.c_double, "int": ctypes.c_int,
+               "double *": ctypes.POINTER(ctypes.c_double), "long *": ctypes.POINTER(ctypes.c_long)}
+    params = []
+    for p in proto.split(","):
+        p = " ".join(p.replace("const ", "").split())
+        name = p.split()[-1].lstrip("*")
+        kind = p[: p.rindex(name)].strip().replace(" *", " *")
+        params.append((name, c_types[kind if not kind.endswith("*") else kind[:-1].strip() + " *"]))
+    assert [n for n, _ in params] == [n for n, _ in engine.ENGINE_SIGNATURE]
+    assert [t for _, t in params] == [t for _, t in engine.ENGINE_SIGNATURE]
+
+
+def test_the_engine_runs_scheduled_controllers_as_the_numpy_batch():
+    from hcsynth.robust.chunk import run_chunk
+
+    spec = load_spec(SCHED)
+    c = run_chunk(spec, 0, 16, engine="c", linear=False)
+    n = run_chunk(spec, 0, 16, engine="numpy", linear=False)
+    assert np.allclose(c["mfe_n"], n["mfe_n"], rtol=0, atol=1e-9)
+    assert np.array_equal(c["faults"], n["faults"])
+
+
+def test_robustness_over_qlv_tissues_the_c_engine_equals_the_numpy_batch():
+    """The C engine adds the strain input as the batch does (the tissue's pow is the vector
+    library's there: equal to 1e-9 N, as for every law)."""
+    from hcsynth.robust.chunk import run_chunk
+    from hcsynth.spec import spec_from_dict
+
+    from conftest import spec_dict
+
+    spec = spec_from_dict(spec_dict(contact=dict(CONTACTS["qlv"]), design={"poles": [-5.0, -5.0, -0.6667]},
+                                    simulation={"tissue": dict(CONTACTS["qlv"]), "duration": 2.0,
+                                                "reference": {"initial": 0.5, "final": 5.0, "step_time": 0.5}},
+                                    uncertainty={"tissue": {"gamma": {"dist": "uniform", "low": 0.2, "high": 1.0},
+                                                            "beta": {"dist": "uniform", "low": 1.1, "high": 1.6}},
+                                                 "samples": 24, "seed": 1}), source="<test>")
+    c = run_chunk(spec, 0, 24, engine="c", linear=False)
+    n = run_chunk(spec, 0, 24, engine="numpy", linear=False)
+    for k in ("mfe_n", "std_n", "peak_n", "overshoot_n"):
+        assert np.allclose(c[k], n[k], rtol=0, atol=1e-9), k
+    assert np.array_equal(c["faults"], n["faults"]) and np.ptp(n["mfe_n"]) > 1e-3  # the lanes differ

@@ -1,0 +1,190 @@
+"""hcsynth/robust/run.py, chunk.py and summary.py: a robustness run, its chunks and its summary."""
+
+from __future__ import annotations
+
+import control
+import json
+import math
+import numpy as np
+import pytest
+import yaml
+
+import hcsynth
+from hcsynth.robust.chunk import run_chunk
+from hcsynth.robust.run import robustness
+from hcsynth.robust.sampling import draw_samples
+
+from conftest import EXAMPLES, run_cli
+from helpers import robust_spec
+
+
+ROBUST = EXAMPLES / "robust-hc-p5.yaml"
+
+
+SCHED = EXAMPLES / "hc-p5-scheduled.yaml"
+
+
+def test_linear_analysis_is_python_controls_closed_loop():
+    """A sample's stability and delay margin, against python-control's closed loop of the true
+    plant (true tissue linearized at the sample's set-point), gain and delay."""
+    from hcsynth.control.plant import continuous_plant, discretize
+    from hcsynth.physics.laws import Contact
+    from hcsynth.physics.linearize import linearize
+    from hcsynth.analysis.true_loop import linear_analysis
+
+    spec = hcsynth.load_spec(ROBUST)
+    d = hcsynth.design(spec)
+    samples = draw_samples(spec.uncertainty, np.arange(12))
+    lin = linear_analysis(d, samples)
+    D = d.to_control().controller
+    for i in range(12):
+        tis = Contact("hunt_crossley", {k: float(samples.tissue[k][i]) for k in ("K", "lambda", "beta")})
+        dp = discretize(continuous_plant(linearize(tis, float(samples.final[i])), float(samples.velocity_damping[i])),
+                        d.sample_time)
+        G = control.ss(dp.Phi, dp.Gamma, dp.C, 0.0, d.sample_time)
+        delay = int(samples.delay_samples[i])
+        L = float(samples.gain[i]) * control.series(G, D)
+        if delay:
+            L = L * control.tf([1.0], [1.0] + [0.0] * delay, d.sample_time)
+        stable = bool(np.all(np.abs(control.poles(control.feedback(L, 1))) < 1.0))
+        assert stable == bool(lin["linear_stable"][i]), i
+        if stable:
+            extra = int(np.floor(lin["delay_margin_samples"][i]))
+            L2 = L * control.tf([1.0], [1.0] + [0.0] * (extra + 1), d.sample_time)
+            assert not np.all(np.abs(control.poles(control.feedback(L2, 1))) < 1.0), i
+
+
+def test_chunking_does_not_change_the_result():
+    spec = hcsynth.load_spec(ROBUST)
+    whole = run_chunk(spec, 0, 12, "c")
+    parts = [run_chunk(spec, a, b, "c") for a, b in ((0, 5), (5, 6), (6, 12))]
+    for k, v in whole.items():
+        joined = np.concatenate([p[k] for p in parts])
+        assert np.array_equal(v, joined, equal_nan=v.dtype.kind == "f"), k
+
+
+def test_noise_and_bias_are_reproduced_by_the_worst_spec(tmp_path):
+    p = robust_spec(tmp_path, sensor={"noise_std": {"dist": "uniform", "low": 0.0, "high": 0.05},
+                                      "bias": {"dist": "normal", "mean": 0.0, "std": 0.02}})
+    worst = tmp_path / "w.yaml"
+    code, out, err = run_cli("robustness", p, "--samples", "16", "--engine", "numpy", "--json", "--emit-worst", worst)
+    assert code == 0, err
+    s = json.loads(out)
+    w = hcsynth.load_spec(worst)
+    assert w.simulation.noise_std > 0 and w.simulation.sensor_bias != 0
+    m = hcsynth.metrics(hcsynth.simulate(hcsynth.design(w)), w.simulation.reference)
+    assert m["mfe_n"] == pytest.approx(s["worst"]["metrics"]["mfe_n"], rel=1e-12)
+
+
+def test_population_members_keep_their_damping_exponent_and_measured_depth(tmp_path):
+    """Issue 28 items 2-3 and issue 21: two Hunt-Crossley members with different damping
+    exponents are each simulated with their own (the result does not depend on the file's
+    order), the emitted worst spec keeps its exponent and reproduces the sample, and samples
+    that press a member deeper than it was measured are counted (n_extrapolated, a
+    requirement)."""
+    import dataclasses
+
+    from hcsynth.physics.linearize import linearize
+    from hcsynth.physics.laws import Contact
+    from hcsynth.robust import report as rep
+
+    a = {"contact": {"model": "hunt_crossley", "K": 2000.0, "lambda": 40000.0, "beta": 1.23,
+                     "damping_exponent": "beta_minus_1"}, "indentation_max_m": 0.02}
+    b = {"contact": {"model": "hunt_crossley", "K": 2000.0, "lambda": 40000.0, "beta": 1.23},
+         "indentation_max_m": 0.009}
+    runs = {}
+    for name, pop in (("ab", [a, b]), ("ba", [b, a])):
+        (tmp_path / "pop.yaml").write_text(yaml.safe_dump(pop))
+        p = robust_spec(tmp_path, tissue={"population": "pop.yaml"}, robot={"delay_samples": 0, "gain": 1.0},
+                        reference={"final": {"dist": "uniform", "low": 2.0, "high": 12.0}})
+        spec = hcsynth.load_spec(p)
+        runs[name] = (spec, robustness(spec, samples=40, engine="numpy"))
+    spec, res = runs["ab"]
+    per = res.per_sample
+    assert set(per["damping_exponent"]) == {"beta", "beta_minus_1"}
+    d = hcsynth.design(spec)
+    for entry in (a, b):  # each sample equals its own member simulated alone
+        c = Contact(entry["contact"]["model"], {k: v for k, v in entry["contact"].items()
+                                                if k in ("K", "lambda", "beta")},
+                    entry["contact"].get("damping_exponent", "beta"))
+        sel = np.nonzero(per["damping_exponent"] == c.damping_exponent)[0]
+        i = int(sel[0])
+        ref = dataclasses.replace(spec.simulation.reference, final=float(per["final_n"][i]))
+        m = hcsynth.metrics(hcsynth.simulate(d, tissue=c, reference=ref), ref)
+        assert per["mfe_n"][i] == pytest.approx(m["mfe_n"], rel=1e-9)
+        # the extrapolation count: x_s at the set-point against the member's measured depth
+        for j in sel:
+            x_s = linearize(c, float(per["final_n"][j])).x_s
+            assert per["x_s_m"][j] == pytest.approx(x_s, rel=1e-9)
+            assert per["extrapolated"][j] == (x_s > entry["indentation_max_m"])
+    n = int(np.count_nonzero(per["extrapolated"]))
+    assert 0 < n < 40 and res.summary["n_extrapolated"] == n
+    assert "n_extrapolated" in rep.text(res.summary)
+    assert not rep.Requirement("n_extrapolated<=0").holds(res.summary)
+    # the file's order does not matter: the same members give the same distribution of outcomes
+    other = runs["ba"][1].per_sample
+    for de in ("beta", "beta_minus_1"):
+        mine, theirs = per["damping_exponent"] == de, other["damping_exponent"] == de
+        f_mine, f_theirs = per["final_n"][mine], other["final_n"][theirs]
+        for f in sorted(set(f_mine) & set(f_theirs)):
+            assert per["mfe_n"][mine][f_mine == f][0] == pytest.approx(other["mfe_n"][theirs][f_theirs == f][0],
+                                                                      rel=1e-9)
+    # the worst spec keeps the member's damping exponent and reproduces the sample
+    w = res.summary["worst"]
+    ws = hcsynth.spec_from_dict(rep.worst_spec(spec, res.summary), source="<worst>")
+    assert ws.simulation.tissue.damping_exponent == str(per["damping_exponent"][w["index"]])
+    m = hcsynth.metrics(hcsynth.simulate(hcsynth.design(ws)), ws.simulation.reference)
+    assert m["mfe_n"] == pytest.approx(per["mfe_n"][w["index"]], rel=1e-9)
+
+
+def test_the_worst_sample_is_a_failure_when_there_is_one(tmp_path):
+    """Issue 21: --emit-worst emitted the largest MFE, a stable sample on a run with unstable ones.
+    Failures rank first (linearly unstable by spectral radius); --worst-by picks another key."""
+    from conftest import EXAMPLES, run_cli
+
+    from hcsynth import load_spec, robustness
+
+    from hcsynth.robust.summary import worst_index
+
+    spec = load_spec(EXAMPLES / "robust-hc-p5.yaml")
+    res = robustness(spec, samples=60, engine="c")
+    per, w = res.per_sample, res.summary["worst"]
+    unstable = ~per["linear_stable"]
+    assert unstable.any() and not per["linear_stable"][w["index"]]
+    assert per["spectral_radius"][w["index"]] == np.max(per["spectral_radius"][unstable])
+    assert worst_index(per, "mfe_n") == int(np.nanargmax(per["mfe_n"]))
+    assert worst_index(per, "phase_margin_deg") == int(np.nanargmin(per["phase_margin_deg"]))
+    assert robustness(spec, samples=60, engine="c", worst_by="mfe_n").summary["worst"]["index"] == \
+        int(np.nanargmax(per["mfe_n"]))
+    # the command: the emitted spec is the unstable sample, run long enough to show its growth
+    out = tmp_path / "w.yaml"
+    code, text, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--samples", "60", "--engine", "c",
+                              "--emit-worst", out)
+    assert code == 0, err
+    assert "linearly UNSTABLE (spectral radius" in text
+    emitted = yaml.safe_load(out.read_text())
+    assert emitted["simulation"]["delay_samples"] == per["delay_samples"][w["index"]]
+    code, _, err = run_cli("robustness", EXAMPLES / "robust-hc-p5.yaml", "--worst-by", "typo")
+    assert code == 2
+
+
+def test_a_linearly_unstable_worst_that_stayed_bounded_is_run_long_enough():
+    from hcsynth import load_spec
+    from hcsynth.analysis.true_loop import GROWTH_SHOWN
+    from hcsynth.robust.report import worst_duration
+
+    from conftest import EXAMPLES
+
+    spec = load_spec(EXAMPLES / "robust-hc-p5.yaml")
+    worst = {"metrics": {"linear_stable": False, "diverged": False, "spectral_radius": 1.001}}
+    want = spec.simulation.reference.step_time + math.log(GROWTH_SHOWN) / math.log(1.001) * spec.sample_time
+    assert worst_duration(spec, worst) == pytest.approx(want, rel=1e-5) and want > spec.simulation.duration
+    worst["metrics"]["diverged"] = True  # it showed its divergence already
+    assert worst_duration(spec, worst) == spec.simulation.duration
+
+
+def test_robustness_over_the_force_range_finds_no_unstable_sample(tmp_path):
+    code, out, err = run_cli("robustness", SCHED, "--json", "--require", "p_unstable<=0")  # 1000, as the README
+    assert code == 0, err
+    rep = json.loads(out)
+    assert rep["p_unstable"] == 0.0 and rep["metrics"]["phase_margin_deg"]["min"] > 45.0

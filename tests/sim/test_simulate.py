@@ -1,0 +1,143 @@
+"""hcsynth/sim/simulate.py: one closed loop on the tissue."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from hcsynth import metrics
+from hcsynth.physics.laws import Contact
+from hcsynth.sim.simulate import Tissue, simulate
+
+from conftest import HC_TISSUE, example_paths, make_design, CONTACTS
+
+
+EXAMPLES = [p.stem for p in example_paths()]
+
+
+P = {k: v for k, v in CONTACTS["qlv"].items() if k != "model"}
+
+
+QLV = Contact("qlv", P)
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
+def test_each_example_tracks_its_step_to_under_one_percent(name, example_designs):
+    from hcsynth.analysis.true_loop import true_loop_stable
+
+    d = example_designs[name]
+    tr = simulate(d)
+    ref = d.spec.simulation.reference
+    m = metrics(tr, ref)
+    if not true_loop_stable(d):  # an example of what breaks (hc-p5-20n-delay1): it must not track
+        assert np.std(tr.F[-1000:]) > 0.1 * ref.final, name
+        return
+    assert abs(m["final_error_n"]) < 0.01 * ref.final
+    # the initial level too, just before the step. Not for a Kelvin-Boltzmann observer started
+    # at xa = [y0, 0, 0, 0] (the default, docs/method.md): the rest state has x2 = (Kv + 1/gamma) y0,
+    # and the slow p = 2 design loses contact for most of the first second recovering from it.
+    # With observer.initial_state: rest (kb-p2-rest-init) it holds the level like the others.
+    if not (d.spec.contact.model == "kelvin_boltzmann" and d.spec.observer.initial_state == "zero"):
+        k = int(ref.step_time / d.sample_time) - 1
+        assert abs(tr.F[k] - ref.initial) < 0.01 * ref.initial + 0.01
+    assert m["rise_time_s"] is not None and m["rise_time_s"] > 0
+
+
+@pytest.mark.parametrize("name", ["paper-hc-p2", "paper-hc-p5", "paper-hc-p8"])
+def test_hc_design_still_tracks_a_tissue_30_percent_stiffer(name, example_designs):
+    d = example_designs[name]
+    stiff = Contact("hunt_crossley", {"K": 1.3 * HC_TISSUE["K"], "lambda": HC_TISSUE["lambda"],
+                                      "beta": HC_TISSUE["beta"]})
+    tr = simulate(d, tissue=stiff)
+    m = metrics(tr, d.spec.simulation.reference)
+    assert abs(m["final_error_n"]) < 0.05  # 1 % of 5 N
+    nominal = simulate(d)
+    assert np.max(np.abs(tr.F - nominal.F)) > 1e-3  # the tissue really is another one
+    assert m["overshoot_n"] < 0.05
+
+
+def test_noise_with_a_fixed_seed_is_reproducible_and_changes_with_the_seed():
+    d = make_design()
+    a = simulate(d, noise_std=0.01, seed=7)
+    b = simulate(d, noise_std=0.01, seed=7)
+    c = simulate(d, noise_std=0.01, seed=8)
+    assert np.array_equal(a.F, b.F) and np.array_equal(a.u, b.u)
+    assert not np.array_equal(a.F, c.F)
+    assert np.std(a.y - a.F) == pytest.approx(0.01, rel=0.1)
+
+
+@pytest.mark.parametrize("contact", [Contact("hunt_crossley", {"K": 2000.0, "lambda": 40000.0, "beta": 1.23}),
+                                     Contact("kelvin_boltzmann", {"K": 636.05, "eta": 156.92, "gamma": 0.052})])
+def test_one_sample_is_integrated_exactly(contact):
+    """The exact ZOH transition equals a tight numerical integration of xdd = U - Kv xd (+ KB)."""
+    kv, ts, U = 0.05, 1e-3, 0.7
+    tis = Tissue(contact, kv, ts)
+    s0 = tis.rest_state(0.5) + (np.array([0.0, 0.01, 0.0]) if tis.contact.lag else np.array([0.0, 0.01]))
+    p = contact.params
+
+    def f(t, s):
+        ds = [s[1], U - kv * s[1]]
+        if tis.contact.lag:
+            ds.append((p["K"] * s[0] + p["eta"] * s[1] - s[2]) / p["gamma"])
+        return ds
+
+    sol = solve_ivp(f, (0, ts), s0, rtol=1e-13, atol=1e-16, method="DOP853")
+    assert np.allclose(tis.advance(s0, U), sol.y[:, -1], rtol=1e-10, atol=1e-15)
+
+
+def test_tissue_never_pulls_and_is_zero_out_of_contact():
+    tis = Tissue(Contact("hunt_crossley", {"K": 2000.0, "lambda": 40000.0, "beta": 1.23}), 0.05, 1e-3)
+    assert tis.force(np.array([-0.001, -1.0])) == 0.0
+    assert tis.force(np.array([0.001, -10.0])) == 0.0  # damping would pull: clipped at 0
+    assert tis.force(np.array([0.001, 0.0])) == pytest.approx(2000 * 0.001**1.23)
+
+
+def test_kelvin_boltzmann_tissue_is_supported():
+    d = make_design("kelvin_boltzmann")
+    tr = simulate(d, tissue=Contact("kelvin_boltzmann", {"K": 636.05, "eta": 156.92, "gamma": 0.052}))
+    assert abs(tr.F[-1] - 5.0) < 0.05
+
+
+def test_rest_initial_state_is_the_plant_at_rest_and_keeps_contact():
+    """observer.initial_state: rest starts the observer where A x = 0 with x1 = y0; the KB p = 2
+    design then holds the initial force instead of pulling off the tissue (zero start)."""
+    from hcsynth.lower.model import initial_weights
+
+    obs = {"Qx": 1e-6, "Qp": 1e-2, "R": 0.005, "initial_state": "rest"}
+    rest = make_design("kelvin_boltzmann", [-2.0, -2.0, -10.0], observer=obs)
+    zero = make_design("kelvin_boltzmann", [-2.0, -2.0, -10.0])
+    w = np.array(initial_weights(rest))
+    assert w[0] == 1.0 and w[-1] == 0.0
+    assert np.allclose(rest.plant.A @ w[:-1], 0.0, atol=1e-12)  # at rest: x' = A x + B 0 = 0
+    assert initial_weights(zero) == (1.0, 0.0, 0.0, 0.0)
+    tissue = Contact("hunt_crossley", dict(HC_TISSUE))
+    a, b = simulate(rest, tissue=tissue), simulate(zero, tissue=tissue)
+    k = int(0.5 / rest.sample_time) - 1
+    assert np.min(a.F[:k]) > 0.45 and abs(a.F[k] - 0.5) < 0.01
+    assert np.min(b.F[:k]) == 0.0  # the method's zero start loses contact on this design
+    assert rest.spec.sha256() != zero.spec.sha256()
+
+
+def test_the_simulated_tissue_matches_a_tight_ode_of_axis_and_law():
+    """The axis xdd = U - Kv xd against the law, U held per sample: the strain's first-order
+    hold against an ODE solver over a push-and-release command sequence."""
+    ts, kv = 1e-3, 0.05
+    tis = Tissue(QLV, kv, ts)
+    s = tis.rest_state(0.5)
+    U = np.concatenate([np.full(200, 2.0), np.full(300, -1.0), np.zeros(500)])
+    xs, Fs = [s[0]], [tis.force(s)]
+    for u in U:
+        s = tis.advance(s, u)
+        xs.append(s[0])
+        Fs.append(tis.force(s))
+    K, eta, gamma, beta = P["K"], P["eta"], P["gamma"], P["beta"]
+
+    def f(tt, z):
+        u = U[min(int(tt / ts), len(U) - 1)]
+        x, xd, F = z
+        return [xd, u - kv * xd, (K * x**beta + eta * beta * x ** (beta - 1) * xd - F) / gamma]
+
+    z0 = [(0.5 / K) ** (1 / beta), 0.0, 0.5]
+    t = np.arange(len(U) + 1) * ts
+    sol = solve_ivp(f, (0, t[-1]), z0, t_eval=t, rtol=1e-11, atol=1e-13, max_step=ts / 4)
+    assert np.max(np.abs(np.array(xs) - sol.y[0])) < 1e-9
+    assert np.max(np.abs(np.array(Fs) - sol.y[2])) < 1e-6 * np.max(sol.y[2])
