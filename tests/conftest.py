@@ -66,14 +66,59 @@ def example_designs():
     return {p.stem: design(load_spec(p)) for p in example_paths()}
 
 
-def run_cli(*args, cwd=None):
-    """Run the CLI in a subprocess, as a user would: (returncode, stdout, stderr)."""
+def run_cli(*args, cwd=None, timeout=600):
+    """Run the CLI in a process of its own, as a user would: (returncode, stdout, stderr).
+
+    The process is forked from a server that has imported hcsynth once (tests/cli_server.py);
+    HCSYNTH_TEST_SUBPROCESS=1 starts a fresh interpreter for each run instead."""
     import subprocess
+    import tempfile
 
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.run([sys.executable, str(ROOT / "cli.py"), *map(str, args)], capture_output=True, text=True,
-                       cwd=cwd or ROOT, env=env, timeout=600)
-    return p.returncode, p.stdout, p.stderr
+    args = [str(a) for a in args]
+    if os.environ.get("HCSYNTH_TEST_SUBPROCESS") == "1":
+        p = subprocess.run([sys.executable, str(ROOT / "cli.py"), *args], capture_output=True, text=True,
+                           cwd=cwd or ROOT, env=env, timeout=timeout)
+        return p.returncode, p.stdout, p.stderr
+    umask = os.umask(0o022)
+    os.umask(umask)
+    with _SERVER_LOCK, tempfile.TemporaryDirectory(prefix="hcsynth-cli-") as tmp:
+        out, err = os.path.join(tmp, "out"), os.path.join(tmp, "err")
+        reply = _server().ask({"args": args, "cwd": str(cwd or ROOT), "env": env, "umask": umask,
+                               "timeout": timeout, "out": out, "err": err})
+        if reply.get("timeout"):
+            raise subprocess.TimeoutExpired(["hcsynth", *args], timeout)
+        read = [Path(f).read_bytes().decode("utf-8", errors="replace") if os.path.exists(f) else "" for f in (out, err)]
+    return reply["code"], read[0].replace("\r\n", "\n"), read[1].replace("\r\n", "\n")
+
+
+class _Server:
+    def __init__(self):
+        import subprocess
+
+        self.proc = subprocess.Popen([sys.executable, "-u", str(ROOT / "tests" / "cli_server.py")],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                                     env=dict(os.environ, PYTHONPATH=str(ROOT)), cwd=ROOT)
+
+    def ask(self, req: dict) -> dict:
+        import json
+
+        self.proc.stdin.write(json.dumps(req) + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"the CLI fork server ended (exit {self.proc.wait()})")
+        return json.loads(line)
+
+
+_SERVER = []
+_SERVER_LOCK = __import__("threading").Lock()
+
+
+def _server() -> _Server:
+    if not _SERVER or _SERVER[0].proc.poll() is not None:
+        _SERVER[:] = [_Server()]
+    return _SERVER[0]
 
 
 def reference(d, precision=None, batch=None):

@@ -126,14 +126,21 @@ MISRA_CASES = ["paper-hc-p5", "hc-p5-time-varying", "paper-kb-p5", "kb-p5-time-v
 SCHED = EXAMPLES / "hc-p5-scheduled.yaml"
 
 
-def test_generated_sources_equal_the_goldens():
-    problems = update_goldens.source_diffs(update_goldens.expected())
+@pytest.fixture(scope="module")
+def goldens_now():
+    """Every example's generated files and trajectory as the tool makes them now (once for both
+    golden tests)."""
+    return update_goldens.expected()
+
+
+def test_generated_sources_equal_the_goldens(goldens_now):
+    problems = update_goldens.source_diffs(goldens_now)
     assert not problems, "\n".join(problems[:3]) + f"\n{len(problems)} files differ; if intended: " \
                                                    f"{update_goldens.UPDATE}"
 
 
-def test_golden_trajectories_still_hold():
-    want = update_goldens.expected()
+def test_golden_trajectories_still_hold(goldens_now):
+    want = goldens_now
     for rel, text in want.items():
         if not rel.endswith(".csv"):
             continue

@@ -67,7 +67,7 @@ def test_noise_and_bias_are_reproduced_by_the_worst_spec(tmp_path):
     p = robust_spec(tmp_path, sensor={"noise_std": {"dist": "uniform", "low": 0.0, "high": 0.05},
                                       "bias": {"dist": "normal", "mean": 0.0, "std": 0.02}})
     worst = tmp_path / "w.yaml"
-    code, out, err = run_cli("robustness", p, "--samples", "16", "--engine", "numpy", "--json", "--emit-worst", worst)
+    code, out, err = run_cli("robustness", p, "--samples", "16", "--engine", "c", "--json", "--emit-worst", worst)
     assert code == 0, err
     s = json.loads(out)
     w = hcsynth.load_spec(worst)

@@ -19,35 +19,34 @@ from ...lower.program import Assign, Term, tree
 
 
 def compile_program(assigns: tuple[Assign, ...], real) -> list:
-    """The assignments as (target, recip, tree of leaves) for :func:`evaluate`.
+    """The assignments as (target, recip, evaluator) for :func:`evaluate`.
 
-    A leaf is ("L", coefficient, unit, a, b): its value is coefficient * a * b, with the
-    multiply by a unit coefficient (+-1) folded into a sign.
+    Each sum is a tree of closures in the order of :func:`hcsynth.lower.program.tree`; a
+    leaf's value is coefficient * a * b, the multiply by a unit coefficient (+-1) folded into a
+    sign (the operations, and so the roundings, of the printed C).
     """
+    def leaf(c, unit: bool, a, b):
+        if a is None:
+            return lambda env: c
+        if unit and c < 0:
+            return (lambda env: -env[a]) if b is None else (lambda env: -env[a] * env[b])
+        if unit:
+            return (lambda env: env[a]) if b is None else (lambda env: env[a] * env[b])
+        return (lambda env: c * env[a]) if b is None else (lambda env: c * env[a] * env[b])
+
     def build(node):
         if isinstance(node, Term):
-            return ("L", real(node.coef), abs(node.coef) == 1.0, node.a, node.b)
-        return ("+", build(node[0]), build(node[1]))
+            return leaf(real(node.coef), abs(node.coef) == 1.0, node.a, node.b)
+        left, right = build(node[0]), build(node[1])
+        return lambda env: left(env) + right(env)
 
     return [(a.target, a.recip, a.terms[0].a if a.recip else build(tree(a.terms))) for a in assigns]
-
-
-def _value(node, env):
-    if node[0] == "+":
-        return _value(node[1], env) + _value(node[2], env)
-    _, c, unit, a, b = node
-    if a is None:
-        return c
-    val = env[a] if unit else c * env[a]
-    if unit and c < 0:
-        val = -val
-    return val if b is None else val * env[b]
 
 
 def evaluate(code: list, env: dict, one=1.0) -> None:
     """Run a compiled straight-line program on ``env`` (scalars, or arrays for a batch)."""
     for target, recip, node in code:
-        env[target] = one / env[node] if recip else _value(node, env)
+        env[target] = one / env[node] if recip else node(env)
 
 
 #: how the Python backend evaluates each rule test of hcsynth.lower.model.RULE_TESTS:
