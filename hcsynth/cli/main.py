@@ -571,13 +571,12 @@ def build_parser() -> argparse.ArgumentParser:
     it.add_argument("--force", action="store_true", help="overwrite an existing file")
 
     sc = _command(sub, cmd_schema, False, "schema", help="print the JSON Schema of a spec (for editors)",
-                        description="The spec's JSON Schema (draft 2020-12): keys, types and simple ranges, built "
-                                    "from the spec's own description (hcsynth.spec); docs/spec.schema.json is a "
-                                    "copy. --markdown: the key tables of docs/spec.md instead.",
+                        description="The spec's JSON Schema (draft 2020-12) from its own description "
+                                    "(hcsynth.spec), or with --markdown the key tables of docs/spec.md.",
                         epilog="example: hcsynth schema -o spec.schema.json")
-    sc.add_argument("-o", "--output", metavar="FILE", help="write here (default: print)")
     sc.add_argument("--markdown", action="store_true",
                     help="print the key tables of docs/spec.md (every key, its unit, what is allowed, its default)")
+    sc.add_argument("-o", "--output", metavar="FILE", help="write here (default: print)")
 
     co = _command(sub, cmd_completion, False, "completion", help="print a shell completion script",
                         description="Completion of commands, options and their choices for bash or zsh.",
