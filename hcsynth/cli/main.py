@@ -270,6 +270,8 @@ def cmd_robustness(a) -> int:
     from .progress import Progress
 
     requirements = [rep.Requirement(r) for r in a.require or ()]
+    for r in requirements:
+        r.check_measured(a.analysis)
     if a.workers is not None and a.workers < 1:
         raise SpecError("<arguments>", "--workers", repr(a.workers), "an integer >= 1")
     if a.samples is not None and not 1 <= a.samples <= 10**8:
@@ -278,7 +280,7 @@ def cmd_robustness(a) -> int:
         raise SpecError("<arguments>", "--seed", repr(a.seed), "an integer from 0 to 2^63 - 1")
     spec = load_spec(a.spec)
     res = robustness(spec, samples=a.samples, seed=a.seed, workers=a.workers or 0, scheduler=a.scheduler,
-                     engine=a.engine, progress=Progress(a.quiet), worst_by=a.worst_by)
+                     engine=a.engine, progress=Progress(a.quiet), worst_by=a.worst_by, analysis=a.analysis)
     summary = res.summary
     if any(r.name == rep.CERTIFIED for r in requirements):  # one command demands the proof
         from ..analysis.certify import as_json, certify
@@ -604,11 +606,15 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--samples", type=int, help="override uncertainty.samples")
     rb.add_argument("--seed", type=int, help="override uncertainty.seed")
     _dask_options(rb, "the samples")
-    from ..robust.chunk import ENGINES
+    from ..robust.chunk import ANALYSES, ENGINES
 
     rb.add_argument("--engine", choices=ENGINES, default="auto",
                     help="c: the generated controller compiled for the host; numpy: the Python batch; "
                          "auto (default): c when a C compiler exists")
+    rb.add_argument("--analysis", choices=ANALYSES, default="both",
+                    help="both (default): every sample simulated and its linear loop analysed; linear: the linear "
+                         "verdict and margins alone (no closed loop); simulation: the closed loops and the "
+                         "eigenvalue verdict, no margins")
     rb.add_argument("--json", action="store_true", help="print the summary as JSON")
     rb.add_argument("--csv", metavar="FILE", help="write one row per sample (parameters, metrics, flags)")
     rb.add_argument("--plot", metavar="FILE.png|pdf|svg", help="histograms and each metric against each uncertain parameter")

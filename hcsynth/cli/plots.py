@@ -364,10 +364,15 @@ def robustness_plot(path: str, spec, res, requirements=()) -> None:
     then the metric against each uncertain parameter, failing samples marked."""
     import numpy as np
 
+    from ..robust.summary import measured
+
     plt = _pyplot()
     per = res.per_sample
-    metrics = [("mfe_n", "MFE [N]"), ("overshoot_n", "overshoot [N]"), ("phase_margin_deg", "PM [deg]"),
-               ("delay_margin_samples", "delay margin [samples]")]
+    analysis = res.summary.get("analysis", "both")
+    metrics = [(k, label) for k, label in
+               (("mfe_n", "MFE [N]"), ("overshoot_n", "overshoot [N]"), ("gain_margin_db", "GM [dB]"),
+                ("phase_margin_deg", "PM [deg]"), ("delay_margin_samples", "delay margin [samples]"))
+               if measured(k, analysis) and (analysis != "both" or k != "gain_margin_db")]
     unc = spec.uncertainty
     params = [(f"tissue.{k}", f"tissue {k}") for k, v in unc.tissue.items() if v.uncertain]
     if unc.population:
@@ -412,8 +417,11 @@ def robustness_plot(path: str, spec, res, requirements=()) -> None:
         if not params:
             axes[r, 1].set_axis_off()
     s = res.summary
-    fig.suptitle(f"{spec.name}: {s['samples']} samples; P(unstable) = {s['p_unstable']:.3f}, "
-                 f"P(contact loss) = {s['p_contact_loss']:.3f}, P(force limit) = {s['p_force_limit']:.3f}, "
-                 f"P(overshoot) = {s['p_overshoot']:.3f} (failing: any of these; margins of linearly stable "
-                 f"loops only)")
+
+    def p(k):
+        return "-" if s[k] is None else f"{s[k]:.3f}"
+    fig.suptitle(f"{spec.name}: {s['samples']} samples{'' if analysis == 'both' else f' (--analysis {analysis})'}; "
+                 f"P(unstable) = {p('p_unstable')}, P(contact loss) = {p('p_contact_loss')}, "
+                 f"P(force limit) = {p('p_force_limit')}, P(overshoot) = {p('p_overshoot')} (failing: any of these; "
+                 f"margins of linearly stable loops only)")
     _save(plt, fig, path, dpi=90)

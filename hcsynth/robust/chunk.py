@@ -31,10 +31,19 @@ def _damping_exponent(spec) -> str:
     return tis.damping_exponent if spec.uncertainty.tissue_model == tis.model else "beta"
 
 
-def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool = True) -> dict:
-    """The per-sample results of samples start..stop-1 (arrays in index order); without
-    ``linear`` the closed loops only (benchmarks), the margins NaN and every loop counted
-    linearly stable."""
+#: what ``robustness --analysis`` runs: the closed-loop simulations, the linear analysis with
+#: its margins, or the simulations with the linear verdict alone (eigenvalues, no margins)
+ANALYSES = ("both", "linear", "simulation")
+SIMULATED = METRIC_KEYS + ("diverged", "contact_loss", "force_limit", "saturated", "overshoot")  # only by simulation
+
+
+def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool = True,
+              analysis: str = "both") -> dict:
+    """The per-sample results of samples start..stop-1 (arrays in index order). ``analysis``
+    (:data:`ANALYSES`): ``linear`` runs no closed loop (the keys of :data:`SIMULATED` NaN or
+    False), ``simulation`` no margins (NaN; the verdict and spectral radius by eigenvalues);
+    without ``linear`` the closed loops only (benchmarks), the margins NaN and every loop
+    counted linearly stable."""
     d = _design_cache(spec, design)
     unc = spec.uncertainty
     samples = draw_samples(unc, np.arange(start, stop), _damping_exponent(spec))
@@ -46,7 +55,7 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
     flags = {k: np.zeros(n, dtype=bool) for k in ("diverged", "contact_loss", "force_limit", "saturated")}
     faults = np.zeros(n, dtype=np.int64)
     seeds = noise_seeds(unc.seed, samples.index)
-    for model, de, pos in samples.groups(ok):
+    for model, de, pos in samples.groups(ok if analysis != "linear" else ok[:0]):
         sel = ok[pos]
         params = {k: samples.tissue[k][sel] for k in MODEL_PARAMETERS[str(model)]}
         noisy = bool(np.any(samples.noise_std[sel] > 0))
@@ -67,7 +76,7 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
     lin = {"linear_stable": np.ones(n, dtype=bool), "spectral_radius": np.full(n, np.nan),
            "x_s_m": np.full(n, np.nan), **{k: np.full(n, np.nan) for k in margin_keys()}}
     if linear and len(ok):
-        part = linear_analysis(d, samples, rows=ok)
+        part = linear_analysis(d, samples, rows=ok, margins=analysis != "simulation")
         for k, v in part.items():
             lin[k][ok] = v
     initial = spec.simulation.reference.initial

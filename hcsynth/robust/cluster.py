@@ -59,14 +59,14 @@ def _bounded(what: str, seconds: float, fn):
 
 
 def run_on_cluster(spec, samples: int, workers: int, scheduler: str | None, engine: str, say,
-                   linear: bool = True) -> tuple[list, int]:
+                   linear: bool = True, analysis: str = "both") -> tuple[list, int]:
     """The chunks' results in index order, and the number of workers that ran them."""
     def jobs(n_workers):
         ranges = chunks(samples, n_workers)
         say(f"robustness: {len(ranges)} chunks on {n_workers} Dask workers")
-        return [(a, b, engine, linear) for a, b in ranges]
+        return [(a, b, engine, linear, analysis) for a, b in ranges]
 
-    tag = f"hcsynth-robustness-{spec.sha256()[:16]}-{engine}-{int(linear)}"
+    tag = f"hcsynth-robustness-{spec.sha256()[:16]}-{engine}-{int(linear)}-{analysis}"
     return map_on_cluster(run_chunk, spec, jobs, workers, scheduler, say, tag, "robustness")
 
 

@@ -12,7 +12,7 @@ import numpy as np
 from ..analysis.true_loop import loop_spec, shown_duration
 from ..errors import SpecError
 from ..rng import noise_seeds
-from .summary import PROBABILITIES, summary_metrics
+from .summary import PROBABILITIES, measured, summary_metrics
 
 WORST_TEXT = {"failure": "failure", "spectral_radius": "largest spectral radius", "mfe_n": "largest MFE",
               "overshoot_n": "largest overshoot", "peak_n": "largest peak"}
@@ -50,6 +50,15 @@ class Requirement:
                             f"METRIC.STAT with METRIC one of "
                             f"{', '.join(summary_metrics())} and STAT one of {', '.join(STATS)}")
 
+    def check_measured(self, analysis: str) -> None:
+        """A SpecError when ``robustness --analysis analysis`` does not measure what this requires."""
+        if self.name in (CERTIFIED,) + COUNTS or measured(self.name.partition(".")[0], analysis):
+            return
+        need = "both or linear" if analysis == "simulation" else "both or simulation"
+        raise SpecError("<arguments>", "--require", repr(self.text),
+                        f"a requirement --analysis {analysis} measures ({self.name.partition('.')[0]} needs "
+                        f"--analysis {need})")
+
     def measured(self, summary: dict):
         if self.name == CERTIFIED:
             return summary["certificate"]["verdict"]
@@ -80,9 +89,14 @@ class Requirement:
 
 def text(summary: dict, requirements=()) -> str:
     s = summary
+    analysis = s.get("analysis", "both")
     lines = [f"{s['spec']}: {s['samples']} samples (seed {s['seed']}), engine {s['engine']}, "
-             f"{s['workers'] or 'no'} workers, {s['seconds']:.1f} s"]
+             f"{s['workers'] or 'no'} workers, {s['seconds']:.1f} s"
+             + ("" if analysis == "both" else f", --analysis {analysis}")]
     for k in PROBABILITIES:
+        if s[k] is None:
+            lines.append(f"  {k:<16} -        (not measured: --analysis {analysis} simulates no closed loop)")
+            continue
         lo, hi = s["confidence_95"][k]
         lines.append(f"  {k:<16} {s[k]:.4f}   (95 % interval {lo:.4f} to {hi:.4f})")
     if s["n_invalid"]:
@@ -106,7 +120,7 @@ def text(summary: dict, requirements=()) -> str:
                f"linearly stable, PM {_fmt(wm['phase_margin_deg'])} deg")
     lines.append(f"  worst (by {WORST_TEXT.get(w['by'], w['by'])}): sample {w['index']}: {p['tissue']['model']} ({tis}), "
                  f"gain {p['robot_gain']:.3f}, Kv {p['velocity_damping']:.3g}, delay {p['delay_samples']}, set-point "
-                 f"{p['final_n']:.3f} N; {verdict}; MFE {_fmt(wm['mfe_n'])} N")
+                 f"{p['final_n']:.3f} N; {verdict}" + ("" if analysis == "linear" else f"; MFE {_fmt(wm['mfe_n'])} N"))
     if w["verdicts_disagree"]:
         lines.append("    its linear verdict and its simulation disagree: " + (
             f"linearly unstable, but the simulated force stayed bounded within the run's {s['duration_s']:g} s "
@@ -115,7 +129,7 @@ def text(summary: dict, requirements=()) -> str:
             "the force diverged although the loop linearized at its set-point is stable (the nonlinear tissue, "
             "saturation or contact loss)"))
     dis = s["disagreements"]
-    if dis["linear_unstable_not_diverged"] or dis["diverged_linear_stable"]:
+    if dis and (dis["linear_unstable_not_diverged"] or dis["diverged_linear_stable"]):
         lines.append(f"  linear verdict and simulation disagree on {dis['linear_unstable_not_diverged']} linearly "
                      f"unstable samples whose force stayed bounded and {dis['diverged_linear_stable']} linearly "
                      f"stable samples that diverged (both counted unstable)")

@@ -11,12 +11,12 @@ from ..errors import SpecError
 from ..sim.metrics import metrics
 from ..sim.simulate import simulate
 from ..spec import spec_from_dict
-from .chunk import ENGINES, chunks, run_chunk
+from .chunk import ANALYSES, ENGINES, chunks, run_chunk
 from .cluster import run_on_cluster
 from .engine import c_engine_available
 from .report import worst_spec
 from ..numerics import finite_or_none
-from .summary import _concat, summarize, worst_by_keys
+from .summary import _concat, measured, summarize, worst_by_keys
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,7 @@ class RobustnessResult:
 
 def robustness(spec, samples: int | None = None, seed: int | None = None, workers: int = 0,
                scheduler: str | None = None, engine: str = "auto", progress=None,
-               worst_by: str = "failure") -> RobustnessResult:
+               worst_by: str = "failure", analysis: str = "both") -> RobustnessResult:
     """Run the spec's robustness analysis (its ``uncertainty:`` block).
 
     Parameters
@@ -48,6 +48,11 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
         ``numpy`` on the Python batch; ``auto`` picks ``c`` when a C compiler exists.
     worst_by : str
         How the worst sample is chosen (:func:`worst_index`; one of :func:`hcsynth.robust.summary.worst_by_keys`).
+    analysis : "both", "linear" or "simulation"
+        ``both``: every sample's closed loop simulated and its linearized loop analysed (verdict
+        and margins); ``linear``: the linear analysis alone (no closed loop: the simulation's
+        metrics and flags are None in the summary); ``simulation``: the closed loops and the
+        linear verdict by eigenvalues, without margins.
 
     Returns
     -------
@@ -62,6 +67,11 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     """
     if worst_by not in worst_by_keys():
         raise SpecError("<arguments>", "worst_by", repr(worst_by), "one of " + ", ".join(worst_by_keys()))
+    if analysis not in ANALYSES:
+        raise SpecError("<arguments>", "analysis", repr(analysis), "one of " + ", ".join(ANALYSES))
+    if not measured(worst_by, analysis):
+        raise SpecError("<arguments>", "worst_by", repr(worst_by), f"a key that --analysis {analysis} measures "
+                        f"(failure, spectral_radius{', the margins' if analysis == 'linear' else ', mfe_n, ...'})")
     if engine not in ENGINES:
         raise SpecError("<arguments>", "engine", repr(engine), "one of " + ", ".join(ENGINES))
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
@@ -78,16 +88,17 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     say = progress or (lambda _msg: None)
     t0 = time.perf_counter()
     if workers or scheduler:
-        parts, workers = run_on_cluster(spec, unc.samples, workers, scheduler, engine, say)
+        parts, workers = run_on_cluster(spec, unc.samples, workers, scheduler, engine, say, analysis=analysis)
     else:
         parts = []
         ranges = chunks(unc.samples, 1)
         for k, (a, b) in enumerate(ranges, 1):
-            parts.append(run_chunk(spec, a, b, engine))
+            parts.append(run_chunk(spec, a, b, engine, analysis=analysis))
             say(f"robustness: {b}/{unc.samples} samples ({k}/{len(ranges)} chunks)")
     per = _concat(parts)
-    summary = summarize(spec, per, engine, workers, time.perf_counter() - t0, worst_by)
-    summary["worst"]["metrics"].update(_reference_metrics(spec, summary))
+    summary = summarize(spec, per, engine, workers, time.perf_counter() - t0, worst_by, analysis)
+    if analysis != "linear":  # a linear run simulates nothing, not even its worst sample
+        summary["worst"]["metrics"].update(_reference_metrics(spec, summary))
     summary["seconds"] = time.perf_counter() - t0
     return RobustnessResult(per_sample=per, summary=summary)
 

@@ -10,7 +10,7 @@ from ..control.margins import FIGURES
 from ..errors import SpecError
 from ..numerics import finite_or_none
 from ..physics.laws import MODEL_PARAMETERS
-from .chunk import METRIC_KEYS
+from .chunk import METRIC_KEYS, SIMULATED
 
 SUMMARY_METRICS = ("rise_time_s", "overshoot_n", "mfe_n", "std_n", "gain_margin_db", "gain_margin_low_db",
                    "phase_margin_deg", "delay_margin_samples", "disk_alpha")
@@ -21,6 +21,17 @@ def summary_metrics() -> tuple[str, ...]:
     return SUMMARY_METRICS + tuple(FIGURES)
 FLAGS = ("unstable", "contact_loss", "force_limit", "saturated", "overshoot")
 PROBABILITIES = tuple(f"p_{f}" for f in FLAGS)  # the summary's probability of each flag
+
+
+def measured(key: str, analysis: str = "both") -> bool:
+    """Whether ``robustness --analysis`` ``analysis`` measures ``key`` (a flag, a metric, a
+    margin or ``p_<flag>``): the linear analysis runs no closed loop, the simulation no margins."""
+    key = key[2:] if key.startswith("p_") else key
+    if analysis == "linear":
+        return key not in SIMULATED
+    if analysis == "simulation":
+        return key not in margin_keys()
+    return True
 
 
 def _concat(parts: list[dict]) -> dict:
@@ -98,7 +109,9 @@ def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
     return lo, hi
 
 
-def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_by: str = "failure") -> dict:
+def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_by: str = "failure",
+              analysis: str = "both") -> dict:
+    """The summary; what ``analysis`` does not measure (:func:`measured`) is None."""
     n = len(per["index"])
     valid = ~per["invalid"]
     if not valid.any():
@@ -116,19 +129,23 @@ def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_
                     "delay_samples": int(per["delay_samples"][w]), "noise_std": float(per["noise_std"][w]),
                     "sensor_bias": float(per["sensor_bias"][w]), "final_n": float(per["final_n"][w])}
     worst_metrics = {k: finite_or_none(per[k][w]) for k in METRIC_KEYS + margin_keys() + ("spectral_radius",)}
-    worst_metrics.update({k: bool(per[k][w]) for k in FLAGS + ("linear_stable", "diverged")})
+    worst_metrics.update({k: bool(per[k][w]) if measured(k, analysis) else None
+                          for k in FLAGS + ("linear_stable", "diverged")})
+    flags = [f for f in FLAGS if measured(f, analysis)]
     return {
         "spec": spec.name,
-        **{f"p_{f}": float(np.mean(per[f][valid])) for f in FLAGS},
+        "analysis": analysis,
+        **{f"p_{f}": float(np.mean(per[f][valid])) if f in flags else None for f in FLAGS},
         "confidence_95": {f"p_{f}": list(clopper_pearson(int(np.count_nonzero(per[f][valid])),
-                                                         int(np.count_nonzero(valid)))) for f in FLAGS},
+                                                         int(np.count_nonzero(valid)))) if f in flags else None
+                          for f in FLAGS},
         "n_extrapolated": int(np.count_nonzero(per["extrapolated"])),
         "n_invalid": int(np.count_nonzero(per["invalid"])),
         "overshoot_threshold_n": spec.uncertainty.overshoot_n,
         "metrics": metrics,
         "worst": {"index": int(per["index"][w]), "by": worst_by, "parameters": worst_params, "metrics": worst_metrics,
-                  "verdicts_disagree": bool(per["linear_stable"][w] == per["diverged"][w])},
-        "disagreements": _disagree(per),
+                  "verdicts_disagree": bool(per["linear_stable"][w] == per["diverged"][w]) if analysis == "both" else False},
+        "disagreements": _disagree(per) if analysis == "both" else None,
         "samples": n, "seed": spec.uncertainty.seed, "engine": engine, "workers": workers,
         "duration_s": spec.simulation.duration,
         "seconds": seconds,

@@ -158,3 +158,17 @@ def test_a_run_whose_only_worker_leaves_ends_in_one_line(monkeypatch):
             worker.wait(timeout=10)
     err = box.get("error", "")  # Dask cancels the chunks whose input died with the worker, or none finishes
     assert ("cancelled" in err or "no chunk finished in 4 s (0 workers left)" in err) and "\n" not in err, box
+
+
+def test_the_analysis_asked_travels_to_the_workers():
+    """--analysis linear on a LocalCluster of two workers: the same per-sample results as in
+    this process (no closed loop run there either)."""
+    from hcsynth import load_spec
+    from hcsynth.robust.run import robustness
+
+    spec = load_spec(ROBUST)
+    here = robustness(spec, samples=48, engine="c", analysis="linear").per_sample
+    there = robustness(spec, samples=48, engine="c", analysis="linear", workers=2).per_sample
+    for k, v in here.items():
+        assert np.array_equal(v, there[k], equal_nan=v.dtype.kind == "f"), k
+    assert np.all(np.isnan(there["mfe_n"]))

@@ -188,3 +188,58 @@ def test_robustness_over_the_force_range_finds_no_unstable_sample(tmp_path):
     assert code == 0, err
     rep = json.loads(out)
     assert rep["p_unstable"] == 0.0 and rep["metrics"]["phase_margin_deg"]["min"] > 45.0
+
+
+def test_the_linear_and_the_simulation_analyses_are_the_halves_of_both():
+    """Issue 25 item 2: --analysis linear runs no closed loop and gives exactly the linear
+    columns of a full run (verdict, spectral radius, every margin); --analysis simulation
+    gives its closed-loop columns and its eigenvalue verdict, no margins; what a run does not
+    measure is None in the summary, never 0."""
+    from hcsynth.analysis.true_loop import margin_keys
+    from hcsynth.robust.chunk import SIMULATED
+
+    spec = hcsynth.load_spec(ROBUST)
+    both = robustness(spec, samples=60, engine="c")
+    lin = robustness(spec, samples=60, engine="c", analysis="linear")
+    sim = robustness(spec, samples=60, engine="c", analysis="simulation")
+    b, li, si = both.per_sample, lin.per_sample, sim.per_sample
+    for k in ("linear_stable", "spectral_radius", "x_s_m", "extrapolated", *margin_keys()):
+        assert np.array_equal(b[k], li[k], equal_nan=b[k].dtype.kind == "f"), k
+    for k in ("rise_time_s", "overshoot_n", "mfe_n", "std_n", "peak_n", "final_error_n"):
+        assert np.all(np.isnan(li[k])), k
+        assert np.array_equal(b[k], si[k], equal_nan=True), k
+    for k in ("diverged", "contact_loss", "force_limit", "saturated", "overshoot", "unstable", "linear_stable",
+              "spectral_radius"):
+        assert np.array_equal(b[k], si[k], equal_nan=b[k].dtype.kind == "f"), k
+    for k in margin_keys():
+        assert np.all(np.isnan(si[k])), k
+    assert np.array_equal(li["unstable"], ~b["linear_stable"] & ~b["invalid"])
+    s = lin.summary
+    assert s["analysis"] == "linear" and s["disagreements"] is None
+    assert s["p_unstable"] == pytest.approx(np.mean(~b["linear_stable"][~b["invalid"]]))
+    for f in ("p_contact_loss", "p_force_limit", "p_saturated", "p_overshoot"):
+        assert s[f] is None and s["confidence_95"][f] is None
+        assert sim.summary[f] == both.summary[f]
+    assert s["metrics"]["mfe_n"]["p95"] is None and s["metrics"]["phase_margin_deg"] == both.summary["metrics"][
+        "phase_margin_deg"]
+    assert sim.summary["metrics"]["phase_margin_deg"]["p95"] is None
+    assert s["worst"]["index"] == both.summary["worst"]["index"] or not b["diverged"].any()
+    assert s["worst"]["metrics"]["diverged"] is None and s["worst"]["metrics"]["mfe_n"] is None
+    assert set(SIMULATED) >= {"mfe_n", "diverged"}
+
+
+def test_an_analysis_that_does_not_measure_a_requirement_or_a_worst_key_refuses_it(tmp_path):
+    code, out, err = run_cli("robustness", ROBUST, "--samples", "4", "--analysis", "linear", "--require", "mfe_n.p95<1")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and "--require" in err, err
+    code, out, err = run_cli("robustness", ROBUST, "--samples", "4", "--analysis", "simulation",
+                             "--worst-by", "phase_margin_deg")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and "worst_by" in err, err
+    png, js = tmp_path / "r.png", tmp_path / "r.json"
+    code, out, err = run_cli("robustness", ROBUST, "--samples", "40", "--analysis", "linear", "--require",
+                             "p_unstable<=1", "--require", "phase_margin_deg.p50>=0", "--plot", png, "--json")
+    assert code == 0, err
+    s = json.loads(out)
+    assert s["analysis"] == "linear" and s["p_contact_loss"] is None and all(r["holds"] for r in s["requirements"])
+    assert png.stat().st_size > 10000
+    code, out, err = run_cli("robustness", ROBUST, "--samples", "40", "--analysis", "linear")
+    assert code == 0 and "p_contact_loss   -        (not measured" in out and "MFE" not in out.split("worst")[1], out
