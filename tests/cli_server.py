@@ -20,13 +20,11 @@ import traceback
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-import casadi  # noqa: E402,F401  (what nearly every command imports: once, here)
-import numpy  # noqa: E402,F401
-import scipy.linalg  # noqa: E402,F401
-import yaml  # noqa: E402,F401
+import importlib  # noqa: E402
 
-import hcsynth.cli.main  # noqa: E402,F401
-import hcsynth.control.design  # noqa: E402,F401
+# what nearly every command imports: once, here (the children find them loaded)
+for _name in ("casadi", "numpy", "scipy.linalg", "yaml", "hcsynth.cli.main", "hcsynth.control.design"):
+    importlib.import_module(_name)
 
 
 def child(req: dict) -> None:

@@ -234,7 +234,7 @@ def test_an_analysis_that_does_not_measure_a_requirement_or_a_worst_key_refuses_
     code, out, err = run_cli("robustness", ROBUST, "--samples", "4", "--analysis", "simulation",
                              "--worst-by", "phase_margin_deg")
     assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and "worst_by" in err, err
-    png, js = tmp_path / "r.png", tmp_path / "r.json"
+    png = tmp_path / "r.png"
     code, out, err = run_cli("robustness", ROBUST, "--samples", "40", "--analysis", "linear", "--require",
                              "p_unstable<=1", "--require", "phase_margin_deg.p50>=0", "--plot", png, "--json")
     assert code == 0, err
