@@ -171,6 +171,9 @@ def compensator_delta(Phi_a_minus_I, Gamma_a, C_a, L_aug, K) -> np.ndarray:
     return (np.eye(m) - K @ C_a) @ (Phi_a_minus_I - Gamma_a @ L_aug) - K @ C_a
 
 
+MODAL_COND_MAX = 1e6  # the eigenvector condition number up to which the compensator is evaluated modally
+
+
 def _tf_rows(A_minus_I, B, C, D, delta: np.ndarray, chunk: int = 32) -> np.ndarray:
     """C (zI - A)^-1 B + D of R systems (A - I (R, n, n), B (R, n, 1), C (R, 1, n), D (R,)),
     each at its own points given as delta = z - 1 (R, W); rows in chunks to bound the memory."""
@@ -273,6 +276,23 @@ class Loops:
         return self._cache("_mdelta_value", lambda: (self.M - np.eye(self.M.shape[-1]) if self.M_minus_I is None
                                                      else self.M_minus_I))
 
+    @property
+    def _modal(self):
+        """The shared compensator D(z) = [L 1] M (zI - M)^-1 K + [L 1] K as partial fractions in
+        delta form, feed + sum_i res_i / (delta - mu_i) with mu the eigenvalues of M - I, when its
+        eigenvectors are well conditioned (else None: a linear solve per point). For the many
+        single points of the crossover and minimum searches: m divisions instead of a solve."""
+        def make():
+            Md = self._mdelta
+            mu, V = np.linalg.eig(Md)
+            if not np.all(np.isfinite(mu)) or np.linalg.cond(V) > MODAL_COND_MAX:
+                return False
+            left = ((self.La @ self.M) @ V)[0]
+            right = np.linalg.solve(V, self.K.astype(complex))[:, 0]
+            return mu, left * right, float((self.La @ self.K)[0, 0])
+        value = self._cache("_modal_value", make)
+        return None if value is False else value
+
     def response(self, w, rows=None) -> np.ndarray:
         """L at frequencies ``w``: a grid (W,) for every loop, or (N, W) per loop; ``rows``
         picks loops (then ``w`` is (len(rows), W))."""
@@ -286,13 +306,22 @@ class Loops:
         if self.batched:
             M, K, La = self.M[rows], self.K[rows], self.La[rows]
             Dz = _tf_rows(Md[rows], K, La @ M, (La @ K)[:, 0, 0], dz)
+        elif not shared and self._modal is not None:  # points per loop: the compensator's partial fractions
+            mu, res, feed = self._modal
+            Dz = feed + np.sum(res[:, None, None] / (dc[None] - mu[:, None, None]), axis=0)
         else:
             flat = dc.ravel()[None]
             Dz = _tf_rows(Md[None], self.K[None], (self.La @ self.M)[None], np.array([float((self.La @ self.K)[0, 0])]),
                           flat)[0].reshape(dc.shape)
         G = horner(num[rows], dz) / horner(den[rows], dz)
-        z = 1.0 + dz
-        return self.gain[rows, None] * Dz * G * z ** (-self.delay[rows, None])
+        delay = self.delay[rows]
+        if shared:  # z^-d once per distinct delay on the one grid (the same power, elementwise)
+            lags, which = np.unique(delay, return_inverse=True)
+            zd = (1.0 + dc)[None, :] ** (-lags[:, None])
+            zd = zd[which.reshape(-1)]
+        else:
+            zd = (1.0 + dz) ** (-delay[:, None])
+        return self.gain[rows, None] * Dz * G * zd
 
     def closed_loop(self, rows, k, extra=0) -> np.ndarray:
         """The closed-loop matrices (R, S, S) of loops ``rows`` (one delay), their loop gain
@@ -473,8 +502,9 @@ def _margins_batch(loops: Loops, points: int, sigma: float) -> list[Margins]:
     intervals, edges = _gain_intervals(loops, critical, stable)
     continuous = [_continuous_delay(i, gi, gw, g_phase, Lw[i, -1], ts) for i in range(N)]
     ints = _delay_margins_int(loops, stable, continuous)
-    mods = _modulus(loops, Lw, w, stable)
-    disks = _modulus(loops, Lw, w, stable, c=(sigma - 1.0) / 2.0)
+    e_abs = np.abs(1.0 + Lw)
+    mods = _modulus(loops, Lw, w, stable, e_abs=e_abs)
+    disks = _modulus(loops, Lw, w, stable, c=(sigma - 1.0) / 2.0, e_abs=e_abs)
     extra = _figures(Response(loops, w, Lw, stable))
     out = []
     for i in range(N):
@@ -583,40 +613,39 @@ def _distance(L: np.ndarray, c: float) -> np.ndarray:
     return np.abs(e) / np.abs(1.0 + c * e)
 
 
-def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, keep: int = 3, c: float = 0.0) -> list:
+def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, keep: int = 3, c: float = 0.0,
+             e_abs: np.ndarray | None = None) -> list:
     """(min over frequency of :func:`_distance` (c), its frequency) per stable loop: the grid's
-    lowest local minima (up to ``keep``) refined by golden-section search between their
-    neighbours."""
-    N = len(loops)
-    dist = _distance(Lw, c)
-    rows, lo, hi = [], [], []
-    W = len(w)
-    for i in range(N):
-        if not stable[i]:
-            continue
-        dv = dist[i]
-        interior = np.nonzero((dv[1:-1] <= dv[:-2]) & (dv[1:-1] <= dv[2:]))[0] + 1
-        cand = list(interior) + [j for j in (0, W - 1) if (j == 0 and dv[0] <= dv[1]) or (j == W - 1 and dv[-1] <= dv[-2])]
-        cand = sorted(cand, key=lambda j: dv[j])[:keep]
-        for j in cand:
-            rows.append(i)
-            lo.append(w[max(j - 1, 0)])
-            hi.append(w[min(j + 1, W - 1)])
+    lowest local minima (up to ``keep``, the grid's ends included) refined by golden-section
+    search between their neighbours (``e_abs``: |1 + L| on the grid, when already at hand)."""
+    N, W = Lw.shape
     out: list = [(math.nan, None)] * N
-    if not rows:
+    rows_s = np.nonzero(stable)[0]
+    if not len(rows_s):
         return out
-    rows_a = np.array(rows)
-    xw, fv = _golden_min(lambda x: _distance(loops.response(x[:, None], rows=rows_a)[:, 0], c), np.array(lo),
-                         np.array(hi), iters=90)
-    for i in set(rows):
-        sel = np.nonzero(rows_a == i)[0]
-        # the grid's own endpoints stay candidates (the refinement only lowers a minimum)
-        j = int(np.argmin(dist[i]))
-        best = (float(dist[i, j]), float(w[j]))
-        for s in sel:
-            if fv[s] < best[0]:
-                best = (float(fv[s]), float(xw[s]))
-        out[i] = best
+    e = 1.0 + Lw[rows_s]
+    dist = (np.abs(e) if e_abs is None else e_abs[rows_s]) / (np.abs(1.0 + c * e) if c else 1.0)
+    mask = np.zeros(dist.shape, dtype=bool)
+    mask[:, 1:-1] = (dist[:, 1:-1] <= dist[:, :-2]) & (dist[:, 1:-1] <= dist[:, 2:])
+    mask[:, 0] = dist[:, 0] <= dist[:, 1]
+    mask[:, -1] = dist[:, -1] <= dist[:, -2]
+    vals = np.where(mask, dist, np.inf)
+    k = min(keep, W)
+    pick = np.argpartition(vals, k - 1, axis=1)[:, :k]  # each row's k lowest local minima
+    pv = np.take_along_axis(vals, pick, axis=1)
+    sel_r, sel_k = np.nonzero(np.isfinite(pv))
+    j = pick[sel_r, sel_k]
+    rows_a = rows_s[sel_r]
+    xw, fv = _golden_min(lambda x: _distance(loops.response(x[:, None], rows=rows_a)[:, 0], c),
+                         w[np.maximum(j - 1, 0)], w[np.minimum(j + 1, W - 1)], iters=90)
+    jb = np.argmin(dist, axis=1)  # the grid's own best stays a candidate (the refinement only lowers it)
+    best_v, best_w = dist[np.arange(len(rows_s)), jb].astype(float), w[jb].astype(float)
+    for t in np.argsort(fv, kind="stable")[::-1]:  # the lowest refined value of each row last, so it wins
+        r = sel_r[t]
+        if fv[t] < best_v[r]:
+            best_v[r], best_w[r] = fv[t], xw[t]
+    for r, i in enumerate(rows_s):
+        out[i] = (float(best_v[r]), float(best_w[r]))
     return out
 
 

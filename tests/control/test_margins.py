@@ -317,3 +317,25 @@ def test_the_filter_leaves_the_loop_and_its_margins_alone():
     base = design(load_spec(EXAMPLES / "paper-hc-p5.yaml"))
     filt = design(_filtered(EXAMPLES / "paper-hc-p5.yaml"))
     assert filt.margins == base.margins and np.array_equal(filt.L, base.L) and filt.Lr == base.Lr
+
+
+def test_the_compensators_partial_fractions_equal_its_linear_solve():
+    """The crossover and minimum searches evaluate the shared compensator as partial fractions
+    (Loops._modal); at random points per loop they equal the linear solve per point to 1e-12,
+    and a compensator whose eigenvectors are ill conditioned falls back to the solve."""
+    from hcsynth.control import margins as mg
+
+    for name in ("paper-hc-p5", "paper-kb-p5", "hc-p5-delay3"):
+        d = design(load_spec(EXAMPLES / f"{name}.yaml"))
+        loops = mg.Loops.of(d.loop())
+        assert loops._modal is not None
+        rng = np.random.default_rng(1)
+        w = np.exp(rng.uniform(np.log(1e-3), np.log(np.pi / d.sample_time), (1, 64)))
+        fast = loops.response(w, rows=[0])
+        object.__setattr__(loops, "_modal_value", False)  # the solve per point
+        slow = loops.response(w, rows=[0])
+        assert np.max(np.abs(fast - slow) / np.abs(slow)) < 1e-12, name
+    M = np.array([[0.5, 1.0], [0.0, 0.5]])  # a Jordan block: no basis of eigenvectors
+    lp = mg.Loops(M=M, K=np.array([[1.0], [1.0]]), La=np.array([[1.0, 0.0]]), Phi=np.eye(2)[None] * 0.9,
+                  Gamma=np.ones((1, 2)), C=np.array([1.0, 0.0]), ts=1e-3, gain=np.ones(1), delay=np.zeros(1, int))
+    assert lp._modal is None
