@@ -162,6 +162,14 @@ def markdown(res: dict) -> str:
                      f"1,000,000 loops on 2 workers: projected {r['projected_million_two_workers_s']:.0f} s"
                      + (f", measured **{r['million_two_workers_s']:.0f} s**" if "million_two_workers_s" in r else "")
                      + " (goal 60 s)." if "scaling_samples" in r else ""), ""]
+    la = res.get("linear_analysis")
+    if la:
+        lines += ["## 6. Linear analysis of drawn loops (examples/robust-hc-p5.yaml: verdict and every margin)", "",
+                  "| samples | hcsynth, us per sample | numpy eigvals of one closed-loop-size matrix (batched), us | "
+                  "ratio |", "|---:|---:|---:|---:|",
+                  f"| {la['samples']} | {la['linear_us_per_sample']:.1f} | {la['eigvals_us_per_matrix']:.2f} "
+                  f"({la['closed_loop_size']} x {la['closed_loop_size']}) | **{la['ratio_linear_to_eigvals']:.0f}** |",
+                  "", "Goal: at most 10 x.", ""]
     return "\n".join(lines)
 
 
@@ -188,6 +196,8 @@ def main(argv=None) -> int:
                                            progress=say)
         res["robustness"] = robust.run(ROOT, samples=64 if a.tiny else 8192, scaling_samples=0 if a.tiny else 65536,
                                        million=a.million, progress=say)
+        res["linear_analysis"] = robust.linear(ROOT, samples=200 if a.tiny else 2000, repeats=1 if a.tiny else 3,
+                                               progress=say)
         if not a.tiny and not __import__("shutil").which("arm-none-eabi-gcc") is None:
             sys.path.insert(0, str(ROOT / "firmware"))
             import run as firmware

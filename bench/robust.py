@@ -62,3 +62,31 @@ def run(root, samples: int = 8192, scaling_samples: int = 65536, million: bool =
         spec = paper_spec(root, 1_000_000)
         out["million_two_workers_s"] = _loops(spec, 1_000_000, "c", 2)
     return out
+
+
+def linear(root, samples: int = 2000, repeats: int = 3, progress=print) -> dict:
+    """The linear analysis per sample (verdict and every margin, robust-hc-p5's full box: tissues,
+    gains, delays 0-5, set-points) against numpy's batched eigenvalues of as many matrices of the
+    closed loop's size (the baseline the issue measures against), side by side."""
+    from hcsynth import design
+    from hcsynth.analysis.true_loop import linear_analysis
+    from hcsynth.robust.sampling import draw_samples
+
+    spec = load_spec(root / "examples" / "robust-hc-p5.yaml")
+    d = design(spec)
+    s = draw_samples(spec.uncertainty, np.arange(samples), "beta")
+    linear_analysis(d, draw_samples(spec.uncertainty, np.arange(8), "beta"))  # warm
+    progress(f"robust: the linear analysis of {samples} drawn loops")
+    t_lin, t_eig = [], []
+    size = d.loop().closed_loop_matrix(1.0).shape[0] + int(np.median(s.delay_samples))  # the median sample's loop
+    mats = np.random.default_rng(0).standard_normal((samples, size, size))
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        linear_analysis(d, s)
+        t_lin.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        np.linalg.eigvals(mats)
+        t_eig.append(time.perf_counter() - t0)
+    lin, eig = float(np.median(t_lin)) / samples, float(np.median(t_eig)) / samples
+    return {"samples": samples, "closed_loop_size": size, "linear_us_per_sample": lin * 1e6,
+            "eigvals_us_per_matrix": eig * 1e6, "ratio_linear_to_eigvals": lin / eig}

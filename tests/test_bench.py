@@ -23,7 +23,10 @@ def test_bench_runs_on_a_tiny_setting_and_writes_its_results(tmp_path):
     assert t["max_rel_metric_diff_vs_reference"] < 1e-9
     assert t["naive_max_abs_mfe_diff_vs_reference_n"] < 1e-9
     text = (tmp_path / "RESULTS.md").read_text()
-    for heading in ("Step latency", "Footprint", "Synthesis time", "Simulation throughput", "Robustness engine"):
+    for heading in ("Step latency", "Footprint", "Synthesis time", "Simulation throughput", "Robustness engine",
+                    "Linear analysis"):
         assert heading in text
     rb = res["robustness"]
     assert rb["max_abs_mfe_diff_c_numpy_n"] < 1e-9 and rb["c_samples_per_s"] > 0 and rb["numpy_samples_per_s"] > 0
+    la = res["linear_analysis"]
+    assert la["linear_us_per_sample"] > 0 and la["eigvals_us_per_matrix"] > 0 and la["closed_loop_size"] >= 5
