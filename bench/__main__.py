@@ -158,7 +158,9 @@ def markdown(res: dict) -> str:
                   f"C / numpy: **{r['ratio_c_to_numpy']:.2f} x** (goal 4 x); max |dMFE| = "
                   f"{r['max_abs_mfe_diff_c_numpy_n']:.1e} N (goal 1e-9)."
                   + (f" Dask: {r['scaling_samples']} loops in {r['one_worker_s']:.1f} s on 1 worker, "
-                     f"{r['two_workers_s']:.1f} s on 2 (efficiency **{r['scaling_efficiency']:.2f}**, goal 0.8); "
+                     f"{r['two_workers_s']:.1f} s on 2 (efficiency **{r['scaling_efficiency']:.2f}**, goal 0.85; "
+                     f"each cluster started and warmed before the clock: "
+                     f"{' and '.join(f'{x:.1f} s' for x in r['cluster_start_s'])}); "
                      f"1,000,000 loops on 2 workers: projected {r['projected_million_two_workers_s']:.0f} s"
                      + (f", measured **{r['million_two_workers_s']:.0f} s**" if "million_two_workers_s" in r else "")
                      + " (goal 60 s)." if "scaling_samples" in r else ""), ""]

@@ -5,7 +5,6 @@ force sequence; plus the footprint of each generated controller."""
 from __future__ import annotations
 
 import json
-import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -36,7 +35,7 @@ def config_design(example: str, precision: str, gain: str):
 
 def casadi_step(d, precision: str, folder: Path) -> str:
     """CasADi's own generated C for the identical step (predict, correct, control)."""
-    n, m = d.order, d.order + 1
+    m = d.order + 1
     tv = d.time_varying
     xa = ca.SX.sym("xa", m)
     u = ca.SX.sym("u")
@@ -73,7 +72,7 @@ def casadi_step(d, precision: str, folder: Path) -> str:
 
 def dense_step(d, precision: str, folder: Path) -> str:
     """A plain hand-written C loop over the dense matrices (what one writes without a generator)."""
-    n, m = d.order, d.order + 1
+    m = d.order + 1
     tv = d.time_varying
     real = precision
     lit = numeric(precision).literal

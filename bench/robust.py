@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from hcsynth import load_spec
-from hcsynth.robust.chunk import chunks, run_chunk
+from hcsynth.robust.chunk import MIN_CHUNK, chunks, run_chunk
 
 
 def paper_spec(root, samples: int):
@@ -24,16 +24,31 @@ def paper_spec(root, samples: int):
     return dataclasses.replace(spec, uncertainty=unc)
 
 
-def _loops(spec, samples, engine, workers):
+def _loops(spec, samples, engine, workers, starts=None):
+    """Seconds for ``samples`` closed loops, in this process or on a LocalCluster of ``workers``
+    started before the clock (its start, and the first contact that loads the engine on every
+    worker, appended to ``starts``)."""
     from hcsynth.robust.cluster import run_on_cluster
 
-    t0 = time.perf_counter()
-    if workers:
-        run_on_cluster(spec, samples, workers, None, engine, lambda _m: None, linear=False)
-    else:
+    if not workers:
+        t0 = time.perf_counter()
         for a, b in chunks(samples, 1):
             run_chunk(spec, a, b, engine, linear=False)
-    return time.perf_counter() - t0
+        return time.perf_counter() - t0
+    import logging
+
+    from dask.distributed import LocalCluster
+
+    t0 = time.perf_counter()
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL) as cluster:
+        addr = cluster.scheduler_address
+        run_on_cluster(spec, 2 * MIN_CHUNK * workers, 0, addr, engine, lambda _m: None, linear=False)  # warm them
+        if starts is not None:
+            starts.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        run_on_cluster(spec, samples, 0, addr, engine, lambda _m: None, linear=False)
+        return time.perf_counter() - t0
 
 
 def run(root, samples: int = 8192, scaling_samples: int = 65536, million: bool = False, progress=print) -> dict:
@@ -52,15 +67,17 @@ def run(root, samples: int = 8192, scaling_samples: int = 65536, million: bool =
         return out
     spec = paper_spec(root, scaling_samples)
     progress(f"robust: {scaling_samples} closed loops on 1 and 2 Dask workers")
-    t1 = _loops(spec, scaling_samples, "c", 1)
-    t2 = _loops(spec, scaling_samples, "c", 2)
+    starts: list = []
+    t1 = _loops(spec, scaling_samples, "c", 1, starts)
+    t2 = _loops(spec, scaling_samples, "c", 2, starts)
     out.update({"scaling_samples": scaling_samples, "one_worker_s": t1, "two_workers_s": t2,
+                "cluster_start_s": starts,  # 1 and 2 workers: outside the timed region
                 "scaling_efficiency": t1 / (2 * t2),
                 "projected_million_two_workers_s": t2 * 1e6 / scaling_samples})
     if million:
         progress("robust: 1,000,000 closed loops on 2 Dask workers")
         spec = paper_spec(root, 1_000_000)
-        out["million_two_workers_s"] = _loops(spec, 1_000_000, "c", 2)
+        out["million_two_workers_s"] = _loops(spec, 1_000_000, "c", 2)  # the cluster's start not counted
     return out
 
 

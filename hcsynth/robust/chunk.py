@@ -130,7 +130,12 @@ def _design_cache(spec, design):
     return _DESIGNS[key]
 
 
+MIN_CHUNK = 64  # samples: ~8 ms of closed loops (6 s at 1 kHz) and ~30 ms of linear analysis, >> Dask's ~1 ms a task
+MAX_CHUNK = 2048  # samples: a chunk's arrays stay small and the progress moves
+
+
 def chunks(samples: int, workers: int) -> list[tuple[int, int]]:
-    """Ranges of sample indices: enough chunks to balance the workers, each at most 2048."""
-    size = max(1, min(2048, math.ceil(samples / max(1, 4 * workers))))
+    """Ranges of sample indices: about four chunks a worker to balance them, each of MIN_CHUNK to
+    MAX_CHUNK samples (so that Dask's per-task overhead stays a small part of a task)."""
+    size = max(1, min(MAX_CHUNK, max(MIN_CHUNK, math.ceil(samples / max(1, 4 * workers)))))
     return [(a, min(a + size, samples)) for a in range(0, samples, size)]

@@ -97,7 +97,7 @@ def test_population_members_keep_their_damping_exponent_and_measured_depth(tmp_p
         (tmp_path / "pop.yaml").write_text(yaml.safe_dump(pop))
         p = robust_spec(tmp_path, tissue={"population": "pop.yaml"}, robot={"delay_samples": 0, "gain": 1.0},
                         reference={"final": {"dist": "uniform", "low": 2.0, "high": 12.0}})
-        spec = hcsynth.load_spec(p)
+        spec = hcsynth.load_spec(p).replace(simulation={"duration": 1.5})  # the step at 0.5 s and a second after
         runs[name] = (spec, robustness(spec, samples=40, engine="numpy"))
     spec, res = runs["ab"]
     per = res.per_sample
