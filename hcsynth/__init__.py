@@ -21,12 +21,14 @@ The Python API (docs/api.md):
 
 Functions: :func:`load_spec`, :func:`spec_from_dict`, :func:`parse_spec`,
 :meth:`Spec.replace`, :func:`design`, :meth:`Design.to_control`, :func:`lower`,
-:func:`simulate`, :func:`metrics`, :func:`generate`, :func:`verify`, :func:`robustness`. Errors derive
+:func:`simulate`, :func:`metrics`, :func:`generate`, :func:`verify`, :func:`robustness`,
+:func:`certify` (of a design: ``certify(design(spec))``). Errors derive
 from :class:`HcsynthError`; bad input raises :class:`SpecError` (the CLI's exit 2).
 """
 
 from .version import __version__  # noqa: E402
 from . import backends  # noqa: E402
+from .analysis.certify import Certificate, as_json as certificate_json, certify  # noqa: E402
 from .control.design import Design, design  # noqa: E402
 from .errors import DesignError, HcsynthError, SpecError, VerificationError  # noqa: E402
 from .lower.model import ControllerModel, lower  # noqa: E402
@@ -67,6 +69,7 @@ def generate(spec, out_dir: str, target: str = "c", precision: str | None = None
     return backends.write(backends.render(lower(d, precision), target), out_dir, force=force)
 
 
-__all__ = ["ControllerModel", "Design", "DesignError", "HcsynthError", "RobustnessResult", "Spec", "SpecError",
-           "Trajectory", "VerificationError", "__version__", "design", "generate", "load_spec", "lower", "metrics",
-           "parse_spec", "robustness", "simulate", "spec_from_dict", "verify"]
+__all__ = ["Certificate", "ControllerModel", "Design", "DesignError", "HcsynthError", "RobustnessResult", "Spec",
+           "SpecError", "Trajectory", "VerificationError", "__version__", "certificate_json", "certify", "design",
+           "generate", "load_spec", "lower", "metrics", "parse_spec", "robustness", "simulate", "spec_from_dict",
+           "verify"]

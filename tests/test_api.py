@@ -8,20 +8,20 @@ import pytest
 
 import hcsynth
 
-from conftest import EXAMPLES, ROOT
+from conftest import EXAMPLES, ROOT, run_cli
 
 
 def test_help_documents_the_api():
     text = pydoc.render_doc(hcsynth, renderer=pydoc.plaintext)
     for name in hcsynth.__all__:
         assert name in text or (name == "__version__" and f"VERSION\n    {hcsynth.__version__}" in text), name
-    for name in ("load_spec", "spec_from_dict", "design", "simulate", "generate", "verify", "lower"):
+    for name in ("load_spec", "spec_from_dict", "design", "simulate", "generate", "verify", "lower", "certify"):
         doc = getattr(hcsynth, name).__doc__
         assert "Examples" in doc or ">>>" in doc, name
 
 
 @pytest.mark.parametrize("module", ["hcsynth", "hcsynth.spec", "hcsynth.control.design", "hcsynth.sim.simulate",
-                                    "hcsynth.verify", "hcsynth.lower.model"])
+                                    "hcsynth.verify", "hcsynth.lower.model", "hcsynth.analysis.certify"])
 def test_docstring_examples_run(module, monkeypatch):
     monkeypatch.chdir(ROOT)
     mod = importlib.import_module(module)
@@ -64,3 +64,16 @@ def test_the_api_refuses_bad_arguments_naming_them():
     with pytest.raises(hcsynth.SpecError, match="design.poles"):
         s.replace(poles=None)
     assert s.replace(poles=np.array([-6.0, -6.0])).poles == (-6 + 0j, -6 + 0j)
+
+
+def test_certify_from_python_is_what_the_command_prints():
+    import json
+
+    cert = hcsynth.certify(hcsynth.design(hcsynth.load_spec(EXAMPLES / "robust-hc-p5.yaml")))
+    code, out, err = run_cli("certify", EXAMPLES / "robust-hc-p5.yaml", "--json")
+    assert code == 1, err  # refuted
+    cli = json.loads(out)
+    mine = hcsynth.certificate_json(cert)
+    assert cli["verdict"] == mine["verdict"] == "refuted"
+    assert cli["counterexample"] == json.loads(json.dumps(mine["counterexample"]))
+    assert cli["box"] == json.loads(json.dumps(mine["box"]))

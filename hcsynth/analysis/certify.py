@@ -552,7 +552,15 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
     job and returns the results in order (e.g. on Dask; default: here, one after the other,
     stopping at the first counterexample). The verdict and every number are the same either way:
     the cases are independent and merged in their order, the first counterexample in that order
-    ending the merge."""
+    ending the merge.
+
+    Examples
+    --------
+    >>> from hcsynth import certify, design, load_spec
+    >>> cert = certify(design(load_spec("examples/robust-hc-p5.yaml")))
+    >>> cert.verdict, cert.counterexample["delay_samples"], cert.counterexample["spectral_radius"] > 1
+    ('refuted', 1, True)
+    """
     t0 = time.perf_counter()
     spec = d.spec
     ranges, tissues = box_of(spec)
