@@ -1,4 +1,4 @@
-"""Compile the generated controller and prove it equal to the Python reference.
+"""Compile the generated controller and compare it with the Python reference.
 
 The generated sources are compiled (C under the strict warning flags) into a shared
 library and loaded with ctypes, so the compiled step runs inside the same closed
