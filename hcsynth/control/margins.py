@@ -278,20 +278,50 @@ class Loops:
 
     @property
     def _modal(self):
-        """The shared compensator D(z) = [L 1] M (zI - M)^-1 K + [L 1] K as partial fractions in
-        delta form, feed + sum_i res_i / (delta - mu_i) with mu the eigenvalues of M - I, when its
-        eigenvectors are well conditioned (else None: a linear solve per point). For the many
-        single points of the crossover and minimum searches: m divisions instead of a solve."""
+        """The compensator D(z) = [L 1] M (zI - M)^-1 K + [L 1] K as partial fractions in delta
+        form, feed + sum_i res_i / (delta - mu_i) with mu the eigenvalues of M - I, for every loop
+        whose eigenvectors are well conditioned: (mu (N', m), res (N', m), feed (N',), ok (N',)),
+        one row for a shared compensator, ``ok`` where the fractions hold (elsewhere a linear solve
+        per point). m divisions a point instead of a solve."""
         def make():
-            Md = self._mdelta
-            mu, V = np.linalg.eig(Md)
-            if not np.all(np.isfinite(mu)) or np.linalg.cond(V) > MODAL_COND_MAX:
-                return False
-            left = ((self.La @ self.M) @ V)[0]
-            right = np.linalg.solve(V, self.K.astype(complex))[:, 0]
-            return mu, left * right, float((self.La @ self.K)[0, 0])
-        value = self._cache("_modal_value", make)
-        return None if value is False else value
+            Md = self._mdelta if self.batched else self._mdelta[None]
+            M, K, La = (self.M, self.K, self.La) if self.batched else (self.M[None], self.K[None], self.La[None])
+            with np.errstate(all="ignore"):
+                mu, V = np.linalg.eig(Md)
+                ok = np.all(np.isfinite(mu), axis=1) & np.all(np.isfinite(V), axis=(1, 2))
+                cond = np.full(len(ok), np.inf)
+                if ok.any():
+                    cond[ok] = np.linalg.cond(V[ok])
+            ok &= cond <= MODAL_COND_MAX
+            res = np.zeros(mu.shape, dtype=complex)
+            if ok.any():
+                left = ((La[ok] @ M[ok]) @ V[ok])[:, 0, :]
+                right = np.linalg.solve(V[ok], K[ok].astype(complex))[:, :, 0]
+                res[ok] = left * right
+            feed = (La @ K)[:, 0, 0].astype(float)
+            return mu, res, feed, ok
+        return self._cache("_modal_value", make)
+
+    def _compensator(self, rows, dz, dc, shared: bool) -> np.ndarray:
+        """D at delta = dz (R, W) for loops ``rows`` (``dc``: the one grid when ``shared``)."""
+        Md = self._mdelta
+        mu, res, feed, ok = self._modal
+        if not self.batched:
+            if shared or not ok[0]:  # one grid: one solve per grid point, shared by every loop
+                flat = (dc if shared else dz).ravel()[None]
+                D = _tf_rows(Md[None], self.K[None], (self.La @ self.M)[None], feed[:1], flat)[0]
+                return np.broadcast_to(D, dz.shape) if shared else D.reshape(dz.shape)
+            return feed[0] + np.sum(res[0][:, None, None] / (dz[None] - mu[0][:, None, None]), axis=0)
+        out = np.empty(dz.shape, dtype=complex)
+        good = ok[rows]
+        if good.any():
+            r = rows[good]
+            out[good] = feed[r, None] + np.sum(res[r][:, :, None] / (dz[good][:, None, :] - mu[r][:, :, None]), axis=1)
+        if not good.all():
+            r = rows[~good]
+            M, K, La = self.M[r], self.K[r], self.La[r]
+            out[~good] = _tf_rows(Md[r], K, La @ M, (La @ K)[:, 0, 0], np.ascontiguousarray(dz[~good]))
+        return out
 
     def response(self, w, rows=None) -> np.ndarray:
         """L at frequencies ``w``: a grid (W,) for every loop, or (N, W) per loop; ``rows``
@@ -302,17 +332,7 @@ class Loops:
         w = np.asarray(w, dtype=float)
         dc = _delta(w, self.ts)
         dz = np.broadcast_to(dc, (len(rows),) + dc.shape[-1:]) if shared else dc
-        Md = self._mdelta
-        if self.batched:
-            M, K, La = self.M[rows], self.K[rows], self.La[rows]
-            Dz = _tf_rows(Md[rows], K, La @ M, (La @ K)[:, 0, 0], dz)
-        elif not shared and self._modal is not None:  # points per loop: the compensator's partial fractions
-            mu, res, feed = self._modal
-            Dz = feed + np.sum(res[:, None, None] / (dc[None] - mu[:, None, None]), axis=0)
-        else:
-            flat = dc.ravel()[None]
-            Dz = _tf_rows(Md[None], self.K[None], (self.La @ self.M)[None], np.array([float((self.La @ self.K)[0, 0])]),
-                          flat)[0].reshape(dc.shape)
+        Dz = self._compensator(rows, dz, dc, shared)
         G = horner(num[rows], dz) / horner(den[rows], dz)
         delay = self.delay[rows]
         if shared:  # z^-d once per distinct delay on the one grid (the same power, elementwise)

@@ -332,10 +332,33 @@ def test_the_compensators_partial_fractions_equal_its_linear_solve():
         rng = np.random.default_rng(1)
         w = np.exp(rng.uniform(np.log(1e-3), np.log(np.pi / d.sample_time), (1, 64)))
         fast = loops.response(w, rows=[0])
-        object.__setattr__(loops, "_modal_value", False)  # the solve per point
+        mu, res, feed, ok = loops._modal
+        assert ok.all()
+        object.__setattr__(loops, "_modal_value", (mu, res, feed, ~ok))  # the solve per point
         slow = loops.response(w, rows=[0])
         assert np.max(np.abs(fast - slow) / np.abs(slow)) < 1e-12, name
+    # a scheduled controller frozen at each loop's set-point: one compensator per loop
+    from hcsynth.analysis.schedule import frozen_compensator
+
+    d = design(load_spec(EXAMPLES / "hc-p5-scheduled.yaml"))
+    ref = d.loop()
+    forces = np.linspace(2.0, 20.0, 7)
+    frozen = [frozen_compensator(d, float(f)) for f in forces]
+    M, K, La = (np.stack([f[k] for f in frozen]) for k in range(3))
+    n = len(forces)
+    loops = mg.Loops(M=M, K=K, La=La, Phi=np.broadcast_to(ref.Phi, (n,) + ref.Phi.shape),
+                     Gamma=np.broadcast_to(ref.Gamma[:, 0], (n, ref.Gamma.shape[0])), C=ref.C[0], ts=ref.ts,
+                     gain=np.ones(n), delay=np.zeros(n, int))
+    grid = np.logspace(-3, np.log10(np.pi / ref.ts), 300)
+    fast = loops.response(grid)
+    mu, res, feed, ok = loops._modal
+    assert ok.any()  # (at some grid forces the compensator's eigenvectors are too ill-conditioned: solved)
+    object.__setattr__(loops, "_modal_value", (mu, res, feed, ok & (np.arange(n) % 2 == 0)))  # half by solves
+    half = loops.response(grid)
+    object.__setattr__(loops, "_modal_value", (mu, res, feed, np.zeros_like(ok)))  # every loop by solves
+    slow = loops.response(grid)
+    assert np.max(np.abs(fast - slow) / np.abs(slow)) < 1e-11 and np.max(np.abs(half - slow) / np.abs(slow)) < 1e-11
     M = np.array([[0.5, 1.0], [0.0, 0.5]])  # a Jordan block: no basis of eigenvectors
     lp = mg.Loops(M=M, K=np.array([[1.0], [1.0]]), La=np.array([[1.0, 0.0]]), Phi=np.eye(2)[None] * 0.9,
                   Gamma=np.ones((1, 2)), C=np.array([1.0, 0.0]), ts=1e-3, gain=np.ones(1), delay=np.zeros(1, int))
-    assert lp._modal is None
+    assert not lp._modal[3].any()
