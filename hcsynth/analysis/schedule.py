@@ -60,12 +60,27 @@ def split_compensator(T: np.ndarray, zero, minus_one):
     return T[:, :m + 1], T[:, m + 1:], La
 
 
+def frozen_compensators(d, forces) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(M, K, [L 1]) stacked (N, ...) of the scheduled controller frozen at each scheduling
+    variable of ``forces`` (N,): the program run once on arrays, lane by lane the arithmetic of
+    one frozen point (the Python backend's batch is its scalar run, bit for bit)."""
+    model = _double_model(d)
+    f = np.asarray(forces, dtype=np.float64).reshape(-1)
+    n = len(f)
+    coeffs = PythonController(model, batch=n).scheduled_coefficients(f)
+    cols = program_compensator(model.program, {k: np.asarray(v, dtype=np.float64) for k, v in coeffs.items()},
+                               lambda v: np.full(n, float(v)))
+    T = np.moveaxis(np.array(cols, dtype=np.float64), -1, 0).transpose(0, 2, 1)  # (N, m + 1, m + 2)
+    m = T.shape[1] - 1
+    La = np.zeros((n, 1, m + 1))
+    La[:, 0, m] = -1.0
+    return T[:, :, :m + 1].copy(), T[:, :, m + 1:].copy(), La
+
+
 def frozen_compensator(d, force: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(M, K, [L 1]) of the scheduled controller frozen at scheduling variable ``force``."""
-    model = _double_model(d)
-    coeffs = PythonController(model).scheduled_coefficients(np.float64(force))
-    T = np.array(program_compensator(model.program, {k: float(v) for k, v in coeffs.items()}, float)).T
-    return split_compensator(T, 0.0, -1.0)
+    M, K, La = frozen_compensators(d, [force])
+    return M[0], K[0], La[0]
 
 
 def frozen_loop(d, force: float, delay: int = 0, plant=None) -> margins_mod.Loop:

@@ -14,7 +14,7 @@ from ..control.margins import FIGURES, Loops, margins_batch
 from ..control.plant import discrete_plants
 from ..physics.laws import MODEL_PARAMETERS
 from ..physics.linearize import linearize_batch
-from .schedule import frozen_compensator
+from .schedule import frozen_compensators
 
 
 @dataclass(frozen=True)
@@ -79,8 +79,7 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None, margins: bool = 
         C = np.zeros(Phi.shape[1])
         C[0] = 1.0
         if d.scheduled:  # the controller frozen at each sample's set-point: one compensator per loop
-            frozen = [frozen_compensator(d, float(samples.final[i])) for i in idx]
-            M, K, La = (np.stack([f[k] for f in frozen]) for k in range(3))
+            M, K, La = frozen_compensators(d, samples.final[idx])
         else:
             M, K, La = ref.M, ref.K, ref.La
         loops = Loops(M=M, K=K, La=La, Phi=Phi, Gamma=Gamma, C=C, ts=d.sample_time, gain=samples.gain[idx],

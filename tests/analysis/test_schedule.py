@@ -95,3 +95,21 @@ def test_the_batched_frozen_analysis_equals_each_samples_own_loop(scheduled_desi
         assert got["gain_margin_db"][i] == pytest.approx(m.gain_margin_db, abs=1e-9)
         assert got["linear_stable"][i] == (one.spectral_radius(np.ones(1))[0] < 1.0)
     assert len(set(np.round(got["phase_margin_deg"], 6))) == 12  # twelve different loops, not one repeated
+
+
+def test_the_frozen_compensators_of_many_forces_are_each_forces_own_bit_for_bit(scheduled_design):
+    """frozen_compensators runs the program once on arrays (the linear analysis of a robustness
+    run); each lane equals the scalar run of the program at that force, to the last bit, on and
+    off the grid and outside it."""
+    from hcsynth.analysis.schedule import _double_model, frozen_compensators, program_compensator, split_compensator
+    from hcsynth.backends.python import PythonController
+
+    d = scheduled_design
+    model = _double_model(d)
+    forces = np.array([0.5, 2.0, 3.7, 5.0, 9.99, 10.0, 14.2, 20.0, 31.0])
+    M, K, La = frozen_compensators(d, forces)
+    for i, f in enumerate(forces):
+        coeffs = PythonController(model).scheduled_coefficients(np.float64(f))
+        T = np.array(program_compensator(model.program, {k: float(v) for k, v in coeffs.items()}, float)).T
+        m1, k1, la1 = split_compensator(T, 0.0, -1.0)
+        assert np.array_equal(M[i], m1) and np.array_equal(K[i], k1) and np.array_equal(La[i], la1), f
