@@ -243,3 +243,29 @@ def test_an_analysis_that_does_not_measure_a_requirement_or_a_worst_key_refuses_
     assert png.stat().st_size > 10000
     code, out, err = run_cli("robustness", ROBUST, "--samples", "40", "--analysis", "linear")
     assert code == 0 and "p_contact_loss   -        (not measured" in out and "MFE" not in out.split("worst")[1], out
+
+
+@pytest.mark.parametrize("example", ["paper-el-p5", "paper-kb-p5", "paper-hc-p8", "qlv-p5", "hc-p5-delay3",
+                                     "hc-p5-scheduled"])
+def test_the_batched_linear_analysis_is_each_samples_own(example):
+    """Issue 25 item 1: the linear analysis of many drawn loops at once (one array of loops,
+    shared or per-loop compensators, partial fractions) gives each sample the numbers of its own
+    analysis alone, to 1e-9, on every law, with delays and a schedule."""
+    from hcsynth.analysis.true_loop import linear_analysis
+
+    spec = hcsynth.load_spec(EXAMPLES / f"{example}.yaml").replace(uncertainty={
+        "robot": {"gain": {"dist": "uniform", "low": 0.6, "high": 1.4},
+                  "delay_samples": {"dist": "choice", "values": [0, 1, 2]}},
+        "reference": {"final": {"dist": "uniform", "low": 2.0, "high": 15.0}}})
+    d = hcsynth.design(spec)
+    samples = draw_samples(spec.uncertainty, np.arange(12), "beta")
+    together = linear_analysis(d, samples)
+    for i in range(12):
+        alone = linear_analysis(d, samples, rows=np.array([i]))
+        for k, v in together.items():
+            a, b = v[i], alone[k][0]
+            if isinstance(a, (bool, np.bool_)):
+                assert a == b, (example, i, k)
+            else:
+                assert (np.isnan(a) and np.isnan(b)) or abs(a - b) <= 1e-9 * max(1.0, abs(b)), (example, i, k, a, b)
+    assert together["linear_stable"].any()
