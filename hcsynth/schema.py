@@ -14,7 +14,7 @@ import json
 
 from .distributions import FAMILIES
 from .physics.laws import EXPONENT_RANGE, LAWS
-from .spec import (MAX_SCHEDULE_POINTS, NAME_PATTERN, REQUIRED, Key, Spec, keys_of, tree_of)
+from .spec import MAX_SCHEDULE_POINTS, NAME_PATTERN, Key, Spec, is_required, keys_of, tree_of
 
 POSITIVE = {"type": "number", "exclusiveMinimum": 0}
 NONNEG = {"type": "number", "minimum": 0}
@@ -118,14 +118,10 @@ def _leaf(k: Key) -> dict:
 
 def _section(cls: type, tree: dict) -> dict:
     ks = keys_of(cls)
-
-    def required(node) -> bool:
-        return any(required(v) for v in node.values()) if isinstance(node, dict) else ks[node].default is REQUIRED
-
     props = {yaml_key: (_section(cls, node) if isinstance(node, dict) else _leaf(ks[node]))
              for yaml_key, node in tree.items()}
-    return {"type": "object", "required": [k for k, v in tree.items() if required(v)], "additionalProperties": False,
-            "properties": props}
+    return {"type": "object", "required": [k for k, v in tree.items() if is_required(cls, v)],
+            "additionalProperties": False, "properties": props}
 
 
 def schema() -> dict:

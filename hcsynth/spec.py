@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import hashlib
 import json
 import math
@@ -128,14 +129,17 @@ def key(path: str, kind: str, *, init: Any = dataclasses.MISSING, **meta) -> Any
     return field(default=init, metadata={"key": Key(tuple(path.split(".")), kind, **meta)})
 
 
+@functools.cache
 def keys_of(cls: type) -> dict[str, Key]:
-    """Field name -> Key, in field order, of a spec dataclass."""
+    """Field name -> Key, in field order, of a spec dataclass (once per class; not to be mutated)."""
     return {f.name: f.metadata["key"] for f in dataclasses.fields(cls) if "key" in f.metadata}
 
 
+@functools.cache
 def tree_of(cls: type) -> dict:
     """The YAML shape of a section: key -> field name (a leaf) or a sub-mapping, in the order
-    the keys first appear among the fields (the order they are read, written and listed)."""
+    the keys first appear among the fields (the order they are read, written and listed; once
+    per class, not to be mutated)."""
     tree: dict = {}
     for name, k in keys_of(cls).items():
         node = tree
@@ -145,10 +149,17 @@ def tree_of(cls: type) -> dict:
     return tree
 
 
-def _required(cls: type, node) -> bool:
+def is_required(cls: type, node) -> bool:
+    """Whether the YAML node (a field name of ``cls``, or a sub-mapping of its tree) must be given."""
     if isinstance(node, dict):
-        return any(_required(cls, v) for v in node.values())
+        return any(is_required(cls, v) for v in node.values())
     return keys_of(cls)[node].default is REQUIRED
+
+
+def _allowed(k: Key, sibling_value) -> bool:
+    """Whether ``k``'s only_with condition holds for its sibling's value (want None: is set)."""
+    want = k.only_with[1]
+    return bool(sibling_value) if want is None else sibling_value == want
 
 
 def walk(cls: type, prefix: str = "", tree: dict | None = None):
@@ -166,8 +177,8 @@ def walk(cls: type, prefix: str = "", tree: dict | None = None):
 
 
 def _sections(cls: type, prefix: str, tree: dict, out: dict) -> None:
-    out[prefix] = (tuple(k for k, v in tree.items() if _required(cls, v)),
-                   tuple(k for k, v in tree.items() if not _required(cls, v)))
+    out[prefix] = (tuple(k for k, v in tree.items() if is_required(cls, v)),
+                   tuple(k for k, v in tree.items() if not is_required(cls, v)))
     for yaml_key, node in tree.items():
         path = _join(prefix, yaml_key)
         if isinstance(node, dict):
@@ -533,7 +544,7 @@ def _values(obj, prefix: str = "", out: dict | None = None) -> dict:
     return out
 
 
-def _written(k: Key, name: str, obj, values: dict, path: str, hashing: bool) -> bool:
+def _written(k: Key, name: str, obj, values: dict, hashing: bool) -> bool:
     rule = k.hash if hashing and k.hash else k.dump
     v = getattr(obj, name)
     if rule == "set" and (v is None or v == ()):
@@ -547,11 +558,8 @@ def _written(k: Key, name: str, obj, values: dict, path: str, hashing: bool) -> 
                 d = REQUIRED
         if v == d:
             return False
-    if k.only_with and not (hashing and k.hash == "always"):
-        sib, want = k.only_with
-        s = getattr(obj, sib)
-        if not (s if want is None else s == want):
-            return False
+    if k.only_with and not (hashing and k.hash == "always") and not _allowed(k, getattr(obj, k.only_with[0])):
+        return False
     return True
 
 
@@ -573,7 +581,7 @@ def _dump_tree(obj, tree: dict, hashing: bool, values: dict, prefix: str) -> dic
                 out[yaml_key] = sub
             continue
         k = ks[node]
-        if not _written(k, node, obj, values, path, hashing):
+        if not _written(k, node, obj, values, hashing):
             continue
         v = getattr(obj, node)
         if k.kind == "section":
@@ -611,16 +619,13 @@ def _prune(cls: type, data: dict, given: set) -> None:
     for name, k in ks.items():
         if not k.only_with:
             continue
-        sib, want = k.only_with
         node = data
         for part in k.path[:-1]:
             node = node.get(part) if isinstance(node, dict) else None
-        sib_path = ks[sib].path
         s = data
-        for part in sib_path:
+        for part in ks[k.only_with[0]].path:
             s = s.get(part) if isinstance(s, dict) else None
-        if isinstance(node, dict) and k.path[-1] in node and "/".join(k.path) not in given \
-                and not (s if want is None else s == want):
+        if isinstance(node, dict) and k.path[-1] in node and "/".join(k.path) not in given and not _allowed(k, s):
             del node[k.path[-1]]
 
 
@@ -766,28 +771,26 @@ class _Parser:
         return cls(**out, **extra)
 
     def _read_tree(self, cls: type, tree: dict, raw: Any, prefix: str, values: dict, out: dict, root: str) -> None:
-        required = tuple(k for k, v in tree.items() if _required(cls, v))
-        optional = tuple(k for k, v in tree.items() if not _required(cls, v))
+        required = tuple(k for k, v in tree.items() if is_required(cls, v))
+        optional = tuple(k for k, v in tree.items() if not is_required(cls, v))
         self.mapping(raw, prefix, required, optional)
         ks = keys_of(cls)
         for yaml_key, node in tree.items():
             path = _join(prefix, yaml_key)
             if isinstance(node, dict):
                 sub = raw.get(yaml_key)
-                self._read_tree(cls, node, {} if sub is None and not _required(cls, node) else sub, path, values, out,
+                self._read_tree(cls, node, {} if sub is None and not is_required(cls, node) else sub, path, values, out,
                                 root)
                 continue
             k = ks[node]
             given = yaml_key in raw
-            if k.only_with and given:
+            if k.only_with and given and not _allowed(k, out[k.only_with[0]]):
                 sib, want = k.only_with
-                s = out[sib]
-                if not (s if want is None else s == want):
-                    sib_path = _join(root, ".".join(ks[sib].path))
-                    if want is None:
-                        raise SpecError(self.src, path, f"{yaml_key} without {sib_path}", f"{yaml_key} only with {sib_path}")
-                    raise SpecError(self.src, path, f"{yaml_key} with {ks[sib].path[-1]}: {s}",
-                                    f"{yaml_key} only with {ks[sib].path[-1]}: {want}")
+                sib_path = _join(root, ".".join(ks[sib].path))
+                if want is None:
+                    raise SpecError(self.src, path, f"{yaml_key} without {sib_path}", f"{yaml_key} only with {sib_path}")
+                raise SpecError(self.src, path, f"{yaml_key} with {ks[sib].path[-1]}: {out[sib]}",
+                                f"{yaml_key} only with {ks[sib].path[-1]}: {want}")
             if given:
                 value = getattr(self, "kind_" + k.kind)(raw[yaml_key], path, k, values)
             elif isinstance(k.default, Derived):

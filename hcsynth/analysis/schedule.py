@@ -53,11 +53,13 @@ def program_compensator(prog, coeffs: dict, const) -> list:
 
 
 def split_compensator(T: np.ndarray, zero, minus_one):
-    """(M, K, [L 1]) from the columns' matrix T (m + 1, m + 2): the state u (the last applied
-    command) closes the loop through La = [0 ... 0 -1]."""
-    m = T.shape[0] - 1
-    La = np.array([[zero] * m + [minus_one]], dtype=T.dtype)
-    return T[:, :m + 1], T[:, m + 1:], La
+    """(M, K, [L 1]) from the columns' matrix T (..., m + 1, m + 2), stacked or not: the state u
+    (the last applied command) closes the loop through La = [0 ... 0 -1]."""
+    m = T.shape[-2] - 1
+    La = np.empty(T.shape[:-2] + (1, m + 1), dtype=T.dtype)
+    La[...] = zero
+    La[..., 0, m] = minus_one
+    return T[..., :m + 1], T[..., m + 1:], La
 
 
 def frozen_compensators(d, forces) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -71,10 +73,7 @@ def frozen_compensators(d, forces) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     cols = program_compensator(model.program, {k: np.asarray(v, dtype=np.float64) for k, v in coeffs.items()},
                                lambda v: np.full(n, float(v)))
     T = np.moveaxis(np.array(cols, dtype=np.float64), -1, 0).transpose(0, 2, 1)  # (N, m + 1, m + 2)
-    m = T.shape[1] - 1
-    La = np.zeros((n, 1, m + 1))
-    La[:, 0, m] = -1.0
-    return T[:, :, :m + 1].copy(), T[:, :, m + 1:].copy(), La
+    return split_compensator(T, 0.0, -1.0)
 
 
 def frozen_compensator(d, force: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -644,7 +644,9 @@ def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, ke
     if not len(rows_s):
         return out
     e = 1.0 + Lw[rows_s]
-    dist = (np.abs(e) if e_abs is None else e_abs[rows_s]) / (np.abs(1.0 + c * e) if c else 1.0)
+    dist = (np.abs(e) if e_abs is None else e_abs[rows_s])
+    if c:
+        dist = dist / np.abs(1.0 + c * e)
     mask = np.zeros(dist.shape, dtype=bool)
     mask[:, 1:-1] = (dist[:, 1:-1] <= dist[:, :-2]) & (dist[:, 1:-1] <= dist[:, 2:])
     mask[:, 0] = dist[:, 0] <= dist[:, 1]
@@ -660,8 +662,7 @@ def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, ke
                          w[np.maximum(j - 1, 0)], w[np.minimum(j + 1, W - 1)], iters=90)
     jb = np.argmin(dist, axis=1)  # the grid's own best stays a candidate (the refinement only lowers it)
     best_v, best_w = dist[np.arange(len(rows_s)), jb].astype(float), w[jb].astype(float)
-    for t in np.argsort(fv, kind="stable")[::-1]:  # the lowest refined value of each row last, so it wins
-        r = sel_r[t]
+    for t, r in enumerate(sel_r):  # the lowest refined value of each row, if below the grid's best
         if fv[t] < best_v[r]:
             best_v[r], best_w[r] = fv[t], xw[t]
     for r, i in enumerate(rows_s):

@@ -12,6 +12,7 @@ import numpy as np
 from ..analysis.true_loop import loop_spec, shown_duration
 from ..errors import SpecError
 from ..rng import noise_seeds
+from .chunk import ANALYSES
 from .summary import PROBABILITIES, measured, summary_metrics
 
 WORST_TEXT = {"failure": "failure", "spectral_radius": "largest spectral radius", "mfe_n": "largest MFE",
@@ -52,12 +53,12 @@ class Requirement:
 
     def check_measured(self, analysis: str) -> None:
         """A SpecError when ``robustness --analysis analysis`` does not measure what this requires."""
-        if self.name in (CERTIFIED,) + COUNTS or measured(self.name.partition(".")[0], analysis):
+        key = self.name.partition(".")[0]
+        if self.name in (CERTIFIED,) + COUNTS or measured(key, analysis):
             return
-        need = "both or linear" if analysis == "simulation" else "both or simulation"
+        need = " or ".join(a for a in ANALYSES if measured(key, a))
         raise SpecError("<arguments>", "--require", repr(self.text),
-                        f"a requirement --analysis {analysis} measures ({self.name.partition('.')[0]} needs "
-                        f"--analysis {need})")
+                        f"a requirement --analysis {analysis} measures ({key} needs --analysis {need})")
 
     def measured(self, summary: dict):
         if self.name == CERTIFIED:

@@ -70,8 +70,8 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     if analysis not in ANALYSES:
         raise SpecError("<arguments>", "analysis", repr(analysis), "one of " + ", ".join(ANALYSES))
     if not measured(worst_by, analysis):
-        raise SpecError("<arguments>", "worst_by", repr(worst_by), f"a key that --analysis {analysis} measures "
-                        f"(failure, spectral_radius{', the margins' if analysis == 'linear' else ', mfe_n, ...'})")
+        raise SpecError("<arguments>", "worst_by", repr(worst_by), f"a key that --analysis {analysis} measures: "
+                        + ", ".join(k for k in worst_by_keys() if measured(k, analysis)))
     if engine not in ENGINES:
         raise SpecError("<arguments>", "engine", repr(engine), "one of " + ", ".join(ENGINES))
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
