@@ -241,3 +241,102 @@ class Interval:
 
     def contains(self, v: float) -> bool:
         return self.lo <= v <= self.hi
+
+
+_U = 2.0 ** -53  # unit roundoff of double (round to nearest)
+_ETA = 1e-300  # an absolute allowance per operation for underflow (far below any entry certify meets)
+
+
+def _up(r: np.ndarray, terms: int) -> np.ndarray:
+    """A non-negative quantity computed in floats from ``terms`` non-negative operations, moved
+    up past its rounding: the exact value is at most this."""
+    return r * (1.0 + 4.0 * (terms + 4) * _U) + _ETA
+
+
+class Ball:
+    """A set of real matrices {X : |X - c| <= r} (elementwise), midpoint and radius, with the
+    rigorous arithmetic of Rump (BIT 39, 1999) in round to nearest: every operation's result
+    contains the exact result for every pair of members of its operands (rounding errors
+    bounded by gamma_n |.| terms and added to the radius, itself rounded up). For the
+    enclosures of the ZOH over a parameter box certification rests on."""
+
+    __slots__ = ("c", "r")
+
+    def __init__(self, c, r=None):
+        self.c = np.array(c, dtype=float)
+        self.r = np.zeros_like(self.c) if r is None else np.array(r, dtype=float)
+        if self.c.shape != self.r.shape or not (np.all(np.isfinite(self.c)) and np.all(self.r >= 0)):
+            raise ValueError("a ball needs a finite midpoint and a non-negative radius of its shape")
+
+    @staticmethod
+    def of_interval(lo, hi) -> "Ball":
+        """The smallest ball (up to rounding) containing [lo, hi] elementwise."""
+        lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        c = 0.5 * lo + 0.5 * hi
+        return Ball(c, _up(np.maximum(hi - c, c - lo), 2))
+
+    def lo_hi(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds containing every member (rounded outward)."""
+        return np.nextafter(self.c - self.r, -np.inf), np.nextafter(self.c + self.r, np.inf)
+
+    def magnitude(self) -> np.ndarray:
+        """An upper bound on |X| over the members, elementwise."""
+        return _up(np.abs(self.c) + self.r, 1)
+
+    def __add__(self, o: "Ball") -> "Ball":
+        c = self.c + o.c
+        return Ball(c, _up(self.r + o.r + _U * np.abs(c), 2))
+
+    def __sub__(self, o: "Ball") -> "Ball":
+        return self + Ball(-o.c, o.r)
+
+    def scale(self, lo: float, hi: float | None = None) -> "Ball":
+        """Every member times every scalar of [lo, hi] (one number: exactly it)."""
+        s = Ball.of_interval(lo, lo if hi is None else hi)
+        sc, sr = float(s.c), float(s.r)
+        c = sc * self.c
+        return Ball(c, _up(abs(sc) * self.r + sr * (np.abs(self.c) + self.r) + _U * np.abs(c), 3))
+
+    def __matmul__(self, o: "Ball") -> "Ball":
+        n = self.c.shape[-1]
+        c = self.c @ o.c
+        ac = np.abs(self.c)
+        r = ac @ o.r + self.r @ (np.abs(o.c) + o.r) + (2.0 * (n + 2) * _U) * (ac @ np.abs(o.c))
+        return Ball(c, _up(r, 2 * n + 4))
+
+    def norm_inf(self) -> float:
+        """An upper bound on the infinity norm of every member."""
+        return float(np.max(_up(np.sum(np.abs(self.c) + self.r, axis=-1), self.c.shape[-1] + 1)))
+
+
+TAYLOR_REMAINDER = 1e-40  # the series is summed until its remainder bound is below this
+
+
+def ball_expm_minus_identity(X: Ball) -> Ball:
+    """A ball containing expm(M) - I for every member M of ``X`` (square): the Taylor series of
+    :func:`expm_minus_identity` in ball arithmetic on X / 2^s (s as there, exact), its remainder
+    bound nu^(N+1) / (N+1)! / (1 - nu / (N+2)) (nu >= the norm of every member) added to every
+    entry, squared s times as 2 D + D^2."""
+    nu = X.norm_inf()
+    if not math.isfinite(nu):
+        raise ValueError("a ball with an infinite norm")
+    s = squarings(nu)
+    Y = Ball(X.c / 2.0 ** s, X.r / 2.0 ** s)
+    nu = _up(np.array(nu / 2.0 ** s), 1).item()
+    term = Y
+    D = Y
+    k, bound = 1, nu
+    while True:
+        bound_next = bound * nu / (k + 1)
+        tail = bound_next / (1.0 - nu / (k + 2))
+        if tail <= TAYLOR_REMAINDER or k >= 60:
+            break
+        k += 1
+        term = (term @ Y).scale(1.0 / k * (1.0 - 2 * _U), 1.0 / k * (1.0 + 2 * _U))
+        D = D + term
+        bound = bound_next
+    tail = _up(np.array(tail), 4).item()
+    D = Ball(D.c, _up(D.r + tail, 1))
+    for _ in range(s):
+        D = D.scale(2.0) + D @ D
+    return D

@@ -94,6 +94,17 @@ def test_a_law_in_one_file_designs_at_its_closed_form_equilibrium(extended):
     assert d.margins.stable
 
 
+def test_a_law_without_an_enclosure_is_certified_inconclusive_never_proved(extended):
+    """certify proves only laws that enclose their linearization (Law.enclosure): the toy law
+    has none, so its box is searched (corners and centre, all stable) and left inconclusive,
+    naming why, with all of its volume unproved."""
+    from hcsynth import certify, design, load_spec
+
+    c = certify(design(load_spec(SPEC)))
+    assert c.verdict == "inconclusive" and c.unproved_fraction == 1.0
+    assert all("no linearization enclosure" in m["theorem"] for m in c.method)
+
+
 def test_a_law_in_one_file_is_offered_by_init_schema_and_identification(extended, tmp_path):
     from hcsynth import design, load_spec
     from hcsynth.identify import fit, models, relaxation, synthetic_test

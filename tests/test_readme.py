@@ -164,7 +164,7 @@ def test_the_readme_step_comparison_meets_the_goal_in_one_plot(tmp_path):
 def test_the_readme_figures_of_the_robust_example():
     """README, "Certification": no delay proved, the first counterexample a corner with one sample
     (the soft, damped end of Table 2 at 20 N and gain 1.3), the scheduled example proved with a
-    gain margin between 0.8 and 9.5 dB."""
+    gain margin between 8.8 and 9.5 dB."""
     c = certify(design(load_spec(ROBUST)))
     assert c.verdict == "refuted" and c.elapsed_s < 5.0
     assert [m["verdict"] for m in c.method] == ["proved", "refuted"]
@@ -174,4 +174,26 @@ def test_the_readme_figures_of_the_robust_example():
     assert ce["tissue"]["beta"] == pytest.approx(1.14) and round(ce["spectral_radius"], 3) == 1.434
     s = certify(design(load_spec(ROOT / "examples" / "hc-p5-scheduled.yaml")))
     gm = s.worst["gain_margin_db"]
-    assert s.verdict == "proved" and round(gm["lower"], 1) >= 0.8 and round(gm["upper"], 1) == 9.5
+    assert s.verdict == "proved" and round(gm["lower"], 1) >= 8.8 and round(gm["upper"], 1) == 9.5
+
+
+def test_the_readme_figures_of_the_lag_law():
+    """README, "Certification": the paper's Kelvin-Boltzmann design over +-20 % of K, eta and
+    gamma, gain 0.7-1.3: 0-2 samples proved with a gain margin of at least 1.3 dB (1.5 dB at the
+    worst point), 0-4 refuted at 4 samples on the corner K, eta +20 %, gamma -20 %, gain 1.3."""
+    spec = load_spec(ROOT / "examples" / "paper-kb-p5.yaml")
+    p = spec.contact.params
+
+    def box(delays):
+        t = {"model": "kelvin_boltzmann", **{k: {"dist": "uniform", "low": 0.8 * v, "high": 1.2 * v} for k, v in p.items()}}
+        return spec.replace(uncertainty={"tissue": t, "samples": 100, "robot": {
+            "gain": {"dist": "uniform", "low": 0.7, "high": 1.3}, "delay_samples": {"dist": "choice", "values": delays}}})
+
+    c = certify(design(box([0, 1, 2])))
+    gm = c.worst["gain_margin_db"]
+    assert c.verdict == "proved" and round(gm["lower"], 1) >= 1.3 and round(gm["upper"], 1) == 1.5
+    r = certify(design(box([0, 1, 2, 3, 4])))
+    ce = r.counterexample
+    assert r.verdict == "refuted" and ce["delay_samples"] == 4 and ce["robot_gain"] == 1.3
+    assert ce["tissue"]["K"] == pytest.approx(1.2 * p["K"]) and ce["tissue"]["eta"] == pytest.approx(1.2 * p["eta"])
+    assert ce["tissue"]["gamma"] == pytest.approx(0.8 * p["gamma"])

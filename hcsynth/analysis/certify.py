@@ -8,10 +8,10 @@ is a frozen true loop: the tissue linearized at the set-point, on the true axis 
 robot gain and delay, closed by the designed controller (the loop every margin of the tool
 analyses). ``certify`` decides whether every such loop is Schur-stable.
 
-The method, for an algebraic contact law (elastic, Kelvin-Voigt, Hunt-Crossley: the laws with
-an ``enclosure``): the sampled plant is
-``g (lambda_tilde N_l(z) + K_tilde N_K(z)) / Den(z)`` with N_l, N_K and Den fixed by the axis
-(velocity damping) and the sample time, so for a fixed velocity damping and delay the closed
+The method, for a contact law with an ``enclosure`` (every built-in law but Maxwell): the
+sampled plant is ``g (lambda_tilde N_l(z) + K_tilde N_K(z)) / Den(z)`` with N_l, N_K and Den
+fixed by the axis (velocity damping), a lag law's rate and the sample time, so for a fixed
+plant structure and delay the closed
 loop's characteristic polynomial, in delta form (z = 1 + delta), is affine in
 (a, b) = (g lambda_tilde, g K_tilde):
 
@@ -30,9 +30,10 @@ a bound on every rounding, stays away from 0; (2) by the argument
 principle on that same cover: the winding of one corner polynomial around 0, summed from
 the cover's endpoints (each step's change of argument is below pi since its disc excludes
 0), equals the degree. Polynomial coefficients are formed exactly (rational arithmetic) from
-the double matrices of the controller and the axis's ZOH; a relative slack of SLACK covers
-their rounding to double and that of the ZOH itself. A box that cannot be proved is split
-(its widest side, in the box's own units) down to 1/resolution of the full box; a point is
+the double matrices of the controller and the axis's ZOH; the vertices' combinations are
+formed in floats, their rounding bounded relative to their terms' magnitudes, and a relative
+slack of SLACK covers the ZOH's own rounding. A box that cannot be proved is split (the side
+:func:`_split_dimension` picks) down to 1/resolution of the full box; a point is
 refuted when the eigenvalues of its closed loop put a pole beyond 1 + REFUTE_MARGIN.
 
 A scheduled controller frozen at a force inside grid cell i has coefficients t + f d, affine
@@ -41,9 +42,13 @@ polynomials in f gives Q's coefficients as polynomials in f, and a box (split at
 forces) adds to every value's distance the bound sum_j j |q_kj| rho^k on |dQ/df| times the
 half width of its fraction interval.
 
-Laws with a force lag and a velocity-damping range are not covered by the proof (the plant's
-denominator depends on them): for them certify searches the box's corners and centre for a
-counterexample and says what was left unproved.
+The plant's structure (a lag law's rate 1/gamma, a range of velocity damping) enters the
+polynomials through the ZOH: on a box, Q is formed at the structure's centre and every value's
+distance grows by the half widths times bounds on |dQ/d(structure)| over the whole box, from
+a ball-arithmetic exponential of [[M, M'], [0, M]] (the ZOH and its derivative) and forward
+differentiation of the polynomials in interval arithmetic (:func:`plant_derivative_bounds`).
+A law without an enclosure is searched at its box's corners and centre only and left
+inconclusive.
 """
 
 from __future__ import annotations
@@ -56,10 +61,10 @@ from fractions import Fraction
 
 import numpy as np
 
-from ..control.margins import compensator_delta, horner
+from ..control.margins import DiskMargin, compensator_delta
 from ..distributions import FAMILIES
 from ..errors import SpecError
-from ..numerics import Interval, exact_array, exact_charpoly, zoh
+from ..numerics import Ball, Interval, ball_expm_minus_identity, exact_array, exact_charpoly, zoh
 from ..physics.laws import LAWS, Contact
 from .schedule import _double_model, program_compensator, split_compensator
 from .true_loop import Samples, linear_analysis, loop_spec
@@ -102,9 +107,10 @@ class Certificate:
     unproved_fraction: float
     boxes: int
     points: int
-    elapsed_s: float
+    elapsed_s: float  # in all
     resolution: int
     reasons: list = field(default_factory=list)
+    bounds_s: float = 0.0  # of elapsed_s, the proved bounds on the worst margins (after the verdict)
 
 
 def _range(dist, name: str, sigmas: float) -> Range:
@@ -194,45 +200,204 @@ def _matmul(A, B):
                      for i in range(len(A))], dtype=object)
 
 
-def _polynomials(Md, K, La, velocity_damping: float, delay: int, ts: float) -> tuple[list, list, list]:
-    """(P0, P_lambda, P_K) of a compensator in delta form (Md = M - I, K, La: exact entries,
-    fractions or FPoly) on an axis of ``velocity_damping`` with ``delay`` samples."""
+def _axis(velocity_damping: float, rate: float | None = None, channel: str = "K") -> tuple[np.ndarray, np.ndarray]:
+    """A and B of the true plant from U to the force in a realization whose ZOH certify forms
+    its polynomials from: the axis [x, xd] (the force's coefficient row picks the channel), and
+    for a lag law a third state w with w' = rate (c x + l xd - w), the channel's (c, l) =
+    (1, 0) for K_tilde and (0, 1) for lambda_tilde, the force w. Both are affine in
+    (velocity_damping, rate)."""
+    if rate is None:
+        return np.array([[0.0, 1.0], [0.0, -float(velocity_damping)]]), np.array([[0.0], [1.0]])
+    c, lam = (1.0, 0.0) if channel == "K" else (0.0, 1.0)
+    return (np.array([[0.0, 1.0, 0.0], [0.0, -float(velocity_damping), 0.0], [rate * c, rate * lam, -rate]]),
+            np.array([[0.0], [1.0], [0.0]]))
+
+
+def _output(n: int, channel: str) -> np.ndarray:
+    """The force row of :func:`_axis`'s realization: w (lag), else x or xd by channel."""
+    c = np.zeros(n)
+    c[n - 1 if n == 3 else (0 if channel == "K" else 1)] = 1.0
+    return c
+
+
+def plant_polynomials(velocity_damping: float, ts: float, rate: float | None = None) -> tuple[list, list, list]:
+    """(Den, N_lambda, N_K) of the sampled plant in delta form, exact fractions of the double
+    ZOH: the plant is (lambda_tilde N_lambda + K_tilde N_K) / Den, times the robot gain. With a
+    lag ``rate`` (1 / the lag's time constant): the two channels' ZOH assembled on one axis
+    block and one decay, so that they share Den exactly."""
+    A, B = _axis(velocity_damping, rate, "K")
+    _, G, D = zoh(A, B, ts)
+    mats = {"K": (D, G)}
+    if rate is None:
+        mats["lambda"] = (D, G)
+    else:
+        _, G2, D2 = zoh(*_axis(velocity_damping, rate, "lambda"), ts)
+        D_l, G_l = D.copy(), G.copy()
+        D_l[2, :2], G_l[2] = D2[2, :2], G2[2]
+        mats["lambda"] = (D_l, G_l)
+    Den = _charpoly_low(exact_array(D))
+    N = {}
+    for name, (Dm, Gm) in mats.items():
+        cc = exact_array(_output(Dm.shape[0], name)[None, :])
+        N[name] = _padd(_charpoly_low(exact_array(Dm) - exact_array(Gm) @ cc), [-v for v in Den])
+    return Den, N["lambda"], N["K"]
+
+
+class _Dual:
+    """An interval value and an interval derivative in one direction: forward differentiation
+    whose every result encloses the exact derivative at every point of the operands' box (the
+    + and * :func:`hcsynth.numerics.exact_charpoly` needs)."""
+
+    __slots__ = ("v", "d")
+
+    def __init__(self, v: Interval, d: Interval):
+        self.v, self.d = v, d
+
+    @staticmethod
+    def of(x) -> "_Dual":
+        if isinstance(x, _Dual):
+            return x
+        f = float(x)
+        return _Dual(Interval(f) if Fraction(f) == x else Interval._out(f, f), Interval(0.0))
+
+    def __add__(self, o):
+        o = _Dual.of(o)
+        return _Dual(self.v + o.v, self.d + o.d)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return _Dual(-self.v, -self.d)
+
+    def __sub__(self, o):
+        return self + (-_Dual.of(o))
+
+    def __rsub__(self, o):
+        return _Dual.of(o) + (-self)
+
+    def __mul__(self, o):
+        o = _Dual.of(o)
+        return _Dual(self.v * o.v, self.v * o.d + self.d * o.v)
+
+    __rmul__ = __mul__
+
+
+def _magnitude(iv: Interval) -> float:
+    return max(abs(iv.lo), abs(iv.hi))
+
+
+def _pdet(M: list) -> list:
+    """The determinant of a small square matrix of polynomials (lowest power first; entries of
+    any ring :func:`_pmul` takes), by Laplace expansion along the first row."""
+    if not M:
+        return [1]
+    if len(M) == 1:
+        return M[0][0]
+    out = [0]
+    for k in range(len(M)):
+        sub = _pdet([row[:k] + row[k + 1:] for row in M[1:]])
+        term = _pmul(M[0][k], sub)
+        out = _padd(out, term if k % 2 == 0 else [-v for v in term])
+    return out
+
+
+def plant_derivative_bounds(velocity_damping: Interval, rate: Interval | None, ts: float) -> dict:
+    """Per direction with a width (``velocity_damping``, ``rate``): bounds on |d/d(direction)|
+    of the coefficients of (Den, N_lambda, N_K) of :func:`plant_polynomials` over the whole box
+    of (velocity damping, rate), lowest power first. The ZOH and its derivative come from one
+    rigorous ball exponential of [[M, M'], [0, M]] (M = [[A, B], [0, 0]] Ts over the box, M' its
+    derivative: the top-right block of the exponential is the derivative of the top-left), and
+    the polynomials' derivatives from forward differentiation of the characteristic polynomial
+    in interval arithmetic."""
+    dirs = [name for name, iv in (("velocity_damping", velocity_damping), ("rate", rate))
+            if iv is not None and iv.hi > iv.lo]
+    out = {}
+    for direction in dirs:
+        polys = {}
+        for channel in ("K", "lambda"):
+            A_lo, B = _axis(velocity_damping.lo, None if rate is None else rate.lo, channel)
+            A_hi, _ = _axis(velocity_damping.hi, None if rate is None else rate.hi, channel)
+            n = A_lo.shape[0]
+            m = n + 1
+            if rate is not None or channel == "K":  # an algebraic law's channels share one axis
+                lo, hi = np.zeros((m, m)), np.zeros((m, m))
+                lo[:n, :n], hi[:n, :n] = np.minimum(A_lo, A_hi), np.maximum(A_lo, A_hi)  # affine: the ends bound
+                lo[:n, n:], hi[:n, n:] = B, B
+                dM = np.zeros((m, m))
+                if direction == "velocity_damping":
+                    dM[1, 1] = -1.0
+                else:
+                    c, lam = (1.0, 0.0) if channel == "K" else (0.0, 1.0)
+                    dM[2, :3] = (c, lam, -1.0)
+                Z = np.zeros((2 * m, 2 * m)), np.zeros((2 * m, 2 * m))
+                for big, small in zip(Z, (lo, hi)):
+                    big[:m, :m] = big[m:, m:] = small
+                    big[:m, m:] = dM
+                elo, ehi = ball_expm_minus_identity(Ball.of_interval(*Z).scale(ts)).lo_hi()
+
+            def dual(i, j):
+                return _Dual(Interval(elo[i, j], ehi[i, j]), Interval(elo[i, m + j], ehi[i, m + j]))
+
+            D = [[dual(i, j) for j in range(n)] for i in range(n)]
+            G = [dual(i, n) for i in range(n)]
+            o = int(np.argmax(_output(n, channel)))
+            den = exact_charpoly(np.array(D, dtype=object))[::-1]
+            # N = c adj(delta I - D) G = sum_j (-1)^(o+j) minor_jo G_j: no difference of two
+            # characteristic polynomials, whose leading terms would cancel only in exact arithmetic
+            P = [[[-D[i][j], 1] if i == j else [-D[i][j]] for j in range(n)] for i in range(n)]
+            num = [0]
+            for j in range(n):
+                minor = [[P[r][k] for k in range(n) if k != o] for r in range(n) if r != j]
+                term = [G[j] * v for v in _pdet(minor)]
+                num = _padd(num, term if (o + j) % 2 == 0 else [-v for v in term])
+            polys["Den"] = [_magnitude(_Dual.of(v).d) for v in den] if "Den" not in polys else \
+                [min(a, _magnitude(_Dual.of(v).d)) for a, v in zip(polys["Den"], den)]
+            polys[channel] = [_magnitude(_Dual.of(v).d) for v in num]
+        out[direction] = (np.array(polys["Den"]), np.array(polys["lambda"]), np.array(polys["K"]))
+    return out
+
+
+def _compensator_polynomials(Md, K, La) -> tuple[list, list]:
+    """(Dd, Dn) of a compensator in delta form (Md = M - I, K, La: exact entries, fractions or
+    FPoly): D(z) = Dn / Dd."""
     m = Md.shape[0]
     I_m = np.array([[Fraction(int(i == j)) for j in range(m)] for i in range(m)], dtype=object)
     Dd = _charpoly_low(Md)
     lak = _matmul(La, K)[0, 0]
     Dn = _padd(_padd(_charpoly_low(Md - _matmul(K, _matmul(La, Md + I_m))), [-c for c in Dd]), [lak * c for c in Dd])
-    A = np.array([[0.0, 1.0], [0.0, -float(velocity_damping)]])
-    _, Gamma, Dp = zoh(A, np.array([[0.0], [1.0]]), ts)
-    Dp, G = exact_array(Dp), exact_array(Gamma)
-    Den = _charpoly_low(Dp)
-    n_of = {}
-    for name, c in (("K", [1.0, 0.0]), ("lambda", [0.0, 1.0])):
-        cc = exact_array(np.array([c]))
-        n_of[name] = _padd(_charpoly_low(Dp - G @ cc), [-v for v in Den])
+    return Dd, Dn
+
+
+def _delay_poly(delay: int) -> list:
     zd = [Fraction(1)]
     for _ in range(int(delay)):
         zd = _pmul(zd, [Fraction(1), Fraction(1)])
-    P0 = _pmul(_pmul(Den, Dd), zd)
-    return P0, _pmul(n_of["lambda"], Dn), _pmul(n_of["K"], Dn)
+    return zd
 
 
-def loop_polynomials(d, velocity_damping: float, delay: int) -> tuple[list, list, list]:
-    """(P0, P_lambda, P_K): Q = P0 + g lambda_tilde P_lambda + g K_tilde P_K, the delta-form
-    characteristic polynomial of the frozen loop of an unscheduled controller with ``delay``
-    samples on an axis of ``velocity_damping`` (lowest power first, exact fractions of the
-    double matrices)."""
+def _polynomials(Md, K, La, velocity_damping: float, delay: int, ts: float,
+                 rate: float | None = None) -> tuple[list, list, list]:
+    """(P0, P_lambda, P_K) of a compensator in delta form (Md = M - I, K, La: exact entries,
+    fractions or FPoly) on an axis of ``velocity_damping`` with ``delay`` samples (and a lag
+    law's ``rate``)."""
+    Dd, Dn = _compensator_polynomials(Md, K, La)
+    Den, Nl, NK = plant_polynomials(velocity_damping, ts, rate)
+    return _pmul(_pmul(Den, Dd), _delay_poly(delay)), _pmul(Nl, Dn), _pmul(NK, Dn)
+
+
+def _loop_compensator(d) -> tuple:
+    """(M - I, K, La) of an unscheduled controller, exact fractions of its double matrices."""
     ref = d.loop()
     Md = exact_array(ref.M_minus_I if ref.M_minus_I is not None else
                      compensator_delta(d.Phi_a_minus_I, d.Gamma_a, d.C_a, d.L_aug, d.kalman_gain))
-    return _polynomials(Md, exact_array(ref.K), exact_array(ref.La), velocity_damping, delay, d.sample_time)
+    return Md, exact_array(ref.K), exact_array(ref.La)
 
 
-def scheduled_polynomials(d, cell: int, velocity_damping: float, delay: int) -> tuple[list, list, list]:
-    """The same for a scheduled controller frozen inside grid cell ``cell`` (its coefficients
-    tables[k][cell] + f deltas[k][cell]): coefficients polynomials in f (FPoly), the program
-    evaluated in exact arithmetic on the lowered controller's double tables (the last cell:
-    the end design, f = 0)."""
+def _scheduled_compensator(d, cell: int) -> tuple:
+    """(M - I, K, La) of a scheduled controller frozen inside grid cell ``cell`` (its coefficients
+    tables[k][cell] + f deltas[k][cell]): entries polynomials in f (FPoly), the program evaluated
+    in exact arithmetic on the lowered controller's double tables (the last cell: the end design,
+    f = 0)."""
     model = _double_model(d)
     prog = model.program
     sc = prog.schedule
@@ -244,16 +409,33 @@ def scheduled_polynomials(d, cell: int, velocity_damping: float, delay: int) -> 
     T = np.array([[FPoly.of(v) for v in col] for col in cols], dtype=object).T
     M, K, La = split_compensator(T, FPoly([0]), FPoly([-1]))
     I_m = np.array([[FPoly([int(i == j)]) for j in range(M.shape[0])] for i in range(M.shape[0])], dtype=object)
-    return _polynomials(M - I_m, K, La, velocity_damping, delay, d.sample_time)
+    return M - I_m, K, La
+
+
+def loop_polynomials(d, velocity_damping: float, delay: int, rate: float | None = None) -> tuple[list, list, list]:
+    """(P0, P_lambda, P_K): Q = P0 + g lambda_tilde P_lambda + g K_tilde P_K, the delta-form
+    characteristic polynomial of the frozen loop of an unscheduled controller with ``delay``
+    samples on an axis of ``velocity_damping`` (and a lag law's ``rate``, 1 / its time
+    constant), lowest power first, exact fractions of the double matrices."""
+    return _polynomials(*_loop_compensator(d), velocity_damping, delay, d.sample_time, rate)
+
+
+def scheduled_polynomials(d, cell: int, velocity_damping: float, delay: int,
+                          rate: float | None = None) -> tuple[list, list, list]:
+    """The same for a scheduled controller frozen inside grid cell ``cell``: coefficients
+    polynomials in the fraction f (FPoly) of :func:`_scheduled_compensator`."""
+    return _polynomials(*_scheduled_compensator(d, cell), velocity_damping, delay, d.sample_time, rate)
 
 
 # ---- zero exclusion over a polygon of (a, b) ----
 
-def _horner(c: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Polynomials ``c`` (V, n+1, lowest power first) at points ``x`` (W,), for every row: the
-    margins' evaluator (its result real for real ``x``)."""
-    out = horner(c[:, ::-1], np.broadcast_to(x, (c.shape[0],) + x.shape))
-    return out if np.iscomplexobj(x) else out.real
+def _powers(x: np.ndarray, n: int) -> np.ndarray:
+    """x^0 .. x^n (n + 1, len(x)), by repeated multiplication."""
+    out = np.empty((n + 1, len(x)), dtype=x.dtype)
+    out[0] = 1.0
+    for k in range(1, n + 1):
+        out[k] = out[k - 1] * x
+    return out
 
 
 def _hull_distance(v: np.ndarray) -> np.ndarray:
@@ -278,39 +460,62 @@ def _hull_distance(v: np.ndarray) -> np.ndarray:
     return np.where(inside, 0.0, dist)
 
 
-def exclusion(corners, fder: np.ndarray | None = None, hf: float = 0.0) -> tuple[bool, str]:
+def exclusion(corners, fder: np.ndarray | None = None, hf: float = 0.0, budget: int = COVER_BUDGET,
+              multiplier=None, start: np.ndarray | None = None, keep: list | None = None) -> tuple[bool, str]:
     """Whether every polynomial of the polytope spanned by ``corners`` (k delta-form
     polynomials, lowest power first, the images of a convex polygon's vertices in order around
     it) is Schur-stable: zero exclusion on a cover of [0, pi] and the argument principle (see
-    the module docstring). With a schedule (``corners`` a tuple from :func:`_corners`, or
-    ``fder`` and ``hf`` given): the polynomials at the fraction's midpoint, every member within
-    sum_k fder_k rho^k times the half width ``hf`` of them."""
-    if isinstance(corners, tuple):
-        corners, fder, hf = corners
-    n = corners.shape[1] - 1
-    absc = np.abs(corners)
+    the module docstring). With a schedule or a plant structure (``corners`` a tuple from
+    :func:`_corners`, or ``fder`` and ``hf`` given): the polynomials at the midpoint, every
+    member within sum_k fder_k rho^k times ``hf`` of them. With a ``multiplier`` (a
+    :class:`DiskMultiplier` or :class:`DelayMultiplier`; ``corners`` a :class:`_Split`): the
+    family P0 + m N for every m of the multiplier's set (m = 1 among them), the loop's
+    numerator times every gain of a disk or every rotation of a delay. ``start``: the cover's
+    first intervals (the edges of a tiling of [0, pi], e.g. a similar family's cover: fewer
+    halvings), else COVER_START equal ones; ``keep``: a list the proved cover's edges are
+    appended to."""
+    if multiplier is None:
+        if isinstance(corners, tuple):
+            corners, fder, hf = corners
+        fam = _Split(np.zeros(corners.shape[1]), np.zeros(corners.shape[1]), corners,
+                     (fder * hf) if fder is not None else np.zeros(corners.shape))
+    else:
+        fam = corners
+    n = len(fam.p0) - 1
     kk = np.arange(n + 1, dtype=float)
-    dabs = absc[:, 1:] * kk[1:]
-    edges = np.linspace(0.0, math.pi, COVER_START + 1)
+    abs0, absn = np.abs(fam.p0), np.abs(fam.n)
+    d0, dn = abs0[1:] * kk[1:], absn[:, 1:] * kk[1:]
+    rel = 8.0 * (n + 2) * U + SLACK
+    edges = np.linspace(0.0, math.pi, COVER_START + 1) if start is None else start
     lo, hi = edges[:-1], edges[1:]
     kept = []
     evaluated = 0
     while len(lo):
         evaluated += len(lo)
-        if evaluated > COVER_BUDGET:
+        if evaluated > budget:
             return False, "the frequency cover needed more than its budget of intervals"
         c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
         delta = -2.0 * np.sin(0.5 * c) ** 2 + 1j * np.sin(c)
-        vals = _horner(corners.astype(complex), delta)
+        pw = _powers(delta, n)  # the power basis: rounding as Horner's, bounded by rel S
+        p, nv = fam.p0.astype(complex) @ pw, fam.n.astype(complex) @ pw
         rho = 2.0 * np.sin(0.5 * np.minimum(hi, math.pi)) * (1.0 + 4 * U)
-        S = _horner(absc, rho)
-        L = _horner(dabs, rho) if n else np.zeros_like(S)
-        err = (8.0 * (n + 2) * U + SLACK) * S + L * (8.0 * U * rho + 1e-300)
-        fpart = _horner(fder, rho) * hf if fder is not None else np.zeros_like(S)
-        r = np.max(L * h + err + fpart, axis=0) * (1.0 + 1e-9)
-        dist = _hull_distance(vals)
+        R, Rc = _powers(rho, n), _powers(2.0 * np.sin(0.5 * c), n)
+
+        def allowance(absx, dx, extra, R, with_h):
+            """Per interval (and vertex): rounding, the given allowance and (with_h) the
+            derivative bound times the half width, at the powers R."""
+            L = dx @ R[:-1] if n else np.zeros(R.shape[1:])
+            out = rel * (absx @ R) + L * (8.0 * U * R[1] + 1e-300) + extra @ R
+            return out + L * h if with_h else out
+
+        r0, rn = allowance(abs0, d0, fam.extra0, R, True), np.max(allowance(absn, dn, fam.extran, R, True), axis=0)
+        f0, fn = allowance(abs0, d0, fam.extra0, Rc, False), np.max(allowance(absn, dn, fam.extran, Rc, False), axis=0)
+        m_max = 1.0 if multiplier is None else multiplier.largest
+        r = (r0 + m_max * rn) * (1.0 + 1e-9)
+        dist = _hull_distance(p[None, :] + nv) if multiplier is None else multiplier.distance(p, nv, hi, 2.0 * r)
         ok = dist > 2.0 * r
-        stuck = (dist <= 2.0 * np.max(err + fpart, axis=0)) | (h < MIN_THETA)
+        # given up where even the allowance at the centre itself (what halving tends to) is too big
+        stuck = (dist <= 2.0 * (f0 + m_max * fn)) | (h < MIN_THETA)
         if np.any(~ok & stuck):
             theta = float(c[np.nonzero(~ok & stuck)[0][0]])
             return False, f"0 is not excluded from the value set at theta = {theta:.6g} rad"
@@ -323,11 +528,14 @@ def exclusion(corners, fder: np.ndarray | None = None, hf: float = 0.0) -> tuple
     if not (cover[0, 0] == 0.0 and cover[-1, 1] == math.pi and np.all(cover[1:, 0] == cover[:-1, 1])):
         return False, "the frequency cover has a gap"  # cannot happen: the bisection tiles [0, pi]
     ends = np.concatenate([cover[:, 0], cover[-1:, 1]])
-    q = _horner(corners[:1].astype(complex), -2.0 * np.sin(0.5 * ends) ** 2 + 1j * np.sin(ends))[0]
+    pw = _powers(-2.0 * np.sin(0.5 * ends) ** 2 + 1j * np.sin(ends), n)
+    q = (fam.p0 + fam.n[0]).astype(complex) @ pw  # one member (m = 1, the first vertex)
     turns = 2.0 * float(np.sum(np.angle(q[1:] / q[:-1]))) / (2.0 * math.pi)
     inside = round(turns)
     if abs(turns - inside) > 1e-6 or inside != n:
         return False, f"the winding number says {turns:.6g} of {n} roots inside the unit circle"
+    if keep is not None:
+        keep.append(ends)
     return True, f"{len(cover)} frequency intervals"
 
 
@@ -353,27 +561,143 @@ def _hull(points: list) -> list:
     return lower[:-1] + upper[:-1]
 
 
-def _corners(P0, P1, P2, l_t: Interval, k_t: Interval, g: Interval, f: Interval | None = None):
+def _corners(P0, P1, P2, l_t: Interval, k_t: Interval, g: Interval, f: Interval | None = None,
+             bounds: tuple | None = None, drop: str = "", split: bool = False):
     """The delta-form polynomials at the vertices of the convex hull of every (a, b) = (g l, g k)
     with g in ``g``, l in ``l_t`` and k in ``k_t``: the hull of the two rectangles g_lo R and
     g_hi R (a loop gain scales the rectangle from the origin), formed exactly. With a schedule's
     fraction interval ``f`` (coefficients FPoly): the polynomials at its midpoint, and per
-    vertex the bound sum_j j |q_kj| on |dq_k/df| (0 <= f <= 1) for :func:`exclusion`."""
+    vertex the bound sum_j j |q_kj| on |dq_k/df| (0 <= f <= 1) times f's half width. With
+    ``bounds`` (S0, S_lambda, S_K) of a box's plant structure (:meth:`_Polys.at`): per vertex
+    S0 + |a| S_lambda + |b| S_K more. Either part is left out when ``drop`` names it
+    ("fraction", "structure"). The vertices' polynomials are formed in floats, their rounding
+    bounded in the allowance: returns (vertices, per-vertex coefficients of the allowance, 1.0)
+    for :func:`exclusion`. With ``split``: P0 and the vertices' loop numerators N = a P1 + b P2
+    apart, each with its own allowance (a :class:`_Split`, for a multiplier family)."""
     pts = [(Fraction(gv) * Fraction(lv), Fraction(gv) * Fraction(kv))
            for gv in (g.lo, g.hi) for lv in (l_t.lo, l_t.hi) for kv in (k_t.lo, k_t.hi)]
     hull = _hull(pts)
     if f is None:
-        return np.array([[float(c) for c in _padd(_padd(P0, [a * c for c in P1]), [b * c for c in P2])]
-                         for a, b in hull])
-    fc = (Fraction(f.lo) + Fraction(f.hi)) / 2
-    at = [[FPoly.of(c).at(fc) for c in P] for P in (P0, P1, P2)]  # exactly, at the midpoint
-    vals = [[float(c) for c in _padd(_padd(at[0], [a * c for c in at[1]]), [b * c for c in at[2]])] for a, b in hull]
-    # |dq_k/df| <= sum_j j (|P0_kj| + |a| |P1_kj| + |b| |P2_kj|) for 0 <= f <= 1 (floats, inflated)
-    der = [np.array([float(sum(j * abs(v) for j, v in enumerate(FPoly.of(c).c))) for c in P]) for P in (P0, P1, P2)]
-    n = max(len(x) for x in der)
-    der = [np.pad(x, (0, n - len(x))) for x in der]
-    fder = [der[0] + abs(float(a)) * der[1] + abs(float(b)) * der[2] for a, b in hull]
-    return np.array(vals), np.array(fder) * (1.0 + 1e-9), float(Fraction(f.hi) - fc) * (1.0 + 1e-12)
+        at = [P0, P1, P2]
+    else:
+        fc = (Fraction(f.lo) + Fraction(f.hi)) / 2
+        at = [[FPoly.of(c).at(fc) for c in P] for P in (P0, P1, P2)]  # exactly, at the midpoint
+    n = max(len(P) for P in at)
+    Pf = [_fit(np.array([float(c) for c in P]), n) for P in at]
+    a = np.array([float(v[0]) for v in hull])[:, None]
+    b = np.array([float(v[1]) for v in hull])[:, None]
+    nv = a * Pf[1][None, :] + b * Pf[2][None, :]
+    # the polynomials in floats: five roundings (P, a, b to double, two products, two sums)
+    # relative to the terms' magnitudes
+    extra0 = 8.0 * U * np.abs(Pf[0])
+    extran = 8.0 * U * (np.abs(a) * np.abs(Pf[1])[None, :] + np.abs(b) * np.abs(Pf[2])[None, :])
+    if f is not None and drop != "fraction":
+        # |dq_k/df| <= sum_j j (|P0_kj| + |a| |P1_kj| + |b| |P2_kj|) for 0 <= f <= 1 (floats, inflated)
+        der = [_fit(np.array([float(sum(j * abs(v) for j, v in enumerate(FPoly.of(c).c))) for c in P]), n)
+               for P in (P0, P1, P2)]
+        hf = float(Fraction(f.hi) - fc) * (1.0 + 1e-12)
+        extra0 = extra0 + der[0] * hf
+        extran = extran + (np.abs(a) * der[1][None, :] + np.abs(b) * der[2][None, :]) * hf
+    if bounds is not None and drop != "structure":
+        S = [_fit(x, n) for x in bounds]
+        extra0 = extra0 + S[0]
+        extran = extran + np.abs(a) * S[1][None, :] + np.abs(b) * S[2][None, :]
+    if split:
+        return _Split(Pf[0], extra0 * (1.0 + 1e-9), nv, extran * (1.0 + 1e-9))
+    return Pf[0][None, :] + nv, (extra0[None, :] + extran) * (1.0 + 1e-9), 1.0
+
+
+@dataclass(frozen=True)
+class _Split:
+    """A family P0 + m N: P0 (n + 1,) and the numerators' vertices N (V, n + 1), delta form,
+    lowest power first, with the coefficients of their allowances."""
+
+    p0: np.ndarray
+    extra0: np.ndarray
+    n: np.ndarray
+    extran: np.ndarray
+
+
+@dataclass(frozen=True)
+class DiskMultiplier:
+    """Every complex gain f of a disk margin's disk: the disk with diameter [lo, hi] on the real
+    axis (0 < lo <= 1 <= hi < inf)."""
+
+    lo: float
+    hi: float
+
+    def distance(self, p, nv, th_hi, need):
+        """A lower bound on |p + f N| over f in the disk and N in the polygon ``nv`` (per
+        column): |f| >= lo, and -p/f fills the disk with centre
+        -p c / (c^2 - r^2) and radius |p| r / (c^2 - r^2) (c, r the disk's centre and radius)."""
+        c, r = 0.5 * (self.lo + self.hi), 0.5 * (self.hi - self.lo)
+        den = c * c - r * r
+        centre = -p * (c / den)
+        radius = np.abs(p) * (r / den) * (1.0 + 1e-12)
+        return np.maximum(0.0, _hull_distance(nv - centre[None, :]) - radius) * self.lo * (1.0 - 1e-12)
+
+    @property
+    def largest(self) -> float:
+        """The largest |f| of the disk."""
+        return self.hi
+
+
+ARC_STEP = 0.02  # rad between the points a delay's arc of rotations is checked at
+
+
+@dataclass(frozen=True)
+class DelayMultiplier:
+    """Every rotation e^{-j theta tau / Ts} of a delay tau up to ``samples`` sample times."""
+
+    samples: float
+
+    def distance(self, p, nv, th_hi, need):
+        """A lower bound on |p + m N| over the rotations m = e^{-j phi}, 0 <= phi <= theta_hi
+        tau / Ts, and N in the polygon ``nv`` (per column): the
+        distance from the polygon to the arc -p e^{j phi}, checked at points ARC_STEP apart
+        at most, less the arc's farthest point from them (only where neither the polygon's
+        distance from the whole circle |p| nor the arc's from a disc around it reaches ``need``)."""
+        phi = np.minimum(2.0 * math.pi, th_hi * self.samples * (1.0 + 1e-12))
+        radius = np.abs(p)
+        # first the whole circle |m N| = |p|: the polygon lies between its distance from 0 and its
+        # farthest vertex, so it is at least that far from the circle
+        near, far = _hull_distance(nv), np.max(np.abs(nv), axis=0) * (1.0 + 1e-12)
+        out = np.maximum(0.0, np.maximum(near * (1.0 - 1e-12) - radius, radius - far))
+        # then the arc against a disc around the polygon (centre the vertices' mean): the exact
+        # distance from that centre to the arc, less the disc's radius
+        todo = np.nonzero(out <= need)[0]
+        if len(todo):
+            cn = np.mean(nv[:, todo], axis=0)
+            spread = np.max(np.abs(nv[:, todo] - cn[None, :]), axis=0) * (1.0 + 1e-12)
+            start = np.angle(-p[todo])
+            within = (np.mod(np.angle(cn) - start, 2.0 * math.pi) <= phi[todo]) | (phi[todo] >= 2.0 * math.pi)
+            ends = np.minimum(np.abs(cn + p[todo]), np.abs(cn + p[todo] * np.exp(1j * phi[todo])))
+            to_arc = np.where(within, np.abs(np.abs(cn) - radius[todo]), ends) * (1.0 - 1e-12)
+            out[todo] = np.maximum(out[todo], to_arc - spread)
+        # sampled only where it can succeed: the member m = 1 (phi = 0) is farther than need
+        todo = np.nonzero((out <= need) & (_hull_distance(p[None, :] + nv) > need))[0]
+        if len(todo):
+            k = int(math.ceil(float(np.max(phi[todo])) / ARC_STEP)) + 1
+            step = phi[todo] / max(1, k - 1)
+            pts = -p[None, todo] * np.exp(1j * (np.arange(k)[:, None] * step[None, :]))  # (k, todo)
+            d = _hull_distance((nv[:, None, todo] - pts[None, :, :]).reshape(nv.shape[0], k * len(todo)))
+            d = d.reshape(k, len(todo)).min(axis=0) - radius[todo] * step * 0.5 * (1.0 + 1e-9)
+            out[todo] = np.maximum(0.0, d)
+        return out
+
+    largest = 1.0  # |m| of every rotation
+
+
+def _fit(x: np.ndarray, n: int) -> np.ndarray:
+    """Coefficients ``x`` (lowest power first) padded with zeros to ``n``."""
+    return np.pad(np.asarray(x, dtype=float), (0, n - len(x)))
+
+
+def _abs_bound(c) -> float:
+    """An upper bound on |c| for an exact coefficient (a fraction, or an FPoly in f over
+    0 <= f <= 1: the sum of its coefficients' magnitudes)."""
+    v = sum(abs(x) for x in c.c) if isinstance(c, FPoly) else abs(Fraction(c))
+    return math.nextafter(float(v), math.inf)
 
 
 # ---- the search ----
@@ -386,7 +710,7 @@ class _Case:
     model: str
     variant: str
     fixed: dict  # discrete tissue parameter values (a population member's: all)
-    velocity_damping: float
+    velocity_damping: float | None  # None: a continuous side of the box
     delay: int
     continuous: list  # Range of the continuous dimensions, in order
     label: str
@@ -399,7 +723,10 @@ def _cases(spec, ranges: list[Range], tissues: list) -> list[_Case]:
     cont_other = [r for r in ranges if not r.values and not r.name.startswith("tissue.")
                   and r.name not in ("velocity_damping", "delay_samples")]
     kv, dl = by["velocity_damping"], by["delay_samples"]
-    kvs = kv.values or ((kv.lo, 0.5 * (kv.lo + kv.hi), kv.hi) if kv.hi > kv.lo else (kv.lo,))  # a range: searched only
+    kvs = kv.values or (kv.lo,)
+    if not kv.values and kv.hi > kv.lo:  # a range: a continuous side of the box (the plant's structure)
+        cont_other = cont_other + [kv]
+        kvs = (None,)
     delays = tuple(int(v) for v in (dl.values or (dl.lo,)))
     out = []
     for t in tissues:
@@ -417,8 +744,9 @@ def _cases(spec, ranges: list[Range], tissues: list) -> list[_Case]:
             for combo in itertools.product(*[r.values for r in other_discrete]) if other_discrete else [()]:
                 extra = [Range(r.name, x, x) for r, x in zip(other_discrete, combo)]
                 label = ", ".join([model] + [f"{k} = {val:g}" for k, val in fixed.items() if len(base) > 1]
-                                  + [f"Kv = {v:g}", f"delay {dly}"] + [f"{r.name} = {r.lo:g}" for r in extra])
-                out.append(_Case(model, variant, fixed, float(v), dly, tissue_cont + cont_other + extra, label))
+                                  + [f"Kv = {v:g}" if v is not None else f"Kv = {kv.lo:g}-{kv.hi:g}", f"delay {dly}"]
+                                  + [f"{r.name} = {r.lo:g}" for r in extra])
+                out.append(_Case(model, variant, fixed, v, dly, tissue_cont + cont_other + extra, label))
     return out
 
 
@@ -437,7 +765,7 @@ def _samples(case: _Case, vals: dict, n: int) -> Samples:
     one = np.ones(n)
     return Samples(index=np.arange(n), tissue_model=np.full(n, case.model), tissue=tissue,
                    damping_exponent=np.full(n, case.variant), gain=one * vals["robot_gain"],
-                   velocity_damping=one * case.velocity_damping, delay_samples=np.full(n, case.delay, dtype=np.int64),
+                   velocity_damping=one * vals.get("velocity_damping", case.velocity_damping), delay_samples=np.full(n, case.delay, dtype=np.int64),
                    noise_std=one * 0.0, bias=one * 0.0, final=one * vals["force_n"])
 
 
@@ -459,22 +787,87 @@ def _enclose(case: _Case, iv: dict) -> tuple[Interval, Interval, Interval]:
     return Interval.of(l_t), Interval.of(k_t), iv["robot_gain"]
 
 
+@dataclass(frozen=True)
+class _LoopPolys:
+    """A box's loop polynomials (P0, P_lambda, P_K) at the centre of its plant structure (the
+    velocity damping, a lag law's rate), and ``bounds`` (S0, S_lambda, S_K) on how far each
+    coefficient moves over the box's structure (None: the structure is a point); ``weights``
+    each structural direction's share, to choose the side to split."""
+
+    polys: tuple
+    bounds: tuple | None = None
+    weights: dict = field(default_factory=dict)
+
+
+def _centre(iv: Interval) -> tuple[float, float]:
+    """(c, h): a float in the interval and a bound on every point's distance from it."""
+    if iv.hi == iv.lo:
+        return iv.lo, 0.0
+    c = 0.5 * iv.lo + 0.5 * iv.hi
+    return c, math.nextafter(max(iv.hi - c, c - iv.lo), math.inf)
+
+
 class _Polys:
-    """The loop polynomials of one case, per grid cell of a schedule (cell None: unscheduled),
-    and the cell and fraction interval of a box."""
+    """The loop polynomials of one case, per grid cell of a schedule (cell None: unscheduled)
+    and plant structure, and the cell and fraction interval of a box."""
+
+    CACHE = 4096  # plant structures kept (boxes that do not split the structure share one)
 
     def __init__(self, d, case: _Case):
-        self.d, self.case, self._cache = d, case, {}
+        self.d, self.case = d, case
+        self._comp, self._plant, self._loops = {}, {}, {}
         self.sched = _double_model(d).program.schedule if d.scheduled else None
         self.force = next(j for j, r in enumerate(case.continuous) if r.name == "force_n")
+        self.lag = LAWS[case.model].lag
+        names = [r.name for r in case.continuous]
+        self.dims = {"rate": names.index(f"tissue.{self.lag}") if f"tissue.{self.lag}" in names else None,
+                     "velocity_damping": names.index("velocity_damping") if "velocity_damping" in names else None}
 
-    def at(self, cell, delay: int):
+    def structure(self, iv: dict | None) -> tuple[Interval, Interval | None]:
+        """(velocity damping, rate) intervals of a box (rate = 1 / the lag's time constant)."""
+        iv = iv or {}
+        kv = iv["velocity_damping"] if "velocity_damping" in iv else Interval(self.case.velocity_damping)
+        if self.lag is None:
+            return kv, None
+        lag = Interval(self.case.fixed[self.lag]) if self.lag in self.case.fixed else iv[f"tissue.{self.lag}"]
+        return kv, Interval(1.0) / lag
+
+    def _compensator(self, cell, delay: int):
         key = (cell, delay)
-        if key not in self._cache:
-            kv = self.case.velocity_damping
-            self._cache[key] = (loop_polynomials(self.d, kv, delay) if cell is None else
-                                scheduled_polynomials(self.d, cell, kv, delay))
-        return self._cache[key]
+        if key not in self._comp:
+            parts = _loop_compensator(self.d) if cell is None else _scheduled_compensator(self.d, cell)
+            Dd, Dn = _compensator_polynomials(*parts)
+            Ddz = _pmul(Dd, _delay_poly(delay))
+            self._comp[key] = (Ddz, Dn, np.array([_abs_bound(c) for c in Ddz]), np.array([_abs_bound(c) for c in Dn]))
+        return self._comp[key]
+
+    def at(self, cell, delay: int, iv: dict | None = None) -> _LoopPolys:
+        kv, rate = self.structure(iv)
+        key = (cell, delay, kv.lo, kv.hi) + ((rate.lo, rate.hi) if rate is not None else ())
+        if key in self._loops:
+            return self._loops[key]
+        (kv_c, kv_h), (rate_c, rate_h) = _centre(kv), _centre(rate) if rate is not None else (None, 0.0)
+        pkey = key[2:]
+        if pkey not in self._plant:
+            if len(self._plant) >= self.CACHE:
+                self._plant.clear()
+                self._loops.clear()
+            plant = plant_polynomials(kv_c, self.d.sample_time, rate_c)
+            ders = plant_derivative_bounds(kv, rate, self.d.sample_time) if kv_h or rate_h else {}
+            self._plant[pkey] = (plant, ders)
+        (Den, Nl, NK), ders = self._plant[pkey]
+        Ddz, Dn, aDdz, aDn = self._compensator(cell, delay)
+        polys = (_pmul(Den, Ddz), _pmul(Nl, Dn), _pmul(NK, Dn))
+        bounds, weights = None, {}
+        for direction, (dDen, dNl, dNK) in ders.items():
+            h = kv_h if direction == "velocity_damping" else rate_h
+            part = [np.convolve(x, y) * h * (1.0 + 1e-9) for x, y in ((dDen, aDdz), (dNl, aDn), (dNK, aDn))]
+            weights[direction] = float(sum(np.sum(x) for x in part))
+            bounds = part if bounds is None else [_fit(a, max(len(a), len(b))) + _fit(b, max(len(a), len(b)))
+                                                  for a, b in zip(bounds, part)]
+        out = _LoopPolys(polys, None if bounds is None else tuple(bounds), weights)
+        self._loops[key] = out
+        return out
 
     def initial(self, dims: int) -> list:
         """The full box, split at the schedule's grid forces (each part in one cell)."""
@@ -515,14 +908,27 @@ def _extent(enc) -> float:
     return sum((x.hi - x.lo) / x.hi for x in (a, b) if x.hi > 0)
 
 
-def _split_dimension(case: _Case, polys: "_Polys", lo, hi, splittable, cell, enc, f) -> int:
+def _split_dimension(case: _Case, polys: "_Polys", lo, hi, splittable, cell, enc, f, iv, delay: int | None = None) -> int:
     """The side of an unproved box to halve: the force when the schedule's fraction is what
-    failed (the box is proved with the fraction held at its midpoint), else the side whose
-    collapse narrows the box's loops in (a, b) the most (ties: the widest)."""
+    failed (the box is proved with the fraction held at its midpoint), a side of the plant's
+    structure when that is (proved with the structure held at its centre: the direction with
+    the largest share), else the side whose collapse narrows the box's loops in (a, b) the
+    most (ties: the widest). ``enc``: the box's enclosure (its gains scaled, for a bound's
+    re-proof), ``delay`` the delay proved (default the case's)."""
+    lp = polys.at(cell, case.delay if delay is None else delay, iv)
     if f is not None and f.hi > f.lo and splittable[polys.force]:
-        held = _corners(*polys.at(cell, case.delay), *enc, f)
-        if exclusion(held[0], held[1], 0.0)[0]:
+        if exclusion(_corners(*lp.polys, *enc, f, lp.bounds, drop="fraction"))[0]:
             return polys.force
+    if lp.bounds is not None:
+        dims = [(w, polys.dims[k]) for k, w in lp.weights.items() if polys.dims[k] is not None
+                and splittable[polys.dims[k]]]
+        if dims and exclusion(_corners(*lp.polys, *enc, f, lp.bounds, drop="structure"))[0]:
+            return max(dims)[1]
+    return _narrowest(case, lo, hi, splittable)
+
+
+def _narrowest(case: _Case, lo, hi, splittable) -> int:
+    """The side of a box whose collapse narrows its loops in (a, b) the most (ties: the widest)."""
     best, pick = math.inf, int(np.argmax((hi - lo) * splittable))
     for j in np.nonzero(splittable)[0]:
         lo2, hi2 = lo.copy(), hi.copy()
@@ -536,21 +942,21 @@ def _split_dimension(case: _Case, polys: "_Polys", lo, hi, splittable, cell, enc
 def _covered(d, case: _Case) -> str | None:
     """Why the proof does not cover a case (None: it does)."""
     law = LAWS[case.model]
-    if law.lag:
-        return f"{case.model} has a force lag (the plant's denominator depends on its time constant)"
     if law.enclosure is None:
         return f"{case.model} has no linearization enclosure"
     return None
 
 
 def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: int = BOX_BUDGET,
-            mapper=None) -> Certificate:
+            mapper=None, bounds: bool = True) -> Certificate:
     """Decide whether every frozen true loop over ``d``'s uncertainty box is Schur-stable (see
     the module docstring). ``resolution``: boxes are split down to 1/resolution of the full box
     in every dimension before a part is left unproved; ``box_budget`` boxes at most per case (a
     combination of the discrete values). ``mapper(fn, jobs, say)``: runs ``fn(*job)`` for every
     job and returns the results in order (e.g. on Dask; default: here, one after the other,
-    stopping at the first counterexample). The verdict and every number are the same either way:
+    stopping at the first counterexample). ``bounds=False`` skips the proved lower bounds on the
+    worst margins (they stay None: the verdict alone, for a search that asks only that). The
+    verdict and every number are the same either way:
     the cases are independent and merged in their order, the first counterexample in that order
     ending the merge.
 
@@ -564,10 +970,7 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
     t0 = time.perf_counter()
     spec = d.spec
     ranges, tissues = box_of(spec)
-    by = {r.name: r for r in ranges}
-    reasons = []
-    if by["velocity_damping"].hi > by["velocity_damping"].lo and not by["velocity_damping"].values:
-        reasons.append("a range of velocity damping (certified as its values only: give a choice)")
+    reasons = []  # what the proof does not cover in every case (none left: kept for the JSON's not_covered)
     cases = _cases(spec, ranges, tissues)
     if len(cases) > MAX_CASES:
         raise SpecError(spec.source, "uncertainty", f"{len(cases)} combinations of discrete values (choices, "
@@ -597,21 +1000,24 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
             counter = r["counter"]
             break
         if r["rects"] is not None:
-            proofs.append((case, _Polys(d, case), r["rects"]))
+            proofs.append((case, r.get("polys") or _Polys(d, case), [_Rect(*x) for x in r["rects"]]))
     fraction = sum(u["volume_fraction"] for u in unproved) / max(1, len(cases))
     verdict = "refuted" if counter is not None else "inconclusive" if unproved else "proved"
-    if progress and verdict == "proved":
+    if progress and verdict == "proved" and bounds:
         progress("bounds on the worst margins over the box")
     worst = _worst(worst_pts)
-    if verdict == "proved":
-        worst.update(_proved_bounds(d, proofs, worst))
+    t_bounds = time.perf_counter()
+    if verdict == "proved" and bounds:
+        worst.update(_proved_bounds(proofs, worst, resolution))
+    t_bounds = time.perf_counter() - t_bounds
     box = {r.name: r.as_json() for r in ranges}
     if spec.uncertainty.population:
         box["tissue"] = {"members": [c.as_dict() for c in spec.uncertainty.population]}
     return Certificate(verdict=verdict, box=box, certify_sigma=spec.uncertainty.certify_sigma,
                        counterexample=counter, worst=worst, method=method, unproved=unproved,
                        unproved_fraction=float(fraction), boxes=boxes, points=points,
-                       elapsed_s=time.perf_counter() - t0, resolution=resolution, reasons=reasons)
+                       elapsed_s=time.perf_counter() - t0, resolution=resolution, reasons=reasons,
+                       bounds_s=t_bounds)
 
 
 _DESIGNS: dict = {}
@@ -625,7 +1031,9 @@ def _remote_case(spec, case, reason, resolution: int, box_budget: int) -> dict:
     if key not in _DESIGNS:
         _DESIGNS.clear()
         _DESIGNS[key] = design(spec)
-    return certify_case(case, reason, resolution, box_budget, d=_DESIGNS[key])
+    out = certify_case(case, reason, resolution, box_budget, d=_DESIGNS[key])
+    out.pop("polys", None)
+    return out
 
 
 def certify_case(case: "_Case", reason, resolution: int, box_budget: int, d) -> dict:
@@ -676,10 +1084,11 @@ def certify_case(case: "_Case", reason, resolution: int, box_budget: int, d) -> 
         iv = _intervals(case, lo, hi)
         enc = _enclose(case, iv)
         cell, f = polys.cell(iv)
-        ok, _ = exclusion(_corners(*polys.at(cell, case.delay), *enc, f))
+        lp = polys.at(cell, case.delay, iv)
+        ok, _ = exclusion(_corners(*lp.polys, *enc, f, lp.bounds))
         if ok:
             proved += 1
-            rects.append((cell, enc, f))
+            rects.append((lo, hi, cell, iv, enc, f))
             continue
         centre = (0.5 * (lo + hi))[None]
         r = linear_analysis(d, _samples(case, _points(case, centre), 1), margins=False)
@@ -694,7 +1103,7 @@ def certify_case(case: "_Case", reason, resolution: int, box_budget: int, d) -> 
         if not active.any() or np.max(width) <= 1.0 / resolution:
             left.append((lo, hi))
             continue
-        j = _split_dimension(case, polys, lo, hi, width > 1.0 / resolution, cell, enc, f)
+        j = _split_dimension(case, polys, lo, hi, width > 1.0 / resolution, cell, enc, f, iv)
         mid = 0.5 * (lo[j] + hi[j])
         hi1, lo2 = hi.copy(), lo.copy()
         hi1[j], lo2[j] = mid, mid
@@ -704,10 +1113,15 @@ def certify_case(case: "_Case", reason, resolution: int, box_budget: int, d) -> 
                                                             for r, x, y in zip(case.continuous, lo, hi)},
                                 "volume_fraction": float(np.prod((hi - lo)[active])),
                                 "why": "not proved at this resolution"})
+    structure = [name for name, on in (("lag rate", polys.lag is not None),
+                                       ("velocity damping", polys.dims["velocity_damping"] is not None)) if on]
     out["method"] = {"case": case.label, "theorem": "zero exclusion and the argument principle on the affine "
-                     "family over interval enclosures of (g lambda_tilde, g K_tilde)",
+                     "family over interval enclosures of (g lambda_tilde, g K_tilde)" +
+                     (f", the plant's dependence on its {' and '.join(structure)} bounded by ball arithmetic on "
+                      "its ZOH and the ZOH's derivative" if structure else ""),
                      "verdict": "proved" if not left else "inconclusive", "boxes_proved": proved}
     out["rects"] = None if left else rects
+    out["polys"] = polys  # the bounds' checks reuse its cache here (a worker's result leaves it behind)
     return out
 
 
@@ -718,11 +1132,11 @@ def _counterexample(case: _Case, vals: dict, radius: float) -> dict:
     if law.variants and case.variant != law.variants[0]:
         tissue["damping_exponent"] = case.variant
     return {"tissue": tissue, "force_n": float(vals["force_n"][0]), "robot_gain": float(vals["robot_gain"][0]),
-            "velocity_damping": case.velocity_damping, "delay_samples": case.delay, "spectral_radius": radius}
+            "velocity_damping": float(vals["velocity_damping"][0]) if "velocity_damping" in vals
+            else case.velocity_damping, "delay_samples": case.delay, "spectral_radius": radius}
 
 
 WORST_KEYS = ("gain_margin_db", "gain_margin_low_db", "delay_margin_samples", "disk_alpha")
-BOUND_STEPS = 12  # bisection steps of a proved lower bound on the worst gain margins
 MAX_EXTRA_DELAY = 8  # whole extra samples of delay a lower bound on the integer delay margin tries
 
 
@@ -739,42 +1153,148 @@ def _worst(parts: list) -> dict:
     return out
 
 
-def _all_proved(proofs, gains: Interval) -> bool:
-    """Whether every proved box is still proved with its loop gains multiplied by ``gains``."""
-    for case, polys, rects in proofs:
-        for cell, (l_t, k_t, g), f in rects:
-            if not exclusion(_corners(*polys.at(cell, case.delay), l_t, k_t, g * gains, f))[0]:
-                return False
+@dataclass
+class _Rect:
+    """A proved box (unit coordinates lo, hi of its case) and what its proof used."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    cell: object
+    iv: dict
+    enc: tuple
+    f: object
+    depth: int = 0  # halvings of the box the search proved it comes from
+    cover: np.ndarray | None = None  # the edges of its last proof's frequency cover (the next one starts there)
+
+
+BOUND_BOXES = 2000  # boxes the bounds' re-proofs may split into (over all of them)
+BOUND_DEPTH = 3  # halvings of one proved box in the re-proofs
+BOUND_TOLERANCE = 2.0 ** -10  # a gain margin's lower bound is found to this fraction of its upper one
+BOUND_COVER = 20_000  # theta intervals of one re-proof's cover (the search's is COVER_BUDGET)
+
+
+def _reproved(case, polys, pieces: list, gains: Interval, delay: int, budget: list, resolution: int,
+              multiplier=None) -> bool:
+    """Whether the boxes ``pieces`` (a partition of one proved box) are proved again with their
+    loop gains times ``gains``, ``delay`` samples (and the loop numerator times every m of a
+    ``multiplier``'s set, :func:`exclusion`), each that is not halved (the side
+    :func:`_split_dimension` picks; at most BOUND_DEPTH halvings of the proved box, down to
+    1/resolution, while ``budget`` lasts). The halves stay in ``pieces`` (still a partition)
+    for the next question."""
+    active = np.array([r.hi > r.lo for r in case.continuous], dtype=bool)
+    stack = list(pieces)
+    pieces.clear()
+    ok = True
+    while stack:
+        r = stack.pop()
+        if not ok:
+            pieces.append(r)
+            continue
+        l_t, k_t, g = r.enc
+        lp = polys.at(r.cell, delay, r.iv)
+        keep = []
+        if exclusion(_corners(*lp.polys, l_t, k_t, g * gains, r.f, lp.bounds, split=multiplier is not None),
+                     budget=BOUND_COVER, multiplier=multiplier, start=r.cover, keep=keep)[0]:
+            r.cover = np.append(keep[0][:-1:2], math.pi)  # coarsened: the covers do not only grow
+            pieces.append(r)
+            continue
+        width = (r.hi - r.lo) * active
+        if budget[0] <= 0 or r.depth >= BOUND_DEPTH or np.max(width, initial=0.0) <= 1.0 / resolution:
+            ok = False
+            pieces.append(r)
+            continue
+        budget[0] -= 1
+        j = _split_dimension(case, polys, r.lo, r.hi, width > 1.0 / resolution, r.cell, (l_t, k_t, g * gains), r.f,
+                             r.iv, delay)
+        mid = 0.5 * (r.lo[j] + r.hi[j])
+        for lo, hi in ((r.lo, np.where(np.arange(len(r.hi)) == j, mid, r.hi)),
+                       (np.where(np.arange(len(r.lo)) == j, mid, r.lo), r.hi)):
+            iv = _intervals(case, lo, hi)
+            cell, f = polys.cell(iv)
+            stack.append(_Rect(lo, hi, cell, iv, _enclose(case, iv), f, r.depth + 1, r.cover))
+    return ok
+
+
+def _lowest(boxes, top: float, proved) -> float:
+    """The largest v in [0, top] (to BOUND_TOLERANCE of top) with ``proved(box, v)`` for every
+    box, v = 0 taken as proved: box by box, a box proved at the current bound leaves it, one
+    that is not lowers it by doubling steps to a value it is proved at and bisection between."""
+    best, tol = top, top * BOUND_TOLERANCE
+    for box in boxes:
+        if proved(box, best):
+            continue
+        hi, step = best, tol
+        while hi - step > 0.0 and not proved(box, hi - step):
+            hi, step = hi - step, 2.0 * step
+        lo = max(0.0, hi - step)
+        while hi - lo > tol:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if proved(box, mid) else (lo, mid)
+        best = lo
+    return best
+
+
+def _nyquist_below_one(case, polys, pieces: list) -> bool:
+    """Whether |L(-1)| < 1 on every loop of the boxes (then no rotation at the Nyquist
+    frequency brings a delayed loop's curve across -1): |N(-2)| + its allowance below
+    |P0(-2)| less its own, at delta = -2."""
+    for r in pieces:
+        l_t, k_t, g = r.enc
+        lp = polys.at(r.cell, case.delay, r.iv)
+        sp = _corners(*lp.polys, l_t, k_t, g, r.f, lp.bounds, split=True)
+        pw = (-2.0) ** np.arange(len(sp.p0))
+        slack = 8.0 * (len(sp.p0) + 2) * U + SLACK
+        p_lo = abs(sp.p0 @ pw) - np.abs(sp.p0) @ np.abs(pw) * slack - sp.extra0 @ np.abs(pw)
+        n_hi = np.max(np.abs(sp.n @ pw) + (np.abs(sp.n) @ np.abs(pw)) * slack + sp.extran @ np.abs(pw))
+        if not n_hi < p_lo:
+            return False
     return True
 
 
-def _proved_bounds(d, proofs, worst) -> dict:
-    """Lower bounds on the worst margins over a proved box. A loop gain k on every loop of the
-    box scales (a, b) by k: every box proved again with their gain ranges multiplied by [1, k] (by [1/k, 1] for gains below 1):
-    the largest k for which every box is still proved bounds the worst gain margin from below
-    (bisection in dB from 0 to the points' upper bound). Extra whole
-    samples of delay: the proved boxes with the case's delay plus e, e = 1, 2, ..."""
+def _proved_bounds(proofs, worst, resolution: int) -> dict:
+    """Lower bounds on the worst margins over a proved box, each the largest value at which
+    every box is proved again (split where it has to be, :func:`_reproved`; :func:`_lowest`):
+    a loop gain k on every loop of the box scales (a, b) by k, so the box proved with its gain
+    range multiplied by [1, k] (by [1/k, 1] for gains below 1) has a gain margin of at least k
+    (lower gain margin: 1/k); proved with every gain of the disk of alpha (skew 0) on its loop
+    numerator, a disk margin of at least alpha; with every rotation e^{-j theta tau / Ts}, tau up
+    to t samples, a delay margin of at least t (and of at least min(t, 1) unless |L(-1)| < 1 is
+    shown: the delay margin's Nyquist candidate). Extra whole samples of delay: every box proved
+    with the case's delay plus e, e = 1, 2, ..."""
     out = {}
-    for key, up in (("gain_margin_db", True), ("gain_margin_low_db", False)):
+    budget = [BOUND_BOXES]
+    boxes = [(case, polys, [rect]) for case, polys, rects in proofs for rect in rects]
+
+    def gains(db, up):
+        k = 10.0 ** (db / 20.0)
+        return Interval(1.0, math.nextafter(k, math.inf)) if up else Interval(math.nextafter(1.0 / k, 0.0), 1.0)
+
+    def disk(alpha):
+        lo, hi = DiskMargin.of(alpha, 0.0, None).gain
+        return DiskMultiplier(math.nextafter(lo, 0.0), math.nextafter(hi, math.inf))
+
+    one = Interval(1.0)
+    questions = {
+        "gain_margin_db": lambda box, v: _reproved(*box, gains(v, True), box[0].delay, budget, resolution),
+        "gain_margin_low_db": lambda box, v: _reproved(*box, gains(v, False), box[0].delay, budget, resolution),
+        "disk_alpha": lambda box, v: _reproved(*box, one, box[0].delay, budget, resolution, disk(v)),
+        "delay_margin_samples": lambda box, v: _reproved(*box, one, box[0].delay, budget, resolution,
+                                                         DelayMultiplier(v * (1.0 + 1e-12))),
+    }
+    for key, proved in questions.items():
         top = worst[key]["upper"]
         if top is None or not top > 0:
             continue
-        lo, hi = 0.0, top
-        for _ in range(BOUND_STEPS):
-            mid = 0.5 * (lo + hi)
-            k = 10.0 ** (mid / 20.0)
-            ok = _all_proved(proofs, Interval(1.0, math.nextafter(k, math.inf)) if up
-                             else Interval(math.nextafter(1.0 / k, 0.0), 1.0))
-            lo, hi = (mid, hi) if ok else (lo, mid)
-        out[key] = {"upper": top, "lower": lo}
+        if key == "disk_alpha":
+            top = min(top, 1.999)  # the disk's gain interval stays bounded
+        best = _lowest(boxes, top, lambda box, v: v <= 0.0 or proved(box, v))
+        if key == "delay_margin_samples" and best > 1.0 and not all(_nyquist_below_one(*box) for box in boxes):
+            best = 1.0
+        out[key] = {"upper": worst[key]["upper"], "lower": best}
     extra = 0
     for e in range(1, MAX_EXTRA_DELAY + 1):
-        ok = True
-        for case, polys, rects in proofs:
-            if not all(exclusion(_corners(*polys.at(cell, case.delay + e), *enc, f))[0] for cell, enc, f in rects):
-                ok = False
-                break
-        if not ok:
+        if not all(_reproved(case, polys, pieces, one, case.delay + e, budget, resolution)
+                   for case, polys, pieces in boxes):
             break
         extra = e
     out["delay_margin_int_samples"] = {"upper": None, "lower": extra}
@@ -795,4 +1315,4 @@ def as_json(cert: Certificate) -> dict:
             "counterexample": cert.counterexample, "worst": cert.worst, "method": cert.method,
             "unproved": cert.unproved, "unproved_volume_fraction": cert.unproved_fraction,
             "not_covered": cert.reasons, "boxes": cert.boxes, "points_evaluated": cert.points,
-            "resolution": cert.resolution, "elapsed_s": cert.elapsed_s}
+            "resolution": cert.resolution, "elapsed_s": cert.elapsed_s, "bounds_elapsed_s": cert.bounds_s}

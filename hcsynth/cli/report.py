@@ -408,5 +408,6 @@ def certify_text(name: str, cert) -> str:
         lines.append(f"  worst delay     {_bound(w['delay_margin_samples'], ' samples')}; whole extra samples "
                      f"{_bound(w['delay_margin_int_samples'], '')}")
         lines.append(f"  worst disk      alpha {_bound(w['disk_alpha'], '')}")
-    lines.append(f"  {cert.boxes} box(es), {cert.points} loops evaluated by eigenvalues, {cert.elapsed_s:.2f} s")
+    bounds = f" ({cert.bounds_s:.2f} s of it the bounds)" if cert.bounds_s >= 0.005 else ""
+    lines.append(f"  {cert.boxes} box(es), {cert.points} loops evaluated by eigenvalues, {cert.elapsed_s:.2f} s{bounds}")
     return "\n".join(lines)

@@ -44,10 +44,11 @@ class Law:
     (``rhs = K g + eta dg/dt``): None when it is x itself (Kelvin-Boltzmann), x^beta for the
     quasi-linear law. ``third_pole`` is the lag pole ``init`` writes (None: on the plant zero,
     :func:`zero_pole`); ``description`` one line for the docs and ``init``. ``enclosure``
-    (an algebraic law) encloses the linearization at the equilibrium: from intervals of the
-    parameters and the force (:class:`hcsynth.numerics.Interval`, keyed like ``params``), the
-    intervals of K_tilde and lambda_tilde containing every point's; ``hcsynth certify``
-    needs it (None: the law is not certified).
+    encloses the linearization at the equilibrium: from intervals of the parameters and the
+    force (:class:`hcsynth.numerics.Interval`, keyed like ``params``), the intervals of K_tilde
+    and lambda_tilde (the plant's numerator lambda_tilde s + K_tilde; a lag law's time constant
+    is read from its ``lag`` parameter) containing every point's; ``hcsynth certify`` needs
+    it (None: the law is not certified).
     """
 
     name: str
@@ -142,6 +143,21 @@ def _hc_enclosure(p, force, variant="beta"):
     return k_t, l_t
 
 
+def _kb_enclosure(p, force, variant="beta"):
+    """Kelvin-Boltzmann: the numerator of (eta s + K) / ((gamma s + 1) s (s + Kv)): K_tilde = K,
+    lambda_tilde = eta at every force."""
+    return p["K"], p["eta"]
+
+
+def _qlv_enclosure(p, force, variant="beta"):
+    """Quasi-linear viscoelasticity: x_s = (F / K)^(1/beta), K_tilde = K beta x_s^(beta-1),
+    lambda_tilde = eta beta x_s^(beta-1)."""
+    beta = p["beta"]
+    x_s = ((force / p["K"]).log() / beta).exp()
+    slope = beta * x_s ** (beta - 1.0)
+    return p["K"] * slope, p["eta"] * slope
+
+
 MAXWELL_REASON = ("maxwell has no static stiffness (F -> 0 at constant x): a constant force set-point cannot be "
                   "held, so no controller can be designed on it; design on kelvin_voigt, kelvin_boltzmann, "
                   "hunt_crossley or elastic (maxwell stays available as a law to identify)")
@@ -162,7 +178,7 @@ register_law(Law("kelvin_boltzmann", ("K", "eta", "gamma"),
                  lambda p, x, xd, de="beta": p["K"] * x + p["eta"] * xd, lag="gamma",
                  units={"K": "N/m", "eta": "N s/m", "gamma": "s"}, kinds={"K": _LINEAR, "eta": _LINEAR, "gamma": "lag"},
                  description="the standard linear solid: gamma dF/dt + F = K x + eta dx/dt",
-                 start={"K": 636.05, "eta": 156.92, "gamma": 0.052}, third_pole=-25.0))
+                 start={"K": 636.05, "eta": 156.92, "gamma": 0.052}, third_pole=-25.0, enclosure=_kb_enclosure))
 # x^beta damping (Table 1, eq. 39); eq. 6's x^(beta-1) only on request
 register_law(Law("hunt_crossley", ("K", "lambda", "beta"),
                  lambda p, x, xd, de="beta": p["K"] * x ** p["beta"] + p["lambda"] * x ** _hc_power(p, de) * xd,
@@ -180,7 +196,7 @@ register_law(Law("qlv", ("K", "eta", "gamma", "beta"),
                              "gamma dF/dt + F = K x^beta + eta d(x^beta)/dt",
                  lag="gamma", strain=_power, strain_slope=_power_slope,
                  # the paper's stiffness, relaxing to a third of its instantaneous response in 0.5 s (illustrative)
-                 start={"K": 2000.0, "eta": 3000.0, "gamma": 0.5, "beta": 1.23}))
+                 start={"K": 2000.0, "eta": 3000.0, "gamma": 0.5, "beta": 1.23}, enclosure=_qlv_enclosure))
 
 DAMPING_EXPONENTS = LAWS["hunt_crossley"].variants
 

@@ -238,7 +238,7 @@ def test_the_worst_margin_bounds_hold_against_dense_sampling():
     c = certify(d)
     assert c.verdict == "proved"
     dense = _dense(d, 1500)
-    for key in ("gain_margin_db", "gain_margin_low_db"):
+    for key in ("gain_margin_db", "gain_margin_low_db", "disk_alpha", "delay_margin_samples"):
         w = c.worst[key]
         true_min = float(np.nanmin(dense[key]))  # the dense points' worst: an upper bound of the box's worst
         assert w["lower"] is not None and 0.0 < w["lower"] <= true_min, (key, w, true_min)
@@ -246,15 +246,151 @@ def test_the_worst_margin_bounds_hold_against_dense_sampling():
     assert c.worst["delay_margin_int_samples"]["lower"] is not None
 
 
-def test_what_the_proof_does_not_cover_is_inconclusive_not_proved():
-    """A lag law (Kelvin-Boltzmann) over a box whose corners are stable: inconclusive, naming why."""
-    spec = load_spec(ROOT / "examples" / "paper-kb-p5.yaml")
-    p = spec.contact.params
-    u = {"tissue": {"model": "kelvin_boltzmann", "K": {"dist": "uniform", "low": p["K"] * 0.95, "high": p["K"] * 1.05},
-                    "eta": p["eta"], "gamma": p["gamma"]},
-         "robot": {"gain": {"dist": "uniform", "low": 0.9, "high": 1.1}}, "samples": 100}
-    c = certify(design(spec.replace(uncertainty=u)))
-    assert c.verdict == "inconclusive" and any("force lag" in m["theorem"] for m in c.method)
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_the_proved_margin_bounds_are_tight_on_a_single_point(delay):
+    """A box that is one loop: every proved lower bound is below that loop's own margin (the
+    design's margin computation, tested against python-control and closed forms elsewhere)
+    and close to it: gain, lower gain and disk margins within 0.5 %, the delay margin within
+    3 % (its arc is checked at points), the integer delay margin the fractional one's floor."""
+    d = design(_spec(delays=(delay,), force=(5.0, 5.0)))
+    c = certify(d)
+    assert c.verdict == "proved"
+    point = _dense(d, 64)  # the box's one loop, 64 times
+    for key, tight in (("gain_margin_db", 0.005), ("gain_margin_low_db", 0.005), ("disk_alpha", 0.005),
+                       ("delay_margin_samples", 0.03)):
+        own = float(point[key][0])
+        assert c.worst[key]["upper"] == pytest.approx(own, rel=1e-9)
+        assert own * (1 - tight) <= c.worst[key]["lower"] <= own, key
+    assert c.worst["delay_margin_int_samples"]["lower"] == math.floor(float(point["delay_margin_samples"][0]))
+
+
+LAG = {"kelvin_boltzmann": ROOT / "examples" / "paper-kb-p5.yaml", "qlv": ROOT / "examples" / "qlv-p5.yaml"}
+
+
+def _lag_spec(law, widths, gain=(0.7, 1.3), delays=(0,), force=(5.0, 5.0), kv=None):
+    """A lag law's shipped design over a box: each parameter +-widths[k] (relative; beta
+    absolute), and optionally a range of velocity damping."""
+    spec = load_spec(LAG[law])
+    t = {"model": law}
+    for k, v in spec.contact.params.items():
+        w = widths.get(k, 0.0)
+        t[k] = {"dist": "uniform", "low": v - w, "high": v + w} if k == "beta" else \
+            {"dist": "uniform", "low": v * (1 - w), "high": v * (1 + w)} if w else v
+    robot = {"gain": {"dist": "uniform", "low": gain[0], "high": gain[1]},
+             "delay_samples": {"dist": "choice", "values": list(delays)}}
+    if kv:
+        robot["velocity_damping"] = {"dist": "uniform", "low": kv[0], "high": kv[1]}
+    return spec.replace(uncertainty={"tissue": t, "robot": robot, "samples": 100,
+                                     "reference": {"final": {"dist": "uniform", "low": force[0], "high": force[1]}}})
+
+
+def test_a_lag_law_is_proved_over_its_box_and_refuted_at_the_delay_that_breaks_it():
+    """The paper's Kelvin-Boltzmann design over +-20 % tissue (K, eta and the lag gamma), robot
+    gain 0.7-1.3: delays 0-2 proved within 30 s, and 4000 dense eigenvalue points agree;
+    delays 0-4 refuted at 4 samples, the counterexample's own loop unstable."""
+    w = {"K": 0.2, "eta": 0.2, "gamma": 0.2}
+    d = design(_lag_spec("kelvin_boltzmann", w, delays=(0, 1, 2)))
+    c = certify(d)
+    assert c.verdict == "proved" and c.elapsed_s - c.bounds_s < 30, c.method  # decided within 30 s
+    assert all("lag rate" in m["theorem"] for m in c.method)
+    dense = _dense(d, 4000)
+    assert dense["linear_stable"].all()
+    for key in ("gain_margin_db", "gain_margin_low_db"):  # the proved bounds below every point's margin
+        assert 0.0 < c.worst[key]["lower"] <= np.nanmin(dense[key])
+    extra = c.worst["delay_margin_int_samples"]["lower"]  # delays 0-2 plus that many proved: none unstable
+    more = _dense(design(_lag_spec("kelvin_boltzmann", w, delays=tuple(range(extra, 3 + extra)))), 2000)
+    assert extra >= 1 and more["linear_stable"].all()
+    bad = certify(design(_lag_spec("kelvin_boltzmann", w, delays=(0, 1, 2, 3, 4))))
+    assert bad.verdict == "refuted" and bad.counterexample["delay_samples"] == 4 and bad.elapsed_s < 30
+    radius = _dense_point(d, bad.counterexample)
+    assert radius > 1.0 and radius == pytest.approx(bad.counterexample["spectral_radius"], rel=1e-9)
+
+
+def test_the_lag_polynomial_is_the_closed_loops_own():
+    """On both lag laws, with delays and axes, the roots of Q = P0 + a P_lambda + b P_K at the
+    lag's rate are the eigenvalues of the closed loop the margins analyse."""
+    from hcsynth.physics.linearize import linearize_batch
+
+    rng = np.random.default_rng(8)
+    for law, path in LAG.items():
+        d = design(load_spec(path))
+        for _ in range(4):
+            p = {k: v * rng.uniform(0.7, 1.3) if k != "beta" else v + rng.uniform(-0.1, 0.1)
+                 for k, v in d.spec.contact.params.items()}
+            F, g, kv, dl = rng.uniform(1, 15), rng.uniform(0.5, 1.5), float(rng.choice([0.0, 0.05, 3.0])), int(rng.integers(0, 3))
+            lin = linearize_batch(law, {k: np.array([v]) for k, v in p.items()}, np.array([F]))
+            P0, Pl, PK = loop_polynomials(d, kv, dl, rate=1.0 / p["gamma"])
+            a, b = g * float(lin["lambda_tilde"][0]), g * float(lin["K_tilde"][0])
+            Q = _padd(_padd(P0, [Fraction(a) * c for c in Pl]), [Fraction(b) * c for c in PK])
+            roots = np.roots([float(c) for c in Q[::-1]]) + 1.0
+            ce = {"tissue": {"model": law, **p}, "robot_gain": g, "velocity_damping": kv, "delay_samples": dl, "force_n": F}
+            assert np.max(np.abs(roots)) == pytest.approx(_dense_point(d, ce), abs=1e-9)
+
+
+def test_the_plant_structure_bounds_hold_against_finite_differences():
+    """The ball-arithmetic bounds on how the plant polynomials move with the lag rate and the
+    velocity damping exceed central differences at points across the box, and are within 10 %
+    of the largest difference seen (the adjugate's numerator is not a difference of two
+    characteristic polynomials, which interval arithmetic would widen)."""
+    from hcsynth.analysis.certify import plant_derivative_bounds, plant_polynomials
+
+    ts = 1e-3
+    for kv, rate, w in ((0.05, 19.23, 0.2), (3.0, 2.0, 0.05), (20.0, 19.0, 0.3), (0.05, None, 0.5)):
+        for direction in ("rate", "velocity_damping"):
+            if rate is None and direction == "rate":
+                continue
+            kv_iv = Interval(kv * (1 - w), kv * (1 + w)) if direction == "velocity_damping" else Interval(kv)
+            rate_iv = None if rate is None else Interval(rate * (1 - w), rate * (1 + w)) if direction == "rate" else Interval(rate)
+            bound = plant_derivative_bounds(kv_iv, rate_iv, ts)[direction]
+            seen = [np.zeros(len(x)) for x in bound]
+            for t in np.linspace(0.0, 1.0, 9):
+                iv = rate_iv if direction == "rate" else kv_iv
+                x = iv.lo + (iv.hi - iv.lo) * t
+                h = 1e-5 * x
+                args = [(kv, ts, x + s * h) if direction == "rate" else (x + s * h, ts, rate) for s in (-1, 1)]
+                lo_p, hi_p = (plant_polynomials(*a) for a in args)
+                for i in range(3):
+                    fd = np.abs(np.array([float(c) for c in hi_p[i]]) - np.array([float(c) for c in lo_p[i]])) / (2 * h)
+                    seen[i] = np.maximum(seen[i], fd[:len(seen[i])])
+            for i in range(3):
+                assert np.all(seen[i] <= bound[i] * (1 + 1e-3) + 1e-30), (kv, rate, direction, i)
+                tight = seen[i] > 1e-9 * np.max(seen[i])  # not a coefficient that is 0 at every point
+                assert np.all(bound[i][tight] <= 1.1 * seen[i][tight]), (kv, rate, direction, i)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_sound_on_random_lag_law_and_velocity_damping_boxes(seed):
+    """Kelvin-Boltzmann, qlv and Hunt-Crossley boxes, half of them with a range of velocity
+    damping (a side of the box now): a proof is never contradicted by 1500 dense eigenvalue
+    points, a counterexample's loop is unstable on an independent eigenvalue computation."""
+    rng = np.random.default_rng(200 + seed)
+    verdicts = []
+    for i in range(4):
+        law = ("kelvin_boltzmann", "qlv", "hunt_crossley", "kelvin_boltzmann")[i]
+        kv0 = rng.uniform(0.0, 5.0)
+        kv = (kv0, kv0 + rng.uniform(0.01, 5.0)) if rng.random() < 0.5 else None
+        g0, F0 = rng.uniform(0.3, 1.4), rng.uniform(1.0, 10.0)
+        gain, force = (g0, g0 + rng.uniform(0.0, 0.8)), (F0, F0 + rng.uniform(0.0, 10.0))
+        delays = sorted(set(rng.integers(0, 4, 2).tolist()))
+        if law == "hunt_crossley":
+            spec = _spec(law, {k: (v * 0.9, v * 1.1) for k, v in PAPER[law].items() if k != "beta"}, gain, delays, force)
+            if kv:
+                u = spec.as_mapping()["uncertainty"]
+                u["robot"]["velocity_damping"] = {"dist": "uniform", "low": kv[0], "high": kv[1]}
+                spec = spec.replace(uncertainty=u)
+        else:
+            widths = {k: (rng.uniform(0.0, 0.03) if k == "beta" else rng.uniform(0.02, 0.3))
+                      for k in load_spec(LAG[law]).contact.params}
+            spec = _lag_spec(law, widths, gain, delays, force, kv)
+        d = design(spec)
+        c = certify(d, resolution=16, bounds=False)
+        if c.verdict == "proved":
+            assert _dense(d, 1500, seed)["linear_stable"].all(), "proved, but a point of the box is unstable"
+        if c.verdict == "refuted":
+            one = _dense_point(d, c.counterexample)
+            assert one > 1.0 and one == pytest.approx(c.counterexample["spectral_radius"], rel=1e-9)
+        verdicts.append(c.verdict)
+    assert "proved" in verdicts
 
 
 def test_the_command_line_verdicts_json_and_counterexample(tmp_path):
@@ -310,7 +446,7 @@ def test_a_scheduled_controller_is_certified_on_its_interpolated_compensator():
         ce = {"tissue": {"model": "hunt_crossley", **spec.contact.params}, "robot_gain": 1.0,
               "velocity_damping": spec.velocity_damping, "delay_samples": 1, "force_n": F}
         assert np.max(np.abs(roots)) == pytest.approx(_dense_point(d, ce), abs=1e-9)
-    c = certify(d)
+    c = certify(d, bounds=False)  # the decision's time (the README's test checks the bounds)
     assert c.verdict == "proved" and c.elapsed_s < 30
     assert _dense(d, 400)["linear_stable"].all()
     m = spec.as_mapping()
@@ -350,7 +486,9 @@ def test_the_nyquist_plot_draws_the_disk_that_the_gain_interval_describes(sigma)
 
 def test_on_a_dask_cluster_the_certificate_is_the_same():
     """The cases mapped over a LocalCluster of two workers (127.0.0.1, started and stopped here)
-    give the same verdict, counterexample, bounds and counts as in this process."""
+    give the same verdict, counterexample, bounds and counts as in this process: a refuted box,
+    a proved one with its bounds (computed here from the workers' proofs), and the scheduled
+    example's verdict."""
     from hcsynth.analysis.certify import as_json
     from hcsynth.robust.cluster import certify_mapper
 
@@ -360,11 +498,14 @@ def test_on_a_dask_cluster_the_certificate_is_the_same():
     base["uncertainty"]["robot"]["gain"] = {"dist": "uniform", "low": 0.9, "high": 1.1}
     from hcsynth import spec_from_dict
 
-    for spec in (spec_from_dict(base, "three-delays"), load_spec(ROOT / "examples" / "hc-p5-scheduled.yaml")):
+    proved = dict(base, uncertainty=dict(base["uncertainty"], robot=dict(base["uncertainty"]["robot"], delay_samples=0)))
+    for spec, bounds in ((spec_from_dict(base, "three-delays"), True), (spec_from_dict(proved, "no-delay"), True),
+                         (load_spec(ROOT / "examples" / "hc-p5-scheduled.yaml"), False)):
         d = design(spec)
-        here = as_json(certify(d))
-        there = as_json(certify(d, mapper=certify_mapper(2, None, "hcsynth-certify-test")))
-        here.pop("elapsed_s"), there.pop("elapsed_s")
+        here = as_json(certify(d, bounds=bounds))
+        there = as_json(certify(d, mapper=certify_mapper(2, None, "hcsynth-certify-test"), bounds=bounds))
+        for j in (here, there):
+            j.pop("elapsed_s"), j.pop("bounds_elapsed_s")
         assert here == there
 
 
