@@ -428,8 +428,8 @@ def test_a_scheduled_controller_is_certified_on_its_interpolated_compensator():
     """The schedule's frozen compensator in a grid cell, as exact polynomials in the fraction f:
     its roots are the eigenvalues of the frozen loop robustness analyses (forces off the grid
     nodes, where a placed double pole makes roots hypersensitive); the shipped example is
-    proved over 2-20 N with one sample of delay and dense sampling agrees; robot gains up to 4
-    are refuted."""
+    proved over 2-20 N with one sample of delay and dense sampling agrees (and with a velocity
+    damping of 0-4 as well); robot gains up to 4 are refuted."""
     from hcsynth import lower
     from hcsynth.analysis.certify import FPoly, scheduled_polynomials
 
@@ -455,6 +455,12 @@ def test_a_scheduled_controller_is_certified_on_its_interpolated_compensator():
 
     bad = certify(design(spec_from_dict(m, "scheduled-gain-4")))
     assert bad.verdict == "refuted" and _dense_point(d, bad.counterexample) > 1.0
+    # with a range of velocity damping too: the interpolated compensator and the plant's structure at once
+    m["uncertainty"]["robot"] = {"delay_samples": 1, "velocity_damping": {"dist": "uniform", "low": 0.0, "high": 4.0}}
+    dk = design(spec_from_dict(m, "scheduled-kv"))
+    ck = certify(dk, bounds=False)
+    assert ck.verdict == "proved" and "velocity damping" in ck.method[0]["theorem"]
+    assert _dense(dk, 600)["linear_stable"].all()
 
 
 @pytest.mark.parametrize("sigma", [0.0, -0.5, 0.5])
