@@ -22,7 +22,7 @@ The Python API (docs/api.md):
 Functions: :func:`load_spec`, :func:`spec_from_dict`, :func:`parse_spec`,
 :meth:`Spec.replace`, :func:`design`, :meth:`Design.to_control`, :func:`lower`,
 :func:`simulate`, :func:`metrics`, :func:`generate`, :func:`verify`, :func:`robustness`,
-:func:`certify` (of a design: ``certify(design(spec))``). Errors derive
+:func:`certify` (of a design: ``certify(design(spec))``), :func:`tune`. Errors derive
 from :class:`HcsynthError`; bad input raises :class:`SpecError` (the CLI's exit 2).
 """
 
@@ -36,6 +36,7 @@ from .robust.run import RobustnessResult, robustness  # noqa: E402
 from .sim.metrics import metrics  # noqa: E402
 from .sim.simulate import Trajectory, simulate  # noqa: E402
 from .spec import Spec, load_spec, parse_spec, spec_from_dict  # noqa: E402
+from .tuning.search import TuneResult, tune  # noqa: E402
 from .verify import verify  # noqa: E402
 
 
@@ -70,6 +71,6 @@ def generate(spec, out_dir: str, target: str = "c", precision: str | None = None
 
 
 __all__ = ["Certificate", "ControllerModel", "Design", "DesignError", "HcsynthError", "RobustnessResult", "Spec",
-           "SpecError", "Trajectory", "VerificationError", "__version__", "certificate_json", "certify", "design",
-           "generate", "load_spec", "lower", "metrics", "parse_spec", "robustness", "simulate", "spec_from_dict",
-           "verify"]
+           "SpecError", "Trajectory", "TuneResult", "VerificationError", "__version__", "certificate_json", "certify",
+           "design", "generate", "load_spec", "lower", "metrics", "parse_spec", "robustness", "simulate",
+           "spec_from_dict", "tune", "verify"]

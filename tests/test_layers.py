@@ -26,6 +26,7 @@ LAYERS = [
     ("hcsynth.sim",),
     ("hcsynth.robust",),
     ("hcsynth.identify",),
+    ("hcsynth.tuning",),
     ("hcsynth.verify", "hcsynth.check", "hcsynth.init", "hcsynth.schema"),
     ("hcsynth.cli", "hcsynth.__main__"),
     ("hcsynth",),  # the package's own __init__: the public API over everything

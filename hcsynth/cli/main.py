@@ -36,6 +36,7 @@ def _finite_json(obj):
 
 
 OUTPUT_FILES = {"csv": "--csv", "plot": "--plot", "emit_worst": "--emit-worst", "emit_spec": "--emit-spec",
+                "tuned": "-o",
                 "population": "--population", "emit_counterexample": "--emit-counterexample"}  # every file a command writes (generate's -o is a folder)
 
 
@@ -348,6 +349,43 @@ def cmd_certify(a) -> int:
     return 0 if cert.verdict == "proved" else 1
 
 
+def cmd_tune(a) -> int:
+    import shlex
+
+    from ..spec import load_spec
+    from ..tuning.search import tune
+    from ..tuning.output import infeasible_text, trace_csv, tune_json, tune_report, tuned_text
+    from .progress import Progress
+
+    if a.workers is not None and a.workers < 1:
+        raise SpecError("<arguments>", "--workers", repr(a.workers), "an integer >= 1")
+    if a.seed is not None and not 0 <= a.seed < 2**63:
+        raise SpecError("<arguments>", "--seed", repr(a.seed), "an integer from 0 to 2^63 - 1")
+    spec = load_spec(a.spec)
+    res = tune(spec, require=a.require or (), objective=a.objective, free=a.free, budget=a.budget, starts=a.starts,
+               samples=a.samples, seed=a.seed or 0, fresh_samples=a.fresh_samples, workers=a.workers or 0,
+               scheduler=a.scheduler, engine=a.engine, progress=Progress(a.quiet))
+    from ..files import write_text
+
+    if a.csv:
+        write_text(a.csv, trace_csv(res))
+    if a.plot:
+        from .plots import tune_plot
+
+        tune_plot(a.plot, res)
+    command = "hcsynth " + " ".join(shlex.quote(w) for w in a.argv)
+    if res.spec is not None:
+        write_text(a.tuned, tuned_text(res, command))
+    if a.json:
+        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION, "name": spec.name,
+                     **tune_json(res, a.tuned if res.spec is not None else None)}))
+    else:
+        print(tune_report(spec.name, res, a.tuned))
+    if res.spec is None:
+        raise RequirementError(f"{a.spec}: {infeasible_text(res)}")
+    return 0
+
+
 def cmd_identify(a) -> int:
     from .. import identify as idf
     from ..identify import population as pop
@@ -629,6 +667,39 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a requirement, e.g. 'p_unstable<=0' or 'overshoot_n.p95<0.2' (repeatable): exit 1 "
                          "when one fails")
 
+    from ..tuning.knobs import DEFAULT_OBJECTIVE, KNOBS
+
+    tu = _command(sub, cmd_tune, True, "tune", help="search the design knobs to meet requirements over the uncertainty",
+                  description="Search the design's knobs (poles, observer weights, the design tissue) to minimize "
+                              "an objective over the spec's uncertainty subject to requirements: every candidate "
+                              "scored on the same draws (a linear screen first, then the closed loops), pattern "
+                              "search from seeded starts, the best certified when asked and re-checked on fresh "
+                              "draws. Writes the tuned spec (the input with only knobs changed, each change "
+                              "commented). Exit 1 when nothing meets the requirements within the budget.",
+                  epilog="example: hcsynth tune examples/robust-hc-p5.yaml -o tuned.yaml --require 'p_unstable<=0' "
+                         "--require certified --csv trace.csv", spec="YAML spec file with an uncertainty: block",
+                  json_help="print what was found as JSON")
+    tu.add_argument("-o", "--output", dest="tuned", required=True, metavar="TUNED.yaml", help="the tuned spec")
+    tu.add_argument("--require", action="append", metavar="EXPR",
+                    help="a requirement (the robustness grammar, or certified); repeatable")
+    tu.add_argument("--objective", default=DEFAULT_OBJECTIVE, metavar="METRIC.STAT",
+                    help=f"the statistic to minimize (default {DEFAULT_OBJECTIVE})")
+    tu.add_argument("--free", action="append", choices=KNOBS, metavar="KNOB",
+                    help=f"a knob to move ({', '.join(KNOBS)}; repeatable; default: every one the spec allows)")
+    tu.add_argument("--budget", type=int, default=60, metavar="N", help="candidates to evaluate (default 60)")
+    tu.add_argument("--starts", type=int, default=3, metavar="K", help="starts of the search: the spec's own design "
+                    "and K - 1 drawn with the seed (default 3)")
+    tu.add_argument("--samples", type=int, default=200, metavar="N", help="the common draws a candidate is scored on "
+                    "(default 200)")
+    tu.add_argument("--fresh-samples", type=int, default=2000, metavar="N",
+                    help="the fresh draws (seed + 1) the winner is re-checked on (default 2000)")
+    tu.add_argument("--seed", type=int, help="the search's and the draws' seed (default 0)")
+    tu.add_argument("--engine", choices=ENGINES, default="auto", help="the closed loops' engine (as robustness)")
+    tu.add_argument("--csv", metavar="FILE", help="the trace: one row per candidate (knobs, objective, requirements)")
+    tu.add_argument("--plot", metavar="FILE.png|pdf|svg", help="the objective against evaluations and against the "
+                    "tightest requirement")
+    _dask_options(tu, "the starts")
+
     i = _command(sub, cmd_identify, True, "identify", help="fit contact models to relaxation tests",
                        description="Fit one contact law (or all) to relaxation tests with columns t,x,F "
                                    "[s, m, N]: contact and phases found in the data, parameters with standard "
@@ -697,6 +768,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        args.argv = list(sys.argv[1:] if argv is None else argv)  # what reproduces the run (tune's header)
         if getattr(args, "plot", None):  # a bad extension is refused before any work
             from .plots import plot_format
 

@@ -425,3 +425,53 @@ def robustness_plot(path: str, spec, res, requirements=()) -> None:
                  f"P(force limit) = {p('p_force_limit')}, P(overshoot) = {p('p_overshoot')} (failing: any of these; "
                  f"margins of linearly stable loops only)")
     _save(plt, fig, path, dpi=90)
+
+
+def tune_plot(path: str, res) -> None:
+    """The tuning trace: the objective of every closed-loop candidate against its evaluation
+    (feasible filled, infeasible hollow, the winner starred, the best so far as a line), and
+    the objective against the slack of the tightest requirement (< 0: violated)."""
+    import numpy as np
+
+    plt = _pyplot()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.2), constrained_layout=True)
+    scored = [c for c in res.trace if c.objective is not None]
+    for ok, style in ((True, dict(marker="o", ls="", color="C0", label="meets the requirements")),
+                      (False, dict(marker="o", ls="", mfc="none", color="C3", label="misses one"))):
+        pts = [c for c in scored if c.feasible == ok]
+        a1.plot([c.index for c in pts], [c.objective for c in pts], **style)
+    feas = sorted((c for c in scored if c.feasible), key=lambda c: c.index)
+    if feas:
+        best = np.minimum.accumulate([c.objective for c in feas])
+        a1.step([c.index for c in feas], best, where="post", color="C0", lw=1, label="best so far")
+    if res.best is not None:
+        a1.plot([res.best.index], [res.best.objective], marker="*", ms=16, color="C2", ls="", label="written")
+    screened = [c for c in res.trace if c.objective is None]
+    a1.set_title(f"{len(res.trace)} candidates ({len(screened)} stopped by a screen, not shown)")
+    a1.set_xlabel("evaluation")
+    a1.set_ylabel(res.objective)
+    a1.grid(alpha=0.3)
+    a1.legend(fontsize=8)
+
+    def slack(c):
+        out = []
+        for r in res.requirements:
+            v = c.values.get(r.text)
+            if v is None or r.name == "certified":
+                continue
+            s = (r.value - v) if r.op in ("<", "<=") else (v - r.value)
+            out.append(s / max(abs(r.value), 1e-3))
+        return min(out) if out else None
+
+    pts = [(slack(c), c) for c in scored]
+    pts = [(s, c) for s, c in pts if s is not None]
+    if pts:
+        a2.scatter([s for s, _ in pts], [c.objective for _, c in pts], c=["C0" if c.feasible else "C3" for _, c in pts])
+        a2.axvline(0.0, color="k", lw=0.8)
+        a2.set_xlabel("slack of the tightest requirement (relative; < 0 violated)")
+    else:
+        a2.text(0.5, 0.5, "no requirement measured on the common draws", ha="center", transform=a2.transAxes)
+    a2.set_ylabel(res.objective)
+    a2.grid(alpha=0.3)
+    fig.suptitle(f"hcsynth tune: {res.objective} over {res.settings['samples']} common draws")
+    _save(plt, fig, path, dpi=100)

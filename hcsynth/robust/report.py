@@ -82,10 +82,13 @@ class Requirement:
                 f"more samples are needed to show it")
 
     def holds(self, summary: dict) -> bool:
-        v = self.measured(summary)
+        return self.satisfied(self.measured(summary))
+
+    def satisfied(self, value) -> bool:
+        """Whether a measured value meets the requirement (None: not measured, never)."""
         if self.name == CERTIFIED:
-            return v == "proved"
-        return v is not None and _OPS[self.op](v, self.value)
+            return value == "proved"
+        return value is not None and _OPS[self.op](value, self.value)
 
 
 def text(summary: dict, requirements=()) -> str:

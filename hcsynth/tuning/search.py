@@ -1,0 +1,274 @@
+"""The search of ``hcsynth tune`` (docs/method.md, "Tuning"): every candidate scored on one set
+of draws (common random numbers), cheap screens before expensive ones, pattern search from
+seeded starts in the knobs' natural coordinates, the finalists certified and re-checked on
+fresh draws.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..analysis.certify import certify
+from ..control.design import design
+from ..errors import HcsynthError, SpecError
+from ..robust.report import CERTIFIED, Requirement
+from ..robust.run import robustness
+from ..robust.summary import PROBABILITIES, measured, summary_metrics
+from . import knobs as kn
+from .knobs import DEFAULT_OBJECTIVE
+
+STEP_START, STEP_END = 0.125, 1.0 / 512  # pattern-search steps, in units of each coordinate's range
+FINALISTS = 3  # candidates certified and re-checked on fresh draws before one is given up
+STAGES = ("refused", "linear", "closed loop")  # how far a candidate got: the last screen it reached
+
+
+@dataclass
+class Candidate:
+    """One evaluated design: its coordinates, how far it got, the objective and every
+    requirement's value on the common draws, and its violation (0: every requirement the
+    search measures holds)."""
+
+    index: int
+    start: int
+    x: np.ndarray
+    stage: str
+    objective: float | None
+    values: dict
+    violation: float
+    note: str = ""
+
+    @property
+    def feasible(self) -> bool:
+        return self.stage == "closed loop" and self.violation == 0.0 and self.objective is not None
+
+    def rank(self) -> tuple:
+        """Smaller is better: feasible by objective, then by violation, refused last."""
+        if self.feasible:
+            return (0, self.objective)
+        return (2, 0.0) if self.stage == "refused" else (1, self.violation)
+
+
+def violation(req: Requirement, value) -> float:
+    """How far a requirement's value is from holding (0 when it holds), relative to its bound."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return 1.0e6
+    if req.satisfied(value):
+        return 0.0
+    bound = req.value
+    gap = value - bound if req.op in ("<", "<=") else bound - value if req.op in (">", ">=") else abs(value - bound)
+    return max(gap, 0.0) / max(abs(bound), 1e-3) + 1e-9
+
+
+@dataclass
+class Problem:
+    """What a candidate is scored on (sent to Dask workers whole)."""
+
+    spec: object
+    knobs: list
+    requirements: list  # Requirement, the certified one left to the finalists
+    objective: Requirement  # ``objective<=0``: its measured() reads the statistic
+    samples: int
+    seed: int
+    engine: str
+
+    def evaluate(self, x: np.ndarray, index: int, start: int) -> Candidate:
+        values: dict = {}
+        try:
+            spec = kn.apply(self.knobs, self.spec, x)
+            design(spec)
+        except HcsynthError as e:
+            return Candidate(index, start, x, "refused", None, values, math.inf, str(e).splitlines()[0][:200])
+        linear = robustness(spec, samples=self.samples, seed=self.seed, engine=self.engine, analysis="linear").summary
+        early = [r for r in self.requirements if measured(r.name.partition(".")[0], "linear")]
+        for r in early:
+            values[r.text] = r.measured(linear)
+        v = sum(violation(r, values[r.text]) for r in early)
+        if v > 0.0:  # the linear screen fails: no closed loop is simulated
+            return Candidate(index, start, x, "linear", None, values, v + 1.0, "fails the linear screen")
+        full = robustness(spec, samples=self.samples, seed=self.seed, engine=self.engine, analysis="both").summary
+        for r in self.requirements:
+            values[r.text] = r.measured(full)
+        v = sum(violation(r, values[r.text]) for r in self.requirements)
+        obj = self.objective.measured(full)
+        obj = float(obj) if obj is not None and math.isfinite(obj) else None
+        return Candidate(index, start, x, "closed loop", obj, values, v if obj is not None else v + 1.0)
+
+
+def pattern_search(problem: Problem, x0: np.ndarray, budget: int, start: int, first_index: int) -> list[Candidate]:
+    """Compass search from ``x0`` in the unit box of the knobs' bounds: poll each coordinate at
+    +-step, move to the first better candidate, halve the step when none is, until the step is
+    below STEP_END or ``budget`` candidates were evaluated. Deterministic."""
+    lo, hi = kn.bounds(problem.knobs)
+    span = hi - lo
+    u = np.clip((x0 - lo) / span, 0.0, 1.0)
+    out = [problem.evaluate(lo + u * span, first_index, start)]
+    best = out[0]
+    step = STEP_START
+    while step >= STEP_END and len(out) < budget:
+        moved = False
+        for j in range(len(u)):
+            for sign in (1.0, -1.0):
+                if len(out) >= budget:
+                    break
+                v = u.copy()
+                v[j] = min(1.0, max(0.0, v[j] + sign * step))
+                if v[j] == u[j]:
+                    continue
+                c = problem.evaluate(lo + v * span, first_index + len(out), start)
+                out.append(c)
+                if c.rank() < best.rank():
+                    best, u, moved = c, v, True
+                    break
+            if moved:
+                break
+        if not moved:
+            step /= 2.0
+    return out
+
+
+def _run_start(problem: Problem, x0, budget: int, start: int, first_index: int) -> list[Candidate]:
+    return pattern_search(problem, np.asarray(x0, dtype=float), budget, start, first_index)
+
+
+@dataclass
+class TuneResult:
+    """What ``hcsynth tune`` found: the tuned ``spec`` (None when nothing met the requirements
+    within the budget), the ``trace`` of every candidate, the winner, its fresh-draw summary and
+    certificate, the knobs moved and left out, and the closest candidate when infeasible."""
+
+    spec: object
+    trace: list
+    knobs: list
+    left_out: list
+    requirements: list
+    objective: str
+    best: Candidate | None
+    fresh: dict | None
+    certificate: dict | None
+    closest: Candidate | None
+    seconds: float
+    settings: dict = field(default_factory=dict)
+
+
+def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget: int = 60, starts: int = 3,
+         samples: int = 200, seed: int = 0, fresh_samples: int = 2000, workers: int = 0, scheduler=None,
+         engine: str = "auto", progress=None) -> TuneResult:
+    """Search the design knobs of ``spec`` (``free``: which, of :data:`hcsynth.tuning.knobs.KNOBS`;
+    None: all the spec allows) to minimize ``objective`` (a robustness statistic, e.g.
+    ``rise_time_s.p95``) over the spec's uncertainty subject to every requirement of
+    ``require`` (the robustness grammar and ``certified``), within ``budget`` candidates from
+    ``starts`` starts (the spec's own design first, the others drawn with ``seed``); each
+    scored on the same ``samples`` draws; the best few certified (when asked) and re-checked
+    on ``fresh_samples`` other draws (seed + 1). ``workers``/``scheduler``: one Dask task a
+    start. Deterministic for a seed.
+
+    Examples
+    --------
+    >>> from hcsynth import load_spec
+    >>> from hcsynth import tune
+    >>> spec = load_spec("examples/robust-hc-p5.yaml").replace(uncertainty={"samples": 16})
+    >>> res = tune(spec, require=["p_unstable<=0.9"], free=["Qp"], budget=3, starts=1, samples=16,
+    ...            fresh_samples=16, engine="numpy")
+    >>> res.spec is not None, len(res.trace)
+    (True, 3)
+    """
+    t0 = time.perf_counter()
+    say = progress or (lambda _msg: None)
+    if spec.uncertainty is None:
+        raise SpecError(spec.source, "uncertainty", "nothing (missing)", "an uncertainty: block to tune over")
+    for name, v, low in (("budget", budget, 1), ("starts", starts, 1), ("samples", samples, 1),
+                         ("fresh_samples", fresh_samples, 1)):
+        if isinstance(v, bool) or not isinstance(v, int) or not low <= v <= 10**7:
+            raise SpecError("<arguments>", f"--{name.replace('_', '-')}", repr(v), f"an integer from {low} to 10^7")
+    reqs = [Requirement(r) if isinstance(r, str) else r for r in require]
+    allowed = ("a probability (" + ", ".join(PROBABILITIES) + ") or METRIC.STAT with METRIC one of "
+               + ", ".join(summary_metrics()) + " and STAT one of p5, p50, p95, min, max, e.g. " + DEFAULT_OBJECTIVE)
+    try:
+        obj = Requirement(f"{objective}<=0")  # the statistic it names, read as the requirements read it
+    except SpecError:
+        raise SpecError("<arguments>", "--objective", repr(objective), allowed) from None
+    if obj.name.partition(".")[0] not in _objectives():
+        raise SpecError("<arguments>", "--objective", repr(objective), allowed)
+    knob_list, left = kn.knobs(spec, free)
+    problem = Problem(spec, knob_list, [r for r in reqs if r.name != CERTIFIED], obj, samples, seed, engine)
+    lo, hi = kn.bounds(knob_list)
+    rng = np.random.default_rng(seed)
+    x_spec = np.clip(kn.read(knob_list, spec), lo, hi)
+    starts_x = [x_spec] + [lo + rng.random(len(lo)) * (hi - lo) for _ in range(starts - 1)]
+    per = max(1, budget // starts)
+    jobs = [(x.tolist(), per if i < starts - 1 else budget - per * (starts - 1), i, i * per)
+            for i, x in enumerate(starts_x)]
+    say(f"tune: {len(knob_list)} knob(s) ({', '.join(k.name for k in knob_list)}), {starts} start(s), "
+        f"budget {budget}, {samples} draws a candidate")
+    if workers or scheduler:
+        from ..robust.cluster import map_on_cluster
+
+        results, _ = map_on_cluster(_run_start, problem, jobs, workers, scheduler, say, "hcsynth-tune", "tune")
+    else:
+        results = []
+        for j in jobs:
+            results.append(_run_start(problem, *j))
+            best = min(results[-1], key=Candidate.rank)
+            say(f"tune: start {j[2] + 1}/{starts}: {len(results[-1])} candidates, best "
+                + (f"{objective} = {best.objective:.4g}" if best.feasible else f"violation {best.violation:.3g}"))
+    trace = [c for part in results for c in part]
+    for i, c in enumerate(trace):
+        c.index = i
+    best_of = sorted({id(min(part, key=Candidate.rank)): min(part, key=Candidate.rank) for part in results}.values(),
+                     key=Candidate.rank)
+    finalists = [c for c in sorted(trace, key=Candidate.rank) if c.feasible]
+    seen, picked = set(), []
+    for c in best_of + finalists:  # each start's best first, then the others by rank
+        key = tuple(np.round(c.x, 12))
+        if c.feasible and key not in seen:
+            seen.add(key)
+            picked.append(c)
+    winner = fresh = cert = None
+    for c in picked[:FINALISTS]:
+        cand = kn.apply(knob_list, spec, c.x)
+        if any(r.name == CERTIFIED for r in reqs):
+            say(f"tune: certifying candidate {c.index}")
+            from ..analysis.certify import as_json
+
+            cj = as_json(certify(design(cand), bounds=False))
+            if cj["verdict"] != "proved":
+                c.note = f"certify: {cj['verdict']}"
+                continue
+        else:
+            cj = None
+        say(f"tune: candidate {c.index} on {fresh_samples} fresh draws (seed {seed + 1})")
+        fs = robustness(cand, samples=fresh_samples, seed=seed + 1, engine=engine, analysis="both").summary
+        if cj is not None:
+            fs = {**fs, "certificate": cj}
+        if all(r.holds(fs) for r in reqs):
+            winner, fresh, cert = c, fs, cj
+            break
+        c.note = "fails on fresh draws: " + ", ".join(r.text for r in reqs if not r.holds(fs))
+    closest = None if winner else min(trace, key=Candidate.rank)
+    tuned = kn.apply(knob_list, spec, winner.x) if winner else None
+    return TuneResult(spec=tuned, trace=trace, knobs=knob_list,
+                      left_out=left, requirements=reqs, objective=objective, best=winner, fresh=fresh,
+                      certificate=cert, closest=closest, seconds=time.perf_counter() - t0,
+                      settings={"budget": budget, "starts": starts, "samples": samples, "seed": seed,
+                                "fresh_samples": fresh_samples, "engine": engine,
+                                "changed": _changed(spec, tuned) if tuned is not None else {}})
+
+
+def _changed(base, tuned) -> dict:
+    """{dotted key: (old, new)} of every key the tuned spec changes."""
+    def flat(data, prefix=""):
+        out = {}
+        for k, v in data.items():
+            out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+        return out
+
+    a, b = flat(base.as_mapping()), flat(tuned.as_mapping())
+    return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+
+
+def _objectives() -> tuple[str, ...]:
+    return tuple(PROBABILITIES) + tuple(summary_metrics())

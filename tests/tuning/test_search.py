@@ -1,0 +1,94 @@
+"""hcsynth/tuning/search.py: deterministic for a seed, every candidate on the same draws, the
+winner's numbers what an independent robustness run of the written spec measures, only design
+knobs moved, an infeasible search refused with its closest candidate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hcsynth import certify, design, load_spec, robustness, tune
+from hcsynth.robust.report import Requirement
+from hcsynth.tuning.search import violation
+
+from conftest import EXAMPLES
+
+
+def _small(delays=(0,)):
+    """The robust example, cut to what a test can afford: 2 s loops, no delay (where its own
+    design is stable on every draw: the search starts feasible)."""
+    spec = load_spec(EXAMPLES / "robust-hc-p5.yaml")
+    u = spec.as_mapping()["uncertainty"]
+    u["robot"]["delay_samples"] = {"dist": "choice", "values": list(delays)}
+    return spec.replace(simulation={"duration": 2.0}, uncertainty=u)
+
+
+KW = dict(budget=8, starts=2, samples=24, fresh_samples=48, engine="numpy", seed=3)
+
+
+@pytest.fixture(scope="module")
+def tuned():
+    return tune(_small(), require=["p_unstable<=0", "phase_margin_deg.p5>=30"], **KW)
+
+
+def test_the_winner_meets_every_requirement_on_an_independent_run_of_its_spec(tuned):
+    res = tuned
+    assert res.spec is not None and res.best.feasible
+    fresh = robustness(res.spec, samples=48, seed=4, engine="numpy").summary  # what robustness says of it
+    for r in res.requirements:
+        assert r.holds(fresh)
+        assert r.measured(fresh) == r.measured(res.fresh)
+    same = robustness(res.spec, samples=24, seed=3, engine="numpy").summary  # the common draws it was scored on
+    assert Requirement("rise_time_s.p95<=0").measured(same) == pytest.approx(res.best.objective, rel=1e-12)
+
+
+def test_only_design_knobs_move(tuned):
+    allowed = ("design.poles", "observer.Qx", "observer.Qp", "observer.R", "contact.")
+    changed = tuned.settings["changed"]
+    assert changed and all(k.startswith(allowed) for k in changed), changed
+    assert tuned.spec.uncertainty == _small().uncertainty and tuned.spec.simulation == _small().simulation
+
+
+def test_the_search_is_deterministic_for_a_seed_and_scores_on_common_draws(tuned):
+    again = tune(_small(), require=["p_unstable<=0", "phase_margin_deg.p5>=30"], **KW)
+    assert [(c.stage, c.objective, c.values) for c in again.trace] == [(c.stage, c.objective, c.values) for c in tuned.trace]
+    assert all(np.array_equal(a.x, b.x) for a, b in zip(again.trace, tuned.trace))
+    assert len(tuned.trace) == KW["budget"] and tuned.trace[0].start == 0 and tuned.trace[-1].start == 1
+    assert tuned.trace[0].feasible and tuned.best.objective <= tuned.trace[0].objective  # never worse than the input
+    # the first candidate is the spec's own design, scored as robustness scores it
+    own = robustness(_small(), samples=24, seed=3, engine="numpy", analysis="linear").summary
+    assert tuned.trace[0].values["p_unstable<=0"] == own["p_unstable"]
+
+
+def test_a_search_that_cannot_meet_a_requirement_writes_nothing_and_names_the_closest():
+    res = tune(_small(), require=["rise_time_s.p95<=0.001"], **dict(KW, budget=4, starts=1))
+    assert res.spec is None and res.best is None and res.closest is not None
+    from hcsynth.tuning.output import infeasible_text
+
+    text = infeasible_text(res)
+    assert "rise_time_s.p95<=0.001" in text and f"candidate {res.closest.index}" in text
+
+
+def test_certified_is_asked_of_the_finalists_and_holds_on_its_own():
+    res = tune(_small(), require=["p_unstable<=0", "certified"], **dict(KW, budget=3, starts=1))
+    assert res.spec is not None and res.certificate["verdict"] == "proved"
+    assert certify(design(res.spec), bounds=False).verdict == "proved"
+
+
+def test_violation_is_zero_when_a_requirement_holds_and_grows_with_the_gap():
+    le, ge = Requirement("p_unstable<=0.1"), Requirement("phase_margin_deg.p5>=30")
+    assert violation(le, 0.1) == 0.0 and violation(ge, 31.0) == 0.0
+    assert violation(le, 0.3) == pytest.approx(2.0, rel=1e-6) and violation(ge, 15.0) == pytest.approx(0.5, rel=1e-6)
+    assert violation(le, None) > 1e5 and violation(ge, math.nan) > 1e5
+
+
+def test_on_a_dask_cluster_each_start_is_a_task_and_the_result_is_the_same():
+    """Two workers on 127.0.0.1 (started and stopped here): the same trace, in order, and winner."""
+    kw = dict(KW, budget=4, starts=2)
+    here = tune(_small(), require=["p_unstable<=0"], **kw)
+    there = tune(_small(), require=["p_unstable<=0"], workers=2, **kw)
+    assert [(c.index, c.start, c.stage, c.objective) for c in there.trace] == \
+        [(c.index, c.start, c.stage, c.objective) for c in here.trace]
+    assert there.spec == here.spec and there.best.index == here.best.index
