@@ -172,6 +172,16 @@ def markdown(res: dict) -> str:
                   f"| {la['samples']} | {la['linear_us_per_sample']:.1f} | {la['eigvals_us_per_matrix']:.2f} "
                   f"({la['closed_loop_size']} x {la['closed_loop_size']}) | **{la['ratio_linear_to_eigvals']:.0f}** |",
                   "", "Goal: at most 10 x.", ""]
+    tu = res.get("tuning")
+    if tu:
+        st = tu["stages"]
+        lines += ["## 7. Tuning (examples/robust-hc-p5.yaml: p_unstable <= 0 and phase_margin_deg.p5 >= 35 over its box)",
+                  "", "| budget | draws a candidate | s | candidates per s | refused | stopped by the linear screen | "
+                  "closed loops | found |", "|---:|---:|---:|---:|---:|---:|---:|---|",
+                  f"| {tu['budget']} | {tu['samples']} | {tu['seconds']:.1f} | **{tu['candidates_per_s']:.2f}** | "
+                  f"{st['refused']} | {st['linear']} | {st['closed loop']} | "
+                  + (f"yes: rise_time_s.p95 {tu['objective']:.3g} s" if tu["found"]
+                     else f"no (closest violation {tu['closest_violation']:.3g})") + " |", ""]
     return "\n".join(lines)
 
 
@@ -200,6 +210,7 @@ def main(argv=None) -> int:
                                        million=a.million, progress=say)
         res["linear_analysis"] = robust.linear(ROOT, samples=200 if a.tiny else 2000, repeats=1 if a.tiny else 3,
                                                progress=say)
+        res["tuning"] = robust.tuning(ROOT, budget=3 if a.tiny else 24, samples=16 if a.tiny else 200, progress=say)
         if not a.tiny and not __import__("shutil").which("arm-none-eabi-gcc") is None:
             sys.path.insert(0, str(ROOT / "firmware"))
             import run as firmware

@@ -107,3 +107,21 @@ def linear(root, samples: int = 2000, repeats: int = 3, progress=print) -> dict:
     lin, eig = float(np.median(t_lin)) / samples, float(np.median(t_eig)) / samples
     return {"samples": samples, "closed_loop_size": size, "linear_us_per_sample": lin * 1e6,
             "eigvals_us_per_matrix": eig * 1e6, "ratio_linear_to_eigvals": lin / eig}
+
+
+def tuning(root, budget: int = 24, samples: int = 200, progress=print) -> dict:
+    """hcsynth tune on robust-hc-p5 (p_unstable <= 0 and phase_margin_deg.p5 >= 35 over its full
+    box): wall time, candidates a second, and how far the search got within the budget."""
+    from hcsynth import tune
+
+    spec = load_spec(root / "examples" / "robust-hc-p5.yaml")
+    progress(f"tune: robust-hc-p5, budget {budget}, {samples} draws a candidate")
+    t0 = time.perf_counter()
+    res = tune(spec, require=["p_unstable<=0", "phase_margin_deg.p5>=35"], budget=budget, starts=3,
+               samples=samples, fresh_samples=4 * samples, seed=0)
+    seconds = time.perf_counter() - t0
+    stages = {s: sum(c.stage == s for c in res.trace) for s in ("refused", "linear", "closed loop")}
+    return {"budget": budget, "samples": samples, "seconds": seconds, "candidates_per_s": len(res.trace) / seconds,
+            "stages": stages, "found": res.spec is not None,
+            "objective": None if res.best is None else res.best.objective,
+            "closest_violation": None if res.closest is None else res.closest.violation}

@@ -7,8 +7,14 @@ import os
 import sys
 from pathlib import Path
 
-import pytest
-import yaml
+# pytest-xdist runs the tests in parallel processes: each keeps its linear algebra to one thread
+# (set before numpy loads its BLAS; the CLI processes the tests start inherit it), else three
+# workers' BLAS threads contend for two cores
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import pytest  # noqa: E402
+import yaml  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"

@@ -177,23 +177,3 @@ def test_the_readme_figures_of_the_robust_example():
     assert s.verdict == "proved" and round(gm["lower"], 1) >= 8.8 and round(gm["upper"], 1) == 9.5
 
 
-def test_the_readme_figures_of_the_lag_law():
-    """README, "Certification": the paper's Kelvin-Boltzmann design over +-20 % of K, eta and
-    gamma, gain 0.7-1.3: 0-2 samples proved with a gain margin of at least 1.3 dB (1.5 dB at the
-    worst point), 0-4 refuted at 4 samples on the corner K, eta +20 %, gamma -20 %, gain 1.3."""
-    spec = load_spec(ROOT / "examples" / "paper-kb-p5.yaml")
-    p = spec.contact.params
-
-    def box(delays):
-        t = {"model": "kelvin_boltzmann", **{k: {"dist": "uniform", "low": 0.8 * v, "high": 1.2 * v} for k, v in p.items()}}
-        return spec.replace(uncertainty={"tissue": t, "samples": 100, "robot": {
-            "gain": {"dist": "uniform", "low": 0.7, "high": 1.3}, "delay_samples": {"dist": "choice", "values": delays}}})
-
-    c = certify(design(box([0, 1, 2])))
-    gm = c.worst["gain_margin_db"]
-    assert c.verdict == "proved" and round(gm["lower"], 1) >= 1.3 and round(gm["upper"], 1) == 1.5
-    r = certify(design(box([0, 1, 2, 3, 4])))
-    ce = r.counterexample
-    assert r.verdict == "refuted" and ce["delay_samples"] == 4 and ce["robot_gain"] == 1.3
-    assert ce["tissue"]["K"] == pytest.approx(1.2 * p["K"]) and ce["tissue"]["eta"] == pytest.approx(1.2 * p["eta"])
-    assert ce["tissue"]["gamma"] == pytest.approx(0.8 * p["gamma"])

@@ -514,8 +514,14 @@ def exclusion(corners, fder: np.ndarray | None = None, hf: float = 0.0, budget: 
         r = (r0 + m_max * rn) * (1.0 + 1e-9)
         dist = _hull_distance(p[None, :] + nv) if multiplier is None else multiplier.distance(p, nv, hi, 2.0 * r)
         ok = dist > 2.0 * r
-        # given up where even the allowance at the centre itself (what halving tends to) is too big
-        stuck = (dist <= 2.0 * (f0 + m_max * fn)) | (h < MIN_THETA)
+        # given up where even the allowance at the centre itself (what halving tends to) is too big;
+        # a multiplier's set grows with theta (a delay's arc), so there the distance at the centre too
+        floor = 2.0 * (f0 + m_max * fn)
+        at_c = dist.copy()
+        if multiplier is not None and np.any(~ok):
+            bad = np.nonzero(~ok)[0]
+            at_c[bad] = multiplier.distance(p[bad], nv[:, bad], c[bad], floor[bad])
+        stuck = (at_c <= floor) | (h < MIN_THETA)
         if np.any(~ok & stuck):
             theta = float(c[np.nonzero(~ok & stuck)[0][0]])
             return False, f"0 is not excluded from the value set at theta = {theta:.6g} rad"

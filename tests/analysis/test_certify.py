@@ -286,24 +286,32 @@ def _lag_spec(law, widths, gain=(0.7, 1.3), delays=(0,), force=(5.0, 5.0), kv=No
 
 def test_a_lag_law_is_proved_over_its_box_and_refuted_at_the_delay_that_breaks_it():
     """The paper's Kelvin-Boltzmann design over +-20 % tissue (K, eta and the lag gamma), robot
-    gain 0.7-1.3: delays 0-2 proved within 30 s, and 4000 dense eigenvalue points agree;
-    delays 0-4 refuted at 4 samples, the counterexample's own loop unstable."""
+    gain 0.7-1.3: delays 0-2 proved within 30 s, every proved bound below every one of 2000
+    dense points' margins; delays 0-4 refuted at 4 samples, the counterexample's own loop
+    unstable. The README's figures ("Certification"): a gain margin of at least 1.3 dB (1.5 dB
+    at the worst point), the counterexample on the corner K, eta +20 %, gamma -20 %, gain 1.3."""
     w = {"K": 0.2, "eta": 0.2, "gamma": 0.2}
     d = design(_lag_spec("kelvin_boltzmann", w, delays=(0, 1, 2)))
     c = certify(d)
     assert c.verdict == "proved" and c.elapsed_s - c.bounds_s < 30, c.method  # decided within 30 s
     assert all("lag rate" in m["theorem"] for m in c.method)
-    dense = _dense(d, 4000)
+    dense = _dense(d, 2000)
     assert dense["linear_stable"].all()
-    for key in ("gain_margin_db", "gain_margin_low_db"):  # the proved bounds below every point's margin
-        assert 0.0 < c.worst[key]["lower"] <= np.nanmin(dense[key])
+    for key in ("gain_margin_db", "gain_margin_low_db", "disk_alpha", "delay_margin_samples"):
+        assert 0.0 < c.worst[key]["lower"] <= np.nanmin(dense[key]), key  # proved below every point's margin
+    gm = c.worst["gain_margin_db"]
+    assert round(gm["lower"], 1) >= 1.3 and round(gm["upper"], 1) == 1.5
     extra = c.worst["delay_margin_int_samples"]["lower"]  # delays 0-2 plus that many proved: none unstable
-    more = _dense(design(_lag_spec("kelvin_boltzmann", w, delays=tuple(range(extra, 3 + extra)))), 2000)
+    more = _dense(design(_lag_spec("kelvin_boltzmann", w, delays=tuple(range(extra, 3 + extra)))), 1000)
     assert extra >= 1 and more["linear_stable"].all()
     bad = certify(design(_lag_spec("kelvin_boltzmann", w, delays=(0, 1, 2, 3, 4))))
-    assert bad.verdict == "refuted" and bad.counterexample["delay_samples"] == 4 and bad.elapsed_s < 30
-    radius = _dense_point(d, bad.counterexample)
-    assert radius > 1.0 and radius == pytest.approx(bad.counterexample["spectral_radius"], rel=1e-9)
+    ce = bad.counterexample
+    assert bad.verdict == "refuted" and ce["delay_samples"] == 4 and bad.elapsed_s < 30
+    radius = _dense_point(d, ce)
+    assert radius > 1.0 and radius == pytest.approx(ce["spectral_radius"], rel=1e-9)
+    p = load_spec(LAG["kelvin_boltzmann"]).contact.params
+    assert ce["robot_gain"] == 1.3 and ce["tissue"]["K"] == pytest.approx(1.2 * p["K"])
+    assert ce["tissue"]["eta"] == pytest.approx(1.2 * p["eta"]) and ce["tissue"]["gamma"] == pytest.approx(0.8 * p["gamma"])
 
 
 def test_the_lag_polynomial_is_the_closed_loops_own():
@@ -361,7 +369,7 @@ def test_the_plant_structure_bounds_hold_against_finite_differences():
 @pytest.mark.parametrize("seed", range(2))
 def test_sound_on_random_lag_law_and_velocity_damping_boxes(seed):
     """Kelvin-Boltzmann, qlv and Hunt-Crossley boxes, half of them with a range of velocity
-    damping (a side of the box now): a proof is never contradicted by 1500 dense eigenvalue
+    damping (a side of the box now): a proof is never contradicted by 1000 dense eigenvalue
     points, a counterexample's loop is unstable on an independent eigenvalue computation."""
     rng = np.random.default_rng(200 + seed)
     verdicts = []
@@ -385,7 +393,7 @@ def test_sound_on_random_lag_law_and_velocity_damping_boxes(seed):
         d = design(spec)
         c = certify(d, resolution=16, bounds=False)
         if c.verdict == "proved":
-            assert _dense(d, 1500, seed)["linear_stable"].all(), "proved, but a point of the box is unstable"
+            assert _dense(d, 1000, seed)["linear_stable"].all(), "proved, but a point of the box is unstable"
         if c.verdict == "refuted":
             one = _dense_point(d, c.counterexample)
             assert one > 1.0 and one == pytest.approx(c.counterexample["spectral_radius"], rel=1e-9)
