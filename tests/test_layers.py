@@ -168,3 +168,12 @@ def test_the_tests_mirror_the_package():
             assert len(rel.parts) <= 2, rel
     assert not found, f"test files that mirror no module: {found}"
     assert len(list(tests.rglob("test_*.py"))) >= 40
+
+
+def test_every_package_is_installed():
+    """pyproject.toml lists every package of hcsynth/ (an installed copy lacking one fails to import)."""
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for p in PKG.rglob("__init__.py")}
+    assert found <= listed, sorted(found - listed)
