@@ -8,8 +8,7 @@ import json
 import math
 import numpy as np
 import pytest
-import subprocess
-import sys
+import types
 import yaml
 from fractions import Fraction
 
@@ -22,7 +21,7 @@ from hcsynth.numerics import Interval
 from hcsynth.physics.laws import LAWS, Contact
 from hcsynth.physics.linearize import linearize
 
-from conftest import ROOT
+from conftest import ROOT, run_cli
 
 
 ROBUST = ROOT / "examples" / "robust-hc-p5.yaml"
@@ -97,8 +96,9 @@ def _edge(d, F_lo, F_hi, delay=1, gain=1.0) -> float:
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, str(ROOT / "cli.py"), *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=300)
+    """The command line in a process of its own (forked from the tests' CLI server)."""
+    code, out, err = run_cli(*args, timeout=300)
+    return types.SimpleNamespace(returncode=code, stdout=out, stderr=err)
 
 
 def test_the_polynomial_is_the_closed_loops_own():
