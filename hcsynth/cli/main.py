@@ -687,8 +687,8 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--free", action="append", choices=KNOBS, metavar="KNOB",
                     help=f"a knob to move ({', '.join(KNOBS)}; repeatable; default: every one the spec allows)")
     tu.add_argument("--budget", type=int, default=60, metavar="N", help="candidates to evaluate (default 60)")
-    tu.add_argument("--starts", type=int, default=3, metavar="K", help="starts of the search: the spec's own design "
-                    "and K - 1 drawn with the seed (default 3)")
+    tu.add_argument("--starts", type=int, default=3, metavar="K", help="pattern searches, from the K best of the "
+                    "explored candidates (the spec's own design and points drawn with the seed; default 3)")
     tu.add_argument("--samples", type=int, default=200, metavar="N", help="the common draws a candidate is scored on "
                     "(default 200)")
     tu.add_argument("--fresh-samples", type=int, default=2000, metavar="N",
@@ -698,7 +698,7 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--csv", metavar="FILE", help="the trace: one row per candidate (knobs, objective, requirements)")
     tu.add_argument("--plot", metavar="FILE.png|pdf|svg", help="the objective against evaluations and against the "
                     "tightest requirement")
-    _dask_options(tu, "the starts")
+    _dask_options(tu, "the pattern searches")
 
     i = _command(sub, cmd_identify, True, "identify", help="fit contact models to relaxation tests",
                        description="Fit one contact law (or all) to relaxation tests with columns t,x,F "

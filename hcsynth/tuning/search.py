@@ -23,6 +23,7 @@ from .knobs import DEFAULT_OBJECTIVE
 
 STEP_START, STEP_END = 0.125, 1.0 / 512  # pattern-search steps, in units of each coordinate's range
 FINALISTS = 3  # candidates certified and re-checked on fresh draws before one is given up
+EXPLORE_SHARE = 0.3  # of the budget: points drawn in the knobs' box before the pattern searches
 STAGES = ("refused", "linear", "closed loop")  # how far a candidate got: the last screen it reached
 
 
@@ -98,15 +99,16 @@ class Problem:
         return Candidate(index, start, x, "closed loop", obj, values, v if obj is not None else v + 1.0)
 
 
-def pattern_search(problem: Problem, x0: np.ndarray, budget: int, start: int, first_index: int) -> list[Candidate]:
-    """Compass search from ``x0`` in the unit box of the knobs' bounds: poll each coordinate at
-    +-step, move to the first better candidate, halve the step when none is, until the step is
-    below STEP_END or ``budget`` candidates were evaluated. Deterministic."""
+def pattern_search(problem: Problem, first: Candidate, budget: int, start: int, first_index: int) -> list[Candidate]:
+    """Compass search from the candidate ``first`` (scored already) in the unit box of the
+    knobs' bounds: poll each coordinate at +-step, move to the first better candidate, halve the
+    step when none is, until the step is below STEP_END or ``budget`` new candidates were
+    evaluated (returned; ``first`` is not among them). Deterministic."""
     lo, hi = kn.bounds(problem.knobs)
     span = hi - lo
-    u = np.clip((x0 - lo) / span, 0.0, 1.0)
-    out = [problem.evaluate(lo + u * span, first_index, start)]
-    best = out[0]
+    u = np.clip((first.x - lo) / span, 0.0, 1.0)
+    out: list[Candidate] = []
+    best = first
     step = STEP_START
     while step >= STEP_END and len(out) < budget:
         moved = False
@@ -130,8 +132,8 @@ def pattern_search(problem: Problem, x0: np.ndarray, budget: int, start: int, fi
     return out
 
 
-def _run_start(problem: Problem, x0, budget: int, start: int, first_index: int) -> list[Candidate]:
-    return pattern_search(problem, np.asarray(x0, dtype=float), budget, start, first_index)
+def _run_start(problem: Problem, first: Candidate, budget: int, start: int, first_index: int) -> list[Candidate]:
+    return pattern_search(problem, first, budget, start, first_index)
 
 
 @dataclass
@@ -160,11 +162,12 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
     """Search the design knobs of ``spec`` (``free``: which, of :data:`hcsynth.tuning.knobs.KNOBS`;
     None: all the spec allows) to minimize ``objective`` (a robustness statistic, e.g.
     ``rise_time_s.p95``) over the spec's uncertainty subject to every requirement of
-    ``require`` (the robustness grammar and ``certified``), within ``budget`` candidates from
-    ``starts`` starts (the spec's own design first, the others drawn with ``seed``); each
-    scored on the same ``samples`` draws; the best few certified (when asked) and re-checked
-    on ``fresh_samples`` other draws (seed + 1). ``workers``/``scheduler``: one Dask task a
-    start. Deterministic for a seed.
+    ``require`` (the robustness grammar and ``certified``), within ``budget`` candidates: a
+    share EXPLORE_SHARE explored (the spec's own design and points drawn with ``seed``), then
+    pattern searches from the ``starts`` best of them; each candidate scored on the same
+    ``samples`` draws; the best few certified (when asked) and re-checked on
+    ``fresh_samples`` other draws (seed + 1). ``workers``/``scheduler``: one Dask task a
+    search. Deterministic for a seed.
 
     Examples
     --------
@@ -198,12 +201,19 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
     lo, hi = kn.bounds(knob_list)
     rng = np.random.default_rng(seed)
     x_spec = np.clip(kn.read(knob_list, spec), lo, hi)
-    starts_x = [x_spec] + [lo + rng.random(len(lo)) * (hi - lo) for _ in range(starts - 1)]
-    per = max(1, budget // starts)
-    jobs = [(x.tolist(), per if i < starts - 1 else budget - per * (starts - 1), i, i * per)
-            for i, x in enumerate(starts_x)]
-    say(f"tune: {len(knob_list)} knob(s) ({', '.join(k.name for k in knob_list)}), {starts} start(s), "
-        f"budget {budget}, {samples} draws a candidate")
+    # exploration: the spec's own design and points drawn in the knobs' box, each through the
+    # screens (an infeasible one stops at the cheap linear screen); the best `starts` distinct
+    # ones start the pattern searches, which share the rest of the budget
+    n_explore = min(budget, max(starts, int(budget * EXPLORE_SHARE)))
+    explore_x = [x_spec] + [lo + rng.random(len(lo)) * (hi - lo) for _ in range(n_explore - 1)]
+    say(f"tune: {len(knob_list)} knob(s) ({', '.join(k.name for k in knob_list)}), budget {budget}: "
+        f"{n_explore} explored, then {starts} pattern search(es); {samples} draws a candidate")
+    explored = [problem.evaluate(x, i, 0) for i, x in enumerate(explore_x)]
+    order = sorted(range(n_explore), key=lambda i: explored[i].rank())[:starts]
+    rest = budget - n_explore
+    per = rest // max(1, len(order))
+    jobs = [(explored[i], per + (1 if k < rest - per * len(order) else 0), k + 1, 0)
+            for k, i in enumerate(order) if per > 0 or k < rest]
     if workers or scheduler:
         from ..robust.cluster import map_on_cluster
 
@@ -213,8 +223,9 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
         for j in jobs:
             results.append(_run_start(problem, *j))
             best = min(results[-1], key=Candidate.rank)
-            say(f"tune: start {j[2] + 1}/{starts}: {len(results[-1])} candidates, best "
+            say(f"tune: search {j[2]}/{len(jobs)}: {len(results[-1])} candidates, best "
                 + (f"{objective} = {best.objective:.4g}" if best.feasible else f"violation {best.violation:.3g}"))
+    results = [explored] + results
     trace = [c for part in results for c in part]
     for i, c in enumerate(trace):
         c.index = i

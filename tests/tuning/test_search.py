@@ -55,8 +55,11 @@ def test_the_search_is_deterministic_for_a_seed_and_scores_on_common_draws(tuned
     again = tune(_small(), require=["p_unstable<=0", "phase_margin_deg.p5>=30"], **KW)
     assert [(c.stage, c.objective, c.values) for c in again.trace] == [(c.stage, c.objective, c.values) for c in tuned.trace]
     assert all(np.array_equal(a.x, b.x) for a, b in zip(again.trace, tuned.trace))
-    assert len(tuned.trace) == KW["budget"] and tuned.trace[0].start == 0 and tuned.trace[-1].start == 1
+    assert len(tuned.trace) == KW["budget"] and tuned.trace[0].start == 0 and tuned.trace[-1].start == KW["starts"]
     assert tuned.trace[0].feasible and tuned.best.objective <= tuned.trace[0].objective  # never worse than the input
+    # the searches start from the best explored candidates, and each step is no worse than its start
+    explored = [c for c in tuned.trace if c.start == 0]
+    assert len(explored) == max(KW["starts"], int(KW["budget"] * 0.3))
     # the first candidate is the spec's own design, scored as robustness scores it
     own = robustness(_small(), samples=24, seed=3, engine="numpy", analysis="linear").summary
     assert tuned.trace[0].values["p_unstable<=0"] == own["p_unstable"]
@@ -85,7 +88,8 @@ def test_violation_is_zero_when_a_requirement_holds_and_grows_with_the_gap():
 
 
 def test_on_a_dask_cluster_each_start_is_a_task_and_the_result_is_the_same():
-    """Two workers on 127.0.0.1 (started and stopped here): the same trace, in order, and winner."""
+    """Two workers on 127.0.0.1 (started and stopped here), one task a pattern search: the same
+    trace, in order, and winner."""
     kw = dict(KW, budget=4, starts=2)
     here = tune(_small(), require=["p_unstable<=0"], **kw)
     there = tune(_small(), require=["p_unstable<=0"], workers=2, **kw)
