@@ -208,7 +208,12 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
     explore_x = [x_spec] + [lo + rng.random(len(lo)) * (hi - lo) for _ in range(n_explore - 1)]
     say(f"tune: {len(knob_list)} knob(s) ({', '.join(k.name for k in knob_list)}), budget {budget}: "
         f"{n_explore} explored, then {starts} pattern search(es); {samples} draws a candidate")
-    explored = [problem.evaluate(x, i, 0) for i, x in enumerate(explore_x)]
+    explored = []
+    for i, x in enumerate(explore_x):
+        explored.append(problem.evaluate(x, i, 0))
+        if (i + 1) % 10 == 0 or i + 1 == n_explore:
+            good = sum(c.feasible for c in explored)
+            say(f"tune: explored {i + 1}/{n_explore}, {good} meeting the requirements on the common draws")
     order = sorted(range(n_explore), key=lambda i: explored[i].rank())[:starts]
     rest = budget - n_explore
     per = rest // max(1, len(order))

@@ -63,7 +63,7 @@ def test_an_infeasible_search_exits_1_and_writes_nothing(tmp_path):
     out = tmp_path / "tuned.yaml"
     code, stdout, err = run_cli("tune", spec, "-o", out, "--require", "rise_time_s.p95<=0.001", *SMALL, "--quiet")
     assert code == 1 and not out.exists()
-    assert err.count("\n") == 1 and "rise_time_s.p95<=0.001" in err and "closest" in err
+    assert err.count("\n") == 1 and "rise_time_s.p95<=0.001" in err and "closest" in err and "its knobs: pole1" in err
     assert "NOT FOUND" in stdout
 
 
