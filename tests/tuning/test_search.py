@@ -57,9 +57,18 @@ def test_the_search_is_deterministic_for_a_seed_and_scores_on_common_draws(tuned
     assert all(np.array_equal(a.x, b.x) for a, b in zip(again.trace, tuned.trace))
     assert len(tuned.trace) == KW["budget"] and tuned.trace[0].start == 0 and tuned.trace[-1].start == KW["starts"]
     assert tuned.trace[0].feasible and tuned.best.objective <= tuned.trace[0].objective  # never worse than the input
-    # the searches start from the best explored candidates, and each step is no worse than its start
     explored = [c for c in tuned.trace if c.start == 0]
     assert len(explored) == max(KW["starts"], int(KW["budget"] * 0.3))
+    # a candidate stopped by the linear screen fails a requirement the linear analysis measures, and
+    # ran no closed loop: its numbers are those of a linear-only robustness run of its spec
+    from hcsynth.tuning.knobs import apply
+
+    screened = [c for c in tuned.trace if c.stage == "linear"]
+    assert screened and all(c.objective is None and c.violation > 1.0 for c in screened)
+    c = screened[0]
+    lin = robustness(apply(tuned.knobs, _small(), c.x), samples=24, seed=3, engine="numpy", analysis="linear").summary
+    assert c.values["p_unstable<=0"] == lin["p_unstable"]
+    assert c.values["phase_margin_deg.p5>=30"] == lin["metrics"]["phase_margin_deg"]["p5"]
     # the first candidate is the spec's own design, scored as robustness scores it
     own = robustness(_small(), samples=24, seed=3, engine="numpy", analysis="linear").summary
     assert tuned.trace[0].values["p_unstable<=0"] == own["p_unstable"]
