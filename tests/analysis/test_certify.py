@@ -177,7 +177,7 @@ def test_sound_on_random_boxes_against_dense_eigenvalue_sampling(seed):
         spec = _spec(law, tissue, (g0, g0 + rng.uniform(0, 0.8)), sorted(set(rng.integers(0, 3, 2).tolist())),
                      (F0, F0 + rng.uniform(0, 15)))
         d = design(spec)
-        c = certify(d, resolution=16)
+        c = certify(d, resolution=16, bounds=False)
         dense = _dense(d, 600, seed)
         if c.verdict == "proved":
             assert dense["linear_stable"].all(), "proved, but a point of the box is unstable"
@@ -197,7 +197,7 @@ def test_a_boundary_within_2_percent_of_the_box_edge(distance):
     d0 = design(_spec(delays=(1,), force=(2.0, 5.0)))
     F_star = _edge(d0, 2.0, 25.0)
     inside = design(_spec(delays=(1,), force=(2.0, F_star * (1 - distance))))
-    c = certify(inside)
+    c = certify(inside, bounds=False)
     assert c.verdict == "proved", c.method
     assert _dense(inside, 800)["linear_stable"].all()
     outside = certify(design(_spec(delays=(1,), force=(2.0, F_star * (1 + distance)))))
@@ -217,11 +217,11 @@ def test_the_goal_boxes_are_decided_within_30_seconds_each():
         u["reference"] = {"final": {"dist": "uniform", "low": final[0], "high": final[1]}}
         return load_spec(ROBUST).replace(uncertainty=u)
 
-    c = certify(design(robust([0])))
+    c = certify(design(robust([0])), bounds=False)
     assert c.verdict == "proved" and c.elapsed_s < 30
     c = certify(design(robust([0, 1])))
     assert c.verdict == "refuted" and c.counterexample["delay_samples"] == 1 and c.elapsed_s < 30
-    c = certify(design(_spec(delays=(1,), force=(2.0, 18.4))))
+    c = certify(design(_spec(delays=(1,), force=(2.0, 18.4))), bounds=False)
     assert c.verdict == "proved" and c.elapsed_s < 30
     kv = design(_spec("kelvin_voigt", gain=(0.02, 1.0), force=(5.0, 5.0), poles=[-20.0, -20.0]))
     k_low = kv.margins.gain_interval[0]
@@ -230,7 +230,7 @@ def test_the_goal_boxes_are_decided_within_30_seconds_each():
     assert c.verdict == "refuted" and c.counterexample["robot_gain"] < k_low and c.elapsed_s < 30
     # the p = 5 design's own lower limit is below 0.02: the same gain range is proved
     kv5 = design(_spec("kelvin_voigt", gain=(0.02, 1.0), force=(5.0, 5.0)))
-    assert kv5.margins.gain_interval[0] < 0.02 and certify(kv5).verdict == "proved"
+    assert kv5.margins.gain_interval[0] < 0.02 and certify(kv5, bounds=False).verdict == "proved"
 
 
 def test_the_worst_margin_bounds_hold_against_dense_sampling():
