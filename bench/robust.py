@@ -113,6 +113,7 @@ def tuning(root, budget: int = 24, samples: int = 200, progress=print) -> dict:
     """hcsynth tune on robust-hc-p5 (p_unstable <= 0 and phase_margin_deg.p5 >= 35 over its full
     box): wall time, candidates a second, and how far the search got within the budget."""
     from hcsynth import tune
+    from hcsynth.tuning.search import STAGES
 
     spec = load_spec(root / "examples" / "robust-hc-p5.yaml")
     progress(f"tune: robust-hc-p5, budget {budget}, {samples} draws a candidate")
@@ -120,7 +121,7 @@ def tuning(root, budget: int = 24, samples: int = 200, progress=print) -> dict:
     res = tune(spec, require=["p_unstable<=0", "phase_margin_deg.p5>=35"], budget=budget, starts=3,
                samples=samples, fresh_samples=4 * samples, seed=0)
     seconds = time.perf_counter() - t0
-    stages = {s: sum(c.stage == s for c in res.trace) for s in ("refused", "linear", "closed loop")}
+    stages = {s: sum(c.stage == s for c in res.trace) for s in STAGES}
     return {"budget": budget, "samples": samples, "seconds": seconds, "candidates_per_s": len(res.trace) / seconds,
             "stages": stages, "found": res.spec is not None,
             "objective": None if res.best is None else res.best.objective,

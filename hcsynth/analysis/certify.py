@@ -429,6 +429,12 @@ def scheduled_polynomials(d, cell: int, velocity_damping: float, delay: int,
 
 # ---- zero exclusion over a polygon of (a, b) ----
 
+def _evaluation_slack(n: int) -> float:
+    """The relative bound, on sum_k |c_k| rho^k, of the rounding of a degree-n polynomial
+    evaluated in floats, plus SLACK for the coefficients' own rounding (the ZOH's)."""
+    return 8.0 * (n + 2) * U + SLACK
+
+
 def _powers(x: np.ndarray, n: int) -> np.ndarray:
     """x^0 .. x^n (n + 1, len(x)), by repeated multiplication."""
     out = np.empty((n + 1, len(x)), dtype=x.dtype)
@@ -485,7 +491,7 @@ def exclusion(corners, fder: np.ndarray | None = None, hf: float = 0.0, budget: 
     kk = np.arange(n + 1, dtype=float)
     abs0, absn = np.abs(fam.p0), np.abs(fam.n)
     d0, dn = abs0[1:] * kk[1:], absn[:, 1:] * kk[1:]
-    rel = 8.0 * (n + 2) * U + SLACK
+    rel = _evaluation_slack(n)
     edges = np.linspace(0.0, math.pi, COVER_START + 1) if start is None else start
     lo, hi = edges[:-1], edges[1:]
     kept = []
@@ -981,9 +987,8 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
     if len(cases) > MAX_CASES:
         raise SpecError(spec.source, "uncertainty", f"{len(cases)} combinations of discrete values (choices, "
                         "members, delays, velocity dampings)", f"at most {MAX_CASES} to certify one by one")
-    reason = reasons[0] if reasons else None
     say = progress or (lambda _msg: None)
-    jobs = [(spec, case, reason, resolution, box_budget) for case in cases]
+    jobs = [(spec, case, resolution, box_budget) for case in cases]
     if mapper is None:  # in this process, stopping at the first counterexample
         results = []
         for i, job in enumerate(jobs):
@@ -1029,7 +1034,7 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
 _DESIGNS: dict = {}
 
 
-def _remote_case(spec, case, reason, resolution: int, box_budget: int) -> dict:
+def _remote_case(spec, case, resolution: int, box_budget: int) -> dict:
     """:func:`certify_case` on a worker: the design made there (once per spec and process)."""
     from ..control.design import design
 
@@ -1037,12 +1042,12 @@ def _remote_case(spec, case, reason, resolution: int, box_budget: int) -> dict:
     if key not in _DESIGNS:
         _DESIGNS.clear()
         _DESIGNS[key] = design(spec)
-    out = certify_case(case, reason, resolution, box_budget, d=_DESIGNS[key])
+    out = certify_case(case, resolution, box_budget, d=_DESIGNS[key])
     out.pop("polys", None)
     return out
 
 
-def certify_case(case: "_Case", reason, resolution: int, box_budget: int, d) -> dict:
+def certify_case(case: "_Case", resolution: int, box_budget: int, d) -> dict:
     """One case of ``d``'s box (see :func:`certify`): its method entry, unproved boxes, the
     evaluated points' margins, a counterexample or None, the proved boxes (None unless the whole
     case is proved), and the boxes and points it took."""
@@ -1068,7 +1073,7 @@ def certify_case(case: "_Case", reason, resolution: int, box_budget: int, d) -> 
         out["method"] = {"case": case.label, "theorem": "eigenvalues of the closed loop at a corner of the box",
                          "verdict": "refuted"}
         return out
-    why = _covered(d, case) or reason
+    why = _covered(d, case)
     if why is not None:
         out["unproved"].append({"case": case.label, "box": {r.name: [r.lo, r.hi] for r in case.continuous},
                                 "volume_fraction": 1.0, "why": why})
@@ -1249,7 +1254,7 @@ def _nyquist_below_one(case, polys, pieces: list) -> bool:
         lp = polys.at(r.cell, case.delay, r.iv)
         sp = _corners(*lp.polys, l_t, k_t, g, r.f, lp.bounds, split=True)
         pw = (-2.0) ** np.arange(len(sp.p0))
-        slack = 8.0 * (len(sp.p0) + 2) * U + SLACK
+        slack = _evaluation_slack(len(sp.p0))  # one degree more than the polynomial's: as conservative as before
         p_lo = abs(sp.p0 @ pw) - np.abs(sp.p0) @ np.abs(pw) * slack - sp.extra0 @ np.abs(pw)
         n_hi = np.max(np.abs(sp.n @ pw) + (np.abs(sp.n) @ np.abs(pw)) * slack + sp.extran @ np.abs(pw))
         if not n_hi < p_lo:

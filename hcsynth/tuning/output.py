@@ -11,8 +11,7 @@ import re
 
 import yaml
 
-from ..robust.report import Requirement
-from .search import TuneResult
+from .search import TuneResult, statistic
 
 
 def _short(v) -> str:
@@ -64,7 +63,7 @@ def tuned_text(res: TuneResult, command: str) -> str:
 
 
 def _stat(summary: dict, name: str):
-    return Requirement(f"{name}<=0").measured(summary)
+    return statistic(name).measured(summary)
 
 
 def trace_csv(res: TuneResult) -> str:

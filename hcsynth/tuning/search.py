@@ -191,7 +191,7 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
     allowed = ("a probability (" + ", ".join(PROBABILITIES) + ") or METRIC.STAT with METRIC one of "
                + ", ".join(summary_metrics()) + " and STAT one of p5, p50, p95, min, max, e.g. " + DEFAULT_OBJECTIVE)
     try:
-        obj = Requirement(f"{objective}<=0")  # the statistic it names, read as the requirements read it
+        obj = statistic(objective)
     except SpecError:
         raise SpecError("<arguments>", "--objective", repr(objective), allowed) from None
     if obj.name.partition(".")[0] not in _objectives():
@@ -234,8 +234,7 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
     trace = [c for part in results for c in part]
     for i, c in enumerate(trace):
         c.index = i
-    best_of = sorted({id(min(part, key=Candidate.rank)): min(part, key=Candidate.rank) for part in results}.values(),
-                     key=Candidate.rank)
+    best_of = sorted((min(part, key=Candidate.rank) for part in results if part), key=Candidate.rank)
     finalists = [c for c in sorted(trace, key=Candidate.rank) if c.feasible]
     seen, picked = set(), []
     for c in best_of + finalists:  # each start's best first, then the others by rank
@@ -284,6 +283,12 @@ def _changed(base, tuned) -> dict:
 
     a, b = flat(base.as_mapping()), flat(tuned.as_mapping())
     return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+
+
+def statistic(name: str) -> Requirement:
+    """The robustness statistic ``name`` (METRIC.STAT or a probability), read as the
+    requirements read it: its ``measured(summary)`` is the value."""
+    return Requirement(f"{name}<=0")
 
 
 def _objectives() -> tuple[str, ...]:
