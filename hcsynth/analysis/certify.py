@@ -194,6 +194,14 @@ class FPoly:
             v = v * f + c
         return v
 
+    def taylor(self, f0: Fraction) -> list:
+        """The coefficients T_m of p(f0 + e) = sum_m T_m e^m, exactly (Horner's shift)."""
+        c = list(self.c)
+        for i in range(len(c)):
+            for k in range(len(c) - 2, i - 1, -1):
+                c[k] += f0 * c[k + 1]
+        return c
+
 
 def _matmul(A, B):
     return np.array([[sum((A[i][k] * B[k][j] for k in range(len(B))), Fraction(0)) for j in range(len(B[0]))]
@@ -466,31 +474,28 @@ def _hull_distance(v: np.ndarray) -> np.ndarray:
     return np.where(inside, 0.0, dist)
 
 
-def exclusion(corners, fder: np.ndarray | None = None, hf: float = 0.0, budget: int = COVER_BUDGET,
-              multiplier=None, start: np.ndarray | None = None, keep: list | None = None) -> tuple[bool, str]:
-    """Whether every polynomial of the polytope spanned by ``corners`` (k delta-form
+def exclusion(fam: "_Split", budget: int = COVER_BUDGET, multiplier=None, start: np.ndarray | None = None,
+              keep: list | None = None) -> tuple[bool, str]:
+    """Whether every polynomial of the family ``fam`` (from :func:`_corners`: delta-form
     polynomials, lowest power first, the images of a convex polygon's vertices in order around
-    it) is Schur-stable: zero exclusion on a cover of [0, pi] and the argument principle (see
-    the module docstring). With a schedule or a plant structure (``corners`` a tuple from
-    :func:`_corners`, or ``fder`` and ``hf`` given): the polynomials at the midpoint, every
-    member within sum_k fder_k rho^k times ``hf`` of them. With a ``multiplier`` (a
-    :class:`DiskMultiplier` or :class:`DelayMultiplier`; ``corners`` a :class:`_Split`): the
-    family P0 + m N for every m of the multiplier's set (m = 1 among them), the loop's
-    numerator times every gain of a disk or every rotation of a delay. ``start``: the cover's
-    first intervals (the edges of a tiling of [0, pi], e.g. a similar family's cover: fewer
-    halvings), else COVER_START equal ones; ``keep``: a list the proved cover's edges are
+    it, each member within its allowance of them) is Schur-stable: zero exclusion on a cover of
+    [0, pi] and the argument principle (see the module docstring). With a ``multiplier`` (a
+    :class:`DiskMultiplier` or :class:`DelayMultiplier`; ``fam`` split by ``_corners(...,
+    split=True)``): the family P0 + m N for every m of the multiplier's set (m = 1 among them),
+    the loop's numerator times every gain of a disk or every rotation of a delay. ``start``: the
+    cover's first intervals (the edges of a tiling of [0, pi], e.g. a similar family's cover:
+    fewer halvings), else COVER_START equal ones; ``keep``: a list the proved cover's edges are
     appended to."""
-    if multiplier is None:
-        if isinstance(corners, tuple):
-            corners, fder, hf = corners
-        fam = _Split(np.zeros(corners.shape[1]), np.zeros(corners.shape[1]), corners,
-                     (fder * hf) if fder is not None else np.zeros(corners.shape))
-    else:
-        fam = corners
     n = len(fam.p0) - 1
     kk = np.arange(n + 1, dtype=float)
     abs0, absn = np.abs(fam.p0), np.abs(fam.n)
     d0, dn = abs0[1:] * kk[1:], absn[:, 1:] * kk[1:]
+    d20, d2n = abs0[2:] * kk[2:] * (kk[2:] - 1.0), absn[:, 2:] * kk[2:] * (kk[2:] - 1.0)
+    g = fam.g0 is not None  # a schedule's first-order fraction term, evaluated on the cover
+    if g:
+        ag0, agn = _fit(fam.ag0, n + 1), np.stack([_fit(x, n + 1) for x in fam.agn])
+        g0, gn = _fit(fam.g0, n + 1), np.stack([_fit(x, n + 1) for x in fam.gn])
+        dg0, dgn = ag0[1:] * kk[1:], agn[:, 1:] * kk[1:]
     rel = _evaluation_slack(n)
     edges = np.linspace(0.0, math.pi, COVER_START + 1) if start is None else start
     lo, hi = edges[:-1], edges[1:]
@@ -507,15 +512,34 @@ def exclusion(corners, fder: np.ndarray | None = None, hf: float = 0.0, budget: 
         rho = 2.0 * np.sin(0.5 * np.minimum(hi, math.pi)) * (1.0 + 4 * U)
         R, Rc = _powers(rho, n), _powers(2.0 * np.sin(0.5 * c), n)
 
-        def allowance(absx, dx, extra, R, with_h):
-            """Per interval (and vertex): rounding, the given allowance and (with_h) the
-            derivative bound times the half width, at the powers R."""
+        def allowance(absx, dx, extra, R, with_h, slope=None, d2x=None):
+            """Per interval (and vertex): rounding, the given allowance and (with_h) how far the
+            polynomial moves over the interval, at the powers R: the derivative bound times the
+            half width, or (given ``slope``, |dQ/dtheta| at the centre, and ``d2x``) the slope
+            times it plus half the second-derivative bound times its square, the smaller."""
             L = dx @ R[:-1] if n else np.zeros(R.shape[1:])
             out = rel * (absx @ R) + L * (8.0 * U * R[1] + 1e-300) + extra @ R
-            return out + L * h if with_h else out
+            if not with_h:
+                return out
+            if slope is None:
+                return out + L * h
+            # |d^2 Q/dtheta^2| <= |Q''(delta)| + |Q'(delta)| (delta = e^{j theta} - 1)
+            M2 = (d2x @ R[:-2] if n > 1 else 0.0) + L
+            taylor = h * (slope + rel * (dx @ Rc[:-1] if n else 0.0)) + 0.5 * h * h * M2
+            return out + np.minimum(L * h, taylor)
 
-        r0, rn = allowance(abs0, d0, fam.extra0, R, True), np.max(allowance(absn, dn, fam.extran, R, True), axis=0)
-        f0, fn = allowance(abs0, d0, fam.extra0, Rc, False), np.max(allowance(absn, dn, fam.extran, Rc, False), axis=0)
+        # the slopes at the centres: |Q'(delta_c)| (|d delta/d theta| = 1)
+        s0 = np.abs((fam.p0[1:] * kk[1:]).astype(complex) @ pw[:-1])
+        sn = np.abs((fam.n[:, 1:] * kk[1:]).astype(complex) @ pw[:-1])
+        r0 = allowance(abs0, d0, fam.extra0, R, True, s0, d20)
+        rn = allowance(absn, dn, fam.extran, R, True, sn, d2n)
+        f0, fn = allowance(abs0, d0, fam.extra0, Rc, False), allowance(absn, dn, fam.extran, Rc, False)
+        if g:  # |G(delta)| <= |G(delta_c)| + its rounding + its derivative times the half width
+            v0, vn = np.abs(g0.astype(complex) @ pw), np.abs(gn.astype(complex) @ pw)
+            z0, zn = np.zeros(n + 1), np.zeros((len(gn), n + 1))
+            r0, rn = r0 + v0 + allowance(ag0, dg0, z0, R, True), rn + vn + allowance(agn, dgn, zn, R, True)
+            f0, fn = f0 + v0, fn + vn
+        rn, fn = np.max(rn, axis=0), np.max(fn, axis=0)
         m_max = 1.0 if multiplier is None else multiplier.largest
         r = (r0 + m_max * rn) * (1.0 + 1e-9)
         dist = _hull_distance(p[None, :] + nv) if multiplier is None else multiplier.distance(p, nv, hi, 2.0 * r)
@@ -578,14 +602,16 @@ def _corners(P0, P1, P2, l_t: Interval, k_t: Interval, g: Interval, f: Interval 
     """The delta-form polynomials at the vertices of the convex hull of every (a, b) = (g l, g k)
     with g in ``g``, l in ``l_t`` and k in ``k_t``: the hull of the two rectangles g_lo R and
     g_hi R (a loop gain scales the rectangle from the origin), formed exactly. With a schedule's
-    fraction interval ``f`` (coefficients FPoly): the polynomials at its midpoint, and per
-    vertex the bound sum_j j |q_kj| on |dq_k/df| (0 <= f <= 1) times f's half width. With
-    ``bounds`` (S0, S_lambda, S_K) of a box's plant structure (:meth:`_Polys.at`): per vertex
-    S0 + |a| S_lambda + |b| S_K more. Either part is left out when ``drop`` names it
-    ("fraction", "structure"). The vertices' polynomials are formed in floats, their rounding
-    bounded in the allowance: returns (vertices, per-vertex coefficients of the allowance, 1.0)
-    for :func:`exclusion`. With ``split``: P0 and the vertices' loop numerators N = a P1 + b P2
-    apart, each with its own allowance (a :class:`_Split`, for a multiplier family)."""
+    fraction interval ``f`` (coefficients FPoly): the polynomials at its midpoint fc, and the
+    Taylor series of each coefficient there: the first-order term hf T_1(delta) kept as a
+    polynomial that :func:`exclusion` evaluates on its cover, the higher ones bounded by
+    sum_{m >= 2} |T_km| hf^m (hf: f's half width). With ``bounds`` (S0, S_lambda, S_K) of a
+    box's plant structure (:meth:`_Polys.at`): per vertex S0 + |a| S_lambda + |b| S_K more.
+    Either part is left out when ``drop`` names it ("fraction", "structure"). The vertices'
+    polynomials are formed in floats, their rounding bounded in the allowance. Returns a
+    :class:`_Split` for :func:`exclusion`: the vertices' polynomials (P0 zero), or with
+    ``split`` P0 and the vertices' loop numerators N = a P1 + b P2 apart, each with its own
+    allowance (for a multiplier family)."""
     pts = [(Fraction(gv) * Fraction(lv), Fraction(gv) * Fraction(kv))
            for gv in (g.lo, g.hi) for lv in (l_t.lo, l_t.hi) for kv in (k_t.lo, k_t.hi)]
     hull = _hull(pts)
@@ -593,7 +619,11 @@ def _corners(P0, P1, P2, l_t: Interval, k_t: Interval, g: Interval, f: Interval 
         at = [P0, P1, P2]
     else:
         fc = (Fraction(f.lo) + Fraction(f.hi)) / 2
-        at = [[FPoly.of(c).at(fc) for c in P] for P in (P0, P1, P2)]  # exactly, at the midpoint
+        hf = Fraction(f.hi) - fc
+        # each coefficient exactly at the midpoint, and the rest of its Taylor series there:
+        # |q_k(f) - q_k(fc)| <= sum_{m >= 1} |T_km| hf^m for |f - fc| <= hf
+        shifted = [[FPoly.of(c).taylor(fc) for c in P] for P in (P0, P1, P2)]
+        at = [[t[0] for t in P] for P in shifted]
     n = max(len(P) for P in at)
     Pf = [_fit(np.array([float(c) for c in P]), n) for P in at]
     a = np.array([float(v[0]) for v in hull])[:, None]
@@ -603,20 +633,30 @@ def _corners(P0, P1, P2, l_t: Interval, k_t: Interval, g: Interval, f: Interval 
     # relative to the terms' magnitudes
     extra0 = 8.0 * U * np.abs(Pf[0])
     extran = 8.0 * U * (np.abs(a) * np.abs(Pf[1])[None, :] + np.abs(b) * np.abs(Pf[2])[None, :])
+    g = {}
     if f is not None and drop != "fraction":
-        # |dq_k/df| <= sum_j j (|P0_kj| + |a| |P1_kj| + |b| |P2_kj|) for 0 <= f <= 1 (floats, inflated)
-        der = [_fit(np.array([float(sum(j * abs(v) for j, v in enumerate(FPoly.of(c).c))) for c in P]), n)
-               for P in (P0, P1, P2)]
-        hf = float(Fraction(f.hi) - fc) * (1.0 + 1e-12)
-        extra0 = extra0 + der[0] * hf
-        extran = extran + (np.abs(a) * der[1][None, :] + np.abs(b) * der[2][None, :]) * hf
+        # the first-order term hf T_1(delta), evaluated where the cover is (it keeps the
+        # cancellation between powers of delta that a bound on coefficients loses); the higher
+        # ones bounded on their coefficients
+        first = [_fit(np.array([float(t[1]) if len(t) > 1 else 0.0 for t in P]), n) * float(hf) for P in shifted]
+        rest = [_fit(np.array([float(sum(abs(v) * hf ** m for m, v in enumerate(t) if m >= 2)) * (1.0 + 1e-12)
+                               for t in P]), n) for P in shifted]
+        extra0 = extra0 + rest[0] + 8.0 * U * np.abs(first[0])
+        extran = extran + np.abs(a) * rest[1][None, :] + np.abs(b) * rest[2][None, :]
+        gn = a * first[1][None, :] + b * first[2][None, :]
+        agn = np.abs(a) * np.abs(first[1])[None, :] + np.abs(b) * np.abs(first[2])[None, :]
+        extran = extran + 8.0 * U * agn
+        g = {"g0": first[0], "ag0": np.abs(first[0]), "gn": gn, "agn": agn}
     if bounds is not None and drop != "structure":
         S = [_fit(x, n) for x in bounds]
         extra0 = extra0 + S[0]
         extran = extran + np.abs(a) * S[1][None, :] + np.abs(b) * S[2][None, :]
     if split:
-        return _Split(Pf[0], extra0 * (1.0 + 1e-9), nv, extran * (1.0 + 1e-9))
-    return Pf[0][None, :] + nv, (extra0[None, :] + extran) * (1.0 + 1e-9), 1.0
+        return _Split(Pf[0], extra0 * (1.0 + 1e-9), nv, extran * (1.0 + 1e-9), **g)
+    zero = np.zeros(n)
+    if g:
+        g = {"g0": zero, "ag0": zero, "gn": g["g0"][None, :] + g["gn"], "agn": g["ag0"][None, :] + g["agn"]}
+    return _Split(zero, zero, Pf[0][None, :] + nv, (extra0[None, :] + extran) * (1.0 + 1e-9), **g)
 
 
 @dataclass(frozen=True)
@@ -628,6 +668,12 @@ class _Split:
     extra0: np.ndarray
     n: np.ndarray
     extran: np.ndarray
+    # a schedule's first-order term hf * dQ/df at the fraction's midpoint, of P0 and of each
+    # vertex's numerator, with the magnitudes its rounding is bounded against (None: none)
+    g0: np.ndarray | None = None
+    ag0: np.ndarray | None = None
+    gn: np.ndarray | None = None
+    agn: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
