@@ -11,6 +11,7 @@ import re
 
 import yaml
 
+from . import knobs as kn
 from .search import TuneResult, statistic
 
 
@@ -77,9 +78,20 @@ def trace_csv(res: TuneResult) -> str:
     for c in res.trace:
         w.writerow([c.index, c.start, c.stage, "" if c.objective is None else repr(c.objective),
                     repr(c.violation) if math.isfinite(c.violation) else "inf", int(c.feasible),
-                    *[repr(float(v)) for v in c.x], *["" if c.values.get(r) is None else repr(c.values[r]) for r in reqs],
+                    *_coordinates(res.knobs, c.x), *["" if c.values.get(r) is None else repr(c.values[r]) for r in reqs],
                     c.note])
     return buf.getvalue()
+
+
+def _coordinates(knob_list, x) -> list[str]:
+    """A candidate's coordinates for the CSV: a continuous one in full precision, a discrete
+    knob's as its level."""
+    out, i = [], 0
+    for k in knob_list:
+        n = len(k.names)
+        out += [k.label(x[i:i + 1])] if k.discrete else [repr(float(v)) for v in x[i:i + n]]
+        i += n
+    return out
 
 
 def _candidate_json(c) -> dict:
@@ -97,7 +109,7 @@ def infeasible_text(res: TuneResult) -> str:
     missed = [f"{r.text} (measured {_short(c.values.get(r.text))})" for r in res.requirements
               if r.text in c.values and not r.satisfied(c.values[r.text])]
     notes = f"; {c.note}" if c.note else ""
-    knobs = ", ".join(f"{n} = {v:.4g}" for n, v in zip([n for k in res.knobs for n in k.names], c.x))
+    knobs = ", ".join(f"{n} = {v}" for n, v in kn.labels(res.knobs, c.x))
     return (text + f"; the closest, candidate {c.index} ({c.stage}), missed " + (", ".join(missed) or "nothing measured")
             + notes + f"; its knobs: {knobs}")
 

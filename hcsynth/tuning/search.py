@@ -101,13 +101,17 @@ class Problem:
 
 def pattern_search(problem: Problem, first: Candidate, budget: int, start: int, first_index: int) -> list[Candidate]:
     """Compass search from the candidate ``first`` (scored already) in the unit box of the
-    knobs' bounds: poll each coordinate at +-step, move to the first better candidate, halve the
-    step when none is, until the step is below STEP_END or ``budget`` new candidates were
-    evaluated (returned; ``first`` is not among them). Deterministic."""
+    knobs' bounds: poll each coordinate at +-step (a discrete one at its neighbouring levels),
+    move to the first better candidate, halve the step when none is, until the step is below
+    STEP_END or ``budget`` new candidates were evaluated (returned; ``first`` is not among them;
+    a point polled again is not evaluated again). Deterministic."""
     lo, hi = kn.bounds(problem.knobs)
     span = hi - lo
-    u = np.clip((first.x - lo) / span, 0.0, 1.0)
+    disc = kn.discrete(problem.knobs)
+    unit = np.where(span > 0, span, 1.0)
+    u = np.clip((first.x - lo) / unit, 0.0, 1.0)
     out: list[Candidate] = []
+    seen = {tuple(np.round(u, 12))}
     best = first
     step = STEP_START
     while step >= STEP_END and len(out) < budget:
@@ -117,9 +121,11 @@ def pattern_search(problem: Problem, first: Candidate, budget: int, start: int, 
                 if len(out) >= budget:
                     break
                 v = u.copy()
-                v[j] = min(1.0, max(0.0, v[j] + sign * step))
-                if v[j] == u[j]:
+                v[j] = min(1.0, max(0.0, v[j] + sign * (1.0 / unit[j] if disc[j] else step)))
+                key = tuple(np.round(v, 12))
+                if v[j] == u[j] or key in seen:
                     continue
+                seen.add(key)
                 c = problem.evaluate(lo + v * span, first_index + len(out), start)
                 out.append(c)
                 if c.rank() < best.rank():
@@ -205,7 +211,7 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
     # screens (an infeasible one stops at the cheap linear screen); the best `starts` distinct
     # ones start the pattern searches, which share the rest of the budget
     n_explore = min(budget, max(starts, int(budget * EXPLORE_SHARE)))
-    explore_x = [x_spec] + [lo + rng.random(len(lo)) * (hi - lo) for _ in range(n_explore - 1)]
+    explore_x = [x_spec] + [kn.draw(knob_list, rng) for _ in range(n_explore - 1)]
     say(f"tune: {len(knob_list)} knob(s) ({', '.join(k.name for k in knob_list)}), budget {budget}: "
         f"{n_explore} explored, then {starts} pattern search(es); {samples} draws a candidate")
     explored = []
