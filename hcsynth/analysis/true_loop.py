@@ -89,7 +89,7 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None, margins: bool = 
             out["spectral_radius"][sel] = radius
             out["linear_stable"][sel] = radius < 1.0
             continue
-        results = margins_batch(loops, points=POINTS)
+        results = margins_batch(loops, points=POINTS, whole_delays=False)  # the per-sample keys do not hold it
         for j, m in enumerate(results):
             i = sel[j]
             out["linear_stable"][i] = m.stable

@@ -481,15 +481,16 @@ def _crossings(values: np.ndarray):
     return np.nonzero(np.sign(values[:, :-1]) * np.sign(values[:, 1:]) < 0)
 
 
-def margins_batch(loops: Loops, points: int = 8000, sigma: float = 0.0) -> list[Margins]:
+def margins_batch(loops: Loops, points: int = 8000, sigma: float = 0.0, whole_delays: bool = True) -> list[Margins]:
     """Every margin of every loop of ``loops`` (see the module docstring). A loop whose response
     overflows (a robot gain of 1e308) is judged by its eigenvalues like any other, without
-    numpy's warnings."""
+    numpy's warnings. ``whole_delays=False`` skips the integer delay margin's eigenvalue scan
+    (``delay_margin_int`` NaN: for a caller that does not report it)."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        return _margins_batch(loops, points, sigma)
+        return _margins_batch(loops, points, sigma, whole_delays)
 
 
-def _margins_batch(loops: Loops, points: int, sigma: float) -> list[Margins]:
+def _margins_batch(loops: Loops, points: int, sigma: float, whole_delays: bool = True) -> list[Margins]:
     ts = loops.ts
     N = len(loops)
     w_nyq = math.pi / ts
@@ -521,7 +522,7 @@ def _margins_batch(loops: Loops, points: int, sigma: float) -> list[Margins]:
     critical = [sorted({(float(1.0 / abs(v)), float(x)) for v, x in zip(pL[pi_ == i], pw[pi_ == i])}) for i in range(N)]
     intervals, edges = _gain_intervals(loops, critical, stable)
     continuous = [_continuous_delay(i, gi, gw, g_phase, Lw[i, -1], ts) for i in range(N)]
-    ints = _delay_margins_int(loops, stable, continuous)
+    ints = _delay_margins_int(loops, stable, continuous) if whole_delays else [(math.nan, False)] * N
     e_abs = np.abs(1.0 + Lw)
     mods = _modulus(loops, Lw, w, stable, e_abs=e_abs)
     disks = _modulus(loops, Lw, w, stable, c=(sigma - 1.0) / 2.0, e_abs=e_abs)
