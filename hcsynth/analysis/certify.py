@@ -1093,6 +1093,28 @@ def _remote_case(spec, case, resolution: int, box_budget: int) -> dict:
     return out
 
 
+def _corner_units(case: "_Case") -> np.ndarray:
+    """The normalized corners of a case's box (its sides of non-zero width) and its centre, last."""
+    dims = len(case.continuous)
+    active = np.array([r.hi > r.lo for r in case.continuous], dtype=bool)  # the others are points
+    corners = np.full((2 ** int(active.sum()) + 1, dims), 0.5)
+    if active.any():
+        corners[:-1, active] = np.array(list(itertools.product((0.0, 1.0), repeat=int(active.sum()))))
+    return corners
+
+
+def corner_radius(d) -> float:
+    """The largest spectral radius of the closed loop over every case's box corners and centre:
+    the points :func:`certify` tries first (above 1 + REFUTE_MARGIN: it would refute there)."""
+    ranges, tissues = box_of(d.spec)
+    worst = 0.0
+    for case in _cases(d.spec, ranges, tissues):
+        corners = _corner_units(case)
+        res = linear_analysis(d, _samples(case, _points(case, corners), len(corners)), margins=False)
+        worst = max(worst, float(np.max(res["spectral_radius"])))
+    return worst
+
+
 def certify_case(case: "_Case", resolution: int, box_budget: int, d) -> dict:
     """One case of ``d``'s box (see :func:`certify`): its method entry, unproved boxes, the
     evaluated points' margins, a counterexample or None, the proved boxes (None unless the whole
@@ -1105,10 +1127,7 @@ def certify_case(case: "_Case", resolution: int, box_budget: int, d) -> dict:
 
     dims = len(case.continuous)
     active = np.array([r.hi > r.lo for r in case.continuous], dtype=bool)  # the others are points
-    # corners and centre first: a counterexample there ends the search
-    corners = np.full((2 ** int(active.sum()) + 1, dims), 0.5)
-    if active.any():
-        corners[:-1, active] = np.array(list(itertools.product((0.0, 1.0), repeat=int(active.sum()))))
+    corners = _corner_units(case)  # corners and centre first: a counterexample there ends the search
     res = linear_analysis(d, _samples(case, _points(case, corners), len(corners)))
     out["points"] += len(corners)
     note(res)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..analysis.certify import certify
+from ..analysis.certify import certify, corner_radius
 from ..control.design import design
 from ..errors import HcsynthError, SpecError
 from ..robust.report import CERTIFIED, Requirement
@@ -23,8 +23,9 @@ from .knobs import DEFAULT_OBJECTIVE
 
 STEP_START, STEP_END = 0.125, 1.0 / 512  # pattern-search steps, in units of each coordinate's range
 FINALISTS = 3  # candidates certified and re-checked on fresh draws before one is given up
+CERTIFY_BOXES = 400  # a finalist's certificate: boxes per case before it counts as not proved
 EXPLORE_SHARE = 0.3  # of the budget: points drawn in the knobs' box before the pattern searches
-STAGES = ("refused", "linear", "closed loop")  # how far a candidate got: the last screen it reached
+STAGES = ("refused", "linear", "corners", "closed loop")  # how far a candidate got: the last screen it reached
 
 
 @dataclass
@@ -75,12 +76,13 @@ class Problem:
     samples: int
     seed: int
     engine: str
+    corners: bool = False  # `certified` is required: the box's corners screened before any closed loop
 
     def evaluate(self, x: np.ndarray, index: int, start: int) -> Candidate:
         values: dict = {}
         try:
             spec = kn.apply(self.knobs, self.spec, x)
-            design(spec)
+            d = design(spec)
         except HcsynthError as e:
             return Candidate(index, start, x, "refused", None, values, math.inf, str(e).splitlines()[0][:200])
         linear = robustness(spec, samples=self.samples, seed=self.seed, engine=self.engine, analysis="linear").summary
@@ -90,6 +92,11 @@ class Problem:
         v = sum(violation(r, values[r.text]) for r in early)
         if v > 0.0:  # the linear screen fails: no closed loop is simulated
             return Candidate(index, start, x, "linear", None, values, v + 1.0, "fails the linear screen")
+        if self.corners:  # what certify tries first: a loop unstable at a corner of the box is refuted
+            rho = corner_radius(d)
+            if rho > 1.0:
+                return Candidate(index, start, x, "corners", None, values, 1.0 + (rho - 1.0) * 100.0,
+                                 f"unstable at a corner of the certified box (spectral radius {rho:.6g})")
         full = robustness(spec, samples=self.samples, seed=self.seed, engine=self.engine, analysis="both").summary
         for r in self.requirements:
             values[r.text] = r.measured(full)
@@ -101,10 +108,10 @@ class Problem:
 
 def pattern_search(problem: Problem, first: Candidate, budget: int, start: int, first_index: int) -> list[Candidate]:
     """Compass search from the candidate ``first`` (scored already) in the unit box of the
-    knobs' bounds: poll each coordinate at +-step (a discrete one at its neighbouring levels),
-    move to the first better candidate, halve the step when none is, until the step is below
-    STEP_END or ``budget`` new candidates were evaluated (returned; ``first`` is not among them;
-    a point polled again is not evaluated again). Deterministic."""
+    knobs' bounds: poll each coordinate at +-step (a discrete one at each of its other levels,
+    the nearest first), move to the first better candidate, halve the step when none is, until
+    the step is below STEP_END or ``budget`` new candidates were evaluated (returned; ``first``
+    is not among them; a point polled again is not evaluated again). Deterministic."""
     lo, hi = kn.bounds(problem.knobs)
     span = hi - lo
     disc = kn.discrete(problem.knobs)
@@ -117,11 +124,17 @@ def pattern_search(problem: Problem, first: Candidate, budget: int, start: int, 
     while step >= STEP_END and len(out) < budget:
         moved = False
         for j in range(len(u)):
-            for sign in (1.0, -1.0):
+            if disc[j]:  # every other level, the nearest first
+                here = round(u[j] * unit[j])
+                moves = sorted((k for k in range(int(unit[j]) + 1) if k != here), key=lambda k: (abs(k - here), -k))
+                values = [k / unit[j] for k in moves]
+            else:
+                values = [min(1.0, u[j] + step), max(0.0, u[j] - step)]
+            for value in values:
                 if len(out) >= budget:
                     break
                 v = u.copy()
-                v[j] = min(1.0, max(0.0, v[j] + sign * (1.0 / unit[j] if disc[j] else step)))
+                v[j] = value
                 key = tuple(np.round(v, 12))
                 if v[j] == u[j] or key in seen:
                     continue
@@ -140,6 +153,11 @@ def pattern_search(problem: Problem, first: Candidate, budget: int, start: int, 
 
 def _run_start(problem: Problem, first: Candidate, budget: int, start: int, first_index: int) -> list[Candidate]:
     return pattern_search(problem, first, budget, start, first_index)
+
+
+def _explore(problem: Problem, xs: list, first_index: int) -> list[Candidate]:
+    """The exploration's candidates ``xs`` (indices from ``first_index``), scored in order."""
+    return [problem.evaluate(x, first_index + i, 0) for i, x in enumerate(xs)]
 
 
 @dataclass
@@ -203,7 +221,8 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
     if obj.name.partition(".")[0] not in _objectives():
         raise SpecError("<arguments>", "--objective", repr(objective), allowed)
     knob_list, left = kn.knobs(spec, free)
-    problem = Problem(spec, knob_list, [r for r in reqs if r.name != CERTIFIED], obj, samples, seed, engine)
+    problem = Problem(spec, knob_list, [r for r in reqs if r.name != CERTIFIED], obj, samples, seed, engine,
+                      corners=any(r.name == CERTIFIED for r in reqs))
     lo, hi = kn.bounds(knob_list)
     rng = np.random.default_rng(seed)
     x_spec = np.clip(kn.read(knob_list, spec), lo, hi)
@@ -214,20 +233,30 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
     explore_x = [x_spec] + [kn.draw(knob_list, rng) for _ in range(n_explore - 1)]
     say(f"tune: {len(knob_list)} knob(s) ({', '.join(k.name for k in knob_list)}), budget {budget}: "
         f"{n_explore} explored, then {starts} pattern search(es); {samples} draws a candidate")
-    explored = []
-    for i, x in enumerate(explore_x):
-        explored.append(problem.evaluate(x, i, 0))
-        if (i + 1) % 10 == 0 or i + 1 == n_explore:
-            good = sum(c.feasible for c in explored)
-            say(f"tune: explored {i + 1}/{n_explore}, {good} meeting the requirements on the common draws")
+    on_cluster = bool(workers or scheduler)
+    if on_cluster:  # the exploration in chunks, two a worker, merged in order (the same trace)
+        from ..robust.cluster import map_on_cluster
+
+        def chunked(n_workers):
+            cuts = np.linspace(0, n_explore, min(n_explore, 2 * n_workers) + 1).round().astype(int)
+            return [(explore_x[a:b], int(a)) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+
+        parts, _ = map_on_cluster(_explore, problem, chunked, workers, scheduler, say, "hcsynth-tune-explore",
+                                  "tune exploration")
+        explored = [c for part in parts for c in part]
+    else:
+        explored = []
+        for i, x in enumerate(explore_x):
+            explored.append(problem.evaluate(x, i, 0))
+            if (i + 1) % 10 == 0 or i + 1 == n_explore:
+                good = sum(c.feasible for c in explored)
+                say(f"tune: explored {i + 1}/{n_explore}, {good} meeting the requirements on the common draws")
     order = sorted(range(n_explore), key=lambda i: explored[i].rank())[:starts]
     rest = budget - n_explore
     per = rest // max(1, len(order))
     jobs = [(explored[i], per + (1 if k < rest - per * len(order) else 0), k + 1, 0)
             for k, i in enumerate(order) if per > 0 or k < rest]
-    if workers or scheduler:
-        from ..robust.cluster import map_on_cluster
-
+    if on_cluster:
         results, _ = map_on_cluster(_run_start, problem, jobs, workers, scheduler, say, "hcsynth-tune", "tune")
     else:
         results = []
@@ -252,17 +281,23 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
     for c in picked[:FINALISTS]:
         cand = kn.apply(knob_list, spec, c.x)
         if any(r.name == CERTIFIED for r in reqs):
-            say(f"tune: certifying candidate {c.index}")
+            say(f"tune: certifying candidate {c.index} ({', '.join(f'{n} = {v}' for n, v in kn.labels(knob_list, c.x))})")
             from ..analysis.certify import as_json
 
-            cj = as_json(certify(design(cand), bounds=False))
+            mapper = None
+            if on_cluster:
+                from ..robust.cluster import certify_mapper
+
+                mapper = certify_mapper(workers, scheduler, f"hcsynth-tune-certify-{cand.sha256()[:16]}")
+            cj = as_json(certify(design(cand), bounds=False, mapper=mapper, box_budget=CERTIFY_BOXES))
             if cj["verdict"] != "proved":
                 c.note = f"certify: {cj['verdict']}"
                 continue
         else:
             cj = None
         say(f"tune: candidate {c.index} on {fresh_samples} fresh draws (seed {seed + 1})")
-        fs = robustness(cand, samples=fresh_samples, seed=seed + 1, engine=engine, analysis="both").summary
+        fs = robustness(cand, samples=fresh_samples, seed=seed + 1, engine=engine, analysis="both", workers=workers,
+                        scheduler=scheduler).summary
         if cj is not None:
             fs = {**fs, "certificate": cj}
         if all(r.holds(fs) for r in reqs):

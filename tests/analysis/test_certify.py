@@ -471,6 +471,34 @@ def test_a_scheduled_controller_is_certified_on_its_interpolated_compensator():
     assert _dense(dk, 600)["linear_stable"].all()
 
 
+def test_a_delay_aware_schedule_is_proved_over_the_set_points_and_its_corners_are_what_certify_tries():
+    """A scheduled design made for 2 samples of delay, on 4 true samples, over set-points of
+    2-20 N: the compensator's degree makes a bound of the fraction's term on coefficient
+    magnitudes, and the theta intervals' first-order move, too loose (inconclusive within these 200
+    boxes before); its first-order Taylor term
+    evaluated on the frequency cover proves it in a few boxes, and dense sampling agrees.
+    corner_radius is the largest spectral radius of the box's corners and centre."""
+    from hcsynth.analysis.certify import corner_radius
+
+    m = load_spec(ROBUST).replace(schedule=[2, 3.5, 5, 8, 12, 20], schedule_on="reference", delay_samples=2,
+                                  observer={"Qp": 1e-6}).as_mapping()
+    m["uncertainty"]["tissue"] = {"model": "hunt_crossley", "K": 1732.0, "lambda": 41891.0, "beta": 1.23}
+    m["uncertainty"]["robot"] = {"gain": 1.0, "delay_samples": 4}
+    from hcsynth import spec_from_dict
+
+    d = design(spec_from_dict(m, "scheduled-delay-aware"))
+    c = certify(d, bounds=False, box_budget=200)
+    assert c.verdict == "proved", c.unproved[:1]
+    dense = _dense(d, 400)
+    assert dense["linear_stable"].all()
+    ranges, _ = box_of(d.spec)
+    F = next(r for r in ranges if r.name == "force_n")
+    ends = _dense_point(d, {"tissue": {"model": "hunt_crossley", "K": 1732.0, "lambda": 41891.0, "beta": 1.23},
+                            "robot_gain": 1.0, "velocity_damping": d.spec.velocity_damping, "delay_samples": 4,
+                            "force_n": F.lo})
+    assert ends <= corner_radius(d) < 1.0
+
+
 @pytest.mark.parametrize("sigma", [0.0, -0.5, 0.5])
 def test_the_nyquist_plot_draws_the_disk_that_the_gain_interval_describes(sigma):
     """The exclusion region drawn around -1 crosses the real axis at -1/gamma_min and -1/gamma_max

@@ -105,3 +105,43 @@ def test_on_a_dask_cluster_each_start_is_a_task_and_the_result_is_the_same():
     assert [(c.index, c.start, c.stage, c.objective) for c in there.trace] == \
         [(c.index, c.start, c.stage, c.objective) for c in here.trace]
     assert there.spec == here.spec and there.best.index == here.best.index
+
+
+def test_the_pattern_search_polls_every_level_of_a_discrete_knob_and_never_a_point_twice():
+    """On a made-up score (no design): the delay knob's best level is two levels away behind a
+    worse one, which a neighbour-only poll would not pass; the poles' coordinate descends to its
+    minimum; no point is evaluated twice."""
+    from hcsynth.tuning import knobs as kn
+    from hcsynth.tuning.search import Candidate, Problem, pattern_search
+
+    spec = load_spec(EXAMPLES / "robust-hc-p5.yaml")
+    ks, _ = kn.knobs(spec, ["delay", "Qp"])
+    score = {0: 3.0, 1: 5.0, 2: 4.0, 3: 0.5, 4: 6.0, 5: 7.0}
+
+    class Made(Problem):
+        def evaluate(self, x, index, start):
+            v = score[int(round(x[1]))] + (x[0] + 5.0) ** 2  # x: log10 Qp, the delay's level
+            return Candidate(index, start, np.array(x), "closed loop", v, {}, 0.0)
+
+    problem = Made(spec, ks, [], Requirement("rise_time_s.p95<=0"), 1, 0, "numpy")
+    first = problem.evaluate(kn.read(ks, spec), 0, 0)
+    out = pattern_search(problem, first, 200, 1, 1)
+    best = min(out, key=Candidate.rank)
+    assert int(round(best.x[1])) == 3 and best.x[0] == pytest.approx(-5.0, abs=0.02)
+    keys = [tuple(np.round(c.x, 12)) for c in out]
+    assert len(keys) == len(set(keys)) and tuple(np.round(first.x, 12)) not in keys
+
+
+def test_with_certified_required_a_design_unstable_at_a_corner_of_the_box_is_not_simulated():
+    """The corners screen: the spec's own design over 0-2 samples of delay is unstable at a
+    corner of its box (certify refutes it there); the candidate stops at stage 'corners', its
+    note giving the corner's spectral radius, which certify's counterexample does not exceed."""
+    from hcsynth.analysis.certify import corner_radius
+
+    spec = _small(delays=(0, 1, 2))
+    rho = corner_radius(design(spec))
+    cert = certify(design(spec), bounds=False)
+    assert rho > 1.0 and cert.verdict == "refuted" and cert.counterexample["spectral_radius"] <= rho * (1 + 1e-9)
+    res = tune(spec, require=["certified"], free=["Qp"], **dict(KW, budget=1, starts=1))  # the spec's own first
+    c = res.trace[0]
+    assert c.stage == "corners" and c.objective is None and f"{rho:.6g}" in c.note and res.spec is None
