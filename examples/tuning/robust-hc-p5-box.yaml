@@ -1,6 +1,6 @@
 # robust-hc-p5.yaml with its tissue bounded: each parameter uniform over the normal's mean +-3
 # standard deviations (the box hcsynth certify proves over), so that every draw lies in the
-# certified box.  hcsynth tune examples/robust-hc-p5-box.yaml -o tuned.yaml --require ... (README)
+# certified box.  hcsynth tune examples/tuning/robust-hc-p5-box.yaml -o tuned.yaml --require ... (README)
 name: robust_hc_p5_box
 sample_time: 0.001
 robot:
