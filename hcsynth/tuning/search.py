@@ -23,7 +23,9 @@ from .knobs import DEFAULT_OBJECTIVE
 
 STEP_START, STEP_END = 0.125, 1.0 / 512  # pattern-search steps, in units of each coordinate's range
 FINALISTS = 3  # candidates certified and re-checked on fresh draws before one is given up
-CERTIFY_BOXES = 400  # a finalist's certificate: boxes per case before it counts as not proved
+CERTIFY_BOXES = 2000  # a finalist's certificate: boxes per case before it counts as not proved
+CERTIFY_RESOLUTION = 512  # ... and how finely a box may be split (certify's default 64 leaves a delay-aware
+#                           scheduled design's edge cases unproved that 512 proves)
 EXPLORE_SHARE = 0.3  # of the budget: points drawn in the knobs' box before the pattern searches
 STAGES = ("refused", "linear", "corners", "closed loop")  # how far a candidate got: the last screen it reached
 
@@ -271,12 +273,23 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
         c.index = i
     best_of = sorted((min(part, key=Candidate.rank) for part in results if part), key=Candidate.rank)
     finalists = [c for c in sorted(trace, key=Candidate.rank) if c.feasible]
-    seen, picked = set(), []
+    seen, picked, kinds = set(), [], set()
+    disc = kn.discrete(knob_list)
     for c in best_of + finalists:  # each start's best first, then the others by rank
         key = tuple(np.round(c.x, 12))
         if c.feasible and key not in seen:
             seen.add(key)
             picked.append(c)
+    # the finalists differ in their discrete levels where they can: a family of designs the
+    # certificate cannot prove does not use up every try
+    order = []
+    for c in picked:
+        kind = tuple(np.round(c.x[disc]))
+        if kind not in kinds:
+            kinds.add(kind)
+            order.append(c)
+    first = {id(c) for c in order}
+    picked = order + [c for c in picked if id(c) not in first]
     winner = fresh = cert = None
     for c in picked[:FINALISTS]:
         cand = kn.apply(knob_list, spec, c.x)
@@ -289,7 +302,8 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
                 from ..robust.cluster import certify_mapper
 
                 mapper = certify_mapper(workers, scheduler, f"hcsynth-tune-certify-{cand.sha256()[:16]}")
-            cj = as_json(certify(design(cand), bounds=False, mapper=mapper, box_budget=CERTIFY_BOXES))
+            cj = as_json(certify(design(cand), bounds=False, mapper=mapper, box_budget=CERTIFY_BOXES,
+                                   resolution=CERTIFY_RESOLUTION))
             if cj["verdict"] != "proved":
                 c.note = f"certify: {cj['verdict']}"
                 continue
