@@ -145,3 +145,23 @@ def test_with_certified_required_a_design_unstable_at_a_corner_of_the_box_is_not
     res = tune(spec, require=["certified"], free=["Qp"], **dict(KW, budget=1, starts=1))  # the spec's own first
     c = res.trace[0]
     assert c.stage == "corners" and c.objective is None and f"{rho:.6g}" in c.note and res.spec is None
+
+
+def test_the_committed_tuned_example_meets_what_its_header_says():
+    """examples/tuning/robust-hc-p5-tuned.yaml, written by the README's tune command: only design
+    knobs differ from its input, and the first 2000 of the 10,000 fresh draws its header reports
+    (seed 1: each sample depends on the seed and its index alone) meet every requirement again;
+    the box's corners are stable (certify's first points), and the header says proved."""
+    from hcsynth.analysis.certify import corner_radius
+
+    box = load_spec(EXAMPLES / "tuning" / "robust-hc-p5-box.yaml")
+    path = EXAMPLES / "tuning" / "robust-hc-p5-tuned.yaml"
+    tuned = load_spec(path)
+    assert tuned.uncertainty == box.uncertainty and tuned.contact == box.contact
+    assert tuned.simulation == box.simulation and tuned.limits == box.limits
+    head = [ln for ln in path.read_text().splitlines() if ln.startswith("#")]
+    assert any(ln.startswith("# certificate: proved") for ln in head)
+    s = robustness(tuned, samples=2000, seed=1).summary
+    for text in ("p_unstable<=0", "rise_time_s.p95<=0.8", "overshoot_n.p95<=0.3", "phase_margin_deg.p5>=35"):
+        assert Requirement(text).holds(s), (text, Requirement(text).measured(s))
+    assert corner_radius(design(tuned)) < 1.0
