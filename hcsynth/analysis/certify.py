@@ -491,8 +491,8 @@ def exclusion(fam: "_Split", budget: int = COVER_BUDGET, multiplier=None, start:
     abs0, absn = np.abs(fam.p0), np.abs(fam.n)
     d0, dn = abs0[1:] * kk[1:], absn[:, 1:] * kk[1:]
     d20, d2n = abs0[2:] * kk[2:] * (kk[2:] - 1.0), absn[:, 2:] * kk[2:] * (kk[2:] - 1.0)
-    g = fam.g0 is not None  # a schedule's first-order fraction term, evaluated on the cover
-    if g:
+    fraction = fam.g0 is not None  # a schedule's first-order fraction term, evaluated on the cover
+    if fraction:
         ag0, agn = _fit(fam.ag0, n + 1), np.stack([_fit(x, n + 1) for x in fam.agn])
         g0, gn = _fit(fam.g0, n + 1), np.stack([_fit(x, n + 1) for x in fam.gn])
         dg0, dgn = ag0[1:] * kk[1:], agn[:, 1:] * kk[1:]
@@ -534,7 +534,7 @@ def exclusion(fam: "_Split", budget: int = COVER_BUDGET, multiplier=None, start:
         r0 = allowance(abs0, d0, fam.extra0, R, True, s0, d20)
         rn = allowance(absn, dn, fam.extran, R, True, sn, d2n)
         f0, fn = allowance(abs0, d0, fam.extra0, Rc, False), allowance(absn, dn, fam.extran, Rc, False)
-        if g:  # |G(delta)| <= |G(delta_c)| + its rounding + its derivative times the half width
+        if fraction:  # |G(delta)| <= |G(delta_c)| + its rounding + its derivative times the half width
             v0, vn = np.abs(g0.astype(complex) @ pw), np.abs(gn.astype(complex) @ pw)
             z0, zn = np.zeros(n + 1), np.zeros((len(gn), n + 1))
             r0, rn = r0 + v0 + allowance(ag0, dg0, z0, R, True), rn + vn + allowance(agn, dgn, zn, R, True)
@@ -633,7 +633,7 @@ def _corners(P0, P1, P2, l_t: Interval, k_t: Interval, g: Interval, f: Interval 
     # relative to the terms' magnitudes
     extra0 = 8.0 * U * np.abs(Pf[0])
     extran = 8.0 * U * (np.abs(a) * np.abs(Pf[1])[None, :] + np.abs(b) * np.abs(Pf[2])[None, :])
-    g = {}
+    taylor = {}  # the fraction's first-order term, for exclusion to evaluate (none without a schedule)
     if f is not None and drop != "fraction":
         # the first-order term hf T_1(delta), evaluated where the cover is (it keeps the
         # cancellation between powers of delta that a bound on coefficients loses); the higher
@@ -646,17 +646,18 @@ def _corners(P0, P1, P2, l_t: Interval, k_t: Interval, g: Interval, f: Interval 
         gn = a * first[1][None, :] + b * first[2][None, :]
         agn = np.abs(a) * np.abs(first[1])[None, :] + np.abs(b) * np.abs(first[2])[None, :]
         extran = extran + 8.0 * U * agn
-        g = {"g0": first[0], "ag0": np.abs(first[0]), "gn": gn, "agn": agn}
+        taylor = {"g0": first[0], "ag0": np.abs(first[0]), "gn": gn, "agn": agn}
     if bounds is not None and drop != "structure":
         S = [_fit(x, n) for x in bounds]
         extra0 = extra0 + S[0]
         extran = extran + np.abs(a) * S[1][None, :] + np.abs(b) * S[2][None, :]
     if split:
-        return _Split(Pf[0], extra0 * (1.0 + 1e-9), nv, extran * (1.0 + 1e-9), **g)
+        return _Split(Pf[0], extra0 * (1.0 + 1e-9), nv, extran * (1.0 + 1e-9), **taylor)
     zero = np.zeros(n)
-    if g:
-        g = {"g0": zero, "ag0": zero, "gn": g["g0"][None, :] + g["gn"], "agn": g["ag0"][None, :] + g["agn"]}
-    return _Split(zero, zero, Pf[0][None, :] + nv, (extra0[None, :] + extran) * (1.0 + 1e-9), **g)
+    if taylor:  # P0's term joins each vertex's
+        taylor = {"g0": zero, "ag0": zero, "gn": taylor["g0"][None, :] + taylor["gn"],
+                  "agn": taylor["ag0"][None, :] + taylor["agn"]}
+    return _Split(zero, zero, Pf[0][None, :] + nv, (extra0[None, :] + extran) * (1.0 + 1e-9), **taylor)
 
 
 @dataclass(frozen=True)
