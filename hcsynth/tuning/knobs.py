@@ -258,6 +258,10 @@ def knobs(spec, free=None) -> tuple[list[Knob], list[str]]:
             left.append(f"{name}: {why}")
         else:
             out.append(k)
+    if not out:  # nothing can move: one clear refusal rather than an empty search
+        allowed = [n for n in KNOBS if _offer(n, spec)[0] is not None]
+        raise SpecError("<arguments>", "--free", f"{', '.join(free)}, none of which the spec allows ({'; '.join(left)})",
+                        "a knob the spec allows: " + ", ".join(allowed))
     return out, left
 
 

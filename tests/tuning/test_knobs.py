@@ -117,3 +117,13 @@ def test_a_population_offers_its_members_as_the_design_tissue(tmp_path):
     assert kn.apply(ks, spec, np.array([0.0])) == spec
     second = kn.apply(ks, spec, np.array([2.0])).contact
     assert second.model == "hunt_crossley" and second.params["K"] == 2600.0 and second.params["beta"] == 1.3
+
+
+def test_asking_only_for_knobs_the_spec_does_not_allow_is_refused_with_the_reason():
+    m = load_spec(ROBUST).as_mapping()
+    m["uncertainty"]["robot"]["delay_samples"] = 0
+    from hcsynth import spec_from_dict
+
+    spec = spec_from_dict(m, "no-delay.yaml")
+    with pytest.raises(SpecError, match="--free.*no delay.*allowed: a knob the spec allows: poles"):
+        kn.knobs(spec, ["delay", "delay_poles"])
