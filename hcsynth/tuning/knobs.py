@@ -74,9 +74,7 @@ class Knob:
         return self.levels[int(min(len(self.levels) - 1, max(0, round(float(x[0])))))]
 
     def label(self, x: np.ndarray) -> str:
-        """The coordinates as a person reads them (a discrete knob: its level)."""
-        if not self.discrete:
-            return ", ".join(f"{v:.4g}" for v in x)
+        """A discrete knob's level at ``x`` as a person reads it."""
         v = self.level(x)
         if self.kind == "member":
             return "the spec's own tissue" if v is None else f"member {v}"
@@ -301,14 +299,15 @@ def draw(knob_list: list[Knob], rng) -> np.ndarray:
     return np.where(discrete(knob_list), np.floor(u * (hi - lo + 1.0)).clip(0.0, hi - lo) + lo, lo + u * (hi - lo))
 
 
-def labels(knob_list: list[Knob], x: np.ndarray) -> list[tuple[str, str]]:
-    """(coordinate name, value as read) of every knob at ``x``; a discrete knob by its level."""
+def labels(knob_list: list[Knob], x: np.ndarray, precise: bool = False) -> list[tuple[str, str]]:
+    """(coordinate name, value as read) of every knob at ``x``; a discrete knob by its level, a
+    continuous coordinate to 4 significant digits (``precise``: in full, as repr)."""
     out, i = [], 0
     for k in knob_list:
         n = len(k.names)
         if k.discrete:
             out.append((k.names[0], k.label(x[i:i + 1])))
         else:
-            out += [(nm, f"{v:.4g}") for nm, v in zip(k.names, x[i:i + n])]
+            out += [(nm, repr(float(v)) if precise else f"{v:.4g}") for nm, v in zip(k.names, x[i:i + n])]
         i += n
     return out

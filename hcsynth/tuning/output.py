@@ -78,20 +78,9 @@ def trace_csv(res: TuneResult) -> str:
     for c in res.trace:
         w.writerow([c.index, c.start, c.stage, "" if c.objective is None else repr(c.objective),
                     repr(c.violation) if math.isfinite(c.violation) else "inf", int(c.feasible),
-                    *_coordinates(res.knobs, c.x), *["" if c.values.get(r) is None else repr(c.values[r]) for r in reqs],
+                    *[v for _, v in kn.labels(res.knobs, c.x, precise=True)], *["" if c.values.get(r) is None else repr(c.values[r]) for r in reqs],
                     c.note])
     return buf.getvalue()
-
-
-def _coordinates(knob_list, x) -> list[str]:
-    """A candidate's coordinates for the CSV: a continuous one in full precision, a discrete
-    knob's as its level."""
-    out, i = [], 0
-    for k in knob_list:
-        n = len(k.names)
-        out += [k.label(x[i:i + 1])] if k.discrete else [repr(float(v)) for v in x[i:i + n]]
-        i += n
-    return out
 
 
 def _candidate_json(c) -> dict:
