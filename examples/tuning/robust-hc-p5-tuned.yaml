@@ -50,7 +50,7 @@ simulation:
     step_time: 0.5
   noise_std: 0.0
   seed: 0
-  delay_samples: 0  # tuned; was absent
+  delay_samples: 0  # kept; was implied
 codegen:
   precision: double
 uncertainty:

@@ -26,8 +26,9 @@ def _short(v) -> str:
 _KEY = re.compile(r"^(\s*)([A-Za-z_][A-Za-z0-9_]*):")
 
 
-def _comment_changes(text: str, changes: dict) -> str:
-    """``text`` (a YAML dump, two spaces a level) with ``# tuned; was OLD`` after every changed key."""
+def _comment_changes(text: str, changes: dict, kept: list) -> str:
+    """``text`` (a YAML dump, two spaces a level) with ``# tuned; was OLD`` after every changed key
+    and ``# kept; was implied`` after each key in ``kept`` (written out only to keep its value)."""
     out, stack = [], []
     for line in text.splitlines():
         m = _KEY.match(line)
@@ -38,6 +39,8 @@ def _comment_changes(text: str, changes: dict) -> str:
             if path in changes:
                 old = changes[path][0]
                 line += f"  # tuned; was {_short(old) if old is not None else 'absent'}"
+            elif path in kept:
+                line += "  # kept; was implied"
         out.append(line)
     return "\n".join(out) + "\n"
 
@@ -60,7 +63,7 @@ def tuned_text(res: TuneResult, command: str) -> str:
                                   "Schur-stable (hcsynth certify)" if res.certificate
                                   else "not asked (--require certified asks for it)")]
     body = yaml.safe_dump(res.spec.as_mapping(), sort_keys=False)
-    return "\n".join(lines) + "\n" + _comment_changes(body, changed_paths(res))
+    return "\n".join(lines) + "\n" + _comment_changes(body, changed_paths(res), res.settings.get("kept", []))
 
 
 def _stat(summary: dict, name: str):

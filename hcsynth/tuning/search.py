@@ -325,7 +325,8 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
                       certificate=cert, closest=closest, seconds=time.perf_counter() - t0,
                       settings={"budget": budget, "starts": starts, "samples": samples, "seed": seed,
                                 "fresh_samples": fresh_samples, "engine": engine,
-                                "changed": _changed(spec, tuned) if tuned is not None else {}})
+                                "changed": _changed(spec, tuned) if tuned is not None else {},
+                                "kept": _kept(spec, tuned) if tuned is not None else []})
 
 
 def _changed(base, tuned) -> dict:
@@ -337,7 +338,25 @@ def _changed(base, tuned) -> dict:
         return out
 
     a, b = flat(base.as_mapping()), flat(tuned.as_mapping())
-    return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+    return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b))
+            if a.get(k) != b.get(k) and not (k not in a and _implied(base, k, b[k]))}
+
+
+def _kept(base, tuned) -> list:
+    """The keys the tuned spec writes out only to keep the value ``base`` implied without them
+    (the true delay that followed the designed one)."""
+    a = base.as_mapping()
+    return [f"{sec}.{k}" for sec, body in tuned.as_mapping().items() if isinstance(body, dict)
+            for k, v in body.items() if k not in a.get(sec, {}) and _implied(base, f"{sec}.{k}", v)]
+
+
+def _implied(base, path: str, value) -> bool:
+    obj = base
+    for part in path.split("."):
+        obj = getattr(obj, part, None)
+        if obj is None:
+            return False
+    return obj == value
 
 
 def statistic(name: str) -> Requirement:
