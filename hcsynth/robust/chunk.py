@@ -95,8 +95,28 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
               "diverged": flags["diverged"], "contact_loss": flags["contact_loss"],
               "force_limit": flags["force_limit"], "saturated": flags["saturated"],
               "overshoot": out["overshoot_n"] > threshold, "faults": faults, "invalid": ~valid}
-    result["unstable"] = (~lin["linear_stable"] | flags["diverged"]) & valid
+    result["unstable"] = _unstable(result)
     return result
+
+
+def linear_keys() -> tuple[str, ...]:
+    """The per-sample keys the linear analysis gives (the rest come from the draws and the closed loops)."""
+    return margin_keys() + ("linear_stable", "spectral_radius", "x_s_m", "extrapolated")
+
+
+def _unstable(result: dict) -> np.ndarray:
+    """A valid sample is unstable when its linear verdict or its simulation says so."""
+    return (~result["linear_stable"] | result["diverged"]) & ~result["invalid"]
+
+
+def with_linear(simulated: dict, linear: dict) -> dict:
+    """A ``both`` run's per-sample results from the closed loops of a run without linear analysis
+    (``linear=False``) and the ``linear`` analysis of the same draws."""
+    if not np.array_equal(simulated["index"], linear["index"]):
+        raise ValueError("the two runs are not of the same draws")
+    out = {**simulated, **{k: linear[k] for k in linear_keys()}}
+    out["unstable"] = _unstable(out)
+    return out
 
 
 OVERSHOOT_FLOOR = 1e-6  # relative to the force: below it an "overshoot" is rounding (a step of zero)

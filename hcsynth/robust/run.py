@@ -11,7 +11,7 @@ from ..errors import SpecError
 from ..sim.metrics import metrics
 from ..sim.simulate import simulate
 from ..spec import spec_from_dict
-from .chunk import ANALYSES, ENGINES, chunks, run_chunk
+from .chunk import ANALYSES, ENGINES, chunks, run_chunk, with_linear
 from .cluster import run_on_cluster
 from .engine import c_engine_available
 from .report import worst_spec
@@ -30,7 +30,8 @@ class RobustnessResult:
 
 def robustness(spec, samples: int | None = None, seed: int | None = None, workers: int = 0,
                scheduler: str | None = None, engine: str = "auto", progress=None,
-               worst_by: str = "failure", analysis: str = "both") -> RobustnessResult:
+               worst_by: str = "failure", analysis: str = "both",
+               linear: RobustnessResult | None = None) -> RobustnessResult:
     """Run the spec's robustness analysis (its ``uncertainty:`` block).
 
     Parameters
@@ -53,6 +54,9 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
         and margins); ``linear``: the linear analysis alone (no closed loop: the simulation's
         metrics and flags are None in the summary); ``simulation``: the closed loops and the
         linear verdict by eigenvalues, without margins.
+    linear : RobustnessResult, optional
+        An ``analysis="linear"`` run of the same spec and draws, reused by a ``both`` run instead
+        of analysing every loop again (the same numbers; tuning screens on it first).
 
     Returns
     -------
@@ -85,17 +89,25 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     unc = spec.uncertainty
     if engine == "auto":
         engine = "c" if c_engine_available() else "numpy"
+    reuse = linear is not None and analysis == "both"
+    if reuse and (linear.summary.get("analysis") != "linear" or linear.summary.get("samples") != unc.samples
+                  or linear.summary.get("seed") != unc.seed):
+        raise SpecError("<arguments>", "linear", "a run of other draws or analysis",
+                        "an analysis='linear' run of the same spec, samples and seed")
     say = progress or (lambda _msg: None)
     t0 = time.perf_counter()
     if workers or scheduler:
-        parts, workers = run_on_cluster(spec, unc.samples, workers, scheduler, engine, say, analysis=analysis)
+        parts, workers = run_on_cluster(spec, unc.samples, workers, scheduler, engine, say, linear=not reuse,
+                                        analysis=analysis)
     else:
         parts = []
         ranges = chunks(unc.samples, 1)
         for k, (a, b) in enumerate(ranges, 1):
-            parts.append(run_chunk(spec, a, b, engine, analysis=analysis))
+            parts.append(run_chunk(spec, a, b, engine, linear=not reuse, analysis=analysis))
             say(f"robustness: {b}/{unc.samples} samples ({k}/{len(ranges)} chunks)")
     per = _concat(parts)
+    if reuse:
+        per = with_linear(per, linear.per_sample)
     summary = summarize(spec, per, engine, workers, time.perf_counter() - t0, worst_by, analysis)
     if analysis != "linear":  # a linear run simulates nothing, not even its worst sample
         summary["worst"]["metrics"].update(_reference_metrics(spec, summary))

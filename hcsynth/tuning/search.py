@@ -87,7 +87,8 @@ class Problem:
             d = design(spec)
         except HcsynthError as e:
             return Candidate(index, start, x, "refused", None, values, math.inf, str(e).splitlines()[0][:200])
-        linear = robustness(spec, samples=self.samples, seed=self.seed, engine=self.engine, analysis="linear").summary
+        screen = robustness(spec, samples=self.samples, seed=self.seed, engine=self.engine, analysis="linear")
+        linear = screen.summary
         early = [r for r in self.requirements if measured(r.name.partition(".")[0], "linear")]
         for r in early:
             values[r.text] = r.measured(linear)
@@ -99,7 +100,8 @@ class Problem:
             if rho > 1.0:
                 return Candidate(index, start, x, "corners", None, values, 1.0 + (rho - 1.0) * 100.0,
                                  f"unstable at a corner of the certified box (spectral radius {rho:.6g})")
-        full = robustness(spec, samples=self.samples, seed=self.seed, engine=self.engine, analysis="both").summary
+        full = robustness(spec, samples=self.samples, seed=self.seed, engine=self.engine, analysis="both",
+                          linear=screen).summary  # the screen's linear analysis, not done again
         for r in self.requirements:
             values[r.text] = r.measured(full)
         v = sum(violation(r, values[r.text]) for r in self.requirements)

@@ -269,3 +269,20 @@ def test_the_batched_linear_analysis_is_each_samples_own(example):
             else:
                 assert (np.isnan(a) and np.isnan(b)) or abs(a - b) <= 1e-9 * max(1.0, abs(b)), (example, i, k, a, b)
     assert together["linear_stable"].any()
+
+
+def test_a_both_run_reusing_a_linear_run_of_the_same_draws_gives_the_same_numbers():
+    """What tuning does: screen on the linear analysis, then simulate without analysing again."""
+    spec = hcsynth.load_spec(EXAMPLES / "robust-hc-p5.yaml")
+    lin = robustness(spec, samples=40, seed=2, engine="numpy", analysis="linear")
+    reused = robustness(spec, samples=40, seed=2, engine="numpy", linear=lin)
+    fresh = robustness(spec, samples=40, seed=2, engine="numpy")
+    assert reused.per_sample.keys() == fresh.per_sample.keys()
+    for k, v in fresh.per_sample.items():
+        assert np.array_equal(np.asarray(reused.per_sample[k]), np.asarray(v),
+                              equal_nan=np.asarray(v).dtype.kind == "f"), k
+    assert fresh.summary["p_unstable"] > 0  # the draws include unstable loops: the merged verdict is exercised
+    strip = lambda s: {k: v for k, v in s.items() if k != "seconds"}  # noqa: E731
+    assert strip(reused.summary) == strip(fresh.summary)
+    with pytest.raises(hcsynth.SpecError, match="same spec, samples and seed"):
+        robustness(spec, samples=40, seed=3, engine="numpy", linear=lin)
