@@ -333,15 +333,23 @@ class Loops:
         dc = _delta(w, self.ts)
         dz = np.broadcast_to(dc, (len(rows),) + dc.shape[-1:]) if shared else dc
         Dz = self._compensator(rows, dz, dc, shared)
-        G = horner(num[rows], dz) / horner(den[rows], dz)
         delay = self.delay[rows]
-        if shared:  # z^-d once per distinct delay on the one grid (the same power, elementwise)
-            lags, which = np.unique(delay, return_inverse=True)
-            zd = (1.0 + dc)[None, :] ** (-lags[:, None])
-            zd = zd[which.reshape(-1)]
-        else:
-            zd = (1.0 + dz) ** (-delay[:, None])
-        return self.gain[rows, None] * Dz * G * zd
+        if not shared:
+            G = horner(num[rows], dz) / horner(den[rows], dz)
+            return self.gain[rows, None] * Dz * G * (1.0 + dz) ** (-delay[:, None])
+        # one grid: the powers of delta once and every loop's polynomials as one product
+        powers = dc[None, :] ** np.arange(num.shape[1] - 1, -1, -1)[:, None]
+        out = num[rows] @ powers
+        out /= den[rows] @ powers
+        lags, which = np.unique(delay, return_inverse=True)
+        zd = (1.0 + dc)[None, :] ** (-lags[:, None])
+        if self.batched:  # every loop its own compensator
+            out *= Dz
+            out *= zd[which.reshape(-1)]
+        else:  # one compensator: times z^-d once per distinct delay, then gathered
+            out *= (Dz[:1] * zd)[which.reshape(-1)]
+        out *= self.gain[rows, None]
+        return out
 
     def closed_loop(self, rows, k, extra=0) -> np.ndarray:
         """The closed-loop matrices (R, S, S) of loops ``rows`` (one delay), their loop gain
@@ -434,7 +442,7 @@ class Loop:
         return self.spectral_radius(k) < 1.0
 
 
-def _bisect_batch(f, lo: np.ndarray, hi: np.ndarray, iters: int = 60) -> np.ndarray:
+def _bisect_batch(f, lo: np.ndarray, hi: np.ndarray, iters: int = 52) -> np.ndarray:
     """Roots of f (vectorized, a sign change on each [lo, hi]), bisection in log w."""
     a, b = np.log(lo), np.log(hi)
     flo = f(lo)
@@ -660,7 +668,7 @@ def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, ke
     j = pick[sel_r, sel_k]
     rows_a = rows_s[sel_r]
     xw, fv = _golden_min(lambda x: _distance(loops.response(x[:, None], rows=rows_a)[:, 0], c),
-                         w[np.maximum(j - 1, 0)], w[np.minimum(j + 1, W - 1)], iters=90)
+                         w[np.maximum(j - 1, 0)], w[np.minimum(j + 1, W - 1)], iters=64)
     jb = np.argmin(dist, axis=1)  # the grid's own best stays a candidate (the refinement only lowers it)
     best_v, best_w = dist[np.arange(len(rows_s)), jb].astype(float), w[jb].astype(float)
     for t, r in enumerate(sel_r):  # the lowest refined value of each row, if below the grid's best
@@ -711,7 +719,7 @@ def _gain_intervals(loops: Loops, critical: list, stable: np.ndarray):
                     check_k.append(k if math.isfinite(k) and k > 0 else 1.0)
         edges.append(edge)
     rc = loops.spectral_radius(np.array(check_k), rows=np.array(check_rows, dtype=int)) if check_k else np.array([])
-    out = []
+    out, scan = [], []
     pos = 0
     for i in range(N):
         if not stable[i]:
@@ -725,39 +733,46 @@ def _gain_intervals(loops: Loops, critical: list, stable: np.ndarray):
             lo, hi = edge
             ok = ((lo == 0.0 or (c[0] < 1.0 and c[1] >= 1.0)) and
                   (not math.isfinite(hi) or (c[2] < 1.0 and c[3] >= 1.0)))
-        if not ok:  # the frequency analysis missed a crossing: the eigenvalues decide alone
-            lo, hi = _scan_edges(loops, i)
-            if (lo, hi) not in intervals[i]:
-                intervals[i] = sorted(intervals[i] + [(lo, hi)])
-            out.append(((lo, None), (hi, None)))
+        if not ok:  # the frequency analysis missed a crossing: the eigenvalues decide alone (below)
+            scan.append(i)
+            out.append(None)
             continue
         lo, hi = edge
         out.append(((lo, freq[i].get(lo)), (hi, freq[i].get(hi) if math.isfinite(hi) else None)))
+    if scan:
+        for i, (lo, hi) in zip(scan, _scan_edges(loops, scan)):
+            if (lo, hi) not in intervals[i]:
+                intervals[i] = sorted(intervals[i] + [(lo, hi)])
+            out[i] = ((lo, None), (hi, None))
     return intervals, out
 
 
-def _scan_edges(loops: Loops, i: int) -> tuple[float, float]:
-    """The stable interval of loop gains around 1 by eigenvalues alone: steps of SCAN_RATIO
-    over SCAN_DECADES either side, then bisection of the first unstable step (0 / inf when none)."""
+def _scan_edges(loops: Loops, rows) -> list[tuple[float, float]]:
+    """Per loop of ``rows``: the stable interval of loop gains around 1 by eigenvalues alone,
+    steps of SCAN_RATIO over SCAN_DECADES either side, then bisection of the first unstable step
+    (0 / inf when none). Every loop's scan and bisection run together (one batch of eigenvalues
+    a step), each loop's numbers as if scanned alone."""
+    rows = np.asarray(rows, dtype=int)
     steps = int(math.ceil(SCAN_DECADES * math.log(10.0) / math.log(SCAN_RATIO)))
-    res = []
+    res = {}
     for sign in (1.0, -1.0):
         ks = SCAN_RATIO ** (sign * np.arange(1, steps + 1))
-        r = loops.spectral_radius(ks, rows=np.full(len(ks), i))
-        bad = np.nonzero(r >= 1.0)[0]
-        if not len(bad):
-            res.append(math.inf if sign > 0 else 0.0)
-            continue
-        j = int(bad[0])
-        good_k, bad_k = (1.0 if j == 0 else float(ks[j - 1])), float(ks[j])
+        r = loops.spectral_radius(np.tile(ks, len(rows)), rows=np.repeat(rows, len(ks))).reshape(len(rows), len(ks))
+        bad = r >= 1.0
+        hit = bad.any(axis=1)
+        j = np.argmax(bad, axis=1)
+        good_k = np.where(j == 0, 1.0, ks[np.maximum(j - 1, 0)])
+        bad_k = ks[j]
+        live = np.nonzero(hit)[0]
         for _ in range(50):
-            mid = math.sqrt(good_k * bad_k)
-            if loops.spectral_radius(np.array([mid]), rows=np.array([i]))[0] < 1.0:
-                good_k = mid
-            else:
-                bad_k = mid
-        res.append(good_k)
-    return res[1], res[0]
+            if not len(live):
+                break
+            mid = np.sqrt(good_k[live] * bad_k[live])
+            ok = loops.spectral_radius(mid, rows=rows[live]) < 1.0
+            good_k[live] = np.where(ok, mid, good_k[live])
+            bad_k[live] = np.where(ok, bad_k[live], mid)
+        res[sign] = np.where(hit, good_k, math.inf if sign > 0 else 0.0)
+    return [(float(lo), float(hi)) for lo, hi in zip(res[-1.0], res[1.0])]
 
 
 def loop_margins(loop: Loop, points: int = 8000, sigma: float = 0.0) -> Margins:
