@@ -31,7 +31,7 @@ class RobustnessResult:
 def robustness(spec, samples: int | None = None, seed: int | None = None, workers: int = 0,
                scheduler: str | None = None, engine: str = "auto", progress=None,
                worst_by: str = "failure", analysis: str = "both",
-               linear: RobustnessResult | None = None) -> RobustnessResult:
+               linear: RobustnessResult | None = None, worst_reference: bool = True) -> RobustnessResult:
     """Run the spec's robustness analysis (its ``uncertainty:`` block).
 
     Parameters
@@ -57,6 +57,10 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     linear : RobustnessResult, optional
         An ``analysis="linear"`` run of the same spec and draws, reused by a ``both`` run instead
         of analysing every loop again (the same numbers; tuning screens on it first).
+    worst_reference : bool
+        Whether the worst sample's metrics come from the Python reference loop on its plain spec
+        (what ``simulate`` on ``--emit-worst``'s spec prints; 6000 steps of Python); False keeps the
+        batch's own (tuning, which reads only probabilities and percentiles).
 
     Returns
     -------
@@ -101,7 +105,7 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
                                         analysis=analysis)
     else:
         parts = []
-        ranges = chunks(unc.samples, 1)
+        ranges = chunks(unc.samples, 0)  # in this process: chunks as large as MAX_CHUNK (no task to balance)
         for k, (a, b) in enumerate(ranges, 1):
             parts.append(run_chunk(spec, a, b, engine, linear=not reuse, analysis=analysis))
             say(f"robustness: {b}/{unc.samples} samples ({k}/{len(ranges)} chunks)")
@@ -109,7 +113,7 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     if reuse:
         per = with_linear(per, linear.per_sample)
     summary = summarize(spec, per, engine, workers, time.perf_counter() - t0, worst_by, analysis)
-    if analysis != "linear":  # a linear run simulates nothing, not even its worst sample
+    if analysis != "linear" and worst_reference:  # a linear run simulates nothing, not even its worst sample
         summary["worst"]["metrics"].update(_reference_metrics(spec, summary))
     summary["seconds"] = time.perf_counter() - t0
     return RobustnessResult(per_sample=per, summary=summary)

@@ -284,5 +284,10 @@ def test_a_both_run_reusing_a_linear_run_of_the_same_draws_gives_the_same_number
     assert fresh.summary["p_unstable"] > 0  # the draws include unstable loops: the merged verdict is exercised
     strip = lambda s: {k: v for k, v in s.items() if k != "seconds"}  # noqa: E731
     assert strip(reused.summary) == strip(fresh.summary)
+    quick = robustness(spec, samples=40, seed=2, engine="numpy", linear=lin, worst_reference=False).summary
+    assert quick["worst"]["index"] == fresh.summary["worst"]["index"]  # the same worst, its metrics the batch's
+    assert quick["worst"]["metrics"]["mfe_n"] == pytest.approx(fresh.summary["worst"]["metrics"]["mfe_n"], rel=1e-9)
+    assert {k: v for k, v in quick.items() if k not in ("seconds", "worst")} == \
+        {k: v for k, v in fresh.summary.items() if k not in ("seconds", "worst")}
     with pytest.raises(hcsynth.SpecError, match="same spec, samples and seed"):
         robustness(spec, samples=40, seed=3, engine="numpy", linear=lin)
