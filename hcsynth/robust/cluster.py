@@ -19,7 +19,8 @@ from .chunk import chunks, run_chunk
 CONNECT_TIMEOUT_S = 3  # Dask's own connect timeout
 ANSWER_TIMEOUT_S = 10  # a scheduler that accepted the connection must have answered by then
 WORKERS_TIMEOUT_S = 10  # ... and have a worker
-STALL_TIMEOUT_S = 300  # a run in which no chunk finishes for this long has lost its workers
+STALL_TIMEOUT_S = 300  # a run in which no chunk finishes for this long, and no worker is left, has lost them
+LONG_TASK_STALLS = 12  # with workers still up, a task may run this many STALL_TIMEOUT_S (a tune search: minutes)
 SCHEMES = ("tcp://",)  # the transports this tool speaks (tls needs certificates; ucx a GPU fabric)
 
 
@@ -120,7 +121,8 @@ def map_on_cluster(fn, shared, jobs, workers: int, scheduler: str | None, say, t
 
 def _wait_all(client, futures, say, total: int, what: str = "robustness") -> None:
     """Wait for every chunk, with progress; a SpecError when none finishes for STALL_TIMEOUT_S
-    (every worker lost, and the scheduler has none to retry the chunks on)."""
+    and no worker is left (the scheduler has none to retry the chunks on), or, with workers up,
+    for LONG_TASK_STALLS such periods in a row (a task that long is stuck)."""
     from dask.distributed import wait
 
     def step(p):
@@ -130,14 +132,20 @@ def _wait_all(client, futures, say, total: int, what: str = "robustness") -> Non
             return None
 
     pending = list(futures)
-    done = 0
+    done = stalls = 0
     while pending:
         finished = _bounded("the chunks", STALL_TIMEOUT_S + 5, lambda p=pending: step(p))
         if finished is None or not finished.done:
             workers = len(client.scheduler_info().get("workers", {}))
+            stalls += 1
+            if workers and stalls < LONG_TASK_STALLS:  # a long task on a live worker: wait on
+                say(f"{what}: {done}/{total} {'chunks' if what == 'robustness' else 'parts'} "
+                    f"(a task running for over {stalls * STALL_TIMEOUT_S} s on {workers} workers)")
+                continue
             raise SpecError("<arguments>", "--workers/--scheduler",
-                            f"no chunk finished in {STALL_TIMEOUT_S} s ({workers} workers left)",
+                            f"no chunk finished in {stalls * STALL_TIMEOUT_S} s ({workers} workers left)",
                             "a cluster whose workers stay up (a LocalCluster restarts its own)")
+        stalls = 0
         for f in finished.done:
             if f.status == "error":
                 f.result()  # the chunk's own error (a SpecError of the spec), raised here

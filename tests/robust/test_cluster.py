@@ -172,3 +172,24 @@ def test_the_analysis_asked_travels_to_the_workers():
     for k, v in here.items():
         assert np.array_equal(v, there[k], equal_nan=v.dtype.kind == "f"), k
     assert np.all(np.isnan(there["mfe_n"]))
+
+
+def test_a_task_longer_than_the_stall_timeout_on_live_workers_is_waited_for_within_a_bound(monkeypatch):
+    """A tune search is one task of minutes: with its workers up, a task running past
+    STALL_TIMEOUT_S (here 1 s) is waited for, up to LONG_TASK_STALLS such periods (then one line)."""
+    from dask.distributed import LocalCluster
+
+    from hcsynth.robust import cluster as cl
+
+    monkeypatch.setattr(cl, "STALL_TIMEOUT_S", 1)
+    monkeypatch.setattr(cl, "LONG_TASK_STALLS", 2)
+    said = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address="127.0.0.1:0") as cluster:
+        out, n = cl.map_on_cluster(lambda shared, t: (time.sleep(t), shared + t)[1], 1.0, [(1.6,)], 0,
+                                   cluster.scheduler_address, said.append, "long", "tune")
+        assert out == [2.6] and n == 1
+        assert any("a task running for over 1 s on 1 workers" in m for m in said), said
+        with pytest.raises(hcsynth.SpecError, match=r"no chunk finished in 2 s \(1 workers left\)"):
+            cl.map_on_cluster(lambda shared, t: time.sleep(t), 0.0, [(3.0,)], 0, cluster.scheduler_address,
+                              said.append, "stuck", "tune")
