@@ -364,7 +364,7 @@ def cmd_tune(a) -> int:
     spec = load_spec(a.spec)
     res = tune(spec, require=a.require or (), objective=a.objective, free=a.free, budget=a.budget, starts=a.starts,
                samples=a.samples, seed=a.seed or 0, fresh_samples=a.fresh_samples, workers=a.workers or 0,
-               scheduler=a.scheduler, engine=a.engine, progress=Progress(a.quiet))
+               scheduler=a.scheduler, engine=a.engine, progress=Progress(a.quiet), maximize=a.maximize)
     from ..files import write_text
 
     if a.csv:
@@ -684,11 +684,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a requirement (the robustness grammar, or certified); repeatable")
     tu.add_argument("--objective", default=DEFAULT_OBJECTIVE, metavar="METRIC.STAT",
                     help=f"the statistic to minimize (default {DEFAULT_OBJECTIVE})")
+    tu.add_argument("--maximize", action="store_true", help="maximize the objective instead (e.g. "
+                    "--objective phase_margin_deg.p5 --maximize)")
     tu.add_argument("--free", action="append", choices=KNOBS, metavar="KNOB",
                     help=f"a knob to move ({', '.join(KNOBS)}; repeatable; default: every one the spec allows)")
     tu.add_argument("--budget", type=int, default=60, metavar="N", help="candidates to evaluate (default 60)")
-    tu.add_argument("--starts", type=int, default=3, metavar="K", help="pattern searches, from the K best of the "
-                    "explored candidates (the spec's own design and points drawn with the seed; default 3)")
+    tu.add_argument("--starts", type=int, default=3, metavar="K", help="pattern searches: from the spec's own "
+                    "design and the K - 1 best of the points explored (drawn with the seed; default 3)")
     tu.add_argument("--samples", type=int, default=200, metavar="N", help="the common draws a candidate is scored on "
                     "(default 200)")
     tu.add_argument("--fresh-samples", type=int, default=2000, metavar="N",

@@ -442,7 +442,7 @@ def tune_plot(path: str, res) -> None:
         a1.plot([c.index for c in pts], [c.objective for c in pts], **style)
     feas = sorted((c for c in scored if c.feasible), key=lambda c: c.index)
     if feas:
-        best = np.minimum.accumulate([c.objective for c in feas])
+        best = (np.maximum if res.settings.get("maximize") else np.minimum).accumulate([c.objective for c in feas])
         a1.step([c.index for c in feas], best, where="post", color="C0", lw=1, label="best so far")
     if res.best is not None:
         a1.plot([res.best.index], [res.best.objective], marker="*", ms=16, color="C2", ls="", label="written")
@@ -473,5 +473,5 @@ def tune_plot(path: str, res) -> None:
         a2.text(0.5, 0.5, "no requirement measured on the common draws", ha="center", transform=a2.transAxes)
     a2.set_ylabel(res.objective)
     a2.grid(alpha=0.3)
-    fig.suptitle(f"hcsynth tune: {res.objective} over {res.settings['samples']} common draws")
+    fig.suptitle(f"hcsynth tune: {'maximize' if res.settings.get('maximize') else 'minimize'} {res.objective} over {res.settings['samples']} common draws")
     _save(plt, fig, path, dpi=100)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..distributions import FAMILIES
 from ..errors import SpecError
-from ..physics.laws import Contact
+from ..physics.laws import LAWS, Contact, zero_pole
 from ..spec import MAX_DESIGN_DELAY_SAMPLES, REFERENCE_FILTERS, SCHEDULE_ON
 
 POLE_MIN, POLE_MAX_NYQUIST = 0.1, 0.05  # rad/s; at most this fraction of the Nyquist frequency pi/Ts
@@ -42,7 +42,7 @@ class Knob:
     lower: tuple[float, ...]
     upper: tuple[float, ...]
     kind: str  # poles | weight | tissue | member | delay_poles | level
-    shape: tuple = ()  # poles: "r" or "c" per real pole / conjugate pair, in the spec's order
+    shape: tuple = ()  # poles: "r", "z" (on the plant zero) or "c" per real pole / pair, in the spec's order
     levels: tuple = ()  # a discrete knob's values (kind level: of the Spec field ``field``; member: indices)
     field: str = ""
 
@@ -53,8 +53,9 @@ class Knob:
     def read(self, spec) -> np.ndarray:
         if self.kind == "poles":
             out = []
-            for s, p in _groups(spec.poles):
-                out += [math.log(-p.real)] if s == "r" else [math.log(abs(p)), abs(cmath.phase(p))]
+            for s, (_, p) in zip(self.shape, _groups(spec.poles)):
+                out += ([math.log(-p.real)] if s == "r" else [math.log(p.real / zero_pole(spec.contact))] if s == "z"
+                        else [math.log(abs(p)), abs(cmath.phase(p))])
             return np.array(out)
         if self.kind == "weight":
             return np.array([math.log10(getattr(spec.observer, self.name))])
@@ -88,8 +89,9 @@ class Knob:
         if self.kind == "poles":
             poles, i = [], 0
             for s in self.shape:
-                if s == "r":
-                    poles.append(-math.exp(x[i]))
+                if s in ("r", "z"):  # a pole on the plant zero follows the design tissue (written before it)
+                    poles.append(-math.exp(x[i]) if s == "r"
+                                 else zero_pole(changes.get("contact", spec.contact)) * math.exp(x[i]))
                     i += 1
                 else:
                     p = cmath.rect(math.exp(x[i]), x[i + 1])
@@ -145,10 +147,21 @@ def _groups(poles) -> list[tuple[str, complex]]:
 
 
 def _pole_knob(spec) -> Knob:
+    """Each real pole as log|p|, each pair as log|p| and its angle; a real pole that sits on a lag
+    law's plant zero (:func:`zero_pole` of the design tissue, as ``init`` and ``identify`` place
+    it) as log(p / zero), so that it stays on the zero when the design tissue moves."""
     top = POLE_MAX_NYQUIST * math.pi / spec.sample_time
     shape, names, lower, upper = [], [], [], []
-    for k, (s, _) in enumerate(_groups(spec.poles), 1):
-        if s == "c":
+    zero = zero_pole(spec.contact) if LAWS[spec.contact.model].lag else None
+    on_zero = next((p for s, p in _groups(spec.poles) if s == "r" and p.real == zero), None)
+    for k, (s, p) in enumerate(_groups(spec.poles), 1):
+        if on_zero is not None and p == on_zero:
+            on_zero = None  # the first pole on the zero; another one at the same place moves freely
+            shape.append("z")
+            names.append(f"pole{k}.log_to_plant_zero")
+            lower.append(math.log(POLE_MIN / -zero))
+            upper.append(math.log(top / -zero))
+        elif s == "c":
             shape.append("c")
             names += [f"pole{k}.log_magnitude", f"pole{k}.angle_rad"]
             lower += [math.log(POLE_MIN), ANGLE_MIN]
@@ -270,15 +283,16 @@ def read(knob_list: list[Knob], spec) -> np.ndarray:
 
 def apply(knob_list: list[Knob], spec, x: np.ndarray):
     """The spec with the knobs at ``x`` (validated as a file would be: a SpecError if not)."""
-    changes, i = {}, 0
-    for k in knob_list:
-        n = len(k.names)
-        for key, value in k.write(spec, np.asarray(x[i:i + n], dtype=float), changes).items():
+    changes = {}
+    at = np.cumsum([0] + [len(k.names) for k in knob_list])
+    first = sorted(range(len(knob_list)), key=lambda j: knob_list[j].kind not in ("tissue", "member"))
+    for j in first:  # the design tissue first (a pole on its plant zero follows it), then in order
+        k = knob_list[j]
+        for key, value in k.write(spec, np.asarray(x[at[j]:at[j + 1]], dtype=float), changes).items():
             if isinstance(value, dict) and isinstance(changes.get(key), dict):
                 changes[key].update(value)
             else:
                 changes[key] = value
-        i += n
     return spec.replace(**changes)
 
 

@@ -49,7 +49,7 @@ def tuned_text(res: TuneResult, command: str) -> str:
     """The tuned spec as YAML, with its header."""
     b = res.best
     lines = [f"# tuned by: {command}",
-             f"# objective: minimize {res.objective} over the uncertainty ({res.settings['samples']} common draws, "
+             f"# objective: {sense(res)} {res.objective} over the uncertainty ({res.settings['samples']} common draws, "
              f"seed {res.settings['seed']})",
              "# required: " + (", ".join(r.text for r in res.requirements) or "nothing beyond a valid design"),
              f"# knobs moved: {', '.join(k.name for k in res.knobs)}"
@@ -64,6 +64,11 @@ def tuned_text(res: TuneResult, command: str) -> str:
                                   else "not asked (--require certified asks for it)")]
     body = yaml.safe_dump(res.spec.as_mapping(), sort_keys=False)
     return "\n".join(lines) + "\n" + _comment_changes(body, changed_paths(res), res.settings.get("kept", []))
+
+
+def sense(res: TuneResult) -> str:
+    """``minimize`` or ``maximize``: what the search did with its objective."""
+    return "maximize" if res.settings.get("maximize") else "minimize"
 
 
 def _stat(summary: dict, name: str):
@@ -108,7 +113,7 @@ def infeasible_text(res: TuneResult) -> str:
 
 def tune_json(res: TuneResult, written: str | None) -> dict:
     """``hcsynth tune --json`` (docs/api.md)."""
-    return {"objective": res.objective, "requirements": [r.text for r in res.requirements],
+    return {"objective": res.objective, "maximize": bool(res.settings.get("maximize")), "requirements": [r.text for r in res.requirements],
             "knobs": [{"name": k.name, "coordinates": list(k.names)} for k in res.knobs], "left_out": res.left_out,
             "settings": res.settings, "evaluations": len(res.trace),
             "feasible_evaluations": sum(c.feasible for c in res.trace),
@@ -122,7 +127,7 @@ def tune_json(res: TuneResult, written: str | None) -> dict:
 
 
 def tune_report(name: str, res: TuneResult, written: str) -> str:
-    lines = [f"{name}: tune {res.objective} over {res.settings['samples']} common draws (seed {res.settings['seed']}): "
+    lines = [f"{name}: tune ({sense(res)}) {res.objective} over {res.settings['samples']} common draws (seed {res.settings['seed']}): "
              f"{len(res.trace)} candidates, {sum(c.feasible for c in res.trace)} feasible, {res.seconds:.1f} s",
              f"  knobs           {', '.join(k.name for k in res.knobs)}"
              + (f" (not moved: {'; '.join(res.left_out)})" if res.left_out else ""),

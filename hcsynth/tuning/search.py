@@ -44,15 +44,16 @@ class Candidate:
     values: dict
     violation: float
     note: str = ""
+    sense: float = 1.0  # -1.0 when the objective is maximized
 
     @property
     def feasible(self) -> bool:
         return self.stage == "closed loop" and self.violation == 0.0 and self.objective is not None
 
     def rank(self) -> tuple:
-        """Smaller is better: feasible by objective, then by violation, refused last."""
+        """Smaller is better: feasible by objective (its sense), then by violation, refused last."""
         if self.feasible:
-            return (0, self.objective)
+            return (0, self.sense * self.objective)
         return (2, 0.0) if self.stage == "refused" else (1, self.violation)
 
 
@@ -79,6 +80,7 @@ class Problem:
     seed: int
     engine: str
     corners: bool = False  # `certified` is required: the box's corners screened before any closed loop
+    sense: float = 1.0  # 1.0: minimize the objective; -1.0: maximize it
 
     def evaluate(self, x: np.ndarray, index: int, start: int) -> Candidate:
         values: dict = {}
@@ -101,19 +103,22 @@ class Problem:
                 return Candidate(index, start, x, "corners", None, values, 1.0 + (rho - 1.0) * 100.0,
                                  f"unstable at a corner of the certified box (spectral radius {rho:.6g})")
         full = robustness(spec, samples=self.samples, seed=self.seed, engine=self.engine, analysis="both",
-                          linear=screen).summary  # the screen's linear analysis, not done again
+                          linear=screen, worst_reference=False).summary  # the screen's analysis, not done again
         for r in self.requirements:
             values[r.text] = r.measured(full)
         v = sum(violation(r, values[r.text]) for r in self.requirements)
         obj = self.objective.measured(full)
         obj = float(obj) if obj is not None and math.isfinite(obj) else None
-        return Candidate(index, start, x, "closed loop", obj, values, v if obj is not None else v + 1.0)
+        return Candidate(index, start, x, "closed loop", obj, values, v if obj is not None else v + 1.0,
+                         sense=self.sense)
 
 
 def pattern_search(problem: Problem, first: Candidate, budget: int, start: int, first_index: int) -> list[Candidate]:
     """Compass search from the candidate ``first`` (scored already) in the unit box of the
     knobs' bounds: poll each coordinate at +-step (a discrete one at each of its other levels,
-    the nearest first), move to the first better candidate, halve the step when none is, until
+    the nearest first), in turn from the one after the last move, move to the first better
+    candidate (doubling the step, up to its start, after a move), halve the step when a whole
+    round finds none, until
     the step is below STEP_END or ``budget`` new candidates were evaluated (returned; ``first``
     is not among them; a point polled again is not evaluated again). Deterministic."""
     lo, hi = kn.bounds(problem.knobs)
@@ -125,9 +130,11 @@ def pattern_search(problem: Problem, first: Candidate, budget: int, start: int, 
     seen = {tuple(np.round(u, 12))}
     best = first
     step = STEP_START
+    j0 = 0  # the coordinate polled first: the one after the last move (every one gets its turn)
     while step >= STEP_END and len(out) < budget:
         moved = False
-        for j in range(len(u)):
+        for jj in range(len(u)):
+            j = (j0 + jj) % len(u)
             if disc[j]:  # every other level, the nearest first
                 here = round(u[j] * unit[j])
                 moves = sorted((k for k in range(int(unit[j]) + 1) if k != here), key=lambda k: (abs(k - here), -k))
@@ -149,6 +156,8 @@ def pattern_search(problem: Problem, first: Candidate, budget: int, start: int, 
                     best, u, moved = c, v, True
                     break
             if moved:
+                j0 = j + 1
+                step = min(STEP_START, 2.0 * step)  # a move that paid: the next polls reach further
                 break
         if not moved:
             step /= 2.0
@@ -184,13 +193,19 @@ class TuneResult:
     settings: dict = field(default_factory=dict)
 
 
+#: required of every tuned design unless a requirement on p_force_limit says otherwise: no draw's
+#: closed loop exceeds the spec's limits.force_max (a search left free would trade it for speed)
+IMPLIED = "p_force_limit<=0"
+
+
 def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget: int = 60, starts: int = 3,
          samples: int = 200, seed: int = 0, fresh_samples: int = 2000, workers: int = 0, scheduler=None,
-         engine: str = "auto", progress=None) -> TuneResult:
+         engine: str = "auto", progress=None, maximize: bool = False) -> TuneResult:
     """Search the design knobs of ``spec`` (``free``: which, of :data:`hcsynth.tuning.knobs.KNOBS`;
     None: all the spec allows) to minimize ``objective`` (a robustness statistic, e.g.
-    ``rise_time_s.p95``) over the spec's uncertainty subject to every requirement of
-    ``require`` (the robustness grammar and ``certified``), within ``budget`` candidates: a
+    ``rise_time_s.p95``; with ``maximize``, to maximize it, e.g. ``phase_margin_deg.p5``) over the spec's uncertainty subject to every requirement of
+    ``require`` (the robustness grammar and ``certified``; :data:`IMPLIED` unless one of them
+    is on ``p_force_limit``), within ``budget`` candidates: a
     share EXPLORE_SHARE explored (the spec's own design and points drawn with ``seed``), then
     pattern searches from the ``starts`` best of them; each candidate scored on the same
     ``samples`` draws; the best few certified (when asked) and re-checked on
@@ -216,6 +231,8 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
         if isinstance(v, bool) or not isinstance(v, int) or not low <= v <= 10**7:
             raise SpecError("<arguments>", f"--{name.replace('_', '-')}", repr(v), f"an integer from {low} to 10^7")
     reqs = [Requirement(r) if isinstance(r, str) else r for r in require]
+    if not any(r.name == "p_force_limit" for r in reqs):  # the spec's own safety limit holds unless said otherwise
+        reqs.append(Requirement(IMPLIED))
     allowed = ("a probability (" + ", ".join(PROBABILITIES) + ") or METRIC.STAT with METRIC one of "
                + ", ".join(summary_metrics()) + " and STAT one of p5, p50, p95, min, max, e.g. " + DEFAULT_OBJECTIVE)
     try:
@@ -225,8 +242,10 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
     if obj.name.partition(".")[0] not in _objectives():
         raise SpecError("<arguments>", "--objective", repr(objective), allowed)
     knob_list, left = kn.knobs(spec, free)
+    if not isinstance(maximize, bool):
+        raise SpecError("<arguments>", "maximize", repr(maximize), "True or False")
     problem = Problem(spec, knob_list, [r for r in reqs if r.name != CERTIFIED], obj, samples, seed, engine,
-                      corners=any(r.name == CERTIFIED for r in reqs))
+                      corners=any(r.name == CERTIFIED for r in reqs), sense=-1.0 if maximize else 1.0)
     lo, hi = kn.bounds(knob_list)
     rng = np.random.default_rng(seed)
     x_spec = np.clip(kn.read(knob_list, spec), lo, hi)
@@ -255,7 +274,9 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
             if (i + 1) % 10 == 0 or i + 1 == n_explore:
                 good = sum(c.feasible for c in explored)
                 say(f"tune: explored {i + 1}/{n_explore}, {good} meeting the requirements on the common draws")
-    order = sorted(range(n_explore), key=lambda i: explored[i].rank())[:starts]
+    # the spec's own design starts the first search (unless refused: the user's starting point
+    # is a design for the task, often a step away from a feasible one), the best explored the rest
+    order = sorted(range(n_explore), key=lambda i: (explored[i].stage == "refused" or i != 0, explored[i].rank()))[:starts]
     rest = budget - n_explore
     per = rest // max(1, len(order))
     jobs = [(explored[i], per + (1 if k < rest - per * len(order) else 0), k + 1, 0)
@@ -326,7 +347,7 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
                       left_out=left, requirements=reqs, objective=objective, best=winner, fresh=fresh,
                       certificate=cert, closest=closest, seconds=time.perf_counter() - t0,
                       settings={"budget": budget, "starts": starts, "samples": samples, "seed": seed,
-                                "fresh_samples": fresh_samples, "engine": engine,
+                                "fresh_samples": fresh_samples, "engine": engine, "maximize": maximize,
                                 "changed": _changed(spec, tuned) if tuned is not None else {},
                                 "kept": _kept(spec, tuned) if tuned is not None else []})
 

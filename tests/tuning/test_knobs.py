@@ -127,3 +127,25 @@ def test_asking_only_for_knobs_the_spec_does_not_allow_is_refused_with_the_reaso
     spec = spec_from_dict(m, "no-delay.yaml")
     with pytest.raises(SpecError, match="--free.*no delay.*allowed: a knob the spec allows: poles"):
         kn.knobs(spec, ["delay", "delay_poles"])
+
+
+def test_a_pole_on_the_plant_zero_stays_on_it_when_the_design_tissue_moves():
+    """zwick-population.yaml's third pole sits on the median specimen's plant zero -K/eta (as
+    identify places it); designed on another member, the pole moves to that member's zero."""
+    from hcsynth.physics.laws import zero_pole
+
+    spec = load_spec(EXAMPLES / "tuning" / "zwick-population.yaml")
+    assert spec.poles[2].real == -round(spec.contact.params["K"] / spec.contact.params["eta"], 4)
+    ks, _ = kn.knobs(spec, ["poles", "tissue"])
+    assert ks[0].names[2] == "pole3.log_to_plant_zero"
+    x = kn.read(ks, spec)
+    assert x[2] == 0.0
+    for member in range(len(spec.uncertainty.population)):
+        x[3] = member + 1.0
+        moved = kn.apply(ks, spec, x)
+        c = spec.uncertainty.population[member]
+        assert moved.contact == c
+        assert moved.poles[2].real == zero_pole(c) == -round(c.params["K"] / c.params["eta"], 4)
+        assert moved.poles[:2] == pytest.approx(spec.poles[:2], rel=1e-12)  # the others stay where they were
+    x[2] = math.log(2.0)
+    assert kn.apply(ks, spec, x).poles[2].real == pytest.approx(2.0 * zero_pole(c), rel=1e-12)

@@ -25,7 +25,7 @@ def _small(delays=(0,)):
     return spec.replace(simulation={"duration": 2.0}, uncertainty=u)
 
 
-KW = dict(budget=8, starts=2, samples=24, fresh_samples=48, engine="numpy", seed=3)
+KW = dict(budget=8, starts=2, samples=24, fresh_samples=48, engine="numpy", seed=5)
 
 
 @pytest.fixture(scope="module")
@@ -36,12 +36,33 @@ def tuned():
 def test_the_winner_meets_every_requirement_on_an_independent_run_of_its_spec(tuned):
     res = tuned
     assert res.spec is not None and res.best.feasible
-    fresh = robustness(res.spec, samples=48, seed=4, engine="numpy").summary  # what robustness says of it
+    fresh = robustness(res.spec, samples=48, seed=KW["seed"] + 1, engine="numpy").summary  # what robustness says of it
     for r in res.requirements:
         assert r.holds(fresh)
         assert r.measured(fresh) == r.measured(res.fresh)
-    same = robustness(res.spec, samples=24, seed=3, engine="numpy").summary  # the common draws it was scored on
+    same = robustness(res.spec, samples=24, seed=KW["seed"], engine="numpy").summary  # the common draws it was scored on
     assert Requirement("rise_time_s.p95<=0").measured(same) == pytest.approx(res.best.objective, rel=1e-12)
+
+
+def test_the_force_limit_is_required_unless_a_requirement_says_otherwise(tuned):
+    assert [r.text for r in tuned.requirements] == ["p_unstable<=0", "phase_margin_deg.p5>=30", "p_force_limit<=0"]
+    assert tuned.fresh["p_force_limit"] == 0.0
+    loose = tune(_small(), require=["p_force_limit<=0.5"], **{**KW, "budget": 1, "starts": 1})
+    assert [r.text for r in loose.requirements] == ["p_force_limit<=0.5"]
+
+
+def test_a_maximized_objective_ranks_the_largest_first():
+    res = tune(_small(), require=["p_unstable<=0"], objective="phase_margin_deg.p5", maximize=True,
+               free=["Qp"], **{**KW, "budget": 6})
+    feasible = [c.objective for c in res.trace if c.feasible]
+    assert len(set(feasible)) > 1 and res.best.objective == max(feasible)
+    assert res.settings["maximize"] is True
+    from hcsynth.tuning.output import tune_json, tuned_text
+
+    assert "# objective: maximize phase_margin_deg.p5 " in tuned_text(res, "hcsynth tune ...")
+    assert tune_json(res, "t.yaml")["maximize"] is True
+    low = tune(_small(), require=["p_unstable<=0"], objective="phase_margin_deg.p5", free=["Qp"], **{**KW, "budget": 6})
+    assert low.best.objective == min(c.objective for c in low.trace if c.feasible) < res.best.objective
 
 
 def test_only_design_knobs_move(tuned):
@@ -66,11 +87,11 @@ def test_the_search_is_deterministic_for_a_seed_and_scores_on_common_draws(tuned
     screened = [c for c in tuned.trace if c.stage == "linear"]
     assert screened and all(c.objective is None and c.violation > 1.0 for c in screened)
     c = screened[0]
-    lin = robustness(apply(tuned.knobs, _small(), c.x), samples=24, seed=3, engine="numpy", analysis="linear").summary
+    lin = robustness(apply(tuned.knobs, _small(), c.x), samples=24, seed=KW["seed"], engine="numpy", analysis="linear").summary
     assert c.values["p_unstable<=0"] == lin["p_unstable"]
     assert c.values["phase_margin_deg.p5>=30"] == lin["metrics"]["phase_margin_deg"]["p5"]
     # the first candidate is the spec's own design, scored as robustness scores it
-    own = robustness(_small(), samples=24, seed=3, engine="numpy", analysis="linear").summary
+    own = robustness(_small(), samples=24, seed=KW["seed"], engine="numpy", analysis="linear").summary
     assert tuned.trace[0].values["p_unstable<=0"] == own["p_unstable"]
 
 
@@ -132,6 +153,31 @@ def test_the_pattern_search_polls_every_level_of_a_discrete_knob_and_never_a_poi
     assert len(keys) == len(set(keys)) and tuple(np.round(first.x, 12)) not in keys
 
 
+def test_after_a_move_the_pattern_search_polls_the_next_coordinate_not_the_first_again():
+    """A made-up score that improves a little with every step down of log10 Qp (the first
+    coordinate) and much at delay level 3 (the second): the second is polled right after the
+    first move, so the big gain is found before the small ones are used up."""
+    from hcsynth.tuning import knobs as kn
+    from hcsynth.tuning.search import Candidate, Problem, pattern_search
+
+    spec = load_spec(EXAMPLES / "robust-hc-p5.yaml")
+    ks, _ = kn.knobs(spec, ["delay", "Qp"])
+
+    class Made(Problem):
+        def evaluate(self, x, index, start):
+            v = 1e-3 * x[0] + (0.0 if int(round(x[1])) == 3 else 1.0)
+            return Candidate(index, start, np.array(x), "closed loop", v, {}, 0.0)
+
+    problem = Made(spec, ks, [], Requirement("rise_time_s.p95<=0"), 1, 0, "numpy")
+    first = problem.evaluate(kn.read(ks, spec), 0, 0)
+    out = pattern_search(problem, first, 12, 1, 1)
+    moves = [c.x.tolist() for c in out]
+    assert moves[0][1] == 0.0 and moves[0][0] != first.x[0]  # the first poll: Qp up (worse), then down
+    k = next(i for i, c in enumerate(out) if c.rank() < first.rank())  # the first move, on Qp
+    assert out[k].x[1] == 0.0 and out[k + 1].x[1] != 0.0  # then the delay's levels, not Qp again
+    assert any(int(round(c.x[1])) == 3 for c in out[k + 1:k + 6])
+
+
 def test_with_certified_required_a_design_unstable_at_a_corner_of_the_box_is_not_simulated():
     """The corners screen: the spec's own design over 0-2 samples of delay is unstable at a
     corner of its box (certify refutes it there); the candidate stops at stage 'corners', its
@@ -165,3 +211,42 @@ def test_the_committed_tuned_example_meets_what_its_header_says():
     for text in ("p_unstable<=0", "rise_time_s.p95<=0.8", "overshoot_n.p95<=0.3", "phase_margin_deg.p5>=35"):
         assert Requirement(text).holds(s), (text, Requirement(text).measured(s))
     assert corner_radius(design(tuned)) < 1.0
+
+
+def test_the_measured_population_examples_are_what_the_readme_says():
+    """examples/tuning/zwick-*.yaml: the population is identify's fit of the measured tests; the
+    median specimen's design is refuted by certify, on FF1_1B; the hand-made design on FF1_1B
+    and the two tuned ones are proved, and on the first 2000 of their fresh draws (seed 1) each
+    has no unstable draw, no overshoot and phase_margin_deg.p5 >= 45."""
+    import yaml
+
+    from conftest import zwick_dir
+    from hcsynth.identify.population import study
+
+    base = EXAMPLES / "tuning"
+    law, entries, left = study(sorted(zwick_dir().glob("*.csv")), "qlv").population("qlv")
+    assert law == "qlv" and not left and entries == yaml.safe_load((base / "zwick-qlv-tissues.yaml").read_text())
+    median, hand = load_spec(base / "zwick-population.yaml"), load_spec(base / "zwick-stiffest.yaml")
+    ff1_1b = next(e["contact"] for e in entries if e["source"] == "FF1_1B.csv")
+    assert hand.contact.params == {k: v for k, v in ff1_1b.items() if k != "model"}
+    cert = certify(design(median), bounds=False)
+    assert cert.verdict == "refuted" and cert.counterexample["tissue"]["K"] == ff1_1b["K"]
+    ce = cert.counterexample
+    assert (ce["force_n"], ce["robot_gain"], ce["delay_samples"]) == pytest.approx((0.3, 1.3, 2))
+    assert 0.003 <= robustness(median, samples=1000, seed=0).summary["p_unstable"] <= 0.005  # README: 0.4 %
+    checked = [hand]
+    for name in ("zwick-tuned.yaml", "zwick-stiffest-tuned.yaml"):
+        path = base / name
+        tuned = load_spec(path)
+        assert any(ln.startswith("# certificate: proved") for ln in path.read_text().splitlines())
+        assert tuned.uncertainty == median.uncertainty and tuned.simulation == median.simulation
+        checked.append(tuned)
+    rise = []
+    for spec in checked:
+        assert certify(design(spec), bounds=False).verdict == "proved"
+        s = robustness(spec, samples=2000, seed=1).summary
+        for text in ("p_unstable<=0", "p_overshoot<=0", "phase_margin_deg.p5>=45", "p_force_limit<=0"):
+            assert Requirement(text).holds(s), (spec.source, text, Requirement(text).measured(s))
+        rise.append(s["metrics"]["rise_time_s"]["p95"])
+    # the README's table (10,000 fresh draws; the first 2000 of them here): 0.66, 1.81 and 0.43 s
+    assert rise[2] < 0.45 < rise[0] < 0.7 < 1.7 < rise[1] < 1.9, rise

@@ -1,0 +1,188 @@
+# tissue population identified by hcsynth 0.1.0: qlv fitted to 17 of 17 tests
+- contact:
+    model: qlv
+    K: 12662800.0
+    eta: 66290600.0
+    gamma: 1.96867
+    beta: 2.98147
+  source: FF1_1A.csv
+  mfe_n: 0.1441
+  std_n: 0.1832
+  n_eff: 2.93
+  indentation_max_m: 0.00680003
+- contact:
+    model: qlv
+    K: 16788700.0
+    eta: 93608900.0
+    gamma: 1.72974
+    beta: 3.02577
+  source: FF1_1B.csv
+  mfe_n: 0.2168
+  std_n: 0.2735
+  n_eff: 2.29
+  indentation_max_m: 0.00680004
+- contact:
+    model: qlv
+    K: 10674300.0
+    eta: 57650000.0
+    gamma: 1.98631
+    beta: 2.93173
+  source: FF1_2A.csv
+  mfe_n: 0.1159
+  std_n: 0.1481
+  n_eff: 3.32
+  indentation_max_m: 0.00600004
+- contact:
+    model: qlv
+    K: 2236350.0
+    eta: 12935200.0
+    gamma: 2.0684
+    beta: 2.70429
+  source: FF1_2B.csv
+  mfe_n: 0.08791
+  std_n: 0.1099
+  n_eff: 3.76
+  indentation_max_m: 0.00640004
+- contact:
+    model: qlv
+    K: 11442.2
+    eta: 61377.2
+    gamma: 1.46939
+    beta: 1.92513
+  source: FF2_1A.csv
+  mfe_n: 0.02777
+  std_n: 0.03446
+  n_eff: 3.96
+  indentation_max_m: 0.00700004
+- contact:
+    model: qlv
+    K: 7481.6
+    eta: 42077.3
+    gamma: 1.6072
+    beta: 1.7954
+  source: FF2_1B.csv
+  mfe_n: 0.03244
+  std_n: 0.03987
+  n_eff: 4.22
+  indentation_max_m: 0.00640004
+- contact:
+    model: qlv
+    K: 1603.58
+    eta: 9692.19
+    gamma: 1.89805
+    beta: 1.62856
+  source: FF2_2A.csv
+  mfe_n: 0.021
+  std_n: 0.02694
+  n_eff: 3.67
+  indentation_max_m: 0.00680005
+- contact:
+    model: qlv
+    K: 18900600.0
+    eta: 99877700.0
+    gamma: 2.0831
+    beta: 3.22857
+  source: FF2_2B.csv
+  mfe_n: 0.07249
+  std_n: 0.08914
+  n_eff: 4.27
+  indentation_max_m: 0.00680004
+- contact:
+    model: qlv
+    K: 1729.6
+    eta: 9271.83
+    gamma: 1.75969
+    beta: 1.65037
+  source: RDG15A.csv
+  mfe_n: 0.01453
+  std_n: 0.01785
+  n_eff: 3.68
+  indentation_max_m: 0.00600004
+- contact:
+    model: qlv
+    K: 807.032
+    eta: 3944.95
+    gamma: 1.58565
+    beta: 1.55252
+  source: RDG15B.csv
+  mfe_n: 0.01093
+  std_n: 0.01337
+  n_eff: 4.24
+  indentation_max_m: 0.00640004
+- contact:
+    model: qlv
+    K: 4108900.0
+    eta: 26480200.0
+    gamma: 1.5142
+    beta: 2.85436
+  source: RDG1_4.csv
+  mfe_n: 0.04445
+  std_n: 0.05601
+  n_eff: 5.24
+  indentation_max_m: 0.00400003
+- contact:
+    model: qlv
+    K: 428.578
+    eta: 2146.85
+    gamma: 1.66411
+    beta: 1.41188
+  source: RDG1_7A.csv
+  mfe_n: 0.009928
+  std_n: 0.01207
+  n_eff: 3.97
+  indentation_max_m: 0.00600003
+- contact:
+    model: qlv
+    K: 678.176
+    eta: 3410.97
+    gamma: 1.62255
+    beta: 1.51134
+  source: RDG1_7B.csv
+  mfe_n: 0.009303
+  std_n: 0.01147
+  n_eff: 4.04
+  indentation_max_m: 0.00600004
+- contact:
+    model: qlv
+    K: 43720.8
+    eta: 277097.0
+    gamma: 1.8761
+    beta: 2.25666
+  source: RDG2_1A.csv
+  mfe_n: 0.0236
+  std_n: 0.02995
+  n_eff: 4.2
+  indentation_max_m: 0.00600003
+- contact:
+    model: qlv
+    K: 5191.89
+    eta: 31382.8
+    gamma: 1.92339
+    beta: 1.8599
+  source: RDG2_1B.csv
+  mfe_n: 0.02096
+  std_n: 0.02671
+  n_eff: 3.53
+  indentation_max_m: 0.00640003
+- contact:
+    model: qlv
+    K: 168769.0
+    eta: 956600.0
+    gamma: 1.65724
+    beta: 2.46529
+  source: RDG2_2A.csv
+  mfe_n: 0.03464
+  std_n: 0.04286
+  n_eff: 5.0
+  indentation_max_m: 0.00680004
+- contact:
+    model: qlv
+    K: 747136.0
+    eta: 4853030.0
+    gamma: 1.81544
+    beta: 2.76599
+  source: RDG2_2B.csv
+  mfe_n: 0.04294
+  std_n: 0.0529
+  n_eff: 3.92
+  indentation_max_m: 0.00680003
