@@ -1,9 +1,9 @@
-# tuned by: hcsynth tune examples/tuning/robust-hc-p5-box.yaml -o /tmp/t7/tuned.yaml --require 'p_unstable<=0' --require 'rise_time_s.p95<=0.8' --require 'overshoot_n.p95<=0.3' --require 'phase_margin_deg.p5>=35' --require certified --budget 300 --starts 2 --fresh-samples 10000 --workers 2 --csv /tmp/t7/trace.csv --plot /tmp/t7/tune.png --free poles --free Qp --free delay --free schedule --free schedule_on --free reference_filter
+# tuned by: hcsynth tune examples/tuning/robust-hc-p5-box.yaml -o examples/tuning/robust-hc-p5-tuned.yaml --require 'p_unstable<=0' --require 'rise_time_s.p95<=0.8' --require 'overshoot_n.p95<=0.3' --require 'phase_margin_deg.p5>=35' --require certified --budget 300 --starts 2 --fresh-samples 10000 --workers 2 --free poles --free Qp --free delay --free schedule --free schedule_on --free reference_filter
 # objective: minimize rise_time_s.p95 over the uncertainty (200 common draws, seed 0)
-# required: p_unstable<=0, rise_time_s.p95<=0.8, overshoot_n.p95<=0.3, phase_margin_deg.p5>=35, certified
+# required: p_unstable<=0, rise_time_s.p95<=0.8, overshoot_n.p95<=0.3, phase_margin_deg.p5>=35, certified, p_force_limit<=0
 # knobs moved: poles, Qp, delay_samples, schedule, schedule_on, reference_filter
-# found: candidate 176 of 300: rise_time_s.p95 = 0.376; p_unstable<=0 -> 0; phase_margin_deg.p5>=35 -> 36.8696; rise_time_s.p95<=0.8 -> 0.376; overshoot_n.p95<=0.3 -> 0.087638
-# fresh draws: 10000 (seed 1): rise_time_s.p95 = 0.378; p_unstable<=0 -> 0; rise_time_s.p95<=0.8 -> 0.378; overshoot_n.p95<=0.3 -> 0.0894391; phase_margin_deg.p5>=35 -> 36.4901; certified -> proved
+# found: candidate 280 of 300: rise_time_s.p95 = 0.397; p_unstable<=0 -> 0; phase_margin_deg.p5>=35 -> 37.8817; rise_time_s.p95<=0.8 -> 0.397; overshoot_n.p95<=0.3 -> 0.0265461; p_force_limit<=0 -> 0
+# fresh draws: 10000 (seed 1): rise_time_s.p95 = 0.399; p_unstable<=0 -> 0; rise_time_s.p95<=0.8 -> 0.399; overshoot_n.p95<=0.3 -> 0.0279454; phase_margin_deg.p5>=35 -> 37.1773; certified -> proved; p_force_limit<=0 -> 0
 # certificate: proved: every frozen loop of the uncertainty box Schur-stable (hcsynth certify)
 name: robust_hc_p5_box
 sample_time: 0.001
@@ -19,18 +19,20 @@ operating_point:
   force: 5.0
   schedule:  # tuned; was absent
   - 2.0
-  - 4.309
-  - 9.283
+  - 3.17
+  - 5.024
+  - 7.962
+  - 12.62
   - 20.0
   schedule_on: reference  # tuned; was absent
 design:
   poles:  # tuned; was [-5, -5]
-  - -10.081554776725518
+  - -8.986449561230685
   - -7.479735043585607
   reference_filter: plant_zero  # tuned; was absent
 observer:
   Qx: 1.0e-06
-  Qp: 4.216965034285822e-06  # tuned; was 0.01
+  Qp: 3.162277660168379e-06  # tuned; was 0.01
   R: 0.005
   gain: steady_state
   initial_state: zero
