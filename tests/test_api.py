@@ -21,7 +21,8 @@ def test_help_documents_the_api():
 
 
 @pytest.mark.parametrize("module", ["hcsynth", "hcsynth.spec", "hcsynth.control.design", "hcsynth.sim.simulate",
-                                    "hcsynth.verify", "hcsynth.lower.model", "hcsynth.analysis.certify"])
+                                    "hcsynth.verify", "hcsynth.lower.model", "hcsynth.analysis.certify",
+                                    "hcsynth.robust.run", "hcsynth.tuning.search"])
 def test_docstring_examples_run(module, monkeypatch):
     monkeypatch.chdir(ROOT)
     mod = importlib.import_module(module)

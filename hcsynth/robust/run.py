@@ -70,8 +70,8 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     --------
     >>> from hcsynth import load_spec, robustness
     >>> res = robustness(load_spec("examples/robust-hc-p5.yaml"), samples=4, engine="numpy")
-    >>> sorted(res.summary)[:3], res.summary["samples"]
-    (['engine', 'metrics', 'overshoot_threshold_n'], 4)
+    >>> res.summary["samples"], sorted(res.summary["metrics"])[:3]
+    (4, ['delay_margin_samples', 'disk_alpha', 'gain_margin_db'])
     """
     if worst_by not in worst_by_keys():
         raise SpecError("<arguments>", "worst_by", repr(worst_by), "one of " + ", ".join(worst_by_keys()))

@@ -203,11 +203,12 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
          engine: str = "auto", progress=None, maximize: bool = False) -> TuneResult:
     """Search the design knobs of ``spec`` (``free``: which, of :data:`hcsynth.tuning.knobs.KNOBS`;
     None: all the spec allows) to minimize ``objective`` (a robustness statistic, e.g.
-    ``rise_time_s.p95``; with ``maximize``, to maximize it, e.g. ``phase_margin_deg.p5``) over the spec's uncertainty subject to every requirement of
-    ``require`` (the robustness grammar and ``certified``; :data:`IMPLIED` unless one of them
-    is on ``p_force_limit``), within ``budget`` candidates: a
-    share EXPLORE_SHARE explored (the spec's own design and points drawn with ``seed``), then
-    pattern searches from the ``starts`` best of them; each candidate scored on the same
+    ``rise_time_s.p95``; with ``maximize``, to maximize it, e.g. ``phase_margin_deg.p5``) over
+    the spec's uncertainty subject to every requirement of ``require`` (the robustness grammar
+    and ``certified``; :data:`IMPLIED` unless one of them is on ``p_force_limit``), within
+    ``budget`` candidates: a share EXPLORE_SHARE explored (the spec's own design and points
+    drawn with ``seed``), then ``starts`` pattern searches, from the spec's own design and the
+    best of the others; each candidate scored on the same
     ``samples`` draws; the best few certified (when asked) and re-checked on
     ``fresh_samples`` other draws (seed + 1). ``workers``/``scheduler``: one Dask task a
     search. Deterministic for a seed.
@@ -217,8 +218,8 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
     >>> from hcsynth import load_spec
     >>> from hcsynth import tune
     >>> spec = load_spec("examples/robust-hc-p5.yaml").replace(uncertainty={"samples": 16})
-    >>> res = tune(spec, require=["p_unstable<=0.9"], free=["Qp"], budget=3, starts=1, samples=16,
-    ...            fresh_samples=16, engine="numpy")
+    >>> res = tune(spec, require=["p_unstable<=0.9", "p_force_limit<=0.5"], free=["Qp"], budget=3, starts=1,
+    ...            samples=16, fresh_samples=16, engine="numpy")
     >>> res.spec is not None, len(res.trace)
     (True, 3)
     """
@@ -276,7 +277,8 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
                 say(f"tune: explored {i + 1}/{n_explore}, {good} meeting the requirements on the common draws")
     # the spec's own design starts the first search (unless refused: the user's starting point
     # is a design for the task, often a step away from a feasible one), the best explored the rest
-    order = sorted(range(n_explore), key=lambda i: (explored[i].stage == "refused" or i != 0, explored[i].rank()))[:starts]
+    order = sorted(range(n_explore),
+                   key=lambda i: (explored[i].stage == "refused" or i != 0, explored[i].rank()))[:starts]
     rest = budget - n_explore
     per = rest // max(1, len(order))
     jobs = [(explored[i], per + (1 if k < rest - per * len(order) else 0), k + 1, 0)
