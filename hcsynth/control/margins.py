@@ -532,8 +532,7 @@ def _margins_batch(loops: Loops, points: int, sigma: float, whole_delays: bool =
     continuous = [_continuous_delay(i, gi, gw, g_phase, Lw[i, -1], ts) for i in range(N)]
     ints = _delay_margins_int(loops, stable, continuous) if whole_delays else [(math.nan, False)] * N
     e_abs = np.abs(1.0 + Lw)
-    mods = _modulus(loops, Lw, w, stable, e_abs=e_abs)
-    disks = _modulus(loops, Lw, w, stable, c=(sigma - 1.0) / 2.0, e_abs=e_abs)
+    mods, disks = _modulus(loops, Lw, w, stable, cs=(0.0, (sigma - 1.0) / 2.0), e_abs=e_abs)
     extra = _figures(Response(loops, w, Lw, stable))
     out = []
     for i in range(N):
@@ -642,41 +641,50 @@ def _distance(L: np.ndarray, c: float) -> np.ndarray:
     return np.abs(e) / np.abs(1.0 + c * e)
 
 
-def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, keep: int = 3, c: float = 0.0,
-             e_abs: np.ndarray | None = None) -> list:
-    """(min over frequency of :func:`_distance` (c), its frequency) per stable loop: the grid's
-    lowest local minima (up to ``keep``, the grid's ends included) refined by golden-section
-    search between their neighbours (``e_abs``: |1 + L| on the grid, when already at hand)."""
+def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, cs=(0.0,), keep: int = 3,
+             e_abs: np.ndarray | None = None) -> list[list]:
+    """For each c of ``cs``: (min over frequency of :func:`_distance` (c), its frequency) per
+    stable loop: the grid's lowest local minima (up to ``keep``, the grid's ends included)
+    refined by golden-section search between their neighbours, every c's refinements in one
+    search (``e_abs``: |1 + L| on the grid, when already at hand)."""
     N, W = Lw.shape
-    out: list = [(math.nan, None)] * N
     rows_s = np.nonzero(stable)[0]
     if not len(rows_s):
-        return out
+        return [[(math.nan, None)] * N for _ in cs]
     e = 1.0 + Lw[rows_s]
-    dist = (np.abs(e) if e_abs is None else e_abs[rows_s])
-    if c:
-        dist = dist / np.abs(1.0 + c * e)
-    mask = np.zeros(dist.shape, dtype=bool)
-    mask[:, 1:-1] = (dist[:, 1:-1] <= dist[:, :-2]) & (dist[:, 1:-1] <= dist[:, 2:])
-    mask[:, 0] = dist[:, 0] <= dist[:, 1]
-    mask[:, -1] = dist[:, -1] <= dist[:, -2]
-    vals = np.where(mask, dist, np.inf)
+    base = np.abs(e) if e_abs is None else e_abs[rows_s]
     k = min(keep, W)
-    pick = np.argpartition(vals, k - 1, axis=1)[:, :k]  # each row's k lowest local minima
-    pv = np.take_along_axis(vals, pick, axis=1)
-    sel_r, sel_k = np.nonzero(np.isfinite(pv))
-    j = pick[sel_r, sel_k]
-    rows_a = rows_s[sel_r]
-    xw, fv = _golden_min(lambda x: _distance(loops.response(x[:, None], rows=rows_a)[:, 0], c),
-                         w[np.maximum(j - 1, 0)], w[np.minimum(j + 1, W - 1)], iters=64)
-    jb = np.argmin(dist, axis=1)  # the grid's own best stays a candidate (the refinement only lowers it)
-    best_v, best_w = dist[np.arange(len(rows_s)), jb].astype(float), w[jb].astype(float)
-    for t, r in enumerate(sel_r):  # the lowest refined value of each row, if below the grid's best
-        if fv[t] < best_v[r]:
-            best_v[r], best_w[r] = fv[t], xw[t]
-    for r, i in enumerate(rows_s):
-        out[i] = (float(best_v[r]), float(best_w[r]))
-    return out
+    grids, picks = [], []
+    for c in cs:
+        dist = base / np.abs(1.0 + c * e) if c else base
+        mask = np.zeros(dist.shape, dtype=bool)
+        mask[:, 1:-1] = (dist[:, 1:-1] <= dist[:, :-2]) & (dist[:, 1:-1] <= dist[:, 2:])
+        mask[:, 0] = dist[:, 0] <= dist[:, 1]
+        mask[:, -1] = dist[:, -1] <= dist[:, -2]
+        vals = np.where(mask, dist, np.inf)
+        pick = np.argpartition(vals, k - 1, axis=1)[:, :k]  # each row's k lowest local minima
+        sel_r, sel_k = np.nonzero(np.isfinite(np.take_along_axis(vals, pick, axis=1)))
+        grids.append(dist)
+        picks.append((sel_r, pick[sel_r, sel_k]))
+    sel_all = np.concatenate([r for r, _ in picks])
+    j_all = np.concatenate([j for _, j in picks])
+    c_all = np.concatenate([np.full(len(r), float(c)) for c, (r, _) in zip(cs, picks)])
+    rows_a = rows_s[sel_all]
+    xw, fv = _golden_min(lambda x: _distance(loops.response(x[:, None], rows=rows_a)[:, 0], c_all),
+                         w[np.maximum(j_all - 1, 0)], w[np.minimum(j_all + 1, W - 1)], iters=64)
+    outs, at = [], 0
+    for dist, (sel_r, _) in zip(grids, picks):
+        jb = np.argmin(dist, axis=1)  # the grid's own best stays a candidate (the refinement only lowers it)
+        best_v, best_w = dist[np.arange(len(rows_s)), jb].astype(float), w[jb].astype(float)
+        for t, r in enumerate(sel_r, at):  # the lowest refined value of each row, if below the grid's best
+            if fv[t] < best_v[r]:
+                best_v[r], best_w[r] = fv[t], xw[t]
+        at += len(sel_r)
+        out: list = [(math.nan, None)] * N
+        for r, i in enumerate(rows_s):
+            out[i] = (float(best_v[r]), float(best_w[r]))
+        outs.append(out)
+    return outs
 
 
 def _gain_intervals(loops: Loops, critical: list, stable: np.ndarray):
