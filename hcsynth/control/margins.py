@@ -511,15 +511,21 @@ def _margins_batch(loops: Loops, points: int, sigma: float, whole_delays: bool =
 
     radius = loops.spectral_radius(np.ones(N))
     stable = radius < 1.0
-    # gain crossovers |L| = 1
+    # gain crossovers |L| = 1 and phase crossovers Im L = 0 (with Re L < 0, inside the grid; the
+    # Nyquist point, L real, apart), refined in one bisection: one response a step for both
     gi, gj = _crossings(np.abs(Lw) - 1.0)
-    gw = _bisect_batch(lambda x: np.abs(at(gi, x)) - 1.0, w[gj], w[gj + 1]) if len(gi) else np.array([])
-    g_phase = np.degrees(np.angle(at(gi, gw))) if len(gi) else np.array([])
-    # phase crossovers: Im L = 0 with Re L < 0, inside the grid; the Nyquist point (L real) apart
-    im = Lw.imag[:, :-1]
-    pi_, pj = _crossings(im)
-    pw = _bisect_batch(lambda x: at(pi_, x).imag, w[pj], w[pj + 1]) if len(pi_) else np.array([])
-    pL = at(pi_, pw) if len(pi_) else np.array([], dtype=complex)
+    pi_, pj = _crossings(Lw.imag[:, :-1])
+    rows_x, cols_x = np.concatenate([gi, pi_]), np.concatenate([gj, pj])
+    is_gain = np.arange(len(rows_x)) < len(gi)
+    def crossing(x):
+        L = at(rows_x, x)
+        return np.where(is_gain, np.abs(L) - 1.0, L.imag)
+
+    xw = _bisect_batch(crossing, w[cols_x], w[cols_x + 1]) if len(rows_x) else np.array([])
+    Lx = at(rows_x, xw) if len(rows_x) else np.array([], dtype=complex)
+    gw, pw = xw[is_gain], xw[~is_gain]
+    g_phase = np.degrees(np.angle(Lx[is_gain]))
+    pL = Lx[~is_gain]
     neg = pL.real < 0
     pi_, pw, pL = pi_[neg], pw[neg], pL[neg]
     L_nyq = Lw[:, -1].real
