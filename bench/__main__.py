@@ -160,7 +160,10 @@ def markdown(res: dict) -> str:
                   + (f" Dask: {r['scaling_samples']} loops in {r['one_worker_s']:.1f} s on 1 worker, "
                      f"{r['two_workers_s']:.1f} s on 2 (efficiency **{r['scaling_efficiency']:.2f}**, goal 0.85; "
                      f"each cluster started and warmed before the clock: "
-                     f"{' and '.join(f'{x:.1f} s' for x in r['cluster_start_s'])}); "
+                     f"{' and '.join(f'{x:.1f} s' for x in r['cluster_start_s'])}; on 2 workers "
+                     f"{r['tasks_two_workers']} tasks of {r['task_s'] * 1e3:.0f} ms, Dask's own cost of a task "
+                     f"(empty tasks on the same cluster) {r['empty_task_s'] * 1e3:.2f} ms = "
+                     f"**{100 * r['task_overhead_fraction']:.1f} %** of one, goal under 5 %); "
                      f"1,000,000 loops on 2 workers: projected {r['projected_million_two_workers_s']:.0f} s"
                      + (f", measured **{r['million_two_workers_s']:.0f} s**" if "million_two_workers_s" in r else "")
                      + " (goal 60 s)." if "scaling_samples" in r else ""), ""]

@@ -24,7 +24,7 @@ def paper_spec(root, samples: int):
     return dataclasses.replace(spec, uncertainty=unc)
 
 
-def _loops(spec, samples, engine, workers, starts=None):
+def _loops(spec, samples, engine, workers, starts=None, tasks=None):
     """Seconds for ``samples`` closed loops, in this process or on a LocalCluster of ``workers``
     started before the clock (its start, and the first contact that loads the engine on every
     worker, appended to ``starts``)."""
@@ -48,7 +48,26 @@ def _loops(spec, samples, engine, workers, starts=None):
             starts.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         run_on_cluster(spec, samples, 0, addr, engine, lambda _m: None, linear=False)
-        return time.perf_counter() - t0
+        elapsed = time.perf_counter() - t0
+        if tasks is not None:  # Dask's own cost of a task on this cluster: empty tasks, timed alike
+            tasks.append(_empty_task_s(addr))
+        return elapsed
+
+
+EMPTY_TASKS = 400
+
+
+def _empty_task_s(address: str) -> float:
+    """Seconds a task costs on the cluster at ``address`` when it does nothing: EMPTY_TASKS of
+    them submitted and gathered, the elapsed time times the workers over their number."""
+    from dask.distributed import Client
+
+    with Client(address) as client:
+        n = len(client.scheduler_info()["workers"])
+        client.gather(client.map(abs, range(8), pure=False))  # warm (abs: a task that does nothing)
+        t0 = time.perf_counter()
+        client.gather(client.map(abs, range(EMPTY_TASKS), pure=False))
+        return (time.perf_counter() - t0) * n / EMPTY_TASKS
 
 
 def run(root, samples: int = 8192, scaling_samples: int = 65536, million: bool = False, progress=print) -> dict:
@@ -68,9 +87,14 @@ def run(root, samples: int = 8192, scaling_samples: int = 65536, million: bool =
     spec = paper_spec(root, scaling_samples)
     progress(f"robust: {scaling_samples} closed loops on 1 and 2 Dask workers")
     starts: list = []
+    empty: list = []
     t1 = _loops(spec, scaling_samples, "c", 1, starts)
-    t2 = _loops(spec, scaling_samples, "c", 2, starts)
+    t2 = _loops(spec, scaling_samples, "c", 2, starts, empty)
+    n_tasks = len(chunks(scaling_samples, 2))
+    task_s = 2 * t2 / n_tasks  # a chunk's time on its worker
     out.update({"scaling_samples": scaling_samples, "one_worker_s": t1, "two_workers_s": t2,
+                "tasks_two_workers": n_tasks, "task_s": task_s, "empty_task_s": empty[0],
+                "task_overhead_fraction": empty[0] / task_s,
                 "cluster_start_s": starts,  # 1 and 2 workers: outside the timed region
                 "scaling_efficiency": t1 / (2 * t2),
                 "projected_million_two_workers_s": t2 * 1e6 / scaling_samples})
