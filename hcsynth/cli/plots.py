@@ -433,6 +433,8 @@ def tune_plot(path: str, res) -> None:
     the objective against the slack of the tightest requirement (< 0: violated)."""
     import numpy as np
 
+    from ..tuning.output import sense
+
     plt = _pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.2), constrained_layout=True)
     scored = [c for c in res.trace if c.objective is not None]
@@ -442,7 +444,7 @@ def tune_plot(path: str, res) -> None:
         a1.plot([c.index for c in pts], [c.objective for c in pts], **style)
     feas = sorted((c for c in scored if c.feasible), key=lambda c: c.index)
     if feas:
-        best = (np.maximum if res.settings.get("maximize") else np.minimum).accumulate([c.objective for c in feas])
+        best = (np.maximum if sense(res) == "maximize" else np.minimum).accumulate([c.objective for c in feas])
         a1.step([c.index for c in feas], best, where="post", color="C0", lw=1, label="best so far")
     if res.best is not None:
         a1.plot([res.best.index], [res.best.objective], marker="*", ms=16, color="C2", ls="", label="written")
@@ -473,5 +475,5 @@ def tune_plot(path: str, res) -> None:
         a2.text(0.5, 0.5, "no requirement measured on the common draws", ha="center", transform=a2.transAxes)
     a2.set_ylabel(res.objective)
     a2.grid(alpha=0.3)
-    fig.suptitle(f"hcsynth tune: {'maximize' if res.settings.get('maximize') else 'minimize'} {res.objective} over {res.settings['samples']} common draws")
+    fig.suptitle(f"hcsynth tune: {sense(res)} {res.objective} over {res.settings['samples']} common draws")
     _save(plt, fig, path, dpi=100)

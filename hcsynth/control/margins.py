@@ -517,6 +517,7 @@ def _margins_batch(loops: Loops, points: int, sigma: float, whole_delays: bool =
     pi_, pj = _crossings(Lw.imag[:, :-1])
     rows_x, cols_x = np.concatenate([gi, pi_]), np.concatenate([gj, pj])
     is_gain = np.arange(len(rows_x)) < len(gi)
+
     def crossing(x):
         L = at(rows_x, x)
         return np.where(is_gain, np.abs(L) - 1.0, L.imag)

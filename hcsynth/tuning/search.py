@@ -345,17 +345,18 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
         c.note = "fails on fresh draws: " + ", ".join(r.text for r in reqs if not r.holds(fs))
     closest = None if winner else min(trace, key=Candidate.rank)
     tuned = kn.apply(knob_list, spec, winner.x) if winner else None
+    changed, kept = _diff(spec, tuned) if tuned is not None else ({}, [])
     return TuneResult(spec=tuned, trace=trace, knobs=knob_list,
                       left_out=left, requirements=reqs, objective=objective, best=winner, fresh=fresh,
                       certificate=cert, closest=closest, seconds=time.perf_counter() - t0,
                       settings={"budget": budget, "starts": starts, "samples": samples, "seed": seed,
                                 "fresh_samples": fresh_samples, "engine": engine, "maximize": maximize,
-                                "changed": _changed(spec, tuned) if tuned is not None else {},
-                                "kept": _kept(spec, tuned) if tuned is not None else []})
+                                "changed": changed, "kept": kept})
 
 
-def _changed(base, tuned) -> dict:
-    """{dotted key: (old, new)} of every key the tuned spec changes."""
+def _diff(base, tuned) -> tuple[dict, list]:
+    """({dotted key: (old, new)} of every key the tuned spec changes, [the keys it writes out only
+    to keep the value ``base`` implied without them: the true delay that followed the designed one])."""
     def flat(data, prefix=""):
         out = {}
         for k, v in data.items():
@@ -363,16 +364,16 @@ def _changed(base, tuned) -> dict:
         return out
 
     a, b = flat(base.as_mapping()), flat(tuned.as_mapping())
-    return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b))
-            if a.get(k) != b.get(k) and not (k not in a and _implied(base, k, b[k]))}
+    kept = [k for k in b if k not in a and _implied(base, k, b[k])]
+    return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k) and k not in kept}, kept
+
+
+def _changed(base, tuned) -> dict:
+    return _diff(base, tuned)[0]
 
 
 def _kept(base, tuned) -> list:
-    """The keys the tuned spec writes out only to keep the value ``base`` implied without them
-    (the true delay that followed the designed one)."""
-    a = base.as_mapping()
-    return [f"{sec}.{k}" for sec, body in tuned.as_mapping().items() if isinstance(body, dict)
-            for k, v in body.items() if k not in a.get(sec, {}) and _implied(base, f"{sec}.{k}", v)]
+    return _diff(base, tuned)[1]
 
 
 def _implied(base, path: str, value) -> bool:
