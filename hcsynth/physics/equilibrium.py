@@ -9,6 +9,7 @@ come from this one definition.
 from __future__ import annotations
 
 import functools
+import hashlib
 
 import casadi as ca
 import numpy as np
@@ -38,6 +39,27 @@ def _solver(model: str, damping_exponent: str, batch: int):
     return solver, residual
 
 
+_SOLVED: dict = {}  # the last batches solved: (model, exponent, parameters) -> (xi, residual)
+SOLVED_MAX = 8
+
+
+def _solve(model: str, damping_exponent: str, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The dimensionless roots and residuals of the batch P (parameters and force in rows). A
+    robustness chunk asks for the same batch more than once (its validity, the closed loops'
+    rest, the linearization): the last few batches are kept, keyed by their exact bytes."""
+    key = (model, damping_exponent, P.shape, hashlib.sha256(P.tobytes()).digest())
+    if key not in _SOLVED:
+        batch = P.shape[1]
+        solver, residual = _solver(model, damping_exponent, batch)
+        xi = np.array(solver(np.ones((1, batch)), P)).ravel()
+        res = np.array(residual(xi, P)).ravel()
+        if len(_SOLVED) >= SOLVED_MAX:
+            _SOLVED.pop(next(iter(_SOLVED)))
+        _SOLVED[key] = (xi, res)
+    xi, res = _SOLVED[key]
+    return xi.copy(), res.copy()
+
+
 def equilibria(model: str, params: dict, force, damping_exponent: str = "beta", strict: bool = True) -> np.ndarray:
     """x_s > 0 of every tissue with ``rhs(x_s, 0) = force`` (parameter arrays broadcast).
 
@@ -53,10 +75,7 @@ def equilibria(model: str, params: dict, force, damping_exponent: str = "beta", 
                                np.asarray(force, dtype=float))
     shape = cols[0].shape
     P = np.vstack([c.ravel() for c in cols])
-    batch = P.shape[1]
-    solver, residual = _solver(model, damping_exponent, batch)
-    xi = np.array(solver(np.ones((1, batch)), P)).ravel()
-    res = np.array(residual(xi, P)).ravel()
+    xi, res = _solve(model, damping_exponent, P)
     with np.errstate(all="ignore"):  # an overflow here is a tissue without equilibrium, reported below
         x_s = xi * P[-1] / P[law.parameters.index(law.stiffness)]
     with np.errstate(all="ignore"):

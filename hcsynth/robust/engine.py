@@ -1,7 +1,9 @@
 """The robustness engine in C: the controller model printed lane-wise (the same program and
 safety rules as the generated controller, from the same templates) over a chunk of
 closed loops, with the tissue force printed by CasADi from the law's one definition,
-compiled for the host and driven through ctypes. Each lane's controller runs the same
+compiled for the host and driven through ctypes. A chunk runs in blocks of BLOCK lanes (each
+block through every sample, its arrays lane-minor so that every per-lane loop vectorizes and
+its state stays in cache). Each lane's controller runs the same
 program as the numpy batch (:func:`hcsynth.sim.batch.run_lanes`); its tissue's pow comes from
 the vector math library, so the metrics agree to about 1e-14 N, not to the last bit (tests
 hold them to 1e-9 N and the flags and fault bits equal)."""
@@ -37,6 +39,7 @@ FLAGS = ["-std=c99", "-O3", "-fPIC", "-march=native"]
 # depend on where it falls in a chunk (tests: chunking does not change the result).
 TISSUE_FLAGS = ["-fno-semantic-interposition", "-ffast-math"]
 LANE_PAD = 8  # lanes are padded to a multiple of this: whole AVX-512 vectors
+BLOCK = 64  # lanes a block runs every sample at once (a multiple of LANE_PAD): its state stays in cache
 
 
 _PROBES: dict = {}
@@ -79,6 +82,7 @@ def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
                  bit={f.name: f"FAULT_{f.name}" for f in model.faults}, finish=None)
     ctx = common_context(model) | step_context(model, lv)
     ctx |= {"ns": ns, "lanes_vars": offk + m + len(model.program.ref_state), "nparams": len(law.parameters), "lane_pad": LANE_PAD,
+            "block": BLOCK,
             "strain": law.strain is not None, "col": COL, "nout": len(OUT_COLUMNS)}
     return environment().get_template("engine/kernel.c.j2").render(**ctx)
 
@@ -234,10 +238,6 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
     ref = sim.reference
     ones = np.ones(n)
     p = {k: np.broadcast_to(np.asarray(lanes.params[k], dtype=float), (n,)) for k in law.parameters}
-    nb = -(-n // LANE_PAD) * LANE_PAD
-    params = np.empty((len(law.parameters), nb))  # (parameters, lanes), padded with lane 0's
-    params[:, :n] = np.stack([p[k] for k in law.parameters])
-    params[:, n:] = params[:, :1]
     kv = ones * d.spec.velocity_damping if lanes.velocity_damping is None else np.asarray(lanes.velocity_damping)
     if law.lag or np.any(kv != kv[0]):
         E, e = transitions(lanes.model, p, kv, d.sample_time)
@@ -245,8 +245,6 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
         E1, e1 = transitions(lanes.model, {k: v[:1] for k, v in p.items()}, kv[:1], d.sample_time)
         E, e = np.broadcast_to(E1, (n,) + E1.shape[1:]), np.broadcast_to(e1, (n,) + e1.shape[1:])
     si = strain_input(Contact(lanes.model, p), d.sample_time)
-    sa = [None, None] if si is None else [np.ascontiguousarray(np.broadcast_to(c, (n,)), dtype=float)
-                                          for c in (si.a0, si.a1)]
     x0 = equilibria(lanes.model, p, ref.initial, lanes.damping_exponent)
     s0 = np.zeros((n, ns))
     s0[:, 0] = x0
@@ -254,27 +252,35 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
         s0[:, 2] = ref.initial
     delay = np.zeros(n, dtype=np.int64) if lanes.delay is None else np.asarray(lanes.delay, dtype=np.int64)
     rows = int(delay.max()) + 1
+    # every array lane-minor over nb lanes, the padding lanes copies of lane 0 (computed, never read)
+    nb = -(-n // LANE_PAD) * LANE_PAD
+
+    def soa(a, dtype=float):  # (n, ...) -> (..., nb), contiguous
+        a = np.asarray(a, dtype=dtype).reshape(n, -1).T
+        return np.ascontiguousarray(np.concatenate([a, np.repeat(a[:, :1], nb - n, axis=1)], axis=1))
+
     noise = None
     if lanes.noise is not None:
-        noise = np.stack([lanes.noise(k) for k in range(steps)])  # (steps, n)
-    dbl = ctypes.POINTER(ctypes.c_double)
-    args = [np.ascontiguousarray(a, dtype=float) for a in
-            (params, E, e, s0, ones if lanes.gain is None else lanes.gain, ones * 0.0 if lanes.bias is None
-             else lanes.bias, ones * 0.0 if lanes.noise_std is None else lanes.noise_std, lanes.final)]
-    out = np.zeros((n, len(OUT_COLUMNS)))
+        noise = soa(np.stack([lanes.noise(k) for k in range(steps)], axis=1))  # (steps, nb)
+    args = [soa(a) for a in (np.stack([p[k] for k in law.parameters], axis=1), E.reshape(n, ns * ns), e, s0,
+                             ones if lanes.gain is None else lanes.gain, ones * 0.0 if lanes.bias is None else lanes.bias,
+                             ones * 0.0 if lanes.noise_std is None else lanes.noise_std, lanes.final)]
+    sa = [None, None] if si is None else [soa(np.broadcast_to(c, (n,))) for c in (si.a0, si.a1)]
+    delay_c = soa(delay, np.int64).ravel()
+    out = np.zeros((len(OUT_COLUMNS), nb))
     fm = d.spec.limits.force_max
+    dbl = ctypes.POINTER(ctypes.c_double)
     ptr = lambda a: a.ctypes.data_as(dbl)  # noqa: E731
-    delay_c = np.ascontiguousarray(delay, dtype=np.int64)
-    noise_c = None if noise is None else np.ascontiguousarray(noise, dtype=float)
-    rc = fn(ctypes.c_long(n), ctypes.c_long(steps), ctypes.c_double(d.sample_time), ctypes.c_double(ref.step_time),
+    rc = fn(ctypes.c_long(nb), ctypes.c_long(steps), ctypes.c_double(d.sample_time), ctypes.c_double(ref.step_time),
             ctypes.c_double(ref.initial), ctypes.c_double(0.0 if fm is None else fm), ctypes.c_int(fm is not None),
             ctypes.c_double(DIVERGED_FORCE_N), ptr(args[0]), ptr(args[1]), ptr(args[2]), ptr(args[3]), ptr(args[4]),
             delay_c.ctypes.data_as(ctypes.POINTER(ctypes.c_long)), ctypes.c_long(rows), ptr(args[5]),
-            None if noise_c is None else ptr(noise_c), ptr(args[6]), ptr(args[7]), ptr(out),
+            None if noise is None else ptr(noise), ptr(args[6]), ptr(args[7]), ptr(out),
             None if sa[0] is None else ptr(sa[0]), None if sa[1] is None else ptr(sa[1]))
     if rc != 0:
         raise MemoryError("the robustness engine could not allocate its work arrays")
-    col = {name: out[:, i] for name, i in COL.items()}
+    out = out[:, :n]
+    col = {name: out[i] for name, i in COL.items()}
     metrics = {"rise_time_s": np.where(col["rise_time_s"] >= 0, col["rise_time_s"], np.nan),
                "overshoot_n": col["overshoot_n"], "mfe_n": col["mfe_n"], "std_n": np.sqrt(col["variance_n2"]),
                "peak_n": col["peak_n"], "final_error_n": col["final_error_n"]}

@@ -146,3 +146,24 @@ def test_robustness_over_qlv_tissues_the_c_engine_equals_the_numpy_batch():
     for k in ("mfe_n", "std_n", "peak_n", "overshoot_n"):
         assert np.allclose(c[k], n[k], rtol=0, atol=1e-9), k
     assert np.array_equal(c["faults"], n["faults"]) and np.ptp(n["mfe_n"]) > 1e-3  # the lanes differ
+
+
+def test_lanes_run_in_blocks_with_the_numbers_of_one_block(monkeypatch):
+    """The kernel runs a chunk in blocks of BLOCK lanes (the state of a block stays in cache):
+    where the block boundaries fall does not change a lane's numbers (blocks of 8 against one
+    block of the whole chunk, delays, gain and Kv per lane)."""
+    from hcsynth.robust import engine
+
+    d = hcsynth.design(hcsynth.load_spec(ROBUST))
+    import dataclasses
+
+    lanes = dataclasses.replace(_lanes(n=37), delay=np.arange(37) % 7)  # up to 6 samples: some lose contact
+    whole = (monkeypatch.setattr(engine, "BLOCK", 64), engine.run_lanes_c(d, lanes, 3000))[1]
+    small = (monkeypatch.setattr(engine, "BLOCK", 8), engine.run_lanes_c(d, lanes, 3000))[1]
+    for k, v in whole.metrics.items():
+        assert np.array_equal(v, small.metrics[k], equal_nan=True), k
+    for k, v in whole.flags.items():
+        assert np.array_equal(v, small.flags[k]), k
+    assert np.array_equal(whole.faults, small.faults)
+    for k in ("contact_loss", "force_limit", "saturated"):  # both kinds of lane
+        assert whole.flags[k].any() and not whole.flags[k].all(), k
