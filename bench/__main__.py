@@ -155,6 +155,13 @@ def markdown(res: dict) -> str:
                   f"{r['c_ns_per_loop_step']:.1f} |",
                   f"| numpy batch | {r['samples']} | {r['numpy_samples_per_s']:.0f} | "
                   f"{r['c_ns_per_loop_step'] * r['ratio_c_to_numpy']:.1f} |", "",
+                  "Against its baseline, bench/prototype.py (the paper step printed lane-wise over blocks of "
+                  "512 tissues, -O3 -march=native, the tissue law as exp(beta log x) in its own -ffast-math "
+                  "unit; no fault bits, no delay, one metric), on the same tissues, timed in turns: engine "
+                  f"{r['engine_ns_per_loop_step']:.1f} ns per loop-step (as a robustness run calls it: drawing, "
+                  f"validity, loops), prototype {r['prototype_ns_per_loop_step']:.1f} ns: "
+                  f"**{r['ratio_engine_to_prototype']:.2f} x** (goal 1.5 x); max |dMFE| between them "
+                  f"{r['max_abs_mfe_diff_engine_prototype_n']:.1e} N.", "",
                   f"C / numpy: **{r['ratio_c_to_numpy']:.2f} x** (goal 4 x); max |dMFE| = "
                   f"{r['max_abs_mfe_diff_c_numpy_n']:.1e} N (goal 1e-9)."
                   + (f" Dask: {r['scaling_samples']} loops in {r['one_worker_s']:.1f} s on 1 worker, "

@@ -54,6 +54,39 @@ def _loops(spec, samples, engine, workers, starts=None, tasks=None):
         return elapsed
 
 
+PROTOTYPE_REPEATS = 3
+
+
+def _against_prototype(spec, samples: int, progress) -> dict:
+    """The engine against bench/prototype.py (its baseline) on the same drawn tissues, timed in
+    turns (best of PROTOTYPE_REPEATS each): the engine as a robustness run calls it (chunks of
+    the run: drawing, validity, the loops), the prototype on the tissues and rests alone."""
+    from hcsynth.control.design import design
+    from hcsynth.physics.equilibrium import equilibria
+    from hcsynth.robust.sampling import draw_samples
+
+    from .prototype import Prototype
+
+    progress(f"robust: the engine against the lane-wise prototype, {samples} loops")
+    d = design(spec)
+    drawn = draw_samples(spec.uncertainty, np.arange(samples), "beta")
+    K, lam, beta = (drawn.tissue[k] for k in ("K", "lambda", "beta"))
+    x0 = equilibria("hunt_crossley", {"K": K, "lambda": lam, "beta": beta}, spec.simulation.reference.initial)
+    proto = Prototype(d)
+    steps = int(round(spec.simulation.duration / spec.sample_time))
+    t_p, t_e = [], []
+    for _ in range(PROTOTYPE_REPEATS):
+        t0 = time.perf_counter()
+        mfe = proto.run(K, lam, beta, x0, drawn.final, steps)
+        t_p.append(time.perf_counter() - t0)
+        t_e.append(_loops(spec, samples, "c", 0))
+    engine = run_chunk(spec, 0, min(samples, 512), "c", linear=False)["mfe_n"]
+    per = 1e9 / samples / steps
+    return {"prototype_ns_per_loop_step": min(t_p) * per, "engine_ns_per_loop_step": min(t_e) * per,
+            "ratio_engine_to_prototype": min(t_e) / min(t_p),
+            "max_abs_mfe_diff_engine_prototype_n": float(np.max(np.abs(engine - mfe[:len(engine)])))}
+
+
 EMPTY_TASKS = 400
 
 
@@ -82,6 +115,7 @@ def run(root, samples: int = 8192, scaling_samples: int = 65536, million: bool =
     out = {"samples": samples, "c_samples_per_s": samples / t_c, "numpy_samples_per_s": samples / t_np,
            "ratio_c_to_numpy": t_np / t_c, "c_ns_per_loop_step": t_c / samples / 6000 * 1e9,
            "max_abs_mfe_diff_c_numpy_n": agree}
+    out.update(_against_prototype(spec, samples, progress))
     if not scaling_samples:  # the tiny run: no cluster
         return out
     spec = paper_spec(root, scaling_samples)

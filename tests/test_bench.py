@@ -28,5 +28,7 @@ def test_bench_runs_on_a_tiny_setting_and_writes_its_results(tmp_path):
         assert heading in text
     rb = res["robustness"]
     assert rb["max_abs_mfe_diff_c_numpy_n"] < 1e-9 and rb["c_samples_per_s"] > 0 and rb["numpy_samples_per_s"] > 0
+    # the engine's baseline computes the same closed loops (its own C, from the paper design's matrices)
+    assert rb["max_abs_mfe_diff_engine_prototype_n"] < 1e-9 and rb["prototype_ns_per_loop_step"] > 0
     la = res["linear_analysis"]
     assert la["linear_us_per_sample"] > 0 and la["eigvals_us_per_matrix"] > 0 and la["closed_loop_size"] >= 5
