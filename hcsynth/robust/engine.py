@@ -4,8 +4,8 @@ closed loops, with the tissue force printed by CasADi from the law's one definit
 compiled for the host and driven through ctypes. A chunk runs in blocks of BLOCK lanes (each
 block through every sample, its arrays lane-minor so that every per-lane loop vectorizes and
 its state stays in cache). Each lane's controller runs the same
-program as the numpy batch (:func:`hcsynth.sim.batch.run_lanes`); its tissue's pow comes from
-the vector math library, so the metrics agree to about 1e-14 N, not to the last bit (tests
+program as the numpy batch (:func:`hcsynth.sim.batch.run_lanes`); its tissue's powers are
+exp(y log x) from the vector math library, so the metrics agree to about 1e-14 N, not to the last bit (tests
 hold them to 1e-9 N and the flags and fault bits equal)."""
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ from ..analysis.safety import DIVERGED_FORCE_N
 from ..sim.batch import BatchResult
 
 FLAGS = ["-std=c99", "-O3", "-fPIC", "-march=native"]
-# The tissue's own unit: the law inlined into the lane loop and vectorized, its pow from the
-# vector math library (-ffast-math, in this unit only: the controller keeps IEEE order).
+# The tissue's own unit: the law inlined into the lane loop and vectorized, its powers from the
+# vector math library's exp and log (-ffast-math, in this unit only: the controller keeps IEEE order).
 # The kernel pads the lanes to a multiple of LANE_PAD in 64-byte aligned arrays, so every
 # lane is computed in the vector body, never in a scalar remainder: a sample's numbers do not
 # depend on where it falls in a chunk (tests: chunking does not change the result).
@@ -154,6 +154,10 @@ def tissue_source(law_model: str, damping_exponent: str) -> str:
         cg.generate(tmp + "/")
         text = Path(tmp, "tissue.c").read_text()
     npar = {"np": len(LAWS[law_model].parameters)}
+    # x^y as exp(y log x), which vectorizes to two cheap vector calls where the vector pow is one
+    # dear one (the unit is -ffast-math: its last bits are not IEEE's anyway); the law guards
+    # x > 0 itself, selecting 0 where the power of fmax(x, 0) = 0 was taken
+    text = text.replace("#include <math.h>", "#include <math.h>\n#define pow(x, y) exp((y) * log(x))", 1)
     return text + _LANE_LOOP % npar + (_STRAIN_ONE % npar if strain else "")
 
 
