@@ -30,7 +30,7 @@ def _solver(model: str, damping_exponent: str, batch: int):
     force = P[len(law.parameters)]
     # dimensionless: x = x0 xi with x0 = force / K (the law's stiffness), residual relative to the force
     g = law.rhs(p, force / p[law.stiffness] * xi, 0.0, damping_exponent) / force - 1.0
-    solver = ca.rootfinder("equilibrium", "newton", {"x": xi, "p": P, "g": g},
+    solver = ca.rootfinder("equilibrium", "fast_newton", {"x": xi, "p": P, "g": g},
                            {"abstol": 1e-15, "abstolStep": 1e-16, "max_iter": 200, "error_on_fail": False,
                             "show_eval_warnings": False})
     residual = ca.Function("residual", [xi, P], [g])
