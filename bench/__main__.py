@@ -160,7 +160,10 @@ def markdown(res: dict) -> str:
                   "unit; no fault bits, no delay, one metric), on the same tissues, timed in turns: engine "
                   f"{r['engine_ns_per_loop_step']:.1f} ns per loop-step (as a robustness run calls it: drawing, "
                   f"validity, loops), prototype {r['prototype_ns_per_loop_step']:.1f} ns: "
-                  f"**{r['ratio_engine_to_prototype']:.2f} x** (goal 1.5 x); max |dMFE| between them "
+                  f"**{r['ratio_engine_to_prototype']:.2f} x** (goal 1.5 x). The engine is built with "
+                  "-mprefer-vector-width=512 (AVX-512 where the host has it); the prototype built so too: "
+                  f"{r['prototype_engine_vectors_ns_per_loop_step']:.1f} ns, "
+                  f"{r['ratio_engine_to_prototype_engine_vectors']:.2f} x. Max |dMFE| between them "
                   f"{r['max_abs_mfe_diff_engine_prototype_n']:.1e} N.", "",
                   f"C / numpy: **{r['ratio_c_to_numpy']:.2f} x** (goal 4 x); max |dMFE| = "
                   f"{r['max_abs_mfe_diff_c_numpy_n']:.1e} N (goal 1e-9)."

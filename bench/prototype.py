@@ -129,14 +129,14 @@ def sources(d) -> tuple[str, str]:
 class Prototype:
     """The prototype compiled for the host (a shared library, loaded through ctypes)."""
 
-    def __init__(self, d, work: Path | None = None):
+    def __init__(self, d, work: Path | None = None, extra_flags: tuple = ()):
         loop, tissue = sources(d)
         self._tmp = tempfile.TemporaryDirectory(prefix="hcsynth-proto-")
         work = Path(self._tmp.name) if work is None else work
         (work / "loop.c").write_text(loop)
         (work / "tissue.c").write_text(tissue)
         cc = c_compiler()
-        flags = ["-std=c99", "-O3", "-march=native", "-fPIC"]
+        flags = ["-std=c99", "-O3", "-march=native", "-fPIC", *extra_flags]
         run([*cc, *flags, "-c", "loop.c", "-o", "loop.o"], cwd=str(work))
         run([*cc, *flags, "-ffast-math", "-c", "tissue.c", "-o", "tissue.o"], cwd=str(work))
         run([*cc, "-shared", "loop.o", "tissue.o", "-o", "proto.so", "-lm"], cwd=str(work))

@@ -72,18 +72,24 @@ def _against_prototype(spec, samples: int, progress) -> dict:
     drawn = draw_samples(spec.uncertainty, np.arange(samples), "beta")
     K, lam, beta = (drawn.tissue[k] for k in ("K", "lambda", "beta"))
     x0 = equilibria("hunt_crossley", {"K": K, "lambda": lam, "beta": beta}, spec.simulation.reference.initial)
-    proto = Prototype(d)
+    from hcsynth.robust.engine import FLAGS
+
+    proto = Prototype(d)  # as described: -O3 -march=native
+    wide = Prototype(d, extra_flags=tuple(f for f in FLAGS if f.startswith("-mprefer-vector-width")))  # the engine's vectors
     steps = int(round(spec.simulation.duration / spec.sample_time))
-    t_p, t_e = [], []
+    t_p, t_w, t_e = [], [], []
     for _ in range(PROTOTYPE_REPEATS):
-        t0 = time.perf_counter()
-        mfe = proto.run(K, lam, beta, x0, drawn.final, steps)
-        t_p.append(time.perf_counter() - t0)
+        for p, store in ((proto, t_p), (wide, t_w)):
+            t0 = time.perf_counter()
+            mfe = p.run(K, lam, beta, x0, drawn.final, steps)
+            store.append(time.perf_counter() - t0)
         t_e.append(_loops(spec, samples, "c", 0))
     engine = run_chunk(spec, 0, min(samples, 512), "c", linear=False)["mfe_n"]
     per = 1e9 / samples / steps
     return {"prototype_ns_per_loop_step": min(t_p) * per, "engine_ns_per_loop_step": min(t_e) * per,
+            "prototype_engine_vectors_ns_per_loop_step": min(t_w) * per,
             "ratio_engine_to_prototype": min(t_e) / min(t_p),
+            "ratio_engine_to_prototype_engine_vectors": min(t_e) / min(t_w),
             "max_abs_mfe_diff_engine_prototype_n": float(np.max(np.abs(engine - mfe[:len(engine)])))}
 
 

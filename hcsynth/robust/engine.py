@@ -31,8 +31,9 @@ from ..physics.laws import LAWS, Contact, strain_law, tissue_force_law
 from ..analysis.safety import DIVERGED_FORCE_N
 from ..sim.batch import BatchResult
 
-FLAGS = ["-std=c99", "-O3", "-fPIC", "-march=native"]
-# The tissue's own unit: the law inlined into the lane loop and vectorized, its powers from the
+FLAGS = ["-std=c99", "-O3", "-fPIC", "-march=native", "-mprefer-vector-width=512"]
+# The tissue's own unit: the law inlined into the lane loop and vectorized (the widest vectors
+# the host has: -mprefer-vector-width=512 lets AVX-512 machines use them), its powers from the
 # vector math library's exp and log (-ffast-math, in this unit only: the controller keeps IEEE order).
 # The kernel pads the lanes to a multiple of LANE_PAD in 64-byte aligned arrays, so every
 # lane is computed in the vector body, never in a scalar remainder: a sample's numbers do not
@@ -259,9 +260,14 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
     # every array lane-minor over nb lanes, the padding lanes copies of lane 0 (computed, never read)
     nb = -(-n // LANE_PAD) * LANE_PAD
 
-    def soa(a, dtype=float):  # (n, ...) -> (..., nb), contiguous
+    def soa(a, dtype=float):  # (n, ...) -> (..., nb), contiguous and 64-byte aligned (whole vectors from lane 0)
         a = np.asarray(a, dtype=dtype).reshape(n, -1).T
-        return np.ascontiguousarray(np.concatenate([a, np.repeat(a[:, :1], nb - n, axis=1)], axis=1))
+        raw = np.empty(a.shape[0] * nb * 8 + 64, dtype=np.uint8)
+        at = -raw.ctypes.data % 64
+        out = raw[at:at + a.shape[0] * nb * 8].view(dtype).reshape(a.shape[0], nb)
+        out[:, :n] = a
+        out[:, n:] = a[:, :1]
+        return out
 
     noise = None
     if lanes.noise is not None:
