@@ -93,7 +93,7 @@ def markdown(res: dict) -> str:
                      f"{v['ratio_hcsynth_to_dense']:.2f} | {ops['mul']} + {ops['add']}"
                      + (f" + {ops['div']}" if ops["div"] else "") + " |")
     first = next(iter(lat.values()))["first_samples"]
-    lines += ["", "Goal: hcsynth's step at most 0.7 x CasADi's.", "",
+    lines += ["", "Goal: hcsynth's step at most 0.5 x CasADi's on every row, before the fixed point too (issue 25; 0.7 x before it).", "",
               "Time-varying gain: eq. 35 does not depend on the measurements and reaches an exact "
               "floating-point fixed point after 800-3500 samples (1-3.5 s); from then on the generated step "
               "reuses the gain instead of recomputing it, with the same numbers (tested bit for bit). The "
