@@ -25,15 +25,18 @@ static void put_hex(char *out, uint64_t v, int digits)
     }
 }
 
-/* the tissue's force at the plant state s = [x, xd(, lag force)] */
-static double force(const double *s)
+/* the tissue's force at the plant state s = [x, xd(, lag force)] at sample k: indented
+ * relative to the surface (hcsynth.physics.surface; SURFACE 0: at rest at 0) */
+static double force(const double *s, int k)
 {
     const double zero = 0.0;
     const double *arg[3];
     double f = 0.0;
     double *res[1];
-    arg[0] = &s[0];
-    arg[1] = &s[1];
+    const double x = SURFACE ? s[0] - plant_surface[k][0] : s[0];
+    const double xd = SURFACE ? s[1] - plant_surface[k][1] : s[1];
+    arg[0] = &x;
+    arg[1] = &xd;
     arg[2] = LAG ? &s[2] : &zero;
     res[0] = &f;
     (void)tissue_force(arg, res, 0, 0, 0);
@@ -75,7 +78,7 @@ int main(void)
     for (k = 0; k < STEPS; ++k) {
         const double t = k * TS;
         const double r = t >= STEP_TIME ? R_FINAL : R_INITIAL;
-        const double f = force(ps);
+        const double f = force(ps, k);
         float u;
         uint32_t ub;
         uint64_t fb;

@@ -54,9 +54,10 @@ def plant_sources(d) -> dict[str, str]:
     kv = sim.true_velocity_damping(d.spec.velocity_damping)
     E, e = transition(tis, kv, ts)
     strain = strain_input(tis, ts)  # a strain law (qlv): its input to the force state after each step
-    s0 = Tissue(tis, kv, ts).rest_state(sim.reference.initial)
+    s0 = Tissue(tis, kv, ts).start_state(sim)
     ns = len(s0)
-    vals = {"STEPS": int(round(sim.duration / ts)), "TIMING_STEPS": TIMING_STEPS, "NS": ns, "TS": ts,
+    steps = int(round(sim.duration / ts))
+    vals = {"STEPS": steps, "TIMING_STEPS": TIMING_STEPS, "SURFACE": int(sim.surface.moving), "NS": ns, "TS": ts,
             "STEP_TIME": sim.reference.step_time, "R_INITIAL": sim.reference.initial,
             "R_FINAL": sim.reference.final, "LAG": int(bool(tis.lag)), "DELAY": sim.delay_samples,
             "ROBOT_GAIN": sim.robot_gain, "SENSOR_BIAS": sim.sensor_bias, "STRAIN": int(strain is not None),
@@ -70,6 +71,12 @@ def plant_sources(d) -> dict[str, str]:
     lines.append(f"static const double plant_E[NS][NS] = {{{', '.join(row(r) for r in E)}}};")
     lines.append(f"static const double plant_e[NS] = {row(e)};")
     lines.append(f"static const double plant_s0[NS] = {row(s0)};")
+    if sim.surface.moving:  # hcsynth.physics.surface at every sample: position, velocity
+        xs, vs = sim.surface.samples(steps, ts)
+        lines.append("static const double plant_surface[STEPS][2] = {"
+                     + ", ".join(row((a, b)) for a, b in zip(xs, vs)) + "};")
+    else:
+        lines.append("static const double plant_surface[1][2] = {{0.0, 0.0}};")
     lines.append("int tissue_force(const double **arg, double **res, long int *iw, double *w, int mem);")
     lines.append("int tissue_strain(const double **arg, double **res, long int *iw, double *w, int mem);")
     with tempfile.TemporaryDirectory(prefix="hcsynth-tissue-") as tmp:

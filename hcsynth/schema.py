@@ -99,7 +99,18 @@ KINDS = {
     "contact": lambda k: _contact(),
     "dist": lambda k: _dist(_delay(k) if k.integer else _within(k), integer=k.integer),
     "tissue_box": lambda k: _uncertain_tissue(),
+    "surface": lambda k: _surface(),
 }
+
+
+def _surface() -> dict:
+    wave = {"type": "object", "required": ["amplitude", "frequency"], "additionalProperties": False,
+            "properties": {"amplitude": {"type": "number", "minimum": -1.0, "maximum": 1.0, "description": "[m]"},
+                           "frequency": {"type": "number", "exclusiveMinimum": 0, "description": "[Hz]"},
+                           "phase": {"type": "number", "description": "[rad]"}}}
+    return {"type": "object", "additionalProperties": False,
+            "properties": {"motion": {"type": "array", "items": wave},
+                           "file": {"type": "string", "description": "CSV with the header t,x (s, m)"}}}
 
 
 def _describe(k: Key) -> str:

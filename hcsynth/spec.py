@@ -36,6 +36,7 @@ from . import yamlio
 from .distributions import FAMILIES, SIGMAS, names as distribution_names
 from .errors import DesignError, SpecError
 from .physics.laws import EXPONENT_RANGE, LAWS, MODEL_PARAMETERS, Contact
+from .physics.surface import STILL, Surface, Wave
 
 NAME_PATTERN = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
 #: name endings that would make two controllers' symbols collide (x_active_state is both x's
@@ -238,6 +239,19 @@ def _designed(path: str, doc: str) -> Derived:
     return Derived(lambda v: v[path], doc)
 
 
+STARTS = ("contact", "free")
+MAX_WAVES = 64  # sinusoids of simulation.surface.motion
+SURFACE_FILE_MAX_BYTES = 64 * 2**20
+SURFACE_LAWS = ("hunt_crossley", "elastic", "kelvin_voigt")  # the algebraic laws: their force follows the indentation
+
+
+def _surface_rows():
+    return (("motion", "–", "a list of sinusoids `{amplitude: m, frequency: Hz, phase: rad}` of the surface "
+             "position (frequency `> 0` and below the Nyquist frequency; phase default 0); they add", "none"),
+            ("file", "–", "a CSV beside the spec with the header `t,x` (s, m; t increasing), interpolated "
+             "linearly and held at its ends; adds to `motion`", "none"))
+
+
 @dataclass(frozen=True)
 class Simulation:
     tissue: Contact = key("tissue", "contact", default=_designed("contact", "the `contact` block"),
@@ -265,6 +279,16 @@ class Simulation:
             f"`0 ...` 1 s of samples (at most {MAX_DELAY_SAMPLES}: the loop's linear analysis grows with it)")
     sensor_bias: float = key("sensor_bias", "number", init=0.0, default=0.0, unit="N", dump="nondefault",
                              doc="added to the measured force")
+    surface: Surface = key(
+        "surface", "surface", init=STILL, default=STILL, dump="nondefault", rows=lambda: _surface_rows(),
+        check="surface_law", schema="the tissue surface's motion along the axis (docs/method.md)")
+    start: str = key("start", "choice", init="contact", default="contact", choices=STARTS, dump="nondefault",
+                     check="start_law",
+                     doc="`contact` (at rest at the equilibrium of `reference.initial`) or `free` (at rest `gap` "
+                         "before the surface)")
+    gap: float = key("gap", "number", init=0.005, default=0.005, sign="positive", unit="m", only_with=("start", "free"),
+                     high=1.0, refuse="a distance from the surface > 0 and at most 1 m",
+                     doc="`start: free`: the robot's distance from the surface at t = 0, `> 0`, at most 1 m")
 
     def true_velocity_damping(self, designed: float) -> float:
         return designed if self.velocity_damping is None else self.velocity_damping
@@ -605,6 +629,8 @@ def _to_data(k: Key, v, obj):
         return v.as_dict()
     if k.kind == "dist":
         return v.as_data()
+    if k.kind == "surface":
+        return v.as_data()
     if k.kind == "tissue_box":
         if obj.population_file:
             return {"population": obj.population_file}
@@ -839,6 +865,91 @@ class _Parser:
     def kind_contact(self, value: Any, fld: str, k: Key, values: dict) -> Contact:
         return value if isinstance(value, Contact) else self.contact(value, fld)
 
+    def kind_surface(self, value: Any, fld: str, k: Key, values: dict) -> Surface:
+        """simulation.surface: sinusoids and/or a CSV trajectory of the surface position."""
+        if isinstance(value, Surface):
+            return value
+        if value is None:
+            return STILL
+        self.mapping(value, fld, (), ("motion", "file"))
+        motion = value.get("motion", [])
+        mfld = _join(fld, "motion")
+        if not isinstance(motion, list) or len(motion) > MAX_WAVES:
+            raise self.fail(mfld, motion, f"a list of at most {MAX_WAVES} {{amplitude: m, frequency: Hz, phase: rad}}")
+        nyquist = 0.5 / values["sample_time"]
+        waves = []
+        for i, w in enumerate(motion):
+            where = f"{mfld}[{i}]"
+            self.mapping(w, where, ("amplitude", "frequency"), ("phase",))
+            a = self.number(w["amplitude"], _join(where, "amplitude"))
+            if not abs(a) <= 1.0:
+                raise self.fail(_join(where, "amplitude"), w["amplitude"], "an amplitude of at most 1 m")
+            f = self.number(w["frequency"], _join(where, "frequency"), positive=True)
+            if not f < nyquist:
+                raise self.fail(_join(where, "frequency"), w["frequency"],
+                                f"a frequency > 0 below the Nyquist frequency {nyquist:g} Hz of sample_time")
+            waves.append(Wave(a, f, self.number(w.get("phase", 0.0), _join(where, "phase"))))
+        if "file" not in value or value["file"] is None:
+            return Surface(motion=tuple(waves))
+        t, x = self.surface_file(value["file"], _join(fld, "file"))
+        return Surface(motion=tuple(waves), file=value["file"], t=t, x=x)
+
+    def surface_file(self, value: Any, fld: str) -> tuple[tuple, tuple]:
+        """A CSV of the surface position: header t,x (s, m), at least two rows, t increasing."""
+        if not isinstance(value, str) or not value:
+            raise self.fail(fld, value, "the path of a CSV file with the columns t,x")
+        base = os.path.dirname(self.src) if not self.src.startswith("<") else "."
+        path = value if os.path.isabs(value) else os.path.join(base, value)
+        try:
+            if not os.path.isfile(path):
+                raise SpecError(self.src, fld, f"{value!r}: no such file", "an existing CSV file with the columns t,x")
+            if os.path.getsize(path) > SURFACE_FILE_MAX_BYTES:
+                raise SpecError(self.src, fld, f"{value!r}, larger than 64 MiB", "a surface file up to 64 MiB")
+            with open(path, encoding="utf-8") as f:
+                lines = [ln.strip() for ln in f if ln.strip() and not ln.lstrip().startswith("#")]
+        except (OSError, UnicodeDecodeError) as e:
+            raise SpecError(self.src, fld, f"{value!r}: unreadable ({e.__class__.__name__})",
+                            "a CSV file with the columns t,x") from None
+        if not lines or [c.strip() for c in lines[0].split(",")] != ["t", "x"]:
+            raise SpecError(self.src, fld, f"{value!r} with the header {lines[0][:40]!r}" if lines else f"{value!r}: empty",
+                            "the header line t,x (s, m)")
+        t, x = [], []
+        for n, ln in enumerate(lines[1:], start=2):
+            cells = ln.split(",")
+            try:
+                if len(cells) != 2:
+                    raise ValueError
+                tv, xv = float(cells[0]), float(cells[1])
+            except ValueError:
+                raise SpecError(self.src, fld, f"{value!r}, data line {n}: {ln[:40]!r}", "two numbers t,x a line") \
+                    from None
+            if not (math.isfinite(tv) and math.isfinite(xv) and abs(xv) <= 1.0):
+                raise SpecError(self.src, fld, f"{value!r}, data line {n}: {ln[:40]!r}",
+                                "finite times and positions of at most 1 m")
+            if t and not tv > t[-1]:
+                raise SpecError(self.src, fld, f"{value!r}, data line {n}: t = {tv:g} after {t[-1]:g}",
+                                "times that increase")
+            t.append(tv)
+            x.append(xv)
+        if len(t) < 2:
+            raise SpecError(self.src, fld, f"{value!r} with {len(t)} data line(s)", "at least two samples t,x")
+        return tuple(t), tuple(x)
+
+    def check_start_law(self, start: str, raw: Any, fld: str, values: dict) -> None:
+        model = values["simulation.tissue"].model
+        if start == "free" and model not in SURFACE_LAWS:
+            raise SpecError(self.src, fld, f"start: free under a {model} tissue",
+                            "start: free with an algebraic law (" + ", ".join(SURFACE_LAWS) + "): a lag law's force "
+                            "state does not follow the contact being made yet")
+
+    def check_surface_law(self, surface: Surface, raw: Any, fld: str, values: dict) -> None:
+        """A moving surface needs a law whose force follows the indentation (not a lag law's state)."""
+        model = values["simulation.tissue"].model
+        if surface.moving and model not in SURFACE_LAWS:
+            raise SpecError(self.src, fld, f"a moving surface under a {model} tissue",
+                            "a moving surface with an algebraic law (" + ", ".join(SURFACE_LAWS) + "): a lag law's "
+                            "force state does not follow a moving surface yet")
+
     def kind_section(self, value: Any, fld: str, k: Key, values: dict):
         return self.read(k.section, {} if value is None and k.default is EMPTY else value, fld, values)
 
@@ -866,6 +977,10 @@ class _Parser:
             tissue = {p: (self.dist(t[p], _join(fld, p), positive=True,
                                     within=EXPONENT_RANGE if p in LAWS[model].exponents else None) if p in t
                           else Dist("fixed", float(sim.tissue.params[p]))) for p in names}
+        if model not in SURFACE_LAWS and (sim.surface.moving or sim.start == "free"):
+            what = "a moving surface" if sim.surface.moving else "start: free"
+            raise SpecError(self.src, fld, f"{model} tissues drawn with {what} (simulation)",
+                            f"{what} with tissues of an algebraic law (" + ", ".join(SURFACE_LAWS) + ")")
         return {"tissue_model": model, "tissue": MappingProxyType(tissue), "population": population,
                 "population_file": pfile, "population_depth": depth}
 

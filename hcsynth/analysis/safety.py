@@ -49,6 +49,7 @@ def safety(tr, d) -> dict:
     diverged = bool(not np.all(np.isfinite(tr.F)) or np.max(tr.F) > DIVERGED_FORCE_N)
     peak = float(np.max(tr.F))
     err, tol = final_error(tr, ref, d.spec.simulation.noise_std)
+    events = contact_events(tr)
     return {
         "faults_seen": [f.name for f in FAULTS if tr.faults & f.bit],
         "saturated_s": float(np.count_nonzero(saturated) * ts),
@@ -61,5 +62,24 @@ def safety(tr, d) -> dict:
         "unstable": diverged or not true_loop_stable(d),
         "final_error_n": err if np.isfinite(err) else None,
         "final_error_tolerance_n": tol,
-        "static_error": bool(not abs(err) <= tol),
+        # a moving surface keeps the error moving: its mean over the last tenth is not a static
+        # error (the hold error measures how well the force holds)
+        "static_error": bool(not abs(err) <= tol) and not d.spec.simulation.surface.moving,
+        **events,
     }
+
+
+MAX_RECONTACTS = 100  # re-contacts listed (all are counted)
+
+
+def contact_events(tr) -> dict:
+    """When the tissue was first touched (``contact_time_s``: the first sample with F > 0; None
+    when never) and every later re-contact after F = 0 (``recontacts``: [{``t_s``, ``peak_n``:
+    the largest force until contact is lost again}], the first MAX_RECONTACTS; ``n_recontacts``)."""
+    touching = np.asarray(tr.F > 0.0)
+    starts = np.nonzero(touching & ~np.concatenate([[False], touching[:-1]]))[0]
+    ends = np.nonzero(touching & ~np.concatenate([touching[1:], [False]]))[0]
+    first = float(tr.t[starts[0]]) if len(starts) else None
+    re = [{"t_s": float(tr.t[a]), "peak_n": float(np.max(tr.F[a:b + 1]))}
+          for a, b in zip(starts[1:MAX_RECONTACTS + 1], ends[1:MAX_RECONTACTS + 1])]
+    return {"contact_time_s": first, "recontacts": re, "n_recontacts": max(0, len(starts) - 1)}

@@ -106,11 +106,15 @@ def cmd_simulate(a) -> int:
         from ..files import write_text
 
         buf = io.StringIO()
-        # s, N, N, m/s^2, N, m/s^2, fault bits (docs/api.md); with a reference filter, rf [N] last
-        buf.write("t,r,F,u,y,p,faults" + (",rf" if tr.rf is not None else "") + "\n")
+        # s, N, N, m/s^2, N, m/s^2, fault bits (docs/api.md); with a reference filter, rf [N]; with a
+        # moving surface, the robot's x and the surface's x_surf [m] last
+        moving = tr.surface is not None
+        buf.write("t,r,F,u,y,p,faults" + (",rf" if tr.rf is not None else "") + (",x,x_surf" if moving else "")
+                  + "\n")
         for k, row in enumerate(zip(tr.t, tr.r, tr.F, tr.u, tr.y, tr.p)):
             buf.write(",".join(repr(float(v)) for v in row) + f",{tr.faults}"
-                      + (f",{float(tr.rf[k])!r}" if tr.rf is not None else "") + "\n")
+                      + (f",{float(tr.rf[k])!r}" if tr.rf is not None else "")
+                      + (f",{float(tr.x[k])!r},{float(tr.surface[k])!r}" if moving else "") + "\n")
         write_text(a.csv, buf.getvalue())
     if a.plot:
         from .plots import simulation_plot
@@ -121,7 +125,7 @@ def cmd_simulate(a) -> int:
                      "safety": safe}, indent=2))
     else:
         print(report.simulate_text(d, m, d.spec.simulation.tissue))
-        print(report.safety_text(safe))
+        print(report.safety_text(safe, d.spec.simulation.surface.moving))
     failed = [f for f in fail_on if safe[f]]
     if failed:
         raise RequirementError(f"{a.spec}: --fail-on {', '.join(failed)}")

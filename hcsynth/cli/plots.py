@@ -42,7 +42,10 @@ def simulation_plot(path: str, d, tr, tissue) -> None:
     import numpy as np
 
     plt = _pyplot()
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
+    sim = d.spec.simulation
+    where = sim.surface.moving or sim.start == "free"  # a fourth panel: the robot and the surface
+    fig, axes = plt.subplots(4 if where else 3, 1, figsize=(9, 10.5 if where else 8), sharex=True,
+                             constrained_layout=True)
     lim = d.spec.limits
     ax = axes[0]
     ax.plot(tr.t, tr.r, "k--", lw=1, label="reference r")
@@ -67,11 +70,22 @@ def simulation_plot(path: str, d, tr, tissue) -> None:
     axes[1].grid(alpha=0.3)
     axes[2].plot(tr.t, tr.p, "C2", lw=1, label="active state p")
     axes[2].set_ylabel("active state p [m/s$^2$]")
-    axes[2].set_xlabel("time [s]")
     axes[2].grid(alpha=0.3)
+    if where:
+        ax = axes[3]
+        surf = tr.surface if tr.surface is not None else np.zeros(len(tr.t))
+        ax.plot(tr.t, 1e3 * surf, "C4", lw=1.2, label="tissue surface x_surf")
+        ax.plot(tr.t, 1e3 * tr.x, "C0", lw=1, label="robot x")
+        off = tr.F <= 0.0
+        if off.any():  # out of contact, shaded
+            ax.fill_between(tr.t, 0, 1, where=off, color="C3", alpha=0.12, transform=ax.get_xaxis_transform(),
+                            label="out of contact (F = 0)")
+        ax.set_ylabel("position [mm]\n(into the tissue +)")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
     for a in axes:  # legends beside the plots: an unstable run fills the whole axes
         a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
-    axes[2].set_xlim(tr.t[0], tr.t[-1] + (tr.t[1] - tr.t[0] if len(tr.t) > 1 else 0.0))
+    axes[-1].set_xlim(tr.t[0], tr.t[-1] + (tr.t[1] - tr.t[0] if len(tr.t) > 1 else 0.0))
     fig.suptitle(f"{d.spec.name}: {d.spec.contact.model} controller on a {tissue.model} tissue")
     _save(plt, fig, path, dpi=110)
 

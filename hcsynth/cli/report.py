@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from ..numerics import finite_or_none
+from ..sim.metrics import HOLD_AFTER_S
 
 
 def _rows(a) -> list:
@@ -289,22 +290,31 @@ def simulate_text(d, m: dict, tissue) -> str:
         f"  MFE / STD            {m['mfe_n']:.4f} N / {m['std_n']:.4f} N",
         f"  peak                 {m['peak_n']:.4f} N",
         f"  final error          {m['final_error_n']:+.2e} N",
+        f"  hold error           " + ("the run ends before the hold (2 s after the step)"
+                                       if m["hold_rms_error_n"] is None else
+                                       f"rms {m['hold_rms_error_n']:.4f} N, max {m['hold_max_error_n']:.4f} N "
+                                       f"(from {ref.step_time + HOLD_AFTER_S:g} s)"),
     ])
 
 
-def safety_text(safe: dict) -> str:
+def safety_text(safe: dict, moving: bool = False) -> str:
     from ..analysis.safety import SAFETY_FLAGS
 
     seen = ", ".join(safe["faults_seen"]) or "none"
     limit = "no limits.force_max" if safe["force_max_n"] is None else f"limit {safe['force_max_n']:g} N"
     flags = [k for k in SAFETY_FLAGS if safe[k]]
     final = ("not finite" if safe["final_error_n"] is None else f"{safe['final_error_n']:+.3g} N")
+    touch = ("never touched" if safe["contact_time_s"] is None else f"first contact at {safe['contact_time_s']:.3f} s")
+    if safe["n_recontacts"]:
+        peaks = ", ".join(f"{r['peak_n']:.3g} N at {r['t_s']:.3f} s" for r in safe["recontacts"][:3])
+        touch += f"; {safe['n_recontacts']} re-contact(s), peaks {peaks}" + (" ..." if safe["n_recontacts"] > 3 else "")
     return "\n".join([
         f"  safety               fault bits seen: {seen}",
         f"                       saturated {safe['saturated_s']:.3f} s, out of contact {safe['out_of_contact_s']:.3f} s, "
         f"peak {safe['peak_n']:.4f} N ({limit})",
         f"                       final error {final} (mean over the last tenth of the run; tolerance "
-        f"{safe['final_error_tolerance_n']:.3g} N)",
+        f"{safe['final_error_tolerance_n']:.3g} N{'; not judged: the surface moves' if moving else ''})",
+        *([f"                       {touch}"] if safe["contact_time_s"] != 0.0 or safe["n_recontacts"] else []),
         f"                       {'FLAGGED: ' + ', '.join(flags) if flags else 'no contact loss, force limit, saturation, instability or static error'}",
     ])
 

@@ -28,6 +28,7 @@ from ..lower.model import FAULT, lower
 from ..physics.axis import strain_input, transitions
 from ..physics.equilibrium import equilibria
 from ..physics.laws import LAWS, Contact, strain_law, tissue_force_law
+from ..physics.surface import start_offsets
 from ..analysis.safety import DIVERGED_FORCE_N
 from ..sim.batch import BatchResult
 
@@ -208,7 +209,7 @@ ENGINE_SIGNATURE = (  # <prefix>_engine's parameters in order (templates/engine/
     ("r_initial", ctypes.c_double), ("force_max", ctypes.c_double), ("has_force_max", ctypes.c_int),
     ("diverged_n", ctypes.c_double), ("params", _D), ("E", _D), ("e", _D), ("s0", _D), ("gain", _D),
     ("delay", _L), ("rows", ctypes.c_long), ("bias", _D), ("noise", _D), ("noise_std", _D), ("final", _D),
-    ("out", _D), ("sa0", _D), ("sa1", _D))
+    ("out", _D), ("sa0", _D), ("sa1", _D), ("surf", _D))
 #: the engine's output per lane: out[lane * len(OUT_COLUMNS) + column], written by the kernel at these
 #: indices (templates/engine/kernel.c.j2 reads them as col.<name>) and decoded here by name
 OUT_COLUMNS = ("rise_time_s", "overshoot_n", "mfe_n", "variance_n2", "peak_n", "final_error_n", "diverged",
@@ -250,9 +251,14 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
         E1, e1 = transitions(lanes.model, {k: v[:1] for k, v in p.items()}, kv[:1], d.sample_time)
         E, e = np.broadcast_to(E1, (n,) + E1.shape[1:]), np.broadcast_to(e1, (n,) + e1.shape[1:])
     si = strain_input(Contact(lanes.model, p), d.sample_time)
-    x0 = equilibria(lanes.model, p, ref.initial, lanes.damping_exponent)
+    dx, dv = start_offsets(sim)
+    x0 = equilibria(lanes.model, p, ref.initial, lanes.damping_exponent) if sim.start == "contact" else np.zeros(n)
     s0 = np.zeros((n, ns))
-    s0[:, 0] = x0
+    s0[:, 0] = x0 + dx
+    s0[:, 1] = dv
+    surf = None
+    if sim.surface.moving:  # position and velocity at every sample, interleaved
+        surf = np.ascontiguousarray(np.stack(sim.surface.samples(steps, d.sample_time), axis=1), dtype=float)
     if law.lag:
         s0[:, 2] = ref.initial
     delay = np.zeros(n, dtype=np.int64) if lanes.delay is None else np.asarray(lanes.delay, dtype=np.int64)
@@ -286,7 +292,8 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
             ctypes.c_double(DIVERGED_FORCE_N), ptr(args[0]), ptr(args[1]), ptr(args[2]), ptr(args[3]), ptr(args[4]),
             delay_c.ctypes.data_as(ctypes.POINTER(ctypes.c_long)), ctypes.c_long(rows), ptr(args[5]),
             None if noise is None else ptr(noise), ptr(args[6]), ptr(args[7]), ptr(out),
-            None if sa[0] is None else ptr(sa[0]), None if sa[1] is None else ptr(sa[1]))
+            None if sa[0] is None else ptr(sa[0]), None if sa[1] is None else ptr(sa[1]),
+            None if surf is None else ptr(surf))
     if rc != 0:
         raise MemoryError("the robustness engine could not allocate its work arrays")
     out = out[:, :n]

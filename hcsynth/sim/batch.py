@@ -21,6 +21,7 @@ from ..lower.model import FAULT, lower
 from ..physics.axis import advance, strain_input, transitions
 from ..physics.equilibrium import equilibria
 from ..physics.laws import LAWS, Contact, tissue_force
+from ..physics.surface import start_offsets
 from ..spec import Reference
 from .metrics import Metrics
 from ..analysis.safety import DIVERGED_FORCE_N
@@ -103,8 +104,11 @@ def run_lanes(d, lanes: Lanes, reference: Reference | None = None, duration: flo
     delay = np.zeros(batch, dtype=np.int64) if lanes.delay is None else np.asarray(lanes.delay, dtype=np.int64)
     bias = 0.0 if lanes.bias is None else lanes.bias
     history = np.zeros((int(delay.max()) + 1, batch))  # the commands applied, newest in row k % rows
-    x0 = equilibria(lanes.model, p, reference.initial, lanes.damping_exponent)
-    state = [x0, np.zeros(batch)] + ([reference.initial * ones] if law.lag else [])
+    dx, dv = start_offsets(sim)
+    x0 = (equilibria(lanes.model, p, reference.initial, lanes.damping_exponent) if sim.start == "contact"
+          else np.zeros(batch)) + dx
+    xs, vs = sim.surface.samples(n, ts)
+    state = [x0, np.zeros(batch) + dv] + ([reference.initial * ones] if law.lag else [])
     ctrl = PythonController(lower(d, precision), batch=batch)
     final = np.asarray(lanes.final, dtype=float)
     acc = Metrics(reference, batch, final=final)
@@ -118,13 +122,13 @@ def run_lanes(d, lanes: Lanes, reference: Reference | None = None, duration: flo
     for k in range(n):
         t = k * ts
         r = final if t >= reference.step_time else reference.initial * ones
-        F = tissue_force(contact, state[0], state[1], state[2] if law.lag else None)
+        F = tissue_force(contact, state[0] - xs[k], state[1] - vs[k], state[2] if law.lag else None)
         bad = ~np.isfinite(F) | (F > DIVERGED_FORCE_N)
         if bad.any():  # a diverged loop stops where it left the physical range
             alive &= ~bad
             F = np.where(alive, F, 0.0)
-            state = [np.where(alive, s, s0) for s, s0 in zip(state, [x0, 0.0 * ones] + ([0.0 * ones] if law.lag
-                                                                                         else []))]
+            state = [np.where(alive, s, s0) for s, s0 in zip(state, [x0, dv * ones] + ([0.0 * ones] if law.lag
+                                                                                        else []))]
         y = F + bias
         if lanes.noise is not None:
             y = y + lanes.noise_std * lanes.noise(k)

@@ -9,12 +9,17 @@ are merged blockwise (Chan et al.), so one block gives the two-pass values.
   90 % (both after the step time; NaN / None when not reached);
 - overshoot [N]: how far the force goes past the final reference after the step (>= 0);
 - MFE [N]: mean |F - r|; STD [N]: standard deviation of F - r; peak [N]: max F;
-- final error [N]: F - r at the last sample.
+- final error [N]: F - r at the last sample;
+- hold error [N]: rms and max |F - r| from 2 s after the step to the end (NaN / None when
+  the run ends before).
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+HOLD_AFTER_S = 2.0  # the hold window starts this long after the step of the reference
+
 
 class Metrics:
     """Accumulate the metrics of ``batch`` closed loops stepping from ``reference.initial`` to
@@ -37,6 +42,9 @@ class Metrics:
         self.t10 = np.full(batch, np.nan)
         self.t90 = np.full(batch, np.nan)
         self.last = np.zeros(batch)
+        self.hold_count = 0  # samples in the hold window (from step_time + HOLD_AFTER_S)
+        self.hold_sq = np.zeros(batch)
+        self.hold_max = np.zeros(batch)
 
     def add(self, t, F, r) -> None:
         """Samples at times ``t`` (T,): forces ``F`` (T, batch) against references ``r`` (T,)
@@ -70,9 +78,16 @@ class Metrics:
                     found = pending & hit.any(axis=0)
                     first[found] = ta[np.argmax(hit[:, found], axis=0)]
         self.last = err[-1]
+        hold = t >= self.ref.step_time + HOLD_AFTER_S
+        if hold.any():
+            eh = err[hold]
+            self.hold_count += int(hold.sum())
+            self.hold_sq = self.hold_sq + (eh * eh).sum(axis=0)
+            np.maximum(self.hold_max, np.abs(eh).max(axis=0), out=self.hold_max)
 
     def result(self) -> dict:
-        """{key: array (batch,)}: rise_time_s, overshoot_n, mfe_n, std_n, peak_n, final_error_n."""
+        """{key: array (batch,)}: rise_time_s, overshoot_n, mfe_n, std_n, peak_n, final_error_n,
+        hold_rms_error_n, hold_max_error_n."""
         hi = self.hi
         over = np.where(self.up, self.extreme - hi, self.extreme + hi)
         return {
@@ -82,15 +97,22 @@ class Metrics:
             "std_n": np.sqrt(self.m2 / self.count),
             "peak_n": self.peak.copy(),
             "final_error_n": self.last.copy(),
+            # rms and max |F - r| from step_time + HOLD_AFTER_S to the end (NaN: the run ends before)
+            "hold_rms_error_n": (np.sqrt(self.hold_sq / self.hold_count) if self.hold_count
+                                 else np.full(len(self.hi), np.nan)),
+            "hold_max_error_n": self.hold_max.copy() if self.hold_count else np.full(len(self.hi), np.nan),
         }
 
 
 def metrics(tr, reference) -> dict:
     """The metrics of one trajectory (``tr.t``, ``tr.F``, ``tr.r``) as plain floats; a rise
-    time not reached is None."""
+    time not reached and a hold error of a run that ends before the hold are None."""
     acc = Metrics(reference)
     acc.add(tr.t, tr.F[:, None], tr.r)
     out = {k: float(v[0]) for k, v in acc.result().items()}
     if not np.isfinite(out["rise_time_s"]):
         out["rise_time_s"] = None
+    for k in ("hold_rms_error_n", "hold_max_error_n"):
+        if not np.isfinite(out[k]):
+            out[k] = None
     return out

@@ -18,6 +18,7 @@ from ..lower.model import lower
 from ..physics.axis import advance, strain_input, transition
 from ..physics.equilibrium import EquilibriumError, equilibrium
 from ..physics.laws import Contact, tissue_force
+from ..physics.surface import start_offsets
 from ..rng import sensor_noise
 from ..spec import Reference
 
@@ -38,11 +39,23 @@ class Tissue:
             raise DesignError(source, "simulation.reference.initial", str(e)) from None
         return np.array([x0, 0.0, force]) if self.contact.lag else np.array([x0, 0.0])
 
-    def force(self, s: np.ndarray) -> float:
+    def start_state(self, sim, source: str = "<spec>") -> np.ndarray:
+        """The state at t = 0 of the spec's simulation block: ``start: contact`` at rest on the
+        surface (its equilibrium indentation for the initial reference, moving with the surface);
+        ``start: free`` at rest ``gap`` before it (:func:`start_offsets`)."""
+        s = self.rest_state(sim.reference.initial, source) if sim.start == "contact" else np.zeros(2)
+        dx, dv = start_offsets(sim)
+        s[0] = s[0] + dx
+        s[1] = s[1] + dv
+        return s
+
+    def force(self, s: np.ndarray, x_surf: float = 0.0, v_surf: float = 0.0) -> float:
+        """The force at state ``s`` against the surface at ``x_surf`` moving at ``v_surf``."""
         # evaluated on one-element arrays: numpy's array arithmetic (its vectorized pow), as
         # the batch evaluates every loop, so a batch lane and this loop agree to the bit
         one = s[:, None]
-        return float(tissue_force(self.contact, one[0], one[1], one[2] if self.contact.lag else None)[0])
+        return float(tissue_force(self.contact, one[0] - x_surf, one[1] - v_surf,
+                                  one[2] if self.contact.lag else None)[0])
 
     def advance(self, s: np.ndarray, U: float) -> np.ndarray:
         if self._strain is None:
@@ -62,6 +75,7 @@ class Trajectory:
     x: np.ndarray  # indentation [m]
     faults: int
     rf: np.ndarray | None = None  # the filtered reference the law tracks [N] (design.reference_filter), else None
+    surface: np.ndarray | None = None  # the surface position x_surf [m] (simulation.surface moving), else None
 
 
 def simulate(d, tissue: Contact | None = None, reference: Reference | None = None, duration: float | None = None,
@@ -117,12 +131,13 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
     F, y, u, p, x = (np.empty(n) for _ in range(5))
     reports = getattr(type(ctrl), "filtered_reference", None) is not None  # the Python controller does
     rf = np.empty(n) if d.reference_filter and reports else None
-    s = plant.rest_state(reference.initial, d.spec.source)
+    s = plant.start_state(sim, d.spec.source)
+    xs, vs = sim.surface.samples(n, ts)
     rows = delay + 1
     history = [0.0] * rows  # the commands applied, newest at k % rows
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging loop overflows: the safety summary says so
         for k in range(n):
-            F[k] = plant.force(s)
+            F[k] = plant.force(s, xs[k], vs[k])
             y[k] = F[k] + bias + noise[k]
             x[k] = s[0]
             if k == 0:
@@ -133,4 +148,5 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
                 rf[k] = ctrl.filtered_reference
             history[k % rows] = float(u[k])
             s = plant.advance(s, gain * history[(k - delay) % rows])
-    return Trajectory(t=t, r=r, F=F, y=y, u=u, p=p, x=x, faults=int(ctrl.faults), rf=rf)
+    return Trajectory(t=t, r=r, F=F, y=y, u=u, p=p, x=x, faults=int(ctrl.faults), rf=rf,
+                      surface=xs if sim.surface.moving else None)

@@ -110,3 +110,30 @@ def test_simulate_records_plots_and_writes_the_filtered_reference(tmp_path):
     png_ok(png)
     code, out, err = run_cli("simulate", EXAMPLES / "paper-hc-p5.yaml", "--csv", csv)
     assert csv.read_text().splitlines()[0] == "t,r,F,u,y,p,faults"
+
+
+def test_simulate_reports_the_hold_error_and_the_contacts_of_a_moving_surface(tmp_path):
+    """Issue 26, item 5: the hold error from 2 s after the step, the first contact and every
+    re-contact with its peak, in the JSON (units in the keys), the text and the CSV (x, x_surf)."""
+    spec = EXAMPLES / "motion" / "paper-retreat.yaml"
+    csv = tmp_path / "r.csv"
+    code, out, err = run_cli("simulate", spec, "--json", "--csv", csv)
+    assert code == 0, err
+    m = json.loads(out)
+    rows = [r.split(",") for r in csv.read_text().splitlines()]
+    assert rows[0][-2:] == ["x", "x_surf"]
+    t, F = np.array([float(r[0]) for r in rows[1:]]), np.array([float(r[2]) for r in rows[1:]])
+    xs = np.array([float(r[-1]) for r in rows[1:]])
+    assert xs[0] == 0.0 and xs[-1] == 0.01  # the recorded retreat, held at its end
+    hold = t >= 0.5 + 2.0
+    assert m["hold_rms_error_n"] == pytest.approx(math.sqrt(np.mean((F[hold] - 5.0) ** 2)), rel=1e-9)
+    assert m["hold_max_error_n"] == pytest.approx(np.max(np.abs(F[hold] - 5.0)), rel=1e-9)
+    sf = m["safety"]
+    assert sf["contact_time_s"] == 0.0 and sf["n_recontacts"] == 1 and sf["contact_loss"]
+    back = int(np.argmax((t > 3.0) & (F > 0)))
+    assert sf["recontacts"][0]["t_s"] == pytest.approx(t[back]) and sf["recontacts"][0]["peak_n"] == pytest.approx(
+        np.max(F[back:]), rel=1e-12)
+    code, text, err = run_cli("simulate", spec)
+    first = sf["recontacts"][0]
+    assert "hold error           rms" in text and f"1 re-contact(s), peaks {first['peak_n']:.3g} N at {first['t_s']:.3f} s" in text
+    assert "not judged: the surface moves" in text

@@ -167,3 +167,28 @@ def test_lanes_run_in_blocks_with_the_numbers_of_one_block(monkeypatch):
     assert np.array_equal(whole.faults, small.faults)
     for k in ("contact_loss", "force_limit", "saturated"):  # both kinds of lane
         assert whole.flags[k].any() and not whole.flags[k].all(), k
+
+
+@pytest.mark.parametrize("sim", [{"surface": {"motion": [{"amplitude": 0.001, "frequency": 1.2},
+                                                         {"amplitude": 0.0005, "frequency": 2.4, "phase": 0.3}]}},
+                                 {"start": "free", "gap": 0.004}], ids=["surface", "free-start"])
+def test_the_c_engine_runs_a_moving_surface_and_a_free_start_as_the_numpy_batch(sim):
+    """Issue 26, item 1: the engine indents each lane relative to the surface of the spec's
+    simulation block (positions and velocities at every sample) and starts where the batch does."""
+    from hcsynth.robust.engine import run_lanes_c
+
+    d = hcsynth.design(hcsynth.load_spec(ROBUST).replace(simulation=sim))
+    lanes = _lanes(n=24)
+    a, b = run_lanes_c(d, lanes, 4000), run_lanes(d, lanes, duration=4.0)
+    still = run_lanes(hcsynth.design(hcsynth.load_spec(ROBUST)), lanes, duration=4.0)
+    assert np.max(np.abs(b.metrics["mfe_n"] - still.metrics["mfe_n"])) > 1e-3  # the case changes the loops
+    # on the loops that stay calm and in contact (a loop that rings amplifies the two powers'
+    # last-bit difference; an impact too: 1e-7 N here, where the still surface's test holds 1e-9)
+    calm = ~a.flags["diverged"] & ~b.flags["diverged"] & (b.metrics["overshoot_n"] < 0.2 * lanes.final) \
+        & ~b.flags["contact_loss"]
+    assert calm.sum() >= 12
+    for k in ("mfe_n", "std_n", "peak_n", "final_error_n", "overshoot_n"):
+        assert np.max(np.abs(a.metrics[k][calm] - b.metrics[k][calm])) < 1e-7, k
+    assert np.array_equal(a.faults[calm], b.faults[calm])
+    for k in a.flags:
+        assert np.array_equal(a.flags[k][calm], b.flags[k][calm]), k

@@ -1,5 +1,7 @@
 """hcsynth/sim/simulate.py: one closed loop on the tissue."""
 
+import math
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -141,3 +143,139 @@ def test_the_simulated_tissue_matches_a_tight_ode_of_axis_and_law():
     sol = solve_ivp(f, (0, t[-1]), z0, t_eval=t, rtol=1e-11, atol=1e-13, max_step=ts / 4)
     assert np.max(np.abs(np.array(xs) - sol.y[0])) < 1e-9
     assert np.max(np.abs(np.array(Fs) - sol.y[2])) < 1e-6 * np.max(sol.y[2])
+
+
+def _independent_loop(d, x_surf, v_surf, x0, xd0, steps):
+    """The paper's loop written from the method, apart from the tool's plant code: the unit-mass
+    axis xdd = U - Kv xd integrated in closed form over each sample with U held, the HC law
+    on the indentation relative to the surface (0 out of contact), the Python controller."""
+    from hcsynth.backends.python import PythonController
+    from hcsynth.lower.model import lower
+
+    spec = d.spec
+    K, lam, beta = (spec.simulation.tissue.params[k] for k in ("K", "lambda", "beta"))
+    kv, h = spec.velocity_damping, d.sample_time
+    ref = spec.simulation.reference
+    ctrl = PythonController(lower(d))
+    decay = math.exp(-kv * h)
+    x, xd = x0, xd0
+    F = np.empty(steps)
+    for k in range(steps):
+        dlt, dltd = x - x_surf[k], xd - v_surf[k]
+        F[k] = max(0.0, dlt ** beta * (K + lam * dltd)) if dlt > 0 else 0.0
+        if k == 0:
+            ctrl.init(F[0])
+        U = float(ctrl.step(F[k], ref.final if k * h >= ref.step_time else ref.initial))
+        x, xd = (x + xd * (1 - decay) / kv + U * (h / kv - (1 - decay) / kv ** 2),
+                 xd * decay + U * (1 - decay) / kv)
+    return F
+
+
+def test_a_retreating_surface_is_chased_and_hit_again_as_an_independent_loop_says(tmp_path):
+    """Issue 26, item 1: the surface recedes 10 mm in 20 ms at 3 s (a recorded trajectory); the
+    tool's loop equals an independent one at every sample (to 1e-7 N: the impact amplifies the
+    last-bit difference of the two axis integrations, 1e-9 N before it), the contact is lost,
+    found again, and the re-contact peak is that loop's."""
+    import yaml
+
+    from hcsynth import design, spec_from_dict
+    from hcsynth.analysis.safety import safety
+    from conftest import EXAMPLES
+
+    (tmp_path / "r.csv").write_text("t,x\n0,0\n3.0,0\n3.02,0.01\n")
+    data = yaml.safe_load((EXAMPLES / "paper-hc-p5.yaml").read_text())
+    data["simulation"].update(duration=3.5, surface={"file": "r.csv"})
+    data["limits"]["force_max"] = 30.0
+    spec_path = tmp_path / "s.yaml"
+    spec_path.write_text(yaml.safe_dump(data))
+    d = design(spec_from_dict(data, source=str(spec_path)))
+    tr = simulate(d)
+    t = np.arange(3500) * 1e-3
+    xs = np.interp(t, [0, 3.0, 3.02], [0, 0, 0.01])
+    vs = np.where((t >= 3.0) & (t < 3.02), 0.01 / 0.02, 0.0)
+    x0 = (0.5 / 2000.0) ** (1 / 1.23)
+    F = _independent_loop(d, xs, vs, x0, 0.0, 3500)
+    assert np.max(np.abs(tr.F - F)) < 1e-7 and np.max(np.abs(tr.F - F)[:3000]) < 1e-9
+    assert np.array_equal(tr.surface, xs)
+    sf = safety(tr, d)
+    gone = np.nonzero(F == 0.0)[0]
+    assert sf["contact_loss"] and len(gone) and 3.0 <= t[gone[0]] < 3.02
+    assert sf["n_recontacts"] == 1 and sf["recontacts"][0]["t_s"] == pytest.approx(t[gone[-1] + 1])
+    assert sf["recontacts"][0]["peak_n"] == pytest.approx(np.max(F[gone[-1] + 1:]), abs=1e-7)
+    assert sf["recontacts"][0]["peak_n"] > 2 * 5.0  # chasing the surface, the design hits it hard
+
+
+def test_a_free_start_and_a_moving_surface_as_the_independent_loop_says():
+    """start: free, 5 mm before a surface moving 1 mm at 1.2 Hz: the robot starts at rest at
+    x_surf(0) - gap, the contact is made once, and every force equals the independent loop's."""
+    from hcsynth import design
+    from hcsynth.analysis.safety import safety
+    from hcsynth.sim.metrics import HOLD_AFTER_S
+    from conftest import EXAMPLES
+    from hcsynth import load_spec
+
+    spec = load_spec(EXAMPLES / "paper-hc-p5.yaml").replace(simulation={
+        "start": "free", "gap": 0.005, "duration": 4.0, "surface": {"motion": [{"amplitude": 0.001, "frequency": 1.2,
+                                                                             "phase": 0.5}]}})
+    d = design(spec)
+    tr = simulate(d)
+    t = np.arange(4000) * 1e-3
+    w = 2 * math.pi * 1.2
+    xs, vs = 0.001 * np.sin(w * t + 0.5), 0.001 * w * np.cos(w * t + 0.5)
+    F = _independent_loop(d, xs, vs, xs[0] - 0.005, 0.0, 4000)
+    assert np.max(np.abs(tr.F - F)) < 1e-7  # the impact amplifies the axes' last-bit difference
+    assert tr.x[0] == xs[0] - 0.005 and tr.F[0] == 0.0
+    sf = safety(tr, d)
+    first = int(np.argmax(F > 0))
+    assert sf["contact_time_s"] == pytest.approx(t[first]) and sf["n_recontacts"] == 0
+    hold = t >= spec.simulation.reference.step_time + HOLD_AFTER_S
+    err = F[hold] - 5.0
+    h = metrics(tr, spec.simulation.reference)
+    assert h["hold_rms_error_n"] == pytest.approx(math.sqrt(np.mean(err ** 2)), rel=1e-6)
+    assert h["hold_max_error_n"] == pytest.approx(np.max(np.abs(err)), rel=1e-6)
+    assert not sf["static_error"]  # not judged while the surface moves
+    short = simulate(d, duration=2.0)
+    m_short = metrics(short, spec.simulation.reference)
+    assert m_short["hold_rms_error_n"] is None and m_short["hold_max_error_n"] is None
+
+
+def test_the_batch_runs_the_surface_and_the_start_as_the_single_loop():
+    """Lane for lane the batch (numpy) equals the single loop with a moving surface and a free start."""
+    from hcsynth import design, load_spec
+    from hcsynth.sim.batch import simulate_batch
+    from conftest import EXAMPLES
+
+    spec = load_spec(EXAMPLES / "paper-hc-p5.yaml").replace(simulation={
+        "start": "free", "duration": 3.0, "surface": {"motion": [{"amplitude": 0.002, "frequency": 0.3}]}})
+    d = design(spec)
+    K = np.array([1800.0, 2000.0, 2300.0])
+    res = simulate_batch(d, "hunt_crossley", {"K": K, "lambda": np.full(3, 40000.0), "beta": np.full(3, 1.23)},
+                         keep=(0, 1, 2))
+    for i in range(3):
+        tr = simulate(d, tissue=Contact("hunt_crossley", {"K": float(K[i]), "lambda": 40000.0, "beta": 1.23}))
+        assert np.array_equal(res.kept[i]["F"], tr.F)
+
+
+def test_the_hold_error_under_a_heartbeat_tone_is_the_independent_loops_and_grows_with_a_slow_observer():
+    """docs/method.md: 1 mm at 1.2 Hz, the paper's observer (Qp = 1e-2) against a delay-robust
+    one (Qp = 1e-6): the tool's hold error equals the independent loop's, and the slow observer
+    leaves several times more error (the case issue 26's internal model is for)."""
+    from hcsynth import design, load_spec
+    from conftest import EXAMPLES
+
+    t = np.arange(6000) * 1e-3
+    w = 2 * math.pi * 1.2
+    xs, vs = 0.001 * np.sin(w * t), 0.001 * w * np.cos(w * t)
+    x0 = (0.5 / 2000.0) ** (1 / 1.23)
+    rms = {}
+    for qp in (1e-2, 1e-6):
+        spec = load_spec(EXAMPLES / "paper-hc-p5.yaml").replace(
+            observer={"Qp": qp}, limits={"force_max": 60.0},
+            simulation={"surface": {"motion": [{"amplitude": 0.001, "frequency": 1.2}]}})
+        d = design(spec)
+        tr = simulate(d)
+        F = _independent_loop(d, xs, vs, x0, vs[0], 6000)
+        hold = t >= 2.5
+        rms[qp] = math.sqrt(np.mean((F[hold] - 5.0) ** 2))
+        assert metrics(tr, spec.simulation.reference)["hold_rms_error_n"] == pytest.approx(rms[qp], rel=1e-6)
+    assert 0.01 < rms[1e-2] < 0.03 and rms[1e-6] > 5 * rms[1e-2]
