@@ -290,7 +290,7 @@ def simulate_text(d, m: dict, tissue) -> str:
         f"  MFE / STD            {m['mfe_n']:.4f} N / {m['std_n']:.4f} N",
         f"  peak                 {m['peak_n']:.4f} N",
         f"  final error          {m['final_error_n']:+.2e} N",
-        f"  hold error           " + ("the run ends before the hold (2 s after the step)"
+        "  hold error           " + (f"the run ends before the hold ({HOLD_AFTER_S:g} s after the step)"
                                        if m["hold_rms_error_n"] is None else
                                        f"rms {m['hold_rms_error_n']:.4f} N, max {m['hold_max_error_n']:.4f} N "
                                        f"(from {ref.step_time + HOLD_AFTER_S:g} s)"),
