@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: c409c8591b3f0b02b2ef67d35bbf68e2f1e45655ee00bc7f4eca656763aa4f9b
+ * content sha256: 96215975ed908436fa2254e92de4f774a7ba9b4aac68f76af6a06ee1941d5baf
  * end of banner
  */
 #include "hc_p5_20n_delay1_designed.h"
@@ -23,17 +23,16 @@ static int hc_p5_20n_delay1_designed_finite(hc_p5_20n_delay1_designed_real v)
 
 void hc_p5_20n_delay1_designed_init(hc_p5_20n_delay1_designed_state *s, hc_p5_20n_delay1_designed_real y0)
 {
-    int i;
     hc_p5_20n_delay1_designed_real start = y0;
     s->faults = 0u;
     if (hc_p5_20n_delay1_designed_finite(y0) == 0) {
         start = 0.0;
         s->faults = HC_P5_20N_DELAY1_DESIGNED_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_20N_DELAY1_DESIGNED_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
+    s->xa[3] = 0.0;
     s->u = 0.0;
 }
 

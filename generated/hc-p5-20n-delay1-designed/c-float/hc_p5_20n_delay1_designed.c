@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     float
- * content sha256: 629a4c71105ac3b14b21fa768c07cd173e3f50692dc1207bcc84b2296482d192
+ * content sha256: a63ab298a584aa73d621c8b58a364d632c61ab9c6804ff905b8974df90bd64b5
  * end of banner
  */
 #include "hc_p5_20n_delay1_designed.h"
@@ -23,17 +23,16 @@ static int hc_p5_20n_delay1_designed_finite(hc_p5_20n_delay1_designed_real v)
 
 void hc_p5_20n_delay1_designed_init(hc_p5_20n_delay1_designed_state *s, hc_p5_20n_delay1_designed_real y0)
 {
-    int i;
     hc_p5_20n_delay1_designed_real start = y0;
     s->faults = 0u;
     if (hc_p5_20n_delay1_designed_finite(y0) == 0) {
         start = 0.0f;
         s->faults = HC_P5_20N_DELAY1_DESIGNED_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_20N_DELAY1_DESIGNED_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
+    s->xa[3] = 0.0f;
     s->u = 0.0f;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: 7ede777e7fb2e886a5a07b36b204658090bee91110dc4a1751ea95c16c46db5f
+ * content sha256: 822068d31af5c98475723a286626f0ba0820cec0ffb054984f4b65f3e03b1b07
  * end of banner
  */
 #ifndef HC_P5_20N_DELAY1_DESIGNED_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
+        xa_(3) = 0.0;
         u_ = 0.0;
     }
 

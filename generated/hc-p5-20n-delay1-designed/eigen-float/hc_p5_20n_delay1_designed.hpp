@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     float
- * content sha256: fd270b65eb52e9a70f78b1e3ae4d98725d0f7c006807337b322f8de4b99c0dc3
+ * content sha256: a4cf8553119ce0b9543dbd47ce1d35c2a05dfac197a462bd138e4e269a51ffc3
  * end of banner
  */
 #ifndef HC_P5_20N_DELAY1_DESIGNED_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
+        xa_(3) = 0.0f;
         u_ = 0.0f;
     }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: f63b18fe328410597d53e1c198738462af410f1912c0e17116af9b19b47d4ae1
+ * content sha256: 4ce04eac53c5fe177b2d2e914d51fb001d7415f72e0ef4712762c5ccbcd6cf44
  * end of banner
  */
 #include "hc_p5_20n_delay1.h"
@@ -23,17 +23,15 @@ static int hc_p5_20n_delay1_finite(hc_p5_20n_delay1_real v)
 
 void hc_p5_20n_delay1_init(hc_p5_20n_delay1_state *s, hc_p5_20n_delay1_real y0)
 {
-    int i;
     hc_p5_20n_delay1_real start = y0;
     s->faults = 0u;
     if (hc_p5_20n_delay1_finite(y0) == 0) {
         start = 0.0;
         s->faults = HC_P5_20N_DELAY1_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_20N_DELAY1_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     float
- * content sha256: 796c94f15ac572d3eec042fbf64d6ea4aa9afb2dfa02d6a8d9ad490df7649611
+ * content sha256: a54c3d1649b92c5b7395b736c028807e30d98832940bac38a35776fb43d863a4
  * end of banner
  */
 #include "hc_p5_20n_delay1.h"
@@ -23,17 +23,15 @@ static int hc_p5_20n_delay1_finite(hc_p5_20n_delay1_real v)
 
 void hc_p5_20n_delay1_init(hc_p5_20n_delay1_state *s, hc_p5_20n_delay1_real y0)
 {
-    int i;
     hc_p5_20n_delay1_real start = y0;
     s->faults = 0u;
     if (hc_p5_20n_delay1_finite(y0) == 0) {
         start = 0.0f;
         s->faults = HC_P5_20N_DELAY1_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_20N_DELAY1_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

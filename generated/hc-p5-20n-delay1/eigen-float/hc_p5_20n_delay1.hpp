@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     float
- * content sha256: c705bdd62317d6aea8e281950108332ccd11675c44e941c2763040e12522a464
+ * content sha256: 18baf8b9a5aa190012e42e8dab0a68a144e1a9f8c0bf409f83dc5bbf390f498f
  * end of banner
  */
 #ifndef HC_P5_20N_DELAY1_HPP
@@ -59,17 +59,15 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
         u_ = 0.0f;
     }
 

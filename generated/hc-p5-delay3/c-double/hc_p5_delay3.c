@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 903e7940c8a2e5d95edd8e01c98d0915f2392f8b27c7dd21d73434d736962107
+ * content sha256: cf554a6700e759d47964afd3ee45d5d1ab95c09a768d1e58d042fc4bb02070a5
  * end of banner
  */
 #include "hc_p5_delay3.h"
@@ -23,17 +23,18 @@ static int hc_p5_delay3_finite(hc_p5_delay3_real v)
 
 void hc_p5_delay3_init(hc_p5_delay3_state *s, hc_p5_delay3_real y0)
 {
-    int i;
     hc_p5_delay3_real start = y0;
     s->faults = 0u;
     if (hc_p5_delay3_finite(y0) == 0) {
         start = 0.0;
         s->faults = HC_P5_DELAY3_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_DELAY3_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
+    s->xa[3] = 0.0;
+    s->xa[4] = 0.0;
+    s->xa[5] = 0.0;
     s->u = 0.0;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 32f3f77cee4ca98e036658b2f59097c1c2887701a16c210cb62ba97fc1b5783a
+ * content sha256: 12466c48da4f0c042262c4fd8fa6953f3a3dc3c878bf0f4121f58493835cdf77
  * end of banner
  */
 #include "hc_p5_delay3.h"
@@ -23,17 +23,18 @@ static int hc_p5_delay3_finite(hc_p5_delay3_real v)
 
 void hc_p5_delay3_init(hc_p5_delay3_state *s, hc_p5_delay3_real y0)
 {
-    int i;
     hc_p5_delay3_real start = y0;
     s->faults = 0u;
     if (hc_p5_delay3_finite(y0) == 0) {
         start = 0.0f;
         s->faults = HC_P5_DELAY3_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_DELAY3_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
+    s->xa[3] = 0.0f;
+    s->xa[4] = 0.0f;
+    s->xa[5] = 0.0f;
     s->u = 0.0f;
 }
 

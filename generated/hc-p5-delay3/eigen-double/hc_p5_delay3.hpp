@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 2c8fda9158014df394438b42c59ceaf818915568c92ea20ba956f7f4a268e3f6
+ * content sha256: 4420317ee8a35962319d91b7024b65a384e292c7ff77220165a3f2c833e5ee60
  * end of banner
  */
 #ifndef HC_P5_DELAY3_HPP
@@ -59,17 +59,18 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
+        xa_(3) = 0.0;
+        xa_(4) = 0.0;
+        xa_(5) = 0.0;
         u_ = 0.0;
     }
 

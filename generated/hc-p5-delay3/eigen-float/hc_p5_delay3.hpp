@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 2a8189a30b739be09cd9ac0447ef34ddf1ba6e97d61ae5e814ad99b7f2ca595e
+ * content sha256: a680e2f70f82559641dd6808ca857ac5fd38c3bea31df2a50b260f3b71dffb52
  * end of banner
  */
 #ifndef HC_P5_DELAY3_HPP
@@ -59,17 +59,18 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
+        xa_(3) = 0.0f;
+        xa_(4) = 0.0f;
+        xa_(5) = 0.0f;
         u_ = 0.0f;
     }
 

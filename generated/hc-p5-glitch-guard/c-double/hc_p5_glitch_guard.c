@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15, force_valid_max = 100
  * precision:     double
- * content sha256: c8a5c6aa00a58e2ecb8e1e8f372cd490c560cdb3279c863161b7f1220b3224db
+ * content sha256: 0d6493870f0e16d91502214f66cd5d7da58a2f3d2bbee477321c9f55d69a8dce
  * end of banner
  */
 #include "hc_p5_glitch_guard.h"
@@ -23,7 +23,6 @@ static int hc_p5_glitch_guard_finite(hc_p5_glitch_guard_real v)
 
 void hc_p5_glitch_guard_init(hc_p5_glitch_guard_state *s, hc_p5_glitch_guard_real y0)
 {
-    int i;
     hc_p5_glitch_guard_real start = y0;
     s->faults = 0u;
     if (hc_p5_glitch_guard_finite(y0) == 0) {
@@ -35,10 +34,9 @@ void hc_p5_glitch_guard_init(hc_p5_glitch_guard_state *s, hc_p5_glitch_guard_rea
     } else {
         /* a plausible first sample */
     }
-    for (i = 0; i < HC_P5_GLITCH_GUARD_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

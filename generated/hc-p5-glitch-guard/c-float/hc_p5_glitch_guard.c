@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15, force_valid_max = 100
  * precision:     float
- * content sha256: 1b79e2868c057e255736a615ff82b2bfb18c7a4f5ae5aeaf344ddf497c14ed58
+ * content sha256: 50217af9e80b82c5d173b9f5d7571b56a3f8fdc46e1b283fc8e861a06b2fd5e4
  * end of banner
  */
 #include "hc_p5_glitch_guard.h"
@@ -23,7 +23,6 @@ static int hc_p5_glitch_guard_finite(hc_p5_glitch_guard_real v)
 
 void hc_p5_glitch_guard_init(hc_p5_glitch_guard_state *s, hc_p5_glitch_guard_real y0)
 {
-    int i;
     hc_p5_glitch_guard_real start = y0;
     s->faults = 0u;
     if (hc_p5_glitch_guard_finite(y0) == 0) {
@@ -35,10 +34,9 @@ void hc_p5_glitch_guard_init(hc_p5_glitch_guard_state *s, hc_p5_glitch_guard_rea
     } else {
         /* a plausible first sample */
     }
-    for (i = 0; i < HC_P5_GLITCH_GUARD_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15, force_valid_max = 100
  * precision:     double
- * content sha256: eba5955ae56cef1842da16abe8a3fbf94efb08e0157a295fc41e1a7924e553aa
+ * content sha256: 542b918f3f63fb3b223f5a77e3581b2c0012d439d614cb4c8ca6bfa6c99a473d
  * end of banner
  */
 #ifndef HC_P5_GLITCH_GUARD_HPP
@@ -59,7 +59,6 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
@@ -71,10 +70,9 @@ public:
         } else {
             /* a plausible first sample */
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
         u_ = 0.0;
     }
 

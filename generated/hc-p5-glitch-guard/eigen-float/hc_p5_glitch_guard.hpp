@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15, force_valid_max = 100
  * precision:     float
- * content sha256: f481fe4eb502aa32914004cfa9e772a1833c6328ee531cc581e8255433e142c9
+ * content sha256: b4b7445884a9217fe4133b79468a84c6ca1ab7638070338a5a134aeda4669b22
  * end of banner
  */
 #ifndef HC_P5_GLITCH_GUARD_HPP
@@ -59,7 +59,6 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
@@ -71,10 +70,9 @@ public:
         } else {
             /* a plausible first sample */
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
         u_ = 0.0f;
     }
 

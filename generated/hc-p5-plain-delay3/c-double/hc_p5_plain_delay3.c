@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 1235327f45c72fdda9590247c3724e768bbe862f172294ae5e360e16d3e1fe64
+ * content sha256: 17a61251b70d931a2304e0129a7370db3bc404cb73f4326d83bc33890a205566
  * end of banner
  */
 #include "hc_p5_plain_delay3.h"
@@ -23,17 +23,15 @@ static int hc_p5_plain_delay3_finite(hc_p5_plain_delay3_real v)
 
 void hc_p5_plain_delay3_init(hc_p5_plain_delay3_state *s, hc_p5_plain_delay3_real y0)
 {
-    int i;
     hc_p5_plain_delay3_real start = y0;
     s->faults = 0u;
     if (hc_p5_plain_delay3_finite(y0) == 0) {
         start = 0.0;
         s->faults = HC_P5_PLAIN_DELAY3_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_PLAIN_DELAY3_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

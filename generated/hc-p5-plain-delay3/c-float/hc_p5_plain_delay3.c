@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: de1fdb297efcc920d84f536e5e750efa8805c08068951a0e5d6c792ad54801d6
+ * content sha256: b103a2158a50267e6e8d3633f965c8a5669b1adca9063ed0d67fa9550b277484
  * end of banner
  */
 #include "hc_p5_plain_delay3.h"
@@ -23,17 +23,15 @@ static int hc_p5_plain_delay3_finite(hc_p5_plain_delay3_real v)
 
 void hc_p5_plain_delay3_init(hc_p5_plain_delay3_state *s, hc_p5_plain_delay3_real y0)
 {
-    int i;
     hc_p5_plain_delay3_real start = y0;
     s->faults = 0u;
     if (hc_p5_plain_delay3_finite(y0) == 0) {
         start = 0.0f;
         s->faults = HC_P5_PLAIN_DELAY3_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_PLAIN_DELAY3_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 04a29068e70ad1b635b1cf255f09dd98f8ac6c167bc14186f580bbb41f66ffc6
+ * content sha256: e319bbffa3842b725c8d619af93d44a4f33d79d68917d412b3a5fcf6d854060e
  * end of banner
  */
 #ifndef HC_P5_PLAIN_DELAY3_HPP
@@ -59,17 +59,15 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
         u_ = 0.0;
     }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: 4c5f4b7feeafa82b706e611188a9ee45aef005e8b190a69b5a1a1953fc666d6f
+ * content sha256: ab77f9986560387d6f4bcb5defd2c36d0bbdb6a6ef01d7e82e799af05a905450
  * end of banner
  */
 #include "hc_p5_sched_unfiltered.h"
@@ -23,17 +23,16 @@ static int hc_p5_sched_unfiltered_finite(hc_p5_sched_unfiltered_real v)
 
 void hc_p5_sched_unfiltered_init(hc_p5_sched_unfiltered_state *s, hc_p5_sched_unfiltered_real y0)
 {
-    int i;
     hc_p5_sched_unfiltered_real start = y0;
     s->faults = 0u;
     if (hc_p5_sched_unfiltered_finite(y0) == 0) {
         start = 0.0;
         s->faults = HC_P5_SCHED_UNFILTERED_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_SCHED_UNFILTERED_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
+    s->xa[3] = 0.0;
     s->u = 0.0;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     float
- * content sha256: 5bff48239969181bdd031a4f218355cb8a312d841835eed75cb147dac7f9fc13
+ * content sha256: 8547a108bc52cfa5ca4cc6903fd7bd0c48fa363703f1f23e23b39ec1ed8eaafe
  * end of banner
  */
 #include "hc_p5_sched_unfiltered.h"
@@ -23,17 +23,16 @@ static int hc_p5_sched_unfiltered_finite(hc_p5_sched_unfiltered_real v)
 
 void hc_p5_sched_unfiltered_init(hc_p5_sched_unfiltered_state *s, hc_p5_sched_unfiltered_real y0)
 {
-    int i;
     hc_p5_sched_unfiltered_real start = y0;
     s->faults = 0u;
     if (hc_p5_sched_unfiltered_finite(y0) == 0) {
         start = 0.0f;
         s->faults = HC_P5_SCHED_UNFILTERED_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_SCHED_UNFILTERED_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
+    s->xa[3] = 0.0f;
     s->u = 0.0f;
 }
 

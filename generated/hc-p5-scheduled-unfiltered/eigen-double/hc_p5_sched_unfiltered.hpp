@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: 296e720479f69b2cd003475f47ec6c0546be965d2abb2e982fec7c278cf6fcad
+ * content sha256: 5ba0baeae98c1de459c6940142b6ae2e71b1e2fcbc7ed701d0c0904b57506dea
  * end of banner
  */
 #ifndef HC_P5_SCHED_UNFILTERED_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
+        xa_(3) = 0.0;
         u_ = 0.0;
     }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     float
- * content sha256: 544c8c2917ba1171dcf721da15e2e19771753a5dc4299e7e6efb6e29aad9bf02
+ * content sha256: 6559f4067b9f78181cf97a88e1af4fbb83c838a8fc9782044e296404e3f6b39d
  * end of banner
  */
 #ifndef HC_P5_SCHED_UNFILTERED_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
+        xa_(3) = 0.0f;
         u_ = 0.0f;
     }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: e8ed3fc07878d4857ba493d721401cfdbb0db4444873cf7215dd820be6ee3e83
+ * content sha256: 1922339311c1d423d450fa009677496c4b5bcf0246b771d626b76e8cc142e9e1
  * end of banner
  */
 #include "hc_p5_sched.h"
@@ -23,17 +23,16 @@ static int hc_p5_sched_finite(hc_p5_sched_real v)
 
 void hc_p5_sched_init(hc_p5_sched_state *s, hc_p5_sched_real y0)
 {
-    int i;
     hc_p5_sched_real start = y0;
     s->faults = 0u;
     if (hc_p5_sched_finite(y0) == 0) {
         start = 0.0;
         s->faults = HC_P5_SCHED_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_SCHED_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
+    s->xa[3] = 0.0;
     s->rf[0] = 0.0;
     s->rf[1] = start;  /* the reference filter starts at the force */
     s->u = 0.0;

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     float
- * content sha256: e856e6d766e9002e3ee28d2ddf5479bc75334d7e648009d47c0279bb689b9a75
+ * content sha256: e5aa845a5dcf1a1d8d49169e0405829ce61ebd2c54e543fc7ee5abf854d86111
  * end of banner
  */
 #include "hc_p5_sched.h"
@@ -23,17 +23,16 @@ static int hc_p5_sched_finite(hc_p5_sched_real v)
 
 void hc_p5_sched_init(hc_p5_sched_state *s, hc_p5_sched_real y0)
 {
-    int i;
     hc_p5_sched_real start = y0;
     s->faults = 0u;
     if (hc_p5_sched_finite(y0) == 0) {
         start = 0.0f;
         s->faults = HC_P5_SCHED_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_SCHED_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
+    s->xa[3] = 0.0f;
     s->rf[0] = 0.0f;
     s->rf[1] = start;  /* the reference filter starts at the force */
     s->u = 0.0f;

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     double
- * content sha256: 8b39e338abfa01b00f0b8e32d91dc4caed9724ab0313a0b35260e9afddfa9bb3
+ * content sha256: 4704073ba06abb44c21d35a985d5c489632df82232bb5d2d80f11c99ee258d66
  * end of banner
  */
 #ifndef HC_P5_SCHED_HPP
@@ -60,17 +60,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
+        xa_(3) = 0.0;
         rf_(0) = 0.0;
         rf_(1) = start;  /* the reference filter starts at the force */
         u_ = 0.0;

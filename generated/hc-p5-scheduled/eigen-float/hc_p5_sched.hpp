@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 60
  * precision:     float
- * content sha256: 8260052c1b91f39387050db99e22becb2358383e801c1df2d8a59205291d4c71
+ * content sha256: 05a5c2770a3fdcc37552d36e302d60430cc2de96ae4eb98ec664cb31535da549
  * end of banner
  */
 #ifndef HC_P5_SCHED_HPP
@@ -60,17 +60,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
+        xa_(3) = 0.0f;
         rf_(0) = 0.0f;
         rf_(1) = start;  /* the reference filter starts at the force */
         u_ = 0.0f;

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 70df23b40674e2f81bbebed7ff88723f6bc34c26560e4fc4600d527928963ec0
+ * content sha256: d94ab77a393c8be1fed22ad66322f816fda05c22030845b283ff62400b08ce69
  * end of banner
  */
 #include "hc_p5_tv.h"
@@ -23,26 +23,24 @@ static int hc_p5_tv_finite(hc_p5_tv_real v)
 
 void hc_p5_tv_init(hc_p5_tv_state *s, hc_p5_tv_real y0)
 {
-    int i;
     hc_p5_tv_real start = y0;
     s->faults = 0u;
     if (hc_p5_tv_finite(y0) == 0) {
         start = 0.0;
         s->faults = HC_P5_TV_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_TV_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->P[0] = 1.0;
     s->P[1] = 0.0;
     s->P[2] = 0.0;
     s->P[3] = 1.0;
     s->P[4] = 0.0;
     s->P[5] = 1.0;
-    for (i = 0; i < HC_P5_TV_NXA; ++i) {
-        s->K[i] = 0.0;
-    }
+    s->K[0] = 0.0;
+    s->K[1] = 0.0;
+    s->K[2] = 0.0;
     s->gain_frozen = 0u;
     s->u = 0.0;
 }

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 3955cc7ab92346faaa3c3db0854a72d70a8ee55296593e6f979c87608008338d
+ * content sha256: 9e615cfb7cfe94b50adaf264d27d73cf46552f00ff5a04caa6bec68c56cdb327
  * end of banner
  */
 #include "hc_p5_tv.h"
@@ -23,26 +23,24 @@ static int hc_p5_tv_finite(hc_p5_tv_real v)
 
 void hc_p5_tv_init(hc_p5_tv_state *s, hc_p5_tv_real y0)
 {
-    int i;
     hc_p5_tv_real start = y0;
     s->faults = 0u;
     if (hc_p5_tv_finite(y0) == 0) {
         start = 0.0f;
         s->faults = HC_P5_TV_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < HC_P5_TV_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->P[0] = 1.0f;
     s->P[1] = 0.0f;
     s->P[2] = 0.0f;
     s->P[3] = 1.0f;
     s->P[4] = 0.0f;
     s->P[5] = 1.0f;
-    for (i = 0; i < HC_P5_TV_NXA; ++i) {
-        s->K[i] = 0.0f;
-    }
+    s->K[0] = 0.0f;
+    s->K[1] = 0.0f;
+    s->K[2] = 0.0f;
     s->gain_frozen = 0u;
     s->u = 0.0f;
 }

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 377c3e813f8c4547c0c414305c12fff176cde5eb17586fba9b450532a8e92e91
+ * content sha256: f9e08b66dbbea08a0a04bd765b3d98cd3b80b9043074efaf747f1169ce78af45
  * end of banner
  */
 #ifndef HC_P5_TV_HPP
@@ -59,26 +59,24 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
         P_(0) = 1.0;
         P_(1) = 0.0;
         P_(2) = 0.0;
         P_(3) = 1.0;
         P_(4) = 0.0;
         P_(5) = 1.0;
-        for (i = 0; i < NXA; ++i) {
-            K_(i) = 0.0;
-        }
+        K_(0) = 0.0;
+        K_(1) = 0.0;
+        K_(2) = 0.0;
         gain_frozen_ = 0u;
         u_ = 0.0;
     }

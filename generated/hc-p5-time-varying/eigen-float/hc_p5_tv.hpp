@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 75f21162c31d49d8aa8ebb91cfcd79d5d9cfd5432505c31f2347ba1f1a0f58d3
+ * content sha256: 85dc5e4b6f7c7bd72dbb15402e19d9e539b411e3efcd98c32f0aa2e94ec346ab
  * end of banner
  */
 #ifndef HC_P5_TV_HPP
@@ -59,26 +59,24 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
         P_(0) = 1.0f;
         P_(1) = 0.0f;
         P_(2) = 0.0f;
         P_(3) = 1.0f;
         P_(4) = 0.0f;
         P_(5) = 1.0f;
-        for (i = 0; i < NXA; ++i) {
-            K_(i) = 0.0f;
-        }
+        K_(0) = 0.0f;
+        K_(1) = 0.0f;
+        K_(2) = 0.0f;
         gain_frozen_ = 0u;
         u_ = 0.0f;
     }

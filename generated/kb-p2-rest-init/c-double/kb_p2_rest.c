@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: a7c4bf318d329c017f47da6cce972622d2ecd655d2be5629212faddbfa1cb7d8
+ * content sha256: 666e56ac0cba116648911dcc19334e7a0d3a804dbf967bbba91f56f7ac660205
  * end of banner
  */
 #include "kb_p2_rest.h"
@@ -23,17 +23,16 @@ static int kb_p2_rest_finite(kb_p2_rest_real v)
 
 void kb_p2_rest_init(kb_p2_rest_state *s, kb_p2_rest_real y0)
 {
-    int i;
     kb_p2_rest_real start = y0;
     s->faults = 0u;
     if (kb_p2_rest_finite(y0) == 0) {
         start = 0.0;
         s->faults = KB_P2_REST_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < KB_P2_REST_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
+    s->xa[3] = 0.0;
     s->xa[1] = 19.28076923076923*start;  /* observer.initial_state: rest */
     s->xa[2] = 0.9615384615384617*start;  /* observer.initial_state: rest */
     s->u = 0.0;

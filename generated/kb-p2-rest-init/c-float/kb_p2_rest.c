@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 02a1eb482fe776e67de290b63c51614dc8bc7c8dfa38373017adedf3b27ff145
+ * content sha256: c68767690ec81927761d2e1ce69439c8e5e23eca671b27d0b90b169359f7bee8
  * end of banner
  */
 #include "kb_p2_rest.h"
@@ -23,17 +23,16 @@ static int kb_p2_rest_finite(kb_p2_rest_real v)
 
 void kb_p2_rest_init(kb_p2_rest_state *s, kb_p2_rest_real y0)
 {
-    int i;
     kb_p2_rest_real start = y0;
     s->faults = 0u;
     if (kb_p2_rest_finite(y0) == 0) {
         start = 0.0f;
         s->faults = KB_P2_REST_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < KB_P2_REST_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
+    s->xa[3] = 0.0f;
     s->xa[1] = 19.28077f*start;  /* observer.initial_state: rest */
     s->xa[2] = 0.96153843f*start;  /* observer.initial_state: rest */
     s->u = 0.0f;

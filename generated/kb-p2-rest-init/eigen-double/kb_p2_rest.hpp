@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: cd392cf0a38910a48fe1f189a991452bad14ccc78c3fca94f0b61dcc22d0e1cf
+ * content sha256: b29d1306d7bf622fdc5bcd11b611b3d8660900cf08f41037e374c33b30a592a0
  * end of banner
  */
 #ifndef KB_P2_REST_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
+        xa_(3) = 0.0;
         xa_(1) = 19.28076923076923*start;  /* observer.initial_state: rest */
         xa_(2) = 0.9615384615384617*start;  /* observer.initial_state: rest */
         u_ = 0.0;

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: c0d2a0e548bc9599d84be18e772084b5f6b9acbf47ea730ee08b1d02216e5220
+ * content sha256: 705e4d673992379ca9b5a35e169a3e3783ab13e13dc1f6431fb02fbfcdf1f7e7
  * end of banner
  */
 #ifndef KB_P2_REST_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
+        xa_(3) = 0.0f;
         xa_(1) = 19.28077f*start;  /* observer.initial_state: rest */
         xa_(2) = 0.96153843f*start;  /* observer.initial_state: rest */
         u_ = 0.0f;

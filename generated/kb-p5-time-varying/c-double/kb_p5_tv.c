@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: e9bdf5b943cacd162d41698651258df351a53f0c9cfda70899212415d2f22843
+ * content sha256: 1e0182ae4faec8751466043aecc903eb6b2ee09d5dc3136960d0a5980c711431
  * end of banner
  */
 #include "kb_p5_tv.h"
@@ -23,17 +23,16 @@ static int kb_p5_tv_finite(kb_p5_tv_real v)
 
 void kb_p5_tv_init(kb_p5_tv_state *s, kb_p5_tv_real y0)
 {
-    int i;
     kb_p5_tv_real start = y0;
     s->faults = 0u;
     if (kb_p5_tv_finite(y0) == 0) {
         start = 0.0;
         s->faults = KB_P5_TV_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < KB_P5_TV_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
+    s->xa[3] = 0.0;
     s->P[0] = 1.0;
     s->P[1] = 0.0;
     s->P[2] = 0.0;
@@ -44,9 +43,10 @@ void kb_p5_tv_init(kb_p5_tv_state *s, kb_p5_tv_real y0)
     s->P[7] = 1.0;
     s->P[8] = 0.0;
     s->P[9] = 1.0;
-    for (i = 0; i < KB_P5_TV_NXA; ++i) {
-        s->K[i] = 0.0;
-    }
+    s->K[0] = 0.0;
+    s->K[1] = 0.0;
+    s->K[2] = 0.0;
+    s->K[3] = 0.0;
     s->gain_frozen = 0u;
     s->u = 0.0;
 }

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 3d4573ceb9e6a868f1f291ea5395e98f282ed59e5265ab192eb691cbf336d300
+ * content sha256: f5e7857d996a380e3e59d2353de1778d092d1ebb848adfaaab9dbddf97fe15c5
  * end of banner
  */
 #include "kb_p5_tv.h"
@@ -23,17 +23,16 @@ static int kb_p5_tv_finite(kb_p5_tv_real v)
 
 void kb_p5_tv_init(kb_p5_tv_state *s, kb_p5_tv_real y0)
 {
-    int i;
     kb_p5_tv_real start = y0;
     s->faults = 0u;
     if (kb_p5_tv_finite(y0) == 0) {
         start = 0.0f;
         s->faults = KB_P5_TV_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < KB_P5_TV_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
+    s->xa[3] = 0.0f;
     s->P[0] = 1.0f;
     s->P[1] = 0.0f;
     s->P[2] = 0.0f;
@@ -44,9 +43,10 @@ void kb_p5_tv_init(kb_p5_tv_state *s, kb_p5_tv_real y0)
     s->P[7] = 1.0f;
     s->P[8] = 0.0f;
     s->P[9] = 1.0f;
-    for (i = 0; i < KB_P5_TV_NXA; ++i) {
-        s->K[i] = 0.0f;
-    }
+    s->K[0] = 0.0f;
+    s->K[1] = 0.0f;
+    s->K[2] = 0.0f;
+    s->K[3] = 0.0f;
     s->gain_frozen = 0u;
     s->u = 0.0f;
 }

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: ed4c8116a11538ba71319b87bdf2f778865c15e0bf1e13066a36e90d341a1e75
+ * content sha256: 09dae090399a9d25d4afa2f06772619c0bc855a9b1ceddd718c2e3f6196f551e
  * end of banner
  */
 #ifndef KB_P5_TV_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
+        xa_(3) = 0.0;
         P_(0) = 1.0;
         P_(1) = 0.0;
         P_(2) = 0.0;
@@ -80,9 +79,10 @@ public:
         P_(7) = 1.0;
         P_(8) = 0.0;
         P_(9) = 1.0;
-        for (i = 0; i < NXA; ++i) {
-            K_(i) = 0.0;
-        }
+        K_(0) = 0.0;
+        K_(1) = 0.0;
+        K_(2) = 0.0;
+        K_(3) = 0.0;
         gain_frozen_ = 0u;
         u_ = 0.0;
     }

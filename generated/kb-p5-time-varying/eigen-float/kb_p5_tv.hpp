@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = time_varying, P0 = 1
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: ee0e78b15ec8d0bc2b0208f9461362527dbc88da6acc5817dae98d75f0130a87
+ * content sha256: 7d43f9f3ea623be867433074fd9620398c8c2f5fb1ede34ce1cfc1d1db728892
  * end of banner
  */
 #ifndef KB_P5_TV_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
+        xa_(3) = 0.0f;
         P_(0) = 1.0f;
         P_(1) = 0.0f;
         P_(2) = 0.0f;
@@ -80,9 +79,10 @@ public:
         P_(7) = 1.0f;
         P_(8) = 0.0f;
         P_(9) = 1.0f;
-        for (i = 0; i < NXA; ++i) {
-            K_(i) = 0.0f;
-        }
+        K_(0) = 0.0f;
+        K_(1) = 0.0f;
+        K_(2) = 0.0f;
+        K_(3) = 0.0f;
         gain_frozen_ = 0u;
         u_ = 0.0f;
     }

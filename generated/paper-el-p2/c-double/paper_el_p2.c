@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 373fd63370cbe97b866cfaa2fb2b9466f466a76918e8d11da13ed159697af7dd
+ * content sha256: efd061b637727ee3f1f8590708417ca1b29b2a526abc5173bf6f9b5075d63364
  * end of banner
  */
 #include "paper_el_p2.h"
@@ -23,17 +23,15 @@ static int paper_el_p2_finite(paper_el_p2_real v)
 
 void paper_el_p2_init(paper_el_p2_state *s, paper_el_p2_real y0)
 {
-    int i;
     paper_el_p2_real start = y0;
     s->faults = 0u;
     if (paper_el_p2_finite(y0) == 0) {
         start = 0.0;
         s->faults = PAPER_EL_P2_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_EL_P2_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: f86a93683bbcde008b8d72da6b759891ca54fd84ef3debd1d29311caaa26165d
+ * content sha256: d1af5e857b0f78eb20050f63e9aa4ec0fa1ddf6e3c92ef7ef1ee2a8a9ef49a49
  * end of banner
  */
 #include "paper_el_p2.h"
@@ -23,17 +23,15 @@ static int paper_el_p2_finite(paper_el_p2_real v)
 
 void paper_el_p2_init(paper_el_p2_state *s, paper_el_p2_real y0)
 {
-    int i;
     paper_el_p2_real start = y0;
     s->faults = 0u;
     if (paper_el_p2_finite(y0) == 0) {
         start = 0.0f;
         s->faults = PAPER_EL_P2_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_EL_P2_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: ac1be900e4f27320e4597ba39a6ece482db2a0b054bd8678e53e7694c3d95d16
+ * content sha256: ddb48a2fd7a19bd7848c4d35f2fa117989b7c373215ed9600cca3582d1f909d5
  * end of banner
  */
 #ifndef PAPER_EL_P2_HPP
@@ -59,17 +59,15 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
         u_ = 0.0;
     }
 

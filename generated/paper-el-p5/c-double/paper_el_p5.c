@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: a0fd208c87a3af20a199a8b4662ba0deba700687db992bd25212aab9011b53b9
+ * content sha256: 843e87bd8b2219f793574387e2710b18e7dc4b0f5e0526fcb25d411df8a733bb
  * end of banner
  */
 #include "paper_el_p5.h"
@@ -23,17 +23,15 @@ static int paper_el_p5_finite(paper_el_p5_real v)
 
 void paper_el_p5_init(paper_el_p5_state *s, paper_el_p5_real y0)
 {
-    int i;
     paper_el_p5_real start = y0;
     s->faults = 0u;
     if (paper_el_p5_finite(y0) == 0) {
         start = 0.0;
         s->faults = PAPER_EL_P5_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_EL_P5_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

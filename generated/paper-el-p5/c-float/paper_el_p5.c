@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 87e67e23bf737d0f035fe13656340b8a51ff52126c9c0b0e2f72c72c3bb78fe6
+ * content sha256: 808dd69163edd44600d13cb17e7658bbd829c228b735b9dff70257d7ee26f210
  * end of banner
  */
 #include "paper_el_p5.h"
@@ -23,17 +23,15 @@ static int paper_el_p5_finite(paper_el_p5_real v)
 
 void paper_el_p5_init(paper_el_p5_state *s, paper_el_p5_real y0)
 {
-    int i;
     paper_el_p5_real start = y0;
     s->faults = 0u;
     if (paper_el_p5_finite(y0) == 0) {
         start = 0.0f;
         s->faults = PAPER_EL_P5_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_EL_P5_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

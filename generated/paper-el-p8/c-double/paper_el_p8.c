@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 4053161f69ba7e3d279ddaeff8f3e78c28269447730db55db5e261ebbe11b124
+ * content sha256: 85323a905536e12431ed66c68b75e4892df825ddb158e07b6ed9b69dbd35e77f
  * end of banner
  */
 #include "paper_el_p8.h"
@@ -23,17 +23,15 @@ static int paper_el_p8_finite(paper_el_p8_real v)
 
 void paper_el_p8_init(paper_el_p8_state *s, paper_el_p8_real y0)
 {
-    int i;
     paper_el_p8_real start = y0;
     s->faults = 0u;
     if (paper_el_p8_finite(y0) == 0) {
         start = 0.0;
         s->faults = PAPER_EL_P8_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_EL_P8_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

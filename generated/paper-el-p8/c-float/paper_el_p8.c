@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 84a7fa713fbcbd39a6ddf4017753c1f265f25848cd91767638579ceb20717adb
+ * content sha256: 5136b89ff6d0ff7749d95e1d87e2a7b969454c51eddbb61f1f4f3d1e0de5848f
  * end of banner
  */
 #include "paper_el_p8.h"
@@ -23,17 +23,15 @@ static int paper_el_p8_finite(paper_el_p8_real v)
 
 void paper_el_p8_init(paper_el_p8_state *s, paper_el_p8_real y0)
 {
-    int i;
     paper_el_p8_real start = y0;
     s->faults = 0u;
     if (paper_el_p8_finite(y0) == 0) {
         start = 0.0f;
         s->faults = PAPER_EL_P8_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_EL_P8_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: a548c6c2105b00c04661d9cc1c7affeb3dece4396d95b86b0537e7d0a6dafbbd
+ * content sha256: 3412f6b7aef75b1edbda581fa60b4d0c07e903b963368a794bb1fc55969beab6
  * end of banner
  */
 #ifndef PAPER_EL_P8_HPP
@@ -59,17 +59,15 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
         u_ = 0.0;
     }
 

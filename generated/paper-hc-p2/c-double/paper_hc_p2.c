@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 22ee18c8a49abbf6ce07cbe892affd969c3c2e583bc158349839a39f5a6fd028
+ * content sha256: 4138f47f7328cb31c0f6f73b7b00d948518795adf7ba2ca9194547f1c6dde600
  * end of banner
  */
 #include "paper_hc_p2.h"
@@ -23,17 +23,15 @@ static int paper_hc_p2_finite(paper_hc_p2_real v)
 
 void paper_hc_p2_init(paper_hc_p2_state *s, paper_hc_p2_real y0)
 {
-    int i;
     paper_hc_p2_real start = y0;
     s->faults = 0u;
     if (paper_hc_p2_finite(y0) == 0) {
         start = 0.0;
         s->faults = PAPER_HC_P2_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_HC_P2_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 78c7beb265726351672fe4c757a59fd690d3b6b8839b532f626690d3c36305c4
+ * content sha256: e406191924c6511f8c9ed04b82814756bdc8cc3f02e9f98c4f3806df22d6712e
  * end of banner
  */
 #include "paper_hc_p2.h"
@@ -23,17 +23,15 @@ static int paper_hc_p2_finite(paper_hc_p2_real v)
 
 void paper_hc_p2_init(paper_hc_p2_state *s, paper_hc_p2_real y0)
 {
-    int i;
     paper_hc_p2_real start = y0;
     s->faults = 0u;
     if (paper_hc_p2_finite(y0) == 0) {
         start = 0.0f;
         s->faults = PAPER_HC_P2_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_HC_P2_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 870bf0653c8eaa4426fde8e68191d68430645f8f03dd295d753815009eda6976
+ * content sha256: bd4eb8008812c44432ad2c429d25e7079505c77dcec093f15762474a1ccc28ab
  * end of banner
  */
 #include "paper_hc_p5.h"
@@ -23,17 +23,15 @@ static int paper_hc_p5_finite(paper_hc_p5_real v)
 
 void paper_hc_p5_init(paper_hc_p5_state *s, paper_hc_p5_real y0)
 {
-    int i;
     paper_hc_p5_real start = y0;
     s->faults = 0u;
     if (paper_hc_p5_finite(y0) == 0) {
         start = 0.0;
         s->faults = PAPER_HC_P5_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_HC_P5_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

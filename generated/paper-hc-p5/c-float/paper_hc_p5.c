@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: e9f0126e2cd4622b5a36d10fb95145aab65d46c63741f4363525715d521c4325
+ * content sha256: 0b5cc6a4c3fa3cf060e5bfb61404e409fc4d396bfa7e3c1733892af9c53e4b42
  * end of banner
  */
 #include "paper_hc_p5.h"
@@ -23,17 +23,15 @@ static int paper_hc_p5_finite(paper_hc_p5_real v)
 
 void paper_hc_p5_init(paper_hc_p5_state *s, paper_hc_p5_real y0)
 {
-    int i;
     paper_hc_p5_real start = y0;
     s->faults = 0u;
     if (paper_hc_p5_finite(y0) == 0) {
         start = 0.0f;
         s->faults = PAPER_HC_P5_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_HC_P5_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

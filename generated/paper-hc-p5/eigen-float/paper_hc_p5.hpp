@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 4dfcc1dd408d3c941c9f8e5e93f0122a4a88f2131df9b4d5a376a1ad880517be
+ * content sha256: 59e344fd7186d4e534800cd8bf0871fcf21878ecd771c17609abd06fc6c1dc01
  * end of banner
  */
 #ifndef PAPER_HC_P5_HPP
@@ -59,17 +59,15 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
         u_ = 0.0f;
     }
 

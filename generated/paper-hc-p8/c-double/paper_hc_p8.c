@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 12f673ad78660d1e0c8544ff804495332df27d97ea5155df21ef9f2bf63383d1
+ * content sha256: 1ceec3e773352e3b0aeee405c0fcbf9a3b8d3a292a053d2061286874a8815668
  * end of banner
  */
 #include "paper_hc_p8.h"
@@ -23,17 +23,15 @@ static int paper_hc_p8_finite(paper_hc_p8_real v)
 
 void paper_hc_p8_init(paper_hc_p8_state *s, paper_hc_p8_real y0)
 {
-    int i;
     paper_hc_p8_real start = y0;
     s->faults = 0u;
     if (paper_hc_p8_finite(y0) == 0) {
         start = 0.0;
         s->faults = PAPER_HC_P8_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_HC_P8_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

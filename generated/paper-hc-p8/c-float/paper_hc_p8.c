@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 22ddb2f975f4b98e31966bbf4f764124d2fffa54179fbe1f1f8e4e99d353b7b9
+ * content sha256: f79aa7956712055748da7a3f350ca3386136eb6fdf615499ab8c7a100b5a52dc
  * end of banner
  */
 #include "paper_hc_p8.h"
@@ -23,17 +23,15 @@ static int paper_hc_p8_finite(paper_hc_p8_real v)
 
 void paper_hc_p8_init(paper_hc_p8_state *s, paper_hc_p8_real y0)
 {
-    int i;
     paper_hc_p8_real start = y0;
     s->faults = 0u;
     if (paper_hc_p8_finite(y0) == 0) {
         start = 0.0f;
         s->faults = PAPER_HC_P8_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_HC_P8_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 26863a2bc5b85eb204cdc112e1dae7e0be2390fd52eaa4c7869d7d5f4d01dd87
+ * content sha256: 2592a75a19c47745cea4947d0283b62dbeffe9b15c0d53d60bc8374cbc4e724c
  * end of banner
  */
 #include "paper_kb_p2.h"
@@ -23,17 +23,16 @@ static int paper_kb_p2_finite(paper_kb_p2_real v)
 
 void paper_kb_p2_init(paper_kb_p2_state *s, paper_kb_p2_real y0)
 {
-    int i;
     paper_kb_p2_real start = y0;
     s->faults = 0u;
     if (paper_kb_p2_finite(y0) == 0) {
         start = 0.0;
         s->faults = PAPER_KB_P2_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_KB_P2_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
+    s->xa[3] = 0.0;
     s->u = 0.0;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 96bbfd527a5bb3bb0bf2659582a1c517adbcb8b9e8ed409d1d93f11949ec611f
+ * content sha256: db7d0dc4d55e4b2ead7f1ac6fbb37e6cd8cc1571652b2f68b0c99519e68b731a
  * end of banner
  */
 #include "paper_kb_p2.h"
@@ -23,17 +23,16 @@ static int paper_kb_p2_finite(paper_kb_p2_real v)
 
 void paper_kb_p2_init(paper_kb_p2_state *s, paper_kb_p2_real y0)
 {
-    int i;
     paper_kb_p2_real start = y0;
     s->faults = 0u;
     if (paper_kb_p2_finite(y0) == 0) {
         start = 0.0f;
         s->faults = PAPER_KB_P2_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_KB_P2_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
+    s->xa[3] = 0.0f;
     s->u = 0.0f;
 }
 

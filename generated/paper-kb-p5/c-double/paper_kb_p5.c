@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: cb6f0d6b6701215ae415fa851752dcd419c3955f9cb8d2128b1f0514d6a46864
+ * content sha256: 4654f5dddf2694473ef7b1d31bd5c188eaec6e3758d83d8e70e77878d3c311b5
  * end of banner
  */
 #include "paper_kb_p5.h"
@@ -23,17 +23,16 @@ static int paper_kb_p5_finite(paper_kb_p5_real v)
 
 void paper_kb_p5_init(paper_kb_p5_state *s, paper_kb_p5_real y0)
 {
-    int i;
     paper_kb_p5_real start = y0;
     s->faults = 0u;
     if (paper_kb_p5_finite(y0) == 0) {
         start = 0.0;
         s->faults = PAPER_KB_P5_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_KB_P5_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
+    s->xa[3] = 0.0;
     s->u = 0.0;
 }
 

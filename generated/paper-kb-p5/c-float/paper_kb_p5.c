@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 3f25e5cbd9a21376782e783eef54cc904452742d3adfa8bc549791fdfaeb7a2d
+ * content sha256: cb52e9784e39e5ee025f0c2fd371201be74f7978462353cafc783b7437853da2
  * end of banner
  */
 #include "paper_kb_p5.h"
@@ -23,17 +23,16 @@ static int paper_kb_p5_finite(paper_kb_p5_real v)
 
 void paper_kb_p5_init(paper_kb_p5_state *s, paper_kb_p5_real y0)
 {
-    int i;
     paper_kb_p5_real start = y0;
     s->faults = 0u;
     if (paper_kb_p5_finite(y0) == 0) {
         start = 0.0f;
         s->faults = PAPER_KB_P5_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_KB_P5_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
+    s->xa[3] = 0.0f;
     s->u = 0.0f;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 55eadf6e0f0111e9cea7158fc29ae5998766323cc23b1ca1d65ccb0b1243e466
+ * content sha256: 012454fd12f9b8cbdb9525597af8570c4ea7c57a15ff61d5502e6be973a59ba7
  * end of banner
  */
 #ifndef PAPER_KB_P5_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
+        xa_(3) = 0.0f;
         u_ = 0.0f;
     }
 

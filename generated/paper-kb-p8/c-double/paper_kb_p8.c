@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: 5850f0f02362bdd6a026c42fba59ec4581ab3e827529e54e42fbcc6ae4a55600
+ * content sha256: 3f4ee323abb70dd1b414cabc10c5cf1fe167012b75a1d053c913b667258f763e
  * end of banner
  */
 #include "paper_kb_p8.h"
@@ -23,17 +23,16 @@ static int paper_kb_p8_finite(paper_kb_p8_real v)
 
 void paper_kb_p8_init(paper_kb_p8_state *s, paper_kb_p8_real y0)
 {
-    int i;
     paper_kb_p8_real start = y0;
     s->faults = 0u;
     if (paper_kb_p8_finite(y0) == 0) {
         start = 0.0;
         s->faults = PAPER_KB_P8_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_KB_P8_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
+    s->xa[3] = 0.0;
     s->u = 0.0;
 }
 

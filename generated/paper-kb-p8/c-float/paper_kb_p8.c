@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: b460793851fab1b994738909ced1c4ec6f44b81e5460d23e3efe60a7a2f3b9cf
+ * content sha256: cec2922e936eaefb1d3f28040da13ed192e71611e9a723b60b4b14dc2375dc0b
  * end of banner
  */
 #include "paper_kb_p8.h"
@@ -23,17 +23,16 @@ static int paper_kb_p8_finite(paper_kb_p8_real v)
 
 void paper_kb_p8_init(paper_kb_p8_state *s, paper_kb_p8_real y0)
 {
-    int i;
     paper_kb_p8_real start = y0;
     s->faults = 0u;
     if (paper_kb_p8_finite(y0) == 0) {
         start = 0.0f;
         s->faults = PAPER_KB_P8_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < PAPER_KB_P8_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
+    s->xa[3] = 0.0f;
     s->u = 0.0f;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: a1acf9ba3da06a9f474acb347492c17c9e3a3f714160554e9dd63e573e9c6586
+ * content sha256: 3373f4a33c708604e85064c91b3f8e430c7aac700d54c0e169ad76e655a43b92
  * end of banner
  */
 #ifndef PAPER_KB_P8_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
+        xa_(3) = 0.0;
         u_ = 0.0;
     }
 

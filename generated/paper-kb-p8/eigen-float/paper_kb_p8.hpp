@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: a63d913b1daadfd47f30e1b065aed677005082fd5a8e054c284ec65d7b9fde55
+ * content sha256: c4cd4f16e0be5b12996017a843533422b779b188e6665b2f72aee53fb76c63dd
  * end of banner
  */
 #ifndef PAPER_KB_P8_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
+        xa_(3) = 0.0f;
         u_ = 0.0f;
     }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: b5e43df2e3f8bb72db3bfd27480ab3ceb4f4e021e6962a1ccefcbcb135b257fb
+ * content sha256: 9ebb382e001ac664cd8a9d554c08ad032331a5a385dc9ce258d7ca6450be91eb
  * end of banner
  */
 #include "qlv_p5.h"
@@ -23,17 +23,16 @@ static int qlv_p5_finite(qlv_p5_real v)
 
 void qlv_p5_init(qlv_p5_state *s, qlv_p5_real y0)
 {
-    int i;
     qlv_p5_real start = y0;
     s->faults = 0u;
     if (qlv_p5_finite(y0) == 0) {
         start = 0.0;
         s->faults = QLV_P5_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < QLV_P5_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
+    s->xa[3] = 0.0;
     s->xa[1] = 2.05*start;  /* observer.initial_state: rest */
     s->xa[2] = 0.1*start;  /* observer.initial_state: rest */
     s->u = 0.0;

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: 8a6b3974a29d8eebce5fcf1358472e4e63b44253354564837ee1eb018f772cc5
+ * content sha256: 723e8462c2669a3012710c56314f3552a9b615907ff0eceeafd56406ed425018
  * end of banner
  */
 #include "qlv_p5.h"
@@ -23,17 +23,16 @@ static int qlv_p5_finite(qlv_p5_real v)
 
 void qlv_p5_init(qlv_p5_state *s, qlv_p5_real y0)
 {
-    int i;
     qlv_p5_real start = y0;
     s->faults = 0u;
     if (qlv_p5_finite(y0) == 0) {
         start = 0.0f;
         s->faults = QLV_P5_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < QLV_P5_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
+    s->xa[3] = 0.0f;
     s->xa[1] = 2.05f*start;  /* observer.initial_state: rest */
     s->xa[2] = 0.1f*start;  /* observer.initial_state: rest */
     s->u = 0.0f;

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     double
- * content sha256: d90fc407dee9d2784b6bd2b91bdc6cc4b2aadbd6ec36771c04f931bd4e0efdc6
+ * content sha256: 839da29aa41a8a3c4a21a65acd0cbf8e5039f3213028d8acbaca36b3d3f30561
  * end of banner
  */
 #ifndef QLV_P5_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
+        xa_(3) = 0.0;
         xa_(1) = 2.05*start;  /* observer.initial_state: rest */
         xa_(2) = 0.1*start;  /* observer.initial_state: rest */
         u_ = 0.0;

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 15
  * precision:     float
- * content sha256: bad3995d927899a9ba43411b9802cd7ff21e8fd4ba07f8daaabd5fbf81bc7646
+ * content sha256: fe17d7f4eea12151312b5e52e3d91ad3f499bdd37f226aaf9d3362ce846e2b22
  * end of banner
  */
 #ifndef QLV_P5_HPP
@@ -59,17 +59,16 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
+        xa_(3) = 0.0f;
         xa_(1) = 2.05f*start;  /* observer.initial_state: rest */
         xa_(2) = 0.1f*start;  /* observer.initial_state: rest */
         u_ = 0.0f;

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     double
- * content sha256: 3fdb0c5da11bfe5ed92da1c49410c303508a60956a4013c1e91814fd2d641e35
+ * content sha256: 8755f5eb198f846639a881b0c18d994d826b346c75967eb4e2be7a65964228f7
  * end of banner
  */
 #include "robust_hc_p5.h"
@@ -23,17 +23,15 @@ static int robust_hc_p5_finite(robust_hc_p5_real v)
 
 void robust_hc_p5_init(robust_hc_p5_state *s, robust_hc_p5_real y0)
 {
-    int i;
     robust_hc_p5_real start = y0;
     s->faults = 0u;
     if (robust_hc_p5_finite(y0) == 0) {
         start = 0.0;
         s->faults = ROBUST_HC_P5_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < ROBUST_HC_P5_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     float
- * content sha256: e5d0b0eb889ed9b810fb5e8aee7bf465a9e2c9831ed7c69d7a38376823e3fdfb
+ * content sha256: c057f8eb9b5d4d1d9336bd0a5fdec46804dcacec2943ed9d0cb3502b9506a7e3
  * end of banner
  */
 #include "robust_hc_p5.h"
@@ -23,17 +23,15 @@ static int robust_hc_p5_finite(robust_hc_p5_real v)
 
 void robust_hc_p5_init(robust_hc_p5_state *s, robust_hc_p5_real y0)
 {
-    int i;
     robust_hc_p5_real start = y0;
     s->faults = 0u;
     if (robust_hc_p5_finite(y0) == 0) {
         start = 0.0f;
         s->faults = ROBUST_HC_P5_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < ROBUST_HC_P5_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

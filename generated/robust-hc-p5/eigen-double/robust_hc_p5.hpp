@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 30
  * precision:     double
- * content sha256: a6abc5bb7cc2f08d3d0b8e6538f7a6730517e1ec8bcee7fa51025c6f4c71c99d
+ * content sha256: 6376d00281a6a54e85519feb08948fe2698260d4d81902756eb494b2221e2b40
  * end of banner
  */
 #ifndef ROBUST_HC_P5_HPP
@@ -59,17 +59,15 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
         u_ = 0.0;
     }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: b93df97772bd1b40135de661db215d730ba1b7addaad3306a48008e73d3ea4c7
+ * content sha256: 4e421883d87d02bb8f8d9ba959c145972d7d7c0a370a821183d065fdc3ce118b
  * end of banner
  */
 #include "sweep_hc_p5_10n.h"
@@ -23,17 +23,15 @@ static int sweep_hc_p5_10n_finite(sweep_hc_p5_10n_real v)
 
 void sweep_hc_p5_10n_init(sweep_hc_p5_10n_state *s, sweep_hc_p5_10n_real y0)
 {
-    int i;
     sweep_hc_p5_10n_real start = y0;
     s->faults = 0u;
     if (sweep_hc_p5_10n_finite(y0) == 0) {
         start = 0.0;
         s->faults = SWEEP_HC_P5_10N_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < SWEEP_HC_P5_10N_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: d146719940dd14f2e5647e10ac719d8bc20d25412eced15026e8dc29c9a852d5
+ * content sha256: a40bcb3c27af516eed8602bff2eb0040efa3e4f4a11e1cdc0e91d332412b894f
  * end of banner
  */
 #include "sweep_hc_p5_10n.h"
@@ -23,17 +23,15 @@ static int sweep_hc_p5_10n_finite(sweep_hc_p5_10n_real v)
 
 void sweep_hc_p5_10n_init(sweep_hc_p5_10n_state *s, sweep_hc_p5_10n_real y0)
 {
-    int i;
     sweep_hc_p5_10n_real start = y0;
     s->faults = 0u;
     if (sweep_hc_p5_10n_finite(y0) == 0) {
         start = 0.0f;
         s->faults = SWEEP_HC_P5_10N_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < SWEEP_HC_P5_10N_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: d5d395230f85b2300e0699d77cadac7dc8e3081035d37bc04b646a259a422122
+ * content sha256: d23a1f61476981cc6142ee6ede1f7bb8f997f0148667ebdf07096739aebfdd73
  * end of banner
  */
 #ifndef SWEEP_HC_P5_10N_HPP
@@ -59,17 +59,15 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
         u_ = 0.0f;
     }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 33c8310b966507e159f2673056407772e1e61b3eb599968def36ee1c1f4a459c
+ * content sha256: b06229f63e85b5ff47ab0c571efe561afcfe5ddee764f0f9bf035ae1907afd6a
  * end of banner
  */
 #include "sweep_hc_p5_15n.h"
@@ -23,17 +23,15 @@ static int sweep_hc_p5_15n_finite(sweep_hc_p5_15n_real v)
 
 void sweep_hc_p5_15n_init(sweep_hc_p5_15n_state *s, sweep_hc_p5_15n_real y0)
 {
-    int i;
     sweep_hc_p5_15n_real start = y0;
     s->faults = 0u;
     if (sweep_hc_p5_15n_finite(y0) == 0) {
         start = 0.0;
         s->faults = SWEEP_HC_P5_15N_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < SWEEP_HC_P5_15N_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: baca3a549ae28748cc1b47dd53391cb139347e8116b2656d6035a4fcf90c4e70
+ * content sha256: 6b9c7814bad1ac4c3d10000ab75f8e1f2a1eae1f901adbfdc1e923dcf94d6c03
  * end of banner
  */
 #include "sweep_hc_p5_15n.h"
@@ -23,17 +23,15 @@ static int sweep_hc_p5_15n_finite(sweep_hc_p5_15n_real v)
 
 void sweep_hc_p5_15n_init(sweep_hc_p5_15n_state *s, sweep_hc_p5_15n_real y0)
 {
-    int i;
     sweep_hc_p5_15n_real start = y0;
     s->faults = 0u;
     if (sweep_hc_p5_15n_finite(y0) == 0) {
         start = 0.0f;
         s->faults = SWEEP_HC_P5_15N_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < SWEEP_HC_P5_15N_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

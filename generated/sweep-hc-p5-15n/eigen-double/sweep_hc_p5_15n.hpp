@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 4e1783d718f62ba3e6252e8f7c5427bcbd67f7b3803c72a4383ff4bac75677f2
+ * content sha256: b36baa69ff6e76195f4dac10630a169a19f4b5b39e81dd848ad1ab7a1bf79833
  * end of banner
  */
 #ifndef SWEEP_HC_P5_15N_HPP
@@ -59,17 +59,15 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
         u_ = 0.0;
     }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 133fd637d5c54c8b44539cbc36fe41bc2aab42650c9abc29179bba26bf2546a8
+ * content sha256: 413a745d9f4a1e0e322fe99bd6510755ec0d68cdb962367f2257a2c0050e4cf3
  * end of banner
  */
 #ifndef SWEEP_HC_P5_15N_HPP
@@ -59,17 +59,15 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
         u_ = 0.0f;
     }
 

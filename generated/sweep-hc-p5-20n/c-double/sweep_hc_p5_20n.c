@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: b89c5d26cb6be56fddafac005689f8c998baadc1d8bc94ad268dea7a96e49ef7
+ * content sha256: 76cb102b7094e966bb38df751b5a78b7ff5c1704668ea644cf074f59c7b88d44
  * end of banner
  */
 #include "sweep_hc_p5_20n.h"
@@ -23,17 +23,15 @@ static int sweep_hc_p5_20n_finite(sweep_hc_p5_20n_real v)
 
 void sweep_hc_p5_20n_init(sweep_hc_p5_20n_state *s, sweep_hc_p5_20n_real y0)
 {
-    int i;
     sweep_hc_p5_20n_real start = y0;
     s->faults = 0u;
     if (sweep_hc_p5_20n_finite(y0) == 0) {
         start = 0.0;
         s->faults = SWEEP_HC_P5_20N_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < SWEEP_HC_P5_20N_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 70637ba57d6524f97a0135fd2866355653eef38d835686749430c21f4ff95413
+ * content sha256: 77eed02c6077c25d2ab4c3a52352379d96c9b56250b38b944ebad31a4cf55f76
  * end of banner
  */
 #include "sweep_hc_p5_20n.h"
@@ -23,17 +23,15 @@ static int sweep_hc_p5_20n_finite(sweep_hc_p5_20n_real v)
 
 void sweep_hc_p5_20n_init(sweep_hc_p5_20n_state *s, sweep_hc_p5_20n_real y0)
 {
-    int i;
     sweep_hc_p5_20n_real start = y0;
     s->faults = 0u;
     if (sweep_hc_p5_20n_finite(y0) == 0) {
         start = 0.0f;
         s->faults = SWEEP_HC_P5_20N_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < SWEEP_HC_P5_20N_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: 7440130ee0610e679829c5a5ef3d7e2c0f254f251f5245bbe889b583b1038378
+ * content sha256: 879a620e86b7cb82eab350f83483cb791cb39946ba33ef51f6cd0e9d8cb717b4
  * end of banner
  */
 #ifndef SWEEP_HC_P5_20N_HPP
@@ -59,17 +59,15 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0f;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0f;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0f;
+        xa_(2) = 0.0f;
         u_ = 0.0f;
     }
 

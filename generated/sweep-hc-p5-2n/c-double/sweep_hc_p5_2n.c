@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 69d6995ecc2c1dc9d6dd9f443e51ba907e693afb6015c1900583da8492adf270
+ * content sha256: 244ff8993856d34770c96f701858a185a0a8ef78112ea74ef623baaa082b97b6
  * end of banner
  */
 #include "sweep_hc_p5_2n.h"
@@ -23,17 +23,15 @@ static int sweep_hc_p5_2n_finite(sweep_hc_p5_2n_real v)
 
 void sweep_hc_p5_2n_init(sweep_hc_p5_2n_state *s, sweep_hc_p5_2n_real y0)
 {
-    int i;
     sweep_hc_p5_2n_real start = y0;
     s->faults = 0u;
     if (sweep_hc_p5_2n_finite(y0) == 0) {
         start = 0.0;
         s->faults = SWEEP_HC_P5_2N_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < SWEEP_HC_P5_2N_NXA; ++i) {
-        s->xa[i] = 0.0;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0;
+    s->xa[2] = 0.0;
     s->u = 0.0;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     float
- * content sha256: ae988f0655fb44bf2f9ae505aa99eb69eb56cb95e5312e59fc1723378e7ba805
+ * content sha256: 1a9d889b71b24bfa1017b91030147e3d523ac56ca4188ed8d9edc8de59684e28
  * end of banner
  */
 #include "sweep_hc_p5_2n.h"
@@ -23,17 +23,15 @@ static int sweep_hc_p5_2n_finite(sweep_hc_p5_2n_real v)
 
 void sweep_hc_p5_2n_init(sweep_hc_p5_2n_state *s, sweep_hc_p5_2n_real y0)
 {
-    int i;
     sweep_hc_p5_2n_real start = y0;
     s->faults = 0u;
     if (sweep_hc_p5_2n_finite(y0) == 0) {
         start = 0.0f;
         s->faults = SWEEP_HC_P5_2N_FAULT_NONFINITE_INPUT;
     }
-    for (i = 0; i < SWEEP_HC_P5_2N_NXA; ++i) {
-        s->xa[i] = 0.0f;
-    }
     s->xa[0] = start;
+    s->xa[1] = 0.0f;
+    s->xa[2] = 0.0f;
     s->u = 0.0f;
 }
 

@@ -10,7 +10,7 @@
  * observer:      Qx = 1e-06, Qp = 0.01, R = 0.005, gain = steady_state
  * limits:        u_max = 50, force_max = 25
  * precision:     double
- * content sha256: 98773ac169694bf2198e1b74295aa12cbc64e59cbe5b04b913ed6b5a80b1e1a9
+ * content sha256: 77ba850f34a06f0826e7c362fbfc738f6e098658939aea34be80884c5bd6781a
  * end of banner
  */
 #ifndef SWEEP_HC_P5_2N_HPP
@@ -59,17 +59,15 @@ public:
     // last command 0, faults cleared (a non-finite y0 counts as 0).
     void init(Real y0)
     {
-        int i;
         Real start = y0;
         faults_ = 0u;
         if (finite(y0) == 0) {
             start = 0.0;
             faults_ = FAULT_NONFINITE_INPUT;
         }
-        for (i = 0; i < NXA; ++i) {
-            xa_(i) = 0.0;
-        }
         xa_(0) = start;
+        xa_(1) = 0.0;
+        xa_(2) = 0.0;
         u_ = 0.0;
     }
 
