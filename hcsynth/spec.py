@@ -412,6 +412,44 @@ def _contact_rows() -> tuple:
     return tuple(rows)
 
 
+MAX_TONES = 8  # modelled frequencies x harmonics of design.motion: two observer states each
+
+
+@dataclass(frozen=True)
+class Motion:
+    """design.motion: the periodic surface motion the active observer models (an internal model:
+    a resonator pair per frequency and harmonic, docs/method.md "Motion rejection")."""
+
+    frequencies: tuple[float, ...] = ()  # [Hz], the fundamentals
+    harmonics: int = 1  # tones per fundamental: f, 2 f, ..., harmonics f
+    Q: float = 1e-6  # process covariance of each resonator state [(m/s^2)^2]
+
+    @property
+    def tones_hz(self) -> tuple[float, ...]:
+        return tuple(f * h for f in self.frequencies for h in range(1, self.harmonics + 1))
+
+    @property
+    def tone_weights(self) -> tuple[float, ...]:
+        """The process covariance of each tone's resonator states: Q for a fundamental, Q / h^2 for
+        its h-th harmonic (a physiological motion's harmonics are weaker, and so is their drift)."""
+        return tuple(self.Q / h ** 2 for _ in self.frequencies for h in range(1, self.harmonics + 1))
+
+    def as_data(self) -> dict:
+        return {"frequencies": list(self.frequencies), "harmonics": self.harmonics, "Q": self.Q}
+
+
+NO_MOTION = Motion()
+
+
+def _motion_rows():
+    return (("frequencies", "Hz", "the fundamentals of the surface motion to reject, each `> 0`; every tone "
+             "(`f`, `2 f`, ..., `harmonics f`) below the Nyquist frequency, at most "
+             f"{MAX_TONES} tones in all; not with `observer.gain: time_varying` or a schedule", "none"),
+            ("harmonics", "–", "tones per fundamental, integer `1 ...`", "1"),
+            ("Q", "(m/s²)²", "process covariance of a fundamental's resonator states, `> 0`; its h-th harmonic's: "
+             "`Q / h^2`", "1e-06"))
+
+
 @dataclass(frozen=True)
 class Spec:
     """A validated spec. ``source`` is the file it came from (for messages only).
@@ -471,6 +509,9 @@ class Spec:
         doc="`plant_zero`: r through a first-order filter whose pole is the sampled plant's zero "
             "`-K_tilde/lambda_tilde`, cancelling it (docs/method.md, \"The reference filter\"); with a schedule it "
             "follows r; not for the elastic law")
+    motion: Motion = key(  # the internal model of a periodic surface motion (issue 26)
+        "design.motion", "motion", init=NO_MOTION, default=NO_MOTION, dump="nondefault", rows=lambda: _motion_rows(),
+        schema="the periodic motion the observer models (docs/method.md)")
 
     def as_mapping(self) -> dict:
         """The spec as a file would hold it: :func:`spec_from_dict` reads it back equal."""
@@ -629,7 +670,7 @@ def _to_data(k: Key, v, obj):
         return v.as_dict()
     if k.kind == "dist":
         return v.as_data()
-    if k.kind == "surface":
+    if k.kind in ("surface", "motion"):
         return v.as_data()
     if k.kind == "tissue_box":
         if obj.population_file:
@@ -864,6 +905,34 @@ class _Parser:
 
     def kind_contact(self, value: Any, fld: str, k: Key, values: dict) -> Contact:
         return value if isinstance(value, Contact) else self.contact(value, fld)
+
+    def kind_motion(self, value: Any, fld: str, k: Key, values: dict) -> Motion:
+        """design.motion: fundamentals [Hz], harmonics, the resonators' process covariance."""
+        if isinstance(value, Motion):
+            return value
+        if value is None:
+            return NO_MOTION
+        self.mapping(value, fld, ("frequencies",), ("harmonics", "Q"))
+        ffld = _join(fld, "frequencies")
+        freqs = value["frequencies"]
+        if not isinstance(freqs, list) or not freqs:
+            raise self.fail(ffld, freqs, "a non-empty list of frequencies [Hz]")
+        fs = tuple(self.number(f, f"{ffld}[{i}]", positive=True) for i, f in enumerate(freqs))
+        h = value.get("harmonics", 1)
+        if isinstance(h, bool) or not isinstance(h, int) or not 1 <= h <= MAX_TONES:
+            raise self.fail(_join(fld, "harmonics"), h, f"an integer from 1 to {MAX_TONES}")
+        q = self.number(value.get("Q", NO_MOTION.Q), _join(fld, "Q"), positive=True)
+        m = Motion(frequencies=fs, harmonics=h, Q=q)
+        if len(m.tones_hz) > MAX_TONES:
+            raise self.fail(fld, f"{len(fs)} frequencies x {h} harmonics", f"at most {MAX_TONES} tones in all")
+        nyquist = 0.5 / values["sample_time"]
+        for i, f in enumerate(fs):
+            if not f * h < nyquist:
+                raise self.fail(f"{ffld}[{i}]", freqs[i], f"a frequency whose {h} harmonic(s) stay below the Nyquist "
+                                f"frequency {nyquist:g} Hz of sample_time")
+        if len(set(m.tones_hz)) != len(m.tones_hz):
+            raise self.fail(ffld, freqs, "frequencies whose harmonics are all different (each tone modelled once)")
+        return m
 
     def kind_surface(self, value: Any, fld: str, k: Key, values: dict) -> Surface:
         """simulation.surface: sinusoids and/or a CSV trajectory of the surface position."""

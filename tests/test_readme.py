@@ -177,3 +177,20 @@ def test_the_readme_figures_of_the_robust_example():
     assert s.verdict == "proved" and round(gm["lower"], 1) >= 8.7 and round(gm["upper"], 1) == 9.5
 
 
+
+
+def test_the_readme_motion_table_is_what_simulate_and_design_say():
+    """README, "Moving tissue": each row's hold errors (without and with design.motion) and the
+    margins with it, recomputed from the examples it names."""
+    from hcsynth.sim.metrics import metrics
+
+    table = re.search(r"\| surface motion \|.*?\n\n", README, re.S).group(0)
+    rows = [r for r in table.splitlines()[2:] if r.startswith("|")]
+    pairs = [("robust-tone", "robust-tone-model"), ("paper-heartbeat", "heartbeat-model")]
+    assert len(rows) == len(pairs)
+    for row, (plain, modelled) in zip(rows, pairs):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        a, b = (hcsynth.design(hcsynth.load_spec(EXAMPLES / "motion" / f"{n}.yaml")) for n in (plain, modelled))
+        ea, eb = (metrics(hcsynth.simulate(d), d.spec.simulation.reference)["hold_rms_error_n"] for d in (a, b))
+        assert cells[1] == f"{ea:.3f} N" and cells[2] == f"{eb:.{3 if eb > 0.001 else 5}f} N"
+        assert cells[3] == f"{b.margins.phase_margin_deg:.1f} deg / {b.margins.gain_margin_db:.1f} dB"

@@ -54,6 +54,8 @@ def design_json(d, disk_skew: float = 0.0) -> dict:
         "delay_mismatch_margins": {str(k): margins_json(d.margins_with_delay(k)) for k in _mismatch(d)},
         "schedule": schedule_json(d) if d.scheduled else None,
         "reference_filter": reference_filter_json(d),
+        "motion": ({"tones_hz": list(d.spec.motion.tones_hz), "resonator_q": list(d.spec.motion.tone_weights)}
+                   if d.tones else None),
     }
 
 
@@ -187,6 +189,10 @@ def design_text(d, disk_skew: float = 0.0) -> str:
     lines.append(f"  feedback        L = {_vec(d.L)}, Lr = {d.Lr:.6g}")
     lines.append(f"  observer        Qx = {s.observer.Qx:g}, Qp = {s.observer.Qp:g}, R = {s.observer.R:g}, "
                  f"gain = {s.observer.gain}; steady-state K = {_vec(d.kalman_gain)}")
+    if d.tones:
+        lines.append(f"  motion model    resonators at {', '.join(f'{f:.4g}' for f in s.motion.tones_hz)} Hz "
+                     f"(Q = {', '.join(f'{q:.3g}' for q in s.motion.tone_weights)}): the active observer cancels "
+                     f"that motion")
     lines.extend(margins_text(mg))
     lines.append(f"  closed loop     {', '.join(_complex(p) for p in d.closed_loop_poles)} rad/s")
     if d.delay or d.true_delay:

@@ -119,20 +119,41 @@ def delay_augment(dp: DiscretePlant, delay: int) -> DiscretePlant:
                          Phi_minus_I=frozen(D))
 
 
-def augment(dp: DiscretePlant, Gamma_p=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def augment(dp: DiscretePlant, Gamma_p=None, tones: tuple = ()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Phi_a = [[Phi, Gamma_p], [0, 1]], Gamma_a = [Gamma; 0], C_a = [C, 0]   (eq. 32).
 
     ``Gamma_p`` is where the active state enters: the plant input, Gamma by default; with a
-    delay buffer, [Gamma; 0] (the model error acts on the plant, not on the buffer)."""
+    delay buffer, [Gamma; 0] (the model error acts on the plant, not on the buffer). Each of
+    ``tones`` (the angle theta = 2 pi f Ts a sample) adds a resonator pair (c, s) after the
+    active state: [c; s](k+1) = [[cos, sin], [-sin, cos]] [c; s](k), c entering where the active
+    state does (:func:`augmented_delta` gives Phi_a - I accurately)."""
+    D = augmented_delta(dp, Gamma_p, tones)
+    Phi_a = D + np.eye(D.shape[0])
+    n = dp.Phi.shape[0]
+    Phi_a[:n, :n] = dp.Phi  # the plant's own block as it is, not I + (Phi - I)
+    for i, th in enumerate(tones):
+        j = n + 1 + 2 * i
+        Phi_a[j:j + 2, j:j + 2] = [[math.cos(th), math.sin(th)], [-math.sin(th), math.cos(th)]]
+    extra = Phi_a.shape[0] - n
+    Gamma_a = np.vstack([dp.Gamma, np.zeros((extra, 1))])
+    C_a = np.hstack([dp.C, np.zeros((1, extra))])
+    return Phi_a, Gamma_a, C_a
+
+
+def augmented_delta(dp: DiscretePlant, Gamma_p=None, tones: tuple = ()) -> np.ndarray:
+    """Phi_a - I of :func:`augment`, each entry accurate (cos theta - 1 as -2 sin^2(theta / 2))."""
     n = dp.Phi.shape[0]
     Gp = dp.Gamma if Gamma_p is None else np.asarray(Gamma_p, dtype=float).reshape(n, 1)
-    Phi_a = np.zeros((n + 1, n + 1))
-    Phi_a[:n, :n] = dp.Phi
-    Phi_a[:n, n:] = Gp
-    Phi_a[n, n] = 1.0
-    Gamma_a = np.vstack([dp.Gamma, [[0.0]]])
-    C_a = np.hstack([dp.C, [[0.0]]])
-    return Phi_a, Gamma_a, C_a
+    m = n + 1 + 2 * len(tones)
+    D = np.zeros((m, m))
+    D[:n, :n] = dp.Phi_minus_I
+    D[:n, n:n + 1] = Gp
+    for i, th in enumerate(tones):
+        j = n + 1 + 2 * i
+        D[:n, j:j + 1] = Gp  # the resonator's c acts where the active state does
+        c1 = -2.0 * math.sin(0.5 * th) ** 2
+        D[j:j + 2, j:j + 2] = [[c1, math.sin(th)], [-math.sin(th), c1]]
+    return D
 
 
 def filter_dare(Phi_a, C_a, Q, R: float, tol: float = 1e-14, max_iter: int = 200) -> np.ndarray:
@@ -199,6 +220,7 @@ class Design:
     P0_diag: tuple = ()  # time-varying gain: the diagonal of P(0) (P0, and 0 on the known buffer)
     schedule: tuple = ()  # operating_point.schedule: the Design at each of its forces (docs/method.md)
     reference_filter: tuple = ()  # design.reference_filter: the gain c = 1 - zeta of each cancelled plant zero zeta
+    tones: tuple = ()  # design.motion: the angle 2 pi f Ts of each modelled tone (a resonator pair after the active state)
 
     @property
     def scheduled(self) -> bool:
@@ -220,8 +242,14 @@ class Design:
 
     @property
     def L_aug(self) -> np.ndarray:
-        """[L 1]: the control law on the augmented state (eq. 32)."""
-        return np.hstack([self.L, [[1.0]]])
+        """[L 1]: the control law on the augmented state (eq. 32); with design.motion also 1 on
+        each resonator's c (the modelled motion is cancelled like the active state) and 0 on its s."""
+        return np.hstack([self.L, [[1.0]]] + [np.array([[1.0, 0.0]])] * len(self.tones))
+
+    @property
+    def augmented(self) -> int:
+        """States of the active observer: the design model's, the active state, two a tone."""
+        return self.Phi_a.shape[0]
 
     # Analysis, computed on first use (code generation needs neither).
     def loop(self, plant: DiscretePlant | None = None, gain: float = 1.0, delay: int = 0) -> margins_mod.Loop:
@@ -373,12 +401,12 @@ def design(spec: Spec) -> Design:
     n = plant.order
     N = n + delay
     Gp = np.vstack([undelayed.Gamma, np.zeros((delay, 1))])  # the active state acts at the plant input
-    Phi_a, Gamma_a, C_a = augment(dp, Gp)
-    Da = np.zeros_like(Phi_a)
-    Da[:N, :N] = dp.Phi_minus_I
-    Da[:N, N:] = Gp
+    tones = _tones(spec)
+    Phi_a, Gamma_a, C_a = augment(dp, Gp, tones)
+    Da = augmented_delta(dp, Gp, tones)
     ob = spec.observer
-    Q = np.diag([ob.Qx] * n + [0.0] * delay + [ob.Qp])  # the buffer holds known commands: no noise
+    # the buffer holds known commands: no noise; a tone's resonator states its weight (design.motion)
+    Q = np.diag([ob.Qx] * n + [0.0] * delay + [ob.Qp] + [q for q in spec.motion.tone_weights for _ in (0, 1)])
     try:
         P = filter_dare(Phi_a, C_a, Q, ob.R)
     except (ArithmeticError, RuntimeError) as e:  # numpy's LinAlgError is a ValueError: caught below too
@@ -395,9 +423,22 @@ def design(spec: Spec) -> Design:
                Phi_a_minus_I=frozen(Da), Gamma_a=frozen(Gamma_a),
                C_a=frozen(C_a), Q=frozen(Q), R=ob.R, P_prior=frozen(P), kalman_gain=frozen(K),
                undelayed=undelayed, delay=delay, P0_diag=P0_diag, schedule=_grid(spec),
-               reference_filter=_reference_filter(spec, lin, undelayed))
+               reference_filter=_reference_filter(spec, lin, undelayed), tones=tones)
     check(d)
     return d
+
+
+def _tones(spec: Spec) -> tuple[float, ...]:
+    """design.motion: the angle a sample (2 pi f Ts) of every modelled tone; refused where the
+    motion model is not available (the time-varying gain, a schedule)."""
+    if not spec.motion.frequencies:
+        return ()
+    for why, bad in (("observer.gain: time_varying", spec.observer.gain == "time_varying"),
+                     ("operating_point.schedule", bool(spec.schedule))):
+        if bad:
+            raise DesignError(spec.source, "design.motion", f"a motion model with {why}: not available; allowed: "
+                                                            f"design.motion with the steady-state gain, unscheduled")
+    return tuple(2.0 * math.pi * f * spec.sample_time for f in spec.motion.tones_hz)
 
 
 def _reference_filter(spec: Spec, lin: Linearization, undelayed: DiscretePlant) -> tuple[float, ...]:

@@ -110,7 +110,8 @@ class ControllerModel:
 
     @property
     def augmented(self) -> int:
-        return self.order + 1
+        """States of the estimate: the design model's, the active state, two a modelled tone."""
+        return len(self.program.state)
 
     def limit(self, test: str) -> float | None:
         """The limit of the rule testing ``test`` (None: no such rule)."""
@@ -137,7 +138,7 @@ def initial_weights(d) -> tuple[float, ...]:
     gives x(i+1) = a_i y0 (den = s^n + a1 s^(n-1) + ...), p = 0. For Kelvin-Boltzmann
     x2 = (Kv + 1/gamma) y0, far from the zero start's 0.
     """
-    m = d.order + 1
+    m = d.augmented
     w = [0.0] * m
     w[0] = 1.0
     if d.spec.observer.initial_state == "rest":  # the delay buffer starts empty: u = 0 before the start
@@ -232,7 +233,7 @@ def lower(d, precision: "str | Numeric | None" = None) -> ControllerModel:
     """
     num = numeric(precision or d.spec.precision)
     prog = scheduled_program(d) if d.scheduled else program(d)
-    m = d.order + 1
+    m = d.augmented
     cov = ()
     if d.time_varying:  # P(0): P0 on the plant and the active state, 0 on the known delay buffer
         cov = tuple((packed(i, j), d.P0_diag[i] if i == j else 0.0) for i in range(m) for j in range(i, m))

@@ -154,7 +154,7 @@ def program(d) -> Program:
     exp(-Kv Ts) - 1 by about 0.1 %; its delta keeps full relative precision.
     """
     n = d.order
-    m = n + 1
+    m = d.augmented  # n + 1, and two a tone of design.motion (their resonators after the active state)
     D, Gamma = d.Phi_a_minus_I, d.discrete.Gamma[:, 0]  # D = Phi_a - I
     # Without a delay buffer the active state enters where the command does (Phi_a's last
     # column is Gamma_a), so the two enter as one: w = p + u. With a buffer, p acts at the
@@ -219,13 +219,13 @@ def program(d) -> Program:
         if folded:
             out.append(Assign("w", _lin([(1.0, f"xa{n}"), (1.0, "u")])))
         out.append(Assign("e0", _lin([(1.0, "y"), (-1.0, "xa0")])))
-        cols, cmd = (n, "w") if folded else (m, "u")
+        # the columns read as states: all but the active state's when it enters as w
+        cols, cmd = ([j for j in range(m) if j != n], "w") if folded else (list(range(m)), "u")
         for i in range(m):
             if folded or not copy(f"xn{i}", i, Mv[i], [(ga[i], "u"), (K[i, 0], "e0")]):
-                plus(f"xn{i}", f"xa{i}", [(Mv[i, j], f"xa{j}") for j in range(cols)] + [(ga[i], cmd),
-                                                                                        (K[i, 0], "e0")])
+                plus(f"xn{i}", f"xa{i}", [(Mv[i, j], f"xa{j}") for j in cols] + [(ga[i], cmd), (K[i, 0], "e0")])
         ref, filt = _reference(d, out)
-        out.append(Assign("v", _lin([(d.Lr, ref)] + [(-c_x[j], f"xa{j}") for j in range(cols)]
+        out.append(Assign("v", _lin([(d.Lr, ref)] + [(-c_x[j], f"xa{j}") for j in cols]
                                     + ([(-1.0, f"xa{n}")] if folded else []) + [(-c_e, "e0"), (-c_u, cmd)])))
         return Program(assigns=_prune(out, set(next_state) | set(filt.get("ref_next", ())) | {"v"}),
                        state=tuple(state), next_state=tuple(next_state), command="v", **filt)

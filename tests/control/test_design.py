@@ -1,5 +1,7 @@
 """hcsynth/control/design.py: pole placement, the reference gain, the observer, delay-aware and
-scheduled designs, the reference filter, and the designs that are refused."""
+scheduled designs, the reference filter, the motion model (design.motion: checked against an
+internal model built from its definition with scipy's DARE, an independent loop and the goals of
+issue 26), and the designs that are refused."""
 
 from __future__ import annotations
 
@@ -18,8 +20,9 @@ import hcsynth
 from hcsynth import design, lower, parse_spec, load_spec
 from hcsynth.backends.python import PythonController
 from hcsynth.control.design import ackermann
-from hcsynth.errors import HcsynthError
+from hcsynth.errors import DesignError, HcsynthError
 from hcsynth.lower.program import program
+from hcsynth.sim.metrics import metrics
 from hcsynth.sim.simulate import simulate
 
 from conftest import make_design, reference, EXAMPLES, run_cli, spec_dict
@@ -463,3 +466,121 @@ def test_design_refuses_an_equilibrium_far_outside_anything_measured(tmp_path):
     p.write_text(yaml.safe_dump(d))
     code, _, err = run_cli("design", p)
     assert code == 2 and "operating_point.indentation_max" in err and "7.665 mm" in err
+
+
+# --- design.motion: an internal model of periodic surface motion (issue 26, item 4)
+
+MOTION = EXAMPLES / "motion"
+
+
+def _independent(d, tones_hz, weights):
+    """The augmented model written from docs/method.md: plant, active state, a rotation pair a
+    tone whose first state enters where the active state does; the filter gain from scipy's DARE."""
+    dp, ts = d.discrete, d.sample_time
+    n = dp.Phi.shape[0]
+    m = n + 1 + 2 * len(tones_hz)
+    Pa = np.zeros((m, m))
+    Pa[:n, :n] = dp.Phi
+    Pa[:n, n] = dp.Gamma[:, 0]
+    Pa[n, n] = 1.0
+    for i, f in enumerate(tones_hz):
+        j, th = n + 1 + 2 * i, 2 * math.pi * f * ts
+        Pa[j:j + 2, j:j + 2] = [[math.cos(th), math.sin(th)], [-math.sin(th), math.cos(th)]]
+        Pa[:n, j] = dp.Gamma[:, 0]
+    Ga = np.vstack([dp.Gamma, np.zeros((m - n, 1))])
+    Ca = np.hstack([dp.C, np.zeros((1, m - n))])
+    ob = d.spec.observer
+    Q = np.diag([ob.Qx] * n + [ob.Qp] + [w for w in weights for _ in (0, 1)])
+    P = sl.solve_discrete_are(Pa.T, Ca.T, Q, np.array([[ob.R]]))
+    K = P @ Ca.T / (Ca @ P @ Ca.T + ob.R)
+    La = np.hstack([d.L, [[1.0]]] + [np.array([[1.0, 0.0]])] * len(tones_hz))
+    return Pa, Ga, Ca, K, La
+
+
+def _loop(d, mats, amp, f, T):
+    """The HC tissue on a surface a sin(2 pi f t), the AOB above, the closed-form axis."""
+    Pa, Ga, Ca, K, La = mats
+    ts, kv = d.sample_time, d.spec.velocity_damping
+    Kt, lam, beta = 2000.0, 40000.0, 1.23
+    decay = math.exp(-kv * ts)
+    N = int(round(T / ts))
+    t = np.arange(N) * ts
+    xs, vs = amp * np.sin(2 * math.pi * f * t), amp * 2 * math.pi * f * np.cos(2 * math.pi * f * t)
+    x, xd = (0.5 / Kt) ** (1 / beta) + xs[0], vs[0]
+    xa, u, F = np.zeros(Pa.shape[0]), 0.0, np.zeros(N)
+    ref = d.spec.simulation.reference
+    for k in range(N):
+        dl, dld = x - xs[k], xd - vs[k]
+        F[k] = max(0.0, dl ** beta * (Kt + lam * dld)) if dl > 0 else 0.0
+        if k == 0:
+            xa[0] = F[0]
+        xp = Pa @ xa + Ga[:, 0] * u
+        xa = xp + K[:, 0] * (F[k] - Ca[0] @ xp)
+        u = min(50.0, max(-50.0, float(d.Lr * (ref.final if t[k] >= ref.step_time else ref.initial) - La[0] @ xa)))
+        x, xd = x + xd * (1 - decay) / kv + u * (ts / kv - (1 - decay) / kv ** 2), xd * decay + u * (1 - decay) / kv
+    return t, F
+
+
+def test_the_internal_model_is_the_one_its_definition_gives():
+    d = hcsynth.design(hcsynth.load_spec(EXAMPLES / "hc-p5-heartbeat-model.yaml"))
+    m = d.spec.motion
+    Pa, Ga, Ca, K, La = _independent(d, m.tones_hz, m.tone_weights)
+    assert d.Phi_a.shape == (9, 9) and np.allclose(d.Phi_a, Pa, rtol=0, atol=1e-15)
+    assert np.allclose(d.Phi_a_minus_I, Pa - np.eye(9), rtol=1e-9, atol=1e-18)
+    assert np.allclose(d.kalman_gain, K, rtol=1e-7, atol=1e-12)
+    assert np.array_equal(d.L_aug, La)
+    assert m.tone_weights == pytest.approx((1e-8, 1e-8 / 4, 1e-8 / 9))
+
+
+def test_a_modelled_tone_is_rejected_as_an_independent_loop_says():
+    """1 mm at 1.2 Hz on the delay-robust observer: the tool's simulate (the lowered step)
+    equals the independent loop's forces, and the hold error falls by orders of magnitude."""
+    d = hcsynth.design(hcsynth.load_spec(MOTION / "robust-tone-model.yaml"))
+    tr = hcsynth.simulate(d)
+    t, F = _loop(d, _independent(d, (1.2,), (1e-6,)), 0.001, 1.2, 10.0)
+    assert np.max(np.abs(tr.F - F)) < 1e-8
+    plain = hcsynth.simulate(hcsynth.design(hcsynth.load_spec(MOTION / "robust-tone.yaml")))
+    ref = d.spec.simulation.reference
+    assert metrics(tr, ref)["hold_rms_error_n"] < 1e-2 * metrics(plain, ref)["hold_rms_error_n"]
+
+
+@pytest.mark.parametrize("plain, modelled, ratio", [("robust-tone", "robust-tone-model", 1 / 5),
+                                                    ("paper-heartbeat", "heartbeat-model", 1 / 4)])
+def test_issue_26_goal_the_motion_model_keeps_the_margins_and_cuts_the_hold_error(plain, modelled, ratio):
+    """Robust observer (Qp = 1e-6): 1 mm at 1.2 Hz, hold error at most 1/5 of the same design
+    without the model; the heartbeat-like motion with three harmonics modelled: at most 1/4; the
+    model keeps PM >= 45 deg and GM >= 6 dB (eigenvalue-checked margins of the design)."""
+    a = hcsynth.design(hcsynth.load_spec(MOTION / f"{plain}.yaml"))
+    b = hcsynth.design(hcsynth.load_spec(MOTION / f"{modelled}.yaml"))
+    assert a.spec.observer == b.spec.observer and a.spec.simulation == b.spec.simulation and not a.tones
+    ref = a.spec.simulation.reference
+    ea = metrics(hcsynth.simulate(a), ref)["hold_rms_error_n"]
+    eb = metrics(hcsynth.simulate(b), ref)["hold_rms_error_n"]
+    assert eb <= ratio * ea, (eb, ea)
+    assert b.margins.stable and b.margins.phase_margin_deg >= 45.0 and b.margins.gain_margin_db >= 6.0
+
+
+@pytest.mark.parametrize("over, why", [({"observer": {"gain": "time_varying"}}, "time_varying"),
+                                       ({"operating_point": {"schedule": [2.0, 5.0, 10.0]}}, "schedule")])
+def test_the_motion_model_is_refused_where_it_is_not_available(over, why):
+    spec = hcsynth.load_spec(EXAMPLES / "hc-p5-heartbeat-model.yaml")
+    data = spec.as_mapping()
+    for k, v in over.items():
+        data[k].update(v)
+    with pytest.raises(DesignError) as e:
+        hcsynth.design(hcsynth.spec_from_dict(data))
+    assert e.value.field == "design.motion" and why in str(e.value)
+
+
+@pytest.mark.parametrize("motion, field", [({"frequencies": []}, "design.motion.frequencies"),
+                                           ({"frequencies": [200.0], "harmonics": 3}, "design.motion.frequencies[0]"),
+                                           ({"frequencies": [1.0, 2.0], "harmonics": 2}, "design.motion.frequencies"),
+                                           ({"frequencies": [1.0], "harmonics": 9}, "design.motion.harmonics"),
+                                           ({"frequencies": [1.0], "Q": 0.0}, "design.motion.Q")])
+def test_bad_motion_keys_name_their_field(motion, field):
+    from hcsynth.errors import SpecError
+
+    spec = hcsynth.load_spec(EXAMPLES / "paper-hc-p5.yaml")
+    with pytest.raises(SpecError) as e:
+        spec.replace(motion=motion)
+    assert e.value.field == field, str(e.value)
