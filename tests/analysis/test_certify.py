@@ -576,3 +576,20 @@ def test_a_counterexample_file_that_cannot_be_written_is_refused_before_the_work
         p = _cli("certify", ROBUST, "--emit-counterexample", target, "--quiet")
         assert p.returncode == 2 and p.stderr.count("\n") == 1 and "--emit-counterexample" in p.stderr + str(target)
         assert p.stdout == ""  # refused before certifying: nothing printed
+
+
+def test_the_motion_model_is_certified_near_its_design_force_and_refuted_far_from_it():
+    """docs/method.md, "Motion rejection": the heartbeat model (examples/hc-p5-heartbeat-model)
+    over the Table 2 tissue box, robot gain 0.7-1.3 and 0-5 samples of delay: proved at 4-6 N;
+    over 2-20 N refuted, the counterexample's eigenvalues outside the unit circle."""
+    from conftest import EXAMPLES
+
+    data = yaml.safe_load((EXAMPLES / "hc-p5-heartbeat-model.yaml").read_text())
+    data["uncertainty"] = yaml.safe_load((EXAMPLES / "robust-hc-p5.yaml").read_text())["uncertainty"]
+    near = dict(data, uncertainty=dict(data["uncertainty"], reference={"final": {"dist": "uniform", "low": 4.0,
+                                                                                 "high": 6.0}}))
+    from hcsynth import spec_from_dict
+
+    assert certify(design(spec_from_dict(near)), bounds=False).verdict == "proved"
+    far = certify(design(spec_from_dict(data)), bounds=False)
+    assert far.verdict == "refuted" and far.counterexample["spectral_radius"] > 1.0
