@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 STREAMS = {"gain": 1, "velocity_damping": 2, "delay_samples": 3, "noise_std": 4, "bias": 5, "final": 6,
-           "population": 7, "noise": 8, "noise_seed": 9, "tissue": 16}  # tissue parameter j uses 16 + j
+           "population": 7, "noise": 8, "noise_seed": 9, "surface_frequency": 10, "surface_amplitude": 11,
+           "tissue": 16}  # tissue parameter j uses 16 + j
 _M = np.uint64(0xFFFFFFFFFFFFFFFF)
 
 

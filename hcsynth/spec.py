@@ -384,6 +384,16 @@ class Uncertainty:
         doc=f"`hcsynth certify` certifies a normal or lognormal parameter over its mean +-this many standard "
             f"deviations (of log X for a lognormal); from > 0 to {SIGMAS:g}")
 
+    surface_frequency: Dist = key(  # a heart or breathing rate away from the modelled one
+        "surface.frequency_scale", "dist", init=Dist("fixed", 1.0), default=Dist("fixed", 1.0), default_doc="1 (fixed)", sign="positive",
+        within=(0.01, 10.0), dump="nondefault",
+        doc="scales the frequency of every sinusoid of `simulation.surface.motion` (a rate away from the one "
+            "`design.motion` models), each draw from 0.01 to 10")
+    surface_amplitude: Dist = key(
+        "surface.amplitude_scale", "dist", init=Dist("fixed", 1.0), default=Dist("fixed", 1.0), default_doc="1 (fixed)", sign="nonneg",
+        within=(0.0, 100.0), dump="nondefault",
+        doc="scales the amplitude of every sinusoid of `simulation.surface.motion`, each draw from 0 to 100")
+
     def __reduce__(self):  # picklable (Dask): the read-only mapping travels as a dict
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         fields["tissue"] = dict(self.tissue)

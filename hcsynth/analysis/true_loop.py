@@ -33,6 +33,8 @@ class Samples:
     bias: np.ndarray
     final: np.ndarray
     indentation_max: np.ndarray | None = None  # the sample's tissue's measured range [m] (NaN: not known)
+    surface_frequency: np.ndarray | None = None  # uncertainty.surface: the scales of the surface's sinusoids
+    surface_amplitude: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.index)

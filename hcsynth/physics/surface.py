@@ -36,15 +36,26 @@ class Surface:
     def moving(self) -> bool:
         return bool(self.motion) or bool(self.t)
 
-    def at(self, t) -> tuple[np.ndarray, np.ndarray]:
-        """(x_surf [m], x_surf' [m/s]) at the times ``t`` [s] (arrays of t's shape)."""
+    def at(self, t, frequency_scale=None, amplitude_scale=None) -> tuple[np.ndarray, np.ndarray]:
+        """(x_surf [m], x_surf' [m/s]) at the times ``t`` [s] (arrays of t's shape). With
+        ``frequency_scale`` and ``amplitude_scale`` (arrays, one per loop: a robustness run's draws of
+        ``uncertainty.surface``) every sinusoid's frequency and amplitude are scaled by them and the
+        arrays have the shape t.shape + (loops,) (the recorded trajectory is not scaled)."""
         t = np.asarray(t, dtype=float)
-        xs = np.zeros(t.shape)
-        vs = np.zeros(t.shape)
+        if frequency_scale is not None:
+            fs = np.asarray(frequency_scale, dtype=float)
+            a_s = np.asarray(amplitude_scale, dtype=float)
+            t = t[..., None]
+        else:
+            fs = a_s = 1.0
+        xs = np.zeros(np.broadcast(t, fs).shape)
+        vs = np.zeros(xs.shape)
         for w in self.motion:
-            arg = 2.0 * math.pi * w.frequency * t + w.phase
-            xs = xs + w.amplitude * np.sin(arg)
-            vs = vs + (2.0 * math.pi * w.frequency * w.amplitude) * np.cos(arg)
+            f = w.frequency * fs
+            a = w.amplitude * a_s
+            arg = 2.0 * math.pi * f * t + w.phase
+            xs = xs + a * np.sin(arg)
+            vs = vs + (2.0 * math.pi * f * a) * np.cos(arg)
         if self.t:
             tk, xk = np.asarray(self.t), np.asarray(self.x)
             xs = xs + np.interp(t, tk, xk)
@@ -54,9 +65,9 @@ class Surface:
                 vs = vs + np.where((t >= tk[0]) & (t < tk[-1]), slope, 0.0)
         return xs, vs
 
-    def samples(self, steps: int, ts: float) -> tuple[np.ndarray, np.ndarray]:
-        """The surface at the sample instants k ts, k = 0 .. steps - 1."""
-        return self.at(np.arange(steps) * ts)
+    def samples(self, steps: int, ts: float, frequency_scale=None, amplitude_scale=None) -> tuple[np.ndarray, np.ndarray]:
+        """The surface at the sample instants k ts, k = 0 .. steps - 1 (with scales: (steps, loops))."""
+        return self.at(np.arange(steps) * ts, frequency_scale, amplitude_scale)
 
     def as_data(self) -> dict:
         out: dict = {}
@@ -71,9 +82,11 @@ class Surface:
 STILL = Surface()
 
 
-def start_offsets(sim) -> tuple[float, float]:
+def start_offsets(sim, x0=None, v0=None):
     """What the start adds to the rest state's (x, xd): the surface's position and velocity at
     t = 0 (``start: contact``: the robot rides on it), or the surface's position less ``gap`` and
-    no velocity (``start: free``)."""
-    x0, v0 = (float(v) for v in sim.surface.at(0.0))
-    return (x0, v0) if sim.start == "contact" else (x0 - sim.gap, 0.0)
+    no velocity (``start: free``). ``x0``, ``v0``: the surface at t = 0 when the caller has it
+    (arrays: each loop its own surface); default the spec's."""
+    if x0 is None:
+        x0, v0 = (float(v) for v in sim.surface.at(0.0))
+    return (x0, v0) if sim.start == "contact" else (x0 - sim.gap, 0.0 * v0)

@@ -18,10 +18,12 @@ from ..physics.equilibrium import equilibria
 from ..physics.laws import MODEL_PARAMETERS
 from ..rng import SensorNoise, noise_seeds
 from ..sim.batch import Lanes, run_lanes
+from ..spec import Dist
 from .engine import run_lanes_c
 from .sampling import draw_samples
 
-METRIC_KEYS = ("rise_time_s", "overshoot_n", "mfe_n", "std_n", "peak_n", "final_error_n")
+METRIC_KEYS = ("rise_time_s", "overshoot_n", "mfe_n", "std_n", "peak_n", "final_error_n", "hold_rms_error_n",
+               "hold_max_error_n")
 ENGINES = ("auto", "c", "numpy")
 
 
@@ -63,7 +65,7 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
                       velocity_damping=samples.velocity_damping[sel], delay=samples.delay_samples[sel],
                       bias=samples.bias[sel], noise_std=samples.noise_std[sel],
                       noise=SensorNoise(seeds[sel]) if noisy else None,
-                      damping_exponent=de)
+                      damping_exponent=de, **_surface_scales(unc, samples, sel))
         if engine == "c":
             res = run_lanes_c(d, lanes, steps)
         else:
@@ -88,6 +90,7 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
               "robot_gain": samples.gain,
               "velocity_damping": samples.velocity_damping, "delay_samples": samples.delay_samples,
               "noise_std": samples.noise_std, "sensor_bias": samples.bias, "final_n": samples.final,
+              "surface_frequency_scale": samples.surface_frequency, "surface_amplitude_scale": samples.surface_amplitude,
               **out, **{k: lin[k] for k in margin_keys()}, "linear_stable": lin["linear_stable"],
               "spectral_radius": lin["spectral_radius"],
               "x_s_m": lin["x_s_m"], "indentation_max_m": samples.indentation_max,
@@ -97,6 +100,13 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
               "overshoot": out["overshoot_n"] > threshold, "faults": faults, "invalid": ~valid}
     result["unstable"] = _unstable(result)
     return result
+
+
+def _surface_scales(unc, samples, sel) -> dict:
+    """The drawn scales of the surface's sinusoids (uncertainty.surface), when any is drawn."""
+    if unc.surface_frequency == unc.surface_amplitude == Dist("fixed", 1.0):
+        return {}
+    return {"surface_frequency": samples.surface_frequency[sel], "surface_amplitude": samples.surface_amplitude[sel]}
 
 
 def linear_keys() -> tuple[str, ...]:

@@ -31,6 +31,7 @@ from ..physics.laws import LAWS, Contact, strain_law, tissue_force_law
 from ..physics.surface import start_offsets
 from ..analysis.safety import DIVERGED_FORCE_N
 from ..sim.batch import BatchResult
+from ..sim.metrics import HOLD_AFTER_S
 
 FLAGS = ["-std=c99", "-O3", "-fPIC", "-march=native", "-mprefer-vector-width=512"]
 # The tissue's own unit: the law inlined into the lane loop and vectorized (the widest vectors
@@ -84,7 +85,7 @@ def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
                  bit={f.name: f"FAULT_{f.name}" for f in model.faults}, finish=None)
     ctx = common_context(model) | step_context(model, lv)
     ctx |= {"ns": ns, "lanes_vars": offk + m + len(model.program.ref_state), "nparams": len(law.parameters), "lane_pad": LANE_PAD,
-            "block": BLOCK,
+            "block": BLOCK, "hold_after": repr(float(HOLD_AFTER_S)),
             "strain": law.strain is not None, "col": COL, "nout": len(OUT_COLUMNS)}
     return environment().get_template("engine/kernel.c.j2").render(**ctx)
 
@@ -209,23 +210,29 @@ ENGINE_SIGNATURE = (  # <prefix>_engine's parameters in order (templates/engine/
     ("r_initial", ctypes.c_double), ("force_max", ctypes.c_double), ("has_force_max", ctypes.c_int),
     ("diverged_n", ctypes.c_double), ("params", _D), ("E", _D), ("e", _D), ("s0", _D), ("gain", _D),
     ("delay", _L), ("rows", ctypes.c_long), ("bias", _D), ("noise", _D), ("noise_std", _D), ("final", _D),
-    ("out", _D), ("sa0", _D), ("sa1", _D), ("surf", _D))
+    ("out", _D), ("sa0", _D), ("sa1", _D), ("surf", _D), ("surf_lanes", ctypes.c_int))
 #: the engine's output per lane: out[lane * len(OUT_COLUMNS) + column], written by the kernel at these
 #: indices (templates/engine/kernel.c.j2 reads them as col.<name>) and decoded here by name
 OUT_COLUMNS = ("rise_time_s", "overshoot_n", "mfe_n", "variance_n2", "peak_n", "final_error_n", "diverged",
-               "contact_loss", "force_limit", "faults")
+               "contact_loss", "force_limit", "faults", "hold_sq_sum_n2", "hold_max_error_n")
 COL = {name: i for i, name in enumerate(OUT_COLUMNS)}
 NOISE_BYTES_MAX = 64 * 2**20  # the sensor noise the engine holds at once: more lanes run in turns
 
 
+def _own_surface(d, lanes) -> bool:
+    return lanes.surface_frequency is not None and bool(d.spec.simulation.surface.motion)
+
+
 def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResult:
     """:func:`hcsynth.sim.batch.run_lanes` on the compiled engine (the spec's reference,
-    duration and limits). With sensor noise the engine reads every step's noise of its lanes
-    from memory: lanes run in groups whose noise fits NOISE_BYTES_MAX (the same numbers: lanes
-    are independent)."""
+    duration and limits). With sensor noise, or a surface of each lane's own (drawn scales of its
+    sinusoids), the engine reads every step's values of its lanes from memory: lanes run in groups
+    whose values fit NOISE_BYTES_MAX (the same numbers: lanes are independent)."""
     n = lanes.size
-    group = max(LANE_PAD, NOISE_BYTES_MAX // max(1, 8 * steps) // LANE_PAD * LANE_PAD)
-    if lanes.noise is not None and n > group:
+    own_surface = _own_surface(d, lanes)
+    per_lane = 8 * (lanes.noise is not None) + 16 * own_surface  # bytes a lane a step held in memory
+    group = max(LANE_PAD, NOISE_BYTES_MAX // max(1, per_lane * steps) // LANE_PAD * LANE_PAD)
+    if per_lane and n > group:
         parts = [_run_lanes_c(d, lanes.take(np.arange(a, min(a + group, n))), steps, precision)
                  for a in range(0, n, group)]
         return BatchResult(metrics={k: np.concatenate([p.metrics[k] for p in parts]) for k in parts[0].metrics},
@@ -251,14 +258,15 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
         E1, e1 = transitions(lanes.model, {k: v[:1] for k, v in p.items()}, kv[:1], d.sample_time)
         E, e = np.broadcast_to(E1, (n,) + E1.shape[1:]), np.broadcast_to(e1, (n,) + e1.shape[1:])
     si = strain_input(Contact(lanes.model, p), d.sample_time)
-    dx, dv = start_offsets(sim)
+    surf = None
+    xs, vs = lanes.surface(sim.surface, steps, d.sample_time)  # hcsynth.sim.batch: the same surface
+    dx, dv = start_offsets(sim, xs[0], vs[0])
     x0 = equilibria(lanes.model, p, ref.initial, lanes.damping_exponent) if sim.start == "contact" else np.zeros(n)
     s0 = np.zeros((n, ns))
     s0[:, 0] = x0 + dx
     s0[:, 1] = dv
-    surf = None
-    if sim.surface.moving:  # position and velocity at every sample, interleaved
-        surf = np.ascontiguousarray(np.stack(sim.surface.samples(steps, d.sample_time), axis=1), dtype=float)
+    if sim.surface.moving and xs.ndim == 1:  # position and velocity at every sample, interleaved
+        surf = np.ascontiguousarray(np.stack([xs, vs], axis=1), dtype=float)
     if law.lag:
         s0[:, 2] = ref.initial
     delay = np.zeros(n, dtype=np.int64) if lanes.delay is None else np.asarray(lanes.delay, dtype=np.int64)
@@ -283,6 +291,8 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
                              ones * 0.0 if lanes.noise_std is None else lanes.noise_std, lanes.final)]
     sa = [None, None] if si is None else [soa(np.broadcast_to(c, (n,))) for c in (si.a0, si.a1)]
     delay_c = soa(delay, np.int64).ravel()
+    if xs.ndim == 2:  # each lane its own surface: position rows then velocity rows, (2 steps, nb)
+        surf = soa(np.concatenate([xs, vs], axis=0).T).reshape(2 * steps, nb)
     out = np.zeros((len(OUT_COLUMNS), nb))
     fm = d.spec.limits.force_max
     dbl = ctypes.POINTER(ctypes.c_double)
@@ -293,14 +303,18 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
             delay_c.ctypes.data_as(ctypes.POINTER(ctypes.c_long)), ctypes.c_long(rows), ptr(args[5]),
             None if noise is None else ptr(noise), ptr(args[6]), ptr(args[7]), ptr(out),
             None if sa[0] is None else ptr(sa[0]), None if sa[1] is None else ptr(sa[1]),
-            None if surf is None else ptr(surf))
+            None if surf is None else ptr(surf), ctypes.c_int(int(xs.ndim == 2)))
     if rc != 0:
         raise MemoryError("the robustness engine could not allocate its work arrays")
     out = out[:, :n]
     col = {name: out[i] for name, i in COL.items()}
+    held = int(np.count_nonzero(np.arange(steps) * d.sample_time >= ref.step_time + HOLD_AFTER_S))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        hold = {"hold_rms_error_n": np.sqrt(col["hold_sq_sum_n2"] / held) if held else np.full(n, np.nan),
+                "hold_max_error_n": col["hold_max_error_n"] if held else np.full(n, np.nan)}
     metrics = {"rise_time_s": np.where(col["rise_time_s"] >= 0, col["rise_time_s"], np.nan),
                "overshoot_n": col["overshoot_n"], "mfe_n": col["mfe_n"], "std_n": np.sqrt(col["variance_n2"]),
-               "peak_n": col["peak_n"], "final_error_n": col["final_error_n"]}
+               "peak_n": col["peak_n"], "final_error_n": col["final_error_n"], **hold}
     faults = col["faults"].astype(np.int64)
     flags = {"diverged": col["diverged"] > 0, "contact_loss": col["contact_loss"] > 0,
              "force_limit": col["force_limit"] > 0, "saturated": (faults & FAULT["SATURATED"]) != 0}

@@ -112,6 +112,8 @@ def text(summary: dict, requirements=()) -> str:
                      f"than it was measured (its indentation_max_m): the law is extrapolated there")
     lines.append(f"  {'metric (stable samples)':<26} {'p5':>10} {'p50':>10} {'p95':>10} {'min':>10} {'max':>10}")
     for k in summary_metrics():
+        if k == "hold_rms_error_n" and not s.get("surface_moving"):  # in the JSON always; here where it tells
+            continue
         st = s["metrics"][k]
         row = " ".join(f"{_fmt(st[x]):>10}" for x in STATS)
         lines.append(f"  {k:<26} {row}")
@@ -178,10 +180,15 @@ def worst_spec(spec, summary: dict) -> dict:
     p = w["parameters"]
     m = w["metrics"]
     unstable = not m.get("linear_stable", True) and not m.get("diverged")
-    return loop_spec(spec, p["tissue"], p["final_n"], p["robot_gain"], p["velocity_damping"], p["delay_samples"],
-                     bias=p["sensor_bias"], noise_std=p["noise_std"],
-                     seed=int(noise_seeds(spec.uncertainty.seed, np.array([w["index"]]))[0]),
-                     growing=m.get("spectral_radius") if unstable else None)
+    out = loop_spec(spec, p["tissue"], p["final_n"], p["robot_gain"], p["velocity_damping"], p["delay_samples"],
+                    bias=p["sensor_bias"], noise_std=p["noise_std"],
+                    seed=int(noise_seeds(spec.uncertainty.seed, np.array([w["index"]]))[0]),
+                    growing=m.get("spectral_radius") if unstable else None)
+    fs, a_s = p.get("surface_frequency_scale", 1.0), p.get("surface_amplitude_scale", 1.0)
+    if spec.simulation.surface.motion and (fs, a_s) != (1.0, 1.0):  # the sample's own surface, written out
+        out["simulation"]["surface"]["motion"] = [{"amplitude": wv.amplitude * a_s, "frequency": wv.frequency * fs,
+                                                   "phase": wv.phase} for wv in spec.simulation.surface.motion]
+    return out
 
 
 def worst_duration(spec, worst: dict) -> float:

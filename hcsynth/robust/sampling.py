@@ -49,4 +49,6 @@ def draw_samples(unc, index, damping_exponent: str = "beta") -> Samples:
                    gain=draw(unc.gain, u("gain")), velocity_damping=draw(unc.velocity_damping, u("velocity_damping")),
                    delay_samples=draw(unc.delay_samples, u("delay_samples")).astype(np.int64),
                    noise_std=draw(unc.noise_std, u("noise_std")), bias=draw(unc.bias, u("bias")),
-                   final=draw(unc.final, u("final")), indentation_max=depth)
+                   final=draw(unc.final, u("final")), indentation_max=depth,
+                   surface_frequency=draw(unc.surface_frequency, u("surface_frequency")),
+                   surface_amplitude=draw(unc.surface_amplitude, u("surface_amplitude")))

@@ -13,7 +13,7 @@ from ..physics.laws import MODEL_PARAMETERS
 from .chunk import METRIC_KEYS, SIMULATED
 
 SUMMARY_METRICS = ("rise_time_s", "overshoot_n", "mfe_n", "std_n", "gain_margin_db", "gain_margin_low_db",
-                   "phase_margin_deg", "delay_margin_samples", "disk_alpha")
+                   "phase_margin_deg", "delay_margin_samples", "disk_alpha", "hold_rms_error_n")
 
 
 def summary_metrics() -> tuple[str, ...]:
@@ -127,7 +127,9 @@ def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_
                                   if str(per["damping_exponent"][w]) != "beta" else {})},
                     "robot_gain": float(per["robot_gain"][w]), "velocity_damping": float(per["velocity_damping"][w]),
                     "delay_samples": int(per["delay_samples"][w]), "noise_std": float(per["noise_std"][w]),
-                    "sensor_bias": float(per["sensor_bias"][w]), "final_n": float(per["final_n"][w])}
+                    "sensor_bias": float(per["sensor_bias"][w]), "final_n": float(per["final_n"][w]),
+                    "surface_frequency_scale": float(per["surface_frequency_scale"][w]),
+                    "surface_amplitude_scale": float(per["surface_amplitude_scale"][w])}
     worst_metrics = {k: finite_or_none(per[k][w]) for k in METRIC_KEYS + margin_keys() + ("spectral_radius",)}
     worst_metrics.update({k: bool(per[k][w]) if measured(k, analysis) else None
                           for k in FLAGS + ("linear_stable", "diverged")})
@@ -148,6 +150,7 @@ def summarize(spec, per: dict, engine: str, workers: int, seconds: float, worst_
         "disagreements": _disagree(per) if analysis == "both" else None,
         "samples": n, "seed": spec.uncertainty.seed, "engine": engine, "workers": workers,
         "duration_s": spec.simulation.duration,
+        "surface_moving": spec.simulation.surface.moving,
         "seconds": seconds,
     }
 

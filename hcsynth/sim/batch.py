@@ -46,6 +46,8 @@ class Lanes:
     noise_std: np.ndarray | None = None  # [N] (default 0)
     noise: object = None
     damping_exponent: str = "beta"
+    surface_frequency: np.ndarray | None = None  # scales of the spec's surface sinusoids (default 1)
+    surface_amplitude: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -62,7 +64,17 @@ class Lanes:
         return Lanes(model=self.model, params={k: cut(v) for k, v in self.params.items()}, final=cut(self.final),
                      gain=cut(self.gain), velocity_damping=cut(self.velocity_damping), delay=cut(self.delay),
                      bias=cut(self.bias), noise_std=cut(self.noise_std), noise=noise,
-                     damping_exponent=self.damping_exponent)
+                     damping_exponent=self.damping_exponent, surface_frequency=cut(self.surface_frequency),
+                     surface_amplitude=cut(self.surface_amplitude))
+
+    def surface(self, surface, steps: int, ts: float) -> tuple[np.ndarray, np.ndarray]:
+        """The spec's surface at every sample: (steps,) for all loops alike, or (steps, loops) with
+        the loops' own scales of its sinusoids."""
+        if self.surface_frequency is None or not surface.motion:
+            return surface.samples(steps, ts)
+        amp = np.ones(self.size) if self.surface_amplitude is None else self.surface_amplitude
+        return surface.samples(steps, ts, np.broadcast_to(self.surface_frequency, (self.size,)),
+                               np.broadcast_to(amp, (self.size,)))
 
 
 @dataclass(frozen=True)
@@ -104,10 +116,10 @@ def run_lanes(d, lanes: Lanes, reference: Reference | None = None, duration: flo
     delay = np.zeros(batch, dtype=np.int64) if lanes.delay is None else np.asarray(lanes.delay, dtype=np.int64)
     bias = 0.0 if lanes.bias is None else lanes.bias
     history = np.zeros((int(delay.max()) + 1, batch))  # the commands applied, newest in row k % rows
-    dx, dv = start_offsets(sim)
+    xs, vs = lanes.surface(sim.surface, n, ts)
+    dx, dv = start_offsets(sim, xs[0], vs[0])
     x0 = (equilibria(lanes.model, p, reference.initial, lanes.damping_exponent) if sim.start == "contact"
           else np.zeros(batch)) + dx
-    xs, vs = sim.surface.samples(n, ts)
     state = [x0, np.zeros(batch) + dv] + ([reference.initial * ones] if law.lag else [])
     ctrl = PythonController(lower(d, precision), batch=batch)
     final = np.asarray(lanes.final, dtype=float)

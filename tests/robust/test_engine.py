@@ -192,3 +192,34 @@ def test_the_c_engine_runs_a_moving_surface_and_a_free_start_as_the_numpy_batch(
     assert np.array_equal(a.faults[calm], b.faults[calm])
     for k in a.flags:
         assert np.array_equal(a.flags[k][calm], b.flags[k][calm]), k
+
+
+def _drift_spec(samples=24):
+    data = yaml.safe_load((EXAMPLES / "motion" / "heartbeat-model.yaml").read_text())
+    data["simulation"]["duration"] = 4.0
+    data["uncertainty"] = {"samples": samples, "seed": 3, "surface": {
+        "frequency_scale": {"dist": "uniform", "low": 0.8, "high": 1.2},
+        "amplitude_scale": {"dist": "uniform", "low": 0.5, "high": 1.5}}}
+    return hcsynth.spec_from_dict(data, source=str(EXAMPLES / "motion" / "heartbeat-model.yaml"))
+
+
+def test_drawn_surface_rates_run_on_both_engines_and_as_the_single_loop():
+    """Issue 26, item 4: uncertainty.surface scales every sinusoid's frequency (a heart rate away
+    from the modelled one) and amplitude per sample; the C engine equals the numpy batch, and a
+    sample's hold error is the single loop's on its own surface."""
+    from hcsynth.robust.report import worst_spec
+    from hcsynth.robust.summary import summarize
+
+    spec = _drift_spec()
+    c = run_chunk(spec, 0, 24, engine="c", linear=False)
+    n = run_chunk(spec, 0, 24, engine="numpy", linear=False)
+    assert np.ptp(c["surface_frequency_scale"]) > 0.2 and np.ptp(c["hold_rms_error_n"]) > 0.05
+    for k in ("hold_rms_error_n", "hold_max_error_n", "mfe_n", "peak_n"):
+        assert np.max(np.abs(c[k] - n[k])) < 1e-9, k
+    s = summarize(spec, c, "c", 0, 0.0, worst_by="failure", analysis="simulation")
+    assert s["metrics"]["hold_rms_error_n"]["max"] == pytest.approx(np.max(c["hold_rms_error_n"]))
+    one = hcsynth.spec_from_dict(worst_spec(spec, s), source=spec.source)
+    tr = hcsynth.simulate(hcsynth.design(one))
+    i = s["worst"]["index"]
+    assert hcsynth.metrics(tr, one.simulation.reference)["hold_rms_error_n"] == pytest.approx(
+        c["hold_rms_error_n"][i], rel=1e-9)

@@ -291,3 +291,20 @@ def test_a_both_run_reusing_a_linear_run_of_the_same_draws_gives_the_same_number
         {k: v for k, v in fresh.summary.items() if k not in ("seconds", "worst")}
     with pytest.raises(hcsynth.SpecError, match="same spec, samples and seed"):
         robustness(spec, samples=40, seed=3, engine="numpy", linear=lin)
+
+
+def test_a_heart_rate_away_from_the_modelled_one_loses_most_of_the_rejection():
+    """docs/method.md, "Motion rejection": heartbeat-model.yaml's rejection under a heart rate
+    drawn 0.8-1.2 times the modelled one (examples/motion/heartbeat-drift.yaml): the median
+    hold error is several times the nominal rate's and still below the plain design's."""
+    from hcsynth.sim.metrics import metrics
+
+    motion = EXAMPLES / "motion"
+    s = robustness(hcsynth.load_spec(motion / "heartbeat-drift.yaml"), samples=64).summary
+    held = {}
+    for name in ("heartbeat-model", "paper-heartbeat"):
+        d = hcsynth.design(hcsynth.load_spec(motion / f"{name}.yaml"))
+        held[name] = metrics(hcsynth.simulate(d), d.spec.simulation.reference)["hold_rms_error_n"]
+    h = s["metrics"]["hold_rms_error_n"]
+    assert h["count"] == 64 and h["min"] >= 0.9 * held["heartbeat-model"]
+    assert 3 * held["heartbeat-model"] < h["p50"] < held["paper-heartbeat"]
