@@ -211,7 +211,7 @@ ENGINE_SIGNATURE = (  # <prefix>_engine's parameters in order (templates/engine/
     ("diverged_n", ctypes.c_double), ("params", _D), ("E", _D), ("e", _D), ("s0", _D), ("gain", _D),
     ("delay", _L), ("rows", ctypes.c_long), ("bias", _D), ("noise", _D), ("noise_std", _D), ("final", _D),
     ("out", _D), ("sa0", _D), ("sa1", _D), ("surf", _D), ("surf_lanes", ctypes.c_int))
-#: the engine's output per lane: out[lane * len(OUT_COLUMNS) + column], written by the kernel at these
+#: the engine's output per lane: out[column * lanes + lane] (lanes padded), written by the kernel at these
 #: indices (templates/engine/kernel.c.j2 reads them as col.<name>) and decoded here by name
 OUT_COLUMNS = ("rise_time_s", "overshoot_n", "mfe_n", "variance_n2", "peak_n", "final_error_n", "diverged",
                "contact_loss", "force_limit", "faults", "hold_sq_sum_n2", "hold_max_error_n")
@@ -229,8 +229,7 @@ def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResu
     sinusoids), the engine reads every step's values of its lanes from memory: lanes run in groups
     whose values fit NOISE_BYTES_MAX (the same numbers: lanes are independent)."""
     n = lanes.size
-    own_surface = _own_surface(d, lanes)
-    per_lane = 8 * (lanes.noise is not None) + 16 * own_surface  # bytes a lane a step held in memory
+    per_lane = 8 * (lanes.noise is not None) + 16 * _own_surface(d, lanes)  # bytes a lane a step held in memory
     group = max(LANE_PAD, NOISE_BYTES_MAX // max(1, per_lane * steps) // LANE_PAD * LANE_PAD)
     if per_lane and n > group:
         parts = [_run_lanes_c(d, lanes.take(np.arange(a, min(a + group, n))), steps, precision)
