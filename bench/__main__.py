@@ -26,6 +26,15 @@ from hcsynth import design, load_spec  # noqa: E402
 EXAMPLE = ROOT / "examples" / "paper-hc-p5.yaml"
 
 
+def _million_with_linear(r: dict, la: dict | None) -> str:
+    """Issue 25's goal for 10^6 loops counts their linear analysis too: the closed loops' projection
+    plus the linear analysis at its measured cost a sample, on the same 2 workers."""
+    if not la:
+        return ""
+    total = r["projected_million_two_workers_s"] + la["linear_us_per_sample"] * 1e-6 * 1e6 / 2
+    return f"; with their linear analysis (section 6) **{total:.0f} s** projected (goal 30 s)"
+
+
 def machine() -> dict:
     cpu = "unknown"
     try:
@@ -176,7 +185,8 @@ def markdown(res: dict) -> str:
                      f"**{100 * r['task_overhead_fraction']:.1f} %** of one, goal under 5 %); "
                      f"1,000,000 loops on 2 workers: projected {r['projected_million_two_workers_s']:.0f} s"
                      + (f", measured **{r['million_two_workers_s']:.0f} s**" if "million_two_workers_s" in r else "")
-                     + " (goal 60 s)." if "scaling_samples" in r else ""), ""]
+                     + " (goal 60 s)" + _million_with_linear(r, res.get("linear_analysis"))
+                     + "." if "scaling_samples" in r else ""), ""]
     la = res.get("linear_analysis")
     if la:
         lines += ["## 6. Linear analysis of drawn loops (examples/robust-hc-p5.yaml: verdict and every margin)", "",
