@@ -385,12 +385,12 @@ class Uncertainty:
             f"deviations (of log X for a lognormal); from > 0 to {SIGMAS:g}")
 
     surface_frequency: Dist = key(  # a heart or breathing rate away from the modelled one
-        "surface.frequency_scale", "dist", init=Dist("fixed", 1.0), default=Dist("fixed", 1.0), default_doc="1 (fixed)", sign="positive",
+        "surface.frequency_scale", "dist", init=Dist("fixed", 1.0), default=Dist("fixed", 1.0), default_doc="1 (fixed)", check="drawn_surface", sign="positive",
         within=(0.01, 10.0), dump="nondefault",
         doc="scales the frequency of every sinusoid of `simulation.surface.motion` (a rate away from the one "
             "`design.motion` models), each draw from 0.01 to 10")
     surface_amplitude: Dist = key(
-        "surface.amplitude_scale", "dist", init=Dist("fixed", 1.0), default=Dist("fixed", 1.0), default_doc="1 (fixed)", sign="nonneg",
+        "surface.amplitude_scale", "dist", init=Dist("fixed", 1.0), default=Dist("fixed", 1.0), default_doc="1 (fixed)", check="drawn_surface", sign="nonneg",
         within=(0.0, 100.0), dump="nondefault",
         doc="scales the amplitude of every sinusoid of `simulation.surface.motion`, each draw from 0 to 100")
 
@@ -1013,6 +1013,12 @@ class _Parser:
         if len(t) < 2:
             raise SpecError(self.src, fld, f"{value!r} with {len(t)} data line(s)", "at least two samples t,x")
         return tuple(t), tuple(x)
+
+    def check_drawn_surface(self, dist: Dist, raw: Any, fld: str, values: dict) -> None:
+        """A drawn scale of the surface's sinusoids needs sinusoids to scale."""
+        if dist != Dist("fixed", 1.0) and not values["simulation"].surface.motion:
+            raise SpecError(self.src, fld, f"{dist.kind} scales without simulation.surface.motion",
+                            "uncertainty.surface with sinusoids in simulation.surface.motion to scale")
 
     def check_start_law(self, start: str, raw: Any, fld: str, values: dict) -> None:
         model = values["simulation.tissue"].model

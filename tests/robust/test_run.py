@@ -296,7 +296,7 @@ def test_a_both_run_reusing_a_linear_run_of_the_same_draws_gives_the_same_number
 def test_a_heart_rate_away_from_the_modelled_one_loses_most_of_the_rejection():
     """docs/method.md, "Motion rejection": heartbeat-model.yaml's rejection under a heart rate
     drawn 0.8-1.2 times the modelled one (examples/motion/heartbeat-drift.yaml): the median
-    hold error is several times the nominal rate's and still below the plain design's."""
+    hold error has lost more than half of the model's gain and is still below the plain design's."""
     from hcsynth.sim.metrics import metrics
 
     motion = EXAMPLES / "motion"
@@ -307,4 +307,5 @@ def test_a_heart_rate_away_from_the_modelled_one_loses_most_of_the_rejection():
         held[name] = metrics(hcsynth.simulate(d), d.spec.simulation.reference)["hold_rms_error_n"]
     h = s["metrics"]["hold_rms_error_n"]
     assert h["count"] == 64 and h["min"] >= 0.9 * held["heartbeat-model"]
-    assert 3 * held["heartbeat-model"] < h["p50"] < held["paper-heartbeat"]
+    # "most of the rejection is lost" (README): the median keeps more than half of what the model removed
+    assert (held["heartbeat-model"] + held["paper-heartbeat"]) / 2 < h["p50"] < held["paper-heartbeat"]
