@@ -104,8 +104,13 @@ int main(void)
                 }
                 next[i] = acc + plant_e[i] * U;
             }
-            if (STRAIN) {  /* the strain's share, as hcsynth.physics.axis.StrainInput adds it */
-                next[NS - 1] = next[NS - 1] + (STRAIN_A0 * strain(ps[0]) + STRAIN_A1 * strain(next[0]));
+            if (STRAIN) {  /* the strain's share, as hcsynth.physics.axis.StrainInput adds it (at the indentation) */
+                const double x0 = SURFACE ? ps[0] - plant_surface[k][0] : ps[0];
+                const double x1 = SURFACE ? next[0] - plant_surface[k + 1][0] : next[0];
+                next[NS - 1] = next[NS - 1] + (STRAIN_A0 * strain(x0) + STRAIN_A1 * strain(x1));
+            }
+            if (LAG_SURFACE) {  /* a moving surface's share of the force state (hcsynth.physics.axis.SurfaceInput) */
+                next[NS - 1] = next[NS - 1] - (SURF_A0 * plant_surface[k][0] + SURF_A1 * plant_surface[k + 1][0]);
             }
             for (i = 0; i < NS; ++i) {
                 ps[i] = next[i];

@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 from hcsynth import backends, design, load_spec, lower, simulate  # noqa: E402
 from hcsynth.backends.toolchain import STRICT_C  # noqa: E402
 from hcsynth.backends.python import PythonController  # noqa: E402
-from hcsynth.physics.axis import strain_input, transition  # noqa: E402
+from hcsynth.physics.axis import strain_input, surface_input, transition  # noqa: E402
 from hcsynth.physics.laws import strain_function, tissue_force_function  # noqa: E402
 from hcsynth.sim.simulate import Tissue  # noqa: E402
 
@@ -71,12 +71,16 @@ def plant_sources(d) -> dict[str, str]:
     lines.append(f"static const double plant_E[NS][NS] = {{{', '.join(row(r) for r in E)}}};")
     lines.append(f"static const double plant_e[NS] = {row(e)};")
     lines.append(f"static const double plant_s0[NS] = {row(s0)};")
-    if sim.surface.moving:  # hcsynth.physics.surface at every sample: position, velocity
-        xs, vs = sim.surface.samples(steps, ts)
-        lines.append("static const double plant_surface[STEPS][2] = {"
+    if sim.surface.moving:  # hcsynth.physics.surface at every sample and the end of the last: position, velocity
+        xs, vs = sim.surface.samples(steps + 1, ts)
+        lines.append("static const double plant_surface[STEPS + 1][2] = {"
                      + ", ".join(row((a, b)) for a, b in zip(xs, vs)) + "};")
     else:
-        lines.append("static const double plant_surface[1][2] = {{0.0, 0.0}};")
+        lines.append("static const double plant_surface[2][2] = {{0.0, 0.0}, {0.0, 0.0}};")
+    lag_surface = surface_input(tis, ts) if sim.surface.moving else None  # Kelvin-Boltzmann's force state
+    lines.append(f"#define SURF_A0 {float(lag_surface.a0) if lag_surface else 0.0!r}")
+    lines.append(f"#define SURF_A1 {float(lag_surface.a1) if lag_surface else 0.0!r}")
+    lines.append(f"#define LAG_SURFACE {int(lag_surface is not None)}")
     lines.append("int tissue_force(const double **arg, double **res, long int *iw, double *w, int mem);")
     lines.append("int tissue_strain(const double **arg, double **res, long int *iw, double *w, int mem);")
     with tempfile.TemporaryDirectory(prefix="hcsynth-tissue-") as tmp:

@@ -242,7 +242,8 @@ def _designed(path: str, doc: str) -> Derived:
 STARTS = ("contact", "free")
 MAX_WAVES = 64  # sinusoids of simulation.surface.motion
 SURFACE_FILE_MAX_BYTES = 64 * 2**20
-SURFACE_LAWS = ("hunt_crossley", "elastic", "kelvin_voigt")  # the algebraic laws: their force follows the indentation
+SURFACE_LAWS = ("hunt_crossley", "elastic", "kelvin_voigt")  # the algebraic laws: a free start (a lag law's state would
+# follow the axis out of contact)
 
 
 def _surface_rows():
@@ -281,7 +282,7 @@ class Simulation:
                              doc="added to the measured force")
     surface: Surface = key(
         "surface", "surface", init=STILL, default=STILL, dump="nondefault", rows=lambda: _surface_rows(),
-        check="surface_law", schema="the tissue surface's motion along the axis (docs/method.md)")
+        schema="the tissue surface's motion along the axis (docs/method.md)")
     start: str = key("start", "choice", init="contact", default="contact", choices=STARTS, dump="nondefault",
                      check="start_law",
                      doc="`contact` (at rest at the equilibrium of `reference.initial`) or `free` (at rest `gap` "
@@ -1027,14 +1028,6 @@ class _Parser:
                             "start: free with an algebraic law (" + ", ".join(SURFACE_LAWS) + "): a lag law's force "
                             "state does not follow the contact being made yet")
 
-    def check_surface_law(self, surface: Surface, raw: Any, fld: str, values: dict) -> None:
-        """A moving surface needs a law whose force follows the indentation (not a lag law's state)."""
-        model = values["simulation.tissue"].model
-        if surface.moving and model not in SURFACE_LAWS:
-            raise SpecError(self.src, fld, f"a moving surface under a {model} tissue",
-                            "a moving surface with an algebraic law (" + ", ".join(SURFACE_LAWS) + "): a lag law's "
-                            "force state does not follow a moving surface yet")
-
     def kind_section(self, value: Any, fld: str, k: Key, values: dict):
         return self.read(k.section, {} if value is None and k.default is EMPTY else value, fld, values)
 
@@ -1062,10 +1055,9 @@ class _Parser:
             tissue = {p: (self.dist(t[p], _join(fld, p), positive=True,
                                     within=EXPONENT_RANGE if p in LAWS[model].exponents else None) if p in t
                           else Dist("fixed", float(sim.tissue.params[p]))) for p in names}
-        if model not in SURFACE_LAWS and (sim.surface.moving or sim.start == "free"):
-            what = "a moving surface" if sim.surface.moving else "start: free"
-            raise SpecError(self.src, fld, f"{model} tissues drawn with {what} (simulation)",
-                            f"{what} with tissues of an algebraic law (" + ", ".join(SURFACE_LAWS) + ")")
+        if model not in SURFACE_LAWS and sim.start == "free":
+            raise SpecError(self.src, fld, f"{model} tissues drawn with start: free (simulation)",
+                            "start: free with tissues of an algebraic law (" + ", ".join(SURFACE_LAWS) + ")")
         return {"tissue_model": model, "tissue": MappingProxyType(tissue), "population": population,
                 "population_file": pfile, "population_depth": depth}
 

@@ -92,13 +92,39 @@ def strain_input(contact: Contact, sample_time: float) -> StrainInput | None:
     return StrainInput(contact, K * (phi - d) - inst * phi, K * (1.0 - phi) + inst * phi)
 
 
-def advance(E: np.ndarray, e: np.ndarray, state, U, strain: StrainInput | None = None):
+@dataclass(frozen=True)
+class SurfaceInput:
+    """A moving surface's share of an algebraic-strain lag law's force state (Kelvin-Boltzmann:
+    gamma dF/dt + F = K (x - x_surf) + eta (xd - x_surf')) over one sample, as the strain input
+    takes it (first-order hold of x_surf over the sample): F(k+1) -= a0 x_surf(k) + a1 x_surf(k+1)."""
+
+    a0: object
+    a1: object
+
+
+def surface_input(contact: Contact, sample_time: float) -> SurfaceInput | None:
+    """The :class:`SurfaceInput` of a lag law whose force state follows x in the axis's matrix
+    (Kelvin-Boltzmann); None for the algebraic laws (their force is the law's at the indentation)
+    and the strain laws (their strain input takes the indentation itself)."""
+    if not contact.law.lag or contact.law.strain is not None:
+        return None
+    K, eta = contact.strain_rhs()
+    lag = np.asarray(contact.params[contact.law.lag], dtype=float)
+    d = np.exp(-sample_time / lag)
+    phi = lag * -np.expm1(-sample_time / lag) / sample_time
+    inst = eta / lag
+    return SurfaceInput(K * (phi - d) - inst * phi, K * (1.0 - phi) + inst * phi)
+
+
+def advance(E: np.ndarray, e: np.ndarray, state, U, strain: StrainInput | None = None, surface=None):
     """s(k+1) = E s(k) + e U(k), summed left to right: ((E00 s0 + E01 s1) + ...) + e0 U.
 
     ``state`` is a sequence of the state's components: floats for one closed loop, arrays
     for a batch. ``E`` (n, n) and ``e`` (n,) are shared, or per loop (batch, n, n) and
     (batch, n). The explicit order makes every path (scalar, batch, the firmware's C loop)
     produce the same bits. ``strain`` adds a strain law's input to the force state.
+    ``surface`` = (x_surf(k), x_surf(k+1), :class:`SurfaceInput` or None) of a moving surface
+    under a lag law: the strain is taken at the indentation, or the surface's share subtracted.
     """
     per_lane = np.ndim(E) == 3
     out = []
@@ -109,5 +135,10 @@ def advance(E: np.ndarray, e: np.ndarray, state, U, strain: StrainInput | None =
             acc = acc + row[..., j] * state[j]
         out.append(acc + (e[:, i] if per_lane else e[i]) * U)
     if strain is not None:
-        out[2] = out[2] + strain(state[0], out[0])
+        if surface is None:
+            out[2] = out[2] + strain(state[0], out[0])
+        else:
+            out[2] = out[2] + strain(state[0] - surface[0], out[0] - surface[1])
+    elif surface is not None and surface[2] is not None:
+        out[2] = out[2] - (surface[2].a0 * surface[0] + surface[2].a1 * surface[1])
     return out

@@ -25,7 +25,7 @@ from ..backends.toolchain import CompileError, ToolchainError, c_compiler, run
 from ..backends.c import common_context
 from ..backends.cfamily import Storage, environment, step_context
 from ..lower.model import FAULT, lower
-from ..physics.axis import strain_input, transitions
+from ..physics.axis import strain_input, surface_input, transitions
 from ..physics.equilibrium import equilibria
 from ..physics.laws import LAWS, Contact, strain_law, tissue_force_law
 from ..physics.surface import start_offsets
@@ -258,7 +258,8 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
         E, e = np.broadcast_to(E1, (n,) + E1.shape[1:]), np.broadcast_to(e1, (n,) + e1.shape[1:])
     si = strain_input(Contact(lanes.model, p), d.sample_time)
     surf = None
-    xs, vs = lanes.surface(sim.surface, steps, d.sample_time)  # hcsynth.sim.batch: the same surface
+    # hcsynth.sim.batch's surface, at the end of the last sample too (a lag law's force state reads k + 1)
+    xs, vs = lanes.surface(sim.surface, steps + 1, d.sample_time)
     dx, dv = start_offsets(sim, xs[0], vs[0])
     x0 = equilibria(lanes.model, p, ref.initial, lanes.damping_exponent) if sim.start == "contact" else np.zeros(n)
     s0 = np.zeros((n, ns))
@@ -288,10 +289,12 @@ def _run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchRes
     args = [soa(a) for a in (np.stack([p[k] for k in law.parameters], axis=1), E.reshape(n, ns * ns), e, s0,
                              ones if lanes.gain is None else lanes.gain, ones * 0.0 if lanes.bias is None else lanes.bias,
                              ones * 0.0 if lanes.noise_std is None else lanes.noise_std, lanes.final)]
+    if si is None and sim.surface.moving and law.lag:  # Kelvin-Boltzmann: the surface's share of its force state
+        si = surface_input(Contact(lanes.model, p), d.sample_time)
     sa = [None, None] if si is None else [soa(np.broadcast_to(c, (n,))) for c in (si.a0, si.a1)]
     delay_c = soa(delay, np.int64).ravel()
     if xs.ndim == 2:  # each lane its own surface: position rows then velocity rows, (2 steps, nb)
-        surf = soa(np.concatenate([xs, vs], axis=0).T).reshape(2 * steps, nb)
+        surf = soa(np.concatenate([xs, vs], axis=0).T).reshape(2 * (steps + 1), nb)
     out = np.zeros((len(OUT_COLUMNS), nb))
     fm = d.spec.limits.force_max
     dbl = ctypes.POINTER(ctypes.c_double)

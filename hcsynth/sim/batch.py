@@ -18,7 +18,7 @@ import numpy as np
 
 from ..backends.python import PythonController
 from ..lower.model import FAULT, lower
-from ..physics.axis import advance, strain_input, transitions
+from ..physics.axis import advance, strain_input, surface_input, transitions
 from ..physics.equilibrium import equilibria
 from ..physics.laws import LAWS, Contact, tissue_force
 from ..physics.surface import start_offsets
@@ -116,7 +116,8 @@ def run_lanes(d, lanes: Lanes, reference: Reference | None = None, duration: flo
     delay = np.zeros(batch, dtype=np.int64) if lanes.delay is None else np.asarray(lanes.delay, dtype=np.int64)
     bias = 0.0 if lanes.bias is None else lanes.bias
     history = np.zeros((int(delay.max()) + 1, batch))  # the commands applied, newest in row k % rows
-    xs, vs = lanes.surface(sim.surface, n, ts)
+    xs, vs = lanes.surface(sim.surface, n + 1, ts)  # and at the end of the last sample (a lag law's force state)
+    lag_surface = surface_input(contact, ts) if sim.surface.moving and law.lag else None
     dx, dv = start_offsets(sim, xs[0], vs[0])
     x0 = (equilibria(lanes.model, p, reference.initial, lanes.damping_exponent) if sim.start == "contact"
           else np.zeros(batch)) + dx
@@ -159,7 +160,8 @@ def run_lanes(d, lanes: Lanes, reference: Reference | None = None, duration: flo
             rec["u"][k] = u[i]
         history[k % rows] = u
         applied = history[(k - delay) % rows, lanes_idx] if rows > 1 else u
-        state = advance(E, e, state, gain * applied, strain)
+        state = advance(E, e, state, gain * applied, strain,
+                        (xs[k], xs[k + 1], lag_surface) if sim.surface.moving and law.lag else None)
     faults = np.asarray(ctrl.faults) * ones.astype(np.int64)
     flags = {"diverged": ~alive, "contact_loss": lost, "force_limit": over,
              "saturated": (faults & FAULT["SATURATED"]) != 0}

@@ -15,7 +15,7 @@ import numpy as np
 from ..backends.python import PythonController
 from ..errors import DesignError
 from ..lower.model import lower
-from ..physics.axis import advance, strain_input, transition
+from ..physics.axis import advance, strain_input, surface_input, transition
 from ..physics.equilibrium import EquilibriumError, equilibrium
 from ..physics.laws import Contact, tissue_force
 from ..physics.surface import start_offsets
@@ -30,6 +30,7 @@ class Tissue:
         self.contact = contact
         self._E, self._e = transition(contact, velocity_damping, sample_time)
         self._strain = strain_input(contact, sample_time)
+        self._surface = surface_input(contact, sample_time)
 
     def rest_state(self, force: float, source: str = "<spec>") -> np.ndarray:
         """At rest, at the indentation where the tissue pushes with ``force``."""
@@ -57,11 +58,14 @@ class Tissue:
         return float(tissue_force(self.contact, one[0] - x_surf, one[1] - v_surf,
                                   one[2] if self.contact.lag else None)[0])
 
-    def advance(self, s: np.ndarray, U: float) -> np.ndarray:
+    def advance(self, s: np.ndarray, U: float, surface: tuple | None = None) -> np.ndarray:
+        """One sample on; ``surface`` = (x_surf(k), x_surf(k+1)) of a moving surface (a lag law's
+        force state follows the indentation)."""
+        moving = None if surface is None or not self.contact.lag else (*surface, self._surface)
         if self._strain is None:
-            return np.array(advance(self._E, self._e, s, U))
+            return np.array(advance(self._E, self._e, s, U, surface=moving))
         # one-element arrays, as for the force: the strain's pow is numpy's vectorized one
-        return np.concatenate(advance(self._E, self._e, list(s[:, None]), U, self._strain))
+        return np.concatenate(advance(self._E, self._e, list(s[:, None]), U, self._strain, moving))
 
 
 @dataclass(frozen=True)
@@ -132,7 +136,8 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
     reports = getattr(type(ctrl), "filtered_reference", None) is not None  # the Python controller does
     rf = np.empty(n) if d.reference_filter and reports else None
     s = plant.start_state(sim, d.spec.source)
-    xs, vs = sim.surface.samples(n, ts)
+    xs, vs = sim.surface.samples(n + 1, ts)  # and at the end of the last sample (a lag law's force state)
+    moving = sim.surface.moving
     rows = delay + 1
     history = [0.0] * rows  # the commands applied, newest at k % rows
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging loop overflows: the safety summary says so
@@ -147,6 +152,6 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
             if rf is not None:
                 rf[k] = ctrl.filtered_reference
             history[k % rows] = float(u[k])
-            s = plant.advance(s, gain * history[(k - delay) % rows])
+            s = plant.advance(s, gain * history[(k - delay) % rows], (xs[k], xs[k + 1]) if moving else None)
     return Trajectory(t=t, r=r, F=F, y=y, u=u, p=p, x=x, faults=int(ctrl.faults), rf=rf,
-                      surface=xs if sim.surface.moving else None)
+                      surface=xs[:n] if sim.surface.moving else None)

@@ -130,7 +130,7 @@ def test_the_c_and_eigen_folders_of_one_spec_build_in_one_project(tmp_path):
     assert (tmp_path / "build" / "c_float" / "libpaper_hc_p5_c_float.a").exists()
 
 
-@pytest.mark.parametrize("name", ["paper-retreat", "paper-approach"])
+@pytest.mark.parametrize("name", ["paper-retreat", "paper-approach", "qlv-breathing"])
 def test_the_firmware_loop_runs_a_moving_surface_and_a_free_start_bit_identically(name):
     """Issue 26, item 1: the Cortex-M4 loop reads the surface at every sample (a table written
     from hcsynth.physics.surface) and starts where the scalar simulation does."""

@@ -223,3 +223,24 @@ def test_drawn_surface_rates_run_on_both_engines_and_as_the_single_loop():
     i = s["worst"]["index"]
     assert hcsynth.metrics(tr, one.simulation.reference)["hold_rms_error_n"] == pytest.approx(
         c["hold_rms_error_n"][i], rel=1e-9)
+
+
+@pytest.mark.parametrize("example", ["paper-kb-p5", "qlv-p5"])
+def test_the_c_engine_runs_a_lag_law_on_a_moving_surface_as_the_numpy_batch(example):
+    """The lag laws' force state follows the indentation (Kelvin-Boltzmann: the surface's share
+    of its state; qlv: the strain at the indentation) in the engine as in the batch."""
+    from hcsynth.robust.engine import run_lanes_c
+
+    spec = load_spec(EXAMPLES / f"{example}.yaml")
+    moving = spec.replace(simulation={"duration": 3.0, "surface": {"motion": [{"amplitude": 0.0005, "frequency": 1.2}]}})
+    d = hcsynth.design(moving)
+    t = moving.simulation.tissue
+    n = 16
+    lanes = Lanes(model=t.model, params={k: v * np.linspace(0.8, 1.2, n) for k, v in t.params.items()},
+                  final=np.linspace(3.0, 8.0, n), gain=np.linspace(0.9, 1.1, n))
+    a, b = run_lanes_c(d, lanes, 3000), run_lanes(d, lanes)
+    still = run_lanes(hcsynth.design(spec.replace(simulation={"duration": 3.0})), lanes)
+    assert np.min(np.abs(b.metrics["hold_rms_error_n"] - still.metrics["hold_rms_error_n"])) > 1e-4
+    for k in ("mfe_n", "std_n", "peak_n", "hold_rms_error_n", "hold_max_error_n"):
+        assert np.max(np.abs(a.metrics[k] - b.metrics[k])) < 1e-9, k
+    assert np.array_equal(a.faults, b.faults)

@@ -279,3 +279,54 @@ def test_the_hold_error_under_a_heartbeat_tone_is_the_independent_loops_and_grow
         rms[qp] = math.sqrt(np.mean((F[hold] - 5.0) ** 2))
         assert metrics(tr, spec.simulation.reference)["hold_rms_error_n"] == pytest.approx(rms[qp], rel=1e-6)
     assert 0.01 < rms[1e-2] < 0.03 and rms[1e-6] > 5 * rms[1e-2]
+
+
+@pytest.mark.parametrize("law", ["kelvin_boltzmann", "qlv"])
+def test_a_lag_law_follows_a_moving_surface_as_a_tight_ode_says(law):
+    """Issue 26, item 1 for the lag laws: the force state follows the indentation x - x_surf.
+    Against an ODE of axis and law on a 0.5 mm, 1.2 Hz surface (push-and-release commands):
+    to 1e-6 of the force with the surface as the method holds it over a sample (linear), and
+    to 1e-5 with the true sinusoid."""
+    ts, kv = 1e-3, 0.05
+    contact = QLV if law == "qlv" else Contact(law, {"K": 636.05, "eta": 156.92, "gamma": 0.052})
+    tis = Tissue(contact, kv, ts)
+    n = 1000
+    w, a = 2 * math.pi * 1.2, 0.0005
+    t = np.arange(n + 1) * ts
+    xs = a * np.sin(w * t)
+    s = tis.rest_state(0.5)
+    s[0], s[1] = s[0] + xs[0], a * w  # riding on the surface at t = 0
+    U = np.concatenate([np.full(200, 2.0), np.full(300, -1.0), np.zeros(500)])
+    Fs = [tis.force(s, xs[0], a * w)]
+    for k, u in enumerate(U):
+        s = tis.advance(s, u, (xs[k], xs[k + 1]))
+        Fs.append(tis.force(s, xs[k + 1], a * w * math.cos(w * t[k + 1])))
+    p = contact.params
+
+    def rhs(x, xd):
+        if law == "qlv":
+            return p["K"] * x ** p["beta"] + p["eta"] * p["beta"] * x ** (p["beta"] - 1) * xd
+        return p["K"] * x + p["eta"] * xd
+
+    def f(linear):
+        def g(tt, z):
+            k = min(int(tt / ts), n - 1)
+            if linear:  # the surface as a straight line over the sample
+                sx = xs[k] + (xs[k + 1] - xs[k]) * (tt / ts - k)
+                sv = (xs[k + 1] - xs[k]) / ts
+            else:
+                sx, sv = a * math.sin(w * tt), a * w * math.cos(w * tt)
+            x, xd, F = z
+            return [xd, U[k] - kv * xd, (rhs(x - sx, xd - sv) - F) / p["gamma"]]
+        return g
+
+    z0 = [float(s0) for s0 in (tis.rest_state(0.5)[0] + xs[0], a * w, 0.5)]
+    for linear, tol in ((True, 1e-6), (False, 1e-5)):
+        sol = solve_ivp(f(linear), (0, t[-1]), z0, t_eval=t, rtol=1e-11, atol=1e-13, max_step=ts / 4)
+        assert np.max(np.abs(np.array(Fs) - sol.y[2])) < tol * np.max(sol.y[2]), (law, linear)
+    still = tis.rest_state(0.5)  # the same commands on a still surface: another force
+    Fstill = [tis.force(still)]
+    for u in U:
+        still = tis.advance(still, u)
+        Fstill.append(tis.force(still))
+    assert np.max(np.abs(np.array(Fs) - np.array(Fstill))) > 1e-2 * np.max(Fstill)
