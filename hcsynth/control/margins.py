@@ -534,18 +534,19 @@ def _margins_batch(loops: Loops, points: int, sigma: float, whole_delays: bool =
     pi_ = np.concatenate([pi_, nyq])
     pw = np.concatenate([pw, np.full(len(nyq), w_nyq)])
     pL = np.concatenate([pL, Lw[nyq, -1]])
-    critical = [sorted({(float(1.0 / abs(v)), float(x)) for v, x in zip(pL[pi_ == i], pw[pi_ == i])}) for i in range(N)]
+    ggroups, pgroups = _by_loop(gi, N), _by_loop(pi_, N)  # each loop's crossovers, in their order
+    critical = [sorted({(float(1.0 / abs(v)), float(x)) for v, x in zip(pL[sel], pw[sel])}) for sel in pgroups]
     intervals, edges = _gain_intervals(loops, critical, stable)
-    continuous = [_continuous_delay(i, gi, gw, g_phase, Lw[i, -1], ts) for i in range(N)]
+    continuous = [_continuous_delay(ggroups[i], gw, g_phase, Lw[i, -1], ts) for i in range(N)]
     ints = _delay_margins_int(loops, stable, continuous) if whole_delays else [(math.nan, False)] * N
     e_abs = np.abs(1.0 + Lw)
     mods, disks = _modulus(loops, Lw, w, stable, cs=(0.0, (sigma - 1.0) / 2.0), e_abs=e_abs)
     extra = _figures(Response(loops, w, Lw, stable))
     out = []
     for i in range(N):
-        gsel = gi == i
+        gsel = ggroups[i]
         gc, gph = gw[gsel], g_phase[gsel]
-        psel = pi_ == i
+        psel = pgroups[i]
         pc = np.sort(pw[psel])
         delay_s, w_delay = continuous[i]
         d_int, bounded = ints[i]
@@ -595,11 +596,19 @@ def _figures(resp: Response) -> dict[str, np.ndarray]:
     return out
 
 
-def _continuous_delay(i, gi, gw, g_phase, L_nyq: complex, ts: float) -> tuple[float, float | None]:
-    """(delay margin [s], the frequency setting it) of loop i: the lag that brings a gain
-    crossover to -180 degrees, the Nyquist frequency included (|L(-1)| > 1 with L(-1) > 0:
-    one sample, Ts, flips it onto the negative real axis beyond -1)."""
-    sel = gi == i
+def _by_loop(loop_of: np.ndarray, N: int) -> list[np.ndarray]:
+    """The positions of each loop 0..N-1 in ``loop_of`` (the loop of each crossover), in their
+    order: what ``loop_of == i`` selects, for every i in one sort (not N passes over them)."""
+    order = np.argsort(loop_of, kind="stable")
+    bounds = np.searchsorted(loop_of[order], np.arange(N + 1))
+    return [order[bounds[i]:bounds[i + 1]] for i in range(N)]
+
+
+def _continuous_delay(sel, gw, g_phase, L_nyq: complex, ts: float) -> tuple[float, float | None]:
+    """(delay margin [s], the frequency setting it) of a loop whose gain crossovers are at the
+    positions ``sel``: the lag that brings a gain crossover to -180 degrees, the Nyquist frequency
+    included (|L(-1)| > 1 with L(-1) > 0: one sample, Ts, flips it onto the negative real axis
+    beyond -1)."""
     gc, gph = gw[sel], g_phase[sel]
     cands = [(float(np.radians((p + 180.0) % 360.0) / x), float(x)) for p, x in zip(gph, gc)]
     if L_nyq.real > 1.0:
