@@ -485,8 +485,10 @@ def _wrap(deg):
 
 
 def _crossings(values: np.ndarray):
-    """(row, column j) of every sign change between columns j and j + 1."""
-    return np.nonzero(np.sign(values[:, :-1]) * np.sign(values[:, 1:]) < 0)
+    """(row, column j) of every sign change between columns j and j + 1 (strictly: a zero or a
+    NaN on either side is none), on boolean arrays (an eighth of the memory traffic of signs)."""
+    neg, pos = values < 0, values > 0
+    return np.nonzero((neg[:, :-1] & pos[:, 1:]) | (pos[:, :-1] & neg[:, 1:]))
 
 
 def margins_batch(loops: Loops, points: int = 8000, sigma: float = 0.0, whole_delays: bool = True) -> list[Margins]:
