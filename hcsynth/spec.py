@@ -242,8 +242,8 @@ def _designed(path: str, doc: str) -> Derived:
 STARTS = ("contact", "free")
 MAX_WAVES = 64  # sinusoids of simulation.surface.motion
 SURFACE_FILE_MAX_BYTES = 64 * 2**20
-SURFACE_LAWS = ("hunt_crossley", "elastic", "kelvin_voigt")  # the algebraic laws: a free start (a lag law's state would
-# follow the axis out of contact)
+FREE_START_LAWS = ("hunt_crossley", "elastic", "kelvin_voigt")  # the algebraic laws: out of contact a lag law's
+# force state would keep following the axis
 
 
 def _surface_rows():
@@ -1023,9 +1023,9 @@ class _Parser:
 
     def check_start_law(self, start: str, raw: Any, fld: str, values: dict) -> None:
         model = values["simulation.tissue"].model
-        if start == "free" and model not in SURFACE_LAWS:
+        if start == "free" and model not in FREE_START_LAWS:
             raise SpecError(self.src, fld, f"start: free under a {model} tissue",
-                            "start: free with an algebraic law (" + ", ".join(SURFACE_LAWS) + "): a lag law's force "
+                            "start: free with an algebraic law (" + ", ".join(FREE_START_LAWS) + "): a lag law's force "
                             "state does not follow the contact being made yet")
 
     def kind_section(self, value: Any, fld: str, k: Key, values: dict):
@@ -1055,9 +1055,9 @@ class _Parser:
             tissue = {p: (self.dist(t[p], _join(fld, p), positive=True,
                                     within=EXPONENT_RANGE if p in LAWS[model].exponents else None) if p in t
                           else Dist("fixed", float(sim.tissue.params[p]))) for p in names}
-        if model not in SURFACE_LAWS and sim.start == "free":
+        if model not in FREE_START_LAWS and sim.start == "free":
             raise SpecError(self.src, fld, f"{model} tissues drawn with start: free (simulation)",
-                            "start: free with tissues of an algebraic law (" + ", ".join(SURFACE_LAWS) + ")")
+                            "start: free with tissues of an algebraic law (" + ", ".join(FREE_START_LAWS) + ")")
         return {"tissue_model": model, "tissue": MappingProxyType(tissue), "population": population,
                 "population_file": pfile, "population_depth": depth}
 

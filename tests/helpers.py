@@ -218,3 +218,29 @@ def spec_file(tmp_path, data, name="s.yaml"):
     p = tmp_path / name
     p.write_text(yaml.safe_dump(data))
     return p
+
+
+def hc_surface_loop(d, x_surf, v_surf, x0, xd0, steps, ctrl=None):
+    """The paper's loop written from the method, apart from the tool's plant code: the unit-mass
+    axis xdd = U - Kv xd integrated in closed form over each sample with U held, the spec's HC
+    tissue on the indentation relative to the surface (0 out of contact), and ``ctrl`` (anything
+    with ``init(y0)`` and ``step(y, r)``; default the Python controller). The force at each sample."""
+    import math
+
+    spec = d.spec
+    K, lam, beta = (spec.simulation.tissue.params[k] for k in ("K", "lambda", "beta"))
+    kv, h = spec.velocity_damping, d.sample_time
+    ref = spec.simulation.reference
+    ctrl = PythonController(lower(d)) if ctrl is None else ctrl
+    decay = math.exp(-kv * h)
+    x, xd = x0, xd0
+    F = np.empty(steps)
+    for k in range(steps):
+        dlt, dltd = x - x_surf[k], xd - v_surf[k]
+        F[k] = max(0.0, dlt ** beta * (K + lam * dltd)) if dlt > 0 else 0.0
+        if k == 0:
+            ctrl.init(F[0])
+        U = float(ctrl.step(F[k], ref.final if k * h >= ref.step_time else ref.initial))
+        x, xd = (x + xd * (1 - decay) / kv + U * (h / kv - (1 - decay) / kv ** 2),
+                 xd * decay + U * (1 - decay) / kv)
+    return F

@@ -84,12 +84,18 @@ def strain_input(contact: Contact, sample_time: float) -> StrainInput | None:
     per-loop coefficients."""
     if contact.law.strain is None:
         return None
+    return StrainInput(contact, *_hold_coefficients(contact, sample_time))
+
+
+def _hold_coefficients(contact: Contact, sample_time: float) -> tuple:
+    """(a0, a1) of a lag law over one sample with its strain linear in time over the sample:
+    F(k+1) = exp(-Ts/lag) F(k) + a0 g(k) + a1 g(k+1) (see :class:`StrainInput`)."""
     K, eta = contact.strain_rhs()
     lag = np.asarray(contact.params[contact.law.lag], dtype=float)
     d = np.exp(-sample_time / lag)
     phi = lag * -np.expm1(-sample_time / lag) / sample_time
     inst = eta / lag
-    return StrainInput(contact, K * (phi - d) - inst * phi, K * (1.0 - phi) + inst * phi)
+    return K * (phi - d) - inst * phi, K * (1.0 - phi) + inst * phi
 
 
 @dataclass(frozen=True)
@@ -108,12 +114,7 @@ def surface_input(contact: Contact, sample_time: float) -> SurfaceInput | None:
     and the strain laws (their strain input takes the indentation itself)."""
     if not contact.law.lag or contact.law.strain is not None:
         return None
-    K, eta = contact.strain_rhs()
-    lag = np.asarray(contact.params[contact.law.lag], dtype=float)
-    d = np.exp(-sample_time / lag)
-    phi = lag * -np.expm1(-sample_time / lag) / sample_time
-    inst = eta / lag
-    return SurfaceInput(K * (phi - d) - inst * phi, K * (1.0 - phi) + inst * phi)
+    return SurfaceInput(*_hold_coefficients(contact, sample_time))
 
 
 def advance(E: np.ndarray, e: np.ndarray, state, U, strain: StrainInput | None = None, surface=None):

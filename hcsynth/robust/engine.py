@@ -219,17 +219,13 @@ COL = {name: i for i, name in enumerate(OUT_COLUMNS)}
 NOISE_BYTES_MAX = 64 * 2**20  # the sensor noise the engine holds at once: more lanes run in turns
 
 
-def _own_surface(d, lanes) -> bool:
-    return lanes.surface_frequency is not None and bool(d.spec.simulation.surface.motion)
-
-
 def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResult:
     """:func:`hcsynth.sim.batch.run_lanes` on the compiled engine (the spec's reference,
     duration and limits). With sensor noise, or a surface of each lane's own (drawn scales of its
     sinusoids), the engine reads every step's values of its lanes from memory: lanes run in groups
     whose values fit NOISE_BYTES_MAX (the same numbers: lanes are independent)."""
     n = lanes.size
-    per_lane = 8 * (lanes.noise is not None) + 16 * _own_surface(d, lanes)  # bytes a lane a step held in memory
+    per_lane = 8 * (lanes.noise is not None) + 16 * lanes.own_surface(d.spec.simulation.surface)  # bytes a lane a step held
     group = max(LANE_PAD, NOISE_BYTES_MAX // max(1, per_lane * steps) // LANE_PAD * LANE_PAD)
     if per_lane and n > group:
         parts = [_run_lanes_c(d, lanes.take(np.arange(a, min(a + group, n))), steps, precision)

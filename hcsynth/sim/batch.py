@@ -67,10 +67,14 @@ class Lanes:
                      damping_exponent=self.damping_exponent, surface_frequency=cut(self.surface_frequency),
                      surface_amplitude=cut(self.surface_amplitude))
 
+    def own_surface(self, surface) -> bool:
+        """Whether each loop has a surface of its own: drawn scales of the surface's sinusoids."""
+        return self.surface_frequency is not None and bool(surface.motion)
+
     def surface(self, surface, steps: int, ts: float) -> tuple[np.ndarray, np.ndarray]:
         """The spec's surface at every sample: (steps,) for all loops alike, or (steps, loops) with
-        the loops' own scales of its sinusoids."""
-        if self.surface_frequency is None or not surface.motion:
+        the loops' own scales of its sinusoids (:meth:`own_surface`)."""
+        if not self.own_surface(surface):
             return surface.samples(steps, ts)
         amp = np.ones(self.size) if self.surface_amplitude is None else self.surface_amplitude
         return surface.samples(steps, ts, np.broadcast_to(self.surface_frequency, (self.size,)),

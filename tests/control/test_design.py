@@ -26,7 +26,7 @@ from hcsynth.sim.metrics import metrics
 from hcsynth.sim.simulate import simulate
 
 from conftest import make_design, reference, EXAMPLES, run_cli, spec_dict
-from helpers import Oracle, X149, _linear_step, independent_loop, one_line_exit_2, spec_file
+from helpers import Oracle, X149, _linear_step, hc_surface_loop, independent_loop, one_line_exit_2, spec_file
 
 
 POLE_SETS = {
@@ -497,28 +497,30 @@ def _independent(d, tones_hz, weights):
     return Pa, Ga, Ca, K, La
 
 
+class _TextbookAOB:
+    """The AOB of ``mats`` (:func:`_independent`) sample by sample: predict, correct, control,
+    the command clamped to +-50 (limits.u_max) and predicted with."""
+
+    def __init__(self, d, mats):
+        self.d, (self.Pa, self.Ga, self.Ca, self.K, self.La) = d, mats
+        self.xa, self.u = np.zeros(self.Pa.shape[0]), 0.0
+
+    def init(self, y0):
+        self.xa[0] = y0
+
+    def step(self, y, r):
+        xp = self.Pa @ self.xa + self.Ga[:, 0] * self.u
+        self.xa = xp + self.K[:, 0] * (y - self.Ca[0] @ xp)
+        self.u = min(50.0, max(-50.0, float(self.d.Lr * r - self.La[0] @ self.xa)))
+        return self.u
+
+
 def _loop(d, mats, amp, f, T):
     """The HC tissue on a surface a sin(2 pi f t), the AOB above, the closed-form axis."""
-    Pa, Ga, Ca, K, La = mats
-    ts, kv = d.sample_time, d.spec.velocity_damping
-    Kt, lam, beta = 2000.0, 40000.0, 1.23
-    decay = math.exp(-kv * ts)
-    N = int(round(T / ts))
-    t = np.arange(N) * ts
+    N = int(round(T / d.sample_time))
+    t = np.arange(N) * d.sample_time
     xs, vs = amp * np.sin(2 * math.pi * f * t), amp * 2 * math.pi * f * np.cos(2 * math.pi * f * t)
-    x, xd = (0.5 / Kt) ** (1 / beta) + xs[0], vs[0]
-    xa, u, F = np.zeros(Pa.shape[0]), 0.0, np.zeros(N)
-    ref = d.spec.simulation.reference
-    for k in range(N):
-        dl, dld = x - xs[k], xd - vs[k]
-        F[k] = max(0.0, dl ** beta * (Kt + lam * dld)) if dl > 0 else 0.0
-        if k == 0:
-            xa[0] = F[0]
-        xp = Pa @ xa + Ga[:, 0] * u
-        xa = xp + K[:, 0] * (F[k] - Ca[0] @ xp)
-        u = min(50.0, max(-50.0, float(d.Lr * (ref.final if t[k] >= ref.step_time else ref.initial) - La[0] @ xa)))
-        x, xd = x + xd * (1 - decay) / kv + u * (ts / kv - (1 - decay) / kv ** 2), xd * decay + u * (1 - decay) / kv
-    return t, F
+    return t, hc_surface_loop(d, xs, vs, (0.5 / 2000.0) ** (1 / 1.23) + xs[0], vs[0], N, _TextbookAOB(d, mats))
 
 
 def test_the_internal_model_is_the_one_its_definition_gives():

@@ -11,6 +11,7 @@ from hcsynth.physics.laws import Contact
 from hcsynth.sim.simulate import Tissue, simulate
 
 from conftest import HC_TISSUE, example_paths, make_design, CONTACTS
+from helpers import hc_surface_loop
 
 
 EXAMPLES = [p.stem for p in example_paths()]
@@ -145,32 +146,6 @@ def test_the_simulated_tissue_matches_a_tight_ode_of_axis_and_law():
     assert np.max(np.abs(np.array(Fs) - sol.y[2])) < 1e-6 * np.max(sol.y[2])
 
 
-def _independent_loop(d, x_surf, v_surf, x0, xd0, steps):
-    """The paper's loop written from the method, apart from the tool's plant code: the unit-mass
-    axis xdd = U - Kv xd integrated in closed form over each sample with U held, the HC law
-    on the indentation relative to the surface (0 out of contact), the Python controller."""
-    from hcsynth.backends.python import PythonController
-    from hcsynth.lower.model import lower
-
-    spec = d.spec
-    K, lam, beta = (spec.simulation.tissue.params[k] for k in ("K", "lambda", "beta"))
-    kv, h = spec.velocity_damping, d.sample_time
-    ref = spec.simulation.reference
-    ctrl = PythonController(lower(d))
-    decay = math.exp(-kv * h)
-    x, xd = x0, xd0
-    F = np.empty(steps)
-    for k in range(steps):
-        dlt, dltd = x - x_surf[k], xd - v_surf[k]
-        F[k] = max(0.0, dlt ** beta * (K + lam * dltd)) if dlt > 0 else 0.0
-        if k == 0:
-            ctrl.init(F[0])
-        U = float(ctrl.step(F[k], ref.final if k * h >= ref.step_time else ref.initial))
-        x, xd = (x + xd * (1 - decay) / kv + U * (h / kv - (1 - decay) / kv ** 2),
-                 xd * decay + U * (1 - decay) / kv)
-    return F
-
-
 def test_a_retreating_surface_is_chased_and_hit_again_as_an_independent_loop_says(tmp_path):
     """Issue 26, item 1: the surface recedes 10 mm in 20 ms at 3 s (a recorded trajectory); the
     tool's loop equals an independent one at every sample (to 1e-7 N: the impact amplifies the
@@ -194,7 +169,7 @@ def test_a_retreating_surface_is_chased_and_hit_again_as_an_independent_loop_say
     xs = np.interp(t, [0, 3.0, 3.02], [0, 0, 0.01])
     vs = np.where((t >= 3.0) & (t < 3.02), 0.01 / 0.02, 0.0)
     x0 = (0.5 / 2000.0) ** (1 / 1.23)
-    F = _independent_loop(d, xs, vs, x0, 0.0, 3500)
+    F = hc_surface_loop(d, xs, vs, x0, 0.0, 3500)
     assert np.max(np.abs(tr.F - F)) < 1e-7 and np.max(np.abs(tr.F - F)[:3000]) < 1e-9
     assert np.array_equal(tr.surface, xs)
     sf = safety(tr, d)
@@ -222,7 +197,7 @@ def test_a_free_start_and_a_moving_surface_as_the_independent_loop_says():
     t = np.arange(4000) * 1e-3
     w = 2 * math.pi * 1.2
     xs, vs = 0.001 * np.sin(w * t + 0.5), 0.001 * w * np.cos(w * t + 0.5)
-    F = _independent_loop(d, xs, vs, xs[0] - 0.005, 0.0, 4000)
+    F = hc_surface_loop(d, xs, vs, xs[0] - 0.005, 0.0, 4000)
     assert np.max(np.abs(tr.F - F)) < 1e-7  # the impact amplifies the axes' last-bit difference
     assert tr.x[0] == xs[0] - 0.005 and tr.F[0] == 0.0
     sf = safety(tr, d)
@@ -274,7 +249,7 @@ def test_the_hold_error_under_a_heartbeat_tone_is_the_independent_loops_and_grow
             simulation={"surface": {"motion": [{"amplitude": 0.001, "frequency": 1.2}]}})
         d = design(spec)
         tr = simulate(d)
-        F = _independent_loop(d, xs, vs, x0, vs[0], 6000)
+        F = hc_surface_loop(d, xs, vs, x0, vs[0], 6000)
         hold = t >= 2.5
         rms[qp] = math.sqrt(np.mean((F[hold] - 5.0) ** 2))
         assert metrics(tr, spec.simulation.reference)["hold_rms_error_n"] == pytest.approx(rms[qp], rel=1e-6)
