@@ -387,6 +387,8 @@ def robustness_plot(path: str, spec, res, requirements=()) -> None:
                (("mfe_n", "MFE [N]"), ("overshoot_n", "overshoot [N]"), ("gain_margin_db", "GM [dB]"),
                 ("phase_margin_deg", "PM [deg]"), ("delay_margin_samples", "delay margin [samples]"))
                if measured(k, analysis) and (analysis != "both" or k != "gain_margin_db")]
+    if spec.simulation.surface.moving and measured("hold_rms_error_n", analysis):
+        metrics.insert(2, ("hold_rms_error_n", "hold error, rms [N]"))
     unc = spec.uncertainty
     params = [(f"tissue.{k}", f"tissue {k}") for k, v in unc.tissue.items() if v.uncertain]
     if unc.population:
@@ -394,7 +396,9 @@ def robustness_plot(path: str, spec, res, requirements=()) -> None:
     params += [(key, label) for key, label, dist in
                (("robot_gain", "robot gain", unc.gain), ("velocity_damping", "Kv [1/s]", unc.velocity_damping),
                 ("delay_samples", "delay [samples]", unc.delay_samples), ("noise_std", "noise std [N]", unc.noise_std),
-                ("sensor_bias", "bias [N]", unc.bias), ("final_n", "set-point [N]", unc.final)) if dist.uncertain]
+                ("sensor_bias", "bias [N]", unc.bias), ("final_n", "set-point [N]", unc.final),
+                ("surface_frequency_scale", "surface frequency x", unc.surface_frequency),
+                ("surface_amplitude_scale", "surface amplitude x", unc.surface_amplitude)) if dist.uncertain]
     failing = per["unstable"] | per["contact_loss"] | per["force_limit"] | per["overshoot"]
     stable = ~per["unstable"]
     cols = 1 + max(1, len(params))
@@ -421,7 +425,7 @@ def robustness_plot(path: str, spec, res, requirements=()) -> None:
             bad = failing & shown
             ax.plot(x[ok], v[ok], ".", ms=3, color="C0", alpha=0.6, label="passing")
             ax.plot(x[bad], v[bad], "x", ms=3.5, color="C3", alpha=0.7, label="failing")
-            if key in ("mfe_n", "overshoot_n") and np.any(v[ok] > 0):
+            if key in ("mfe_n", "overshoot_n", "hold_rms_error_n") and np.any(v[ok] > 0):
                 ax.set_yscale("symlog", linthresh=max(1e-3, float(np.nanmin(v[ok][v[ok] > 0]))))
             ax.set_xlabel(plabel)
             ax.set_ylabel(label)
@@ -434,10 +438,13 @@ def robustness_plot(path: str, spec, res, requirements=()) -> None:
 
     def p(k):
         return "-" if s[k] is None else f"{s[k]:.3f}"
-    fig.suptitle(f"{spec.name}: {s['samples']} samples{'' if analysis == 'both' else f' (--analysis {analysis})'}; "
-                 f"P(unstable) = {p('p_unstable')}, P(contact loss) = {p('p_contact_loss')}, "
-                 f"P(force limit) = {p('p_force_limit')}, P(overshoot) = {p('p_overshoot')} (failing: any of these; "
-                 f"margins of linearly stable loops only)")
+    import textwrap
+
+    title = (f"{spec.name}: {s['samples']} samples{'' if analysis == 'both' else f' (--analysis {analysis})'}; "
+             f"P(unstable) = {p('p_unstable')}, P(contact loss) = {p('p_contact_loss')}, "
+             f"P(force limit) = {p('p_force_limit')}, P(overshoot) = {p('p_overshoot')} (failing: any of these; "
+             f"margins of linearly stable loops only)")
+    fig.suptitle("\n".join(textwrap.wrap(title, width=max(60, int(37 * cols)))), fontsize=9)  # fits narrow figures
     _save(plt, fig, path, dpi=90)
 
 

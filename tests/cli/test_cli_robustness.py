@@ -38,3 +38,16 @@ def test_the_command_with_workers_json_csv_plot_requirements_and_the_worst_case(
     assert code == 1 and "p_unstable<=0" in err and len(err.strip().splitlines()) == 1
     code, _, err = run_cli("robustness", ROBUST, "--samples", "4", "--require", "__import__('os')<1")
     assert code == 2 and "--require" in err
+
+
+def test_a_drawn_heart_rate_is_plotted_against_the_hold_error(tmp_path):
+    """robustness --plot with uncertainty.surface: the hold error's histogram and each metric
+    against the drawn frequency scale (a valid PNG; looked at by hand, as every plot)."""
+    from helpers import png_ok
+
+    png = tmp_path / "drift.png"
+    code, out, err = run_cli("robustness", EXAMPLES / "motion" / "heartbeat-drift.yaml", "--samples", "16",
+                             "--plot", png)
+    assert code == 0, err
+    png_ok(png)
+    assert "hold_rms_error_n" in out  # the moving surface's row in the text too
