@@ -461,6 +461,38 @@ def _motion_rows():
              "`Q / h^2`", "1e-06"))
 
 
+MAX_LIFECYCLE_SAMPLES = 65535  # contact_samples, loss_samples: a 16-bit unsigned counter in C
+
+
+@dataclass(frozen=True)
+class Lifecycle:
+    """lifecycle: the contact life cycle of the generated controller (docs/method.md, "The contact
+    life cycle"): approach at a velocity, engage on contact, freeze on loss, approach again."""
+
+    approach_velocity: float = key(
+        "approach_velocity", "number", sign="positive", unit="m/s", high=10.0,
+        refuse="a velocity toward the surface > 0 and at most 10 m/s",
+        doc="the velocity the axis is driven at toward the surface while out of contact, `> 0`, at most 10 m/s")
+    approach_time_constant: float = key(
+        "approach_time_constant", "number", default=0.05, sign="positive", unit="s", high=100.0,
+        refuse="a time constant > 0 and at most 100 s",
+        doc="how fast the axis model's velocity reaches `approach_velocity` (its sampled pole "
+            "`exp(-Ts/tau)`), `> 0`")
+    contact_force: float = key(
+        "contact_force", "number", sign="positive", unit="N",
+        doc="contact is made once y >= it for `contact_samples` samples; `> loss_force`, "
+            "`< operating_point.force`")
+    contact_samples: int = key(
+        "contact_samples", "integer", default=3, low=1, high=MAX_LIFECYCLE_SAMPLES,
+        refuse=f"an integer from 1 to {MAX_LIFECYCLE_SAMPLES}", doc=f"integer `1 ... {MAX_LIFECYCLE_SAMPLES}`")
+    loss_force: float = key(
+        "loss_force", "number", sign="nonneg", unit="N", check="below_contact_force",
+        doc="contact is lost once y < it for `loss_samples` samples; `>= 0`, `< contact_force`")
+    loss_samples: int = key(
+        "loss_samples", "integer", default=5, low=1, high=MAX_LIFECYCLE_SAMPLES,
+        refuse=f"an integer from 1 to {MAX_LIFECYCLE_SAMPLES}", doc=f"integer `1 ... {MAX_LIFECYCLE_SAMPLES}`")
+
+
 @dataclass(frozen=True)
 class Spec:
     """A validated spec. ``source`` is the file it came from (for messages only).
@@ -523,6 +555,8 @@ class Spec:
     motion: Motion = key(  # the internal model of a periodic surface motion (issue 26)
         "design.motion", "motion", init=NO_MOTION, default=NO_MOTION, dump="nondefault", rows=lambda: _motion_rows(),
         schema="the periodic motion the observer models (docs/method.md)")
+    lifecycle: Lifecycle | None = key(  # the contact life cycle (issue 26): absent, the force loop only
+        "lifecycle", "section", section=Lifecycle, init=None, default=None, check="lifecycle_design")
 
     def as_mapping(self) -> dict:
         """The spec as a file would hold it: :func:`spec_from_dict` reads it back equal."""
@@ -1083,6 +1117,28 @@ class _Parser:
         if fvm is not None and force_max is not None and not fvm > force_max:
             raise self.fail(fld, raw["force_valid_max"], f"a bound above limits.force_max ({force_max:g} N): samples "
                             "between them must still reach FORCE_LIMIT")
+
+    def check_below_contact_force(self, loss: float, raw: dict, fld: str, values: dict) -> None:
+        contact = values[_join(fld.rsplit(".", 1)[0], "contact_force")]
+        if not loss < contact:
+            raise self.fail(fld, raw["loss_force"], f"a force below lifecycle.contact_force ({contact:g} N): "
+                            "between them the contact neither made nor lost")
+
+    def check_lifecycle_design(self, life: "Lifecycle | None", raw: dict, fld: str, values: dict) -> None:
+        """The life cycle's contact force below the set-point; a design it can engage (no delay
+        buffer, no schedule: the engage sets the estimate of one law without past commands)."""
+        if life is None:
+            return
+        force = values["operating_point.force"]
+        if not life.contact_force < force:
+            raise self.fail("lifecycle.contact_force", raw["lifecycle"]["contact_force"],
+                            f"a force below operating_point.force ({force:g} N): contact must be made before the "
+                            "set-point is reached")
+        for path, why in (("robot.delay_samples", "a delay buffer"), ("operating_point.schedule", "a schedule")):
+            if values[path]:
+                raise SpecError(self.src, "lifecycle", f"a life cycle with {path} ({why})",
+                                "lifecycle on a design without robot.delay_samples or operating_point.schedule "
+                                "(the engage sets the estimate of one law, without past commands)")
 
     def check_plausible_at_force(self, limits: Limits, raw: dict, fld: str, values: dict) -> None:
         force = values["operating_point.force"]

@@ -25,22 +25,31 @@ from .lower.model import lower
 from .sim.simulate import simulate
 
 REINIT = -1e300  # an r of this value re-initializes the controller with y (fault replay)
+ENGAGE = -2e300  # ... engages it from y and the last command times 0.5 (a life cycle's hand-over)
 
 
 def drive(ctrl, y0: float, pairs: np.ndarray):
-    """Feed (y, r) pairs to a controller: (u, p, faults) per sample; r == REINIT re-inits with y."""
+    """Feed (y, r) pairs to a controller: (u, p, faults) per sample, the faults with the mode and the
+    modes entered beside them (columns faults, mode, entered) when the controller has a life cycle;
+    r == REINIT re-inits with y, r == ENGAGE engages from y."""
     ctrl.init(y0)
     n = len(pairs)
-    u, p, f = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64)
+    life = bool(getattr(ctrl, "lifecycle", False))
+    u, p = np.empty(n), np.empty(n)
+    f = np.empty((n, 3) if life else n, dtype=np.int64)
+    last = 0.0
     with np.errstate(all="ignore"):
         for k, (y, r) in enumerate(pairs):
             if r == REINIT:
                 ctrl.init(y)
-                u[k] = 0.0
+                u[k] = last = 0.0
+            elif r == ENGAGE and life:
+                ctrl.engage(y, 0.5 * last)
+                u[k] = last = 0.5 * last
             else:
-                u[k] = float(ctrl.step(y, r))
+                u[k] = last = float(ctrl.step(y, r))
             p[k] = ctrl.active_state
-            f[k] = ctrl.faults
+            f[k] = (ctrl.faults, ctrl.mode, ctrl.entered) if life else ctrl.faults
     return u, p, f
 
 
@@ -62,6 +71,15 @@ def fault_inputs(d, steps: int = 10000, seed: int = 1) -> tuple[float, np.ndarra
     reinit = rng.random(steps) < 0.002
     r[reinit] = REINIT
     y[reinit] = np.where(rng.random(reinit.sum()) < 0.3, np.nan, F * rng.random(reinit.sum()))
+    life = d.spec.lifecycle
+    if life is not None:  # stretches out of contact (y 0, then a slow rise) and hand-overs
+        for start in rng.integers(0, steps - 400, 12):
+            length = int(rng.integers(life.loss_samples, life.loss_samples + 200))
+            y[start:start + length] = 0.0
+            y[start + length:start + length + 100] = np.linspace(0.0, 2.0 * life.contact_force, 100)
+        engage = (rng.random(steps) < 0.002) & ~reinit
+        r[engage] = ENGAGE
+        y[engage] = np.where(rng.random(engage.sum()) < 0.2, np.inf, F * rng.random(engage.sum()))
     return F * 0.1, np.column_stack([y, r])
 
 
@@ -77,15 +95,17 @@ class Comparison:
     all_finite: bool
     tolerance: float
     active_state_rel_diff: float = 0.0  # max |p - p_ref| relative to max |p_ref|
+    modes_equal: bool = True  # the life cycle's mode after every sample (lifecycle), else True
 
     @property
     def ok(self) -> bool:
         return (self.max_rel_diff <= self.tolerance and self.active_state_rel_diff <= self.tolerance
-                and self.faults_equal and self.all_finite)
+                and self.faults_equal and self.all_finite and self.modes_equal)
 
 
-def _against_reference(case: str, target: str, precision: str, ref, got, tolerance: float) -> Comparison:
-    """Commands, active states and fault bits of a compiled run against the reference's."""
+def _against_reference(case: str, target: str, precision: str, ref, got, tolerance: float,
+                       modes=(None, None)) -> Comparison:
+    """Commands, active states and fault bits (and modes) of a compiled run against the reference's."""
     (u0, p0, f0), (u1, p1, f1) = ref, got
     scale = max(float(np.max(np.abs(u0))), 1e-300) if len(u0) else 1.0
     diff = float(np.max(np.abs(u1 - u0))) if len(u0) else 0.0
@@ -95,7 +115,8 @@ def _against_reference(case: str, target: str, precision: str, ref, got, toleran
     return Comparison(case=case, target=target, precision=precision, steps=len(u0), max_abs_diff=diff,
                       max_rel_diff=diff / scale, faults_equal=bool(np.array_equal(f0, f1)),
                       all_finite=bool(np.all(np.isfinite(u1))), tolerance=tolerance,
-                      active_state_rel_diff=pdiff)
+                      active_state_rel_diff=pdiff,
+                      modes_equal=modes[0] is None or bool(np.array_equal(modes[0], modes[1])))
 
 
 def verify(d, targets=("c",), precision: str | None = None, progress=None) -> list[Comparison]:
@@ -124,7 +145,7 @@ def verify(d, targets=("c",), precision: str | None = None, progress=None) -> li
             say(f"{target}: {len(ref_loop.t)} closed-loop samples")
             loop = simulate(d, controller=ctrl)
             results.append(_against_reference("closed loop", target, precision, (ref_loop.u, ref_loop.p, ref_loop.faults),
-                                   (loop.u, loop.p, loop.faults), tol))
+                                   (loop.u, loop.p, loop.faults), tol, (ref_loop.mode, loop.mode)))
             say(f"{target}: {len(pairs)} samples of faults and random inputs")
             results.append(_against_reference("faults and random inputs", target, precision, ref_faults,
                                    drive(ctrl, y0, pairs), tol))

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..lower.lifecycle import MODE, MODES
 from ..lower.model import FAULTS
 from .true_loop import true_loop_stable
 
@@ -82,4 +83,26 @@ def contact_events(tr) -> dict:
     first = float(tr.t[starts[0]]) if len(starts) else None
     re = [{"t_s": float(tr.t[a]), "peak_n": float(np.max(tr.F[a:b + 1]))}
           for a, b in zip(starts[1:MAX_RECONTACTS + 1], ends[1:MAX_RECONTACTS + 1])]
-    return {"contact_time_s": first, "recontacts": re, "n_recontacts": max(0, len(starts) - 1)}
+    out = {"contact_time_s": first, "recontacts": re, "n_recontacts": max(0, len(starts) - 1)}
+    if getattr(tr, "mode", None) is not None:
+        out.update(mode_events(tr.t, tr.mode))
+    return out
+
+
+MAX_MODE_CHANGES = 1000  # mode changes listed (all are counted)
+
+
+def mode_events(t, mode) -> dict:
+    """The life cycle's modes over a run (hcsynth.lower.lifecycle): ``modes`` [{``t`` (and ``t_s``,
+    the same instant in s), ``mode``: approach | contact | lost}], the mode at the first sample and
+    each change after a sample, the first MAX_MODE_CHANGES; ``n_mode_changes``; ``engaged_s``, when
+    the controller first engaged the force loop (None: never); ``n_losses``, contact losses."""
+    names = {m.bit: m.name.lower() for m in MODES}
+    mode = np.asarray(mode)
+    change = np.nonzero(mode[1:] != mode[:-1])[0] + 1
+    at = np.concatenate([[0], change])
+    listed = [{"t": float(t[k]), "t_s": float(t[k]), "mode": names[int(mode[k])]} for k in at[:MAX_MODE_CHANGES + 1]]
+    contact = np.nonzero(mode == MODE["CONTACT"])[0]
+    return {"modes": listed, "n_mode_changes": int(len(change)),
+            "engaged_s": float(t[contact[0]]) if len(contact) else None,
+            "n_losses": int(np.sum(mode[change] == MODE["LOST"]))}

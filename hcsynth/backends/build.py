@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 from pathlib import Path
 
+from ..lower.lifecycle import MODE
 from . import TARGETS, render
 from .toolchain import ToolchainError
 
@@ -57,6 +58,14 @@ class CompiledController:
         self.state_size = int(size())
         self._mem = ctypes.create_string_buffer(self.state_size)  # malloc'ed: aligned for any type
         self.u = self._np(0.0)
+        self.lifecycle = model.lifecycle is not None
+        if self.lifecycle:  # hcsynth.lower.lifecycle: the mode, the modes entered, the hand-over
+            self._mode = getattr(self._lib, f"{prefix}_mode")
+            self._entered = getattr(self._lib, f"{prefix}_modes_entered")
+            for f in (self._mode, self._entered):
+                f.argtypes, f.restype = [ctypes.c_void_p], ctypes.c_uint
+            self._engage = getattr(self._lib, f"{prefix}_engage")
+            self._engage.argtypes, self._engage.restype = [ctypes.c_void_p, real, real], None
 
     def init(self, y0: float) -> None:
         self._init(self._mem, float(y0))
@@ -74,4 +83,14 @@ class CompiledController:
     def active_state(self) -> float:
         return float(self._p(self._mem))
 
+    @property
+    def mode(self) -> int:
+        """The mode bit (hcsynth.lower.lifecycle.MODES); CONTACT without a life cycle."""
+        return int(self._mode(self._mem)) if self.lifecycle else MODE["CONTACT"]
 
+    @property
+    def entered(self) -> int:
+        return int(self._entered(self._mem)) if self.lifecycle else 0
+
+    def engage(self, y: float, u_now: float) -> None:
+        self._engage(self._mem, float(y), float(u_now))

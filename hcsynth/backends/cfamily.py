@@ -105,7 +105,9 @@ class Storage:
     filter's state for an index (an int, or a loop variable's name); ``u`` the last applied
     command, ``faults`` and ``gain_frozen`` their lvalues; ``real`` and ``finite`` the type and
     the finite test; ``nxa`` the state size's name; ``bit`` each fault bit's name; ``finish``
-    the statement that hands the sample's command back (None: the step leaves it in ``u``)."""
+    the statement that hands the sample's command back (None: the step leaves it in ``u``); with a
+    life cycle, ``life(field)`` the lvalue of its velocity estimate, mode, counter and entered modes,
+    ``mode`` each mode bit's name, ``engage(un)`` the call of the bumpless engage."""
 
     real: str
     finite: str
@@ -119,6 +121,9 @@ class Storage:
     nxa: str
     bit: Mapping[str, str]
     finish: str | None = "result = u;"
+    life: Callable[[str], str] | None = None  # the life cycle's vh, mode, count, entered (hcsynth.lower.lifecycle)
+    mode: Mapping[str, str] | None = None  # each mode bit's name
+    engage: Callable[[str], str] | None = None  # the statement engaging from y and a command's expression
 
 
 def step_context(model, lv: Storage) -> dict:
@@ -133,6 +138,8 @@ def step_context(model, lv: Storage) -> dict:
     gains = set(prog.gains)
 
     def var(name: str) -> str:  # the gains K{i} are locals of the covariance block
+        if name == "vh":
+            return lv.life(name)
         if name.startswith("xa"):
             return state(int(name[2:]))
         if name in ridx:
@@ -174,7 +181,29 @@ def step_context(model, lv: Storage) -> dict:
         "initial_weights": [(i, lit(w)) for i, w in enumerate(model.initial_weights) if i > 0 and w != 0.0],
         "m": m,
         "lv": lv,
+        "life": _life_context(model.lifecycle, var, lit),
     }
+
+
+_OPS = {"force_at_least": ">=", "force_below": "<"}
+_TEXT = {"force_at_least": "contact: y >= lifecycle.contact_force for lifecycle.contact_samples samples",
+         "force_below": "loss: y < lifecycle.loss_force for lifecycle.loss_samples samples",
+         "always": "lost for one sample, then the approach again"}
+
+
+def _life_context(life, var, lit) -> dict | None:
+    """The life cycle's program and transitions as the templates print them (None without one)."""
+    if life is None:
+        return None
+    zero = lit(0.0)
+    engaged = [(var(dst), zero if src == "zero" else src) for dst, src in life.engaged]
+    return {"drive": statements(life.drive, var, lit), "velocity": statements(life.velocity, var, lit),
+            "engage": statements(life.engage, var, lit), "engaged": engaged,
+            "contact_force": lit(life.contact_force),
+            "transitions": [{"source": t.source, "target": t.target, "test": t.test, "op": _OPS.get(t.test),
+                             "level": lit(t.level), "samples": t.samples, "engage": t.engage, "text": _TEXT[t.test]}
+                            for t in life.transitions],
+            "modes": [(md.name, md.bit, md.text) for md in life.modes]}
 
 
 def render(target, model, spec_file: str) -> dict[str, str]:

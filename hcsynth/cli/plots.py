@@ -43,7 +43,7 @@ def simulation_plot(path: str, d, tr, tissue) -> None:
 
     plt = _pyplot()
     sim = d.spec.simulation
-    where = sim.surface.moving or sim.start == "free"  # a fourth panel: the robot and the surface
+    where = sim.surface.moving or sim.start == "free" or tr.mode is not None  # a fourth panel: robot, surface
     fig, axes = plt.subplots(4 if where else 3, 1, figsize=(9, 10.5 if where else 8), sharex=True,
                              constrained_layout=True)
     lim = d.spec.limits
@@ -80,6 +80,17 @@ def simulation_plot(path: str, d, tr, tissue) -> None:
         if off.any():  # out of contact, shaded
             ax.fill_between(tr.t, 0, 1, where=off, color="C3", alpha=0.12, transform=ax.get_xaxis_transform(),
                             label="out of contact (F = 0)")
+        if tr.mode is not None:  # the life cycle's modes out of contact, shaded; each engage marked
+            from ..lower.lifecycle import MODE
+            for name, color in (("APPROACH", "C9"), ("LOST", "C1")):
+                on = tr.mode == MODE[name]
+                if on.any():
+                    ax.fill_between(tr.t, 0, 1, where=on, color=color, alpha=0.25, step="post",
+                                    transform=ax.get_xaxis_transform(), label=f"mode {name.lower()}")
+            engaged = np.nonzero((tr.mode[1:] == MODE["CONTACT"]) & (tr.mode[:-1] != MODE["CONTACT"]))[0] + 1
+            for i, k in enumerate(engaged):
+                for a in (axes[0], ax):
+                    a.axvline(tr.t[k], color="C2", ls="--", lw=1, label="engaged (mode contact)" if i == 0 else None)
         ax.set_ylabel("position [mm]\n(into the tissue +)")
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")

@@ -314,7 +314,15 @@ def safety_text(safe: dict, moving: bool = False) -> str:
     if safe["n_recontacts"]:
         peaks = ", ".join(f"{r['peak_n']:.3g} N at {r['t_s']:.3f} s" for r in safe["recontacts"][:3])
         touch += f"; {safe['n_recontacts']} re-contact(s), peaks {peaks}" + (" ..." if safe["n_recontacts"] > 3 else "")
+    modes = []
+    if "modes" in safe:
+        changes = " -> ".join(f"{m['mode']} {m['t']:.3f} s" for m in safe["modes"][:8])
+        more = " ..." if len(safe["modes"]) > 8 else ""
+        engaged = ("never engaged" if safe["engaged_s"] is None else f"engaged at {safe['engaged_s']:.3f} s")
+        modes = [f"  modes                {changes}{more}",
+                 f"                       {engaged}, {safe['n_losses']} contact loss(es)"]
     return "\n".join([
+        *modes,
         f"  safety               fault bits seen: {seen}",
         f"                       saturated {safe['saturated_s']:.3f} s, out of contact {safe['out_of_contact_s']:.3f} s, "
         f"peak {safe['peak_n']:.4f} N ({limit})",

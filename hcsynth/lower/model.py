@@ -30,6 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..version import __version__
+from .lifecycle import LifecycleModel, lifecycle_model
 from .numeric import Numeric, numeric
 from .program import Program, packed, program, scheduled_program
 from ..errors import DesignError, SpecError
@@ -107,6 +108,7 @@ class ControllerModel:
     spec_sha256: str
     banner: dict
     design: object
+    lifecycle: LifecycleModel | None = None  # the contact life cycle (hcsynth.lower.lifecycle), None without one
 
     @property
     def augmented(self) -> int:
@@ -179,7 +181,7 @@ def banner_facts(d, num: Numeric) -> dict:
     }
 
 
-def _check_range(d, num: Numeric, prog: Program) -> None:
+def _check_range(d, num: Numeric, prog: Program, life: LifecycleModel | None) -> None:
     """Every constant the controller carries must be a normal number of its type (SpecError or
     DesignError naming the field): a float controller cannot hold u_max = 1e39 or 1e-320."""
     spec = d.spec
@@ -188,6 +190,11 @@ def _check_range(d, num: Numeric, prog: Program) -> None:
              ("sample_time", spec.sample_time)]
     if d.time_varying:
         named.append(("observer.P0", spec.observer.P0))
+    if spec.lifecycle is not None:
+        named += [("lifecycle.contact_force", spec.lifecycle.contact_force),
+                  ("lifecycle.approach_velocity", spec.lifecycle.approach_velocity)]
+        if spec.lifecycle.loss_force > 0:
+            named.append(("lifecycle.loss_force", spec.lifecycle.loss_force))
     for fld, v in named:
         why = None if v is None else num.problem(v)
         if why:
@@ -200,7 +207,8 @@ def _check_range(d, num: Numeric, prog: Program) -> None:
         if why:
             raise DesignError(spec.source, "operating_point.schedule",
                               f"{where} holds {v!r}, which cannot be a {num.name} constant: {why}")
-    for a in prog.assigns + prog.covariance:
+    life_assigns = () if life is None else life.drive + life.velocity + life.engage
+    for a in prog.assigns + prog.covariance + life_assigns:
         for t in a.terms:
             why = num.problem(t.coef)
             if why:
@@ -238,8 +246,9 @@ def lower(d, precision: "str | Numeric | None" = None) -> ControllerModel:
     if d.time_varying:  # P(0): P0 on the plant and the active state, 0 on the known delay buffer
         cov = tuple((packed(i, j), d.P0_diag[i] if i == j else 0.0) for i in range(m) for j in range(i, m))
     lim = d.spec.limits
-    _check_range(d, num, prog)
-    return ControllerModel(name=d.spec.name, numeric=num, order=d.order, program=prog, time_varying=d.time_varying,
+    life = lifecycle_model(d, initial_weights(d), prog)
+    _check_range(d, num, prog, life)
+    return ControllerModel(lifecycle=life, name=d.spec.name, numeric=num, order=d.order, program=prog, time_varying=d.time_varying,
                            initial_weights=initial_weights(d), initial_covariance=cov, faults=FAULTS,
                            rules=safety_rules(lim), sample_time=d.sample_time,
                            spec_sha256=d.spec.generation_sha256(), banner=banner_facts(d, num), design=d)

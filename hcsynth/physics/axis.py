@@ -30,6 +30,14 @@ def _axis(kv, stiffness=None, damping=None, lag=None):
             np.array([[0.0], [1.0], [0.0]]))
 
 
+def velocity_model(velocity_damping: float, sample_time: float) -> tuple[float, float]:
+    """(a - 1, b) of the axis's velocity over one sample with U held, v(k+1) = v + ((a - 1) v + b U)
+    (xdd = U - Kv xd discretized by the one ZOH; a - 1 to its own relative precision): the model
+    the controller's life cycle carries to know the velocity it drives at."""
+    _, b, da = zoh(np.array([[-float(velocity_damping)]]), np.array([[1.0]]), sample_time)
+    return float(da[0, 0]), float(b[0, 0])
+
+
 def transition(contact: Contact, velocity_damping: float, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
     """(E, e) of s(k+1) = E s(k) + e U(k) for the axis on ``contact``."""
     if contact.lag:

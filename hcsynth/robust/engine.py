@@ -224,6 +224,8 @@ def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResu
     duration and limits). With sensor noise, or a surface of each lane's own (drawn scales of its
     sinusoids), the engine reads every step's values of its lanes from memory: lanes run in groups
     whose values fit NOISE_BYTES_MAX (the same numbers: lanes are independent)."""
+    if d.spec.lifecycle is not None:
+        raise ValueError("the C engine does not run the contact life cycle (robustness picks numpy)")
     n = lanes.size
     per_lane = 8 * (lanes.noise is not None) + 16 * lanes.own_surface(d.spec.simulation.surface)  # bytes a lane a step held
     group = max(LANE_PAD, NOISE_BYTES_MAX // max(1, per_lane * steps) // LANE_PAD * LANE_PAD)

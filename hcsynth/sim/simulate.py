@@ -80,6 +80,7 @@ class Trajectory:
     faults: int
     rf: np.ndarray | None = None  # the filtered reference the law tracks [N] (design.reference_filter), else None
     surface: np.ndarray | None = None  # the surface position x_surf [m] (simulation.surface moving), else None
+    mode: np.ndarray | None = None  # the controller's mode bit after each sample (lifecycle), else None
 
 
 def simulate(d, tissue: Contact | None = None, reference: Reference | None = None, duration: float | None = None,
@@ -135,6 +136,7 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
     F, y, u, p, x = (np.empty(n) for _ in range(5))
     reports = getattr(type(ctrl), "filtered_reference", None) is not None  # the Python controller does
     rf = np.empty(n) if d.reference_filter and reports else None
+    mode = np.empty(n, dtype=np.int64) if d.spec.lifecycle is not None else None
     s = plant.start_state(sim, d.spec.source)
     xs, vs = sim.surface.samples(n + 1, ts)  # and at the end of the last sample (a lag law's force state)
     moving = sim.surface.moving
@@ -151,7 +153,9 @@ def simulate(d, tissue: Contact | None = None, reference: Reference | None = Non
             p[k] = ctrl.active_state
             if rf is not None:
                 rf[k] = ctrl.filtered_reference
+            if mode is not None:
+                mode[k] = ctrl.mode
             history[k % rows] = float(u[k])
             s = plant.advance(s, gain * history[(k - delay) % rows], (xs[k], xs[k + 1]) if moving else None)
     return Trajectory(t=t, r=r, F=F, y=y, u=u, p=p, x=x, faults=int(ctrl.faults), rf=rf,
-                      surface=xs[:n] if sim.surface.moving else None)
+                      surface=xs[:n] if sim.surface.moving else None, mode=mode)

@@ -305,3 +305,84 @@ def test_a_lag_law_follows_a_moving_surface_as_a_tight_ode_says(law):
         still = tis.advance(still, u)
         Fstill.append(tis.force(still))
     assert np.max(np.abs(np.array(Fs) - np.array(Fstill))) > 1e-2 * np.max(Fstill)
+
+
+class _TextbookLifeCycle:
+    """The life cycle written from docs/method.md apart from the tool's lowering: the AOB as
+    predict, correct, control on the design's matrices; out of contact the command that takes
+    the velocity v (v(k+1) = a v + b U, a = exp(-Kv Ts)) to v_a with the pole exp(-Ts/tau); the
+    counters; the engage xa0 = y, p = Lr y - L x - u."""
+
+    def __init__(self, d):
+        self.d, life = d, d.spec.lifecycle
+        self.life = life
+        kv, h = d.spec.velocity_damping, d.sample_time
+        self.a = math.exp(-kv * h)
+        self.b = (1 - self.a) / kv
+        z = math.exp(-h / life.approach_time_constant)
+        self.cv, self.c0 = (z - self.a) / self.b, (1 - z) * life.approach_velocity / self.b
+        self.modes = []
+
+    def init(self, y0):
+        self.xa = np.zeros(self.d.augmented)
+        self.xa[0] = y0
+        self.u, self.v, self.count = 0.0, 0.0, 0
+        self.mode = "contact" if y0 >= self.life.contact_force else "approach"
+
+    def step(self, y, r):
+        d, life = self.d, self.life
+        if self.mode == "contact":
+            xp = d.Phi_a @ self.xa + d.Gamma_a[:, 0] * self.u
+            xa = xp + d.kalman_gain[:, 0] * (y - xp[0])
+            self.xa, u = xa, float(d.Lr * r - d.L_aug[0] @ xa)
+        else:
+            u = self.cv * self.v + self.c0
+        self.u = min(50.0, max(-50.0, u))
+        self.v = self.a * self.v + self.b * self.u
+        if self.mode == "approach":
+            self.count = self.count + 1 if y >= life.contact_force else 0
+            if self.count >= life.contact_samples:
+                self.mode, self.count = "contact", 0
+                self.xa[:] = 0.0
+                self.xa[0] = y
+                self.xa[d.order] = d.Lr * y - d.L_aug[0, 0] * y - self.u
+        elif self.mode == "contact":
+            self.count = self.count + 1 if y < life.loss_force else 0
+            if self.count >= life.loss_samples:
+                self.mode, self.count = "lost", 0
+        else:
+            self.mode = "approach"
+        self.modes.append(self.mode)
+        return self.u
+
+
+def test_the_life_cycle_approaches_loses_and_finds_the_surface_again_as_an_independent_loop_says():
+    """Issue 26's goals on examples/hc-p5-lifecycle.yaml (the paper's design, 5 mm before the
+    tissue, the surface retreating 10 mm in 20 ms at 3 s): the approach at 10 mm/s peaks at most
+    6 N and settles without a fault; the loss is detected, contact found again, the re-contact
+    peaks at most 6 N (the stretch goal; the paper's design without the life cycle peaks above
+    10 N) and settles. Forces and modes as the independent loop's."""
+    from hcsynth import design, load_spec
+    from hcsynth.analysis.safety import safety
+    from conftest import EXAMPLES
+
+    d = design(load_spec(EXAMPLES / "hc-p5-lifecycle.yaml"))
+    tr = simulate(d)
+    n = len(tr.t)
+    t = tr.t
+    xs = np.interp(t, [0.0, 3.0, 3.02], [0.0, 0.0, 0.01])
+    vs = np.where((t >= 3.0) & (t < 3.02), 0.5, 0.0)
+    ref = _TextbookLifeCycle(d)
+    F = hc_surface_loop(d, xs, vs, -0.005, 0.0, n, ref)
+    assert np.max(np.abs(tr.F - F)) < 1e-6
+    names = {1: "approach", 2: "contact", 4: "lost"}
+    assert [names[int(m)] for m in tr.mode] == ref.modes
+    sf = safety(tr, d)
+    assert [m["mode"] for m in sf["modes"]] == ["approach", "contact", "lost", "approach", "contact"]
+    assert sf["n_losses"] == 1 and 3.0 < sf["modes"][2]["t"] < 3.02 and tr.faults == 0
+    before, after = t < 3.0, t >= 3.0
+    assert np.max(F[before]) <= 6.0 and abs(F[np.searchsorted(t, 2.9)] - 5.0) < 0.05
+    assert np.max(F[after]) <= 6.0 and abs(F[-1] - 5.0) < 0.01
+    assert sf["n_recontacts"] == 1 and sf["recontacts"][0]["peak_n"] <= 6.0
+    plain = simulate(design(load_spec(EXAMPLES / "motion" / "paper-retreat.yaml")))
+    assert np.max(plain.F[plain.t >= 3.0]) > 10.0  # the chase the life cycle avoids

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ...lower.lifecycle import MODES
 from ..cfamily import Storage, step_context
 from ..toolchain import STRICT_C, c_compiler, run
 
@@ -27,7 +28,9 @@ class CTarget:
         lv = Storage(real=f"{prefix}_real", finite=f"{prefix}_finite", faults="s->faults", u="s->u",
                      xa=lambda i: f"s->xa[{i}]", P=lambda k: f"s->P[{k}]", K=lambda i: f"s->K[{i}]",
                      rf=lambda i: f"s->rf[{i}]", gain_frozen="s->gain_frozen", nxa=f"{prefix.upper()}_NXA",
-                     bit={f.name: f"{prefix.upper()}_FAULT_{f.name}" for f in model.faults})
+                     bit={f.name: f"{prefix.upper()}_FAULT_{f.name}" for f in model.faults},
+                     life=lambda f: f"s->{f}", mode={m.name: f"{prefix.upper()}_MODE_{m.name}" for m in MODES},
+                     engage=lambda un: f"{prefix}_engage_state(s, y, {un});")
         cmake = {"cmake_target": f"{prefix}_c_{model.numeric.name}",
                  "cmake_alias": model.numeric.name == model.design.spec.precision}
         return common_context(model) | cmake | step_context(model, lv)

@@ -14,6 +14,7 @@ import functools
 
 import numpy as np
 
+from ...lower.lifecycle import MODE
 from ...lower.model import FAULT, ControllerModel
 from ...lower.program import Assign, Term, tree
 
@@ -106,6 +107,18 @@ class PythonController:
         self.gain_frozen = False
         self.u = self._cast(0.0)
         self.faults = 0
+        life = model.lifecycle
+        self._life = None
+        if life is not None:
+            self._life = {"drive": compile_program(life.drive, num.scalar),
+                          "velocity": compile_program(life.velocity, num.scalar),
+                          "engage": compile_program(life.engage, num.scalar),
+                          "levels": {t.source: num.scalar(t.level) for t in life.transitions}}
+        self.lifecycle = life is not None
+        self.mode = MODE["CONTACT"]  # without a life cycle: always the force law
+        self.entered = 0
+        self.count = 0
+        self.vh = self._cast(0.0)
 
     def _plausible(self, y):
         """The safety rules' plausibility test: y finite and, with limits.force_valid_max
@@ -131,6 +144,12 @@ class PythonController:
         self.K = {k: self._cast(0.0) for k in self.model.program.gains}
         self.gain_frozen = False if self.batch is None else np.zeros(self.batch, bool)
         self.u = self._cast(0.0)
+        if self._life is not None:  # hcsynth.lower.lifecycle: in contact if y0 shows the contact force
+            level = self.model.numeric.scalar(self.model.lifecycle.contact_force)
+            self.mode = self._pick(y0 >= level, MODE["CONTACT"], MODE["APPROACH"])
+            self.entered = self.mode
+            self.count = 0 if self.batch is None else np.zeros(self.batch, np.int64)
+            self.vh = self._cast(0.0)
 
     def _covariance(self):
         """(gain, next covariance) of eq. 35; the stored ones where P is at its fixed point."""
@@ -157,7 +176,15 @@ class PythonController:
                 env.update(self.scheduled_coefficients(env[prog.schedule.variable], r))
             evaluate(self._code, env, self._one)
             v = env[prog.command]
+            names = prog.state + prog.ref_state
             nxt = [env[k] for k in prog.next_state + prog.ref_next]
+            law = True
+            if self._life is not None:  # out of contact: the approach drive, the estimate frozen
+                law = self.mode == MODE["CONTACT"]
+                drive = {"vh": self.vh}
+                evaluate(self._life["drive"], drive, self._one)
+                v = pick(law, v, drive["ud"])
+                nxt = [pick(law, x, self.state[k]) for k, x in zip(names, nxt)]
             # the model's safety rules (hcsynth.lower.model.safety_rules), in their order
             bits, ok = 0, np.isfinite(y) | True  # ok: not discarded yet (a bool per loop)
             for rule, lim in self._rules:
@@ -172,16 +199,83 @@ class PythonController:
                     bits = bits | pick(high | low, FAULT[rule.fault], 0)
                     v = pick(high, lim, pick(low, -lim, v))
         self.faults = self.faults | bits
-        if prog.covariance:  # an exact fixed point of eq. 35 freezes the gain
-            fixed = ok
+        if prog.covariance:  # an exact fixed point of eq. 35 freezes the gain (not advanced out of contact)
+            advanced = ok & law
+            fixed = advanced
             for c in self.P:
                 fixed = fixed & (P_next[c] == self.P[c])
             self.gain_frozen = self.gain_frozen | fixed
-            self.P = {c: pick(ok, P_next[c], self.P[c]) for c in self.P}
-            self.K = {g: pick(ok, gain[g], self.K[g]) for g in gain}
+            self.P = {c: pick(advanced, P_next[c], self.P[c]) for c in self.P}
+            self.K = {g: pick(advanced, gain[g], self.K[g]) for g in gain}
         self.state = {k: pick(ok, x, self.state[k]) for k, x in zip(prog.state + prog.ref_state, nxt)}
         self.u = pick(ok, v, self.u)
+        if self._life is not None:
+            self._life_after(y, ok)
         return self.u
+
+    def _life_after(self, y, stood) -> None:
+        """Steps 3 and 4 of a sample with a life cycle (hcsynth.lower.lifecycle): the velocity
+        estimate advanced with the command returned, then the mode's transition."""
+        pick = self._pick
+        with np.errstate(all="ignore"):
+            env = {"vh": self.vh, "u": self.u}
+            evaluate(self._life["velocity"], env, self._one)
+        fin = np.isfinite(env["vn"])
+        self.faults = self.faults | pick(fin, 0, FAULT["NUMERIC"])
+        self.vh = pick(fin, env["vn"], self.vh)
+        mode, count, levels = self.mode, self.count, self._life["levels"]
+        new_mode, new_count, engage = mode, count, stood & False
+        for t in self.model.lifecycle.transitions:
+            here = stood & (mode == MODE[t.source])
+            hit = (y >= levels[t.source] if t.test == "force_at_least" else
+                   y < levels[t.source] if t.test == "force_below" else np.isfinite(y) | True)
+            counted = pick(hit, count + 1, 0)
+            fire = here & (counted >= t.samples)
+            new_count = pick(here, pick(fire, 0, counted), new_count)
+            new_mode = pick(fire, MODE[t.target], new_mode)
+            self.entered = self.entered | pick(fire, MODE[t.target], 0)
+            if t.engage:
+                engage = engage | fire
+        self.mode, self.count = new_mode, new_count
+        if self.batch is not None or engage:
+            self._engage_state(y, self.u, engage)
+
+    def _engage_state(self, y, un, where) -> None:
+        """The bumpless engage (hcsynth.lower.lifecycle) where ``where`` holds: the estimate from y
+        and the command un, the last command un."""
+        pick = self._pick
+        env = {"y": y, "un": un}
+        evaluate(self._life["engage"], env, self._one)
+        zero = self._cast(0.0)
+        for name, src in self.model.lifecycle.engaged:
+            value = zero if src == "zero" else env[src]
+            self.state[name] = pick(where, value, self.state[name])
+        self.u = pick(where, un, self.u)
+
+    def engage(self, y, u_now) -> None:
+        """Hand over from an outside controller (``<prefix>_engage``): with y and u_now finite and
+        y plausible, the bumpless engage from y and u_now (clamped to +-u_max, SATURATED), the
+        velocity estimate 0 (the axis at rest), the mode CONTACT; otherwise NONFINITE_INPUT or
+        IMPLAUSIBLE_INPUT and nothing else changes."""
+        if self._life is None:
+            raise AttributeError("engage: this controller has no lifecycle section")
+        pick = self._pick
+        y, un = self._cast(y), self._cast(u_now)
+        fin = np.isfinite(y) & np.isfinite(un)
+        go = fin & self._plausible(y)
+        self.faults = (self.faults | pick(fin, 0, FAULT["NONFINITE_INPUT"])
+                       | pick(fin & ~go, FAULT["IMPLAUSIBLE_INPUT"], 0))
+        lim = self.model.u_max
+        if lim is not None:
+            lim = self.model.numeric.scalar(lim)
+            high, low = go & (un > lim), go & (un < -lim)
+            self.faults = self.faults | pick(high | low, FAULT["SATURATED"], 0)
+            un = pick(high, lim, pick(low, -lim, un))
+        self._engage_state(y, un, go)
+        self.vh = pick(go, self._cast(0.0), self.vh)
+        self.mode = pick(go, MODE["CONTACT"], self.mode)
+        self.count = pick(go, 0, self.count)
+        self.entered = self.entered | pick(go, MODE["CONTACT"], 0)
 
     def scheduled_coefficients(self, s, r=None) -> dict:
         """The interpolated coefficients: the loop's at its scheduling variable ``s``, the
