@@ -33,7 +33,7 @@ lifecycle:
 simulation:
   tissue: {model: hunt_crossley, K: 2000.0, lambda: 40000.0, beta: 1.23}
   duration: 6.0
-  reference: {initial: 5.0, final: 5.0, step_time: 0.0}
+  reference: {initial: 0.5, final: 5.0, step_time: 0.0}
   start: free
   gap: 0.005
   surface:

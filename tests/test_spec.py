@@ -64,10 +64,11 @@ def test_spec_replace_validates_like_a_file():
     assert faster.poles == (-8 + 0j, -8 + 0j) and faster.observer.P0 == 2.0 and faster.observer.Qx == 1e-6
     assert faster.replace(observer={"gain": "steady_state"}).observer.gain == "steady_state"
     assert spec.replace() == spec and spec.replace().sha256() == spec.sha256()
-    # every example survives the round trip through its mapping
+    # every example survives the round trip through its mapping (read beside its file: a surface
+    # file's path is relative to the spec)
     for p in sorted(EXAMPLES.glob("*.yaml")):
         s = hcsynth.load_spec(p)
-        assert hcsynth.spec_from_dict(s.as_mapping()).sha256() == s.sha256(), p
+        assert hcsynth.spec_from_dict(s.as_mapping(), source=str(p)).sha256() == s.sha256(), p
 
 
 def test_the_key_tables_of_docs_are_what_the_spec_description_prints():

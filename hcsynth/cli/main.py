@@ -107,14 +107,15 @@ def cmd_simulate(a) -> int:
 
         buf = io.StringIO()
         # s, N, N, m/s^2, N, m/s^2, fault bits (docs/api.md); with a reference filter, rf [N]; with a
-        # moving surface, the robot's x and the surface's x_surf [m] last
+        # moving surface, the robot's x and the surface's x_surf [m]; with a life cycle, the mode bit last
         moving = tr.surface is not None
         buf.write("t,r,F,u,y,p,faults" + (",rf" if tr.rf is not None else "") + (",x,x_surf" if moving else "")
-                  + "\n")
+                  + (",mode" if tr.mode is not None else "") + "\n")
         for k, row in enumerate(zip(tr.t, tr.r, tr.F, tr.u, tr.y, tr.p)):
             buf.write(",".join(repr(float(v)) for v in row) + f",{tr.faults}"
                       + (f",{float(tr.rf[k])!r}" if tr.rf is not None else "")
-                      + (f",{float(tr.x[k])!r},{float(tr.surface[k])!r}" if moving else "") + "\n")
+                      + (f",{float(tr.x[k])!r},{float(tr.surface[k])!r}" if moving else "")
+                      + (f",{int(tr.mode[k])}" if tr.mode is not None else "") + "\n")
         write_text(a.csv, buf.getvalue())
     if a.plot:
         from .plots import simulation_plot

@@ -120,7 +120,7 @@ CLOSED_LOOP_CASES = [("paper-hc-p5", "c", "double"), ("paper-hc-p5", "eigen", "f
 
 
 MISRA_CASES = ["paper-hc-p5", "hc-p5-time-varying", "paper-kb-p5", "kb-p5-time-varying", "hc-p5-delay3",
-               "kb-p2-rest-init", "hc-p5-glitch-guard"]
+               "kb-p2-rest-init", "hc-p5-glitch-guard", "hc-p5-lifecycle"]
 
 
 SCHED = EXAMPLES / "hc-p5-scheduled.yaml"

@@ -137,3 +137,26 @@ def test_simulate_reports_the_hold_error_and_the_contacts_of_a_moving_surface(tm
     first = sf["recontacts"][0]
     assert "hold error           rms" in text and f"1 re-contact(s), peaks {first['peak_n']:.3g} N at {first['t_s']:.3f} s" in text
     assert "not judged: the surface moves" in text
+
+
+def test_simulate_reports_the_modes_of_the_life_cycle(tmp_path):
+    """Issue 26, item 5: `modes` [{t, mode}] (t also as t_s), the mode at the first sample and after
+    each change, as the CSV's per-sample mode column says; engaged_s, n_losses; the text line;
+    the plot with the modes is written."""
+    spec = EXAMPLES / "hc-p5-lifecycle.yaml"
+    csv, png = tmp_path / "l.csv", tmp_path / "l.png"
+    code, out, err = run_cli("simulate", spec, "--json", "--csv", csv, "--plot", png)
+    assert code == 0, err
+    sf = json.loads(out)["safety"]
+    rows = [r.split(",") for r in csv.read_text().splitlines()]
+    assert rows[0][-1] == "mode"
+    t = np.array([float(r[0]) for r in rows[1:]])
+    mode = np.array([int(r[-1]) for r in rows[1:]])
+    at = [0] + [k for k in range(1, len(mode)) if mode[k] != mode[k - 1]]
+    names = {1: "approach", 2: "contact", 4: "lost"}
+    assert sf["modes"] == [{"t": float(t[k]), "t_s": float(t[k]), "mode": names[int(mode[k])]} for k in at]
+    assert sf["n_mode_changes"] == len(at) - 1 == 4 and sf["n_losses"] == 1
+    assert sf["engaged_s"] == float(t[np.argmax(mode == 2)])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    code, text, err = run_cli("simulate", spec)
+    assert "modes                approach 0.000 s -> contact" in text and "1 contact loss(es)" in text

@@ -309,3 +309,29 @@ def test_a_heart_rate_away_from_the_modelled_one_loses_most_of_the_rejection():
     assert h["count"] == 64 and h["min"] >= 0.9 * held["heartbeat-model"]
     # "most of the rejection is lost" (README): the median keeps more than half of what the model removed
     assert (held["heartbeat-model"] + held["paper-heartbeat"]) / 2 < h["p50"] < held["paper-heartbeat"]
+
+
+def test_a_life_cycle_runs_on_the_numpy_batch_and_the_c_engine_refuses_it():
+    """The C engine prints the force law lane-wise, not the modes: auto picks numpy for a spec with
+    a lifecycle, an explicit C engine is one clear error; a drawn sample's closed loop is the
+    scalar simulation's."""
+    from hcsynth import SpecError, load_spec
+    from hcsynth.robust.chunk import run_chunk
+    from hcsynth.sim.metrics import metrics
+    from hcsynth.sim.simulate import simulate
+    from hcsynth import design
+
+    spec = load_spec(EXAMPLES / "robust-hc-p5.yaml").replace(
+        lifecycle={"approach_velocity": 0.01, "contact_force": 0.2, "loss_force": 0.05},
+        simulation={"start": "free", "duration": 2.0}, uncertainty={"samples": 4})
+    res = robustness(spec, engine="auto")
+    assert res.summary["engine"] == "numpy"
+    with pytest.raises(SpecError, match="engine"):
+        robustness(spec, engine="c")
+    one = run_chunk(spec, 0, 1, "numpy", linear=False)
+    fixed = spec.replace(simulation={"tissue": {"model": "hunt_crossley", **{
+        k: float(one[f"tissue.{k}"][0]) for k in ("K", "lambda", "beta")}}, "robot_gain": float(one["robot_gain"][0]),
+        "delay_samples": int(one["delay_samples"][0]), "reference": {"final": float(one["final_n"][0])}})
+    tr = simulate(design(fixed))
+    assert metrics(tr, fixed.simulation.reference)["mfe_n"] == pytest.approx(float(one["mfe_n"][0]), rel=1e-9)
+    assert tr.mode is not None and set(tr.mode) >= {1, 2}

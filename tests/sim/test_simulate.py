@@ -39,7 +39,8 @@ def test_each_example_tracks_its_step_to_under_one_percent(name, example_designs
     # at xa = [y0, 0, 0, 0] (the default, docs/method.md): the rest state has x2 = (Kv + 1/gamma) y0,
     # and the slow p = 2 design loses contact for most of the first second recovering from it.
     # With observer.initial_state: rest (kb-p2-rest-init) it holds the level like the others.
-    if not (d.spec.contact.model == "kelvin_boltzmann" and d.spec.observer.initial_state == "zero"):
+    # (a step at 0 s has no sample before it: hc-p5-lifecycle approaches the tissue from free space)
+    if ref.step_time > 0 and not (d.spec.contact.model == "kelvin_boltzmann" and d.spec.observer.initial_state == "zero"):
         k = int(ref.step_time / d.sample_time) - 1
         assert abs(tr.F[k] - ref.initial) < 0.01 * ref.initial + 0.01
     assert m["rise_time_s"] is not None and m["rise_time_s"] > 0
