@@ -26,6 +26,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
 from hcsynth import backends, design, load_spec, lower, simulate  # noqa: E402
+from hcsynth.backends.footprint import M4, footprint as footprint_on  # noqa: E402
 from hcsynth.backends.toolchain import STRICT_C  # noqa: E402
 from hcsynth.backends.python import PythonController  # noqa: E402
 from hcsynth.physics.axis import strain_input, surface_input, transition  # noqa: E402
@@ -166,38 +167,8 @@ def compare(spec_path: str, opt: str = "-Os") -> dict:
 
 def footprint(spec_path: str) -> dict:
     """Flash (.text + .rodata + .data) and RAM (state struct + .data + .bss + stack of the step)
-    of a float controller on the Cortex-M4, at -Os and -O2."""
-    model = float_model(spec_path)
-    name = model.name
-    with tempfile.TemporaryDirectory(prefix="hcsynth-m4-") as tmp:
-        work = Path(tmp)
-        for fname, text in backends.render(model, "c").items():
-            (work / fname).write_text(text)
-        state = state_size(work, name, ARM_GCC, CPU)
-        out = {"name": name, "state_bytes": state}
-        for opt in ("-Os", "-O2"):
-            run([ARM_GCC, *STRICT_C, *CPU, opt, "-fstack-usage", "-c", f"{name}.c", "-o", f"{name}.o"], work)
-            sec = {}
-            for line in run(["arm-none-eabi-size", "-A", f"{name}.o"], work).splitlines():
-                parts = line.split()
-                if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
-                    sec[parts[0].split(".")[1]] = sec.get(parts[0].split(".")[1], 0) + int(parts[1])
-            stack = max((int(ln.split("\t")[1]) for ln in (work / f"{name}.su").read_text().splitlines()), default=0)
-            flash = sec.get("text", 0) + sec.get("rodata", 0) + sec.get("data", 0)
-            out[opt] = {"flash": flash, "ram": state + sec.get("data", 0) + sec.get("bss", 0) + stack,
-                        "stack": stack, "text": sec.get("text", 0), "rodata": sec.get("rodata", 0)}
-    return out
-
-
-def state_size(work: Path, name: str, cc: str, flags=()) -> int:
-    """sizeof(NAME_state) for that compiler: the size of a probe object, read with nm -S."""
-    (work / "probe.c").write_text(f'#include "{name}.h"\nunsigned char {name}_probe[sizeof({name}_state)];\n')
-    run([cc, *flags, "-c", "probe.c", "-o", "probe.o"], work)
-    nm = cc.replace("gcc", "nm") if cc.endswith("gcc") else "nm"
-    for line in run([nm, "-S", "probe.o"], work).splitlines():
-        if line.endswith(f"{name}_probe"):
-            return int(line.split()[1], 16)
-    raise RuntimeError("no probe symbol")
+    of a float controller on the Cortex-M4, at -Os and -O2 (hcsynth.backends.footprint)."""
+    return footprint_on(float_model(spec_path), M4)
 
 
 def footprint_markdown(paths) -> str:

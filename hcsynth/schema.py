@@ -100,6 +100,10 @@ KINDS = {
     "dist": lambda k: _dist(_delay(k) if k.integer else _within(k), integer=k.integer),
     "tissue_box": lambda k: _uncertain_tissue(),
     "surface": lambda k: _surface(),
+    "requirements": lambda k: {"type": "array", "items": {"oneOf": [
+        {"type": "string"},
+        {"type": "object", "required": ["require"], "additionalProperties": False,
+         "properties": {"id": {"type": "string"}, "text": {"type": "string"}, "require": {"type": "string"}}}]}},
     "motion": lambda k: {"type": "object", "required": ["frequencies"], "additionalProperties": False,
                          "properties": {"frequencies": {"type": "array", "items": POSITIVE, "minItems": 1},
                                         "harmonics": {"type": "integer", "minimum": 1, "maximum": 8},

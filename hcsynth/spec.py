@@ -461,6 +461,36 @@ def _motion_rows():
              "`Q / h^2`", "1e-06"))
 
 
+MAX_REQUIREMENTS = 200  # entries of requirements:
+#: a requirement's expression: NAME OP NUMBER (NAME a word or word.word) or a bare keyword
+#: (hcsynth.robust.report.Requirement gives the names their meaning)
+REQUIREMENT_SYNTAX = re.compile(r"^\s*([a-z_][a-z0-9_]*(?:\.[a-z0-9_]+)?)\s*(<=|>=|==|<|>)\s*"
+                                r"([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*$")
+REQUIREMENT_KEYWORDS = ("certified", "verified", "misra_clean")
+REQUIREMENT_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.:-]{0,39}$")
+
+
+@dataclass(frozen=True)
+class RequirementEntry:
+    """One entry of ``requirements:``: its id (default R-1, R-2, ... in order), its text (what it
+    means to a reviewer) and its expression (``require``)."""
+
+    id: str
+    text: str
+    require: str
+
+    def as_data(self) -> dict:
+        return {"id": self.id, "text": self.text, "require": self.require}
+
+
+def _requirements_rows():
+    return (("[i]", "–", "a requirement expression (a string), or `{id, text, require}`: `require` an expression "
+             "`NAME OP NUMBER` (`p_unstable<=0.01`, `overshoot_n.p95<0.2`, `phase_margin_deg.design>=45`, "
+             "`flash_bytes.m4<=4096`) or `certified`, `verified`, `misra_clean` (docs/method.md, \"Requirements and "
+             f"the dossier\"); `id` letters, digits and `_.:-`, at most 40, unique; at most {MAX_REQUIREMENTS}",
+             "none"),)
+
+
 MAX_LIFECYCLE_SAMPLES = 65535  # contact_samples, loss_samples: a 16-bit unsigned counter in C
 
 
@@ -557,6 +587,9 @@ class Spec:
         schema="the periodic motion the observer models (docs/method.md)")
     lifecycle: Lifecycle | None = key(  # the contact life cycle (issue 26): absent, the force loop only
         "lifecycle", "section", section=Lifecycle, init=None, default=None, check="lifecycle_design")
+    requirements: tuple[RequirementEntry, ...] = key(  # what the dossier traces (issue 27): analysis only
+        "requirements", "requirements", init=(), default=(), dump="set", rows=lambda: _requirements_rows(),
+        schema="requirements, each with its evidence in hcsynth report (docs/method.md)")
 
     def as_mapping(self) -> dict:
         """The spec as a file would hold it: :func:`spec_from_dict` reads it back equal."""
@@ -634,7 +667,7 @@ class Spec:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-ANALYSIS_SECTIONS = ("simulation", "uncertainty")  # read by simulate/robustness, never by generate
+ANALYSIS_SECTIONS = ("simulation", "uncertainty", "requirements")  # read by the analyses, never by generate
 
 
 
@@ -717,6 +750,8 @@ def _to_data(k: Key, v, obj):
         return v.as_data()
     if k.kind in ("surface", "motion"):
         return v.as_data()
+    if k.kind == "requirements":
+        return [r.as_data() for r in v]
     if k.kind == "tissue_box":
         if obj.population_file:
             return {"population": obj.population_file}
@@ -978,6 +1013,32 @@ class _Parser:
         if len(set(m.tones_hz)) != len(m.tones_hz):
             raise self.fail(ffld, freqs, "frequencies whose harmonics are all different (each tone modelled once)")
         return m
+
+    def kind_requirements(self, value: Any, fld: str, k: Key, values: dict) -> tuple:
+        """requirements: a list of expressions or {id, text, require}; each expression's syntax here,
+        its name's meaning where it is evaluated (hcsynth.robust.report.Requirement)."""
+        if not isinstance(value, list) or len(value) > MAX_REQUIREMENTS:
+            raise self.fail(fld, value, f"a list of at most {MAX_REQUIREMENTS} requirements (expressions or "
+                                        "{id, text, require})")
+        out, seen = [], set()
+        for i, item in enumerate(value):
+            f = f"{fld}[{i}]"
+            if isinstance(item, dict):
+                self.mapping(item, f, ("require",), ("id", "text"))
+                rid, text, expr = item.get("id", f"R-{i + 1}"), item.get("text", ""), item["require"]
+            else:
+                rid, text, expr = f"R-{i + 1}", "", item
+            if not isinstance(expr, str) or not (expr.strip() in REQUIREMENT_KEYWORDS or REQUIREMENT_SYNTAX.match(expr)):
+                raise self.fail(_join(f, "require") if isinstance(item, dict) else f, expr,
+                                "NAME OP NUMBER (OP one of < <= > >= ==; e.g. p_unstable<=0.01) or one of "
+                                + ", ".join(REQUIREMENT_KEYWORDS))
+            if not isinstance(rid, str) or not REQUIREMENT_ID.match(rid) or rid in seen:
+                raise self.fail(_join(f, "id"), rid, "a new id of letters, digits and _.:- (at most 40)")
+            if not isinstance(text, str) or len(text) > 2000:
+                raise self.fail(_join(f, "text"), text, "a text of at most 2000 characters")
+            seen.add(rid)
+            out.append(RequirementEntry(rid, text, expr.strip()))
+        return tuple(out)
 
     def kind_surface(self, value: Any, fld: str, k: Key, values: dict) -> Surface:
         """simulation.surface: sinusoids and/or a CSV trajectory of the surface position."""

@@ -164,12 +164,10 @@ def cmd_verify(a) -> int:
     targets = tuple(TARGETS) if a.target == "all" else (a.target,)
     results = verify(d, targets, a.precision, progress=Progress(a.quiet))
     if a.json:
-        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION, "name": d.spec.name,
-                     "ok": all(c.ok for c in results),
-                     "comparisons": [{"target": c.target, "precision": c.precision, "case": c.case, "steps": c.steps,
-                                      "max_abs_diff": c.max_abs_diff, "max_rel_diff": c.max_rel_diff,
-                                      "active_state_rel_diff": c.active_state_rel_diff, "tolerance": c.tolerance, "faults_equal": c.faults_equal,
-                                      "all_finite": c.all_finite, "ok": c.ok} for c in results]}))
+        from .report import verify_json
+
+        print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION,
+                     **verify_json(d.spec.name, results)}))
     else:
         _verify_table(d, results)
     bad = [c for c in results if not c.ok]
@@ -275,8 +273,8 @@ def cmd_robustness(a) -> int:
     from ..spec import load_spec
     from .progress import Progress
 
-    requirements = [rep.Requirement(r) for r in a.require or ()]
-    for r in requirements:
+    cli_requirements = [rep.Requirement(r) for r in a.require or ()]
+    for r in cli_requirements:
         r.check_measured(a.analysis)
     if a.workers is not None and a.workers < 1:
         raise SpecError("<arguments>", "--workers", repr(a.workers), "an integer >= 1")
@@ -285,6 +283,9 @@ def cmd_robustness(a) -> int:
     if a.seed is not None and not 0 <= a.seed < 2**63:
         raise SpecError("<arguments>", "--seed", repr(a.seed), "an integer from 0 to 2^63 - 1")
     spec = load_spec(a.spec)
+    requirements = rep.spec_requirements(spec, robustness_only=True) + cli_requirements  # the spec's, then --require
+    for r in requirements:
+        r.check_measured(a.analysis)
     res = robustness(spec, samples=a.samples, seed=a.seed, workers=a.workers or 0, scheduler=a.scheduler,
                      engine=a.engine, progress=Progress(a.quiet), worst_by=a.worst_by, analysis=a.analysis)
     summary = res.summary
@@ -310,12 +311,38 @@ def cmd_robustness(a) -> int:
     if a.json:
         print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION, **summary,
                           "requirements": [{"requirement": r.text, "measured": r.measured(summary),
-                                            "holds": r.holds(summary)} for r in requirements]}, indent=2))
+                                            "holds": r.holds(summary),
+                                            **({"id": r.entry.id, "text": r.entry.text} if r.entry else {})}
+                                           for r in requirements]}, indent=2))
     else:
         print(rep.text(summary, requirements))
     failed = [r.text for r in requirements if not r.holds(summary)]
     if failed:
         raise RequirementError(f"{a.spec}: {', '.join(failed)}")
+    return 0
+
+
+def cmd_report(a) -> int:
+    from ..files import write_folder
+    from ..robust import report as rep
+    from . import dossier
+    from .progress import Progress
+
+    for r in a.require or ():
+        rep.Requirement(r)
+    if a.workers is not None and a.workers < 1:
+        raise SpecError("<arguments>", "--workers", repr(a.workers), "an integer >= 1")
+    if a.samples is not None and not 1 <= a.samples <= 10**8:
+        raise SpecError("<arguments>", "--samples", repr(a.samples), "an integer from 1 to 100000000")
+    doc, ctx = dossier.gather(a.spec, a.require or (), a.samples, a.workers or 0, progress=Progress(a.quiet))
+    text = dossier.page(doc, ctx)
+    write_folder(a.output, {"index.html": text, "report.json": _json(doc) + "\n"})
+    failed = [r["id"] for r in doc["requirements"] if r["status"] != "pass"]
+    print(f"{a.spec}: dossier in {a.output}/index.html and report.json: "
+          f"{len(doc['requirements']) - len(failed)} of {len(doc['requirements'])} requirements met"
+          + (f"; FAILED: {', '.join(failed)}" if failed else ""))
+    if failed:
+        raise RequirementError(f"{a.spec}: requirements {', '.join(failed)} failed (the dossier says why)")
     return 0
 
 
@@ -586,6 +613,19 @@ def build_parser() -> argparse.ArgumentParser:
                     help="split unproved boxes down to 1/R of the box in every dimension (default 64)")
     ce.add_argument("--emit-counterexample", metavar="FILE.yaml", help="write a spec that simulates the counterexample")
     _dask_options(ce, "the cases")
+
+    rp = _command(sub, cmd_report, True, "report", help="the design dossier: every requirement with its evidence, "
+                  "one page", description="Gather the evidence of design, robustness, certify, verify, the MISRA "
+                  "check and the footprint from the same functions as those commands, evaluate the spec's "
+                  "requirements (and --require) against it, and write DIR/index.html (self-contained) and "
+                  "DIR/report.json. Exit 1 when a requirement fails (the page still written).",
+                  epilog="example: hcsynth report examples/robust-hc-p5.yaml -o dossier", spec="YAML spec file")
+    rp.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write index.html and report.json into")
+    rp.add_argument("--require", action="append", metavar="EXPR",
+                    help="a requirement beside the spec's (as robustness --require; also verified, misra_clean, "
+                         "MARGIN.design, flash_bytes.m4 ...); repeatable")
+    rp.add_argument("--samples", type=int, metavar="N", help="robustness samples (default: the spec's)")
+    rp.add_argument("--workers", type=int, metavar="K", help="robustness on K local Dask workers")
 
     v = _command(sub, cmd_verify, True, "verify", help="compile the generated controller and compare it with the Python reference",
                        description="Generate, compile with the system compiler (strict warnings), and run the "

@@ -76,6 +76,17 @@ def _mismatch(d) -> list[int]:
     return [k for k in (d.delay - 1, d.delay + 1) if k >= 0] if d.delay else []
 
 
+def verify_json(name: str, results) -> dict:
+    """``hcsynth verify --json`` (docs/api.md): every comparison of the compiled targets with the
+    reference (the modes too, with a life cycle)."""
+    return {"name": name, "ok": all(c.ok for c in results),
+            "comparisons": [{"target": c.target, "precision": c.precision, "case": c.case, "steps": c.steps,
+                             "max_abs_diff": c.max_abs_diff, "max_rel_diff": c.max_rel_diff,
+                             "active_state_rel_diff": c.active_state_rel_diff, "tolerance": c.tolerance,
+                             "faults_equal": c.faults_equal, "modes_equal": c.modes_equal, "all_finite": c.all_finite,
+                             "ok": c.ok} for c in results]}
+
+
 def margins_json(mg) -> dict:
     """Every margin (docs/api.md); infinite or absent values are null. An unstable loop has
     ``stable`` false, its ``spectral_radius`` and null margins."""

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import math
 import operator
-import re
 
 import numpy as np
 
 from ..analysis.true_loop import loop_spec, shown_duration
 from ..errors import SpecError
+from ..spec import REQUIREMENT_SYNTAX
 from ..rng import noise_seeds
 from .chunk import ANALYSES
 from .summary import PROBABILITIES, measured, summary_metrics
@@ -20,39 +20,72 @@ WORST_TEXT = {"failure": "failure", "spectral_radius": "largest spectral radius"
 COUNTS = ("n_extrapolated", "n_invalid")  # beyond the measured indentation; out of the law's range (not run)
 STATS = ("p5", "p50", "p95", "min", "max")
 _OPS = {"<=": operator.le, ">=": operator.ge, "<": operator.lt, ">": operator.gt, "==": operator.eq}
-_REQ = re.compile(r"^\s*([a-z_][a-z0-9_]*(?:\.[a-z0-9]+)?)\s*(<=|>=|==|<|>)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)"
-                  r"\s*$")
 
 
 CERTIFIED = "certified"  # the requirement that hcsynth certify proves the box (summary["certificate"])
+VERIFIED = "verified"  # every target and precision equal to the reference (hcsynth verify; the dossier)
+MISRA_CLEAN = "misra_clean"  # no finding of cppcheck's MISRA C:2012 addon on the generated C (the dossier)
+#: the design's own margins a requirement can name as MARGIN.design (hcsynth design --json's margins;
+#: disk_alpha its disk margin's alpha)
+DESIGN_MARGINS = ("phase_margin_deg", "gain_margin_db", "gain_margin_low_db", "delay_margin_s",
+                  "delay_margin_samples", "modulus_margin", "disk_alpha")
+FOOTPRINTS = ("flash_bytes", "ram_bytes")  # FOOTPRINT.m4 (the float controller, -Os), FOOTPRINT.host (-O2)
+FOOTPRINT_TARGETS = ("m4", "host")
+#: what measures each kind of requirement: the robustness run, certify, the design, verify, MISRA, footprint
+KINDS = ("robustness", "certified", "design", "verified", "misra", "footprint")
 
 
 class Requirement:
     """``name OP number``: a probability (``p_unstable<=0``) or a statistic of a metric
-    (``overshoot_n.p95<0.2``); or ``certified``: every loop of the uncertainty box proved
-    Schur-stable by :func:`hcsynth.analysis.certify.certify`. Parsed, never evaluated as code."""
+    (``overshoot_n.p95<0.2``) of the robustness run; a margin of the design
+    (``phase_margin_deg.design>=45``); a footprint (``flash_bytes.m4<=4096``); or a keyword:
+    ``certified`` (every loop of the uncertainty box proved Schur-stable by
+    :func:`hcsynth.analysis.certify.certify`), ``verified`` (every compiled target and precision
+    equal to the reference), ``misra_clean``. Parsed (hcsynth.spec.REQUIREMENT_SYNTAX), never
+    evaluated as code. ``kind`` (:data:`KINDS`) names what measures it."""
 
-    def __init__(self, text: str):
-        if text.strip() == CERTIFIED:
-            self.text, self.name, self.op, self.value = CERTIFIED, CERTIFIED, "==", "proved"
+    def __init__(self, text: str, source: str = "<arguments>", field: str = "--require"):
+        self.entry = None  # the spec's requirements entry (id, text) it comes from, if any
+        word = text.strip() if isinstance(text, str) else ""
+        if word in (CERTIFIED, VERIFIED, MISRA_CLEAN):
+            self.text, self.name, self.op, self.value = word, word, "==", True
+            self.kind = {CERTIFIED: "certified", VERIFIED: "verified", MISRA_CLEAN: "misra"}[word]
+            if word == CERTIFIED:
+                self.value = "proved"
             return
-        m = _REQ.match(text)
+        m = REQUIREMENT_SYNTAX.match(text) if isinstance(text, str) else None
         if not m:
-            raise SpecError("<arguments>", "--require", repr(text),
+            raise SpecError(source, field, repr(text),
                             "NAME OP NUMBER, e.g. 'p_unstable<=0' or 'overshoot_n.p95<0.2' (OP one of < <= > >= ==), "
-                            "or certified")
+                            "or certified, verified, misra_clean")
         self.text, self.name, self.op, self.value = text.strip(), m.group(1), m.group(2), float(m.group(3))
+        self.kind = "robustness"
         if self.name in PROBABILITIES + COUNTS:
             return
         metric, _, stat = self.name.partition(".")
+        if stat == "design" and metric in DESIGN_MARGINS:
+            self.kind = "design"
+            return
+        if metric in FOOTPRINTS and stat in FOOTPRINT_TARGETS:
+            self.kind = "footprint"
+            return
         if metric not in summary_metrics() or stat not in STATS:
-            raise SpecError("<arguments>", "--require", repr(text),
-                            f"a probability ({', '.join(PROBABILITIES)}), a count ({', '.join(COUNTS)}) or "
-                            f"METRIC.STAT with METRIC one of "
-                            f"{', '.join(summary_metrics())} and STAT one of {', '.join(STATS)}")
+            raise SpecError(source, field, repr(text),
+                            f"a probability ({', '.join(PROBABILITIES)}), a count ({', '.join(COUNTS)}), "
+                            f"METRIC.STAT with METRIC one of {', '.join(summary_metrics())} and STAT one of "
+                            f"{', '.join(STATS)}, MARGIN.design with MARGIN one of {', '.join(DESIGN_MARGINS)}, "
+                            f"{'/'.join(FOOTPRINTS)}.{'/'.join(FOOTPRINT_TARGETS)}, or certified, verified, misra_clean")
+
+    @property
+    def robustness(self) -> bool:
+        """Whether a robustness run (with its certificate on request) measures it."""
+        return self.kind in ("robustness", "certified")
 
     def check_measured(self, analysis: str) -> None:
         """A SpecError when ``robustness --analysis analysis`` does not measure what this requires."""
+        if not self.robustness:
+            raise SpecError("<arguments>", "--require", repr(self.text),
+                            f"a requirement hcsynth robustness measures ({self.text} is the dossier's: hcsynth report)")
         key = self.name.partition(".")[0]
         if self.name in (CERTIFIED,) + COUNTS or measured(key, analysis):
             return
@@ -61,11 +94,22 @@ class Requirement:
                         f"a requirement --analysis {analysis} measures ({key} needs --analysis {need})")
 
     def measured(self, summary: dict):
-        if self.name == CERTIFIED:
+        """The value measured: ``summary`` is a robustness summary (with ``certificate`` when
+        certified is required), and for the dossier's kinds also ``design_margins``, ``verified``,
+        ``misra`` and ``footprint`` (hcsynth.cli.dossier)."""
+        if self.kind == "certified":
             return summary["certificate"]["verdict"]
+        if self.kind == "verified":
+            return summary["verified"]
+        if self.kind == "misra":
+            return summary["misra"]["findings"] == 0 if summary["misra"]["ran"] else None
+        metric, _, stat = self.name.partition(".")
+        if self.kind == "design":
+            return summary["design_margins"][metric]
+        if self.kind == "footprint":
+            return (summary["footprint"].get(stat) or {}).get(metric)
         if self.name in PROBABILITIES + COUNTS:
             return summary[self.name]
-        metric, _, stat = self.name.partition(".")
         return summary["metrics"][metric][stat]
 
     def caveat(self, summary: dict) -> str | None:
@@ -86,9 +130,23 @@ class Requirement:
 
     def satisfied(self, value) -> bool:
         """Whether a measured value meets the requirement (None: not measured, never)."""
-        if self.name == CERTIFIED:
+        if self.kind == "certified":
             return value == "proved"
+        if self.kind in ("verified", "misra"):
+            return value is True
         return value is not None and _OPS[self.op](value, self.value)
+
+
+def spec_requirements(spec, robustness_only: bool = False) -> list:
+    """The spec's ``requirements`` as :class:`Requirement` (with their entries' id and text: ``entry``);
+    ``robustness_only``: those a robustness run measures."""
+    out = []
+    for i, e in enumerate(spec.requirements):
+        r = Requirement(e.require, spec.source, f"requirements[{i}]")
+        r.entry = e
+        if r.robustness or not robustness_only:
+            out.append(r)
+    return out
 
 
 def text(summary: dict, requirements=()) -> str:

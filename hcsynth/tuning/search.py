@@ -15,7 +15,7 @@ import numpy as np
 from ..analysis.certify import certify, corner_radius
 from ..control.design import design
 from ..errors import HcsynthError, SpecError
-from ..robust.report import CERTIFIED, Requirement
+from ..robust.report import CERTIFIED, Requirement, spec_requirements
 from ..robust.run import robustness
 from ..robust.summary import PROBABILITIES, measured, summary_metrics
 from . import knobs as kn
@@ -232,6 +232,11 @@ def tune(spec, require=(), objective: str = DEFAULT_OBJECTIVE, free=None, budget
         if isinstance(v, bool) or not isinstance(v, int) or not low <= v <= 10**7:
             raise SpecError("<arguments>", f"--{name.replace('_', '-')}", repr(v), f"an integer from {low} to 10^7")
     reqs = [Requirement(r) if isinstance(r, str) else r for r in require]
+    for r in reqs:
+        if not r.robustness:
+            raise SpecError("<arguments>", "--require", repr(r.text),
+                            "a requirement a robustness run measures (the dossier's are hcsynth report's)")
+    reqs = spec_requirements(spec, robustness_only=True) + reqs  # the spec's own, then the command line's
     if not any(r.name == "p_force_limit" for r in reqs):  # the spec's own safety limit holds unless said otherwise
         reqs.append(Requirement(IMPLIED))
     allowed = ("a probability (" + ", ".join(PROBABILITIES) + ") or METRIC.STAT with METRIC one of "

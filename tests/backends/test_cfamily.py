@@ -375,12 +375,14 @@ def test_the_generated_c_is_misra_c2012_clean_under_cppcheck(designs, tmp_path):
             folders.append(f)
             h = next(f.glob("*.h")).read_text()
             assert "deviation record D1" in h and "Rule 2.5 (advisory)" in h
-    procs = [subprocess.Popen([cppcheck, "--addon=misra", "--std=c99", "--inline-suppr", "--quiet",
-                               "--error-exitcode=1", *map(str, f.glob("*.c"))], cwd=f, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for f in folders]
-    for f, p in zip(folders, procs):
-        out, err = p.communicate(timeout=300)
-        assert p.returncode == 0 and "misra" not in err, f"{f.name}: {err}"
+    from concurrent.futures import ThreadPoolExecutor
+
+    from hcsynth.backends.misra import check_folder
+
+    with ThreadPoolExecutor(4) as pool:  # the one way hcsynth runs the check (the dossier's too)
+        found = list(pool.map(lambda f: check_folder(f, cppcheck), folders))
+    for f, lines in zip(folders, found):
+        assert lines == [], f"{f.name}: {lines}"
     # the suppressions are exactly the interface macros: one before each #define but the guard
     h = next(folders[0].glob("*.h")).read_text()
     lines = h.splitlines()
