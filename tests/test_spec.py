@@ -270,3 +270,33 @@ def test_bad_uncertainty_entries_exit_2_naming_the_field(entry, field, tmp_path)
     assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
     assert f": {field}:" in err, err
     assert time.monotonic() - t0 < 5
+
+
+def test_requirements_are_analysis_and_keep_their_ids_texts_and_order():
+    """requirements: expressions or {id, text, require}; ids R-1, R-2, ... by position unless given;
+    analysis-only (the generation hash, the goldens' banners, unchanged); read back equal."""
+    spec = hcsynth.load_spec(EXAMPLES / "robust-hc-p5.yaml")
+    req = spec.replace(requirements=["p_unstable<=0.1", {"id": "SR-7", "text": "t", "require": "verified"},
+                                     {"require": " misra_clean "}])
+    assert [(r.id, r.text, r.require) for r in req.requirements] == [
+        ("R-1", "", "p_unstable<=0.1"), ("SR-7", "t", "verified"), ("R-3", "", "misra_clean")]
+    assert req.generation_sha256() == spec.generation_sha256() and req.sha256() != spec.sha256()
+    assert hcsynth.spec_from_dict(req.as_mapping(), source=spec.source).requirements == req.requirements
+    with pytest.raises(hcsynth.SpecError, match=r"requirements\[0\]: found 'p_unstable =< 1'"):
+        spec.replace(requirements=["p_unstable =< 1"])
+
+
+def test_a_requirement_name_is_checked_where_it_is_read():
+    """The syntax at load time; the name when a command reads it, naming the spec and the entry."""
+    from hcsynth.robust.report import Requirement, spec_requirements
+
+    spec = hcsynth.load_spec(EXAMPLES / "robust-hc-p5.yaml").replace(requirements=["verified", "tea.p95<1"])
+    with pytest.raises(hcsynth.SpecError, match=r"robust-hc-p5.yaml: requirements\[1\]: found 'tea.p95<1'"):
+        spec_requirements(spec)
+    kinds = [Requirement(t).kind for t in ("p_unstable<=0", "mfe_n.p95<1", "certified", "verified", "misra_clean",
+                                           "phase_margin_deg.design>=45", "disk_alpha.design>0.5",
+                                           "flash_bytes.m4<=4096", "ram_bytes.host<100")]
+    assert kinds == ["robustness", "robustness", "certified", "verified", "misra", "design", "design", "footprint",
+                     "footprint"]
+    with pytest.raises(hcsynth.SpecError, match="hcsynth report"):
+        Requirement("verified").check_measured("both")

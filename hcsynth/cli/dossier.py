@@ -62,7 +62,12 @@ def gather(spec_path: str, require=(), samples: int | None = None, workers: int 
         say("report: robustness")
         res = robustness(spec, samples=samples, workers=workers, progress=progress)
         say("report: certify")
-        cert = as_json(certify(d, progress=progress))
+        mapper = None
+        if workers:
+            from ..robust.cluster import certify_mapper
+
+            mapper = certify_mapper(workers, None, f"hcsynth-report-{spec.sha256()[:16]}")
+        cert = as_json(certify(d, progress=progress, mapper=mapper))
     say("report: verify (every target, double and float)")
     comparisons = [c for p in models for c in verify(d, tuple(TARGETS), p, progress=progress)]
     say("report: MISRA C:2012 (cppcheck)")
@@ -89,7 +94,9 @@ def gather(spec_path: str, require=(), samples: int | None = None, workers: int 
     evidence = {**(summary or {}), "certificate": cert, "design_margins": _design_margins(dj["margins"]),
                 "verified": verified, "misra": mis,
                 "footprint": {k: v for k, v in foot.items() if v.get("measured")}}
-    reqs = [_requirement(r, i, evidence, summary, cert, comparisons, mis, foot) for i, r in enumerate(requirements)]
+    cli = iter(range(1, len(requirements) + 1))  # --require's ids: CLI-1, CLI-2, ... in their order
+    reqs = [_requirement(r, r.entry.id if r.entry else f"CLI-{next(cli)}", evidence, summary, cert, comparisons, mis,
+                         foot) for r in requirements]
     tr = simulate(d)
     doc = {
         "hcsynth_version": __version__, "format_version": 1, "name": spec.name,
@@ -136,10 +143,9 @@ def _task(spec, d) -> dict:
             "simulation_tissue": sim.tissue.as_dict(), "precision": spec.precision}
 
 
-def _requirement(r, i, evidence, summary, cert, comparisons, mis, foot) -> dict:
+def _requirement(r, rid, evidence, summary, cert, comparisons, mis, foot) -> dict:
     """One traceability row: the requirement, what measured it, its value and verdict."""
-    e = r.entry
-    row = {"id": e.id if e else f"CLI-{i + 1}", "text": e.text if e else "", "require": r.text}
+    row = {"id": rid, "text": r.entry.text if r.entry else "", "require": r.text}
     if r.kind == "robustness" and summary is None or r.kind == "certified" and cert is None:
         return {**row, "status": "fail", "value": None, "evidence": "not measured: the spec has no uncertainty block"}
     if r.kind == "footprint" and r.name.partition(".")[2] not in evidence["footprint"]:
@@ -179,7 +185,9 @@ def _hazards(spec, margins, summary, cert, comparisons) -> list:
     """The hazards the controller mitigates, each with its mechanism and the evidence that it works."""
     lim = spec.limits
     faults_ok = all(c.faults_equal and c.all_finite for c in comparisons if c.case != "closed loop")
-    p = (lambda k: None if summary is None else summary.get(k))
+    def p(k):  # a probability of the robustness run, as the page shows numbers
+        return None if summary is None else _text(summary.get(k))
+
     out = [
         {"hazard": "excess force on the tissue",
          "mechanism": ("FORCE_LIMIT fault bit above limits.force_max = "
@@ -191,8 +199,9 @@ def _hazards(spec, margins, summary, cert, comparisons) -> list:
         {"hazard": "instability of the force loop",
          "mechanism": "pole placement with an active observer; the design refused unless its sampled loop is stable "
                       "with the requested poles",
-         "evidence": (f"nominal phase margin {margins['phase_margin_deg']} deg, gain margin {margins['gain_margin_db']} "
-                      f"dB; certify: {cert['verdict'] if cert else 'not run'}; p_unstable = {p('p_unstable')}"),
+         "evidence": (f"nominal phase margin {_text(margins['phase_margin_deg'])} deg, gain margin "
+                      f"{_text(margins['gain_margin_db'])} dB; certify: {cert['verdict'] if cert else 'not run'}; "
+                      f"p_unstable = {p('p_unstable')}"),
          "status": "mitigated" if cert and cert["verdict"] == "proved" else "attention"},
         {"hazard": "contact loss and re-contact impact",
          "mechanism": ("the contact life cycle: the loss detected, the estimate frozen, the approach at "
@@ -221,7 +230,7 @@ body { font: 14px/1.45 -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; 
        max-width: 1100px; padding: 0 1em; }
 h1 { font-size: 1.6em; margin-bottom: 0.2em; } h2 { border-bottom: 2px solid #ccc; padding-bottom: 0.2em;
        margin-top: 2em; page-break-after: avoid; }
-table { border-collapse: collapse; margin: 0.6em 0; width: 100%; } th, td { border: 1px solid #ccc;
+table { border-collapse: collapse; margin: 0.6em 0; width: 100%; } td:first-child { white-space: nowrap; } th, td { border: 1px solid #ccc;
        padding: 0.25em 0.5em; text-align: left; vertical-align: top; } th { background: #f2f2f2; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; } code, .mono { font-family: Menlo, Consolas,
        monospace; font-size: 0.92em; word-break: break-all; }

@@ -364,6 +364,9 @@ def cmd_certify(a) -> int:
 
         mapper = certify_mapper(a.workers or 0, a.scheduler, f"hcsynth-certify-{d.spec.sha256()[:16]}-{a.resolution}")
     cert = certify(d, resolution=a.resolution, progress=Progress(a.quiet), mapper=mapper)
+    from ..robust.report import spec_requirements
+
+    reqs = [r for r in spec_requirements(d.spec) if r.kind == "certified"]  # the spec's: what certify measures
     if a.emit_counterexample:
         if cert.counterexample is None:
             print(f"hcsynth: --emit-counterexample: no counterexample ({cert.verdict}): nothing written", file=sys.stderr)
@@ -375,9 +378,13 @@ def cmd_certify(a) -> int:
                        + _yaml_dump(counterexample_spec(d.spec, cert.counterexample)))
     if a.json:
         print(_json({"hcsynth_version": __version__, "format_version": FORMAT_VERSION, "name": d.spec.name,
-                     **as_json(cert)}))
+                     **as_json(cert), **({"requirements": [
+                         {"id": r.entry.id, "text": r.entry.text, "requirement": r.text, "measured": cert.verdict,
+                          "holds": cert.verdict == "proved"} for r in reqs]} if reqs else {})}))
     else:
         print(certify_text(d.spec.name, cert))
+        for r in reqs:
+            print(f"  require {r.entry.id} {r.text}: {cert.verdict}: {'ok' if cert.verdict == 'proved' else 'FAILED'}")
     return 0 if cert.verdict == "proved" else 1
 
 

@@ -2,6 +2,7 @@
 
 import json
 import pytest
+import yaml
 
 import hcsynth
 
@@ -51,3 +52,23 @@ def test_a_drawn_heart_rate_is_plotted_against_the_hold_error(tmp_path):
     assert code == 0, err
     png_ok(png)
     assert "hold_rms_error_n" in out  # the moving surface's row in the text too
+
+
+def test_robustness_and_certify_read_the_specs_own_requirements(tmp_path):
+    """The spec's requirements: robustness evaluates those a robustness run measures (with their
+    ids and texts; exit 1 when one fails) and leaves the dossier's (verified ...) to hcsynth report;
+    certify evaluates certified."""
+    data = yaml.safe_load((EXAMPLES / "robust-hc-p5.yaml").read_text())
+    data["requirements"] = [{"id": "SR-1", "text": "no loop unstable", "require": "p_unstable<=0"}, "verified",
+                            {"id": "SR-3", "require": "certified"}]
+    spec = tmp_path / "s.yaml"
+    spec.write_text(yaml.safe_dump(data))
+    code, out, err = run_cli("robustness", spec, "--samples", "40", "--json", "--quiet")
+    doc = json.loads(out)
+    assert code == 1 and "p_unstable<=0" in err
+    assert [(r["id"], r["requirement"], r["holds"]) for r in doc["requirements"]] == [
+        ("SR-1", "p_unstable<=0", doc["p_unstable"] <= 0), ("SR-3", "certified", False)]
+    assert doc["requirements"][0]["text"] == "no loop unstable" and doc["certificate"]["verdict"] == "refuted"
+    code, out, err = run_cli("certify", spec, "--json", "--quiet")
+    assert code == 1 and json.loads(out)["requirements"] == [
+        {"id": "SR-3", "text": "", "requirement": "certified", "measured": "refuted", "holds": False}]
