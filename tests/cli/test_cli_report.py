@@ -1,5 +1,5 @@
 """hcsynth report: the dossier's numbers against the commands' own JSON, number by number; its
-requirements, exit codes and bad input; the page rendered by a real browser (Chromium headless)
+requirements, exit codes (exit 0 when all hold: the README's report command) and bad input; the page rendered by a real browser (Chromium headless)
 with no request leaving the machine."""
 
 from __future__ import annotations
@@ -37,13 +37,12 @@ REQUIREMENTS = [
 ]
 
 
-@pytest.fixture(scope="module")
-def dossier(tmp_path_factory):
+def _dossier(tmp):
     """robust-hc-p5 with requirements (one of them, certified, fails: the box holds unstable loops),
     its dossier on 200 samples, and the commands' own JSON of the same spec."""
-    tmp = tmp_path_factory.mktemp("dossier")
     data = yaml.safe_load((EXAMPLES / "robust-hc-p5.yaml").read_text())
     data["requirements"] = REQUIREMENTS
+    data["simulation"]["duration"] = 2.0  # (the closed loops shorter: the same machinery, a cheaper test)
     spec = tmp / "spec.yaml"
     spec.write_text(yaml.safe_dump(data, sort_keys=False))
     out = tmp / "dossier"
@@ -62,7 +61,16 @@ def dossier(tmp_path_factory):
             "doc": json.loads((out / "report.json").read_text())}
 
 
-def test_the_dossier_numbers_are_the_commands_own(dossier):
+def test_the_dossier(tmp_path):
+    """One dossier (it costs a report and the commands it is checked against), every check on it."""
+    dossier = _dossier(tmp_path)
+    _numbers_are_the_commands_own(dossier)
+    _each_requirement_traces_to_its_evidence(dossier)
+    _names_what_ships(dossier)
+    _renders_in_chromium_with_every_section_and_no_request(dossier, tmp_path / "browser")
+
+
+def _numbers_are_the_commands_own(dossier):
     doc, own = dossier["doc"], dossier["own"]
     assert doc["margins"] == own["design"]["margins"]
     for k in ("L", "Lr", "kalman_gain", "linearization", "closed_loop_poles_rad_s"):
@@ -77,7 +85,7 @@ def test_the_dossier_numbers_are_the_commands_own(dossier):
     assert doc["verify"]["ok"] and all(c["modes_equal"] for c in doc["verify"]["comparisons"])
 
 
-def test_each_requirement_traces_to_its_evidence(dossier):
+def _each_requirement_traces_to_its_evidence(dossier):
     doc, own = dossier["doc"], dossier["own"]
     rows = {r["id"]: r for r in doc["requirements"]}
     assert list(rows) == ["SR-1", "SR-2", "SR-3", "SR-4", "SR-5", "SR-6", "R-7", "CLI-1"]
@@ -100,7 +108,7 @@ def test_each_requirement_traces_to_its_evidence(dossier):
     assert not doc["ok"]
 
 
-def test_the_dossier_names_what_ships(dossier):
+def _names_what_ships(dossier):
     """Identity: the spec's generation SHA-256 is the generated banners'; every generated file of
     every target and precision with the SHA-256 of exactly what generate writes."""
     doc, spec = dossier["doc"], dossier["spec"]
@@ -121,14 +129,6 @@ def test_the_dossier_names_what_ships(dossier):
     assert [h["hazard"] for h in doc["hazards"]] == ["excess force on the tissue", "instability of the force loop",
                                                      "contact loss and re-contact impact",
                                                      "sensor faults (NaN, Inf, glitches)"]
-
-
-def test_a_dossier_whose_requirements_hold_exits_0(tmp_path):
-    code, out, err = run_cli("report", EXAMPLES / "robust-hc-p5.yaml", "-o", tmp_path / "d", "--samples", "50",
-                             "--require", "verified", "--require", "phase_margin_deg.design>=30", "--quiet")
-    assert code == 0, err
-    doc = json.loads((tmp_path / "d" / "report.json").read_text())
-    assert doc["ok"] and [r["status"] for r in doc["requirements"]] == ["pass", "pass"]
 
 
 @pytest.mark.parametrize("args, field", [
@@ -195,7 +195,8 @@ def _chromium(browser, page, sink, tmp_path, *extra):
     return subprocess.run([browser, *flags, *extra, page.as_uri()], capture_output=True, text=True, timeout=120)
 
 
-def test_the_page_renders_in_chromium_with_every_section_and_no_request(dossier, tmp_path):
+def _renders_in_chromium_with_every_section_and_no_request(dossier, tmp_path):
+    tmp_path.mkdir()
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if browser is None:
         pytest.fail("chromium is missing: .ci/setup installs Debian's chromium")
@@ -212,8 +213,9 @@ def test_the_page_renders_in_chromium_with_every_section_and_no_request(dossier,
     sink = _Sink()
     try:
         dom = _chromium(browser, page, sink, tmp_path, "--dump-dom")
-        shot = tmp_path / "page.png"
+        shot, pdf = tmp_path / "page.png", tmp_path / "page.pdf"
         _chromium(browser, page, sink, tmp_path, "--window-size=1200,3000", f"--screenshot={shot}")
+        _chromium(browser, page, sink, tmp_path, "--no-pdf-header-footer", f"--print-to-pdf={pdf}")
     finally:
         sink.close()
     assert dom.returncode == 0, dom.stderr[-2000:]
@@ -225,3 +227,5 @@ def test_the_page_renders_in_chromium_with_every_section_and_no_request(dossier,
     assert text.count("<svg") >= 3  # Bode/Nyquist, the closed loop, the robustness figure: inline
     assert sink.page_requests == [], f"the page asked the network for {sink.page_requests}"
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 10000
+    printed = pdf.read_bytes()  # it prints: a PDF of several pages
+    assert printed[:5] == b"%PDF-" and printed.count(b"/Type /Page") - printed.count(b"/Type /Pages") >= 3

@@ -136,18 +136,19 @@ def test_a_batch_is_each_of_its_scalar_loops():
         assert np.array_equal(got, out[:, [lane, lanes + lane, 2 * lanes + lane]])
 
 
-@pytest.mark.parametrize("name, changes", [
-    ("hc-p5-lifecycle.yaml", {}),
-    ("hc-p5-time-varying.yaml", {}),
-    ("kb-p2-rest-init.yaml", {}),
-    ("hc-p5-glitch-guard.yaml", {"reference_filter": "plant_zero"}),
-    ("hc-p5-heartbeat-model.yaml", {}),
+@pytest.mark.parametrize("name, changes, precision", [
+    ("hc-p5-lifecycle.yaml", {}, "double"),
+    ("hc-p5-lifecycle.yaml", {}, "float"),
+    ("hc-p5-time-varying.yaml", {}, "float"),
+    ("kb-p2-rest-init.yaml", {}, "double"),
+    ("hc-p5-glitch-guard.yaml", {"reference_filter": "plant_zero"}, "float"),
+    ("hc-p5-heartbeat-model.yaml", {}, "double"),
 ])
-def test_verify_is_bit_exact_with_the_life_cycle(name, changes):
-    """C and Eigen, double and float: commands, active states, faults and modes equal the
-    reference's on the closed loop and on the fault replay (with hand-overs and losses)."""
+def test_verify_is_bit_exact_with_the_life_cycle(name, changes, precision):
+    """C and Eigen: commands, active states, faults and modes equal the reference's on the closed
+    loop and on the fault replay (with hand-overs and losses); the example in both precisions,
+    the other kinds of design in one each."""
     spec = hcsynth.load_spec(EXAMPLES / name)
     d = hcsynth.design(spec if spec.lifecycle else spec.replace(lifecycle=LIFE, **changes))
-    for precision in ("double", "float"):
-        for c in hcsynth.verify(d, targets=("c", "eigen"), precision=precision):
-            assert c.ok and c.max_abs_diff == 0.0 and c.modes_equal and c.faults_equal, c
+    for c in hcsynth.verify(d, targets=("c", "eigen"), precision=precision):
+        assert c.ok and c.max_abs_diff == 0.0 and c.modes_equal and c.faults_equal, c

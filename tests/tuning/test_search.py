@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from hcsynth import certify, design, load_spec, robustness, tune
+from hcsynth import SpecError, certify, design, load_spec, robustness, tune
 from hcsynth.robust.report import Requirement
 from hcsynth.tuning.search import violation
 
@@ -256,3 +256,14 @@ def test_the_measured_population_examples_are_what_the_readme_says():
         rise.append(s["metrics"]["rise_time_s"]["p95"])
     # the README's table (10,000 fresh draws; the first 2000 of them here): 0.66, 1.81 and 0.43 s
     assert rise[2] < 0.45 < rise[0] < 0.7 < 1.7 < rise[1] < 1.9, rise
+
+
+def test_the_specs_own_requirements_bind_the_search():
+    """requirements: in the spec are the search's too (those a robustness run measures, before
+    --require's); a dossier requirement on the command line is refused."""
+    spec = _small().replace(requirements=[{"id": "SR-1", "require": "rise_time_s.p95<=0.001"}, "verified"])
+    res = tune(spec, require=[], **dict(KW, budget=2, starts=1))
+    assert res.spec is None and [r.text for r in res.requirements][:1] == ["rise_time_s.p95<=0.001"]
+    assert "verified" not in [r.text for r in res.requirements]
+    with pytest.raises(SpecError, match="hcsynth report"):
+        tune(_small(), require=["misra_clean"], **dict(KW, budget=1, starts=1))
