@@ -15,7 +15,8 @@ import yaml
 
 from conftest import EXAMPLES, run_cli
 
-TIMED = ("seconds", "elapsed_s", "bounds_elapsed_s")  # wall-clock figures: the only keys that may differ
+TIMED = ("seconds", "elapsed_s", "bounds_elapsed_s", "workers")  # wall clock, and where it ran: the only keys
+# that may differ (the dossier runs on a Dask worker, the commands in their process)
 
 
 def _untimed(obj):
@@ -39,7 +40,8 @@ REQUIREMENTS = [
 
 def _dossier(tmp):
     """robust-hc-p5 with requirements (one of them, certified, fails: the box holds unstable loops),
-    its dossier on 200 samples, and the commands' own JSON of the same spec."""
+    its dossier on 200 samples (--workers 1: robustness and certify on Dask), and the commands' own
+    JSON of the same spec (in process)."""
     data = yaml.safe_load((EXAMPLES / "robust-hc-p5.yaml").read_text())
     data["requirements"] = REQUIREMENTS
     data["simulation"]["duration"] = 2.0  # (the closed loops shorter: the same machinery, a cheaper test)
@@ -47,7 +49,7 @@ def _dossier(tmp):
     spec.write_text(yaml.safe_dump(data, sort_keys=False))
     out = tmp / "dossier"
     code, stdout, err = run_cli("report", spec, "-o", out, "--samples", "200", "--require", "p_unstable<=1",
-                                "--quiet")
+                                "--workers", "1", "--quiet")  # robustness and certify on a Dask LocalCluster
     own = {}
     for name, args in (("design", ("design", spec, "--json")),
                        ("robustness", ("robustness", spec, "--json", "--samples", "200", "--quiet")),
