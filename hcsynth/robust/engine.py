@@ -24,6 +24,7 @@ import numpy as np
 from ..backends.toolchain import CompileError, ToolchainError, c_compiler, run
 from ..backends.c import common_context
 from ..backends.cfamily import Storage, environment, step_context
+from ..lower.lifecycle import MODES
 from ..lower.model import FAULT, lower
 from ..physics.axis import strain_input, surface_input, transitions
 from ..physics.equilibrium import equilibria
@@ -80,11 +81,18 @@ def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
     def at(base: int):  # lane l of variable base + i: an int index folded, a loop variable's name added
         return lambda i: f"mem[{base + i} * n + l]" if isinstance(i, int) else f"mem[({i}{f' + {base}' if base else ''}) * n + l]"
 
+    nvars = offk + m + len(model.program.ref_state)
+    # the life cycle (hcsynth.lower.lifecycle): its velocity estimate the last real of a lane, its mode,
+    # counter and modes entered in life[] (lane-minor); the engage a function of the lane
+    life = {"vh": f"mem[{nvars} * n + l]", "mode": "life[l]", "count": "life[n + l]", "entered": "life[2 * n + l]"}
     lv = Storage(real=f"{model.name}_real", finite=f"{model.name}_finite", faults="faults[l]", u=f"mem[{m} * n + l]",
                  xa=at(0), P=at(m + 1), K=at(offk), rf=at(offk + m), gain_frozen="frozen[l]", nxa=str(m),
-                 bit={f.name: f"FAULT_{f.name}" for f in model.faults}, finish=None)
+                 bit={f.name: f"FAULT_{f.name}" for f in model.faults}, finish=None, life=life.__getitem__,
+                 mode={md.name: f"MODE_{md.name}" for md in MODES},
+                 engage=lambda un: f"engage_state(n, l, mem, y, {un});")
     ctx = common_context(model) | step_context(model, lv)
-    ctx |= {"ns": ns, "lanes_vars": offk + m + len(model.program.ref_state), "nparams": len(law.parameters), "lane_pad": LANE_PAD,
+    ctx |= {"ns": ns, "lanes_vars": nvars + (model.lifecycle is not None), "nparams": len(law.parameters),
+            "lane_pad": LANE_PAD,
             "block": BLOCK, "hold_after": repr(float(HOLD_AFTER_S)),
             "strain": law.strain is not None, "col": COL, "nout": len(OUT_COLUMNS)}
     return environment().get_template("engine/kernel.c.j2").render(**ctx)
@@ -224,8 +232,6 @@ def run_lanes_c(d, lanes, steps: int, precision: str | None = None) -> BatchResu
     duration and limits). With sensor noise, or a surface of each lane's own (drawn scales of its
     sinusoids), the engine reads every step's values of its lanes from memory: lanes run in groups
     whose values fit NOISE_BYTES_MAX (the same numbers: lanes are independent)."""
-    if d.spec.lifecycle is not None:
-        raise ValueError("the C engine does not run the contact life cycle (robustness picks numpy)")
     n = lanes.size
     per_lane = 8 * (lanes.noise is not None) + 16 * lanes.own_surface(d.spec.simulation.surface)  # bytes a lane a step held
     group = max(LANE_PAD, NOISE_BYTES_MAX // max(1, per_lane * steps) // LANE_PAD * LANE_PAD)

@@ -91,11 +91,8 @@ def robustness(spec, samples: int | None = None, seed: int | None = None, worker
     if given:  # validated as the spec's own uncertainty block would be (the error names the field)
         spec = spec.replace(uncertainty=given)
     unc = spec.uncertainty
-    if engine == "auto":  # the C engine prints the force law lane-wise, not yet the life cycle's modes
-        engine = "c" if c_engine_available() and spec.lifecycle is None else "numpy"
-    elif engine == "c" and spec.lifecycle is not None:
-        raise SpecError("<arguments>", "engine", "c with a lifecycle section",
-                        "engine auto or numpy: the C engine does not run the contact life cycle")
+    if engine == "auto":
+        engine = "c" if c_engine_available() else "numpy"
     reuse = linear is not None and analysis == "both"
     if reuse and (linear.summary.get("analysis") != "linear" or linear.summary.get("samples") != unc.samples
                   or linear.summary.get("seed") != unc.seed):

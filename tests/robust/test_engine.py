@@ -1,5 +1,7 @@
 """hcsynth/robust/engine.py: the C engine's lanes against the numpy batch and the shipped controller."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import yaml
@@ -244,3 +246,24 @@ def test_the_c_engine_runs_a_lag_law_on_a_moving_surface_as_the_numpy_batch(exam
     for k in ("mfe_n", "std_n", "peak_n", "hold_rms_error_n", "hold_max_error_n"):
         assert np.max(np.abs(a.metrics[k] - b.metrics[k])) < 1e-9, k
     assert np.array_equal(a.faults, b.faults)
+
+
+@pytest.mark.parametrize("surface", [False, True], ids=["approach", "retreat"])
+def test_the_c_engine_runs_the_life_cycle_as_the_numpy_batch(surface):
+    """Issue 26, item 3 in the engine: the modes, the approach drive, the engage and the loss printed
+    lane-wise from the same model; each lane's metrics as the batch's (lanes without a delay: a
+    delayed impact amplifies the two pows' last-bit difference, with or without a life cycle)."""
+    from hcsynth.robust.engine import run_lanes_c
+
+    spec = load_spec(EXAMPLES / "hc-p5-lifecycle.yaml")
+    if not surface:
+        spec = spec.replace(simulation={"surface": {"motion": []}})
+    d = hcsynth.design(spec)
+    lanes = dataclasses.replace(_lanes(n=24), delay=np.zeros(24, dtype=int))
+    a, b = run_lanes_c(d, lanes, 6000), run_lanes(d, lanes)
+    assert np.all(b.flags["contact_loss"]) == surface  # the retreat loses every lane's contact once
+    for k in ("mfe_n", "std_n", "peak_n", "final_error_n", "overshoot_n", "hold_rms_error_n"):
+        assert np.nanmax(np.abs(a.metrics[k] - b.metrics[k])) < 1e-9, k
+    assert np.array_equal(a.faults, b.faults)
+    for k in a.flags:
+        assert np.array_equal(a.flags[k], b.flags[k]), k

@@ -311,11 +311,11 @@ def test_a_heart_rate_away_from_the_modelled_one_loses_most_of_the_rejection():
     assert (held["heartbeat-model"] + held["paper-heartbeat"]) / 2 < h["p50"] < held["paper-heartbeat"]
 
 
-def test_a_life_cycle_runs_on_the_numpy_batch_and_the_c_engine_refuses_it():
-    """The C engine prints the force law lane-wise, not the modes: auto picks numpy for a spec with
-    a lifecycle, an explicit C engine is one clear error; a drawn sample's closed loop is the
-    scalar simulation's."""
-    from hcsynth import SpecError, load_spec
+def test_a_life_cycle_runs_on_both_engines_as_its_scalar_simulation():
+    """A spec with a lifecycle: auto picks the C engine (it prints the modes lane-wise too); a drawn
+    sample's closed loop on either engine is the scalar simulation's (its modes: approach, then
+    contact)."""
+    from hcsynth import load_spec
     from hcsynth.robust.chunk import run_chunk
     from hcsynth.sim.metrics import metrics
     from hcsynth.sim.simulate import simulate
@@ -325,13 +325,17 @@ def test_a_life_cycle_runs_on_the_numpy_batch_and_the_c_engine_refuses_it():
         lifecycle={"approach_velocity": 0.01, "contact_force": 0.2, "loss_force": 0.05},
         simulation={"start": "free", "duration": 2.0}, uncertainty={"samples": 4})
     res = robustness(spec, engine="auto")
-    assert res.summary["engine"] == "numpy"
-    with pytest.raises(SpecError, match="engine"):
-        robustness(spec, engine="c")
-    one = run_chunk(spec, 0, 1, "numpy", linear=False)
-    fixed = spec.replace(simulation={"tissue": {"model": "hunt_crossley", **{
-        k: float(one[f"tissue.{k}"][0]) for k in ("K", "lambda", "beta")}}, "robot_gain": float(one["robot_gain"][0]),
-        "delay_samples": int(one["delay_samples"][0]), "reference": {"final": float(one["final_n"][0])}})
-    tr = simulate(design(fixed))
-    assert metrics(tr, fixed.simulation.reference)["mfe_n"] == pytest.approx(float(one["mfe_n"][0]), rel=1e-9)
+    assert res.summary["engine"] == "c"
+    u = spec.as_mapping()["uncertainty"]
+    u["robot"]["delay_samples"] = 0  # (a delayed loop's impact amplifies the two engines' last-bit pow difference)
+    spec = spec.replace(uncertainty=u)
+    for engine in ("c", "numpy"):
+        one = run_chunk(spec, 0, 1, engine, linear=False)
+        fixed = spec.replace(simulation={"tissue": {"model": "hunt_crossley", **{
+            k: float(one[f"tissue.{k}"][0]) for k in ("K", "lambda", "beta")}}, "robot_gain": float(one["robot_gain"][0]),
+            "delay_samples": int(one["delay_samples"][0]), "reference": {"final": float(one["final_n"][0])}})
+        tr = simulate(design(fixed))
+        m = metrics(tr, fixed.simulation.reference)
+        for k in ("mfe_n", "peak_n", "final_error_n"):
+            assert m[k] == pytest.approx(float(one[k][0]), rel=1e-9, abs=1e-12), (engine, k)
     assert tr.mode is not None and set(tr.mode) >= {1, 2}
