@@ -82,6 +82,19 @@ def check_writable(path: str, flag: str) -> None:
         raise SpecError(path, flag, "a file in a folder that cannot be written", "a file in a writable folder")
 
 
+def check_folder_writable(path: str, flag: str) -> None:
+    """Refuse, before any work is done, an output folder :func:`write_folder` could not write: a
+    file, a folder in a missing or read-only parent, a read-only folder."""
+    full = os.path.abspath(path)
+    if os.path.exists(full) and not os.path.isdir(full):
+        raise SpecError(path, flag, "a file, not a folder", "a folder to write into")
+    where = full if os.path.isdir(full) else os.path.dirname(full)
+    if not os.path.isdir(where):
+        raise SpecError(path, flag, "a folder in a folder that does not exist", "a folder in an existing, writable one")
+    if not os.access(where, os.W_OK | os.X_OK):
+        raise SpecError(path, flag, "a folder that cannot be written", "a writable folder")
+
+
 def write_text(path: str, text: str) -> None:
     """Write ``text`` to ``path`` atomically."""
     with atomic_path(path) as tmp:

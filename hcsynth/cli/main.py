@@ -323,11 +323,12 @@ def cmd_robustness(a) -> int:
 
 
 def cmd_report(a) -> int:
-    from ..files import write_folder
+    from ..files import check_folder_writable, write_folder
     from ..robust import report as rep
     from . import dossier
     from .progress import Progress
 
+    check_folder_writable(a.output, "-o")  # before any work
     for r in a.require or ():
         rep.Requirement(r)
     if a.workers is not None and a.workers < 1:

@@ -25,8 +25,11 @@ def test_a_rule_broken_is_a_finding(tmp_path):
 
 
 def test_the_generated_c_is_clean_and_its_deviation_is_recorded():
+    """A life cycle on the glitch guard with the reference filter (every branch of the engage:
+    non-finite, implausible, clamped; the filter's state engaged); both precisions."""
     _tool()
-    d = design(load_spec(EXAMPLES / "hc-p5-lifecycle.yaml"))
+    d = design(load_spec(EXAMPLES / "hc-p5-glitch-guard.yaml").replace(
+        reference_filter="plant_zero", lifecycle={"approach_velocity": 0.01, "contact_force": 0.2, "loss_force": 0.05}))
     out = misra([lower(d, "double"), lower(d, "float")])
     assert out["ran"] and out["findings"] == 0 and out["per_precision"] == {"double": 0, "float": 0}
     assert out["version"].startswith("Cppcheck")

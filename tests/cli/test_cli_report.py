@@ -144,6 +144,15 @@ def test_bad_report_input_is_one_line_and_exit_2(args, field, tmp_path):
     assert not (tmp_path / "d").exists()
 
 
+@pytest.mark.parametrize("where", ["a-file", "missing/d"])
+def test_an_output_folder_that_cannot_be_written_is_refused_before_any_work(where, tmp_path):
+    (tmp_path / "a-file").write_text("x")
+    # the folder is the first thing checked: before the arguments, the spec and any evidence
+    code, out, err = run_cli("report", tmp_path / "no-spec.yaml", "-o", tmp_path / where, "--require", "bogus")
+    assert code == 2 and ": -o: " in err and len(err.strip().splitlines()) == 1
+    assert (tmp_path / "a-file").read_text() == "x"
+
+
 #: what Chromium asks for by itself, whatever the page (its clock, component updates, account
 #: check): these do not count as the page's requests (they too end at the sink, never leave)
 BROWSER_OWN = (b"GET http://clients2.google.com/time/", b"CONNECT accounts.google.com:443",
