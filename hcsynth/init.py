@@ -61,4 +61,11 @@ simulation:
   reference: {{initial: 0.5, final: 5.0, step_time: 0.5}}  # [N, N, s]
 codegen:
   precision: double         # float for a Cortex-M4F
+# lifecycle:                # approach, contact and loss in the controller itself (docs/method.md)
+#   approach_velocity: 0.01 # [m/s] toward the tissue while out of contact
+#   contact_force: 0.2      # [N] engage the force loop once y >= it for contact_samples (3)
+#   loss_force: 0.05        # [N] contact lost once y < it for loss_samples (5)
+# requirements:             # each traced to its evidence by hcsynth report (docs/method.md)
+#   - {{id: R-1, text: "nominal phase margin at least 30 deg", require: "phase_margin_deg.design>=30"}}
+#   - {{id: R-2, text: "every compiled target equals the reference", require: verified}}
 """

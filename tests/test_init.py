@@ -65,3 +65,22 @@ def test_init_qlv_puts_its_third_pole_on_the_zero_and_so_suggests_no_filter():
     assert metrics(simulate(d), d.spec.simulation.reference)["rise_time_s"] < 1.0
     with pytest.raises(DesignError, match="design.reference_filter: plant_zero: design.poles already places"):
         design(parse_spec(text.replace(line, "  reference_filter: plant_zero"), source="<init>"))
+
+
+@pytest.mark.parametrize("model", ["hunt_crossley", "kelvin_boltzmann", "qlv"])
+def test_the_init_specs_lifecycle_and_requirements_design_once_uncommented(model):
+    """The commented life cycle and requirements, uncommented, are a valid spec: its controller has
+    the modes, the requirements their ids; the generated code's hash is the one without them but
+    for the life cycle (requirements are analysis)."""
+    from hcsynth.init import starting_spec
+    from hcsynth.lower.model import lower
+    from hcsynth.spec import parse_spec
+
+    text = starting_spec(model)
+    tail = text[text.index("# lifecycle:"):]
+    opened = text.replace(tail, "\n".join(line[2:] if line.startswith("# ") else line for line in tail.splitlines()))
+    spec = parse_spec(opened, source="<init>")
+    assert spec.lifecycle.contact_force == 0.2 and [r.id for r in spec.requirements] == ["R-1", "R-2"]
+    assert lower(design(spec)).lifecycle is not None
+    plain = parse_spec(text, source="<init>")
+    assert spec.replace(lifecycle=None).generation_sha256() == plain.generation_sha256()
