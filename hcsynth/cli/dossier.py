@@ -165,10 +165,8 @@ def _requirement(r, rid, evidence, summary, cert, comparisons, mis, foot) -> dic
     elif r.kind == "certified":
         where = f"hcsynth certify: {cert['verdict']} over the box of the uncertainty block"
     elif r.kind == "design":
-        where = f"hcsynth design --json: margins.{r.name.partition('.')[0]}" + (
-            ".alpha" if r.name.startswith("disk_alpha") else "")
-        if r.name.startswith("disk_alpha"):
-            where = "hcsynth design --json: margins.disk.alpha"
+        margin = r.name.partition(".")[0]
+        where = "hcsynth design --json: margins." + ("disk.alpha" if margin == "disk_alpha" else margin)
     elif r.kind == "verified":
         where = (f"hcsynth verify: {len(comparisons)} comparisons (every target, double and float), max |du| "
                  f"{max(c.max_abs_diff for c in comparisons):.3g}")
