@@ -88,9 +88,11 @@ def check_folder_writable(path: str, flag: str) -> None:
     full = os.path.abspath(path)
     if os.path.exists(full) and not os.path.isdir(full):
         raise SpecError(path, flag, "a file, not a folder", "a folder to write into")
-    where = full if os.path.isdir(full) else os.path.dirname(full)
+    where = full
+    while not os.path.exists(where) and os.path.dirname(where) != where:  # missing folders are made
+        where = os.path.dirname(where)
     if not os.path.isdir(where):
-        raise SpecError(path, flag, "a folder in a folder that does not exist", "a folder in an existing, writable one")
+        raise SpecError(path, flag, "a folder below a file", "a folder whose parents are folders")
     if not os.access(where, os.W_OK | os.X_OK):
         raise SpecError(path, flag, "a folder that cannot be written", "a writable folder")
 

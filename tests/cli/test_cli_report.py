@@ -144,7 +144,7 @@ def test_bad_report_input_is_one_line_and_exit_2(args, field, tmp_path):
     assert not (tmp_path / "d").exists()
 
 
-@pytest.mark.parametrize("where", ["a-file", "missing/d"])
+@pytest.mark.parametrize("where", ["a-file", "a-file/d"])
 def test_an_output_folder_that_cannot_be_written_is_refused_before_any_work(where, tmp_path):
     (tmp_path / "a-file").write_text("x")
     # the folder is the first thing checked: before the arguments, the spec and any evidence
