@@ -32,7 +32,6 @@ def gather(spec_path: str, require=(), samples: int | None = None, workers: int 
     """The dossier's content (report.json) and the figures' inputs: (document, context)."""
     from ..analysis.certify import as_json, certify
     from ..backends import TARGETS, render
-    from ..backends.footprint import M4, footprint, host_tool, missing
     from ..backends.misra import misra
     from ..control.design import design
     from ..lower.model import lower
@@ -68,27 +67,15 @@ def gather(spec_path: str, require=(), samples: int | None = None, workers: int 
 
             mapper = certify_mapper(workers, None, f"hcsynth-report-{spec.sha256()[:16]}")
         cert = as_json(certify(d, progress=progress, mapper=mapper))
-    say("report: verify (every target, double and float)")
-    comparisons = [c for p in models for c in verify(d, tuple(TARGETS), p, progress=progress)]
-    say("report: MISRA C:2012 (cppcheck)")
-    mis = misra(models.values())
-    say("report: footprint")
-    foot = {}
-    for key, tool, model, opt in (("host", None, models[spec.precision], "-O2"), ("m4", M4, models["float"], "-Os")):
-        try:
-            tool = tool or host_tool()
-        except Exception as e:  # no host compiler: the footprint says so
-            foot[key] = {"measured": False, "why": str(e)}
-            continue
-        lack = missing(tool)
-        if lack:
-            foot[key] = {"measured": False, "why": "missing " + ", ".join(lack)}
-            continue
-        f = footprint(model, tool, (opt,))
-        foot[key] = {"measured": True, "compiler": " ".join([tool["cc"], *tool["flags"]]), "opt": opt,
-                     "precision": model.numeric.name, "flash_bytes": f[opt]["flash"], "ram_bytes": f[opt]["ram"],
-                     "text_bytes": f[opt]["text"], "rodata_bytes": f[opt]["rodata"], "stack_bytes": f[opt]["stack"],
-                     "state_bytes": f["state_bytes"]}
+    say("report: verify (every target, double and float), MISRA C:2012 (cppcheck), footprint")
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(4) as pool:  # compilers and checkers side by side, each in its own folder
+        checks = {p: pool.submit(verify, d, tuple(TARGETS), p) for p in models}
+        mis_job = pool.submit(misra, list(models.values()))
+        foot_job = pool.submit(_footprints, spec, models)
+        comparisons = [c for p in models for c in checks[p].result()]
+        mis, foot = mis_job.result(), foot_job.result()
     verified = all(c.ok for c in comparisons)
     summary = res.summary if res is not None else None
     evidence = {**(summary or {}), "certificate": cert, "design_margins": _design_margins(dj["margins"]),
@@ -118,6 +105,29 @@ def gather(spec_path: str, require=(), samples: int | None = None, workers: int 
     }
     doc["seconds"] = time.perf_counter() - t0
     return doc, {"design": d, "spec": spec, "result": res, "trajectory": tr, "requirements": requirements}
+
+
+def _footprints(spec, models) -> dict:
+    """The host's (the spec's precision, -O2) and the Cortex-M4's (float, -Os) footprint, or why not."""
+    from ..backends.footprint import M4, footprint, host_tool, missing
+
+    foot = {}
+    for key, tool, model, opt in (("host", None, models[spec.precision], "-O2"), ("m4", M4, models["float"], "-Os")):
+        try:
+            tool = tool or host_tool()
+        except Exception as e:  # no host compiler: the footprint says so
+            foot[key] = {"measured": False, "why": str(e)}
+            continue
+        lack = missing(tool)
+        if lack:
+            foot[key] = {"measured": False, "why": "missing " + ", ".join(lack)}
+            continue
+        f = footprint(model, tool, (opt,))
+        foot[key] = {"measured": True, "compiler": " ".join([tool["cc"], *tool["flags"]]), "opt": opt,
+                     "precision": model.numeric.name, "flash_bytes": f[opt]["flash"], "ram_bytes": f[opt]["ram"],
+                     "text_bytes": f[opt]["text"], "rodata_bytes": f[opt]["rodata"], "stack_bytes": f[opt]["stack"],
+                     "state_bytes": f["state_bytes"]}
+    return foot
 
 
 def _design_margins(mj: dict) -> dict:
