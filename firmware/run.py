@@ -26,7 +26,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
 from hcsynth import backends, design, load_spec, lower, simulate  # noqa: E402
-from hcsynth.backends.footprint import M4, footprint as footprint_on  # noqa: E402
+from hcsynth.backends.footprint import M4, footprint as footprint_on, run_tool as run  # noqa: E402
 from hcsynth.backends.toolchain import STRICT_C  # noqa: E402
 from hcsynth.backends.python import PythonController  # noqa: E402
 from hcsynth.physics.axis import strain_input, surface_input, transition  # noqa: E402
@@ -110,13 +110,6 @@ def build(model, work: Path, opt: str = "-Os") -> Path:
     run([ARM_GCC, *CPU, "-nostartfiles", "--specs=nano.specs", "--specs=nosys.specs", "-T", str(HERE / "mps2_an386.ld"),
          "startup.o", "closed_loop.o", "tissue.o", f"{name}.o", "-lm", "-o", str(elf)], work)
     return elf
-
-
-def run(cmd, cwd) -> str:
-    p = subprocess.run([str(c) for c in cmd], cwd=cwd, capture_output=True, text=True, timeout=600)
-    if p.returncode != 0:
-        raise RuntimeError(f"{' '.join(map(str, cmd))}\n{p.stdout}\n{p.stderr}")
-    return p.stdout + p.stderr
 
 
 def emulate(elf: Path) -> str:

@@ -29,7 +29,8 @@ def host_tool() -> dict:
     return {"cc": cc[0], "flags": tuple(cc[1:]), "size": "size", "nm": "nm"}
 
 
-def _run(cmd, cwd) -> str:
+def run_tool(cmd, cwd) -> str:
+    """Run a build or binutils command: its output (stdout, then stderr); RuntimeError on failure."""
     p = subprocess.run([str(c) for c in cmd], cwd=cwd, capture_output=True, text=True, timeout=600)
     if p.returncode != 0:
         raise RuntimeError(f"{' '.join(map(str, cmd))}\n{p.stdout}\n{p.stderr}")
@@ -44,8 +45,8 @@ def missing(tool: dict) -> list[str]:
 def state_size(work: Path, name: str, tool: dict) -> int:
     """sizeof(NAME_state) for that compiler: the size of a probe object, read with nm -S."""
     (work / "probe.c").write_text(f'#include "{name}.h"\nunsigned char {name}_probe[sizeof({name}_state)];\n')
-    _run([tool["cc"], *tool["flags"], "-c", "probe.c", "-o", "probe.o"], work)
-    for line in _run([tool["nm"], "-S", "probe.o"], work).splitlines():
+    run_tool([tool["cc"], *tool["flags"], "-c", "probe.c", "-o", "probe.o"], work)
+    for line in run_tool([tool["nm"], "-S", "probe.o"], work).splitlines():
         parts = line.split()
         if len(parts) == 4 and parts[3] == f"{name}_probe":
             return int(parts[1], 16)
@@ -63,10 +64,10 @@ def footprint(model, tool: dict, opts=("-Os", "-O2")) -> dict:
         state = state_size(work, name, tool)
         out = {"name": name, "state_bytes": state}
         for opt in opts:
-            _run([tool["cc"], *STRICT_C, *tool["flags"], opt, "-fstack-usage", "-c", f"{name}.c", "-o", f"{name}.o"],
+            run_tool([tool["cc"], *STRICT_C, *tool["flags"], opt, "-fstack-usage", "-c", f"{name}.c", "-o", f"{name}.o"],
                  work)
             sec: dict = {}
-            for line in _run([tool["size"], "-A", f"{name}.o"], work).splitlines():
+            for line in run_tool([tool["size"], "-A", f"{name}.o"], work).splitlines():
                 parts = line.split()
                 if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
                     key = parts[0].split(".")[1]

@@ -110,12 +110,13 @@ def gather(spec_path: str, require=(), samples: int | None = None, workers: int 
 def _footprints(spec, models) -> dict:
     """The host's (the spec's precision, -O2) and the Cortex-M4's (float, -Os) footprint, or why not."""
     from ..backends.footprint import M4, footprint, host_tool, missing
+    from ..backends.toolchain import ToolchainError
 
     foot = {}
     for key, tool, model, opt in (("host", None, models[spec.precision], "-O2"), ("m4", M4, models["float"], "-Os")):
         try:
             tool = tool or host_tool()
-        except Exception as e:  # no host compiler: the footprint says so
+        except ToolchainError as e:  # no host compiler: the footprint says so
             foot[key] = {"measured": False, "why": str(e)}
             continue
         lack = missing(tool)

@@ -40,16 +40,17 @@ from .program import Assign, Term, _lin
 
 @dataclass(frozen=True)
 class Mode:
+    """A mode and its bit; CONTACT runs the designed force law, the others the approach drive."""
+
     name: str
     bit: int
     text: str
-    law: bool  # True: the designed force law runs; False: the approach drive, the estimate frozen
 
 
 MODES = (
-    Mode("APPROACH", 1, "out of contact: driven toward the surface at lifecycle.approach_velocity", False),
-    Mode("CONTACT", 2, "in contact: the designed force loop", True),
-    Mode("LOST", 4, "contact lost this sample: the estimate frozen, driven as in approach", False),
+    Mode("APPROACH", 1, "out of contact: driven toward the surface at lifecycle.approach_velocity"),
+    Mode("CONTACT", 2, "in contact: the designed force loop"),
+    Mode("LOST", 4, "contact lost this sample: the estimate frozen, driven as in approach"),
 )
 MODE = {m.name: m.bit for m in MODES}
 
@@ -86,11 +87,7 @@ class LifecycleModel:
     velocity: tuple[Assign, ...]
     engage: tuple[Assign, ...]
     engaged: tuple[tuple[str, str], ...]
-    contact_force: float
-    approach_velocity: float
-
-    def transition_from(self, mode: str) -> Transition:
-        return next(t for t in self.transitions if t.source == mode)
+    contact_force: float  # init starts in CONTACT at y0 >= it
 
 
 def transitions(life) -> tuple[Transition, ...]:
@@ -100,11 +97,11 @@ def transitions(life) -> tuple[Transition, ...]:
             Transition("LOST", "APPROACH", "always", 0.0, 1))
 
 
-def approach_drive(kv: float, ts: float, velocity: float, tau: float) -> tuple[float, float]:
+def approach_drive(da: float, b: float, ts: float, velocity: float, tau: float) -> tuple[float, float]:
     """(c_v, c_0) of the approach command U = c_v v + c_0: the axis model's velocity reaches
     ``velocity`` with the sampled pole z = exp(-Ts/tau), v(k+1) - v_a = z (v(k) - v_a), exactly
-    for v(k+1) = v + ((a - 1) v + b U): c_v = ((z - 1) - (a - 1)) / b, c_0 = (1 - z) v_a / b."""
-    da, b = velocity_model(kv, ts)
+    for v(k+1) = v + ((a - 1) v + b U) (``da`` = a - 1, ``b``: :func:`velocity_model`):
+    c_v = ((z - 1) - (a - 1)) / b, c_0 = (1 - z) v_a / b."""
     dz = math.expm1(-ts / tau)
     return (dz - da) / b, -dz * velocity / b
 
@@ -117,9 +114,8 @@ def lifecycle_model(d, weights: tuple[float, ...], program) -> LifecycleModel | 
     if life is None:
         return None
     n = d.order
-    cv, c0 = approach_drive(d.spec.velocity_damping, d.sample_time, life.approach_velocity,
-                            life.approach_time_constant)
     da, b = velocity_model(d.spec.velocity_damping, d.sample_time)
+    cv, c0 = approach_drive(da, b, d.sample_time, life.approach_velocity, life.approach_time_constant)
     L = d.L_aug[0]
     gain_y = d.Lr - sum(float(L[i]) * weights[i] for i in range(n))
     engage = [Assign("g0", (Term(1.0, "y"),))]
@@ -139,5 +135,4 @@ def lifecycle_model(d, weights: tuple[float, ...], program) -> LifecycleModel | 
         modes=MODES, transitions=transitions(life),
         drive=(Assign("ud", _lin([(cv, "vh"), (c0, None)])),),
         velocity=(Assign("dvh", _lin([(da, "vh"), (b, "u")])), Assign("vn", _lin([(1.0, "vh"), (1.0, "dvh")]))),
-        engage=tuple(engage), engaged=tuple(engaged), contact_force=life.contact_force,
-        approach_velocity=life.approach_velocity)
+        engage=tuple(engage), engaged=tuple(engaged), contact_force=life.contact_force)

@@ -224,7 +224,7 @@ class PythonController:
         self.faults = self.faults | pick(fin, 0, FAULT["NUMERIC"])
         self.vh = pick(fin, env["vn"], self.vh)
         mode, count, levels = self.mode, self.count, self._life["levels"]
-        new_mode, new_count, engage = mode, count, stood & False
+        new_mode, new_count, engage = mode, count, False
         for t in self.model.lifecycle.transitions:
             here = stood & (mode == MODE[t.source])
             hit = (y >= levels[t.source] if t.test == "force_at_least" else
