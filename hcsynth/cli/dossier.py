@@ -324,7 +324,7 @@ def page(doc: dict, ctx: dict) -> str:
                                             "delay_margin_samples", "modulus_margin")]
     if m.get("disk"):
         mrows.append(["disk margin (alpha, gain, phase_deg)",
-                      _e(f"{m['disk']['alpha']}, {m['disk']['gain']}, {m['disk']['phase_deg']}")])
+                      _e([m["disk"]["alpha"], m["disk"]["gain"], m["disk"]["phase_deg"]])])
     sec["design"] = (
         _table(["quantity", "value"], [["linearization", _e({k: v for k, v in dz["linearization"].items()
                                                               if v is not None and k.endswith(("_m", "_per_m", "_n"))})],
