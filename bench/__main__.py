@@ -31,8 +31,8 @@ def _million_with_linear(r: dict, la: dict | None) -> str:
     plus the linear analysis at its measured cost a sample, on the same 2 workers."""
     if not la:
         return ""
-    total = r["projected_million_two_workers_s"] + la["linear_us_per_sample"] * 1e-6 * 1e6 / 2
-    return f"; with their linear analysis (section 6) **{total:.0f} s** projected (goal 30 s)"
+    total = r["projected_million_two_workers_s"] + la["paper_linear_us_per_sample"] * 1e-6 * 1e6 / 2
+    return f"; with their linear analysis (section 6, the paper's case) **{total:.0f} s** projected (goal 30 s)"
 
 
 def machine() -> dict:
@@ -189,12 +189,19 @@ def markdown(res: dict) -> str:
                      + "." if "scaling_samples" in r else ""), ""]
     la = res.get("linear_analysis")
     if la:
-        lines += ["## 6. Linear analysis of drawn loops (examples/robust-hc-p5.yaml: verdict and every margin)", "",
-                  "| samples | hcsynth, us per sample | numpy eigvals of one closed-loop-size matrix (batched), us | "
-                  "ratio |", "|---:|---:|---:|---:|",
-                  f"| {la['samples']} | {la['linear_us_per_sample']:.1f} | {la['eigvals_us_per_matrix']:.2f} "
-                  f"({la['closed_loop_size']} x {la['closed_loop_size']}) | **{la['ratio_linear_to_eigvals']:.0f}** |",
-                  "", "Goal: at most 10 x.", ""]
+        lines += ["## 6. Linear analysis of drawn loops (verdict and every margin)", "",
+                  "| loops | samples | hcsynth, us per sample | numpy eigvals of one closed-loop-size matrix (batched), us | "
+                  "ratio |", "|---|---:|---:|---:|---:|",
+                  f"| examples/robust-hc-p5.yaml's box | {la['samples']} | {la['linear_us_per_sample']:.1f} | "
+                  f"{la['eigvals_us_per_matrix']:.2f} ({la['closed_loop_size']} x {la['closed_loop_size']}) | "
+                  f"**{la['ratio_linear_to_eigvals']:.1f}** |"]
+        if "paper_linear_us_per_sample" in la:
+            lines += [f"| the paper's case (section 5's loops) | {la['samples']} | {la['paper_linear_us_per_sample']:.1f} | "
+                      f"{la['paper_eigvals_us_per_matrix']:.2f} ({la['paper_closed_loop_size']} x "
+                      f"{la['paper_closed_loop_size']}) | **{la['paper_ratio_linear_to_eigvals']:.1f}** |"]
+        lines += ["", "Goal: at most 10 x. Every sample's verdict and each edge of its gain interval are eigenvalue "
+                  "problems of their own (the verdict, and just inside and just outside each edge: up to 5 a stable "
+                  "sample), so about 5 x is the floor while the eigenvalues judge every loop.", ""]
     tu = res.get("tuning")
     if tu:
         st = tu["stages"]

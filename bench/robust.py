@@ -145,22 +145,20 @@ def run(root, samples: int = 8192, scaling_samples: int = 65536, million: bool =
     return out
 
 
-def linear(root, samples: int = 2000, repeats: int = 3, progress=print) -> dict:
-    """The linear analysis per sample (verdict and every margin, robust-hc-p5's full box: tissues,
-    gains, delays 0-5, set-points) against numpy's batched eigenvalues of as many matrices of the
-    closed loop's size (the baseline the issue measures against), side by side."""
+def _linear_time(spec, samples: int, repeats: int) -> tuple[float, float, int]:
+    """(seconds a sample of the linear analysis of ``samples`` draws of ``spec``'s box, seconds a
+    matrix of numpy's batched eigenvalues of as many random matrices of the median sample's
+    closed-loop size, that size), timed in turns."""
     from hcsynth import design
     from hcsynth.analysis.true_loop import linear_analysis
     from hcsynth.robust.sampling import draw_samples
 
-    spec = load_spec(root / "examples" / "robust-hc-p5.yaml")
     d = design(spec)
     s = draw_samples(spec.uncertainty, np.arange(samples), "beta")
     linear_analysis(d, draw_samples(spec.uncertainty, np.arange(8), "beta"))  # warm
-    progress(f"robust: the linear analysis of {samples} drawn loops")
-    t_lin, t_eig = [], []
     size = d.loop().closed_loop_matrix(1.0).shape[0] + int(np.median(s.delay_samples))  # the median sample's loop
     mats = np.random.default_rng(0).standard_normal((samples, size, size))
+    t_lin, t_eig = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
         linear_analysis(d, s)
@@ -168,9 +166,21 @@ def linear(root, samples: int = 2000, repeats: int = 3, progress=print) -> dict:
         t0 = time.perf_counter()
         np.linalg.eigvals(mats)
         t_eig.append(time.perf_counter() - t0)
-    lin, eig = float(np.median(t_lin)) / samples, float(np.median(t_eig)) / samples
+    return float(np.median(t_lin)) / samples, float(np.median(t_eig)) / samples, size
+
+
+def linear(root, samples: int = 2000, repeats: int = 3, progress=print) -> dict:
+    """The linear analysis per sample (verdict and every margin) against numpy's batched
+    eigenvalues of as many matrices of the closed loop's size (the baseline the issue measures
+    against), side by side: robust-hc-p5's full box (tissues, gains, delays 0-5, set-points), and
+    the paper's case (Table 2 tissues, the ideal robot, 5 N: the million closed loops' own)."""
+    progress(f"robust: the linear analysis of {samples} drawn loops (robust-hc-p5's box and the paper's case)")
+    lin, eig, size = _linear_time(load_spec(root / "examples" / "robust-hc-p5.yaml"), samples, repeats)
+    p_lin, p_eig, p_size = _linear_time(paper_spec(root, samples), samples, repeats)
     return {"samples": samples, "closed_loop_size": size, "linear_us_per_sample": lin * 1e6,
-            "eigvals_us_per_matrix": eig * 1e6, "ratio_linear_to_eigvals": lin / eig}
+            "eigvals_us_per_matrix": eig * 1e6, "ratio_linear_to_eigvals": lin / eig,
+            "paper_closed_loop_size": p_size, "paper_linear_us_per_sample": p_lin * 1e6,
+            "paper_eigvals_us_per_matrix": p_eig * 1e6, "paper_ratio_linear_to_eigvals": p_lin / p_eig}
 
 
 def tuning(root, budget: int = 24, samples: int = 200, progress=print) -> dict:

@@ -17,9 +17,13 @@ def frozen(a) -> np.ndarray:
     return a
 
 
-def squarings(norm: float) -> int:
-    """The scaling 2^-s of the series: the smallest s >= 0 with norm / 2^s <= 1/2."""
-    return max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0 else 0
+def squarings(norm):
+    """The scaling 2^-s of the series: the smallest s >= 0 with norm / 2^s <= 1/2, exactly (from
+    the binary exponent of 2 norm = m 2^e, m in [1/2, 1): s = e, or e - 1 when m is 1/2); an int,
+    or an int array for an array of norms."""
+    m, e = np.frexp(2.0 * np.asarray(norm, dtype=float))
+    s = np.where(np.asarray(norm) > 0, np.maximum(0, e - (m == 0.5)), 0)
+    return int(s) if s.ndim == 0 else s.astype(int)
 
 
 def expm_minus_identity(M, s: int | None = None):
@@ -84,13 +88,13 @@ def zoh_batch(A: np.ndarray, B: np.ndarray, sample_time: float) -> tuple[np.ndar
     B = np.asarray(B, dtype=float)
     N, n, m = B.shape
     rows = np.abs(np.concatenate([A, B], axis=2)).sum(axis=2).max(axis=1) * sample_time
-    svals = np.array([squarings(float(v)) for v in rows])
+    svals = squarings(rows)
     D, G = np.empty((N, n, n)), np.empty((N, n, m))
     for s in np.unique(svals):
         sel = np.nonzero(svals == s)[0]
         f = _zoh_function(n, m, int(s)).map(len(sel))
         # CasADi maps over horizontally stacked columns: A_i as (n, n) blocks side by side
-        Ds, Gs = f(np.hstack(list(A[sel])), np.hstack(list(B[sel])), sample_time)
+        Ds, Gs = f(A[sel].transpose(1, 0, 2).reshape(n, -1), B[sel].transpose(1, 0, 2).reshape(n, -1), sample_time)
         D[sel] = np.array(Ds).reshape(n, len(sel), n).transpose(1, 0, 2)
         G[sel] = np.array(Gs).reshape(n, len(sel), m).transpose(1, 0, 2)
     return np.eye(n) + D, G, D

@@ -32,3 +32,4 @@ def test_bench_runs_on_a_tiny_setting_and_writes_its_results(tmp_path):
     assert rb["max_abs_mfe_diff_engine_prototype_n"] < 1e-9 and rb["prototype_ns_per_loop_step"] > 0
     la = res["linear_analysis"]
     assert la["linear_us_per_sample"] > 0 and la["eigvals_us_per_matrix"] > 0 and la["closed_loop_size"] >= 5
+    assert la["paper_linear_us_per_sample"] > 0 and la["paper_closed_loop_size"] == 5  # 2 plant + 3 observer states

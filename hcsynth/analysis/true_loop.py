@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.margins import FIGURES, Loops, margins_batch
+from ..control.margins import FIGURES, Loops, margin_arrays
 from ..control.plant import discrete_plants
 from ..physics.laws import MODEL_PARAMETERS
 from ..physics.linearize import linearize_batch
@@ -48,17 +48,17 @@ class Samples:
             yield model, de, np.nonzero((models == model) & (des == de))[0]
 
 
-#: the margins a drawn loop is analysed for, read off its Margins (None: undefined)
-MARGIN_OF = {"gain_margin_db": lambda m: m.gain_margin_db, "gain_margin_low_db": lambda m: m.gain_margin_low_db,
-             "phase_margin_deg": lambda m: m.phase_margin_deg, "delay_margin_samples": lambda m: m.delay_margin_samples,
-             "disk_alpha": lambda m: None if m.disk is None else m.disk.alpha}
+#: the margins a drawn loop is analysed for, read off its MarginArrays (NaN: undefined)
+MARGIN_OF = {"gain_margin_db": lambda a: a.gain_margin_db, "gain_margin_low_db": lambda a: a.gain_margin_low_db,
+             "phase_margin_deg": lambda a: a.phase_margin_deg, "delay_margin_samples": lambda a: a.delay_margin_samples,
+             "disk_alpha": lambda a: a.disk_alpha}
 MARGIN_KEYS = tuple(MARGIN_OF)
 
 
 def margin_keys() -> tuple[str, ...]:
     """The per-sample margins: the built-in ones (MARGIN_KEYS) and every registered figure."""
     return MARGIN_KEYS + tuple(FIGURES)
-POINTS = 2000  # frequency grid of the per-sample margins (crossovers refined by bisection)
+POINTS = 300  # frequency grid of the per-sample margins (docs/method.md, "Margins": crossovers refined by a root search)
 
 
 def linear_analysis(d, samples, rows: np.ndarray | None = None, margins: bool = True) -> dict:
@@ -91,16 +91,13 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None, margins: bool = 
             out["spectral_radius"][sel] = radius
             out["linear_stable"][sel] = radius < 1.0
             continue
-        results = margins_batch(loops, points=POINTS, whole_delays=False)  # the per-sample keys do not hold it
-        for j, m in enumerate(results):
-            i = sel[j]
-            out["linear_stable"][i] = m.stable
-            out["spectral_radius"][i] = m.spectral_radius
-            for k, get in MARGIN_OF.items():
-                v = get(m)
-                out[k][i] = np.nan if v is None else v
-            for k, v in m.extra.items():
-                out[k][i] = v
+        a = margin_arrays(loops, points=POINTS, whole_delays=False)  # the per-sample keys do not hold it
+        out["linear_stable"][sel] = a.stable
+        out["spectral_radius"][sel] = a.spectral_radius
+        for k, get in MARGIN_OF.items():
+            out[k][sel] = get(a)
+        for k, v in a.extra.items():
+            out[k][sel] = v
     for k in keys:  # an infinite margin (no crossover) is reported as undefined
         out[k][~np.isfinite(out[k])] = np.nan
     return out

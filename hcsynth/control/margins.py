@@ -18,11 +18,12 @@ the frequency response only proposes where to look. Reported (:class:`Margins`):
   (NaN), only the gain intervals on which it would be stable;
 - the gain interval [k_low, k_high]: the factors on the loop gain between which the closed
   loop stays stable, the interval containing 1. Its candidate edges are the critical gains
-  1/|L| at the phase crossovers (and the Nyquist frequency); every interval between two is
-  classified by the eigenvalues at a gain inside it, and the edges of the one containing 1
-  are checked by the eigenvalues just inside and just outside (else found by an eigenvalue
-  scan). ``gain_margin_db`` = 20 log10 k_high, ``gain_margin_low_db`` = -20 log10 k_low;
-  ``gain_intervals`` lists every stable interval (a loop may be stable on several);
+  1/|L| at the phase crossovers (and the Nyquist frequency); from 1 outwards, an edge is the
+  first whose just-inside gain is stable and just-outside gain unstable by the eigenvalues
+  (else an eigenvalue scan finds it). ``gain_margin_db`` = 20 log10 k_high,
+  ``gain_margin_low_db`` = -20 log10 k_low; ``gain_intervals`` lists every stable interval (a
+  loop may be stable on several), each interval between two critical gains classified by the
+  eigenvalues at a gain inside it;
 - the phase margin: the smallest phase change, of either sign, that puts a gain crossover
   on -1 (min over the crossovers of |180 + angle L| wrapped to [0, 180]): never negative for a
   stable loop;
@@ -31,7 +32,12 @@ the frequency response only proposes where to look. Reported (:class:`Margins`):
   (where |L(-1)| > 1 and L(-1) > 0 one sample flips its sign: a lag of Ts); and the integer
   delay margin ``delay_margin_int``: the most extra whole samples for which the closed loop
   and every shorter one are stable (eigenvalues), at most :data:`DELAY_SCAN_LIMIT`;
-- the modulus margin: min |1 + L| up to Nyquist, refined around the grid's minima.
+- the modulus margin: min |1 + L| up to Nyquist, refined around the grid's minima and around
+  the closed-loop poles near the unit circle.
+
+Crossovers are sign changes on a log-spaced grid (with points across the shared compensator's
+narrow resonances: :func:`_grid`) refined by a root search; :func:`margin_arrays` gives every
+figure of many loops as arrays, :func:`margins_batch` one :class:`Margins` per loop.
 
 The frequency response is evaluated in delta form: z - 1 = expm1(j w Ts) against Phi - I and
 M - I, so the loop's poles near z = 1 (the plant integrator and the active state) do not
@@ -216,6 +222,12 @@ def _delta(w, ts: float) -> np.ndarray:
     return -2.0 * np.sin(0.5 * x) ** 2 + 1j * np.sin(x)
 
 
+def _lag(w, ts: float, d) -> np.ndarray:
+    """z^-d = exp(-j d w Ts): d samples of delay at the frequencies w."""
+    x = np.asarray(d, dtype=float) * np.asarray(w, dtype=float) * ts
+    return np.cos(x) - 1j * np.sin(x)
+
+
 @dataclass(frozen=True)
 class Loops:
     """N loops sharing one compensator (M, K, [L 1]), or each with its own (M (N, m, m), K
@@ -336,13 +348,13 @@ class Loops:
         delay = self.delay[rows]
         if not shared:
             G = horner(num[rows], dz) / horner(den[rows], dz)
-            return self.gain[rows, None] * Dz * G * (1.0 + dz) ** (-delay[:, None])
+            return self.gain[rows, None] * Dz * G * _lag(w, self.ts, delay[:, None])
         # one grid: the powers of delta once and every loop's polynomials as one product
         powers = dc[None, :] ** np.arange(num.shape[1] - 1, -1, -1)[:, None]
         out = num[rows] @ powers
         out /= den[rows] @ powers
         lags, which = np.unique(delay, return_inverse=True)
-        zd = (1.0 + dc)[None, :] ** (-lags[:, None])
+        zd = _lag(w[None, :], self.ts, lags[:, None])
         if self.batched:  # every loop its own compensator
             out *= Dz
             out *= zd[which.reshape(-1)]
@@ -384,14 +396,16 @@ class Loops:
         A[:, n + d:, n + d:] = M
         return A
 
-    def spectral_radius(self, k, rows=None, extra=None) -> np.ndarray:
-        """max |eig| of each loop's closed loop with its loop gain scaled by ``k`` and
-        ``extra`` (R,) samples of delay added (default none)."""
+    def eigenvalues(self, k, rows=None, extra=None) -> np.ndarray:
+        """The eigenvalues (R, S) of each loop's closed loop with its loop gain scaled by ``k`` and
+        ``extra`` (R,) samples of delay added (default none), NaN after a loop's own S of them (a
+        smaller delay); every one inf for a loop whose matrix is not finite."""
         rows = np.arange(len(self)) if rows is None else np.asarray(rows)
         k = np.broadcast_to(np.asarray(k, dtype=float), rows.shape)
         extra = np.zeros(len(rows), dtype=int) if extra is None else np.broadcast_to(np.asarray(extra, int), rows.shape)
-        out = np.empty(len(rows))
         total = self.delay[rows] + extra
+        n, m = self.Phi.shape[1], self.M.shape[-1]
+        out = np.full((len(rows), n + m + (int(total.max()) if len(rows) else 0)), np.nan, dtype=complex)
         for d in np.unique(total):
             sel = np.nonzero(total == d)[0]
             for a in range(0, len(sel), 256):  # bounded memory
@@ -400,11 +414,19 @@ class Loops:
                 mats = self.closed_loop(rows[part], k[part], extra=int(d - self.delay[rows[part[0]]]))
                 with np.errstate(all="ignore"):
                     finite = np.all(np.isfinite(mats), axis=(1, 2))
-                    r = np.full(len(part), np.inf)
+                    ev = np.full((len(part), mats.shape[1]), np.inf, dtype=complex)
                     if finite.any():
-                        r[finite] = np.max(np.abs(np.linalg.eigvals(mats[finite])), axis=-1)
-                out[part] = r
+                        ev[finite] = np.linalg.eigvals(mats[finite])
+                out[part, :mats.shape[1]] = ev
         return out
+
+    def spectral_radius(self, k, rows=None, extra=None) -> np.ndarray:
+        """max |eig| of each loop's closed loop with its loop gain scaled by ``k`` and
+        ``extra`` (R,) samples of delay added (default none)."""
+        ev = self.eigenvalues(k, rows, extra)
+        if not ev.shape[0]:
+            return np.empty(0)
+        return np.nanmax(np.abs(ev), axis=1)
 
 
 @dataclass(frozen=True)
@@ -442,40 +464,60 @@ class Loop:
         return self.spectral_radius(k) < 1.0
 
 
-def _bisect_batch(f, lo: np.ndarray, hi: np.ndarray, iters: int = 52) -> np.ndarray:
-    """Roots of f (vectorized, a sign change on each [lo, hi]), bisection in log w."""
+ROOT_ITERS = 100  # the crossings' root finder: its bound on iterations (it converges in about 10)
+MIN_ITERS_WIDTH = 1e-10  # the minima's golden search runs until its bracket is this narrow in log w
+
+
+def _illinois(f, lo: np.ndarray, hi: np.ndarray, iters: int = ROOT_ITERS) -> np.ndarray:
+    """Roots of f (vectorized: ``f(sel, x)`` at the points x of the rows ``sel``; a sign change
+    on each [lo, hi]) in log w, by the Illinois variant of regula falsi: the bracket is kept and
+    both of its ends converge (superlinearly); a row is done when its bracket is a few ulps wide
+    or f is 0. A step that falls outside its bracket (rounding) bisects instead."""
     a, b = np.log(lo), np.log(hi)
-    flo = f(lo)
+    fa = f(np.arange(len(a)), lo)
+    fb = f(np.arange(len(a)), hi)
+    side = np.zeros(len(a), dtype=np.int8)  # which end the last two steps kept (Illinois halves its f)
+    root = 0.5 * (a + b)
+    live = np.nonzero(np.isfinite(fa) & np.isfinite(fb))[0]
     for _ in range(iters):
-        mid = 0.5 * (a + b)
-        fm = f(np.exp(mid))
-        same = (fm > 0) == (flo > 0)
-        a = np.where(same, mid, a)
-        flo = np.where(same, fm, flo)
-        b = np.where(same, b, mid)
-    return np.exp(0.5 * (a + b))
+        if not len(live):
+            break
+        A, B, FA, FB = a[live], b[live], fa[live], fb[live]
+        c = (A * FB - B * FA) / (FB - FA)
+        c = np.where((c > A) & (c < B), c, 0.5 * (A + B))
+        fc = f(live, np.exp(c))
+        same_b = (fc > 0) == (FB > 0)  # the root lies in [A, c]: c replaces B
+        keep_a = same_b & (side[live] == -1)
+        keep_b = ~same_b & (side[live] == 1)
+        a[live] = np.where(same_b, A, c)
+        b[live] = np.where(same_b, c, B)
+        fa[live] = np.where(same_b, np.where(keep_a, 0.5 * FA, FA), fc)
+        fb[live] = np.where(same_b, fc, np.where(keep_b, 0.5 * FB, FB))
+        side[live] = np.where(same_b, -1, 1)
+        root[live] = c
+        width = b[live] - a[live]
+        done = (fc == 0) | ~np.isfinite(fc) | (width <= 4.0 * np.finfo(float).eps * np.maximum(np.abs(a[live]),
+                                                                                                np.abs(b[live])))
+        live = live[~done]
+    return np.exp(root)
 
 
-def _golden_min(f, lo: np.ndarray, hi: np.ndarray, iters: int = 60) -> tuple[np.ndarray, np.ndarray]:
-    """Minima of f (vectorized) on each [lo, hi], golden-section search in log w: (w, f(w))."""
+def _golden_min(f, lo: np.ndarray, hi: np.ndarray, width: float = MIN_ITERS_WIDTH) -> tuple[np.ndarray, np.ndarray]:
+    """Minima of f (vectorized) on each [lo, hi], golden-section search in log w until every
+    bracket is ``width`` wide: (w, f(w))."""
     g = (math.sqrt(5.0) - 1.0) / 2.0
     a, b = np.log(lo), np.log(hi)
+    widest = float(np.max(b - a)) if len(a) else 0.0
+    iters = int(math.ceil(math.log(width / widest) / math.log(g))) if widest > width else 0
     c, e = b - g * (b - a), a + g * (b - a)
     fc, fe = f(np.exp(c)), f(np.exp(e))
-    for _ in range(iters):
+    for _ in range(iters):  # each step keeps one inner point and its value: one new value a row
         left = fc < fe
         b = np.where(left, e, b)
         a = np.where(left, a, c)
-        c_new = np.where(left, b - g * (b - a), e)
-        e_new = np.where(left, c, a + g * (b - a))
-        fe_new = np.where(left, fc, np.nan)
-        fc_new = np.where(left, np.nan, fe)
-        c, e = c_new, e_new
-        need_c, need_e = np.isnan(fc_new), np.isnan(fe_new)
-        vals_c = f(np.exp(c)) if need_c.any() else fc_new
-        vals_e = f(np.exp(e)) if need_e.any() else fe_new
-        fc = np.where(need_c, vals_c, fc_new)
-        fe = np.where(need_e, vals_e, fe_new)
+        c, e = np.where(left, b - g * (b - a), e), np.where(left, c, a + g * (b - a))
+        fnew = f(np.exp(np.where(left, c, e)))
+        fc, fe = np.where(left, fnew, fe), np.where(left, fc, fnew)
     x = np.where(fc < fe, c, e)
     return np.exp(x), np.minimum(fc, fe)
 
@@ -491,100 +533,259 @@ def _crossings(values: np.ndarray):
     return np.nonzero((neg[:, :-1] & pos[:, 1:]) | (pos[:, :-1] & neg[:, 1:]))
 
 
+def _first_by_row(rows: np.ndarray, N: int, *keys) -> np.ndarray:
+    """Per loop 0..N-1: the position in the flat arrays (``rows``: the loop of each entry) of its
+    entry with the smallest ``keys`` (compared in their order), -1 where it has none."""
+    out = np.full(N, -1)
+    if not len(rows):
+        return out
+    order = np.lexsort(tuple(reversed(keys)) + (rows,))
+    ro = rows[order]
+    first = np.searchsorted(ro, np.arange(N))
+    at = np.minimum(first, len(ro) - 1)
+    has = (first < len(ro)) & (ro[at] == np.arange(N))
+    out[has] = order[at[has]]
+    return out
+
+
+@dataclass(frozen=True)
+class MarginArrays:
+    """Every margin of N loops as arrays (the fields of :class:`Margins`; NaN where a figure is
+    undefined or a frequency is None; ``k_low``/``k_high`` the gain interval's edges). With
+    ``detail`` (:func:`margin_arrays`) also each loop's crossovers and stable gain intervals."""
+
+    stable: np.ndarray
+    spectral_radius: np.ndarray
+    k_low: np.ndarray
+    k_high: np.ndarray
+    gain_margin_low_rad_s: np.ndarray
+    phase_crossover_rad_s: np.ndarray
+    phase_margin_deg: np.ndarray
+    gain_crossover_rad_s: np.ndarray
+    delay_margin_s: np.ndarray
+    delay_margin_rad_s: np.ndarray
+    delay_margin_int: np.ndarray
+    delay_margin_int_bounded: np.ndarray
+    modulus_margin: np.ndarray
+    modulus_margin_rad_s: np.ndarray
+    disk_alpha: np.ndarray
+    disk_rad_s: np.ndarray
+    ts: float
+    extra: Mapping[str, np.ndarray]
+    gain_crossovers: list | None = None  # per loop: its gain crossovers [rad/s], ascending
+    phase_crossovers: list | None = None
+    gain_intervals: list | None = None
+
+    @property
+    def gain_margin_db(self) -> np.ndarray:
+        """20 log10 k_high (inf: no upper limit; NaN: unstable)."""
+        with np.errstate(divide="ignore"):
+            return np.where(self.stable, 20.0 * np.log10(self.k_high), np.nan)
+
+    @property
+    def gain_margin_low_db(self) -> np.ndarray:
+        """-20 log10 k_low (NaN: no lower limit, or unstable)."""
+        with np.errstate(divide="ignore"):
+            return np.where(self.stable & (self.k_low > 0), -20.0 * np.log10(np.where(self.k_low > 0, self.k_low, 1.0)),
+                            np.nan)
+
+    @property
+    def delay_margin_samples(self) -> np.ndarray:
+        return self.delay_margin_s / self.ts
+
+
+def _none(v) -> float | None:
+    return None if math.isnan(v) else float(v)
+
+
+def _as_margins(a: MarginArrays, sigma: float) -> list[Margins]:
+    """One :class:`Margins` per loop from ``a`` (computed with ``detail``)."""
+    out = []
+    gm, gm_low = a.gain_margin_db, a.gain_margin_low_db
+    for i in range(len(a.stable)):
+        gc = tuple(float(x) for x in a.gain_crossovers[i])
+        pc = tuple(float(x) for x in a.phase_crossovers[i])
+        intervals = tuple(a.gain_intervals[i])
+        if not a.stable[i]:
+            out.append(Margins(stable=False, spectral_radius=float(a.spectral_radius[i]), gain_margin_db=math.nan,
+                               phase_margin_deg=math.nan, gain_crossover_rad_s=None, phase_crossover_rad_s=None,
+                               gain_margin_low_db=None, gain_margin_low_rad_s=None, gain_interval=(0.0, 0.0),
+                               gain_intervals=intervals, delay_margin_s=math.nan,
+                               delay_margin_samples=math.nan, delay_margin_rad_s=None, delay_margin_int=math.nan,
+                               delay_margin_int_bounded=False, modulus_margin=math.nan, modulus_margin_rad_s=None,
+                               gain_crossovers_rad_s=gc, phase_crossovers_rad_s=pc))
+            continue
+        k_low, k_high = float(a.k_low[i]), float(a.k_high[i])
+        out.append(Margins(stable=True, spectral_radius=float(a.spectral_radius[i]), gain_margin_db=float(gm[i]),
+                           phase_margin_deg=float(a.phase_margin_deg[i]),
+                           gain_crossover_rad_s=_none(a.gain_crossover_rad_s[i]),
+                           phase_crossover_rad_s=_none(a.phase_crossover_rad_s[i]),
+                           gain_margin_low_db=_none(gm_low[i]), gain_margin_low_rad_s=_none(a.gain_margin_low_rad_s[i]),
+                           gain_interval=(k_low, k_high), gain_intervals=intervals,
+                           delay_margin_s=float(a.delay_margin_s[i]), delay_margin_samples=float(a.delay_margin_s[i] / a.ts),
+                           delay_margin_rad_s=_none(a.delay_margin_rad_s[i]), delay_margin_int=float(a.delay_margin_int[i]),
+                           delay_margin_int_bounded=bool(a.delay_margin_int_bounded[i]),
+                           modulus_margin=float(a.modulus_margin[i]), modulus_margin_rad_s=_none(a.modulus_margin_rad_s[i]),
+                           disk=DiskMargin.of(float(a.disk_alpha[i]), sigma, _none(a.disk_rad_s[i])),
+                           extra=MappingProxyType({k: float(v[i]) for k, v in a.extra.items()}),
+                           gain_crossovers_rad_s=gc, phase_crossovers_rad_s=pc))
+    return out
+
+
 def margins_batch(loops: Loops, points: int = 8000, sigma: float = 0.0, whole_delays: bool = True) -> list[Margins]:
-    """Every margin of every loop of ``loops`` (see the module docstring). A loop whose response
-    overflows (a robot gain of 1e308) is judged by its eigenvalues like any other, without
-    numpy's warnings. ``whole_delays=False`` skips the integer delay margin's eigenvalue scan
-    (``delay_margin_int`` NaN: for a caller that does not report it)."""
+    """Every margin of every loop of ``loops`` (see the module docstring), as :class:`Margins`.
+    ``whole_delays=False`` skips the integer delay margin's eigenvalue scan (``delay_margin_int``
+    NaN: for a caller that does not report it)."""
+    return _as_margins(margin_arrays(loops, points, sigma, whole_delays, detail=True), sigma)
+
+
+def margin_arrays(loops: Loops, points: int = 8000, sigma: float = 0.0, whole_delays: bool = True,
+                  detail: bool = False) -> MarginArrays:
+    """Every margin of every loop of ``loops`` as arrays (see the module docstring); ``detail``
+    adds each loop's crossovers and every interval of stable loop gains (one eigenvalue problem
+    per interval more). A loop whose response overflows (a robot gain of 1e308) is judged by its
+    eigenvalues like any other, without numpy's warnings."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        return _margins_batch(loops, points, sigma, whole_delays)
+        return _margin_arrays(loops, points, sigma, whole_delays, detail)
 
 
-def _margins_batch(loops: Loops, points: int, sigma: float, whole_delays: bool = True) -> list[Margins]:
+FEATURE_CELLS = 3.0  # a pole or zero whose resonance is narrower than this many grid cells gets points of its own
+FEATURE_FINEST = 1e-12  # ... at relative offsets halving from a cell down to this (or an eighth of its width)
+
+
+def _resonances(roots: np.ndarray, ts: float, step: float) -> np.ndarray:
+    """Frequencies [rad/s] across the resonance of each complex root r (upper half plane) whose
+    width on the unit circle, |1 - |r|| / angle(r) in log w, is under FEATURE_CELLS grid cells of
+    ``step`` (log w): w_r exp(+-e) for e halving from one cell to an eighth of the width (to
+    FEATURE_FINEST for a root on the circle, a tone, whose |L| is unbounded there), and w_r
+    itself off the circle; so a pair of crossings around it is bracketed at any scale."""
+    out = []
+    for r in np.asarray(roots, dtype=complex).ravel():
+        theta = abs(math.atan2(r.imag, r.real))
+        if not (math.isfinite(theta) and 0.0 < theta < math.pi and r.imag > 0.0):
+            continue
+        width = abs(1.0 - abs(r)) / theta
+        if width >= FEATURE_CELLS * step:
+            continue
+        finest = max(width / 8.0, FEATURE_FINEST)
+        e = step * 0.5 ** np.arange(int(math.ceil(math.log2(step / finest))) + 1)
+        wr = theta / ts
+        out.append(wr * np.exp(np.concatenate([-e, e] + ([np.zeros(1)] if width > 0 else []))))
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def _step(loops: Loops, points: int) -> float:
+    """The log-spaced grid's step in log w."""
+    return math.log(math.pi / loops.ts / 1e-4) / (points - 1)
+
+
+def _grid(loops: Loops, points: int) -> np.ndarray:
+    """The frequency grid [rad/s]: ``points`` log-spaced from 1e-4 rad/s to Nyquist, and, for a
+    compensator shared by every loop, points across each of its poles' and zeros' resonances
+    narrower than a few cells (the plants' poles and zeros are real: no resonance of their own)."""
+    w_nyq = math.pi / loops.ts
+    w = np.logspace(-4, math.log10(w_nyq), points)
+    w[-1] = w_nyq
+    if loops.batched:
+        return w
+    step = _step(loops, points)
+    mu, _, feed, _ = loops._modal
+    roots = [1.0 + mu[0]]
+    if feed[0] != 0.0:  # the compensator's zeros: eig(M - K [L 1] M / ([L 1] K))
+        with np.errstate(all="ignore"):
+            Z = loops.M - loops.K @ (loops.La @ loops.M) / feed[0]
+            if np.all(np.isfinite(Z)):
+                roots.append(np.linalg.eigvals(Z))
+    extra = _resonances(np.concatenate(roots), loops.ts, step)
+    return np.unique(np.concatenate([w, extra[(extra > w[0]) & (extra < w_nyq)]]))
+
+
+def _narrow(poles: np.ndarray, ts: float, w: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(loop, lo, hi): brackets [rad/s] around each closed-loop pole whose dip of |1 + L| may be
+    narrower than a few grid cells of ``step`` (log w; the grid's minima alone could miss it)."""
+    rows, lo, hi = [], [], []
+    with np.errstate(all="ignore"):
+        theta = np.abs(np.angle(poles))
+        width = np.abs(1.0 - np.abs(poles)) / theta
+    pick = np.nonzero((poles.imag > 0) & (theta < math.pi) & (width < FEATURE_CELLS * step))
+    if len(pick[0]):
+        wr = theta[pick] / ts
+        half = np.maximum(4.0 * width[pick], step)
+        keep = (wr * np.exp(-half) > w[0]) & (wr * np.exp(half) < w[-1])
+        rows, lo, hi = pick[0][keep], (wr * np.exp(-half))[keep], (wr * np.exp(half))[keep]
+    return np.asarray(rows, dtype=int), np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+
+
+def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, detail: bool) -> MarginArrays:
     ts = loops.ts
     N = len(loops)
     w_nyq = math.pi / ts
-    w = np.logspace(-4, math.log10(w_nyq), points)
-    w[-1] = w_nyq
+    w = _grid(loops, points)
     Lw = loops.response(w)  # (N, W)
-
-    def at(rows, x):
-        return loops.response(x[:, None], rows=rows)[:, 0]
-
-    radius = loops.spectral_radius(np.ones(N))
+    poles = loops.eigenvalues(np.ones(N))  # the closed loop's: the verdict, and where |1 + L| may dip
+    radius = np.nanmax(np.abs(poles), axis=1)
     stable = radius < 1.0
     # gain crossovers |L| = 1 and phase crossovers Im L = 0 (with Re L < 0, inside the grid; the
-    # Nyquist point, L real, apart), refined in one bisection: one response a step for both
+    # Nyquist point, L real, apart), refined in one root search: one response a step for both
     gi, gj = _crossings(np.abs(Lw) - 1.0)
     pi_, pj = _crossings(Lw.imag[:, :-1])
     rows_x, cols_x = np.concatenate([gi, pi_]), np.concatenate([gj, pj])
     is_gain = np.arange(len(rows_x)) < len(gi)
 
-    def crossing(x):
-        L = at(rows_x, x)
-        return np.where(is_gain, np.abs(L) - 1.0, L.imag)
+    def crossing(sel, x):
+        L = loops.response(x[:, None], rows=rows_x[sel])[:, 0]
+        return np.where(is_gain[sel], np.abs(L) - 1.0, L.imag)
 
-    xw = _bisect_batch(crossing, w[cols_x], w[cols_x + 1]) if len(rows_x) else np.array([])
-    Lx = at(rows_x, xw) if len(rows_x) else np.array([], dtype=complex)
+    xw = _illinois(crossing, w[cols_x], w[cols_x + 1]) if len(rows_x) else np.array([])
+    Lx = loops.response(xw[:, None], rows=rows_x)[:, 0] if len(rows_x) else np.array([], dtype=complex)
     gw, pw = xw[is_gain], xw[~is_gain]
     g_phase = np.degrees(np.angle(Lx[is_gain]))
     pL = Lx[~is_gain]
     neg = pL.real < 0
     pi_, pw, pL = pi_[neg], pw[neg], pL[neg]
-    L_nyq = Lw[:, -1].real
-    nyq = np.nonzero(L_nyq < 0)[0]
+    nyq = np.nonzero(Lw[:, -1].real < 0)[0]
     pi_ = np.concatenate([pi_, nyq])
     pw = np.concatenate([pw, np.full(len(nyq), w_nyq)])
-    pL = np.concatenate([pL, Lw[nyq, -1]])
-    ggroups, pgroups = _by_loop(gi, N), _by_loop(pi_, N)  # each loop's crossovers, in their order
-    critical = [sorted({(float(1.0 / abs(v)), float(x)) for v, x in zip(pL[sel], pw[sel])}) for sel in pgroups]
-    intervals, edges = _gain_intervals(loops, critical, stable)
-    continuous = [_continuous_delay(ggroups[i], gw, g_phase, Lw[i, -1], ts) for i in range(N)]
-    ints = _delay_margins_int(loops, stable, continuous) if whole_delays else [(math.nan, False)] * N
-    e_abs = np.abs(1.0 + Lw)
-    mods, disks = _modulus(loops, Lw, w, stable, cs=(0.0, (sigma - 1.0) / 2.0), e_abs=e_abs)
+    pk = np.concatenate([1.0 / np.abs(pL), 1.0 / np.abs(Lw[nyq, -1])])  # the critical gains
+    k_low, w_low, k_high, w_high, scanned = _gain_edges(loops, pi_, pk, pw, stable)
+    # the phase margin: the crossover nearest -180 degrees; the delay margin: the least lag to it
+    pm, wgc = np.full(N, math.inf), np.full(N, math.nan)
+    dist = np.abs(_wrap(180.0 + g_phase))
+    t = _first_by_row(gi, N, dist, gw)
+    pm[t >= 0], wgc[t >= 0] = dist[t[t >= 0]], gw[t[t >= 0]]
+    lag = np.radians((g_phase + 180.0) % 360.0) / gw
+    flip = np.nonzero(Lw[:, -1].real > 1.0)[0]  # one sample, Ts, flips L(-1) > 1 onto the axis beyond -1
+    lag_rows = np.concatenate([gi, flip])
+    lag_s = np.concatenate([lag, np.full(len(flip), ts)])
+    lag_w = np.concatenate([gw, np.full(len(flip), w_nyq)])
+    t = _first_by_row(lag_rows, N, lag_s, lag_w)
+    delay_s, w_delay = np.full(N, math.inf), np.full(N, math.nan)
+    delay_s[t >= 0], w_delay[t >= 0] = lag_s[t[t >= 0]], lag_w[t[t >= 0]]
+    d_int, bounded = (_delay_margins_int(loops, stable, delay_s) if whole_delays
+                      else (np.full(N, math.nan), np.zeros(N, dtype=bool)))
+    # the eigenvalues are the judge: d_int + 1 extra samples fail
+    cut = stable & (d_int + 1 < delay_s / ts) & ~bounded
+    delay_s[cut], w_delay[cut] = (d_int[cut] + 1) * ts, math.nan
+    (mod, w_mod), (alpha, w_alpha) = _modulus(loops, Lw, w, stable, cs=(0.0, (sigma - 1.0) / 2.0),
+                                              dips=_narrow(poles, ts, w, _step(loops, points)))
     extra = _figures(Response(loops, w, Lw, stable))
-    out = []
-    for i in range(N):
-        gsel = ggroups[i]
-        gc, gph = gw[gsel], g_phase[gsel]
-        psel = pgroups[i]
-        pc = np.sort(pw[psel])
-        delay_s, w_delay = continuous[i]
-        d_int, bounded = ints[i]
-        if not stable[i]:
-            out.append(Margins(stable=False, spectral_radius=float(radius[i]), gain_margin_db=math.nan,
-                               phase_margin_deg=math.nan, gain_crossover_rad_s=None, phase_crossover_rad_s=None,
-                               gain_margin_low_db=None, gain_margin_low_rad_s=None, gain_interval=(0.0, 0.0),
-                               gain_intervals=tuple(intervals[i]), delay_margin_s=math.nan,
-                               delay_margin_samples=math.nan, delay_margin_rad_s=None, delay_margin_int=math.nan,
-                               delay_margin_int_bounded=False, modulus_margin=math.nan, modulus_margin_rad_s=None,
-                               gain_crossovers_rad_s=tuple(float(x) for x in np.sort(gc)),
-                               phase_crossovers_rad_s=tuple(float(x) for x in pc)))
-            continue
-        if len(gc):
-            dist = np.abs(_wrap(180.0 + gph))
-            t = int(np.argmin(dist))
-            pm, wgc = float(dist[t]), float(gc[t])
-        else:
-            pm, wgc = math.inf, None
-        if d_int + 1 < delay_s / ts and not bounded:  # the eigenvalues are the judge: d_int + 1 extra samples fail
-            delay_s, w_delay = (d_int + 1) * ts, None
-        (k_low, w_low), (k_high, w_high) = edges[i]
-        out.append(Margins(stable=True, spectral_radius=float(radius[i]),
-                           gain_margin_db=(20.0 * math.log10(k_high) if math.isfinite(k_high) else math.inf),
-                           phase_margin_deg=pm, gain_crossover_rad_s=wgc, phase_crossover_rad_s=w_high,
-                           gain_margin_low_db=(-20.0 * math.log10(k_low) if k_low > 0 else None),
-                           gain_margin_low_rad_s=w_low if k_low > 0 else None, gain_interval=(k_low, k_high),
-                           gain_intervals=tuple(intervals[i]), delay_margin_s=float(delay_s),
-                           delay_margin_samples=float(delay_s / ts), delay_margin_rad_s=w_delay,
-                           delay_margin_int=d_int, delay_margin_int_bounded=bounded,
-                           modulus_margin=mods[i][0], modulus_margin_rad_s=mods[i][1],
-                           disk=DiskMargin.of(disks[i][0], sigma, disks[i][1]),
-                           extra=MappingProxyType({k: float(v[i]) for k, v in extra.items()}),
-                           gain_crossovers_rad_s=tuple(float(x) for x in np.sort(gc)),
-                           phase_crossovers_rad_s=tuple(float(x) for x in pc)))
-    return out
+    pm, wgc, delay_s, w_delay = (np.where(stable, v, math.nan) for v in (pm, wgc, delay_s, w_delay))
+    d_int = np.where(stable, d_int, math.nan)
+    out = dict(stable=stable, spectral_radius=radius, k_low=k_low, k_high=k_high, gain_margin_low_rad_s=w_low,
+               phase_crossover_rad_s=w_high, phase_margin_deg=pm, gain_crossover_rad_s=wgc, delay_margin_s=delay_s,
+               delay_margin_rad_s=w_delay, delay_margin_int=d_int, delay_margin_int_bounded=bounded & stable,
+               modulus_margin=mod, modulus_margin_rad_s=w_mod, disk_alpha=alpha, disk_rad_s=w_alpha, ts=ts,
+               extra=MappingProxyType(extra))
+    if not detail:
+        return MarginArrays(**out)
+    intervals = _gain_intervals(loops, pi_, pk, stable)
+    for i in np.nonzero(scanned)[0]:  # an edge the frequency analysis missed: the eigenvalues found it
+        edge = (float(k_low[i]), float(k_high[i]))
+        if edge not in intervals[i]:
+            intervals[i] = sorted(intervals[i] + [edge])
+    gsel, psel = _by_loop(gi, N), _by_loop(pi_, N)
+    return MarginArrays(**out, gain_crossovers=[np.sort(gw[s]) for s in gsel],
+                        phase_crossovers=[np.sort(pw[s]) for s in psel], gain_intervals=intervals)
 
 
 def _figures(resp: Response) -> dict[str, np.ndarray]:
@@ -606,50 +807,25 @@ def _by_loop(loop_of: np.ndarray, N: int) -> list[np.ndarray]:
     return [order[bounds[i]:bounds[i + 1]] for i in range(N)]
 
 
-def _continuous_delay(sel, gw, g_phase, L_nyq: complex, ts: float) -> tuple[float, float | None]:
-    """(delay margin [s], the frequency setting it) of a loop whose gain crossovers are at the
-    positions ``sel``: the lag that brings a gain crossover to -180 degrees, the Nyquist frequency
-    included (|L(-1)| > 1 with L(-1) > 0: one sample, Ts, flips it onto the negative real axis
-    beyond -1)."""
-    gc, gph = gw[sel], g_phase[sel]
-    cands = [(float(np.radians((p + 180.0) % 360.0) / x), float(x)) for p, x in zip(gph, gc)]
-    if L_nyq.real > 1.0:
-        cands.append((ts, math.pi / ts))
-    if not cands:
-        return math.inf, None
-    return min(cands)
-
-
-def _delay_margins_int(loops: Loops, stable: np.ndarray, continuous: list) -> list[tuple[float, bool]]:
+def _delay_margins_int(loops: Loops, stable: np.ndarray, delay_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per loop (the most extra whole samples e such that the loop with 1..e extra samples is
     stable, whether that is only a lower bound): eigenvalues of the loop with each extra sample
-    in turn, up to DELAY_SCAN_LIMIT; inf where |L| < 1 at every frequency (no delay destabilizes
-    it: small gain), NaN for an unstable loop."""
+    in turn, up to DELAY_SCAN_LIMIT; inf where |L| < 1 at every frequency (``delay_s`` inf: no
+    delay destabilizes it, small gain), NaN for an unstable loop."""
     N = len(loops)
-    out: list = [(math.nan, False)] * N
-    pending = []
-    for i in range(N):
-        if not stable[i]:
-            continue
-        if not math.isfinite(continuous[i][0]):
-            out[i] = (math.inf, False)
-        else:
-            pending.append(i)
+    out, bounded = np.full(N, math.nan), np.zeros(N, dtype=bool)
+    out[stable & ~np.isfinite(delay_s)] = math.inf
+    pending = np.nonzero(stable & np.isfinite(delay_s))[0]
     e = 1
-    while pending and e <= DELAY_SCAN_LIMIT:
-        rows = np.array(pending)
-        r = loops.spectral_radius(np.ones(len(rows)), rows=rows, extra=np.full(len(rows), e))
-        still = []
-        for i, ri in zip(pending, r):
-            if ri >= 1.0:
-                out[i] = (float(e - 1), False)
-            else:
-                still.append(i)
-        pending = still
+    while len(pending) and e <= DELAY_SCAN_LIMIT:
+        r = loops.spectral_radius(np.ones(len(pending)), rows=pending, extra=np.full(len(pending), e))
+        fail = r >= 1.0
+        out[pending[fail]] = float(e - 1)
+        pending = pending[~fail]
         e += 1
-    for i in pending:
-        out[i] = (float(DELAY_SCAN_LIMIT), True)
-    return out
+    out[pending] = float(DELAY_SCAN_LIMIT)
+    bounded[pending] = True
+    return out, bounded
 
 
 def _distance(L: np.ndarray, c: float) -> np.ndarray:
@@ -660,17 +836,18 @@ def _distance(L: np.ndarray, c: float) -> np.ndarray:
 
 
 def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, cs=(0.0,), keep: int = 3,
-             e_abs: np.ndarray | None = None) -> list[list]:
+             dips=None) -> list:
     """For each c of ``cs``: (min over frequency of :func:`_distance` (c), its frequency) per
-    stable loop: the grid's lowest local minima (up to ``keep``, the grid's ends included)
-    refined by golden-section search between their neighbours, every c's refinements in one
-    search (``e_abs``: |1 + L| on the grid, when already at hand)."""
+    loop as two arrays (NaN where unstable): the grid's lowest local minima (up to ``keep``, the
+    grid's ends included) refined by golden-section search between their neighbours, and the
+    brackets ``dips`` (loop, lo, hi) searched too, every c's refinements in one search."""
     N, W = Lw.shape
     rows_s = np.nonzero(stable)[0]
+    outs = [(np.full(N, math.nan), np.full(N, math.nan)) for _ in cs]
     if not len(rows_s):
-        return [[(math.nan, None)] * N for _ in cs]
+        return outs
     e = 1.0 + Lw[rows_s]
-    base = np.abs(e) if e_abs is None else e_abs[rows_s]
+    base = np.abs(e)
     k = min(keep, W)
     grids, picks = [], []
     for c in cs:
@@ -684,37 +861,99 @@ def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, cs
         sel_r, sel_k = np.nonzero(np.isfinite(np.take_along_axis(vals, pick, axis=1)))
         grids.append(dist)
         picks.append((sel_r, pick[sel_r, sel_k]))
-    sel_all = np.concatenate([r for r, _ in picks])
-    j_all = np.concatenate([j for _, j in picks])
-    c_all = np.concatenate([np.full(len(r), float(c)) for c, (r, _) in zip(cs, picks)])
+    pos = np.full(N, -1)
+    pos[rows_s] = np.arange(len(rows_s))
+    d_rows, d_lo, d_hi = (np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)) if dips is None else dips
+    on = pos[d_rows] >= 0  # the stable loops' dips
+    d_sel, d_lo, d_hi = pos[d_rows[on]], d_lo[on], d_hi[on]
+    brackets = []
+    for c, (sel_r, j) in zip(cs, picks):
+        brackets.append((np.concatenate([sel_r, d_sel]), np.concatenate([w[np.maximum(j - 1, 0)], d_lo]),
+                         np.concatenate([w[np.minimum(j + 1, W - 1)], d_hi]), c))
+    sel_all = np.concatenate([b[0] for b in brackets])
+    c_all = np.concatenate([np.full(len(b[0]), float(b[3])) for b in brackets])
     rows_a = rows_s[sel_all]
     xw, fv = _golden_min(lambda x: _distance(loops.response(x[:, None], rows=rows_a)[:, 0], c_all),
-                         w[np.maximum(j_all - 1, 0)], w[np.minimum(j_all + 1, W - 1)], iters=64)
-    outs, at = [], 0
-    for dist, (sel_r, _) in zip(grids, picks):
+                         np.concatenate([b[1] for b in brackets]), np.concatenate([b[2] for b in brackets]))
+    at = 0
+    for (val, freq), dist, (sel_r, _, _, _) in zip(outs, grids, brackets):
         jb = np.argmin(dist, axis=1)  # the grid's own best stays a candidate (the refinement only lowers it)
         best_v, best_w = dist[np.arange(len(rows_s)), jb].astype(float), w[jb].astype(float)
-        for t, r in enumerate(sel_r, at):  # the lowest refined value of each row, if below the grid's best
-            if fv[t] < best_v[r]:
-                best_v[r], best_w[r] = fv[t], xw[t]
+        t = _first_by_row(sel_r, len(rows_s), fv[at:at + len(sel_r)])  # each row's lowest refined value
+        t_ok = np.nonzero(t >= 0)[0]
+        cand_v, cand_w = fv[at + t[t_ok]], xw[at + t[t_ok]]
+        lower = cand_v < best_v[t_ok]
+        best_v[t_ok[lower]], best_w[t_ok[lower]] = cand_v[lower], cand_w[lower]
         at += len(sel_r)
-        out: list = [(math.nan, None)] * N
-        for r, i in enumerate(rows_s):
-            out[i] = (float(best_v[r]), float(best_w[r]))
-        outs.append(out)
+        val[rows_s], freq[rows_s] = best_v, best_w
     return outs
 
 
-def _gain_intervals(loops: Loops, critical: list, stable: np.ndarray):
-    """Per loop: every interval of stable loop gains (from the critical gains, each interval
-    classified by the eigenvalues at a gain inside it), and the edges ((k_low, w), (k_high, w))
-    of the one containing 1, each checked by the eigenvalues just inside and just outside
-    (else found by an eigenvalue scan from 1)."""
+def _gain_edges(loops: Loops, rows: np.ndarray, k: np.ndarray, w: np.ndarray, stable: np.ndarray):
+    """Per loop, the edges of the interval of stable loop gains containing 1 from its critical
+    gains ``k`` (the loop of each in ``rows``, its frequency in ``w``): from 1 outwards, the first
+    critical gain whose just-outside gain (x (1 +- EDGE_CHECK)) is unstable by the eigenvalues
+    and whose just-inside gain is stable (one that is not a boundary, stable on both sides, is
+    passed over); where a just-inside gain is unstable, or a critical gain is exactly 1, the
+    frequency analysis missed a crossing and an eigenvalue scan from 1 decides alone. Returns
+    (k_low, w_low, k_high, w_high, scanned) arrays (w NaN when unknown; 0 / inf: no edge)."""
+    N = len(loops)
+    k_low, k_high = np.zeros(N), np.full(N, math.inf)
+    w_low, w_high = np.full(N, math.nan), np.full(N, math.nan)
+    order = np.lexsort((k, rows))
+    ro, ko, wo = rows[order], k[order], w[order]
+    start = np.searchsorted(ro, np.arange(N))
+    end = np.searchsorted(ro, np.arange(N), side="right")
+    hi = np.searchsorted(2 * ro + (ko > 1.0), 2 * np.arange(N) + 1)  # each loop's first critical gain above 1
+    lo = hi - 1
+    scan = stable & (lo >= start) & (ko[np.clip(lo, 0, max(len(ko) - 1, 0))] == 1.0) if len(ko) else np.zeros(N, bool)
+    todo = {1: stable & ~scan, -1: stable & ~scan}  # the upper and the lower edge still sought
+    for _ in range(int(np.max(end - start, initial=0)) + 1):
+        tests_r, tests_k, owner = [], [], []
+        for sign, pos, lim in ((1, hi, end), (-1, lo, start)):
+            todo[sign] &= (pos < lim) if sign > 0 else (pos >= lim)  # none left that way: no edge (0 / inf)
+            r = np.nonzero(todo[sign])[0]
+            kk = ko[pos[r]]
+            tests_r += [r, r]
+            tests_k += [kk * (1.0 - sign * EDGE_CHECK), kk * (1.0 + sign * EDGE_CHECK)]  # inside, outside
+            owner += [np.full(len(r), sign), np.full(len(r), sign)]
+        rr = np.concatenate(tests_r)
+        if not len(rr):
+            break
+        rad = loops.spectral_radius(np.concatenate(tests_k), rows=rr)
+        at = 0
+        for sign, pos in ((1, hi), (-1, lo)):
+            r = np.nonzero(todo[sign])[0]
+            inside, outside = rad[at:at + len(r)] < 1.0, rad[at + len(r):at + 2 * len(r)] < 1.0
+            at += 2 * len(r)
+            bad = ~inside
+            scan[r[bad]] = True
+            edge = inside & ~outside
+            e = r[edge]
+            if sign > 0:
+                k_high[e], w_high[e] = ko[pos[e]], wo[pos[e]]
+            else:
+                k_low[e], w_low[e] = ko[pos[e]], wo[pos[e]]
+            todo[sign][r[bad | edge]] = False
+            pos[r[inside & outside]] += sign  # not a boundary: the next critical gain that way
+    scan_rows = np.nonzero(scan)[0]
+    if len(scan_rows):
+        found = _scan_edges(loops, scan_rows)
+        k_low[scan_rows], k_high[scan_rows] = [lo_ for lo_, _ in found], [hi_ for _, hi_ in found]
+        w_low[scan_rows], w_high[scan_rows] = math.nan, math.nan
+    k_low[~stable], k_high[~stable] = 0.0, 0.0
+    w_low[~stable], w_high[~stable] = math.nan, math.nan
+    return k_low, w_low, k_high, w_high, scan
+
+
+def _gain_intervals(loops: Loops, rows: np.ndarray, k: np.ndarray, stable: np.ndarray) -> list[list]:
+    """Per loop: every interval of stable loop gains between its critical gains ``k`` (the loop
+    of each in ``rows``), each classified by the eigenvalues at a gain inside it (adjacent stable
+    ones merged)."""
     N = len(loops)
     tests_rows, tests_k, spans = [], [], []
-    for i in range(N):
-        ks = [c[0] for c in critical[i]]
-        bounds = [0.0] + ks + [math.inf]
+    for i, sel in enumerate(_by_loop(rows, N)):
+        bounds = [0.0] + sorted(set(k[sel].tolist())) + [math.inf]
         sp = []
         for a, b in zip(bounds[:-1], bounds[1:]):
             t = 0.5 * b if a == 0.0 else (2.0 * a if not math.isfinite(b) else math.sqrt(a * b))
@@ -723,8 +962,7 @@ def _gain_intervals(loops: Loops, critical: list, stable: np.ndarray):
             tests_k.append(t)
         spans.append(sp)
     r = loops.spectral_radius(np.array(tests_k), rows=np.array(tests_rows, dtype=int)) if tests_k else np.array([])
-    freq = [dict(critical[i]) for i in range(N)]
-    intervals, edges, check_rows, check_k = [], [], [], []
+    intervals = []
     for i in range(N):
         merged = []
         for a, b, t in spans[i]:
@@ -734,43 +972,7 @@ def _gain_intervals(loops: Loops, critical: list, stable: np.ndarray):
                 else:
                     merged.append((a, b))
         intervals.append(merged)
-        edge = None
-        if stable[i]:
-            hit = [iv for iv in merged if iv[0] < 1.0 < iv[1]]
-            if hit:
-                edge = hit[0]
-                for k in (edge[0] * (1 + EDGE_CHECK), edge[0] * (1 - EDGE_CHECK), edge[1] * (1 - EDGE_CHECK),
-                          edge[1] * (1 + EDGE_CHECK)):
-                    check_rows.append(i)
-                    check_k.append(k if math.isfinite(k) and k > 0 else 1.0)
-        edges.append(edge)
-    rc = loops.spectral_radius(np.array(check_k), rows=np.array(check_rows, dtype=int)) if check_k else np.array([])
-    out, scan = [], []
-    pos = 0
-    for i in range(N):
-        if not stable[i]:
-            out.append(((0.0, None), (0.0, None)))
-            continue
-        edge = edges[i]
-        ok = False
-        if edge is not None:
-            c = rc[pos:pos + 4]
-            pos += 4
-            lo, hi = edge
-            ok = ((lo == 0.0 or (c[0] < 1.0 and c[1] >= 1.0)) and
-                  (not math.isfinite(hi) or (c[2] < 1.0 and c[3] >= 1.0)))
-        if not ok:  # the frequency analysis missed a crossing: the eigenvalues decide alone (below)
-            scan.append(i)
-            out.append(None)
-            continue
-        lo, hi = edge
-        out.append(((lo, freq[i].get(lo)), (hi, freq[i].get(hi) if math.isfinite(hi) else None)))
-    if scan:
-        for i, (lo, hi) in zip(scan, _scan_edges(loops, scan)):
-            if (lo, hi) not in intervals[i]:
-                intervals[i] = sorted(intervals[i] + [(lo, hi)])
-            out[i] = ((lo, None), (hi, None))
-    return intervals, out
+    return intervals
 
 
 def _scan_edges(loops: Loops, rows) -> list[tuple[float, float]]:
@@ -802,6 +1004,6 @@ def _scan_edges(loops: Loops, rows) -> list[tuple[float, float]]:
 
 
 def loop_margins(loop: Loop, points: int = 8000, sigma: float = 0.0) -> Margins:
-    """Every margin of one loop (see the module docstring), crossovers refined by bisection; the
+    """Every margin of one loop (see the module docstring), crossovers refined by a root search; the
     disk margin of skew ``sigma``."""
     return margins_batch(Loops.of(loop), points, sigma)[0]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import yaml
 
@@ -55,3 +56,60 @@ def test_a_loop_unstable_at_its_simulation_delay_is_called_unstable(tmp_path):
     code, out, err = run_cli("compare", p, "--json")
     row = json.loads(out)["rows"][0]
     assert row["linear_stable"] is False and row["phase_margin_deg"] is None
+
+
+def _random_box_spec(g: np.random.Generator, i: int) -> str:
+    """A random design (law, sample time, poles, observer weights, set-point; every seventh one
+    scheduled) with an uncertainty box over its tissue stiffness, robot gain, delay and set-point."""
+    law = ("hunt_crossley", "kelvin_voigt", "elastic", "kelvin_boltzmann", "qlv")[i % 5]
+    K = float(g.uniform(300, 4000))
+    contact = {"hunt_crossley": {"K": K, "lambda": float(g.uniform(1e4, 8e4)), "beta": float(g.uniform(1.05, 1.6))},
+               "kelvin_voigt": {"K": K, "b": float(g.uniform(20, 300))}, "elastic": {"K": K},
+               "kelvin_boltzmann": {"K": K, "eta": float(g.uniform(50, 500)), "gamma": float(g.uniform(0.02, 0.2))},
+               "qlv": {"K": K, "eta": float(g.uniform(1000, 6000)), "gamma": float(g.uniform(0.2, 1.0)),
+                       "beta": float(g.uniform(1.05, 1.6))}}[law]
+    p = float(g.uniform(2, 20))
+    poles = [-p, -p * float(g.uniform(1, 3))] + ([-p * float(g.uniform(3, 8))] if law in ("kelvin_boltzmann", "qlv") else [])
+    F = float(g.uniform(1, 20))
+    spec = {"name": f"r{i}", "sample_time": float(g.uniform(0.25e-3, 2e-3)),
+            "robot": {"velocity_damping": float(g.uniform(0.01, 1.0))},
+            "contact": {"model": law, **contact}, "operating_point": {"force": F}, "design": {"poles": poles},
+            "observer": {"Qx": float(10 ** g.uniform(-7, -4)), "Qp": float(10 ** g.uniform(-4, -1)),
+                         "R": float(10 ** g.uniform(-3, -1))},
+            "uncertainty": {"tissue": {"model": law, "K": {"dist": "uniform", "low": 0.5 * K, "high": 1.5 * K}},
+                            "robot": {"gain": {"dist": "uniform", "low": 0.5, "high": 1.6},
+                                      "delay_samples": {"dist": "choice", "values": [0, 1, 2, 3]}},
+                            "reference": {"final": {"dist": "uniform", "low": 0.5 * F, "high": 1.5 * F}}}}
+    if i % 7 == 3:
+        spec["operating_point"]["schedule"] = [round(0.5 * F, 3), round(F, 3), round(1.5 * F, 3)]
+    return yaml.safe_dump(spec)
+
+
+def test_the_robustness_grid_gives_the_dense_grids_numbers_on_random_boxes(monkeypatch):
+    """The per-sample margins on robustness's coarse grid (true_loop.POINTS, with the points it
+    adds at narrow resonances and dips) equal those on the design report's 8000-point grid to
+    1e-9, over random designs of every law (some scheduled) and drawn loops of their boxes:
+    the evidence for the grid's size (docs/method.md, "Margins")."""
+    from hcsynth.analysis import true_loop
+    from hcsynth.errors import HcsynthError
+    from hcsynth.robust.sampling import draw_samples
+
+    g = np.random.default_rng(25)
+    compared = finite = 0
+    for i in range(30):
+        try:
+            d = design(parse_spec(_random_box_spec(g, i), source=f"<random {i}>"))
+        except HcsynthError:
+            continue
+        samples = draw_samples(d.spec.uncertainty, np.arange(40), "beta")
+        coarse = true_loop.linear_analysis(d, samples)
+        with monkeypatch.context() as m:
+            m.setattr(true_loop, "POINTS", 8000)
+            dense = true_loop.linear_analysis(d, samples)
+        for k, v in dense.items():
+            a, b = np.asarray(coarse[k], dtype=float), np.asarray(v, dtype=float)
+            same = (np.isnan(a) & np.isnan(b)) | (np.abs(a - b) <= 1e-9 * np.maximum(1.0, np.abs(b)))
+            assert same.all(), (i, k, a[~same][:3], b[~same][:3])
+        compared += 1
+        finite += int(np.isfinite(dense["phase_margin_deg"]).sum())
+    assert compared >= 25 and finite >= 300

@@ -362,3 +362,84 @@ def test_the_compensators_partial_fractions_equal_its_linear_solve():
     lp = mg.Loops(M=M, K=np.array([[1.0], [1.0]]), La=np.array([[1.0, 0.0]]), Phi=np.eye(2)[None] * 0.9,
                   Gamma=np.ones((1, 2)), C=np.array([1.0, 0.0]), ts=1e-3, gain=np.ones(1), delay=np.zeros(1, int))
     assert not lp._modal[3].any()
+
+
+def test_a_narrow_dip_of_1_plus_L_between_grid_points_is_found_at_its_closed_loop_pole():
+    """Near its lower gain limit the paper's loop has a closed-loop pole pair just inside the unit
+    circle: |1 + L| dips far below what a coarse grid sees. The analysis searches around every
+    such pole, so 40 grid points give the modulus and disk margins of a refined minimum (scipy,
+    on the oracle's loop) to 1e-9."""
+    import dataclasses
+
+    from hcsynth.control.margins import Loops, margin_arrays
+
+    d = design(load_spec(EXAMPLES / "paper-hc-p5.yaml"))
+    loop = d.loop()
+    k_low = d.margins.gain_interval[0]
+    near = dataclasses.replace(loop, gain=1.01 * k_low)
+    coarse = margin_arrays(Loops.of(near), points=40)
+    w = np.logspace(-4, math.log10(math.pi / loop.ts), 40)
+    orc = Oracle(d)
+    grid_min = float(np.min(np.abs(1 + 1.01 * k_low * orc.loop(w, 0))))
+    pole = near.closed_loop_matrix()
+    ev = np.linalg.eigvals(pole)
+    top = ev[np.argmax(np.abs(ev) * (ev.imag > 0))]
+    wp = abs(np.angle(top)) / loop.ts
+    res = scipy.optimize.minimize_scalar(lambda lw: float(np.abs(1 + 1.01 * k_low * orc.loop(np.exp(lw), 0))[0]),
+                                         bounds=(math.log(wp / 1.2), math.log(wp * 1.2)), method="bounded",
+                                         options={"xatol": 1e-13})
+    assert grid_min > 20 * res.fun  # the grid alone misses the dip
+    assert coarse.stable[0] and coarse.modulus_margin[0] == pytest.approx(res.fun, rel=1e-7)
+    assert coarse.modulus_margin[0] <= res.fun * (1 + 1e-12)  # a minimum found is never above the truth
+    dense = margin_arrays(Loops.of(near), points=8000)
+    assert coarse.modulus_margin[0] == pytest.approx(dense.modulus_margin[0], rel=1e-9)
+    assert coarse.disk_alpha[0] == pytest.approx(dense.disk_alpha[0], rel=1e-9)
+
+
+def test_the_resonances_of_roots_near_the_unit_circle_get_points_at_every_scale():
+    """A root at radius 0.999 (width 0.001 / 0.3 in log w) narrower than three cells gets points
+    on both sides from a cell down to an eighth of its width, and its own frequency; a tone on the
+    circle down to 1e-12; a wide, a real and a lower-half-plane root none."""
+    from hcsynth.control.margins import FEATURE_FINEST, _resonances
+
+    ts, step = 1e-3, 0.05
+    pts = _resonances(np.array([0.999 * np.exp(0.3j)]), ts, step)
+    rel = np.log(pts / (0.3 / ts))
+    width = 0.001 / 0.3
+    assert np.any(rel == 0.0) and rel.max() == pytest.approx(step) and rel.min() == pytest.approx(-step)
+    pos = np.sort(rel[rel > 0])
+    assert pos[0] <= width / 8 and pos[0] > width / 16 and np.allclose(pos[1:] / pos[:-1], 2.0)
+    tone = np.log(_resonances(np.array([np.exp(0.3j)]), ts, step) / (0.3 / ts))
+    assert not np.any(tone == 0.0) and np.min(np.abs(tone)) <= 2 * FEATURE_FINEST
+    assert len(_resonances(np.array([0.9 * np.exp(0.3j), 0.999, 0.999 * np.exp(-0.3j)]), ts, step)) == 0
+
+
+def test_a_tones_resonance_keeps_the_coarse_grids_margins_those_of_the_dense_one(monkeypatch):
+    """An internal model of the heart beat puts compensator poles on the unit circle, where |L| is
+    unbounded: crossover pairs close to each tone. With the points the grid adds across those
+    resonances, robustness's grid gives every drawn loop the dense grid's margins (1e-9); without
+    them it misses crossovers and overstates the phase and delay margins of some loops."""
+    from hcsynth.analysis import true_loop
+    from hcsynth.control import margins
+    from hcsynth.robust.sampling import draw_samples
+
+    spec = load_spec(EXAMPLES / "hc-p5-heartbeat-model.yaml").replace(uncertainty={
+        "tissue": {"model": "hunt_crossley", "K": {"dist": "uniform", "low": 1000, "high": 3000}},
+        "robot": {"gain": {"dist": "uniform", "low": 0.6, "high": 1.4},
+                  "delay_samples": {"dist": "choice", "values": [0, 1, 2]}},
+        "reference": {"final": {"dist": "uniform", "low": 2.0, "high": 15.0}}})
+    d = design(spec)
+    s = draw_samples(spec.uncertainty, np.arange(300), "beta")
+    coarse = true_loop.linear_analysis(d, s)
+    with monkeypatch.context() as m:
+        m.setattr(true_loop, "POINTS", 8000)
+        dense = true_loop.linear_analysis(d, s)
+    with monkeypatch.context() as m:
+        m.setattr(margins, "FEATURE_CELLS", 0.0)
+        blind = true_loop.linear_analysis(d, s)
+    for k in ("phase_margin_deg", "delay_margin_samples", "gain_margin_db", "disk_alpha"):
+        a, b = coarse[k], dense[k]
+        assert np.array_equal(np.isnan(a), np.isnan(b)) and np.allclose(a, b, rtol=1e-9, atol=0, equal_nan=True), k
+    assert np.isfinite(dense["phase_margin_deg"]).sum() > 250
+    over = blind["phase_margin_deg"] > dense["phase_margin_deg"] + 1.0
+    assert over.sum() >= 3

@@ -247,11 +247,12 @@ def test_an_analysis_that_does_not_measure_a_requirement_or_a_worst_key_refuses_
 
 @pytest.mark.parametrize("example", ["paper-el-p5", "paper-kb-p5", "paper-hc-p8", "qlv-p5", "hc-p5-delay3",
                                      "hc-p5-scheduled"])
-def test_the_batched_linear_analysis_is_each_samples_own(example):
+def test_the_batched_linear_analysis_is_each_samples_own(example, monkeypatch):
     """Issue 25 item 1: the linear analysis of many drawn loops at once (one array of loops,
-    shared or per-loop compensators, partial fractions) gives each sample the numbers of its own
-    analysis alone, to 1e-9, on every law, with delays and a schedule."""
-    from hcsynth.analysis.true_loop import linear_analysis
+    shared or per-loop compensators, partial fractions, the robustness grid) gives each sample
+    the numbers of its own analysis alone on the design report's dense grid, to 1e-9, on every
+    law, with delays and a schedule."""
+    from hcsynth.analysis import true_loop
 
     spec = hcsynth.load_spec(EXAMPLES / f"{example}.yaml").replace(uncertainty={
         "robot": {"gain": {"dist": "uniform", "low": 0.6, "high": 1.4},
@@ -259,9 +260,10 @@ def test_the_batched_linear_analysis_is_each_samples_own(example):
         "reference": {"final": {"dist": "uniform", "low": 2.0, "high": 15.0}}})
     d = hcsynth.design(spec)
     samples = draw_samples(spec.uncertainty, np.arange(12), "beta")
-    together = linear_analysis(d, samples)
+    together = true_loop.linear_analysis(d, samples)
+    monkeypatch.setattr(true_loop, "POINTS", 8000)  # the per-loop path: loop_margins's grid
     for i in range(12):
-        alone = linear_analysis(d, samples, rows=np.array([i]))
+        alone = true_loop.linear_analysis(d, samples, rows=np.array([i]))
         for k, v in together.items():
             a, b = v[i], alone[k][0]
             if isinstance(a, (bool, np.bool_)):
@@ -269,6 +271,7 @@ def test_the_batched_linear_analysis_is_each_samples_own(example):
             else:
                 assert (np.isnan(a) and np.isnan(b)) or abs(a - b) <= 1e-9 * max(1.0, abs(b)), (example, i, k, a, b)
     assert together["linear_stable"].any()
+    assert np.isfinite(together["phase_margin_deg"]).sum() >= 3
 
 
 def test_a_both_run_reusing_a_linear_run_of_the_same_draws_gives_the_same_numbers():
