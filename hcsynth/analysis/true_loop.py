@@ -91,7 +91,7 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None, margins: bool = 
             out["spectral_radius"][sel] = radius
             out["linear_stable"][sel] = radius < 1.0
             continue
-        a = margin_arrays(loops, points=POINTS, whole_delays=False)  # the per-sample keys do not hold it
+        a = margin_arrays(loops, points=POINTS, whole_delays=False, modulus=False)  # the per-sample keys hold neither
         out["linear_stable"][sel] = a.stable
         out["spectral_radius"][sel] = a.spectral_radius
         for k, get in MARGIN_OF.items():

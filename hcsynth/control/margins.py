@@ -640,13 +640,14 @@ def margins_batch(loops: Loops, points: int = 8000, sigma: float = 0.0, whole_de
 
 
 def margin_arrays(loops: Loops, points: int = 8000, sigma: float = 0.0, whole_delays: bool = True,
-                  detail: bool = False) -> MarginArrays:
+                  detail: bool = False, modulus: bool = True) -> MarginArrays:
     """Every margin of every loop of ``loops`` as arrays (see the module docstring); ``detail``
     adds each loop's crossovers and every interval of stable loop gains (one eigenvalue problem
-    per interval more). A loop whose response overflows (a robot gain of 1e308) is judged by its
-    eigenvalues like any other, without numpy's warnings."""
+    per interval more); ``modulus=False`` leaves the modulus margin out (NaN; the disk margin
+    stays: for a caller that does not report it). A loop whose response overflows (a robot gain
+    of 1e308) is judged by its eigenvalues like any other, without numpy's warnings."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        return _margin_arrays(loops, points, sigma, whole_delays, detail)
+        return _margin_arrays(loops, points, sigma, whole_delays, detail, modulus)
 
 
 FEATURE_CELLS = 3.0  # a pole or zero whose resonance is narrower than this many grid cells gets points of its own
@@ -716,7 +717,8 @@ def _narrow(poles: np.ndarray, ts: float, w: np.ndarray, step: float) -> tuple[n
     return np.asarray(rows, dtype=int), np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
 
 
-def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, detail: bool) -> MarginArrays:
+def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, detail: bool,
+                   modulus: bool = True) -> MarginArrays:
     ts = loops.ts
     N = len(loops)
     w_nyq = math.pi / ts
@@ -766,8 +768,9 @@ def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, 
     # the eigenvalues are the judge: d_int + 1 extra samples fail
     cut = stable & (d_int + 1 < delay_s / ts) & ~bounded
     delay_s[cut], w_delay[cut] = (d_int[cut] + 1) * ts, math.nan
-    (mod, w_mod), (alpha, w_alpha) = _modulus(loops, Lw, w, stable, cs=(0.0, (sigma - 1.0) / 2.0),
-                                              dips=_narrow(poles, ts, w, _step(loops, points)))
+    cs = ((0.0,) if modulus else ()) + ((sigma - 1.0) / 2.0,)
+    found = _modulus(loops, Lw, w, stable, cs=cs, dips=_narrow(poles, ts, w, _step(loops, points)))
+    (mod, w_mod), (alpha, w_alpha) = found if modulus else ((np.full(N, math.nan), np.full(N, math.nan)), found[0])
     extra = _figures(Response(loops, w, Lw, stable))
     pm, wgc, delay_s, w_delay = (np.where(stable, v, math.nan) for v in (pm, wgc, delay_s, w_delay))
     d_int = np.where(stable, d_int, math.nan)
@@ -846,12 +849,12 @@ def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, cs
     outs = [(np.full(N, math.nan), np.full(N, math.nan)) for _ in cs]
     if not len(rows_s):
         return outs
-    e = 1.0 + Lw[rows_s]
-    base = np.abs(e)
+    er, ei = 1.0 + Lw.real[rows_s], Lw.imag[rows_s]  # 1 + L; the grid's distances squared, in real arithmetic
+    e2 = er * er + ei * ei
     k = min(keep, W)
     grids, picks = [], []
     for c in cs:
-        dist = base / np.abs(1.0 + c * e) if c else base
+        dist = e2 / ((1.0 + c * er) ** 2 + (c * ei) ** 2) if c else e2  # the squares: the same minima
         mask = np.zeros(dist.shape, dtype=bool)
         mask[:, 1:-1] = (dist[:, 1:-1] <= dist[:, :-2]) & (dist[:, 1:-1] <= dist[:, 2:])
         mask[:, 0] = dist[:, 0] <= dist[:, 1]
@@ -878,7 +881,7 @@ def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, cs
     at = 0
     for (val, freq), dist, (sel_r, _, _, _) in zip(outs, grids, brackets):
         jb = np.argmin(dist, axis=1)  # the grid's own best stays a candidate (the refinement only lowers it)
-        best_v, best_w = dist[np.arange(len(rows_s)), jb].astype(float), w[jb].astype(float)
+        best_v, best_w = np.sqrt(dist[np.arange(len(rows_s)), jb]), w[jb].astype(float)
         t = _first_by_row(sel_r, len(rows_s), fv[at:at + len(sel_r)])  # each row's lowest refined value
         t_ok = np.nonzero(t >= 0)[0]
         cand_v, cand_w = fv[at + t[t_ok]], xw[at + t[t_ok]]
