@@ -712,8 +712,9 @@ def _narrow(poles: np.ndarray, ts: float, w: np.ndarray, step: float) -> tuple[n
     if len(pick[0]):
         wr = theta[pick] / ts
         half = np.maximum(4.0 * width[pick], step)
-        keep = (wr * np.exp(-half) > w[0]) & (wr * np.exp(half) < w[-1])
-        rows, lo, hi = pick[0][keep], (wr * np.exp(-half))[keep], (wr * np.exp(half))[keep]
+        lo, hi = np.maximum(wr * np.exp(-half), w[0]), np.minimum(wr * np.exp(half), w[-1])  # within the grid's span
+        keep = lo < hi
+        rows, lo, hi = pick[0][keep], lo[keep], hi[keep]
     return np.asarray(rows, dtype=int), np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
 
 
@@ -749,7 +750,9 @@ def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, 
     pi_ = np.concatenate([pi_, nyq])
     pw = np.concatenate([pw, np.full(len(nyq), w_nyq)])
     pk = np.concatenate([1.0 / np.abs(pL), 1.0 / np.abs(Lw[nyq, -1])])  # the critical gains
-    k_low, w_low, k_high, w_high, scanned = _gain_edges(loops, pi_, pk, pw, stable)
+    real = np.isfinite(pk) & (pk > 0)  # (an overflowed response has none)
+    crit = (pi_[real], pk[real], pw[real])
+    k_low, w_low, k_high, w_high, scanned = _gain_edges(loops, *crit, stable)
     # the phase margin: the crossover nearest -180 degrees; the delay margin: the least lag to it
     pm, wgc = np.full(N, math.inf), np.full(N, math.nan)
     dist = np.abs(_wrap(180.0 + g_phase))
@@ -781,7 +784,7 @@ def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, 
                extra=MappingProxyType(extra))
     if not detail:
         return MarginArrays(**out)
-    intervals = _gain_intervals(loops, pi_, pk, stable)
+    intervals = _gain_intervals(loops, crit[0], crit[1], stable)
     for i in np.nonzero(scanned)[0]:  # an edge the frequency analysis missed: the eigenvalues found it
         edge = (float(k_low[i]), float(k_high[i]))
         if edge not in intervals[i]:
@@ -912,14 +915,13 @@ def _gain_edges(loops: Loops, rows: np.ndarray, k: np.ndarray, w: np.ndarray, st
     scan = stable & (lo >= start) & (ko[np.clip(lo, 0, max(len(ko) - 1, 0))] == 1.0) if len(ko) else np.zeros(N, bool)
     todo = {1: stable & ~scan, -1: stable & ~scan}  # the upper and the lower edge still sought
     for _ in range(int(np.max(end - start, initial=0)) + 1):
-        tests_r, tests_k, owner = [], [], []
+        tests_r, tests_k = [], []
         for sign, pos, lim in ((1, hi, end), (-1, lo, start)):
             todo[sign] &= (pos < lim) if sign > 0 else (pos >= lim)  # none left that way: no edge (0 / inf)
             r = np.nonzero(todo[sign])[0]
             kk = ko[pos[r]]
             tests_r += [r, r]
             tests_k += [kk * (1.0 - sign * EDGE_CHECK), kk * (1.0 + sign * EDGE_CHECK)]  # inside, outside
-            owner += [np.full(len(r), sign), np.full(len(r), sign)]
         rr = np.concatenate(tests_r)
         if not len(rr):
             break

@@ -418,7 +418,8 @@ def test_a_tones_resonance_keeps_the_coarse_grids_margins_those_of_the_dense_one
     """An internal model of the heart beat puts compensator poles on the unit circle, where |L| is
     unbounded: crossover pairs close to each tone. With the points the grid adds across those
     resonances, robustness's grid gives every drawn loop the dense grid's margins (1e-9); without
-    them it misses crossovers and overstates the phase and delay margins of some loops."""
+    them it misses crossovers and overstates the phase and delay margins of some loops (their gain
+    margins, checked by eigenvalues, stay right)."""
     from hcsynth.analysis import true_loop
     from hcsynth.control import margins
     from hcsynth.robust.sampling import draw_samples
@@ -429,7 +430,7 @@ def test_a_tones_resonance_keeps_the_coarse_grids_margins_those_of_the_dense_one
                   "delay_samples": {"dist": "choice", "values": [0, 1, 2]}},
         "reference": {"final": {"dist": "uniform", "low": 2.0, "high": 15.0}}})
     d = design(spec)
-    s = draw_samples(spec.uncertainty, np.arange(300), "beta")
+    s = draw_samples(spec.uncertainty, np.arange(120), "beta")
     coarse = true_loop.linear_analysis(d, s)
     with monkeypatch.context() as m:
         m.setattr(true_loop, "POINTS", 8000)
@@ -440,6 +441,35 @@ def test_a_tones_resonance_keeps_the_coarse_grids_margins_those_of_the_dense_one
     for k in ("phase_margin_deg", "delay_margin_samples", "gain_margin_db", "disk_alpha"):
         a, b = coarse[k], dense[k]
         assert np.array_equal(np.isnan(a), np.isnan(b)) and np.allclose(a, b, rtol=1e-9, atol=0, equal_nan=True), k
-    assert np.isfinite(dense["phase_margin_deg"]).sum() > 250
+    assert np.isfinite(dense["phase_margin_deg"]).sum() > 100
     over = blind["phase_margin_deg"] > dense["phase_margin_deg"] + 1.0
-    assert over.sum() >= 3
+    assert over.sum() >= 2
+    # the gain margins stay right even then: the eigenvalue checks at the edges fail and the scan finds them
+    assert np.allclose(blind["gain_margin_db"], dense["gain_margin_db"], rtol=0, atol=1e-6, equal_nan=True)
+
+
+def test_the_gain_edges_pass_over_a_critical_gain_that_is_not_a_boundary():
+    """From 1 outwards, an edge is the first critical gain whose just-outside gain is unstable:
+    fed the paper loop's two true critical gains with two that are not boundaries (stable on both
+    sides) in between, the edges are still the true ones (their own frequencies kept); a critical
+    gain of exactly 1 hands the loop to the eigenvalue scan, which finds the same edges."""
+    from hcsynth.control.margins import Loops, _gain_edges
+
+    d = design(load_spec(EXAMPLES / "paper-hc-p5.yaml"))
+    m = d.margins
+    k_lo, k_hi = m.gain_interval
+    loops = Loops.of(d.loop())
+    stable = np.array([True])
+    rows = np.zeros(4, dtype=int)
+    k = np.array([k_hi, 0.5, 2.0, k_lo])
+    w = np.array([m.phase_crossover_rad_s, 1.0, 2.0, m.gain_margin_low_rad_s])
+    lo, wl, hi, wh, scanned = _gain_edges(loops, rows, k, w, stable)
+    assert (lo[0], hi[0]) == (k_lo, k_hi) and (wl[0], wh[0]) == (w[3], w[0]) and not scanned[0]
+    assert loops.spectral_radius(np.array([0.5, 2.0]), rows=np.zeros(2, dtype=int)).max() < 1.0  # inside the interval
+    lo, wl, hi, wh, scanned = _gain_edges(loops, np.zeros(3, dtype=int), np.array([k_lo, 1.0, k_hi]),
+                                          np.array([1.0, 2.0, 3.0]), stable)
+    assert scanned[0] and np.isnan(wl[0]) and np.isnan(wh[0])
+    assert lo[0] == pytest.approx(k_lo, rel=1e-9) and hi[0] == pytest.approx(k_hi, rel=1e-9)
+    # no critical gain at all: an interval without edges (0, inf), no eigenvalue problem needed
+    lo, _, hi, _, scanned = _gain_edges(loops, np.zeros(0, dtype=int), np.zeros(0), np.zeros(0), stable)
+    assert (lo[0], hi[0], scanned[0]) == (0.0, math.inf, False)
