@@ -5,6 +5,7 @@ force sequence; plus the footprint of each generated controller."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -131,6 +132,33 @@ void {name}_init({name}_state *s, {real} y0);
     return name
 
 
+def arithmetic_step(name: str, c_text: str, folder: Path) -> str | None:
+    """The generated step's own arithmetic and nothing else: its ``const`` lines up to the command
+    (the same operation order), then the state stores; no finiteness check, no saturation, no
+    fault bits. What any step with this arithmetic costs in this driver: the floor under the
+    generated step's time. None for a step that branches before its command (the time-varying
+    gain, the frozen gain's test)."""
+    start = c_text.index(f"{name}_real {name}_step(")
+    body = c_text[c_text.index("{", start) + 1:c_text.index("\n}\n", start)].splitlines()
+    consts = []
+    for line in (ln.strip() for ln in body):
+        if line.startswith(f"{name}_real u = v;"):
+            break
+        if line.startswith("if") or line.startswith("}"):
+            return None
+        if line.startswith(f"const {name}_real "):
+            consts.append(line)
+    else:
+        return None
+    stores = [ln.strip() for ln in body if re.fullmatch(r"s->xa\[\d+\] = \w+;", ln.strip())]
+    arith = f"{name}_arith"
+    src = "\n".join([f'#include "{name}.h"', f"{name}_real {arith}({name}_state *s, {name}_real y, {name}_real r);",
+                     f"{name}_real {arith}({name}_state *s, {name}_real y, {name}_real r)", "{", *consts, *stores,
+                     "    s->u = v;", "    return v;", "}", ""])
+    (folder / f"{arith}.c").write_text(src)
+    return arith
+
+
 # ---------------------------------------------------------------------------------
 # the driver
 
@@ -141,6 +169,8 @@ def driver_source(entries, steps: int, repeats: int) -> str:
                  "#include <time.h>"], []
     for e in entries:
         inc += [f'#include "{e["hc"]}.h"', f'#include "{e["dense"]}.h"', f'#include "{e["casadi"]}.h"']
+        if e.get("arith"):
+            inc.append(f'{e["real"]} {e["arith"]}({e["hc"]}_state *s, {e["real"]} y, {e["real"]} r);')
     body.append("""
 static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec * 1e9 + t.tv_nsec; }
 static int cmp(const void *a, const void *b) { double x = *(const double *)a, y = *(const double *)b; return (x > y) - (x < y); }
@@ -150,10 +180,17 @@ volatile double sink;
 static unsigned char pool[1024] ALIGNED;  /* every variant's state lives here, at the same offsets */
 """)
     body.append(f"int main(int argc, char **argv)\n{{\n    static double Y[{steps}], R[{steps}];\n"
-                f"    double t0, best[3][{repeats}];\n    int k, rep;\n    FILE *f;\n    (void)argc;\n")
+                f"    double t0, best[4][{repeats}];\n    int k, rep;\n    FILE *f;\n    (void)argc;\n")
     for idx, e in enumerate(entries):
         real, m, tv = e["real"], e["m"], e["tv"]
         np_ = m * (m + 1) // 2
+        arith, arith_median = "", "-1.0"  # the step's arithmetic alone (steady-state gain only)
+        if e.get("arith"):
+            arith = (f"{{ {e['hc']}_state *s = ({e['hc']}_state *)(void *)(pool + off); {real} acc = 0;\n"
+                     f"          {e['hc']}_init(s, ({real})Y[0]); t0 = now();\n"
+                     f"          for (k = 0; k < {steps}; ++k) acc += {e['arith']}(s, ({real})Y[k], ({real})R[k]);\n"
+                     f"          best[3][rep] = (now() - t0) / {steps}; sink = acc; }}")
+            arith_median = f"median(best[3], {repeats})"
         body.append(f"""    f = fopen(argv[{idx + 1}], "rb");
     if (!f || fread(Y, sizeof Y[0], {steps}, f) != {steps} || fread(R, sizeof R[0], {steps}, f) != {steps}) return 2;
     fclose(f);
@@ -183,8 +220,9 @@ static unsigned char pool[1024] ALIGNED;  /* every variant's state lives here, a
               *u = *un; acc += *un;
           }}
           best[2][rep] = (now() - t0) / {steps}; sink = acc; }}
+        {arith}
     }}
-    printf("{e["hc"]} %.3f %.3f %.3f\\n", median(best[0], {repeats}), median(best[1], {repeats}), median(best[2], {repeats}));
+    printf("{e["hc"]} %.3f %.3f %.3f %.3f\\n", median(best[0], {repeats}), median(best[1], {repeats}), median(best[2], {repeats}), {arith_median});
 """)
     body.append("    return 0;\n}\n")
     return "\n".join(inc) + "\n" + "".join(body)
@@ -223,19 +261,20 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
             (work / fname).write_text(text)
         cas = casadi_step(d, precision, work)
         den = dense_step(d, precision, work)
+        arith = arithmetic_step(name, files[f"{name}.c"], work)
         tr = simulate(d, precision="double")
         n = min(steps, len(tr.y))
         reps = int(np.ceil(steps / n))
         inputs = np.concatenate([np.tile(tr.y[:n], reps)[:steps], np.tile(tr.r[:n], reps)[:steps]])
         inputs.astype("<f8").tofile(work / f"{name}.in")
         prog = model.program
-        entries.append({"hc": name, "dense": den, "casadi": cas, "real": precision, "m": d.order + 1,
+        entries.append({"hc": name, "dense": den, "casadi": cas, "arith": arith, "real": precision, "m": d.order + 1,
                         "tv": d.time_varying, "ops": prog.operation_count(), "config": (example, precision, gain)})
         progress(f"latency: built {name} ({example}, {precision}, {gain})")
     objs = []
     for e in entries:
-        for src in (e["hc"], e["dense"], e["casadi"]):
-            flags = STRICT_C if src == e["hc"] else ["-std=c99", "-w"]
+        for src in (e["hc"], e["dense"], e["casadi"]) + ((e["arith"],) if e["arith"] else ()):
+            flags = STRICT_C if src in (e["hc"], e["arith"]) else ["-std=c99", "-w"]
             subprocess.run([cc, *flags, "-O2", "-fstack-usage", "-c", f"{src}.c", "-o", f"{src}.o"], cwd=work,
                            check=True, capture_output=True, text=True)
             objs.append(f"{src}.o")
@@ -252,7 +291,7 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
             times[p[0] + label] = tuple(map(float, p[1:]))
     arm = shutil.which("arm-none-eabi-gcc")
     for e in entries:
-        hc_ns, dense_ns, cas_ns = times[e["hc"]]
+        hc_ns, dense_ns, cas_ns, arith_ns = times[e["hc"]]
         (work / "probe.c").write_text(f'#include "{e["hc"]}.h"\nunsigned char probe[sizeof({e["hc"]}_state)];\n')
         subprocess.run([cc, "-c", "probe.c", "-o", "probe.o"], cwd=work, check=True)
         nm = subprocess.run(["nm", "-S", "probe.o"], cwd=work, capture_output=True, text=True, check=True).stdout
@@ -266,12 +305,14 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
             foot["cortex_m4_Os"] = size_of(work / f"{e['hc']}.m4.o", "arm-none-eabi-size")
             foot["cortex_m4_stack_bytes_step"] = stack_of(work / f"{e['hc']}.m4.su", e["hc"])
         example, precision, gain = e["config"]
-        start_hc, _, start_cas = times[e["hc"] + "_start"]
+        start_hc, _, start_cas, _ = times[e["hc"] + "_start"]
         results[e["hc"]] = {"example": example, "precision": precision, "gain": gain,
                             "hcsynth_ns": hc_ns, "dense_loop_ns": dense_ns, "casadi_ns": cas_ns,
                             "hcsynth_ns_first_samples": start_hc, "casadi_ns_first_samples": start_cas,
                             "first_samples": min(steps, START_STEPS),
                             "ratio_hcsynth_to_casadi": hc_ns / cas_ns, "ratio_hcsynth_to_dense": hc_ns / dense_ns,
+                            "arithmetic_alone_ns": arith_ns if arith_ns >= 0 else None,
+                            "ratio_arithmetic_alone_to_casadi": arith_ns / cas_ns if arith_ns >= 0 else None,
                             "operations": e["ops"], "footprint": foot}
     return results
 

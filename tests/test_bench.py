@@ -17,6 +17,7 @@ def test_bench_runs_on_a_tiny_setting_and_writes_its_results(tmp_path):
         assert v["hcsynth_ns"] > 0 and v["casadi_ns"] > 0 and v["dense_loop_ns"] > 0
         assert v["footprint"]["host"]["data"] == 0 and v["footprint"]["host"]["bss"] == 0
         assert v["operations"]["mul"] > 0
+        assert (v["arithmetic_alone_ns"] > 0) if v["gain"] == "steady_state" else v["arithmetic_alone_ns"] is None
     assert res["synthesis"]["heavy_modules_loaded_by_generate"] == []
     t = res["throughput"]
     assert t["max_abs_force_diff_vs_reference_n"] < 1e-9
@@ -33,3 +34,43 @@ def test_bench_runs_on_a_tiny_setting_and_writes_its_results(tmp_path):
     la = res["linear_analysis"]
     assert la["linear_us_per_sample"] > 0 and la["eigvals_us_per_matrix"] > 0 and la["closed_loop_size"] >= 5
     assert la["paper_linear_us_per_sample"] > 0 and la["paper_closed_loop_size"] == 5  # 2 plant + 3 observer states
+
+
+def test_the_arithmetic_alone_is_the_generated_steps_own_arithmetic(tmp_path):
+    """bench's floor under the step (its arithmetic alone) computes the generated step's commands
+    bit for bit on a closed loop that never saturates nor faults, and is None for a step that
+    branches before its command (the time-varying gain)."""
+    import numpy as np
+
+    from bench.latency import arithmetic_step, config_design
+    from hcsynth import backends, lower, simulate
+
+    for example, gain, expect in (("paper-hc-p5", "steady_state", True), ("paper-kb-p5", "steady_state", True),
+                                  ("paper-hc-p5", "time_varying", False)):
+        d = config_design(example, "double", gain)
+        name = d.spec.name
+        files = backends.render(lower(d, "double"), "c", spec_file=f"{example}.yaml")
+        for fname, text in files.items():
+            (tmp_path / fname).write_text(text)
+        arith = arithmetic_step(name, files[f"{name}.c"], tmp_path)
+        if not expect:
+            assert arith is None
+            continue
+        tr = simulate(d, precision="double")
+        y, r = tr.y[:3000], tr.r[:3000]
+        assert np.max(np.abs(tr.u[:3000])) < d.spec.limits.u_max  # nothing saturates
+        drv = tmp_path / f"{name}_drv.c"
+        drv.write_text(f'#include <stdio.h>\n#include "{name}.h"\n'
+                       f"double {arith}({name}_state *s, double y, double r);\n"
+                       "static const double Y[] = {" + ", ".join(repr(float(v)) for v in y) + "};\n"
+                       "static const double R[] = {" + ", ".join(repr(float(v)) for v in r) + "};\n"
+                       f"int main(void) {{ {name}_state a, b; int k; {name}_init(&a, Y[0]); {name}_init(&b, Y[0]);\n"
+                       f"  for (k = 0; k < {len(y)}; ++k) {{ double u = {name}_step(&a, Y[k], R[k]), v = {arith}(&b, Y[k], R[k]);\n"
+                       '    printf("%a %a\\n", u, v); }\n'
+                       f"  return {name}_faults(&a) != 0u; }}\n")
+        exe = tmp_path / f"{name}_drv"
+        subprocess.run(["gcc", "-std=c99", "-O2", str(drv), str(tmp_path / f"{name}.c"), str(tmp_path / f"{arith}.c"),
+                        "-o", str(exe), "-lm"], check=True, capture_output=True, text=True)
+        out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split("\n")
+        pairs = [line.split() for line in out if line]
+        assert len(pairs) == len(y) and all(a == b for a, b in pairs), example
