@@ -349,19 +349,27 @@ class Loops:
         if not shared:
             G = horner(num[rows], dz) / horner(den[rows], dz)
             return self.gain[rows, None] * Dz * G * _lag(w, self.ts, delay[:, None])
-        # one grid: the powers of delta once and every loop's polynomials as one product
+        # one grid: the powers of delta once and every loop's polynomials (times its gain) as one product
         powers = dc[None, :] ** np.arange(num.shape[1] - 1, -1, -1)[:, None]
-        out = num[rows] @ powers
-        out /= den[rows] @ powers
+        out = (num[rows] * self.gain[rows, None]) @ powers
         lags, which = np.unique(delay, return_inverse=True)
         zd = _lag(w[None, :], self.ts, lags[:, None])
         if self.batched:  # every loop its own compensator
+            out /= den[rows] @ powers
             out *= Dz
             out *= zd[which.reshape(-1)]
+        elif self._den_shared:  # one compensator and one plant denominator: D z^-d / den once per delay
+            f = (Dz[:1] * zd) / (den[:1] @ powers)
+            out *= f[0] if len(lags) == 1 else f[which.reshape(-1)]
         else:  # one compensator: times z^-d once per distinct delay, then gathered
+            out /= den[rows] @ powers
             out *= (Dz[:1] * zd)[which.reshape(-1)]
-        out *= self.gain[rows, None]
         return out
+
+    @property
+    def _den_shared(self) -> bool:
+        """Whether every loop's plant has the same denominator (one axis and one tissue lag)."""
+        return self._cache("_den_shared_value", lambda: bool(np.all(self._polys[1] == self._polys[1][:1])))
 
     def closed_loop(self, rows, k, extra=0) -> np.ndarray:
         """The closed-loop matrices (R, S, S) of loops ``rows`` (one delay), their loop gain
@@ -852,21 +860,24 @@ def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, cs
     outs = [(np.full(N, math.nan), np.full(N, math.nan)) for _ in cs]
     if not len(rows_s):
         return outs
-    er, ei = 1.0 + Lw.real[rows_s], Lw.imag[rows_s]  # 1 + L; the grid's distances squared, in real arithmetic
-    e2 = er * er + ei * ei
-    k = min(keep, W)
+    every = len(rows_s) == N  # (then views, not copies)
+    er, ei = 1.0 + (Lw.real if every else Lw.real[rows_s]), (Lw.imag if every else Lw.imag[rows_s])
+    e2 = er * er + ei * ei  # |1 + L|^2: the grid's distances squared, in real arithmetic (the same minima)
     grids, picks = [], []
     for c in cs:
-        dist = e2 / ((1.0 + c * er) ** 2 + (c * ei) ** 2) if c else e2  # the squares: the same minima
-        mask = np.zeros(dist.shape, dtype=bool)
+        dist = e2 / ((1.0 + c * er) ** 2 + (c * ei) ** 2) if c else e2
+        mask = np.empty(dist.shape, dtype=bool)
         mask[:, 1:-1] = (dist[:, 1:-1] <= dist[:, :-2]) & (dist[:, 1:-1] <= dist[:, 2:])
         mask[:, 0] = dist[:, 0] <= dist[:, 1]
         mask[:, -1] = dist[:, -1] <= dist[:, -2]
-        vals = np.where(mask, dist, np.inf)
-        pick = np.argpartition(vals, k - 1, axis=1)[:, :k]  # each row's k lowest local minima
-        sel_r, sel_k = np.nonzero(np.isfinite(np.take_along_axis(vals, pick, axis=1)))
-        grids.append(dist)
-        picks.append((sel_r, pick[sel_r, sel_k]))
+        lr, lj = np.nonzero(mask)  # every local minimum on the grid (few a row)
+        order = np.lexsort((dist[lr, lj], lr))  # by row, lowest first
+        ro = lr[order]
+        rank = np.arange(len(ro)) - np.searchsorted(ro, ro)
+        low = order[rank < keep]  # each row's ``keep`` lowest local minima; the first is the grid's best
+        best = order[rank == 0]
+        grids.append((lr[best], lj[best], dist[lr[best], lj[best]]))
+        picks.append((lr[low], lj[low]))
     pos = np.full(N, -1)
     pos[rows_s] = np.arange(len(rows_s))
     d_rows, d_lo, d_hi = (np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)) if dips is None else dips
@@ -882,13 +893,13 @@ def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, cs
     xw, fv = _golden_min(lambda x: _distance(loops.response(x[:, None], rows=rows_a)[:, 0], c_all),
                          np.concatenate([b[1] for b in brackets]), np.concatenate([b[2] for b in brackets]))
     at = 0
-    for (val, freq), dist, (sel_r, _, _, _) in zip(outs, grids, brackets):
-        jb = np.argmin(dist, axis=1)  # the grid's own best stays a candidate (the refinement only lowers it)
-        best_v, best_w = np.sqrt(dist[np.arange(len(rows_s)), jb]), w[jb].astype(float)
+    for (val, freq), (br, bj, bd), (sel_r, _, _, _) in zip(outs, grids, brackets):
+        best_v, best_w = np.full(len(rows_s), math.nan), np.full(len(rows_s), math.nan)
+        best_v[br], best_w[br] = np.sqrt(bd), w[bj]  # the grid's own best stays a candidate (refinement only lowers it)
         t = _first_by_row(sel_r, len(rows_s), fv[at:at + len(sel_r)])  # each row's lowest refined value
         t_ok = np.nonzero(t >= 0)[0]
         cand_v, cand_w = fv[at + t[t_ok]], xw[at + t[t_ok]]
-        lower = cand_v < best_v[t_ok]
+        lower = (cand_v < best_v[t_ok]) | np.isnan(best_v[t_ok])
         best_v[t_ok[lower]], best_w[t_ok[lower]] = cand_v[lower], cand_w[lower]
         at += len(sel_r)
         val[rows_s], freq[rows_s] = best_v, best_w
