@@ -473,7 +473,7 @@ class Loop:
 
 
 ROOT_ITERS = 100  # the crossings' root finder: its bound on iterations (it converges in about 10)
-MIN_ITERS_WIDTH = 1e-10  # the minima's golden search runs until its bracket is this narrow in log w
+MIN_WIDTH = 1e-6  # the minima's search runs until its bracket is this fraction of its first width
 
 
 def _illinois(f, lo: np.ndarray, hi: np.ndarray, iters: int = ROOT_ITERS) -> np.ndarray:
@@ -510,24 +510,66 @@ def _illinois(f, lo: np.ndarray, hi: np.ndarray, iters: int = ROOT_ITERS) -> np.
     return np.exp(root)
 
 
-def _golden_min(f, lo: np.ndarray, hi: np.ndarray, width: float = MIN_ITERS_WIDTH) -> tuple[np.ndarray, np.ndarray]:
-    """Minima of f (vectorized) on each [lo, hi], golden-section search in log w until every
-    bracket is ``width`` wide: (w, f(w))."""
-    g = (math.sqrt(5.0) - 1.0) / 2.0
+def _brent_min(f, lo: np.ndarray, hi: np.ndarray, width: float = MIN_WIDTH,
+               iters: int = ROOT_ITERS) -> tuple[np.ndarray, np.ndarray]:
+    """Minima of f (vectorized: ``f(sel, x)`` at the points x of the rows ``sel``) on each
+    [lo, hi] in log w, by Brent's method (parabolic steps through the three best points, a
+    golden-section step where a parabola would not shrink the bracket enough): a row is done
+    when its bracket is ``width`` of its first width about its best point (a minimum's value is
+    then exact to about width^2 relative, however narrow the minimum within its bracket): (w,
+    f(w)) of each row's best evaluated point."""
+    g = 0.5 * (3.0 - math.sqrt(5.0))
     a, b = np.log(lo), np.log(hi)
-    widest = float(np.max(b - a)) if len(a) else 0.0
-    iters = int(math.ceil(math.log(width / widest) / math.log(g))) if widest > width else 0
-    c, e = b - g * (b - a), a + g * (b - a)
-    fc, fe = f(np.exp(c)), f(np.exp(e))
-    for _ in range(iters):  # each step keeps one inner point and its value: one new value a row
-        left = fc < fe
-        b = np.where(left, e, b)
-        a = np.where(left, a, c)
-        c, e = np.where(left, b - g * (b - a), e), np.where(left, c, a + g * (b - a))
-        fnew = f(np.exp(np.where(left, c, e)))
-        fc, fe = np.where(left, fnew, fe), np.where(left, fc, fnew)
-    x = np.where(fc < fe, c, e)
-    return np.exp(x), np.minimum(fc, fe)
+    n = len(a)
+    x = a + g * (b - a)
+    fx = f(np.arange(n), np.exp(x)) if n else np.zeros(0)
+    w_, v = x.copy(), x.copy()
+    fw, fv = fx.copy(), fx.copy()
+    d, e = np.zeros(n), np.zeros(n)
+    tol = 0.25 * width * (b - a) + 4.0 * np.finfo(float).eps * np.maximum(np.abs(a), np.abs(b))
+    live = np.arange(n)
+    for _ in range(iters):
+        A, B, X, W, V = a[live], b[live], x[live], w_[live], v[live]
+        FX, FW, FV, D, E, tol1 = fx[live], fw[live], fv[live], d[live], e[live], tol[live]
+        tol2 = 2.0 * tol1
+        xm = 0.5 * (A + B)
+        done = np.abs(X - xm) <= tol2 - 0.5 * (B - A)
+        live, A, B, X, W, V, FX, FW, FV, D, E, xm, tol1, tol2 = (z[~done] for z in (live, A, B, X, W, V, FX, FW, FV,
+                                                                                    D, E, xm, tol1, tol2))
+        if not len(live):
+            break
+        # the parabola through (x, fx), (w, fw), (v, fv): its step p / q from x
+        r = (X - W) * (FX - FV)
+        q = (X - V) * (FX - FW)
+        p = (X - V) * q - (X - W) * r
+        q = 2.0 * (q - r)
+        p = np.where(q > 0, -p, p)
+        q = np.abs(q)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            para = ((np.abs(E) > tol1) & (np.abs(p) < np.abs(0.5 * q * E)) & (p > q * (A - X)) & (p < q * (B - X)))
+            step = np.where(para, p / np.where(q == 0, 1.0, q), 0.0)
+        near_end = para & (((X + step) - A < tol2) | (B - (X + step) < tol2))
+        step = np.where(near_end, np.copysign(tol1, xm - X), step)
+        gold_e = np.where(X >= xm, A - X, B - X)
+        E_new = np.where(para, D, gold_e)
+        D_new = np.where(para, step, g * gold_e)
+        U = np.where(np.abs(D_new) >= tol1, X + D_new, X + np.copysign(tol1, D_new))
+        FU = f(live, np.exp(U))
+        better = FU <= FX
+        # the bracket shrinks to the side of the best point
+        A_n = np.where(better, np.where(U >= X, X, A), np.where(U < X, U, A))
+        B_n = np.where(better, np.where(U >= X, B, X), np.where(U < X, B, U))
+        second = ~better & ((FU <= FW) | (W == X))
+        third = ~better & ~second & ((FU <= FV) | (V == X) | (V == W))
+        V_n = np.where(better, W, np.where(second, W, np.where(third, U, V)))
+        FV_n = np.where(better, FW, np.where(second, FW, np.where(third, FU, FV)))
+        W_n = np.where(better, X, np.where(second, U, W))
+        FW_n = np.where(better, FX, np.where(second, FU, FW))
+        a[live], b[live] = A_n, B_n
+        x[live], fx[live] = np.where(better, U, X), np.where(better, FU, FX)
+        w_[live], fw[live], v[live], fv[live] = W_n, FW_n, V_n, FV_n
+        d[live], e[live] = D_new, E_new
+    return np.exp(x), fx
 
 
 def _wrap(deg):
@@ -853,7 +895,7 @@ def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, cs
              dips=None) -> list:
     """For each c of ``cs``: (min over frequency of :func:`_distance` (c), its frequency) per
     loop as two arrays (NaN where unstable): the grid's lowest local minima (up to ``keep``, the
-    grid's ends included) refined by golden-section search between their neighbours, and the
+    grid's ends included) refined by Brent's method between their neighbours, and the
     brackets ``dips`` (loop, lo, hi) searched too, every c's refinements in one search."""
     N, W = Lw.shape
     rows_s = np.nonzero(stable)[0]
@@ -890,8 +932,8 @@ def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, cs
     sel_all = np.concatenate([b[0] for b in brackets])
     c_all = np.concatenate([np.full(len(b[0]), float(b[3])) for b in brackets])
     rows_a = rows_s[sel_all]
-    xw, fv = _golden_min(lambda x: _distance(loops.response(x[:, None], rows=rows_a)[:, 0], c_all),
-                         np.concatenate([b[1] for b in brackets]), np.concatenate([b[2] for b in brackets]))
+    xw, fv = _brent_min(lambda sel, x: _distance(loops.response(x[:, None], rows=rows_a[sel])[:, 0], c_all[sel]),
+                        np.concatenate([b[1] for b in brackets]), np.concatenate([b[2] for b in brackets]))
     at = 0
     for (val, freq), (br, bj, bd), (sel_r, _, _, _) in zip(outs, grids, brackets):
         best_v, best_w = np.full(len(rows_s), math.nan), np.full(len(rows_s), math.nan)
