@@ -473,17 +473,21 @@ class Loop:
 
 
 ROOT_ITERS = 100  # the crossings' root finder: its bound on iterations (it converges in about 10)
+ROOT_WIDTH = 1e-12  # ... done when its bracket is this fraction of its first (a grid cell), or a few ulps
 MIN_WIDTH = 1e-6  # the minima's search runs until its bracket is this fraction of its first width
 
 
 def _illinois(f, lo: np.ndarray, hi: np.ndarray, iters: int = ROOT_ITERS) -> np.ndarray:
     """Roots of f (vectorized: ``f(sel, x)`` at the points x of the rows ``sel``; a sign change
     on each [lo, hi]) in log w, by the Illinois variant of regula falsi: the bracket is kept and
-    both of its ends converge (superlinearly); a row is done when its bracket is a few ulps wide
-    or f is 0. A step that falls outside its bracket (rounding) bisects instead."""
+    both of its ends converge (superlinearly); a row is done when its bracket is ROOT_WIDTH of
+    its first width (a crossing's frequency to about 1e-13 relative) or a few ulps, or f is 0. A
+    step is kept half a tolerance inside its bracket (a non-finite one bisects), so an end that
+    has converged closes the bracket at the next step."""
     a, b = np.log(lo), np.log(hi)
     fa = f(np.arange(len(a)), lo)
     fb = f(np.arange(len(a)), hi)
+    tol = ROOT_WIDTH * (b - a) + 4.0 * np.finfo(float).eps * np.maximum(np.abs(a), np.abs(b))
     side = np.zeros(len(a), dtype=np.int8)  # which end the last two steps kept (Illinois halves its f)
     root = 0.5 * (a + b)
     live = np.nonzero(np.isfinite(fa) & np.isfinite(fb))[0]
@@ -492,7 +496,8 @@ def _illinois(f, lo: np.ndarray, hi: np.ndarray, iters: int = ROOT_ITERS) -> np.
             break
         A, B, FA, FB = a[live], b[live], fa[live], fb[live]
         c = (A * FB - B * FA) / (FB - FA)
-        c = np.where((c > A) & (c < B), c, 0.5 * (A + B))
+        half = 0.5 * tol[live]  # never on an end: a step within tol of a converged end closes the bracket
+        c = np.where(np.isfinite(c), np.clip(c, A + half, B - half), 0.5 * (A + B))
         fc = f(live, np.exp(c))
         same_b = (fc > 0) == (FB > 0)  # the root lies in [A, c]: c replaces B
         keep_a = same_b & (side[live] == -1)
@@ -504,8 +509,7 @@ def _illinois(f, lo: np.ndarray, hi: np.ndarray, iters: int = ROOT_ITERS) -> np.
         side[live] = np.where(same_b, -1, 1)
         root[live] = c
         width = b[live] - a[live]
-        done = (fc == 0) | ~np.isfinite(fc) | (width <= 4.0 * np.finfo(float).eps * np.maximum(np.abs(a[live]),
-                                                                                                np.abs(b[live])))
+        done = (fc == 0) | ~np.isfinite(fc) | (width <= tol[live])
         live = live[~done]
     return np.exp(root)
 
@@ -780,7 +784,7 @@ def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, 
     stable = radius < 1.0
     # gain crossovers |L| = 1 and phase crossovers Im L = 0 (with Re L < 0, inside the grid; the
     # Nyquist point, L real, apart), refined in one root search: one response a step for both
-    gi, gj = _crossings(np.abs(Lw) - 1.0)
+    gi, gj = _crossings(Lw.real * Lw.real + Lw.imag * Lw.imag - 1.0)  # |L|^2 - 1: the sign of |L| - 1
     pi_, pj = _crossings(Lw.imag[:, :-1])
     rows_x, cols_x = np.concatenate([gi, pi_]), np.concatenate([gj, pj])
     is_gain = np.arange(len(rows_x)) < len(gi)
