@@ -473,6 +473,7 @@ class Loop:
 
 
 ROOT_ITERS = 100  # the crossings' root finder: its bound on iterations (it converges in about 10)
+PHASE_ROOT = 1e-6  # a phase crossover's |Im L| / |L| at its refined root (a pole's sign change is of order 1)
 ROOT_WIDTH = 1e-12  # ... done when its bracket is this fraction of its first (a grid cell), or a few ulps
 MIN_WIDTH = 1e-6  # the minima's search runs until its bracket is this fraction of its first width
 
@@ -798,7 +799,9 @@ def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, 
     gw, pw = xw[is_gain], xw[~is_gain]
     g_phase = np.degrees(np.angle(Lx[is_gain]))
     pL = Lx[~is_gain]
-    neg = pL.real < 0
+    # a phase crossover is a root of Im L with Re L < 0; Im L also changes sign through a pole on
+    # the unit circle (a tone's: L unbounded there), which the search closes in on: not a crossover
+    neg = (pL.real < 0) & (np.abs(pL.imag) <= PHASE_ROOT * np.abs(pL))
     pi_, pw, pL = pi_[neg], pw[neg], pL[neg]
     nyq = np.nonzero(Lw[:, -1].real < 0)[0]
     pi_ = np.concatenate([pi_, nyq])

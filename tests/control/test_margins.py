@@ -267,12 +267,14 @@ def test_the_design_margins_are_the_design_models():
     assert a.delay_margin_int == b.delay_margin_int
 
 
-@pytest.mark.parametrize("example", ["qlv-p5", "paper-kb-p5", "paper-hc-p5"])
+@pytest.mark.parametrize("example", ["qlv-p5", "paper-kb-p5", "paper-hc-p5", "hc-p5-heartbeat-model"])
 def test_only_true_phase_crossovers_are_listed(example):
     """Issue 21 item 4: design --json listed 218 phase crossovers between 1e-4 and 1.5e-4 rad/s
     for qlv-p5 (rounding flipping a type-2 loop's phase around -180 deg). Each listed one is a
     real crossing of the negative real axis: L there is real and negative (the oracle's own
-    response), and Im L changes sign across it."""
+    response), and Im L changes sign across it. The heart-beat model's tones put poles on the
+    unit circle, where Im L changes sign through infinity: not a crossover (it was listed at the
+    2.4 Hz tone, 15.08 rad/s)."""
     from conftest import EXAMPLES
 
     from hcsynth import load_spec
