@@ -105,3 +105,24 @@ def test_a_ball_refuses_a_negative_radius_or_a_non_finite_midpoint():
         Ball(np.ones(2), -np.ones(2))
     with pytest.raises(ValueError):
         Ball(np.array([np.inf, 0.0]))
+
+
+def test_the_squarings_are_the_smallest_scaling_that_brings_the_norm_to_a_half():
+    """squarings(norm): the smallest s >= 0 with norm / 2^s <= 1/2, checked by its definition
+    (division by a power of two is exact) on random norms over 32 decades, on the powers of two
+    themselves and their neighbours, and on arrays as on scalars."""
+    import math
+
+    import numpy as np
+
+    from hcsynth.numerics import squarings
+
+    g = np.random.default_rng(3)
+    powers = [2.0 ** k for k in range(-40, 40)]
+    norms = list(10 ** g.uniform(-16, 16, 5000)) + powers + [math.nextafter(p, 0) for p in powers] + \
+        [math.nextafter(p, math.inf) for p in powers] + [0.0, 0.5, 1e-300, 1e300]
+    for v in norms:
+        s = squarings(v)
+        assert isinstance(s, int) and s >= 0
+        assert v / 2.0 ** s <= 0.5 and (s == 0 or v / 2.0 ** (s - 1) > 0.5), v
+    assert squarings(np.array(norms)).tolist() == [squarings(v) for v in norms]

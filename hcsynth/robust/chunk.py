@@ -160,7 +160,7 @@ def _design_cache(spec, design):
     return _DESIGNS[key]
 
 
-MIN_CHUNK = 64  # samples: ~2.5 ms of closed loops (C engine, 6 s at 1 kHz) and ~2.5 ms of linear analysis; large runs get MAX_CHUNK
+MIN_CHUNK = 64  # samples: ~2.5 ms of closed loops (C engine, 6 s at 1 kHz), ~2.5 ms of linear analysis
 MAX_CHUNK = 2048  # samples: a chunk's arrays stay small and the progress moves
 
 
