@@ -521,8 +521,9 @@ def _brent_min(f, lo: np.ndarray, hi: np.ndarray, width: float = MIN_WIDTH,
     [lo, hi] in log w, by Brent's method (parabolic steps through the three best points, a
     golden-section step where a parabola would not shrink the bracket enough): a row is done
     when its bracket is ``width`` of its first width about its best point (a minimum's value is
-    then exact to about width^2 relative, however narrow the minimum within its bracket): (w,
-    f(w)) of each row's best evaluated point."""
+    then exact to about (width x bracket / the minimum's own width)^2 relative: 1e-10 or better for
+    the brackets here, at most eight times the minimum's width): (w, f(w)) of each row's best
+    evaluated point."""
     g = 0.5 * (3.0 - math.sqrt(5.0))
     a, b = np.log(lo), np.log(hi)
     n = len(a)
