@@ -209,9 +209,16 @@ def markdown(res: dict) -> str:
             lines += [f"| the paper's case (section 5's loops) | {la['samples']} | {la['paper_linear_us_per_sample']:.1f} | "
                       f"{la['paper_eigvals_us_per_matrix']:.2f} ({la['paper_closed_loop_size']} x "
                       f"{la['paper_closed_loop_size']}) | **{la['paper_ratio_linear_to_eigvals']:.1f}** |"]
+        from hcsynth.robust.chunk import LINEAR_S, LOOP_STEP_S
+
         lines += ["", "Goal: at most 10 x. Every sample's verdict and each edge of its gain interval are eigenvalue "
                   "problems of their own (the verdict, and just inside and just outside each edge: up to 5 a stable "
-                  "sample), so about 5 x is the floor while the eigenvalues judge every loop.", ""]
+                  "sample), so about 5 x is the floor while the eigenvalues judge every loop.", "",
+                  f"Dask tasks are cut from estimates of these costs (`hcsynth.robust.chunk`): {LINEAR_S * 1e6:.0f} us "
+                  f"a sample's linear analysis (measured above: {la['linear_us_per_sample']:.0f}), "
+                  f"{LOOP_STEP_S['c'] * 1e9:.0f} ns a closed loop's sample on the C engine (section 5: "
+                  + (f"{res['robustness']['engine_ns_per_loop_step']:.1f}" if 'engine_ns_per_loop_step'
+                     in res.get('robustness', {}) else "-") + ").", ""]
     tu = res.get("tuning")
     if tu:
         st = tu["stages"]

@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from hcsynth import load_spec
-from hcsynth.robust.chunk import MIN_CHUNK, chunks, run_chunk
+from hcsynth.robust.chunk import MIN_CHUNK, chunks, least_chunk, run_chunk
 
 
 def paper_spec(root, samples: int):
@@ -130,7 +130,7 @@ def run(root, samples: int = 8192, scaling_samples: int = 65536, million: bool =
     empty: list = []
     t1 = _loops(spec, scaling_samples, "c", 1, starts)
     t2 = _loops(spec, scaling_samples, "c", 2, starts, empty)
-    n_tasks = len(chunks(scaling_samples, 2))
+    n_tasks = len(chunks(scaling_samples, 2, least_chunk(spec, "c", "simulation")))  # as run_on_cluster cuts them
     task_s = 2 * t2 / n_tasks  # a chunk's time on its worker
     out.update({"scaling_samples": scaling_samples, "one_worker_s": t1, "two_workers_s": t2,
                 "tasks_two_workers": n_tasks, "task_s": task_s, "empty_task_s": empty[0],

@@ -160,12 +160,27 @@ def _design_cache(spec, design):
     return _DESIGNS[key]
 
 
-MIN_CHUNK = 64  # samples: ~2.5 ms of closed loops (C engine, 6 s at 1 kHz), ~2.5 ms of linear analysis
+MIN_CHUNK = 64  # samples: the fewest a task holds whatever a sample costs
 MAX_CHUNK = 2048  # samples: a chunk's arrays stay small and the progress moves
+TASK_S = 0.05  # a task's least work: Dask's own ~3 ms a task (bench, section 5) stays near 5 % of it
+LINEAR_S = 50e-6  # a sample's linear analysis (bench, section 6: the estimate the chunk size is chosen from)
+LOOP_STEP_S = {"c": 7e-9, "numpy": 120e-9}  # a closed loop's sample on each engine (bench, section 5)
 
 
-def chunks(samples: int, workers: int) -> list[tuple[int, int]]:
-    """Ranges of sample indices: about four chunks a worker to balance them, each of MIN_CHUNK to
-    MAX_CHUNK samples (so that Dask's per-task overhead stays a small part of a task)."""
-    size = max(1, min(MAX_CHUNK, max(MIN_CHUNK, math.ceil(samples / max(1, 4 * workers)))))
+def least_chunk(spec, engine: str, analysis: str = "both") -> int:
+    """The fewest samples a Dask task of ``spec``'s robustness run should hold: TASK_S of work
+    at the estimated cost of a sample (its linear analysis and its closed loop, as ``analysis``
+    runs them; ``engine`` its closed loops), within MIN_CHUNK to MAX_CHUNK. How chunks are cut
+    never changes a result (tests)."""
+    steps = spec.simulation.duration / spec.sample_time
+    cost = ((LINEAR_S if analysis != "simulation" else 0.0)
+            + (steps * LOOP_STEP_S.get(engine, LOOP_STEP_S["numpy"]) if analysis != "linear" else 0.0))
+    return int(min(MAX_CHUNK, max(MIN_CHUNK, math.ceil(TASK_S / cost)))) if cost > 0 else MIN_CHUNK
+
+
+def chunks(samples: int, workers: int, least: int = MIN_CHUNK) -> list[tuple[int, int]]:
+    """Ranges of sample indices: about four chunks a worker to balance them, each of ``least``
+    (:func:`least_chunk`: so that Dask's per-task overhead stays a small part of a task) to
+    MAX_CHUNK samples."""
+    size = max(1, min(MAX_CHUNK, max(least, math.ceil(samples / max(1, 4 * workers)))))
     return [(a, min(a + size, samples)) for a in range(0, samples, size)]

@@ -14,7 +14,7 @@ import logging
 import threading
 
 from ..errors import SpecError
-from .chunk import chunks, run_chunk
+from .chunk import chunks, least_chunk, run_chunk
 
 CONNECT_TIMEOUT_S = 3  # Dask's own connect timeout
 ANSWER_TIMEOUT_S = 10  # a scheduler that accepted the connection must have answered by then
@@ -63,7 +63,7 @@ def run_on_cluster(spec, samples: int, workers: int, scheduler: str | None, engi
                    linear: bool = True, analysis: str = "both") -> tuple[list, int]:
     """The chunks' results in index order, and the number of workers that ran them."""
     def jobs(n_workers):
-        ranges = chunks(samples, n_workers)
+        ranges = chunks(samples, n_workers, least_chunk(spec, engine, analysis if linear else "simulation"))
         say(f"robustness: {len(ranges)} chunks on {n_workers} Dask workers")
         return [(a, b, engine, linear, analysis) for a, b in ranges]
 

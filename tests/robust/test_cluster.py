@@ -57,13 +57,17 @@ def test_a_dask_cluster_gives_the_same_result_even_when_a_worker_is_killed():
     chunks and the per-sample result is identical to the in-process run."""
     from dask.distributed import Client, LocalCluster
 
+    from hcsynth.robust.chunk import chunks, least_chunk
+
     spec = hcsynth.load_spec(ROBUST)
-    local = robustness(spec, samples=96, engine="c")
+    n = 3 * least_chunk(spec, "c")  # three chunks: one killed with its worker and retried
+    assert len(chunks(n, 2, least_chunk(spec, "c"))) == 3
+    local = robustness(spec, samples=n, engine="c")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address="127.0.0.1:0") as cluster, Client(cluster) as client:
         pids = list(client.run(os.getpid).values())
         box = {}
-        t = threading.Thread(target=lambda: box.update(res=robustness(spec, samples=96, engine="c",
+        t = threading.Thread(target=lambda: box.update(res=robustness(spec, samples=n, engine="c",
                                                                         scheduler=cluster.scheduler_address)))
         t.start()
         time.sleep(1.5)

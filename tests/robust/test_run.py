@@ -342,3 +342,32 @@ def test_a_life_cycle_runs_on_both_engines_as_its_scalar_simulation():
         for k in ("mfe_n", "peak_n", "final_error_n"):
             assert m[k] == pytest.approx(float(one[k][0]), rel=1e-9, abs=1e-12), (engine, k)
     assert tr.mode is not None and set(tr.mode) >= {1, 2}
+
+
+def test_a_dask_task_holds_enough_samples_for_dasks_own_cost_to_stay_small():
+    """Issue 25 item 4: a task holds TASK_S of work at a sample's estimated cost (so Dask's own
+    ~3 ms a task stays near 5 % of it): a linear-only sample costs LINEAR_S, a closed loop its
+    steps on its engine; within MIN_CHUNK and MAX_CHUNK; and four chunks a worker still balance
+    a large run (bench prints the estimates beside what it measures)."""
+    from hcsynth.robust.chunk import (LINEAR_S, LOOP_STEP_S, MAX_CHUNK, MIN_CHUNK, TASK_S, chunks,
+                                      least_chunk)
+
+    spec = hcsynth.load_spec(ROBUST)
+    steps = spec.simulation.duration / spec.sample_time
+    for s in (spec, spec.replace(simulation={"duration": 600.0}), spec.replace(simulation={"duration": 0.6})):
+        steps = s.simulation.duration / s.sample_time
+        for engine in ("c", "numpy"):
+            for analysis, cost in (("linear", LINEAR_S), ("simulation", steps * LOOP_STEP_S[engine]),
+                                   ("both", LINEAR_S + steps * LOOP_STEP_S[engine])):
+                n = least_chunk(s, engine, analysis)
+                assert MIN_CHUNK <= n <= MAX_CHUNK
+                assert n * cost >= TASK_S or n == MAX_CHUNK  # enough work for Dask's cost to stay small
+                assert (n - 1) * cost < TASK_S or n == MIN_CHUNK  # and no more: the chunks still balance
+    for least in (MIN_CHUNK, 544, 1000):
+        for samples in (1, 100, 2000, 65536):
+            ranges = chunks(samples, 2, least)
+            sizes = [b - a for a, b in ranges]
+            assert ranges[0][0] == 0 and ranges[-1][1] == samples and all(x[1] == y[0] for x, y in zip(ranges, ranges[1:]))
+            assert max(sizes) <= MAX_CHUNK and (len(ranges) == 1 or min(sizes[:-1]) >= min(least, MAX_CHUNK))
+    assert len(chunks(2000, 2, least_chunk(spec, "c", "linear"))) == 2  # was 8 tasks of 250: 1.7 x slower here
+    assert len(chunks(65536, 2, least_chunk(spec, "c", "simulation"))) == 32  # the bench's run: 16 tasks a worker
