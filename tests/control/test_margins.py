@@ -32,8 +32,12 @@ def gain_edges(orc: Oracle, delay: int) -> tuple[float, float]:
     out = []
     for sign in (1, -1):
         ks = 1.02 ** (sign * np.arange(1, 700))
-        r = orc.radii(ks, delay)
-        bad = np.nonzero(r >= 1.0)[0]
+        bad = np.zeros(0, dtype=int)
+        for a in range(0, len(ks), 64):  # in blocks, up to the first unstable step (the same scan, stopped early)
+            r = orc.radii(ks[a:a + 64], delay)
+            bad = a + np.nonzero(r >= 1.0)[0]
+            if len(bad):
+                break
         if not len(bad):
             out.append(math.inf if sign > 0 else 0.0)
             continue
