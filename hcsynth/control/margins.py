@@ -976,10 +976,10 @@ def _gain_edges(loops: Loops, rows: np.ndarray, k: np.ndarray, w: np.ndarray, st
     scan = stable & (lo >= start) & (ko[np.clip(lo, 0, max(len(ko) - 1, 0))] == 1.0) if len(ko) else np.zeros(N, bool)
     todo = {1: stable & ~scan, -1: stable & ~scan}  # the upper and the lower edge still sought
     for _ in range(int(np.max(end - start, initial=0)) + 1):
-        tests_r, tests_k = [], []
+        tests_r, tests_k, asked = [], [], {}
         for sign, pos, lim in ((1, hi, end), (-1, lo, start)):
             todo[sign] &= (pos < lim) if sign > 0 else (pos >= lim)  # none left that way: no edge (0 / inf)
-            r = np.nonzero(todo[sign])[0]
+            r = asked[sign] = np.nonzero(todo[sign])[0]
             kk = ko[pos[r]]
             tests_r += [r, r]
             tests_k += [kk * (1.0 - sign * EDGE_CHECK), kk * (1.0 + sign * EDGE_CHECK)]  # inside, outside
@@ -989,11 +989,12 @@ def _gain_edges(loops: Loops, rows: np.ndarray, k: np.ndarray, w: np.ndarray, st
         rad = loops.spectral_radius(np.concatenate(tests_k), rows=rr)
         at = 0
         for sign, pos in ((1, hi), (-1, lo)):
-            r = np.nonzero(todo[sign])[0]
+            r = asked[sign]  # the loops this round's checks were asked for, that way
             inside, outside = rad[at:at + len(r)] < 1.0, rad[at + len(r):at + 2 * len(r)] < 1.0
             at += 2 * len(r)
             bad = ~inside
             scan[r[bad]] = True
+            todo[-sign][r[bad]] = False  # the scan finds both edges
             edge = inside & ~outside
             e = r[edge]
             if sign > 0:
@@ -1001,7 +1002,7 @@ def _gain_edges(loops: Loops, rows: np.ndarray, k: np.ndarray, w: np.ndarray, st
             else:
                 k_low[e], w_low[e] = ko[pos[e]], wo[pos[e]]
             todo[sign][r[bad | edge]] = False
-            pos[r[inside & outside]] += sign  # not a boundary: the next critical gain that way
+            pos[r[inside & outside & ~scan[r]]] += sign  # not a boundary: the next critical gain that way
     scan_rows = np.nonzero(scan)[0]
     if len(scan_rows):
         found = _scan_edges(loops, scan_rows)

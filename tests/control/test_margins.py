@@ -478,6 +478,20 @@ def test_the_gain_edges_pass_over_a_critical_gain_that_is_not_a_boundary():
                                           np.array([1.0, 2.0, 3.0]), stable)
     assert scanned[0] and np.isnan(wl[0]) and np.isnan(wh[0])
     assert lo[0] == pytest.approx(k_lo, rel=1e-9) and hi[0] == pytest.approx(k_hi, rel=1e-9)
+    # the upper crossing missed (only one at twice the true edge): its inside check fails, the scan decides both
+    # edges, whatever the lower side's walk found meanwhile
+    lo, wl, hi, wh, scanned = _gain_edges(loops, np.zeros(3, dtype=int), np.array([0.5 * k_lo, k_lo, 2.0 * k_hi]),
+                                          np.array([1.0, 2.0, 3.0]), stable)
+    assert scanned[0] and np.isnan(wl[0]) and np.isnan(wh[0])
+    assert lo[0] == pytest.approx(k_lo, rel=1e-9) and hi[0] == pytest.approx(k_hi, rel=1e-9)
+    # two loops at once, one scanned and one walked: each its own edges (the checks' order kept per loop)
+    two = Loops(M=loops.M, K=loops.K, La=loops.La, Phi=np.repeat(loops.Phi, 2, axis=0),
+                Gamma=np.repeat(loops.Gamma, 2, axis=0), C=loops.C, ts=loops.ts, gain=np.ones(2),
+                delay=np.zeros(2, dtype=int))
+    lo, wl, hi, wh, scanned = _gain_edges(two, np.array([0, 0, 1, 1]), np.array([k_lo, 2.0 * k_hi, k_lo, k_hi]),
+                                          np.array([1.0, 2.0, 3.0, 4.0]), np.array([True, True]))
+    assert scanned.tolist() == [True, False] and (lo[1], hi[1], wl[1], wh[1]) == (k_lo, k_hi, 3.0, 4.0)
+    assert lo[0] == pytest.approx(k_lo, rel=1e-9) and hi[0] == pytest.approx(k_hi, rel=1e-9)
     # no critical gain at all: an interval without edges (0, inf), no eigenvalue problem needed
     lo, _, hi, _, scanned = _gain_edges(loops, np.zeros(0, dtype=int), np.zeros(0), np.zeros(0), stable)
     assert (lo[0], hi[0], scanned[0]) == (0.0, math.inf, False)
