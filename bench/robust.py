@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from hcsynth import load_spec
-from hcsynth.robust.chunk import MIN_CHUNK, chunks, least_chunk, run_chunk
+from hcsynth.robust.chunk import chunks, least_chunk, run_chunk
 
 
 def paper_spec(root, samples: int):
@@ -24,10 +24,13 @@ def paper_spec(root, samples: int):
     return dataclasses.replace(spec, uncertainty=unc)
 
 
-def _loops(spec, samples, engine, workers, starts=None, tasks=None):
+CLUSTER_REPEATS = 3  # the closed loops on a cluster: the median of this many runs on the same cluster
+
+
+def _loops(spec, samples, engine, workers, starts=None, tasks=None, repeats=CLUSTER_REPEATS):
     """Seconds for ``samples`` closed loops, in this process or on a LocalCluster of ``workers``
     started before the clock (its start, and the first contact that loads the engine on every
-    worker, appended to ``starts``)."""
+    worker, appended to ``starts``; on a cluster the median of ``repeats`` runs)."""
     from hcsynth.robust.cluster import run_on_cluster
 
     if not workers:
@@ -43,12 +46,16 @@ def _loops(spec, samples, engine, workers, starts=None, tasks=None):
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL) as cluster:
         addr = cluster.scheduler_address
-        run_on_cluster(spec, 2 * MIN_CHUNK * workers, 0, addr, engine, lambda _m: None, linear=False)  # warm them
+        warm = 2 * least_chunk(spec, engine, "simulation") * workers  # two chunks a worker: each loads its engine
+        run_on_cluster(spec, warm, 0, addr, engine, lambda _m: None, linear=False)
         if starts is not None:
             starts.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        run_on_cluster(spec, samples, 0, addr, engine, lambda _m: None, linear=False)
-        elapsed = time.perf_counter() - t0
+        runs = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            run_on_cluster(spec, samples, 0, addr, engine, lambda _m: None, linear=False)
+            runs.append(time.perf_counter() - t0)
+        elapsed = float(np.median(runs))
         if tasks is not None:  # Dask's own cost of a task on this cluster: empty tasks, timed alike
             tasks.append(_empty_task_s(addr))
         return elapsed
@@ -141,7 +148,7 @@ def run(root, samples: int = 8192, scaling_samples: int = 65536, million: bool =
     if million:
         progress("robust: 1,000,000 closed loops on 2 Dask workers")
         spec = paper_spec(root, 1_000_000)
-        out["million_two_workers_s"] = _loops(spec, 1_000_000, "c", 2)  # the cluster's start not counted
+        out["million_two_workers_s"] = _loops(spec, 1_000_000, "c", 2, repeats=1)  # the cluster's start not counted
     return out
 
 
