@@ -94,7 +94,7 @@ def markdown(res: dict) -> str:
               "hcsynth's step also checks its inputs and result and saturates; the baselines do neither. "
               "Arithmetic alone: the generated step's own `const` lines (its operation order) and the state "
               "stores, without the check, the saturation and the fault bits, in the same driver: what any step "
-              "with this arithmetic costs here (steady-state gain; the time-varying step branches first).", "",
+              "with this arithmetic costs here (steady-state gain here; the time-varying gain's below).", "",
               "| controller | precision | gain | hcsynth | CasADi | dense loop | arithmetic alone | hcsynth / CasADi "
               "| hcsynth / dense | arithmetic alone / CasADi | mul + add (+ div) |",
               "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -117,13 +117,16 @@ def markdown(res: dict) -> str:
               "floating-point fixed point after 800-3500 samples (1-3.5 s); from then on the generated step "
               "reuses the gain instead of recomputing it, with the same numbers (tested bit for bit). The "
               f"table above is the median over the whole run; over the first {first} samples, before the fixed "
-              "point, the step costs:", "",
-              "| controller | precision | hcsynth | CasADi | hcsynth / CasADi |", "|---|---|---:|---:|---:|"]
+              "point, the step costs (arithmetic alone: its path before the fixed point, eq. 35 every sample):", "",
+              "| controller | precision | hcsynth | CasADi | arithmetic alone | hcsynth / CasADi | arithmetic alone / "
+              "CasADi |", "|---|---|---:|---:|---:|---:|---:|"]
     for v in lat.values():
         if v["gain"] == "time_varying":
+            fa = v.get("arithmetic_alone_ns_first_samples")
             lines.append(f"| {v['example']} | {v['precision']} | {v['hcsynth_ns_first_samples']:.2f} | "
-                         f"{v['casadi_ns_first_samples']:.2f} | "
-                         f"{v['hcsynth_ns_first_samples'] / v['casadi_ns_first_samples']:.2f} |")
+                         f"{v['casadi_ns_first_samples']:.2f} | " + (f"{fa:.2f}" if fa is not None else "-") + " | "
+                         f"{v['hcsynth_ns_first_samples'] / v['casadi_ns_first_samples']:.2f} | "
+                         + (f"{fa / v['casadi_ns_first_samples']:.2f}" if fa is not None else "-") + " |")
     lines += ["",
               "## 2. Footprint of each generated controller (bytes)", "",
               "| controller | precision | gain | host .text | host .rodata | .data | .bss | Cortex-M4 -Os .text "

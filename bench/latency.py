@@ -136,12 +136,22 @@ def arithmetic_step(name: str, c_text: str, folder: Path) -> str | None:
     """The generated step's own arithmetic and nothing else: its ``const`` lines up to the command
     (the same operation order), then the state stores; no finiteness check, no saturation, no
     fault bits. What any step with this arithmetic costs in this driver: the floor under the
-    generated step's time. None for a step that branches before its command (the time-varying
-    gain, the frozen gain's test)."""
+    generated step's time. A time-varying gain's step is taken on its path before the fixed point
+    (eq. 35 every sample: its gain recomputed, P and K stored, never frozen). None for a step of
+    another shape."""
     start = c_text.index(f"{name}_real {name}_step(")
-    body = c_text[c_text.index("{", start) + 1:c_text.index("\n}\n", start)].splitlines()
+    body = [ln.strip() for ln in c_text[c_text.index("{", start) + 1:c_text.index("\n}\n", start)].splitlines()]
+    if "if (s->gain_frozen != 0u) {" in body:  # the path before the fixed point: that test's own "} else {"
+        depth, at = 0, body.index("if (s->gain_frozen != 0u) {")
+        for i in range(at, len(body)):
+            if body[i] == "} else {" and depth == 1:
+                body = body[i + 1:]
+                break
+            depth += body[i].count("{") - body[i].count("}")
+        else:
+            return None
     consts = []
-    for line in (ln.strip() for ln in body):
+    for line in body:
         if line.startswith(f"{name}_real u = v;"):
             break
         if line.startswith("if") or line.startswith("}"):
@@ -150,7 +160,7 @@ def arithmetic_step(name: str, c_text: str, folder: Path) -> str | None:
             consts.append(line)
     else:
         return None
-    stores = [ln.strip() for ln in body if re.fullmatch(r"s->xa\[\d+\] = \w+;", ln.strip())]
+    stores = [ln for ln in body if re.fullmatch(r"s->(xa|P|K)\[\d+\] = \w+;", ln)]
     arith = f"{name}_arith"
     src = "\n".join([f'#include "{name}.h"', f"{name}_real {arith}({name}_state *s, {name}_real y, {name}_real r);",
                      f"{name}_real {arith}({name}_state *s, {name}_real y, {name}_real r)", "{", *consts, *stores,
@@ -305,13 +315,16 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
             foot["cortex_m4_Os"] = size_of(work / f"{e['hc']}.m4.o", "arm-none-eabi-size")
             foot["cortex_m4_stack_bytes_step"] = stack_of(work / f"{e['hc']}.m4.su", e["hc"])
         example, precision, gain = e["config"]
-        start_hc, _, start_cas, _ = times[e["hc"] + "_start"]
+        start_hc, _, start_cas, start_arith = times[e["hc"] + "_start"]
+        if e["tv"]:  # its arithmetic recomputes the gain every sample: a floor before the fixed point only
+            arith_ns = -1.0
         results[e["hc"]] = {"example": example, "precision": precision, "gain": gain,
                             "hcsynth_ns": hc_ns, "dense_loop_ns": dense_ns, "casadi_ns": cas_ns,
                             "hcsynth_ns_first_samples": start_hc, "casadi_ns_first_samples": start_cas,
                             "first_samples": min(steps, START_STEPS),
                             "ratio_hcsynth_to_casadi": hc_ns / cas_ns, "ratio_hcsynth_to_dense": hc_ns / dense_ns,
                             "arithmetic_alone_ns": arith_ns if arith_ns >= 0 else None,
+                            "arithmetic_alone_ns_first_samples": start_arith if start_arith >= 0 else None,
                             "ratio_arithmetic_alone_to_casadi": arith_ns / cas_ns if arith_ns >= 0 else None,
                             "operations": e["ops"], "footprint": foot}
     return results

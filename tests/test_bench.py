@@ -18,6 +18,7 @@ def test_bench_runs_on_a_tiny_setting_and_writes_its_results(tmp_path):
         assert v["footprint"]["host"]["data"] == 0 and v["footprint"]["host"]["bss"] == 0
         assert v["operations"]["mul"] > 0
         assert (v["arithmetic_alone_ns"] > 0) if v["gain"] == "steady_state" else v["arithmetic_alone_ns"] is None
+        assert v["arithmetic_alone_ns_first_samples"] > 0
     assert res["synthesis"]["heavy_modules_loaded_by_generate"] == []
     t = res["throughput"]
     assert t["max_abs_force_diff_vs_reference_n"] < 1e-9
@@ -38,27 +39,24 @@ def test_bench_runs_on_a_tiny_setting_and_writes_its_results(tmp_path):
 
 def test_the_arithmetic_alone_is_the_generated_steps_own_arithmetic(tmp_path):
     """bench's floor under the step (its arithmetic alone) computes the generated step's commands
-    bit for bit on a closed loop that never saturates nor faults, and is None for a step that
-    branches before its command (the time-varying gain)."""
+    bit for bit on a closed loop that never saturates nor faults; a time-varying gain's on its path
+    before the fixed point (eq. 35 every sample), the first 500 samples (the gain not yet frozen)."""
     import numpy as np
 
     from bench.latency import arithmetic_step, config_design
     from hcsynth import backends, lower, simulate
 
-    for example, gain, expect in (("paper-hc-p5", "steady_state", True), ("paper-kb-p5", "steady_state", True),
-                                  ("paper-hc-p5", "time_varying", False)):
+    for example, gain, count in (("paper-hc-p5", "steady_state", 3000), ("paper-kb-p5", "steady_state", 3000),
+                                 ("paper-hc-p5", "time_varying", 500), ("paper-kb-p5", "time_varying", 500)):
         d = config_design(example, "double", gain)
         name = d.spec.name
         files = backends.render(lower(d, "double"), "c", spec_file=f"{example}.yaml")
         for fname, text in files.items():
             (tmp_path / fname).write_text(text)
         arith = arithmetic_step(name, files[f"{name}.c"], tmp_path)
-        if not expect:
-            assert arith is None
-            continue
         tr = simulate(d, precision="double")
-        y, r = tr.y[:3000], tr.r[:3000]
-        assert np.max(np.abs(tr.u[:3000])) < d.spec.limits.u_max  # nothing saturates
+        y, r = tr.y[:count], tr.r[:count]
+        assert np.max(np.abs(tr.u[:count])) < d.spec.limits.u_max  # nothing saturates
         drv = tmp_path / f"{name}_drv.c"
         drv.write_text(f'#include <stdio.h>\n#include "{name}.h"\n'
                        f"double {arith}({name}_state *s, double y, double r);\n"
