@@ -478,6 +478,12 @@ ROOT_WIDTH = 1e-12  # ... done when its bracket is this fraction of its first (a
 MIN_WIDTH = 1e-6  # the minima's search runs until its bracket is this fraction of its first width
 
 
+def _bracket_tolerance(a: np.ndarray, b: np.ndarray, fraction: float) -> np.ndarray:
+    """A search's tolerance on each bracket [a, b] (log w): ``fraction`` of its width, and never
+    under a few ulps of its ends."""
+    return fraction * (b - a) + 4.0 * np.finfo(float).eps * np.maximum(np.abs(a), np.abs(b))
+
+
 def _illinois(f, lo: np.ndarray, hi: np.ndarray, iters: int = ROOT_ITERS) -> np.ndarray:
     """Roots of f (vectorized: ``f(sel, x)`` at the points x of the rows ``sel``; a sign change
     on each [lo, hi]) in log w, by the Illinois variant of regula falsi: the bracket is kept and
@@ -488,7 +494,7 @@ def _illinois(f, lo: np.ndarray, hi: np.ndarray, iters: int = ROOT_ITERS) -> np.
     a, b = np.log(lo), np.log(hi)
     fa = f(np.arange(len(a)), lo)
     fb = f(np.arange(len(a)), hi)
-    tol = ROOT_WIDTH * (b - a) + 4.0 * np.finfo(float).eps * np.maximum(np.abs(a), np.abs(b))
+    tol = _bracket_tolerance(a, b, ROOT_WIDTH)
     side = np.zeros(len(a), dtype=np.int8)  # which end the last two steps kept (Illinois halves its f)
     root = 0.5 * (a + b)
     live = np.nonzero(np.isfinite(fa) & np.isfinite(fb))[0]
@@ -532,7 +538,7 @@ def _brent_min(f, lo: np.ndarray, hi: np.ndarray, width: float = MIN_WIDTH,
     w_, v = x.copy(), x.copy()
     fw, fv = fx.copy(), fx.copy()
     d, e = np.zeros(n), np.zeros(n)
-    tol = 0.25 * width * (b - a) + 4.0 * np.finfo(float).eps * np.maximum(np.abs(a), np.abs(b))
+    tol = _bracket_tolerance(a, b, 0.25 * width)
     live = np.arange(n)
     for _ in range(iters):
         A, B, X, W, V = a[live], b[live], x[live], w_[live], v[live]
@@ -710,24 +716,28 @@ FEATURE_CELLS = 3.0  # a pole or zero whose resonance is narrower than this many
 FEATURE_FINEST = 1e-12  # ... at relative offsets halving from a cell down to this (or an eighth of its width)
 
 
+def _narrow_roots(roots: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which of ``roots`` (complex, any shape) resonate on the unit circle more narrowly than
+    FEATURE_CELLS grid cells of ``step`` (log w): the upper-half-plane ones whose width
+    |1 - |r|| / angle(r) in log w is under it. (mask, angle, width), each of ``roots``' shape."""
+    roots = np.asarray(roots, dtype=complex)
+    with np.errstate(all="ignore"):
+        theta = np.abs(np.angle(roots))
+        width = np.abs(1.0 - np.hypot(roots.real, roots.imag)) / theta  # |r| as libm's hypot gives it (a tone: 1)
+    return (roots.imag > 0) & (theta < math.pi) & (width < FEATURE_CELLS * step), theta, width
+
+
 def _resonances(roots: np.ndarray, ts: float, step: float) -> np.ndarray:
-    """Frequencies [rad/s] across the resonance of each complex root r (upper half plane) whose
-    width on the unit circle, |1 - |r|| / angle(r) in log w, is under FEATURE_CELLS grid cells of
-    ``step`` (log w): w_r exp(+-e) for e halving from one cell to an eighth of the width (to
+    """Frequencies [rad/s] across the resonance of each of ``roots`` narrower than a few cells
+    (:func:`_narrow_roots`): w_r exp(+-e) for e halving from one cell to an eighth of the width (to
     FEATURE_FINEST for a root on the circle, a tone, whose |L| is unbounded there), and w_r
     itself off the circle; so a pair of crossings around it is bracketed at any scale."""
+    narrow, theta, width = _narrow_roots(np.ravel(roots), step)
     out = []
-    for r in np.asarray(roots, dtype=complex).ravel():
-        theta = abs(math.atan2(r.imag, r.real))
-        if not (math.isfinite(theta) and 0.0 < theta < math.pi and r.imag > 0.0):
-            continue
-        width = abs(1.0 - abs(r)) / theta
-        if width >= FEATURE_CELLS * step:
-            continue
-        finest = max(width / 8.0, FEATURE_FINEST)
+    for th, wd in zip(theta[narrow], width[narrow]):
+        finest = max(wd / 8.0, FEATURE_FINEST)
         e = step * 0.5 ** np.arange(int(math.ceil(math.log2(step / finest))) + 1)
-        wr = theta / ts
-        out.append(wr * np.exp(np.concatenate([-e, e] + ([np.zeros(1)] if width > 0 else []))))
+        out.append(th / ts * np.exp(np.concatenate([-e, e] + ([np.zeros(1)] if wd > 0 else []))))
     return np.concatenate(out) if out else np.zeros(0)
 
 
@@ -761,10 +771,8 @@ def _narrow(poles: np.ndarray, ts: float, w: np.ndarray, step: float) -> tuple[n
     """(loop, lo, hi): brackets [rad/s] around each closed-loop pole whose dip of |1 + L| may be
     narrower than a few grid cells of ``step`` (log w; the grid's minima alone could miss it)."""
     rows, lo, hi = [], [], []
-    with np.errstate(all="ignore"):
-        theta = np.abs(np.angle(poles))
-        width = np.abs(1.0 - np.abs(poles)) / theta
-    pick = np.nonzero((poles.imag > 0) & (theta < math.pi) & (width < FEATURE_CELLS * step))
+    narrow, theta, width = _narrow_roots(poles, step)
+    pick = np.nonzero(narrow)
     if len(pick[0]):
         wr = theta[pick] / ts
         half = np.maximum(4.0 * width[pick], step)

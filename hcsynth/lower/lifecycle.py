@@ -35,22 +35,13 @@ import math
 from dataclasses import dataclass
 
 from ..physics.axis import velocity_model
-from .program import Assign, Term, _lin
+from .program import Assign, Bit, Term, _lin
 
 
-@dataclass(frozen=True)
-class Mode:
-    """A mode and its bit; CONTACT runs the designed force law, the others the approach drive."""
-
-    name: str
-    bit: int
-    text: str
-
-
-MODES = (
-    Mode("APPROACH", 1, "out of contact: driven toward the surface at lifecycle.approach_velocity"),
-    Mode("CONTACT", 2, "in contact: the designed force loop"),
-    Mode("LOST", 4, "contact lost this sample: the estimate frozen, driven as in approach"),
+MODES = (  # each mode a bit of the mode word; CONTACT runs the designed force law, the others the approach drive
+    Bit("APPROACH", 1, "out of contact: driven toward the surface at lifecycle.approach_velocity"),
+    Bit("CONTACT", 2, "in contact: the designed force loop"),
+    Bit("LOST", 4, "contact lost this sample: the estimate frozen, driven as in approach"),
 )
 MODE = {m.name: m.bit for m in MODES}
 
@@ -81,7 +72,7 @@ class LifecycleModel:
     command ``u``; ``engage`` computes, from ``y`` and the command ``un``, one value per
     entry of ``engaged`` = ((state name, program variable or "zero"), ...)."""
 
-    modes: tuple[Mode, ...]
+    modes: tuple[Bit, ...]
     transitions: tuple[Transition, ...]
     drive: tuple[Assign, ...]
     velocity: tuple[Assign, ...]

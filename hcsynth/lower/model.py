@@ -32,23 +32,16 @@ from dataclasses import dataclass
 from ..version import __version__
 from .lifecycle import LifecycleModel, lifecycle_model
 from .numeric import Numeric, numeric
-from .program import Program, packed, program, scheduled_program
+from .program import Bit, Program, packed, program, scheduled_program
 from ..errors import DesignError, SpecError
 
 
-@dataclass(frozen=True)
-class FaultBit:
-    name: str
-    bit: int
-    text: str
-
-
 FAULTS = (
-    FaultBit("NONFINITE_INPUT", 1, "y or r was NaN or infinite: sample ignored, last command returned"),
-    FaultBit("FORCE_LIMIT", 2, "measured force above limits.force_max"),
-    FaultBit("SATURATED", 4, "command clamped to +-limits.u_max"),
-    FaultBit("NUMERIC", 8, "non-finite result discarded: state kept, last command returned"),
-    FaultBit("IMPLAUSIBLE_INPUT", 16, "|y| above limits.force_valid_max: sample ignored, last command returned"),
+    Bit("NONFINITE_INPUT", 1, "y or r was NaN or infinite: sample ignored, last command returned"),
+    Bit("FORCE_LIMIT", 2, "measured force above limits.force_max"),
+    Bit("SATURATED", 4, "command clamped to +-limits.u_max"),
+    Bit("NUMERIC", 8, "non-finite result discarded: state kept, last command returned"),
+    Bit("IMPLAUSIBLE_INPUT", 16, "|y| above limits.force_valid_max: sample ignored, last command returned"),
 )
 FAULT = {f.name: f.bit for f in FAULTS}
 
@@ -102,7 +95,7 @@ class ControllerModel:
     time_varying: bool
     initial_weights: tuple[float, ...]
     initial_covariance: tuple[tuple[str, float], ...]
-    faults: tuple[FaultBit, ...]
+    faults: tuple[Bit, ...]
     rules: tuple[SafetyRule, ...]
     sample_time: float
     spec_sha256: str

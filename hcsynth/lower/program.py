@@ -23,6 +23,17 @@ from dataclasses import dataclass
 import numpy as np
 from ..errors import DesignError
 
+
+@dataclass(frozen=True)
+class Bit:
+    """One named bit of a state word the controller reports (a fault bit, a life-cycle mode):
+    its name (the suffix of its C macro and Eigen enumerator), its value and its meaning."""
+
+    name: str
+    bit: int
+    text: str
+
+
 @dataclass(frozen=True)
 class Term:
     """coef * a * b; ``a`` and ``b`` are variable names or None (a constant term)."""
