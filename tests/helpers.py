@@ -244,3 +244,30 @@ def hc_surface_loop(d, x_surf, v_surf, x0, xd0, steps, ctrl=None):
         x, xd = (x + xd * (1 - decay) / kv + U * (h / kv - (1 - decay) / kv ** 2),
                  xd * decay + U * (1 - decay) / kv)
     return F
+
+
+def random_box_spec(g: np.random.Generator, i: int) -> str:
+    """A random design (law, sample time, poles, observer weights, set-point; every seventh one
+    scheduled) with an uncertainty box over its tissue stiffness, robot gain, delay and set-point."""
+    law = ("hunt_crossley", "kelvin_voigt", "elastic", "kelvin_boltzmann", "qlv")[i % 5]
+    K = float(g.uniform(300, 4000))
+    contact = {"hunt_crossley": {"K": K, "lambda": float(g.uniform(1e4, 8e4)), "beta": float(g.uniform(1.05, 1.6))},
+               "kelvin_voigt": {"K": K, "b": float(g.uniform(20, 300))}, "elastic": {"K": K},
+               "kelvin_boltzmann": {"K": K, "eta": float(g.uniform(50, 500)), "gamma": float(g.uniform(0.02, 0.2))},
+               "qlv": {"K": K, "eta": float(g.uniform(1000, 6000)), "gamma": float(g.uniform(0.2, 1.0)),
+                       "beta": float(g.uniform(1.05, 1.6))}}[law]
+    p = float(g.uniform(2, 20))
+    poles = [-p, -p * float(g.uniform(1, 3))] + ([-p * float(g.uniform(3, 8))] if law in ("kelvin_boltzmann", "qlv") else [])
+    F = float(g.uniform(1, 20))
+    spec = {"name": f"r{i}", "sample_time": float(g.uniform(0.25e-3, 2e-3)),
+            "robot": {"velocity_damping": float(g.uniform(0.01, 1.0))},
+            "contact": {"model": law, **contact}, "operating_point": {"force": F}, "design": {"poles": poles},
+            "observer": {"Qx": float(10 ** g.uniform(-7, -4)), "Qp": float(10 ** g.uniform(-4, -1)),
+                         "R": float(10 ** g.uniform(-3, -1))},
+            "uncertainty": {"tissue": {"model": law, "K": {"dist": "uniform", "low": 0.5 * K, "high": 1.5 * K}},
+                            "robot": {"gain": {"dist": "uniform", "low": 0.5, "high": 1.6},
+                                      "delay_samples": {"dist": "choice", "values": [0, 1, 2, 3]}},
+                            "reference": {"final": {"dist": "uniform", "low": 0.5 * F, "high": 1.5 * F}}}}
+    if i % 7 == 3:
+        spec["operating_point"]["schedule"] = [round(0.5 * F, 3), round(F, 3), round(1.5 * F, 3)]
+    return yaml.safe_dump(spec)

@@ -14,6 +14,7 @@ from ..control.margins import FIGURES, Loops, margin_arrays
 from ..control.plant import discrete_plants
 from ..physics.laws import MODEL_PARAMETERS
 from ..physics.linearize import linearize_batch
+from .eigen import eigvals
 from .schedule import frozen_compensators
 
 
@@ -85,7 +86,8 @@ def linear_analysis(d, samples, rows: np.ndarray | None = None, margins: bool = 
         else:
             M, K, La = ref.M, ref.K, ref.La
         loops = Loops(M=M, K=K, La=La, Phi=Phi, Gamma=Gamma, C=C, ts=d.sample_time, gain=samples.gain[idx],
-                      delay=samples.delay_samples[idx], D=D, M_minus_I=None if d.scheduled else ref.M_minus_I)
+                      delay=samples.delay_samples[idx], D=D, M_minus_I=None if d.scheduled else ref.M_minus_I,
+                      eigvals=eigvals)
         if not margins:
             radius = loops.spectral_radius(np.ones(len(idx)))
             out["spectral_radius"][sel] = radius

@@ -1,12 +1,18 @@
 """The host toolchain: the one lookup of the C and C++ compilers and of Eigen, the strict
-flags every generated file is compiled with, and running a build command."""
+flags every generated file is compiled with, running a build command, and the host-side
+shared libraries the tool builds for itself (the robustness engine, the eigenvalue solver)."""
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import hashlib
 import os
 import shlex
 import shutil
 import subprocess
+import tempfile
+from pathlib import Path
 
 from ..errors import HcsynthError
 
@@ -76,3 +82,52 @@ def run(cmd: list[str], cwd: str | None = None) -> str:
     return p.stderr
 
 
+
+
+_PROBES: dict = {}
+
+
+def host_library_available() -> bool:
+    """Whether the host C compiler builds a shared library this process can load (a cross
+    compiler, CC="gcc -m32" or a missing compiler cannot): probed once per compiler command."""
+    try:
+        cc = c_compiler()
+    except ToolchainError:
+        return False
+    key = tuple(cc)
+    if key not in _PROBES:
+        work = Path(tempfile.mkdtemp(prefix="hcsynth-probe-"))
+        try:
+            (work / "probe.c").write_text("int hcsynth_probe(void) { return 42; }\n")
+            run([*cc, "-fPIC", "-shared", "probe.c", "-o", "probe.so"], cwd=str(work))
+            _PROBES[key] = ctypes.CDLL(str(work / "probe.so")).hcsynth_probe() == 42
+        except (ToolchainError, CompileError, OSError, AttributeError):
+            _PROBES[key] = False
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
+    return _PROBES[key]
+
+
+@functools.lru_cache(maxsize=16)
+def host_library(tag: str, units: tuple[tuple[str, str, tuple[str, ...]], ...], link: tuple[str, ...] = ()) -> str:
+    """The path of a shared library compiled from ``units`` ((file name, source, flags), ...) and
+    linked with ``link``: built once per machine, source, flags and compiler (kept under the
+    temporary directory by their hash, so other processes and Dask workers find it), moved into
+    place whole (concurrent builders never load half a library)."""
+    cc = c_compiler()
+    key = "\0".join([tag, *(f"{name}\0{text}\0{' '.join(flags)}" for name, text, flags in units), *link, *cc])
+    work = Path(tempfile.gettempdir()) / f"hcsynth-{tag}-{os.getuid()}-{hashlib.sha256(key.encode()).hexdigest()[:16]}"
+    lib = work / f"{tag}.so"
+    if not lib.exists():
+        work.mkdir(parents=True, exist_ok=True)
+        tmpdir = Path(tempfile.mkdtemp(prefix="build-", dir=str(work)))
+        objects = []
+        for name, text, flags in units:
+            (tmpdir / name).write_text(text)
+            obj = Path(name).with_suffix(".o").name
+            run([*cc, *flags, "-fPIC", "-c", name, "-o", obj], cwd=str(tmpdir))
+            objects.append(obj)
+        run([*cc, "-shared", *objects, "-o", lib.name, *link], cwd=str(tmpdir))
+        os.replace(tmpdir / lib.name, lib)
+        shutil.rmtree(tmpdir, ignore_errors=True)
+    return str(lib)

@@ -248,6 +248,9 @@ class Loops:
     delay: np.ndarray  # (N,) int
     D: np.ndarray | None = None  # (N, n, n): Phi - I
     M_minus_I: np.ndarray | None = None
+    #: the eigenvalues (R, S) of finite real matrices (R, S, S): numpy's, or the drawn loops'
+    #: compiled solver (hcsynth.analysis.eigen, which leaves every verdict near |z| = 1 to numpy)
+    eigvals: Callable[[np.ndarray], np.ndarray] = np.linalg.eigvals
 
     @classmethod
     def of(cls, loop: "Loop") -> "Loops":
@@ -424,7 +427,7 @@ class Loops:
                     finite = np.all(np.isfinite(mats), axis=(1, 2))
                     ev = np.full((len(part), mats.shape[1]), np.inf, dtype=complex)
                     if finite.any():
-                        ev[finite] = np.linalg.eigvals(mats[finite])
+                        ev[finite] = self.eigvals(mats[finite])
                 out[part, :mats.shape[1]] = ev
         return out
 

@@ -11,17 +11,13 @@ hold them to 1e-9 N and the flags and fault bits equal)."""
 from __future__ import annotations
 
 import ctypes
-import functools
-import hashlib
-import os
-import shutil
 import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from ..backends.toolchain import CompileError, ToolchainError, c_compiler, run
+from ..backends.toolchain import ToolchainError, c_compiler, host_library, host_library_available
 from ..backends.c import common_context
 from ..backends.cfamily import Storage, environment, step_context
 from ..lower.lifecycle import MODES
@@ -46,28 +42,9 @@ LANE_PAD = 8  # lanes are padded to a multiple of this: whole AVX-512 vectors
 BLOCK = 64  # lanes a block runs every sample at once (a multiple of LANE_PAD): its state stays in cache
 
 
-_PROBES: dict = {}
-
-
 def c_engine_available() -> bool:
-    """Whether the host C compiler builds a shared library this process can load (a cross
-    compiler, CC="gcc -m32" or a missing compiler cannot): probed once per compiler command."""
-    try:
-        cc = c_compiler()
-    except ToolchainError:
-        return False
-    key = tuple(cc)
-    if key not in _PROBES:
-        work = Path(tempfile.mkdtemp(prefix="hcsynth-probe-"))
-        try:
-            (work / "probe.c").write_text("int hcsynth_probe(void) { return 42; }\n")
-            run([*cc, "-fPIC", "-shared", "probe.c", "-o", "probe.so"], cwd=str(work))
-            _PROBES[key] = ctypes.CDLL(str(work / "probe.so")).hcsynth_probe() == 42
-        except (ToolchainError, CompileError, OSError, AttributeError):
-            _PROBES[key] = False
-        finally:
-            shutil.rmtree(work, ignore_errors=True)
-    return _PROBES[key]
+    """Whether the engine can be built and loaded here (:func:`host_library_available`)."""
+    return host_library_available()
 
 
 def kernel_source(model, law_model: str, damping_exponent: str = "beta") -> str:
@@ -172,24 +149,10 @@ def tissue_source(law_model: str, damping_exponent: str) -> str:
     return text + _LANE_LOOP % npar + (_STRAIN_ONE % npar if strain else "")
 
 
-@functools.lru_cache(maxsize=16)
 def _library(kernel: str, tissue: str) -> str:
-    """Compile (once per process and source) the engine into a shared library; its path."""
-    cc = c_compiler()
-    digest = hashlib.sha256("\0".join([kernel, tissue, *FLAGS, *TISSUE_FLAGS, *cc]).encode()).hexdigest()[:16]
-    work = Path(tempfile.gettempdir()) / f"hcsynth-engine-{os.getuid()}-{digest}"
-    lib = work / "engine.so"
-    if not lib.exists():
-        work.mkdir(parents=True, exist_ok=True)
-        tmpdir = Path(tempfile.mkdtemp(prefix="build-", dir=str(work)))
-        (tmpdir / "kernel.c").write_text(kernel)
-        (tmpdir / "tissue.c").write_text(tissue)
-        run([*cc, *FLAGS, "-c", "kernel.c", "-o", "kernel.o"], cwd=str(tmpdir))
-        run([*cc, *FLAGS, *TISSUE_FLAGS, "-c", "tissue.c", "-o", "tissue.o"], cwd=str(tmpdir))
-        run([*cc, "-shared", "kernel.o", "tissue.o", "-o", "engine.so", "-lm"], cwd=str(tmpdir))
-        os.replace(tmpdir / "engine.so", lib)  # atomic: concurrent workers never load half a library
-        shutil.rmtree(tmpdir, ignore_errors=True)
-    return str(lib)
+    """The engine compiled into a shared library (once per machine and source); its path."""
+    return host_library("engine", (("kernel.c", kernel, tuple(FLAGS)), ("tissue.c", tissue, (*FLAGS, *TISSUE_FLAGS))),
+                        ("-lm",))
 
 
 _ENGINES: dict = {}

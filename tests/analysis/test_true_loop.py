@@ -11,7 +11,7 @@ from hcsynth import design, parse_spec
 from hcsynth.cli.report import design_json
 
 from conftest import EXAMPLES, run_cli
-from helpers import Oracle
+from helpers import Oracle, random_box_spec
 
 
 DELAY3 = EXAMPLES / "hc-p5-delay3.yaml"
@@ -58,33 +58,6 @@ def test_a_loop_unstable_at_its_simulation_delay_is_called_unstable(tmp_path):
     assert row["linear_stable"] is False and row["phase_margin_deg"] is None
 
 
-def _random_box_spec(g: np.random.Generator, i: int) -> str:
-    """A random design (law, sample time, poles, observer weights, set-point; every seventh one
-    scheduled) with an uncertainty box over its tissue stiffness, robot gain, delay and set-point."""
-    law = ("hunt_crossley", "kelvin_voigt", "elastic", "kelvin_boltzmann", "qlv")[i % 5]
-    K = float(g.uniform(300, 4000))
-    contact = {"hunt_crossley": {"K": K, "lambda": float(g.uniform(1e4, 8e4)), "beta": float(g.uniform(1.05, 1.6))},
-               "kelvin_voigt": {"K": K, "b": float(g.uniform(20, 300))}, "elastic": {"K": K},
-               "kelvin_boltzmann": {"K": K, "eta": float(g.uniform(50, 500)), "gamma": float(g.uniform(0.02, 0.2))},
-               "qlv": {"K": K, "eta": float(g.uniform(1000, 6000)), "gamma": float(g.uniform(0.2, 1.0)),
-                       "beta": float(g.uniform(1.05, 1.6))}}[law]
-    p = float(g.uniform(2, 20))
-    poles = [-p, -p * float(g.uniform(1, 3))] + ([-p * float(g.uniform(3, 8))] if law in ("kelvin_boltzmann", "qlv") else [])
-    F = float(g.uniform(1, 20))
-    spec = {"name": f"r{i}", "sample_time": float(g.uniform(0.25e-3, 2e-3)),
-            "robot": {"velocity_damping": float(g.uniform(0.01, 1.0))},
-            "contact": {"model": law, **contact}, "operating_point": {"force": F}, "design": {"poles": poles},
-            "observer": {"Qx": float(10 ** g.uniform(-7, -4)), "Qp": float(10 ** g.uniform(-4, -1)),
-                         "R": float(10 ** g.uniform(-3, -1))},
-            "uncertainty": {"tissue": {"model": law, "K": {"dist": "uniform", "low": 0.5 * K, "high": 1.5 * K}},
-                            "robot": {"gain": {"dist": "uniform", "low": 0.5, "high": 1.6},
-                                      "delay_samples": {"dist": "choice", "values": [0, 1, 2, 3]}},
-                            "reference": {"final": {"dist": "uniform", "low": 0.5 * F, "high": 1.5 * F}}}}
-    if i % 7 == 3:
-        spec["operating_point"]["schedule"] = [round(0.5 * F, 3), round(F, 3), round(1.5 * F, 3)]
-    return yaml.safe_dump(spec)
-
-
 def test_the_robustness_grid_gives_the_dense_grids_numbers_on_random_boxes(monkeypatch):
     """The per-sample margins on robustness's coarse grid (true_loop.POINTS, with the points it
     adds at narrow resonances and dips) equal those on the design report's 8000-point grid to
@@ -98,7 +71,7 @@ def test_the_robustness_grid_gives_the_dense_grids_numbers_on_random_boxes(monke
     compared = finite = 0
     for i in range(30):
         try:
-            d = design(parse_spec(_random_box_spec(g, i), source=f"<random {i}>"))
+            d = design(parse_spec(random_box_spec(g, i), source=f"<random {i}>"))
         except HcsynthError:
             continue
         samples = draw_samples(d.spec.uncertainty, np.arange(40), "beta")
