@@ -53,6 +53,9 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+EIG_CHUNK_ENTRIES = 2**19  # the closed-loop matrices built at once: at most this many entries (4 MiB)
+BLOCK_POINTS = 32768  # the grid's response is read in blocks of this many points (loops x frequencies): in cache
+MINIMA_KEPT = 3  # the grid's lowest local minima of |1 + L| (and the disk's distance) refined per loop
 DELAY_SCAN_LIMIT = 64  # extra samples the integer delay margin is checked up to (beyond: a lower bound)
 EDGE_CHECK = 1e-4  # relative: a gain edge is checked at k (1 -+ EDGE_CHECK) (0.00087 dB)
 SCAN_RATIO = 1.01  # the eigenvalue scan's step in loop gain (fallback of the gain interval)
@@ -229,6 +232,21 @@ def _lag(w, ts: float, d) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class GridParts:
+    """What every loop's response on one frequency grid shares (:meth:`Loops.on_grid`): the grid
+    ``w`` [rad/s], delta = z - 1 on it, its powers (highest first), each loop's row of the distinct
+    delays' lags ``zd`` (``which``), and for a shared compensator D z^-d per delay (over the plants'
+    shared denominator where they have one) as ``factor``."""
+
+    w: np.ndarray
+    dc: np.ndarray
+    powers: np.ndarray
+    which: np.ndarray
+    zd: np.ndarray
+    factor: np.ndarray | None
+
+
+@dataclass(frozen=True)
 class Loops:
     """N loops sharing one compensator (M, K, [L 1]), or each with its own (M (N, m, m), K
     (N, m, 1), La (N, 1, m): a scheduled controller frozen at each loop's set-point): loop i
@@ -341,32 +359,45 @@ class Loops:
     def response(self, w, rows=None) -> np.ndarray:
         """L at frequencies ``w``: a grid (W,) for every loop, or (N, W) per loop; ``rows``
         picks loops (then ``w`` is (len(rows), W))."""
-        num, den = self._polys
         rows = np.arange(len(self)) if rows is None else np.asarray(rows)
-        shared = np.ndim(w) == 1  # one grid for every loop: the compensator once
+        if np.ndim(w) == 1:  # one grid for every loop: what the loops share once
+            return self.grid_response(self.on_grid(w), rows)
+        num, den = self._polys
+        w = np.asarray(w, dtype=float)
+        dz = _delta(w, self.ts)
+        Dz = self._compensator(rows, dz, dz, False)
+        G = horner(num[rows], dz) / horner(den[rows], dz)
+        return self.gain[rows, None] * Dz * G * _lag(w, self.ts, self.delay[rows][:, None])
+
+    def on_grid(self, w) -> "GridParts":
+        """What the responses of these loops on one grid ``w`` (W,) share (:meth:`grid_response`)."""
+        num, den = self._polys
         w = np.asarray(w, dtype=float)
         dc = _delta(w, self.ts)
-        dz = np.broadcast_to(dc, (len(rows),) + dc.shape[-1:]) if shared else dc
-        Dz = self._compensator(rows, dz, dc, shared)
-        delay = self.delay[rows]
-        if not shared:
-            G = horner(num[rows], dz) / horner(den[rows], dz)
-            return self.gain[rows, None] * Dz * G * _lag(w, self.ts, delay[:, None])
-        # one grid: the powers of delta once and every loop's polynomials (times its gain) as one product
-        powers = dc[None, :] ** np.arange(num.shape[1] - 1, -1, -1)[:, None]
-        out = (num[rows] * self.gain[rows, None]) @ powers
-        lags, which = np.unique(delay, return_inverse=True)
+        powers = dc[None, :] ** np.arange(num.shape[1] - 1, -1, -1)[:, None]  # the powers of delta once
+        lags, which = np.unique(self.delay, return_inverse=True)
         zd = _lag(w[None, :], self.ts, lags[:, None])
+        factor = None
+        if not self.batched:  # one compensator: D z^-d once per delay (and / den, when the plants share it)
+            Dc = self._compensator(np.arange(1), dc[None], dc, True)[:1]
+            factor = Dc * zd / (den[:1] @ powers) if self._den_shared else Dc * zd
+        return GridParts(w=w, dc=dc, powers=powers, which=which.reshape(-1), zd=zd, factor=factor)
+
+    def grid_response(self, g: "GridParts", rows) -> np.ndarray:
+        """L (len(rows), W) of loops ``rows`` on the grid of ``g``: every loop's polynomials
+        (times its gain) as one product with the shared powers."""
+        num, den = self._polys
+        rows = np.asarray(rows)
+        out = (num[rows] * self.gain[rows, None]) @ g.powers
         if self.batched:  # every loop its own compensator
-            out /= den[rows] @ powers
-            out *= Dz
-            out *= zd[which.reshape(-1)]
-        elif self._den_shared:  # one compensator and one plant denominator: D z^-d / den once per delay
-            f = (Dz[:1] * zd) / (den[:1] @ powers)
-            out *= f[0] if len(lags) == 1 else f[which.reshape(-1)]
+            out /= den[rows] @ g.powers
+            out *= self._compensator(rows, np.broadcast_to(g.dc, (len(rows),) + g.dc.shape), g.dc, True)
+            out *= g.zd[g.which[rows]]
+        elif self._den_shared:  # one compensator and one plant denominator
+            out *= g.factor[0] if len(g.factor) == 1 else g.factor[g.which[rows]]
         else:  # one compensator: times z^-d once per distinct delay, then gathered
-            out /= den[rows] @ powers
-            out *= (Dz[:1] * zd)[which.reshape(-1)]
+            out /= den[rows] @ g.powers
+            out *= g.factor[g.which[rows]]
         return out
 
     @property
@@ -419,8 +450,10 @@ class Loops:
         out = np.full((len(rows), n + m + (int(total.max()) if len(rows) else 0)), np.nan, dtype=complex)
         for d in np.unique(total):
             sel = np.nonzero(total == d)[0]
-            for a in range(0, len(sel), 256):  # bounded memory
-                part = sel[a:a + 256]
+            size = n + m + int(d)
+            chunk = max(16, EIG_CHUNK_ENTRIES // (size * size))  # bounded memory
+            for a in range(0, len(sel), chunk):
+                part = sel[a:a + chunk]
                 # the matrix depends on the total delay only: one call for rows of any base delay
                 mats = self.closed_loop(rows[part], k[part], extra=int(d - self.delay[rows[part[0]]]))
                 with np.errstate(all="ignore"):
@@ -791,14 +824,32 @@ def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, 
     N = len(loops)
     w_nyq = math.pi / ts
     w = _grid(loops, points)
-    Lw = loops.response(w)  # (N, W)
     poles = loops.eigenvalues(np.ones(N))  # the closed loop's: the verdict, and where |1 + L| may dip
     radius = np.nanmax(np.abs(poles), axis=1)
     stable = radius < 1.0
-    # gain crossovers |L| = 1 and phase crossovers Im L = 0 (with Re L < 0, inside the grid; the
-    # Nyquist point, L real, apart), refined in one root search: one response a step for both
-    gi, gj = _crossings(Lw.real * Lw.real + Lw.imag * Lw.imag - 1.0)  # |L|^2 - 1: the sign of |L| - 1
-    pi_, pj = _crossings(Lw.imag[:, :-1])
+    cs = ((0.0,) if modulus else ()) + ((sigma - 1.0) / 2.0,)  # the modulus margin's and the disk's distances
+    # the grid's response, read in blocks of loops that stay in the cache: the sign changes of
+    # |L|^2 - 1 (gain crossovers) and of Im L (phase crossovers, inside the grid; the Nyquist
+    # point, L real, apart), L at Nyquist, and the grid's minima of each distance
+    parts = loops.on_grid(w)
+    block = max(1, BLOCK_POINTS // len(w))
+    Lw = np.empty((N, len(w)), dtype=complex) if _FIGURES else None  # kept whole only for registered figures
+    nyq_L = np.empty(N, dtype=complex)
+    found_g, found_p, minima = [], [], []
+    for a in range(0, N, block):
+        rows = np.arange(a, min(N, a + block))
+        Lb = loops.grid_response(parts, rows)
+        r, j = _crossings(Lb.real * Lb.real + Lb.imag * Lb.imag - 1.0)
+        found_g.append((r + a, j))
+        r, j = _crossings(Lb.imag[:, :-1])
+        found_p.append((r + a, j))
+        nyq_L[rows] = Lb[:, -1]
+        minima.append([(br + a, bj, bd, lr + a, lj) for br, bj, bd, lr, lj in _grid_minima(Lb, cs)])
+        if Lw is not None:
+            Lw[rows] = Lb
+    gi, gj = (np.concatenate([f[q] for f in found_g]) for q in (0, 1))
+    pi_, pj = (np.concatenate([f[q] for f in found_p]) for q in (0, 1))
+    # gain and phase crossovers refined in one root search: one response a step for both
     rows_x, cols_x = np.concatenate([gi, pi_]), np.concatenate([gj, pj])
     is_gain = np.arange(len(rows_x)) < len(gi)
 
@@ -815,10 +866,10 @@ def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, 
     # the unit circle (a tone's: L unbounded there), which the search closes in on: not a crossover
     neg = (pL.real < 0) & (np.abs(pL.imag) <= PHASE_ROOT * np.abs(pL))
     pi_, pw, pL = pi_[neg], pw[neg], pL[neg]
-    nyq = np.nonzero(Lw[:, -1].real < 0)[0]
+    nyq = np.nonzero(nyq_L.real < 0)[0]
     pi_ = np.concatenate([pi_, nyq])
     pw = np.concatenate([pw, np.full(len(nyq), w_nyq)])
-    pk = np.concatenate([1.0 / np.abs(pL), 1.0 / np.abs(Lw[nyq, -1])])  # the critical gains
+    pk = np.concatenate([1.0 / np.abs(pL), 1.0 / np.abs(nyq_L[nyq])])  # the critical gains
     real = np.isfinite(pk) & (pk > 0)  # (an overflowed response has none)
     crit = (pi_[real], pk[real], pw[real])
     k_low, w_low, k_high, w_high, scanned = _gain_edges(loops, *crit, stable)
@@ -828,7 +879,7 @@ def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, 
     t = _first_by_row(gi, N, dist, gw)
     pm[t >= 0], wgc[t >= 0] = dist[t[t >= 0]], gw[t[t >= 0]]
     lag = np.radians((g_phase + 180.0) % 360.0) / gw
-    flip = np.nonzero(Lw[:, -1].real > 1.0)[0]  # one sample, Ts, flips L(-1) > 1 onto the axis beyond -1
+    flip = np.nonzero(nyq_L.real > 1.0)[0]  # one sample, Ts, flips L(-1) > 1 onto the axis beyond -1
     lag_rows = np.concatenate([gi, flip])
     lag_s = np.concatenate([lag, np.full(len(flip), ts)])
     lag_w = np.concatenate([gw, np.full(len(flip), w_nyq)])
@@ -840,10 +891,10 @@ def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, 
     # the eigenvalues are the judge: d_int + 1 extra samples fail
     cut = stable & (d_int + 1 < delay_s / ts) & ~bounded
     delay_s[cut], w_delay[cut] = (d_int[cut] + 1) * ts, math.nan
-    cs = ((0.0,) if modulus else ()) + ((sigma - 1.0) / 2.0,)
-    found = _modulus(loops, Lw, w, stable, cs=cs, dips=_narrow(poles, ts, w, _step(loops, points)))
+    minima = [tuple(np.concatenate([m[c][q] for m in minima]) for q in range(5)) for c in range(len(cs))]
+    found = _modulus(loops, minima, w, stable, cs=cs, dips=_narrow(poles, ts, w, _step(loops, points)))
     (mod, w_mod), (alpha, w_alpha) = found if modulus else ((np.full(N, math.nan), np.full(N, math.nan)), found[0])
-    extra = _figures(Response(loops, w, Lw, stable))
+    extra = _figures(Response(loops, w, Lw, stable)) if _FIGURES else {}
     pm, wgc, delay_s, w_delay = (np.where(stable, v, math.nan) for v in (pm, wgc, delay_s, w_delay))
     d_int = np.where(stable, d_int, math.nan)
     out = dict(stable=stable, spectral_radius=radius, k_low=k_low, k_high=k_high, gain_margin_low_rad_s=w_low,
@@ -910,21 +961,13 @@ def _distance(L: np.ndarray, c: float) -> np.ndarray:
     return np.abs(e) / np.abs(1.0 + c * e)
 
 
-def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, cs=(0.0,), keep: int = 3,
-             dips=None) -> list:
-    """For each c of ``cs``: (min over frequency of :func:`_distance` (c), its frequency) per
-    loop as two arrays (NaN where unstable): the grid's lowest local minima (up to ``keep``, the
-    grid's ends included) refined by Brent's method between their neighbours, and the
-    brackets ``dips`` (loop, lo, hi) searched too, every c's refinements in one search."""
-    N, W = Lw.shape
-    rows_s = np.nonzero(stable)[0]
-    outs = [(np.full(N, math.nan), np.full(N, math.nan)) for _ in cs]
-    if not len(rows_s):
-        return outs
-    every = len(rows_s) == N  # (then views, not copies)
-    er, ei = 1.0 + (Lw.real if every else Lw.real[rows_s]), (Lw.imag if every else Lw.imag[rows_s])
+def _grid_minima(Lw: np.ndarray, cs, keep: int = MINIMA_KEPT) -> list:
+    """For each c of ``cs``, the grid's minima of :func:`_distance` (c) for every loop of ``Lw``
+    (R, W): (row, column, distance squared) of each row's lowest point, and (row, column) of each
+    row's ``keep`` lowest local minima (the grid's ends included), by row, lowest first."""
+    er, ei = 1.0 + Lw.real, Lw.imag
     e2 = er * er + ei * ei  # |1 + L|^2: the grid's distances squared, in real arithmetic (the same minima)
-    grids, picks = [], []
+    out = []
     for c in cs:
         dist = e2 / ((1.0 + c * er) ** 2 + (c * ei) ** 2) if c else e2
         mask = np.empty(dist.shape, dtype=bool)
@@ -937,10 +980,27 @@ def _modulus(loops: Loops, Lw: np.ndarray, w: np.ndarray, stable: np.ndarray, cs
         rank = np.arange(len(ro)) - np.searchsorted(ro, ro)
         low = order[rank < keep]  # each row's ``keep`` lowest local minima; the first is the grid's best
         best = order[rank == 0]
-        grids.append((lr[best], lj[best], dist[lr[best], lj[best]]))
-        picks.append((lr[low], lj[low]))
+        out.append((lr[best], lj[best], dist[lr[best], lj[best]], lr[low], lj[low]))
+    return out
+
+
+def _modulus(loops: Loops, minima: list, w: np.ndarray, stable: np.ndarray, cs=(0.0,), dips=None) -> list:
+    """For each c of ``cs``: (min over frequency of :func:`_distance` (c), its frequency) per
+    loop as two arrays (NaN where unstable): the grid's lowest local minima (``minima``, from
+    :func:`_grid_minima` of every loop) refined by Brent's method between their neighbours, and the
+    brackets ``dips`` (loop, lo, hi) searched too, every c's refinements in one search."""
+    N, W = len(loops), len(w)
+    rows_s = np.nonzero(stable)[0]
+    outs = [(np.full(N, math.nan), np.full(N, math.nan)) for _ in cs]
+    if not len(rows_s):
+        return outs
     pos = np.full(N, -1)
     pos[rows_s] = np.arange(len(rows_s))
+    grids, picks = [], []  # the stable loops' minima, their rows as positions among the stable loops
+    for br, bj, bd, lr, lj in minima:
+        on, low = stable[br], stable[lr]
+        grids.append((pos[br[on]], bj[on], bd[on]))
+        picks.append((pos[lr[low]], lj[low]))
     d_rows, d_lo, d_hi = (np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)) if dips is None else dips
     on = pos[d_rows] >= 0  # the stable loops' dips
     d_sel, d_lo, d_hi = pos[d_rows[on]], d_lo[on], d_hi[on]

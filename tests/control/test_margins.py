@@ -495,3 +495,24 @@ def test_the_gain_edges_pass_over_a_critical_gain_that_is_not_a_boundary():
     # no critical gain at all: an interval without edges (0, inf), no eigenvalue problem needed
     lo, _, hi, _, scanned = _gain_edges(loops, np.zeros(0, dtype=int), np.zeros(0), np.zeros(0), stable)
     assert (lo[0], hi[0], scanned[0]) == (0.0, math.inf, False)
+
+
+def test_the_grid_read_in_blocks_gives_the_same_bits_as_whole(monkeypatch):
+    """margin_arrays reads the grid's response in blocks of loops (BLOCK_POINTS, for the cache):
+    one loop a block, a few, and all at once give every figure of every loop bit for bit, stable
+    and unstable loops of a box with delays, and a scheduled controller's own compensators."""
+    from hcsynth.analysis import true_loop
+    from hcsynth.control import margins as mg
+    from hcsynth.robust.sampling import draw_samples
+
+    for name in ("robust-hc-p5", "hc-p5-scheduled"):
+        d = design(load_spec(EXAMPLES / f"{name}.yaml"))
+        samples = draw_samples(d.spec.uncertainty, np.arange(150), "beta")
+        runs = []
+        for points in (1, 7 * 300, 10**9):
+            monkeypatch.setattr(mg, "BLOCK_POINTS", points)
+            runs.append(true_loop.linear_analysis(d, samples))
+        assert 0 < runs[0]["linear_stable"].sum() < 150 or name != "robust-hc-p5"
+        for other in runs[1:]:
+            for k, v in runs[0].items():
+                assert np.array_equal(np.asarray(v), np.asarray(other[k]), equal_nan=True), (name, k)
