@@ -31,8 +31,16 @@ def _million_with_linear(r: dict, la: dict | None) -> str:
     plus the linear analysis at its measured cost a sample, on the same 2 workers."""
     if not la:
         return ""
-    total = r["projected_million_two_workers_s"] + la["paper_linear_us_per_sample"] * 1e-6 * 1e6 / 2
-    return f"; with their linear analysis (section 6, the paper's case) **{total:.0f} s** projected (goal 30 s)"
+    linear = la["paper_linear_us_per_sample"] * 1e-6 * 1e6 / 2
+    total = r["projected_million_two_workers_s"] + linear
+    text = f"; with their linear analysis (section 6, the paper's case) **{total:.0f} s** projected (goal 30 s"
+    if r.get("engine_ns_per_loop_step") and r.get("prototype_engine_vectors_ns_per_loop_step"):
+        # what the goal asks of the closed loops: even at the prototype's own speed (no metrics, faults or delay)
+        fastest = r["projected_million_two_workers_s"] * r["prototype_engine_vectors_ns_per_loop_step"] \
+            / r["engine_ns_per_loop_step"]
+        text += (f"; with the closed loops at the wide prototype's own speed, section 5, {fastest + linear:.0f} s: "
+                 f"{fastest:.0f} s of loops and {linear:.0f} s of linear analysis")
+    return text + ")"
 
 
 def machine() -> dict:
@@ -216,7 +224,9 @@ def markdown(res: dict) -> str:
 
         lines += ["", "Goal: at most 10 x. Every sample's verdict and each edge of its gain interval are eigenvalue "
                   "problems of their own (the verdict, and just inside and just outside each edge: up to 5 a stable "
-                  "sample), so about 5 x is the floor while the eigenvalues judge every loop.", "",
+                  "sample): with numpy's eigenvalues those alone were about 5 x; the drawn loops' compiled solver "
+                  "(`hcsynth.analysis.eigen`: numpy decides every matrix within 1e-8 of |z| = 1) takes about half of "
+                  "numpy's time on these sizes.", "",
                   f"Dask tasks are cut from estimates of these costs (`hcsynth.robust.chunk`): {LINEAR_S * 1e6:.0f} us "
                   f"a sample's linear analysis (measured above: {la['linear_us_per_sample']:.0f}), "
                   f"{LOOP_STEP_S['c'] * 1e9:.0f} ns a closed loop's sample on the C engine (section 5: "

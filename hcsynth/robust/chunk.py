@@ -163,7 +163,7 @@ def _design_cache(spec, design):
 MIN_CHUNK = 64  # samples: the fewest a task holds whatever a sample costs
 MAX_CHUNK = 2048  # samples: a chunk's arrays stay small and the progress moves
 TASK_S = 0.05  # a task's least work: Dask's own ~3 ms a task (bench, section 5) stays near 5 % of it
-LINEAR_S = 50e-6  # a sample's linear analysis (bench, section 6: the estimate the chunk size is chosen from)
+LINEAR_S = 30e-6  # a sample's linear analysis (bench, section 6: the estimate the chunk size is chosen from)
 LOOP_STEP_S = {"c": 7e-9, "numpy": 120e-9}  # a closed loop's sample on each engine (bench, section 5)
 
 
