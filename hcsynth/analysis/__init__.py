@@ -10,7 +10,21 @@ from __future__ import annotations
 
 import weakref
 
+from ..control.design import design
+
 _CACHE: dict = {}
+_LAST: dict = {}
+
+
+def design_of(spec):
+    """The spec's Design, kept for the last spec asked in this process (by the spec's hash): a
+    robustness run's chunks, a tuning candidate's screen and closed loops, and certification's
+    cases on a worker design it once."""
+    key = spec.sha256()
+    if key not in _LAST:
+        _LAST.clear()
+        _LAST[key] = design(spec)
+    return _LAST[key]
 
 
 def cached(obj, key: str, make):

@@ -67,6 +67,7 @@ from ..errors import SpecError
 from ..numerics import Ball, Interval, ball_expm_minus_identity, exact_array, exact_charpoly, zoh
 from ..physics.laws import LAWS, Contact
 from .schedule import _double_model, program_compensator, split_compensator
+from . import design_of
 from .true_loop import Samples, linear_analysis, loop_spec
 
 U = 2.0 ** -53
@@ -1078,18 +1079,9 @@ def certify(d, resolution: int = DEFAULT_RESOLUTION, progress=None, box_budget: 
                        bounds_s=t_bounds)
 
 
-_DESIGNS: dict = {}
-
-
 def _remote_case(spec, case, resolution: int, box_budget: int) -> dict:
     """:func:`certify_case` on a worker: the design made there (once per spec and process)."""
-    from ..control.design import design
-
-    key = spec.sha256()
-    if key not in _DESIGNS:
-        _DESIGNS.clear()
-        _DESIGNS[key] = design(spec)
-    out = certify_case(case, resolution, box_budget, d=_DESIGNS[key])
+    out = certify_case(case, resolution, box_budget, d=design_of(spec))
     out.pop("polys", None)
     return out
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..analysis.true_loop import margin_keys
 from ..analysis.true_loop import linear_analysis
-from ..control.design import design
+from ..analysis import design_of
 from ..physics.equilibrium import equilibria
 from ..physics.laws import MODEL_PARAMETERS
 from ..rng import SensorNoise, noise_seeds
@@ -46,7 +46,7 @@ def run_chunk(spec, start: int, stop: int, engine: str = "numpy", linear: bool =
     False), ``simulation`` no margins (NaN; the verdict and spectral radius by eigenvalues);
     without ``linear`` the closed loops only (benchmarks), the margins NaN and every loop
     counted linearly stable."""
-    d = _design_cache(spec, design)
+    d = design_of(spec)
     unc = spec.uncertainty
     samples = draw_samples(unc, np.arange(start, stop), _damping_exponent(spec))
     n = len(samples)
@@ -147,17 +147,6 @@ def valid_samples(samples, initial: float) -> np.ndarray:
             xs = equilibria(str(model), params, samples.final[sel], de, strict=False)
         valid[sel] = finite & np.isfinite(x0) & np.isfinite(xs) & (xs <= MAX_INDENTATION_M) & (x0 <= MAX_INDENTATION_M)
     return valid
-
-
-_DESIGNS: dict = {}
-
-
-def _design_cache(spec, design):
-    key = spec.sha256()
-    if key not in _DESIGNS:
-        _DESIGNS.clear()
-        _DESIGNS[key] = design(spec)
-    return _DESIGNS[key]
 
 
 MIN_CHUNK = 64  # samples: the fewest a task holds whatever a sample costs

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..analysis import design_of
 from ..analysis.certify import certify, corner_radius
 from ..control.design import design
 from ..errors import HcsynthError, SpecError
@@ -85,8 +86,9 @@ class Problem:
     def evaluate(self, x: np.ndarray, index: int, start: int) -> Candidate:
         values: dict = {}
         try:
-            spec = kn.apply(self.knobs, self.spec, x)
-            d = design(spec)
+            # with the draws the runs below use (their spec), so that they find this design made
+            spec = kn.apply(self.knobs, self.spec, x).replace(uncertainty={"samples": self.samples, "seed": self.seed})
+            d = design_of(spec)
         except HcsynthError as e:
             return Candidate(index, start, x, "refused", None, values, math.inf, str(e).splitlines()[0][:200])
         screen = robustness(spec, samples=self.samples, seed=self.seed, engine=self.engine, analysis="linear")
