@@ -516,3 +516,44 @@ def test_the_grid_read_in_blocks_gives_the_same_bits_as_whole(monkeypatch):
         for other in runs[1:]:
             for k, v in runs[0].items():
                 assert np.array_equal(np.asarray(v), np.asarray(other[k]), equal_nan=True), (name, k)
+
+
+def test_a_minimum_at_nyquist_and_one_just_inside_it_are_each_found():
+    """The refinement of a grid minimum at the grid's last point (Nyquist) over the last cell: where
+    the distance falls all the way to Nyquist it is the value there, else the minimum inside the
+    cell, also where the cell holds a hump and a dip (a 12-point grid's wide last cell: a draft that
+    skipped the search when one step inside Nyquist was higher missed 61 dips in 163); either way
+    no point of a dense scan of the cell is lower, for the modulus margin's distance and the disk's."""
+    from hcsynth.analysis import true_loop
+    from hcsynth.control import margins as mg
+    from hcsynth.robust.sampling import draw_samples
+
+    d = design(load_spec(EXAMPLES / "robust-hc-p5.yaml"))
+    samples = draw_samples(d.spec.uncertainty, np.arange(400), "beta")
+    captured = []
+    real = true_loop.margin_arrays
+    true_loop.margin_arrays = lambda loops, **kw: captured.append(loops) or real(loops, **kw)
+    try:
+        true_loop.linear_analysis(d, samples)
+    finally:
+        true_loop.margin_arrays = real
+    at_end = inside = 0
+    for loops, points in ((lp, p) for lp in captured for p in (true_loop.POINTS, 12)):  # 12: a wide last cell
+        w = mg._grid(loops, points)
+        L = loops.grid_response(loops.on_grid(w), np.arange(len(loops)))
+        for c in (0.0, -0.5):
+            _, _, _, lr, lj = mg._grid_minima(L, (c,))[0]
+            rows = np.unique(lr[lj == len(w) - 1])  # a local minimum at Nyquist
+            if not len(rows):
+                continue
+            end = mg._distance(L[rows, -1], c)
+            stable = np.zeros(len(loops), dtype=bool)
+            stable[rows] = True
+            minima = [(rows, np.full(len(rows), len(w) - 1), end ** 2, rows, np.full(len(rows), len(w) - 1))]
+            value, freq = mg._modulus(loops, minima, w, stable, cs=(c,))[0]
+            scan = np.exp(np.linspace(np.log(w[-2]), np.log(w[-1]), 4001))
+            dense = mg._distance(loops.response(np.broadcast_to(scan, (len(rows), len(scan))), rows=rows), c).min(axis=1)
+            assert np.all(value[rows] <= dense * (1 + 1e-9)) and np.all(value[rows] <= end), (value[rows], dense)
+            at_end += int(np.sum(freq[rows] == w[-1]))
+            inside += int(np.sum(freq[rows] < w[-1]))
+    assert at_end > 0 and inside > 0, (at_end, inside)
