@@ -63,7 +63,9 @@ def compiled_eigvals(mats: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     status = np.zeros(R, dtype=np.intc)
     if R:
         fn(R, S, a.ctypes.data, wr.ctypes.data, wi.ctypes.data, status.ctypes.data)
-    return wr + 1j * wi, status
+    ev = np.empty((R, S), dtype=complex)
+    ev.real, ev.imag = wr, wi  # (no arithmetic on a flagged matrix's leftovers)
+    return ev, status
 
 
 def eigvals(mats: np.ndarray) -> np.ndarray:

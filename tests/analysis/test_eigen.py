@@ -139,3 +139,39 @@ def test_the_solver_source_is_warning_free_c99(cc, tmp_path):
 
     assert shutil.which(cc), f"{cc} is on PATH (CI installs it)"
     run([cc, *STRICT_C, "-O2", "-c", str(template_dir() / "engine" / "eigenvalues.c"), "-o", str(tmp_path / "e.o")])
+
+
+def test_extreme_and_structured_matrices_end_in_numbers_or_a_flag():
+    """Entries over the whole exponent range, zero rows and columns, permutations, huge and tiny
+    blocks side by side: the solver ends on every one (its iteration is bounded), and what it
+    returns with status 0 is finite and numpy's spectrum to rounding; eigvals() is then numpy's
+    or within that of it."""
+    _solver_or_fail()
+    g = np.random.default_rng(10)
+    mats = []
+    for _ in range(400):
+        n = int(g.integers(1, 9))
+        A = g.standard_normal((n, n)) * 10.0 ** g.uniform(-300, 300, (n, n))
+        A[g.random((n, n)) < 0.3] = 0.0
+        mats.append(A)
+    for n in (2, 5, 8):
+        mats.append(np.eye(n)[g.permutation(n)])
+        B = np.zeros((n, n))
+        B[0, -1], B[-1, 0] = 1e300, 1e-300
+        mats.append(B)
+    flagged = 0
+    for A in mats:
+        ev, status = eigen.compiled_eigvals(A[None])
+        ref = np.linalg.eigvals(A)
+        got = eigen.eigvals(A[None])[0]
+        if status[0] != 0:
+            flagged += 1
+            assert np.array_equal(got, ref, equal_nan=True)  # numpy's, bit for bit
+        else:
+            assert np.all(np.isfinite(ev))
+            scale = max(np.abs(A).max(), np.finfo(float).tiny)
+            # a spectrum over hundreds of decades: each eigenvalue to rounding of the norm, or relative
+            d = np.abs(ev[0][:, None] - ref[None, :]).min(axis=1)
+            assert np.all((d <= 1e-10 * scale) | (d <= 1e-6 * np.abs(ev[0]))), (A, ev, ref)
+            assert np.array_equal(got, ref) or np.array_equal(got, ev[0])
+    assert 0 < flagged < len(mats) // 4  # overflows on the way are flagged, not returned
