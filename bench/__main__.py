@@ -168,14 +168,21 @@ def markdown(res: dict) -> str:
               f"{t['batch']} Hunt-Crossley tissues drawn around Table 2's means with its spreads, the paper's "
               f"HC p = 5 controller, {t['duration_s']:g} s ({t['steps']} samples) each.", "",
               "| pure-Python reference loop | naive numpy batch (baseline) | hcsynth batch | hcsynth / naive "
-              "| hcsynth / reference |",
-              "|---:|---:|---:|---:|---:|",
+              "| hcsynth / reference | the robustness engine (C) | engine / naive |",
+              "|---:|---:|---:|---:|---:|---:|---:|",
               f"| {t['reference_loop_sims_per_s']:.2f} | {t['naive_numpy_batch_sims_per_s']:.0f} | "
               f"{t['hcsynth_batch_sims_per_s']:.0f} | **{t['ratio_hcsynth_to_naive']:.2f}** | "
-              f"{t['ratio_hcsynth_to_reference']:.0f} |", "",
-              f"hcsynth batch: {t['batch']} simulations in **{t['hcsynth_batch_wall_s']:.2f} s** (goal: 10,000 in "
-              f"under 2 s). Against the reference loop on tissues {t['checked_tissues']}: max |dF| = "
-              f"{t['max_abs_force_diff_vs_reference_n']:.1e} N, max relative metric difference "
+              f"{t['ratio_hcsynth_to_reference']:.0f} | "
+              + (f"{t['engine_sims_per_s']:.0f} | **{t['engine_sims_per_s'] / t['naive_numpy_batch_sims_per_s']:.2f}** |"
+                 if "engine_sims_per_s" in t else "- | - |"), "",
+              (f"The fast path, the robustness engine (the step printed lane-wise, compiled; built before the clock): "
+               f"{t['batch']} simulations in **{t['engine_wall_s']:.2f} s** (goal: 10,000 in under 2 s), max "
+               f"relative metric difference against the reference loop {t['engine_max_rel_metric_diff_vs_reference']:.1e} "
+               f"(goal: 1e-9; its tissue's powers are the vector library's exp and log). " if "engine_wall_s" in t
+               else "No host compiler: no fast path measured. ")
+              + f"hcsynth's numpy batch (what runs without a compiler, `--engine numpy`): {t['batch']} simulations in "
+              f"**{t['hcsynth_batch_wall_s']:.2f} s**; against the reference loop on tissues {t['checked_tissues']}: "
+              f"max |dF| = {t['max_abs_force_diff_vs_reference_n']:.1e} N, max relative metric difference "
               f"{t['max_rel_metric_diff_vs_reference']:.1e} (goal: 1e-9).", ""]
     r = res.get("robustness")
     if r:

@@ -1,6 +1,8 @@
 """Closed-loop simulation throughput: the pure-Python reference loop, a straightforward
-vectorized-numpy batch (the baseline, written here for the benchmark), and hcsynth's batch
-(hcsynth.sim.batch: the generated step's program evaluated on arrays)."""
+vectorized-numpy batch (the baseline, written here for the benchmark), hcsynth's batch
+(hcsynth.sim.batch: the generated step's program evaluated on arrays) and hcsynth's fast path,
+the robustness engine (the same loops on the step printed lane-wise and compiled; where a host
+compiler is)."""
 
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ from hcsynth import metrics, simulate
 from hcsynth.physics.axis import advance, transition
 from hcsynth.physics.equilibrium import equilibria
 from hcsynth.physics.laws import Contact, tissue_force
-from hcsynth.sim.batch import simulate_batch, table2_tissues
+from hcsynth.sim.batch import simulate_batch, spec_lanes, table2_tissues
 from hcsynth.spec import Reference
 
 
@@ -76,14 +78,18 @@ def run(d, batch: int = 10000, duration: float | None = None, reference_runs: in
     res = simulate_batch(d, "hunt_crossley", params, duration=duration, keep=picks)
     t_fast = time.perf_counter() - t0
 
+    engine = _engine_batch(d, params, duration, progress)
+
+    def worst_metric_of(result):
+        worst = 0.0
+        for i in picks:
+            for key, val in metrics(refs[i], ref).items():
+                if val is not None:
+                    worst = max(worst, abs(float(result.metrics[key][i]) - val) / max(1.0, abs(val)))
+        return worst
+
     worst_F = max(float(np.max(np.abs(res.kept[i]["F"] - refs[i].F))) for i in picks)
-    worst_metric = 0.0
-    for i in picks:
-        m = metrics(refs[i], ref)
-        for key, val in m.items():
-            if val is None:
-                continue
-            worst_metric = max(worst_metric, abs(float(res.metrics[key][i]) - val) / max(1.0, abs(val)))
+    worst_metric = worst_metric_of(res)
     worst_naive = max(abs(float(naive_mfe[i]) - metrics(refs[i], ref)["mfe_n"]) for i in picks)
     return {
         "batch": batch, "duration_s": duration, "steps": int(round(duration / d.sample_time)),
@@ -98,4 +104,22 @@ def run(d, batch: int = 10000, duration: float | None = None, reference_runs: in
         "max_abs_force_diff_vs_reference_n": worst_F,
         "max_rel_metric_diff_vs_reference": worst_metric,
         "naive_max_abs_mfe_diff_vs_reference_n": worst_naive,
+        **({"engine_sims_per_s": batch / engine[1], "engine_wall_s": engine[1],
+            "engine_max_rel_metric_diff_vs_reference": worst_metric_of(engine[0])} if engine else {}),
     }
+
+
+def _engine_batch(d, params: dict, duration: float, progress):
+    """(result, seconds) of the same loops on the robustness engine, built and loaded before the
+    clock; None where no host compiler builds it."""
+    from hcsynth.robust.engine import c_engine_available, run_lanes_c
+
+    if not c_engine_available():
+        return None
+    lanes = spec_lanes(d, "hunt_crossley", params)
+    steps = int(round(duration / d.sample_time))
+    run_lanes_c(d, lanes.take(np.arange(8)), steps)  # the build and the load
+    progress(f"throughput: the robustness engine on the {lanes.size} loops")
+    t0 = time.perf_counter()
+    out = run_lanes_c(d, lanes, steps)
+    return out, time.perf_counter() - t0

@@ -24,6 +24,7 @@ def test_bench_runs_on_a_tiny_setting_and_writes_its_results(tmp_path):
     assert t["max_abs_force_diff_vs_reference_n"] < 1e-9
     assert t["max_rel_metric_diff_vs_reference"] < 1e-9
     assert t["naive_max_abs_mfe_diff_vs_reference_n"] < 1e-9
+    assert t["engine_max_rel_metric_diff_vs_reference"] < 1e-9 and t["engine_sims_per_s"] > 0  # the fast path too
     text = (tmp_path / "RESULTS.md").read_text()
     for heading in ("Step latency", "Footprint", "Synthesis time", "Simulation throughput", "Robustness engine",
                     "Linear analysis"):

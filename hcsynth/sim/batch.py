@@ -179,15 +179,22 @@ def simulate_batch(d, model: str, params: dict, reference: Reference | None = No
 
     Equal, tissue by tissue, to :func:`hcsynth.sim.simulate.simulate` with that tissue.
     """
+    reference = reference or d.spec.simulation.reference
+    return run_lanes(d, spec_lanes(d, model, params, reference), reference, duration, keep, precision)
+
+
+def spec_lanes(d, model: str, params: dict, reference: Reference | None = None) -> Lanes:
+    """The loops of :func:`simulate_batch`: tissues ``model`` with parameter arrays ``params``,
+    each on the robot and sensor of the spec's simulation block, stepping to ``reference``'s final
+    force (default the spec's)."""
     law = LAWS[model]
     batch = np.broadcast(*[np.asarray(params[k], dtype=float) for k in law.parameters]).shape[0]
     sim = d.spec.simulation
     reference = reference or sim.reference
     ones = np.ones(batch)
-    lanes = Lanes(model=model, params=params, final=reference.final * ones, gain=sim.robot_gain * ones,
-                  velocity_damping=sim.true_velocity_damping(d.spec.velocity_damping) * ones,
-                  delay=np.full(batch, sim.delay_samples), bias=sim.sensor_bias * ones)
-    return run_lanes(d, lanes, reference, duration, keep, precision)
+    return Lanes(model=model, params=params, final=reference.final * ones, gain=sim.robot_gain * ones,
+                 velocity_damping=sim.true_velocity_damping(d.spec.velocity_damping) * ones,
+                 delay=np.full(batch, sim.delay_samples), bias=sim.sensor_bias * ones)
 
 
 def table2_tissues(count: int, seed: int = 0) -> dict:
