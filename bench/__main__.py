@@ -102,25 +102,33 @@ def markdown(res: dict) -> str:
               "hcsynth's step also checks its inputs and result and saturates; the baselines do neither. "
               "Arithmetic alone: the generated step's own `const` lines (its operation order) and the state "
               "stores, without the check, the saturation and the fault bits, in the same driver: what any step "
-              "with this arithmetic costs here (steady-state gain here; the time-varying gain's below).", "",
-              "| controller | precision | gain | hcsynth | CasADi | dense loop | arithmetic alone | hcsynth / CasADi "
-              "| hcsynth / dense | arithmetic alone / CasADi | mul + add (+ div) |",
-              "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "with this arithmetic costs here (steady-state gain here; the time-varying gain's below). Direct "
+              "form: the same map as xa' = A xa + b_u u + b_y y, u' = Lr r - (c_x xa + c_u u + c_y y), every sum "
+              "a balanced tree, no delta form and no check (`bench/latency.py` `direct_step`): another operation "
+              "order for the same step, whose state updates are one product and three sums deep.", "",
+              "| controller | precision | gain | hcsynth | CasADi | dense loop | arithmetic alone | direct form "
+              "| hcsynth / CasADi | hcsynth / dense | arithmetic alone / CasADi | direct form / CasADi "
+              "| mul + add (+ div) |",
+              "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for v in lat.values():
         ops = v["operations"]
-        arith = v.get("arithmetic_alone_ns")
+        arith, direct = v.get("arithmetic_alone_ns"), v.get("direct_form_ns")
         lines.append(f"| {v['example']} | {v['precision']} | {v['gain']} | {v['hcsynth_ns']:.2f} | "
                      f"{v['casadi_ns']:.2f} | {v['dense_loop_ns']:.2f} | "
-                     + (f"{arith:.2f}" if arith is not None else "-") + f" | **{v['ratio_hcsynth_to_casadi']:.2f}** | "
+                     + (f"{arith:.2f}" if arith is not None else "-") + " | "
+                     + (f"{direct:.2f}" if direct is not None else "-") + f" | **{v['ratio_hcsynth_to_casadi']:.2f}** | "
                      f"{v['ratio_hcsynth_to_dense']:.2f} | "
-                     + (f"{v['ratio_arithmetic_alone_to_casadi']:.2f}" if arith is not None else "-")
+                     + (f"{v['ratio_arithmetic_alone_to_casadi']:.2f}" if arith is not None else "-") + " | "
+                     + (f"{v['ratio_direct_form_to_casadi']:.2f}" if direct is not None else "-")
                      + f" | {ops['mul']} + {ops['add']}" + (f" + {ops['div']}" if ops["div"] else "") + " |")
     first = next(iter(lat.values()))["first_samples"]
     lines += ["", "Goal: hcsynth's step at most 0.5 x CasADi's on every row, before the fixed point too (issue 25). "
               "Where the arithmetic alone is above 0.5 x, no step with this operation order (the delta form the "
               "Python reference, C, Eigen and the engine share) reaches it in this driver: its state goes through "
               "memory between calls, and each state's update is a product, a balanced sum and the delta form's "
-              "add on that path.", "",
+              "add on that path. Where the direct form is above 0.5 x too, reordering the step's arithmetic does "
+              "not reach it either (and the direct form gives up what the delta form is for: the small "
+              "innovation y - xa0 formed exactly, single precision's accuracy).", "",
               "Time-varying gain: eq. 35 does not depend on the measurements and reaches an exact "
               "floating-point fixed point after 800-3500 samples (1-3.5 s); from then on the generated step "
               "reuses the gain instead of recomputing it, with the same numbers (tested bit for bit). The "

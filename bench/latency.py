@@ -132,6 +132,47 @@ void {name}_init({name}_state *s, {real} y0);
     return name
 
 
+def _balanced(terms: list[str]) -> str:
+    """A sum of ``terms`` as a balanced binary tree, left half first (the generated step's order)."""
+    if len(terms) == 1:
+        return terms[0]
+    h = (len(terms) + 1) // 2
+    return f"({_balanced(terms[:h])} + {_balanced(terms[h:])})"
+
+
+def direct_step(d, precision: str, folder: Path) -> str | None:
+    """The same steady-state step as one affine map in direct form, no delta form, no check, no
+    saturation: xa' = A xa + b_u u + b_y y, u' = Lr r - (c_x xa + c_u u + c_y y) with A = (I - K C_a)
+    Phi_a, b_u = (I - K C_a) Gamma_a, b_y = K, c = [L 1] times those, every sum a balanced tree of
+    products: the shortest dependency chain this map has (a product and log2 5 sums a state), to
+    compare with the delta form's. None for a time-varying gain (no fixed map)."""
+    if d.time_varying:
+        return None
+    real, lit = precision, numeric(precision).literal
+    m = d.order + 1
+    IK = np.eye(m) - d.kalman_gain @ d.C_a
+    A, bu, by = IK @ d.Phi_a, (IK @ d.Gamma_a)[:, 0], d.kalman_gain[:, 0]
+    cx, cu, cy = (d.L_aug @ A)[0], (d.L_aug @ bu).item(), (d.L_aug @ by).item()
+    names = [f"s->xa[{i}]" for i in range(m)] + ["s->u", "y"]
+
+    def affine(coefs) -> str:
+        return _balanced([f"({lit(float(c))}*{n})" for c, n in zip(coefs, names) if c != 0.0])
+
+    name = f"{d.spec.name}_direct"
+    rows = [f"    const {real} xn{i} = {affine(list(A[i]) + [bu[i], by[i]])};" for i in range(m)]
+    rows.append(f"    const {real} v = ({lit(float(d.Lr))}*r) - {affine(list(cx) + [cu, cy])};")
+    stores = [f"    s->xa[{i}] = xn{i};" for i in range(m)]
+    src = "\n".join([f'#include "{name}.h"', f"void {name}_init({name}_state *s, {real} y0)", "{",
+                     *[f"    s->xa[{i}] = {'y0' if i == 0 else lit(0.0)};" for i in range(m)], f"    s->u = {lit(0.0)};",
+                     "}", f"{real} {name}_step({name}_state *s, {real} y, {real} r)", "{", *rows, *stores,
+                     "    s->u = v;", "    return v;", "}", ""])
+    hdr = (f"typedef struct {{ {real} xa[{m}]; {real} u; }} {name}_state;\n"
+           f"void {name}_init({name}_state *s, {real} y0);\n{real} {name}_step({name}_state *s, {real} y, {real} r);\n")
+    (folder / f"{name}.c").write_text(src)
+    (folder / f"{name}.h").write_text(hdr)
+    return name
+
+
 def arithmetic_step(name: str, c_text: str, folder: Path) -> str | None:
     """The generated step's own arithmetic and nothing else: its ``const`` lines up to the command
     (the same operation order), then the state stores; no finiteness check, no saturation, no
@@ -181,6 +222,8 @@ def driver_source(entries, steps: int, repeats: int) -> str:
         inc += [f'#include "{e["hc"]}.h"', f'#include "{e["dense"]}.h"', f'#include "{e["casadi"]}.h"']
         if e.get("arith"):
             inc.append(f'{e["real"]} {e["arith"]}({e["hc"]}_state *s, {e["real"]} y, {e["real"]} r);')
+        if e.get("direct"):
+            inc.append(f'#include "{e["direct"]}.h"')
     body.append("""
 static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec * 1e9 + t.tv_nsec; }
 static int cmp(const void *a, const void *b) { double x = *(const double *)a, y = *(const double *)b; return (x > y) - (x < y); }
@@ -190,7 +233,7 @@ volatile double sink;
 static unsigned char pool[1024] ALIGNED;  /* every variant's state lives here, at the same offsets */
 """)
     body.append(f"int main(int argc, char **argv)\n{{\n    static double Y[{steps}], R[{steps}];\n"
-                f"    double t0, best[4][{repeats}];\n    int k, rep;\n    FILE *f;\n    (void)argc;\n")
+                f"    double t0, best[5][{repeats}];\n    int k, rep;\n    FILE *f;\n    (void)argc;\n")
     for idx, e in enumerate(entries):
         real, m, tv = e["real"], e["m"], e["tv"]
         np_ = m * (m + 1) // 2
@@ -201,6 +244,13 @@ static unsigned char pool[1024] ALIGNED;  /* every variant's state lives here, a
                      f"          for (k = 0; k < {steps}; ++k) acc += {e['arith']}(s, ({real})Y[k], ({real})R[k]);\n"
                      f"          best[3][rep] = (now() - t0) / {steps}; sink = acc; }}")
             arith_median = f"median(best[3], {repeats})"
+        direct, direct_median = "", "-1.0"  # the same map in direct form (steady-state gain only)
+        if e.get("direct"):
+            direct = (f"{{ {e['direct']}_state *s = ({e['direct']}_state *)(void *)(pool + off); {real} acc = 0;\n"
+                      f"          {e['direct']}_init(s, ({real})Y[0]); t0 = now();\n"
+                      f"          for (k = 0; k < {steps}; ++k) acc += {e['direct']}_step(s, ({real})Y[k], ({real})R[k]);\n"
+                      f"          best[4][rep] = (now() - t0) / {steps}; sink = acc; }}")
+            direct_median = f"median(best[4], {repeats})"
         body.append(f"""    f = fopen(argv[{idx + 1}], "rb");
     if (!f || fread(Y, sizeof Y[0], {steps}, f) != {steps} || fread(R, sizeof R[0], {steps}, f) != {steps}) return 2;
     fclose(f);
@@ -231,8 +281,9 @@ static unsigned char pool[1024] ALIGNED;  /* every variant's state lives here, a
           }}
           best[2][rep] = (now() - t0) / {steps}; sink = acc; }}
         {arith}
+        {direct}
     }}
-    printf("{e["hc"]} %.3f %.3f %.3f %.3f\\n", median(best[0], {repeats}), median(best[1], {repeats}), median(best[2], {repeats}), {arith_median});
+    printf("{e["hc"]} %.3f %.3f %.3f %.3f %.3f\\n", median(best[0], {repeats}), median(best[1], {repeats}), median(best[2], {repeats}), {arith_median}, {direct_median});
 """)
     body.append("    return 0;\n}\n")
     return "\n".join(inc) + "\n" + "".join(body)
@@ -272,19 +323,21 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
         cas = casadi_step(d, precision, work)
         den = dense_step(d, precision, work)
         arith = arithmetic_step(name, files[f"{name}.c"], work)
+        direct = direct_step(d, precision, work)
         tr = simulate(d, precision="double")
         n = min(steps, len(tr.y))
         reps = int(np.ceil(steps / n))
         inputs = np.concatenate([np.tile(tr.y[:n], reps)[:steps], np.tile(tr.r[:n], reps)[:steps]])
         inputs.astype("<f8").tofile(work / f"{name}.in")
         prog = model.program
-        entries.append({"hc": name, "dense": den, "casadi": cas, "arith": arith, "real": precision, "m": d.order + 1,
+        entries.append({"hc": name, "dense": den, "casadi": cas, "arith": arith, "direct": direct, "real": precision,
+                        "m": d.order + 1,
                         "tv": d.time_varying, "ops": prog.operation_count(), "config": (example, precision, gain)})
         progress(f"latency: built {name} ({example}, {precision}, {gain})")
     objs = []
     for e in entries:
-        for src in (e["hc"], e["dense"], e["casadi"]) + ((e["arith"],) if e["arith"] else ()):
-            flags = STRICT_C if src in (e["hc"], e["arith"]) else ["-std=c99", "-w"]
+        for src in (e["hc"], e["dense"], e["casadi"]) + tuple(v for v in (e["arith"], e["direct"]) if v):
+            flags = STRICT_C if src in (e["hc"], e["arith"], e["direct"]) else ["-std=c99", "-w"]
             subprocess.run([cc, *flags, "-O2", "-fstack-usage", "-c", f"{src}.c", "-o", f"{src}.o"], cwd=work,
                            check=True, capture_output=True, text=True)
             objs.append(f"{src}.o")
@@ -301,7 +354,7 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
             times[p[0] + label] = tuple(map(float, p[1:]))
     arm = shutil.which("arm-none-eabi-gcc")
     for e in entries:
-        hc_ns, dense_ns, cas_ns, arith_ns = times[e["hc"]]
+        hc_ns, dense_ns, cas_ns, arith_ns, direct_ns = times[e["hc"]]
         (work / "probe.c").write_text(f'#include "{e["hc"]}.h"\nunsigned char probe[sizeof({e["hc"]}_state)];\n')
         subprocess.run([cc, "-c", "probe.c", "-o", "probe.o"], cwd=work, check=True)
         nm = subprocess.run(["nm", "-S", "probe.o"], cwd=work, capture_output=True, text=True, check=True).stdout
@@ -315,7 +368,7 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
             foot["cortex_m4_Os"] = size_of(work / f"{e['hc']}.m4.o", "arm-none-eabi-size")
             foot["cortex_m4_stack_bytes_step"] = stack_of(work / f"{e['hc']}.m4.su", e["hc"])
         example, precision, gain = e["config"]
-        start_hc, _, start_cas, start_arith = times[e["hc"] + "_start"]
+        start_hc, _, start_cas, start_arith, _ = times[e["hc"] + "_start"]
         if e["tv"]:  # its arithmetic recomputes the gain every sample: a floor before the fixed point only
             arith_ns = -1.0
         results[e["hc"]] = {"example": example, "precision": precision, "gain": gain,
@@ -326,6 +379,8 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
                             "arithmetic_alone_ns": arith_ns if arith_ns >= 0 else None,
                             "arithmetic_alone_ns_first_samples": start_arith if start_arith >= 0 else None,
                             "ratio_arithmetic_alone_to_casadi": arith_ns / cas_ns if arith_ns >= 0 else None,
+                            "direct_form_ns": direct_ns if direct_ns >= 0 else None,
+                            "ratio_direct_form_to_casadi": direct_ns / cas_ns if direct_ns >= 0 else None,
                             "operations": e["ops"], "footprint": foot}
     return results
 

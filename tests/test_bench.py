@@ -18,6 +18,7 @@ def test_bench_runs_on_a_tiny_setting_and_writes_its_results(tmp_path):
         assert v["footprint"]["host"]["data"] == 0 and v["footprint"]["host"]["bss"] == 0
         assert v["operations"]["mul"] > 0
         assert (v["arithmetic_alone_ns"] > 0) if v["gain"] == "steady_state" else v["arithmetic_alone_ns"] is None
+        assert (v["direct_form_ns"] > 0) if v["gain"] == "steady_state" else v["direct_form_ns"] is None
         assert v["arithmetic_alone_ns_first_samples"] > 0
     assert res["synthesis"]["heavy_modules_loaded_by_generate"] == []
     t = res["throughput"]
@@ -73,3 +74,32 @@ def test_the_arithmetic_alone_is_the_generated_steps_own_arithmetic(tmp_path):
         out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split("\n")
         pairs = [line.split() for line in out if line]
         assert len(pairs) == len(y) and all(a == b for a, b in pairs), example
+
+
+def test_the_direct_form_is_the_same_controller(tmp_path):
+    """bench's direct form of the steady-state step (another operation order of the same affine map)
+    gives the generated step's commands to rounding (1e-9 of the command's scale) on a closed loop
+    that never saturates nor faults: a comparison of two orders of one controller, not of two."""
+    import numpy as np
+
+    from bench.latency import config_design, direct_step
+    from hcsynth import simulate
+
+    for example in ("paper-hc-p5", "paper-kb-p5"):
+        d = config_design(example, "double", "steady_state")
+        direct = direct_step(d, "double", tmp_path)
+        tr = simulate(d, precision="double")
+        y, r, u = tr.y[:3000], tr.r[:3000], tr.u[:3000]
+        drv = tmp_path / f"{direct}_drv.c"
+        drv.write_text(f'#include <stdio.h>\n#include "{direct}.h"\n'
+                       "static const double Y[] = {" + ", ".join(repr(float(v)) for v in y) + "};\n"
+                       "static const double R[] = {" + ", ".join(repr(float(v)) for v in r) + "};\n"
+                       f"int main(void) {{ {direct}_state s; int k; {direct}_init(&s, Y[0]);\n"
+                       f'  for (k = 0; k < {len(y)}; ++k) printf("%.17g\\n", {direct}_step(&s, Y[k], R[k]));\n'
+                       "  return 0; }\n")
+        exe = tmp_path / f"{direct}_drv"
+        subprocess.run(["gcc", "-std=c99", "-O2", str(drv), str(tmp_path / f"{direct}.c"), "-o", str(exe)], check=True,
+                       capture_output=True, text=True)
+        got = np.array(subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split(), dtype=float)
+        assert np.max(np.abs(tr.u[:3000])) < d.spec.limits.u_max
+        assert np.max(np.abs(got - u)) <= 1e-9 * np.max(np.abs(u)), example
