@@ -143,6 +143,19 @@ def markdown(res: dict) -> str:
                          f"{v['casadi_ns_first_samples']:.2f} | " + (f"{fa:.2f}" if fa is not None else "-") + " | "
                          f"{v['hcsynth_ns_first_samples'] / v['casadi_ns_first_samples']:.2f} | "
                          + (f"{fa / v['casadi_ns_first_samples']:.2f}" if fa is not None else "-") + " |")
+    if all("no_slp" in v for v in lat.values()):
+        lines += ["", "The same driver with every variant built again with `-fno-tree-slp-vectorize` (gcc's SLP "
+                  "vectorizer, on at -O2 since gcc 12, packs pairs of a step's scalar operations into SSE2 vectors; "
+                  "their shuffles can sit on the loop-carried path): what it does to each code, not a build the "
+                  "goal is read on (the goal is each code at plain -O2).", "",
+                  "| controller | precision | gain | hcsynth | CasADi | hcsynth / CasADi | first samples: hcsynth | "
+                  "CasADi | hcsynth / CasADi |", "|---|---|---|---:|---:|---:|---:|---:|---:|"]
+        for v in lat.values():
+            o = v["no_slp"]
+            lines.append(f"| {v['example']} | {v['precision']} | {v['gain']} | {o['hcsynth_ns']:.2f} | "
+                         f"{o['casadi_ns']:.2f} | {o['hcsynth_ns'] / o['casadi_ns']:.2f} | "
+                         f"{o['hcsynth_ns_first_samples']:.2f} | {o['casadi_ns_first_samples']:.2f} | "
+                         f"{o['hcsynth_ns_first_samples'] / o['casadi_ns_first_samples']:.2f} |")
     lines += ["",
               "## 2. Footprint of each generated controller (bytes)", "",
               "| controller | precision | gain | host .text | host .rodata | .data | .bss | Cortex-M4 -Os .text "

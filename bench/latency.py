@@ -334,24 +334,30 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
                         "m": d.order + 1,
                         "tv": d.time_varying, "ops": prog.operation_count(), "config": (example, precision, gain)})
         progress(f"latency: built {name} ({example}, {precision}, {gain})")
-    objs = []
-    for e in entries:
-        for src in (e["hc"], e["dense"], e["casadi"]) + tuple(v for v in (e["arith"], e["direct"]) if v):
-            flags = STRICT_C if src in (e["hc"], e["arith"], e["direct"]) else ["-std=c99", "-w"]
-            subprocess.run([cc, *flags, "-O2", "-fstack-usage", "-c", f"{src}.c", "-o", f"{src}.o"], cwd=work,
-                           check=True, capture_output=True, text=True)
-            objs.append(f"{src}.o")
+    # every variant at -O2, and (gcc) once more with gcc's SLP vectorizer off: at -O2 it packs pairs of
+    # the step's scalar operations into SSE2 vectors whose shuffles sit on its loop-carried path
+    builds = [("", [])] + ([("_noslp", ["-fno-tree-slp-vectorize"])] if "gcc" in Path(cc).name else [])
+    objs = {}
+    for tag, extra in builds:
+        objs[tag] = []
+        for e in entries:
+            for src in (e["hc"], e["dense"], e["casadi"]) + tuple(v for v in (e["arith"], e["direct"]) if v):
+                flags = STRICT_C if src in (e["hc"], e["arith"], e["direct"]) else ["-std=c99", "-w"]
+                subprocess.run([cc, *flags, "-O2", *extra, "-fstack-usage", "-c", f"{src}.c", "-o", f"{src}{tag}.o"],
+                               cwd=work, check=True, capture_output=True, text=True)
+                objs[tag].append(f"{src}{tag}.o")
     times = {}
-    for label, count in (("", steps), ("_start", min(steps, START_STEPS))):
-        (work / f"driver{label}.c").write_text(driver_source(entries, count, repeats))
-        subprocess.run([cc, "-std=c99", "-O2", "-fno-strict-aliasing", f"driver{label}.c", *objs, "-o",
-                        f"driver{label}", "-lm"], cwd=work,
-                       check=True, capture_output=True, text=True)
-        progress(f"latency: running the driver ({count} samples a run)")
-        out = subprocess.run([f"./driver{label}", *[f"{e['hc']}.in" for e in entries]], cwd=work, check=True,
-                             capture_output=True, text=True).stdout
-        for p in (line.split() for line in out.splitlines()):
-            times[p[0] + label] = tuple(map(float, p[1:]))
+    for tag, _ in builds:
+        for label, count in (("", steps), ("_start", min(steps, START_STEPS))):
+            exe = f"driver{label}{tag}"
+            (work / f"driver{label}.c").write_text(driver_source(entries, count, repeats))
+            subprocess.run([cc, "-std=c99", "-O2", "-fno-strict-aliasing", f"driver{label}.c", *objs[tag], "-o",
+                            exe, "-lm"], cwd=work, check=True, capture_output=True, text=True)
+            progress(f"latency: running the driver ({count} samples a run{', SLP off' if tag else ''})")
+            out = subprocess.run([f"./{exe}", *[f"{e['hc']}.in" for e in entries]], cwd=work, check=True,
+                                 capture_output=True, text=True).stdout
+            for p in (line.split() for line in out.splitlines()):
+                times[p[0] + label + tag] = tuple(map(float, p[1:]))
     arm = shutil.which("arm-none-eabi-gcc")
     for e in entries:
         hc_ns, dense_ns, cas_ns, arith_ns, direct_ns = times[e["hc"]]
@@ -380,6 +386,11 @@ def run(work: Path, steps: int = 6000, repeats: int = 16, progress=print) -> dic
                             "arithmetic_alone_ns_first_samples": start_arith if start_arith >= 0 else None,
                             "ratio_arithmetic_alone_to_casadi": arith_ns / cas_ns if arith_ns >= 0 else None,
                             "direct_form_ns": direct_ns if direct_ns >= 0 else None,
+                            **({"no_slp": {"hcsynth_ns": times[e["hc"] + "_noslp"][0],
+                                           "casadi_ns": times[e["hc"] + "_noslp"][2],
+                                           "hcsynth_ns_first_samples": times[e["hc"] + "_start_noslp"][0],
+                                           "casadi_ns_first_samples": times[e["hc"] + "_start_noslp"][2]}}
+                               if e["hc"] + "_noslp" in times else {}),
                             "ratio_direct_form_to_casadi": direct_ns / cas_ns if direct_ns >= 0 else None,
                             "operations": e["ops"], "footprint": foot}
     return results

@@ -19,6 +19,7 @@ def test_bench_runs_on_a_tiny_setting_and_writes_its_results(tmp_path):
         assert v["operations"]["mul"] > 0
         assert (v["arithmetic_alone_ns"] > 0) if v["gain"] == "steady_state" else v["arithmetic_alone_ns"] is None
         assert (v["direct_form_ns"] > 0) if v["gain"] == "steady_state" else v["direct_form_ns"] is None
+        assert v["no_slp"]["hcsynth_ns"] > 0 and v["no_slp"]["casadi_ns_first_samples"] > 0  # gcc builds it again
         assert v["arithmetic_alone_ns_first_samples"] > 0
     assert res["synthesis"]["heavy_modules_loaded_by_generate"] == []
     t = res["throughput"]
