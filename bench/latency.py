@@ -237,33 +237,26 @@ static unsigned char pool[1024] ALIGNED;  /* every variant's state lives here, a
     for idx, e in enumerate(entries):
         real, m, tv = e["real"], e["m"], e["tv"]
         np_ = m * (m + 1) // 2
-        arith, arith_median = "", "-1.0"  # the step's arithmetic alone (steady-state gain only)
-        if e.get("arith"):
-            arith = (f"{{ {e['hc']}_state *s = ({e['hc']}_state *)(void *)(pool + off); {real} acc = 0;\n"
-                     f"          {e['hc']}_init(s, ({real})Y[0]); t0 = now();\n"
-                     f"          for (k = 0; k < {steps}; ++k) acc += {e['arith']}(s, ({real})Y[k], ({real})R[k]);\n"
-                     f"          best[3][rep] = (now() - t0) / {steps}; sink = acc; }}")
-            arith_median = f"median(best[3], {repeats})"
-        direct, direct_median = "", "-1.0"  # the same map in direct form (steady-state gain only)
-        if e.get("direct"):
-            direct = (f"{{ {e['direct']}_state *s = ({e['direct']}_state *)(void *)(pool + off); {real} acc = 0;\n"
-                      f"          {e['direct']}_init(s, ({real})Y[0]); t0 = now();\n"
-                      f"          for (k = 0; k < {steps}; ++k) acc += {e['direct']}_step(s, ({real})Y[k], ({real})R[k]);\n"
-                      f"          best[4][rep] = (now() - t0) / {steps}; sink = acc; }}")
-            direct_median = f"median(best[4], {repeats})"
+
+        def timed(prefix: str, step: str, slot: int) -> str:
+            """One variant's run: its state at this repeat's offset, every sample stepped, into best[slot]."""
+            return (f"{{ {prefix}_state *s = ({prefix}_state *)(void *)(pool + off); {real} acc = 0;\n"
+                    f"          {prefix}_init(s, ({real})Y[0]); t0 = now();\n"
+                    f"          for (k = 0; k < {steps}; ++k) acc += {step}(s, ({real})Y[k], ({real})R[k]);\n"
+                    f"          best[{slot}][rep] = (now() - t0) / {steps}; sink = acc; }}")
+
+        # the step's arithmetic alone, and the same map in direct form (steady-state gain only)
+        arith = timed(e["hc"], e["arith"], 3) if e.get("arith") else ""
+        arith_median = f"median(best[3], {repeats})" if e.get("arith") else "-1.0"
+        direct = timed(e["direct"], f"{e['direct']}_step", 4) if e.get("direct") else ""
+        direct_median = f"median(best[4], {repeats})" if e.get("direct") else "-1.0"
         body.append(f"""    f = fopen(argv[{idx + 1}], "rb");
     if (!f || fread(Y, sizeof Y[0], {steps}, f) != {steps} || fread(R, sizeof R[0], {steps}, f) != {steps}) return 2;
     fclose(f);
     for (rep = 0; rep < {repeats}; ++rep) {{
         const int off = 8 * (rep % 8);  /* the state at each of the 8 offsets in a cache line, in turn */
-        {{ {e["hc"]}_state *s = ({e["hc"]}_state *)(void *)(pool + off); {real} acc = 0;
-          {e["hc"]}_init(s, ({real})Y[0]); t0 = now();
-          for (k = 0; k < {steps}; ++k) acc += {e["hc"]}_step(s, ({real})Y[k], ({real})R[k]);
-          best[0][rep] = (now() - t0) / {steps}; sink = acc; }}
-        {{ {e["dense"]}_state *s = ({e["dense"]}_state *)(void *)(pool + off); {real} acc = 0;
-          {e["dense"]}_init(s, ({real})Y[0]); t0 = now();
-          for (k = 0; k < {steps}; ++k) acc += {e["dense"]}_step(s, ({real})Y[k], ({real})R[k]);
-          best[1][rep] = (now() - t0) / {steps}; sink = acc; }}
+        {timed(e["hc"], e["hc"] + "_step", 0)}
+        {timed(e["dense"], e["dense"] + "_step", 1)}
         {{ casadi_real *xa = (casadi_real *)(void *)(pool + off), *xn = xa + 8, *P = xa + 16, *Pn = xa + 40;
           casadi_real *u = xa + 64, *un = xa + 65, *y = xa + 66, *r = xa + 67;
           static casadi_real w[4096] ALIGNED;
