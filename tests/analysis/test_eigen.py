@@ -175,3 +175,18 @@ def test_extreme_and_structured_matrices_end_in_numbers_or_a_flag():
             assert np.all((d <= 1e-10 * scale) | (d <= 1e-6 * np.abs(ev[0]))), (A, ev, ref)
             assert np.array_equal(got, ref) or np.array_equal(got, ev[0])
     assert 0 < flagged < len(mats) // 4  # overflows on the way are flagged, not returned
+
+
+def test_without_a_usable_compiler_the_drawn_loops_get_numpys_eigenvalues(monkeypatch):
+    """CC naming nothing executable: the solver is not built (no traceback), every matrix is numpy's."""
+    from hcsynth.backends import toolchain
+
+    mats = np.random.default_rng(11).standard_normal((50, 6, 6))
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    monkeypatch.setattr(toolchain, "_PROBES", {})
+    eigen._solver.cache_clear()
+    try:
+        assert eigen.compiled_eigvals(mats) is None
+        assert np.array_equal(eigen.eigvals(mats), np.linalg.eigvals(mats))
+    finally:
+        eigen._solver.cache_clear()  # the next test builds (or finds) the real one again
