@@ -14,7 +14,9 @@ import casadi as ca
 import numpy as np
 
 from hcsynth import backends, design, load_spec, lower, simulate
+from hcsynth.backends.cfamily import c_expr
 from hcsynth.backends.toolchain import STRICT_C
+from hcsynth.lower.program import Term
 from hcsynth.lower.numeric import numeric
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,14 +134,6 @@ void {name}_init({name}_state *s, {real} y0);
     return name
 
 
-def _balanced(terms: list[str]) -> str:
-    """A sum of ``terms`` as a balanced binary tree, left half first (the generated step's order)."""
-    if len(terms) == 1:
-        return terms[0]
-    h = (len(terms) + 1) // 2
-    return f"({_balanced(terms[:h])} + {_balanced(terms[h:])})"
-
-
 def direct_step(d, precision: str, folder: Path) -> str | None:
     """The same steady-state step as one affine map in direct form, no delta form, no check, no
     saturation: xa' = A xa + b_u u + b_y y, u' = Lr r - (c_x xa + c_u u + c_y y) with A = (I - K C_a)
@@ -155,8 +149,8 @@ def direct_step(d, precision: str, folder: Path) -> str | None:
     cx, cu, cy = (d.L_aug @ A)[0], (d.L_aug @ bu).item(), (d.L_aug @ by).item()
     names = [f"s->xa[{i}]" for i in range(m)] + ["s->u", "y"]
 
-    def affine(coefs) -> str:
-        return _balanced([f"({lit(float(c))}*{n})" for c, n in zip(coefs, names) if c != 0.0])
+    def affine(coefs) -> str:  # the generated step's own sum printer: a balanced tree, left half first
+        return "(" + c_expr([Term(float(c), n) for c, n in zip(coefs, names) if c != 0.0], str, lit) + ")"
 
     name = f"{d.spec.name}_direct"
     rows = [f"    const {real} xn{i} = {affine(list(A[i]) + [bu[i], by[i]])};" for i in range(m)]

@@ -4,10 +4,9 @@
 numpy's batched ``eigvals`` calls LAPACK's general driver once per matrix, and for the 5 x 5
 to 12 x 12 closed loops here most of its time is the per-call work of LAPACK's routines and of
 the BLAS calls they make on vectors of a few elements (calling the same routines directly
-saves ~10 %). A
-compiled Francis double-shift QR (templates/engine/eigenvalues.c: LAPACK's DLAHQR deflation,
-shifts and exceptional shifts, after balancing and a Householder Hessenberg reduction) takes
-about half the time. Its eigenvalues differ from numpy's in the last digits: both are backward
+saves ~10 %). A compiled Francis double-shift QR (templates/engine/eigenvalues.c: LAPACK's
+DLAHQR deflation, shifts and exceptional shifts, after balancing and a Householder Hessenberg
+reduction) takes about half the time. Its eigenvalues differ from numpy's in the last digits: both are backward
 stable, and the two spectral radii differ by at most ~1e-13 of the matrix's norm on random
 matrices of order 1 to 70, by up to ~7e-12 on drawn loops whose eigenvalues are ill conditioned
 (each solver then as far from the 40-digit value as from the other; tests/analysis/test_eigen.py).
@@ -72,7 +71,7 @@ def eigvals(mats: np.ndarray) -> np.ndarray:
     """The eigenvalues (R, S) of the finite real matrices ``mats`` (R, S, S): the compiled
     solver's, numpy's wherever the two could give another verdict (see the module)."""
     mats = np.asarray(mats, dtype=np.float64)
-    got = compiled_eigvals(mats) if len(mats) else None
+    got = compiled_eigvals(mats)
     if got is None:
         return np.linalg.eigvals(mats)
     ev, status = got

@@ -82,8 +82,6 @@ def run(cmd: list[str], cwd: str | None = None) -> str:
     return p.stderr
 
 
-
-
 _PROBES: dict = {}
 
 

@@ -835,7 +835,7 @@ def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, 
     block = max(1, BLOCK_POINTS // len(w))
     Lw = np.empty((N, len(w)), dtype=complex) if _FIGURES else None  # kept whole only for registered figures
     nyq_L = np.empty(N, dtype=complex)
-    found_g, found_p, minima = [], [], []
+    found_g, found_p, block_minima = [], [], []
     for a in range(0, N, block):
         rows = np.arange(a, min(N, a + block))
         Lb = loops.grid_response(parts, rows)
@@ -844,7 +844,7 @@ def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, 
         r, j = _crossings(Lb.imag[:, :-1])
         found_p.append((r + a, j))
         nyq_L[rows] = Lb[:, -1]
-        minima.append([(br + a, bj, bd, lr + a, lj) for br, bj, bd, lr, lj in _grid_minima(Lb, cs)])
+        block_minima.append([(br + a, bj, bd, lr + a, lj) for br, bj, bd, lr, lj in _grid_minima(Lb, cs)])
         if Lw is not None:
             Lw[rows] = Lb
     gi, gj = (np.concatenate([f[q] for f in found_g]) for q in (0, 1))
@@ -891,7 +891,7 @@ def _margin_arrays(loops: Loops, points: int, sigma: float, whole_delays: bool, 
     # the eigenvalues are the judge: d_int + 1 extra samples fail
     cut = stable & (d_int + 1 < delay_s / ts) & ~bounded
     delay_s[cut], w_delay[cut] = (d_int[cut] + 1) * ts, math.nan
-    minima = [tuple(np.concatenate([m[c][q] for m in minima]) for q in range(5)) for c in range(len(cs))]
+    minima = [tuple(np.concatenate([m[c][q] for m in block_minima]) for q in range(5)) for c in range(len(cs))]
     found = _modulus(loops, minima, w, stable, cs=cs, dips=_narrow(poles, ts, w, _step(loops, points)))
     (mod, w_mod), (alpha, w_alpha) = found if modulus else ((np.full(N, math.nan), np.full(N, math.nan)), found[0])
     extra = _figures(Response(loops, w, Lw, stable)) if _FIGURES else {}

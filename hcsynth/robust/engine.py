@@ -30,7 +30,7 @@ from ..analysis.safety import DIVERGED_FORCE_N
 from ..sim.batch import BatchResult
 from ..sim.metrics import HOLD_AFTER_S
 
-FLAGS = ["-std=c99", "-O3", "-fPIC", "-march=native", "-mprefer-vector-width=512"]
+FLAGS = ["-std=c99", "-O3", "-march=native", "-mprefer-vector-width=512"]
 # The tissue's own unit: the law inlined into the lane loop and vectorized (the widest vectors
 # the host has: -mprefer-vector-width=512 lets AVX-512 machines use them), its powers from the
 # vector math library's exp and log (-ffast-math, in this unit only: the controller keeps IEEE order).
